@@ -1,0 +1,35 @@
+"""lattices: a research framework for spatial deformations.
+
+Free-form deformation lattices behind one pluggable interface, a shared
+coordinate-inversion layer, analytic and curve-driven deformers, and the
+analysis tooling to compare them.  Every deformer keeps one contract::
+
+    b = d.bind(points)      # once: local coordinates
+    q = d.deform(b, pose)   # many times: cheap
+    q = d(points, pose)     # both
+
+Public names are flat: ``lattices.Parallelepiped``, ``lattices.create``.
+"""
+
+from . import errors
+from .backends import backends, create
+from .backends.parallelepiped import Parallelepiped
+from .core import Binding, Deformer, LinearBinding, LinearDeformer
+from .errors import DegenerateError, InputError, LatticesError, UnknownNameError
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Binding",
+    "DegenerateError",
+    "Deformer",
+    "InputError",
+    "LatticesError",
+    "LinearBinding",
+    "LinearDeformer",
+    "Parallelepiped",
+    "UnknownNameError",
+    "backends",
+    "create",
+    "errors",
+]

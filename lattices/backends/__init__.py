@@ -1,0 +1,59 @@
+"""Pluggable lattice back-ends and their registry.
+
+Each back-end is one class in this package, registered under a name with
+`register`.  `backends()` returns the registry (name -> class, in the order of
+the design table) and `create(name, **params)` builds one.  Every back-end
+class has ``around(points, controls=None, padding=0.05, **options)``, which
+builds a lattice enclosing a point set; experiments and the contract test
+suite run every back-end through it.
+"""
+
+from __future__ import annotations
+
+from types import MappingProxyType
+
+from ..errors import UnknownNameError
+
+__all__ = ["register", "backends", "create"]
+
+_REGISTRY: dict[str, type] = {}
+
+
+def register(name: str):
+    """Class decorator: register a back-end under ``name``."""
+    def decorate(cls):
+        if name in _REGISTRY and _REGISTRY[name] is not cls:
+            raise ValueError(f"back-end name {name!r} is already registered to {_REGISTRY[name].__name__}")
+        cls.name = name
+        _REGISTRY[name] = cls
+        return cls
+    return decorate
+
+
+def backends() -> MappingProxyType:
+    """The registered back-ends: a read-only ordered mapping from name to class.
+
+    Examples
+    --------
+    >>> import lattices
+    >>> "parallelepiped" in lattices.backends()
+    True
+    """
+    return MappingProxyType(dict(_REGISTRY))
+
+
+def create(name: str, **params):
+    """Build the back-end registered as ``name`` with ``params``.
+
+    Raises
+    ------
+    UnknownNameError
+        If ``name`` is not registered; the message lists the valid names.
+    """
+    if name not in _REGISTRY:
+        raise UnknownNameError(f"`name` must be one of {', '.join(repr(k) for k in _REGISTRY)}; got {name!r}")
+    return _REGISTRY[name](**params)
+
+
+# Registration order is the order of the design table.
+from . import parallelepiped  # noqa: E402,F401

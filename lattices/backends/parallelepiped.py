@@ -1,0 +1,516 @@
+"""The ``parallelepiped`` back-end: tensor-product FFD on a parallelepiped.
+
+A lattice with origin ``X0`` and edge vectors ``S, T, U`` (the rows of
+``axes``) carries a grid of ``(l+1) x (m+1) x (n+1)`` control points.  A point
+``X = X0 + s S + t T + u U`` gets its local coordinates by the cross-product
+formula of Sederberg & Parry (1986)::
+
+    s = (T x U).(X - X0) / ((T x U).S)
+    t = (S x U).(X - X0) / ((S x U).T)
+    u = (S x T).(X - X0) / ((S x T).U)
+
+and deforms, in displacement form, as ::
+
+    F(X) = X + sum_ijk  b_i(s) b_j(t) b_k(u) (P_ijk - P°_ijk)
+
+with ``b`` the Bernstein basis of degree ``(l, m, n)`` (Sederberg & Parry) or a
+B-spline basis of chosen degree (Griessmair & Purgathofer 1989), on clamped
+(open uniform) or uniform (cardinal) knots.  Degree 1 is the piecewise
+trilinear (in 2-D bilinear) grid deformation.  Everything works in 2-D too.
+
+Binding stores, per influenced point, the non-zero basis values of each axis,
+grouped by lattice cell; deforming contracts them with the displacement block
+of each cell (a matrix product per cell), touching only cells whose control
+points moved.
+
+References
+----------
+.. [1] T. W. Sederberg, S. R. Parry, "Free-form deformation of solid geometric
+   models", SIGGRAPH '86, Computer Graphics 20(4):151-160, 1986.
+.. [2] J. Griessmair, W. Purgathofer, "Deformation of solids with trivariate
+   B-splines", Eurographics '89, 137-148, 1989.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..core import CHUNK, LinearBinding, LinearDeformer, chunks
+from ..errors import DegenerateError, InputError, as_array, as_points, as_positive, as_shape, check_choice
+from ..geometry.bases import bernstein, bspline_basis, cardinal_knots, clamped_knots, find_span, greville
+from . import register
+
+__all__ = ["Parallelepiped", "TensorBinding"]
+
+BASES = ("bernstein", "bspline")
+KNOTS = ("clamped", "uniform")
+OUTSIDE = ("identity", "clamp", "falloff")
+
+#: Points this far outside the region (in parameter units) still count as inside:
+#: a lattice fitted tightly around a model must move every vertex.
+BOUNDARY_TOLERANCE = 1e-9
+#: A parallelepiped is degenerate when |det(axes)| falls below this fraction of
+#: the product of its edge lengths.
+DEGENERACY = 1e-10
+
+
+class TensorBinding(LinearBinding):
+    """Binding of a tensor lattice: per-axis basis values grouped by cell.
+
+    Arrays
+    ------
+    index : (m,) int64
+        Rows of the influenced points, sorted by cell.
+    values0, values1[, values2] : (m, w_a) float
+        Non-zero basis values of each axis for those points.
+    cell_start : (c, d) int
+        First control index of each cell's block, per axis.
+    cell_offset : (c + 1,) int64
+        Points ``cell_offset[c]:cell_offset[c+1]`` (of ``index``) lie in cell ``c``.
+    fade : (m,) float, optional
+        Falloff weight of each point (``outside="falloff"`` only).
+    """
+
+    def _assemble_weights(self):
+        shape = tuple(self.meta["shape"])
+        dim = len(shape)
+        values = [self.arrays[f"values{a}"] for a in range(dim)]
+        widths = [v.shape[1] for v in values]
+        rows, cols, vals = [], [], []
+        offsets = self.cell_offset
+        for c, start in enumerate(self.cell_start):
+            sl = slice(offsets[c], offsets[c + 1])
+            product = values[0][sl]
+            for a in range(1, dim):
+                product = (product[:, :, None] * values[a][sl][:, None, :]).reshape(product.shape[0], -1)
+            grids = np.meshgrid(*[start[a] + np.arange(widths[a]) for a in range(dim)], indexing="ij")
+            columns = np.ravel_multi_index(tuple(g.ravel() for g in grids), shape)
+            if "fade" in self.arrays:
+                product = product * self.fade[sl, None]
+            rows.append(np.repeat(self.index[sl], product.shape[1]))
+            cols.append(np.tile(columns, product.shape[0]))
+            vals.append(product.ravel())
+        if rows:
+            rows, cols, vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+        return sp.csr_matrix((vals, (rows, cols)), shape=(self.n_points, self.n_controls))
+
+
+def _smoothstep(t):
+    """``3t^2 - 2t^3`` on [0, 1] (C1 with zero end slopes) and its derivative."""
+    t = np.clip(t, 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t), 6.0 * t * (1.0 - t)
+
+
+def _contract(values, block):
+    """``sum_{a,b,c} v0[:, a] v1[:, b] v2[:, c] block[a, b, c, :]`` for every row.
+
+    The inner axes are fused into one matrix product (GEMM-shaped), the first
+    axis is a short weighted sum.
+    """
+    n = values[0].shape[0]
+    w0, dim_out = block.shape[0], block.shape[-1]
+    if len(values) == 2:
+        inner = values[1]
+        matrix = block.transpose(1, 0, 2).reshape(block.shape[1], w0 * dim_out)
+    else:
+        inner = (values[1][:, :, None] * values[2][:, None, :]).reshape(n, -1)
+        matrix = block.transpose(1, 2, 0, 3).reshape(block.shape[1] * block.shape[2], w0 * dim_out)
+    partial = (inner @ matrix).reshape(n, w0, dim_out)
+    out = partial[:, 0, :] * values[0][:, 0:1]
+    for a in range(1, w0):
+        out += partial[:, a, :] * values[0][:, a:a + 1]
+    return out
+
+
+def _contract_sparse(values, block, moved):
+    """The same sum restricted to the moved taps ``moved`` (k, d) of the block."""
+    out = np.zeros((values[0].shape[0], block.shape[-1]))
+    for tap in moved:
+        weight = values[0][:, tap[0]].copy()
+        for a in range(1, len(values)):
+            weight *= values[a][:, tap[a]]
+        out += weight[:, None] * block[tuple(tap)]
+    return out
+
+
+@register("parallelepiped")
+class Parallelepiped(LinearDeformer):
+    """Tensor-product FFD lattice on a parallelepiped, in 2-D or 3-D.
+
+    Parameters
+    ----------
+    origin : (d,) float
+        Corner ``X0`` of the parallelepiped.
+    axes : (d, d) float
+        Rows are the edge vectors ``S, T[, U]``; any non-degenerate
+        parallelepiped (rotated, sheared) is allowed.
+    shape : int or (d,) int
+        Control points per axis ``(l+1, m+1[, n+1])``, at least 2 each (at
+        least ``degree + 1`` for B-splines).
+    basis : {"bernstein", "bspline"}
+        Trivariate Bernstein of degree ``shape - 1`` (Sederberg & Parry), or
+        B-splines of ``degree``.
+    degree : int or (d,) int, optional
+        B-spline degree per axis, 1 to 5 (default 3).  For Bernstein the degree
+        is ``shape - 1`` and may be given only as that.
+    knots : {"clamped", "uniform"}
+        ``"clamped"``: open uniform knots; the corners are interpolated and the
+        rest control points sit at the Greville abscissae (not evenly spaced
+        near the ends), which gives linear precision.  ``"uniform"``: cardinal
+        B-splines, each centred on its own evenly spaced grid node; the region
+        deformed is the inner part where every needed control point exists
+        (for cubic, one node in from each face).
+    outside : {"identity", "clamp", "falloff"}
+        Points beyond the region: unchanged (``inside`` False; the classic
+        method), moved by the displacement of the nearest boundary point
+        (constant extrapolation, as DCC tools do), or moved by that
+        displacement faded to zero over the distance ``falloff`` with a C1
+        smoothstep.  The falloff distance is measured from the point to its
+        parameter-space clamp mapped back to space (the true distance for
+        rectangular boxes).
+    falloff : float, optional
+        Fade distance for ``outside="falloff"`` (default: 10 % of the longest
+        edge).
+
+    Examples
+    --------
+    >>> import numpy as np, lattices
+    >>> lat = lattices.Parallelepiped([0, 0, 0], np.eye(3), shape=(3, 3, 3))
+    >>> points = np.array([[0.5, 0.5, 0.5], [2.0, 0.0, 0.0]])
+    >>> b = lat.bind(points)
+    >>> bool(np.allclose(lat.deform(b, lat.rest), points))
+    True
+    >>> pose = lat.rest + [0.1, 0.0, 0.0]        # translate every control point
+    >>> lat.deform(b, pose).round(3).tolist()   # the outside point stays put
+    [[0.6, 0.5, 0.5], [2.0, 0.0, 0.0]]
+    """
+
+    def __init__(self, origin, axes, shape, basis: str = "bernstein", degree=None, knots: str = "clamped",
+                 outside: str = "identity", falloff: float | None = None):
+        axes = as_array(axes, "axes")
+        if axes.ndim != 2 or axes.shape[0] != axes.shape[1] or axes.shape[0] not in (2, 3):
+            raise InputError(f"`axes` must have shape (2, 2) or (3, 3) (rows are the edge vectors), got shape {axes.shape}")
+        dim = axes.shape[0]
+        origin = as_array(origin, "origin", shape=(dim,))
+        lengths = np.linalg.norm(axes, axis=1)
+        volume = float(np.linalg.det(axes))
+        if np.any(lengths == 0) or abs(volume) <= DEGENERACY * np.prod(lengths):
+            raise DegenerateError(f"`axes` span a degenerate parallelepiped (det {volume:.3g}, edge lengths "
+                                  f"{np.round(lengths, 6).tolist()}); the edge vectors must be linearly independent")
+        self.basis = check_choice(basis, "basis", BASES)
+        self.knots = check_choice(knots, "knots", KNOTS)
+        self.outside = check_choice(outside, "outside", OUTSIDE)
+        shape = as_shape(shape, "shape", dim, minimum=2)
+        if self.basis == "bernstein":
+            degrees = tuple(s - 1 for s in shape)
+            if degree is not None and as_shape(degree, "degree", dim, minimum=1) != degrees:
+                raise InputError(f"`degree` of a Bernstein lattice is shape - 1 = {degrees}; got {degree!r}")
+            if knots != "clamped":
+                raise InputError(f"`knots` applies to basis='bspline' only; got knots={knots!r} with basis='bernstein'")
+        else:
+            degrees = as_shape(3 if degree is None else degree, "degree", dim, minimum=1)
+            if max(degrees) > 5:
+                raise InputError(f"`degree` must be 1 to 5 per axis, got {degrees}")
+            if any(s < p + 1 for s, p in zip(shape, degrees)):
+                raise InputError(f"`shape` must be at least degree + 1 = {tuple(p + 1 for p in degrees)} per axis, got {shape}")
+        if falloff is not None:
+            falloff = as_positive(falloff, "falloff")
+        elif self.outside == "falloff":
+            falloff = 0.1 * float(lengths.max())
+        self.dim = dim
+        self.origin = origin
+        self.axes = axes
+        self.shape = shape
+        self.degree = degrees
+        self.falloff = falloff
+        for array in (self.origin, self.axes):
+            array.flags.writeable = False
+        # Per axis: knot vector, parameter scale (lattice parameter -> knot units),
+        # rest abscissae in lattice parameter, and the region deformed.
+        self._knots, self._scale, self._region, nodes = [], [], [], []
+        for n, p in zip(shape, degrees):
+            if self.basis == "bernstein":
+                self._knots.append(None)
+                self._scale.append(1.0)
+                nodes.append(np.linspace(0.0, 1.0, n))
+                self._region.append((0.0, 1.0))
+            elif self.knots == "clamped":
+                knots_a = clamped_knots(n, p)
+                self._knots.append(knots_a)
+                self._scale.append(1.0)
+                nodes.append(greville(knots_a, p))
+                self._region.append((0.0, 1.0))
+            else:
+                self._knots.append(cardinal_knots(n, p))
+                self._scale.append(float(n - 1))
+                nodes.append(np.arange(n) / (n - 1.0))
+                margin = (p - 1) / 2.0 / (n - 1.0)
+                self._region.append((margin, 1.0 - margin))
+        self._nodes = nodes
+        self._region = np.array(self._region)
+        grids = np.meshgrid(*nodes, indexing="ij")
+        params = np.stack([g.ravel() for g in grids], axis=1)
+        rest = origin + params @ axes
+        rest.flags.writeable = False
+        self._rest = rest
+        # Rows of `_inverse` are the cross products over the triple products.
+        if dim == 3:
+            S, T, U = axes
+            self._inverse = np.stack([np.cross(T, U) / np.dot(np.cross(T, U), S),
+                                      np.cross(S, U) / np.dot(np.cross(S, U), T),
+                                      np.cross(S, T) / np.dot(np.cross(S, T), U)])
+        else:
+            S, T = axes
+            perp_T, perp_S = np.array([-T[1], T[0]]), np.array([-S[1], S[0]])
+            self._inverse = np.stack([perp_T / np.dot(perp_T, S), perp_S / np.dot(perp_S, T)])
+        self._widths = tuple(p + 1 for p in degrees)
+        self._spans = tuple(1 if self.basis == "bernstein" else n - p for n, p in zip(shape, degrees))
+
+    # -- construction helpers ---------------------------------------------------
+    @classmethod
+    def around(cls, points, controls: int | None = None, padding: float = 0.05, shape=None, **options):
+        """An axis-aligned lattice enclosing ``points``.
+
+        Parameters
+        ----------
+        points : (n, d) float
+            Points to enclose (d = 2 or 3).
+        controls : int, optional
+            About how many control points in all; they are shared among the axes
+            in proportion to the box's extents.  Default: 4 per axis for
+            Bernstein, 6 per axis for B-splines.
+        padding : float
+            Margin on each side, as a fraction of the box's largest extent.
+        shape : (d,) int, optional
+            Exact control points per axis (overrides ``controls``).
+        **options
+            ``basis``, ``degree``, ``knots``, ``outside``, ``falloff``.
+        """
+        points = as_points(points, "points", dim=None)
+        dim = points.shape[1]
+        padding = as_positive(padding, "padding", allow_zero=True)
+        low, high = points.min(axis=0), points.max(axis=0)
+        extent = high - low
+        biggest = float(extent.max())
+        if biggest == 0:
+            biggest = max(1.0, float(np.abs(low).max()))
+        extent = np.maximum(extent, 1e-3 * biggest)
+        low = low - padding * biggest
+        extent = extent + 2 * padding * biggest
+        basis = options.get("basis", "bernstein")
+        degree = options.get("degree")
+        degrees = np.broadcast_to(np.asarray(3 if degree is None else degree), (dim,)) if basis == "bspline" else None
+        minimum = 2 if degrees is None else degrees + 1
+        if shape is None:
+            if controls is None:
+                shape = np.full(dim, 4 if basis != "bspline" else 6)
+            else:
+                controls = as_positive(controls, "controls")
+                scale = (controls / np.prod(extent)) ** (1.0 / dim)
+                shape = np.round(scale * extent).astype(int)
+            shape = np.maximum(shape, minimum)
+        shape = as_shape(shape, "shape", dim, minimum=minimum)
+        if basis == "bspline" and options.get("knots", "clamped") == "uniform":
+            # The deformed region is the inner part: grow the grid by the margin.
+            margins = (np.asarray(degrees) - 1) / 2.0
+            spacing = extent / (np.asarray(shape) - 1 - 2 * margins)
+            low = low - margins * spacing
+            extent = spacing * (np.asarray(shape) - 1)
+        return cls(low, np.diag(extent), shape, **options)
+
+    # -- the contract -----------------------------------------------------------
+    @property
+    def rest(self) -> np.ndarray:
+        """Rest control points, ``(K, d)`` in C order over ``(i, j[, k])``."""
+        return self._rest
+
+    @property
+    def region(self) -> np.ndarray:
+        """``(d, 2)`` parameter interval per axis that the lattice deforms."""
+        return self._region.copy()
+
+    def _identity(self):
+        return {"origin": self.origin.tolist(), "axes": self.axes.tolist(), "shape": self.shape,
+                "basis": self.basis, "degree": self.degree, "knots": self.knots,
+                "outside": self.outside, "falloff": self.falloff}
+
+    def local_coordinates(self, points) -> np.ndarray:
+        """Lattice coordinates ``(s, t[, u])`` by the cross-product formula.
+
+        Parameters
+        ----------
+        points : (n, d) float
+
+        Returns
+        -------
+        (n, d) float
+            ``X = X0 + s S + t T + u U``; inside the box iff all lie in [0, 1].
+        """
+        points = as_points(points, "points", dim=self.dim)
+        return (points - self.origin) @ self._inverse.T
+
+    def _axis_basis(self, axis, x, derivative=0, span=None):
+        """Start index and non-zero basis values along ``axis`` at parameters ``x``."""
+        if self.basis == "bernstein":
+            return np.zeros(x.size, dtype=np.int64), bernstein(self.degree[axis], x, derivative)
+        scale = self._scale[axis]
+        start, values = bspline_basis(self._knots[axis], self.degree[axis], x * scale, derivative, span)
+        return start, values * scale ** derivative
+
+    def _classify(self, points, params):
+        """Clamped parameters, influenced mask and fade weight (with its gradient inputs)."""
+        low, high = self._region[:, 0], self._region[:, 1]
+        tol = BOUNDARY_TOLERANCE
+        within = np.all((params >= low - tol) & (params <= high + tol), axis=1)
+        clamped = np.clip(params, low, high)
+        fade = None
+        if self.outside == "identity":
+            influenced = within
+        elif self.outside == "clamp":
+            influenced = np.ones(len(points), dtype=bool)
+        else:
+            distance = np.linalg.norm(points - (self.origin + clamped @ self.axes), axis=1)
+            distance[within] = 0.0
+            fade, _ = _smoothstep(1.0 - distance / self.falloff)
+            influenced = fade > 0
+        return clamped, influenced, fade
+
+    def _bind(self, points):
+        params = (points - self.origin) @ self._inverse.T
+        clamped, influenced, fade = self._classify(points, params)
+        index = np.flatnonzero(influenced)
+        dim = self.dim
+        starts = np.empty((index.size, dim), dtype=np.int64)
+        values = [np.empty((index.size, w)) for w in self._widths]
+        for sl in chunks(index.size, label="bind"):
+            rows = clamped[index[sl]]
+            for a in range(dim):
+                starts[sl, a], values[a][sl] = self._axis_basis(a, rows[:, a])
+        cell = np.ravel_multi_index(tuple(starts.T), self._spans) if dim and index.size else np.zeros(0, np.int64)
+        order = np.argsort(cell, kind="stable")
+        cell = cell[order]
+        first = np.flatnonzero(np.r_[True, cell[1:] != cell[:-1]]) if cell.size else np.zeros(0, np.int64)
+        arrays = {"index": index[order],
+                  "cell_start": starts[order][first] if cell.size else np.zeros((0, dim), np.int64),
+                  "cell_offset": np.r_[first, cell.size].astype(np.int64)}
+        for a in range(dim):
+            arrays[f"values{a}"] = values[a][order]
+        if fade is not None:
+            arrays["fade"] = fade[index][order]
+        inside = np.zeros(points.shape[0], dtype=bool)
+        inside[index] = True
+        return self._linear_binding(points, inside, arrays=arrays, cls=TensorBinding,
+                                    meta={"shape": list(self.shape)})
+
+    def _tasks(self, binding, blocks):
+        """(cell, row slice) pairs for the cells whose control points moved."""
+        offsets = binding.cell_offset
+        for c, moved in blocks:
+            for sl in chunks(int(offsets[c + 1] - offsets[c])):
+                yield c, moved, slice(offsets[c] + sl.start, offsets[c] + sl.stop)
+
+    def _displacement_sorted(self, binding, displacement, values_of=None):
+        """Displacement of the influenced points (in binding order) for a grid displacement."""
+        dim = self.dim
+        grid = displacement.reshape(*self.shape, displacement.shape[-1])
+        moved_grid = np.any(grid != 0, axis=-1)
+        values_of = values_of or (lambda a, rows: binding.arrays[f"values{a}"][rows])
+        out = np.zeros((binding.index.size, grid.shape[-1]))
+        blocks = []
+        for c, start in enumerate(binding.cell_start):
+            window = tuple(slice(s, s + w) for s, w in zip(start, self._widths))
+            taps = np.argwhere(moved_grid[window])
+            if taps.size:
+                blocks.append((c, taps))
+        if not blocks:
+            return out
+        full_cost = np.prod(self._widths[1:]) * (1 + self._widths[0] * grid.shape[-1])
+
+        def run(task):
+            c, taps, rows = task
+            start = binding.cell_start[c]
+            window = tuple(slice(s, s + w) for s, w in zip(start, self._widths))
+            block = grid[window]
+            vals = [values_of(a, rows) for a in range(dim)]
+            if len(taps) * (dim + grid.shape[-1]) < full_cost:
+                out[rows] = _contract_sparse(vals, block, taps)
+            else:
+                out[rows] = _contract(vals, block)
+
+        tasks = list(self._tasks(binding, blocks))
+        if len(tasks) > 1 and binding.index.size > 2 * CHUNK:
+            with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+                list(pool.map(run, tasks))
+        else:
+            for task in tasks:
+                run(task)
+        return out
+
+    def _deform(self, binding, pose):
+        moved = self._displacement_sorted(binding, pose - self._rest)
+        if "fade" in binding.arrays:
+            moved *= binding.fade[:, None]
+        out = binding.points.copy()
+        out[binding.index] += moved
+        return out
+
+    def jacobian(self, binding, pose=None) -> np.ndarray:
+        """Jacobian of the deformation at the bound points, from the basis derivatives.
+
+        Parameters
+        ----------
+        binding : TensorBinding
+            From ``self.bind``.
+        pose : (K, d) float, optional
+            Control points (default: rest).
+
+        Returns
+        -------
+        (n, d, d) float
+            ``J[p, i, j] = dF_i / dx_j``; the identity for points not influenced.
+            Along an axis where ``outside="clamp"`` or ``"falloff"`` clamped a
+            point's parameter, the displacement does not vary.
+        """
+        if not isinstance(binding, TensorBinding) or binding.fingerprint != self.fingerprint:
+            raise InputError("`binding` must come from this lattice's bind")
+        pose = self.check_pose(self.rest if pose is None else pose)
+        displacement = pose - self._rest
+        dim = self.dim
+        index = binding.index
+        points = binding.points[index]
+        params = (points - self.origin) @ self._inverse.T
+        clamped = np.clip(params, self._region[:, 0], self._region[:, 1])
+        free = (params >= self._region[:, 0] - BOUNDARY_TOLERANCE) & (params <= self._region[:, 1] + BOUNDARY_TOLERANCE)
+        derivative = np.empty((index.size, dim, dim))     # d(displacement_i) / d(param_a)
+        starts = np.repeat(binding.cell_start, np.diff(binding.cell_offset), axis=0)
+        for axis in range(dim):
+            spans = None if self.basis == "bernstein" else starts[:, axis] + self.degree[axis]
+            _, deriv = self._axis_basis(axis, clamped[:, axis], 1, spans)
+
+            def values_of(a, rows, axis=axis, deriv=deriv):
+                return deriv[rows] if a == axis else binding.arrays[f"values{a}"][rows]
+
+            derivative[:, :, axis] = self._displacement_sorted(binding, displacement, values_of) * free[:, axis, None]
+        jac = derivative @ self._inverse             # d param_a / d x_j = inverse[a, j]
+        if "fade" in binding.arrays:
+            fade = binding.fade
+            jac *= fade[:, None, None]
+            corner = self.origin + clamped @ self.axes
+            offset = points - corner
+            distance = np.linalg.norm(offset, axis=1)
+            _, slope = _smoothstep(1.0 - distance / self.falloff)
+            # d corner / d x = axes^T diag(free) inverse; d distance / d x = (I - that)^T offset / distance
+            dcorner = np.einsum("ai,pa,aj->pij", self.axes, free.astype(float), self._inverse)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                unit = np.where(distance[:, None] > 0, offset / distance[:, None], 0.0)
+            grad_distance = np.einsum("pi,pij->pj", unit, np.eye(dim) - dcorner)
+            grad_fade = -slope[:, None] / self.falloff * grad_distance
+            values = self._displacement_sorted(binding, displacement)
+            jac += values[:, :, None] * grad_fade[:, None, :]
+        out = np.broadcast_to(np.eye(dim), (binding.n_points, dim, dim)).copy()
+        out[index] += jac
+        return out

@@ -1,0 +1,175 @@
+"""Bernstein and B-spline bases and their derivatives, vectorised over points.
+
+Bernstein polynomials ``B_i^n(s) = C(n, i) s^i (1 - s)^(n - i)`` (Sederberg &
+Parry 1986) and B-spline basis functions by the Cox-de Boor recursion
+(de Boor 1972; Piegl & Tiller, *The NURBS Book*, algorithms A2.1-A2.3).
+
+Every function takes a 1-D array of parameters and returns one row per
+parameter, so a tensor lattice evaluates one axis at a time.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.special import comb
+
+__all__ = [
+    "bernstein",
+    "bspline_basis",
+    "clamped_knots",
+    "cardinal_knots",
+    "greville",
+    "find_span",
+]
+
+
+def bernstein(degree: int, s, derivative: int = 0) -> np.ndarray:
+    """Bernstein basis of ``degree`` (or its ``derivative``-th derivative) at ``s``.
+
+    Parameters
+    ----------
+    degree : int
+        Polynomial degree ``n >= 0``.
+    s : (m,) float
+        Parameters (any real value; the polynomials extrapolate outside [0, 1]).
+    derivative : int
+        Order of derivative, ``0 <= derivative``.
+
+    Returns
+    -------
+    (m, degree + 1) float
+        ``values[p, i] = d^k/ds^k B_i^n(s[p])``.
+
+    Notes
+    -----
+    ``d/ds B_i^n = n (B_{i-1}^{n-1} - B_i^{n-1})`` with out-of-range terms zero.
+
+    Examples
+    --------
+    >>> bernstein(2, [0.5]).round(3).tolist()
+    [[0.25, 0.5, 0.25]]
+    """
+    s = np.asarray(s, dtype=np.float64).reshape(-1)
+    if derivative > degree:
+        return np.zeros((s.size, degree + 1))
+    if derivative == 0:
+        i = np.arange(degree + 1)
+        return comb(degree, i) * s[:, None] ** i * (1.0 - s[:, None]) ** (degree - i)
+    lower = bernstein(degree - 1, s, derivative - 1)
+    zero = np.zeros((s.size, 1))
+    return degree * (np.hstack([zero, lower]) - np.hstack([lower, zero]))
+
+
+def clamped_knots(n_controls: int, degree: int) -> np.ndarray:
+    """Open uniform knot vector on [0, 1]: ``degree + 1`` fold ends, uniform interior."""
+    interior = np.linspace(0.0, 1.0, n_controls - degree + 1)[1:-1]
+    return np.concatenate([np.zeros(degree + 1), interior, np.ones(degree + 1)])
+
+
+def cardinal_knots(n_controls: int, degree: int) -> np.ndarray:
+    """Uniform knots in node units such that basis ``i`` is centred on node ``i``.
+
+    Basis ``i`` has support ``[i - (degree + 1) / 2, i + (degree + 1) / 2]``; the
+    spline is complete (partition of unity) on
+    ``[(degree - 1) / 2, n_controls - 1 - (degree - 1) / 2]``.
+    """
+    return np.arange(n_controls + degree + 1, dtype=np.float64) - (degree + 1) / 2.0
+
+
+def greville(knots, degree: int) -> np.ndarray:
+    """Greville abscissae ``xi_i = (t_{i+1} + ... + t_{i+p}) / p``.
+
+    Control points placed there reproduce the identity (linear precision).
+    """
+    knots = np.asarray(knots, dtype=np.float64)
+    n_controls = knots.size - degree - 1
+    if degree == 0:
+        return 0.5 * (knots[:-1] + knots[1:])[:n_controls]
+    window = np.lib.stride_tricks.sliding_window_view(knots[1:-1], degree)
+    return window.mean(axis=1)[:n_controls]
+
+
+def find_span(knots: np.ndarray, degree: int, x: np.ndarray) -> np.ndarray:
+    """Knot span index ``k`` with ``t_k <= x < t_{k+1}``, clamped to the valid spans.
+
+    The upper end of the domain belongs to the last span, so that a point on
+    the lattice's far face is evaluated, not dropped.
+    """
+    n_controls = knots.size - degree - 1
+    span = np.searchsorted(knots, x, side="right") - 1
+    return np.clip(span, degree, n_controls - 1)
+
+
+def _table(knots, degree, span, x):
+    """Cox-de Boor triangle: ``table[q][:, r] = N_{span - q + r, q}(x)``."""
+    n = x.size
+    table = [np.ones((n, 1))]
+    left = np.empty((n, degree + 1))
+    right = np.empty((n, degree + 1))
+    for q in range(1, degree + 1):
+        left[:, q] = x - knots[span + 1 - q]
+        right[:, q] = knots[span + q] - x
+        prev = table[-1]
+        new = np.empty((n, q + 1))
+        saved = np.zeros(n)
+        for r in range(q):
+            temp = prev[:, r] / (right[:, r + 1] + left[:, q - r])
+            new[:, r] = saved + right[:, r + 1] * temp
+            saved = left[:, q - r] * temp
+        new[:, q] = saved
+        table.append(new)
+    return table
+
+
+def _derivative(knots, q, order, span, table):
+    """``order``-th derivative of the degree-``q`` functions ``span - q .. span``."""
+    if order == 0:
+        return table[q]
+    if order > q:
+        return np.zeros_like(table[q])
+    lower = _derivative(knots, q - 1, order - 1, span, table)   # functions span-q+1 .. span
+    zero = np.zeros((span.size, 1))
+    first = np.hstack([zero, lower])                             # N_{i, q-1}, i = span-q .. span
+    second = np.hstack([lower, zero])                            # N_{i+1, q-1}
+    i = span[:, None] - q + np.arange(q + 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = np.where(knots[i + q] > knots[i], first / (knots[i + q] - knots[i]), 0.0)
+        b = np.where(knots[i + q + 1] > knots[i + 1], second / (knots[i + q + 1] - knots[i + 1]), 0.0)
+    return q * (a - b)
+
+
+def bspline_basis(knots, degree: int, x, derivative: int = 0, span=None):
+    """Non-zero B-spline basis functions (or a derivative) at ``x``.
+
+    Parameters
+    ----------
+    knots : (m,) float
+        Non-decreasing knot vector; ``m - degree - 1`` basis functions.
+    degree : int
+        Degree ``p >= 0``.
+    x : (n,) float
+        Parameters inside the domain ``[t_p, t_{m-p-1}]`` (callers clamp).
+    derivative : int
+        Order of derivative.
+    span : (n,) int, optional
+        Precomputed spans (from `find_span`).
+
+    Returns
+    -------
+    start : (n,) int
+        Index of the first non-zero function, ``span - degree``.
+    values : (n, degree + 1) float
+        ``values[k, r]`` is function ``start[k] + r`` (or its derivative) at ``x[k]``.
+
+    Examples
+    --------
+    >>> start, values = bspline_basis(clamped_knots(4, 3), 3, [0.5])
+    >>> start.tolist(), values.round(3).tolist()
+    ([0], [[0.125, 0.375, 0.375, 0.125]])
+    """
+    knots = np.asarray(knots, dtype=np.float64)
+    x = np.asarray(x, dtype=np.float64).reshape(-1)
+    if span is None:
+        span = find_span(knots, degree, x)
+    table = _table(knots, degree, span, x)
+    return span - degree, _derivative(knots, degree, derivative, span, table)
