@@ -33,15 +33,13 @@ References
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ThreadPoolExecutor
-
 import numpy as np
 import scipy.sparse as sp
 
-from ..core import CHUNK, LinearBinding, LinearDeformer, chunks
+from .._kernels import add_contraction_2d, add_contraction_3d, blocks_of_cells
+from ..core import LinearBinding, LinearDeformer, chunks
 from ..errors import DegenerateError, InputError, as_array, as_points, as_positive, as_shape, check_choice
-from ..geometry.bases import bernstein, bspline_basis, cardinal_knots, clamped_knots, find_span, greville
+from ..geometry.bases import bernstein, bspline_basis, cardinal_knots, clamped_knots, greville
 from . import register
 
 __all__ = ["Parallelepiped", "TensorBinding"]
@@ -65,8 +63,9 @@ class TensorBinding(LinearBinding):
     ------
     index : (m,) int64
         Rows of the influenced points, sorted by cell.
-    values0, values1[, values2] : (m, w_a) float
-        Non-zero basis values of each axis for those points.
+    values0, values1[, values2] : (w_a, m) float
+        Non-zero basis values of each axis for those points (one row per tap,
+        so that the deform kernel reads them contiguously).
     cell_start : (c, d) int
         First control index of each cell's block, per axis.
     cell_offset : (c + 1,) int64
@@ -79,14 +78,14 @@ class TensorBinding(LinearBinding):
         shape = tuple(self.meta["shape"])
         dim = len(shape)
         values = [self.arrays[f"values{a}"] for a in range(dim)]
-        widths = [v.shape[1] for v in values]
+        widths = [v.shape[0] for v in values]
         rows, cols, vals = [], [], []
         offsets = self.cell_offset
         for c, start in enumerate(self.cell_start):
             sl = slice(offsets[c], offsets[c + 1])
-            product = values[0][sl]
+            product = values[0][:, sl].T
             for a in range(1, dim):
-                product = (product[:, :, None] * values[a][sl][:, None, :]).reshape(product.shape[0], -1)
+                product = (product[:, :, None] * values[a][:, sl].T[:, None, :]).reshape(product.shape[0], -1)
             grids = np.meshgrid(*[start[a] + np.arange(widths[a]) for a in range(dim)], indexing="ij")
             columns = np.ravel_multi_index(tuple(g.ravel() for g in grids), shape)
             if "fade" in self.arrays:
@@ -103,38 +102,6 @@ def _smoothstep(t):
     """``3t^2 - 2t^3`` on [0, 1] (C1 with zero end slopes) and its derivative."""
     t = np.clip(t, 0.0, 1.0)
     return t * t * (3.0 - 2.0 * t), 6.0 * t * (1.0 - t)
-
-
-def _contract(values, block):
-    """``sum_{a,b,c} v0[:, a] v1[:, b] v2[:, c] block[a, b, c, :]`` for every row.
-
-    The inner axes are fused into one matrix product (GEMM-shaped), the first
-    axis is a short weighted sum.
-    """
-    n = values[0].shape[0]
-    w0, dim_out = block.shape[0], block.shape[-1]
-    if len(values) == 2:
-        inner = values[1]
-        matrix = block.transpose(1, 0, 2).reshape(block.shape[1], w0 * dim_out)
-    else:
-        inner = (values[1][:, :, None] * values[2][:, None, :]).reshape(n, -1)
-        matrix = block.transpose(1, 2, 0, 3).reshape(block.shape[1] * block.shape[2], w0 * dim_out)
-    partial = (inner @ matrix).reshape(n, w0, dim_out)
-    out = partial[:, 0, :] * values[0][:, 0:1]
-    for a in range(1, w0):
-        out += partial[:, a, :] * values[0][:, a:a + 1]
-    return out
-
-
-def _contract_sparse(values, block, moved):
-    """The same sum restricted to the moved taps ``moved`` (k, d) of the block."""
-    out = np.zeros((values[0].shape[0], block.shape[-1]))
-    for tap in moved:
-        weight = values[0][:, tap[0]].copy()
-        for a in range(1, len(values)):
-            weight *= values[a][:, tap[a]]
-        out += weight[:, None] * block[tuple(tap)]
-    return out
 
 
 @register("parallelepiped")
@@ -390,15 +357,15 @@ class Parallelepiped(LinearDeformer):
             rows = clamped[index[sl]]
             for a in range(dim):
                 starts[sl, a], values[a][sl] = self._axis_basis(a, rows[:, a])
-        cell = np.ravel_multi_index(tuple(starts.T), self._spans) if dim and index.size else np.zeros(0, np.int64)
-        order = np.argsort(cell, kind="stable")
+        cell = np.ravel_multi_index(tuple(starts.T), self._spans)
+        order = np.argsort(cell, kind="stable") if np.prod(self._spans) > 1 else np.arange(index.size)
         cell = cell[order]
         first = np.flatnonzero(np.r_[True, cell[1:] != cell[:-1]]) if cell.size else np.zeros(0, np.int64)
         arrays = {"index": index[order],
                   "cell_start": starts[order][first] if cell.size else np.zeros((0, dim), np.int64),
                   "cell_offset": np.r_[first, cell.size].astype(np.int64)}
         for a in range(dim):
-            arrays[f"values{a}"] = values[a][order]
+            arrays[f"values{a}"] = np.ascontiguousarray(values[a][order].T)
         if fade is not None:
             arrays["fade"] = fade[index][order]
         inside = np.zeros(points.shape[0], dtype=bool)
@@ -406,57 +373,38 @@ class Parallelepiped(LinearDeformer):
         return self._linear_binding(points, inside, arrays=arrays, cls=TensorBinding,
                                     meta={"shape": list(self.shape)})
 
-    def _tasks(self, binding, blocks):
-        """(cell, row slice) pairs for the cells whose control points moved."""
-        offsets = binding.cell_offset
-        for c, moved in blocks:
-            for sl in chunks(int(offsets[c + 1] - offsets[c])):
-                yield c, moved, slice(offsets[c] + sl.start, offsets[c] + sl.stop)
+    def _add_displacement(self, binding, displacement, out, values=None, rows=None, fade=True):
+        """``out[rows] += W @ displacement`` with the fused kernel, skipping unmoved cells.
 
-    def _displacement_sorted(self, binding, displacement, values_of=None):
-        """Displacement of the influenced points (in binding order) for a grid displacement."""
-        dim = self.dim
-        grid = displacement.reshape(*self.shape, displacement.shape[-1])
-        moved_grid = np.any(grid != 0, axis=-1)
-        values_of = values_of or (lambda a, rows: binding.arrays[f"values{a}"][rows])
-        out = np.zeros((binding.index.size, grid.shape[-1]))
-        blocks = []
-        for c, start in enumerate(binding.cell_start):
-            window = tuple(slice(s, s + w) for s, w in zip(start, self._widths))
-            taps = np.argwhere(moved_grid[window])
-            if taps.size:
-                blocks.append((c, taps))
-        if not blocks:
+        ``values`` replaces the stored per-axis basis values (the Jacobian
+        passes derivatives); ``rows`` defaults to the bound point indices.
+        """
+        grid = np.ascontiguousarray(displacement.reshape(*self.shape, displacement.shape[-1]))
+        moved = np.any(grid != 0, axis=-1)
+        if not moved.any() or binding.index.size == 0:
             return out
-        full_cost = np.prod(self._widths[1:]) * (1 + self._widths[0] * grid.shape[-1])
-
-        def run(task):
-            c, taps, rows = task
-            start = binding.cell_start[c]
-            window = tuple(slice(s, s + w) for s, w in zip(start, self._widths))
-            block = grid[window]
-            vals = [values_of(a, rows) for a in range(dim)]
-            if len(taps) * (dim + grid.shape[-1]) < full_cost:
-                out[rows] = _contract_sparse(vals, block, taps)
-            else:
-                out[rows] = _contract(vals, block)
-
-        tasks = list(self._tasks(binding, blocks))
-        if len(tasks) > 1 and binding.index.size > 2 * CHUNK:
-            with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
-                list(pool.map(run, tasks))
-        else:
-            for task in tasks:
-                run(task)
+        # A cell is active when any control point of its block moved: a box sum over the moved grid.
+        summed = np.pad(moved.astype(np.int64), [(1, 0)] * self.dim)
+        for axis in range(self.dim):
+            summed = np.cumsum(summed, axis=axis)
+        lo = binding.cell_start
+        hi = lo + np.asarray(self._widths)
+        corners = np.array(np.meshgrid(*[[0, 1]] * self.dim, indexing="ij")).reshape(self.dim, -1).T
+        count = np.zeros(len(lo), dtype=np.int64)
+        for corner in corners:
+            index = tuple(np.where(corner[a], hi[:, a], lo[:, a]) for a in range(self.dim))
+            count += (-1) ** (self.dim - int(corner.sum())) * summed[index]
+        active = np.flatnonzero(count > 0)
+        first, last, start = blocks_of_cells(binding.cell_offset, lo, active)
+        values = values or [binding.arrays[f"values{a}"] for a in range(self.dim)]
+        rows = binding.index if rows is None else rows
+        weight = binding.fade if fade and "fade" in binding.arrays else np.zeros(0)
+        kernel = add_contraction_3d if self.dim == 3 else add_contraction_2d
+        kernel(*values, first, last, start, grid, rows, weight, out)
         return out
 
     def _deform(self, binding, pose):
-        moved = self._displacement_sorted(binding, pose - self._rest)
-        if "fade" in binding.arrays:
-            moved *= binding.fade[:, None]
-        out = binding.points.copy()
-        out[binding.index] += moved
-        return out
+        return self._add_displacement(binding, pose - self._rest, binding.points.copy())
 
     def jacobian(self, binding, pose=None) -> np.ndarray:
         """Jacobian of the deformation at the bound points, from the basis derivatives.
@@ -485,16 +433,16 @@ class Parallelepiped(LinearDeformer):
         params = (points - self.origin) @ self._inverse.T
         clamped = np.clip(params, self._region[:, 0], self._region[:, 1])
         free = (params >= self._region[:, 0] - BOUNDARY_TOLERANCE) & (params <= self._region[:, 1] + BOUNDARY_TOLERANCE)
-        derivative = np.empty((index.size, dim, dim))     # d(displacement_i) / d(param_a)
+        derivative = np.zeros((index.size, dim, dim))     # d(displacement_i) / d(param_a)
         starts = np.repeat(binding.cell_start, np.diff(binding.cell_offset), axis=0)
+        local_rows = np.arange(index.size)
+        stored = [binding.arrays[f"values{a}"] for a in range(dim)]
         for axis in range(dim):
             spans = None if self.basis == "bernstein" else starts[:, axis] + self.degree[axis]
             _, deriv = self._axis_basis(axis, clamped[:, axis], 1, spans)
-
-            def values_of(a, rows, axis=axis, deriv=deriv):
-                return deriv[rows] if a == axis else binding.arrays[f"values{a}"][rows]
-
-            derivative[:, :, axis] = self._displacement_sorted(binding, displacement, values_of) * free[:, axis, None]
+            values = [np.ascontiguousarray(deriv.T) if a == axis else stored[a] for a in range(dim)]
+            column = self._add_displacement(binding, displacement, np.zeros((index.size, dim)), values, local_rows, fade=False)
+            derivative[:, :, axis] = column * free[:, axis, None]
         jac = derivative @ self._inverse             # d param_a / d x_j = inverse[a, j]
         if "fade" in binding.arrays:
             fade = binding.fade
@@ -509,8 +457,8 @@ class Parallelepiped(LinearDeformer):
                 unit = np.where(distance[:, None] > 0, offset / distance[:, None], 0.0)
             grad_distance = np.einsum("pi,pij->pj", unit, np.eye(dim) - dcorner)
             grad_fade = -slope[:, None] / self.falloff * grad_distance
-            values = self._displacement_sorted(binding, displacement)
-            jac += values[:, :, None] * grad_fade[:, None, :]
+            moved = self._add_displacement(binding, displacement, np.zeros((index.size, dim)), rows=local_rows, fade=False)
+            jac += moved[:, :, None] * grad_fade[:, None, :]
         out = np.broadcast_to(np.eye(dim), (binding.n_points, dim, dim)).copy()
         out[index] += jac
         return out
