@@ -15,12 +15,16 @@ from . import errors
 from .backends import backends, create
 from .backends.parallelepiped import Parallelepiped
 from .core import Binding, Deformer, LinearBinding, LinearDeformer
+from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
 from .errors import DegenerateError, InputError, LatticesError, UnknownNameError
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "Affine",
+    "Bend",
     "Binding",
+    "Compose",
     "DegenerateError",
     "Deformer",
     "InputError",
@@ -28,6 +32,8 @@ __all__ = [
     "LinearBinding",
     "LinearDeformer",
     "Parallelepiped",
+    "Taper",
+    "Twist",
     "UnknownNameError",
     "backends",
     "create",
