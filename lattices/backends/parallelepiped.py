@@ -52,7 +52,7 @@ OUTSIDE = ("identity", "clamp", "falloff")
 #: a lattice fitted tightly around a model must move every vertex.
 BOUNDARY_TOLERANCE = 1e-9
 #: A parallelepiped is degenerate when |det(axes)| falls below this fraction of
-#: the product of its edge lengths.
+#: the cube of its longest edge (flat, or one edge vanishingly short).
 DEGENERACY = 1e-10
 
 
@@ -165,7 +165,7 @@ class Parallelepiped(LinearDeformer):
         origin = as_array(origin, "origin", shape=(dim,))
         lengths = np.linalg.norm(axes, axis=1)
         volume = float(np.linalg.det(axes))
-        if np.any(lengths == 0) or abs(volume) <= DEGENERACY * np.prod(lengths):
+        if np.any(lengths == 0) or abs(volume) <= DEGENERACY * lengths.max() ** dim:
             raise DegenerateError(f"`axes` span a degenerate parallelepiped (det {volume:.3g}, edge lengths "
                                   f"{np.round(lengths, 6).tolist()}); the edge vectors must be linearly independent")
         self.basis = check_choice(basis, "basis", BASES)
