@@ -1,0 +1,764 @@
+"""The coordinate-inversion layer: solve ``x = X(s, t, u)`` for ``(s, t, u)``.
+
+Curved lattices (edited before binding, composite Bezier volumes, subdivision
+cells) bind a point ``x`` by inverting their rest map ``X``.  Every back-end
+that inverts goes through `invert`, which offers three strategies:
+
+``"projection"``
+    The affine estimate through the corner frame ``X0 = X(0,0,0)``,
+    ``S = X(1,0,0) - X0``, ``T = X(0,1,0) - X0``, ``U = X(0,0,1) - X0``, by the
+    cross-product formula::
+
+        s = (T x U).(x - X0) / ((T x U).S)    (and cyclically for t, u)
+
+    Exact for parallelepipeds (and affine cells such as tetrahedra mapped to
+    a box); a starting guess for everything else.  When the corner frame is
+    degenerate (a collapsed face), the least-squares affine fit to a sample
+    grid of ``X`` is used instead.
+``"newton"``
+    Damped Newton on ``G(sigma) = X(sigma) - x``::
+
+        sigma_{k+1} = sigma_k - alpha_k J(sigma_k)^{-1} G(sigma_k)
+
+    started from the better of the projection and the nearest sample of a
+    coarse grid of ``X`` (a k-d tree lookup), with backtracking on ``|G|``
+    and a Levenberg-Marquardt step ``(J^T J + lambda I) delta = -J^T G``
+    where ``J`` is singular (collapsed faces, the axis of a cylindrical
+    lattice) or where backtracking fails.  The parameters may leave the box
+    during the iterations; inside or outside is decided at the end.
+``"subdivision"``
+    Recursive de Casteljau splitting of a Bezier volume into ``8^depth``
+    sub-volumes, discarding those whose control-net bounding box does not
+    contain the point (the convex-hull property), then a Newton polish from
+    the centres of the surviving boxes.  Needs no good starting guess, so it
+    is robust where Newton from the projection fails (strongly curved or
+    folded-looking cells).
+
+Every strategy is vectorised over points and reports failure per point
+(`Inversion`): parameters, converged, residual, iterations and inside.  A
+point is *inside* when it converged and its parameters lie in the box up to
+``boundary`` (relative to the box size), or when clamping its parameters onto
+the box keeps the residual within the tolerance (points on the boundary and
+on collapsed faces); the parameters of inside points are then clamped onto
+the box.  Nothing is clamped silently: a point that did not converge keeps its
+last iterate and is reported as not converged and not inside.
+
+References
+----------
+.. [1] S. Coquillart, "Extended free-form deformation: a sculpturing tool for
+   3D geometric modeling", SIGGRAPH '90, Computer Graphics 24(4):187-196, 1990.
+.. [2] L. Piegl, W. Tiller, *The NURBS Book*, 2nd ed., Springer, 1997, §6.1
+   (point inversion by Newton iteration).
+.. [3] Y. L. Ma, W. T. Hewitt, "Point inversion and projection for NURBS curve
+   and surface: control polygon approach", Computer Aided Geometric Design
+   20(2):79-99, 2003.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .errors import DegenerateError, InputError, as_array, as_points, as_positive, check_choice
+from .geometry.bases import bernstein
+
+__all__ = ["ParametricVolume", "BezierVolume", "Inversion", "invert", "METHODS", "STARTS"]
+
+#: The inversion strategies of `invert`.
+METHODS = ("newton", "projection", "subdivision")
+#: Starting guesses of Newton.
+STARTS = ("auto", "projection", "grid")
+
+#: Default tolerance on parameters outside the box (fraction of the box size):
+#: a point this close to a face is inside.
+BOUNDARY = 1e-9
+#: A corner frame whose |det| is below this fraction of the product of its edge
+#: lengths is treated as degenerate (the least-squares affine fit is used).
+FRAME_DEGENERACY = 1e-6
+#: An affine fit this degenerate means the volume itself has no volume.
+VOLUME_DEGENERACY = 1e-10
+#: Newton steps use the plain inverse only when |det J| exceeds this fraction of
+#: the product of the column norms (Hadamard ratio); otherwise Levenberg-Marquardt.
+SINGULAR = 1e-8
+#: Longest Newton step, in parameter units (keeps far-away iterates finite).
+MAX_STEP = 1.0
+#: Backtracking halvings before the damping is increased.
+HALVINGS = 8
+#: Points per Newton block and per subdivision block.
+NEWTON_CHUNK = 1 << 16
+SUBDIVISION_CHUNK = 1 << 13
+
+
+def _frozen(array) -> np.ndarray:
+    array = np.array(array, copy=True)
+    array.flags.writeable = False
+    return array
+
+
+# -- volumes -------------------------------------------------------------------
+
+@runtime_checkable
+class ParametricVolume(Protocol):
+    """What `invert` needs from a parametric volume ``x = X(s, t, u)``.
+
+    Attributes
+    ----------
+    bounds : (3, 2) float
+        The parameter box ``[[s0, s1], [t0, t1], [u0, u1]]``.
+    size : float
+        A length scale of the volume (its diameter); tolerances are relative to it.
+
+    Methods
+    -------
+    evaluate(params) -> (n, 3) float
+        Points at ``params`` (n, 3); must extrapolate outside the box.
+    jacobian(params) -> (n, 3, 3) float
+        ``J[p, i, a] = d X_i / d param_a``.
+
+    Bezier volumes also provide ``control_points`` ``(l+1, m+1, n+1, 3)``,
+    ``split`` and ``bounding_box`` for subdivision.
+    """
+
+    bounds: np.ndarray
+    size: float
+
+    def evaluate(self, params) -> np.ndarray: ...
+
+    def jacobian(self, params) -> np.ndarray: ...
+
+
+def _tensor(values0, values1, values2, net):
+    """``sum_ijk v0[:, i] v1[:, j] v2[:, k] net[i, j, k, :]`` for every row."""
+    n = values0.shape[0]
+    w0, w1, w2, dim = net.shape
+    inner = (values1[:, :, None] * values2[:, None, :]).reshape(n, w1 * w2)
+    matrix = net.transpose(1, 2, 0, 3).reshape(w1 * w2, w0 * dim)
+    partial = (inner @ matrix).reshape(n, w0, dim)
+    out = partial[:, 0, :] * values0[:, 0:1]
+    for a in range(1, w0):
+        out += partial[:, a, :] * values0[:, a:a + 1]
+    return out
+
+
+def _split_half(nets, axis):
+    """De Casteljau split at 1/2 along ``axis`` (1, 2 or 3) of a batch of nets.
+
+    ``nets`` is ``(b, l+1, m+1, n+1, 3)``; returns the (left, right) batches.
+    """
+    degree = nets.shape[axis] - 1
+    take = [slice(None)] * nets.ndim
+    current = nets
+    left, right = [], []
+    for r in range(degree + 1):
+        if r:
+            lo, hi = list(take), list(take)
+            lo[axis], hi[axis] = slice(None, -1), slice(1, None)
+            current = 0.5 * (current[tuple(lo)] + current[tuple(hi)])
+        first, last = list(take), list(take)
+        first[axis], last[axis] = 0, -1
+        left.append(current[tuple(first)])
+        right.append(current[tuple(last)])
+    return np.stack(left, axis=axis), np.stack(right[::-1], axis=axis)
+
+
+#: Child codes of a split along all three axes, in C order over (s, t, u).
+_OCTANTS = np.array([[a, b, c] for a in (0, 1) for b in (0, 1) for c in (0, 1)], dtype=np.int64)
+
+
+def _split_octants(nets):
+    """Split every net of a batch at 1/2 along all three axes: ``(b, 8, ...)``."""
+    parts = [nets]
+    for axis in (1, 2, 3):
+        parts = [half for net in parts for half in _split_half(net, axis)]
+    return np.stack(parts, axis=1)
+
+
+class BezierVolume:
+    """A trivariate Bezier volume ``X(s, t, u)`` on the unit parameter cube.
+
+    ``X(s, t, u) = sum_ijk B_i^l(s) B_j^m(t) B_k^n(u) P_ijk``, evaluated by
+    Bernstein values per axis and one tensor contraction.  Its derivatives are
+    the Bezier volumes of the forward differences (the difference formula)::
+
+        dX/ds = l sum_ijk B_i^{l-1}(s) B_j^m(t) B_k^n(u) (P_{i+1,j,k} - P_ijk)
+
+    Parameters
+    ----------
+    control_points : (l+1, m+1, n+1, 3) float
+        The control net, degree at least 1 along each axis; copied.
+
+    Raises
+    ------
+    DegenerateError
+        If the volume has no volume (all control points coplanar, collinear or
+        equal).
+
+    References
+    ----------
+    .. [1] T. W. Sederberg, S. R. Parry, "Free-form deformation of solid
+       geometric models", SIGGRAPH '86, Computer Graphics 20(4):151-160, 1986.
+    .. [2] S. Coquillart, "Extended free-form deformation", SIGGRAPH '90, 1990.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> grid = np.stack(np.meshgrid(*[np.linspace(0, 1, 4)] * 3, indexing="ij"), axis=-1)
+    >>> volume = BezierVolume(grid * [2.0, 1.0, 1.0])
+    >>> volume.evaluate([[0.5, 0.5, 0.5]]).tolist()
+    [[1.0, 0.5, 0.5]]
+    >>> volume.jacobian([[0.5, 0.5, 0.5]])[0].round(12).tolist()
+    [[2.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    """
+
+    def __init__(self, control_points):
+        net = as_array(control_points, "control_points")
+        if net.ndim != 4 or net.shape[3] != 3 or min(net.shape[:3]) < 2:
+            raise InputError("`control_points` must have shape (l+1, m+1, n+1, 3) with l, m, n >= 1, "
+                             f"got shape {net.shape}")
+        net.flags.writeable = False
+        self._net = net
+        self.degree = tuple(int(s) - 1 for s in net.shape[:3])
+        self._differences = tuple(_frozen(d * np.diff(net, axis=a)) for a, d in enumerate(self.degree))
+        flat = net.reshape(-1, 3)
+        self._box = _frozen(np.stack([flat.min(axis=0), flat.max(axis=0)]))
+        self.size = float(np.linalg.norm(self._box[1] - self._box[0]))
+        self.bounds = _frozen(np.array([[0.0, 1.0]] * 3))
+        if self.size == 0:
+            raise DegenerateError("`control_points` are all equal; the volume is degenerate")
+        self._frame = _affine_frame(self)
+
+    @property
+    def control_points(self) -> np.ndarray:
+        """The control net ``(l+1, m+1, n+1, 3)`` (read-only)."""
+        return self._net
+
+    @property
+    def bounding_box(self) -> np.ndarray:
+        """``(2, 3)`` lower and upper corner of the control net's bounding box.
+
+        The volume lies inside it (convex-hull property).
+        """
+        return self._box
+
+    def __repr__(self) -> str:
+        return f"BezierVolume(degree={self.degree})"
+
+    def _bases(self, params, derivatives: bool):
+        params = np.asarray(params, dtype=np.float64).reshape(-1, 3)
+        values = [bernstein(d, params[:, a]) for a, d in enumerate(self.degree)]
+        lower = [bernstein(d - 1, params[:, a]) for a, d in enumerate(self.degree)] if derivatives else None
+        return values, lower
+
+    def evaluate(self, params) -> np.ndarray:
+        """Points ``X(s, t, u)``.
+
+        Parameters
+        ----------
+        params : (n, 3) float
+            Parameters (any real values; the polynomial extrapolates).
+
+        Returns
+        -------
+        (n, 3) float
+        """
+        (b0, b1, b2), _ = self._bases(params, False)
+        return _tensor(b0, b1, b2, self._net)
+
+    def jacobian(self, params) -> np.ndarray:
+        """Derivatives ``J[p, i, a] = d X_i / d param_a`` by the difference formula.
+
+        Parameters
+        ----------
+        params : (n, 3) float
+
+        Returns
+        -------
+        (n, 3, 3) float
+        """
+        return self.evaluate_with_jacobian(params)[1]
+
+    def evaluate_with_jacobian(self, params):
+        """``(evaluate(params), jacobian(params))`` sharing the basis values."""
+        (b0, b1, b2), (d0, d1, d2) = self._bases(params, True)
+        ds, dt, du = self._differences
+        points = _tensor(b0, b1, b2, self._net)
+        jac = np.stack([_tensor(d0, b1, b2, ds), _tensor(b0, d1, b2, dt), _tensor(b0, b1, d2, du)], axis=2)
+        return points, jac
+
+    def split(self, axis: int, at: float = 0.5) -> tuple["BezierVolume", "BezierVolume"]:
+        """De Casteljau split along ``axis`` at parameter ``at``.
+
+        ``P^(0)_i = P_i``, ``P^(r)_i = (1 - at) P^(r-1)_i + at P^(r-1)_{i+1}``; the
+        first part has net ``{P^(r)_0}``, the second ``{P^(l-r)_r}``.
+
+        Parameters
+        ----------
+        axis : {0, 1, 2}
+        at : float
+            Split parameter in (0, 1).
+
+        Returns
+        -------
+        (BezierVolume, BezierVolume)
+            The parts over ``[0, at]`` and ``[at, 1]``, each re-parametrised to [0, 1].
+        """
+        if axis not in (0, 1, 2):
+            raise InputError(f"`axis` must be 0, 1 or 2, got {axis!r}")
+        at = float(at)
+        if not 0.0 < at < 1.0:
+            raise InputError(f"`at` must lie in (0, 1), got {at!r}")
+        net = np.moveaxis(self._net, axis, 0)
+        current = net
+        first, second = [current[0]], [current[-1]]
+        for _ in range(self.degree[axis]):
+            current = (1.0 - at) * current[:-1] + at * current[1:]
+            first.append(current[0])
+            second.append(current[-1])
+        parts = (np.moveaxis(np.stack(first), 0, axis), np.moveaxis(np.stack(second[::-1]), 0, axis))
+        return BezierVolume(parts[0]), BezierVolume(parts[1])
+
+    def orientation(self, samples: int | None = None, name: str = "control_points") -> int:
+        """Sign of ``det J`` over the parameter cube: +1 or -1; raises if folded.
+
+        ``det J`` is sampled on a grid of ``samples`` per axis (default
+        ``2 * degree + 1``, faces included).  Zeros (collapsed faces, such as
+        the axis of a cylindrical lattice) are allowed; both signs mean the
+        volume folds over itself and binding would be ambiguous.
+
+        Raises
+        ------
+        DegenerateError
+            If ``det J`` changes sign (a fold) or vanishes everywhere.
+        """
+        per_axis = [np.linspace(0.0, 1.0, samples or 2 * d + 1) for d in self.degree]
+        grid = np.stack(np.meshgrid(*per_axis, indexing="ij"), axis=-1).reshape(-1, 3)
+        det = np.linalg.det(self.jacobian(grid))
+        scale = self.size ** 3
+        positive, negative = det > 1e-9 * scale, det < -1e-9 * scale
+        if positive.any() and negative.any():
+            where = grid[np.argmin(det) if positive.sum() >= negative.sum() else np.argmax(det)]
+            raise DegenerateError(f"`{name}` fold the volume over itself: det J changes sign "
+                                  f"(e.g. at (s, t, u) = {np.round(where, 3).tolist()})")
+        if not (positive.any() or negative.any()):
+            raise DegenerateError(f"`{name}` span no volume: det J vanishes everywhere")
+        return 1 if positive.any() else -1
+
+
+def _affine_frame(volume):
+    """``(origin, inverse)`` of the projection: ``params ~ lo + (x - origin) @ inverse.T``.
+
+    The corner frame by the cross-product formula, or the least-squares affine
+    fit to a 3^3 sample grid when the corner frame is degenerate.
+    """
+    bounds = np.asarray(volume.bounds, dtype=np.float64)
+    lo, width = bounds[:, 0], bounds[:, 1] - bounds[:, 0]
+    corners = lo + np.vstack([np.zeros(3), np.eye(3)]) * width
+    X = np.asarray(volume.evaluate(corners), dtype=np.float64)
+    origin = X[0]
+    S, T, U = X[1:] - origin
+    lengths = np.linalg.norm([S, T, U], axis=1)
+    triple = float(np.dot(np.cross(T, U), S))
+    if np.all(lengths > 0) and abs(triple) > FRAME_DEGENERACY * np.prod(lengths):
+        inverse = np.stack([np.cross(T, U) / np.dot(np.cross(T, U), S),
+                            np.cross(S, U) / np.dot(np.cross(S, U), T),
+                            np.cross(S, T) / np.dot(np.cross(S, T), U)])
+        return origin, inverse * (width[:, None])
+    unit = np.stack(np.meshgrid(*[np.linspace(0.0, 1.0, 3)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+    samples = np.asarray(volume.evaluate(lo + unit * width), dtype=np.float64)
+    design = np.hstack([np.ones((unit.shape[0], 1)), unit])
+    coeffs, *_ = np.linalg.lstsq(design, samples, rcond=None)
+    origin, axes = coeffs[0], coeffs[1:]
+    lengths = np.linalg.norm(axes, axis=1)
+    det = float(np.linalg.det(axes))
+    if np.any(lengths == 0) or abs(det) <= VOLUME_DEGENERACY * np.prod(lengths):
+        raise DegenerateError(f"`volume` is degenerate: its best affine fit has det {det:.3g} "
+                              f"(edge lengths {np.round(lengths, 6).tolist()})")
+    return origin, np.linalg.inv(axes).T * (width[:, None])
+
+
+def _projection(volume, frame, points):
+    origin, inverse = frame
+    lo = np.asarray(volume.bounds, dtype=np.float64)[:, 0]
+    return lo + (points - origin) @ inverse.T
+
+
+# -- the record ------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Inversion:
+    """Result of `invert`, one entry per point (frozen; arrays read-only).
+
+    Attributes
+    ----------
+    params : (n, 3) float
+        Parameters ``(s, t, u)``; clamped onto the box for inside points, the
+        last iterate otherwise (may lie outside the box).
+    converged : (n,) bool
+        The iteration reached ``|X(params) - x| <= tol * size``.
+    residual : (n,) float
+        ``|X(params) - x|`` at the returned parameters.
+    iterations : (n,) int
+        Newton iterations (Jacobian evaluations) spent on the point.
+    inside : (n,) bool
+        Converged with parameters in the box (see the module notes).
+    method : str
+        The strategy used.
+    """
+
+    params: np.ndarray
+    converged: np.ndarray
+    residual: np.ndarray
+    iterations: np.ndarray
+    inside: np.ndarray
+    method: str
+
+    def __post_init__(self):
+        for name, dtype in (("params", np.float64), ("converged", bool), ("residual", np.float64),
+                            ("iterations", np.int64), ("inside", bool)):
+            object.__setattr__(self, name, _frozen(np.asarray(getattr(self, name), dtype=dtype)))
+
+    @property
+    def n_points(self) -> int:
+        """Number of inverted points."""
+        return int(self.params.shape[0])
+
+    def __repr__(self) -> str:
+        return (f"Inversion(method={self.method!r}, n_points={self.n_points}, "
+                f"converged={int(self.converged.sum())}, inside={int(self.inside.sum())})")
+
+
+# -- kernels ---------------------------------------------------------------------
+
+def _evaluate_with_jacobian(volume, params):
+    combined = getattr(volume, "evaluate_with_jacobian", None)
+    if combined is not None:
+        return combined(params)
+    return volume.evaluate(params), volume.jacobian(params)
+
+
+def _solve3(matrix, rhs):
+    """Solve 3x3 systems by the adjugate; rows with a zero determinant give 0."""
+    r0, r1, r2 = matrix[:, 0], matrix[:, 1], matrix[:, 2]
+    c0, c1, c2 = np.cross(r1, r2), np.cross(r2, r0), np.cross(r0, r1)
+    det = np.einsum("pi,pi->p", r0, c0)
+    ok = np.isfinite(det) & (det != 0)
+    safe = np.where(ok, det, 1.0)
+    out = (c0 * rhs[:, 0:1] + c1 * rhs[:, 1:2] + c2 * rhs[:, 2:3]) / safe[:, None]
+    out[~ok] = 0.0
+    return out, det
+
+
+def _step(jac, residual, damping):
+    """Newton step where ``J`` is well conditioned and undamped, else Levenberg-Marquardt."""
+    det = np.linalg.det(jac) if jac.shape[0] else np.zeros(0)
+    hadamard = np.prod(np.linalg.norm(jac, axis=1), axis=1)
+    well = (damping == 0) & (np.abs(det) > SINGULAR * hadamard) & (hadamard > 0)
+    step = np.zeros_like(residual)
+    if well.any():
+        step[well] = _solve3(jac[well], -residual[well])[0]
+    ill = ~well
+    if ill.any():
+        jt = jac[ill].transpose(0, 2, 1)
+        normal = jt @ jac[ill]
+        trace = np.trace(normal, axis1=1, axis2=2)
+        lam = np.maximum(damping[ill], 1e-10) * trace / 3.0 + 1e-300
+        normal = normal + lam[:, None, None] * np.eye(3)
+        step[ill] = _solve3(normal, -np.einsum("pai,pi->pa", jt, residual[ill]))[0]
+    longest = np.abs(step).max(axis=1)
+    too_long = longest > MAX_STEP
+    step[too_long] *= (MAX_STEP / longest[too_long])[:, None]
+    return step
+
+
+def _newton(volume, points, params, tol_abs, max_iter):
+    """Damped Newton / Levenberg-Marquardt from ``params``; returns (params, converged, iterations)."""
+    n = points.shape[0]
+    bounds = np.asarray(volume.bounds, dtype=np.float64)
+    width = bounds[:, 1] - bounds[:, 0]
+    # Far iterates are outside anyway; this keeps the polynomial finite.
+    safety_lo, safety_hi = bounds[:, 0] - 4 * width, bounds[:, 1] + 4 * width
+    params = np.array(params, dtype=np.float64, copy=True)
+    iterations = np.zeros(n, dtype=np.int64)
+    converged = np.zeros(n, dtype=bool)
+    damping = np.zeros(n)
+    active = np.arange(n)
+    for _ in range(max_iter):
+        if active.size == 0:
+            break
+        target = points[active]
+        current = params[active]
+        X, jac = _evaluate_with_jacobian(volume, current)
+        residual_vec = X - target
+        residual = np.linalg.norm(residual_vec, axis=1)
+        iterations[active] += 1
+        step = _step(jac, residual_vec, damping[active])
+        small = residual <= tol_abs
+        alpha = np.ones(active.size)
+        trial = np.clip(current + step, safety_lo, safety_hi)
+        trial_res = np.linalg.norm(volume.evaluate(trial) - target, axis=1)
+        accepted = trial_res < residual
+        pending = np.flatnonzero(~accepted & ~small)
+        for _ in range(HALVINGS):
+            if pending.size == 0:
+                break
+            alpha[pending] *= 0.5
+            candidate = np.clip(current[pending] + alpha[pending, None] * step[pending], safety_lo, safety_hi)
+            cand_res = np.linalg.norm(volume.evaluate(candidate) - target[pending], axis=1)
+            better = cand_res < residual[pending]
+            took = pending[better]
+            trial[took] = candidate[better]
+            trial_res[took] = cand_res[better]
+            accepted[took] = True
+            pending = pending[~better]
+        new = np.where(accepted[:, None], trial, current)
+        params[active] = new
+        # A point below the tolerance took its polishing step: it is done.
+        done = small.copy()
+        rows = active
+        stuck = ~accepted & ~small
+        damping_rows = damping[rows]
+        damping_rows[accepted] *= 0.1
+        damping_rows[damping_rows < 1e-9] = 0.0
+        damping_rows[stuck] = np.maximum(damping_rows[stuck] * 10.0, 1e-3)
+        damping[rows] = damping_rows
+        give_up = stuck & (damping_rows > 1e8)
+        converged[rows[small]] = True
+        done |= give_up
+        active = rows[~done]
+    if active.size:
+        # Out of iterations: a point that reached the tolerance on its last step converged.
+        final = np.linalg.norm(volume.evaluate(params[active]) - points[active], axis=1)
+        converged[active[final <= tol_abs]] = True
+    return params, converged, iterations
+
+
+def _classify(volume, points, params, converged, tol_abs, boundary):
+    """Inside/outside, clamping onto the box where that keeps the residual small."""
+    bounds = np.asarray(volume.bounds, dtype=np.float64)
+    lo, hi = bounds[:, 0], bounds[:, 1]
+    slack = boundary * (hi - lo)
+    within = np.all((params >= lo - slack) & (params <= hi + slack), axis=1)
+    clamped = np.clip(params, lo, hi)
+    residual = np.linalg.norm(volume.evaluate(params) - points, axis=1)
+    clamped_res = np.linalg.norm(volume.evaluate(clamped) - points, axis=1)
+    inside = converged & (within | (clamped_res <= tol_abs))
+    out_params = np.where(inside[:, None], clamped, params)
+    out_res = np.where(inside, clamped_res, residual)
+    return out_params, out_res, inside
+
+
+def _grid_start(volume, per_axis):
+    bounds = np.asarray(volume.bounds, dtype=np.float64)
+    axes = [np.linspace(lo, hi, per_axis) for lo, hi in bounds]
+    params = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    return params, cKDTree(np.asarray(volume.evaluate(params), dtype=np.float64))
+
+
+def _starts(volume, frame, points, start, grid):
+    guess = _projection(volume, frame, points)
+    if start == "projection":
+        return guess
+    params, tree = grid
+    distance, nearest = tree.query(points)
+    if start == "grid":
+        return params[nearest]
+    projected = np.linalg.norm(volume.evaluate(guess) - points, axis=1)
+    use_grid = distance < projected
+    guess[use_grid] = params[nearest[use_grid]]
+    return guess
+
+
+def _better(inside_a, res_a, inside_b, res_b):
+    """Where result b beats result a: inside first, then the smaller residual."""
+    return (inside_b & ~inside_a) | ((inside_b == inside_a) & (res_b < res_a))
+
+
+def _subdivision_candidates(net, points, depth, candidates, margin):
+    """(point, start params) pairs from recursive octant splitting with AABB rejection.
+
+    Pairs are sorted by point, then by distance from the point to the centre of
+    the box's control-net bounding box; at most ``candidates`` pairs per point
+    survive each level (the nearest), which bounds memory.
+    """
+    nets = net[None]
+    codes = np.zeros((1, 3), dtype=np.int64)
+    pair_point = np.arange(points.shape[0])
+    pair_box = np.zeros(points.shape[0], dtype=np.int64)
+    for level in range(depth + 1):
+        if level:
+            used, inverse = np.unique(pair_box, return_inverse=True)
+            children = _split_octants(nets[used])
+            nets = children.reshape(-1, *net.shape)
+            codes = (codes[used][:, None, :] * 2 + _OCTANTS[None]).reshape(-1, 3)
+            pair_point = np.repeat(pair_point, 8)
+            pair_box = (inverse[:, None] * 8 + np.arange(8)).reshape(-1)
+        flat = nets.reshape(nets.shape[0], -1, 3)
+        low, high = flat.min(axis=1), flat.max(axis=1)
+        where = points[pair_point]
+        keep = np.all((where >= low[pair_box] - margin) & (where <= high[pair_box] + margin), axis=1)
+        pair_point, pair_box = pair_point[keep], pair_box[keep]
+        distance = np.linalg.norm(points[pair_point] - 0.5 * (low[pair_box] + high[pair_box]), axis=1)
+        order = np.lexsort((pair_box, distance, pair_point))
+        pair_point, pair_box = pair_point[order], pair_box[order]
+        first = np.searchsorted(pair_point, pair_point, side="left")
+        rank = np.arange(pair_point.size) - first
+        keep = rank < candidates
+        pair_point, pair_box, rank = pair_point[keep], pair_box[keep], rank[keep]
+    starts = (codes[pair_box] + 0.5) / float(2 ** depth)
+    return pair_point, starts, rank
+
+
+def _subdivision(volume, frame, points, tol_abs, max_iter, boundary, depth, candidates):
+    net = np.asarray(volume.control_points, dtype=np.float64)
+    n = points.shape[0]
+    margin = 10.0 * tol_abs
+    pair_point, starts, rank = _subdivision_candidates(net, points, depth, candidates, margin)
+    params = _projection(volume, frame, points)
+    residual = np.full(n, np.inf)
+    inside = np.zeros(n, dtype=bool)
+    converged = np.zeros(n, dtype=bool)
+    iterations = np.zeros(n, dtype=np.int64)
+    tried = np.zeros(n, dtype=bool)
+    for r in range(int(rank.max()) + 1 if rank.size else 0):
+        pick = rank == r
+        rows = pair_point[pick]
+        fresh = ~inside[rows]
+        rows, begin = rows[fresh], starts[pick][fresh]
+        if rows.size == 0:
+            break
+        p, conv, its = _newton(volume, points[rows], begin, tol_abs, max_iter)
+        p, res, ins = _classify(volume, points[rows], p, conv, tol_abs, boundary)
+        iterations[rows] += its
+        take = _better(inside[rows], residual[rows], ins, res) | ~tried[rows]
+        sel = rows[take]
+        params[sel], residual[sel], inside[sel], converged[sel] = p[take], res[take], ins[take], conv[take]
+        tried[rows] = True
+    rejected = np.flatnonzero(~tried)
+    if rejected.size:
+        # Outside every control-net box: certainly outside; still report where Newton lands.
+        guess = params[rejected]
+        p, conv, its = _newton(volume, points[rejected], guess, tol_abs, max_iter)
+        res = np.linalg.norm(volume.evaluate(p) - points[rejected], axis=1)
+        params[rejected], residual[rejected], converged[rejected] = p, res, conv
+        iterations[rejected] = its
+        inside[rejected] = False
+    return params, converged, residual, iterations, inside
+
+
+def invert(volume, points, method: str = "newton", tol: float = 1e-10, max_iter: int = 50, *,
+           start: str = "auto", boundary: float = BOUNDARY, depth: int = 4, candidates: int = 8) -> Inversion:
+    """Parameters ``(s, t, u)`` with ``X(s, t, u) = x`` for each point.
+
+    Parameters
+    ----------
+    volume : ParametricVolume
+        The map to invert (for example a `BezierVolume`); ``method="subdivision"``
+        needs a Bezier volume (``control_points``).
+    points : (n, 3) float
+        Points ``x`` to invert; never modified.
+    method : {"newton", "projection", "subdivision"}
+        Strategy (see the module notes): Newton from the best start, the
+        affine estimate alone, or subdivision with bounding-box rejection and a
+        Newton polish.
+    tol : float
+        Convergence tolerance on ``|X(params) - x|``, relative to ``volume.size``.
+    max_iter : int
+        Newton iterations at most (per start).
+    start : {"auto", "projection", "grid"}
+        Newton's starting guess: the affine projection, the nearest sample of
+        a ``(2 * degree + 1)^3`` grid (k-d tree), or whichever of the two lies
+        nearer the point (``"auto"``).
+    boundary : float
+        Parameters this far outside the box (fraction of its size) count as inside.
+    depth : int
+        Subdivision levels (``8^depth`` sub-volumes at most).
+    candidates : int
+        Sub-volumes kept per point and level (the nearest), and Newton starts
+        tried per point.
+
+    Returns
+    -------
+    Inversion
+        Per point: ``params``, ``converged``, ``residual``, ``iterations``,
+        ``inside``.  Failure is reported per point, not raised.
+
+    Raises
+    ------
+    InputError
+        For whole-call problems only: bad shapes, NaN points, unknown method,
+        a volume without the needed methods.
+
+    References
+    ----------
+    .. [1] S. Coquillart, "Extended free-form deformation", SIGGRAPH '90, 1990.
+    .. [2] L. Piegl, W. Tiller, *The NURBS Book*, §6.1, 1997.
+    .. [3] Y. L. Ma, W. T. Hewitt, CAGD 20(2):79-99, 2003.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> grid = np.stack(np.meshgrid(*[np.linspace(0, 1, 4)] * 3, indexing="ij"), axis=-1)
+    >>> net = grid.copy()
+    >>> net[..., 2] += 0.3 * np.sin(np.pi * grid[..., 0])      # bend the rest lattice
+    >>> volume = BezierVolume(net)
+    >>> x = volume.evaluate([[0.2, 0.7, 0.4], [0.0, 0.5, 1.0]])
+    >>> result = invert(volume, x)
+    >>> result.params.round(9).tolist(), result.inside.tolist()
+    ([[0.2, 0.7, 0.4], [0.0, 0.5, 1.0]], [True, True])
+    >>> bool(invert(volume, [[3.0, 0.5, 0.5]]).inside[0])
+    False
+    """
+    method = check_choice(method, "method", METHODS)
+    start = check_choice(start, "start", STARTS)
+    for attribute in ("evaluate", "jacobian", "bounds"):
+        if not hasattr(volume, attribute):
+            raise InputError(f"`volume` must provide evaluate, jacobian and bounds; "
+                             f"{type(volume).__name__} has no `{attribute}`")
+    bounds = as_array(volume.bounds, "volume.bounds", shape=(3, 2))
+    if np.any(bounds[:, 1] <= bounds[:, 0]):
+        raise InputError(f"`volume.bounds` must have lower < upper per axis, got {bounds.tolist()}")
+    if method == "subdivision" and np.ndim(getattr(volume, "control_points", None)) != 4:
+        raise InputError(f"`volume` must be a Bezier volume (with control_points) for method='subdivision', "
+                         f"got {type(volume).__name__}")
+    points = as_points(points, "points", dim=3)
+    tol = as_positive(tol, "tol")
+    boundary = as_positive(boundary, "boundary", allow_zero=True)
+    for value, name in ((max_iter, "max_iter"), (depth, "depth"), (candidates, "candidates")):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < (0 if name == "depth" else 1):
+            raise InputError(f"`{name}` must be an integer >= {0 if name == 'depth' else 1}, got {value!r}")
+    size = float(getattr(volume, "size", 0.0) or 0.0)
+    frame = getattr(volume, "_frame", None) or _affine_frame(volume)
+    if size <= 0:
+        corners = volume.evaluate(np.stack(np.meshgrid(*bounds, indexing="ij"), axis=-1).reshape(-1, 3))
+        size = float(np.linalg.norm(np.ptp(corners, axis=0))) or 1.0
+    tol_abs = tol * size
+    n = points.shape[0]
+    params = np.empty((n, 3))
+    converged = np.empty(n, dtype=bool)
+    residual = np.empty(n)
+    iterations = np.zeros(n, dtype=np.int64)
+    inside = np.empty(n, dtype=bool)
+    grid = None
+    if method == "newton" and start != "projection":
+        degree = getattr(volume, "degree", (2, 2, 2))
+        grid = _grid_start(volume, max(5, 2 * max(degree) + 1))
+    block = SUBDIVISION_CHUNK if method == "subdivision" else NEWTON_CHUNK
+    for begin in range(0, n, block):
+        sl = slice(begin, min(n, begin + block))
+        chunk = points[sl]
+        if method == "projection":
+            p = _projection(volume, frame, chunk)
+            conv = np.linalg.norm(volume.evaluate(p) - chunk, axis=1) <= tol_abs
+            p, res, ins = _classify(volume, chunk, p, conv, tol_abs, boundary)
+            params[sl], converged[sl], residual[sl], inside[sl] = p, conv, res, ins
+        elif method == "newton":
+            p, conv, its = _newton(volume, chunk, _starts(volume, frame, chunk, start, grid), tol_abs, max_iter)
+            p, res, ins = _classify(volume, chunk, p, conv, tol_abs, boundary)
+            params[sl], converged[sl], residual[sl], iterations[sl], inside[sl] = p, conv, res, its, ins
+        else:
+            out = _subdivision(volume, frame, chunk, tol_abs, max_iter, boundary, depth, candidates)
+            params[sl], converged[sl], residual[sl], iterations[sl], inside[sl] = out
+    return Inversion(params, converged, residual, iterations, inside, method)
