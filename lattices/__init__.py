@@ -11,23 +11,28 @@ analysis tooling to compare them.  Every deformer keeps one contract::
 Public names are flat: ``lattices.Parallelepiped``, ``lattices.create``.
 """
 
-from . import errors
+from . import errors, inversion
 from .backends import backends, create
+from .backends.extended import Extended
 from .backends.parallelepiped import Parallelepiped
 from .core import Binding, Deformer, LinearBinding, LinearDeformer
 from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
 from .errors import DegenerateError, InputError, LatticesError, UnknownNameError
+from .inversion import BezierVolume, Inversion, invert
 
 __version__ = "0.1.0"
 
 __all__ = [
     "Affine",
     "Bend",
+    "BezierVolume",
     "Binding",
     "Compose",
     "DegenerateError",
     "Deformer",
+    "Extended",
     "InputError",
+    "Inversion",
     "LatticesError",
     "LinearBinding",
     "LinearDeformer",
@@ -38,4 +43,6 @@ __all__ = [
     "backends",
     "create",
     "errors",
+    "inversion",
+    "invert",
 ]

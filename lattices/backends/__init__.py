@@ -57,3 +57,4 @@ def create(name: str, **params):
 
 # Registration order is the order of the design table.
 from . import parallelepiped  # noqa: E402,F401
+from . import extended  # noqa: E402,F401

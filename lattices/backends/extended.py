@@ -1,0 +1,624 @@
+"""The ``extended`` back-end: extended free-form deformation (Coquillart 1990).
+
+The user first shapes the lattice itself (bent, cylindrical, prismatic ...),
+binds the object to that curved rest lattice, and only then moves control
+points: ``x' = F(F°^{-1}(x))``.  The lattice is made of one or more Bezier
+volumes (tricubic by default) that share control points: a global array
+``rest`` ``(K, 3)`` and, per cell, an index array ``cells[c]`` of shape
+``(l+1, m+1, n+1)`` into it.  Cell ``c`` is the map ::
+
+    X_c(s, t, u) = sum_ijk B_i^l(s) B_j^m(t) B_k^n(u) P[cells[c, i, j, k]]
+
+Binding inverts the rest map of each candidate cell (the cells whose
+control-net bounding box contains the point) through `lattices.inversion`, to
+``(cell, s, t, u)``; deforming is in displacement form ::
+
+    F(x) = x + sum_ijk B_i^l(s) B_j^m(t) B_k^n(u) (pose - rest)[cells[c, i, j, k]]
+
+so ``binding.weights`` is the sparse ``(n_points, K)`` matrix of Bernstein
+products, identity at rest is exact, and points outside every cell are left
+unchanged (``inside`` False, zero rows).
+
+Continuity.  Cells that share a face of control points are C0 across it by
+construction (the face is one set of global points; collapsed faces, such as
+the axis of a cylindrical lattice, are single points shared by every cell
+around them).  C1 across a shared face ``s = 1 | s' = 0`` additionally needs,
+for every point of the face, ::
+
+    l_A (P^A_{l,j,k} - P^A_{l-1,j,k}) = l_B (P^B_{1,j,k} - P^B_{0,j,k})
+
+(for tricubic cells ``P^A_3 - P^A_2 = P^B_1 - P^B_0``: the three points are
+collinear and equally spaced).  `Extended.continuity_defect` measures it,
+`Extended.constrain` returns the nearest pose (least squares) that satisfies
+it, and ``continuity="C1"`` checks it on the rest lattice and on every pose.
+
+References
+----------
+.. [1] S. Coquillart, "Extended free-form deformation: a sculpturing tool for
+   3D geometric modeling", SIGGRAPH '90, Computer Graphics 24(4):187-196, 1990.
+.. [2] T. W. Sederberg, S. R. Parry, "Free-form deformation of solid geometric
+   models", SIGGRAPH '86, Computer Graphics 20(4):151-160, 1986.
+"""
+
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+from scipy.sparse.linalg import lsqr
+from scipy.spatial import cKDTree
+
+from ..core import CHUNK, LinearBinding, LinearDeformer, chunks
+from ..errors import DegenerateError, InputError, as_array, as_points, as_positive, as_shape, check_choice
+from ..geometry.bases import bernstein
+from ..inversion import METHODS, BezierVolume, invert
+from . import register
+from .parallelepiped import Parallelepiped
+
+__all__ = ["Extended", "CONTINUITY"]
+
+#: Continuity levels a lattice can promise across shared faces.
+CONTINUITY = ("C0", "C1")
+#: Relative tolerance (of the lattice size) for merging coincident control
+#: points, for the bounding-box margin and for the C1 check.
+MERGE = 1e-9
+C1_TOLERANCE = 1e-9
+
+
+def _c1_constraints(cells: np.ndarray):
+    """Triples ``(inner_A, shared, inner_B)`` and the degrees across each shared face.
+
+    Two faces are shared when they hold the same multiset of global indices;
+    face points that occur more than once in a face (collapsed faces) carry no
+    C1 condition, nor do triples whose inner point is the shared point itself.
+    """
+    faces: dict[tuple, list] = {}
+    for c, cell in enumerate(cells):
+        for axis in range(3):
+            degree = cell.shape[axis] - 1
+            for side, inner in ((0, 1), (degree, degree - 1)):
+                face = np.take(cell, side, axis=axis)
+                faces.setdefault(tuple(np.sort(face.ravel()).tolist()), []).append(
+                    (face, np.take(cell, inner, axis=axis), degree))
+    rows = []
+    for group in faces.values():
+        for (face_a, inner_a, deg_a), (face_b, inner_b, deg_b) in zip(group[:-1], group[1:]):
+            values, counts = np.unique(face_b, return_counts=True)
+            unique_b = set(values[counts == 1].tolist())
+            where_b = {int(g): pos for pos, g in zip(zip(*np.nonzero(np.ones_like(face_b, bool))), face_b.ravel())
+                       if int(g) in unique_b}
+            values_a, counts_a = np.unique(face_a, return_counts=True)
+            unique_a = set(values_a[counts_a == 1].tolist())
+            for pos in zip(*np.nonzero(np.ones_like(face_a, bool))):
+                g = int(face_a[pos])
+                if g not in unique_a or g not in where_b:
+                    continue
+                a, b = int(inner_a[pos]), int(inner_b[where_b[g]])
+                if a == g or b == g:
+                    continue
+                if a > b:
+                    a, b, da, db = b, a, deg_b, deg_a
+                else:
+                    da, db = deg_a, deg_b
+                rows.append((a, g, b, da, db))
+    if not rows:
+        return np.zeros((0, 5), dtype=np.int64)
+    return np.unique(np.array(rows, dtype=np.int64), axis=0)
+
+
+def _merge(nets: np.ndarray, tolerance: float):
+    """Global control points and per-cell indices from per-cell nets, merging coincident points."""
+    flat = nets.reshape(-1, 3)
+    pairs = cKDTree(flat).query_pairs(tolerance, output_type="ndarray")
+    graph = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(flat), len(flat)))
+    _, labels = connected_components(graph, directed=False)
+    _, first, inverse = np.unique(labels, return_index=True, return_inverse=True)
+    # Number the merged points in order of first appearance.
+    order = np.argsort(first, kind="stable")
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    return flat[first[order]], rank[inverse].reshape(nets.shape[:-1])
+
+
+def _frame(axis):
+    """Unit ``axis`` and two unit vectors completing a right-handed frame."""
+    other = np.eye(3)[int(np.argmin(np.abs(axis)))]
+    e1 = np.cross(axis, other)
+    e1 /= np.linalg.norm(e1)
+    return e1, np.cross(axis, e1)
+
+
+def _count(value, name, minimum):
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise InputError(f"`{name}` must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+@register("extended")
+class Extended(LinearDeformer):
+    """Extended FFD lattice: Bezier volumes sharing control points (Coquillart).
+
+    Parameters
+    ----------
+    control_points : (K, 3) float
+        Rest positions of the global control points (the edited lattice).
+    cells : (c, l+1, m+1, n+1) int
+        Per cell, the indices into ``control_points`` of its Bezier net, in C
+        order over ``(i, j, k)``; degree at least 1 per axis.  A collapsed face
+        repeats an index.
+    continuity : {"C0", "C1"}
+        ``"C1"`` checks the C1 conditions across shared faces (see the module
+        notes) on the rest lattice and on every pose; use `constrain` to make
+        a pose satisfy them.
+    tol : float
+        Inversion tolerance relative to the cell size (see `lattices.invert`).
+    max_iter : int
+        Newton iterations at most.
+
+    Raises
+    ------
+    DegenerateError
+        If a cell folds over itself (``det J`` changes sign), has no volume, or
+        is mirrored relative to the others.
+
+    Notes
+    -----
+    Constructors: `Extended.from_edited` (a Bernstein `Parallelepiped` whose
+    control points were moved before binding), `Extended.cylinder`,
+    `Extended.prism`, `Extended.box` (a block of tricubic cells),
+    `Extended.from_cells` and `Extended.around`.
+
+    References
+    ----------
+    .. [1] S. Coquillart, "Extended free-form deformation: a sculpturing tool
+       for 3D geometric modeling", SIGGRAPH '90, 24(4):187-196, 1990.
+
+    Examples
+    --------
+    >>> import numpy as np, lattices
+    >>> box = lattices.Parallelepiped([0, 0, 0], np.eye(3), shape=4)
+    >>> edited = box.rest.copy()
+    >>> edited[:, 2] += 0.2 * np.sin(np.pi * edited[:, 0])      # bend the lattice, then bind
+    >>> lat = lattices.Extended.from_edited(box, edited)
+    >>> points = np.array([[0.5, 0.5, 0.6], [0.5, 0.5, 2.0]])
+    >>> b = lat.bind(points)
+    >>> b.inside.tolist(), bool(np.allclose(lat.deform(b, lat.rest), points))
+    ([True, False], True)
+    >>> lat.deform(b, lat.rest + [0.0, 0.0, 0.1]).round(6).tolist()
+    [[0.5, 0.5, 0.7], [0.5, 0.5, 2.0]]
+    """
+
+    def __init__(self, control_points, cells, continuity: str = "C0", tol: float = 1e-10, max_iter: int = 50):
+        rest = as_array(control_points, "control_points", shape=(None, 3))
+        try:
+            index = np.array(cells, copy=True)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"`cells` must be an integer array, got {type(cells).__name__}: {exc}") from None
+        if index.ndim != 4 or index.shape[0] == 0 or min(index.shape[1:]) < 2:
+            raise InputError(f"`cells` must have shape (c, l+1, m+1, n+1) with c >= 1 and l, m, n >= 1, "
+                             f"got shape {index.shape}")
+        if not np.issubdtype(index.dtype, np.integer):
+            if not np.issubdtype(index.dtype, np.number) or not np.all(index == np.round(index)):
+                raise InputError(f"`cells` must hold integer indices, got dtype {index.dtype}")
+        index = index.astype(np.int64)
+        if index.min() < 0 or index.max() >= rest.shape[0]:
+            raise InputError(f"`cells` indices must lie in [0, {rest.shape[0]}), got range "
+                             f"[{int(index.min())}, {int(index.max())}]")
+        self.continuity = check_choice(continuity, "continuity", CONTINUITY)
+        self.tol = as_positive(tol, "tol")
+        self.max_iter = _count(max_iter, "max_iter", 1)
+        rest.flags.writeable = False
+        index.flags.writeable = False
+        self._rest = rest
+        self._cells = index
+        self.degree = tuple(int(s) - 1 for s in index.shape[1:])
+        volumes, signs = [], []
+        for c, cell in enumerate(index):
+            try:
+                volume = BezierVolume(rest[cell])
+                signs.append(volume.orientation(name=f"control_points of cell {c}"))
+            except DegenerateError as exc:
+                raise DegenerateError(f"cell {c} is degenerate: {exc}") from None
+            volumes.append(volume)
+        mirrored = [c for c, s in enumerate(signs) if s != signs[0]]
+        if mirrored:
+            raise DegenerateError(f"cells {mirrored[:10]} are mirrored relative to cell 0 (det J of opposite "
+                                  "sign); a lattice must keep one orientation")
+        self._volumes = tuple(volumes)
+        self._boxes = np.stack([v.bounding_box for v in volumes])
+        low, high = rest.min(axis=0), rest.max(axis=0)
+        self.size = float(np.linalg.norm(high - low))
+        self._constraints = _c1_constraints(index)
+        if self.continuity == "C1":
+            defect = self.continuity_defect(rest)
+            if defect > C1_TOLERANCE * self.size:
+                raise InputError(f"`control_points` violate the C1 conditions across shared faces by {defect:.3g}; "
+                                 "use continuity='C0' or fix the rest lattice (see Extended.constrain)")
+
+    # -- constructors -------------------------------------------------------------
+    @classmethod
+    def from_cells(cls, control_points, cells, continuity: str = "C0", **options) -> "Extended":
+        """A lattice from global control points and per-cell index arrays (see the class)."""
+        return cls(control_points, cells, continuity, **options)
+
+    @classmethod
+    def from_edited(cls, lattice, moved_control_points, **options) -> "Extended":
+        """An extended lattice from a `Parallelepiped` edited before binding.
+
+        Parameters
+        ----------
+        lattice : Parallelepiped
+            A 3-D lattice with ``basis="bernstein"`` and ``outside="identity"``;
+            it becomes one Bezier volume of degree ``shape - 1``.
+        moved_control_points : (K, 3) float
+            The edited rest positions, in ``lattice.rest`` order.
+        **options
+            ``continuity``, ``tol``, ``max_iter``.
+
+        Returns
+        -------
+        Extended
+            With the unedited control points it deforms exactly as ``lattice``.
+        """
+        if not isinstance(lattice, Parallelepiped):
+            raise InputError(f"`lattice` must be a Parallelepiped, got {type(lattice).__name__}")
+        if lattice.dim != 3:
+            raise InputError(f"`lattice` must be 3-D, got a {lattice.dim}-D lattice")
+        if lattice.basis != "bernstein":
+            raise InputError(f"`lattice` must have basis='bernstein' (one Bezier volume); got basis="
+                             f"{lattice.basis!r}. Build a Bezier lattice with Extended.box or Extended.from_cells")
+        if lattice.outside != "identity":
+            raise InputError(f"`lattice` must have outside='identity' (points outside an extended lattice are "
+                             f"unchanged); got outside={lattice.outside!r}")
+        moved = as_array(moved_control_points, "moved_control_points", shape=lattice.rest.shape)
+        cells = np.arange(moved.shape[0]).reshape(1, *lattice.shape)
+        return cls(moved, cells, **options)
+
+    @classmethod
+    def box(cls, origin, axes, cells=1, degree: int = 3, **options) -> "Extended":
+        """A parallelepiped block of ``cells`` Bezier cells of ``degree`` sharing faces.
+
+        Parameters
+        ----------
+        origin : (3,) float
+            Corner of the block.
+        axes : (3, 3) float
+            Rows are the block's edge vectors.
+        cells : int or (3,) int
+            Cells per axis.
+        degree : int
+            Bezier degree of every cell along every axis (3: tricubic).
+        **options
+            ``continuity``, ``tol``, ``max_iter``.
+        """
+        origin = as_array(origin, "origin", shape=(3,))
+        axes = as_array(axes, "axes", shape=(3, 3))
+        counts = as_shape(cells, "cells", 3, minimum=1)
+        degree = _count(degree, "degree", 1)
+        sizes = [degree * c + 1 for c in counts]
+        grids = np.meshgrid(*[np.linspace(0.0, 1.0, s) for s in sizes], indexing="ij")
+        rest = origin + np.stack([g.ravel() for g in grids], axis=1) @ axes
+        numbers = np.arange(rest.shape[0]).reshape(sizes)
+        blocks = [numbers[a * degree:a * degree + degree + 1, b * degree:b * degree + degree + 1,
+                          c * degree:c * degree + degree + 1]
+                  for a in range(counts[0]) for b in range(counts[1]) for c in range(counts[2])]
+        return cls(rest, np.stack(blocks), **options)
+
+    @classmethod
+    def around(cls, points, controls: int | None = None, padding: float = 0.05, cells=None, **options):
+        """An unedited block of tricubic cells enclosing ``points``.
+
+        Parameters
+        ----------
+        points : (n, 3) float
+        controls : int, optional
+            About how many control points; cells per axis follow the box's
+            extents (``3 c + 1`` control points per axis).  Default: one cell.
+        padding : float
+            Margin on each side, as a fraction of the largest extent.
+        cells : (3,) int, optional
+            Exact cells per axis (overrides ``controls``).
+        **options
+            ``degree``, ``continuity``, ``tol``, ``max_iter``.
+        """
+        points = as_points(points, "points", dim=3)
+        padding = as_positive(padding, "padding", allow_zero=True)
+        degree = _count(options.pop("degree", 3), "degree", 1)
+        low, high = points.min(axis=0), points.max(axis=0)
+        extent = high - low
+        biggest = float(extent.max())
+        if biggest == 0:
+            biggest = max(1.0, float(np.abs(low).max()))
+        extent = np.maximum(extent, 1e-3 * biggest)
+        low = low - padding * biggest
+        extent = extent + 2 * padding * biggest
+        if cells is None:
+            if controls is None:
+                cells = (1, 1, 1)
+            else:
+                controls = as_positive(controls, "controls")
+                per_axis = (controls / np.prod(extent)) ** (1.0 / 3.0) * extent
+                cells = np.maximum(1, np.round((per_axis - 1) / degree)).astype(int)
+        return cls.box(low, np.diag(extent), cells, degree, **options)
+
+    @classmethod
+    def _fan(cls, center, rims, extrusion, layers, **options):
+        """Wedges from the axis through ``center`` to the rim curves ``rims`` (q, 4, 3), extruded."""
+        sectors = rims.shape[0]
+        ramp = np.arange(4) / 3.0
+        nets = np.empty((layers * sectors, 4, 4, 4, 3))
+        for layer in range(layers):
+            heights = (layer + ramp) / layers
+            for q in range(sectors):
+                nets[layer * sectors + q] = (center + ramp[:, None, None, None] * rims[q][None, :, None, :]
+                                             + heights[None, None, :, None] * extrusion)
+        scale = float(np.linalg.norm(np.ptp(nets.reshape(-1, 3), axis=0)))
+        rest, cells = _merge(nets, MERGE * scale)
+        return cls(rest, cells, **options)
+
+    @classmethod
+    def cylinder(cls, center, axis, radius: float, height: float, sectors: int = 4, layers: int = 1,
+                 **options) -> "Extended":
+        """A cylindrical lattice of tricubic Bezier wedges around an axis.
+
+        Wedge ``q`` has parameters ``s`` (radial, 0 on the axis), ``t``
+        (angular, the cubic Bezier arc of angle ``2 pi / sectors`` with handles
+        ``4/3 tan(theta / 4) r``) and ``u`` (along the axis)::
+
+            P_ijk = center + (i / 3) A_j + ((layer + k / 3) / layers) h axis
+
+        The face ``s = 0`` is collapsed onto the axis (one global control point
+        per height, shared by every wedge), so ``det J = 0`` there; inversion
+        handles it with Levenberg-Marquardt steps and clamping onto the face.
+        Neighbouring wedges and layers share faces; the rest lattice is C1
+        across them (the arc handles are collinear and equally long).
+
+        Parameters
+        ----------
+        center : (3,) float
+            Centre of the bottom disc.
+        axis : (3,) float
+            Direction of the axis (normalised).
+        radius, height : float
+            ``r`` and ``h``.
+        sectors : int
+            Wedges around the axis, at least 3.
+        layers : int
+            Wedges along the axis.
+        **options
+            ``continuity``, ``tol``, ``max_iter``.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> lat = Extended.cylinder([0, 0, 0], [0, 0, 1], radius=1.0, height=2.0)
+        >>> lat.n_controls, len(lat.volumes)
+        (148, 4)
+        >>> b = lat.bind([[0.0, 0.0, 1.0], [0.5, 0.3, 1.5], [2.0, 0.0, 0.0]])
+        >>> b.inside.tolist()
+        [True, True, False]
+        """
+        center = as_array(center, "center", shape=(3,))
+        axis = as_array(axis, "axis", shape=(3,))
+        length = float(np.linalg.norm(axis))
+        if length == 0:
+            raise InputError("`axis` must be a non-zero vector, got [0, 0, 0]")
+        axis = axis / length
+        radius = as_positive(radius, "radius")
+        height = as_positive(height, "height")
+        sectors = _count(sectors, "sectors", 3)
+        layers = _count(layers, "layers", 1)
+        e1, e2 = _frame(axis)
+        theta = 2.0 * np.pi / sectors
+        handle = 4.0 / 3.0 * np.tan(theta / 4.0) * radius
+        rims = np.empty((sectors, 4, 3))
+        for q in range(sectors):
+            a0, a1 = q * theta, (q + 1) * theta
+            start = radius * (np.cos(a0) * e1 + np.sin(a0) * e2)
+            end = radius * (np.cos(a1) * e1 + np.sin(a1) * e2)
+            rims[q] = [start, start + handle * (-np.sin(a0) * e1 + np.cos(a0) * e2),
+                       end - handle * (-np.sin(a1) * e1 + np.cos(a1) * e2), end]
+        return cls._fan(center, rims, height * axis, layers, **options)
+
+    @classmethod
+    def prism(cls, base, height, center=None, layers: int = 1, **options) -> "Extended":
+        """A prismatic lattice: tricubic wedges from a centre to the edges of a polygon, extruded.
+
+        Wedge ``q`` spans the centre and the base edge ``v_q -> v_{q+1}``
+        (straight, so the rest lattice is C0 but not C1 across the wedges at
+        the polygon's corners); its face on the axis through ``center`` is
+        collapsed, as in `cylinder`.
+
+        Parameters
+        ----------
+        base : (p, 3) float
+            Vertices of a planar polygon, star-shaped about ``center``, in
+            order; ``p >= 3``.
+        height : (3,) float
+            Extrusion vector.
+        center : (3,) float, optional
+            Apex of the wedges on the base (default: the vertex mean).
+        layers : int
+            Wedges along the extrusion.
+        **options
+            ``continuity``, ``tol``, ``max_iter``.
+        """
+        base = as_array(base, "base", shape=(None, 3))
+        if base.shape[0] < 3:
+            raise InputError(f"`base` must have at least 3 vertices, got shape {base.shape}")
+        height = as_array(height, "height", shape=(3,))
+        if not np.linalg.norm(height) > 0:
+            raise InputError("`height` must be a non-zero vector")
+        center = base.mean(axis=0) if center is None else as_array(center, "center", shape=(3,))
+        layers = _count(layers, "layers", 1)
+        ends = np.roll(base, -1, axis=0)
+        ramp = np.arange(4) / 3.0
+        rims = base[:, None, :] + ramp[None, :, None] * (ends - base)[:, None, :] - center
+        return cls._fan(center, rims, height, layers, **options)
+
+    # -- the contract --------------------------------------------------------------
+    @property
+    def rest(self) -> np.ndarray:
+        """Rest control points ``(K, 3)`` (the edited lattice)."""
+        return self._rest
+
+    @property
+    def cells(self) -> np.ndarray:
+        """Per-cell indices into ``rest``, ``(c, l+1, m+1, n+1)`` (read-only)."""
+        return self._cells
+
+    @property
+    def volumes(self) -> tuple:
+        """The rest cells as `lattices.BezierVolume` objects."""
+        return self._volumes
+
+    @property
+    def constraints(self) -> np.ndarray:
+        """C1 conditions ``(inner_A, shared, inner_B, degree_A, degree_B)``, one row each."""
+        out = self._constraints.copy()
+        out.flags.writeable = False
+        return out
+
+    def _identity(self):
+        digest = hashlib.sha1(np.ascontiguousarray(self._cells).tobytes()).hexdigest()
+        return {"cells": digest, "cells_shape": list(self._cells.shape), "continuity": self.continuity,
+                "tol": self.tol, "max_iter": self.max_iter}
+
+    def continuity_defect(self, pose) -> float:
+        """Largest C1 mismatch ``|l_A (P_g - P_A) - l_B (P_B - P_g)|`` over the shared faces.
+
+        Parameters
+        ----------
+        pose : (K, 3) float
+
+        Returns
+        -------
+        float
+            0 when there are no shared faces with C1 conditions.
+        """
+        pose = as_array(pose, "pose", shape=self._rest.shape)
+        if not self._constraints.size:
+            return 0.0
+        a, g, b, da, db = self._constraints.T
+        mismatch = da[:, None] * (pose[g] - pose[a]) - db[:, None] * (pose[b] - pose[g])
+        return float(np.linalg.norm(mismatch, axis=1).max())
+
+    def _constraint_matrix(self):
+        a, g, b, da, db = self._constraints.T
+        rows = np.repeat(np.arange(len(a)), 3)
+        cols = np.stack([g, a, b], axis=1).ravel()
+        vals = np.stack([da + db, -da, -db], axis=1).ravel().astype(np.float64)
+        return sp.csr_matrix((vals, (rows, cols)), shape=(len(a), self.n_controls))
+
+    def constrain(self, pose) -> np.ndarray:
+        """The pose nearest to ``pose`` (least squares) that satisfies the C1 conditions.
+
+        Parameters
+        ----------
+        pose : (K, 3) float
+            Never modified.
+
+        Returns
+        -------
+        (K, 3) float
+            A new array; equal to ``pose`` when there are no C1 conditions.
+        """
+        pose = as_array(pose, "pose", shape=self._rest.shape)
+        if not self._constraints.size:
+            return pose
+        matrix = self._constraint_matrix()
+        out = pose.copy()
+        for d in range(3):
+            y = lsqr(matrix.T, pose[:, d], atol=1e-15, btol=1e-15, iter_lim=10 * self.n_controls)[0]
+            out[:, d] -= matrix.T @ y
+        return out
+
+    def check_pose(self, pose):
+        pose = super().check_pose(pose)
+        if self.continuity == "C1":
+            defect = self.continuity_defect(pose)
+            if defect > C1_TOLERANCE * self.size:
+                raise InputError(f"`pose` violates the C1 conditions across shared faces by {defect:.3g}; "
+                                 "pass Extended.constrain(pose) or use continuity='C0'")
+        return pose
+
+    def bind(self, points, method: str = "newton") -> LinearBinding:
+        """Bind points: invert each through the cells whose control-net box holds it.
+
+        Parameters
+        ----------
+        points : (n, 3) float
+            Never modified.
+        method : {"newton", "projection", "subdivision"}
+            Inversion strategy (see `lattices.invert`).
+
+        Returns
+        -------
+        LinearBinding
+            With arrays ``cell`` (n,) int (-1 outside every cell), ``params``
+            (n, 3), ``converged`` (n,), ``residual`` (n,) and ``iterations``
+            (n,): the per-point inversion report.  For points outside, these
+            describe the best attempt (smallest residual); a point no cell's box
+            holds has ``converged`` False and ``residual`` its distance to the
+            nearest box.
+        """
+        method = check_choice(method, "method", METHODS)
+        return self._bind(as_points(points, "points", dim=3), method)
+
+    def _bind(self, points, method: str = "newton"):
+        n = points.shape[0]
+        cell = np.full(n, -1, dtype=np.int64)
+        params = np.zeros((n, 3))
+        converged = np.zeros(n, dtype=bool)
+        residual = np.full(n, np.inf)
+        iterations = np.zeros(n, dtype=np.int64)
+        inside = np.zeros(n, dtype=bool)
+        attempted = np.zeros(n, dtype=bool)
+        gap = np.full(n, np.inf)
+        margin = MERGE * self.size
+        for c, volume in enumerate(self._volumes):
+            low, high = self._boxes[c]
+            gap = np.minimum(gap, np.linalg.norm(np.maximum(np.maximum(low - points, points - high), 0), axis=1))
+            rows = np.flatnonzero(np.all((points >= low - margin) & (points <= high + margin), axis=1))
+            rows = rows[~inside[rows]]
+            if rows.size == 0:
+                continue
+            result = invert(volume, points[rows], method, self.tol, self.max_iter)
+            better = (result.inside | (result.residual < residual[rows])) & ~inside[rows]
+            take = rows[better]
+            cell[take] = np.where(result.inside[better], c, -1)
+            params[take] = result.params[better]
+            converged[take] = result.converged[better]
+            residual[take] = result.residual[better]
+            iterations[take] = result.iterations[better]
+            inside[take] = result.inside[better]
+            attempted[rows] = True
+        residual[~attempted] = gap[~attempted]
+        weights = self._weights(cell, params, inside)
+        arrays = {"cell": cell, "params": params, "converged": converged, "residual": residual,
+                  "iterations": iterations}
+        return self._linear_binding(points, inside, weights=weights, arrays=arrays,
+                                    meta={"method": method, "continuity": self.continuity})
+
+    def _weights(self, cell, params, inside):
+        """Sparse ``(n, K)`` Bernstein products at the bound coordinates."""
+        rows_all = np.flatnonzero(inside)
+        width = int(np.prod(self._cells.shape[1:]))
+        flat_cells = self._cells.reshape(self._cells.shape[0], width)
+        parts = []
+        for sl in chunks(rows_all.size, CHUNK, label="bind"):
+            rows = rows_all[sl]
+            p = params[rows]
+            b0, b1, b2 = (bernstein(d, p[:, a]) for a, d in enumerate(self.degree))
+            product = (b0[:, :, None, None] * b1[:, None, :, None] * b2[:, None, None, :]).reshape(rows.size, width)
+            parts.append(sp.csr_matrix((product.ravel(), (np.repeat(rows, width), flat_cells[cell[rows]].ravel())),
+                                       shape=(cell.size, self.n_controls)))
+        if not parts:
+            return sp.csr_matrix((cell.size, self.n_controls))
+        weights = parts[0]
+        for part in parts[1:]:
+            weights = weights + part
+        weights.sum_duplicates()
+        return weights
