@@ -571,6 +571,11 @@ def _starts(volume, frame, points, start, grid):
     return guess
 
 
+def _net_box(net):
+    flat = np.asarray(net, dtype=np.float64).reshape(-1, 3)
+    return np.stack([flat.min(axis=0), flat.max(axis=0)])
+
+
 def _better(inside_a, res_a, inside_b, res_b):
     """Where result b beats result a: inside first, then the smaller residual."""
     return (inside_b & ~inside_a) | ((inside_b == inside_a) & (res_b < res_a))
@@ -649,7 +654,8 @@ def _subdivision(volume, frame, points, tol_abs, max_iter, boundary, depth, cand
 
 
 def invert(volume, points, method: str = "newton", tol: float = 1e-10, max_iter: int = 50, *,
-           start: str = "auto", boundary: float = BOUNDARY, depth: int = 4, candidates: int = 8) -> Inversion:
+           start: str = "auto", boundary: float = BOUNDARY, depth: int = 4, candidates: int = 8,
+           fallback: bool = True) -> Inversion:
     """Parameters ``(s, t, u)`` with ``X(s, t, u) = x`` for each point.
 
     Parameters
@@ -678,6 +684,12 @@ def invert(volume, points, method: str = "newton", tol: float = 1e-10, max_iter:
     candidates : int
         Sub-volumes kept per point and level (the nearest), and Newton starts
         tried per point.
+    fallback : bool
+        For ``method="newton"`` on a Bezier volume: points that Newton did not
+        place inside the box but that lie in the control net's bounding box are
+        inverted again by subdivision (Newton can converge to a root of the
+        extrapolated polynomial outside the box, or stall, in strongly curved
+        cells).
 
     Returns
     -------
@@ -757,6 +769,17 @@ def invert(volume, points, method: str = "newton", tol: float = 1e-10, max_iter:
         elif method == "newton":
             p, conv, its = _newton(volume, chunk, _starts(volume, frame, chunk, start, grid), tol_abs, max_iter)
             p, res, ins = _classify(volume, chunk, p, conv, tol_abs, boundary)
+            if fallback and np.ndim(getattr(volume, "control_points", None)) == 4:
+                box = np.asarray(volume.bounding_box if hasattr(volume, "bounding_box") else
+                                 _net_box(volume.control_points))
+                retry = np.flatnonzero(~ins & np.all((chunk >= box[0] - 10 * tol_abs)
+                                                     & (chunk <= box[1] + 10 * tol_abs), axis=1))
+                if retry.size:
+                    out = _subdivision(volume, frame, chunk[retry], tol_abs, max_iter, boundary, depth, candidates)
+                    its[retry] += out[3]
+                    won = retry[out[4]]
+                    p[won], conv[won], res[won], ins[won] = (out[0][out[4]], out[1][out[4]],
+                                                             out[2][out[4]], True)
             params[sl], converged[sl], residual[sl], iterations[sl], inside[sl] = p, conv, res, its, ins
         else:
             out = _subdivision(volume, frame, chunk, tol_abs, max_iter, boundary, depth, candidates)
