@@ -593,6 +593,8 @@ def _subdivision_candidates(net, points, depth, candidates, margin):
     pair_point = np.arange(points.shape[0])
     pair_box = np.zeros(points.shape[0], dtype=np.int64)
     for level in range(depth + 1):
+        if pair_point.size == 0:
+            break
         if level:
             used, inverse = np.unique(pair_box, return_inverse=True)
             children = _split_octants(nets[used])

@@ -1,0 +1,338 @@
+"""Tests of the ``extended`` back-end (Coquillart's extended FFD)."""
+
+import numpy as np
+import pytest
+
+import lattices
+from lattices import Extended, Parallelepiped
+from lattices.errors import DegenerateError
+
+#: Named tolerances.
+EXACT = 1e-12
+ROUND_TRIP = 1e-9
+SEAM_STEP = 1e-7
+
+
+def bent(shape=(4, 4, 4), amount=0.25):
+    box = Parallelepiped([0, 0, 0], np.diag([2.0, 1.0, 1.0]), shape=shape)
+    edited = box.rest.copy()
+    edited[:, 2] += amount * np.sin(np.pi * edited[:, 0] / 2.0)
+    edited[:, 1] += 0.1 * edited[:, 0] ** 2
+    return box, Extended.from_edited(box, edited)
+
+
+def affine_pose(rest, seed=0):
+    rng = np.random.default_rng(seed)
+    matrix = np.eye(3) + 0.2 * rng.normal(size=(3, 3))
+    shift = rng.normal(size=3)
+    return rest @ matrix.T + shift, (lambda x: x @ matrix.T + shift)
+
+
+@pytest.fixture(scope="module")
+def cylinder():
+    return Extended.cylinder([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], radius=1.0, height=2.0, sectors=4, layers=2)
+
+
+def cylinder_points(n, seed=0, max_radius=0.95):
+    rng = np.random.default_rng(seed)
+    radius = np.sqrt(rng.uniform(0, max_radius ** 2, n))
+    angle = rng.uniform(0, 2 * np.pi, n)
+    return np.stack([radius * np.cos(angle), radius * np.sin(angle), rng.uniform(0, 2, n)], axis=1)
+
+
+# -- registry and contract -------------------------------------------------------------
+
+def test_registered_and_exported():
+    assert lattices.backends()["extended"] is Extended
+    assert "Extended" in lattices.__all__
+    lat = lattices.create("extended", control_points=Parallelepiped([0, 0, 0], np.eye(3), 4).rest,
+                          cells=np.arange(64).reshape(1, 4, 4, 4))
+    assert lat.n_controls == 64
+
+
+def test_around_contract():
+    rng = np.random.default_rng(0)
+    points = rng.uniform(-1, 1, (2000, 3)) * [1.0, 0.6, 0.8]
+    lat = Extended.around(points, controls=64)
+    assert lat.n_controls == 64
+    b = lat.bind(points)
+    assert b.inside.all()
+    np.testing.assert_array_equal(lat.deform(b, lat.rest), points)
+    pose = lat.rest + rng.normal(0, 0.05, lat.rest.shape)
+    moved = lat.deform(b, pose)
+    assert np.isfinite(moved).all() and np.abs(moved - points).max() > 1e-3
+    np.testing.assert_array_equal(moved, lat.deform(b, pose))
+    bigger = Extended.around(points, controls=1000)
+    assert 300 <= bigger.n_controls <= 3000 and len(bigger.volumes) > 1
+
+
+# -- an unedited lattice is the parallelepiped back-end -----------------------------------
+
+@pytest.mark.parametrize("shape, axes", [
+    ((4, 4, 4), np.eye(3)),
+    ((3, 4, 5), np.array([[2.0, 0.3, 0.0], [0.4, 1.0, 0.2], [0.0, -0.5, 1.5]])),
+])
+def test_unedited_equals_parallelepiped(shape, axes):
+    box = Parallelepiped([0.5, -1.0, 0.2], axes, shape=shape)
+    lat = Extended.from_edited(box, box.rest)
+    rng = np.random.default_rng(1)
+    corner, edges = np.array([0.5, -1.0, 0.2]), axes
+    points = corner + rng.uniform(-0.2, 1.2, (3000, 3)) @ edges
+    pose = box.rest + rng.normal(0, 0.1, box.rest.shape)
+    for method in ("newton", "projection", "subdivision"):
+        b = lat.bind(points, method=method)
+        reference = box.bind(points)
+        np.testing.assert_array_equal(b.inside, reference.inside)
+        np.testing.assert_allclose(lat.deform(b, pose), box.deform(reference, pose), atol=EXACT, rtol=0)
+
+
+# -- an edited (curved) lattice ----------------------------------------------------------------
+
+@pytest.mark.parametrize("method", ["newton", "subdivision"])
+def test_edited_round_trip_identity_and_affine_precision(method):
+    _, lat = bent()
+    volume = lat.volumes[0]
+    rng = np.random.default_rng(2)
+    params = rng.uniform(0, 1, (3000, 3))
+    points = np.vstack([volume.evaluate(params), [[10.0, 0.0, 0.0]]])
+    b = lat.bind(points, method=method)
+    assert b.inside[:-1].all() and not b.inside[-1]
+    np.testing.assert_allclose(b.params[:-1], params, atol=ROUND_TRIP)
+    assert np.all(b.cell[:-1] == 0) and b.cell[-1] == -1
+    np.testing.assert_array_equal(lat.deform(b, lat.rest), points)
+    pose, affine = affine_pose(lat.rest)
+    moved = lat.deform(b, pose)
+    np.testing.assert_allclose(moved[:-1], affine(points[:-1]), atol=1e-9)
+    np.testing.assert_array_equal(moved[-1], points[-1])
+
+
+def test_binding_report_and_weights():
+    _, lat = bent()
+    points = np.vstack([lat.volumes[0].evaluate(np.random.default_rng(3).uniform(0, 1, (200, 3))),
+                        [[5.0, 5.0, 5.0]]])
+    before = points.copy()
+    b = lat.bind(points)
+    np.testing.assert_array_equal(points, before)
+    for name in ("cell", "params", "converged", "residual", "iterations"):
+        assert getattr(b, name).shape[0] == points.shape[0]
+        assert not getattr(b, name).flags.writeable
+    assert b.meta["method"] == "newton"
+    w = b.weights
+    assert w.shape == (points.shape[0], lat.n_controls)
+    np.testing.assert_allclose(np.asarray(w.sum(axis=1)).ravel()[:-1], 1.0, atol=1e-12)   # partition of unity
+    assert w[-1].nnz == 0
+    assert not b.converged[-1] and b.residual[-1] > 0
+    with pytest.raises(AttributeError):
+        b.params = None
+
+
+def test_binding_save_and_load(tmp_path):
+    _, lat = bent()
+    points = lat.volumes[0].evaluate(np.random.default_rng(4).uniform(0, 1, (100, 3)))
+    b = lat.bind(points, method="subdivision")
+    b.save(tmp_path / "b.npz")
+    loaded = lattices.Binding.load(tmp_path / "b.npz")
+    pose = lat.rest + np.random.default_rng(5).normal(0, 0.1, lat.rest.shape)
+    np.testing.assert_array_equal(lat.deform(loaded, pose), lat.deform(b, pose))
+
+
+def test_folded_edit_is_refused():
+    box = Parallelepiped([0, 0, 0], np.eye(3), shape=4)
+    edited = box.rest.reshape(4, 4, 4, 3).copy()
+    edited[1, ..., 0], edited[2, ..., 0] = 1.5, -0.5
+    with pytest.raises(DegenerateError, match="fold"):
+        Extended.from_edited(box, edited.reshape(-1, 3))
+
+
+def test_from_edited_refuses_what_it_cannot_represent():
+    box = Parallelepiped([0, 0, 0], np.eye(3), shape=4)
+    with pytest.raises(ValueError, match="`lattice`.*bernstein"):
+        Extended.from_edited(Parallelepiped([0, 0, 0], np.eye(3), shape=6, basis="bspline"), np.zeros((216, 3)))
+    with pytest.raises(ValueError, match="`lattice`.*identity"):
+        Extended.from_edited(Parallelepiped([0, 0, 0], np.eye(3), shape=4, outside="clamp"), box.rest)
+    with pytest.raises(ValueError, match="`lattice`.*3-D"):
+        Extended.from_edited(Parallelepiped([0, 0], np.eye(2), shape=4), np.zeros((16, 2)))
+    with pytest.raises(ValueError, match="`lattice`"):
+        Extended.from_edited("box", box.rest)
+    with pytest.raises(ValueError, match="`moved_control_points`"):
+        Extended.from_edited(box, box.rest[:-1])
+
+
+# -- cylindrical lattice ---------------------------------------------------------------------------
+
+def test_cylinder_identity_at_rest_and_coverage(cylinder):
+    points = np.vstack([cylinder_points(3000), [[0, 0, 0], [0, 0, 2], [0, 0, 1.3], [3.0, 0, 1], [0, 0, 2.5]]])
+    b = cylinder.bind(points)
+    np.testing.assert_array_equal(cylinder.deform(b, cylinder.rest), points)
+    assert b.inside[:-2].all() and not b.inside[-2:].any()
+    assert cylinder.continuity_defect(cylinder.rest) < 1e-12
+
+
+@pytest.mark.parametrize("method", ["newton", "subdivision"])
+def test_cylinder_axis_binds(cylinder, method):
+    z = np.linspace(0.0, 2.0, 41)
+    on_axis = np.stack([0 * z, 0 * z, z], axis=1)
+    b = cylinder.bind(on_axis, method=method)
+    assert b.inside.all()
+    assert np.isfinite(b.params).all()
+    assert np.all(b.params[:, 0] <= 1e-9)          # s = 0: the collapsed face
+
+
+def test_cylinder_surface_points_bind(cylinder):
+    # Points on the lateral surface, the top and the bottom of the lattice itself.
+    rng = np.random.default_rng(6)
+    params = rng.uniform(0, 1, (400, 3))
+    params[:200, 0] = 1.0
+    params[200:, 2] = rng.integers(0, 2, 200)
+    points = np.vstack([volume.evaluate(params) for volume in cylinder.volumes])
+    b = cylinder.bind(points)
+    assert b.inside.all()
+
+
+def _jump(lat, pose, points, direction):
+    plus = lat(points + SEAM_STEP * direction, pose)
+    minus = lat(points - SEAM_STEP * direction, pose)
+    return np.abs(plus - minus).max()
+
+
+def test_cylinder_c0_across_seams_and_axis(cylinder):
+    rng = np.random.default_rng(7)
+    pose = cylinder.rest + rng.normal(0, 0.1, cylinder.rest.shape)
+    radius = rng.uniform(0.05, 0.9, 300)
+    height = rng.uniform(0.01, 1.99, 300)
+    jumps = []
+    for angle in np.arange(4) * np.pi / 2:          # the angular seams, including the closing one
+        radial = np.array([np.cos(angle), np.sin(angle), 0.0])
+        tangent = np.array([-np.sin(angle), np.cos(angle), 0.0])
+        seam = radius[:, None] * radial + height[:, None] * [0, 0, 1]
+        jumps.append(_jump(cylinder, pose, seam, tangent))
+    layer_face = np.column_stack([radius * np.cos(height), radius * np.sin(height), np.ones(300)])
+    jumps.append(_jump(cylinder, pose, layer_face, np.array([0.0, 0.0, 1.0])))
+    assert max(jumps) < 100 * SEAM_STEP
+    # Around the axis: every direction leads to the same deformed point.
+    axis = np.column_stack([np.zeros(300), np.zeros(300), height])
+    around = [cylinder(axis + SEAM_STEP * np.array([np.cos(a), np.sin(a), 0.0]), pose)
+              for a in np.linspace(0, 2 * np.pi, 12, endpoint=False)]
+    assert max(np.abs(v - around[0]).max() for v in around) < 100 * SEAM_STEP
+    # An unconstrained random pose does break C1 (the measurement can fail).
+    assert cylinder.continuity_defect(pose) > 1e-3
+
+
+def test_cylinder_c1_constraints():
+    lat = Extended.cylinder([1.0, 2.0, 3.0], [1.0, 1.0, 0.0], radius=0.5, height=1.0, sectors=3,
+                            continuity="C1")
+    assert lat.constraints.shape[0] > 0
+    pose = lat.rest + np.random.default_rng(8).normal(0, 0.05, lat.rest.shape)
+    with pytest.raises(ValueError, match="`pose`.*C1"):
+        lat.deform(lat.bind([[1.0, 2.0, 3.2]]), pose)
+    fixed = lat.constrain(pose)
+    assert lat.continuity_defect(fixed) < 1e-9
+    np.testing.assert_allclose(lat.constrain(fixed), fixed, atol=1e-9)
+    assert np.isfinite(lat.deform(lat.bind([[1.0, 2.0, 3.2]]), fixed)).all()
+    # The derivative across a seam no longer jumps under the constrained pose.
+    seam_point = lat.volumes[0].evaluate([[0.5, 1.0, 0.5]])
+    tangent = lat.volumes[0].jacobian([[0.5, 1.0, 0.5]])[0][:, 1]
+    tangent /= np.linalg.norm(tangent)
+    h = 1e-4
+    samples = lat(seam_point + np.outer([-2 * h, -h, h, 2 * h], tangent), fixed)
+    left, right = (samples[1] - samples[0]) / h, (samples[3] - samples[2]) / h
+    assert np.abs(left - right).max() < 1e-2
+
+
+# -- prismatic and composite lattices ----------------------------------------------------------------
+
+def test_prism_and_affine_precision():
+    base = np.array([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [1.8, 1.5, 0.0], [0.3, 1.8, 0.0], [-0.5, 0.8, 0.0]])
+    lat = Extended.prism(base, [0.0, 0.2, 1.5], layers=2)
+    assert len(lat.volumes) == 10
+    rng = np.random.default_rng(9)
+    points = np.vstack([v.evaluate(rng.uniform(0, 1, (150, 3))) for v in lat.volumes])
+    b = lat.bind(points)
+    assert b.inside.all()
+    np.testing.assert_array_equal(lat.deform(b, lat.rest), points)
+    pose, affine = affine_pose(lat.rest, seed=1)
+    np.testing.assert_allclose(lat.deform(b, pose), affine(points), atol=1e-9)
+
+
+def test_box_of_cells_binds_shared_faces_without_seam():
+    lat = Extended.box([0.0, 0.0, 0.0], np.diag([2.0, 2.0, 1.0]), cells=(2, 2, 1))
+    rng = np.random.default_rng(10)
+    plane = np.column_stack([np.full(500, 1.0), rng.uniform(0, 2, 500), rng.uniform(0, 1, 500)])
+    edge = np.column_stack([np.ones(50), np.ones(50), np.linspace(0, 1, 50)])
+    outer = np.column_stack([rng.uniform(0, 2, 100), np.full(100, 2.0), rng.uniform(0, 1, 100)])
+    points = np.vstack([plane, edge, outer])
+    b = lat.bind(points)
+    assert b.inside.all()
+    pose = lat.rest + rng.normal(0, 0.1, lat.rest.shape)
+    assert _jump(lat, pose, plane, np.array([1.0, 0.0, 0.0])) < 100 * SEAM_STEP
+    affine, mapping = affine_pose(lat.rest, seed=2)
+    np.testing.assert_allclose(lat.deform(b, affine), mapping(points), atol=1e-9)
+
+
+def test_from_cells_bad_input_names_argument():
+    rest = Parallelepiped([0, 0, 0], np.eye(3), 4).rest
+    cells = np.arange(64).reshape(1, 4, 4, 4)
+    with pytest.raises(ValueError, match="`cells`"):
+        Extended.from_cells(rest, cells.reshape(4, 4, 4))
+    with pytest.raises(ValueError, match="`cells`"):
+        Extended.from_cells(rest, cells + 1)
+    with pytest.raises(ValueError, match="`control_points`"):
+        Extended.from_cells(rest[:, :2], cells)
+    with pytest.raises(ValueError, match="`continuity`"):
+        Extended.from_cells(rest, cells, continuity="G1")
+    flat = rest.copy()
+    flat[:, 2] = 0.0
+    with pytest.raises(DegenerateError, match="cell 0"):
+        Extended.from_cells(flat, cells)
+    mirrored = rest * [-1.0, 1.0, 1.0] + [3.0, 0.0, 0.0]
+    with pytest.raises(DegenerateError, match="mirrored"):
+        Extended.from_cells(np.vstack([rest, mirrored]), np.concatenate([cells, cells + 64]))
+
+
+@pytest.mark.parametrize("call, name", [
+    (lambda: Extended.cylinder([0, 0, 0], [0, 0, 0], 1.0, 1.0), "axis"),
+    (lambda: Extended.cylinder([0, 0, 0], [0, 0, 1], -1.0, 1.0), "radius"),
+    (lambda: Extended.cylinder([0, 0, 0], [0, 0, 1], 1.0, 1.0, sectors=2), "sectors"),
+    (lambda: Extended.cylinder([0, 0, np.nan], [0, 0, 1], 1.0, 1.0), "center"),
+    (lambda: Extended.prism(np.zeros((2, 3)), [0, 0, 1]), "base"),
+    (lambda: Extended.around(np.zeros((5, 2))), "points"),
+])
+def test_constructor_errors_name_argument(call, name):
+    with pytest.raises(ValueError, match=f"`{name}`"):
+        call()
+
+
+def test_bind_and_deform_errors(cylinder):
+    with pytest.raises(ValueError, match="`method`"):
+        cylinder.bind([[0.0, 0.0, 1.0]], method="guess")
+    with pytest.raises(ValueError, match="`points`"):
+        cylinder.bind([[0.0, np.nan, 1.0]])
+    b = cylinder.bind([[0.0, 0.0, 1.0]])
+    with pytest.raises(ValueError, match="`pose`"):
+        cylinder.deform(b, cylinder.rest[:-1])
+    rest = cylinder.rest.copy()
+    cylinder.deform(b, cylinder.rest + 0.1)
+    np.testing.assert_array_equal(rest, cylinder.rest)
+
+
+# -- large batches -----------------------------------------------------------------------------------
+
+def _large_cylinder_bind(cylinder, n, method):
+    points = cylinder_points(n, seed=12)
+    b = cylinder.bind(points, method=method)
+    assert b.inside.all() and b.converged.all()
+    chosen = np.stack([cylinder.volumes[c].evaluate(p[None])[0] for c, p in
+                       zip(b.cell[:200], b.params[:200])])
+    np.testing.assert_allclose(chosen, points[:200], atol=1e-9)
+    np.testing.assert_array_equal(cylinder.deform(b, cylinder.rest), points)
+
+
+@pytest.mark.parametrize("method", ["newton", "subdivision"])
+def test_cylinder_bind_twenty_thousand(cylinder, method):
+    _large_cylinder_bind(cylinder, 20_000, method)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", ["newton", "subdivision"])
+def test_cylinder_bind_a_hundred_thousand(cylinder, method):
+    _large_cylinder_bind(cylinder, 100_000, method)
