@@ -113,3 +113,58 @@ def add_contraction_2d(v0, v1, first, last, start, grid, rows, fade, out):  # pr
         for p in range(m):
             for e in range(e_dim):
                 out[rows[lo + p], e] += acc[e, p]
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def bernstein_rows(x, rows, degree, binomial, out):  # pragma: no cover - compiled
+    """``out[i, p] = C(n, i) x^i (1 - x)^(n - i)`` at ``x[rows[p]]``; ``out`` is ``(n + 1, m)``."""
+    for p in prange(rows.size):
+        s = x[rows[p]]
+        r = 1.0 - s
+        power = 1.0
+        for i in range(degree + 1):
+            out[i, p] = binomial[i] * power
+            power *= s
+        power = 1.0
+        for i in range(degree, -1, -1):
+            out[i, p] *= power
+            power *= r
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def bspline_rows(x, rows, knots, degree, span, out):  # pragma: no cover - compiled
+    """Cox-de Boor: ``out[r, p] = N_{span[p] - degree + r}(x[rows[p]])``; ``out`` is ``(degree + 1, m)``."""
+    for p in prange(rows.size):
+        u = x[rows[p]]
+        k = span[p]
+        left = np.empty(degree + 1)
+        right = np.empty(degree + 1)
+        values = np.empty(degree + 1)
+        values[0] = 1.0
+        for q in range(1, degree + 1):
+            left[q] = u - knots[k + 1 - q]
+            right[q] = knots[k + q] - u
+            saved = 0.0
+            for r in range(q):
+                temp = values[r] / (right[r + 1] + left[q - r])
+                values[r] = saved + right[r + 1] * temp
+                saved = left[q - r] * temp
+            values[q] = saved
+        for r in range(degree + 1):
+            out[r, p] = values[r]
+
+
+@nb.njit(cache=True)
+def counting_order(keys, n_keys):  # pragma: no cover - compiled
+    """Stable order of small non-negative integer ``keys`` and the offsets of each key."""
+    counts = np.zeros(n_keys + 1, dtype=np.int64)
+    for key in keys:
+        counts[key + 1] += 1
+    for k in range(n_keys):
+        counts[k + 1] += counts[k]
+    offsets = counts.copy()
+    order = np.empty(keys.size, dtype=np.int64)
+    for i in range(keys.size):
+        order[counts[keys[i]]] = i
+        counts[keys[i]] += 1
+    return order, offsets

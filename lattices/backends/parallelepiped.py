@@ -35,11 +35,13 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.special import comb
 
-from .._kernels import add_contraction_2d, add_contraction_3d, blocks_of_cells
-from ..core import LinearBinding, LinearDeformer, chunks
+from .._kernels import (add_contraction_2d, add_contraction_3d, bernstein_rows, blocks_of_cells, bspline_rows,
+                        counting_order)
+from ..core import LinearBinding, LinearDeformer
 from ..errors import DegenerateError, InputError, as_array, as_points, as_positive, as_shape, check_choice
-from ..geometry.bases import bernstein, bspline_basis, cardinal_knots, clamped_knots, greville
+from ..geometry.bases import bernstein, bspline_basis, cardinal_knots, clamped_knots, find_span, greville
 from . import register
 
 __all__ = ["Parallelepiped", "TensorBinding"]
@@ -296,6 +298,17 @@ class Parallelepiped(LinearDeformer):
         return self._rest
 
     @property
+    def control_edges(self) -> np.ndarray:
+        """``(E, 2)`` indices of neighbouring control points: the lines of the control net."""
+        index = np.arange(self.n_controls).reshape(self.shape)
+        edges = []
+        for axis in range(self.dim):
+            head = np.take(index, np.arange(self.shape[axis] - 1), axis=axis).ravel()
+            tail = np.take(index, np.arange(1, self.shape[axis]), axis=axis).ravel()
+            edges.append(np.stack([head, tail], axis=1))
+        return np.concatenate(edges)
+
+    @property
     def region(self) -> np.ndarray:
         """``(d, 2)`` parameter interval per axis that the lattice deforms."""
         return self._region.copy()
@@ -351,23 +364,32 @@ class Parallelepiped(LinearDeformer):
         clamped, influenced, fade = self._classify(points, params)
         index = np.flatnonzero(influenced)
         dim = self.dim
-        starts = np.empty((index.size, dim), dtype=np.int64)
-        values = [np.empty((index.size, w)) for w in self._widths]
-        for sl in chunks(index.size, label="bind"):
-            rows = clamped[index[sl]]
-            for a in range(dim):
-                starts[sl, a], values[a][sl] = self._axis_basis(a, rows[:, a])
-        cell = np.ravel_multi_index(tuple(starts.T), self._spans)
-        order = np.argsort(cell, kind="stable") if np.prod(self._spans) > 1 else np.arange(index.size)
-        cell = cell[order]
-        first = np.flatnonzero(np.r_[True, cell[1:] != cell[:-1]]) if cell.size else np.zeros(0, np.int64)
-        arrays = {"index": index[order],
-                  "cell_start": starts[order][first] if cell.size else np.zeros((0, dim), np.int64),
-                  "cell_offset": np.r_[first, cell.size].astype(np.int64)}
+        if np.prod(self._spans) == 1:
+            order, cell_offset = np.arange(index.size), np.array([0, index.size], dtype=np.int64)
+            cell_start = np.zeros((1 if index.size else 0, dim), dtype=np.int64)
+            spans = [None] * dim
+        else:
+            spans = [None if self.basis == "bernstein" else
+                     find_span(self._knots[a], self.degree[a], clamped[index, a] * self._scale[a]) for a in range(dim)]
+            starts = np.stack([spans[a] - self.degree[a] for a in range(dim)], axis=1)
+            cell = np.ravel_multi_index(tuple(starts.T), self._spans)
+            order, offsets = counting_order(cell, int(np.prod(self._spans)))
+            present = np.flatnonzero(np.diff(offsets))
+            cell_offset = np.r_[offsets[present], index.size].astype(np.int64)
+            cell_start = np.stack(np.unravel_index(present, self._spans), axis=1).astype(np.int64)
+            spans = [span[order] for span in spans]
+        rows = index[order]
+        arrays = {"index": rows, "cell_start": cell_start, "cell_offset": cell_offset}
         for a in range(dim):
-            arrays[f"values{a}"] = np.ascontiguousarray(values[a][order].T)
+            values = np.empty((self._widths[a], rows.size))
+            column = np.ascontiguousarray(clamped[:, a]) * self._scale[a]
+            if self.basis == "bernstein":
+                bernstein_rows(column, rows, self.degree[a], comb(self.degree[a], np.arange(self._widths[a])), values)
+            else:
+                bspline_rows(column, rows, self._knots[a], self.degree[a], spans[a], values)
+            arrays[f"values{a}"] = values
         if fade is not None:
-            arrays["fade"] = fade[index][order]
+            arrays["fade"] = fade[rows]
         inside = np.zeros(points.shape[0], dtype=bool)
         inside[index] = True
         return self._linear_binding(points, inside, arrays=arrays, cls=TensorBinding,

@@ -1,0 +1,155 @@
+"""The triangle-mesh type, loading and saving.
+
+`Mesh` holds read-only ``vertices (n, 3)`` and triangle ``faces (m, 3)``.
+Files are read and written through pyvista (OBJ, PLY, STL, VTK, VTP) and
+pymeshlab (OFF, and OBJ/PLY/STL when pyvista cannot); polygon faces are
+triangulated on load.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError, as_array, as_points
+
+__all__ = ["Mesh", "load_mesh", "save_mesh", "MESH_FORMATS"]
+
+#: File suffixes `load_mesh` and `save_mesh` understand.
+MESH_FORMATS = (".obj", ".ply", ".stl", ".off", ".vtk", ".vtp")
+_PYVISTA = (".obj", ".ply", ".stl", ".vtk", ".vtp")
+
+
+@dataclass(frozen=True, eq=False)
+class Mesh:
+    """A triangle mesh: ``vertices (n, 3) float`` and ``faces (m, 3) int``.
+
+    Both arrays are read-only copies.  Deformers act on ``vertices``;
+    ``with_vertices`` makes the deformed mesh.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> tri = Mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
+    >>> tri.n_vertices, tri.n_faces
+    (3, 1)
+    >>> tri.with_vertices(tri.vertices + 1).vertices[0].tolist()
+    [1.0, 1.0, 1.0]
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+
+    def __post_init__(self):
+        vertices = as_points(self.vertices, "vertices", dim=3)
+        faces = as_array(self.faces, "faces", dtype=np.int64, allow_empty=True)
+        if faces.size == 0:
+            faces = faces.reshape(0, 3)
+        if faces.ndim != 2 or faces.shape[1] != 3:
+            raise InputError(f"`faces` must have shape (m, 3) (triangles), got shape {faces.shape}")
+        if faces.size and (faces.min() < 0 or faces.max() >= len(vertices)):
+            raise InputError(f"`faces` must index the {len(vertices)} vertices, found indices "
+                             f"{int(faces.min())}..{int(faces.max())}")
+        vertices.flags.writeable = False
+        faces.flags.writeable = False
+        object.__setattr__(self, "vertices", vertices)
+        object.__setattr__(self, "faces", faces)
+
+    @property
+    def n_vertices(self) -> int:
+        return int(self.vertices.shape[0])
+
+    @property
+    def n_faces(self) -> int:
+        return int(self.faces.shape[0])
+
+    @property
+    def bounds(self) -> np.ndarray:
+        """``(2, 3)``: the lowest and highest corner of the bounding box."""
+        return np.stack([self.vertices.min(axis=0), self.vertices.max(axis=0)])
+
+    def with_vertices(self, vertices) -> "Mesh":
+        """The same connectivity with new vertex positions."""
+        vertices = as_points(vertices, "vertices", dim=3)
+        if vertices.shape != self.vertices.shape:
+            raise InputError(f"`vertices` must have shape {self.vertices.shape}, got {vertices.shape}")
+        return Mesh(vertices, self.faces)
+
+    def to_pyvista(self):
+        """A ``pyvista.PolyData`` with the same vertices and triangles."""
+        import pyvista as pv
+
+        cells = np.hstack([np.full((self.n_faces, 1), 3), self.faces]).ravel()
+        return pv.PolyData(np.array(self.vertices), cells)
+
+    @classmethod
+    def from_pyvista(cls, dataset) -> "Mesh":
+        """Convert a pyvista dataset (its surface, triangulated)."""
+        import pyvista as pv
+
+        if not isinstance(dataset, pv.PolyData):
+            dataset = dataset.extract_surface()
+        dataset = dataset.triangulate()
+        faces = dataset.faces.reshape(-1, 4)[:, 1:] if dataset.n_cells else np.zeros((0, 3), np.int64)
+        return cls(np.asarray(dataset.points, dtype=np.float64), faces)
+
+    @classmethod
+    def coerce(cls, mesh, name: str = "mesh") -> "Mesh":
+        """Accept a `Mesh`, a ``(vertices, faces)`` pair or a pyvista dataset."""
+        if isinstance(mesh, Mesh):
+            return mesh
+        if isinstance(mesh, tuple) and len(mesh) == 2:
+            return cls(*mesh)
+        if hasattr(mesh, "points") and hasattr(mesh, "n_cells"):
+            return cls.from_pyvista(mesh)
+        raise InputError(f"`{name}` must be a Mesh, a (vertices, faces) pair or a pyvista mesh, got {type(mesh).__name__}")
+
+
+def _suffix(path, name) -> str:
+    suffix = Path(path).suffix.lower()
+    if suffix not in MESH_FORMATS:
+        raise InputError(f"`{name}` must end in one of {', '.join(MESH_FORMATS)}, got {str(path)!r}")
+    return suffix
+
+
+def load_mesh(path: str | os.PathLike) -> Mesh:
+    """Read a triangle mesh from OBJ, PLY, STL, OFF, VTK or VTP.
+
+    Parameters
+    ----------
+    path : str or PathLike
+
+    Returns
+    -------
+    Mesh
+    """
+    suffix = _suffix(path, "path")
+    if not Path(path).is_file():
+        raise InputError(f"`path` does not name a file: {str(path)!r}")
+    if suffix in _PYVISTA:
+        import pyvista as pv
+
+        return Mesh.from_pyvista(pv.read(str(path)))
+    import pymeshlab
+
+    meshes = pymeshlab.MeshSet()
+    meshes.load_new_mesh(str(path))
+    loaded = meshes.current_mesh()
+    return Mesh(loaded.vertex_matrix(), loaded.face_matrix())
+
+
+def save_mesh(mesh, path: str | os.PathLike) -> None:
+    """Write a mesh (`Mesh`, ``(vertices, faces)`` or pyvista) to OBJ, PLY, STL, OFF, VTK or VTP."""
+    mesh = Mesh.coerce(mesh)
+    suffix = _suffix(path, "path")
+    if suffix in _PYVISTA:
+        mesh.to_pyvista().save(str(path))
+        return
+    import pymeshlab
+
+    meshes = pymeshlab.MeshSet()
+    meshes.add_mesh(pymeshlab.Mesh(vertex_matrix=np.array(mesh.vertices), face_matrix=np.array(mesh.faces, dtype=np.int32)))
+    meshes.save_current_mesh(str(path))
