@@ -1,0 +1,91 @@
+"""The contract's base classes, the registry, validators and the public namespace."""
+
+import importlib
+import pkgutil
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+import lattices as lt
+from lattices import errors
+
+
+class Shift(lt.LinearDeformer):
+    """A one-control deformer that translates every point: a minimal linear deformer."""
+
+    dim = 3
+
+    @property
+    def rest(self):
+        return np.zeros((1, 3))
+
+    def _bind(self, points):
+        return self._linear_binding(points, np.ones(len(points), bool), weights=sp.csr_matrix(np.ones((len(points), 1))))
+
+
+def test_the_default_linear_deform_is_the_displacement_form():
+    points = np.random.default_rng(0).normal(size=(10, 3))
+    shift = Shift()
+    np.testing.assert_allclose(shift(points, [[1.0, 2.0, 3.0]]), points + [1, 2, 3])
+    np.testing.assert_array_equal(shift(points), points)
+
+
+def test_bindings_are_frozen_and_saved_with_their_weights(tmp_path):
+    points = np.random.default_rng(1).normal(size=(10, 3))
+    shift = Shift()
+    binding = shift.bind(points)
+    with pytest.raises(AttributeError):
+        binding.points = points
+    with pytest.raises(ValueError):
+        binding.points[0, 0] = 1.0
+    assert binding.points is not points
+    binding.save(tmp_path / "b.npz")
+    loaded = lt.Binding.load(tmp_path / "b.npz")
+    assert isinstance(loaded, lt.LinearBinding)
+    np.testing.assert_array_equal(loaded.weights.toarray(), binding.weights.toarray())
+    np.testing.assert_allclose(shift.deform(loaded, [[1.0, 0, 0]]), points + [1, 0, 0])
+
+
+def test_a_binding_from_another_deformer_is_refused():
+    points = np.zeros((4, 3)) + 0.5
+    a = lt.Parallelepiped([0, 0, 0], np.eye(3), (3, 3, 3))
+    b = lt.Parallelepiped([0, 0, 0], 2 * np.eye(3), (3, 3, 3))
+    with pytest.raises(ValueError, match="binding"):
+        b.deform(a.bind(points), b.rest)
+    same = lt.Parallelepiped([0, 0, 0], np.eye(3), (3, 3, 3))
+    np.testing.assert_array_equal(same.deform(a.bind(points), same.rest), points)
+
+
+def test_backends_survives_importing_every_submodule():
+    for module in pkgutil.walk_packages(lt.__path__, "lattices."):
+        if module.name != "lattices.__main__":
+            importlib.import_module(module.name)
+    assert callable(lt.backends) and "parallelepiped" in lt.backends()
+
+
+def test_public_names_exist_and_are_sorted():
+    assert list(lt.__all__) == sorted(lt.__all__)
+    for name in lt.__all__:
+        assert hasattr(lt, name), name
+
+
+@pytest.mark.parametrize("call,message", [
+    (lambda: errors.as_points(np.zeros((3, 4))), r"\(n, 3\)"),
+    (lambda: errors.as_points([[0, 0, np.nan]], name="vertices"), "vertices"),
+    (lambda: errors.as_array(np.zeros(3), "pose", shape=(None, 3)), r"pose.*\(n, 3\)"),
+    (lambda: errors.as_positive(-1, "radius"), "radius"),
+    (lambda: errors.as_positive(float("nan"), "radius"), "radius"),
+    (lambda: errors.as_shape((2, 1, 2), "shape", 3), "shape"),
+    (lambda: errors.check_choice("x", "basis", ("a", "b")), "'a', 'b'"),
+])
+def test_validators_name_the_argument(call, message):
+    with pytest.raises(errors.InputError, match=message):
+        call()
+
+
+def test_validators_copy_their_input():
+    points = np.zeros((2, 3))
+    checked = errors.as_points(points)
+    checked[0, 0] = 1.0
+    assert points[0, 0] == 0.0
