@@ -11,38 +11,52 @@ analysis tooling to compare them.  Every deformer keeps one contract::
 Public names are flat: ``lattices.Parallelepiped``, ``lattices.create``.
 """
 
-from . import errors, inversion
+from . import data, errors, inversion
 from .backends import backends, create
 from .backends.extended import Extended
 from .backends.parallelepiped import Parallelepiped
 from .core import Binding, Deformer, LinearBinding, LinearDeformer
+from .deformers.axial import AxialDeformer, DeCasteljauFFD
 from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
 from .errors import DegenerateError, InputError, LatticesError, UnknownNameError
+from .geometry.mesh import Mesh, load_mesh, save_mesh
+from .geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline, RotationMinimisingFrames
 from .inversion import BezierVolume, Inversion, invert
 
 __version__ = "0.1.0"
 
 __all__ = [
     "Affine",
+    "AxialDeformer",
+    "BSplineCurve",
     "Bend",
     "BezierVolume",
     "Binding",
+    "CatmullRom",
     "Compose",
-    "DegenerateError",
+    "Curve",
+    "DeCasteljauFFD",
     "Deformer",
+    "DegenerateError",
     "Extended",
     "InputError",
     "Inversion",
     "LatticesError",
     "LinearBinding",
     "LinearDeformer",
+    "Mesh",
     "Parallelepiped",
+    "Polyline",
+    "RotationMinimisingFrames",
     "Taper",
     "Twist",
     "UnknownNameError",
     "backends",
     "create",
+    "data",
     "errors",
     "inversion",
     "invert",
+    "load_mesh",
+    "save_mesh",
 ]

@@ -1,0 +1,446 @@
+"""Axial deformations (Lazarus, Coquillart & Jancene 1994) and the de Casteljau FFD.
+
+`AxialDeformer` binds every point to its closest point on an axis curve and
+to its coordinates in the rotation-minimising frame there, then rebuilds the
+point from the same coordinates in the frame of the moved axis::
+
+    bind:    t_P = argmin_t |P - A(t)|,   (x, y, z) = ((P - A).N, (P - A).B, (P - A).T)
+    deform:  P' = A'(t_P) + sc(t_P) [(x cos phi - y sin phi) N' + (x sin phi + y cos phi) B'] + z T'
+    output:  P + w(|P - A(t_P)|) (P' - P)
+
+`DeCasteljauFFD` is the generalised de Casteljau FFD of Chang & Rockwood
+(1994): the linear interpolations of de Casteljau's algorithm on a Bezier
+spine become affine maps of the cross-section, so every cross-section of the
+object is mapped affinely.
+
+References
+----------
+.. [1] F. Lazarus, S. Coquillart, P. Jancene, "Axial deformations: an
+   intuitive deformation technique", Computer-Aided Design 26(8):607-613, 1994.
+.. [2] Y.-K. Chang, A. P. Rockwood, "A generalized de Casteljau approach to
+   3D free-form deformation", SIGGRAPH '94, 257-260, 1994.
+.. [3] W. Wang, B. Juttler, D. Zheng, Y. Liu, "Computation of rotation
+   minimizing frames", ACM Transactions on Graphics 27(1), 2008.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.spatial import cKDTree
+
+from ..core import Deformer, LinearDeformer
+from ..errors import DegenerateError, InputError, as_array, as_points, as_positive, check_choice
+from ..geometry.bases import bernstein
+from ..geometry.curves import (Curve, RotationMinimisingFrames, _dot, _horner_derivatives, _map_chunks,
+                               _twist_function)
+
+__all__ = ["AxialDeformer", "DeCasteljauFFD"]
+
+FALLOFFS = ("smooth", "linear", "none")
+INITIAL_FRAMES = ("fit", "minimal")
+READINGS = ("segments", "frames")
+OUTSIDE = ("extrapolate", "tangent")
+#: Centred control points whose second singular value is below this fraction of
+#: the first are collinear: a rotation about their line cannot be fitted.
+COLLINEAR = 1e-9
+
+
+def _falloff(name, distance, radius, inner):
+    """Weight ``w`` in [0, 1] by distance from the axis; 0 at and beyond ``radius``."""
+    if inner is None:
+        x = distance / radius
+    else:
+        x = np.clip((distance - inner) / (radius - inner), 0.0, None)
+    if name == "smooth":
+        w = (1.0 - x * x) ** 2
+    elif name == "linear":
+        w = 1.0 - x
+    else:
+        w = np.ones_like(x)
+    return np.where(distance < radius, w, 0.0)
+
+
+def _minimal_rotation(vector, a, b):
+    """Rotate ``vector`` by the smallest rotation taking unit ``a`` to unit ``b``."""
+    axis = np.cross(a, b)
+    sin, cos = np.linalg.norm(axis), float(np.dot(a, b))
+    if sin < 1e-15:
+        if cos > 0:
+            return vector.copy()
+        helper = np.eye(3)[int(np.argmin(np.abs(a)))]
+        axis = np.cross(a, helper)
+        axis /= np.linalg.norm(axis)
+        return 2 * np.dot(axis, vector) * axis - vector      # rotation by pi about axis
+    axis /= sin
+    return vector * cos + np.cross(axis, vector) * sin + axis * np.dot(axis, vector) * (1 - cos)
+
+
+def _fit_rotation(rest, moved):
+    """Least-squares rotation (Kabsch) taking centred ``rest`` to centred ``moved``; None if collinear."""
+    x = rest - rest.mean(axis=0)
+    y = moved - moved.mean(axis=0)
+    if np.linalg.svd(x, compute_uv=False)[1:2].sum() <= COLLINEAR * np.linalg.svd(x, compute_uv=False)[0]:
+        return None
+    u, _, vt = np.linalg.svd(x.T @ y)
+    d = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
+    return vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+
+
+class AxialDeformer(Deformer):
+    """Axial deformation along a curve (Lazarus, Coquillart & Jancene 1994).
+
+    Binding finds, for each point ``P``, the closest axis parameter ``t_P``
+    (`Curve.closest`) and the coordinates ``(x, y, z)`` of ``P - A(t_P)`` in
+    the rotation-minimising frame ``(T, N, B)`` there.  ``z`` is zero at
+    interior closest points and non-zero past the ends of an open axis,
+    where ``t_P`` is clamped; keeping it makes the end regions extrapolate
+    rigidly along the end tangents.  Deforming rebuilds the point in the
+    frames of the moved axis ``A'`` (same curve type, same parameter)::
+
+        P' = A'(t) + sc(t) [(x cos phi - y sin phi) N' + (x sin phi + y cos phi) B'] + z T'
+        F(P) = P + w(d) (P' - P),   d = |P - A(t_P)|
+
+    The moved frames are transported by the same double-reflection method
+    from an initial normal carried consistently from the rest axis (see
+    ``initial_frame``), so a rigid motion of the axis moves the points it
+    holds with weight 1 rigidly.
+
+    Parameters
+    ----------
+    axis_curve : Curve
+        The rest axis (`Polyline`, `CatmullRom`, `BSplineCurve`; open or closed).
+    radius : float
+        Zone of influence: points at distance ``>= radius`` from the axis are
+        not influenced (``binding.inside`` False, unchanged).
+    falloff : {"smooth", "linear", "none"}
+        ``w`` as a function of ``x = d / radius``: ``(1 - x^2)^2`` (C1, zero
+        slope at ``radius``), ``1 - x``, or 1 (a hard cut at ``radius``).
+    inner_radius : float, optional
+        Two-radius form: ``w = 1`` up to ``inner_radius`` (Lazarus et al.'s
+        ``rho_0``), then the falloff over ``[inner_radius, radius]`` with
+        ``x = (d - rho_0) / (radius - rho_0)``.  Whether the paper uses two
+        radii is not verified; the default is the single-radius form.
+    initial_frame : {"fit", "minimal"}
+        How the initial normal is carried to the moved axis.  ``"minimal"``:
+        the smallest rotation taking ``T(0)`` to ``T'(0)``.  ``"fit"``: first
+        the least-squares rotation of the rest control points onto the moved
+        ones (Kabsch; skipped when the rest control points are collinear),
+        then that smallest rotation; this reproduces rigid rotations exactly,
+        which ``"minimal"`` does only for rotations about axes perpendicular
+        to ``T(0)``.
+    normal : (3,) float, optional
+        Initial normal of the rest frames at ``t = 0`` (see
+        `RotationMinimisingFrames`).
+
+    Notes
+    -----
+    The pose is the moved axis: a ``(m, 3)`` array of control points of the
+    same count as the rest axis (``rest`` is the rest control points), or a
+    dict ``{"controls": (m, 3), "twist": phi, "scale": sc}``, where ``twist``
+    (radians) and ``scale`` are each a callable of ``t``, a number, or ``k``
+    values at evenly spaced ``t`` in [0, 1] interpolated linearly (defaults 0
+    and 1).  A pose equal to ``rest`` returns the points exactly.  The
+    parameter is kept fixed to the material (Lazarus et al.'s ``t* = t_P``).
+    Beyond the ends the influence zone is still ``d < radius`` with ``d`` the
+    distance to the end point.  Where the closest point jumps (points near the
+    axis's medial set, ``radius`` above the radius of curvature) the
+    deformation is discontinuous, as in the paper.
+
+    References
+    ----------
+    .. [1] F. Lazarus, S. Coquillart, P. Jancene, "Axial deformations: an
+       intuitive deformation technique", Computer-Aided Design 26(8), 1994.
+    .. [2] W. Wang, B. Juttler, D. Zheng, Y. Liu, "Computation of rotation
+       minimizing frames", ACM TOG 27(1), 2008.
+
+    Examples
+    --------
+    >>> import numpy as np, lattices
+    >>> axis = lattices.Polyline([[0, 0, 0], [0, 0, 1], [0, 0, 2]])
+    >>> d = lattices.AxialDeformer(axis, radius=1.0, falloff="none")
+    >>> points = np.array([[0.5, 0.0, 1.0], [3.0, 0.0, 1.0]])
+    >>> b = d.bind(points)
+    >>> moved = axis.control_points + [1.0, 0.0, 0.0]       # translate the axis
+    >>> d.deform(b, moved).round(12).tolist()                # the far point stays
+    [[1.5, 0.0, 1.0], [3.0, 0.0, 1.0]]
+    """
+
+    def __init__(self, axis_curve, radius, falloff: str = "smooth", inner_radius=None,
+                 initial_frame: str = "fit", normal=None):
+        if not isinstance(axis_curve, Curve):
+            raise InputError(f"`axis_curve` must be a Curve (Polyline, CatmullRom, BSplineCurve), "
+                             f"got {type(axis_curve).__name__}")
+        self.axis_curve = axis_curve
+        self.radius = as_positive(radius, "radius")
+        self.falloff = check_choice(falloff, "falloff", FALLOFFS)
+        self.inner_radius = None if inner_radius is None else as_positive(inner_radius, "inner_radius", allow_zero=True)
+        if self.inner_radius is not None and not self.inner_radius < self.radius:
+            raise InputError(f"`inner_radius` must be below `radius` = {self.radius}, got {inner_radius!r}")
+        self.initial_frame = check_choice(initial_frame, "initial_frame", INITIAL_FRAMES)
+        self.normal = None if normal is None else as_array(normal, "normal", shape=(3,))
+        self._frames = RotationMinimisingFrames(axis_curve, normal=self.normal)
+        self._rest = axis_curve.control_points
+        dense = axis_curve._dense
+        gap = np.linalg.norm(np.diff(np.vstack([dense, dense[:1]]) if axis_curve.closed else dense, axis=0), axis=1)
+        mid = axis_curve.evaluate(axis_curve._dense_t[:-1] + 0.5 / (dense.shape[0] - (0 if axis_curve.closed else 1)))
+        chord = 0.5 * (dense[:-1] + dense[1:])
+        deviation = float(np.linalg.norm(mid[:chord.shape[0]] - chord, axis=1).max()) if chord.size else 0.0
+        self._tree = cKDTree(dense)
+        self._cull = self.radius + 0.5 * float(gap.max()) + 4.0 * deviation + 1e-9 * axis_curve.length
+
+    @property
+    def rest(self) -> np.ndarray:
+        """The rest axis's control points, ``(m, 3)``."""
+        return self._rest
+
+    def _identity(self):
+        return {"axis": self.axis_curve._identity(), "radius": self.radius, "falloff": self.falloff,
+                "inner_radius": self.inner_radius, "initial_frame": self.initial_frame,
+                "normal": None if self.normal is None else self.normal.tolist()}
+
+    def check_pose(self, pose):
+        if isinstance(pose, Mapping):
+            unknown = sorted(set(pose) - {"controls", "twist", "scale"})
+            if unknown or "controls" not in pose:
+                raise InputError(f"`pose` must be a (m, 3) array or a dict with 'controls' and optional 'twist', "
+                                 f"'scale'; got keys {sorted(pose)}")
+            controls, twist, scale = pose["controls"], pose.get("twist"), pose.get("scale")
+        else:
+            controls, twist, scale = pose, None, None
+        controls = as_array(controls, "controls" if isinstance(pose, Mapping) else "pose", shape=self._rest.shape)
+        profiles = {}
+        for name, value, neutral in (("twist", twist, 0.0), ("scale", scale, 1.0)):
+            func = _twist_function(value, name)
+            if func is not None:
+                probe = np.asarray(func(np.linspace(0.0, 1.0, 7)), dtype=np.float64)
+                if probe.shape != (7,) or not np.isfinite(probe).all():
+                    raise InputError(f"`{name}` must give one finite value per parameter")
+                if not callable(value) and np.all(np.asarray(value, dtype=np.float64) == neutral):
+                    func = None
+            profiles[name] = func
+        return {"controls": controls, **profiles}
+
+    def _bind(self, points):
+        curve = self.axis_curve
+        # Cull with a k-d tree on the dense samples: a point whose nearest sample is
+        # farther than radius + half the largest sample gap + the chord deviation
+        # cannot lie within `radius` of the curve.
+        nearest, _ = self._tree.query(points, distance_upper_bound=self._cull, workers=-1)
+        candidates = np.flatnonzero(np.isfinite(nearest))
+        t, foot, distance = curve.closest(points[candidates])
+        weight = _falloff(self.falloff, distance, self.radius, self.inner_radius)
+        keep = weight > 0
+        index, t, foot, weight = candidates[keep], t[keep], foot[keep], weight[keep]
+        frames = self._frames(t)
+        coords = np.einsum("nij,nj->ni", frames, points[index] - foot)   # (z, x, y) in (T, N, B)
+        inside = np.zeros(points.shape[0], dtype=bool)
+        inside[index] = True
+        return self._binding(points, inside, arrays={"index": index, "t": t, "coords": coords, "weight": weight})
+
+    def _moved_frames(self, curve):
+        rest_curve = self.axis_curve
+        t0 = np.zeros(1)
+        tangent0, tangent1 = rest_curve.unit_tangent(t0)[0], curve.unit_tangent(t0)[0]
+        normal0 = self._frames(t0)[0, 1]
+        rotation = _fit_rotation(self._rest, curve.control_points) if self.initial_frame == "fit" else None
+        if rotation is not None:
+            normal0, tangent0 = rotation @ normal0, rotation @ tangent0
+        normal1 = _minimal_rotation(normal0, tangent0, tangent1)
+        return RotationMinimisingFrames(curve, normal=normal1)
+
+    def _deform(self, binding, pose):
+        out = binding.points.copy()
+        if np.array_equal(pose["controls"], self._rest) and pose["twist"] is None and pose["scale"] is None:
+            return out
+        try:
+            curve = self.axis_curve.with_control_points(pose["controls"])
+        except DegenerateError as exc:
+            raise DegenerateError(f"`pose`: the moved axis is degenerate: {exc}") from None
+        frames = self._moved_frames(curve)
+        index, t, coords, weight = binding.index, binding.t, binding.coords, binding.weight
+        twist, scale = pose["twist"], pose["scale"]
+        points = binding.points
+
+        def run(rows):
+            tt = t[rows]
+            piece, u = curve._locate(tt)
+            position, tangent = _horner_derivatives(curve._coef[piece], u, 1)
+            tangent /= np.sqrt(_dot(tangent, tangent))[:, None]
+            j, f = frames._sample_index(tt)
+            normal, binormal = frames._assemble(tt, tangent, j, f, twist=twist, stack=False)
+            c = coords[rows]
+            normal *= c[:, 1:2]
+            normal += c[:, 2:3] * binormal
+            if scale is not None:
+                normal *= np.asarray(scale(tt), dtype=np.float64)[:, None]
+            position += normal
+            position += c[:, 0:1] * tangent
+            rest = points[index[rows]]
+            position -= rest
+            position *= weight[rows, None]
+            position += rest
+            out[index[rows]] = position
+
+        _map_chunks(run, index.size)
+        return out
+
+
+class DeCasteljauFFD(LinearDeformer):
+    """Generalised de Casteljau FFD along a Bezier spine (Chang & Rockwood 1994).
+
+    A Bezier spine of ``degree`` ``n`` has control points ``P_0 .. P_n``;
+    each control point carries two handles ``s_i, t_i`` that span the
+    cross-section, i.e. an affine frame ``[P_i; s_i, t_i]``.  A point with
+    local coordinates ``(u, v, w)`` is mapped by de Casteljau's algorithm in
+    which each linear interpolation is replaced by an affine map of the
+    cross-section, so every cross-section ``u = const`` is mapped affinely::
+
+        F(u, v, w) = C(u) + v S(u) + w T(u),   C(u) = sum_i B_i^n(u) P_i
+
+    Two readings of how the handles enter are offered (``reading``); the
+    paper's handle propagation through the higher levels is not verified:
+
+    * ``"segments"`` (default): level 1 maps the cross-section affinely onto
+      each control-polygon segment, ``X_i^1 = P_i + u (P_{i+1} - P_i) + v s_i
+      + w t_i`` (handles at the start of each segment), and levels ``2 .. n``
+      are ordinary de Casteljau in ``u``; so ``S(u) = sum_{i<n} B_i^{n-1}(u)
+      s_i`` and the handles of ``P_n`` are unused.
+    * ``"frames"``: de Casteljau runs on the whole frames (positions and
+      handles together), ``S(u) = sum_i B_i^n(u) s_i``.
+
+    Both are linear in the pose, so the deformer works in displacement form
+    with a sparse ``W``; both reproduce any affine change of all frames
+    exactly.  A third reading in which the handles are re-applied at every
+    level (non-linear in ``v, w``) is not implemented.
+
+    The rest spine is straight and evenly spaced, ``P°_i = origin + (i/n)
+    axis``, with constant handles, so binding is the affine inverse
+    ``(u, v, w) = [axis, s°, t°]^-1 (x - origin)``.
+
+    Parameters
+    ----------
+    origin : (3,) float
+        Start of the rest spine.
+    axis : (3,) float
+        Rest spine vector ``L`` (end minus start).
+    handles : (2, 3) float, optional
+        Rest handles ``s°, t°`` (rows); default: two unit vectors
+        perpendicular to ``axis`` and to each other.
+    degree : int
+        Spine degree ``n``, 1 to 10.
+    reading : {"segments", "frames"}
+        See above.
+    outside : {"extrapolate", "tangent"}
+        Points with ``u`` outside [0, 1]: the polynomial map continued
+        (C-infinity, but it can swing far), or continued linearly along the
+        end tangent, ``F(u^, v, w) + (u - u^) dF/du(u^, v, w)`` (C1).
+
+    Notes
+    -----
+    The pose is a ``(3 (n + 1), 3)`` array with rows ``P_0, s_0, t_0, P_1,
+    s_1, t_1, ...``; a ``(n + 1, 3, 3)`` array of frames ``[P_i, s_i, t_i]``
+    is accepted too (see `frames_pose`).  Every point is influenced.
+
+    References
+    ----------
+    .. [1] Y.-K. Chang, A. P. Rockwood, "A generalized de Casteljau approach
+       to 3D free-form deformation", SIGGRAPH '94, 257-260, 1994.
+
+    Examples
+    --------
+    >>> import numpy as np, lattices
+    >>> d = lattices.DeCasteljauFFD([0, 0, 0], [0, 0, 1], degree=2)
+    >>> points = np.array([[0.2, 0.1, 0.5]])
+    >>> frames = d.frames_pose(d.rest)
+    >>> frames[:, 0] += [1.0, 0.0, 0.0]          # move every spine point
+    >>> d.deform(d.bind(points), frames).round(12).tolist()
+    [[1.2, 0.1, 0.5]]
+    """
+
+    def __init__(self, origin, axis, handles=None, degree: int = 3, reading: str = "segments",
+                 outside: str = "extrapolate"):
+        origin = as_array(origin, "origin", shape=(3,))
+        axis = as_array(axis, "axis", shape=(3,))
+        if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)) or not 1 <= int(degree) <= 10:
+            raise InputError(f"`degree` must be an integer from 1 to 10, got {degree!r}")
+        length = float(np.linalg.norm(axis))
+        if length == 0:
+            raise DegenerateError("`axis` must be non-zero (the rest spine has zero length)")
+        if handles is None:
+            unit = axis / length
+            helper = np.eye(3)[int(np.argmin(np.abs(unit)))]
+            s = np.cross(unit, helper)
+            s /= np.linalg.norm(s)
+            handles = np.stack([s, np.cross(unit, s)])
+        handles = as_array(handles, "handles", shape=(2, 3))
+        basis = np.stack([axis, handles[0], handles[1]], axis=1)
+        scale = length * np.linalg.norm(handles, axis=1).prod()
+        if abs(np.linalg.det(basis)) <= 1e-10 * scale:
+            raise DegenerateError(f"`handles` must span the cross-section with `axis` (det {np.linalg.det(basis):.3g})")
+        self.reading = check_choice(reading, "reading", READINGS)
+        self.outside = check_choice(outside, "outside", OUTSIDE)
+        self.degree = int(degree)
+        self.origin, self.axis, self.handles = origin, axis, handles
+        for array in (origin, axis, handles):
+            array.flags.writeable = False
+        self._inverse = np.linalg.inv(basis)
+        n = self.degree
+        spine = origin + np.linspace(0.0, 1.0, n + 1)[:, None] * axis
+        rest = np.empty((n + 1, 3, 3))
+        rest[:, 0], rest[:, 1], rest[:, 2] = spine, handles[0], handles[1]
+        rest = rest.reshape(-1, 3)
+        rest.flags.writeable = False
+        self._rest = rest
+
+    @property
+    def rest(self) -> np.ndarray:
+        """Rest frames, ``(3 (n + 1), 3)``: rows ``P°_0, s°, t°, P°_1, ...``."""
+        return self._rest
+
+    def frames_pose(self, pose) -> np.ndarray:
+        """A pose as ``(n + 1, 3, 3)`` frames ``[P_i, s_i, t_i]`` (a new array)."""
+        return self.check_pose(pose).reshape(self.degree + 1, 3, 3)
+
+    def check_pose(self, pose):
+        n = self.degree
+        array = as_array(pose, "pose")
+        if array.shape == (n + 1, 3, 3):
+            array = array.reshape(-1, 3)
+        if array.shape != self._rest.shape:
+            raise InputError(f"`pose` must have shape ({3 * (n + 1)}, 3) or ({n + 1}, 3, 3), got shape {array.shape}")
+        return array
+
+    def _identity(self):
+        return {"origin": self.origin.tolist(), "axis": self.axis.tolist(), "handles": self.handles.tolist(),
+                "degree": self.degree, "reading": self.reading, "outside": self.outside}
+
+    def local_coordinates(self, points) -> np.ndarray:
+        """``(u, v, w)`` of points in the rest spine's frame, ``(n, 3)``."""
+        points = as_points(points, "points")
+        return (points - self.origin) @ self._inverse.T
+
+    def _bind(self, points):
+        n = self.degree
+        uvw = (points - self.origin) @ self._inverse.T
+        u, v, w = uvw.T
+        clamped = np.clip(u, 0.0, 1.0) if self.outside == "tangent" else u
+        excess = u - clamped
+
+        def row_basis(degree):
+            values = bernstein(degree, clamped)
+            if self.outside == "tangent" and degree > 0:
+                values = values + excess[:, None] * bernstein(degree, clamped, 1)
+            return values
+
+        spine = row_basis(n)
+        section = spine if self.reading == "frames" else np.hstack([row_basis(n - 1), np.zeros((u.size, 1))])
+        block = np.stack([spine, v[:, None] * section, w[:, None] * section], axis=2)   # (points, n+1, 3)
+        count = points.shape[0]
+        weights = sp.csr_matrix((block.reshape(-1), np.tile(np.arange(3 * (n + 1)), count),
+                                 np.arange(0, count * 3 * (n + 1) + 1, 3 * (n + 1))),
+                                shape=(count, 3 * (n + 1)))
+        return self._linear_binding(points, np.ones(count, dtype=bool), weights=weights,
+                                    arrays={"local": uvw})

@@ -1,0 +1,1 @@
+"""Pure geometry kernels over arrays: bases, curves, meshes."""

@@ -1,0 +1,721 @@
+"""Parametric curves, closest points and rotation-minimising frames.
+
+Three curve types share one interface (`Curve`): `Polyline`, centripetal
+`CatmullRom` and `BSplineCurve`.  Each is piecewise polynomial: ``m`` pieces
+of equal parameter length on ``t in [0, 1]`` (piece ``i`` covers
+``[i/m, (i+1)/m]``), stored as power-basis coefficients in the piece's local
+parameter, so evaluation and derivatives are one vectorised Horner pass.
+Closed curves wrap ``t`` modulo 1; open curves refuse ``t`` outside [0, 1].
+
+* ``evaluate(t)``, ``tangent(t)`` (the derivative ``dC/dt``, not unit) and
+  ``unit_tangent(t)``;
+* ``length``, ``arclength(t)`` and ``t_from_arclength(s)`` (Gauss-Legendre
+  on each sample interval, inverted by Newton);
+* ``closest(points)``: libigl's ``point_mesh_squared_distance`` against a dense
+  polyline sampling (edges as the element list), then safeguarded Newton
+  steps on the true curve;
+* ``frames(t)``: rotation-minimising frames by the double-reflection method,
+  computed once on the dense sampling and interpolated.
+
+References
+----------
+.. [1] W. Wang, B. Juttler, D. Zheng, Y. Liu, "Computation of rotation
+   minimizing frames", ACM Transactions on Graphics 27(1), 2008.
+.. [2] C. Yuksel, S. Schaefer, J. Keyser, "Parameterization and applications
+   of Catmull-Rom curves", Computer-Aided Design 43(7):747-755, 2011.
+.. [3] L. Piegl, W. Tiller, *The NURBS Book*, 2nd ed., Springer, 1997.
+"""
+
+from __future__ import annotations
+
+import abc
+import os
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+from ..core import chunks
+from ..errors import DegenerateError, InputError, as_array, as_points, as_positive
+from .bases import bspline_basis, clamped_knots
+
+__all__ = ["Curve", "Polyline", "CatmullRom", "BSplineCurve", "RotationMinimisingFrames"]
+
+#: Consecutive points closer than this fraction of the curve's extent are coincident.
+COINCIDENT = 1e-12
+#: Parameters this far outside [0, 1] still count as on an open curve.
+PARAMETER_TOLERANCE = 1e-12
+#: Newton steps of `Curve.closest` after the polyline search.
+NEWTON_STEPS = 4
+#: Gauss-Legendre nodes per sample interval for arc length.
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(5)
+
+
+_POOL: list = []
+
+
+def _map_chunks(func, n):
+    """Run ``func(rows)`` over chunks of ``range(n)``, in threads when there are several."""
+    parts = list(chunks(n))
+    if len(parts) <= 2:
+        for rows in parts:
+            func(rows)
+        return
+    if not _POOL:
+        _POOL.append(ThreadPoolExecutor(max_workers=os.cpu_count() or 1))
+    # numpy releases the GIL in its kernels, so the chunks use every core.
+    list(_POOL[0].map(func, parts))
+
+
+def _frozen(array):
+    array = np.array(array, dtype=np.float64)
+    array.flags.writeable = False
+    return array
+
+
+def _horner(coef, u, order=0):
+    """Value (or ``order``-th ``u``-derivative) of per-row polynomials.
+
+    ``coef`` is ``(n, p+1, 3)`` (rows gathered per point) and ``u`` is ``(n,)``.
+    """
+    degree = coef.shape[1] - 1
+    if order:
+        k = np.arange(degree + 1)
+        factor = np.ones(degree + 1)
+        for j in range(order):
+            factor = factor * (k - j)
+        coef = (coef * factor[None, :, None])[:, order:]
+        degree -= order
+        if degree < 0:
+            return np.zeros((u.shape[0], 3))
+    out = coef[:, degree].copy()
+    for k in range(degree - 1, -1, -1):
+        out *= u[:, None]
+        out += coef[:, k]
+    return out
+
+
+def _horner_derivatives(coef, u, order=2):
+    """Value and the first ``order`` ``u``-derivatives of per-row polynomials in one pass."""
+    degree = coef.shape[1] - 1
+    uu = u[:, None]
+    values = [coef[:, degree].copy()] + [np.zeros((u.shape[0], 3)) for _ in range(order)]
+    for k in range(degree - 1, -1, -1):
+        for j in range(order, 0, -1):
+            values[j] *= uu
+            values[j] += j * values[j - 1]
+        values[0] *= uu
+        values[0] += coef[:, k]
+    return values
+
+
+def _cross(a, b):
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
+def _dot(a, b):
+    return np.einsum("ij,ij->i", a, b)
+
+
+class Curve(abc.ABC):
+    """A piecewise polynomial curve on ``t in [0, 1]`` (see the module notes).
+
+    Subclasses set ``self.closed``, ``self.control_points`` and the piece
+    coefficients through ``_setup(coefficients)``.
+    """
+
+    #: Dense samples per piece used by `closest`, `length` and the frames.
+    samples_per_piece: int = 4
+
+    def _setup(self, coefficients: np.ndarray, scale: float):
+        self._coef = _frozen(coefficients)
+        self.n_pieces = coefficients.shape[0]
+        self.degree = coefficients.shape[1] - 1
+        q = self.samples_per_piece
+        count = self.n_pieces * q
+        self._dense_t = _frozen(np.arange(count + (0 if self.closed else 1)) / count)
+        dense = self.evaluate(self._dense_t)
+        speed = np.linalg.norm(self.tangent(self._dense_t), axis=1)
+        self._dense = _frozen(dense)
+        # Arc length at the dense samples (Gauss-Legendre on each interval).
+        ends = np.r_[self._dense_t, 1.0] if self.closed else self._dense_t
+        pieces = self._interval_lengths(ends[:-1], ends[1:])
+        self._dense_s = _frozen(np.r_[0.0, np.cumsum(pieces)])
+        self.length = float(self._dense_s[-1])
+        if not self.length > COINCIDENT * max(scale, 1e-300) or not np.isfinite(self.length):
+            raise DegenerateError(f"`{self._points_name}` describe a curve of zero length (length {self.length:.3g})")
+        if speed.min() <= COINCIDENT * self.length:
+            bad = int(np.argmin(speed))
+            raise DegenerateError(f"`{self._points_name}` give a curve with a zero tangent (a cusp) at "
+                                  f"t = {self._dense_t[bad]:.6g}; move coincident control points apart")
+        self._frames = None
+
+    # -- parameters --------------------------------------------------------------
+    def _parameters(self, t, name="t"):
+        t = as_array(t, name, allow_empty=True).reshape(-1)
+        if self.closed:
+            return t - np.floor(t)
+        if t.size and (t.min() < -PARAMETER_TOLERANCE or t.max() > 1 + PARAMETER_TOLERANCE):
+            bad = t[(t < 0) | (t > 1)][0]
+            raise InputError(f"`{name}` must lie in [0, 1] on an open curve, got {bad}")
+        return np.clip(t, 0.0, 1.0)
+
+    def _locate(self, t):
+        """Piece index and local parameter ``u in [0, 1]`` of parameters ``t`` in [0, 1]."""
+        scaled = t * self.n_pieces
+        piece = np.minimum(scaled.astype(np.int64), self.n_pieces - 1)
+        return piece, scaled - piece
+
+    def _eval(self, piece, u, order=0):
+        return _horner(self._coef[piece], u, order) * float(self.n_pieces) ** order
+
+    # -- evaluation ----------------------------------------------------------------
+    def evaluate(self, t, derivative: int = 0) -> np.ndarray:
+        """Points ``C(t)`` (or the ``derivative``-th derivative w.r.t. ``t``).
+
+        Parameters
+        ----------
+        t : (n,) float
+            Parameters in [0, 1] (any real value on a closed curve, wrapped).
+        derivative : int
+            0 for points, 1 for ``dC/dt``, 2 for ``d2C/dt2`` ...
+
+        Returns
+        -------
+        (n, 3) float
+        """
+        t = self._parameters(t)
+        return self._eval(*self._locate(t), int(derivative))
+
+    def tangent(self, t) -> np.ndarray:
+        """``dC/dt``, the derivative with respect to the parameter (not unit length), ``(n, 3)``."""
+        return self.evaluate(t, 1)
+
+    def unit_tangent(self, t) -> np.ndarray:
+        """``dC/dt / |dC/dt|``, ``(n, 3)``."""
+        d = self.tangent(t)
+        return d / np.linalg.norm(d, axis=1)[:, None]
+
+    # -- arc length ------------------------------------------------------------------
+    def _interval_lengths(self, a, b):
+        """Arc length of ``C`` over ``[a, b]`` (both in [0, 1]), 5-point Gauss-Legendre."""
+        mid, half = 0.5 * (a + b), 0.5 * (b - a)
+        total = np.zeros(a.shape[0])
+        for node, weight in zip(_GL_NODES, _GL_WEIGHTS):
+            x = np.clip(mid + half * node, 0.0, 1.0)
+            total += weight * np.linalg.norm(self._eval(*self._locate(x), 1), axis=1)
+        return total * half
+
+    def _arclength(self, t):
+        count = self._dense_s.size - 1
+        j = np.minimum((t * count).astype(np.int64), count - 1)
+        return self._dense_s[j] + self._interval_lengths(j / count, t)
+
+    def arclength(self, t) -> np.ndarray:
+        """Arc length from ``C(0)`` to ``C(t)``, ``(n,)`` (``t`` wrapped on closed curves)."""
+        return self._arclength(self._parameters(t))
+
+    def t_from_arclength(self, s) -> np.ndarray:
+        """Parameters at arc lengths ``s`` from ``C(0)``: the arc-length reparameterisation.
+
+        Parameters
+        ----------
+        s : (n,) float
+            Arc lengths in ``[0, length]`` (wrapped modulo ``length`` on closed curves).
+
+        Returns
+        -------
+        (n,) float
+            ``t`` in [0, 1] with ``arclength(t) = s`` (to about 1e-12 relative).
+
+        Examples
+        --------
+        >>> import lattices
+        >>> line = lattices.Polyline([[0, 0, 0], [1, 0, 0], [3, 0, 0]])
+        >>> line.t_from_arclength([1.0, 2.0]).tolist()
+        [0.5, 0.75]
+        """
+        s = as_array(s, "s", allow_empty=True).reshape(-1)
+        if self.closed:
+            s = s - np.floor(s / self.length) * self.length
+        elif s.size and (s.min() < -PARAMETER_TOLERANCE * self.length
+                         or s.max() > self.length * (1 + PARAMETER_TOLERANCE)):
+            raise InputError(f"`s` must lie in [0, length = {self.length:.6g}] on an open curve")
+        s = np.clip(s, 0.0, self.length)
+        grid = np.r_[self._dense_t, 1.0] if self.closed else self._dense_t
+        t = np.interp(s, self._dense_s, grid)
+        for _ in range(3):
+            speed = np.linalg.norm(self._eval(*self._locate(t), 1), axis=1)
+            t = np.clip(t - (self._arclength(t) - s) / speed, 0.0, 1.0)
+        return t
+
+    # -- closest points ----------------------------------------------------------------
+    def closest(self, points):
+        """Closest points on the curve to many points at once.
+
+        A dense polyline sampling of the curve (``samples_per_piece`` per piece)
+        is searched with libigl's AABB tree (``igl.point_mesh_squared_distance``
+        with the sample edges as elements), and the parameter is refined by
+        safeguarded Newton steps on ``f(t) = |C(t) - p|^2 / 2`` (kept within two
+        sample intervals, clamped to [0, 1] on open curves, wrapped on closed
+        ones; a step that does not lower the distance is refused).
+
+        Parameters
+        ----------
+        points : (n, 3) float
+            Query points (never modified).
+
+        Returns
+        -------
+        t : (n,) float
+            Parameters of the closest points.
+        closest_points : (n, 3) float
+            ``C(t)``.
+        distances : (n,) float
+            ``|points - C(t)|``.
+
+        Examples
+        --------
+        >>> import lattices
+        >>> line = lattices.Polyline([[0, 0, 0], [2, 0, 0]])
+        >>> t, c, d = line.closest([[1.0, 1.0, 0.0], [3.0, 0.0, 0.0]])
+        >>> t.tolist(), d.tolist()
+        ([0.5, 1.0], [1.0, 1.0])
+        """
+        import igl
+
+        points = as_points(points, "points")
+        vertices = np.ascontiguousarray(self._dense)
+        count = vertices.shape[0]
+        start = np.arange(count - (0 if self.closed else 1))
+        edges = np.ascontiguousarray(np.c_[start, (start + 1) % count].astype(np.int64))
+        squared, edge, foot = igl.point_mesh_squared_distance(points, vertices, edges)
+        a = vertices[edge]
+        ab = np.diff(np.vstack([vertices, vertices[:1]]), axis=0)[edge]
+        lam = np.clip(np.einsum("ij,ij->i", foot - a, ab) / np.einsum("ij,ij->i", ab, ab), 0.0, 1.0)
+        step = 1.0 / (self.n_pieces * self.samples_per_piece)
+        t = self._dense_t[edge] + lam * step
+        t = t - np.floor(t) if self.closed else np.clip(t, 0.0, 1.0)
+        if self.degree <= 1:          # the sampling is the curve itself
+            return t, foot, np.sqrt(squared)
+        t, closest = self._refine(points, t, step)
+        return t, closest, np.linalg.norm(points - closest, axis=1)
+
+    def _refine(self, points, t, step):
+        """Safeguarded Newton on ``|C(t) - p|^2 / 2``; returns ``(t, C(t))``."""
+        out_t = t.copy()
+        out_c = np.empty_like(points)
+
+        def run(rows):
+            p, t0 = points[rows], t[rows]
+            best = t0.copy()
+            piece, u = self._locate(t0)
+            coef = self._coef[piece]
+            value = _horner(coef, u)
+            best_c = value
+            best_d = np.einsum("ij,ij->i", value - p, value - p)
+            cur = t0
+            scale = float(self.n_pieces)
+            for _ in range(NEWTON_STEPS if self.degree > 1 else 0):
+                value, d1, d2 = _horner_derivatives(coef, u)
+                diff = value - p
+                d1 *= scale
+                d2 *= scale * scale
+                speed = _dot(d1, d1)
+                hess = speed + _dot(diff, d2)
+                hess = np.where(hess > 0, hess, speed)
+                cur = np.clip(cur - _dot(diff, d1) / hess, t0 - 2 * step, t0 + 2 * step)
+                cur = cur - np.floor(cur) if self.closed else np.clip(cur, 0.0, 1.0)
+                piece, u = self._locate(cur)
+                coef = self._coef[piece]
+                value = _horner(coef, u)
+                diff = value - p
+                dist = _dot(diff, diff)
+                better = dist < best_d
+                best[better], best_d[better], best_c[better] = cur[better], dist[better], value[better]
+            out_t[rows], out_c[rows] = best, best_c
+
+        _map_chunks(run, points.shape[0])
+        return out_t, out_c
+
+    # -- frames --------------------------------------------------------------------------
+    def rotation_minimising_frames(self, normal=None, twist=None) -> "RotationMinimisingFrames":
+        """A rotation-minimising frame field along this curve (see `RotationMinimisingFrames`)."""
+        return RotationMinimisingFrames(self, normal=normal, twist=twist)
+
+    def frames(self, t) -> np.ndarray:
+        """Rotation-minimising frames at ``t``: ``(n, 3, 3)``, rows tangent, normal, binormal.
+
+        Uses a frame field built once per curve with the default initial
+        normal and no twist; build a `RotationMinimisingFrames` for others.
+        """
+        if self._frames is None:
+            self._frames = RotationMinimisingFrames(self)
+        return self._frames(t)
+
+    def _identity(self) -> dict:
+        return {"type": type(self).__name__, "closed": self.closed, "degree": self.degree,
+                "control_points": self.control_points.tolist()}
+
+    def with_control_points(self, control_points) -> "Curve":
+        """A curve of the same type and options through other control points."""
+        return self._like(control_points)
+
+    @abc.abstractmethod
+    def _like(self, control_points) -> "Curve":
+        ...
+
+    def __repr__(self):
+        return (f"{type(self).__name__}({self.control_points.shape[0]} points, closed={self.closed}, "
+                f"length={self.length:.6g})")
+
+
+def _check_distinct(points, closed, name):
+    step = np.diff(np.vstack([points, points[:1]]) if closed else points, axis=0)
+    extent = float(np.ptp(points, axis=0).max())
+    gap = np.linalg.norm(step, axis=1)
+    if extent == 0 or gap.max() == 0:
+        raise DegenerateError(f"`{name}` are all the same point: the curve has zero length")
+    bad = np.flatnonzero(gap <= COINCIDENT * extent)
+    if bad.size:
+        i = int(bad[0])
+        j = (i + 1) % points.shape[0]
+        raise DegenerateError(f"`{name}` has coincident consecutive points {i} and {j} ({points[i].tolist()})")
+    return extent
+
+
+def _curve_points(points, name, closed, minimum):
+    points = as_points(points, name)
+    if not isinstance(closed, (bool, np.bool_)):
+        raise InputError(f"`closed` must be True or False, got {closed!r}")
+    if points.shape[0] < minimum:
+        raise InputError(f"`{name}` must hold at least {minimum} points for a{' closed' if closed else 'n open'} "
+                         f"curve, got {points.shape[0]}")
+    return points, _check_distinct(points, bool(closed), name)
+
+
+class Polyline(Curve):
+    """A polyline through ``points``; vertex ``i`` sits at ``t = i / m`` (``m`` segments).
+
+    Parameters
+    ----------
+    points : (n, 3) float
+        Vertices, ``n >= 2`` (``n >= 3`` when closed), no two consecutive equal.
+    closed : bool
+        Join the last vertex to the first.
+
+    Notes
+    -----
+    The parameter is uniform per segment, not arc length (use
+    `t_from_arclength` for that), so moving vertices keeps ``t`` attached to
+    the same segment.  ``tangent`` is constant on each segment and takes the
+    value of the segment that starts at a vertex.
+
+    Examples
+    --------
+    >>> import lattices
+    >>> line = lattices.Polyline([[0, 0, 0], [1, 0, 0], [1, 1, 0]])
+    >>> line.evaluate([0.25, 0.75]).tolist(), round(line.length, 12)
+    ([[0.5, 0.0, 0.0], [1.0, 0.5, 0.0]], 2.0)
+    """
+
+    samples_per_piece = 1
+
+    def __init__(self, points, closed: bool = False):
+        self._points_name = "points"
+        points, extent = _curve_points(points, "points", closed, 3 if closed else 2)
+        self.closed = bool(closed)
+        self.control_points = _frozen(points)
+        ends = np.vstack([points, points[:1]]) if self.closed else points
+        coef = np.stack([ends[:-1], ends[1:] - ends[:-1]], axis=1)
+        self._setup(coef, extent)
+
+    def _like(self, control_points):
+        return Polyline(control_points, self.closed)
+
+
+class CatmullRom(Curve):
+    """A centripetal Catmull-Rom spline through ``points``.
+
+    Segment ``i`` runs from ``P_i`` to ``P_{i+1}`` for ``t`` in
+    ``[i/m, (i+1)/m]``; inside it the curve is the cubic with the
+    centripetal (alpha = 1/2) knot spacing ``t_{j+1} - t_j = |P_{j+1} - P_j|^(1/2)``,
+    written as the cubic Hermite segment with end derivatives (w.r.t. the
+    knot parameter)::
+
+        m_1 = (P_1 - P_0)/(t_1 - t_0) - (P_2 - P_0)/(t_2 - t_0) + (P_2 - P_1)/(t_2 - t_1)
+
+    and symmetrically ``m_2`` (Yuksel et al. 2011).  It has no cusps or
+    self-intersections within a segment.  Open curves use the phantom end
+    points ``2 P_0 - P_1`` and ``2 P_{n-1} - P_{n-2}``.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+        Points to interpolate, ``n >= 2`` (``n >= 3`` when closed).
+    closed : bool
+        A closed loop through all points.
+
+    References
+    ----------
+    .. [1] C. Yuksel, S. Schaefer, J. Keyser, "Parameterization and
+       applications of Catmull-Rom curves", Computer-Aided Design 43(7), 2011.
+
+    Examples
+    --------
+    >>> import lattices
+    >>> c = lattices.CatmullRom([[0, 0, 0], [1, 1, 0], [2, 0, 0]])
+    >>> c.evaluate([0.0, 0.5, 1.0]).tolist()
+    [[0.0, 0.0, 0.0], [1.0, 1.0, 0.0], [2.0, 0.0, 0.0]]
+    """
+
+    def __init__(self, points, closed: bool = False):
+        self._points_name = "points"
+        points, extent = _curve_points(points, "points", closed, 3 if closed else 2)
+        self.closed = bool(closed)
+        self.control_points = _frozen(points)
+        if self.closed:
+            ext = np.vstack([points[-1:], points, points[:2]])
+        else:
+            ext = np.vstack([2 * points[0] - points[1], points, 2 * points[-1] - points[-2]])
+        p0, p1, p2, p3 = ext[:-3], ext[1:-2], ext[2:-1], ext[3:]
+        d01, d12, d23 = (np.linalg.norm(b - a, axis=1) ** 0.5 for a, b in ((p0, p1), (p1, p2), (p2, p3)))
+        d01, d12, d23 = d01[:, None], d12[:, None], d23[:, None]
+        m1 = (p1 - p0) / d01 - (p2 - p0) / (d01 + d12) + (p2 - p1) / d12
+        m2 = (p2 - p1) / d12 - (p3 - p1) / (d12 + d23) + (p3 - p2) / d23
+        m1, m2 = m1 * d12, m2 * d12
+        # Hermite -> power basis in the local parameter u.
+        coef = np.stack([p1, m1, 3 * (p2 - p1) - 2 * m1 - m2, 2 * (p1 - p2) + m1 + m2], axis=1)
+        self._setup(coef, extent)
+
+    def _like(self, control_points):
+        return CatmullRom(control_points, self.closed)
+
+
+class BSplineCurve(Curve):
+    """A B-spline curve of ``degree`` with uniform knots.
+
+    Open curves use clamped (open uniform) knots, so they interpolate the
+    first and last control points; closed curves are periodic (uniform knots,
+    the first ``degree`` control points repeated).  Each knot span is one
+    piece of equal parameter length.
+
+    Parameters
+    ----------
+    control_points : (n, 3) float
+        Control polygon; ``n >= degree + 1``, no two consecutive equal.
+    degree : int
+        1 to 5.
+    closed : bool
+        A periodic closed curve.
+
+    References
+    ----------
+    .. [1] L. Piegl, W. Tiller, *The NURBS Book*, 2nd ed., Springer, 1997
+       (Cox-de Boor evaluation, algorithm A2.2).
+
+    Examples
+    --------
+    >>> import lattices
+    >>> c = lattices.BSplineCurve([[0, 0, 0], [1, 2, 0], [3, 2, 0], [4, 0, 0]])
+    >>> c.evaluate([0.0, 0.5, 1.0]).tolist()
+    [[0.0, 0.0, 0.0], [2.0, 1.5, 0.0], [4.0, 0.0, 0.0]]
+    """
+
+    def __init__(self, control_points, degree: int = 3, closed: bool = False):
+        self._points_name = "control_points"
+        if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)) or not 1 <= int(degree) <= 5:
+            raise InputError(f"`degree` must be an integer from 1 to 5, got {degree!r}")
+        p = int(degree)
+        points, extent = _curve_points(control_points, "control_points", closed, max(p + 1, 3 if closed else 2))
+        self.closed = bool(closed)
+        self.control_points = _frozen(points)
+        n = points.shape[0]
+        if self.closed:
+            knots = np.arange(n + 2 * p + 1, dtype=np.float64)
+            controls = np.vstack([points, points[:p]])
+            spans = np.arange(n) + p
+        else:
+            knots = clamped_knots(n, p)
+            controls = points
+            spans = np.arange(p, n)
+        # Power-basis coefficients of every span: the Taylor expansion at the span's
+        # start, c_k = h^k / k! * d^k C / dx^k (h the span width in knot units).
+        low, width = knots[spans], knots[spans + 1] - knots[spans]
+        coef = np.empty((spans.size, p + 1, 3))
+        factorial = 1.0
+        for k in range(p + 1):
+            factorial *= max(k, 1)
+            start, values = bspline_basis(knots, p, low, derivative=k, span=spans)
+            index = start[:, None] + np.arange(p + 1)
+            coef[:, k] = np.einsum("ij,ijk->ik", values, controls[index]) * (width ** k / factorial)[:, None]
+        self._setup(coef, extent)
+
+    def _like(self, control_points):
+        return BSplineCurve(control_points, self.degree, self.closed)
+
+
+def _rotate_about(vectors, axes, angle):
+    """Rotate ``vectors`` about unit ``axes`` (both (n, 3)) by ``angle`` (Rodrigues)."""
+    c, s = np.cos(angle)[:, None], np.sin(angle)[:, None]
+    dot = np.einsum("ij,ij->i", axes, vectors)[:, None]
+    return vectors * c + np.cross(axes, vectors) * s + axes * dot * (1 - c)
+
+
+def _twist_function(twist, name="twist"):
+    """``None``, a callable of ``t``, or (k,) angles at evenly spaced ``t`` (piecewise linear)."""
+    if twist is None or callable(twist):
+        return twist
+    values = as_array(twist, name).reshape(-1)
+    if values.size == 1:
+        return lambda t: np.full_like(t, values[0])
+    grid = np.linspace(0.0, 1.0, values.size)
+    return lambda t: np.interp(t, grid, values)
+
+
+class RotationMinimisingFrames:
+    """Rotation-minimising frames along a curve, by double reflection.
+
+    The frames are computed once at the curve's dense samples with the
+    double-reflection method of Wang et al. (2008), starting from
+    ``normal`` projected perpendicular to the first tangent.  At a parameter
+    ``t`` the frame is interpolated: the tangent is the curve's exact unit
+    tangent, the normal is the linear blend of the two neighbouring sample
+    normals made perpendicular to it and renormalised, and the binormal is
+    ``tangent x normal``.  On a closed curve the holonomy (the angle between
+    the transported and the initial normal after one loop) is removed by a
+    counter-rotation growing linearly with arc length, so the frames close up.
+    An optional ``twist`` profile then rotates normal and binormal about the
+    tangent by ``phi(t)``.
+
+    Parameters
+    ----------
+    curve : Curve
+    normal : (3,) float, optional
+        Initial normal direction at ``t = 0`` (not parallel to the tangent);
+        default: the coordinate axis least aligned with the tangent.
+    twist : callable or (k,) float, optional
+        Extra rotation ``phi`` in radians: a function of ``t``, or ``k``
+        angles at evenly spaced ``t`` in [0, 1] interpolated linearly.
+
+    Notes
+    -----
+    ``frames[n]`` rows are ``(tangent, normal, binormal)``: ``frames[n] @ v``
+    gives the frame coordinates of a world vector ``v``, and
+    ``frames[n].T @ c`` maps frame coordinates back.
+
+    References
+    ----------
+    .. [1] W. Wang, B. Juttler, D. Zheng, Y. Liu, "Computation of rotation
+       minimizing frames", ACM Transactions on Graphics 27(1), 2008.
+
+    Examples
+    --------
+    >>> import numpy as np, lattices
+    >>> line = lattices.Polyline([[0, 0, 0], [0, 0, 1]])
+    >>> line.frames([0.5]).round(12).tolist()
+    [[[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]]
+    """
+
+    def __init__(self, curve: Curve, normal=None, twist=None):
+        if not isinstance(curve, Curve):
+            raise InputError(f"`curve` must be a Curve, got {type(curve).__name__}")
+        self.curve = curve
+        t = curve._dense_t
+        x = curve._dense
+        tangents = curve.unit_tangent(t)
+        if normal is None:
+            normal = np.eye(3)[int(np.argmin(np.abs(tangents[0])))]
+        normal = as_array(normal, "normal", shape=(3,))
+        r = normal - np.dot(normal, tangents[0]) * tangents[0]
+        if np.linalg.norm(r) <= 1e-9 * max(np.linalg.norm(normal), 1e-300):
+            raise InputError(f"`normal` must not be parallel to the tangent at t = 0 {tangents[0].tolist()}, "
+                             f"got {normal.tolist()}")
+        normals = self._transport(x, tangents, r / np.linalg.norm(r))
+        angle = np.zeros(t.size)
+        if curve.closed:
+            # Transport once more across the closing interval to measure the holonomy.
+            back = self._transport(np.vstack([x[-1], x[0]]), np.vstack([tangents[-1], tangents[0]]), normals[-1])[-1]
+            binormal0 = np.cross(tangents[0], normals[0])
+            holonomy = np.arctan2(np.dot(back, binormal0), np.dot(back, normals[0]))
+            self._holonomy = float(holonomy)
+            angle = -holonomy * curve._dense_s[:-1] / curve.length
+        else:
+            self._holonomy = 0.0
+        normals = _rotate_about(normals, tangents, angle)
+        self._t = t
+        self._normals = _frozen(normals)
+        self._twist = _twist_function(twist)
+        if self._twist is not None:
+            check = np.asarray(self._twist(np.linspace(0, 1, 5)), dtype=np.float64)
+            if check.shape != (5,) or not np.isfinite(check).all():
+                raise InputError("`twist` must return one finite angle per parameter")
+
+    @staticmethod
+    def _transport(x, tangents, r0):
+        """Double reflection (Wang et al. 2008, algorithm 'double reflection')."""
+        n = x.shape[0]
+        normals = np.empty((n, 3))
+        normals[0] = r0
+        r = r0
+        for i in range(n - 1):
+            v1 = x[i + 1] - x[i]
+            c1 = v1 @ v1
+            if c1 <= 1e-300:
+                normals[i + 1] = r
+                continue
+            r_l = r - (2.0 / c1) * (v1 @ r) * v1
+            t_l = tangents[i] - (2.0 / c1) * (v1 @ tangents[i]) * v1
+            v2 = tangents[i + 1] - t_l
+            c2 = v2 @ v2
+            r = r_l if c2 <= 1e-300 else r_l - (2.0 / c2) * (v2 @ r_l) * v2
+            # Keep exactly perpendicular and unit (matters only for long chains).
+            r = r - (r @ tangents[i + 1]) * tangents[i + 1]
+            r = r / np.sqrt(r @ r)
+            normals[i + 1] = r
+        return normals
+
+    @property
+    def holonomy(self) -> float:
+        """Angle (radians) by which plain transport fails to close a closed curve (0 if open)."""
+        return self._holonomy
+
+    def _sample_index(self, t):
+        count = self._t.size - (0 if self.curve.closed else 1)
+        scaled = t * count
+        j = np.minimum(scaled.astype(np.int64), count - 1)
+        return j, scaled - j
+
+    def _assemble(self, t, tangent, j, f, twist=None, stack=True):
+        """Frames from unit tangents and sample positions ``(j, f)``.
+
+        Returns ``(n, 3, 3)`` rows (tangent, normal, binormal), or the
+        ``(normal, binormal)`` pair with ``stack=False``.
+        """
+        normals = self._normals
+        k = j + 1
+        if self.curve.closed:
+            k[k == normals.shape[0]] = 0
+        n = normals[j]
+        n += f[:, None] * (normals[k] - n)
+        n -= _dot(n, tangent)[:, None] * tangent
+        n /= np.sqrt(_dot(n, n))[:, None]
+        b = _cross(tangent, n)
+        twist = self._twist if twist is None else twist
+        if twist is not None:
+            phi = np.asarray(twist(t), dtype=np.float64)
+            c, s = np.cos(phi)[:, None], np.sin(phi)[:, None]
+            n, b = c * n + s * b, c * b - s * n
+        if not stack:
+            return n, b
+        return np.stack([tangent, n, b], axis=1)
+
+    def __call__(self, t) -> np.ndarray:
+        """Frames at ``t``, ``(n, 3, 3)`` with rows (tangent, normal, binormal)."""
+        t = self.curve._parameters(t)
+        return self._assemble(t, self.curve.unit_tangent(t), *self._sample_index(t))
+
+    frames = __call__
