@@ -25,7 +25,10 @@ that inverts goes through `invert`, which offers three strategies:
     and a Levenberg-Marquardt step ``(J^T J + lambda I) delta = -J^T G``
     where ``J`` is singular (collapsed faces, the axis of a cylindrical
     lattice) or where backtracking fails.  The parameters may leave the box
-    during the iterations; inside or outside is decided at the end.
+    during the iterations; inside or outside is decided at the end.  On a
+    Bezier volume, points that Newton leaves outside the box although they lie
+    in the control net's bounding box (Newton can converge to a root of the
+    extrapolated polynomial outside the box) are retried by subdivision.
 ``"subdivision"``
     Recursive de Casteljau splitting of a Bezier volume into ``8^depth``
     sub-volumes, discarding those whose control-net bounding box does not
@@ -535,15 +538,19 @@ def _newton(volume, points, params, tol_abs, max_iter):
     return params, converged, iterations
 
 
-def _classify(volume, points, params, converged, tol_abs, boundary):
+def _classify(volume, points, params, converged, tol_abs, boundary, residual=None):
     """Inside/outside, clamping onto the box where that keeps the residual small."""
     bounds = np.asarray(volume.bounds, dtype=np.float64)
     lo, hi = bounds[:, 0], bounds[:, 1]
     slack = boundary * (hi - lo)
     within = np.all((params >= lo - slack) & (params <= hi + slack), axis=1)
     clamped = np.clip(params, lo, hi)
-    residual = np.linalg.norm(volume.evaluate(params) - points, axis=1)
-    clamped_res = np.linalg.norm(volume.evaluate(clamped) - points, axis=1)
+    if residual is None:
+        residual = np.linalg.norm(volume.evaluate(params) - points, axis=1)
+    clamped_res = residual.copy()
+    moved = np.flatnonzero(converged & np.any(clamped != params, axis=1))
+    if moved.size:
+        clamped_res[moved] = np.linalg.norm(volume.evaluate(clamped[moved]) - points[moved], axis=1)
     inside = converged & (within | (clamped_res <= tol_abs))
     out_params = np.where(inside[:, None], clamped, params)
     out_res = np.where(inside, clamped_res, residual)
@@ -765,8 +772,9 @@ def invert(volume, points, method: str = "newton", tol: float = 1e-10, max_iter:
         chunk = points[sl]
         if method == "projection":
             p = _projection(volume, frame, chunk)
-            conv = np.linalg.norm(volume.evaluate(p) - chunk, axis=1) <= tol_abs
-            p, res, ins = _classify(volume, chunk, p, conv, tol_abs, boundary)
+            res = np.linalg.norm(volume.evaluate(p) - chunk, axis=1)
+            conv = res <= tol_abs
+            p, res, ins = _classify(volume, chunk, p, conv, tol_abs, boundary, res)
             params[sl], converged[sl], residual[sl], inside[sl] = p, conv, res, ins
         elif method == "newton":
             p, conv, its = _newton(volume, chunk, _starts(volume, frame, chunk, start, grid), tol_abs, max_iter)

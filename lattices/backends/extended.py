@@ -559,7 +559,9 @@ class Extended(LinearDeformer):
         LinearBinding
             With arrays ``cell`` (n,) int (-1 outside every cell), ``params``
             (n, 3), ``converged`` (n,), ``residual`` (n,) and ``iterations``
-            (n,): the per-point inversion report.  For points outside, these
+            (n,; Newton iterations spent over all candidate cells): the
+            per-point inversion report.  With ``method="newton"``, points that
+            no cell took are tried again by subdivision in their candidate cells.  For points outside, these
             describe the best attempt (smallest residual); a point no cell's box
             holds has ``converged`` False and ``residual`` its distance to the
             nearest box.
@@ -578,23 +580,30 @@ class Extended(LinearDeformer):
         attempted = np.zeros(n, dtype=bool)
         gap = np.full(n, np.inf)
         margin = MERGE * self.size
-        for c, volume in enumerate(self._volumes):
-            low, high = self._boxes[c]
-            gap = np.minimum(gap, np.linalg.norm(np.maximum(np.maximum(low - points, points - high), 0), axis=1))
-            rows = np.flatnonzero(np.all((points >= low - margin) & (points <= high + margin), axis=1))
-            rows = rows[~inside[rows]]
-            if rows.size == 0:
-                continue
-            result = invert(volume, points[rows], method, self.tol, self.max_iter)
-            better = (result.inside | (result.residual < residual[rows])) & ~inside[rows]
-            take = rows[better]
-            cell[take] = np.where(result.inside[better], c, -1)
-            params[take] = result.params[better]
-            converged[take] = result.converged[better]
-            residual[take] = result.residual[better]
-            iterations[take] = result.iterations[better]
-            inside[take] = result.inside[better]
-            attempted[rows] = True
+        # Newton first in every candidate cell; only the points no cell took get
+        # the subdivision fallback (a point outside a cell but inside its box
+        # would otherwise be subdivided in every such cell).
+        passes = [(method, False)] + ([("subdivision", True)] if method == "newton" else [])
+        for pass_method, retry in passes:
+            for c, volume in enumerate(self._volumes):
+                low, high = self._boxes[c]
+                if not retry:
+                    gap = np.minimum(gap, np.linalg.norm(np.maximum(np.maximum(low - points, points - high), 0),
+                                                         axis=1))
+                rows = np.flatnonzero(np.all((points >= low - margin) & (points <= high + margin), axis=1))
+                rows = rows[~inside[rows]]
+                if rows.size == 0:
+                    continue
+                result = invert(volume, points[rows], pass_method, self.tol, self.max_iter, fallback=False)
+                better = result.inside | ((not retry) & (result.residual < residual[rows]))
+                take = rows[better]
+                cell[take] = np.where(result.inside[better], c, -1)
+                params[take] = result.params[better]
+                converged[take] = result.converged[better]
+                residual[take] = result.residual[better]
+                iterations[rows] += result.iterations
+                inside[take] = result.inside[better]
+                attempted[rows] = True
         residual[~attempted] = gap[~attempted]
         weights = self._weights(cell, params, inside)
         arrays = {"cell": cell, "params": params, "converged": converged, "residual": residual,

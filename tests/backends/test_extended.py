@@ -106,6 +106,20 @@ def test_edited_round_trip_identity_and_affine_precision(method):
     np.testing.assert_array_equal(moved[-1], points[-1])
 
 
+def test_strongly_bent_cell_binds_by_newton_with_fallback():
+    g = np.stack(np.meshgrid(*[np.linspace(0.0, 1.0, 4)] * 3, indexing="ij"), axis=-1)
+    theta = (g[..., 0] - 0.5) * 3.5                      # a 200 degree arc
+    radius = 1.0 + 0.6 * g[..., 2]
+    net = np.stack([radius * np.sin(theta), g[..., 1], radius * np.cos(theta)], axis=-1)
+    lat = Extended.from_cells(net.reshape(-1, 3), np.arange(64).reshape(1, 4, 4, 4))
+    params = np.random.default_rng(13).uniform(0, 1, (4000, 3))
+    points = lat.volumes[0].evaluate(params)
+    for method in ("newton", "subdivision"):
+        b = lat.bind(points, method=method)
+        assert b.inside.all(), method
+        np.testing.assert_allclose(b.params, params, atol=ROUND_TRIP)
+
+
 def test_binding_report_and_weights():
     _, lat = bent()
     points = np.vstack([lat.volumes[0].evaluate(np.random.default_rng(3).uniform(0, 1, (200, 3))),
