@@ -9,14 +9,34 @@ thread scheduling.
 
 from __future__ import annotations
 
+from contextlib import contextmanager
+
 import numba as nb
 import numpy as np
 from numba import prange
 
-__all__ = ["BLOCK", "add_contraction_2d", "add_contraction_3d", "blocks_of_cells"]
+__all__ = ["BLOCK", "SERIAL_BLOCKS", "add_contraction_2d", "add_contraction_3d", "blocks_of_cells",
+           "bernstein_rows", "bspline_rows", "counting_order", "serial_below"]
 
 #: Rows per block: small enough that a block's accumulators stay in L1 cache.
 BLOCK = 256
+#: Below this many blocks a kernel runs on one thread: waking the pool costs
+#: more than it saves, and much more when the other cores are busy.
+SERIAL_BLOCKS = 64
+
+
+@contextmanager
+def serial_below(blocks: int, threshold: int):
+    """Run the enclosed kernel call on one thread when ``blocks < threshold``."""
+    if blocks >= threshold or nb.get_num_threads() == 1:
+        yield
+        return
+    previous = nb.get_num_threads()
+    nb.set_num_threads(1)
+    try:
+        yield
+    finally:
+        nb.set_num_threads(previous)
 
 
 def blocks_of_cells(cell_offset: np.ndarray, cell_start: np.ndarray, cells: np.ndarray):

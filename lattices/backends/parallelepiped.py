@@ -37,8 +37,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.special import comb
 
-from .._kernels import (add_contraction_2d, add_contraction_3d, bernstein_rows, blocks_of_cells, bspline_rows,
-                        counting_order)
+from .._kernels import (SERIAL_BLOCKS, add_contraction_2d, add_contraction_3d, bernstein_rows, blocks_of_cells,
+                        bspline_rows, counting_order, serial_below)
 from ..core import LinearBinding, LinearDeformer
 from ..errors import DegenerateError, InputError, as_array, as_points, as_positive, as_shape, check_choice
 from ..geometry.bases import bernstein, bspline_basis, cardinal_knots, clamped_knots, find_span, greville
@@ -422,7 +422,8 @@ class Parallelepiped(LinearDeformer):
         rows = binding.index if rows is None else rows
         weight = binding.fade if fade and "fade" in binding.arrays else np.zeros(0)
         kernel = add_contraction_3d if self.dim == 3 else add_contraction_2d
-        kernel(*values, first, last, start, grid, rows, weight, out)
+        with serial_below(first.size, SERIAL_BLOCKS):
+            kernel(*values, first, last, start, grid, rows, weight, out)
         return out
 
     def _deform(self, binding, pose):
