@@ -195,9 +195,10 @@ def test_cylinder_axis_binds(cylinder, method):
 def test_cylinder_surface_points_bind(cylinder):
     # Points on the lateral surface, the top and the bottom of the lattice itself.
     rng = np.random.default_rng(6)
-    params = rng.uniform(0, 1, (400, 3))
+    params = rng.uniform(0, 1, (600, 3))
     params[:200, 0] = 1.0
-    params[200:, 2] = rng.integers(0, 2, 200)
+    params[200:400, 2] = rng.integers(0, 2, 200)
+    params[400:, 1] = rng.integers(0, 2, 200)          # exactly on the angular seams
     points = np.vstack([volume.evaluate(params) for volume in cylinder.volumes])
     b = cylinder.bind(points)
     assert b.inside.all()
