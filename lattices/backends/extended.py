@@ -54,7 +54,7 @@ from ..core import CHUNK, LinearBinding, LinearDeformer, chunks
 from ..errors import DegenerateError, InputError, as_array, as_points, as_positive, as_shape, check_choice
 from ..geometry.bases import bernstein
 from ..inversion import METHODS, BezierVolume, invert
-from . import register
+from . import padded_box, register
 from .parallelepiped import Parallelepiped
 
 __all__ = ["Extended", "CONTINUITY"]
@@ -323,17 +323,8 @@ class Extended(LinearDeformer):
         **options
             ``degree``, ``continuity``, ``tol``, ``max_iter``.
         """
-        points = as_points(points, "points", dim=3)
-        padding = as_positive(padding, "padding", allow_zero=True)
+        points, low, extent = padded_box(points, padding)
         degree = _count(options.pop("degree", 3), "degree", 1)
-        low, high = points.min(axis=0), points.max(axis=0)
-        extent = high - low
-        biggest = float(extent.max())
-        if biggest == 0:
-            biggest = max(1.0, float(np.abs(low).max()))
-        extent = np.maximum(extent, 1e-3 * biggest)
-        low = low - padding * biggest
-        extent = extent + 2 * padding * biggest
         if cells is None:
             if controls is None:
                 cells = (1, 1, 1)

@@ -42,7 +42,7 @@ from .._kernels import (SERIAL_BLOCKS, add_contraction_2d, add_contraction_3d, b
 from ..core import LinearBinding, LinearDeformer
 from ..errors import DegenerateError, InputError, as_array, as_points, as_positive, as_shape, check_choice
 from ..geometry.bases import bernstein, bspline_basis, cardinal_knots, clamped_knots, find_span, greville
-from . import register
+from . import padded_box, register
 
 __all__ = ["Parallelepiped", "TensorBinding"]
 
@@ -259,17 +259,8 @@ class Parallelepiped(LinearDeformer):
         **options
             ``basis``, ``degree``, ``knots``, ``outside``, ``falloff``.
         """
-        points = as_points(points, "points", dim=None)
+        points, low, extent = padded_box(points, padding, dim=None)
         dim = points.shape[1]
-        padding = as_positive(padding, "padding", allow_zero=True)
-        low, high = points.min(axis=0), points.max(axis=0)
-        extent = high - low
-        biggest = float(extent.max())
-        if biggest == 0:
-            biggest = max(1.0, float(np.abs(low).max()))
-        extent = np.maximum(extent, 1e-3 * biggest)
-        low = low - padding * biggest
-        extent = extent + 2 * padding * biggest
         basis = options.get("basis", "bernstein")
         degree = options.get("degree")
         degrees = np.broadcast_to(np.asarray(3 if degree is None else degree), (dim,)) if basis == "bspline" else None
