@@ -84,9 +84,10 @@ def _lattice(basis: str, controls: int) -> lt.Parallelepiped:
     return lt.Parallelepiped(np.zeros(3), np.eye(3), (max(controls, 4),) * 3, basis="bspline", degree=3)
 
 
-def lattice_rows(quick: bool) -> list[dict]:
+def lattice_rows(quick: bool, sizes=None, runs=None) -> list[dict]:
     rng = np.random.default_rng(0)
-    sizes = (10**4, 10**5) if quick else (10**4, 10**5, 10**6)
+    sizes = sizes or ((10**4, 10**5) if quick else (10**4, 10**5, 10**6))
+    fixed_runs = runs
     rows = []
     for basis in ("bernstein", "bspline"):
         for controls in (3, 5, 8):
@@ -95,7 +96,7 @@ def lattice_rows(quick: bool) -> list[dict]:
             lattice.deform(lattice.bind(rng.random((10, 3))), pose)      # compile the kernel once
             for n in sizes:
                 points = rng.random((n, 3))
-                runs = 3 if quick else (5 if n >= 10**6 else 9)
+                runs = fixed_runs or (3 if quick else (5 if n >= 10**6 else 9))
                 tracemalloc.start()
                 binding = lattice.bind(points)
                 peak = tracemalloc.get_traced_memory()[1]
@@ -110,7 +111,7 @@ def lattice_rows(quick: bool) -> list[dict]:
                            binding_bytes_per_point=binding.nbytes / n, peak_bind_bytes_per_point=peak / n,
                            target_ms=TARGETS_MS.get((basis, controls, n)))
                 if basis == "bernstein" and n <= (10**5 if quick else 10**6):
-                    naive_runs = 3 if n >= 10**6 else runs
+                    naive_runs = min(runs, 3) if n >= 10**6 else runs
                     row["naive_ms"] = median_time(
                         lambda: naive_ffd(points, lattice.origin, lattice.axes, lattice.shape, pose), naive_runs)
                     reference = naive_ffd(points[:1000], lattice.origin, lattice.axes, lattice.shape, pose)
@@ -210,9 +211,11 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true", help="small sizes and few runs")
     parser.add_argument("--out", type=Path, default=ROOT / "research" / "performance.md")
     parser.add_argument("--skip-sections", action="store_true", help="only the lattice tables")
+    parser.add_argument("--sizes", type=int, nargs="+", help="point counts (default 10^4..10^6; --quick: 10^4, 10^5)")
+    parser.add_argument("--runs", type=int, help="timing runs per case (default: 9, 5 at 10^6; --quick: 3)")
     args = parser.parse_args(argv)
-    rows = lattice_rows(args.quick)
-    huge = None if args.quick else huge_row()
+    rows = lattice_rows(args.quick, args.sizes, args.runs)
+    huge = None if args.quick or args.sizes else huge_row()
     sections = {}
     if not args.skip_sections:
         sys.path.insert(0, str(Path(__file__).resolve().parent))

@@ -117,6 +117,17 @@ def test_bernstein_agrees_with_the_textbook_sum_on_a_sheared_lattice():
     np.testing.assert_allclose(lattice(points, pose), _naive_bernstein(lattice, points, pose), atol=1e-12)
 
 
+@pytest.mark.parametrize("dim", [2, 3])
+def test_a_single_span_clamped_bspline_is_the_bernstein_lattice(dim):
+    """Clamped knots with no interior knot give the Bernstein basis of that degree."""
+    shape = (4, 3, 5)[:dim]
+    bspline = _lattice(dim, shape=shape, basis="bspline", degree=tuple(s - 1 for s in shape))
+    bernstein = _lattice(dim, shape=shape)
+    points = _points(bernstein, margin=0.1)
+    pose = _random_pose(bernstein)
+    np.testing.assert_allclose(bspline(points, pose), bernstein(points, pose), atol=ROUND_OFF)
+
+
 @pytest.mark.parametrize("knots", ["clamped", "uniform"])
 @pytest.mark.parametrize("degree", [1, 2, 3, 5])
 def test_bspline_weights_agree_with_scipy(knots, degree):
