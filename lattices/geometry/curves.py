@@ -44,8 +44,12 @@ __all__ = ["Curve", "Polyline", "CatmullRom", "BSplineCurve", "RotationMinimisin
 COINCIDENT = 1e-12
 #: Parameters this far outside [0, 1] still count as on an open curve.
 PARAMETER_TOLERANCE = 1e-12
-#: Newton steps of `Curve.closest` after the polyline search.
-NEWTON_STEPS = 4
+#: Most Newton steps of `Curve.closest` after the polyline search.
+NEWTON_STEPS = 12
+#: Newton stops for a point once its step is below this fraction of a sample gap.
+CONVERGED = 1e-12
+#: Samples per curve piece on which rotation-minimising frames are transported.
+FRAME_SAMPLES = 16
 #: Gauss-Legendre nodes per sample interval for arc length.
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(5)
 
@@ -259,9 +263,13 @@ class Curve(abc.ABC):
         A dense polyline sampling of the curve (``samples_per_piece`` per piece)
         is searched with libigl's AABB tree (``igl.point_mesh_squared_distance``
         with the sample edges as elements), and the parameter is refined by
-        safeguarded Newton steps on ``f(t) = |C(t) - p|^2 / 2`` (kept within two
-        sample intervals, clamped to [0, 1] on open curves, wrapped on closed
-        ones; a step that does not lower the distance is refused).
+        safeguarded Newton steps on ``f(t) = |C(t) - p|^2 / 2`` (kept within one
+        piece of the start, clamped to [0, 1] on open curves, wrapped on closed
+        ones; a step that does not lower the distance is refused).  Within
+        the curve's radius of curvature the closest point is unique and this
+        finds it; farther away (near the medial set) the distance has near
+        ties, and the answer is the local minimum on the branch the sampling
+        picked, within the sampling's chord error of the global one.
 
         Parameters
         ----------
@@ -311,32 +319,40 @@ class Curve(abc.ABC):
 
         def run(rows):
             p, t0 = points[rows], t[rows]
-            best = t0.copy()
             piece, u = self._locate(t0)
-            coef = self._coef[piece]
-            value = _horner(coef, u)
-            best_c = value
-            best_d = np.einsum("ij,ij->i", value - p, value - p)
-            cur = t0
+            value = _horner(self._coef[piece], u)
+            best, best_c = t0.copy(), value
+            best_d = _dot(value - p, value - p)
+            active = np.arange(t0.size)
+            cur = t0.copy()
             scale = float(self.n_pieces)
+            window = max(2 * step, 1.0 / self.n_pieces)
             for _ in range(NEWTON_STEPS if self.degree > 1 else 0):
-                value, d1, d2 = _horner_derivatives(coef, u)
-                diff = value - p
+                q, start = p[active], t0[active]
+                now = cur[active]
+                piece, u = self._locate(now - np.floor(now) if self.closed else now)
+                value, d1, d2 = _horner_derivatives(self._coef[piece], u)
+                diff = value - q
                 d1 *= scale
                 d2 *= scale * scale
                 speed = _dot(d1, d1)
                 hess = speed + _dot(diff, d2)
                 hess = np.where(hess > 0, hess, speed)
-                cur = np.clip(cur - _dot(diff, d1) / hess, t0 - 2 * step, t0 + 2 * step)
-                cur = cur - np.floor(cur) if self.closed else np.clip(cur, 0.0, 1.0)
-                piece, u = self._locate(cur)
-                coef = self._coef[piece]
-                value = _horner(coef, u)
-                diff = value - p
-                dist = _dot(diff, diff)
-                better = dist < best_d
-                best[better], best_d[better], best_c[better] = cur[better], dist[better], value[better]
-            out_t[rows], out_c[rows] = best, best_c
+                # `cur` stays unwrapped (within one piece of t0); it is wrapped to evaluate.
+                new = np.clip(now - _dot(diff, d1) / hess, start - window, start + window)
+                if not self.closed:
+                    new = np.clip(new, 0.0, 1.0)
+                cur[active] = new
+                piece, u = self._locate(new - np.floor(new) if self.closed else new)
+                value = _horner(self._coef[piece], u)
+                dist = _dot(value - q, value - q)
+                better = dist < best_d[active]
+                rows_better = active[better]
+                best[rows_better], best_d[rows_better], best_c[rows_better] = new[better], dist[better], value[better]
+                active = active[np.abs(new - now) > CONVERGED * step]
+                if not active.size:
+                    break
+            out_t[rows], out_c[rows] = (best - np.floor(best) if self.closed else best), best_c
 
         _map_chunks(run, points.shape[0])
         return out_t, out_c
@@ -565,6 +581,13 @@ def _rotate_about(vectors, axes, angle):
     return vectors * c + np.cross(axes, vectors) * s + axes * dot * (1 - c)
 
 
+def _carry(vectors, a, b):
+    """Rotate ``vectors`` by the smallest rotations taking unit ``a`` to unit ``b`` (rows)."""
+    k = _cross(a, b)
+    c = _dot(a, b)
+    return c[:, None] * vectors + _cross(k, vectors) + (_dot(k, vectors) / (1.0 + c))[:, None] * k
+
+
 def _twist_function(twist, name="twist"):
     """``None``, a callable of ``t``, or (k,) angles at evenly spaced ``t`` (piecewise linear)."""
     if twist is None or callable(twist):
@@ -579,13 +602,15 @@ def _twist_function(twist, name="twist"):
 class RotationMinimisingFrames:
     """Rotation-minimising frames along a curve, by double reflection.
 
-    The frames are computed once at the curve's dense samples with the
+    The frames are computed once at 16 samples per curve piece with the
     double-reflection method of Wang et al. (2008), starting from
     ``normal`` projected perpendicular to the first tangent.  At a parameter
     ``t`` the frame is interpolated: the tangent is the curve's exact unit
-    tangent, the normal is the linear blend of the two neighbouring sample
-    normals made perpendicular to it and renormalised, and the binormal is
-    ``tangent x normal``.  On a closed curve the holonomy (the angle between
+    tangent; the normal is the previous sample's normal carried by the
+    smallest rotation from that sample's tangent to this one, then turned
+    about the tangent by the fraction of the gap times the residual angle to
+    the next sample's normal (continuous, and exact at the samples); the
+    binormal is ``tangent x normal``.  On a closed curve the holonomy (the angle between
     the transported and the initial normal after one loop) is removed by a
     counter-rotation growing linearly with arc length, so the frames close up.
     An optional ``twist`` profile then rotates normal and binormal about the
@@ -624,8 +649,9 @@ class RotationMinimisingFrames:
         if not isinstance(curve, Curve):
             raise InputError(f"`curve` must be a Curve, got {type(curve).__name__}")
         self.curve = curve
-        t = curve._dense_t
-        x = curve._dense
+        count = curve.n_pieces * FRAME_SAMPLES
+        t = np.arange(count + (0 if curve.closed else 1)) / count
+        x = curve.evaluate(t)
         tangents = curve.unit_tangent(t)
         if normal is None:
             normal = np.eye(3)[int(np.argmin(np.abs(tangents[0])))]
@@ -642,12 +668,19 @@ class RotationMinimisingFrames:
             binormal0 = np.cross(tangents[0], normals[0])
             holonomy = np.arctan2(np.dot(back, binormal0), np.dot(back, normals[0]))
             self._holonomy = float(holonomy)
-            angle = -holonomy * curve._dense_s[:-1] / curve.length
+            angle = -holonomy * curve.arclength(t) / curve.length
         else:
             self._holonomy = 0.0
         normals = _rotate_about(normals, tangents, angle)
         self._t = t
         self._normals = _frozen(normals)
+        self._tangents = _frozen(tangents)
+        # Angle, about the next tangent, between the next sample normal and this one carried
+        # there by the smallest rotation: interpolation spreads it linearly over the gap.
+        nxt = np.r_[np.arange(1, t.size), 0] if curve.closed else np.r_[np.arange(1, t.size), t.size - 1]
+        carried = _carry(normals, tangents, tangents[nxt])
+        self._residual = _frozen(np.arctan2(_dot(_cross(tangents[nxt], carried), normals[nxt]),
+                                            _dot(carried, normals[nxt])))
         self._twist = _twist_function(twist)
         if self._twist is not None:
             check = np.asarray(self._twist(np.linspace(0, 1, 5)), dtype=np.float64)
@@ -695,12 +728,10 @@ class RotationMinimisingFrames:
         Returns ``(n, 3, 3)`` rows (tangent, normal, binormal), or the
         ``(normal, binormal)`` pair with ``stack=False``.
         """
-        normals = self._normals
-        k = j + 1
-        if self.curve.closed:
-            k[k == normals.shape[0]] = 0
-        n = normals[j]
-        n += f[:, None] * (normals[k] - n)
+        n = _carry(self._normals[j], self._tangents[j], tangent)
+        alpha = f * self._residual[j]
+        c, s = np.cos(alpha)[:, None], np.sin(alpha)[:, None]
+        n = c * n + s * _cross(tangent, n)
         n -= _dot(n, tangent)[:, None] * tangent
         n /= np.sqrt(_dot(n, n))[:, None]
         b = _cross(tangent, n)

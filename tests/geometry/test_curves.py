@@ -1,0 +1,266 @@
+"""Curves: evaluation, tangents, arc length, closest points and rotation-minimising frames."""
+
+import numpy as np
+import pytest
+from scipy.interpolate import BSpline
+from scipy.spatial import cKDTree
+
+import lattices
+from lattices.geometry.bases import clamped_knots
+
+EXACT = 1e-12
+FD_STEP = 1e-6
+
+
+def rng(seed=0):
+    return np.random.default_rng(seed)
+
+
+def helix(n=12, turns=1.0):
+    s = np.linspace(0, 1, n)
+    return np.c_[np.cos(2 * np.pi * turns * s), np.sin(2 * np.pi * turns * s), 1.5 * s]
+
+
+def ring(n=9):
+    a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    return np.c_[np.cos(a), np.sin(a), 0.3 * np.sin(2 * a)]
+
+
+def curves():
+    return [
+        lattices.Polyline(helix()),
+        lattices.Polyline(ring(), closed=True),
+        lattices.CatmullRom(helix()),
+        lattices.CatmullRom(ring(), closed=True),
+        lattices.BSplineCurve(helix(), degree=3),
+        lattices.BSplineCurve(helix(), degree=2),
+        lattices.BSplineCurve(ring(), degree=3, closed=True),
+    ]
+
+
+IDS = ["polyline", "polyline-closed", "catmull-rom", "catmull-rom-closed", "bspline3", "bspline2",
+       "bspline-closed"]
+SMOOTH = [c for c in curves() if not isinstance(c, lattices.Polyline)]
+SMOOTH_IDS = [i for i in IDS if not i.startswith("polyline")]
+
+
+def test_bspline_matches_scipy():
+    points = rng(1).normal(size=(8, 3))
+    t = np.linspace(0, 1, 301)
+    for degree in (1, 2, 3, 4):
+        curve = lattices.BSplineCurve(points, degree)
+        reference = BSpline(clamped_knots(8, degree), points, degree)
+        np.testing.assert_allclose(curve.evaluate(t), reference(t), atol=1e-12)
+        np.testing.assert_allclose(curve.tangent(t), reference.derivative()(t), atol=1e-10)
+    closed = lattices.BSplineCurve(points, 3, closed=True)
+    periodic = BSpline(np.arange(8 + 7, dtype=float), np.vstack([points, points[:3]]), 3)
+    np.testing.assert_allclose(closed.evaluate(t), periodic(3 + 8 * t), atol=1e-12)
+
+
+def test_polyline_and_catmull_rom_interpolate_their_points():
+    points = helix(7)
+    params = np.arange(7) / 6
+    np.testing.assert_allclose(lattices.Polyline(points).evaluate(params), points, atol=EXACT)
+    np.testing.assert_allclose(lattices.CatmullRom(points).evaluate(params), points, atol=1e-12)
+    loop = ring(6)
+    np.testing.assert_allclose(lattices.CatmullRom(loop, closed=True).evaluate(np.arange(6) / 6), loop, atol=1e-12)
+
+
+def test_catmull_rom_is_centripetal():
+    """Against the Barry-Goldman pyramid with alpha = 1/2, written out here."""
+    p = rng(2).normal(size=(4, 3))
+    knots = np.r_[0, np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1) ** 0.5)]
+    curve = lattices.CatmullRom(p)
+    u = np.linspace(0, 1, 11)
+    tau = knots[1] + u * (knots[2] - knots[1])
+
+    def lerp(a, b, ta, tb):
+        return ((tb - tau)[:, None] * a + (tau - ta)[:, None] * b) / (tb - ta)
+
+    a1, a2, a3 = (lerp(p[i], p[i + 1], knots[i], knots[i + 1]) for i in range(3))
+    b1, b2 = lerp(a1, a2, knots[0], knots[2]), lerp(a2, a3, knots[1], knots[3])
+    expected = lerp(b1, b2, knots[1], knots[2])
+    np.testing.assert_allclose(curve.evaluate((1 + u) / 3), expected, atol=1e-12)
+
+
+@pytest.mark.parametrize("curve", SMOOTH, ids=SMOOTH_IDS)
+def test_tangent_matches_finite_differences(curve):
+    t = np.linspace(0.01, 0.99, 57)
+    fd = (curve.evaluate(t + FD_STEP) - curve.evaluate(t - FD_STEP)) / (2 * FD_STEP)
+    np.testing.assert_allclose(curve.tangent(t), fd, atol=1e-6 * np.abs(fd).max())
+    unit = curve.unit_tangent(t)
+    np.testing.assert_allclose(np.linalg.norm(unit, axis=1), 1, atol=EXACT)
+
+
+def test_polyline_tangent_is_the_segment():
+    points = helix(5)
+    line = lattices.Polyline(points)
+    t = (np.arange(4) + 0.5) / 4
+    np.testing.assert_allclose(line.tangent(t), 4 * np.diff(points, axis=0), atol=EXACT)
+
+
+@pytest.mark.parametrize("curve", curves(), ids=IDS)
+def test_length_and_arclength_inverse(curve):
+    dense = curve.evaluate(np.linspace(0, 1, curve.n_pieces * 20000 + 1))   # hits every vertex
+    chord_length = np.linalg.norm(np.diff(dense, axis=0), axis=1).sum()
+    assert abs(curve.length - chord_length) < 1e-6 * curve.length
+    s = np.linspace(0, curve.length, 37)
+    if curve.closed:                       # arclength wraps: C(1) is C(0)
+        s = s[:-1]
+    t = curve.t_from_arclength(s)
+    np.testing.assert_allclose(curve.arclength(t), s, atol=1e-10 * curve.length)
+    assert np.all(np.diff(t) > 0)
+
+
+def near(curve, n, spread, seed):
+    """Points within ``spread`` of the curve (below its radius of curvature, so the closest point is unique)."""
+    base = curve.evaluate(rng(seed).uniform(0, 1, n))
+    offset = rng(seed + 1).normal(size=(n, 3))
+    offset *= (spread * rng(seed + 2).uniform(0, 1, n) / np.linalg.norm(offset, axis=1))[:, None]
+    return base + offset
+
+
+@pytest.mark.parametrize("curve", curves(), ids=IDS)
+def test_closest_never_worse_than_dense_sampling(curve):
+    points = near(curve, 2000, 0.4, 3)
+    t, foot, distance = curve.closest(points)
+    brute, _ = cKDTree(curve.evaluate(np.linspace(0, 1, 100001))).query(points)
+    assert np.all(distance <= brute + 1e-12)
+    np.testing.assert_allclose(foot, curve.evaluate(t), atol=1e-12)
+    np.testing.assert_allclose(distance, np.linalg.norm(points - foot, axis=1), atol=1e-12)
+    assert t.min() >= 0 and t.max() <= 1
+
+
+@pytest.mark.parametrize("curve", SMOOTH, ids=SMOOTH_IDS)
+def test_closest_is_stationary(curve):
+    points = near(curve, 500, 0.4, 4)
+    t, foot, _ = curve.closest(points)
+    interior = (t > 1e-9) & (t < 1 - 1e-9) if not curve.closed else np.ones(t.size, bool)
+    unit = curve.unit_tangent(t)
+    residual = np.einsum("ij,ij->i", points - foot, unit)
+    assert np.abs(residual[interior]).max() < 1e-8
+
+
+def test_closest_on_points_of_the_curve_returns_them():
+    curve = lattices.BSplineCurve(helix())
+    t = rng(5).uniform(0, 1, 100)
+    on = curve.evaluate(t)
+    t2, foot, distance = curve.closest(on)
+    assert distance.max() < 1e-9
+    np.testing.assert_allclose(t2, t, atol=1e-8)
+
+
+@pytest.mark.parametrize("curve", curves(), ids=IDS)
+def test_frames_are_orthonormal_and_right_handed(curve):
+    t = rng(6).uniform(0, 1, 300)
+    frames = curve.frames(t)
+    np.testing.assert_allclose(frames @ frames.transpose(0, 2, 1), np.broadcast_to(np.eye(3), (300, 3, 3)), atol=1e-12)
+    np.testing.assert_allclose(np.linalg.det(frames), 1.0, atol=1e-12)
+    np.testing.assert_allclose(frames[:, 0], curve.unit_tangent(t), atol=1e-12)
+
+
+@pytest.mark.parametrize("curve", SMOOTH, ids=SMOOTH_IDS)
+def test_frames_are_rotation_minimising(curve):
+    t = np.linspace(0.05, 0.95, 61)
+    h = 1e-5
+    frames = curve.frames(t)
+    dn = (curve.frames(t + h)[:, 1] - curve.frames(t - h)[:, 1]) / (2 * h)
+    speed = np.linalg.norm(curve.tangent(t), axis=1)
+    # Twist rate about the tangent, per unit arc length: dN/ds . B.
+    twist = np.einsum("ij,ij->i", dn, frames[:, 2]) / speed
+    curvature = np.linalg.norm(np.cross(curve.tangent(t), curve.evaluate(t, 2)), axis=1) / speed ** 3
+    assert np.abs(twist).max() < 2e-3 * max(1.0, curvature.max())
+    # Frenet-style normals on a helix spin: the RMF must not be the Frenet frame.
+    assert np.abs(np.einsum("ij,ij->i", dn, frames[:, 0]) / speed).max() > 0.1
+
+
+def test_rmf_on_a_helix_matches_the_analytic_transport():
+    """For a helix the RMF normal rotates against the Frenet normal at rate -torsion."""
+    a, c = 1.0, 0.3
+    s = np.linspace(0, 1, 400)
+    points = np.c_[a * np.cos(4 * np.pi * s), a * np.sin(4 * np.pi * s), c * 4 * np.pi * s]
+    curve = lattices.BSplineCurve(points)
+    t = np.linspace(0.1, 0.9, 9)
+    frames = curve.frames(t)
+    d1, d2 = curve.evaluate(t, 1), curve.evaluate(t, 2)
+    binormal = np.cross(d1, d2)
+    binormal /= np.linalg.norm(binormal, axis=1)[:, None]
+    frenet_n = np.cross(binormal, frames[:, 0])
+    angle = np.unwrap(np.arctan2(np.einsum("ij,ij->i", frames[:, 1], binormal),
+                                 np.einsum("ij,ij->i", frames[:, 1], frenet_n)))
+    torsion = c / (a * a + c * c)
+    arc = curve.arclength(t)
+    rate = np.diff(angle) / np.diff(arc)
+    np.testing.assert_allclose(rate, -torsion, rtol=2e-3)
+
+
+def test_closed_frames_close_up_and_twist_profile():
+    curve = lattices.CatmullRom(ring(), closed=True)
+    f0, f1 = curve.frames([0.0])[0], curve.frames([1.0 - 1e-12])[0]
+    np.testing.assert_allclose(f0, f1, atol=1e-6)
+    field = lattices.RotationMinimisingFrames(curve, twist=[0.0, np.pi / 2])
+    plain = lattices.RotationMinimisingFrames(curve)
+    t = np.array([0.5])
+    twisted, base = field(t)[0], plain(t)[0]
+    np.testing.assert_allclose(twisted[1], np.cos(np.pi / 4) * base[1] + np.sin(np.pi / 4) * base[2], atol=1e-12)
+
+
+def test_initial_normal_is_respected():
+    curve = lattices.Polyline([[0, 0, 0], [0, 0, 1], [0, 1, 2]])
+    field = lattices.RotationMinimisingFrames(curve, normal=[0, 1, 0.5])
+    np.testing.assert_allclose(field([0.0])[0, 1], [0, 1, 0], atol=1e-12)
+
+
+def test_with_control_points_keeps_type_and_options():
+    curve = lattices.BSplineCurve(ring(), degree=2, closed=True)
+    other = curve.with_control_points(ring() * 2)
+    assert type(other) is lattices.BSplineCurve and other.degree == 2 and other.closed
+    np.testing.assert_allclose(other.evaluate([0.3]), 2 * curve.evaluate([0.3]), atol=1e-12)
+
+
+def test_inputs_not_modified():
+    points = helix()
+    keep = points.copy()
+    curve = lattices.CatmullRom(points)
+    query = rng(7).normal(size=(50, 3))
+    q0 = query.copy()
+    curve.closest(query)
+    t = np.linspace(0, 1, 5)
+    t0 = t.copy()
+    curve.frames(t)
+    assert np.array_equal(points, keep) and np.array_equal(query, q0) and np.array_equal(t, t0)
+    with pytest.raises(ValueError):
+        curve.control_points[0, 0] = 5.0
+
+
+@pytest.mark.parametrize("make, name", [
+    (lambda: lattices.Polyline([[0, 0, 0]]), "points"),
+    (lambda: lattices.Polyline(np.zeros((0, 3))), "points"),
+    (lambda: lattices.Polyline([[0, 0, 0], [1, 0, 0]], closed=True), "points"),
+    (lambda: lattices.Polyline([[0, 0], [1, 0]]), "points"),
+    (lambda: lattices.Polyline([[0, 0, 0], [np.nan, 0, 0]]), "points"),
+    (lambda: lattices.Polyline([[0, 0, 0], [1, 0, 0], [1, 0, 0]]), "points"),
+    (lambda: lattices.Polyline([[1, 1, 1], [1, 1, 1]]), "points"),
+    (lambda: lattices.CatmullRom([[0, 0, 0], [0, 0, 0], [1, 0, 0]]), "points"),
+    (lambda: lattices.CatmullRom([[0, 0, 0], [1, 0, 0], [0, 0, 0]], closed="yes"), "closed"),
+    (lambda: lattices.BSplineCurve([[0, 0, 0], [1, 0, 0], [2, 0, 0]], degree=3), "control_points"),
+    (lambda: lattices.BSplineCurve(helix(), degree=0), "degree"),
+    (lambda: lattices.BSplineCurve(helix(), degree=2.5), "degree"),
+    (lambda: lattices.BSplineCurve([[0, 0, 0], [1, 0, 0], [1, 0, 0], [2, 0, 0]]), "control_points"),
+    (lambda: lattices.Polyline(helix()).evaluate([1.5]), "t"),
+    (lambda: lattices.Polyline(helix()).evaluate([np.nan]), "t"),
+    (lambda: lattices.Polyline(helix()).closest([[0, 0]]), "points"),
+    (lambda: lattices.Polyline(helix()).closest(np.zeros((0, 3))), "points"),
+    (lambda: lattices.Polyline(helix()).t_from_arclength([-1.0]), "s"),
+    (lambda: lattices.RotationMinimisingFrames(lattices.Polyline([[0, 0, 0], [0, 0, 1]]), normal=[0, 0, 2]), "normal"),
+    (lambda: lattices.RotationMinimisingFrames("curve"), "curve"),
+])
+def test_bad_input_names_the_argument(make, name):
+    with pytest.raises(ValueError, match=f"`{name}`"):
+        make()
+
+
+def test_closed_parameters_wrap():
+    curve = lattices.BSplineCurve(ring(), closed=True)
+    np.testing.assert_allclose(curve.evaluate([0.25]), curve.evaluate([1.25]), atol=1e-12)
+    np.testing.assert_allclose(curve.evaluate([0.0]), curve.evaluate([1.0]), atol=1e-12)
