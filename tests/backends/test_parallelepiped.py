@@ -369,3 +369,18 @@ def test_bad_construction_names_the_argument(kwargs, name):
 def test_degenerate_axes_raise_degenerate_error():
     with pytest.raises(lt.DegenerateError, match="degenerate"):
         lt.Parallelepiped([0, 0, 0], [[1, 0, 0], [0, 1, 0], [1e-14, 1e-14, 1e-14]], (3, 3, 3))
+
+
+@pytest.mark.parametrize("knots", ["clamped", "uniform"])
+def test_mixed_degrees_per_axis_keep_identity_and_affine_precision(knots):
+    lattice = lt.Parallelepiped([0.2, -0.4, 0.1], ROTATED_SHEARED, (4, 6, 5), basis="bspline",
+                                degree=(1, 3, 2), knots=knots)
+    assert lattice.degree == (1, 3, 2)
+    points = _points(lattice, n=500, margin=0.0)
+    binding = lattice.bind(points)
+    assert binding.inside.all()
+    np.testing.assert_allclose(lattice.deform(binding, lattice.rest), points, atol=ROUND_OFF)
+    matrix = np.array([[1.1, 0.2, 0.0], [0.0, 0.8, 0.3], [0.1, 0.0, 1.2]])
+    np.testing.assert_allclose(lattice.deform(binding, lattice.rest @ matrix.T), points @ matrix.T, atol=1e-11)
+    rows = np.asarray(binding.weights.getnnz(axis=1))
+    assert rows.max() == 2 * 4 * 3
