@@ -19,6 +19,18 @@ so ``binding.weights`` is the sparse ``(n_points, K)`` matrix of Bernstein
 products, identity at rest is exact, and points outside every cell are left
 unchanged (``inside`` False, zero rows).
 
+Extraction.  The controls may instead be the control points of a spline whose
+Bezier nets are linear in them: with a sparse ``extraction`` matrix ``E``
+``(n_bezier, K)``, the cells index the Bezier points ``Q = E @ P`` and ::
+
+    W = W_bezier @ E
+
+(the Bernstein products of the cells, mapped back to the controls).  A
+B-spline lattice edited before binding is one: `Extended.from_edited` splits it
+into its knot spans by Bezier extraction (Boehm's knot insertion per axis,
+``E = E_s (x) E_t (x) E_u``, Borden et al. 2011), and the pose stays the
+B-spline net.
+
 Continuity.  Cells that share a face of control points are C0 across it by
 construction (the face is one set of global points; collapsed faces, such as
 the axis of a cylindrical lattice, are single points shared by every cell
@@ -38,6 +50,9 @@ References
    3D geometric modeling", SIGGRAPH '90, Computer Graphics 24(4):187-196, 1990.
 .. [2] T. W. Sederberg, S. R. Parry, "Free-form deformation of solid geometric
    models", SIGGRAPH '86, Computer Graphics 20(4):151-160, 1986.
+.. [3] M. J. Borden, M. A. Scott, J. A. Evans, T. J. R. Hughes, "Isogeometric
+   finite element data structures based on Bezier extraction of NURBS",
+   International Journal for Numerical Methods in Engineering 87:15-47, 2011.
 """
 
 from __future__ import annotations
@@ -52,7 +67,7 @@ from scipy.spatial import cKDTree
 
 from ..core import CHUNK, LinearBinding, LinearDeformer, chunks
 from ..errors import DegenerateError, InputError, as_array, as_points, as_positive, as_shape, check_choice
-from ..geometry.bases import bernstein
+from ..geometry.bases import bernstein, bezier_extraction
 from ..inversion import METHODS, BezierVolume, invert
 from . import padded_box, register
 from .parallelepiped import Parallelepiped
@@ -65,6 +80,8 @@ CONTINUITY = ("C0", "C1")
 #: points, for the bounding-box margin and for the C1 check.
 MERGE = 1e-9
 C1_TOLERANCE = 1e-9
+#: Rows of an extraction matrix must sum to 1 within this (affine combinations).
+EXTRACTION_TOLERANCE = 1e-9
 
 
 def _c1_constraints(cells: np.ndarray):
@@ -130,6 +147,50 @@ def _frame(axis):
     return e1, np.cross(axis, e1)
 
 
+def _grid_cells(sizes, degrees):
+    """Cells of a grid of ``sizes`` points cut into blocks of ``degrees + 1`` sharing faces, C order."""
+    numbers = np.arange(int(np.prod(sizes))).reshape(sizes)
+    counts = [(s - 1) // d for s, d in zip(sizes, degrees)]
+    d0, d1, d2 = degrees
+    return np.stack([numbers[a * d0:a * d0 + d0 + 1, b * d1:b * d1 + d1 + 1, c * d2:c * d2 + d2 + 1]
+                     for a in range(counts[0]) for b in range(counts[1]) for c in range(counts[2])])
+
+
+def _as_extraction(extraction, n_bezier: int, n_controls: int):
+    """Check an extraction matrix: ``(n_bezier, n_controls)``, finite, rows summing to 1; CSR copy."""
+    try:
+        matrix = sp.csr_matrix(extraction, dtype=np.float64, copy=True)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"`extraction` must be a matrix (dense or scipy sparse), got "
+                         f"{type(extraction).__name__}: {exc}") from None
+    if matrix.shape[1] != n_controls or matrix.shape[0] < n_bezier:
+        raise InputError(f"`extraction` must have shape (n_bezier, {n_controls}) with n_bezier >= {n_bezier} "
+                         f"(the largest index in `cells` plus 1), got shape {matrix.shape}")
+    if not np.isfinite(matrix.data).all():
+        raise InputError("`extraction` must be finite")
+    matrix.eliminate_zeros()
+    matrix.sort_indices()
+    sums = np.asarray(matrix.sum(axis=1)).ravel()
+    worst = int(np.argmax(np.abs(sums - 1.0)))
+    if abs(sums[worst] - 1.0) > EXTRACTION_TOLERANCE:
+        raise InputError(f"`extraction` rows must sum to 1 (each Bezier point an affine combination of the "
+                         f"controls); row {worst} sums to {sums[worst]:.6g}")
+    for part in (matrix.data, matrix.indices, matrix.indptr):
+        part.flags.writeable = False
+    return matrix
+
+
+def _as_edges(edges, n_controls: int):
+    edges = as_array(edges, "control_edges", dtype=np.int64, allow_empty=True)
+    if edges.ndim != 2 or edges.shape[1] != 2:
+        raise InputError(f"`control_edges` must have shape (E, 2), got shape {edges.shape}")
+    if edges.size and (edges.min() < 0 or edges.max() >= n_controls):
+        raise InputError(f"`control_edges` indices must lie in [0, {n_controls}), got range "
+                         f"[{int(edges.min())}, {int(edges.max())}]")
+    edges.flags.writeable = False
+    return edges
+
+
 def _count(value, name, minimum):
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise InputError(f"`{name}` must be an integer >= {minimum}, got {value!r}")
@@ -145,9 +206,10 @@ class Extended(LinearDeformer):
     control_points : (K, 3) float
         Rest positions of the global control points (the edited lattice).
     cells : (c, l+1, m+1, n+1) int
-        Per cell, the indices into ``control_points`` of its Bezier net, in C
-        order over ``(i, j, k)``; degree at least 1 per axis.  A collapsed face
-        repeats an index.
+        Per cell, the indices into ``control_points`` (or, with an
+        ``extraction``, into the Bezier points ``extraction @ control_points``)
+        of its Bezier net, in C order over ``(i, j, k)``; degree at least 1 per
+        axis, the same for every cell.  A collapsed face repeats an index.
     continuity : {"C0", "C1"}
         ``"C1"`` checks the C1 conditions across shared faces (see the module
         notes) on the rest lattice and on every pose; use `constrain` to make
@@ -156,6 +218,13 @@ class Extended(LinearDeformer):
         Inversion tolerance relative to the cell size (see `lattices.invert`).
     max_iter : int
         Newton iterations at most.
+    extraction : (n_bezier, K) float matrix (dense or scipy sparse), optional
+        The Bezier points as linear maps of the controls, ``Q = E @ P`` (rows
+        summing to 1); default: the controls are the Bezier points.  The
+        weights become ``W_bezier @ E``.
+    control_edges : (E, 2) int, optional
+        Lines of the control net (for pictures); default: the edges of the
+        cells' nets, or none with an ``extraction``.
 
     Raises
     ------
@@ -165,8 +234,9 @@ class Extended(LinearDeformer):
 
     Notes
     -----
-    Constructors: `Extended.from_edited` (a Bernstein `Parallelepiped` whose
-    control points were moved before binding), `Extended.cylinder`,
+    Constructors: `Extended.from_edited` (a Bernstein or B-spline
+    `Parallelepiped` whose control points were moved before binding),
+    `Extended.cylinder`,
     `Extended.prism`, `Extended.box` (a block of tricubic cells),
     `Extended.from_cells` and `Extended.around`.
 
@@ -174,6 +244,9 @@ class Extended(LinearDeformer):
     ----------
     .. [1] S. Coquillart, "Extended free-form deformation: a sculpturing tool
        for 3D geometric modeling", SIGGRAPH '90, 24(4):187-196, 1990.
+    .. [2] M. J. Borden et al., "Isogeometric finite element data structures
+       based on Bezier extraction of NURBS", Int. J. Numer. Meth. Engng
+       87:15-47, 2011.
 
     Examples
     --------
@@ -190,7 +263,8 @@ class Extended(LinearDeformer):
     [[0.5, 0.5, 0.7], [0.5, 0.5, 2.0]]
     """
 
-    def __init__(self, control_points, cells, continuity: str = "C0", tol: float = 1e-10, max_iter: int = 50):
+    def __init__(self, control_points, cells, continuity: str = "C0", tol: float = 1e-10, max_iter: int = 50,
+                 extraction=None, control_edges=None):
         rest = as_array(control_points, "control_points", shape=(None, 3))
         try:
             index = np.array(cells, copy=True)
@@ -203,9 +277,19 @@ class Extended(LinearDeformer):
             if not np.issubdtype(index.dtype, np.number) or not np.all(index == np.round(index)):
                 raise InputError(f"`cells` must hold integer indices, got dtype {index.dtype}")
         index = index.astype(np.int64)
-        if index.min() < 0 or index.max() >= rest.shape[0]:
-            raise InputError(f"`cells` indices must lie in [0, {rest.shape[0]}), got range "
-                             f"[{int(index.min())}, {int(index.max())}]")
+        if extraction is None:
+            if index.min() < 0 or index.max() >= rest.shape[0]:
+                raise InputError(f"`cells` indices must lie in [0, {rest.shape[0]}), got range "
+                                 f"[{int(index.min())}, {int(index.max())}]")
+            self._extraction = None
+            bezier = rest
+        else:
+            if index.min() < 0:
+                raise InputError(f"`cells` indices must be >= 0, got {int(index.min())}")
+            self._extraction = _as_extraction(extraction, int(index.max()) + 1, rest.shape[0])
+            bezier = self._extraction @ rest
+            bezier.flags.writeable = False
+        self._edges = None if control_edges is None else _as_edges(control_edges, rest.shape[0])
         self.continuity = check_choice(continuity, "continuity", CONTINUITY)
         self.tol = as_positive(tol, "tol")
         self.max_iter = _count(max_iter, "max_iter", 1)
@@ -217,7 +301,7 @@ class Extended(LinearDeformer):
         volumes, signs = [], []
         for c, cell in enumerate(index):
             try:
-                volume = BezierVolume(rest[cell])
+                volume = BezierVolume(bezier[cell])
                 signs.append(volume.orientation(name=f"control_points of cell {c}"))
             except DegenerateError as exc:
                 raise DegenerateError(f"cell {c} is degenerate: {exc}") from None
@@ -250,31 +334,55 @@ class Extended(LinearDeformer):
         Parameters
         ----------
         lattice : Parallelepiped
-            A 3-D lattice with ``basis="bernstein"`` and ``outside="identity"``;
-            it becomes one Bezier volume of degree ``shape - 1``.
+            A 3-D lattice with ``outside="identity"``.  With
+            ``basis="bernstein"`` it becomes one Bezier volume of degree
+            ``shape - 1``.  With ``basis="bspline"`` (any degree per axis,
+            clamped or uniform knots) it becomes one Bezier volume per knot
+            cell, by Bezier extraction (`lattices.geometry.bases.bezier_extraction`);
+            the controls stay the B-spline control points and the cells cover
+            the lattice's region (for uniform knots, the inner part).
         moved_control_points : (K, 3) float
-            The edited rest positions, in ``lattice.rest`` order.
+            The edited rest positions, in ``lattice.rest`` order; never modified.
         **options
             ``continuity``, ``tol``, ``max_iter``.
 
         Returns
         -------
         Extended
-            With the unedited control points it deforms exactly as ``lattice``.
+            With the unedited control points it deforms exactly as ``lattice``
+            (to round-off).  For B-splines, cell ``c`` is the knot cell
+            ``numpy.unravel_index(c, counts)`` in C order, with ``counts`` the
+            knot spans per axis.
+
+        References
+        ----------
+        .. [1] M. J. Borden et al., "Isogeometric finite element data
+           structures based on Bezier extraction of NURBS", Int. J. Numer.
+           Meth. Engng 87:15-47, 2011.
+
+        Examples
+        --------
+        >>> import numpy as np, lattices
+        >>> box = lattices.Parallelepiped([0, 0, 0], np.eye(3), shape=(5, 4, 4), basis="bspline", degree=2)
+        >>> lat = lattices.Extended.from_edited(box, box.rest)
+        >>> lat.n_controls, len(lat.volumes), lat.degree
+        (80, 12, (2, 2, 2))
         """
         if not isinstance(lattice, Parallelepiped):
             raise InputError(f"`lattice` must be a Parallelepiped, got {type(lattice).__name__}")
         if lattice.dim != 3:
             raise InputError(f"`lattice` must be 3-D, got a {lattice.dim}-D lattice")
-        if lattice.basis != "bernstein":
-            raise InputError(f"`lattice` must have basis='bernstein' (one Bezier volume); got basis="
-                             f"{lattice.basis!r}. Build a Bezier lattice with Extended.box or Extended.from_cells")
         if lattice.outside != "identity":
             raise InputError(f"`lattice` must have outside='identity' (points outside an extended lattice are "
                              f"unchanged); got outside={lattice.outside!r}")
         moved = as_array(moved_control_points, "moved_control_points", shape=lattice.rest.shape)
-        cells = np.arange(moved.shape[0]).reshape(1, *lattice.shape)
-        return cls(moved, cells, **options)
+        if lattice.basis == "bernstein":
+            cells = np.arange(moved.shape[0]).reshape(1, *lattice.shape)
+            return cls(moved, cells, **options)
+        matrices = [bezier_extraction(knots, degree)[0] for knots, degree in zip(lattice._knots, lattice.degree)]
+        extraction = sp.kron(matrices[0], sp.kron(matrices[1], matrices[2]), format="csr")
+        cells = _grid_cells(tuple(m.shape[0] for m in matrices), lattice.degree)
+        return cls(moved, cells, extraction=extraction, control_edges=lattice.control_edges, **options)
 
     @classmethod
     def box(cls, origin, axes, cells=1, degree: int = 3, **options) -> "Extended":
@@ -300,11 +408,7 @@ class Extended(LinearDeformer):
         sizes = [degree * c + 1 for c in counts]
         grids = np.meshgrid(*[np.linspace(0.0, 1.0, s) for s in sizes], indexing="ij")
         rest = origin + np.stack([g.ravel() for g in grids], axis=1) @ axes
-        numbers = np.arange(rest.shape[0]).reshape(sizes)
-        blocks = [numbers[a * degree:a * degree + degree + 1, b * degree:b * degree + degree + 1,
-                          c * degree:c * degree + degree + 1]
-                  for a in range(counts[0]) for b in range(counts[1]) for c in range(counts[2])]
-        return cls(rest, np.stack(blocks), **options)
+        return cls(rest, _grid_cells(sizes, (degree,) * 3), **options)
 
     @classmethod
     def around(cls, points, controls: int | None = None, padding: float = 0.05, cells=None, **options):
@@ -457,8 +561,60 @@ class Extended(LinearDeformer):
 
     @property
     def cells(self) -> np.ndarray:
-        """Per-cell indices into ``rest``, ``(c, l+1, m+1, n+1)`` (read-only)."""
+        """Per-cell indices into ``rest`` (or into `bezier_points`), ``(c, l+1, m+1, n+1)`` (read-only)."""
         return self._cells
+
+    @property
+    def extraction(self):
+        """``(n_bezier, K)`` scipy CSR matrix with ``bezier_points = extraction @ controls``, or None.
+
+        None means the controls are the Bezier points themselves.
+        """
+        return self._extraction
+
+    def bezier_points(self, pose=None) -> np.ndarray:
+        """The Bezier points the cells index, at ``pose`` (default rest).
+
+        Parameters
+        ----------
+        pose : (K, 3) float, optional
+            Never modified.
+
+        Returns
+        -------
+        (n_bezier, 3) float
+            ``extraction @ pose``, or a copy of ``pose`` without an extraction.
+        """
+        pose = self._rest if pose is None else as_array(pose, "pose", shape=self._rest.shape)
+        return self._to_bezier(pose).copy()
+
+    def _to_bezier(self, pose):
+        return pose if self._extraction is None else self._extraction @ pose
+
+    @property
+    def control_edges(self) -> np.ndarray:
+        """``(E, 2)`` control indices joined by a line of the control net (sorted pairs, no repeats).
+
+        By default the edges of every cell's net between neighbouring indices
+        along each axis (collapsed edges dropped); with an ``extraction``, the
+        ``control_edges`` given to the constructor (for B-spline lattices, the
+        grid lines of the B-spline net), or none.
+        """
+        if self._edges is not None:
+            return self._edges
+        if self._extraction is not None:
+            return np.zeros((0, 2), dtype=np.int64)
+        pairs = []
+        for axis in range(1, 4):
+            size = self._cells.shape[axis]
+            head = np.take(self._cells, np.arange(size - 1), axis=axis).ravel()
+            tail = np.take(self._cells, np.arange(1, size), axis=axis).ravel()
+            pairs.append(np.stack([head, tail], axis=1))
+        pairs = np.sort(np.concatenate(pairs), axis=1)
+        pairs = np.unique(pairs[pairs[:, 0] != pairs[:, 1]], axis=0)
+        pairs.flags.writeable = False
+        self._edges = pairs
+        return pairs
 
     @property
     def volumes(self) -> tuple:
@@ -474,11 +630,21 @@ class Extended(LinearDeformer):
 
     def _identity(self):
         digest = hashlib.sha1(np.ascontiguousarray(self._cells).tobytes()).hexdigest()
-        return {"cells": digest, "cells_shape": list(self._cells.shape), "continuity": self.continuity,
-                "tol": self.tol, "max_iter": self.max_iter}
+        identity = {"cells": digest, "cells_shape": list(self._cells.shape), "continuity": self.continuity,
+                    "tol": self.tol, "max_iter": self.max_iter}
+        if self._extraction is not None:
+            extraction = hashlib.sha1()
+            for part in (self._extraction.data, self._extraction.indices, self._extraction.indptr):
+                extraction.update(np.ascontiguousarray(part).tobytes())
+            identity["extraction"] = extraction.hexdigest()
+            identity["extraction_shape"] = list(self._extraction.shape)
+        return identity
 
     def continuity_defect(self, pose) -> float:
         """Largest C1 mismatch ``|l_A (P_g - P_A) - l_B (P_B - P_g)|`` over the shared faces.
+
+        Measured on the Bezier points (``extraction @ pose`` with an extraction;
+        B-spline lattices of degree >= 2 are C1 by construction).
 
         Parameters
         ----------
@@ -492,6 +658,7 @@ class Extended(LinearDeformer):
         pose = as_array(pose, "pose", shape=self._rest.shape)
         if not self._constraints.size:
             return 0.0
+        pose = self._to_bezier(pose)
         a, g, b, da, db = self._constraints.T
         mismatch = da[:, None] * (pose[g] - pose[a]) - db[:, None] * (pose[b] - pose[g])
         return float(np.linalg.norm(mismatch, axis=1).max())
@@ -501,7 +668,13 @@ class Extended(LinearDeformer):
         rows = np.repeat(np.arange(len(a)), 3)
         cols = np.stack([g, a, b], axis=1).ravel()
         vals = np.stack([da + db, -da, -db], axis=1).ravel().astype(np.float64)
-        return sp.csr_matrix((vals, (rows, cols)), shape=(len(a), self.n_controls))
+        if self._extraction is None:
+            return sp.csr_matrix((vals, (rows, cols)), shape=(len(a), self.n_controls))
+        matrix = sp.csr_matrix((vals, (rows, cols)), shape=(len(a), self._extraction.shape[0])) @ self._extraction
+        # Conditions the extraction already satisfies leave only round-off behind.
+        matrix.data[np.abs(matrix.data) <= C1_TOLERANCE * (1.0 + np.abs(matrix.data).max(initial=0.0))] = 0.0
+        matrix.eliminate_zeros()
+        return matrix
 
     def constrain(self, pose) -> np.ndarray:
         """The pose nearest to ``pose`` (least squares) that satisfies the C1 conditions.
@@ -520,6 +693,8 @@ class Extended(LinearDeformer):
         if not self._constraints.size:
             return pose
         matrix = self._constraint_matrix()
+        if matrix.nnz == 0:
+            return pose
         out = pose.copy()
         for d in range(3):
             y = lsqr(matrix.T, pose[:, d], atol=1e-15, btol=1e-15, iter_lim=10 * self.n_controls)[0]
@@ -603,7 +778,8 @@ class Extended(LinearDeformer):
                                     meta={"method": method, "continuity": self.continuity})
 
     def _weights(self, cell, params, inside):
-        """Sparse ``(n, K)`` Bernstein products at the bound coordinates."""
+        """Sparse ``(n, K)`` Bernstein products at the bound coordinates (mapped through the extraction)."""
+        n_columns = self.n_controls if self._extraction is None else self._extraction.shape[0]
         rows_all = np.flatnonzero(inside)
         width = int(np.prod(self._cells.shape[1:]))
         flat_cells = self._cells.reshape(self._cells.shape[0], width)
@@ -614,11 +790,15 @@ class Extended(LinearDeformer):
             b0, b1, b2 = (bernstein(d, p[:, a]) for a, d in enumerate(self.degree))
             product = (b0[:, :, None, None] * b1[:, None, :, None] * b2[:, None, None, :]).reshape(rows.size, width)
             parts.append(sp.csr_matrix((product.ravel(), (np.repeat(rows, width), flat_cells[cell[rows]].ravel())),
-                                       shape=(cell.size, self.n_controls)))
+                                       shape=(cell.size, n_columns)))
         if not parts:
             return sp.csr_matrix((cell.size, self.n_controls))
         weights = parts[0]
         for part in parts[1:]:
             weights = weights + part
         weights.sum_duplicates()
+        if self._extraction is not None:
+            weights = sp.csr_matrix(weights @ self._extraction)
+            weights.sum_duplicates()
+            weights.sort_indices()
         return weights

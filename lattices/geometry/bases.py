@@ -6,6 +6,18 @@ Parry 1986) and B-spline basis functions by the Cox-de Boor recursion
 
 Every function takes a 1-D array of parameters and returns one row per
 parameter, so a tensor lattice evaluates one axis at a time.
+
+`bezier_extraction` turns a B-spline basis into Bernstein pieces by knot
+insertion (Boehm 1980): the Bezier control points of every knot span are a
+fixed linear combination of the B-spline control points (Borden et al. 2011).
+
+References
+----------
+.. [1] W. Boehm, "Inserting new knots into B-spline curves", Computer-Aided
+   Design 12(4):199-201, 1980.
+.. [2] M. J. Borden, M. A. Scott, J. A. Evans, T. J. R. Hughes, "Isogeometric
+   finite element data structures based on Bezier extraction of NURBS",
+   International Journal for Numerical Methods in Engineering 87:15-47, 2011.
 """
 
 from __future__ import annotations
@@ -20,6 +32,7 @@ __all__ = [
     "cardinal_knots",
     "greville",
     "find_span",
+    "bezier_extraction",
 ]
 
 
@@ -173,3 +186,78 @@ def bspline_basis(knots, degree: int, x, derivative: int = 0, span=None):
         span = find_span(knots, degree, x)
     table = _table(knots, degree, span, x)
     return span - degree, _derivative(knots, degree, derivative, span, table)
+
+
+def _insert_knot(knots, degree, rows, x):
+    """Boehm insertion of ``x`` once: new knots and new control rows (linear maps of the old)."""
+    n = rows.shape[0]
+    # The span [t_k, t_k+1] holding x; at the domain's upper end, the last one.
+    k = min(int(np.searchsorted(knots, x, side="right")) - 1, n - 1)
+    out = np.empty((n + 1, rows.shape[1]))
+    out[:k - degree + 1] = rows[:k - degree + 1]
+    out[k + 1:] = rows[k:]
+    i = np.arange(k - degree + 1, k + 1)
+    alpha = ((x - knots[i]) / (knots[i + degree] - knots[i]))[:, None]
+    out[i] = alpha * rows[i] + (1.0 - alpha) * rows[i - 1]
+    return np.insert(knots, k + 1, x), out
+
+
+def bezier_extraction(knots, degree: int) -> tuple[np.ndarray, np.ndarray]:
+    """Bezier control points of every knot span as linear maps of the B-spline control points.
+
+    Every distinct knot of the domain ``[t_p, t_n]`` is inserted (Boehm's
+    algorithm, applied to the identity) until it has multiplicity ``p``; the
+    B-spline on each span is then a Bezier curve whose control points are
+    consecutive rows of the refined control polygon, adjacent spans sharing
+    their end point.
+
+    Parameters
+    ----------
+    knots : (n + p + 1,) float
+        Non-decreasing knot vector of ``n`` basis functions (clamped or not).
+    degree : int
+        Degree ``p >= 1``.
+
+    Returns
+    -------
+    matrix : (e p + 1, n) float
+        Bezier points ``Q = matrix @ P``: span ``s`` (``0 <= s < e``) is the
+        Bezier curve of degree ``p`` with control points ``Q[s p : s p + p + 1]``.
+        Rows sum to 1.
+    breaks : (e + 1,) float
+        The span boundaries (distinct knots of the domain), in knot units:
+        span ``s`` maps its Bezier parameter ``v`` in [0, 1] to
+        ``breaks[s] + v (breaks[s + 1] - breaks[s])``.
+
+    References
+    ----------
+    .. [1] W. Boehm, "Inserting new knots into B-spline curves", Computer-Aided
+       Design 12(4):199-201, 1980.
+    .. [2] M. J. Borden et al., "Isogeometric finite element data structures
+       based on Bezier extraction of NURBS", Int. J. Numer. Meth. Engng
+       87:15-47, 2011.
+
+    Examples
+    --------
+    >>> matrix, breaks = bezier_extraction(clamped_knots(4, 2), 2)
+    >>> breaks.tolist()
+    [0.0, 0.5, 1.0]
+    >>> matrix.tolist()
+    [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.5, 0.5, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+    """
+    knots = np.asarray(knots, dtype=np.float64).reshape(-1)
+    n_controls = knots.size - degree - 1
+    if degree < 1 or n_controls < degree + 1:
+        raise ValueError(f"`knots` must hold at least 2 (degree + 1) = {2 * degree + 2} values for degree "
+                         f"{degree} >= 1, got {knots.size}")
+    low, high = knots[degree], knots[n_controls]
+    breaks = np.unique(knots[(knots >= low) & (knots <= high)])
+    rows = np.eye(n_controls)
+    refined = knots
+    for value in breaks:
+        missing = degree - int(np.count_nonzero(refined == value))
+        for _ in range(max(missing, 0)):
+            refined, rows = _insert_knot(refined, degree, rows, value)
+    first = int(np.searchsorted(refined, low, side="right")) - 1 - degree
+    count = (breaks.size - 1) * degree + 1
+    return rows[first:first + count], breaks

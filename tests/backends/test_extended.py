@@ -2,10 +2,12 @@
 
 import numpy as np
 import pytest
+from scipy.interpolate import BSpline
 
 import lattices
 from lattices import Extended, Parallelepiped
 from lattices.errors import DegenerateError
+from lattices.geometry.bases import bernstein, bezier_extraction, cardinal_knots, clamped_knots
 
 #: Named tolerances.
 EXACT = 1e-12
@@ -160,8 +162,11 @@ def test_folded_edit_is_refused():
 
 def test_from_edited_refuses_what_it_cannot_represent():
     box = Parallelepiped([0, 0, 0], np.eye(3), shape=4)
-    with pytest.raises(ValueError, match="`lattice`.*bernstein"):
-        Extended.from_edited(Parallelepiped([0, 0, 0], np.eye(3), shape=6, basis="bspline"), np.zeros((216, 3)))
+    with pytest.raises(ValueError, match="`moved_control_points`"):
+        Extended.from_edited(Parallelepiped([0, 0, 0], np.eye(3), shape=6, basis="bspline"), np.zeros((215, 3)))
+    with pytest.raises(ValueError, match="`lattice`.*identity"):
+        Extended.from_edited(Parallelepiped([0, 0, 0], np.eye(3), shape=6, basis="bspline", outside="falloff"),
+                             np.zeros((216, 3)))
     with pytest.raises(ValueError, match="`lattice`.*identity"):
         Extended.from_edited(Parallelepiped([0, 0, 0], np.eye(3), shape=4, outside="clamp"), box.rest)
     with pytest.raises(ValueError, match="`lattice`.*3-D"):
@@ -170,6 +175,231 @@ def test_from_edited_refuses_what_it_cannot_represent():
         Extended.from_edited("box", box.rest)
     with pytest.raises(ValueError, match="`moved_control_points`"):
         Extended.from_edited(box, box.rest[:-1])
+
+
+# -- B-spline lattices through Bezier extraction ---------------------------------------------
+
+SHEARED = np.array([[2.0, 0.3, 0.0], [0.4, 1.0, 0.2], [0.0, -0.5, 1.5]])
+
+
+def scipy_basis(box, axis, params):
+    """``(n, n_a)`` B-spline basis of ``box`` along ``axis`` at lattice parameters, by scipy."""
+    knots, degree = box._knots[axis], box.degree[axis]
+    n = knots.size - degree - 1
+    return BSpline(knots, np.eye(n), degree, extrapolate=False)(params * box._scale[axis])
+
+
+def scipy_map(box, net, params):
+    """The B-spline volume ``sum N_i N_j N_k net_ijk`` at lattice parameters ``params`` (n, 3)."""
+    n0, n1, n2 = (scipy_basis(box, a, params[:, a]) for a in range(3))
+    return np.einsum("pi,pj,pk,ijkd->pd", n0, n1, n2, net.reshape(*box.shape, 3))
+
+
+def breaks(box, axis):
+    """Distinct knots of the region along ``axis``, in lattice parameters."""
+    knots, degree = box._knots[axis], box.degree[axis]
+    n = knots.size - degree - 1
+    inner = knots[(knots >= knots[degree]) & (knots <= knots[n])]
+    return np.unique(inner) / box._scale[axis]
+
+
+def cell_and_local(box, params):
+    """Knot cell (C order) and the cell's local Bezier parameters of lattice parameters."""
+    spans, local = [], []
+    for a in range(3):
+        edges = breaks(box, a)
+        span = np.clip(np.searchsorted(edges, params[:, a], side="right") - 1, 0, edges.size - 2)
+        spans.append(span)
+        local.append((params[:, a] - edges[span]) / (edges[span + 1] - edges[span]))
+    counts = tuple(breaks(box, a).size - 1 for a in range(3))
+    return np.ravel_multi_index(tuple(spans), counts), np.stack(local, axis=1), np.stack(spans, axis=1)
+
+
+def lattice_params(box, cell, local):
+    counts = tuple(breaks(box, a).size - 1 for a in range(3))
+    spans = np.unravel_index(cell, counts)
+    out = np.empty_like(local)
+    for a in range(3):
+        edges = breaks(box, a)
+        out[:, a] = edges[spans[a]] + local[:, a] * (edges[spans[a] + 1] - edges[spans[a]])
+    return out
+
+
+def bent_bspline(degree=3, knots="clamped", shape=(6, 5, 5)):
+    box = Parallelepiped([0, 0, 0], np.diag([2.0, 1.0, 1.0]), shape=shape, basis="bspline", degree=degree,
+                         knots=knots)
+    edited = box.rest.copy()
+    edited[:, 2] += 0.25 * np.sin(np.pi * edited[:, 0] / 2.0)
+    edited[:, 1] += 0.1 * edited[:, 0] ** 2
+    return box, edited, Extended.from_edited(box, edited)
+
+
+def region_params(box, n, seed):
+    rng = np.random.default_rng(seed)
+    region = box.region
+    return region[:, 0] + rng.uniform(0, 1, (n, 3)) * (region[:, 1] - region[:, 0])
+
+
+@pytest.mark.parametrize("knots", ["clamped", "uniform"])
+@pytest.mark.parametrize("degree", [1, 2, 3, 4, 5])
+def test_bezier_extraction_reproduces_scipy_bspline(degree, knots):
+    n = degree + 4
+    vector = clamped_knots(n, degree) if knots == "clamped" else cardinal_knots(n, degree)
+    matrix, edges = bezier_extraction(vector, degree)
+    spans = edges.size - 1
+    assert spans == n - degree
+    assert matrix.shape == (spans * degree + 1, n)
+    np.testing.assert_allclose(matrix.sum(axis=1), 1.0, atol=EXACT)
+    assert matrix.min() >= 0.0
+    x = np.random.default_rng(degree).uniform(edges[0], edges[-1], 500)
+    span = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, spans - 1)
+    local = (x - edges[span]) / (edges[span + 1] - edges[span])
+    rows = matrix[span[:, None] * degree + np.arange(degree + 1)]          # (m, p+1, n) Bezier nets
+    values = np.einsum("mr,mrn->mn", bernstein(degree, local), rows)
+    np.testing.assert_allclose(values, BSpline(vector, np.eye(n), degree)(x), atol=EXACT, rtol=0)
+
+
+@pytest.mark.parametrize("degree, shape, knots", [
+    (1, (3, 4, 5), "clamped"),
+    (2, (4, 5, 3), "clamped"),
+    (3, (5, 4, 6), "clamped"),
+    ((1, 2, 3), (4, 5, 6), "clamped"),
+    (3, (6, 5, 5), "uniform"),
+    (2, (5, 4, 6), "uniform"),
+])
+def test_unedited_bspline_equals_parallelepiped(degree, shape, knots):
+    origin = np.array([0.5, -1.0, 0.2])
+    box = Parallelepiped(origin, SHEARED, shape=shape, basis="bspline", degree=degree, knots=knots)
+    rest = box.rest.copy()
+    lat = Extended.from_edited(box, rest)
+    np.testing.assert_array_equal(rest, box.rest)
+    np.testing.assert_array_equal(lat.rest, box.rest)
+    assert lat.degree == box.degree
+    assert len(lat.volumes) == np.prod([n - p for n, p in zip(box.shape, box.degree)])
+    rng = np.random.default_rng(1)
+    points = origin + rng.uniform(-0.2, 1.2, (3000, 3)) @ SHEARED
+    pose = box.rest + rng.normal(0, 0.1, box.rest.shape)
+    reference = box.bind(points)
+    assert 0 < reference.inside.sum() < len(points)
+    for method in ("newton", "subdivision"):
+        b = lat.bind(points, method=method)
+        np.testing.assert_array_equal(b.inside, reference.inside)
+        np.testing.assert_allclose(lat.deform(b, pose), box.deform(reference, pose), atol=EXACT, rtol=0)
+    np.testing.assert_allclose(b.weights.toarray(), reference.weights.toarray(), atol=EXACT, rtol=0)
+
+
+@pytest.mark.parametrize("degree, knots", [(3, "clamped"), (2, "clamped"), ((1, 2, 3), "clamped"), (3, "uniform")])
+def test_edited_bspline_cells_are_the_bspline_volume(degree, knots):
+    box, edited, lat = bent_bspline(degree, knots)
+    params = region_params(box, 2000, seed=14)
+    cell, local, _ = cell_and_local(box, params)
+    bezier = np.empty((len(params), 3))
+    for c in np.unique(cell):
+        bezier[cell == c] = lat.volumes[c].evaluate(local[cell == c])
+    np.testing.assert_allclose(bezier, scipy_map(box, edited, params), atol=EXACT, rtol=0)
+    np.testing.assert_allclose(lat.bezier_points(), lat.extraction @ edited, atol=0, rtol=0)
+
+
+@pytest.mark.parametrize("degree, knots", [(3, "clamped"), (2, "uniform")])
+def test_edited_bspline_round_trip_identity_and_translation(degree, knots):
+    box, edited, lat = bent_bspline(degree, knots)
+    params = region_params(box, 3000, seed=15)
+    points = np.vstack([scipy_map(box, edited, params), [[10.0, 0.0, 0.0]]])
+    b = lat.bind(points)
+    assert b.inside[:-1].all() and not b.inside[-1]
+    recovered = lattice_params(box, b.cell[:-1], b.params[:-1])
+    np.testing.assert_allclose(recovered, params, atol=ROUND_TRIP)
+    np.testing.assert_array_equal(lat.deform(b, lat.rest), points)
+    shift = np.array([0.3, -0.2, 0.5])
+    moved = lat.deform(b, lat.rest + shift)
+    np.testing.assert_allclose(moved[:-1], points[:-1] + shift, atol=EXACT)
+    np.testing.assert_array_equal(moved[-1], points[-1])
+    pose, affine = affine_pose(lat.rest, seed=3)
+    np.testing.assert_allclose(lat.deform(b, pose)[:-1], affine(points[:-1]), atol=1e-9)
+
+
+@pytest.mark.parametrize("degree, knots", [(3, "clamped"), (2, "clamped"), (3, "uniform")])
+def test_edited_bspline_locality(degree, knots):
+    box, edited, lat = bent_bspline(degree, knots, shape=(7, 6, 6))
+    params = region_params(box, 4000, seed=16)
+    points = scipy_map(box, edited, params)
+    b = lat.bind(points)
+    assert b.inside.all()
+    _, _, spans = cell_and_local(box, params)
+    control = (3, 2, 4)
+    index = np.ravel_multi_index(control, box.shape)
+    pose = lat.rest.copy()
+    delta = np.array([0.05, 0.1, -0.2])
+    pose[index] += delta
+    moved = np.any(lat.deform(b, pose) != points, axis=1)
+    # Control i influences the knot spans i - p .. i along each axis.
+    support = np.all([(spans[:, a] >= control[a] - box.degree[a]) & (spans[:, a] <= control[a])
+                      for a in range(3)], axis=0)
+    assert 0 < support.sum() < len(points)
+    np.testing.assert_array_equal(b.weights[:, [index]].toarray().ravel() > 0, support)
+    assert not moved[~support].any() and moved[support].mean() > 0.99   # a weight below round-off moves nothing
+    weight = np.prod([scipy_basis(box, a, params[:, a])[:, control[a]] for a in range(3)], axis=0)
+    np.testing.assert_allclose(lat.deform(b, pose) - points, weight[:, None] * delta, atol=EXACT)
+
+
+def test_bspline_extended_is_c1_by_construction():
+    box, edited, _ = bent_bspline(3)
+    lat = Extended.from_edited(box, edited, continuity="C1")
+    assert lat.constraints.shape[0] > 0
+    pose = lat.rest + np.random.default_rng(17).normal(0, 0.1, lat.rest.shape)
+    assert lat.continuity_defect(pose) < 1e-12
+    np.testing.assert_array_equal(lat.constrain(pose), pose)
+    linear_box, linear_edited, linear = bent_bspline(1)
+    pose = linear.rest + np.random.default_rng(18).normal(0, 0.1, linear.rest.shape)
+    assert linear.continuity_defect(pose) > 1e-3
+    fixed = linear.constrain(pose)
+    assert linear.continuity_defect(fixed) < 1e-9
+
+
+def test_extraction_and_edges_bad_input_names_argument():
+    rest = Parallelepiped([0, 0, 0], np.eye(3), 4).rest
+    cells = np.arange(64).reshape(1, 4, 4, 4)
+    with pytest.raises(ValueError, match="`extraction`.*shape"):
+        Extended(rest, cells, extraction=np.eye(64)[:, :10])
+    with pytest.raises(ValueError, match="`extraction`.*sum to 1"):
+        Extended(rest, cells, extraction=2.0 * np.eye(64))
+    with pytest.raises(ValueError, match="`extraction`"):
+        Extended(rest, cells, extraction="identity")
+    with pytest.raises(ValueError, match="`control_edges`"):
+        Extended(rest, cells, control_edges=np.zeros((3, 3), dtype=int))
+    with pytest.raises(ValueError, match="`control_edges`"):
+        Extended(rest, cells, control_edges=[[0, 64]])
+    same = Extended(rest, cells, extraction=np.eye(64))
+    points = same.volumes[0].evaluate(np.random.default_rng(19).uniform(0, 1, (50, 3)))
+    plain = Extended(rest, cells)
+    pose = rest + np.random.default_rng(20).normal(0, 0.1, rest.shape)
+    np.testing.assert_allclose(same(points, pose), plain(points, pose), atol=EXACT)
+    assert same.fingerprint != plain.fingerprint
+
+
+# -- control net edges -------------------------------------------------------------------------
+
+def test_control_edges_of_known_lattices(cylinder):
+    block = Extended.box([0, 0, 0], np.eye(3), cells=(2, 1, 1))
+    edges = block.control_edges
+    assert edges.shape == (6 * 4 * 4 + 7 * 3 * 4 + 7 * 4 * 3, 2)            # a 7 x 4 x 4 grid
+    assert not edges.flags.writeable
+    lengths = np.linalg.norm(block.rest[edges[:, 0]] - block.rest[edges[:, 1]], axis=1)
+    # Neighbours along one axis only: 96 steps of 1/6 along x, 168 of 1/3 along y and z.
+    assert np.sum(np.isclose(lengths, 1 / 6)) == 96 and np.sum(np.isclose(lengths, 1 / 3)) == 168
+    # Cylinder, 4 wedges, 1 layer: 144 radial, 144 angular (none on the axis), 111 axial.
+    wedges = Extended.cylinder([0, 0, 0], [0, 0, 1], 1.0, 2.0, sectors=4, layers=1)
+    edges = wedges.control_edges
+    assert edges.shape == (399, 2)
+    assert np.all(edges[:, 0] < edges[:, 1])
+    assert len(np.unique(edges, axis=0)) == len(edges)
+    box = Parallelepiped([0, 0, 0], np.eye(3), shape=(3, 4, 5))
+    assert {tuple(sorted(e)) for e in Extended.from_edited(box, box.rest).control_edges.tolist()} == \
+        {tuple(sorted(e)) for e in box.control_edges.tolist()}
+    spline, _, lat = bent_bspline(3)
+    np.testing.assert_array_equal(lat.control_edges, spline.control_edges)
+    net = lattices.viz.lattice_lines(lat)
+    assert net.n_lines == len(spline.control_edges) and net.n_points == lat.n_controls
 
 
 # -- cylindrical lattice ---------------------------------------------------------------------------
