@@ -5,6 +5,7 @@ EGL on a headless machine) and writes PNG files.
 
 * `lattice_lines` -- a deformer's control net as a pyvista line set;
 * `render` -- one view of some meshes and control nets;
+* `panels` -- several views side by side under one camera;
 * `before_after` -- the rest and the deformed model side by side, each with its
   control net.
 """
@@ -18,7 +19,7 @@ import numpy as np
 
 from .geometry.mesh import Mesh
 
-__all__ = ["lattice_lines", "render", "before_after"]
+__all__ = ["lattice_lines", "render", "panels", "before_after"]
 
 MODEL_COLOR = "#d9c7a3"
 NET_COLOR = "#2f5d8a"
@@ -55,14 +56,21 @@ def lattice_lines(deformer, pose=None):
     return net
 
 
-def _camera(points, direction=(1.0, 0.7, 1.6), view_up=(0.0, 1.0, 0.0)):
-    """A camera looking at all of ``points`` from ``direction``, with ``view_up`` up."""
+def _camera(points, direction=(1.0, 0.7, 1.6), view_up=(0.0, 1.0, 0.0), aspect=1.0):
+    """A camera looking at all of ``points`` from ``direction``, with ``view_up`` up.
+
+    The eye is far enough that the bounding sphere fits the narrower of the
+    vertical (30 degree) and horizontal fields of view of a panel of width /
+    height ``aspect``.
+    """
     low, high = points.min(axis=0), points.max(axis=0)
     center = (low + high) / 2
-    radius = np.linalg.norm(high - low) / 2
+    radius = max(np.linalg.norm(high - low) / 2, 1e-12)
+    half = np.radians(15.0)
+    half = min(half, np.arctan(np.tan(half) * aspect))
     direction = np.asarray(direction, dtype=np.float64)
     direction /= np.linalg.norm(direction)
-    return [tuple(center + direction * radius * 3.2), tuple(center), tuple(view_up)]
+    return [tuple(center + direction * radius / np.sin(half) * 1.02), tuple(center), tuple(view_up)]
 
 
 def _drawn_points(mesh, deformer, pose):
@@ -92,13 +100,39 @@ def render(path: str | os.PathLike, mesh, deformer=None, pose=None, title: str |
     The camera looks along ``-direction`` at everything drawn, with
     ``view_up`` pointing up.  Returns the path written.
     """
+    return panels(path, [(mesh, deformer, pose, title)], window_size, direction, view_up)
+
+
+def panels(path: str | os.PathLike, items, window_size=None, direction=(1.0, 0.7, 1.6),
+           view_up=(0.0, 1.0, 0.0)) -> Path:
+    """Several views side by side in one PNG, all under one camera.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        PNG file to write (folders are created).
+    items : sequence of (mesh, deformer, pose, title)
+        One panel each; ``deformer`` (or None) is whose control net to draw at
+        ``pose`` (None: its rest pose).
+    window_size : (int, int), optional
+        Default: 800 x 800 pixels per panel.
+    direction, view_up : (3,) float
+        Camera direction (from the model towards the eye) and up vector; the
+        camera frames everything drawn in every panel.
+    """
     pv = _pyvista()
+    items = [(Mesh.coerce(mesh), deformer, pose, title) for mesh, deformer, pose, title in items]
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    plotter = pv.Plotter(off_screen=True, window_size=window_size)
+    window_size = window_size or (800 * len(items), 800)
+    camera = _camera(np.vstack([_drawn_points(m, d, p) for m, d, p, _ in items]), direction, view_up,
+                     aspect=window_size[0] / len(items) / window_size[1])
+    plotter = pv.Plotter(off_screen=True, window_size=window_size, shape=(1, len(items)))
     plotter.set_background("white")
-    _add(plotter, mesh, deformer, pose, title)
-    plotter.camera_position = _camera(_drawn_points(mesh, deformer, pose), direction, view_up)
+    for column, (mesh, deformer, pose, title) in enumerate(items):
+        plotter.subplot(0, column)
+        _add(plotter, mesh, deformer, pose, title)
+        plotter.camera_position = camera
     plotter.screenshot(str(path))
     plotter.close()
     return path
@@ -121,24 +155,9 @@ def before_after(path: str | os.PathLike, mesh, deformed, deformer=None, pose=No
     pose : optional
         The pose that produced ``deformed``.
     direction, view_up : (3,) float
-        Camera direction (from the model towards the eye) and up vector; both
-        views share one camera that frames everything drawn.
+        As in `panels`.
     """
-    pv = _pyvista()
     mesh = Mesh.coerce(mesh)
     deformed = deformed if isinstance(deformed, Mesh) else mesh.with_vertices(deformed)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    plotter = pv.Plotter(off_screen=True, window_size=window_size, shape=(1, 2))
-    plotter.set_background("white")
-    camera = _camera(np.vstack([_drawn_points(mesh, deformer, None), _drawn_points(deformed, deformer, pose)]),
-                     direction, view_up)
-    plotter.subplot(0, 0)
-    _add(plotter, mesh, deformer, None, "rest")
-    plotter.camera_position = camera
-    plotter.subplot(0, 1)
-    _add(plotter, deformed, deformer, pose, title or "deformed")
-    plotter.camera_position = camera
-    plotter.screenshot(str(path))
-    plotter.close()
-    return path
+    return panels(path, [(mesh, deformer, None, "rest"), (deformed, deformer, pose, title or "deformed")],
+                  window_size, direction, view_up)
