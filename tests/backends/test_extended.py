@@ -6,6 +6,7 @@ from scipy.interpolate import BSpline
 
 import lattices
 from lattices import Extended, Parallelepiped
+from lattices import viz
 from lattices.errors import DegenerateError
 from lattices.geometry.bases import bernstein, bezier_extraction, cardinal_knots, clamped_knots
 
@@ -398,7 +399,7 @@ def test_control_edges_of_known_lattices(cylinder):
         {tuple(sorted(e)) for e in box.control_edges.tolist()}
     spline, _, lat = bent_bspline(3)
     np.testing.assert_array_equal(lat.control_edges, spline.control_edges)
-    net = lattices.viz.lattice_lines(lat)
+    net = viz.lattice_lines(lat)
     assert net.n_lines == len(spline.control_edges) and net.n_points == lat.n_controls
 
 
