@@ -1,0 +1,56 @@
+"""Smoke tests of the experiment scripts: each runs with tiny arguments."""
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pyvista as pv
+
+import lattices
+
+ROOT = Path(__file__).resolve().parent.parent
+
+#: Least pixel variance of a picture that shows something (a blank one has 0).
+MIN_VARIANCE = 10.0
+#: Share of a panel's pixels that must show the model.
+MIN_MODEL_SHARE = 0.01
+MODEL_RGB = (0xD9, 0xC7, 0xA3)
+
+
+def load_script(name):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "experiments" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_extended_gallery_writes_two_pictures(tmp_path):
+    written = load_script("extended_gallery").main(["--quick", "--out", str(tmp_path)])
+    pngs = sorted(tmp_path.glob("*.png"))
+    assert len(pngs) == 2 and sorted(Path(p) for p in written) == pngs
+    for png in pngs:
+        image = pv.read(str(png))
+        pixels = np.asarray(image.point_data.active_scalars, dtype=np.float64)
+        assert pixels.var() > MIN_VARIANCE, png.name
+        rgb = pixels[:, :3].reshape(-1, image.dimensions[0], 3)
+        left, right = np.array_split(rgb, 2, axis=1)
+        for panel in (left, right):
+            model = np.abs(panel - MODEL_RGB).sum(axis=2) < 200
+            assert model.mean() > MIN_MODEL_SHARE, png.name
+        assert np.abs(left - right).mean() > 1.0, png.name       # the posed panel differs from the rest one
+
+
+def test_extended_gallery_poses():
+    gallery = load_script("extended_gallery")
+    bunny = lattices.data.load("bunny_coarse")
+    lattice, pose, deformed = gallery.edited_bunny(bunny)
+    assert lattice.extraction is not None and lattice.degree == (3, 3, 1)
+    np.testing.assert_array_equal(lattice(bunny.vertices, lattice.rest), bunny.vertices)
+    shift = deformed - bunny.vertices
+    assert shift[:, 0].min() < -0.1 and np.abs(shift[:, 1:]).max() < 1e-12      # bent along x only
+    tube = gallery.cylinder_mesh(1)
+    lattice, pose, deformed = gallery.twisted_cylinder(tube)
+    np.testing.assert_allclose(deformed[:, 2], tube.vertices[:, 2], atol=1e-12)  # heights kept
+    radius = np.linalg.norm(deformed[:, :2], axis=1) / np.linalg.norm(tube.vertices[:, :2], axis=1).clip(1e-9)
+    middle = np.abs(tube.vertices[:, 2] - gallery.HEIGHT / 2) < 0.2
+    assert radius[middle & (np.linalg.norm(tube.vertices[:, :2], axis=1) > 0.5)].min() > 1.2  # the bulge
