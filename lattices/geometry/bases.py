@@ -25,6 +25,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.special import comb
 
+from ..errors import InputError
+
 __all__ = [
     "bernstein",
     "bspline_basis",
@@ -248,7 +250,7 @@ def bezier_extraction(knots, degree: int) -> tuple[np.ndarray, np.ndarray]:
     knots = np.asarray(knots, dtype=np.float64).reshape(-1)
     n_controls = knots.size - degree - 1
     if degree < 1 or n_controls < degree + 1:
-        raise ValueError(f"`knots` must hold at least 2 (degree + 1) = {2 * degree + 2} values for degree "
+        raise InputError(f"`knots` must hold at least 2 (degree + 1) = {2 * degree + 2} values for degree "
                          f"{degree} >= 1, got {knots.size}")
     low, high = knots[degree], knots[n_controls]
     breaks = np.unique(knots[(knots >= low) & (knots <= high)])

@@ -258,6 +258,8 @@ def test_bezier_extraction_reproduces_scipy_bspline(degree, knots):
     rows = matrix[span[:, None] * degree + np.arange(degree + 1)]          # (m, p+1, n) Bezier nets
     values = np.einsum("mr,mrn->mn", bernstein(degree, local), rows)
     np.testing.assert_allclose(values, BSpline(vector, np.eye(n), degree)(x), atol=EXACT, rtol=0)
+    with pytest.raises(ValueError, match="`knots`"):
+        bezier_extraction(vector[:degree + 2], degree)
 
 
 @pytest.mark.parametrize("degree, shape, knots", [
@@ -265,6 +267,7 @@ def test_bezier_extraction_reproduces_scipy_bspline(degree, knots):
     (2, (4, 5, 3), "clamped"),
     (3, (5, 4, 6), "clamped"),
     ((1, 2, 3), (4, 5, 6), "clamped"),
+    ((4, 5, 2), (5, 7, 4), "clamped"),
     (3, (6, 5, 5), "uniform"),
     (2, (5, 4, 6), "uniform"),
 ])
