@@ -220,6 +220,15 @@ class Deformer(abc.ABC):
     #: Spatial dimension of the points this deformer accepts (2 or 3).
     dim: int = 3
 
+    def _seal(self) -> None:
+        """Refuse attribute assignment from now on: bindings depend on this state."""
+        self.__dict__["_sealed"] = True
+
+    def __setattr__(self, name, value):
+        if self.__dict__.get("_sealed"):
+            raise AttributeError(f"{type(self).__name__} is immutable; build a new one instead of setting `{name}`")
+        object.__setattr__(self, name, value)
+
     @property
     @abc.abstractmethod
     def rest(self):

@@ -238,6 +238,7 @@ class Parallelepiped(LinearDeformer):
             self._inverse = np.stack([perp_T / np.dot(perp_T, S), perp_S / np.dot(perp_S, T)])
         self._widths = tuple(p + 1 for p in degrees)
         self._spans = tuple(1 if self.basis == "bernstein" else n - p for n, p in zip(shape, degrees))
+        self._seal()
 
     # -- construction helpers ---------------------------------------------------
     @classmethod

@@ -292,6 +292,10 @@ def test_no_input_is_modified_and_results_are_deterministic():
     np.testing.assert_array_equal(pose, pose_copy)
     np.testing.assert_array_equal(lattice.rest, rest_copy)
     assert not lattice.rest.flags.writeable
+    with pytest.raises(AttributeError):
+        lattice.shape = (3, 3, 3)
+    with pytest.raises(ValueError):
+        lattice.axes[0, 0] = 2.0
 
 
 @pytest.mark.parametrize("options,shape", [(dict(basis="bernstein"), 8), (dict(basis="bspline", degree=3), 8)])
