@@ -359,7 +359,8 @@ class Parallelepiped(LinearDeformer):
         if np.prod(self._spans) == 1:
             order, cell_offset = np.arange(index.size), np.array([0, index.size], dtype=np.int64)
             cell_start = np.zeros((1 if index.size else 0, dim), dtype=np.int64)
-            spans = [np.full(index.size, p, dtype=np.int64) for p in self.degree]
+            spans = [None if self.basis == "bernstein" else np.full(index.size, p, dtype=np.int64)
+                     for p in self.degree]
         else:
             spans = [None if self.basis == "bernstein" else
                      find_span(self._knots[a], self.degree[a], clamped[index, a] * self._scale[a]) for a in range(dim)]
