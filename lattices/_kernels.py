@@ -1,4 +1,4 @@
-"""Compiled kernels (numba) for the hot loops of tensor lattices.
+"""Compiled kernels (numba) for the hot loops of tensor lattices, curves and axial deformers.
 
 The tensor contraction ``sum_abc v0[a] v1[b] v2[c] D[i0+a, j0+b, k0+c]`` is
 fused here: points are processed in blocks whose rows share one control block,
@@ -16,7 +16,8 @@ import numpy as np
 from numba import prange
 
 __all__ = ["BLOCK", "SERIAL_BLOCKS", "add_contraction_2d", "add_contraction_3d", "blocks_of_cells",
-           "bernstein_rows", "bspline_rows", "counting_order", "serial_below"]
+           "bernstein_rows", "bspline_rows", "counting_order", "serial_below", "edge_parameters",
+           "refine_closest", "frame_coordinates", "axial_pose"]
 
 #: Rows per block: small enough that a block's accumulators stay in L1 cache.
 BLOCK = 256
@@ -137,41 +138,59 @@ def add_contraction_2d(v0, v1, first, last, start, grid, rows, fade, out):  # pr
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
 def bernstein_rows(x, rows, degree, binomial, out):  # pragma: no cover - compiled
-    """``out[i, p] = C(n, i) x^i (1 - x)^(n - i)`` at ``x[rows[p]]``; ``out`` is ``(n + 1, m)``."""
-    for p in prange(rows.size):
-        s = x[rows[p]]
-        r = 1.0 - s
-        power = 1.0
+    """``out[i, p] = C(n, i) x^i (1 - x)^(n - i)`` at ``x[rows[p]]``; ``out`` is ``(n + 1, m)``.
+
+    Each block of points fills a small buffer first and then copies it row by
+    row, so that the writes into ``out`` stay contiguous.
+    """
+    m = rows.size
+    for blk in prange((m + BLOCK - 1) // BLOCK):
+        lo = blk * BLOCK
+        hi = min(m, lo + BLOCK)
+        buffer = np.empty((degree + 1, hi - lo))
+        for p in range(lo, hi):
+            s = x[rows[p]]
+            r = 1.0 - s
+            power = 1.0
+            for i in range(degree + 1):
+                buffer[i, p - lo] = binomial[i] * power
+                power *= s
+            power = 1.0
+            for i in range(degree, -1, -1):
+                buffer[i, p - lo] *= power
+                power *= r
         for i in range(degree + 1):
-            out[i, p] = binomial[i] * power
-            power *= s
-        power = 1.0
-        for i in range(degree, -1, -1):
-            out[i, p] *= power
-            power *= r
+            out[i, lo:hi] = buffer[i]
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
 def bspline_rows(x, rows, knots, degree, span, out):  # pragma: no cover - compiled
     """Cox-de Boor: ``out[r, p] = N_{span[p] - degree + r}(x[rows[p]])``; ``out`` is ``(degree + 1, m)``."""
-    for p in prange(rows.size):
-        u = x[rows[p]]
-        k = span[p]
+    m = rows.size
+    for blk in prange((m + BLOCK - 1) // BLOCK):
+        lo = blk * BLOCK
+        hi = min(m, lo + BLOCK)
+        buffer = np.empty((degree + 1, hi - lo))
         left = np.empty(degree + 1)
         right = np.empty(degree + 1)
         values = np.empty(degree + 1)
-        values[0] = 1.0
-        for q in range(1, degree + 1):
-            left[q] = u - knots[k + 1 - q]
-            right[q] = knots[k + q] - u
-            saved = 0.0
-            for r in range(q):
-                temp = values[r] / (right[r + 1] + left[q - r])
-                values[r] = saved + right[r + 1] * temp
-                saved = left[q - r] * temp
-            values[q] = saved
+        for p in range(lo, hi):
+            u = x[rows[p]]
+            k = span[p]
+            values[0] = 1.0
+            for q in range(1, degree + 1):
+                left[q] = u - knots[k + 1 - q]
+                right[q] = knots[k + q] - u
+                saved = 0.0
+                for r in range(q):
+                    temp = values[r] / (right[r + 1] + left[q - r])
+                    values[r] = saved + right[r + 1] * temp
+                    saved = left[q - r] * temp
+                values[q] = saved
+            for r in range(degree + 1):
+                buffer[r, p - lo] = values[r]
         for r in range(degree + 1):
-            out[r, p] = values[r]
+            out[r, lo:hi] = buffer[r]
 
 
 @nb.njit(cache=True)
@@ -188,3 +207,236 @@ def counting_order(keys, n_keys):  # pragma: no cover - compiled
         order[counts[keys[i]]] = i
         counts[keys[i]] += 1
     return order, offsets
+
+
+# -- curves ------------------------------------------------------------------------------
+#
+# Curves are ``m`` polynomial pieces in power form, ``coef`` ``(m, p + 1, 3)``; piece
+# ``i`` covers ``t`` in ``[i/m, (i+1)/m]`` with local parameter ``u = m t - i``.  The
+# kernels below run per point (the Newton iteration stops at a different step for each
+# point), in blocks of `BLOCK` rows in parallel; each point writes only its own rows.
+
+
+@nb.njit(cache=True, fastmath=True, boundscheck=False)
+def _locate(t, n_pieces):  # pragma: no cover - compiled
+    """Piece and local parameter of ``t`` in [0, 1] (the last piece keeps ``t = 1``)."""
+    scaled = t * n_pieces
+    piece = min(int(scaled), n_pieces - 1)
+    return piece, scaled - piece
+
+
+@nb.njit(cache=True, fastmath=True, boundscheck=False)
+def _piece_point(coef, piece, u):  # pragma: no cover - compiled
+    """``C`` on one piece by Horner's rule."""
+    degree = coef.shape[1] - 1
+    x, y, z = coef[piece, degree, 0], coef[piece, degree, 1], coef[piece, degree, 2]
+    for k in range(degree - 1, -1, -1):
+        x = x * u + coef[piece, k, 0]
+        y = y * u + coef[piece, k, 1]
+        z = z * u + coef[piece, k, 2]
+    return x, y, z
+
+
+@nb.njit(cache=True, fastmath=True, boundscheck=False)
+def _piece_derivatives(coef, piece, u, out):  # pragma: no cover - compiled
+    """``out[j] = d^j C / du^j`` for ``j = 0, 1, 2`` on one piece (Horner's rule, one pass)."""
+    degree = coef.shape[1] - 1
+    for e in range(3):
+        v0 = coef[piece, degree, e]
+        v1 = 0.0
+        v2 = 0.0
+        for k in range(degree - 1, -1, -1):
+            v2 = v2 * u + 2.0 * v1
+            v1 = v1 * u + v0
+            v0 = v0 * u + coef[piece, k, e]
+        out[0, e] = v0
+        out[1, e] = v1
+        out[2, e] = v2
+
+
+@nb.njit(parallel=True, cache=True, fastmath=True, boundscheck=False)
+def edge_parameters(vertices, dense_t, edge, foot, closed, out):  # pragma: no cover - compiled
+    """Curve parameters of feet on the edges of a dense polyline sampling.
+
+    Edge ``e`` runs from ``vertices[e]`` to ``vertices[(e + 1) % count]`` and
+    starts at ``t = dense_t[e]``; the foot's fraction along it, clipped to
+    [0, 1], interpolates ``t`` over one sample gap ``1 / len(dense_t)`` (closed)
+    or ``1 / (len(dense_t) - 1)`` (open).  ``out`` is ``(n,)``, wrapped to [0, 1)
+    on closed curves and clipped to [0, 1] on open ones.
+    """
+    count = vertices.shape[0]
+    step = 1.0 / (count if closed else count - 1)
+    n = edge.size
+    for blk in prange((n + BLOCK - 1) // BLOCK):
+        for p in range(blk * BLOCK, min(n, (blk + 1) * BLOCK)):
+            e = edge[p]
+            f = (e + 1) % count
+            ax, ay, az = vertices[e, 0], vertices[e, 1], vertices[e, 2]
+            bx, by, bz = vertices[f, 0] - ax, vertices[f, 1] - ay, vertices[f, 2] - az
+            lam = ((foot[p, 0] - ax) * bx + (foot[p, 1] - ay) * by + (foot[p, 2] - az) * bz) / (
+                bx * bx + by * by + bz * bz)
+            lam = min(max(lam, 0.0), 1.0)
+            t = dense_t[e] + lam * step
+            if closed:
+                t -= np.floor(t)
+            else:
+                t = min(max(t, 0.0), 1.0)
+            out[p] = t
+
+
+@nb.njit(parallel=True, cache=True, fastmath=True, boundscheck=False)
+def refine_closest(points, start, coef, closed, window, steps, tolerance,
+                   out_t, out_c, out_d):  # pragma: no cover - compiled
+    """Safeguarded Newton on ``f(t) = |C(t) - p|^2 / 2`` from ``start``, per point.
+
+    Each step is ``t - f'(t) / f''(t)`` (with ``f''`` replaced by ``|C'|^2``
+    where it is not positive), clipped to ``start +- window`` and, on open
+    curves, to [0, 1]; parameters are wrapped modulo 1 to evaluate on closed
+    curves.  At most ``steps`` steps; a point stops once its step is at most
+    ``tolerance``.  The best parameter seen (least distance, ``start``
+    included) is returned: ``out_t`` (wrapped to [0, 1) on closed curves),
+    ``out_c = C(out_t)`` and ``out_d = |p - out_c|``.
+    """
+    n_pieces = coef.shape[0]
+    scale = float(n_pieces)
+    n = points.shape[0]
+    for blk in prange((n + BLOCK - 1) // BLOCK):
+        der = np.empty((3, 3))
+        for p in range(blk * BLOCK, min(n, (blk + 1) * BLOCK)):
+            px, py, pz = points[p, 0], points[p, 1], points[p, 2]
+            t0 = start[p]
+            piece, u = _locate(t0, n_pieces)
+            cx, cy, cz = _piece_point(coef, piece, u)
+            best = t0
+            best_d = (cx - px) ** 2 + (cy - py) ** 2 + (cz - pz) ** 2
+            bx, by, bz = cx, cy, cz
+            now = t0
+            for _ in range(steps):
+                wrapped = now - np.floor(now) if closed else now
+                piece, u = _locate(wrapped, n_pieces)
+                _piece_derivatives(coef, piece, u, der)
+                dx, dy, dz = der[0, 0] - px, der[0, 1] - py, der[0, 2] - pz
+                gx, gy, gz = der[1, 0] * scale, der[1, 1] * scale, der[1, 2] * scale
+                s2 = scale * scale
+                hx, hy, hz = der[2, 0] * s2, der[2, 1] * s2, der[2, 2] * s2
+                speed = gx * gx + gy * gy + gz * gz
+                hess = speed + dx * hx + dy * hy + dz * hz
+                if not hess > 0.0:
+                    hess = speed
+                new = now - (dx * gx + dy * gy + dz * gz) / hess
+                new = min(max(new, t0 - window), t0 + window)
+                if not closed:
+                    new = min(max(new, 0.0), 1.0)
+                wrapped = new - np.floor(new) if closed else new
+                piece, u = _locate(wrapped, n_pieces)
+                cx, cy, cz = _piece_point(coef, piece, u)
+                dist = (cx - px) ** 2 + (cy - py) ** 2 + (cz - pz) ** 2
+                if dist < best_d:
+                    best, best_d, bx, by, bz = new, dist, cx, cy, cz
+                moved = abs(new - now)
+                now = new
+                if not moved > tolerance:
+                    break
+            out_t[p] = best - np.floor(best) if closed else best
+            out_c[p, 0], out_c[p, 1], out_c[p, 2] = bx, by, bz
+            out_d[p] = np.sqrt(best_d)
+
+
+@nb.njit(cache=True, fastmath=True, boundscheck=False)
+def _point_and_unit_tangent(coef, t):  # pragma: no cover - compiled
+    """``C(t)`` and ``C'(t) / |C'(t)|`` for ``t`` in [0, 1]."""
+    piece, u = _locate(t, coef.shape[0])
+    degree = coef.shape[1] - 1
+    x, y, z = coef[piece, degree, 0], coef[piece, degree, 1], coef[piece, degree, 2]
+    dx, dy, dz = 0.0, 0.0, 0.0
+    for k in range(degree - 1, -1, -1):
+        dx = dx * u + x
+        dy = dy * u + y
+        dz = dz * u + z
+        x = x * u + coef[piece, k, 0]
+        y = y * u + coef[piece, k, 1]
+        z = z * u + coef[piece, k, 2]
+    length = np.sqrt(dx * dx + dy * dy + dz * dz)
+    return x, y, z, dx / length, dy / length, dz / length
+
+
+@nb.njit(cache=True, fastmath=True, boundscheck=False)
+def _frame_normal(t, tx, ty, tz, normals, tangents, residual, closed):  # pragma: no cover - compiled
+    """Interpolated rotation-minimising normal and binormal at ``t`` (unit tangent ``tx, ty, tz``).
+
+    The normal of the sample ``j`` before ``t`` is carried by the smallest
+    rotation from that sample's tangent to this one, turned about the tangent
+    by ``f residual[j]`` (``f`` the fraction of the sample gap), made
+    perpendicular and unit; the binormal is ``tangent x normal``.
+    """
+    count = normals.shape[0] - (0 if closed else 1)
+    scaled = t * count
+    j = min(int(scaled), count - 1)
+    f = scaled - j
+    ax, ay, az = tangents[j, 0], tangents[j, 1], tangents[j, 2]
+    vx, vy, vz = normals[j, 0], normals[j, 1], normals[j, 2]
+    kx, ky, kz = ay * tz - az * ty, az * tx - ax * tz, ax * ty - ay * tx
+    c = ax * tx + ay * ty + az * tz
+    kv = (kx * vx + ky * vy + kz * vz) / (1.0 + c)
+    nx = c * vx + (ky * vz - kz * vy) + kv * kx
+    ny = c * vy + (kz * vx - kx * vz) + kv * ky
+    nz = c * vz + (kx * vy - ky * vx) + kv * kz
+    alpha = f * residual[j]
+    ca, sa = np.cos(alpha), np.sin(alpha)
+    nx, ny, nz = (ca * nx + sa * (ty * nz - tz * ny), ca * ny + sa * (tz * nx - tx * nz),
+                  ca * nz + sa * (tx * ny - ty * nx))
+    d = nx * tx + ny * ty + nz * tz
+    nx, ny, nz = nx - d * tx, ny - d * ty, nz - d * tz
+    length = np.sqrt(nx * nx + ny * ny + nz * nz)
+    nx, ny, nz = nx / length, ny / length, nz / length
+    return nx, ny, nz, ty * nz - tz * ny, tz * nx - tx * nz, tx * ny - ty * nx
+
+
+@nb.njit(parallel=True, cache=True, fastmath=True, boundscheck=False)
+def frame_coordinates(coef, t, vectors, normals, tangents, residual, closed, out):  # pragma: no cover - compiled
+    """``out[p] = (T.v, N.v, B.v)``: ``vectors[p]`` in the rotation-minimising frame at ``t[p]``.
+
+    ``normals``, ``tangents`` and ``residual`` are the frame field's samples
+    (see `RotationMinimisingFrames`); the tangent is the curve's own.
+    """
+    n = t.size
+    for blk in prange((n + BLOCK - 1) // BLOCK):
+        for p in range(blk * BLOCK, min(n, (blk + 1) * BLOCK)):
+            _, _, _, tx, ty, tz = _point_and_unit_tangent(coef, t[p])
+            nx, ny, nz, bx, by, bz = _frame_normal(t[p], tx, ty, tz, normals, tangents, residual, closed)
+            vx, vy, vz = vectors[p, 0], vectors[p, 1], vectors[p, 2]
+            out[p, 0] = tx * vx + ty * vy + tz * vz
+            out[p, 1] = nx * vx + ny * vy + nz * vz
+            out[p, 2] = bx * vx + by * vy + bz * vz
+
+
+@nb.njit(parallel=True, cache=True, fastmath=True, boundscheck=False)
+def axial_pose(coef, t, coords, weight, index, points, normals, tangents, residual, closed,
+               twist, scale, out):  # pragma: no cover - compiled
+    """Axial re-pose: ``out[index[p]] = P + w (A(t) + sc ((x, y) in the twisted N, B) + z T - P)``.
+
+    ``coords[p] = (z, x, y)`` are the frame coordinates from binding, ``P =
+    points[index[p]]``; ``twist`` (angles) and ``scale`` hold one value per
+    row, or are empty for none.  Rows not in ``index`` are left as they are.
+    """
+    n = t.size
+    has_twist = twist.size > 0
+    has_scale = scale.size > 0
+    for blk in prange((n + BLOCK - 1) // BLOCK):
+        for p in range(blk * BLOCK, min(n, (blk + 1) * BLOCK)):
+            tt = t[p]
+            cx, cy, cz, tx, ty, tz = _point_and_unit_tangent(coef, tt)
+            nx, ny, nz, bx, by, bz = _frame_normal(tt, tx, ty, tz, normals, tangents, residual, closed)
+            if has_twist:
+                c, s = np.cos(twist[p]), np.sin(twist[p])
+                nx, ny, nz, bx, by, bz = (c * nx + s * bx, c * ny + s * by, c * nz + s * bz,
+                                          c * bx - s * nx, c * by - s * ny, c * bz - s * nz)
+            z, x, y = coords[p, 0], coords[p, 1], coords[p, 2]
+            ox, oy, oz = x * nx + y * bx, x * ny + y * by, x * nz + y * bz
+            if has_scale:
+                ox, oy, oz = ox * scale[p], oy * scale[p], oz * scale[p]
+            r = index[p]
+            w = weight[p]
+            out[r, 0] = points[r, 0] + w * (cx + ox + z * tx - points[r, 0])
+            out[r, 1] = points[r, 1] + w * (cy + oy + z * ty - points[r, 1])
+            out[r, 2] = points[r, 2] + w * (cz + oz + z * tz - points[r, 2])

@@ -29,12 +29,9 @@ References
 from __future__ import annotations
 
 import abc
-import os
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from ..core import chunks
 from ..errors import DegenerateError, InputError, as_array, as_points, as_positive
 from .bases import bspline_basis, clamped_knots
 
@@ -52,22 +49,6 @@ CONVERGED = 1e-12
 FRAME_SAMPLES = 16
 #: Gauss-Legendre nodes per sample interval for arc length.
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(5)
-
-
-_POOL: list = []
-
-
-def _map_chunks(func, n):
-    """Run ``func(rows)`` over chunks of ``range(n)``, in threads when there are several."""
-    parts = list(chunks(n))
-    if len(parts) <= 2:
-        for rows in parts:
-            func(rows)
-        return
-    if not _POOL:
-        _POOL.append(ThreadPoolExecutor(max_workers=os.cpu_count() or 1))
-    # numpy releases the GIL in its kernels, so the chunks use every core.
-    list(_POOL[0].map(func, parts))
 
 
 def _frozen(array):
@@ -98,20 +79,6 @@ def _horner(coef, u, order=0):
     return out
 
 
-def _horner_derivatives(coef, u, order=2):
-    """Value and the first ``order`` ``u``-derivatives of per-row polynomials in one pass."""
-    degree = coef.shape[1] - 1
-    uu = u[:, None]
-    values = [coef[:, degree].copy()] + [np.zeros((u.shape[0], 3)) for _ in range(order)]
-    for k in range(degree - 1, -1, -1):
-        for j in range(order, 0, -1):
-            values[j] *= uu
-            values[j] += j * values[j - 1]
-        values[0] *= uu
-        values[0] += coef[:, k]
-    return values
-
-
 def _cross(a, b):
     out = np.empty_like(a)
     out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
@@ -131,8 +98,10 @@ class Curve(abc.ABC):
     coefficients through ``_setup(coefficients)``.
     """
 
-    #: Dense samples per piece used by `closest`, `length` and the frames.
+    #: Dense samples per piece for arc length.
     samples_per_piece: int = 4
+    #: Samples per piece of the polyline that `closest` searches before Newton.
+    search_samples_per_piece: int = 2
 
     def _setup(self, coefficients: np.ndarray, scale: float):
         self._coef = _frozen(coefficients)
@@ -144,6 +113,12 @@ class Curve(abc.ABC):
         dense = self.evaluate(self._dense_t)
         speed = np.linalg.norm(self.tangent(self._dense_t), axis=1)
         self._dense = _frozen(dense)
+        search = self.n_pieces * self.search_samples_per_piece
+        self._search_t = _frozen(np.arange(search + (0 if self.closed else 1)) / search)
+        self._search = self._dense if search == count else _frozen(self.evaluate(self._search_t))
+        first = np.arange(search)
+        self._edges = np.c_[first, (first + 1) % self._search_t.size].astype(np.int64)
+        self._edges.flags.writeable = False
         # Arc length at the dense samples (Gauss-Legendre on each interval).
         ends = np.r_[self._dense_t, 1.0] if self.closed else self._dense_t
         pieces = self._interval_lengths(ends[:-1], ends[1:])
@@ -260,12 +235,15 @@ class Curve(abc.ABC):
     def closest(self, points):
         """Closest points on the curve to many points at once.
 
-        A dense polyline sampling of the curve (``samples_per_piece`` per piece)
-        is searched with libigl's AABB tree (``igl.point_mesh_squared_distance``
-        with the sample edges as elements), and the parameter is refined by
-        safeguarded Newton steps on ``f(t) = |C(t) - p|^2 / 2`` (kept within one
-        piece of the start, clamped to [0, 1] on open curves, wrapped on closed
-        ones; a step that does not lower the distance is refused).  Within
+        A dense polyline sampling of the curve (``search_samples_per_piece``
+        per piece) is searched with libigl's AABB tree
+        (``igl.point_mesh_squared_distance`` with the sample edges as
+        elements), and the parameter is refined by at most `NEWTON_STEPS`
+        safeguarded Newton steps per point on ``f(t) = |C(t) - p|^2 / 2``
+        (compiled, in parallel; kept within one piece of the start, clamped to
+        [0, 1] on open curves, wrapped on closed ones; the parameter of least
+        distance seen is kept, so a step that does not lower the distance is
+        refused).  Within
         the curve's radius of curvature the closest point is unique and this
         finds it; farther away (near the medial set) the distance has near
         ties, and the answer is the local minimum on the branch the sampling
@@ -293,69 +271,38 @@ class Curve(abc.ABC):
         >>> t.tolist(), d.tolist()
         ([0.5, 1.0], [1.0, 1.0])
         """
-        import igl
-
         points = as_points(points, "points")
-        vertices = np.ascontiguousarray(self._dense)
-        count = vertices.shape[0]
-        start = np.arange(count - (0 if self.closed else 1))
-        edges = np.ascontiguousarray(np.c_[start, (start + 1) % count].astype(np.int64))
-        squared, edge, foot = igl.point_mesh_squared_distance(points, vertices, edges)
-        a = vertices[edge]
-        ab = np.diff(np.vstack([vertices, vertices[:1]]), axis=0)[edge]
-        lam = np.clip(np.einsum("ij,ij->i", foot - a, ab) / np.einsum("ij,ij->i", ab, ab), 0.0, 1.0)
-        step = 1.0 / (self.n_pieces * self.samples_per_piece)
-        t = self._dense_t[edge] + lam * step
-        t = t - np.floor(t) if self.closed else np.clip(t, 0.0, 1.0)
+        squared, t, foot = self._search_closest(points)
         if self.degree <= 1:          # the sampling is the curve itself
             return t, foot, np.sqrt(squared)
-        t, closest = self._refine(points, t, step)
-        return t, closest, np.linalg.norm(points - closest, axis=1)
+        return self._refine_closest(points, t)
 
-    def _refine(self, points, t, step):
-        """Safeguarded Newton on ``|C(t) - p|^2 / 2``; returns ``(t, C(t))``."""
-        out_t = t.copy()
-        out_c = np.empty_like(points)
+    def _search_closest(self, points):
+        """Squared distances, curve parameters and feet on the search polyline (libigl)."""
+        import igl
 
-        def run(rows):
-            p, t0 = points[rows], t[rows]
-            piece, u = self._locate(t0)
-            value = _horner(self._coef[piece], u)
-            best, best_c = t0.copy(), value
-            best_d = _dot(value - p, value - p)
-            active = np.arange(t0.size)
-            cur = t0.copy()
-            scale = float(self.n_pieces)
-            window = max(2 * step, 1.0 / self.n_pieces)
-            for _ in range(NEWTON_STEPS if self.degree > 1 else 0):
-                q, start = p[active], t0[active]
-                now = cur[active]
-                piece, u = self._locate(now - np.floor(now) if self.closed else now)
-                value, d1, d2 = _horner_derivatives(self._coef[piece], u)
-                diff = value - q
-                d1 *= scale
-                d2 *= scale * scale
-                speed = _dot(d1, d1)
-                hess = speed + _dot(diff, d2)
-                hess = np.where(hess > 0, hess, speed)
-                # `cur` stays unwrapped (within one piece of t0); it is wrapped to evaluate.
-                new = np.clip(now - _dot(diff, d1) / hess, start - window, start + window)
-                if not self.closed:
-                    new = np.clip(new, 0.0, 1.0)
-                cur[active] = new
-                piece, u = self._locate(new - np.floor(new) if self.closed else new)
-                value = _horner(self._coef[piece], u)
-                dist = _dot(value - q, value - q)
-                better = dist < best_d[active]
-                rows_better = active[better]
-                best[rows_better], best_d[rows_better], best_c[rows_better] = new[better], dist[better], value[better]
-                active = active[np.abs(new - now) > CONVERGED * step]
-                if not active.size:
-                    break
-            out_t[rows], out_c[rows] = (best - np.floor(best) if self.closed else best), best_c
+        from .._kernels import BLOCK, SERIAL_BLOCKS, edge_parameters, serial_below
 
-        _map_chunks(run, points.shape[0])
-        return out_t, out_c
+        vertices = self._search
+        squared, edge, foot = igl.point_mesh_squared_distance(points, vertices, self._edges)
+        t = np.empty(points.shape[0])
+        with serial_below(-(-t.size // BLOCK), SERIAL_BLOCKS):
+            edge_parameters(vertices, self._search_t, np.ascontiguousarray(edge, dtype=np.int64),
+                            np.ascontiguousarray(foot, dtype=np.float64), self.closed, t)
+        return squared, t, foot
+
+    def _refine_closest(self, points, start):
+        """``(t, C(t), |points - C(t)|)`` by safeguarded Newton from the parameters ``start``."""
+        from .._kernels import BLOCK, SERIAL_BLOCKS, refine_closest, serial_below
+
+        n = points.shape[0]
+        step = 1.0 / (self.n_pieces * self.search_samples_per_piece)
+        window = max(2 * step, 1.0 / self.n_pieces)
+        t, closest, distance = np.empty(n), np.empty((n, 3)), np.empty(n)
+        with serial_below(-(-n // BLOCK), SERIAL_BLOCKS):
+            refine_closest(np.ascontiguousarray(points), np.ascontiguousarray(start), self._coef, self.closed,
+                           window, NEWTON_STEPS if self.degree > 1 else 0, CONVERGED * step, t, closest, distance)
+        return t, closest, distance
 
     # -- frames --------------------------------------------------------------------------
     def rotation_minimising_frames(self, normal=None, twist=None) -> "RotationMinimisingFrames":
@@ -439,6 +386,7 @@ class Polyline(Curve):
     """
 
     samples_per_piece = 1
+    search_samples_per_piece = 1
 
     def __init__(self, points, closed: bool = False):
         self._points_name = "points"

@@ -264,3 +264,71 @@ def test_closed_parameters_wrap():
     curve = lattices.BSplineCurve(ring(), closed=True)
     np.testing.assert_allclose(curve.evaluate([0.25]), curve.evaluate([1.25]), atol=1e-12)
     np.testing.assert_allclose(curve.evaluate([0.0]), curve.evaluate([1.0]), atol=1e-12)
+
+
+def slow_closest(curve, points, start, step):
+    """Safeguarded Newton on |C(t) - p|^2 / 2, one point at a time, with the public evaluators."""
+    window = max(2 * step, 1.0 / curve.n_pieces)
+    out_t, out_c = np.empty(len(points)), np.empty((len(points), 3))
+    for i, (p, t0) in enumerate(zip(points, start)):
+        best, best_c = t0, curve.evaluate([t0])[0]
+        best_d = (best_c - p) @ (best_c - p)
+        now = t0
+        for _ in range(lattices.geometry.curves.NEWTON_STEPS):
+            c, d1, d2 = (curve.evaluate([now], k)[0] for k in range(3))
+            speed = d1 @ d1
+            hess = speed + (c - p) @ d2
+            new = np.clip(now - (c - p) @ d1 / (hess if hess > 0 else speed), t0 - window, t0 + window)
+            if not curve.closed:
+                new = min(max(new, 0.0), 1.0)
+            value = curve.evaluate([new])[0]
+            if (value - p) @ (value - p) < best_d:
+                best, best_c, best_d = new, value, (value - p) @ (value - p)
+            moved, now = abs(new - now), new
+            if not moved > lattices.geometry.curves.CONVERGED * step:
+                break
+        out_t[i], out_c[i] = best % 1.0 if curve.closed else best, best_c
+    return out_t, out_c
+
+
+@pytest.mark.parametrize("curve", SMOOTH, ids=SMOOTH_IDS)
+def test_compiled_closest_matches_a_slow_newton(curve):
+    """The compiled edge parameters and Newton refinement against a loop written here."""
+    from lattices._kernels import edge_parameters, refine_closest
+
+    points = np.vstack([near(curve, 150, 0.4, 8), rng(9).uniform(-2, 2, (50, 3))])
+    vertices, grid = curve._search, curve._search_t
+    edge = rng(10).integers(0, len(curve._edges), len(points))
+    # Feet anywhere on (and slightly beyond) each edge, to exercise the clipping.
+    b = vertices[(edge + 1) % len(vertices)]
+    lam = rng(11).uniform(-0.1, 1.1, len(points))
+    foot = vertices[edge] + lam[:, None] * (b - vertices[edge])
+    step = 1.0 / (len(grid) - (0 if curve.closed else 1))
+    start = np.empty(len(points))
+    edge_parameters(vertices, grid, edge, foot, curve.closed, start)
+    expected = grid[edge] + np.clip(lam, 0, 1) * step
+    expected = expected % 1.0 if curve.closed else np.clip(expected, 0, 1)
+    np.testing.assert_allclose(start, expected, atol=1e-12)
+
+    t, c, d = np.empty(len(points)), np.empty((len(points), 3)), np.empty(len(points))
+    refine_closest(points, start, curve._coef, curve.closed, max(2 * step, 1.0 / curve.n_pieces),
+                   lattices.geometry.curves.NEWTON_STEPS, lattices.geometry.curves.CONVERGED * step, t, c, d)
+    slow_t, slow_c = slow_closest(curve, points, start, step)
+    gap = np.abs(t - slow_t)
+    if curve.closed:
+        gap = np.minimum(gap, 1 - gap)
+    # Rounding differs (fused multiply-adds), so far points, whose distance is flat
+    # in t, may stop a little apart; the distances agree to rounding.
+    assert gap.max() < 1e-7
+    np.testing.assert_allclose(c, slow_c, atol=1e-6)
+    np.testing.assert_allclose(d, np.linalg.norm(points - slow_c, axis=1), atol=1e-12)
+    np.testing.assert_allclose(d, np.linalg.norm(points - c, axis=1), atol=1e-12)
+
+
+def test_closest_is_deterministic():
+    curve = lattices.CatmullRom(helix(40))
+    points = rng(12).uniform(-1.5, 1.5, (20000, 3))
+    first = curve.closest(points)
+    for again in (curve.closest(points), curve.closest(points.copy())):
+        for a, b in zip(first, again):
+            assert np.array_equal(a, b)
