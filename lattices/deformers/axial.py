@@ -29,13 +29,12 @@ from collections.abc import Mapping
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.spatial import cKDTree
 
 from ..core import Deformer, LinearDeformer
 from ..errors import DegenerateError, InputError, as_array, as_points, as_positive, check_choice
 from ..geometry.bases import bernstein
-from ..geometry.curves import (Curve, RotationMinimisingFrames, _dot, _horner_derivatives, _map_chunks,
-                               _twist_function)
+from .._kernels import BLOCK, SERIAL_BLOCKS, axial_pose, frame_coordinates, serial_below
+from ..geometry.curves import Curve, RotationMinimisingFrames, _twist_function
 
 __all__ = ["AxialDeformer", "DeCasteljauFFD"]
 
@@ -183,13 +182,13 @@ class AxialDeformer(Deformer):
         self.normal = None if normal is None else as_array(normal, "normal", shape=(3,))
         self._frames = RotationMinimisingFrames(axis_curve, normal=self.normal)
         self._rest = axis_curve.control_points
-        dense = axis_curve._dense
-        gap = np.linalg.norm(np.diff(np.vstack([dense, dense[:1]]) if axis_curve.closed else dense, axis=0), axis=1)
-        mid = axis_curve.evaluate(axis_curve._dense_t[:-1] + 0.5 / (dense.shape[0] - (0 if axis_curve.closed else 1)))
-        chord = 0.5 * (dense[:-1] + dense[1:])
-        deviation = float(np.linalg.norm(mid[:chord.shape[0]] - chord, axis=1).max()) if chord.size else 0.0
-        self._tree = cKDTree(dense)
-        self._cull = self.radius + 0.5 * float(gap.max()) + 4.0 * deviation + 1e-9 * axis_curve.length
+        # The search polyline of `Curve.closest` is within `deviation` of the curve, so a
+        # point farther than radius + deviation from the polyline is outside.
+        search, grid = axis_curve._search, axis_curve._search_t
+        chord = 0.5 * (search[1:] + search[:-1]) if not axis_curve.closed else 0.5 * (search + np.roll(search, -1, 0))
+        mid = axis_curve.evaluate(grid[:chord.shape[0]] + 0.5 / (grid.size - (0 if axis_curve.closed else 1)))
+        deviation = float(np.linalg.norm(mid - chord, axis=1).max())
+        self._cull = self.radius + 4.0 * deviation + 1e-9 * axis_curve.length
 
     @property
     def rest(self) -> np.ndarray:
@@ -225,17 +224,22 @@ class AxialDeformer(Deformer):
 
     def _bind(self, points):
         curve = self.axis_curve
-        # Cull with a k-d tree on the dense samples: a point whose nearest sample is
-        # farther than radius + half the largest sample gap + the chord deviation
-        # cannot lie within `radius` of the curve.
-        nearest, _ = self._tree.query(points, distance_upper_bound=self._cull, workers=-1)
-        candidates = np.flatnonzero(np.isfinite(nearest))
-        t, foot, distance = curve.closest(points[candidates])
+        # `Curve.closest` in two stages, with the points far from the search polyline
+        # dropped before the Newton refinement.
+        squared, t, foot = curve._search_closest(points)
+        candidates = np.flatnonzero(squared < self._cull * self._cull)
+        if curve.degree <= 1:
+            t, foot, distance = t[candidates], foot[candidates], np.sqrt(squared[candidates])
+        else:
+            t, foot, distance = curve._refine_closest(points[candidates], t[candidates])
         weight = _falloff(self.falloff, distance, self.radius, self.inner_radius)
         keep = weight > 0
         index, t, foot, weight = candidates[keep], t[keep], foot[keep], weight[keep]
-        frames = self._frames(t)
-        coords = np.einsum("nij,nj->ni", frames, points[index] - foot)   # (z, x, y) in (T, N, B)
+        coords = np.empty((index.size, 3))        # (z, x, y) in the frame (T, N, B)
+        field = self._frames
+        with serial_below(-(-index.size // BLOCK), SERIAL_BLOCKS):
+            frame_coordinates(curve._coef, t, points[index] - foot, field._normals, field._tangents,
+                              field._residual, curve.closed, coords)
         inside = np.zeros(points.shape[0], dtype=bool)
         inside[index] = True
         return self._binding(points, inside, arrays={"index": index, "t": t, "coords": coords, "weight": weight})
@@ -260,31 +264,14 @@ class AxialDeformer(Deformer):
         except DegenerateError as exc:
             raise DegenerateError(f"`pose`: the moved axis is degenerate: {exc}") from None
         frames = self._moved_frames(curve)
-        index, t, coords, weight = binding.index, binding.t, binding.coords, binding.weight
-        twist, scale = pose["twist"], pose["scale"]
-        points = binding.points
-
-        def run(rows):
-            tt = t[rows]
-            piece, u = curve._locate(tt)
-            position, tangent = _horner_derivatives(curve._coef[piece], u, 1)
-            tangent /= np.sqrt(_dot(tangent, tangent))[:, None]
-            j, f = frames._sample_index(tt)
-            normal, binormal = frames._assemble(tt, tangent, j, f, twist=twist, stack=False)
-            c = coords[rows]
-            normal *= c[:, 1:2]
-            normal += c[:, 2:3] * binormal
-            if scale is not None:
-                normal *= np.asarray(scale(tt), dtype=np.float64)[:, None]
-            position += normal
-            position += c[:, 0:1] * tangent
-            rest = points[index[rows]]
-            position -= rest
-            position *= weight[rows, None]
-            position += rest
-            out[index[rows]] = position
-
-        _map_chunks(run, index.size)
+        t = binding.t
+        profiles = []
+        for func in (pose["twist"], pose["scale"]):
+            profiles.append(np.empty(0) if func is None else
+                            np.ascontiguousarray(np.broadcast_to(np.asarray(func(t), dtype=np.float64), t.shape)))
+        with serial_below(-(-t.size // BLOCK), SERIAL_BLOCKS):
+            axial_pose(curve._coef, t, binding.coords, binding.weight, binding.index, binding.points,
+                       frames._normals, frames._tangents, frames._residual, curve.closed, *profiles, out)
         return out
 
 

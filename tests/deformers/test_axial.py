@@ -228,3 +228,44 @@ def test_de_casteljau_bad_input():
     bad[0, 0] = np.nan
     with pytest.raises(ValueError, match="`pose`"):
         d.deform(b, bad)
+
+
+# -- compiled kernels against the formulas, evaluated with the public numpy frames -------------
+
+@pytest.mark.parametrize("curve", axes(), ids=AXIS_IDS)
+def test_bound_coordinates_match_the_frames(curve):
+    """``coords = (T, N, B) (P - A(t))`` with the numpy frame field of the rest axis."""
+    points = around(curve, 500)
+    d = lattices.AxialDeformer(curve, radius=0.4, falloff="linear")
+    b = d.bind(points)
+    t, foot, distance = curve.closest(points[b.index])
+    frames = lattices.RotationMinimisingFrames(curve)
+    expected = np.einsum("nij,nj->ni", frames(t), points[b.index] - foot)
+    np.testing.assert_array_equal(b.t, t)
+    np.testing.assert_allclose(b.coords, expected, atol=1e-12)
+    np.testing.assert_allclose(b.weight, 1 - distance / 0.4, atol=1e-12)
+
+
+@pytest.mark.parametrize("curve", axes(), ids=AXIS_IDS)
+def test_re_pose_matches_the_formula(curve):
+    """``P + w (A'(t) + sc [(x c - y s) N' + (x s + y c) B'] + z T' - P)``, written out here."""
+    points = around(curve, 500)
+    d = lattices.AxialDeformer(curve, radius=0.4)
+    b = d.bind(points)
+    pose = d.rest @ rotation([0.2, 1.0, -0.4], 0.5).T + [0.1, 0.2, -0.3]
+    pose[2] += [0.05, -0.1, 0.08]
+    twist, scale = (lambda t: 0.9 * t - 0.2), [1.0, 1.4, 0.7]
+    out = d.deform(b, {"controls": pose, "twist": twist, "scale": scale})
+    moved = curve.with_control_points(pose)
+    frames = d._moved_frames(moved)(b.t)
+    phi = twist(b.t)
+    sc = np.interp(b.t, np.linspace(0, 1, 3), scale)
+    z, x, y = b.coords.T
+    cos, sin = np.cos(phi), np.sin(phi)
+    new = (moved.evaluate(b.t) + (sc * (x * cos - y * sin))[:, None] * frames[:, 1]
+           + (sc * (x * sin + y * cos))[:, None] * frames[:, 2] + z[:, None] * frames[:, 0])
+    rest = points[b.index]
+    np.testing.assert_allclose(out[b.index], rest + b.weight[:, None] * (new - rest), atol=1e-12)
+    np.testing.assert_array_equal(out[~b.inside], points[~b.inside])
+    again = d.deform(b, {"controls": pose, "twist": twist, "scale": scale})
+    assert np.array_equal(out, again)
