@@ -1,4 +1,4 @@
-"""Compiled kernels (numba) for the hot loops of tensor lattices, curves and axial deformers.
+"""Compiled kernels (numba) for the hot loops of tensor lattices, curves and deformers.
 
 The tensor contraction ``sum_abc v0[a] v1[b] v2[c] D[i0+a, j0+b, k0+c]`` is
 fused here: points are processed in blocks whose rows share one control block,
@@ -17,7 +17,7 @@ from numba import prange
 
 __all__ = ["BLOCK", "SERIAL_BLOCKS", "add_contraction_2d", "add_contraction_3d", "blocks_of_cells",
            "bernstein_rows", "bspline_rows", "counting_order", "serial_below", "edge_parameters",
-           "refine_closest", "frame_coordinates", "axial_pose"]
+           "refine_closest", "frame_coordinates", "axial_pose", "affine_rows"]
 
 #: Rows per block: small enough that a block's accumulators stay in L1 cache.
 BLOCK = 256
@@ -440,3 +440,18 @@ def axial_pose(coef, t, coords, weight, index, points, normals, tangents, residu
             out[r, 0] = points[r, 0] + w * (cx + ox + z * tx - points[r, 0])
             out[r, 1] = points[r, 1] + w * (cy + oy + z * ty - points[r, 1])
             out[r, 2] = points[r, 2] + w * (cz + oz + z * tz - points[r, 2])
+
+
+# -- analytic deformers ------------------------------------------------------------------
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True, boundscheck=False)
+def affine_rows(points, matrix, offset, out):  # pragma: no cover - compiled
+    """``out[p] = matrix @ points[p] + offset`` for ``(n, d)`` rows, one thread (callers chunk it)."""
+    d = points.shape[1]
+    for p in range(points.shape[0]):
+        for i in range(d):
+            acc = offset[i]
+            for j in range(d):
+                acc += matrix[i, j] * points[p, j]
+            out[p, i] = acc

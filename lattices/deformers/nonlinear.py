@@ -36,6 +36,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
+from .._kernels import affine_rows
 from ..core import CHUNK, Binding, Deformer, chunks
 from ..errors import DegenerateError, InputError, as_array, as_points, check_choice
 
@@ -152,7 +153,7 @@ class AnalyticDeformer(Deformer):
         def run(rows):
             out[rows] = self._map(points[rows], pose)
 
-        # numpy releases the GIL in its kernels: chunks in threads use every core.
+        # numpy (and the nogil kernels) release the GIL: chunks in threads use every core.
         list(_pool().map(run, chunks(points.shape[0])))
         return out
 
@@ -276,12 +277,13 @@ class Affine(AnalyticDeformer):
                              f"({d + 1}, {d + 1}) homogeneous matrix; got shape {array.shape}")
         return {"matrix": array[:, :d].copy(), "offset": array[:, d].copy()}
 
+    def _deform(self, binding, pose):
+        # One compiled pass is bound by memory traffic: threads over chunks do not pay.
+        return self._map(binding.points, pose)
+
     def _map(self, points, pose):
-        matrix, offset = pose["matrix"], pose["offset"]
-        out = np.multiply(points[:, 0:1], matrix[:, 0])
-        for j in range(1, self.dim):
-            out += points[:, j:j + 1] * matrix[:, j]
-        out += offset
+        out = np.empty_like(points)
+        affine_rows(np.ascontiguousarray(points), pose["matrix"], pose["offset"], out)
         return out
 
     def _jacobian(self, points, pose):
@@ -302,6 +304,21 @@ class _AxisDeformer(AnalyticDeformer):
         out = np.empty((u.shape[0], 3))
         out[:, (a + 1) % 3], out[:, (a + 2) % 3], out[:, a] = u, v, w
         return out
+
+
+class _RateDeformer(AnalyticDeformer):
+    """Shared pose of the deformers driven by one ``rate`` (`Twist`, `Bend`)."""
+
+    @property
+    def rest(self):
+        """``{"rate": 0.0}``."""
+        return {"rate": 0.0}
+
+    def check_pose(self, pose):
+        if isinstance(pose, Mapping):
+            _check_keys(pose, "pose", ("rate",), ("rate",))
+            pose = pose["rate"]
+        return {"rate": _scalar(pose, "rate")}
 
 
 def _linear_profile(profile):
@@ -445,7 +462,7 @@ class Taper(_AxisDeformer):
         u, v, a = self._split(points)
         clamped, _ = _clamp(a, self.bounds)
         scale = self._profile(self._functions(pose), clamped)
-        return self._assemble(scale * u, scale * v, a.copy())
+        return self._assemble(scale * u, scale * v, a)
 
     def _jacobian(self, points, pose):
         u, v, a = self._split(points)
@@ -469,7 +486,7 @@ class Taper(_AxisDeformer):
         return jac
 
 
-class Twist(_AxisDeformer):
+class Twist(_AxisDeformer, _RateDeformer):
     """Barr's twist: rotate about ``axis`` by an angle growing along it.
 
     With ``a`` the coordinate along ``axis`` and ``(u, v)`` the other two in
@@ -519,19 +536,8 @@ class Twist(_AxisDeformer):
         self.bounds = _bounds(bounds)
         super().__init__(rate)
 
-    @property
-    def rest(self):
-        """``{"rate": 0.0}``."""
-        return {"rate": 0.0}
-
     def _identity(self):
         return {"axis": self.axis, "center": self.center, "bounds": self.bounds}
-
-    def check_pose(self, pose):
-        if isinstance(pose, Mapping):
-            _check_keys(pose, "pose", ("rate",), ("rate",))
-            pose = pose["rate"]
-        return {"rate": _scalar(pose, "rate")}
 
     def _angle(self, a, pose):
         clamped, within = _clamp(a, self.bounds)
@@ -542,7 +548,7 @@ class Twist(_AxisDeformer):
         u, v, a = self._split(points)
         theta, _ = self._angle(a, pose)
         c, s = np.cos(theta), np.sin(theta)
-        return self._assemble(u * c - v * s, u * s + v * c, a.copy())
+        return self._assemble(u * c - v * s, u * s + v * c, a)
 
     def _jacobian(self, points, pose):
         u, v, a = self._split(points)
@@ -557,7 +563,7 @@ class Twist(_AxisDeformer):
         return jac
 
 
-class Bend(AnalyticDeformer):
+class Bend(_RateDeformer):
     """Barr's global bend: the centre line along ``axis`` bends toward ``toward``.
 
     With ``y`` the coordinate along ``axis``, ``z`` the one along ``toward``
@@ -626,19 +632,8 @@ class Bend(AnalyticDeformer):
         self.bounds = _bounds(bounds)
         super().__init__(rate)
 
-    @property
-    def rest(self):
-        """``{"rate": 0.0}``."""
-        return {"rate": 0.0}
-
     def _identity(self):
         return {"axis": self.axis, "toward": self.toward, "center": self.center, "bounds": self.bounds}
-
-    def check_pose(self, pose):
-        if isinstance(pose, Mapping):
-            _check_keys(pose, "pose", ("rate",), ("rate",))
-            pose = pose["rate"]
-        return {"rate": _scalar(pose, "rate")}
 
     def _terms(self, points, pose):
         y, z = points[:, self.axis], points[:, self.toward]

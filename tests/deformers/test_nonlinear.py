@@ -68,6 +68,24 @@ def test_affine_matches_formula():
     np.testing.assert_allclose(out, expected, atol=EXACT)
 
 
+@pytest.mark.parametrize("dim", [2, 3])
+def test_affine_kernel_matches_a_loop(dim):
+    """The compiled affine rows against the sum written out per point."""
+    from lattices._kernels import affine_rows
+
+    points = rng(26).normal(size=(257, dim))
+    matrix, offset = rng(27).normal(size=(dim, dim)), rng(28).normal(size=dim)
+    out = np.empty_like(points)
+    affine_rows(points, matrix, offset, out)
+    expected = np.array([[offset[i] + sum(matrix[i, j] * p[j] for j in range(dim)) for i in range(dim)]
+                         for p in points])
+    np.testing.assert_allclose(out, expected, atol=EXACT)
+    d = lattices.Affine(matrix, offset)
+    big = rng(29).normal(size=(200_000, dim))
+    rows = rng(30).choice(len(big), 100, replace=False)
+    np.testing.assert_array_equal(d(big)[rows], d(big[rows]))
+
+
 def test_affine_accepts_homogeneous_and_block_forms():
     points = cloud(20)
     matrix, offset = rng(3).normal(size=(3, 3)), rng(4).normal(size=3)
