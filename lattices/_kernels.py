@@ -164,8 +164,8 @@ def bernstein_rows(x, rows, degree, binomial, out):  # pragma: no cover - compil
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
-def bspline_rows(x, rows, knots, degree, span, out):  # pragma: no cover - compiled
-    """Cox-de Boor: ``out[r, p] = N_{span[p] - degree + r}(x[rows[p]])``; ``out`` is ``(degree + 1, m)``."""
+def bspline_rows(x, rows, scale, knots, degree, span, out):  # pragma: no cover - compiled
+    """Cox-de Boor: ``out[r, p] = N_{span[p] - degree + r}(scale * x[rows[p]])``; ``out`` is ``(degree + 1, m)``."""
     m = rows.size
     for blk in prange((m + BLOCK - 1) // BLOCK):
         lo = blk * BLOCK
@@ -175,7 +175,7 @@ def bspline_rows(x, rows, knots, degree, span, out):  # pragma: no cover - compi
         right = np.empty(degree + 1)
         values = np.empty(degree + 1)
         for p in range(lo, hi):
-            u = x[rows[p]]
+            u = scale * x[rows[p]]
             k = span[p]
             values[0] = 1.0
             for q in range(1, degree + 1):

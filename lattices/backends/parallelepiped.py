@@ -338,7 +338,7 @@ class Parallelepiped(LinearDeformer):
         low, high = self._region[:, 0], self._region[:, 1]
         tol = BOUNDARY_TOLERANCE
         within = np.all((params >= low - tol) & (params <= high + tol), axis=1)
-        clamped = np.clip(params, low, high)
+        clamped = np.clip(params, low, high, out=params)     # `params` is a temporary of the caller
         fade = None
         if self.outside == "identity":
             influenced = within
@@ -357,7 +357,7 @@ class Parallelepiped(LinearDeformer):
         index = np.flatnonzero(influenced)
         dim = self.dim
         if np.prod(self._spans) == 1:
-            order, cell_offset = np.arange(index.size), np.array([0, index.size], dtype=np.int64)
+            order, cell_offset = None, np.array([0, index.size], dtype=np.int64)
             cell_start = np.zeros((1 if index.size else 0, dim), dtype=np.int64)
             spans = [None if self.basis == "bernstein" else np.full(index.size, p, dtype=np.int64)
                      for p in self.degree]
@@ -371,15 +371,15 @@ class Parallelepiped(LinearDeformer):
             cell_offset = np.r_[offsets[present], index.size].astype(np.int64)
             cell_start = np.stack(np.unravel_index(present, self._spans), axis=1).astype(np.int64)
             spans = [span[order] for span in spans]
-        rows = index[order]
+        rows = index if order is None else index[order]
         arrays = {"index": rows, "cell_start": cell_start, "cell_offset": cell_offset}
         for a in range(dim):
             values = np.empty((self._widths[a], rows.size))
-            column = np.ascontiguousarray(clamped[:, a]) * self._scale[a]
             if self.basis == "bernstein":
-                bernstein_rows(column, rows, self.degree[a], comb(self.degree[a], np.arange(self._widths[a])), values)
+                bernstein_rows(clamped[:, a], rows, self.degree[a], comb(self.degree[a], np.arange(self._widths[a])),
+                               values)
             else:
-                bspline_rows(column, rows, self._knots[a], self.degree[a], spans[a], values)
+                bspline_rows(clamped[:, a], rows, self._scale[a], self._knots[a], self.degree[a], spans[a], values)
             arrays[f"values{a}"] = values
         if fade is not None:
             arrays["fade"] = fade[rows]
