@@ -3,6 +3,8 @@
 ``lattices demo``      deform the bundled bunny with a bent Bernstein lattice and a
                        locally edited B-spline lattice, write before/after PNGs
                        to ``research/gallery/`` and print bind/deform times.
+``lattices research``  regenerate every report and picture in ``research/``
+                       (runs ``experiments/run_all.py`` of the source checkout).
 ``lattices backends``  list the registered lattice back-ends.
 """
 
@@ -90,10 +92,22 @@ def main(argv=None) -> int:
     run_demo.add_argument("--out", type=Path, default=Path("research") / "gallery", help="folder for the PNGs")
     run_demo.add_argument("--model", default="bunny", help="bundled model name (see lattices.data.names())")
     run_demo.add_argument("--runs", type=int, default=5, help="timing runs (medians are printed)")
+    research = commands.add_parser("research", help="regenerate the reports and pictures in research/")
+    research.add_argument("--quick", action="store_true", help="small sizes and quick pictures")
     commands.add_parser("backends", help="list the registered lattice back-ends")
     args = parser.parse_args(argv)
     if args.command == "demo":
         demo(args.out, args.model, max(1, args.runs))
+    elif args.command == "research":
+        import importlib.util
+
+        script = Path(__file__).resolve().parent.parent / "experiments" / "run_all.py"
+        if not script.is_file():
+            raise SystemExit(f"lattices research needs the source checkout: {script} is missing")
+        spec = importlib.util.spec_from_file_location("run_all", script)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        return module.main(["--quick"] if args.quick else [])
     else:
         import lattices as lt
 
