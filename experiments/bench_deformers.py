@@ -9,20 +9,15 @@ Run alone: ``python experiments/bench_deformers.py [--quick]``.
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
 
 import lattices
+from lattices.timing import median_time
 
 
 def _median_ms(func, runs):
-    times = []
-    for _ in range(runs):
-        start = time.perf_counter()
-        func()
-        times.append(time.perf_counter() - start)
-    return 1000.0 * float(np.median(times))
+    return median_time(func, runs)[0]
 
 
 def _helix(n):
@@ -84,7 +79,7 @@ def main(argv=None):
     parser.add_argument("--quick", action="store_true", help="10^5 points instead of 10^6")
     args = parser.parse_args(argv)
     rows = run(args.quick)
-    print(f"| section | case | median ms | runs | target ms |\n|---|---|---|---|---|")
+    print("| section | case | median ms | runs | target ms |\n|---|---|---|---|---|")
     for row in rows:
         print(f"| {row['section']} | {row['case']} | {row['median_ms']:.1f} | {row['runs']} | {row['target_ms']:.0f} |")
     return rows

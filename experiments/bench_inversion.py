@@ -12,11 +12,11 @@ Run: ``python experiments/bench_inversion.py [--quick]``.
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
 
 from lattices import BezierVolume, Extended, invert
+from lattices.timing import median_time
 
 #: Wall-time targets in milliseconds (10^5 points).
 TARGETS = {"newton": 2000.0, "subdivision": 10000.0, "projection": None}
@@ -29,15 +29,6 @@ def curved_volume(seed: int = 0) -> BezierVolume:
     radius = 1.0 + 0.6 * g[..., 2]
     net = np.stack([radius * np.sin(theta), g[..., 1] + 0.2 * g[..., 0] ** 2, radius * np.cos(theta)], axis=-1)
     return BezierVolume(net + 0.03 * np.random.default_rng(seed).normal(size=net.shape))
-
-
-def _time(call, runs):
-    times, result = [], None
-    for _ in range(runs):
-        start = time.perf_counter()
-        result = call()
-        times.append((time.perf_counter() - start) * 1e3)
-    return float(np.median(times)), result
 
 
 def run(quick: bool = False) -> list[dict]:
@@ -63,7 +54,7 @@ def run(quick: bool = False) -> list[dict]:
     points = volume.evaluate(params)
     rows = []
     for method, case in (("newton", "Newton"), ("subdivision", "subdivision"), ("projection", "projection")):
-        median, result = _time(lambda m=method: invert(volume, points, method=m), runs if method != "subdivision"
+        median, result = median_time(lambda m=method: invert(volume, points, method=m), runs if method != "subdivision"
                                else max(2, runs - 2))
         rows.append({"section": "Inversion", "case": f"{case}, {label}, curved tricubic",
                      "median_ms": round(median, 1), "runs": runs if method != "subdivision" else max(2, runs - 2),
@@ -77,7 +68,7 @@ def run(quick: bool = False) -> list[dict]:
     inside = np.stack([radius * np.cos(angle), radius * np.sin(angle), rng.uniform(0.0, 2.0, n)], axis=1)
     for method in ("newton", "subdivision"):
         count = max(2, runs - 2)
-        median, binding = _time(lambda m=method: cylinder.bind(inside, method=m), count)
+        median, binding = median_time(lambda m=method: cylinder.bind(inside, method=m), count)
         rows.append({"section": "Inversion", "case": f"Extended cylinder bind ({method}), {label}, 8 cells",
                      "median_ms": round(median, 1), "runs": count, "target_ms": None,
                      "median_iterations": float(np.median(binding.iterations)),

@@ -35,22 +35,18 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 import lattices as lt  # noqa: E402
+from lattices.timing import median_time as _median  # noqa: E402
 
 SECTIONS = ("bench_deformers", "bench_inversion")
-TARGETS_MS = {  # (basis, controls per axis, points) -> re-pose target
-    ("bernstein", 5, 10**6): 50, ("bernstein", 8, 10**6): 250, ("bspline", 8, 10**6): 150,
-    ("bernstein", 5, 10**5): 16,
-}
 
 
 def median_time(call, runs: int) -> float:
     """Median wall time of ``call()`` over ``runs`` runs, in milliseconds."""
-    times = []
-    for _ in range(runs):
-        start = time.perf_counter()
-        call()
-        times.append(time.perf_counter() - start)
-    return 1e3 * float(np.median(times))
+    return _median(call, runs)[0]
+TARGETS_MS = {  # (basis, controls per axis, points) -> re-pose target
+    ("bernstein", 5, 10**6): 50, ("bernstein", 8, 10**6): 250, ("bspline", 8, 10**6): 150,
+    ("bernstein", 5, 10**5): 16,
+}
 
 
 def naive_ffd(points, origin, axes, shape, pose):

@@ -12,13 +12,14 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import importlib.util
+import importlib
 import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(HERE))
 
 #: The experiment scripts run, in order, with the arguments each takes.
 SCRIPTS = ("analytic_gallery", "extended_gallery", "benchmark")
@@ -29,13 +30,6 @@ CAPTIONS = {
     "extended_edited_bunny.png": "Extended FFD: a lattice bent before binding, then posed.",
     "extended_cylinder_twist.png": "Extended FFD: a cylindrical lattice of Bezier wedges, twisted and bulged.",
 }
-
-
-def _load(name: str):
-    spec = importlib.util.spec_from_file_location(name, HERE / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def write_index(research: Path) -> Path:
@@ -67,7 +61,7 @@ def main(argv=None) -> int:
         else:
             options += ["--out", str(gallery)]
         print(f"-- {name} {' '.join(options)}", flush=True)
-        _load(name).main(options)
+        importlib.import_module(name).main(options)
     print(f"wrote {write_index(args.research)}")
     return 0
 

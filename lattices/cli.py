@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -39,19 +38,11 @@ def bend_controls(points: np.ndarray, along: int, toward: int, angle: float) -> 
     return bent
 
 
-def _median_time(call, runs: int) -> tuple[float, object]:
-    times, result = [], None
-    for _ in range(runs):
-        start = time.perf_counter()
-        result = call()
-        times.append(time.perf_counter() - start)
-    return float(np.median(times)), result
-
-
 def demo(out: Path, model: str = "bunny", runs: int = 5) -> list[Path]:
     """Run the demo; returns the PNGs written."""
     import lattices as lt
     from lattices import data, viz
+    from lattices.timing import median_time
 
     mesh = data.load(model)
     vertices = mesh.vertices
@@ -60,9 +51,9 @@ def demo(out: Path, model: str = "bunny", runs: int = 5) -> list[Path]:
 
     bernstein = lt.Parallelepiped.around(vertices, shape=(5, 4, 4))
     bent = bend_controls(bernstein.rest, along=0, toward=1, angle=1.4)
-    bind_time, binding = _median_time(lambda: bernstein.bind(vertices), runs)
-    deform_time, moved = _median_time(lambda: bernstein.deform(binding, bent), runs)
-    print(f"bernstein 5x4x4 bend     bind {bind_time * 1e3:8.2f} ms   deform {deform_time * 1e3:8.2f} ms")
+    bind_ms, binding = median_time(lambda: bernstein.bind(vertices), runs)
+    deform_ms, moved = median_time(lambda: bernstein.deform(binding, bent), runs)
+    print(f"bernstein 5x4x4 bend     bind {bind_ms:8.2f} ms   deform {deform_ms:8.2f} ms")
     written.append(viz.before_after(out / f"{model}_bernstein_bend.png", mesh, moved, bernstein, bent,
                                     title="Bernstein 5x4x4, bent net"))
 
@@ -73,10 +64,10 @@ def demo(out: Path, model: str = "bunny", runs: int = 5) -> list[Path]:
     # Pull up and stretch the layers around the head: a local edit.
     grid[1:3, 4:6, 1:5, 1] += 0.2 * size[1]
     grid[0:2, 4:6, 1:5, 0] -= 0.12 * size[0]
-    bind_time, binding = _median_time(lambda: bspline.bind(vertices), runs)
-    deform_time, moved = _median_time(lambda: bspline.deform(binding, pose), runs)
+    bind_ms, binding = median_time(lambda: bspline.bind(vertices), runs)
+    deform_ms, moved = median_time(lambda: bspline.deform(binding, pose), runs)
     changed = np.linalg.norm(moved - vertices, axis=1) > 1e-9 * size.max()
-    print(f"cubic B-spline 7x7x6 edit bind {bind_time * 1e3:8.2f} ms   deform {deform_time * 1e3:8.2f} ms"
+    print(f"cubic B-spline 7x7x6 edit bind {bind_ms:8.2f} ms   deform {deform_ms:8.2f} ms"
           f"   ({changed.mean():.0%} of vertices moved: local support)")
     written.append(viz.before_after(out / f"{model}_bspline_local.png", mesh, moved, bspline, pose,
                                     title="cubic B-spline 7x7x6, local edit"))

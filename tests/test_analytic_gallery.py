@@ -1,24 +1,13 @@
 """The analytic-deformer gallery script runs with tiny arguments and draws its panels."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
 
 
-def _module():
-    spec = importlib.util.spec_from_file_location("analytic_gallery", ROOT / "experiments" / "analytic_gallery.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_gallery_writes_five_non_blank_panels(tmp_path):
+def test_gallery_writes_five_non_blank_panels(tmp_path, experiment):
     import pyvista as pv
 
-    assert _module().main(["--quick", "--out", str(tmp_path)]) == 0
+    assert experiment("analytic_gallery").main(["--quick", "--out", str(tmp_path)]) == 0
     image = pv.read(str(tmp_path / "barr_deformations.png"))
     width = image.dimensions[0]
     pixels = np.asarray(image.point_data.active_scalars)[:, :3].reshape(-1, width, 3).astype(int)
@@ -27,8 +16,8 @@ def test_gallery_writes_five_non_blank_panels(tmp_path):
     assert all(column.mean() > 0.005 for column in columns)
 
 
-def test_the_bar_is_closed_and_the_twist_keeps_its_height():
-    gallery = _module()
+def test_the_bar_is_closed_and_the_twist_keeps_its_height(experiment):
+    gallery = experiment("analytic_gallery")
     bar = gallery.bar(1)
     edges = np.sort(bar.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
     _, counts = np.unique(edges, axis=0, return_counts=True)

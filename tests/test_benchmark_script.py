@@ -1,32 +1,20 @@
 """The benchmark script runs end to end with tiny arguments and writes its report."""
 
-import importlib.util
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-
-
-def _module():
-    spec = importlib.util.spec_from_file_location("benchmark", ROOT / "experiments" / "benchmark.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_benchmark_writes_a_report(tmp_path):
+def test_benchmark_writes_a_report(tmp_path, experiment):
     out = tmp_path / "performance.md"
-    assert _module().main(["--sizes", "500", "--runs", "1", "--skip-sections", "--out", str(out)]) == 0
+    assert experiment("benchmark").main(["--sizes", "500", "--runs", "1", "--skip-sections", "--out", str(out)]) == 0
     text = out.read_text()
     assert "| bernstein | 5x5x5 | 500 |" in text and "| bspline | 8x8x8 | 500 |" in text
     assert "agree to 1e-10 on every case checked: True" in text
 
 
-def test_naive_reference_is_the_bernstein_ffd():
+def test_naive_reference_is_the_bernstein_ffd(experiment):
     import numpy as np
 
     import lattices as lt
 
-    benchmark = _module()
+    benchmark = experiment("benchmark")
     lattice = lt.Parallelepiped([0.1, 0.2, 0.3], np.diag([1.0, 2.0, 0.5]), (4, 3, 5))
     rng = np.random.default_rng(0)
     points = lattice.origin + rng.uniform(-0.2, 1.2, (300, 3)) * [1.0, 2.0, 0.5]

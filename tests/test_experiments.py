@@ -1,6 +1,5 @@
 """Smoke tests of the experiment scripts: each runs with tiny arguments."""
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -8,7 +7,6 @@ import pyvista as pv
 
 import lattices
 
-ROOT = Path(__file__).resolve().parent.parent
 
 #: Least pixel variance of a picture that shows something (a blank one has 0).
 MIN_VARIANCE = 10.0
@@ -17,15 +15,8 @@ MIN_MODEL_SHARE = 0.01
 MODEL_RGB = (0xD9, 0xC7, 0xA3)
 
 
-def load_script(name):
-    spec = importlib.util.spec_from_file_location(name, ROOT / "experiments" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_extended_gallery_writes_two_pictures(tmp_path):
-    written = load_script("extended_gallery").main(["--quick", "--out", str(tmp_path)])
+def test_extended_gallery_writes_two_pictures(tmp_path, experiment):
+    written = experiment("extended_gallery").main(["--quick", "--out", str(tmp_path)])
     pngs = sorted(tmp_path.glob("*.png"))
     assert len(pngs) == 2 and sorted(Path(p) for p in written) == pngs
     for png in pngs:
@@ -40,8 +31,8 @@ def test_extended_gallery_writes_two_pictures(tmp_path):
         assert np.abs(left - right).mean() > 1.0, png.name       # the posed panel differs from the rest one
 
 
-def test_extended_gallery_poses():
-    gallery = load_script("extended_gallery")
+def test_extended_gallery_poses(experiment):
+    gallery = experiment("extended_gallery")
     bunny = lattices.data.load("bunny_coarse")
     lattice, pose, deformed = gallery.edited_bunny(bunny)
     assert lattice.extraction is not None and lattice.degree == (3, 3, 1)

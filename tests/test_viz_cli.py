@@ -1,7 +1,6 @@
 """Pictures render off-screen, and the demo writes them."""
 
 import numpy as np
-import pytest
 
 import lattices as lt
 from lattices import cli, data, viz
