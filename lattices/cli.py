@@ -51,6 +51,7 @@ def demo(out: Path, model: str = "bunny", runs: int = 5) -> list[Path]:
 
     bernstein = lt.Parallelepiped.around(vertices, shape=(5, 4, 4))
     bent = bend_controls(bernstein.rest, along=0, toward=1, angle=1.4)
+    bernstein.deform(bernstein.bind(vertices[:8]), bent)      # load the compiled kernels before timing
     bind_ms, binding = median_time(lambda: bernstein.bind(vertices), runs)
     deform_ms, moved = median_time(lambda: bernstein.deform(binding, bent), runs)
     print(f"bernstein 5x4x4 bend     bind {bind_ms:8.2f} ms   deform {deform_ms:8.2f} ms")
@@ -64,6 +65,7 @@ def demo(out: Path, model: str = "bunny", runs: int = 5) -> list[Path]:
     # Pull up and stretch the layers around the head: a local edit.
     grid[1:3, 4:6, 1:5, 1] += 0.2 * size[1]
     grid[0:2, 4:6, 1:5, 0] -= 0.12 * size[0]
+    bspline.deform(bspline.bind(vertices[:8]), pose)
     bind_ms, binding = median_time(lambda: bspline.bind(vertices), runs)
     deform_ms, moved = median_time(lambda: bspline.deform(binding, pose), runs)
     changed = np.linalg.norm(moved - vertices, axis=1) > 1e-9 * size.max()
