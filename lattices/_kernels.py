@@ -17,7 +17,7 @@ from numba import prange
 
 __all__ = ["BLOCK", "SERIAL_BLOCKS", "add_contraction_2d", "add_contraction_3d", "blocks_of_cells",
            "bernstein_rows", "bspline_rows", "counting_order", "serial_below", "edge_parameters",
-           "refine_closest", "frame_coordinates", "axial_pose", "affine_rows"]
+           "refine_closest", "closest_candidates", "frame_coordinates", "axial_pose", "affine_rows"]
 
 #: Rows per block: small enough that a block's accumulators stay in L1 cache.
 BLOCK = 256
@@ -284,6 +284,52 @@ def edge_parameters(vertices, dense_t, edge, foot, closed, out):  # pragma: no c
             out[p] = t
 
 
+@nb.njit(cache=True, fastmath=True, boundscheck=False)
+def _newton_closest(px, py, pz, t0, coef, closed, window, steps, tolerance, der):  # pragma: no cover - compiled
+    """Safeguarded Newton for one point (see `refine_closest`).
+
+    Returns ``(t, squared distance, x, y, z)`` of the best parameter seen,
+    ``t`` wrapped to [0, 1) on closed curves; ``der`` is a ``(3, 3)`` buffer.
+    """
+    n_pieces = coef.shape[0]
+    scale = float(n_pieces)
+    s2 = scale * scale
+    piece, u = _locate(t0, n_pieces)
+    cx, cy, cz = _piece_point(coef, piece, u)
+    best = t0
+    best_d = (cx - px) ** 2 + (cy - py) ** 2 + (cz - pz) ** 2
+    bx, by, bz = cx, cy, cz
+    now = t0
+    for _ in range(steps):
+        wrapped = now - np.floor(now) if closed else now
+        piece, u = _locate(wrapped, n_pieces)
+        _piece_derivatives(coef, piece, u, der)
+        dx, dy, dz = der[0, 0] - px, der[0, 1] - py, der[0, 2] - pz
+        gx, gy, gz = der[1, 0] * scale, der[1, 1] * scale, der[1, 2] * scale
+        hx, hy, hz = der[2, 0] * s2, der[2, 1] * s2, der[2, 2] * s2
+        speed = gx * gx + gy * gy + gz * gz
+        hess = speed + dx * hx + dy * hy + dz * hz
+        if not hess > 0.0:
+            hess = speed
+        new = now - (dx * gx + dy * gy + dz * gz) / hess
+        new = min(max(new, t0 - window), t0 + window)
+        if not closed:
+            new = min(max(new, 0.0), 1.0)
+        wrapped = new - np.floor(new) if closed else new
+        piece, u = _locate(wrapped, n_pieces)
+        cx, cy, cz = _piece_point(coef, piece, u)
+        dist = (cx - px) ** 2 + (cy - py) ** 2 + (cz - pz) ** 2
+        if dist < best_d:
+            best, best_d, bx, by, bz = new, dist, cx, cy, cz
+        moved = abs(new - now)
+        now = new
+        if not moved > tolerance:
+            break
+    if closed:
+        best -= np.floor(best)
+    return best, best_d, bx, by, bz
+
+
 @nb.njit(parallel=True, cache=True, fastmath=True, boundscheck=False)
 def refine_closest(points, start, coef, closed, window, steps, tolerance,
                    out_t, out_c, out_d):  # pragma: no cover - compiled
@@ -297,49 +343,105 @@ def refine_closest(points, start, coef, closed, window, steps, tolerance,
     included) is returned: ``out_t`` (wrapped to [0, 1) on closed curves),
     ``out_c = C(out_t)`` and ``out_d = |p - out_c|``.
     """
-    n_pieces = coef.shape[0]
-    scale = float(n_pieces)
     n = points.shape[0]
     for blk in prange((n + BLOCK - 1) // BLOCK):
         der = np.empty((3, 3))
         for p in range(blk * BLOCK, min(n, (blk + 1) * BLOCK)):
-            px, py, pz = points[p, 0], points[p, 1], points[p, 2]
-            t0 = start[p]
-            piece, u = _locate(t0, n_pieces)
-            cx, cy, cz = _piece_point(coef, piece, u)
-            best = t0
-            best_d = (cx - px) ** 2 + (cy - py) ** 2 + (cz - pz) ** 2
-            bx, by, bz = cx, cy, cz
-            now = t0
-            for _ in range(steps):
-                wrapped = now - np.floor(now) if closed else now
-                piece, u = _locate(wrapped, n_pieces)
-                _piece_derivatives(coef, piece, u, der)
-                dx, dy, dz = der[0, 0] - px, der[0, 1] - py, der[0, 2] - pz
-                gx, gy, gz = der[1, 0] * scale, der[1, 1] * scale, der[1, 2] * scale
-                s2 = scale * scale
-                hx, hy, hz = der[2, 0] * s2, der[2, 1] * s2, der[2, 2] * s2
-                speed = gx * gx + gy * gy + gz * gz
-                hess = speed + dx * hx + dy * hy + dz * hz
-                if not hess > 0.0:
-                    hess = speed
-                new = now - (dx * gx + dy * gy + dz * gz) / hess
-                new = min(max(new, t0 - window), t0 + window)
-                if not closed:
-                    new = min(max(new, 0.0), 1.0)
-                wrapped = new - np.floor(new) if closed else new
-                piece, u = _locate(wrapped, n_pieces)
-                cx, cy, cz = _piece_point(coef, piece, u)
-                dist = (cx - px) ** 2 + (cy - py) ** 2 + (cz - pz) ** 2
-                if dist < best_d:
-                    best, best_d, bx, by, bz = new, dist, cx, cy, cz
-                moved = abs(new - now)
-                now = new
-                if not moved > tolerance:
-                    break
-            out_t[p] = best - np.floor(best) if closed else best
+            t, d2, bx, by, bz = _newton_closest(points[p, 0], points[p, 1], points[p, 2], start[p], coef, closed,
+                                                window, steps, tolerance, der)
+            out_t[p] = t
             out_c[p, 0], out_c[p, 1], out_c[p, 2] = bx, by, bz
-            out_d[p] = np.sqrt(best_d)
+            out_d[p] = np.sqrt(d2)
+
+
+@nb.njit(parallel=True, cache=True, fastmath=True, boundscheck=False)
+def closest_candidates(points, skip, chords, chord_t, chord_deviation, node_center, node_reach, node_first,
+                       node_last, node_child, coef, closed, step, window, steps, tolerance,
+                       out_t, out_c, out_d):  # pragma: no cover - compiled
+    """Make per-point closest points global: Newton from every chord that can beat them.
+
+    On entry ``out_t, out_c, out_d`` hold a closest-point candidate per
+    point, found from chord ``skip[p]`` (updated in place; ``-1`` skips
+    none).  Chord ``j`` (``chords[j] = (a, b)``, starting at ``t =
+    chord_t[j]`` and spanning ``step`` in ``t``) is within
+    ``chord_deviation[j]`` of the curve over its span, so the curve there is
+    no closer to ``p`` than ``dist(p, chord_j) - chord_deviation[j]``.  Every
+    chord whose bound is at most the current distance is refined by
+    `_newton_closest` from the foot of ``p`` on it (and again from either
+    end of the chord when that end, a curve point, is closer than the
+    result); a result replaces the current one when it is closer, or
+    equally close at a lower ``t``.
+
+    The chords are found through a binary tree over chord ranges: node ``k``
+    holds chords ``node_first[k]:node_last[k]`` inside the ball
+    ``node_center[k] +- node_reach[k]`` (grown by their largest deviation),
+    its children are ``node_child[k]`` (``(2,)``, ``-1`` where absent; a
+    leaf has none), node 0 is the root.  A node whose ball is
+    farther than the current distance is skipped whole.  Each point is
+    searched sequentially, so the result does not depend on thread
+    scheduling.
+    """
+    n = points.shape[0]
+    for blk in prange((n + BLOCK - 1) // BLOCK):
+        der = np.empty((3, 3))
+        stack = np.empty(256, dtype=np.int64)
+        for p in range(blk * BLOCK, min(n, (blk + 1) * BLOCK)):
+            px, py, pz = points[p, 0], points[p, 1], points[p, 2]
+            best_t = out_t[p]
+            best_d = out_d[p]
+            best2 = best_d * best_d
+            bx, by, bz = out_c[p, 0], out_c[p, 1], out_c[p, 2]
+            top = 1
+            stack[0] = 0
+            while top > 0:
+                top -= 1
+                k = stack[top]
+                cx, cy, cz = px - node_center[k, 0], py - node_center[k, 1], pz - node_center[k, 2]
+                reach = best_d + node_reach[k]
+                if cx * cx + cy * cy + cz * cz > reach * reach:
+                    continue
+                if node_child[k, 0] >= 0:
+                    for c in range(2):
+                        if node_child[k, c] >= 0:
+                            stack[top] = node_child[k, c]
+                            top += 1
+                    continue
+                for j in range(node_first[k], node_last[k]):
+                    if j == skip[p]:
+                        continue
+                    ax, ay, az = chords[j, 0, 0], chords[j, 0, 1], chords[j, 0, 2]
+                    ex, ey, ez = chords[j, 1, 0] - ax, chords[j, 1, 1] - ay, chords[j, 1, 2] - az
+                    wx, wy, wz = px - ax, py - ay, pz - az
+                    lam = (wx * ex + wy * ey + wz * ez) / (ex * ex + ey * ey + ez * ez)
+                    lam = min(max(lam, 0.0), 1.0)
+                    dx, dy, dz = wx - lam * ex, wy - lam * ey, wz - lam * ez
+                    bound = best_d + chord_deviation[j]
+                    if dx * dx + dy * dy + dz * dz > bound * bound:
+                        continue
+                    t0 = chord_t[j] + lam * step
+                    if closed:
+                        t0 -= np.floor(t0)
+                    else:
+                        t0 = min(max(t0, 0.0), 1.0)
+                    t, d2, x, y, z = _newton_closest(px, py, pz, t0, coef, closed, window, steps, tolerance, der)
+                    # The chord's ends are curve points: a closer end (an end minimum of an
+                    # open curve, or another local minimum) restarts Newton there.
+                    for end in range(2):
+                        ex, ey, ez = px - chords[j, end, 0], py - chords[j, end, 1], pz - chords[j, end, 2]
+                        if ex * ex + ey * ey + ez * ez < d2:
+                            t1 = chord_t[j] + end * step
+                            if closed:
+                                t1 -= np.floor(t1)
+                            else:
+                                t1 = min(max(t1, 0.0), 1.0)
+                            t, d2, x, y, z = _newton_closest(px, py, pz, t1, coef, closed, window, steps,
+                                                             tolerance, der)
+                    if d2 < best2 or (d2 == best2 and t < best_t):
+                        best_t, best2, bx, by, bz = t, d2, x, y, z
+                        best_d = np.sqrt(d2)
+            out_t[p] = best_t
+            out_c[p, 0], out_c[p, 1], out_c[p, 2] = bx, by, bz
+            out_d[p] = best_d
 
 
 @nb.njit(cache=True, fastmath=True, boundscheck=False)

@@ -226,12 +226,12 @@ class AxialDeformer(Deformer):
         curve = self.axis_curve
         # `Curve.closest` in two stages, with the points far from the search polyline
         # dropped before the Newton refinement.
-        squared, t, foot = curve._search_closest(points)
+        squared, t, foot, edge = curve._search_closest(points)
         candidates = np.flatnonzero(squared < self._cull * self._cull)
         if curve.degree <= 1:
             t, foot, distance = t[candidates], foot[candidates], np.sqrt(squared[candidates])
         else:
-            t, foot, distance = curve._refine_closest(points[candidates], t[candidates])
+            t, foot, distance = curve._refine_closest(points[candidates], t[candidates], edge[candidates])
         weight = _falloff(self.falloff, distance, self.radius, self.inner_radius)
         keep = weight > 0
         index, t, foot, weight = candidates[keep], t[keep], foot[keep], weight[keep]

@@ -11,9 +11,10 @@ Closed curves wrap ``t`` modulo 1; open curves refuse ``t`` outside [0, 1].
   ``unit_tangent(t)``;
 * ``length``, ``arclength(t)`` and ``t_from_arclength(s)`` (Gauss-Legendre
   on each sample interval, inverted by Newton);
-* ``closest(points)``: libigl's ``point_mesh_squared_distance`` against a dense
-  polyline sampling (edges as the element list), then safeguarded Newton
-  steps on the true curve;
+* ``closest(points)``: libigl's ``point_mesh_squared_distance`` against a
+  polyline sampling (edges as the element list), safeguarded Newton steps on
+  the true curve, then Newton again from every chord whose deviation bound
+  (``chord_deviation``) lets it hold a closer point, so the answer is global;
 * ``frames(t)``: rotation-minimising frames by the double-reflection method,
   computed once on the dense sampling and interpolated.
 
@@ -45,6 +46,17 @@ PARAMETER_TOLERANCE = 1e-12
 NEWTON_STEPS = 12
 #: Newton stops for a point once its step is below this fraction of a sample gap.
 CONVERGED = 1e-12
+#: Search chords are made short enough that their a-priori deviation from the curve
+#: is at most this fraction of the curve's extent (see `Curve.search_per_piece`).
+SEARCH_DEVIATION = 1e-2
+#: Most search samples per piece, whatever the deviation.
+MAX_SEARCH_SAMPLES = 64
+#: Sub-samples per search chord at which the chord's deviation from the curve is measured.
+DEVIATION_SAMPLES = 32
+#: Relative inflation of the measured chord deviations, against rounding.
+DEVIATION_SAFETY = 1e-6
+#: Chords per leaf of the tree that the candidate search of `Curve.closest` walks.
+LEAF_CHORDS = 4
 #: Samples per curve piece on which rotation-minimising frames are transported.
 FRAME_SAMPLES = 16
 #: Gauss-Legendre nodes per sample interval for arc length.
@@ -100,7 +112,7 @@ class Curve(abc.ABC):
 
     #: Dense samples per piece for arc length.
     samples_per_piece: int = 4
-    #: Samples per piece of the polyline that `closest` searches before Newton.
+    #: Fewest samples per piece of the polyline that `closest` searches before Newton.
     search_samples_per_piece: int = 2
 
     def _setup(self, coefficients: np.ndarray, scale: float):
@@ -113,7 +125,14 @@ class Curve(abc.ABC):
         dense = self.evaluate(self._dense_t)
         speed = np.linalg.norm(self.tangent(self._dense_t), axis=1)
         self._dense = _frozen(dense)
-        search = self.n_pieces * self.search_samples_per_piece
+        # Enough search samples per piece that the a-priori chord deviation bound
+        # h^2 / 8 max|C''(u)| (chord span h in u) is at most SEARCH_DEVIATION of the extent.
+        k = np.arange(self.degree + 1)
+        second = float((np.linalg.norm(self._coef, axis=2) * (k * (k - 1))[None, :]).sum(axis=1).max())
+        target = SEARCH_DEVIATION * max(float(np.ptp(dense, axis=0).max()), 1e-300)
+        needed = int(np.ceil(np.sqrt(second / (8.0 * target)))) if second > 0 else 1
+        self.search_per_piece = int(min(max(self.search_samples_per_piece, needed), MAX_SEARCH_SAMPLES))
+        search = self.n_pieces * self.search_per_piece
         self._search_t = _frozen(np.arange(search + (0 if self.closed else 1)) / search)
         self._search = self._dense if search == count else _frozen(self.evaluate(self._search_t))
         first = np.arange(search)
@@ -131,6 +150,7 @@ class Curve(abc.ABC):
             raise DegenerateError(f"`{self._points_name}` give a curve with a zero tangent (a cusp) at "
                                   f"t = {self._dense_t[bad]:.6g}; move coincident control points apart")
         self._frames = None
+        self._candidates = None
 
     # -- parameters --------------------------------------------------------------
     def _parameters(self, t, name="t"):
@@ -235,19 +255,37 @@ class Curve(abc.ABC):
     def closest(self, points):
         """Closest points on the curve to many points at once.
 
-        A dense polyline sampling of the curve (``search_samples_per_piece``
-        per piece) is searched with libigl's AABB tree
-        (``igl.point_mesh_squared_distance`` with the sample edges as
-        elements), and the parameter is refined by at most `NEWTON_STEPS`
-        safeguarded Newton steps per point on ``f(t) = |C(t) - p|^2 / 2``
-        (compiled, in parallel; kept within one piece of the start, clamped to
-        [0, 1] on open curves, wrapped on closed ones; the parameter of least
-        distance seen is kept, so a step that does not lower the distance is
-        refused).  Within
-        the curve's radius of curvature the closest point is unique and this
-        finds it; farther away (near the medial set) the distance has near
-        ties, and the answer is the local minimum on the branch the sampling
-        picked, within the sampling's chord error of the global one.
+        Three passes, each compiled and run in parallel over the points:
+
+        1. A polyline sampling of the curve (``search_per_piece`` vertices
+           per piece, at least ``search_samples_per_piece``, more where the
+           pieces bend: see `SEARCH_DEVIATION`) is searched with libigl's AABB tree
+           (``igl.point_mesh_squared_distance`` with the sample edges as
+           elements): ``d0``, the distance to the nearest chord.
+        2. From the foot on that chord, at most `NEWTON_STEPS` safeguarded
+           Newton steps on ``f(t) = |C(t) - p|^2 / 2`` (kept within one piece
+           of the start, clamped to [0, 1] on open curves, wrapped on closed
+           ones; the parameter of least distance seen is kept, the start
+           included, so a step that does not lower the distance is refused).
+        3. The candidate search.  Over the parameter span of chord ``j`` the
+           curve is within ``delta_j`` of the chord (``C(t)`` against the
+           chord point at the same fraction; see `chord_deviation`).  So the
+           distance found in pass 2 is at most ``d0 + delta`` (``delta = max
+           delta_j``), and a chord can hold a closer curve point only if
+           ``dist(p, chord_j) - delta_j`` is at most the current distance.
+           Every such chord is found (blocks of consecutive chords inside
+           bounding balls are skipped when the whole ball is too far, all
+           others are tested one by one) and Newton runs again from the foot
+           on it; the closest result wins, ties to the lowest ``t``.
+
+        The answer is therefore the global closest point up to the Newton
+        tolerance: no chord that could hold a closer point is left out, and
+        the distance is never larger than ``|p - C(t0)|`` at the foot
+        parameter ``t0`` of any chord tried.  It is a local minimum of ``f``
+        reached from the chord that holds the global one; when two branches
+        are equally close (``p`` on the medial set) either may be returned,
+        at equal distance.  A `Polyline` is its own sampling, so pass 1 is
+        exact and the others are skipped.
 
         Parameters
         ----------
@@ -272,13 +310,83 @@ class Curve(abc.ABC):
         ([0.5, 1.0], [1.0, 1.0])
         """
         points = as_points(points, "points")
-        squared, t, foot = self._search_closest(points)
+        squared, t, foot, edge = self._search_closest(points)
         if self.degree <= 1:          # the sampling is the curve itself
             return t, foot, np.sqrt(squared)
-        return self._refine_closest(points, t)
+        return self._refine_closest(points, t, edge)
+
+    @property
+    def chord_deviation(self) -> np.ndarray:
+        """Bound ``delta_j`` on the distance between the curve and each search chord, ``(m,)``.
+
+        Chord ``j`` joins the search vertices at ``t_j`` and ``t_{j+1}``;
+        ``L_j(t)`` is the chord point at the same fraction of the span.  The
+        error ``e = C - L_j`` is a polynomial with ``e'' = C''``, so between
+        `DEVIATION_SAMPLES` evenly spaced sub-samples (spacing ``h`` in the
+        piece parameter ``u``) ``|e|`` exceeds the larger of its two sample
+        values by at most ``h^2 / 8 max |C''(u)|`` (linear interpolation
+        error; the interpolant of ``e`` is bounded by its end values), and
+        ``max |C''(u)| <= sum_k k (k - 1) |c_k|`` on ``u in [0, 1]`` for the
+        power-basis coefficients ``c_k`` of the piece.  The bound is the
+        largest sample value plus that term, inflated by `DEVIATION_SAFETY`
+        (relative) and ``1e-12`` of the curve's extent against rounding.
+        Every curve point over the span is within ``delta_j`` of chord ``j``
+        and every chord point within ``delta_j`` of the curve.  Read-only.
+        """
+        return self._candidate_search()[2]
+
+    def _candidate_search(self):
+        """Chords, their start parameters, deviations and blocks for `closest` (computed once)."""
+        if self._candidates is not None:
+            return self._candidates
+        per_piece = self.search_per_piece
+        chords = self._search[self._edges]                       # (m, 2, 3)
+        count = chords.shape[0]
+        chord = np.arange(count)
+        fraction = np.arange(DEVIATION_SAMPLES + 1) / DEVIATION_SAMPLES
+        piece = np.repeat(chord // per_piece, fraction.size)
+        u = ((chord % per_piece)[:, None] + fraction[None, :]).reshape(-1) / per_piece
+        curve = _horner(self._coef[piece], u).reshape(count, fraction.size, 3)
+        line = chords[:, :1] + fraction[None, :, None] * (chords[:, 1:] - chords[:, :1])
+        sampled = np.linalg.norm(curve - line, axis=2).max(axis=1)
+        k = np.arange(self.degree + 1)
+        second = (np.linalg.norm(self._coef, axis=2) * (k * (k - 1))[None, :]).sum(axis=1)
+        h = 1.0 / (per_piece * DEVIATION_SAMPLES)
+        extent = self.length + float(np.abs(self._search).max())
+        deviation = (sampled + h * h / 8.0 * second[chord // per_piece]) * (1.0 + DEVIATION_SAFETY) + 1e-12 * extent
+        # A binary tree over runs of consecutive chords, each node with a ball holding
+        # its chords and, grown by their deviation, the curve over their spans.
+        ranges = [np.arange(0, count, LEAF_CHORDS)]
+        ranges[0] = np.c_[ranges[0], np.minimum(ranges[0] + LEAF_CHORDS, count)]
+        while ranges[-1].shape[0] > 1:
+            below = ranges[-1]
+            pairs = np.arange(0, below.shape[0], 2)
+            last = np.minimum(pairs + 1, below.shape[0] - 1)
+            ranges.append(np.c_[below[pairs, 0], below[last, 1]])
+        ranges = ranges[::-1]                                    # root first
+        offsets = np.cumsum([0] + [r.shape[0] for r in ranges])
+        span = np.vstack(ranges).astype(np.int64)
+        child = np.full((span.shape[0], 2), -1, dtype=np.int64)
+        for level in range(len(ranges) - 1):
+            size = ranges[level + 1].shape[0]
+            for i in range(ranges[level].shape[0]):
+                for c in range(2):
+                    if 2 * i + c < size:
+                        child[offsets[level] + i, c] = offsets[level + 1] + 2 * i + c
+        center = np.empty((span.shape[0], 3))
+        reach = np.empty(span.shape[0])
+        for k, (lo, hi) in enumerate(span):
+            ends = chords[lo:hi].reshape(-1, 3)
+            center[k] = 0.5 * (ends.min(axis=0) + ends.max(axis=0))
+            reach[k] = np.linalg.norm(ends - center[k], axis=1).max() + deviation[lo:hi].max() + 1e-12 * extent
+        self._candidates = (_frozen(chords), _frozen(self._search_t[:count]), _frozen(deviation), _frozen(center),
+                            _frozen(reach), span[:, 0].copy(), span[:, 1].copy(), child)
+        for array in self._candidates:
+            array.flags.writeable = False
+        return self._candidates
 
     def _search_closest(self, points):
-        """Squared distances, curve parameters and feet on the search polyline (libigl)."""
+        """Squared distances, curve parameters, feet and chord indices on the search polyline (libigl)."""
         import igl
 
         from .._kernels import BLOCK, SERIAL_BLOCKS, edge_parameters, serial_below
@@ -289,19 +397,28 @@ class Curve(abc.ABC):
         with serial_below(-(-t.size // BLOCK), SERIAL_BLOCKS):
             edge_parameters(vertices, self._search_t, np.ascontiguousarray(edge, dtype=np.int64),
                             np.ascontiguousarray(foot, dtype=np.float64), self.closed, t)
-        return squared, t, foot
+        return squared, t, foot, edge
 
-    def _refine_closest(self, points, start):
-        """``(t, C(t), |points - C(t)|)`` by safeguarded Newton from the parameters ``start``."""
-        from .._kernels import BLOCK, SERIAL_BLOCKS, refine_closest, serial_below
+    def _refine_closest(self, points, start, edge=None):
+        """``(t, C(t), |points - C(t)|)``: Newton from ``start``, then the candidate search of `closest`.
+
+        ``edge`` (optional) is the search chord ``start`` lies on; the search
+        does not start Newton from it again.
+        """
+        from .._kernels import BLOCK, SERIAL_BLOCKS, closest_candidates, refine_closest, serial_below
 
         n = points.shape[0]
-        step = 1.0 / (self.n_pieces * self.search_samples_per_piece)
+        step = 1.0 / (self.n_pieces * self.search_per_piece)
         window = max(2 * step, 1.0 / self.n_pieces)
+        steps = NEWTON_STEPS if self.degree > 1 else 0
+        points = np.ascontiguousarray(points)
+        skip = np.full(n, -1, dtype=np.int64) if edge is None else np.ascontiguousarray(edge, dtype=np.int64)
         t, closest, distance = np.empty(n), np.empty((n, 3)), np.empty(n)
         with serial_below(-(-n // BLOCK), SERIAL_BLOCKS):
-            refine_closest(np.ascontiguousarray(points), np.ascontiguousarray(start), self._coef, self.closed,
-                           window, NEWTON_STEPS if self.degree > 1 else 0, CONVERGED * step, t, closest, distance)
+            refine_closest(points, np.ascontiguousarray(start), self._coef, self.closed,
+                           window, steps, CONVERGED * step, t, closest, distance)
+            closest_candidates(points, skip, *self._candidate_search(), self._coef, self.closed,
+                               step, window, steps, CONVERGED * step, t, closest, distance)
         return t, closest, distance
 
     # -- frames --------------------------------------------------------------------------
