@@ -148,6 +148,14 @@ class AxialDeformer(Deformer):
     axis's medial set, ``radius`` above the radius of curvature) the
     deformation is discontinuous, as in the paper.
 
+    A straight (collinear) axis cannot carry a spin about itself through
+    moved control points: the control points of a rotation about the axis's
+    own line are the rest ones, so the pose equals ``rest`` and nothing
+    moves.  Use the ``twist`` profile for that.  With
+    ``initial_frame="minimal"`` a rigid motion of the axis is reproduced
+    rigidly only for rotations about axes perpendicular to ``T(0)``; a
+    rotation with a component about ``T(0)`` loses that component.
+
     References
     ----------
     .. [1] F. Lazarus, S. Coquillart, P. Jancene, "Axial deformations: an
@@ -182,13 +190,10 @@ class AxialDeformer(Deformer):
         self.normal = None if normal is None else as_array(normal, "normal", shape=(3,))
         self._frames = RotationMinimisingFrames(axis_curve, normal=self.normal)
         self._rest = axis_curve.control_points
-        # The search polyline of `Curve.closest` is within `deviation` of the curve, so a
-        # point farther than radius + deviation from the polyline is outside.
-        search, grid = axis_curve._search, axis_curve._search_t
-        chord = 0.5 * (search[1:] + search[:-1]) if not axis_curve.closed else 0.5 * (search + np.roll(search, -1, 0))
-        mid = axis_curve.evaluate(grid[:chord.shape[0]] + 0.5 / (grid.size - (0 if axis_curve.closed else 1)))
-        deviation = float(np.linalg.norm(mid - chord, axis=1).max())
-        self._cull = self.radius + 4.0 * deviation + 1e-9 * axis_curve.length
+        # Every curve point is within `chord_deviation` of the search polyline of
+        # `Curve.closest`, so a point farther than radius + deviation from it is outside.
+        deviation = float(axis_curve.chord_deviation.max()) if axis_curve.degree > 1 else 0.0
+        self._cull = self.radius + deviation + 1e-9 * axis_curve.length
 
     @property
     def rest(self) -> np.ndarray:

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 import lattices
 
@@ -83,8 +84,17 @@ def test_points_beyond_radius_are_unchanged_and_weights_fall_off():
     points = around(curve, spread=1.0)
     d = lattices.AxialDeformer(curve, radius=0.3)
     b = d.bind(points)
+    # Reference distance independent of `Curve.closest`: 400,001 curve samples, whose
+    # own error is at most half a sample gap; points within that band of the radius
+    # may fall either way.
+    samples = curve.evaluate(np.linspace(0, 1, 400001))
+    brute, _ = cKDTree(samples, balanced_tree=False, compact_nodes=False).query(points, workers=-1)
+    band = 0.5 * np.linalg.norm(np.diff(samples, axis=0), axis=1).max() + 1e-12
+    clear = np.abs(brute - 0.3) > band
+    assert clear.mean() > 0.99
+    np.testing.assert_array_equal(b.inside[clear], brute[clear] < 0.3)
     _, _, distance = curve.closest(points)
-    np.testing.assert_array_equal(b.inside, distance < 0.3)
+    assert np.all(np.abs(distance - brute) <= band)
     moved = d.deform(b, d.rest + [0.0, 0.0, 1.0])
     np.testing.assert_array_equal(moved[~b.inside], points[~b.inside])
     shift = moved[b.inside, 2] - points[b.inside, 2]

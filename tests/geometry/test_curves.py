@@ -332,3 +332,103 @@ def test_closest_is_deterministic():
     for again in (curve.closest(points), curve.closest(points.copy())):
         for a, b in zip(first, again):
             assert np.array_equal(a, b)
+
+
+# -- global closest points: far points, curves with nearby branches ---------------------------
+
+BRUTE_SAMPLES = 400001
+
+
+def hard_curves():
+    return [
+        lattices.BSplineCurve([[0, 0, 0], [1, 2, 0], [2, -2, 0], [3, 0, 0]]),           # S-curve, one piece
+        lattices.BSplineCurve(rng(1).uniform(-1, 1, (7, 3)), degree=5),               # random quintic
+        lattices.BSplineCurve(rng(2).uniform(-1, 1, (6, 3)), degree=4, closed=True),  # random closed quartic
+        lattices.CatmullRom(rng(3).uniform(-1, 1, (6, 3)), closed=True),
+        lattices.CatmullRom(helix(40, turns=3)),
+    ]
+
+
+HARD_IDS = ["s-curve", "quintic", "closed-quartic", "closed-catmull-rom", "helix"]
+
+
+def in_box(curve, n, seed, grow=1.0, planar=False):
+    """Points anywhere in the curve's bounding box grown by ``grow`` (not only near the curve)."""
+    x = curve.evaluate(np.linspace(0, 1, 2001))
+    points = rng(seed).uniform(x.min(axis=0) - grow, x.max(axis=0) + grow, (n, 3))
+    if planar:
+        points[:, 2] = 0.0
+    return points
+
+
+def brute_force_distance(curve, points):
+    """Distance to ``BRUTE_SAMPLES`` curve samples and the sampling's own error bound.
+
+    Any curve point is within half a sample gap (arc length) of a sample, so
+    the sampled distance exceeds the true one by at most that.
+    """
+    t = np.linspace(0, 1, BRUTE_SAMPLES)
+    samples = curve.evaluate(t)
+    # The sliding-midpoint tree answers far queries (many near ties) much faster.
+    distance, _ = cKDTree(samples, balanced_tree=False, compact_nodes=False).query(points, workers=-1)
+    gap = np.linalg.norm(np.diff(samples, axis=0), axis=1).max()
+    return distance, 0.5 * gap * (1 + 1e-6)
+
+
+@pytest.mark.parametrize("curve", hard_curves(), ids=HARD_IDS)
+def test_closest_is_global_for_far_points(curve):
+    points = in_box(curve, 3000, 20, planar=np.ptp(curve.control_points[:, 2]) == 0)
+    t, foot, distance = curve.closest(points)
+    brute, error = brute_force_distance(curve, points)
+    assert np.all(distance <= brute + 1e-12)
+    assert np.all(distance >= brute - error)
+    np.testing.assert_allclose(curve.evaluate(t), foot, atol=1e-12)
+    np.testing.assert_allclose(distance, np.linalg.norm(points - foot, axis=1), atol=1e-12)
+    assert np.isfinite(t).all() and t.min() >= 0 and t.max() <= 1
+
+
+def test_closest_finds_the_far_branch_of_an_s_curve():
+    """A point whose nearest search chord lies on the wrong branch."""
+    curve = hard_curves()[0]
+    point = np.array([[0.6343486, -0.68870165, 0.0]])
+    t, _, distance = curve.closest(point)
+    assert t[0] == 0.0
+    np.testing.assert_allclose(distance, np.linalg.norm(point[0]), rtol=1e-12)
+
+
+@pytest.mark.parametrize("curve", SMOOTH + hard_curves(), ids=SMOOTH_IDS + HARD_IDS)
+def test_chord_deviation_bounds_the_curve(curve):
+    """Against 2,000 samples per chord of ``|C(t) - L_j(t)|`` (the chord point at the same fraction)."""
+    chords, start = curve._candidate_search()[:2]
+    step = 1.0 / chords.shape[0]
+    fraction = np.linspace(0, 1, 2001)
+    t = (start[:, None] + step * fraction[None, :]).reshape(-1)
+    values = curve.evaluate(np.minimum(t, 1.0)).reshape(chords.shape[0], fraction.size, 3)
+    line = chords[:, :1] + fraction[None, :, None] * (chords[:, 1:] - chords[:, :1])
+    measured = np.linalg.norm(values - line, axis=2).max(axis=1)
+    deviation = curve.chord_deviation
+    assert np.all(measured <= deviation)
+    assert np.all(deviation <= 2 * measured + 1e-9 * curve.length)   # and not uselessly loose
+
+
+def slow_global_closest(curve, points):
+    """Newton (the slow loop above) from the foot on every chord and from both its ends, best kept."""
+    chords, start = curve._candidate_search()[:2]
+    step = 1.0 / chords.shape[0]
+    best_d = np.full(len(points), np.inf)
+    for j, (a, b) in enumerate(chords):
+        lam = np.clip((points - a) @ (b - a) / ((b - a) @ (b - a)), 0, 1)
+        for t0 in (start[j] + lam * step, np.full(len(points), start[j]), np.full(len(points), start[j] + step)):
+            t0 = t0 % 1.0 if curve.closed else np.clip(t0, 0, 1)
+            _, c = slow_closest(curve, points, t0, step)
+            best_d = np.minimum(best_d, np.linalg.norm(points - c, axis=1))
+    return best_d
+
+
+@pytest.mark.parametrize("curve", hard_curves()[:2], ids=HARD_IDS[:2])
+def test_candidate_search_matches_newton_from_every_chord(curve):
+    """The compiled pruned search against Newton from every chord of the search polyline."""
+    points = in_box(curve, 16, 21, planar=np.ptp(curve.control_points[:, 2]) == 0)
+    _, _, distance = curve.closest(points)
+    expected = slow_global_closest(curve, points)
+    np.testing.assert_allclose(distance, expected, atol=1e-12)
