@@ -123,7 +123,7 @@ def lattice_rows(quick: bool, sizes=None, runs=None) -> list[dict]:
 
 
 def huge_row(n: int = 10**7) -> dict:
-    """Bind and deform ``n`` points on a 5^3 Bernstein lattice, in chunks."""
+    """Bind and deform ``n`` points on a 5^3 Bernstein lattice."""
     rng = np.random.default_rng(1)
     lattice = _lattice("bernstein", 5)
     points = rng.random((n, 3))
@@ -189,7 +189,7 @@ def write_report(path: Path, rows, huge, sections, quick: bool) -> None:
     lines += ["", f"The naive reference and the fast path agree to 1e-10 on every case checked: {all(agree)}.", ""]
     if huge:
         lines += ["## Ten million points", "",
-                  f"5x5x5 Bernstein, {huge['points']:,} points, bound and deformed in chunks: bind {huge['bind_s']:.1f} s, "
+                  f"5x5x5 Bernstein, {huge["points"]:,} points (bind is one vectorised pass, deform runs in blocks of 256 points): bind {huge['bind_s']:.1f} s, "
                   f"deform {huge['deform_s']:.2f} s, binding {huge['binding_bytes_per_point']:.0f} B/point, "
                   f"peak resident memory of the whole run {huge['peak_rss'] / 2**30:.2f} GiB.", ""]
     grouped: dict[str, list[dict]] = {}
