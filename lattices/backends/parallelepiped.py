@@ -39,7 +39,7 @@ from scipy.special import comb
 
 from .._kernels import (SERIAL_BLOCKS, add_contraction_2d, add_contraction_3d, bernstein_rows, blocks_of_cells,
                         bspline_rows, counting_order, serial_below)
-from ..core import LinearBinding, LinearDeformer
+from ..core import LinearBinding, LinearDeformer, chunks
 from ..errors import DegenerateError, InputError, as_array, as_points, as_positive, as_shape, check_choice
 from ..geometry.bases import bernstein, bspline_basis, cardinal_knots, clamped_knots, find_span, greville
 from . import padded_box, register
@@ -50,6 +50,8 @@ BASES = ("bernstein", "bspline")
 KNOTS = ("clamped", "uniform")
 OUTSIDE = ("identity", "clamp", "falloff")
 
+#: Points classified per step of the first bind pass (bounds its temporaries).
+BIND_CHUNK = 1 << 18
 #: Points this far outside the region (in parameter units) still count as inside:
 #: a lattice fitted tightly around a model must move every vertex.
 BOUNDARY_TOLERANCE = 1e-9
@@ -352,26 +354,38 @@ class Parallelepiped(LinearDeformer):
         return clamped, influenced, fade
 
     def _bind(self, points):
-        params = (points - self.origin) @ self._inverse.T
-        clamped, influenced, fade = self._classify(points, params)
+        n, dim = points.shape
+        cells = int(np.prod(self._spans))
+        clamped = np.empty((n, dim))
+        influenced = np.empty(n, dtype=bool)
+        fade = np.empty(n) if self.outside == "falloff" else None
+        cell = np.zeros(n, dtype=np.int64) if cells > 1 else None
+        # First pass, in chunks: local coordinates, inside/outside, fade and cell of every point.
+        for sl in chunks(n, BIND_CHUNK, label="bind"):
+            chunk = points[sl]
+            params, influenced[sl], faded = self._classify(chunk, (chunk - self.origin) @ self._inverse.T)
+            clamped[sl] = params
+            if fade is not None:
+                fade[sl] = faded
+            if cell is not None:
+                starts = [find_span(self._knots[a], self.degree[a], params[:, a] * self._scale[a]) - self.degree[a]
+                          for a in range(dim)]
+                cell[sl] = np.ravel_multi_index(tuple(starts), self._spans)
         index = np.flatnonzero(influenced)
-        dim = self.dim
-        if np.prod(self._spans) == 1:
-            order, cell_offset = None, np.array([0, index.size], dtype=np.int64)
+        # Second pass: group the influenced points by cell and evaluate each axis' basis in that order.
+        if cell is None:
+            rows, cell_offset = index, np.array([0, index.size], dtype=np.int64)
             cell_start = np.zeros((1 if index.size else 0, dim), dtype=np.int64)
             spans = [None if self.basis == "bernstein" else np.full(index.size, p, dtype=np.int64)
                      for p in self.degree]
         else:
-            spans = [None if self.basis == "bernstein" else
-                     find_span(self._knots[a], self.degree[a], clamped[index, a] * self._scale[a]) for a in range(dim)]
-            starts = np.stack([spans[a] - self.degree[a] for a in range(dim)], axis=1)
-            cell = np.ravel_multi_index(tuple(starts.T), self._spans)
-            order, offsets = counting_order(cell, int(np.prod(self._spans)))
+            order, offsets = counting_order(cell[index], cells)
+            rows = index[order]
             present = np.flatnonzero(np.diff(offsets))
             cell_offset = np.r_[offsets[present], index.size].astype(np.int64)
             cell_start = np.stack(np.unravel_index(present, self._spans), axis=1).astype(np.int64)
-            spans = [span[order] for span in spans]
-        rows = index if order is None else index[order]
+            starts = np.unravel_index(cell[rows], self._spans)
+            spans = [starts[a] + self.degree[a] for a in range(dim)]
         arrays = {"index": rows, "cell_start": cell_start, "cell_offset": cell_offset}
         for a in range(dim):
             values = np.empty((self._widths[a], rows.size))
@@ -383,9 +397,7 @@ class Parallelepiped(LinearDeformer):
             arrays[f"values{a}"] = values
         if fade is not None:
             arrays["fade"] = fade[rows]
-        inside = np.zeros(points.shape[0], dtype=bool)
-        inside[index] = True
-        return self._linear_binding(points, inside, arrays=arrays, cls=TensorBinding,
+        return self._linear_binding(points, influenced, arrays=arrays, cls=TensorBinding,
                                     meta={"shape": list(self.shape)})
 
     def _add_displacement(self, binding, displacement, out, values=None, rows=None, fade=True):

@@ -388,3 +388,14 @@ def test_mixed_degrees_per_axis_keep_identity_and_affine_precision(knots):
     np.testing.assert_allclose(lattice.deform(binding, lattice.rest @ matrix.T), points @ matrix.T, atol=1e-11)
     rows = np.asarray(binding.weights.getnnz(axis=1))
     assert rows.max() == 2 * 4 * 3
+
+
+@pytest.mark.parametrize("options", [dict(), dict(basis="bspline", degree=3, outside="falloff")])
+def test_binding_in_chunks_matches_binding_in_pieces(options):
+    """Bind classifies in chunks: a large set deforms exactly as its parts bound one by one."""
+    lattice = lt.Parallelepiped([0.2, -0.4, 0.1], ROTATED_SHEARED, (6, 5, 7), **options)
+    points = _points(lattice, n=600_000, margin=0.2, seed=12)
+    pose = _random_pose(lattice)
+    whole = lattice(points, pose)
+    parts = np.vstack([lattice(part, pose) for part in np.array_split(points, 7)])
+    np.testing.assert_array_equal(whole, parts)
