@@ -30,7 +30,7 @@ import scipy.sparse as sp
 
 from .errors import InputError, as_array, as_points
 
-__all__ = ["Deformer", "LinearDeformer", "Binding", "LinearBinding", "chunks"]
+__all__ = ["Deformer", "LinearDeformer", "Binding", "LinearBinding", "chunks", "read_only"]
 
 #: Points processed per kernel call; bounds the temporaries of bind and deform.
 CHUNK = 1 << 16
@@ -54,14 +54,20 @@ def chunks(n: int, size: int = CHUNK, label: str | None = None) -> Iterator[slic
         sys.stderr.write("\n")
 
 
-def _frozen(array: np.ndarray) -> np.ndarray:
-    array = np.ascontiguousarray(array)
-    if array.flags.writeable and array.base is None:
+def read_only(array, copy: bool = True, dtype=None) -> np.ndarray:
+    """A read-only C-ordered array of ``array``.
+
+    With ``copy=False`` an array that owns its data is frozen in place (no
+    copy; for the large arrays a binding builds itself); anything else is
+    copied first, so that the caller's array is never frozen or shared.
+    """
+    array = np.asarray(array, dtype=dtype)
+    if not copy and array.flags.c_contiguous and array.flags.writeable and array.base is None:
         array.flags.writeable = False
         return array
-    copy = array.copy()
-    copy.flags.writeable = False
-    return copy
+    array = np.array(array, dtype=dtype, order="C", copy=True)
+    array.flags.writeable = False
+    return array
 
 
 class Binding:
@@ -93,15 +99,15 @@ class Binding:
 
     def __init__(self, kind: str, fingerprint: str, points: np.ndarray, inside: np.ndarray,
                  arrays: Mapping[str, np.ndarray] | None = None, meta: Mapping | None = None):
-        points = _frozen(np.asarray(points, dtype=np.float64))
-        inside = _frozen(np.asarray(inside, dtype=bool))
+        points = read_only(points, copy=False, dtype=np.float64)
+        inside = read_only(inside, copy=False, dtype=bool)
         if inside.shape != (points.shape[0],):
             raise InputError(f"`inside` must have shape ({points.shape[0]},), got {inside.shape}")
         object.__setattr__(self, "kind", str(kind))
         object.__setattr__(self, "fingerprint", str(fingerprint))
         object.__setattr__(self, "points", points)
         object.__setattr__(self, "inside", inside)
-        object.__setattr__(self, "arrays", MappingProxyType({k: _frozen(np.asarray(v)) for k, v in (arrays or {}).items()}))
+        object.__setattr__(self, "arrays", MappingProxyType({k: read_only(v, copy=False) for k, v in (arrays or {}).items()}))
         object.__setattr__(self, "meta", MappingProxyType(dict(meta or {})))
 
     def __setattr__(self, name, value):

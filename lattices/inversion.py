@@ -65,6 +65,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .core import read_only
 from .errors import DegenerateError, InputError, as_array, as_points, as_positive, check_choice
 from .geometry.bases import bernstein
 
@@ -93,12 +94,6 @@ HALVINGS = 8
 #: Points per Newton block and per subdivision block.
 NEWTON_CHUNK = 1 << 16
 SUBDIVISION_CHUNK = 1 << 13
-
-
-def _frozen(array) -> np.ndarray:
-    array = np.array(array, copy=True)
-    array.flags.writeable = False
-    return array
 
 
 # -- volumes -------------------------------------------------------------------
@@ -224,11 +219,11 @@ class BezierVolume:
         net.flags.writeable = False
         self._net = net
         self.degree = tuple(int(s) - 1 for s in net.shape[:3])
-        self._differences = tuple(_frozen(d * np.diff(net, axis=a)) for a, d in enumerate(self.degree))
+        self._differences = tuple(read_only(d * np.diff(net, axis=a)) for a, d in enumerate(self.degree))
         flat = net.reshape(-1, 3)
-        self._box = _frozen(np.stack([flat.min(axis=0), flat.max(axis=0)]))
+        self._box = read_only(np.stack([flat.min(axis=0), flat.max(axis=0)]))
         self.size = float(np.linalg.norm(self._box[1] - self._box[0]))
-        self.bounds = _frozen(np.array([[0.0, 1.0]] * 3))
+        self.bounds = read_only(np.array([[0.0, 1.0]] * 3))
         if self.size == 0:
             raise DegenerateError("`control_points` are all equal; the volume is degenerate")
         self._frame = _affine_frame(self)
@@ -421,7 +416,7 @@ class Inversion:
     def __post_init__(self):
         for name, dtype in (("params", np.float64), ("converged", bool), ("residual", np.float64),
                             ("iterations", np.int64), ("inside", bool)):
-            object.__setattr__(self, name, _frozen(np.asarray(getattr(self, name), dtype=dtype)))
+            object.__setattr__(self, name, read_only(np.asarray(getattr(self, name), dtype=dtype)))
 
     @property
     def n_points(self) -> int:

@@ -29,7 +29,7 @@ References
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import os
 from concurrent.futures import ThreadPoolExecutor

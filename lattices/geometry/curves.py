@@ -33,7 +33,8 @@ import abc
 
 import numpy as np
 
-from ..errors import DegenerateError, InputError, as_array, as_points, as_positive
+from ..core import read_only
+from ..errors import DegenerateError, InputError, as_array, as_points
 from .bases import bspline_basis, clamped_knots
 
 __all__ = ["Curve", "Polyline", "CatmullRom", "BSplineCurve", "RotationMinimisingFrames"]
@@ -61,12 +62,6 @@ LEAF_CHORDS = 4
 FRAME_SAMPLES = 16
 #: Gauss-Legendre nodes per sample interval for arc length.
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(5)
-
-
-def _frozen(array):
-    array = np.array(array, dtype=np.float64)
-    array.flags.writeable = False
-    return array
 
 
 def _horner(coef, u, order=0):
@@ -116,15 +111,15 @@ class Curve(abc.ABC):
     search_samples_per_piece: int = 2
 
     def _setup(self, coefficients: np.ndarray, scale: float):
-        self._coef = _frozen(coefficients)
+        self._coef = read_only(coefficients, dtype=np.float64)
         self.n_pieces = coefficients.shape[0]
         self.degree = coefficients.shape[1] - 1
         q = self.samples_per_piece
         count = self.n_pieces * q
-        self._dense_t = _frozen(np.arange(count + (0 if self.closed else 1)) / count)
+        self._dense_t = read_only(np.arange(count + (0 if self.closed else 1)) / count)
         dense = self.evaluate(self._dense_t)
         speed = np.linalg.norm(self.tangent(self._dense_t), axis=1)
-        self._dense = _frozen(dense)
+        self._dense = read_only(dense, dtype=np.float64)
         # Enough search samples per piece that the a-priori chord deviation bound
         # h^2 / 8 max|C''(u)| (chord span h in u) is at most SEARCH_DEVIATION of the extent.
         k = np.arange(self.degree + 1)
@@ -133,15 +128,15 @@ class Curve(abc.ABC):
         needed = int(np.ceil(np.sqrt(second / (8.0 * target)))) if second > 0 else 1
         self.search_per_piece = int(min(max(self.search_samples_per_piece, needed), MAX_SEARCH_SAMPLES))
         search = self.n_pieces * self.search_per_piece
-        self._search_t = _frozen(np.arange(search + (0 if self.closed else 1)) / search)
-        self._search = self._dense if search == count else _frozen(self.evaluate(self._search_t))
+        self._search_t = read_only(np.arange(search + (0 if self.closed else 1)) / search)
+        self._search = self._dense if search == count else read_only(self.evaluate(self._search_t), dtype=np.float64)
         first = np.arange(search)
         self._edges = np.c_[first, (first + 1) % self._search_t.size].astype(np.int64)
         self._edges.flags.writeable = False
         # Arc length at the dense samples (Gauss-Legendre on each interval).
         ends = np.r_[self._dense_t, 1.0] if self.closed else self._dense_t
         pieces = self._interval_lengths(ends[:-1], ends[1:])
-        self._dense_s = _frozen(np.r_[0.0, np.cumsum(pieces)])
+        self._dense_s = read_only(np.r_[0.0, np.cumsum(pieces)], dtype=np.float64)
         self.length = float(self._dense_s[-1])
         if not self.length > COINCIDENT * max(scale, 1e-300) or not np.isfinite(self.length):
             raise DegenerateError(f"`{self._points_name}` describe a curve of zero length (length {self.length:.3g})")
@@ -379,10 +374,8 @@ class Curve(abc.ABC):
             ends = chords[lo:hi].reshape(-1, 3)
             center[k] = 0.5 * (ends.min(axis=0) + ends.max(axis=0))
             reach[k] = np.linalg.norm(ends - center[k], axis=1).max() + deviation[lo:hi].max() + 1e-12 * extent
-        self._candidates = (_frozen(chords), _frozen(self._search_t[:count]), _frozen(deviation), _frozen(center),
-                            _frozen(reach), span[:, 0].copy(), span[:, 1].copy(), child)
-        for array in self._candidates:
-            array.flags.writeable = False
+        self._candidates = tuple(read_only(array) for array in (chords, self._search_t[:count], deviation, center,
+                                                                 reach, span[:, 0], span[:, 1], child))
         return self._candidates
 
     def _search_closest(self, points):
@@ -509,7 +502,7 @@ class Polyline(Curve):
         self._points_name = "points"
         points, extent = _curve_points(points, "points", closed, 3 if closed else 2)
         self.closed = bool(closed)
-        self.control_points = _frozen(points)
+        self.control_points = read_only(points, dtype=np.float64)
         ends = np.vstack([points, points[:1]]) if self.closed else points
         coef = np.stack([ends[:-1], ends[1:] - ends[:-1]], axis=1)
         self._setup(coef, extent)
@@ -557,7 +550,7 @@ class CatmullRom(Curve):
         self._points_name = "points"
         points, extent = _curve_points(points, "points", closed, 3 if closed else 2)
         self.closed = bool(closed)
-        self.control_points = _frozen(points)
+        self.control_points = read_only(points, dtype=np.float64)
         if self.closed:
             ext = np.vstack([points[-1:], points, points[:2]])
         else:
@@ -613,7 +606,7 @@ class BSplineCurve(Curve):
         p = int(degree)
         points, extent = _curve_points(control_points, "control_points", closed, max(p + 1, 3 if closed else 2))
         self.closed = bool(closed)
-        self.control_points = _frozen(points)
+        self.control_points = read_only(points, dtype=np.float64)
         n = points.shape[0]
         if self.closed:
             knots = np.arange(n + 2 * p + 1, dtype=np.float64)
@@ -738,13 +731,13 @@ class RotationMinimisingFrames:
             self._holonomy = 0.0
         normals = _rotate_about(normals, tangents, angle)
         self._t = t
-        self._normals = _frozen(normals)
-        self._tangents = _frozen(tangents)
+        self._normals = read_only(normals, dtype=np.float64)
+        self._tangents = read_only(tangents, dtype=np.float64)
         # Angle, about the next tangent, between the next sample normal and this one carried
         # there by the smallest rotation: interpolation spreads it linearly over the gap.
         nxt = np.r_[np.arange(1, t.size), 0] if curve.closed else np.r_[np.arange(1, t.size), t.size - 1]
         carried = _carry(normals, tangents, tangents[nxt])
-        self._residual = _frozen(np.arctan2(_dot(_cross(tangents[nxt], carried), normals[nxt]),
+        self._residual = read_only(np.arctan2(_dot(_cross(tangents[nxt], carried), normals[nxt]),
                                             _dot(carried, normals[nxt])))
         self._twist = _twist_function(twist)
         if self._twist is not None:
