@@ -27,3 +27,13 @@ def test_ci_runs_the_quick_start_verbatim_and_stops_on_failure():
     lines = _quick_start_lines()
     positions = [commands.index(line) for line in lines]
     assert positions == sorted(positions)
+
+
+def test_the_readme_example_runs_and_keeps_its_promises():
+    text = (ROOT / "README.md").read_text()
+    example = re.search(r"```python\n(.*?)```", text, re.S).group(1)
+    namespace = {}
+    exec(compile(example, "README.md", "exec"), namespace)
+    moved, points = namespace["moved"], namespace["points"]
+    assert 0 < abs(moved - points).max() < 0.05
+    assert namespace["weights"].shape == (len(points), 125)
