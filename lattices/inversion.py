@@ -64,12 +64,14 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 from scipy.spatial import cKDTree
+from scipy.special import comb
 
 from .core import read_only
 from .errors import DegenerateError, InputError, as_array, as_points, as_positive, check_choice
 from .geometry.bases import bernstein
 
-__all__ = ["ParametricVolume", "BezierVolume", "Inversion", "invert", "METHODS", "STARTS"]
+__all__ = ["ParametricVolume", "BezierVolume", "Inversion", "invert", "jacobian_determinant_bernstein",
+           "evaluate_bernstein", "certify_jacobian_sign", "JacobianSign", "METHODS", "STARTS"]
 
 #: The inversion strategies of `invert`.
 METHODS = ("newton", "projection", "subdivision")
@@ -172,6 +174,281 @@ def _split_octants(nets):
     for axis in (1, 2, 3):
         parts = [half for net in parts for half in _split_half(net, axis)]
     return np.stack(parts, axis=1)
+
+
+# -- the Jacobian determinant in Bernstein form -------------------------------------
+
+#: Values of ``det J`` within this fraction of ``size ** 3`` of zero count as
+#: zero (collapsed faces; rounding).
+FOLD_TOLERANCE = 1e-9
+#: Subdivision levels of the fold certificate.
+FOLD_DEPTH = 5
+#: Undecided sub-boxes refined per level at most; beyond, the certificate samples.
+FOLD_BOXES = 512
+
+_LEVI_CIVITA = np.zeros((3, 3, 3))
+_LEVI_CIVITA[0, 1, 2] = _LEVI_CIVITA[1, 2, 0] = _LEVI_CIVITA[2, 0, 1] = 1.0
+_LEVI_CIVITA[0, 2, 1] = _LEVI_CIVITA[2, 1, 0] = _LEVI_CIVITA[1, 0, 2] = -1.0
+
+
+def _product_matrix(a: int, b: int) -> np.ndarray:
+    """``M[i, j, k] = C(a, i) C(b, j) / C(a + b, k)`` if ``i + j = k``, else 0.
+
+    ``B_i^a B_j^b = sum_k M[i, j, k] B_k^{a+b}``.
+    """
+    i, j = np.arange(a + 1)[:, None], np.arange(b + 1)[None, :]
+    weight = comb(a, i) * comb(b, j) / comb(a + b, i + j)
+    matrix = np.zeros((a + 1, b + 1, a + b + 1))
+    matrix[i, j, i + j] = weight
+    return matrix
+
+
+def _bernstein_product(first, second):
+    """Bernstein coefficients of the product of two tensor Bernstein polynomials.
+
+    ``first`` is ``(a0+1, a1+1, a2+1, *batch)``, ``second`` is
+    ``(b0+1, b1+1, b2+1, *batch)`` (batches broadcast); returns
+    ``(a0+b0+1, a1+b1+1, a2+b2+1, *batch)``, one per-axis product matrix
+    contracted at a time.
+    """
+    a = [s - 1 for s in first.shape[:3]]
+    b = [s - 1 for s in second.shape[:3]]
+    outer = first[:, None, :, None, :, None] * second[None, :, None, :, None, :]
+    for axis in range(3):
+        # The pair (i, j) of this axis is always in front; its sum k goes last.
+        outer = np.tensordot(outer, _product_matrix(a[axis], b[axis]), axes=([0, 1], [0, 1]))
+    batch = outer.ndim - 3
+    return np.moveaxis(outer, [batch, batch + 1, batch + 2], [0, 1, 2])
+
+
+def jacobian_determinant_bernstein(control_points) -> np.ndarray:
+    """Bernstein coefficients of ``det J_p(s, t, u)`` of a Bezier volume.
+
+    For a Bezier volume of degree ``(l, m, n)`` the partial derivatives are
+    Bezier volumes of degrees ``(l-1, m, n)``, ``(l, m-1, n)`` and
+    ``(l, m, n-1)`` whose nets are the scaled differences of the control
+    net, ``D^s_ijk = l (P_{i+1,j,k} - P_ijk)`` and so on.  The determinant is
+    the triple product ``X_s . (X_t x X_u)``, a sum of products of one
+    component of each, so it is a polynomial of degree
+    ``(3l - 1, 3m - 1, 3n - 1)``::
+
+        det J_p(s, t, u) = sum_ijk c_ijk B_i^{3l-1}(s) B_j^{3m-1}(t) B_k^{3n-1}(u)
+
+    The coefficients come from Bernstein products, per axis and tensor-wise::
+
+        B_i^a B_j^b = C(a, i) C(b, j) / C(a + b, i + j) B_{i+j}^{a+b}
+
+    They are exact up to rounding (no sampling, no fitting).  Their signs bound
+    the determinant: ``min c <= det J_p <= max c`` on the parameter cube, the
+    corner coefficients are the values at the corners, and coefficients that
+    are all nonnegative, not all zero, imply ``det J_p > 0`` inside the cube.
+
+    Parameters
+    ----------
+    control_points : (l+1, m+1, n+1, 3) float
+        The control net, degree at least 1 along each axis; not modified.
+
+    Returns
+    -------
+    (3l, 3m, 3n) float
+        ``c[i, j, k]``, the coefficients of ``det J_p`` in the Bernstein basis
+        of degree ``(3l - 1, 3m - 1, 3n - 1)`` on the unit cube.
+
+    References
+    ----------
+    .. [1] J. Gain, N. Dodgson, "Preventing self-intersection under free-form
+       deformation", IEEE Transactions on Visualization and Computer Graphics
+       7(4):289-298, 2001.
+    .. [2] G. Farin, *Curves and Surfaces for CAGD*, 5th ed., Morgan Kaufmann,
+       2002 (products of Bernstein polynomials).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> grid = np.stack(np.meshgrid(*[np.linspace(0, 1, 4)] * 3, indexing="ij"), axis=-1)
+    >>> c = jacobian_determinant_bernstein(grid * [2.0, 1.0, 0.5])
+    >>> c.shape, bool(np.allclose(c, 1.0))
+    ((9, 9, 9), True)
+    """
+    net = as_array(control_points, "control_points")
+    if net.ndim != 4 or net.shape[3] != 3 or min(net.shape[:3]) < 2:
+        raise InputError("`control_points` must have shape (l+1, m+1, n+1, 3) with l, m, n >= 1, "
+                         f"got shape {net.shape}")
+    ds, dt, du = ((s - 1) * np.diff(net, axis=a) for a, s in enumerate(net.shape[:3]))
+    pairs = _bernstein_product(dt[..., :, None], du[..., None, :])
+    cross = np.einsum("...bc,abc->...a", pairs, _LEVI_CIVITA)
+    return _bernstein_product(ds, cross).sum(axis=-1)
+
+
+def evaluate_bernstein(coefficients, params) -> np.ndarray:
+    """Values of the tensor Bernstein polynomial with ``coefficients`` at ``params``.
+
+    ``f(s, t, u) = sum_ijk c_ijk B_i^a(s) B_j^b(t) B_k^c(u)`` with ``(a, b, c)``
+    one less than the shape of ``coefficients``.
+
+    Parameters
+    ----------
+    coefficients : (a+1, b+1, c+1) float
+    params : (n, 3) float
+
+    Returns
+    -------
+    (n,) float
+    """
+    coefficients = np.asarray(coefficients, dtype=np.float64)
+    params = np.asarray(params, dtype=np.float64).reshape(-1, 3)
+    values = [bernstein(s - 1, params[:, a]) for a, s in enumerate(coefficients.shape)]
+    return _tensor(*values, coefficients[..., None])[:, 0]
+
+
+@dataclass(frozen=True)
+class JacobianSign:
+    """Outcome of `certify_jacobian_sign`.
+
+    Attributes
+    ----------
+    sign : int
+        +1 or -1: ``det J`` has this sign (or is zero, up to the tolerance) on
+        the whole cube; 0 if it changes sign or vanishes everywhere.
+    status : str
+        ``"certified"`` (proved by the signs of Bernstein coefficients),
+        ``"sampled"`` (undecided at the last level, decided by values at the
+        sub-box corners and centres), ``"fold"`` (values of both signs were
+        found: a proof) or ``"vanishes"``.
+    positive_at, negative_at : (3,) float or None
+        Parameters of the largest and smallest value of ``det J`` evaluated,
+        where beyond the tolerance (the witnesses of a fold).
+    depth : int
+        Subdivision levels used.
+    """
+
+    sign: int
+    status: str
+    positive_at: np.ndarray | None
+    negative_at: np.ndarray | None
+    depth: int
+
+
+def _corner_values(nets, codes, level):
+    """Corner values of a batch of Bernstein nets and their parameters on the unit cube."""
+    ends = [0, -1]
+    corners = nets[:, ends][:, :, ends][:, :, :, ends].reshape(-1, 8)
+    where = (codes[:, None, :] + _OCTANTS[None]) / float(2 ** level)
+    return corners.reshape(-1), where.reshape(-1, 3)
+
+
+def _centre_values(nets, codes, level):
+    """Values at the centres of a batch of Bernstein nets and their parameters."""
+    halves = [bernstein(s - 1, np.array([0.5]))[0] for s in nets.shape[1:]]
+    values = np.einsum("bijk,i,j,k->b", nets, *halves)
+    return values, (codes + 0.5) / float(2 ** level)
+
+
+def certify_jacobian_sign(coefficients, tolerance: float = 0.0, depth: int = FOLD_DEPTH,
+                          max_boxes: int = FOLD_BOXES) -> JacobianSign:
+    """Sign of a tensor Bernstein polynomial ``det J`` on the unit cube, certified.
+
+    A polynomial whose Bernstein coefficients are all ``>= -tolerance`` is
+    ``>= -tolerance`` on the cube (the basis is a nonnegative partition of
+    unity), and, if they are all ``>= 0`` and not all zero, ``> 0`` inside the
+    cube: zeros can then only lie on its boundary, such as the collapsed face
+    of a cylindrical lattice (Gain & Dodgson 2001).  When the coefficients
+    have both signs, the net is split at 1/2 along every axis (de Casteljau)
+    and the undecided sub-boxes are tested again, up to ``depth`` levels; the
+    corner coefficients of every sub-box are values of the polynomial, so
+    values ``> tolerance`` and ``< -tolerance`` found there prove a sign
+    change.  A sub-box only needs refining while its coefficients do not
+    already have the sign of the values found.
+
+    Still undecided at ``depth`` (or with more than ``max_boxes`` undecided
+    sub-boxes), the answer is *sampled*: the values at the corners and centres
+    of the remaining sub-boxes decide, as a grid would.
+
+    Parameters
+    ----------
+    coefficients : (a+1, b+1, c+1) float
+        Bernstein coefficients, for example from `jacobian_determinant_bernstein`.
+    tolerance : float
+        Values and coefficients within this of zero count as zero.
+    depth : int
+        Subdivision levels at most.
+    max_boxes : int
+        Undecided sub-boxes refined per level at most.
+
+    Returns
+    -------
+    JacobianSign
+
+    References
+    ----------
+    .. [1] J. Gain, N. Dodgson, "Preventing self-intersection under free-form
+       deformation", IEEE Transactions on Visualization and Computer Graphics
+       7(4):289-298, 2001.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> certify_jacobian_sign(np.ones((2, 2, 2))).status
+    'certified'
+    >>> folded = np.ones((3, 2, 2))
+    >>> folded[2] = -1.0                          # positive at s = 0, negative at s = 1
+    >>> result = certify_jacobian_sign(folded)
+    >>> result.status, result.negative_at.tolist()
+    ('fold', [1.0, 0.0, 0.0])
+    """
+    coefficients = as_array(coefficients, "coefficients")
+    if coefficients.ndim != 3:
+        raise InputError(f"`coefficients` must have shape (a+1, b+1, c+1), got shape {coefficients.shape}")
+    tol = as_positive(tolerance, "tolerance", allow_zero=True)
+    for value, name in ((depth, "depth"), (max_boxes, "max_boxes")):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < (name == "max_boxes"):
+            raise InputError(f"`{name}` must be an integer >= {int(name == 'max_boxes')}, got {value!r}")
+    nets = coefficients[None]
+    codes = np.zeros((1, 3), dtype=np.int64)
+    best = {1: (-np.inf, None), -1: (-np.inf, None)}
+
+    def witness(values, where):
+        for sign in (1, -1):
+            k = int(np.argmax(sign * values))
+            if sign * values[k] > best[sign][0]:
+                best[sign] = (float(sign * values[k]), where[k].copy())
+
+    def found(sign):
+        return best[sign][0] > tol
+
+    def result(sign, status, level):
+        return JacobianSign(sign, status, best[1][1] if found(1) else None,
+                            best[-1][1] if found(-1) else None, level)
+
+    witness(*_corner_values(nets, codes, 0))
+    witness(*_centre_values(nets, codes, 0))
+    if np.all(np.abs(nets) <= tol):
+        return result(0, "vanishes", 0)
+    for level in range(depth + 1):
+        if found(1) and found(-1):
+            return result(0, "fold", level)
+        low = nets.reshape(nets.shape[0], -1).min(axis=1)
+        high = nets.reshape(nets.shape[0], -1).max(axis=1)
+        bad = {1: low < -tol, -1: high > tol}
+        for sign in (1, -1):
+            if not bad[sign].any() and not found(-sign):
+                return result(sign, "certified", level)
+        if found(1) or found(-1):
+            undecided = bad[1] if found(1) else bad[-1]
+        else:
+            undecided = bad[1] | bad[-1]
+        if level == depth or np.count_nonzero(undecided) > max_boxes:
+            break
+        children = _split_octants(nets[undecided][..., None])[..., 0]
+        nets = children.reshape(-1, *nets.shape[1:])
+        codes = (codes[undecided][:, None, :] * 2 + _OCTANTS[None]).reshape(-1, 3)
+        witness(*_corner_values(nets, codes, level + 1))
+    witness(*_centre_values(nets[undecided], codes[undecided], level))
+    if found(1) and found(-1):
+        return result(0, "fold", level)
+    if not (found(1) or found(-1)):
+        return result(0, "vanishes", level)
+    return result(1 if found(1) else -1, "sampled", level)
 
 
 class BezierVolume:
@@ -318,31 +595,59 @@ class BezierVolume:
         parts = (np.moveaxis(np.stack(first), 0, axis), np.moveaxis(np.stack(second[::-1]), 0, axis))
         return BezierVolume(parts[0]), BezierVolume(parts[1])
 
-    def orientation(self, samples: int | None = None, name: str = "control_points") -> int:
+    def jacobian_determinant(self) -> np.ndarray:
+        """Bernstein coefficients of ``det J`` (see `jacobian_determinant_bernstein`).
+
+        Returns
+        -------
+        (3l, 3m, 3n) float
+        """
+        return jacobian_determinant_bernstein(self._net)
+
+    def orientation(self, *, depth: int = FOLD_DEPTH, name: str = "control_points") -> int:
         """Sign of ``det J`` over the parameter cube: +1 or -1; raises if folded.
 
-        ``det J`` is sampled on a grid of ``samples`` per axis (default
-        ``2 * degree + 1``, faces included).  Zeros (collapsed faces, such as
-        the axis of a cylindrical lattice) are allowed; both signs mean the
-        volume folds over itself and binding would be ambiguous.
+        The sign is certified by the Bernstein coefficients of ``det J``
+        (`jacobian_determinant_bernstein`, `certify_jacobian_sign`): all of one
+        sign prove that ``det J`` keeps it on the whole cube; otherwise the net
+        is subdivided up to ``depth`` levels, and values of both signs at
+        sub-box corners prove a fold.  Values within ``FOLD_TOLERANCE *
+        size ** 3`` of zero count as zero, so collapsed faces (the axis of a
+        cylindrical lattice, where ``det J = 0``) are allowed.  Only a cell
+        still undecided after ``depth`` levels is decided by sampling (the
+        corners and centres of its remaining sub-boxes).
+
+        Parameters
+        ----------
+        depth : int
+            Subdivision levels at most.
+        name : str
+            The argument named in error messages.
+
+        Returns
+        -------
+        int
 
         Raises
         ------
         DegenerateError
             If ``det J`` changes sign (a fold) or vanishes everywhere.
+
+        References
+        ----------
+        .. [1] J. Gain, N. Dodgson, "Preventing self-intersection under free-form
+           deformation", IEEE Transactions on Visualization and Computer
+           Graphics 7(4):289-298, 2001.
         """
-        per_axis = [np.linspace(0.0, 1.0, samples or 2 * d + 1) for d in self.degree]
-        grid = np.stack(np.meshgrid(*per_axis, indexing="ij"), axis=-1).reshape(-1, 3)
-        det = np.linalg.det(self.jacobian(grid))
-        scale = self.size ** 3
-        positive, negative = det > 1e-9 * scale, det < -1e-9 * scale
-        if positive.any() and negative.any():
-            where = grid[np.argmin(det) if positive.sum() >= negative.sum() else np.argmax(det)]
+        tolerance = FOLD_TOLERANCE * self.size ** 3
+        outcome = certify_jacobian_sign(self.jacobian_determinant(), tolerance, depth)
+        if outcome.status == "fold":
             raise DegenerateError(f"`{name}` fold the volume over itself: det J changes sign "
-                                  f"(e.g. at (s, t, u) = {np.round(where, 3).tolist()})")
-        if not (positive.any() or negative.any()):
+                                  f"(> 0 at (s, t, u) = {np.round(outcome.positive_at, 4).tolist()}, "
+                                  f"< 0 at {np.round(outcome.negative_at, 4).tolist()})")
+        if outcome.status == "vanishes":
             raise DegenerateError(f"`{name}` span no volume: det J vanishes everywhere")
-        return 1 if positive.any() else -1
+        return outcome.sign
 
 
 def _affine_frame(volume):
