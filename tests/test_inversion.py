@@ -5,11 +5,14 @@ import pytest
 
 import lattices
 from lattices.errors import DegenerateError
-from lattices.inversion import BezierVolume, Inversion, ParametricVolume, invert
+from lattices.inversion import (FOLD_TOLERANCE, BezierVolume, Inversion, ParametricVolume,
+                                certify_jacobian_sign, evaluate_bernstein, invert,
+                                jacobian_determinant_bernstein)
 
 #: Named tolerances.
 ROUND_TRIP = 1e-9
 EXACT = 1e-12
+DETERMINANT = 1e-10
 
 METHODS = ("newton", "subdivision")
 
@@ -231,6 +234,133 @@ def test_degenerate_volume_raises_at_construction():
         BezierVolume(flat)
     with pytest.raises(DegenerateError):
         BezierVolume(np.ones((4, 4, 4, 3)))
+
+
+# -- det J in Bernstein form and the fold certificate ------------------------------------------
+
+def small_fold_net(push=5.5):
+    """A tricubic unit cube with one interior control point pushed off-axis.
+
+    Moving one control point is a rank-one change, ``det J = 1 + push v.grad(B_1 B_2 B_2)``;
+    with ``push = 5.5`` it dips to about -0.035 in a small region around
+    (0.437, 0.387, 0.588), between the points of a 7 x 7 x 7 grid.
+    """
+    net = unit_grid().copy()
+    net[1, 2, 2] += push * np.array([0.42, -0.85, -0.32])
+    return net
+
+
+def sample_grid(n):
+    return unit_grid((n, n, n)).reshape(-1, 3)
+
+
+@pytest.mark.parametrize("net", [
+    bent_net(),
+    bent_net(span=3.5, noise=0.0),
+    small_fold_net(),
+    unit_grid((2, 3, 4)) + 0.1 * np.random.default_rng(20).normal(size=(2, 3, 4, 3)),
+    unit_grid((3, 2, 2)) ** 2 + 0.05 * np.random.default_rng(21).normal(size=(3, 2, 2, 3)),
+], ids=["bent", "strongly-bent", "small-fold", "degree-123", "degree-211"])
+def test_determinant_coefficients_match_the_jacobian(net):
+    volume = BezierVolume(net)
+    coefficients = jacobian_determinant_bernstein(net)
+    assert coefficients.shape == tuple(3 * d for d in volume.degree)
+    params = np.random.default_rng(22).uniform(0.0, 1.0, (400, 3))
+    params = np.vstack([params, unit_grid((2, 2, 2)).reshape(-1, 3)])
+    expected = np.linalg.det(volume.jacobian(params))
+    scale = np.abs(expected).max()
+    np.testing.assert_allclose(evaluate_bernstein(coefficients, params), expected, rtol=0, atol=DETERMINANT * scale)
+    np.testing.assert_array_equal(volume.jacobian_determinant(), coefficients)
+
+
+def test_determinant_coefficients_match_central_differences():
+    volume = BezierVolume(bent_net())
+    params = np.random.default_rng(23).uniform(0.1, 0.9, (50, 3))
+    h = 1e-5
+    numeric = np.stack([(volume.evaluate(params + h * e) - volume.evaluate(params - h * e)) / (2 * h)
+                        for e in np.eye(3)], axis=2)
+    np.testing.assert_allclose(evaluate_bernstein(volume.jacobian_determinant(), params),
+                               np.linalg.det(numeric), rtol=1e-8)
+
+
+def test_determinant_coefficients_invariants():
+    grid = unit_grid()
+    matrix = np.array([[2.0, 0.3, 0.0], [0.1, 1.0, -0.2], [0.0, 0.4, 0.5]])
+    affine = grid @ matrix.T + [1.0, -2.0, 3.0]
+    np.testing.assert_allclose(jacobian_determinant_bernstein(affine), np.linalg.det(matrix), rtol=1e-13)
+    net = bent_net()
+    before = net.copy()
+    coefficients = jacobian_determinant_bernstein(net)
+    np.testing.assert_array_equal(net, before)                       # input not modified
+    rotation = np.linalg.qr(np.random.default_rng(24).normal(size=(3, 3)))[0]
+    rotation *= np.sign(np.linalg.det(rotation))
+    np.testing.assert_allclose(jacobian_determinant_bernstein(2.0 * net @ rotation.T + 5.0), 8.0 * coefficients,
+                               atol=1e-12 * np.abs(coefficients).max())
+    np.testing.assert_allclose(jacobian_determinant_bernstein(net * [-1.0, 1.0, 1.0]), -coefficients, atol=EXACT)
+    with pytest.raises(ValueError, match="`control_points`"):
+        jacobian_determinant_bernstein(np.zeros((1, 4, 4, 3)))
+
+
+def test_small_fold_missed_by_the_sample_grid_is_caught():
+    net = small_fold_net()
+    volume = BezierVolume(net)
+    coarse = np.linalg.det(volume.jacobian(sample_grid(7)))         # the old (2 * degree + 1)^3 grid
+    assert coarse.min() > 0.04
+    dense = np.linalg.det(volume.jacobian(sample_grid(49)))
+    assert dense.min() < -0.03 and np.mean(dense < 0) < 0.01       # it folds, in a small region
+    outcome = certify_jacobian_sign(volume.jacobian_determinant(), FOLD_TOLERANCE * volume.size ** 3)
+    assert outcome.status == "fold" and outcome.sign == 0
+    assert np.linalg.det(volume.jacobian(outcome.negative_at[None]))[0] < 0
+    assert np.linalg.det(volume.jacobian(outcome.positive_at[None]))[0] > 0
+    with pytest.raises(DegenerateError, match="`control_points` fold"):
+        volume.orientation()
+    assert net[1, 2, 2].tolist() == small_fold_net()[1, 2, 2].tolist()
+
+
+def test_near_fold_is_certified_by_subdivision():
+    # The same push, a little smaller: det J stays >= 0.02 but has negative coefficients.
+    volume = BezierVolume(small_fold_net(push=5.2))
+    assert np.linalg.det(volume.jacobian(sample_grid(49))).min() > 0.02
+    coefficients = volume.jacobian_determinant()
+    assert coefficients.min() < -0.5
+    outcome = certify_jacobian_sign(coefficients, FOLD_TOLERANCE * volume.size ** 3)
+    assert (outcome.sign, outcome.status) == (1, "certified") and outcome.depth >= 1
+    assert volume.orientation() == 1
+    undecided = certify_jacobian_sign(coefficients, FOLD_TOLERANCE * volume.size ** 3, depth=0)
+    assert (undecided.sign, undecided.status) == (1, "sampled")
+
+
+@pytest.mark.parametrize("span", [3.5, 6.0])
+def test_strongly_curved_injective_cell_is_certified(span):
+    volume = BezierVolume(bent_net(span=span, noise=0.0))
+    outcome = certify_jacobian_sign(volume.jacobian_determinant(), FOLD_TOLERANCE * volume.size ** 3)
+    assert (outcome.sign, outcome.status, outcome.depth) == (1, "certified", 0)
+    assert volume.orientation() == 1
+    mirrored = BezierVolume(bent_net(span=span, noise=0.0) * [-1.0, 1.0, 1.0])
+    assert mirrored.orientation() == -1
+
+
+def test_collapsed_face_is_certified():
+    g = unit_grid()
+    angle = g[..., 1] * np.pi / 2
+    volume = BezierVolume(np.stack([g[..., 0] * np.cos(angle), g[..., 0] * np.sin(angle), g[..., 2]], axis=-1))
+    coefficients = volume.jacobian_determinant()
+    np.testing.assert_array_equal(coefficients[0], 0.0)             # det J = 0 on the axis s = 0
+    assert coefficients[1:].min() > 0                               # and > 0 inside
+    outcome = certify_jacobian_sign(coefficients, FOLD_TOLERANCE * volume.size ** 3)
+    assert (outcome.sign, outcome.status, outcome.depth) == (1, "certified", 0)
+
+
+def test_certificate_edge_cases_and_errors():
+    assert certify_jacobian_sign(np.zeros((3, 3, 3)), 1e-12).status == "vanishes"
+    assert certify_jacobian_sign(-np.ones((2, 2, 2))).sign == -1
+    assert certify_jacobian_sign(np.full((3, 3, 3), 1e-13), 1e-12).status == "vanishes"
+    with pytest.raises(ValueError, match="`coefficients`"):
+        certify_jacobian_sign(np.ones((2, 2)))
+    with pytest.raises(ValueError, match="`tolerance`"):
+        certify_jacobian_sign(np.ones((2, 2, 2)), -1.0)
+    with pytest.raises(ValueError, match="`depth`"):
+        certify_jacobian_sign(np.ones((2, 2, 2)), depth=-1)
 
 
 # -- the record and errors ---------------------------------------------------------------
