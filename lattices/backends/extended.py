@@ -229,8 +229,9 @@ class Extended(LinearDeformer):
     Raises
     ------
     DegenerateError
-        If a cell folds over itself (``det J`` changes sign), has no volume, or
-        is mirrored relative to the others.
+        If a cell folds over itself (``det J`` changes sign, decided from the
+        Bernstein coefficients of ``det J``: see `BezierVolume.orientation`),
+        has no volume, or is mirrored relative to the others.
 
     Notes
     -----

@@ -161,6 +161,37 @@ def test_folded_edit_is_refused():
         Extended.from_edited(box, edited.reshape(-1, 3))
 
 
+def test_small_fold_between_sample_points_is_refused():
+    # One interior control point pushed off-axis: det J dips below 0 only between the
+    # points of a 7 x 7 x 7 grid (see tests/test_inversion.py::small_fold_net).
+    box = Parallelepiped([0, 0, 0], np.eye(3), shape=4)
+    edited = box.rest.reshape(4, 4, 4, 3).copy()
+    edited[1, 2, 2] += 5.5 * np.array([0.42, -0.85, -0.32])
+    before = edited.copy()
+    grid = np.stack(np.meshgrid(*[np.linspace(0, 1, 7)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+    assert np.linalg.det(lattices.BezierVolume(edited).jacobian(grid)).min() > 0
+    with pytest.raises(DegenerateError, match="cell 0 is degenerate.*fold"):
+        Extended.from_edited(box, edited.reshape(-1, 3))
+    np.testing.assert_array_equal(edited, before)
+    edited[1, 2, 2] = box.rest.reshape(4, 4, 4, 3)[1, 2, 2] + 5.2 * np.array([0.42, -0.85, -0.32])
+    assert len(Extended.from_edited(box, edited.reshape(-1, 3)).volumes) == 1     # near the fold, not folded
+
+
+@pytest.mark.parametrize("build", [
+    lambda: Extended.cylinder([0, 0, 0], [0, 0, 1], 1.0, 2.0, sectors=3),
+    lambda: Extended.cylinder([1, 2, 3], [1, 1, 0], 0.5, 2.0, sectors=8, layers=3),
+    lambda: Extended.prism(np.array([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [1.8, 1.5, 0.0], [0.3, 1.8, 0.0],
+                                     [-0.5, 0.8, 0.0]]), [0.0, 0.2, 1.5], layers=2),
+    lambda: Extended.box([0, 0, 0], np.eye(3), cells=4),
+], ids=["cylinder-3", "cylinder-8x3", "prism", "box-4x4x4"])
+def test_valid_lattices_are_certified_without_subdivision(build):
+    lat = build()
+    for volume in lat.volumes:
+        outcome = lattices.inversion.certify_jacobian_sign(
+            volume.jacobian_determinant(), lattices.inversion.FOLD_TOLERANCE * volume.size ** 3)
+        assert (outcome.sign, outcome.status, outcome.depth) == (1, "certified", 0)
+
+
 def test_from_edited_refuses_what_it_cannot_represent():
     box = Parallelepiped([0, 0, 0], np.eye(3), shape=4)
     with pytest.raises(ValueError, match="`moved_control_points`"):
