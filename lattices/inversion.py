@@ -46,6 +46,13 @@ on collapsed faces); the parameters of inside points are then clamped onto
 the box.  Nothing is clamped silently: a point that did not converge keeps its
 last iterate and is reported as not converged and not inside.
 
+A Bezier volume is refused when it folds over itself (`BezierVolume.orientation`).
+``det J`` of a volume of degree ``(l, m, n)`` is a polynomial of degree
+``(3l - 1, 3m - 1, 3n - 1)``; its Bernstein coefficients
+(`jacobian_determinant_bernstein`) bound it, so coefficients of one sign
+certify that the volume does not fold, and subdividing them locates a fold
+(`certify_jacobian_sign`) [4]_.
+
 References
 ----------
 .. [1] S. Coquillart, "Extended free-form deformation: a sculpturing tool for
@@ -55,6 +62,9 @@ References
 .. [3] Y. L. Ma, W. T. Hewitt, "Point inversion and projection for NURBS curve
    and surface: control polygon approach", Computer Aided Geometric Design
    20(2):79-99, 2003.
+.. [4] J. Gain, N. Dodgson, "Preventing self-intersection under free-form
+   deformation", IEEE Transactions on Visualization and Computer Graphics
+   7(4):289-298, 2001.
 """
 
 from __future__ import annotations
