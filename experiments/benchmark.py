@@ -189,7 +189,7 @@ def write_report(path: Path, rows, huge, sections, quick: bool) -> None:
     lines += ["", f"The naive reference and the fast path agree to 1e-10 on every case checked: {all(agree)}.", ""]
     if huge:
         lines += ["## Ten million points", "",
-                  f"5x5x5 Bernstein, {huge['points']:,} points (bind is one vectorised pass, deform runs in blocks of 256 points): bind {huge['bind_s']:.1f} s, "
+                  f"5x5x5 Bernstein, {huge['points']:,} points (bind classifies in chunks of 2^18 points, deform runs in blocks of 256): bind {huge['bind_s']:.1f} s, "
                   f"deform {huge['deform_s']:.2f} s, binding {huge['binding_bytes_per_point']:.0f} B/point, "
                   f"peak resident memory of the whole run {huge['peak_rss'] / 2**30:.2f} GiB.", ""]
     grouped: dict[str, list[dict]] = {}
