@@ -51,7 +51,7 @@ KNOTS = ("clamped", "uniform")
 OUTSIDE = ("identity", "clamp", "falloff")
 
 #: Points classified per step of the first bind pass (bounds its temporaries).
-BIND_CHUNK = 1 << 18
+BIND_CHUNK = 1 << 16
 #: Points this far outside the region (in parameter units) still count as inside:
 #: a lattice fitted tightly around a model must move every vertex.
 BOUNDARY_TOLERANCE = 1e-9
@@ -356,7 +356,8 @@ class Parallelepiped(LinearDeformer):
     def _bind(self, points):
         n, dim = points.shape
         cells = int(np.prod(self._spans))
-        clamped = np.empty((n, dim))
+        # One column per axis, each freed once its basis values exist: the peak stays near the binding's size.
+        clamped = [np.empty(n) for _ in range(dim)]
         influenced = np.empty(n, dtype=bool)
         fade = np.empty(n) if self.outside == "falloff" else None
         cell = np.zeros(n, dtype=np.int64) if cells > 1 else None
@@ -364,7 +365,8 @@ class Parallelepiped(LinearDeformer):
         for sl in chunks(n, BIND_CHUNK, label="bind"):
             chunk = points[sl]
             params, influenced[sl], faded = self._classify(chunk, (chunk - self.origin) @ self._inverse.T)
-            clamped[sl] = params
+            for a in range(dim):
+                clamped[a][sl] = params[:, a]
             if fade is not None:
                 fade[sl] = faded
             if cell is not None:
@@ -390,11 +392,12 @@ class Parallelepiped(LinearDeformer):
         for a in range(dim):
             values = np.empty((self._widths[a], rows.size))
             if self.basis == "bernstein":
-                bernstein_rows(clamped[:, a], rows, self.degree[a], comb(self.degree[a], np.arange(self._widths[a])),
+                bernstein_rows(clamped[a], rows, self.degree[a], comb(self.degree[a], np.arange(self._widths[a])),
                                values)
             else:
-                bspline_rows(clamped[:, a], rows, self._scale[a], self._knots[a], self.degree[a], spans[a], values)
+                bspline_rows(clamped[a], rows, self._scale[a], self._knots[a], self.degree[a], spans[a], values)
             arrays[f"values{a}"] = values
+            clamped[a] = None
         if fade is not None:
             arrays["fade"] = fade[rows]
         return self._linear_binding(points, influenced, arrays=arrays, cls=TensorBinding,
