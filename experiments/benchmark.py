@@ -35,6 +35,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 import lattices as lt  # noqa: E402
+from lattices._kernels import BLOCK  # noqa: E402
+from lattices.backends.parallelepiped import BIND_CHUNK  # noqa: E402
 from lattices.timing import median_time as _median  # noqa: E402
 
 SECTIONS = ("bench_deformers", "bench_inversion")
@@ -189,7 +191,8 @@ def write_report(path: Path, rows, huge, sections, quick: bool) -> None:
     lines += ["", f"The naive reference and the fast path agree to 1e-10 on every case checked: {all(agree)}.", ""]
     if huge:
         lines += ["## Ten million points", "",
-                  f"5x5x5 Bernstein, {huge['points']:,} points (bind classifies in chunks of 2^18 points, deform runs in blocks of 256): bind {huge['bind_s']:.1f} s, "
+                  f"5x5x5 Bernstein, {huge['points']:,} points (bind classifies in chunks of {BIND_CHUNK:,} points, deform runs in "
+                  f"blocks of {BLOCK} points): bind {huge['bind_s']:.1f} s, "
                   f"deform {huge['deform_s']:.2f} s, binding {huge['binding_bytes_per_point']:.0f} B/point, "
                   f"peak resident memory of the whole run {huge['peak_rss'] / 2**30:.2f} GiB.", ""]
     grouped: dict[str, list[dict]] = {}
