@@ -335,9 +335,5 @@ class LinearDeformer(Deformer):
                         cls: type = LinearBinding) -> LinearBinding:
         return cls(type(self).__name__, self.fingerprint, points, inside, self.n_controls, weights, arrays, meta)
 
-    def displacement(self, binding: LinearBinding, pose) -> np.ndarray:
-        """``W @ (pose - rest)``: how far each bound point moves, ``(n, dim)``."""
-        return self.deform(binding, pose) - binding.points
-
     def _deform(self, binding, pose):
         return binding.points + binding.weights @ (pose - self.rest)

@@ -221,7 +221,6 @@ class Parallelepiped(LinearDeformer):
                 nodes.append(np.arange(n) / (n - 1.0))
                 margin = (p - 1) / 2.0 / (n - 1.0)
                 self._region.append((margin, 1.0 - margin))
-        self._nodes = nodes
         self._region = np.array(self._region)
         grids = np.meshgrid(*nodes, indexing="ij")
         params = np.stack([g.ravel() for g in grids], axis=1)
