@@ -415,10 +415,6 @@ class Curve(abc.ABC):
         return t, closest, distance
 
     # -- frames --------------------------------------------------------------------------
-    def rotation_minimising_frames(self, normal=None, twist=None) -> "RotationMinimisingFrames":
-        """A rotation-minimising frame field along this curve (see `RotationMinimisingFrames`)."""
-        return RotationMinimisingFrames(self, normal=normal, twist=twist)
-
     def frames(self, t) -> np.ndarray:
         """Rotation-minimising frames at ``t``: ``(n, 3, 3)``, rows tangent, normal, binormal.
 
