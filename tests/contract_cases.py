@@ -1,0 +1,67 @@
+"""The deformers the contract suite (`test_contract.py`) runs.
+
+Every registered lattice back-end joins automatically through
+``around(points, controls=64)``.  Every other deformer (analytic, axial,
+wires, wraps, scattered-data and cage deformers ...) joins by adding one
+`Case` to `OTHERS` in the module that adds the deformer: a ``build(points)``
+that makes it around the test points and, where its pose is not an array
+shaped like ``rest``, a ``random_pose(deformer, rng)`` and the ``bad_poses``
+it must refuse.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+import lattices as lt
+
+
+def array_pose(deformer, rng, scale=0.05):
+    """``rest`` plus Gaussian noise: the default pose of array-posed deformers."""
+    rest = np.asarray(deformer.rest, dtype=np.float64)
+    return rest + rng.normal(0.0, scale, rest.shape)
+
+
+def array_bad_poses(deformer):
+    """A pose one control short and an infinite pose, both to be refused."""
+    rest = np.asarray(deformer.rest, dtype=np.float64)
+    return [rest[:-1], np.full(rest.shape, np.inf)]
+
+
+@dataclass(frozen=True)
+class Case:
+    """One deformer under the contract suite."""
+
+    build: Callable  # points -> deformer
+    random_pose: Callable = array_pose  # (deformer, rng) -> pose
+    bad_poses: Callable = array_bad_poses  # deformer -> list of poses to refuse
+
+
+def _lattice(name):
+    return Case(lambda points: lt.backends()[name].around(points, controls=64))
+
+
+def _twist_pose(deformer, rng):
+    return {"rate": float(rng.uniform(0.5, 1.5))}
+
+
+def _axial(points):
+    low, high = points.min(axis=0), points.max(axis=0)
+    axis = lt.CatmullRom(np.linspace([low[0], 0.0, 0.0], [high[0], 0.0, 0.0], 6))
+    return lt.AxialDeformer(axis, radius=0.5)
+
+
+#: Deformers that are not registered lattice back-ends.
+OTHERS = {
+    "Twist": Case(lambda points: lt.Twist(axis="x"), _twist_pose,
+                  lambda d: [{"rate": np.inf}, {"speed": 1.0}]),
+    "AxialDeformer": Case(_axial),
+}
+
+
+def cases() -> dict[str, Case]:
+    """Every case: the registered back-ends first, then `OTHERS`."""
+    return {**{name: _lattice(name) for name in lt.backends()}, **OTHERS}
