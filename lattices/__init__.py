@@ -18,6 +18,7 @@ from .backends.parallelepiped import Parallelepiped
 from .core import Binding, Deformer, LinearBinding, LinearDeformer
 from .deformers.axial import AxialDeformer, DeCasteljauFFD
 from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
+from .deformers.wraps import Wrap, stitch
 from .errors import DegenerateError, InputError, LatticesError, UnknownNameError
 from .geometry.mesh import Mesh, load_mesh, save_mesh
 from .geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline, RotationMinimisingFrames
@@ -51,6 +52,7 @@ __all__ = [
     "Taper",
     "Twist",
     "UnknownNameError",
+    "Wrap",
     "backends",
     "create",
     "data",
@@ -59,4 +61,5 @@ __all__ = [
     "invert",
     "load_mesh",
     "save_mesh",
+    "stitch",
 ]

@@ -54,11 +54,39 @@ def _axial(points):
     return lt.AxialDeformer(axis, radius=0.5)
 
 
+def _box_wrap(points):
+    """A wrap whose control mesh is a quad box (4 x 3 x 3 faces a side) just around the points."""
+    low, high = points.min(axis=0) - 0.1, points.max(axis=0) + 0.1
+    axes = [np.linspace(low[k], high[k], count + 1) for k, count in enumerate((4, 3, 3))]
+    index, vertices, faces = {}, [], []
+
+    def vertex(point):
+        key = tuple(np.round(point, 12))
+        if key not in index:
+            index[key] = len(vertices)
+            vertices.append(point)
+        return index[key]
+
+    for normal in range(3):
+        u, v = [k for k in range(3) if k != normal]
+        for side in (0, 1):
+            for i in range(len(axes[u]) - 1):
+                for j in range(len(axes[v]) - 1):
+                    ring = []
+                    for a, b in ((i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)):
+                        corner = np.empty(3)
+                        corner[normal], corner[u], corner[v] = (low, high)[side][normal], axes[u][a], axes[v][b]
+                        ring.append(vertex(corner))
+                    faces.append(ring if side else ring[::-1])
+    return lt.Wrap(np.array(vertices), np.array(faces), radius=0.75, locality=2.0)
+
+
 #: Deformers that are not registered lattice back-ends.
 OTHERS = {
     "Twist": Case(lambda points: lt.Twist(axis="x"), _twist_pose,
                   lambda d: [{"rate": np.inf}, {"speed": 1.0}]),
     "AxialDeformer": Case(_axial),
+    "Wrap": Case(_box_wrap),
 }
 
 

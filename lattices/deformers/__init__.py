@@ -1,6 +1,7 @@
-"""Deformers that are not lattices: analytic (Barr) maps and curve-driven deformers."""
+"""Deformers that are not lattices: analytic (Barr) maps, curve-driven deformers and wraps."""
 
 from .axial import AxialDeformer, DeCasteljauFFD
 from .nonlinear import Affine, AnalyticDeformer, Bend, Compose, Taper, Twist
+from .wraps import Wrap, stitch
 
-__all__ = ["Affine", "AnalyticDeformer", "AxialDeformer", "DeCasteljauFFD", "Bend", "Compose", "Taper", "Twist"]
+__all__ = ["Affine", "AnalyticDeformer", "AxialDeformer", "DeCasteljauFFD", "Bend", "Compose", "Taper", "Twist", "Wrap", "stitch"]

@@ -1,0 +1,728 @@
+"""Wraps: surface-oriented free-form deformation by a control mesh (Singh & Kokkevis 2000).
+
+A wrap is ``<D, R, r, local, f>``: a control mesh ``D`` whose manipulation
+deforms whatever is bound to it, its reference copy ``R`` (the rest vertices),
+a radius of influence ``r``, a locality exponent ``local`` and a falloff ``f``.
+Every face ``k`` of ``R`` is a control element with a frame ``(o_k, M_k)``::
+
+    bind:    L_k(P) = M_k^-1 (P - o_k)
+             w_k(P) = f(dist(P, k) / r)^local,    W_k = w_k / sum_j w_j
+    deform:  P' = sum_k W_k (o'_k + M'_k L_k(P))
+
+where the primed frame is built the same way from the moved face of ``D``.
+``dist`` is the exact point-to-face distance; only the faces within ``r`` of
+a point are stored for it.
+
+References
+----------
+.. [1] K. Singh, E. Kokkevis, "Skinning characters using surface-oriented
+   free-form deformations", Graphics Interface 2000, 35-42.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Sequence
+
+import numba as nb
+import numpy as np
+from numba import prange
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from .._kernels import BLOCK, SERIAL_BLOCKS, serial_below
+from ..core import Deformer, chunks
+from ..errors import DegenerateError, InputError, as_array, as_positive, check_choice
+from ..geometry.mesh import Mesh
+from .axial import FALLOFFS, _falloff
+
+__all__ = ["Wrap", "stitch"]
+
+FRAMES = ("affine", "rigid")
+NO_INFLUENCE = ("identity", "nearest")
+#: Points per bind chunk: bounds the candidate (point, face) pairs held at once.
+BIND_CHUNK = 1 << 15
+#: ``radius="auto"`` is this much (relative) above the largest nearest-face distance.
+AUTO_MARGIN = 1e-6
+#: Largest number of cells of the bind grid, and of face entries per face.
+GRID_CELLS = 1 << 22
+GRID_ENTRIES = 64
+#: A face whose area is below this fraction of the squared size of the mesh is degenerate.
+DEGENERATE_AREA = 1e-12
+#: A frame whose |det| is below this fraction of the product of its axis lengths is degenerate.
+DEGENERATE_FRAME = 1e-9
+
+
+# -- polygons ---------------------------------------------------------------
+def _polygons(faces, n_vertices: int):
+    """``faces`` as flat ``(offsets (m+1,), corners (c,))``; the faces as given (array or tuple)."""
+    try:
+        array = np.asarray(faces)
+    except ValueError:  # ragged: polygons of mixed sizes
+        array = None
+    if array is not None and array.ndim == 2 and np.issubdtype(array.dtype, np.number):
+        if array.size and not np.all(array == np.round(array)):
+            raise InputError(f"`faces` must hold integer vertex indices, got {array.dtype} values")
+        if array.shape[0] == 0:
+            raise InputError(f"`faces` must hold at least one face, got shape {array.shape}")
+        if array.shape[1] < 3:
+            raise InputError(f"`faces` must have at least 3 vertices per face, got shape {array.shape}")
+        array = array.astype(np.int64)
+        offsets = np.arange(array.shape[0] + 1, dtype=np.int64) * array.shape[1]
+        corners, given = array.ravel(), array
+    else:
+        if isinstance(faces, (np.ndarray, str)) or not isinstance(faces, Sequence) or len(faces) == 0:
+            raise InputError("`faces` must be an (m, k) integer array or a non-empty sequence of index "
+                             f"sequences, got {type(faces).__name__}")
+        polygons = []
+        for index, face in enumerate(faces):
+            face = np.asarray(face)
+            if face.ndim != 1 or face.size < 3 or not np.issubdtype(face.dtype, np.number) \
+                    or not np.all(face == np.round(face)):
+                raise InputError(f"`faces[{index}]` must be 3 or more integer vertex indices, got {face.tolist()}")
+            polygons.append(face.astype(np.int64))
+        offsets = np.concatenate([[0], np.cumsum([p.size for p in polygons])]).astype(np.int64)
+        corners, given = np.concatenate(polygons), tuple(polygons)
+    if corners.min() < 0 or corners.max() >= n_vertices:
+        raise InputError(f"`faces` must index the {n_vertices} vertices, found indices "
+                         f"{int(corners.min())}..{int(corners.max())}")
+    for face in range(offsets.size - 1):
+        ring = corners[offsets[face]:offsets[face + 1]]
+        if np.unique(ring).size != ring.size:
+            raise DegenerateError(f"`faces[{face}]` repeats a vertex: {ring.tolist()}")
+    return offsets, corners, given
+
+
+class _Rings:
+    """Per-corner data of the faces, for vectorised frames: ``reduceat`` over face starts."""
+
+    def __init__(self, offsets, corners):
+        sizes = np.diff(offsets)
+        self.offsets, self.corners, self.sizes = offsets, corners, sizes
+        self.starts = offsets[:-1]
+        owner = np.repeat(np.arange(sizes.size), sizes)
+        rank = np.arange(corners.size) - offsets[owner]
+        self.owner = owner
+        self.following = corners[offsets[owner] + (rank + 1) % sizes[owner]]
+        angle = 2.0 * np.pi * rank / sizes[owner]
+        self.cos = (2.0 / sizes[owner] * np.cos(angle))[:, None]
+        self.sin = (2.0 / sizes[owner] * np.sin(angle))[:, None]
+
+
+def _frames(vertices, rings: _Rings, frame: str):
+    """Origins ``(m, 3)``, frame matrices ``(m, 3, 3)`` (columns = axes) and areas ``(m,)`` of every face.
+
+    See `Wrap` for the definition.  Faces whose normal vanishes get a zero
+    third axis (the caller checks the areas).
+    """
+    ring = vertices[rings.corners]
+    origins = np.add.reduceat(ring, rings.starts, axis=0) / rings.sizes[:, None]
+    local = ring - origins[rings.owner]
+    following = vertices[rings.following] - origins[rings.owner]
+    newell = 0.5 * np.add.reduceat(np.cross(local, following), rings.starts, axis=0)
+    area = np.linalg.norm(newell, axis=1)
+    normal = newell / np.where(area > 0, area, 1.0)[:, None]
+    first = np.add.reduceat(local * rings.cos, rings.starts, axis=0)
+    if frame == "affine":
+        second = np.add.reduceat(local * rings.sin, rings.starts, axis=0)
+    else:
+        first = first - np.einsum("ij,ij->i", first, normal)[:, None] * normal
+        length = np.linalg.norm(first, axis=1)
+        first = first / np.where(length > 0, length, 1.0)[:, None]
+        second = np.cross(normal, first)
+    return origins, np.stack([first, second, normal], axis=2), area
+
+
+def _edges(offsets, corners):
+    """Unique undirected edges ``(E, 2)`` of the polygons and how many faces use each."""
+    rings = _Rings(offsets, corners)
+    pairs = np.sort(np.stack([corners, rings.following], axis=1), axis=1)
+    return np.unique(pairs, axis=0, return_counts=True)
+
+
+def _fan(offsets, corners):
+    """Fan triangulation ``(t, 3)`` of the polygons and the face of each triangle."""
+    sizes = np.diff(offsets)
+    owner = np.repeat(np.arange(sizes.size), sizes - 2)
+    rank = np.arange(owner.size) - np.repeat(np.cumsum(sizes - 2) - (sizes - 2), sizes - 2)
+    first = offsets[owner]
+    triangles = np.stack([corners[first], corners[first + rank + 1], corners[first + rank + 2]], axis=1)
+    return np.ascontiguousarray(triangles, dtype=np.int64), owner
+
+
+# -- compiled kernels -------------------------------------------------------
+@nb.njit(cache=True, boundscheck=False)
+def _segment_sq(px, py, pz, a, b):  # pragma: no cover - compiled
+    ex, ey, ez = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+    qx, qy, qz = px - a[0], py - a[1], pz - a[2]
+    length = ex * ex + ey * ey + ez * ez
+    t = 0.0 if length <= 0.0 else min(1.0, max(0.0, (qx * ex + qy * ey + qz * ez) / length))
+    dx, dy, dz = qx - t * ex, qy - t * ey, qz - t * ez
+    return dx * dx + dy * dy + dz * dz
+
+
+@nb.njit(cache=True, boundscheck=False)
+def _triangle_sq(px, py, pz, a, b, c):  # pragma: no cover - compiled
+    """Squared distance from P to triangle abc by region classification (Ericson, Real-Time Collision Detection 5.1.5)."""
+    abx, aby, abz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+    acx, acy, acz = c[0] - a[0], c[1] - a[1], c[2] - a[2]
+    apx, apy, apz = px - a[0], py - a[1], pz - a[2]
+    d1 = abx * apx + aby * apy + abz * apz
+    d2 = acx * apx + acy * apy + acz * apz
+    if d1 <= 0.0 and d2 <= 0.0:
+        return apx * apx + apy * apy + apz * apz
+    bpx, bpy, bpz = px - b[0], py - b[1], pz - b[2]
+    d3 = abx * bpx + aby * bpy + abz * bpz
+    d4 = acx * bpx + acy * bpy + acz * bpz
+    if d3 >= 0.0 and d4 <= d3:
+        return bpx * bpx + bpy * bpy + bpz * bpz
+    vc = d1 * d4 - d3 * d2
+    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
+        return _segment_sq(px, py, pz, a, b)
+    cpx, cpy, cpz = px - c[0], py - c[1], pz - c[2]
+    d5 = abx * cpx + aby * cpy + abz * cpz
+    d6 = acx * cpx + acy * cpy + acz * cpz
+    if d6 >= 0.0 and d5 <= d6:
+        return cpx * cpx + cpy * cpy + cpz * cpz
+    vb = d5 * d2 - d1 * d6
+    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
+        return _segment_sq(px, py, pz, a, c)
+    va = d3 * d6 - d5 * d4
+    if va <= 0.0 and d4 - d3 >= 0.0 and d5 - d6 >= 0.0:
+        return _segment_sq(px, py, pz, b, c)
+    total = va + vb + vc
+    if total <= 0.0:  # a sliver of a polygon's fan: the nearest edge
+        return min(_segment_sq(px, py, pz, a, b), _segment_sq(px, py, pz, b, c), _segment_sq(px, py, pz, a, c))
+    v, w = vb / total, vc / total
+    dx = apx - v * abx - w * acx
+    dy = apy - v * aby - w * acy
+    dz = apz - v * abz - w * acz
+    return dx * dx + dy * dy + dz * dz
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def _pair_distances(points, point, face, vertices, offsets, corners, out):  # pragma: no cover - compiled
+    """``out[j]`` = distance from ``points[point[j]]`` to polygon ``face[j]`` (minimum over its fan)."""
+    for j in prange(point.size):
+        px, py, pz = points[point[j], 0], points[point[j], 1], points[point[j], 2]
+        start, stop = offsets[face[j]], offsets[face[j] + 1]
+        apex = vertices[corners[start]]
+        best = np.inf
+        for k in range(start + 1, stop - 1):
+            best = min(best, _triangle_sq(px, py, pz, apex, vertices[corners[k]], vertices[corners[k + 1]]))
+        out[j] = np.sqrt(best)
+
+
+@nb.njit(cache=True, boundscheck=False)
+def _grid_fill(low, high, origin, cell, dims, cell_start, entries):  # pragma: no cover - compiled
+    """Write every face index into the cells its box ``[low, high]`` overlaps (counts if ``entries`` is empty)."""
+    count = entries.size == 0
+    cursor = cell_start[:-1].copy()
+    for f in range(low.shape[0]):
+        i0 = max(0, int((low[f, 0] - origin[0]) / cell))
+        j0 = max(0, int((low[f, 1] - origin[1]) / cell))
+        k0 = max(0, int((low[f, 2] - origin[2]) / cell))
+        i1 = min(dims[0] - 1, int((high[f, 0] - origin[0]) / cell))
+        j1 = min(dims[1] - 1, int((high[f, 1] - origin[1]) / cell))
+        k1 = min(dims[2] - 1, int((high[f, 2] - origin[2]) / cell))
+        for i in range(i0, i1 + 1):
+            for j in range(j0, j1 + 1):
+                for k in range(k0, k1 + 1):
+                    c = (i * dims[1] + j) * dims[2] + k
+                    if count:
+                        cell_start[c + 1] += 1
+                    else:
+                        entries[cursor[c]] = f
+                        cursor[c] += 1
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def _grid_candidates(points, origin, cell, dims, cell_start, entries, low, high, offsets, faces):  # pragma: no cover - compiled
+    """Faces whose box holds each point, in face order: counts into ``offsets[1:]``, or (second pass) ``faces``."""
+    count = faces.size == 0
+    for p in prange(points.shape[0]):
+        x, y, z = points[p, 0], points[p, 1], points[p, 2]
+        i = int(np.floor((x - origin[0]) / cell))
+        j = int(np.floor((y - origin[1]) / cell))
+        k = int(np.floor((z - origin[2]) / cell))
+        if i < 0 or j < 0 or k < 0 or i >= dims[0] or j >= dims[1] or k >= dims[2]:
+            continue
+        c = (i * dims[1] + j) * dims[2] + k
+        slot = 0 if count else offsets[p]
+        for e in range(cell_start[c], cell_start[c + 1]):
+            f = entries[e]
+            if low[f, 0] <= x <= high[f, 0] and low[f, 1] <= y <= high[f, 1] and low[f, 2] <= z <= high[f, 2]:
+                if not count:
+                    faces[slot] = f
+                slot += 1
+        if count:
+            offsets[p + 1] = slot
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def _coefficients(points, point, face, weight, origins, inverses, out):  # pragma: no cover - compiled
+    """``out[j] = weight[j] * (1, L)`` with ``L = M^-1 (P - o)`` in the frame of ``face[j]``."""
+    for j in prange(point.size):
+        f = face[j]
+        dx = points[point[j], 0] - origins[f, 0]
+        dy = points[point[j], 1] - origins[f, 1]
+        dz = points[point[j], 2] - origins[f, 2]
+        w = weight[j]
+        out[j, 0] = w
+        for a in range(3):
+            out[j, a + 1] = w * (inverses[f, a, 0] * dx + inverses[f, a, 1] * dy + inverses[f, a, 2] * dz)
+
+
+@nb.njit(parallel=True, cache=True, fastmath=True, boundscheck=False)
+def _wrap_deform(points, offsets, face, coefficients, transforms, out):  # pragma: no cover - compiled
+    """``out[i] = sum_j transforms[face[j]] @ coefficients[j]`` over point ``i``'s pairs; unbound rows copied."""
+    for i in prange(points.shape[0]):
+        start, stop = offsets[i], offsets[i + 1]
+        if start == stop:
+            out[i, 0], out[i, 1], out[i, 2] = points[i, 0], points[i, 1], points[i, 2]
+            continue
+        x = y = z = 0.0
+        for j in range(start, stop):
+            t = transforms[face[j]]
+            c0, c1, c2, c3 = coefficients[j, 0], coefficients[j, 1], coefficients[j, 2], coefficients[j, 3]
+            x += t[0, 0] * c0 + t[0, 1] * c1 + t[0, 2] * c2 + t[0, 3] * c3
+            y += t[1, 0] * c0 + t[1, 1] * c1 + t[1, 2] * c2 + t[1, 3] * c3
+            z += t[2, 0] * c0 + t[2, 1] * c1 + t[2, 2] * c2 + t[2, 3] * c3
+        out[i, 0], out[i, 1], out[i, 2] = x, y, z
+
+
+# -- the deformer -----------------------------------------------------------
+class Wrap(Deformer):
+    """Wrap deformer: points follow the faces of a control mesh (Singh & Kokkevis 2000).
+
+    Every face ``k`` of the rest control mesh ``R`` is a control element with
+    a frame: origin ``o_k`` and axes ``M_k = [a_k | b_k | n_k]`` (columns).
+    Binding stores each point ``P`` in the frame of every face within
+    ``radius`` (``L_k = M_k^-1 (P - o_k)``) with the normalised influence
+    ``W_k = w_k / sum_j w_j``, ``w_k = f(dist(P, k) / r)^local``; deforming
+    rebuilds ``P' = sum_k W_k (o'_k + M'_k L_k)`` from the same frames of the
+    moved mesh ``D`` (the pose).
+
+    The frame of a face with vertices ``v_0 .. v_{n-1}`` (one element per
+    face, triangles, quads and larger polygons alike):
+
+    * ``o`` = the centroid ``mean(v_i)``;
+    * ``n`` = the unit Newell normal, ``N = 1/2 sum_i (v_i - o) x (v_{i+1} - o)``
+      (``|N|`` is the face's area);
+    * ``frame="affine"``: ``a = 2/n sum_i cos(2 pi i / n) (v_i - o)`` and
+      ``b = 2/n sum_i sin(2 pi i / n) (v_i - o)``, the first Fourier mode of
+      the polygon.  For a quad these are half its diagonals ``(v_0 - v_2)/2``
+      and ``(v_1 - v_3)/2``; for a triangle they are a fixed linear
+      combination of its edges, so the in-plane part is exactly the affine
+      map of the triangle onto its moved copy.  In-plane stretch and shear
+      are carried; the normal offset keeps its length (unit ``n``);
+    * ``frame="rigid"``: ``a`` as above projected onto the face plane and
+      normalised, ``b = n x a``: an orthonormal frame carrying only rotation
+      and translation per face (stretch only through the moving origins).
+
+    Which frame the paper uses is not verified; both are offered and both
+    reproduce a rigid motion of the whole control mesh exactly.
+
+    ``dist`` is the exact Euclidean distance to the face (for a polygon, the
+    minimum over its fan triangulation from ``v_0``).  The candidate faces
+    of a point are those whose bounding box grown by ``radius`` holds it
+    (found through a uniform grid), and the distance to every candidate is
+    then computed exactly; nearest-face queries (``"auto"``,
+    ``"nearest"``, ``exclusive``) use libigl's AABB tree.
+
+    Parameters
+    ----------
+    vertices : (n_vertices, 3) float
+        The rest control mesh ``R`` (the rest pose).
+    faces : (m, k) int or sequence of int sequences
+        Faces of the control mesh (``k >= 3``), or polygons of mixed sizes.
+    radius : float or "auto"
+        Radius of influence ``r``.  ``"auto"``: at bind time, the smallest
+        radius that reaches every bound point (the largest nearest-face
+        distance, plus a relative margin of 1e-6), as animation packages
+        offer; the radius used is ``binding.meta["radius"]``.
+    locality : float
+        The exponent ``local >= 0``: larger values favour the nearest faces.
+    falloff : {"smooth", "linear", "none"}
+        ``f(x)`` for ``x = dist / r``: ``(1 - x^2)^2``, ``1 - x``, or 1 (every
+        face within ``r`` equally); 0 at and beyond ``r``.
+    frame : {"affine", "rigid"}
+        The face frame (above).
+    no_influence : {"identity", "nearest"}
+        Points that no face reaches: left unchanged (``binding.inside`` False,
+        ``binding.meta["unreached"]`` counts them), or bound to their nearest
+        face alone (the radius grown for that point).  ``binding.reached``
+        says per point whether a face within ``radius`` reached it.
+    exclusive : bool
+        Bind every point to its single nearest face (weight 1), like a rigid
+        bind skin: faceted, but cheap.
+
+    Notes
+    -----
+    The pose is the moved control vertices ``D``, ``(n_vertices, 3)``, same
+    topology.  A pose that collapses a face to zero area is refused (its
+    normal is undefined).  The wrap is not linear in the pose: the normals
+    (and for ``"rigid"`` the in-plane axes) are normalised.  A general affine
+    motion of ``D`` is reproduced only in the face planes: normal offsets
+    keep their length.
+
+    References
+    ----------
+    .. [1] K. Singh, E. Kokkevis, "Skinning characters using surface-oriented
+       free-form deformations", Graphics Interface 2000, 35-42.
+
+    Examples
+    --------
+    >>> import numpy as np, lattices
+    >>> quad = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float)
+    >>> wrap = lattices.Wrap(quad, [[0, 1, 2, 3]], radius=1.0)
+    >>> b = wrap.bind([[0.5, 0.5, 0.25], [3.0, 0.0, 0.0]])
+    >>> b.inside.tolist()
+    [True, False]
+    >>> wrap.deform(b, quad + [0.0, 0.0, 2.0]).tolist()    # lift the quad
+    [[0.5, 0.5, 2.25], [3.0, 0.0, 0.0]]
+    """
+
+    def __init__(self, vertices, faces, radius, locality: float = 1.0, falloff: str = "smooth",
+                 frame: str = "affine", no_influence: str = "identity", exclusive: bool = False):
+        vertices = as_array(vertices, "vertices", shape=(None, 3))
+        offsets, corners, given = _polygons(faces, vertices.shape[0])
+        self.radius = "auto" if isinstance(radius, str) and radius == "auto" else as_positive(radius, "radius")
+        self.locality = as_positive(locality, "locality", allow_zero=True)
+        self.falloff = check_choice(falloff, "falloff", FALLOFFS)
+        self.frame = check_choice(frame, "frame", FRAMES)
+        self.no_influence = check_choice(no_influence, "no_influence", NO_INFLUENCE)
+        if not isinstance(exclusive, (bool, np.bool_)):
+            raise InputError(f"`exclusive` must be True or False, got {exclusive!r}")
+        self.exclusive = bool(exclusive)
+        vertices.flags.writeable = False
+        self._rest = vertices
+        self._faces = given
+        self._offsets, self._corners = offsets, corners
+        self._rings = _Rings(offsets, corners)
+        self._scale = float(np.linalg.norm(np.ptp(vertices[corners], axis=0)))
+        origins, matrices, area = _frames(vertices, self._rings, self.frame)
+        self._check_faces(area, matrices, "faces")
+        self._origins = origins
+        self._inverses = np.ascontiguousarray(np.linalg.inv(matrices))
+        self._triangles, self._triangle_face = _fan(offsets, corners)
+        self._seal()
+
+    def _check_faces(self, area, matrices, name):
+        small = np.flatnonzero(area <= DEGENERATE_AREA * self._scale ** 2)
+        if small.size:
+            what = "has zero area" if name == "faces" else "is collapsed to zero area by `pose`"
+            raise DegenerateError(f"`{name}`: face {int(small[0])} {what} ({small.size} such faces)")
+        lengths = np.prod(np.linalg.norm(matrices, axis=1), axis=1)
+        flat = np.flatnonzero(np.abs(np.linalg.det(matrices)) <= DEGENERATE_FRAME * lengths)
+        if flat.size:
+            raise DegenerateError(f"`{name}`: the frame of face {int(flat[0])} is degenerate (its first Fourier "
+                                  f"mode does not span the face plane; {flat.size} such faces)")
+
+    # -- public properties ------------------------------------------------
+    @property
+    def rest(self) -> np.ndarray:
+        """The rest control vertices ``R``, ``(n_vertices, 3)``."""
+        return self._rest
+
+    @property
+    def faces(self):
+        """The control faces as given: an ``(m, k)`` array, or a tuple of index arrays."""
+        return self._faces
+
+    @property
+    def n_faces(self) -> int:
+        """Number of control elements (faces)."""
+        return int(self._offsets.size - 1)
+
+    @property
+    def control_edges(self) -> np.ndarray:
+        """Unique edges of the control mesh, ``(E, 2)`` (drawn by `lattices.viz`)."""
+        return _edges(self._offsets, self._corners)[0]
+
+    @property
+    def mean_edge_length(self) -> float:
+        """Mean length of the control mesh's edges (a scale for ``radius``)."""
+        edges = self.control_edges
+        return float(np.linalg.norm(self._rest[edges[:, 0]] - self._rest[edges[:, 1]], axis=1).mean())
+
+    def _identity(self):
+        topology = hashlib.sha1(self._offsets.tobytes() + self._corners.tobytes()).hexdigest()[:16]
+        return {"faces": topology, "radius": self.radius, "locality": self.locality, "falloff": self.falloff,
+                "frame": self.frame, "no_influence": self.no_influence, "exclusive": self.exclusive}
+
+    def __repr__(self):
+        return (f"Wrap(n_vertices={self._rest.shape[0]}, n_faces={self.n_faces}, radius={self.radius!r}, "
+                f"locality={self.locality}, falloff={self.falloff!r}, frame={self.frame!r}, "
+                f"no_influence={self.no_influence!r}, exclusive={self.exclusive})")
+
+    # -- construction from a skin ------------------------------------------
+    @classmethod
+    def from_mesh(cls, mesh, target_faces: int, radius=None, **options) -> "Wrap":
+        """A wrap whose control mesh is ``mesh`` decimated to about ``target_faces`` triangles.
+
+        Decimation is pymeshlab's quadric edge collapse (Garland & Heckbert
+        1997) with topology, boundaries and normals preserved, followed by
+        removal of null faces and unreferenced vertices.
+
+        Parameters
+        ----------
+        mesh : Mesh, (vertices, faces) or pyvista mesh
+            The skin geometry.
+        target_faces : int
+            Faces of the control mesh (at least 4, fewer than the mesh has).
+        radius : float or "auto", optional
+            Default: twice the mean edge length of the control mesh.
+        **options
+            The other `Wrap` parameters.
+
+        Examples
+        --------
+        >>> import lattices
+        >>> bunny = lattices.data.load("bunny_coarse")
+        >>> wrap = lattices.Wrap.from_mesh(bunny, 200)
+        >>> 150 <= wrap.n_faces <= 200
+        True
+        """
+        import pymeshlab
+
+        mesh = Mesh.coerce(mesh)
+        if isinstance(target_faces, (bool, np.bool_)) or not isinstance(target_faces, (int, np.integer)) \
+                or not 4 <= target_faces < mesh.n_faces:
+            raise InputError(f"`target_faces` must be an integer from 4 to {mesh.n_faces - 1} (the mesh has "
+                             f"{mesh.n_faces} faces), got {target_faces!r}")
+        meshes = pymeshlab.MeshSet()
+        meshes.add_mesh(pymeshlab.Mesh(vertex_matrix=np.array(mesh.vertices),
+                                       face_matrix=np.array(mesh.faces, dtype=np.int32)))
+        meshes.meshing_decimation_quadric_edge_collapse(targetfacenum=int(target_faces), preservetopology=True,
+                                                        preserveboundary=True, preservenormal=True,
+                                                        qualitythr=0.3, optimalplacement=True)
+        meshes.meshing_remove_null_faces()
+        meshes.meshing_remove_unreferenced_vertices()
+        coarse = meshes.current_mesh()
+        vertices, faces = np.asarray(coarse.vertex_matrix(), np.float64), np.asarray(coarse.face_matrix(), np.int64)
+        if radius is None:
+            probe = cls(vertices, faces, radius=1.0)
+            radius = 2.0 * probe.mean_edge_length
+        return cls(vertices, faces, radius, **options)
+
+    # -- bind -------------------------------------------------------------
+    def _nearest(self, points):
+        """Distance to and index of the nearest face of every point (libigl's AABB tree)."""
+        import igl
+
+        tree = igl.AABB()
+        tree.init(self._rest, self._triangles)
+        distance = np.empty(points.shape[0])
+        face = np.empty(points.shape[0], dtype=np.int64)
+        for part in chunks(points.shape[0], BIND_CHUNK):
+            squared, triangle, _ = tree.squared_distance(self._rest, self._triangles, points[part])
+            distance[part] = np.sqrt(squared)
+            face[part] = self._triangle_face[triangle]
+        return distance, face
+
+    def _grid(self, radius):
+        """A uniform grid of the faces' bounding boxes grown by ``radius``: (origin, cell, dims, starts, entries, boxes)."""
+        ring = self._rest[self._corners]
+        low = np.minimum.reduceat(ring, self._rings.starts, axis=0) - radius
+        high = np.maximum.reduceat(ring, self._rings.starts, axis=0) + radius
+        origin, span = low.min(axis=0), high.max(axis=0) - low.min(axis=0)
+        cell = float(np.median((high - low).max(axis=1))) / 2
+        while True:
+            dims = np.maximum(1, np.ceil(span / cell)).astype(np.int64)
+            covered = np.prod(np.floor((high - origin) / cell) - np.floor((low - origin) / cell) + 1, axis=1)
+            if np.prod(dims) <= GRID_CELLS and covered.sum() <= GRID_ENTRIES * self.n_faces:
+                break
+            cell *= 1.5
+        starts = np.zeros(int(np.prod(dims)) + 1, dtype=np.int64)
+        _grid_fill(low, high, origin, cell, dims, starts, np.zeros(0, dtype=np.int64))
+        np.cumsum(starts, out=starts)
+        entries = np.empty(int(starts[-1]), dtype=np.int64)
+        _grid_fill(low, high, origin, cell, dims, starts, entries)
+        return origin, cell, dims, starts, entries, low, high
+
+    def _candidates(self, points, grid):
+        """Every (point, face) pair whose grown face box holds the point: sorted by point, then face."""
+        offsets = np.zeros(points.shape[0] + 1, dtype=np.int64)
+        empty = np.zeros(0, dtype=np.int64)
+        with serial_below(-(-points.shape[0] // BLOCK), SERIAL_BLOCKS):
+            _grid_candidates(points, *grid, offsets, empty)
+            np.cumsum(offsets, out=offsets)
+            face = np.empty(int(offsets[-1]), dtype=np.int64)
+            _grid_candidates(points, *grid, offsets, face)
+        point = np.repeat(np.arange(points.shape[0]), np.diff(offsets))
+        return point, face
+
+    def _weights(self, point, distance, radius):
+        """Normalised weights of pairs sorted by point; pairs of zero influence dropped (and the kept mask)."""
+        influence = _falloff(self.falloff, distance, radius, None)
+        keep = influence > 0
+        point, influence = point[keep], influence[keep]
+        if point.size == 0:
+            return keep, influence
+        starts = np.flatnonzero(np.r_[True, point[1:] != point[:-1]])
+        row = np.repeat(np.arange(starts.size), np.diff(np.r_[starts, point.size]))
+        # Dividing by the row's largest influence first keeps large exponents from underflowing.
+        weight = (influence / np.maximum.reduceat(influence, starts)[row]) ** self.locality
+        return keep, weight / np.add.reduceat(weight, starts)[row]
+
+    def _within(self, chunk, radius, grid):
+        """Pairs (point, face, weight) of the faces within ``radius`` of the points of ``chunk``."""
+        point, face = self._candidates(chunk, grid)
+        distance = np.empty(point.size)
+        with serial_below(-(-point.size // BLOCK), SERIAL_BLOCKS):
+            _pair_distances(chunk, point, face, self._rest, self._offsets, self._corners, distance)
+        keep, weight = self._weights(point, distance, radius)
+        return point[keep], face[keep], weight
+
+    def _bind(self, points):
+        n = points.shape[0]
+        nearest = nearest_face = None
+        if self.radius == "auto" or self.exclusive:
+            nearest, nearest_face = self._nearest(points)
+        if self.radius == "auto":
+            radius = float(nearest.max()) * (1.0 + AUTO_MARGIN) + 1e-12 * self._scale
+        else:
+            radius = self.radius
+        grid = None if self.exclusive else self._grid(radius)
+        counts = np.zeros(n, dtype=np.int64)
+        faces, coefficients, reached = [], [], np.zeros(n, dtype=bool)
+        for part in chunks(n, BIND_CHUNK, label="Wrap bind"):
+            chunk = points[part]
+            if self.exclusive:
+                point = np.flatnonzero(nearest[part] < radius)
+                face, weight = nearest_face[part][point], np.ones(point.size)
+            else:
+                point, face, weight = self._within(chunk, radius, grid)
+            hit = np.zeros(chunk.shape[0], dtype=bool)
+            hit[point] = True
+            reached[part] = hit
+            if self.no_influence == "nearest" and not hit.all():
+                missing = np.flatnonzero(~hit)
+                closest = (nearest_face[part][missing] if nearest_face is not None
+                           else self._nearest(chunk[missing])[1])
+                point = np.concatenate([point, missing])
+                face = np.concatenate([face, closest])
+                weight = np.concatenate([weight, np.ones(missing.size)])
+                order = np.argsort(point, kind="stable")
+                point, face, weight = point[order], face[order], weight[order]
+            block = np.empty((point.size, 4))
+            with serial_below(-(-point.size // BLOCK), SERIAL_BLOCKS):
+                _coefficients(chunk, point, face, weight, self._origins, self._inverses, block)
+            counts[part] = np.bincount(point, minlength=chunk.shape[0])
+            faces.append(face.astype(np.int32))
+            coefficients.append(block)
+        offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        meta = {"radius": radius, "unreached": int(n - reached.sum()), "faces_per_point": float(offsets[-1] / n),
+                "frame": self.frame}
+        return self._binding(points, counts > 0, meta=meta, arrays={
+            "offsets": offsets, "face": np.concatenate(faces), "coefficients": np.concatenate(coefficients),
+            "reached": reached})
+
+    # -- deform -----------------------------------------------------------
+    def _deform(self, binding, pose):
+        origins, matrices, area = _frames(pose, self._rings, self.frame)
+        self._check_faces(area, matrices, "pose")
+        transforms = np.ascontiguousarray(np.concatenate([origins[:, :, None], matrices], axis=2))
+        out = np.empty_like(binding.points)
+        with serial_below(-(-binding.n_points // BLOCK), SERIAL_BLOCKS):
+            _wrap_deform(binding.points, binding.offsets, binding.face, binding.coefficients, transforms, out)
+        return out
+
+
+# -- stitching --------------------------------------------------------------
+def _as_control_mesh(mesh, index):
+    if isinstance(mesh, Mesh):
+        return np.array(mesh.vertices), mesh.faces
+    if isinstance(mesh, Wrap):
+        return np.array(mesh.rest), mesh.faces
+    if isinstance(mesh, tuple) and len(mesh) == 2:
+        vertices = as_array(mesh[0], f"meshes[{index}] vertices", shape=(None, 3))
+        return vertices, mesh[1]
+    raise InputError(f"`meshes[{index}]` must be a (vertices, faces) pair, a Mesh or a Wrap, got {type(mesh).__name__}")
+
+
+def stitch(meshes, tolerance: float):
+    """Weld control meshes along their coincident boundaries into one mesh.
+
+    Boundary vertices (on an edge used by one face) of different meshes that
+    lie within ``tolerance`` of each other become one vertex, at the mean of
+    their positions, so that the stitched wrap drives both sides of a seam by
+    the same vertices and the seam cannot crack.  Interior vertices are never
+    welded.
+
+    Parameters
+    ----------
+    meshes : sequence of (vertices, faces), Mesh or Wrap
+        The control meshes; faces may be triangles, quads or polygons.
+    tolerance : float
+        Largest distance between vertices that are welded (``>= 0``).
+
+    Returns
+    -------
+    vertices : (n, 3) float
+        The welded vertices: those of the first mesh first, in order.
+    faces : (m, k) int or tuple of int arrays
+        All faces, re-indexed (an array when all have the same size).
+
+    Raises
+    ------
+    DegenerateError
+        If ``tolerance`` welds two vertices of one mesh (it is larger than a
+        boundary edge).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> left = (np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float), [[0, 1, 2, 3]])
+    >>> right = (left[0] + [1, 0, 0], [[0, 1, 2, 3]])
+    >>> vertices, faces = stitch([left, right], tolerance=1e-9)
+    >>> len(vertices), faces.tolist()
+    (6, [[0, 1, 2, 3], [1, 4, 5, 2]])
+    """
+    tolerance = as_positive(tolerance, "tolerance", allow_zero=True)
+    if isinstance(meshes, (Mesh, Wrap)) or not isinstance(meshes, Sequence) or len(meshes) == 0:
+        raise InputError(f"`meshes` must be a non-empty sequence of control meshes, got {type(meshes).__name__}")
+    vertex_parts, polygons, owners, boundary = [], [], [], []
+    base = 0
+    for index, mesh in enumerate(meshes):
+        vertices, faces = _as_control_mesh(mesh, index)
+        offsets, corners, _ = _polygons(faces, vertices.shape[0])
+        edges, uses = _edges(offsets, corners)
+        on_boundary = np.zeros(vertices.shape[0], dtype=bool)
+        on_boundary[edges[uses == 1].ravel()] = True
+        vertex_parts.append(vertices)
+        owners.append(np.full(vertices.shape[0], index))
+        boundary.append(on_boundary)
+        polygons += [corners[offsets[f]:offsets[f + 1]] + base for f in range(offsets.size - 1)]
+        base += vertices.shape[0]
+    vertices, owner, boundary = np.vstack(vertex_parts), np.concatenate(owners), np.concatenate(boundary)
+    seam = np.flatnonzero(boundary)
+    pairs = cKDTree(vertices[seam]).query_pairs(tolerance, output_type="ndarray")
+    pairs = seam[pairs] if pairs.size else np.zeros((0, 2), dtype=np.int64)
+    same = owner[pairs[:, 0]] == owner[pairs[:, 1]]
+    if same.any():
+        a, b = pairs[np.flatnonzero(same)[0]]
+        start = np.flatnonzero(owner == owner[a])[0]
+        raise DegenerateError(f"`tolerance` = {tolerance} welds vertices {a - start} and {b - start} of "
+                              f"mesh {owner[a]}; use a smaller one")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(vertices),) * 2)
+    _, label = connected_components(graph, directed=False)
+    # Renumber clusters by their first vertex, so the first mesh keeps its numbering.
+    first = np.full(label.max() + 1, len(vertices))
+    np.minimum.at(first, label, np.arange(len(vertices)))
+    order = np.argsort(first, kind="stable")
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    new = rank[label]
+    welded = np.zeros((order.size, 3))
+    np.add.at(welded, new, vertices)
+    welded /= np.bincount(new, minlength=order.size)[:, None]
+    faces = [new[p] for p in polygons]
+    for index, face in enumerate(faces):
+        if np.unique(face).size != face.size:
+            raise DegenerateError(f"`tolerance` = {tolerance} collapses stitched face {index}; use a smaller one")
+    if len({f.size for f in faces}) == 1:
+        return welded, np.stack(faces)
+    return welded, tuple(faces)
