@@ -95,7 +95,7 @@ def _polygons(faces, n_vertices: int):
 
 
 class _Rings:
-    """Per-corner data of the faces, for vectorised frames: ``reduceat`` over face starts."""
+    """Per-corner data of the faces: the next corner's vertex and the Fourier weights of the frame."""
 
     def __init__(self, offsets, corners):
         sizes = np.diff(offsets)
@@ -106,32 +106,21 @@ class _Rings:
         self.owner = owner
         self.following = corners[offsets[owner] + (rank + 1) % sizes[owner]]
         angle = 2.0 * np.pi * rank / sizes[owner]
-        self.cos = (2.0 / sizes[owner] * np.cos(angle))[:, None]
-        self.sin = (2.0 / sizes[owner] * np.sin(angle))[:, None]
+        self.cos = 2.0 / sizes[owner] * np.cos(angle)
+        self.sin = 2.0 / sizes[owner] * np.sin(angle)
 
 
-def _frames(vertices, rings: _Rings, frame: str):
-    """Origins ``(m, 3)``, frame matrices ``(m, 3, 3)`` (columns = axes) and areas ``(m,)`` of every face.
+def _frames(vertices, rings: _Rings, frame: str, min_area: float):
+    """Every face's frame as a ``(m, 3, 4)`` array ``[o | a | b | n]`` and a flag per face.
 
-    See `Wrap` for the definition.  Faces whose normal vanishes get a zero
-    third axis (the caller checks the areas).
+    See `Wrap` for the definition.  Flags: 0 fine, 1 zero area (no normal),
+    2 a degenerate frame (its axes do not span space).
     """
-    ring = vertices[rings.corners]
-    origins = np.add.reduceat(ring, rings.starts, axis=0) / rings.sizes[:, None]
-    local = ring - origins[rings.owner]
-    following = vertices[rings.following] - origins[rings.owner]
-    newell = 0.5 * np.add.reduceat(np.cross(local, following), rings.starts, axis=0)
-    area = np.linalg.norm(newell, axis=1)
-    normal = newell / np.where(area > 0, area, 1.0)[:, None]
-    first = np.add.reduceat(local * rings.cos, rings.starts, axis=0)
-    if frame == "affine":
-        second = np.add.reduceat(local * rings.sin, rings.starts, axis=0)
-    else:
-        first = first - np.einsum("ij,ij->i", first, normal)[:, None] * normal
-        length = np.linalg.norm(first, axis=1)
-        first = first / np.where(length > 0, length, 1.0)[:, None]
-        second = np.cross(normal, first)
-    return origins, np.stack([first, second, normal], axis=2), area
+    transforms = np.empty((rings.sizes.size, 3, 4))
+    flags = np.empty(rings.sizes.size, dtype=np.int8)
+    _face_frames(vertices, rings.offsets, rings.corners, rings.cos, rings.sin, frame == "rigid", min_area,
+                 DEGENERATE_FRAME, transforms, flags)
+    return transforms, flags
 
 
 def _edges(offsets, corners):
@@ -212,6 +201,59 @@ def _pair_distances(points, point, face, vertices, offsets, corners, out):  # pr
         for k in range(start + 1, stop - 1):
             best = min(best, _triangle_sq(px, py, pz, apex, vertices[corners[k]], vertices[corners[k + 1]]))
         out[j] = np.sqrt(best)
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def _face_frames(vertices, offsets, corners, cos, sin, rigid, min_area, min_det, out, flags):  # pragma: no cover - compiled
+    """``out[f] = [o | a | b | n]`` for every face (see `Wrap`); ``flags[f]`` 1 if zero area, 2 if degenerate."""
+    for f in prange(offsets.size - 1):
+        start, stop = offsets[f], offsets[f + 1]
+        size = stop - start
+        o = np.zeros(3)
+        for c in range(start, stop):
+            for d in range(3):
+                o[d] += vertices[corners[c], d]
+        o /= size
+        n = np.zeros(3)
+        a = np.zeros(3)
+        b = np.zeros(3)
+        for c in range(start, stop):
+            following = corners[start + (c - start + 1) % size]
+            px, py, pz = vertices[corners[c], 0] - o[0], vertices[corners[c], 1] - o[1], vertices[corners[c], 2] - o[2]
+            qx, qy, qz = vertices[following, 0] - o[0], vertices[following, 1] - o[1], vertices[following, 2] - o[2]
+            n[0] += 0.5 * (py * qz - pz * qy)
+            n[1] += 0.5 * (pz * qx - px * qz)
+            n[2] += 0.5 * (px * qy - py * qx)
+            a[0] += cos[c] * px
+            a[1] += cos[c] * py
+            a[2] += cos[c] * pz
+            b[0] += sin[c] * px
+            b[1] += sin[c] * py
+            b[2] += sin[c] * pz
+        area = np.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+        flags[f] = 0
+        if area <= min_area:
+            flags[f] = 1
+            area = 1.0
+        n /= area
+        if rigid:
+            along = a[0] * n[0] + a[1] * n[1] + a[2] * n[2]
+            a -= along * n
+            length = np.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+            a /= length if length > 0 else 1.0
+            b[0] = n[1] * a[2] - n[2] * a[1]
+            b[1] = n[2] * a[0] - n[0] * a[2]
+            b[2] = n[0] * a[1] - n[1] * a[0]
+        det = (a[0] * (b[1] * n[2] - b[2] * n[1]) - a[1] * (b[0] * n[2] - b[2] * n[0])
+               + a[2] * (b[0] * n[1] - b[1] * n[0]))
+        scale = np.sqrt((a[0] * a[0] + a[1] * a[1] + a[2] * a[2]) * (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]))
+        if flags[f] == 0 and not abs(det) > min_det * scale:
+            flags[f] = 2
+        for d in range(3):
+            out[f, d, 0] = o[d]
+            out[f, d, 1] = a[d]
+            out[f, d, 2] = b[d]
+            out[f, d, 3] = n[d]
 
 
 @nb.njit(cache=True, boundscheck=False)
@@ -402,23 +444,21 @@ class Wrap(Deformer):
         self._offsets, self._corners = offsets, corners
         self._rings = _Rings(offsets, corners)
         self._scale = float(np.linalg.norm(np.ptp(vertices[corners], axis=0)))
-        origins, matrices, area = _frames(vertices, self._rings, self.frame)
-        self._check_faces(area, matrices, "faces")
-        self._origins = origins
-        self._inverses = np.ascontiguousarray(np.linalg.inv(matrices))
+        self._min_area = DEGENERATE_AREA * self._scale ** 2
+        transforms, flags = _frames(vertices, self._rings, self.frame, self._min_area)
+        self._check_faces(flags, "faces")
+        self._origins = np.ascontiguousarray(transforms[:, :, 0])
+        self._inverses = np.ascontiguousarray(np.linalg.inv(transforms[:, :, 1:]))
         self._triangles, self._triangle_face = _fan(offsets, corners)
         self._seal()
 
-    def _check_faces(self, area, matrices, name):
-        small = np.flatnonzero(area <= DEGENERATE_AREA * self._scale ** 2)
-        if small.size:
-            what = "has zero area" if name == "faces" else "is collapsed to zero area by `pose`"
-            raise DegenerateError(f"`{name}`: face {int(small[0])} {what} ({small.size} such faces)")
-        lengths = np.prod(np.linalg.norm(matrices, axis=1), axis=1)
-        flat = np.flatnonzero(np.abs(np.linalg.det(matrices)) <= DEGENERATE_FRAME * lengths)
-        if flat.size:
-            raise DegenerateError(f"`{name}`: the frame of face {int(flat[0])} is degenerate (its first Fourier "
-                                  f"mode does not span the face plane; {flat.size} such faces)")
+    @staticmethod
+    def _check_faces(flags, name):
+        for flag, problem in ((1, "has zero area" if name == "faces" else "is collapsed to zero area by `pose`"),
+                              (2, "has a degenerate frame (its first Fourier mode does not span the face plane)")):
+            bad = np.flatnonzero(flags == flag)
+            if bad.size:
+                raise DegenerateError(f"`{name}`: face {int(bad[0])} {problem} ({bad.size} such faces)")
 
     # -- public properties ------------------------------------------------
     @property
@@ -622,9 +662,8 @@ class Wrap(Deformer):
 
     # -- deform -----------------------------------------------------------
     def _deform(self, binding, pose):
-        origins, matrices, area = _frames(pose, self._rings, self.frame)
-        self._check_faces(area, matrices, "pose")
-        transforms = np.ascontiguousarray(np.concatenate([origins[:, :, None], matrices], axis=2))
+        transforms, flags = _frames(pose, self._rings, self.frame, self._min_area)
+        self._check_faces(flags, "pose")
         out = np.empty_like(binding.points)
         with serial_below(-(-binding.n_points // BLOCK), SERIAL_BLOCKS):
             _wrap_deform(binding.points, binding.offsets, binding.face, binding.coefficients, transforms, out)
