@@ -118,8 +118,9 @@ def _frames(vertices, rings: _Rings, frame: str, min_area: float):
     """
     transforms = np.empty((rings.sizes.size, 3, 4))
     flags = np.empty(rings.sizes.size, dtype=np.int8)
-    _face_frames(vertices, rings.offsets, rings.corners, rings.cos, rings.sin, frame == "rigid", min_area,
-                 DEGENERATE_FRAME, transforms, flags)
+    with serial_below(-(-rings.sizes.size // BLOCK), SERIAL_BLOCKS):
+        _face_frames(vertices, rings.offsets, rings.corners, rings.cos, rings.sin, frame == "rigid", min_area,
+                     DEGENERATE_FRAME, transforms, flags)
     return transforms, flags
 
 
@@ -209,51 +210,47 @@ def _face_frames(vertices, offsets, corners, cos, sin, rigid, min_area, min_det,
     for f in prange(offsets.size - 1):
         start, stop = offsets[f], offsets[f + 1]
         size = stop - start
-        o = np.zeros(3)
+        ox = oy = oz = 0.0
         for c in range(start, stop):
-            for d in range(3):
-                o[d] += vertices[corners[c], d]
-        o /= size
-        n = np.zeros(3)
-        a = np.zeros(3)
-        b = np.zeros(3)
+            ox += vertices[corners[c], 0]
+            oy += vertices[corners[c], 1]
+            oz += vertices[corners[c], 2]
+        ox, oy, oz = ox / size, oy / size, oz / size
+        nx = ny = nz = ax = ay = az = bx = by = bz = 0.0
         for c in range(start, stop):
             following = corners[start + (c - start + 1) % size]
-            px, py, pz = vertices[corners[c], 0] - o[0], vertices[corners[c], 1] - o[1], vertices[corners[c], 2] - o[2]
-            qx, qy, qz = vertices[following, 0] - o[0], vertices[following, 1] - o[1], vertices[following, 2] - o[2]
-            n[0] += 0.5 * (py * qz - pz * qy)
-            n[1] += 0.5 * (pz * qx - px * qz)
-            n[2] += 0.5 * (px * qy - py * qx)
-            a[0] += cos[c] * px
-            a[1] += cos[c] * py
-            a[2] += cos[c] * pz
-            b[0] += sin[c] * px
-            b[1] += sin[c] * py
-            b[2] += sin[c] * pz
-        area = np.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+            px, py, pz = vertices[corners[c], 0] - ox, vertices[corners[c], 1] - oy, vertices[corners[c], 2] - oz
+            qx, qy, qz = vertices[following, 0] - ox, vertices[following, 1] - oy, vertices[following, 2] - oz
+            nx += 0.5 * (py * qz - pz * qy)
+            ny += 0.5 * (pz * qx - px * qz)
+            nz += 0.5 * (px * qy - py * qx)
+            ax += cos[c] * px
+            ay += cos[c] * py
+            az += cos[c] * pz
+            bx += sin[c] * px
+            by += sin[c] * py
+            bz += sin[c] * pz
+        area = np.sqrt(nx * nx + ny * ny + nz * nz)
         flags[f] = 0
         if area <= min_area:
             flags[f] = 1
             area = 1.0
-        n /= area
+        nx, ny, nz = nx / area, ny / area, nz / area
         if rigid:
-            along = a[0] * n[0] + a[1] * n[1] + a[2] * n[2]
-            a -= along * n
-            length = np.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
-            a /= length if length > 0 else 1.0
-            b[0] = n[1] * a[2] - n[2] * a[1]
-            b[1] = n[2] * a[0] - n[0] * a[2]
-            b[2] = n[0] * a[1] - n[1] * a[0]
-        det = (a[0] * (b[1] * n[2] - b[2] * n[1]) - a[1] * (b[0] * n[2] - b[2] * n[0])
-               + a[2] * (b[0] * n[1] - b[1] * n[0]))
-        scale = np.sqrt((a[0] * a[0] + a[1] * a[1] + a[2] * a[2]) * (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]))
+            along = ax * nx + ay * ny + az * nz
+            ax, ay, az = ax - along * nx, ay - along * ny, az - along * nz
+            length = np.sqrt(ax * ax + ay * ay + az * az)
+            if length > 0:
+                ax, ay, az = ax / length, ay / length, az / length
+            bx, by, bz = ny * az - nz * ay, nz * ax - nx * az, nx * ay - ny * ax
+        det = ax * (by * nz - bz * ny) - ay * (bx * nz - bz * nx) + az * (bx * ny - by * nx)
+        scale = np.sqrt((ax * ax + ay * ay + az * az) * (bx * bx + by * by + bz * bz))
         if flags[f] == 0 and not abs(det) > min_det * scale:
             flags[f] = 2
-        for d in range(3):
-            out[f, d, 0] = o[d]
-            out[f, d, 1] = a[d]
-            out[f, d, 2] = b[d]
-            out[f, d, 3] = n[d]
+        out[f, 0, 0], out[f, 1, 0], out[f, 2, 0] = ox, oy, oz
+        out[f, 0, 1], out[f, 1, 1], out[f, 2, 1] = ax, ay, az
+        out[f, 0, 2], out[f, 1, 2], out[f, 2, 2] = bx, by, bz
+        out[f, 0, 3], out[f, 1, 3], out[f, 2, 3] = nx, ny, nz
 
 
 @nb.njit(cache=True, boundscheck=False)
