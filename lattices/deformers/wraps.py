@@ -313,7 +313,8 @@ def _coefficients(points, point, face, weight, origins, inverses, out):  # pragm
             out[j, a + 1] = w * (inverses[f, a, 0] * dx + inverses[f, a, 1] * dy + inverses[f, a, 2] * dz)
 
 
-@nb.njit(parallel=True, cache=True, fastmath=True, boundscheck=False)
+# No fastmath here: with it LLVM vectorises the gathers and the loop runs several times slower.
+@nb.njit(parallel=True, cache=True, boundscheck=False)
 def _wrap_deform(points, offsets, face, coefficients, transforms, out):  # pragma: no cover - compiled
     """``out[i] = sum_j transforms[face[j]] @ coefficients[j]`` over point ``i``'s pairs; unbound rows copied."""
     for i in prange(points.shape[0]):
