@@ -6,7 +6,7 @@ surface (area-weighted) and pushed off it along the normal by up to half the
 radius, as a skin and its layers would be.  ``run(quick)`` returns one row per
 case with the median wall time of bind and of deform (every control vertex
 moved), the mean number of faces each point is bound to and the binding's
-memory per point.  ``quick`` uses 10^4 points and skips 10^6.
+memory per point, at three radii (the widest at 10^5 points only).  ``quick`` uses 10^4 points and skips 10^6.
 Run alone: ``python experiments/bench_wraps.py [--quick]``.
 """
 
@@ -25,8 +25,8 @@ import lattices  # noqa: E402
 from lattices.timing import median_time  # noqa: E402
 
 CONTROL_FACES = 5000
-#: Radius of influence in mean control-edge lengths.
-RADII = (1.0, 2.0)
+#: Radius of influence in mean control-edge lengths, and the largest point count run at it.
+RADII = ((0.5, 10**6), (1.0, 10**6), (2.0, 10**5))
 TARGETS_MS = {("bind", 10**5): 2000, ("deform", 10**5): 15, ("deform", 10**6): 150}
 
 
@@ -54,11 +54,11 @@ def run(quick: bool = False) -> list[dict]:
     runs = 3 if quick else 5
     rng = np.random.default_rng(1)
     rows = []
-    for factor in RADII:
+    for factor, largest in RADII:
         wrap = lattices.Wrap(control.rest, control.faces, radius=factor * edge, locality=2.0)
         pose = wrap.rest + rng.normal(0, 0.2 * edge, wrap.rest.shape)
         wrap.deform(wrap.bind(wrap.rest[:50]), pose)                  # compile the kernels once
-        for n in sizes:
+        for n in (size for size in sizes if size <= largest):
             points = skin_points(bunny, n, 0.5 * wrap.radius)
             bind_runs = 1 if n >= 10**6 else runs
             bind_ms, binding = median_time(lambda: wrap.bind(points), bind_runs)
