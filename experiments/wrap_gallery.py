@@ -18,6 +18,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -28,13 +29,6 @@ from lattices import viz  # noqa: E402
 #: Control faces of the wrap mesh (full run, quick run).
 CONTROL_FACES = (500, 200)
 TURN, LEAN = np.radians(35.0), np.radians(12.0)
-
-
-def rotation(axis, angle):
-    """Rotation matrix about unit ``axis`` by ``angle`` (Rodrigues)."""
-    axis = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
-    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
 
 
 def _smoothstep(x):
@@ -53,7 +47,7 @@ def head_turn(vertices):
     back, middle = np.quantile(vertices[:, 0], [0.4, 0.6])
     blend = _smoothstep((vertices[:, 1] - low) / (high - low)) * _smoothstep((middle - vertices[:, 0]) / (middle - back))
     pivot = np.array([np.quantile(vertices[:, 0], 0.3), low, np.median(vertices[:, 2])])
-    full = rotation([0.0, 0.0, 1.0], LEAN) @ rotation([0.0, 1.0, 0.0], TURN)
+    full = (Rotation.from_rotvec([0.0, 0.0, LEAN]) * Rotation.from_rotvec([0.0, TURN, 0.0])).as_matrix()
     moved = (vertices - pivot) @ full.T + pivot
     return vertices + blend[:, None] * (moved - vertices)
 

@@ -282,11 +282,10 @@ def _grid_candidates(points, origin, cell, dims, cell_start, entries, low, high,
     count = faces.size == 0
     for p in prange(points.shape[0]):
         x, y, z = points[p, 0], points[p, 1], points[p, 2]
-        i = int(np.floor((x - origin[0]) / cell))
-        j = int(np.floor((y - origin[1]) / cell))
-        k = int(np.floor((z - origin[2]) / cell))
-        if i < 0 or j < 0 or k < 0 or i >= dims[0] or j >= dims[1] or k >= dims[2]:
-            continue
+        fi, fj, fk = (x - origin[0]) / cell, (y - origin[1]) / cell, (z - origin[2]) / cell
+        if not (0.0 <= fi < dims[0] and 0.0 <= fj < dims[1] and 0.0 <= fk < dims[2]):
+            continue                                   # outside every grown face box (checked before int())
+        i, j, k = int(fi), int(fj), int(fk)
         c = (i * dims[1] + j) * dims[2] + k
         slot = 0 if count else offsets[p]
         for e in range(cell_start[c], cell_start[c + 1]):

@@ -3,6 +3,7 @@
 import igl
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 import lattices
 from lattices.deformers import wraps
@@ -17,9 +18,7 @@ def rng(seed=0):
 
 
 def rotation(axis, angle):
-    axis = np.asarray(axis, float) / np.linalg.norm(axis)
-    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+    return Rotation.from_rotvec(np.asarray(axis, float) / np.linalg.norm(axis) * angle).as_matrix()
 
 
 def grid(nx=5, ny=4, size=(2.0, 1.5), quads=True, bump=0.15):
