@@ -394,8 +394,9 @@ class Wrap(Deformer):
         face alone (the radius grown for that point).  ``binding.reached``
         says per point whether a face within ``radius`` reached it.
     exclusive : bool
-        Bind every point to its single nearest face (weight 1), like a rigid
-        bind skin: faceted, but cheap.
+        Bind every point within ``radius`` to its single nearest face (weight
+        1), like a rigid bind skin: faceted, but cheap.  Points beyond
+        ``radius`` follow ``no_influence``.
 
     Notes
     -----
@@ -405,6 +406,10 @@ class Wrap(Deformer):
     (and for ``"rigid"`` the in-plane axes) are normalised.  A general affine
     motion of ``D`` is reproduced only in the face planes: normal offsets
     keep their length.
+
+    A binding holds, per (point, face) pair, the face index and
+    ``W_k (1, L_k)`` (36 bytes); deforming builds the moved frames once per
+    face and sums ``[o' | M'] W_k (1, L_k)`` over each point's pairs.
 
     References
     ----------
