@@ -350,6 +350,16 @@ def test_stitch_refuses_a_tolerance_that_welds_one_mesh_to_itself():
     assert len(vertices) == 2 * len(left[0])                        # nothing coincides: nothing welded
 
 
+def test_stitch_takes_meshes_and_wraps_and_welds_triangles_to_quads():
+    quads = lattices.Wrap(*grid(2, 2, size=(1.0, 1.0), bump=0.0), radius=0.2)
+    tri_vertices, tri_faces = grid(2, 2, size=(1.0, 1.0), quads=False, bump=0.0)
+    triangles = lattices.Mesh(tri_vertices + [0.0, 1.0, 0.0], tri_faces)
+    vertices, faces = lattices.stitch([quads, triangles], tolerance=1e-9)
+    assert isinstance(faces, tuple) and {len(f) for f in faces} == {3, 4}
+    assert len(vertices) == 9 + 9 - 3                               # the three vertices along y = 1
+    lattices.Wrap(vertices, faces, radius=0.2)                      # a valid control mesh
+
+
 # -- errors -------------------------------------------------------------------
 def test_bad_control_meshes_are_refused():
     vertices, faces = grid()
