@@ -43,8 +43,13 @@ point is *inside* when it converged and its parameters lie in the box up to
 ``boundary`` (relative to the box size), or when clamping its parameters onto
 the box keeps the residual within the tolerance (points on the boundary and
 on collapsed faces); the parameters of inside points are then clamped onto
-the box.  Nothing is clamped silently: a point that did not converge keeps its
-last iterate and is reported as not converged and not inside.
+the box wherever that keeps the residual within the tolerance (a point a hair
+outside a face keeps parameters at most ``boundary`` outside the box), so a
+converged point's ``residual`` never exceeds ``tol * size``.  Nothing is
+clamped silently: a point that did not converge keeps its last iterate and is
+reported as not converged and not inside.  Subdivision calls a point outside
+only when no sub-volume holding it was dropped by the ``candidates`` limit; if
+one was, it searches again with a wider limit.
 
 A Bezier volume is refused when it folds over itself (`BezierVolume.orientation`).
 ``det J`` of a volume of degree ``(l, m, n)`` is a polynomial of degree
@@ -707,10 +712,11 @@ class Inversion:
     Attributes
     ----------
     params : (n, 3) float
-        Parameters ``(s, t, u)``; clamped onto the box for inside points, the
+        Parameters ``(s, t, u)``; for inside points clamped onto the box where
+        that keeps the tolerance (else at most ``boundary`` outside it), the
         last iterate otherwise (may lie outside the box).
     converged : (n,) bool
-        The iteration reached ``|X(params) - x| <= tol * size``.
+        ``|X(params) - x| <= tol * size`` at the returned ``params``.
     residual : (n,) float
         ``|X(params) - x|`` at the returned parameters.
     iterations : (n,) int
@@ -862,8 +868,12 @@ def _classify(volume, points, params, converged, tol_abs, boundary, residual=Non
     if moved.size:
         clamped_res[moved] = np.linalg.norm(volume.evaluate(clamped[moved]) - points[moved], axis=1)
     inside = converged & (within | (clamped_res <= tol_abs))
-    out_params = np.where(inside[:, None], clamped, params)
-    out_res = np.where(inside, clamped_res, residual)
+    # Clamp only where that keeps the tolerance: a point a hair outside a face
+    # (within `boundary`) keeps its converged parameters, so `converged` and
+    # `residual` always agree.
+    snap = inside & (clamped_res <= tol_abs)
+    out_params = np.where(snap[:, None], clamped, params)
+    out_res = np.where(snap, clamped_res, residual)
     return out_params, out_res, inside
 
 
@@ -903,12 +913,15 @@ def _subdivision_candidates(net, points, depth, candidates, margin):
 
     Pairs are sorted by point, then by distance from the point to the centre of
     the box's control-net bounding box; at most ``candidates`` pairs per point
-    survive each level (the nearest), which bounds memory.
+    survive each level (the nearest), which bounds memory.  ``cut`` (n,) bool
+    marks the points that lost a box holding them to that limit: for them an
+    empty candidate list proves nothing.
     """
     nets = net[None]
     codes = np.zeros((1, 3), dtype=np.int64)
     pair_point = np.arange(points.shape[0])
     pair_box = np.zeros(points.shape[0], dtype=np.int64)
+    cut = np.zeros(points.shape[0], dtype=bool)
     for level in range(depth + 1):
         if pair_point.size == 0:
             break
@@ -930,16 +943,17 @@ def _subdivision_candidates(net, points, depth, candidates, margin):
         first = np.searchsorted(pair_point, pair_point, side="left")
         rank = np.arange(pair_point.size) - first
         keep = rank < candidates
+        cut[pair_point[~keep]] = True
         pair_point, pair_box, rank = pair_point[keep], pair_box[keep], rank[keep]
     starts = (codes[pair_box] + 0.5) / float(2 ** depth)
-    return pair_point, starts, rank
+    return pair_point, starts, rank, cut
 
 
 def _subdivision(volume, frame, points, tol_abs, max_iter, boundary, depth, candidates):
     net = np.asarray(volume.control_points, dtype=np.float64)
     n = points.shape[0]
     margin = 10.0 * tol_abs
-    pair_point, starts, rank = _subdivision_candidates(net, points, depth, candidates, margin)
+    pair_point, starts, rank, cut = _subdivision_candidates(net, points, depth, candidates, margin)
     params = _projection(volume, frame, points)
     residual = np.full(n, np.inf)
     inside = np.zeros(n, dtype=bool)
@@ -960,6 +974,18 @@ def _subdivision(volume, frame, points, tol_abs, max_iter, boundary, depth, cand
         sel = rows[take]
         params[sel], residual[sel], inside[sel], converged[sel] = p[take], res[take], ins[take], conv[take]
         tried[rows] = True
+    retry = np.flatnonzero(cut & ~inside)
+    if retry.size and candidates < 8 ** depth:
+        # A box holding the point was dropped by the candidate limit: search
+        # again with a wider limit before calling the point outside.
+        out = _subdivision(volume, frame, points[retry], tol_abs, max_iter, boundary, depth,
+                           min(4 * candidates, 8 ** depth))
+        iterations[retry] += out[3]
+        take = _better(inside[retry], residual[retry], out[4], out[2]) | ~tried[retry]
+        sel = retry[take]
+        params[sel], converged[sel], residual[sel], inside[sel] = (out[0][take], out[1][take],
+                                                                   out[2][take], out[4][take])
+        tried[retry] = True
     rejected = np.flatnonzero(~tried)
     if rejected.size:
         # Outside every control-net box: certainly outside; still report where Newton lands.
@@ -1002,7 +1028,10 @@ def invert(volume, points, method: str = "newton", tol: float = 1e-10, max_iter:
         Subdivision levels (``8^depth`` sub-volumes at most).
     candidates : int
         Sub-volumes kept per point and level (the nearest), and Newton starts
-        tried per point.
+        tried per point; points that lost a sub-volume holding them to this
+        limit and were not found inside are searched again with four times
+        the limit, so the limit bounds memory without ever producing a false
+        "outside".
     fallback : bool
         For ``method="newton"`` on a Bezier volume: points that Newton did not
         place inside the box but that lie in the control net's bounding box are

@@ -439,3 +439,76 @@ def test_batch_of_twenty_thousand(curved, method):
 @pytest.mark.parametrize("method", METHODS)
 def test_batch_of_a_hundred_thousand(curved, method):
     _large(curved, 100_000, method)
+
+
+# -- regressions ------------------------------------------------------------------
+
+def test_subdivision_does_not_call_a_point_outside_when_a_candidate_box_was_cut():
+    # A certified, unfolded cell whose point lies in more than `candidates` boxes.
+    net = np.array([[[[-0.700789, 0.276517, 0.653254], [-0.671447, 0.408499, 0.756116], [-0.704836, 0.535147, 0.837234]],
+                     [[-0.710356, 0.371851, 0.345741], [-0.708971, 0.534401, 0.460136], [-0.726314, 0.640961, 0.528874]]],
+                    [[[0.603445, 0.182074, 1.000808], [0.60027, 0.04946, 1.046991], [0.574371, -0.094978, 1.114893]],
+                     [[0.600876, 0.373346, 1.193573], [0.566355, 0.265078, 1.28271], [0.605454, 0.113329, 1.358085]]]])
+    volume = BezierVolume(net)
+    assert volume.orientation() == 1
+    params = np.array([[0.46104389, 0.88777464, 0.51958765]])
+    result = invert(volume, volume.evaluate(params), "subdivision")
+    assert result.inside.tolist() == [True]
+    np.testing.assert_allclose(result.params, params, atol=ROUND_TRIP)
+
+
+def random_curved_cell(rng, degree):
+    """A random curved, twisted cell: a unit box bent, twisted and jittered, kept only if unfolded."""
+    while True:
+        g = unit_grid(tuple(d + 1 for d in degree))
+        angle = rng.uniform(-1.2, 1.2) * g[..., 2]
+        x, y = g[..., 0] - 0.5, g[..., 1] - 0.5
+        net = np.stack([np.cos(angle) * x - np.sin(angle) * y, np.sin(angle) * x + np.cos(angle) * y,
+                        g[..., 2] + rng.uniform(-0.6, 0.6) * x ** 2], axis=-1)
+        net = net * rng.uniform(0.5, 2.0, 3) + rng.normal(scale=0.06, size=net.shape)
+        try:
+            volume = BezierVolume(net)
+            if volume.orientation() == 1:
+                return volume
+        except DegenerateError:
+            continue
+
+
+@pytest.mark.parametrize("candidates", [1, 8])
+def test_subdivision_never_calls_an_interior_point_outside(candidates):
+    # Interior points of unfolded cells are inside by construction; count the
+    # false "outside" answers of subdivision (must be none) beside Newton's.
+    # candidates=1 cuts boxes holding the point at almost every level.
+    rng = np.random.default_rng(11)
+    false_subdivision = false_newton = 0
+    for cell in range(30):
+        volume = random_curved_cell(rng, degree=(int(rng.integers(1, 4)), 2, int(rng.integers(1, 3))))
+        params = rng.uniform(0.0, 1.0, (300, 3))
+        points = volume.evaluate(params)
+        subdivision = invert(volume, points, "subdivision", candidates=candidates)
+        newton = invert(volume, points, "newton")
+        false_subdivision += int((~subdivision.inside).sum())
+        false_newton += int((~newton.inside).sum())
+        inside = subdivision.inside
+        np.testing.assert_allclose(volume.evaluate(subdivision.params[inside]), points[inside],
+                                   atol=1e-10 * volume.size)
+    assert false_subdivision == 0, f"subdivision called {false_subdivision} interior points outside (newton: {false_newton})"
+
+
+def test_converged_means_the_residual_is_within_tolerance():
+    # A point 1e-9 outside a face: inside by the boundary slack, and its
+    # reported residual must not exceed tol * size when it is flagged converged.
+    volume = BezierVolume(unit_grid((2, 2, 2)))
+    tol = 1e-10
+    for method in ("newton", "projection", "subdivision"):
+        result = invert(volume, [[1 + 1e-9, 0.5, 0.5], [0.3, -5e-10, 0.5], [0.5, 0.5, 0.5]], method, tol=tol)
+        assert result.inside.all() and result.converged.all()
+        assert np.all(result.residual <= tol * volume.size)
+        np.testing.assert_allclose(volume.evaluate(result.params), [[1 + 1e-9, 0.5, 0.5], [0.3, -5e-10, 0.5],
+                                                                    [0.5, 0.5, 0.5]], atol=tol * volume.size)
+    curved = BezierVolume(bent_net())
+    params = np.random.default_rng(12).uniform(0, 1, (500, 3))
+    params[:, 0] = np.where(params[:, 0] > 0.5, 1.0, 0.0) + np.random.default_rng(13).normal(scale=1e-9, size=500)
+    result = invert(curved, curved.evaluate(params))
+    assert np.all(result.residual[result.converged] <= 1e-10 * curved.size)
+    assert not np.any(result.inside & ~result.converged)
