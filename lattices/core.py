@@ -18,6 +18,7 @@ state of its controls).  Every deformer keeps the same contract::
 from __future__ import annotations
 
 import abc
+import copy
 import hashlib
 import json
 import os
@@ -30,7 +31,8 @@ import scipy.sparse as sp
 
 from .errors import InputError, as_array, as_points
 
-__all__ = ["Deformer", "LinearDeformer", "Binding", "LinearBinding", "chunks", "read_only"]
+__all__ = ["Deformer", "LinearDeformer", "Binding", "LinearBinding", "PointSource", "RestArray",
+           "as_point_source", "chunks", "read_only"]
 
 #: Points processed per kernel call; bounds the temporaries of bind and deform.
 CHUNK = 1 << 16
@@ -68,6 +70,138 @@ def read_only(array, copy: bool = True, dtype=None) -> np.ndarray:
     array = np.array(array, dtype=dtype, order="C", copy=True)
     array.flags.writeable = False
     return array
+
+
+class RestArray(np.ndarray):
+    """A deformer's rest pose: a read-only array whose write errors say what to do.
+
+    Arithmetic on it gives plain arrays, and ``copy()`` a plain writable
+    array: the way to make a moved pose.
+    """
+
+    def __array_finalize__(self, parent):
+        self._owner = getattr(parent, "_owner", "deformer")
+
+    def _refuse(self):
+        owner = self._owner
+        raise InputError(f"`{owner}.rest` is read-only: a {owner} is immutable and its bindings depend on it. "
+                         f"Make a moved pose instead, `pose = lattice.rest.copy()`, edit `pose` and pass it to "
+                         f"`deform(binding, pose)` (or build a new {owner} from it)")
+
+    def __setitem__(self, key, value):
+        if not self.flags.writeable:
+            self._refuse()
+        super().__setitem__(key, value)
+
+    def __array_ufunc__(self, ufunc, method, *inputs, out=None, **kwargs):
+        if out is not None:
+            if any(isinstance(o, RestArray) and not o.flags.writeable for o in out):
+                self._refuse()
+            kwargs["out"] = tuple(o.view(np.ndarray) if isinstance(o, RestArray) else o for o in out)
+        inputs = tuple(x.view(np.ndarray) if isinstance(x, RestArray) else x for x in inputs)
+        return getattr(ufunc, method)(*inputs, **kwargs)
+
+    def copy(self, order="C"):
+        """A plain, writable copy (a pose to edit)."""
+        return np.array(self.view(np.ndarray), order=order, copy=True)
+
+    def __reduce__(self):
+        return (np.array, (self.view(np.ndarray),))
+
+
+def _rest_view(array, owner: str):
+    """``array`` as a read-only `RestArray` view naming ``owner`` in its errors."""
+    view = np.asarray(array).view(RestArray)
+    view.flags.writeable = False
+    view._owner = owner
+    return view
+
+
+class PointSource:
+    """Points taken from an array, a `Mesh`, a pyvista dataset or an object with ``vertices``/``points``.
+
+    ``points`` is a fresh validated ``(n, dim)`` float64 array;
+    ``with_points(moved)`` returns an object of the input's type carrying
+    ``moved`` instead (the same faces, cells and point data), or the array
+    itself for array input.  Built by `as_point_source`.
+    """
+
+    def __init__(self, points: np.ndarray, rebuild=None):
+        self.points = points
+        self._rebuild = rebuild
+
+    def with_points(self, moved: np.ndarray):
+        """The input with its points replaced by ``moved`` (never modifying the input)."""
+        return moved if self._rebuild is None else self._rebuild(moved)
+
+
+def as_point_source(value, name: str = "points", dim=3) -> PointSource:
+    """Accept points in every form a user holds them; see `PointSource`.
+
+    Parameters
+    ----------
+    value : (n, dim) array_like, Mesh, pyvista dataset, or object with ``vertices`` or ``points``
+        Pyvista datasets (``PolyData``, ``UnstructuredGrid``, ...) keep their
+        cells and point data; other objects are rebuilt by their
+        ``with_vertices`` method, or by a shallow copy with the attribute
+        replaced.
+    name : str
+        The argument's name in error messages.
+    dim : int or tuple of int or None
+        As in `lattices.errors.as_points`.
+
+    Returns
+    -------
+    PointSource
+
+    Examples
+    --------
+    >>> import lattices
+    >>> tri = lattices.Mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
+    >>> source = as_point_source(tri)
+    >>> moved = source.with_points(source.points + 1)
+    >>> type(moved).__name__, moved.faces.tolist(), moved.vertices[0].tolist()
+    ('Mesh', [[0, 1, 2]], [1.0, 1.0, 1.0])
+    """
+    from .geometry.mesh import Mesh
+
+    if isinstance(value, Mesh):
+        return PointSource(as_points(value.vertices, f"{name}.vertices", dim=dim), value.with_vertices)
+    if isinstance(value, np.ndarray) or isinstance(value, (list, tuple)):
+        return PointSource(as_points(value, name, dim=dim))
+    if hasattr(value, "points") and hasattr(value, "n_cells") and hasattr(value, "copy"):
+        def rebuild_dataset(moved):                 # pyvista: cells and point data kept
+            out = value.copy(deep=True)
+            out.points = moved
+            return out
+        return PointSource(as_points(value.points, f"{name}.points", dim=dim), rebuild_dataset)
+    for attribute in ("vertices", "points"):
+        if hasattr(value, attribute) and not callable(getattr(value, attribute)):
+            def rebuild(moved, attribute=attribute):
+                if attribute == "vertices" and hasattr(value, "with_vertices"):
+                    return value.with_vertices(moved)
+                out = value.copy() if hasattr(value, "copy") else copy.copy(value)
+                setattr(out, attribute, moved)
+                return out
+            return PointSource(as_points(getattr(value, attribute), f"{name}.{attribute}", dim=dim), rebuild)
+    return PointSource(as_points(value, name, dim=dim))
+
+
+def _short(value) -> str:
+    """A compact repr of a parameter value (long arrays as their shape)."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist() if value.size <= 9 else f"<{value.shape} array>"
+    if isinstance(value, (list, tuple)) and len(value) > 9:
+        return f"<{len(value)} values>"
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    if isinstance(value, (list, tuple)):
+        text = ", ".join(_short(v) for v in value)
+        return f"({text}{',' if len(value) == 1 else ''})" if isinstance(value, tuple) else f"[{text}]"
+    if isinstance(value, Mapping):
+        return "{" + ", ".join(f"{k!r}: {_short(v)}" for k, v in value.items()) + "}"
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 class Binding:
@@ -130,8 +264,10 @@ class Binding:
         return self.points.nbytes + self.inside.nbytes + sum(a.nbytes for a in self.arrays.values())
 
     def __repr__(self) -> str:
+        meta = ", ".join(f"{k}={_short(v)}" for k, v in self.meta.items())
         return (f"{type(self).__name__}(kind={self.kind!r}, n_points={self.n_points}, "
-                f"inside={int(self.inside.sum())}, arrays={sorted(self.arrays)})")
+                f"inside={int(self.inside.sum())}{', ' + meta if meta else ''}, arrays={sorted(self.arrays)}, "
+                f"fingerprint={self.fingerprint!r})")
 
     # -- persistence -------------------------------------------------------
     def _state(self) -> dict[str, np.ndarray]:
@@ -139,14 +275,23 @@ class Binding:
                 **{f"array:{k}": v for k, v in self.arrays.items()}}
 
     def save(self, path: str | os.PathLike) -> None:
-        """Write the binding to an ``.npz`` file (see `Binding.load`)."""
+        """Write the binding to the file ``path``, exactly that name (compressed ``.npz`` content).
+
+        `Binding.load` with the same ``path`` reads it back.
+        """
         header = {"class": type(self).__name__, "kind": self.kind,
                   "fingerprint": self.fingerprint, "meta": dict(self.meta)}
-        np.savez_compressed(path, header=np.array(json.dumps(header)), **self._state())
+        folder = os.path.dirname(os.path.abspath(os.fspath(path)))
+        if not os.path.isdir(folder):
+            raise InputError(f"`path` is in a folder that does not exist: {folder!r}")
+        with open(path, "wb") as file:       # a file object: numpy appends no ".npz"
+            np.savez_compressed(file, header=np.array(json.dumps(header)), **self._state())
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Binding":
-        """Read a binding written by `Binding.save`."""
+        """Read a binding written by `Binding.save` to the same ``path``."""
+        if not os.path.isfile(path):
+            raise InputError(f"`path` does not name a file: {os.fspath(path)!r}")
         with np.load(path, allow_pickle=False) as data:
             header = json.loads(str(data["header"]))
             arrays = {k[6:]: data[k] for k in data.files if k.startswith("array:")}
@@ -226,6 +371,21 @@ class Deformer(abc.ABC):
     #: Spatial dimension of the points this deformer accepts (2 or 3).
     dim: int = 3
 
+    def __init_subclass__(cls, **kwargs):
+        # Every array rest pose is handed out read-only, as a RestArray whose
+        # write errors tell how to make a moved pose.
+        super().__init_subclass__(**kwargs)
+        rest = cls.__dict__.get("rest")
+        if isinstance(rest, property) and not getattr(rest.fget, "_rest_view", False):
+            getter = rest.fget
+
+            def fget(self, getter=getter):
+                value = getter(self)
+                return _rest_view(value, type(self).__name__) if isinstance(value, np.ndarray) else value
+
+            fget.__doc__, fget._rest_view = getter.__doc__, True
+            cls.rest = property(fget, doc=rest.__doc__)
+
     def _seal(self) -> None:
         """Refuse attribute assignment from now on: bindings depend on this state."""
         self.__dict__["_sealed"] = True
@@ -245,19 +405,21 @@ class Deformer(abc.ABC):
         """The pose used when none is given (the rest pose unless the deformer stores one)."""
         return self.rest
 
-    def bind(self, points) -> Binding:
+    def bind(self, points, **options) -> Binding:
         """Bind points once; the result is cached local coordinates.
 
         Parameters
         ----------
-        points : (n, dim) float
-            Points to bind; never modified.
+        points : (n, dim) float, Mesh, pyvista dataset, or object with ``vertices``/``points``
+            Points to bind (a mesh's vertices); never modified.
+        **options
+            Passed to the deformer's ``_bind`` (for example ``method=`` of `Extended`).
 
         Returns
         -------
         Binding
         """
-        return self._bind(as_points(points, "points", dim=self.dim))
+        return self._bind(as_point_source(points, "points", dim=self.dim).points, **options)
 
     def deform(self, binding: Binding, pose=None) -> np.ndarray:
         """Deformed positions of the bound points under ``pose``.
@@ -276,13 +438,41 @@ class Deformer(abc.ABC):
         """
         if not isinstance(binding, Binding):
             raise InputError(f"`binding` must be a Binding from {type(self).__name__}.bind, got {type(binding).__name__}")
-        if binding.kind != type(self).__name__ or binding.fingerprint != self.fingerprint:
-            raise InputError(f"`binding` was made by a different deformer ({binding.kind}); bind the points with this one")
+        if binding.kind != type(self).__name__:
+            raise InputError(f"`binding` was made by a different deformer ({binding.kind}, not "
+                             f"{type(self).__name__}); bind the points with this one")
+        if binding.fingerprint != self.fingerprint:
+            raise InputError(f"`binding` was made by another {binding.kind} whose rest state or parameters differ "
+                             f"(fingerprint {binding.fingerprint}, this one {self.fingerprint}); bind the points "
+                             "with this one")
         return self._deform(binding, self.check_pose(self.pose if pose is None else pose))
 
-    def __call__(self, points, pose=None) -> np.ndarray:
-        """``deform(bind(points), pose)``."""
-        return self.deform(self.bind(points), pose)
+    def __call__(self, points, pose=None, **options):
+        """``deform(bind(points), pose)``, returning what was given.
+
+        ``points`` may be an array (an array comes back), a `Mesh`, a pyvista
+        dataset or an object with ``vertices``/``points``: the result is then
+        of the same type, with the same faces, cells and point data and the
+        deformed points.  ``options`` go to `bind`.
+
+        Examples
+        --------
+        >>> import lattices
+        >>> tri = lattices.Mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
+        >>> moved = lattices.Affine(offset=[0, 0, 1])(tri)
+        >>> type(moved).__name__, moved.vertices[:, 2].tolist()
+        ('Mesh', [1.0, 1.0, 1.0])
+        """
+        source = as_point_source(points, "points", dim=self.dim)
+        return source.with_points(self.deform(self.bind(source.points, **options), pose))
+
+    def __repr__(self) -> str:
+        fields = ", ".join(f"{k}={_short(v)}" for k, v in self._repr_fields().items())
+        return f"{type(self).__name__}({fields})"
+
+    def _repr_fields(self) -> dict:
+        """What `repr` shows: the parameters of `_identity` (override to show others)."""
+        return dict(self._identity())
 
     def check_pose(self, pose):
         """Validate a pose; the default expects an array shaped like ``rest``."""
@@ -330,6 +520,83 @@ class LinearDeformer(Deformer):
     def n_controls(self) -> int:
         """Number of control points."""
         return int(np.asarray(self.rest).shape[0])
+
+    # -- control grids -----------------------------------------------------
+    def _grid_index(self) -> np.ndarray | None:
+        """``(*grid_shape)`` int: the row of ``rest`` at each grid position, or None (no grid).
+
+        Lattices whose controls lie on a grid override this; the grid methods
+        and grid-shaped poses follow from it.
+        """
+        return None
+
+    def _need_grid(self) -> np.ndarray:
+        index = self._grid_index()
+        if index is None:
+            raise InputError(f"{type(self).__name__} controls are not on a grid: use (n_controls, dim) poses")
+        return index
+
+    @property
+    def grid_shape(self) -> tuple[int, ...] | None:
+        """Shape of the control grid (None when the controls are not on one)."""
+        index = self._grid_index()
+        return None if index is None else tuple(int(n) for n in index.shape)
+
+    def index(self, *position) -> int:
+        """Row of ``rest`` (and of every pose) holding the control at grid ``position``.
+
+        Parameters
+        ----------
+        *position : int
+            One index per grid axis (negative indices count from the end).
+
+        Returns
+        -------
+        int
+            For a tensor lattice of ``shape`` the C order,
+            ``numpy.ravel_multi_index(position, shape)``.
+        """
+        index = self._need_grid()
+        if len(position) != index.ndim or not all(isinstance(i, (int, np.integer)) for i in position):
+            raise InputError(f"`position` must be {index.ndim} integers, got {position!r}")
+        for axis, (i, n) in enumerate(zip(position, index.shape)):
+            if not -n <= i < n:
+                raise InputError(f"`position` axis {axis} must lie in [0, {n}), got {i}")
+        return int(index[tuple(position)])
+
+    def grid(self, pose=None) -> np.ndarray:
+        """A pose (default: rest) as a ``(*grid_shape, dim)`` array.
+
+        For a tensor lattice this is a view: editing ``lattice.grid(pose)``
+        edits ``pose``.  Where several grid positions share one control (the
+        collapsed axis of a cylinder) it is a gathered copy; pass it back as a
+        pose and it is scattered again.
+        """
+        index = self._need_grid()
+        pose = self.rest if pose is None else pose
+        if not isinstance(pose, np.ndarray):
+            pose = self.check_pose(pose)
+        rest_shape = np.shape(self.rest)
+        if pose.shape != rest_shape:
+            raise InputError(f"`pose` must have shape {rest_shape}, got shape {pose.shape}")
+        if index.size == rest_shape[0] and np.array_equal(index.ravel(), np.arange(index.size)):
+            return pose.reshape(*index.shape, rest_shape[1])
+        return pose[index]
+
+    def check_pose(self, pose):
+        """Validate a pose: ``(n_controls, dim)``, or ``(*grid_shape, dim)`` for a control grid."""
+        index = self._grid_index()
+        rest_shape = np.shape(self.rest)
+        if index is not None and np.ndim(pose) == index.ndim + 1 and np.ndim(pose) != 2:
+            grid = as_array(pose, "pose", shape=(*index.shape, rest_shape[1]))
+            flat = np.empty(rest_shape)
+            flat[index.ravel()] = grid.reshape(-1, rest_shape[1])
+            spread = np.abs(flat[index] - grid).max()
+            if spread > 0:
+                raise InputError(f"`pose` gives different points ({spread:.3g} apart) to grid positions that share "
+                                 "one control (a collapsed face); move them together")
+            return flat
+        return super().check_pose(pose)
 
     def _linear_binding(self, points, inside, weights=None, arrays=None, meta=None,
                         cls: type = LinearBinding) -> LinearBinding:

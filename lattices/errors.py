@@ -71,6 +71,8 @@ def as_array(value, name: str, *, shape: tuple | None = None, dtype=np.float64,
     numpy.ndarray
         A new array (never a view of ``value``).
     """
+    if np.dtype(dtype).kind in "fiu" and np.iscomplexobj(value):
+        raise InputError(f"`{name}` must be real, got complex values")
     try:
         array = np.array(value, dtype=dtype, copy=True, order="C")
     except (TypeError, ValueError) as exc:

@@ -225,6 +225,12 @@ class Extended(LinearDeformer):
     control_edges : (E, 2) int, optional
         Lines of the control net (for pictures); default: the edges of the
         cells' nets, or none with an ``extraction``.
+    grid_index : int array, optional
+        The row of ``control_points`` at each position of a control grid
+        (several positions may share a row), for `grid`, `index` and
+        grid-shaped poses.  The constructors set it: ``shape`` for `box`,
+        `around` and `from_edited`; ``(sector, ring, layer)`` for `cylinder`
+        and `prism`.
 
     Raises
     ------
@@ -265,7 +271,7 @@ class Extended(LinearDeformer):
     """
 
     def __init__(self, control_points, cells, continuity: str = "C0", tol: float = 1e-10, max_iter: int = 50,
-                 extraction=None, control_edges=None):
+                 extraction=None, control_edges=None, grid_index=None):
         rest = as_array(control_points, "control_points", shape=(None, 3))
         try:
             index = np.array(cells, copy=True)
@@ -291,6 +297,15 @@ class Extended(LinearDeformer):
             bezier = self._extraction @ rest
             bezier.flags.writeable = False
         self._edges = None if control_edges is None else _as_edges(control_edges, rest.shape[0])
+        self._grid = None
+        if grid_index is not None:
+            grid = np.array(grid_index, dtype=np.int64)
+            if grid.ndim < 2 or grid.min() < 0 or grid.max() >= rest.shape[0] or \
+                    np.unique(grid).size != rest.shape[0]:
+                raise InputError(f"`grid_index` must be an integer grid covering every row of the "
+                                 f"{rest.shape[0]} control points, got shape {grid.shape}")
+            grid.flags.writeable = False
+            self._grid = grid
         self.continuity = check_choice(continuity, "continuity", CONTINUITY)
         self.tol = as_positive(tol, "tol")
         self.max_iter = _count(max_iter, "max_iter", 1)
@@ -379,11 +394,12 @@ class Extended(LinearDeformer):
         moved = as_array(moved_control_points, "moved_control_points", shape=lattice.rest.shape)
         if lattice.basis == "bernstein":
             cells = np.arange(moved.shape[0]).reshape(1, *lattice.shape)
-            return cls(moved, cells, **options)
+            return cls(moved, cells, grid_index=cells[0], **options)
         matrices = [bezier_extraction(knots, degree)[0] for knots, degree in zip(lattice._knots, lattice.degree)]
         extraction = sp.kron(matrices[0], sp.kron(matrices[1], matrices[2]), format="csr")
         cells = _grid_cells(tuple(m.shape[0] for m in matrices), lattice.degree)
-        return cls(moved, cells, extraction=extraction, control_edges=lattice.control_edges, **options)
+        return cls(moved, cells, extraction=extraction, control_edges=lattice.control_edges,
+                   grid_index=np.arange(moved.shape[0]).reshape(lattice.shape), **options)
 
     @classmethod
     def box(cls, origin, axes, cells=1, degree: int = 3, **options) -> "Extended":
@@ -409,7 +425,8 @@ class Extended(LinearDeformer):
         sizes = [degree * c + 1 for c in counts]
         grids = np.meshgrid(*[np.linspace(0.0, 1.0, s) for s in sizes], indexing="ij")
         rest = origin + np.stack([g.ravel() for g in grids], axis=1) @ axes
-        return cls(rest, _grid_cells(sizes, (degree,) * 3), **options)
+        return cls(rest, _grid_cells(sizes, (degree,) * 3), grid_index=np.arange(rest.shape[0]).reshape(sizes),
+                   **options)
 
     @classmethod
     def around(cls, points, controls: int | None = None, padding: float = 0.05, cells=None, **options):
@@ -452,7 +469,15 @@ class Extended(LinearDeformer):
                                              + heights[None, None, :, None] * extrusion)
         scale = float(np.linalg.norm(np.ptp(nets.reshape(-1, 3), axis=0)))
         rest, cells = _merge(nets, MERGE * scale)
-        return cls(rest, cells, **options)
+        # (sector, ring, layer): angular position 3 q + j (periodic), ring i
+        # (0 on the axis), height 3 layer + k.
+        grid = np.empty((3 * sectors, 4, 3 * layers + 1), dtype=np.int64)
+        for layer in range(layers):
+            for q in range(sectors):
+                cell = cells[layer * sectors + q]
+                for j in range(4):
+                    grid[(3 * q + j) % (3 * sectors), :, 3 * layer:3 * layer + 4] = cell[:, j, :]
+        return cls(rest, cells, grid_index=grid, **options)
 
     @classmethod
     def cylinder(cls, center, axis, radius: float, height: float, sectors: int = 4, layers: int = 1,
@@ -470,6 +495,13 @@ class Extended(LinearDeformer):
         handles it with Levenberg-Marquardt steps and clamping onto the face.
         Neighbouring wedges and layers share faces; the rest lattice is C1
         across them (the arc handles are collinear and equally long).
+
+        The controls are addressed as a ``(3 sectors, 4, 3 layers + 1)``
+        grid of ``(sector, ring, layer)``: angular position ``3 q + j``
+        around the axis, ring ``i`` (0 on the axis, 3 on the rim) and height
+        ``3 layer + k``; ``lattice.index(sector, ring, layer)`` is the row of
+        a pose, ``lattice.grid(pose)`` the pose on that grid (every sector's
+        ring 0 is the one axis control at that height).
 
         Parameters
         ----------
@@ -495,6 +527,10 @@ class Extended(LinearDeformer):
         >>> b = lat.bind([[0.0, 0.0, 1.0], [0.5, 0.3, 1.5], [2.0, 0.0, 0.0]])
         >>> b.inside.tolist()
         [True, True, False]
+        >>> lat.grid_shape, float(np.linalg.norm(lat.rest[lat.index(3, 3, 0)]))   # ring 3: on the rim
+        ((12, 4, 4), 1.0)
+        >>> lat.index(0, 0, 2) == lat.index(7, 0, 2)                              # ring 0: the axis
+        True
         """
         center = as_array(center, "center", shape=(3,))
         axis = as_array(axis, "axis", shape=(3,))
@@ -525,7 +561,9 @@ class Extended(LinearDeformer):
         Wedge ``q`` spans the centre and the base edge ``v_q -> v_{q+1}``
         (straight, so the rest lattice is C0 but not C1 across the wedges at
         the polygon's corners); its face on the axis through ``center`` is
-        collapsed, as in `cylinder`.
+        collapsed, as in `cylinder`, and the controls are addressed by
+        ``(sector, ring, layer)`` the same way (sector ``3 q`` is base vertex
+        ``q``).
 
         Parameters
         ----------
@@ -629,6 +667,14 @@ class Extended(LinearDeformer):
         out.flags.writeable = False
         return out
 
+    def _grid_index(self):
+        return self._grid
+
+    def _repr_fields(self):
+        return {"n_controls": self.n_controls, "cells": len(self._volumes), "degree": self.degree,
+                "grid_shape": self.grid_shape, "continuity": self.continuity, "tol": self.tol,
+                "max_iter": self.max_iter}
+
     def _identity(self):
         digest = hashlib.sha1(np.ascontiguousarray(self._cells).tobytes()).hexdigest()
         identity = {"cells": digest, "cells_shape": list(self._cells.shape), "continuity": self.continuity,
@@ -716,7 +762,7 @@ class Extended(LinearDeformer):
 
         Parameters
         ----------
-        points : (n, 3) float
+        points : (n, 3) float, Mesh or pyvista dataset
             Never modified.
         method : {"newton", "projection", "subdivision"}
             Inversion strategy (see `lattices.invert`).
@@ -734,7 +780,7 @@ class Extended(LinearDeformer):
             nearest box.
         """
         method = check_choice(method, "method", METHODS)
-        return self._bind(as_points(points, "points", dim=3), method)
+        return super().bind(points, method=method)
 
     def _bind(self, points, method: str = "newton"):
         n = points.shape[0]

@@ -306,6 +306,13 @@ class Parallelepiped(LinearDeformer):
         """``(d, 2)`` parameter interval per axis that the lattice deforms."""
         return self._region.copy()
 
+    def _grid_index(self):
+        return np.arange(int(np.prod(self.shape))).reshape(self.shape)
+
+    def _repr_fields(self):
+        identity = self._identity()
+        return {k: identity[k] for k in ("shape", "basis", "degree", "knots", "outside", "falloff", "origin", "axes")}
+
     def _identity(self):
         return {"origin": self.origin.tolist(), "axes": self.axes.tolist(), "shape": self.shape,
                 "basis": self.basis, "degree": self.degree, "knots": self.knots,
