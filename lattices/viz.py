@@ -1,13 +1,23 @@
 """Off-screen pictures with pyvista.
 
 Everything here renders without a display (pyvista falls back to OSMesa or
-EGL on a headless machine) and writes PNG files.
+EGL on a headless machine) and writes PNG files.  Models may be a `Mesh`, a
+``(vertices, faces)`` pair, a pyvista dataset or anything with ``vertices``
+and ``faces``; deformers of every kind are drawn, with or without a control
+net.
 
+* `net_of` -- what a picture draws for a deformer at a pose: control points,
+  net lines and curves;
 * `lattice_lines` -- a deformer's control net as a pyvista line set;
 * `render` -- one view of some meshes and control nets;
 * `panels` -- several views side by side under one camera;
 * `before_after` -- the rest and the deformed model side by side, each with its
-  control net.
+  control net (optionally coloured by displacement, with a scale bar).
+
+A deformer controls its picture with a ``picture_net(pose)`` method returning
+the same dict as `net_of`; without one, an array pose is drawn as its control
+points joined by ``control_edges``, and a pose of parameters (`Twist`,
+`Affine` ...) draws the model alone.
 """
 
 from __future__ import annotations
@@ -17,13 +27,17 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import InputError
 from .geometry.mesh import Mesh
 
-__all__ = ["lattice_lines", "render", "panels", "before_after"]
+__all__ = ["net_of", "lattice_lines", "render", "panels", "before_after"]
 
 MODEL_COLOR = "#d9c7a3"
 NET_COLOR = "#2f5d8a"
+CURVE_COLOR = "#b03a2e"
 WINDOW = (1600, 800)
+#: A control counts as moved when it moved farther than this fraction of the net's size.
+MOVED = 1e-9
 
 
 def _pyvista():
@@ -39,21 +53,80 @@ def _pyvista():
     return pv
 
 
-def lattice_lines(deformer, pose=None):
+def _three(points):
+    points = np.asarray(points, dtype=np.float64)
+    return points if points.shape[1] == 3 else np.hstack([points, np.zeros((len(points), 1))])
+
+
+def net_of(deformer, pose=None, moved_only: bool = False) -> dict:
+    """What a picture draws for ``deformer`` at ``pose`` (default: its rest pose).
+
+    Parameters
+    ----------
+    deformer : Deformer or None
+    pose : optional
+        Any pose the deformer accepts.
+    moved_only : bool
+        Keep only the controls that moved away from ``rest`` (and the net
+        lines touching them).
+
+    Returns
+    -------
+    dict
+        ``"points"`` ``(m, 3)`` float control points (``(0, 3)`` when there are
+        none to draw), ``"edges"`` ``(E, 2)`` int lines between them, and
+        ``"curves"`` a list of ``(k, 3)`` polylines (an axis curve, a spine).
+    """
+    empty = {"points": np.zeros((0, 3)), "edges": np.zeros((0, 2), dtype=np.int64), "curves": []}
+    if deformer is None:
+        return empty
+    hook = getattr(deformer, "picture_net", None)
+    if hook is not None:
+        net = dict(empty, **hook(pose))
+        rest = hook(None)["points"] if moved_only else None
+    else:
+        rest = deformer.rest
+        if not isinstance(rest, np.ndarray) or rest.ndim != 2:
+            return empty                              # a pose of parameters: nothing to draw
+        points = deformer.check_pose(rest if pose is None else pose)
+        edges = getattr(deformer, "control_edges", None)
+        net = dict(empty, points=_three(points),
+                   edges=np.zeros((0, 2), np.int64) if edges is None else np.asarray(edges, np.int64))
+    net["points"] = _three(net["points"]) if len(net["points"]) else np.zeros((0, 3))
+    if moved_only and len(net["points"]):
+        rest = _three(rest)
+        size = float(np.linalg.norm(np.ptp(rest, axis=0))) or 1.0
+        moved = np.linalg.norm(net["points"] - rest, axis=1) > MOVED * size
+        edges = net["edges"]
+        edges = edges[moved[edges].any(axis=1)] if len(edges) else edges
+        keep = moved.copy()
+        keep[edges.ravel()] = True
+        renumber = np.cumsum(keep) - 1
+        net["points"], net["edges"] = net["points"][keep], renumber[edges]
+        net["moved"], net["index"] = moved[keep], np.flatnonzero(keep)
+    return net
+
+
+def _rest_of(deformer, moved_net) -> dict:
+    """The rest positions of the controls kept in ``moved_net`` (a `net_of` with ``moved_only``)."""
+    rest = net_of(deformer)
+    if "index" not in moved_net:
+        return rest
+    return dict(rest, points=rest["points"][moved_net["index"]], edges=moved_net["edges"], moved=moved_net["moved"])
+
+
+def lattice_lines(deformer, pose=None, moved_only: bool = False):
     """The control net of ``deformer`` (at ``pose``, default rest) as ``pyvista.PolyData``.
 
     Deformers with a ``control_edges`` property ``(E, 2)`` are drawn as lines;
-    others as their control points alone.
+    others as their control points alone (see `net_of`).
     """
     pv = _pyvista()
-    points = np.asarray(deformer.rest if pose is None else pose, dtype=np.float64)
-    if points.shape[1] == 2:
-        points = np.hstack([points, np.zeros((len(points), 1))])
-    edges = getattr(deformer, "control_edges", None)
-    net = pv.PolyData(points)
-    if edges is not None and len(edges):
-        net.lines = np.hstack([np.full((len(edges), 1), 2), np.asarray(edges)]).ravel()
-    return net
+    net = net_of(deformer, pose, moved_only)
+    lines = pv.PolyData(net["points"])
+    if len(net["edges"]):
+        lines.lines = np.hstack([np.full((len(net["edges"]), 1), 2), net["edges"]]).ravel()
+    return lines
 
 
 def _camera(points, direction=(1.0, 0.7, 1.6), view_up=(0.0, 1.0, 0.0), aspect=1.0):
@@ -73,65 +146,120 @@ def _camera(points, direction=(1.0, 0.7, 1.6), view_up=(0.0, 1.0, 0.0), aspect=1
     return [tuple(center + direction * radius / np.sin(half) * 1.02), tuple(center), tuple(view_up)]
 
 
-def _drawn_points(mesh, deformer, pose):
-    points = [Mesh.coerce(mesh).vertices]
-    if deformer is not None:
-        net = np.asarray(deformer.rest if pose is None else pose, dtype=np.float64)
-        points.append(net if net.shape[1] == 3 else np.hstack([net, np.zeros((len(net), 1))]))
-    return np.vstack(points)
+def _model(mesh) -> Mesh:
+    if not isinstance(mesh, (Mesh, tuple)) and not hasattr(mesh, "n_cells") and hasattr(mesh, "faces") \
+            and hasattr(mesh, "vertices"):
+        return Mesh(mesh.vertices, mesh.faces)
+    return Mesh.coerce(mesh)
 
 
-def _add(plotter, mesh, deformer=None, pose=None, title=None):
-    plotter.add_mesh(Mesh.coerce(mesh).to_pyvista(), color=MODEL_COLOR, smooth_shading=True,
-                     specular=0.2)
-    if deformer is not None:
-        net = lattice_lines(deformer, pose)
-        plotter.add_mesh(net, color=NET_COLOR, line_width=2, render_lines_as_tubes=False)
-        plotter.add_mesh(net.extract_points(np.arange(net.n_points), adjacent_cells=False) if net.n_lines else net,
-                         color=NET_COLOR, point_size=8, render_points_as_spheres=True, style="points")
+def _add(plotter, mesh, net, title=None, scalars=None, scalar_range=None, label="displacement"):
+    model = mesh.to_pyvista()
+    if scalars is None:
+        plotter.add_mesh(model, color=MODEL_COLOR, smooth_shading=True, specular=0.2)
+    else:
+        model.point_data[label] = scalars
+        plotter.add_mesh(model, scalars=label, cmap="viridis", clim=scalar_range, smooth_shading=True,
+                         specular=0.2, scalar_bar_args={"title": label, "color": "black", "vertical": True,
+                                                        "position_x": 0.86, "position_y": 0.1, "height": 0.7,
+                                                        "width": 0.06, "fmt": "%.3g"})
+    pv = _pyvista()
+    for curve in net["curves"]:
+        plotter.add_mesh(pv.lines_from_points(np.asarray(curve, dtype=np.float64)), color=CURVE_COLOR,
+                         line_width=5)
+    if len(net["points"]):
+        points = pv.PolyData(net["points"])
+        if len(net["edges"]):
+            lines = points.copy()
+            lines.lines = np.hstack([np.full((len(net["edges"]), 1), 2), net["edges"]]).ravel()
+            plotter.add_mesh(lines, color=NET_COLOR, line_width=2, render_lines_as_tubes=False)
+        moved = net.get("moved")
+        if moved is not None and not moved.all():
+            plotter.add_mesh(pv.PolyData(net["points"][~moved]), color=NET_COLOR, point_size=5,
+                             render_points_as_spheres=True, style="points")
+            points = pv.PolyData(net["points"][moved])
+        plotter.add_mesh(points, color=NET_COLOR, point_size=8, render_points_as_spheres=True, style="points")
     if title:
         plotter.add_text(title, font_size=12, color="black")
 
 
 def render(path: str | os.PathLike, mesh, deformer=None, pose=None, title: str | None = None,
-           window_size=(900, 800), direction=(1.0, 0.7, 1.6), view_up=(0.0, 1.0, 0.0)) -> Path:
+           window_size=(900, 800), direction=(1.0, 0.7, 1.6), view_up=(0.0, 1.0, 0.0), *,
+           net: bool = True, moved_only: bool = False, scalars=None) -> Path:
     """Render ``mesh`` (and the control net of ``deformer`` at ``pose``) to a PNG.
 
     The camera looks along ``-direction`` at everything drawn, with
-    ``view_up`` pointing up.  Returns the path written.
+    ``view_up`` pointing up.  ``net``, ``moved_only`` and ``scalars`` are as
+    in `panels`.  Returns the path written.
     """
-    return panels(path, [(mesh, deformer, pose, title)], window_size, direction, view_up)
+    return panels(path, [(mesh, deformer, pose, title, scalars)], window_size, direction, view_up,
+                  net=net, moved_only=moved_only)
 
 
 def panels(path: str | os.PathLike, items, window_size=None, direction=(1.0, 0.7, 1.6),
-           view_up=(0.0, 1.0, 0.0)) -> Path:
+           view_up=(0.0, 1.0, 0.0), *, net: bool = True, moved_only: bool = False,
+           label: str = "displacement") -> Path:
     """Several views side by side in one PNG, all under one camera.
 
     Parameters
     ----------
     path : str or PathLike
         PNG file to write (folders are created).
-    items : sequence of (mesh, deformer, pose, title)
-        One panel each; ``deformer`` (or None) is whose control net to draw at
-        ``pose`` (None: its rest pose).
+    items : sequence of (mesh, deformer, pose, title) or (mesh, deformer, pose, title, scalars)
+        One panel each; ``deformer`` (or None) is what to draw beside the
+        model at ``pose`` (None: its rest pose): its control net, its curve,
+        or nothing for a deformer driven by parameters (a dict from `net_of`
+        is drawn as it is).  ``scalars`` (n,)
+        float, optional, colour the model (with a scale bar; one colour range
+        over all panels).
     window_size : (int, int), optional
         Default: 800 x 800 pixels per panel.
     direction, view_up : (3,) float
         Camera direction (from the model towards the eye) and up vector; the
         camera frames everything drawn in every panel.
+    net : bool
+        Draw the control nets and curves (False: the models alone).
+    moved_only : bool
+        Draw only the controls that moved from rest, and the net lines
+        touching them.
+    label : str
+        Title of the scale bar.
     """
     pv = _pyvista()
-    items = [(Mesh.coerce(mesh), deformer, pose, title) for mesh, deformer, pose, title in items]
+    prepared = []
+    for item in items:
+        if len(item) not in (4, 5):
+            raise InputError(f"`items` entries must be (mesh, deformer, pose, title[, scalars]), got {len(item)} values")
+        mesh, deformer, pose, title, scalars = (*item, None)[:5]
+        mesh = _model(mesh)
+        if isinstance(deformer, dict):                # a net from `net_of`, already drawn
+            drawn = dict(net_of(None), **deformer) if net else net_of(None)
+        else:
+            drawn = net_of(deformer, pose, moved_only) if net else net_of(None)
+        if scalars is not None:
+            scalars = np.asarray(scalars, dtype=np.float64)
+            if scalars.shape != (mesh.n_vertices,) or not np.isfinite(scalars).all():
+                raise InputError(f"`scalars` must be {mesh.n_vertices} finite values, got shape {scalars.shape}")
+        prepared.append((mesh, drawn, title, scalars))
+    if not prepared:
+        raise InputError("`items` must hold at least one panel")
+    coloured = [s for _, _, _, s in prepared if s is not None]
+    scalar_range = None
+    if coloured:
+        scalar_range = (float(min(s.min() for s in coloured)), float(max(s.max() for s in coloured)))
+        if scalar_range[1] <= scalar_range[0]:
+            scalar_range = (scalar_range[0], scalar_range[0] + 1e-12)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    window_size = window_size or (800 * len(items), 800)
-    camera = _camera(np.vstack([_drawn_points(m, d, p) for m, d, p, _ in items]), direction, view_up,
-                     aspect=window_size[0] / len(items) / window_size[1])
-    plotter = pv.Plotter(off_screen=True, window_size=window_size, shape=(1, len(items)))
+    window_size = window_size or (800 * len(prepared), 800)
+    drawn_points = [np.vstack([m.vertices, d["points"], *d["curves"]]) for m, d, _, _ in prepared]
+    camera = _camera(np.vstack(drawn_points), direction, view_up,
+                     aspect=window_size[0] / len(prepared) / window_size[1])
+    plotter = pv.Plotter(off_screen=True, window_size=window_size, shape=(1, len(prepared)))
     plotter.set_background("white")
-    for column, (mesh, deformer, pose, title) in enumerate(items):
+    for column, (mesh, drawn, title, scalars) in enumerate(prepared):
         plotter.subplot(0, column)
-        _add(plotter, mesh, deformer, pose, title)
+        _add(plotter, mesh, drawn, title, scalars, scalar_range, label)
         plotter.camera_position = camera
     plotter.screenshot(str(path))
     plotter.close()
@@ -139,25 +267,57 @@ def panels(path: str | os.PathLike, items, window_size=None, direction=(1.0, 0.7
 
 
 def before_after(path: str | os.PathLike, mesh, deformed, deformer=None, pose=None, title: str | None = None,
-                 window_size=WINDOW, direction=(1.0, 0.7, 1.6), view_up=(0.0, 1.0, 0.0)) -> Path:
+                 window_size=WINDOW, direction=(1.0, 0.7, 1.6), view_up=(0.0, 1.0, 0.0), *,
+                 net: bool = True, moved_only: bool = False, color_by: str | None = None) -> Path:
     """Side-by-side PNG: the rest model with the rest net, and the deformed model with the posed net.
 
     Parameters
     ----------
     path : str or PathLike
         PNG file to write (folders are created).
-    mesh : Mesh, (vertices, faces) or pyvista mesh
+    mesh : Mesh, (vertices, faces), pyvista mesh or object with vertices and faces
         The rest model.
-    deformed : (n, 3) float or Mesh
-        Deformed vertices (or the deformed mesh).
+    deformed : (n, 3) float or a mesh
+        Deformed vertices (or the deformed mesh, as ``deformer(mesh, pose)`` returns it).
     deformer : Deformer, optional
-        Whose control net to draw.
+        Whose control net (or curve) to draw; a deformer driven by parameters
+        draws none.
     pose : optional
         The pose that produced ``deformed``.
     direction, view_up : (3,) float
         As in `panels`.
+    net, moved_only : bool
+        As in `panels`: hide the nets, or draw only the moved controls.
+    color_by : {None, "displacement"}
+        ``"displacement"`` colours the deformed model by ``|deformed - rest|``
+        per vertex, with a scale bar.
+
+    Examples
+    --------
+    >>> import lattices, tempfile, os
+    >>> mesh = lattices.data.load("bunny_coarse")
+    >>> twist = lattices.Twist("y", rate=4.0)
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     path = before_after(os.path.join(folder, "twist.png"), mesh, twist(mesh), twist,
+    ...                         color_by="displacement", window_size=(320, 160))
+    ...     path.stat().st_size > 0
+    True
     """
-    mesh = Mesh.coerce(mesh)
-    deformed = deformed if isinstance(deformed, Mesh) else mesh.with_vertices(deformed)
-    return panels(path, [(mesh, deformer, None, "rest"), (deformed, deformer, pose, title or "deformed")],
-                  window_size, direction, view_up)
+    if color_by not in (None, "displacement"):
+        raise InputError(f"`color_by` must be None or 'displacement', got {color_by!r}")
+    mesh = _model(mesh)
+    if isinstance(deformed, np.ndarray) or isinstance(deformed, (list, tuple)) and np.ndim(deformed) == 2:
+        deformed = mesh.with_vertices(deformed)
+    else:
+        deformed = _model(deformed)
+    if deformed.n_vertices != mesh.n_vertices:
+        raise InputError(f"`deformed` must have the {mesh.n_vertices} vertices of `mesh`, got {deformed.n_vertices}")
+    scalars = None
+    if color_by == "displacement":
+        scalars = np.linalg.norm(deformed.vertices - mesh.vertices, axis=1)
+    before = after = deformer
+    if moved_only and deformer is not None:
+        after = net_of(deformer, pose, moved_only=True)
+        before = _rest_of(deformer, after)
+    return panels(path, [(mesh, before, None, "rest"), (deformed, after, pose, title or "deformed", scalars)],
+                  window_size, direction, view_up, net=net, moved_only=moved_only)

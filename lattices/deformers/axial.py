@@ -205,6 +205,15 @@ class AxialDeformer(Deformer):
                 "inner_radius": self.inner_radius, "initial_frame": self.initial_frame,
                 "normal": None if self.normal is None else self.normal.tolist()}
 
+    def picture_net(self, pose=None) -> dict:
+        """What pictures draw (see `lattices.viz.net_of`): the axis curve at ``pose`` and its control polygon."""
+        controls = self.check_pose(self.rest if pose is None else pose)["controls"]
+        curve = self.axis_curve.with_control_points(controls)
+        count = controls.shape[0]
+        edges = np.stack([np.arange(count), np.arange(1, count + 1) % count], axis=1)
+        return {"points": controls, "edges": edges if self.axis_curve.closed else edges[:-1],
+                "curves": [curve.evaluate(np.linspace(0.0, 1.0, 40 * count + 1))]}
+
     def check_pose(self, pose):
         if isinstance(pose, Mapping):
             unknown = sorted(set(pose) - {"controls", "twist", "scale"})
@@ -391,6 +400,18 @@ class DeCasteljauFFD(LinearDeformer):
     def rest(self) -> np.ndarray:
         """Rest frames, ``(3 (n + 1), 3)``: rows ``P°_0, s°, t°, P°_1, ...``."""
         return self._rest
+
+    def picture_net(self, pose=None) -> dict:
+        """What pictures draw (see `lattices.viz.net_of`): the Bezier spine, its polygon and the cross-section handles."""
+        frames = self.frames_pose(self.rest if pose is None else pose)
+        spine = frames[:, 0]
+        points = np.concatenate([spine, spine + frames[:, 1], spine + frames[:, 2]])
+        n = self.degree + 1
+        rows = np.arange(n)
+        edges = np.concatenate([np.stack([rows[:-1], rows[1:]], axis=1), np.stack([rows, rows + n], axis=1),
+                                np.stack([rows, rows + 2 * n], axis=1)])
+        t = np.linspace(0.0, 1.0, 200)
+        return {"points": points, "edges": edges, "curves": [bernstein(self.degree, t) @ spine]}
 
     def frames_pose(self, pose) -> np.ndarray:
         """A pose as ``(n + 1, 3, 3)`` frames ``[P_i, s_i, t_i]`` (a new array)."""

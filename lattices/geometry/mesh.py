@@ -145,6 +145,9 @@ def save_mesh(mesh, path: str | os.PathLike) -> None:
     """Write a mesh (`Mesh`, ``(vertices, faces)`` or pyvista) to OBJ, PLY, STL, OFF, VTK or VTP."""
     mesh = Mesh.coerce(mesh)
     suffix = _suffix(path, "path")
+    folder = Path(path).resolve().parent
+    if not folder.is_dir():
+        raise InputError(f"`path` is in a folder that does not exist: {str(folder)!r}")
     if suffix in _PYVISTA:
         mesh.to_pyvista().save(str(path))
         return
