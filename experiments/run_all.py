@@ -6,7 +6,7 @@ Runs the demo pictures, every gallery script and the benchmark, then writes
 Usage::
 
     python experiments/run_all.py            # full benchmark (several minutes)
-    python experiments/run_all.py --quick    # small sizes, quick pictures
+    python experiments/run_all.py --quick    # small sizes, quick pictures, into ./lattices-research-quick/
 """
 
 from __future__ import annotations
@@ -48,8 +48,13 @@ def write_index(research: Path) -> Path:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="small sizes and quick pictures")
-    parser.add_argument("--research", type=Path, default=ROOT / "research", help="the reports folder")
+    parser.add_argument("--research", type=Path, default=None,
+                        help="the reports folder (default: research/; with --quick ./lattices-research-quick/, "
+                             "so that quick runs never overwrite the checked-in reports)")
     args = parser.parse_args(argv)
+    if args.research is None:
+        args.research = Path("lattices-research-quick") if args.quick else ROOT / "research"
+    print(f"writing reports to {args.research.resolve()}")
     from lattices import cli
 
     gallery = args.research / "gallery"

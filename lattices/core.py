@@ -201,7 +201,7 @@ def _short(value) -> str:
     if isinstance(value, Mapping):
         return "{" + ", ".join(f"{k!r}: {_short(v)}" for k, v in value.items()) + "}"
     text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
+    return text if len(text) <= 60 or isinstance(value, Deformer) else text[:57] + "..."
 
 
 class Binding:

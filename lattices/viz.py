@@ -146,13 +146,6 @@ def _camera(points, direction=(1.0, 0.7, 1.6), view_up=(0.0, 1.0, 0.0), aspect=1
     return [tuple(center + direction * radius / np.sin(half) * 1.02), tuple(center), tuple(view_up)]
 
 
-def _model(mesh) -> Mesh:
-    if not isinstance(mesh, (Mesh, tuple)) and not hasattr(mesh, "n_cells") and hasattr(mesh, "faces") \
-            and hasattr(mesh, "vertices"):
-        return Mesh(mesh.vertices, mesh.faces)
-    return Mesh.coerce(mesh)
-
-
 def _add(plotter, mesh, net, title=None, scalars=None, scalar_range=None, label="displacement"):
     model = mesh.to_pyvista()
     if scalars is None:
@@ -231,7 +224,7 @@ def panels(path: str | os.PathLike, items, window_size=None, direction=(1.0, 0.7
         if len(item) not in (4, 5):
             raise InputError(f"`items` entries must be (mesh, deformer, pose, title[, scalars]), got {len(item)} values")
         mesh, deformer, pose, title, scalars = (*item, None)[:5]
-        mesh = _model(mesh)
+        mesh = Mesh.coerce(mesh)
         if isinstance(deformer, dict):                # a net from `net_of`, already drawn
             drawn = dict(net_of(None), **deformer) if net else net_of(None)
         else:
@@ -305,11 +298,11 @@ def before_after(path: str | os.PathLike, mesh, deformed, deformer=None, pose=No
     """
     if color_by not in (None, "displacement"):
         raise InputError(f"`color_by` must be None or 'displacement', got {color_by!r}")
-    mesh = _model(mesh)
+    mesh = Mesh.coerce(mesh)
     if isinstance(deformed, np.ndarray) or isinstance(deformed, (list, tuple)) and np.ndim(deformed) == 2:
         deformed = mesh.with_vertices(deformed)
     else:
-        deformed = _model(deformed)
+        deformed = Mesh.coerce(deformed)
     if deformed.n_vertices != mesh.n_vertices:
         raise InputError(f"`deformed` must have the {mesh.n_vertices} vertices of `mesh`, got {deformed.n_vertices}")
     scalars = None

@@ -144,6 +144,13 @@ class AnalyticDeformer(Deformer):
     def _bind(self, points) -> Binding:
         return self._binding(points, np.ones(points.shape[0], dtype=bool))
 
+    def _repr_fields(self):
+        fields = {k: (AXIS_NAMES[v] if k in ("axis", "toward") else v) for k, v in self._identity().items()}
+        if "origin" in fields and not any(fields["origin"]):
+            del fields["origin"]
+        pose = self._pose
+        return {**(pose if isinstance(pose, Mapping) else {}), **fields}
+
     def _deform(self, binding, pose):
         points = binding.points
         if points.shape[0] <= 2 * CHUNK:
@@ -306,6 +313,28 @@ class _AxisDeformer(AnalyticDeformer):
         return out
 
 
+class _Origin(AnalyticDeformer):
+    """``origin=``: the map acts in coordinates relative to a point its axis passes through.
+
+    ``F(x) = origin + F_0(x - origin)`` with ``F_0`` the deformer about the
+    world origin (``_local_map``); ``center``, ``bounds`` and a linear
+    profile's ``start``/``end`` are measured from ``origin`` along the axis.
+    This equals ``Compose([Affine(offset=-origin), F_0, Affine(offset=origin)])``.
+    """
+
+    def _set_origin(self, origin):
+        self.origin = np.zeros(3) if origin is None else as_array(origin, "origin", shape=(3,))
+        self.origin.flags.writeable = False
+
+    def _map(self, points, pose):
+        if not self.origin.any():
+            return self._local_map(points, pose)
+        return self._local_map(points - self.origin, pose) + self.origin
+
+    def _jacobian(self, points, pose):
+        return self._local_jacobian(points - self.origin if self.origin.any() else points, pose)
+
+
 class _RateDeformer(AnalyticDeformer):
     """Shared pose of the deformers driven by one ``rate`` (`Twist`, `Bend`)."""
 
@@ -327,7 +356,7 @@ def _linear_profile(profile):
     return (lambda z: scale_start + slope * (z - start)), (lambda z: np.full_like(z, slope))
 
 
-class Taper(_AxisDeformer):
+class Taper(_Origin, _AxisDeformer):
     """Barr's taper: scale the plane normal to ``axis`` by ``r(a)``.
 
     With ``a`` the coordinate along ``axis`` and ``(u, v)`` the other two::
@@ -355,6 +384,11 @@ class Taper(_AxisDeformer):
         with step ``h = 1e-5 max(1, |a|)``.
     bounds : (2,) float, optional
         ``(low, high)`` along ``axis``; see the module notes.
+    origin : (3,) float, optional
+        A point the axis passes through (default: the world origin); the map
+        acts on ``x - origin`` and ``center``, ``bounds`` and the profile are
+        measured from it, so a model away from the world origin needs no
+        ``Compose([Affine, ..., Affine])`` sandwich.
 
     Notes
     -----
@@ -376,13 +410,14 @@ class Taper(_AxisDeformer):
     [[1.0, 1.0, 0.0], [0.5, 0.5, 1.0]]
     """
 
-    def __init__(self, axis="z", profile=(0.0, 1.0, 1.0, 1.0), derivative=None, bounds=None):
+    def __init__(self, axis="z", profile=(0.0, 1.0, 1.0, 1.0), derivative=None, bounds=None, origin=None):
         self.axis = _axis(axis, "axis")
         self.bounds = _bounds(bounds)
+        self._set_origin(origin)
         super().__init__({"profile": profile, "derivative": derivative})
 
     @classmethod
-    def to_point(cls, points, axis="z"):
+    def to_point(cls, points, axis="z", origin=None):
         """The lecture's taper ``s(z) = (max z - z) / (max z - min z)``.
 
         Scale 1 at the lowest coordinate of ``points`` along ``axis`` and 0
@@ -394,6 +429,9 @@ class Taper(_AxisDeformer):
         points : (n, 3) float
             The model (only its extent along ``axis`` is used).
         axis : {"x", "y", "z"} or int
+        origin : (3,) float, optional
+            A point on the taper's axis (default: the world origin); the top
+            shrinks onto the axis through it.
 
         Returns
         -------
@@ -408,10 +446,11 @@ class Taper(_AxisDeformer):
         """
         index = _axis(axis, "axis")
         points = as_points(points, "points")
-        low, high = float(points[:, index].min()), float(points[:, index].max())
+        shift = 0.0 if origin is None else float(as_array(origin, "origin", shape=(3,))[index])
+        low, high = float(points[:, index].min()) - shift, float(points[:, index].max()) - shift
         if not high > low:
             raise DegenerateError(f"`points` have no extent along axis {AXIS_NAMES[index]!r} (all at {low})")
-        return cls(index, (low, high, 1.0, 0.0))
+        return cls(index, (low, high, 1.0, 0.0), origin=origin)
 
     @property
     def rest(self):
@@ -419,7 +458,7 @@ class Taper(_AxisDeformer):
         return {"profile": (0.0, 1.0, 1.0, 1.0), "derivative": None}
 
     def _identity(self):
-        return {"axis": self.axis, "bounds": self.bounds}
+        return {"axis": self.axis, "bounds": self.bounds, "origin": self.origin.tolist()}
 
     def check_pose(self, pose):
         if isinstance(pose, Mapping):
@@ -458,13 +497,13 @@ class Taper(_AxisDeformer):
         scale, slope = _linear_profile(pose["profile"])
         return {"profile": scale, "derivative": slope}
 
-    def _map(self, points, pose):
+    def _local_map(self, points, pose):
         u, v, a = self._split(points)
         clamped, _ = _clamp(a, self.bounds)
         scale = self._profile(self._functions(pose), clamped)
         return self._assemble(scale * u, scale * v, a)
 
-    def _jacobian(self, points, pose):
+    def _local_jacobian(self, points, pose):
         u, v, a = self._split(points)
         clamped, within = _clamp(a, self.bounds)
         funcs = self._functions(pose)
@@ -486,7 +525,7 @@ class Taper(_AxisDeformer):
         return jac
 
 
-class Twist(_AxisDeformer, _RateDeformer):
+class Twist(_Origin, _AxisDeformer, _RateDeformer):
     """Barr's twist: rotate about ``axis`` by an angle growing along it.
 
     With ``a`` the coordinate along ``axis`` and ``(u, v)`` the other two in
@@ -499,7 +538,7 @@ class Twist(_AxisDeformer, _RateDeformer):
 
     with ``theta' = rate`` inside the bounds and 0 outside (a rigid rotation
     of the boundary slice); ``det J = 1``.  The rotation axis passes through
-    the origin.
+    ``origin``.
 
     Parameters
     ----------
@@ -511,6 +550,11 @@ class Twist(_AxisDeformer, _RateDeformer):
         Axis coordinate where the angle is zero.
     bounds : (2,) float, optional
         ``(low, high)`` along ``axis``.
+    origin : (3,) float, optional
+        A point the axis passes through (default: the world origin); the map
+        acts on ``x - origin`` and ``center``, ``bounds`` and the profile are
+        measured from it, so a model away from the world origin needs no
+        ``Compose([Affine, ..., Affine])`` sandwich.
 
     Notes
     -----
@@ -528,29 +572,32 @@ class Twist(_AxisDeformer, _RateDeformer):
     >>> d = lattices.Twist("z", rate=np.pi / 2)
     >>> d([[1.0, 0.0, 1.0]]).round(12).tolist()
     [[0.0, 1.0, 1.0]]
+    >>> lattices.Twist("z", rate=np.pi / 2, origin=[5, 0, 0])([[6.0, 0.0, 1.0]]).round(12).tolist()
+    [[5.0, 1.0, 1.0]]
     """
 
-    def __init__(self, axis="z", rate=0.0, center=0.0, bounds=None):
+    def __init__(self, axis="z", rate=0.0, center=0.0, bounds=None, origin=None):
         self.axis = _axis(axis, "axis")
         self.center = _scalar(center, "center")
         self.bounds = _bounds(bounds)
+        self._set_origin(origin)
         super().__init__(rate)
 
     def _identity(self):
-        return {"axis": self.axis, "center": self.center, "bounds": self.bounds}
+        return {"axis": self.axis, "center": self.center, "bounds": self.bounds, "origin": self.origin.tolist()}
 
     def _angle(self, a, pose):
         clamped, within = _clamp(a, self.bounds)
         theta = pose["rate"] * (clamped - self.center)
         return theta, within
 
-    def _map(self, points, pose):
+    def _local_map(self, points, pose):
         u, v, a = self._split(points)
         theta, _ = self._angle(a, pose)
         c, s = np.cos(theta), np.sin(theta)
         return self._assemble(u * c - v * s, u * s + v * c, a)
 
-    def _jacobian(self, points, pose):
+    def _local_jacobian(self, points, pose):
         u, v, a = self._split(points)
         theta, within = self._angle(a, pose)
         c, s = np.cos(theta), np.sin(theta)
@@ -563,7 +610,7 @@ class Twist(_AxisDeformer, _RateDeformer):
         return jac
 
 
-class Bend(_RateDeformer):
+class Bend(_Origin, _RateDeformer):
     """Barr's global bend: the centre line along ``axis`` bends toward ``toward``.
 
     With ``y`` the coordinate along ``axis``, ``z`` the one along ``toward``
@@ -600,6 +647,11 @@ class Bend(_RateDeformer):
         ``y0``, the axis coordinate where the bend is centred (no motion there).
     bounds : (2,) float, optional
         ``(y_min, y_max)``; default unbounded (the whole axis bends).
+    origin : (3,) float, optional
+        A point the axis passes through (default: the world origin); the map
+        acts on ``x - origin`` and ``center``, ``bounds`` and the profile are
+        measured from it, so a model away from the world origin needs no
+        ``Compose([Affine, ..., Affine])`` sandwich.
 
     Notes
     -----
@@ -622,7 +674,7 @@ class Bend(_RateDeformer):
 
     dim = 3
 
-    def __init__(self, axis="y", toward="z", rate=0.0, center=0.0, bounds=None):
+    def __init__(self, axis="y", toward="z", rate=0.0, center=0.0, bounds=None, origin=None):
         self.axis = _axis(axis, "axis")
         self.toward = _axis(toward, "toward")
         if self.toward == self.axis:
@@ -630,10 +682,12 @@ class Bend(_RateDeformer):
         self.about = 3 - self.axis - self.toward
         self.center = _scalar(center, "center")
         self.bounds = _bounds(bounds)
+        self._set_origin(origin)
         super().__init__(rate)
 
     def _identity(self):
-        return {"axis": self.axis, "toward": self.toward, "center": self.center, "bounds": self.bounds}
+        return {"axis": self.axis, "toward": self.toward, "center": self.center, "bounds": self.bounds,
+                "origin": self.origin.tolist()}
 
     def _terms(self, points, pose):
         y, z = points[:, self.axis], points[:, self.toward]
@@ -653,7 +707,7 @@ class Bend(_RateDeformer):
             versine_over_k = 2.0 * half * half / k
         return y, z, clamped, within, k, c, s, sin_over_k, versine_over_k
 
-    def _map(self, points, pose):
+    def _local_map(self, points, pose):
         if pose["rate"] == 0.0:
             return points.copy()
         y, z, clamped, _, _, c, s, sin_over_k, versine_over_k = self._terms(points, pose)
@@ -663,7 +717,7 @@ class Bend(_RateDeformer):
         out[:, self.toward] = c * z + versine_over_k + s * excess
         return out
 
-    def _jacobian(self, points, pose):
+    def _local_jacobian(self, points, pose):
         _, z, _, within, k, c, s, _, _ = self._terms(points, pose)
         stretch = 1.0 - k * z if within is None else np.where(within, 1.0 - k * z, 1.0)
         ia, it, ib = self.axis, self.toward, self.about
@@ -728,6 +782,9 @@ class Compose(AnalyticDeformer):
 
     def _identity(self):
         return {"deformers": [d.fingerprint for d in self.deformers]}
+
+    def _repr_fields(self):
+        return {"deformers": list(self.deformers)}
 
     def check_pose(self, pose):
         if isinstance(pose, (Mapping, str)) or not isinstance(pose, Sequence) or len(pose) != len(self.deformers):

@@ -98,14 +98,17 @@ class Mesh:
 
     @classmethod
     def coerce(cls, mesh, name: str = "mesh") -> "Mesh":
-        """Accept a `Mesh`, a ``(vertices, faces)`` pair or a pyvista dataset."""
+        """Accept a `Mesh`, a ``(vertices, faces)`` pair, a pyvista dataset or an object with ``vertices`` and ``faces``."""
         if isinstance(mesh, Mesh):
             return mesh
         if isinstance(mesh, tuple) and len(mesh) == 2:
             return cls(*mesh)
         if hasattr(mesh, "points") and hasattr(mesh, "n_cells"):
             return cls.from_pyvista(mesh)
-        raise InputError(f"`{name}` must be a Mesh, a (vertices, faces) pair or a pyvista mesh, got {type(mesh).__name__}")
+        if hasattr(mesh, "vertices") and hasattr(mesh, "faces"):
+            return cls(mesh.vertices, mesh.faces)
+        raise InputError(f"`{name}` must be a Mesh, a (vertices, faces) pair, a pyvista mesh or an object with "
+                         f"vertices and faces, got {type(mesh).__name__}")
 
 
 def _suffix(path, name) -> str:
