@@ -56,3 +56,105 @@ def test_demo_writes_two_pictures(tmp_path, capsys):
 def test_backends_command_lists_the_registry(capsys):
     assert cli.main(["backends"]) == 0
     assert "parallelepiped" in capsys.readouterr().out
+
+
+# -- pictures of every deformer ---------------------------------------------------------
+
+def _rgb(path):
+    import pyvista as pv
+
+    image = pv.read(str(path))
+    return np.asarray(image.point_data.active_scalars, dtype=np.int64)[:, :3].reshape(image.dimensions[1],
+                                                                                       image.dimensions[0], 3)
+
+
+def _share(pixels, colour, within=60):
+    return float((np.abs(pixels - np.array(colour)).sum(axis=-1) < within).mean())
+
+
+def _hex(colour):
+    return [int(colour[i:i + 2], 16) for i in (1, 3, 5)]
+
+
+def test_analytic_deformer_picture_shows_the_model_coloured_by_displacement(tmp_path):
+    mesh = data.load("bunny_coarse")
+    twist = lt.Twist("y", rate=5.0, origin=mesh.vertices.mean(axis=0))
+    path = viz.before_after(tmp_path / "twist.png", mesh, twist(mesh), twist, window_size=(400, 200),
+                            color_by="displacement")
+    left, right = np.array_split(_rgb(path), 2, axis=1)
+    assert _share(left, _hex(viz.MODEL_COLOR), 150) > 0.02                 # the rest model, plain
+    not_white = (np.abs(right - 255).sum(axis=-1) > 60).mean()
+    assert not_white > 0.05 and _share(right, _hex(viz.MODEL_COLOR), 40) < 0.005   # coloured, with a bar
+    assert viz.net_of(twist)["points"].shape == (0, 3)                     # nothing but the model to draw
+
+
+def test_axial_deformer_picture_draws_its_curve(tmp_path):
+    mesh = data.load("bunny_coarse")
+    low, high = mesh.bounds
+    middle = (low + high) / 2
+    axis = lt.CatmullRom(np.linspace([low[0] - 0.05, middle[1], high[2] + 0.05],
+                                     [high[0] + 0.05, middle[1], high[2] + 0.05], 5))
+    axial = lt.AxialDeformer(axis, radius=0.3)
+    pose = axis.control_points + [0.0, 0.1, 0.0] * np.linspace(0, 1, 5)[:, None]
+    net = viz.net_of(axial, pose)
+    assert net["points"].shape == (5, 3) and len(net["edges"]) == 4 and net["curves"][0].shape[1] == 3
+    np.testing.assert_allclose(net["curves"][0][[0, -1]], pose[[0, -1]], atol=1e-12)    # through its ends
+    path = viz.before_after(tmp_path / "axial.png", mesh, axial(mesh, pose), axial, pose, window_size=(400, 200))
+    for panel in np.array_split(_rgb(path), 2, axis=1):
+        assert _share(panel, _hex(viz.CURVE_COLOR)) > 0.001 and _share(panel, _hex(viz.MODEL_COLOR), 150) > 0.02
+
+
+def test_net_options_hide_the_net_or_keep_only_moved_controls(tmp_path):
+    mesh = data.load("bunny_coarse")
+    lattice = lt.Parallelepiped.around(mesh.vertices, shape=(4, 4, 4))
+    pose = lattice.rest.copy()
+    lattice.grid(pose)[1, 3, 2] += [0.0, 0.05, 0.0]
+    moved = viz.net_of(lattice, pose, moved_only=True)
+    assert moved["moved"].sum() == 1
+    np.testing.assert_array_equal(moved["points"][moved["moved"]][0], pose[lattice.index(1, 3, 2)])
+    assert len(moved["edges"]) == 5 and len(moved["points"]) == 6           # the moved control and its neighbours
+    hidden = viz.before_after(tmp_path / "hidden.png", mesh, lattice(mesh, pose), lattice, pose, net=False,
+                              window_size=(300, 150))
+    shown = viz.before_after(tmp_path / "shown.png", mesh, lattice(mesh, pose), lattice, pose, moved_only=True,
+                             window_size=(300, 150))
+    net_colour = _hex(viz.NET_COLOR)
+    assert _share(_rgb(hidden), net_colour) == 0 and _share(_rgb(shown), net_colour) > 0
+
+
+def test_de_casteljau_picture_draws_spine_and_handles():
+    ffd = lt.DeCasteljauFFD([0, 0, 0], [0, 0, 2], degree=2)
+    net = viz.net_of(ffd)
+    assert net["points"].shape == (9, 3) and len(net["edges"]) == 2 + 3 + 3
+    np.testing.assert_allclose(net["curves"][0][[0, -1]], [[0, 0, 0], [0, 0, 2]], atol=1e-12)
+
+
+# -- command line -------------------------------------------------------------------------
+
+def test_version(capsys):
+    import pytest
+
+    with pytest.raises(SystemExit) as done:
+        cli.main(["--version"])
+    assert done.value.code == 0 and capsys.readouterr().out.strip() == f"lattices {lt.__version__}"
+
+
+def test_unknown_model_is_one_line_on_stderr(capsys, tmp_path):
+    for model in ("no_such_model", str(tmp_path / "missing.obj")):
+        assert cli.main(["demo", "--model", model, "--out", str(tmp_path)]) == 2
+        captured = capsys.readouterr()
+        assert captured.err.count("\n") == 1 and "Traceback" not in captured.err and model in captured.err
+    assert not list(tmp_path.iterdir())
+
+
+def test_demo_writes_to_its_own_folder_takes_a_mesh_path_and_counts_moved_vertices(tmp_path, monkeypatch, capsys):
+    lt.save_mesh(data.load("cow"), tmp_path / "model.ply")
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["demo", "--model", "model.ply", "--runs", "1"]) == 0
+    assert sorted(p.name for p in (tmp_path / cli.DEMO_OUT).glob("*.png")) == ["model_bernstein_bend.png",
+                                                                               "model_bspline_local.png"]
+    output = capsys.readouterr().out
+    assert str((tmp_path / cli.DEMO_OUT).resolve()) in output
+    import re
+
+    moved, still = map(int, re.search(r"(\d+)% of the vertices moved, the other (\d+)%", output).groups())
+    assert moved + still == 100 and 0 < moved < 100
