@@ -157,15 +157,15 @@ def _add(plotter, mesh, net, title=None, scalars=None, scalar_range=None, label=
                                                         "position_x": 0.86, "position_y": 0.1, "height": 0.7,
                                                         "width": 0.06, "fmt": "%.3g"})
     pv = _pyvista()
-    for curve in net["curves"]:
+    if len(net["points"]) and len(net["edges"]):
+        lines = pv.PolyData(net["points"])
+        lines.lines = np.hstack([np.full((len(net["edges"]), 1), 2), net["edges"]]).ravel()
+        plotter.add_mesh(lines, color=NET_COLOR, line_width=1 if net["curves"] else 2, render_lines_as_tubes=False)
+    for curve in net["curves"]:                    # over the net lines: a curve is what the deformer follows
         plotter.add_mesh(pv.lines_from_points(np.asarray(curve, dtype=np.float64)), color=CURVE_COLOR,
-                         line_width=5)
+                         line_width=5, render_lines_as_tubes=True)
     if len(net["points"]):
         points = pv.PolyData(net["points"])
-        if len(net["edges"]):
-            lines = points.copy()
-            lines.lines = np.hstack([np.full((len(net["edges"]), 1), 2), net["edges"]]).ravel()
-            plotter.add_mesh(lines, color=NET_COLOR, line_width=2, render_lines_as_tubes=False)
         moved = net.get("moved")
         if moved is not None and not moved.all():
             plotter.add_mesh(pv.PolyData(net["points"][~moved]), color=NET_COLOR, point_size=5,
