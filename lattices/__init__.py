@@ -15,7 +15,7 @@ from . import data, errors, inversion
 from .backends import backends, create
 from .backends.extended import Extended
 from .backends.parallelepiped import Parallelepiped
-from .core import Binding, Deformer, LinearBinding, LinearDeformer
+from .core import Binding, Deformer, LinearBinding, LinearDeformer, as_point_source
 from .deformers.axial import AxialDeformer, DeCasteljauFFD
 from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
 from .errors import DegenerateError, InputError, LatticesError, UnknownNameError
@@ -51,6 +51,7 @@ __all__ = [
     "Taper",
     "Twist",
     "UnknownNameError",
+    "as_point_source",
     "backends",
     "create",
     "data",
