@@ -23,6 +23,7 @@ sys.path.insert(0, str(ROOT))
 
 import lattices as lt  # noqa: E402
 from lattices import viz  # noqa: E402
+from lattices.cli import research_path  # noqa: E402
 
 
 def bar(subdivisions: int) -> lt.Mesh:
@@ -44,9 +45,11 @@ def deformers(height: float) -> list[tuple[str, lt.Deformer]]:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=ROOT / "research" / "gallery")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="folder for the PNG (default research/gallery; --quick: ./lattices-research-quick/gallery)")
     parser.add_argument("--quick", action="store_true", help="a coarse bar and small pictures")
     args = parser.parse_args(argv)
+    args.out = args.out or research_path("gallery", args.quick)
     mesh = bar(1 if args.quick else 4)
     height = float(np.ptp(mesh.vertices[:, 2]))
     items = [(mesh, None, None, "rest")]

@@ -37,6 +37,7 @@ sys.path.insert(0, str(ROOT))
 import lattices as lt  # noqa: E402
 from lattices._kernels import BLOCK  # noqa: E402
 from lattices.backends.parallelepiped import BIND_CHUNK  # noqa: E402
+from lattices.cli import research_path  # noqa: E402
 from lattices.timing import median_time as _median  # noqa: E402
 
 SECTIONS = ("bench_deformers", "bench_inversion")
@@ -216,11 +217,13 @@ def write_report(path: Path, rows, huge, sections, quick: bool) -> None:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="small sizes and few runs")
-    parser.add_argument("--out", type=Path, default=ROOT / "research" / "performance.md")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="report (default research/performance.md; --quick: ./lattices-research-quick/performance.md)")
     parser.add_argument("--skip-sections", action="store_true", help="only the lattice tables")
     parser.add_argument("--sizes", type=int, nargs="+", help="point counts (default 10^4..10^6; --quick: 10^4, 10^5)")
     parser.add_argument("--runs", type=int, help="timing runs per case (default: 9, 5 at 10^6; --quick: 3)")
     args = parser.parse_args(argv)
+    args.out = args.out or research_path("performance.md", args.quick)
     rows = lattice_rows(args.quick, args.sizes, args.runs)
     huge = None if args.quick or args.sizes else huge_row()
     sections = {}

@@ -35,6 +35,7 @@ sys.path.insert(0, str(ROOT))
 
 import lattices as lt  # noqa: E402
 from lattices import viz  # noqa: E402
+from lattices.cli import research_path  # noqa: E402
 
 #: Bow of the edited lattice, as a fraction of the box's width.
 ARCH = 0.28
@@ -120,11 +121,12 @@ def twisted_cylinder(mesh: lt.Mesh):
 def main(argv=None) -> list[Path]:
     """Write the two pictures; returns their paths."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default=str(ROOT / "research" / "gallery"), help="folder for the PNGs")
+    parser.add_argument("--out", default=None,
+                        help="folder for the PNGs (default research/gallery; --quick: ./lattices-research-quick/gallery)")
     parser.add_argument("--model", default="bunny", choices=lt.data.names(), help="model for the edited lattice")
     parser.add_argument("--quick", action="store_true", help="coarse models (bunny_coarse, a coarser cylinder)")
     args = parser.parse_args(argv)
-    out = Path(args.out)
+    out = Path(args.out) if args.out else research_path("gallery", args.quick)
     model = "bunny_coarse" if args.quick else args.model
     mesh = lt.data.load(model)
     lattice, pose, deformed = edited_bunny(mesh)

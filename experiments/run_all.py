@@ -52,8 +52,10 @@ def main(argv=None) -> int:
                         help="the reports folder (default: research/; with --quick ./lattices-research-quick/, "
                              "so that quick runs never overwrite the checked-in reports)")
     args = parser.parse_args(argv)
+    from lattices.cli import research_path
+
     if args.research is None:
-        args.research = Path("lattices-research-quick") if args.quick else ROOT / "research"
+        args.research = research_path("", args.quick)
     print(f"writing reports to {args.research.resolve()}")
     from lattices import cli
 

@@ -25,12 +25,19 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["main", "demo", "bend_controls", "load_model", "DEMO_OUT", "QUICK_RESEARCH_OUT"]
+__all__ = ["main", "demo", "bend_controls", "load_model", "research_path", "DEMO_OUT", "QUICK_RESEARCH_OUT"]
 
 #: Where `lattices demo` writes unless given ``--out`` (relative to the current directory).
 DEMO_OUT = Path("lattices-demo")
 #: Where `lattices research --quick` writes unless given ``--out``.
 QUICK_RESEARCH_OUT = Path("lattices-research-quick")
+
+
+def research_path(relative: str | Path = "", quick: bool = False) -> Path:
+    """Default output of the research scripts: ``research/<relative>`` of the checkout,
+    or ``./lattices-research-quick/<relative>`` for quick runs (never the checked-in reports)."""
+    root = QUICK_RESEARCH_OUT if quick else Path(__file__).resolve().parent.parent / "research"
+    return root / relative
 
 
 def bend_controls(points: np.ndarray, along: int, toward: int, angle: float) -> np.ndarray:

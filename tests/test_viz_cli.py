@@ -158,3 +158,10 @@ def test_demo_writes_to_its_own_folder_takes_a_mesh_path_and_counts_moved_vertic
 
     moved, still = map(int, re.search(r"(\d+)% of the vertices moved, the other (\d+)%", output).groups())
     assert moved + still == 100 and 0 < moved < 100
+
+
+def test_quick_research_runs_default_to_their_own_folder(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert cli.research_path("gallery", quick=True).resolve() == tmp_path / cli.QUICK_RESEARCH_OUT / "gallery"
+    assert cli.research_path("gallery") == cli.research_path().resolve() / "gallery"
+    assert cli.research_path().name == "research" and (cli.research_path().parent / "lattices").is_dir()
