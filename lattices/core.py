@@ -12,7 +12,9 @@ state of its controls).  Every deformer keeps the same contract::
   sparse ``W = binding.weights`` of shape ``(n_points, n_controls)``;
 * bindings are frozen plain data (read-only arrays) that can be saved and
   loaded, and binding never modifies its inputs;
-* ``binding.inside`` says, per point, whether the deformer influences it.
+* ``binding.inside`` says, per point, whether the deformer influences it;
+* ``bind`` and calls accept meshes (`as_point_source`): ``d(mesh, pose)``
+  returns a mesh of the same type with the same faces.
 """
 
 from __future__ import annotations
@@ -365,7 +367,17 @@ class Deformer(abc.ABC):
     Subclasses implement ``rest``, ``_bind(points)`` (points already
     validated) and ``_deform(binding, pose)`` (binding and pose already
     validated), and may override ``check_pose`` for poses that are not
-    control-point arrays.
+    control-point arrays.  Everything else is inherited:
+
+    * ``bind`` and ``__call__`` take arrays, `lattices.Mesh`, pyvista datasets
+      and objects with ``vertices``/``points`` (`as_point_source`), and a call
+      returns the input's type with the deformed points;
+    * an array ``rest`` is handed out read-only (`RestArray`), its write
+      errors saying how to make a moved pose;
+    * ``repr`` shows `_repr_fields` (default: `_identity`);
+    * `lattices.viz` draws the control points at the pose (joined by
+      ``control_edges`` if the deformer has them), or what a
+      ``picture_net(pose)`` method returns (see `lattices.viz.net_of`).
     """
 
     #: Spatial dimension of the points this deformer accepts (2 or 3).

@@ -702,7 +702,7 @@ class Extended(LinearDeformer):
         float
             0 when there are no shared faces with C1 conditions.
         """
-        pose = as_array(pose, "pose", shape=self._rest.shape)
+        pose = LinearDeformer.check_pose(self, pose)         # (K, 3) or grid-shaped, without the C1 check
         if not self._constraints.size:
             return 0.0
         pose = self._to_bezier(pose)
@@ -736,7 +736,7 @@ class Extended(LinearDeformer):
         (K, 3) float
             A new array; equal to ``pose`` when there are no C1 conditions.
         """
-        pose = as_array(pose, "pose", shape=self._rest.shape)
+        pose = LinearDeformer.check_pose(self, pose)         # (K, 3) or grid-shaped, without the C1 check
         if not self._constraints.size:
             return pose
         matrix = self._constraint_matrix()
