@@ -15,7 +15,7 @@ from . import data, errors, inversion
 from .backends import backends, create
 from .backends.extended import Extended
 from .backends.parallelepiped import Parallelepiped
-from .core import Binding, Deformer, LinearBinding, LinearDeformer
+from .core import Binding, Deformer, LinearBinding, LinearDeformer, as_point_source
 from .deformers.axial import AxialDeformer, DeCasteljauFFD
 from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
 from .deformers.wraps import Wrap, stitch
@@ -53,6 +53,7 @@ __all__ = [
     "Twist",
     "UnknownNameError",
     "Wrap",
+    "as_point_source",
     "backends",
     "create",
     "data",

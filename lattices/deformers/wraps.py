@@ -494,10 +494,10 @@ class Wrap(Deformer):
         return {"faces": topology, "radius": self.radius, "locality": self.locality, "falloff": self.falloff,
                 "frame": self.frame, "no_influence": self.no_influence, "exclusive": self.exclusive}
 
-    def __repr__(self):
-        return (f"Wrap(n_vertices={self._rest.shape[0]}, n_faces={self.n_faces}, radius={self.radius!r}, "
-                f"locality={self.locality}, falloff={self.falloff!r}, frame={self.frame!r}, "
-                f"no_influence={self.no_influence!r}, exclusive={self.exclusive})")
+    def _repr_fields(self):
+        return {"n_vertices": self._rest.shape[0], "n_faces": self.n_faces, "radius": self.radius,
+                "locality": self.locality, "falloff": self.falloff, "frame": self.frame,
+                "no_influence": self.no_influence, "exclusive": self.exclusive}
 
     # -- construction from a skin ------------------------------------------
     @classmethod
