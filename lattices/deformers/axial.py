@@ -190,10 +190,6 @@ class AxialDeformer(Deformer):
         self.normal = None if normal is None else as_array(normal, "normal", shape=(3,))
         self._frames = RotationMinimisingFrames(axis_curve, normal=self.normal)
         self._rest = axis_curve.control_points
-        # Every curve point is within `chord_deviation` of the search polyline of
-        # `Curve.closest`, so a point farther than radius + deviation from it is outside.
-        deviation = float(axis_curve.chord_deviation.max()) if axis_curve.degree > 1 else 0.0
-        self._cull = self.radius + deviation + 1e-9 * axis_curve.length
 
     @property
     def rest(self) -> np.ndarray:
@@ -229,14 +225,7 @@ class AxialDeformer(Deformer):
 
     def _bind(self, points):
         curve = self.axis_curve
-        # `Curve.closest` in two stages, with the points far from the search polyline
-        # dropped before the Newton refinement.
-        squared, t, foot, edge = curve._search_closest(points)
-        candidates = np.flatnonzero(squared < self._cull * self._cull)
-        if curve.degree <= 1:
-            t, foot, distance = t[candidates], foot[candidates], np.sqrt(squared[candidates])
-        else:
-            t, foot, distance = curve._refine_closest(points[candidates], t[candidates], edge[candidates])
+        candidates, t, foot, distance = curve.closest_within(points, self.radius)
         weight = _falloff(self.falloff, distance, self.radius, self.inner_radius)
         keep = weight > 0
         index, t, foot, weight = candidates[keep], t[keep], foot[keep], weight[keep]

@@ -310,6 +310,46 @@ class Curve(abc.ABC):
             return t, foot, np.sqrt(squared)
         return self._refine_closest(points, t, edge)
 
+    def closest_within(self, points, reach: float):
+        """`closest` for the points that can lie within ``reach`` of the curve only.
+
+        The libigl pass of `closest` runs on every point; a point whose
+        distance to the search polyline is at least ``reach`` plus the
+        largest `chord_deviation` is farther than ``reach`` from the curve
+        and is dropped before the Newton passes.  What is kept may still lie
+        a little beyond ``reach``: compare ``distances`` with it.
+
+        Parameters
+        ----------
+        points : (n, 3) float
+            Query points (never modified).
+        reach : float
+            Distance of interest (> 0).
+
+        Returns
+        -------
+        index : (k,) int
+            Rows of ``points`` kept, increasing.
+        t, closest_points, distances : (k,) float, (k, 3) float, (k,) float
+            As `closest` returns them, for the kept rows.
+
+        Examples
+        --------
+        >>> import lattices
+        >>> line = lattices.Polyline([[0, 0, 0], [2, 0, 0]])
+        >>> index, t, c, d = line.closest_within([[1.0, 1.0, 0.0], [1.0, 3.0, 0.0]], reach=2.0)
+        >>> index.tolist(), t.tolist(), d.tolist()
+        ([0], [0.5], [1.0])
+        """
+        points = as_points(points, "points")
+        squared, t, foot, edge = self._search_closest(points)
+        deviation = float(self.chord_deviation.max()) if self.degree > 1 else 0.0
+        cull = float(reach) + deviation + 1e-9 * self.length
+        index = np.flatnonzero(squared < cull * cull)
+        if self.degree <= 1:
+            return index, t[index], foot[index], np.sqrt(squared[index])
+        return (index, *self._refine_closest(points[index], t[index], edge[index]))
+
     @property
     def chord_deviation(self) -> np.ndarray:
         """Bound ``delta_j`` on the distance between the curve and each search chord, ``(m,)``.
