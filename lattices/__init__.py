@@ -18,6 +18,7 @@ from .backends.parallelepiped import Parallelepiped
 from .core import Binding, Deformer, LinearBinding, LinearDeformer
 from .deformers.axial import AxialDeformer, DeCasteljauFFD
 from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
+from .deformers.wires import Locator, Wire, WireDeformer
 from .errors import DegenerateError, InputError, LatticesError, UnknownNameError
 from .geometry.mesh import Mesh, load_mesh, save_mesh
 from .geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline, RotationMinimisingFrames
@@ -44,6 +45,7 @@ __all__ = [
     "LatticesError",
     "LinearBinding",
     "LinearDeformer",
+    "Locator",
     "Mesh",
     "Parallelepiped",
     "Polyline",
@@ -51,6 +53,8 @@ __all__ = [
     "Taper",
     "Twist",
     "UnknownNameError",
+    "Wire",
+    "WireDeformer",
     "backends",
     "create",
     "data",

@@ -24,6 +24,9 @@ BLOCK = 256
 #: Below this many blocks a kernel runs on one thread: waking the pool costs
 #: more than it saves, and much more when the other cores are busy.
 SERIAL_BLOCKS = 64
+#: Closest-point candidates whose squared distances differ by at most this fraction
+#: are equally close; the one of least parameter wins (`closest_candidates`).
+TIE = 1e-12
 
 
 @contextmanager
@@ -370,7 +373,7 @@ def closest_candidates(points, skip, chords, chord_t, chord_deviation, node_cent
     `_newton_closest` from the foot of ``p`` on it (and again from either
     end of the chord when that end, a curve point, is closer than the
     result); a result replaces the current one when it is closer, or
-    equally close at a lower ``t``.
+    equally close (squared distances within `TIE`, relative) at a lower ``t``.
 
     The chords are found through a binary tree over chord ranges: node ``k``
     holds chords ``node_first[k]:node_last[k]`` inside the ball
@@ -436,7 +439,8 @@ def closest_candidates(points, skip, chords, chord_t, chord_deviation, node_cent
                                 t1 = min(max(t1, 0.0), 1.0)
                             t, d2, x, y, z = _newton_closest(px, py, pz, t1, coef, closed, window, steps,
                                                              tolerance, der)
-                    if d2 < best2 or (d2 == best2 and t < best_t):
+                    tie = TIE * best2
+                    if d2 < best2 - tie or (d2 <= best2 + tie and t < best_t):
                         best_t, best2, bx, by, bz = t, d2, x, y, z
                         best_d = np.sqrt(d2)
             out_t[p] = best_t

@@ -54,11 +54,50 @@ def _axial(points):
     return lt.AxialDeformer(axis, radius=0.5)
 
 
+def _wire_curve(points, y, z, kind=lt.CatmullRom):
+    low, high = points.min(axis=0), points.max(axis=0)
+    x = np.linspace(low[0], high[0], 6)
+    return kind(np.c_[x, y + 0.1 * np.sin(3 * x), np.full_like(x, z)])
+
+
+def _wire(points):
+    return lt.Wire(_wire_curve(points, 0.0, 0.0), radius=0.5, scale=1.3, rotation=0.8,
+                   locators=(lt.Locator(0.5, radius=0.6, twist=0.4),))
+
+
+def _wires(points):
+    return lt.WireDeformer([_wire(points),
+                            lt.Wire(_wire_curve(points, 0.3, 0.2, lt.BSplineCurve), radius=0.4,
+                                    domain=_wire_curve(points, 0.6, 0.2, lt.Polyline))],
+                           blend="magnitude", exponent=2.0)
+
+
+def _wire_pose(wire, rng, scale=0.05):
+    controls = wire.reference.control_points
+    return {"curve": controls + rng.normal(0.0, scale, controls.shape), "strength": float(rng.uniform(0.5, 1.0))}
+
+
+def _wire_bad_poses(wire):
+    controls = wire.reference.control_points
+    return [controls[:-1], np.full(controls.shape, np.inf), lt.Polyline(controls), {"curve": controls, "speed": 1}]
+
+
+def _wires_pose(deformer, rng):
+    return [_wire_pose(wire, rng) for wire in deformer.wires]
+
+
+def _wires_bad_poses(deformer):
+    rest = [wire.reference for wire in deformer.wires]
+    return [rest[:-1], rest + rest[:1], [_wire_bad_poses(deformer.wires[0])[0], rest[1]]]
+
+
 #: Deformers that are not registered lattice back-ends.
 OTHERS = {
     "Twist": Case(lambda points: lt.Twist(axis="x"), _twist_pose,
                   lambda d: [{"rate": np.inf}, {"speed": 1.0}]),
     "AxialDeformer": Case(_axial),
+    "Wire": Case(_wire, _wire_pose, _wire_bad_poses),
+    "WireDeformer": Case(_wires, _wires_pose, _wires_bad_poses),
 }
 
 

@@ -2,5 +2,7 @@
 
 from .axial import AxialDeformer, DeCasteljauFFD
 from .nonlinear import Affine, AnalyticDeformer, Bend, Compose, Taper, Twist
+from .wires import Locator, Wire, WireDeformer
 
-__all__ = ["Affine", "AnalyticDeformer", "AxialDeformer", "DeCasteljauFFD", "Bend", "Compose", "Taper", "Twist"]
+__all__ = ["Affine", "AnalyticDeformer", "AxialDeformer", "DeCasteljauFFD", "Bend", "Compose", "Locator", "Taper", "Twist",
+           "Wire", "WireDeformer"]

@@ -317,7 +317,11 @@ class Curve(abc.ABC):
         distance to the search polyline is at least ``reach`` plus the
         largest `chord_deviation` is farther than ``reach`` from the curve
         and is dropped before the Newton passes.  What is kept may still lie
-        a little beyond ``reach``: compare ``distances`` with it.
+        a little beyond ``reach``: compare ``distances`` with it.  Unlike
+        `closest`, the candidate search runs on a `Polyline` too, so that
+        points equally close to several parts of the curve (squared
+        distances within ``TIE`` of each other, relative) get the least
+        parameter.
 
         Parameters
         ----------
@@ -346,8 +350,6 @@ class Curve(abc.ABC):
         deviation = float(self.chord_deviation.max()) if self.degree > 1 else 0.0
         cull = float(reach) + deviation + 1e-9 * self.length
         index = np.flatnonzero(squared < cull * cull)
-        if self.degree <= 1:
-            return index, t[index], foot[index], np.sqrt(squared[index])
         return (index, *self._refine_closest(points[index], t[index], edge[index]))
 
     @property

@@ -1,0 +1,928 @@
+"""Wires: curve-driven deformation (Singh & Fiume 1998).
+
+A wire is the tuple ``<W, R, r, s, f>``: the wire curve ``W`` that the user
+moves, its reference copy ``R`` (the curve at bind time, same type and
+parameterisation), a radius of influence ``r`` (animation packages call it
+the *dropoff distance*), a radial scale ``s`` and a falloff ``f: R+ -> [0, 1]``
+with ``f(0) = 1`` and ``f(x) = 0`` for ``x >= 1``.
+
+Binding, once per point ``P``::
+
+    p_R = argmin_u |P - R(u)|               (ties: the least parameter)
+    F   = f(|P - R(p_R)| / r(p_R))
+
+Deformation, in the paper's order (``F`` as bound, ``t_R``, ``t_W`` the unit
+tangents of ``R`` and ``W`` at ``p_R``)::
+
+    scale:      P1 = R + (1 + (s - 1) F) (P - R)
+    twist:      P2 = R + Rot(t_R, tau F) (P1 - R)
+    rotation:   P3 = R + Rot(t_R x t_W, rotation * angle(t_R, t_W) F) (P2 - R)
+    translate:  P' = P3 + F (W(p_R) - R(p_R))
+
+Several wires are blended by `WireDeformer` from their displacements
+``dP_i = P'_i - P``: by magnitude (``sum |dP_i|^m dP_i / sum |dP_i|^m``), by
+proximity (weights ``F_i^k``, the *local influence*) or additively (Maya's
+*crossing effect* 1).  `Locator` values vary ``r``, ``s``, the twist ``tau``
+and an envelope along a wire; a *domain curve* (Maya's *holder*) bounds the
+region of influence by a second curve.
+
+References
+----------
+.. [1] K. Singh, E. Fiume, "Wires: a geometric deformation technique",
+   SIGGRAPH '98, 405-414, 1998, doi:10.1145/280814.280946.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+from numba import prange
+
+from .._kernels import BLOCK, SERIAL_BLOCKS, _point_and_unit_tangent, serial_below
+from ..core import Binding, Deformer
+from ..errors import DegenerateError, InputError, as_array, as_positive, check_choice
+from ..geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline
+from .nonlinear import _cofactor_normals
+
+__all__ = ["Wire", "WireDeformer", "Locator", "CurvatureWarning", "FALLOFFS", "BLENDS"]
+
+#: Falloff profiles ``f(x)`` on ``x in [0, 1]`` (0 beyond).
+FALLOFFS = {
+    "smooth": lambda x: (1.0 - x * x) ** 2,            # C1 at both ends
+    "cubic": lambda x: 1.0 - x * x * (3.0 - 2.0 * x),   # smoothstep complement, C1 at both ends
+    "linear": lambda x: 1.0 - x,                        # C0: creases at 0 and at the radius
+}
+#: How `WireDeformer` combines the displacements of several wires.
+BLENDS = ("magnitude", "local", "additive")
+#: `wire_blend`'s mode number of each blend.
+_BLEND_MODES = {"additive": 0, "magnitude": 1, "local": 2}
+#: Start of the running log-weight of `wire_blend` (finite: the kernels use fastmath).
+_NO_WEIGHT = -1e300
+#: What a domain curve does on the other side of the wire from it.
+OTHER_SIDES = ("radius", "none")
+#: A user falloff must be within this of 1 at 0 and of 0 at 1.
+FALLOFF_TOLERANCE = 1e-9
+#: Tangents whose cross product is shorter than this are parallel or antiparallel.
+PARALLEL = 1e-12
+#: Central-difference step of `jacobian`, relative to the references' extent.
+JACOBIAN_STEP = 1e-6
+#: Radius-of-curvature samples per curve piece for the curvature warning.
+CURVATURE_SAMPLES = 16
+#: Points a thinned mesh path keeps by default (`Wire.along_path`, `Wire.from_boundary`).
+PATH_CONTROLS = 8
+CURVE_KINDS = ("catmull-rom", "bspline", "polyline")
+
+
+class CurvatureWarning(UserWarning):
+    """The radius of influence exceeds the reference curve's radius of curvature."""
+
+
+# -- falloffs and locators ---------------------------------------------------------------
+
+
+def _falloff(falloff):
+    """``(label, f)``: ``f`` vectorised, validated, zero for ``x >= 1``."""
+    if isinstance(falloff, str):
+        profile = FALLOFFS[check_choice(falloff, "falloff", tuple(FALLOFFS))]
+        label = falloff
+    elif callable(falloff):
+        probe = np.linspace(0.0, 1.0, 33)
+        try:
+            values = np.asarray(falloff(probe.copy()), dtype=np.float64)
+        except Exception as exc:  # noqa: BLE001 - a user function failing is an input problem
+            raise InputError(f"`falloff` failed on an array of x in [0, 1]: {exc}") from None
+        if values.shape != probe.shape or not np.isfinite(values).all():
+            raise InputError(f"`falloff` must return one finite value per x, got {values.shape}")
+        if abs(values[0] - 1.0) > FALLOFF_TOLERANCE or abs(values[-1]) > FALLOFF_TOLERANCE:
+            raise InputError(f"`falloff` must be 1 at 0 and 0 at 1, got f(0) = {values[0]:.6g}, "
+                             f"f(1) = {values[-1]:.6g}")
+        if values.min() < -FALLOFF_TOLERANCE or values.max() > 1 + FALLOFF_TOLERANCE:
+            raise InputError(f"`falloff` must stay in [0, 1] on [0, 1], got values in "
+                             f"[{values.min():.6g}, {values.max():.6g}]")
+        profile = falloff
+        label = [getattr(falloff, "__qualname__", type(falloff).__name__), np.round(values, 12).tolist()]
+    else:
+        raise InputError(f"`falloff` must be one of {', '.join(map(repr, FALLOFFS))} or a callable, "
+                         f"got {type(falloff).__name__}")
+
+    def f(x):
+        inside = x < 1.0
+        out = np.zeros_like(x)
+        out[inside] = np.clip(np.asarray(profile(x[inside]), dtype=np.float64), 0.0, 1.0)
+        return out
+
+    return label, f
+
+
+@dataclass(frozen=True)
+class Locator:
+    """Wire parameters set at one parameter ``t`` of the wire and interpolated between.
+
+    Each value left ``None`` is not set here; between the locators that set
+    it (and the wire's own value at the ends of the wire, as Maya's two
+    implicit end locators do, unless a locator sits there), a value is
+    interpolated C1 by smoothstep weights, ``v = v_j + (v_{j+1} - v_j)
+    (3 a^2 - 2 a^3)`` with ``a`` the fraction of the way from ``t_j`` to
+    ``t_{j+1}``: it never leaves the range of its two neighbours, so a
+    positive radius stays positive (the paper only says "interpolated";
+    smoothstep is our choice).  On closed wires the end value sits at
+    ``t = 0 = 1``.
+
+    Parameters
+    ----------
+    t : float
+        Wire parameter in [0, 1].
+    radius : float, optional
+        Radius of influence ``r`` here (> 0; Maya's locator *percentage*
+        times the dropoff distance).
+    scale : float, optional
+        Radial scale ``s`` here.
+    twist : float, optional
+        Twist ``tau`` here, in radians about the reference tangent (default 0).
+    envelope : float, optional
+        Multiplier of ``F`` here (default 1): 0 switches the wire off locally.
+
+    Examples
+    --------
+    >>> Locator(0.5, radius=2.0, twist=0.3)
+    Locator(t=0.5, radius=2.0, scale=None, twist=0.3, envelope=None)
+    """
+
+    t: float
+    radius: float | None = None
+    scale: float | None = None
+    twist: float | None = None
+    envelope: float | None = None
+
+    def __post_init__(self):
+        t = _finite(self.t, "t")
+        if not 0.0 <= t <= 1.0:
+            raise InputError(f"`t` must lie in [0, 1], got {self.t!r}")
+        object.__setattr__(self, "t", t)
+        if self.radius is not None:
+            object.__setattr__(self, "radius", as_positive(self.radius, "radius"))
+        for name in ("scale", "twist", "envelope"):
+            value = getattr(self, name)
+            if value is not None:
+                object.__setattr__(self, name, _finite(value, name))
+
+
+def _finite(value, name):
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"`{name}` must be a finite number, got {value!r}") from None
+    if not np.isfinite(number):
+        raise InputError(f"`{name}` must be a finite number, got {value!r}")
+    return number
+
+
+def _profile(locators, name, default, closed):
+    """``(knots, values)`` of one locator quantity, or None when no locator sets it."""
+    pairs = sorted((loc.t, getattr(loc, name)) for loc in locators if getattr(loc, name) is not None)
+    if not pairs:
+        return None
+    knots = [t for t, _ in pairs]
+    values = [v for _, v in pairs]
+    if closed and knots[-1] == 1.0:
+        knots, values = [0.0] + knots[:-1], [values[-1]] + values[:-1]
+    if knots[0] > 0.0:
+        knots, values = [0.0] + knots, [default] + values
+    if knots[-1] < 1.0:
+        knots, values = knots + [1.0], values + [values[0] if closed else default]
+    return np.array(knots), np.array(values)
+
+
+def _interpolate(profile, t):
+    """Smoothstep (C1) interpolation of ``(knots, values)`` at ``t`` in [0, 1]."""
+    knots, values = profile
+    j = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, knots.size - 2)
+    a = (t - knots[j]) / (knots[j + 1] - knots[j])
+    return values[j] + (values[j + 1] - values[j]) * (a * a * (3.0 - 2.0 * a))
+
+
+# -- compiled kernels ----------------------------------------------------------------------
+
+
+@nb.njit(cache=True, fastmath=True, boundscheck=False)
+def _rotate(ax, ay, az, angle, vx, vy, vz):  # pragma: no cover - compiled
+    """``v`` rotated by ``angle`` about unit ``a`` (Rodrigues)."""
+    c, s = np.cos(angle), np.sin(angle)
+    d = (ax * vx + ay * vy + az * vz) * (1.0 - c)
+    return (vx * c + (ay * vz - az * vy) * s + ax * d,
+            vy * c + (az * vx - ax * vz) * s + ay * d,
+            vz * c + (ax * vy - ay * vx) * s + az * d)
+
+
+@nb.njit(parallel=True, cache=True, fastmath=True, boundscheck=False)
+def wire_blend(slot, t, offset, tangent, weight, scale, twist, strength, rotation,
+               coef, reference, mode, exponent, num, den, top):  # pragma: no cover - compiled
+    """One wire's displacements ``dP``, accumulated into a running weighted sum.
+
+    Row ``p`` is a bound point (offset ``offset[p] = P - R(p_R)``,
+    unit reference tangent ``tangent[p]``, influence ``weight[p] = F``); its
+    sums live at ``slot[p]``.  ``scale`` and ``twist`` hold one value per row
+    or one for all; ``strength`` multiplies ``s - 1`` and the twist.
+    ``coef`` and ``reference`` are the piece coefficients of ``W`` and
+    ``R``: the translation is ``F (W(p_R) - R(p_R))`` with both evaluated
+    the same way, so it is exactly zero where ``W = R``.  ``mode`` 0 adds
+    ``dP`` to ``num``; 1 weights it by ``|dP|^exponent`` and 2 by
+    ``|F|^exponent``, kept as ``num = sum w dP / e^top``, ``den = sum w /
+    e^top`` with ``top`` the largest log-weight so far, so that large
+    exponents neither overflow nor underflow (a zero weight adds nothing).
+    Slots are distinct within one call, so rows run in parallel without races.
+    """
+    n = t.size
+    varying_scale = scale.size > 1
+    varying_twist = twist.size > 1
+    for blk in prange((n + BLOCK - 1) // BLOCK):
+        for p in range(blk * BLOCK, min(n, (blk + 1) * BLOCK)):
+            ox, oy, oz = offset[p, 0], offset[p, 1], offset[p, 2]
+            f = weight[p]
+            s = scale[p] if varying_scale else scale[0]
+            k = 1.0 + strength * (s - 1.0) * f
+            qx, qy, qz = ox * k, oy * k, oz * k
+            ax, ay, az = tangent[p, 0], tangent[p, 1], tangent[p, 2]
+            tau = (twist[p] if varying_twist else twist[0]) * strength * f
+            if tau != 0.0:
+                qx, qy, qz = _rotate(ax, ay, az, tau, qx, qy, qz)
+            wx, wy, wz, bx, by, bz = _point_and_unit_tangent(coef, t[p])
+            hx, hy, hz, _, _, _ = _point_and_unit_tangent(reference, t[p])
+            if rotation > 0.0:
+                cx, cy, cz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+                sine = np.sqrt(cx * cx + cy * cy + cz * cz)
+                cosine = ax * bx + ay * by + az * bz
+                angle = 0.0
+                if sine > PARALLEL:
+                    cx, cy, cz = cx / sine, cy / sine, cz / sine
+                    angle = np.arctan2(sine, cosine)
+                elif cosine < 0.0:
+                    # Antiparallel: a half turn about the axis perpendicular to t_R and to
+                    # the coordinate axis least aligned with it.
+                    ux, uy, uz = 0.0, 0.0, 0.0
+                    if abs(ax) <= abs(ay) and abs(ax) <= abs(az):
+                        ux = 1.0
+                    elif abs(ay) <= abs(az):
+                        uy = 1.0
+                    else:
+                        uz = 1.0
+                    cx, cy, cz = ay * uz - az * uy, az * ux - ax * uz, ax * uy - ay * ux
+                    length = np.sqrt(cx * cx + cy * cy + cz * cz)
+                    cx, cy, cz = cx / length, cy / length, cz / length
+                    angle = np.pi
+                angle *= rotation * f
+                if angle != 0.0:
+                    qx, qy, qz = _rotate(cx, cy, cz, angle, qx, qy, qz)
+            dx = qx - ox + f * (wx - hx)
+            dy = qy - oy + f * (wy - hy)
+            dz = qz - oz + f * (wz - hz)
+            q = slot[p]
+            if mode == 0:
+                num[q, 0] += dx
+                num[q, 1] += dy
+                num[q, 2] += dz
+                continue
+            if mode == 1:
+                size = np.sqrt(dx * dx + dy * dy + dz * dz)
+            else:
+                size = abs(f)
+            if exponent == 0.0:
+                log_weight = 0.0
+            elif size > 0.0:
+                log_weight = exponent * np.log(size)
+            else:
+                continue
+            if log_weight > top[q]:
+                shrink = np.exp(top[q] - log_weight)
+                num[q, 0] *= shrink
+                num[q, 1] *= shrink
+                num[q, 2] *= shrink
+                den[q] *= shrink
+                top[q] = log_weight
+            w = np.exp(log_weight - top[q])
+            num[q, 0] += w * dx
+            num[q, 1] += w * dy
+            num[q, 2] += w * dz
+            den[q] += w
+
+
+# -- curve helpers -------------------------------------------------------------------------
+
+
+def _check_curve(curve, name):
+    if not isinstance(curve, Curve):
+        raise InputError(f"`{name}` must be a Curve (Polyline, CatmullRom, BSplineCurve), got {type(curve).__name__}")
+    return curve
+
+
+def _curvature_radius(curve, t):
+    """Radius of curvature ``|C'|^3 / |C' x C''|`` at ``t`` (inf where straight)."""
+    first, second = curve.evaluate(t, 1), curve.evaluate(t, 2)
+    cross = np.linalg.norm(np.cross(first, second), axis=1)
+    speed = np.linalg.norm(first, axis=1)
+    with np.errstate(divide="ignore"):
+        return np.where(cross > 0, speed ** 3 / np.where(cross > 0, cross, 1.0), np.inf)
+
+
+def _fit_curve(points, closed, kind, controls, name):
+    """A curve of ``kind`` through a vertex chain thinned to ``controls`` points by arc length."""
+    check_choice(kind, "kind", CURVE_KINDS)
+    ends = np.vstack([points, points[:1]]) if closed else points
+    steps = np.linalg.norm(np.diff(ends, axis=0), axis=1)
+    keep = np.r_[True, steps > 0] if not closed else np.r_[steps[-1:] > 0, steps[:-1] > 0]
+    points = points[keep]
+    ends = np.vstack([points, points[:1]]) if closed else points
+    s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(ends, axis=0), axis=1))]
+    if s[-1] <= 0:
+        raise DegenerateError(f"`{name}`: the vertex path has zero length")
+    if controls is not None:
+        if isinstance(controls, bool) or not isinstance(controls, (int, np.integer)) or controls < 2:
+            raise InputError(f"`controls` must be an integer >= 2, got {controls!r}")
+        count = int(controls)
+        if count < points.shape[0]:
+            at = np.linspace(0.0, s[-1], count + (1 if closed else 0))[: count]
+            points = np.stack([np.interp(at, s, ends[:, k]) for k in range(3)], axis=1)
+    if kind == "catmull-rom":
+        return CatmullRom(points, closed=closed)
+    if kind == "bspline":
+        return BSplineCurve(points, degree=min(3, points.shape[0] - 1), closed=closed)
+    return Polyline(points, closed=closed)
+
+
+def _mesh_edges(mesh):
+    faces = mesh.faces
+    edges = np.sort(np.vstack([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    return np.unique(edges, axis=0, return_counts=True)
+
+
+# -- the deformers ---------------------------------------------------------------------------
+
+
+class _DifferencedJacobian:
+    """`jacobian` and `transform_normals` by central differences of bind + deform."""
+
+    def _extent(self) -> float:
+        raise NotImplementedError
+
+    def jacobian(self, binding: Binding, pose=None) -> np.ndarray:
+        """Jacobian of the deformation at the bound points, by central differences.
+
+        ``J[:, :, j] = (D(P + h e_j) - D(P - h e_j)) / 2h`` with ``D`` the
+        deformation (bind and deform) and ``h`` = `JACOBIAN_STEP` times the
+        references' extent.  The closest parameter ``p_R`` has no closed-form
+        derivative worth its cost, so differences are used; they are
+        accurate to about ``1e-6`` relative where the map is smooth, and
+        meaningless across a jump of ``p_R`` (the medial set of ``R``).
+
+        Parameters
+        ----------
+        binding : Binding
+            From ``self.bind``.
+        pose : optional
+            As for ``deform`` (default ``self.pose``).
+
+        Returns
+        -------
+        (n, 3, 3) float
+            ``J[p, i, j] = dP'_i / dP_j``.
+        """
+        self.deform(binding, pose)            # validates the binding and the pose
+        pose = self.check_pose(self.pose if pose is None else pose)
+        points = binding.points
+        h = JACOBIAN_STEP * self._extent()
+        steps = np.eye(3) * h
+        probe = np.concatenate([points[:, None, :] + steps[None], points[:, None, :] - steps[None]], axis=1)
+        moved = self._deform(self._bind(probe.reshape(-1, 3)), pose).reshape(-1, 6, 3)
+        return np.transpose((moved[:, :3] - moved[:, 3:]) / (2.0 * h), (0, 2, 1))
+
+    def transform_normals(self, binding: Binding, normals, pose=None) -> np.ndarray:
+        """Unit normals of a surface through the bound points after the deformation.
+
+        ``n' = J^-T n / |J^-T n|``, computed as ``sign(det J) cof(J) n`` from
+        `jacobian`.
+
+        Parameters
+        ----------
+        binding : Binding
+            From ``self.bind`` of the surface's points.
+        normals : (n, 3) float
+            Their normals (any non-zero length).
+        pose : optional
+            As for ``deform``.
+
+        Returns
+        -------
+        (n, 3) float
+        """
+        normals = as_array(normals, "normals", shape=(binding.n_points if isinstance(binding, Binding) else None, 3))
+        return _cofactor_normals(self.jacobian(binding, pose), normals)
+
+
+class Wire(_DifferencedJacobian, Deformer):
+    """One wire ``<W, R, r, s, f>`` (Singh & Fiume 1998), usable as a deformer on its own.
+
+    Binding stores, for each point within reach, the closest parameter
+    ``p_R`` on the reference ``R`` (`Curve.closest_within`: the global
+    closest point, ties to the least parameter; past the ends of an open
+    curve ``p_R`` clamps to the end, so the region is capped by half-balls
+    and the offset has a component along the end tangent), the offset ``P -
+    R(p_R)``, the unit tangent of ``R`` and the influence ``F = e(p_R)
+    f(|P - R(p_R)| / r(p_R))`` (``e`` the locators' envelope).  Deformation
+    applies the four steps of the module notes with ``W`` and its tangent
+    evaluated at the bound parameters only.
+
+    Parameters
+    ----------
+    reference : Curve
+        ``R``: a `Polyline`, `CatmullRom` or `BSplineCurve`, open or closed.
+    radius : float
+        ``r`` (the dropoff distance), > 0: points at ``|P - R(p_R)| >= r``
+        are not influenced.  Locators may vary it along the wire.
+    scale : float
+        ``s``, the radial scale about ``R(p_R)``: 1 none, 0 collapses the
+        cross-section onto the wire where ``F = 1``, negative inverts it.
+    rotation : float
+        In [0, 1]: the share of the tangent-alignment angle applied (Maya's
+        *rotation*): 0 translation and scale only, 1 full tangency.
+    falloff : {"smooth", "cubic", "linear"} or callable
+        ``f`` on ``x in [0, 1]``: ``(1 - x^2)^2`` (default; C1, so the
+        deformed space is C1 where ``p_R`` is smooth), ``1 - 3x^2 + 2x^3``
+        (C1) or ``1 - x`` (creases at the wire and at the radius).  A callable
+        maps an array of ``x`` to values in [0, 1] and must be 1 at 0 and 0
+        at 1; it is 0 beyond 1 whatever it returns there.
+    locators : sequence of Locator
+        Radius, scale, twist ``tau`` and envelope set at parameters along
+        the wire and interpolated C1 between them.
+    domain : Curve, optional
+        A domain curve ``D`` (Maya's *holder*).  With ``p_D`` the closest
+        parameter of ``P`` on ``D``, on ``D``'s side of the wire
+        (``(P - R(p_R)) . (D(p_D) - R(p_R)) > 0``) the influence is
+        ``f(|P - R(p_R)| / |R(p_R) - D(p_D)|)``: the region is the band
+        between ``R`` and ``D``, and nothing on or beyond ``D`` moves.
+    other_side : {"radius", "none"}
+        With a domain curve, points on the other side of the wire use the
+        radius (``"radius"``, default) or are not influenced (``"none"``).
+        Which of the two the paper means is not verified.
+
+    Warns
+    -----
+    CurvatureWarning
+        When ``r(t)`` exceeds ``R``'s radius of curvature somewhere (curves
+        of degree >= 2): there the closest point jumps on the concave side and
+        the deformed space can tear.  A `Polyline`'s curvature sits at its
+        vertices, where ``p_R`` jumps on the inner side of every bend at any
+        radius; no warning is given for it.
+
+    Notes
+    -----
+    The pose is the deformed wire ``W``: a curve of the same type, options
+    and number of control points as ``reference`` (so the same
+    parameterisation; anything else is an `InputError`), or its ``(m, 3)``
+    control points, or a dict ``{"curve": W, "strength": g}``.  ``g``
+    (default 1) is the share of the wire's own radial scale and twist
+    applied (``s - 1`` and ``tau`` are multiplied by ``g``): those act even
+    when ``W = R`` (the lecture's "varying s" figure), so ``rest`` is ``R``
+    with ``g = 0``, and ``deform(bind(P), rest)`` returns ``P`` for every
+    ``r``, ``s``, locator and domain curve.  ``self.pose`` (used when no
+    pose is given) is ``R`` with ``g = 1``.
+
+    The twist is measured about the *reference* tangent before the
+    alignment rotation (the paper does not fix its place).  The alignment is
+    the smallest rotation taking ``t_R`` to ``t_W`` (axis ``t_R x t_W``,
+    positive angle); antiparallel tangents turn by ``pi`` about the axis
+    perpendicular to ``t_R`` and to the coordinate axis least aligned with
+    it.  A rigid motion of ``W`` is therefore reproduced at ``F = 1`` only up
+    to a turn about the tangent, as in the paper; twist comes from locators.
+    ``W`` stretching along itself reaches points only through the
+    translation.
+
+    References
+    ----------
+    .. [1] K. Singh, E. Fiume, "Wires: a geometric deformation technique",
+       SIGGRAPH '98, 405-414, 1998.
+
+    Examples
+    --------
+    >>> import numpy as np, lattices
+    >>> R = lattices.Polyline([[0, 0, 0], [1, 0, 0], [2, 0, 0]])
+    >>> wire = lattices.Wire(R, radius=0.5)
+    >>> points = np.array([[1.0, 0.0, 0.0], [1.0, 0.25, 0.0], [1.0, 2.0, 0.0]])
+    >>> W = R.control_points + [0.0, 0.0, 1.0]               # lift the wire
+    >>> wire.deform(wire.bind(points), W).round(4).tolist()
+    [[1.0, 0.0, 1.0], [1.0, 0.25, 0.5625], [1.0, 2.0, 0.0]]
+    """
+
+    def __init__(self, reference, radius, scale=1.0, rotation=1.0, falloff="smooth", locators=(),
+                 domain=None, other_side: str = "radius"):
+        self.reference = _check_curve(reference, "reference")
+        self.radius = as_positive(radius, "radius")
+        self.scale = _finite(scale, "scale")
+        self.rotation = _finite(rotation, "rotation")
+        if not 0.0 <= self.rotation <= 1.0:
+            raise InputError(f"`rotation` must lie in [0, 1], got {rotation!r}")
+        self._falloff_label, self._falloff = _falloff(falloff)
+        self.falloff = falloff
+        if isinstance(locators, Locator) or not isinstance(locators, Sequence):
+            raise InputError(f"`locators` must be a sequence of Locator, got {type(locators).__name__}")
+        for i, loc in enumerate(locators):
+            if not isinstance(loc, Locator):
+                raise InputError(f"`locators[{i}]` must be a Locator, got {type(loc).__name__}")
+        ts = sorted(loc.t for loc in locators)
+        if len(set(ts)) < len(ts) or (self.reference.closed and 0.0 in ts and 1.0 in ts):
+            raise InputError(f"`locators` must sit at distinct parameters, got t = {ts}")
+        self.locators = tuple(locators)
+        self.domain = None if domain is None else _check_curve(domain, "domain")
+        self.other_side = check_choice(other_side, "other_side", OTHER_SIDES)
+        closed = self.reference.closed
+        self._profiles = {name: _profile(self.locators, name, default, closed)
+                          for name, default in (("radius", self.radius), ("scale", self.scale),
+                                                ("twist", 0.0), ("envelope", 1.0))}
+        radius_profile = self._profiles["radius"]
+        self.max_radius = self.radius if radius_profile is None else float(radius_profile[1].max())
+        self._rest = {"curve": self.reference.control_points, "strength": 0.0}
+        self._warn_curvature()
+        self._seal()
+
+    # -- pose and identity --------------------------------------------------------------
+    @property
+    def rest(self) -> dict:
+        """``{"curve": R's control points (m, 3), "strength": 0.0}``: deforms nothing."""
+        return {"curve": self._rest["curve"], "strength": 0.0}
+
+    @property
+    def pose(self) -> dict:
+        """``R`` with the wire's scale and twist in full: ``{"curve": ..., "strength": 1.0}``."""
+        return {"curve": self._rest["curve"], "strength": 1.0}
+
+    @property
+    def control_edges(self) -> np.ndarray:
+        """``(E, 2)`` consecutive control points of ``R`` (for drawing its control polygon)."""
+        m = self.reference.control_points.shape[0]
+        first = np.arange(m if self.reference.closed else m - 1)
+        return np.c_[first, (first + 1) % m]
+
+    def _identity(self):
+        return {"reference": self.reference._identity(), "radius": self.radius, "scale": self.scale,
+                "rotation": self.rotation, "falloff": self._falloff_label,
+                "locators": [[loc.t, loc.radius, loc.scale, loc.twist, loc.envelope] for loc in self.locators],
+                "domain": None if self.domain is None else self.domain._identity(), "other_side": self.other_side}
+
+    def _extent(self) -> float:
+        return float(np.ptp(self.reference._dense, axis=0).max())
+
+    def check_pose(self, pose, name: str = "pose"):
+        """Validate a pose: ``{"curve": Curve, "strength": float}`` with the curve built."""
+        strength = 1.0
+        if isinstance(pose, Mapping):
+            unknown = sorted(set(pose) - {"curve", "strength"})
+            if unknown or "curve" not in pose:
+                raise InputError(f"`{name}` must be a curve, (m, 3) control points or a dict with 'curve' and "
+                                 f"optional 'strength'; got keys {sorted(pose)}")
+            strength = _finite(pose.get("strength", 1.0), f"{name}['strength']")
+            pose = pose["curve"]
+        reference = self.reference
+        if isinstance(pose, Curve):
+            same = (type(pose) is type(reference) and pose.closed == reference.closed
+                    and pose.degree == reference.degree
+                    and pose.control_points.shape == reference.control_points.shape)
+            if not same:
+                raise InputError(f"`{name}` must be a curve parameterised like the reference, a "
+                                 f"{type(reference).__name__} of {reference.control_points.shape[0]} points "
+                                 f"(closed={reference.closed}, degree {reference.degree}); got {pose!r} "
+                                 f"(degree {pose.degree})")
+            curve = pose
+        else:
+            controls = as_array(pose, name)
+            if controls.shape != reference.control_points.shape:
+                raise InputError(f"`{name}` must be {reference.control_points.shape[0]} control points of shape "
+                                 f"{reference.control_points.shape} (the reference's parameterisation), "
+                                 f"got shape {controls.shape}")
+            if np.array_equal(controls, reference.control_points):
+                curve = reference
+            else:
+                try:
+                    curve = reference.with_control_points(controls)
+                except DegenerateError as exc:
+                    raise DegenerateError(f"`{name}`: the deformed wire is degenerate: {exc}") from None
+        return {"curve": curve, "strength": strength}
+
+    # -- binding ------------------------------------------------------------------------
+    def _warn_curvature(self):
+        reference = self.reference
+        if reference.degree < 2:
+            return
+        count = reference.n_pieces * CURVATURE_SAMPLES
+        t = np.arange(count + (0 if reference.closed else 1)) / count
+        bending = _curvature_radius(reference, t)
+        radius = self._values("radius", t)
+        over = radius > bending
+        if over.any():
+            worst = int(np.argmin(bending))
+            warnings.warn(f"`radius` (up to {radius.max():.4g}) exceeds the reference curve's radius of curvature "
+                          f"(min {bending[worst]:.4g} at t = {t[worst]:.4g}): the closest point jumps there and the "
+                          f"deformed space can tear", CurvatureWarning, stacklevel=3)
+
+    def _values(self, name, t):
+        profile = self._profiles[name]
+        if profile is None:
+            default = {"radius": self.radius, "scale": self.scale, "twist": 0.0, "envelope": 1.0}[name]
+            return np.full(t.shape, default)
+        return _interpolate(profile, t)
+
+    def _domain_reach(self) -> float:
+        """A bound on ``|R(p_R) - D(p_D)|``: the farthest pair of points of the two curves' boxes."""
+        boxes = []
+        for curve in (self.reference, self.domain):
+            slack = float(curve.chord_deviation.max()) if curve.degree > 1 else 0.0
+            dense = curve._dense
+            boxes.append((dense.min(axis=0) - slack, dense.max(axis=0) + slack))
+        (lo0, hi0), (lo1, hi1) = boxes
+        return float(np.linalg.norm(np.maximum(np.abs(hi1 - lo0), np.abs(hi0 - lo1))))
+
+    def _bind_arrays(self, points) -> dict:
+        """Per-point arrays of the bound points (``index`` into ``points``)."""
+        reference = self.reference
+        reach = self.max_radius if self.domain is None else max(self.max_radius, self._domain_reach())
+        index, t, foot, distance = reference.closest_within(points, reach)
+        x = distance / self._values("radius", t)
+        if self.domain is not None and index.size:
+            _, held, _ = self.domain.closest(points[index])
+            gap = held - foot
+            width = np.linalg.norm(gap, axis=1)
+            side = (np.einsum("ij,ij->i", points[index] - foot, gap) > 0) & (width > 0)
+            if self.other_side == "none":
+                x = np.where(side, 0.0, np.inf)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                x = np.where(side, distance / np.where(side, width, 1.0), x)
+        weight = self._falloff(x)
+        if self._profiles["envelope"] is not None:
+            weight = weight * self._values("envelope", t)
+        keep = weight != 0
+        index, t, foot, weight = index[keep], t[keep], foot[keep], weight[keep]
+        arrays = {"index": index, "t": t, "offset": points[index] - foot,
+                  "tangent": reference.unit_tangent(t), "weight": weight}
+        for name in ("scale", "twist"):
+            arrays[name] = self._values(name, t) if self._profiles[name] is not None else \
+                np.array([self.scale if name == "scale" else 0.0])
+        return arrays
+
+    def _bind(self, points):
+        arrays = self._bind_arrays(points)
+        inside = np.zeros(points.shape[0], dtype=bool)
+        inside[arrays["index"]] = True
+        return self._binding(points, inside, arrays=arrays)
+
+    # -- deformation --------------------------------------------------------------------
+    def _accumulate(self, arrays, slot, pose, mode, exponent, num, den, top):
+        """Add this wire's displacements of the bound rows into the blend sums (see `wire_blend`)."""
+        t = arrays["t"]
+        with serial_below(-(-t.size // BLOCK), SERIAL_BLOCKS):
+            wire_blend(slot, t, arrays["offset"], arrays["tangent"], arrays["weight"],
+                       arrays["scale"], arrays["twist"], float(pose["strength"]), self.rotation,
+                       pose["curve"]._coef, self.reference._coef, mode, float(exponent), num, den, top)
+
+    def _deform(self, binding, pose):
+        out = binding.points.copy()
+        arrays = dict(binding.arrays)
+        index = arrays["index"]
+        moved = np.zeros((index.size, 3))
+        unused = np.empty(0)
+        self._accumulate(arrays, np.arange(index.size), pose, 0, 0.0, moved, unused, unused)
+        out[index] += moved
+        return out
+
+    # -- construction from geometry -------------------------------------------------------------
+    @classmethod
+    def along_path(cls, mesh, vertex_ids, radius, kind: str = "catmull-rom", controls: int | None = PATH_CONTROLS,
+                   **options) -> "Wire":
+        """A wire through a path of mesh vertices.
+
+        Consecutive ``vertex_ids`` are joined by the shortest path along the
+        mesh's edges (Dijkstra over edge lengths), so two ids give the
+        shortest edge path between them.  The chain is thinned to
+        ``controls`` points evenly spaced by arc length (``None`` keeps every
+        vertex) and a curve of ``kind`` is put through them (``"bspline"``
+        uses them as control points).
+
+        Parameters
+        ----------
+        mesh : Mesh, (vertices, faces) or pyvista mesh
+        vertex_ids : sequence of int
+            At least two vertex indices.
+        radius : float
+            The wire's radius of influence.
+        kind : {"catmull-rom", "bspline", "polyline"}
+        controls : int or None
+            Points of the fitted curve (default 8).
+        **options
+            Passed to `Wire` (``scale``, ``falloff`` ...).
+
+        Examples
+        --------
+        >>> import lattices
+        >>> mesh = lattices.data.load("bunny_coarse")
+        >>> wire = lattices.Wire.along_path(mesh, [852, 384], radius=0.02)
+        >>> wire.reference.control_points.shape
+        (8, 3)
+        """
+        import scipy.sparse as sp
+        from scipy.sparse.csgraph import dijkstra
+
+        from ..geometry.mesh import Mesh
+
+        mesh = Mesh.coerce(mesh)
+        ids = as_array(vertex_ids, "vertex_ids", dtype=np.int64).reshape(-1)
+        if ids.size < 2 or ids.min() < 0 or ids.max() >= mesh.n_vertices:
+            raise InputError(f"`vertex_ids` must be at least two indices of the {mesh.n_vertices} vertices, "
+                             f"got {ids.tolist()[:10]}")
+        edges, _ = _mesh_edges(mesh)
+        lengths = np.linalg.norm(mesh.vertices[edges[:, 0]] - mesh.vertices[edges[:, 1]], axis=1)
+        graph = sp.coo_matrix((lengths, (edges[:, 0], edges[:, 1])), shape=(mesh.n_vertices,) * 2).tocsr()
+        chain = [int(ids[0])]
+        for start, stop in zip(ids[:-1], ids[1:]):
+            _, previous = dijkstra(graph, directed=False, indices=int(start), return_predecessors=True)
+            if stop != start and previous[stop] < 0:
+                raise InputError(f"`vertex_ids`: vertices {int(start)} and {int(stop)} are not connected by mesh edges")
+            step, node = [], int(stop)
+            while node != start:
+                step.append(node)
+                node = int(previous[node])
+            chain += step[::-1]
+        return cls(_fit_curve(mesh.vertices[chain], False, kind, controls, "vertex_ids"), radius, **options)
+
+    @classmethod
+    def from_boundary(cls, mesh, radius, loop: int | None = None, kind: str = "catmull-rom",
+                      controls: int | None = PATH_CONTROLS, **options) -> "Wire":
+        """A closed wire along a boundary loop of a mesh.
+
+        Boundary edges are those of one triangle only; they are chained into
+        loops (each boundary vertex must have exactly two boundary edges).
+
+        Parameters
+        ----------
+        mesh : Mesh, (vertices, faces) or pyvista mesh
+        radius : float
+        loop : int, optional
+            Which loop, ordered by decreasing length; default the longest.
+        kind, controls, **options
+            As in `along_path`.
+        """
+        from ..geometry.mesh import Mesh
+
+        mesh = Mesh.coerce(mesh)
+        edges, counts = _mesh_edges(mesh)
+        border = edges[counts == 1]
+        if border.size == 0:
+            raise InputError("`mesh` has no boundary (every edge is shared by two triangles)")
+        neighbours: dict[int, list[int]] = {}
+        for a, b in border.tolist():
+            neighbours.setdefault(a, []).append(b)
+            neighbours.setdefault(b, []).append(a)
+        bad = [v for v, near in neighbours.items() if len(near) != 2]
+        if bad:
+            raise InputError(f"`mesh`: boundary vertex {bad[0]} has {len(neighbours[bad[0]])} boundary edges "
+                             f"(a non-manifold boundary); pass a mesh whose boundaries are simple loops")
+        loops, seen = [], set()
+        for start in sorted(neighbours):
+            if start in seen:
+                continue
+            chain, previous, node = [start], -1, start
+            seen.add(start)
+            while True:
+                a, b = neighbours[node]
+                nxt = b if a == previous else a
+                if nxt == start:
+                    break
+                chain.append(nxt)
+                seen.add(nxt)
+                previous, node = node, nxt
+            loops.append(chain)
+        size = [float(np.linalg.norm(np.diff(mesh.vertices[c + c[:1]], axis=0), axis=1).sum()) for c in loops]
+        order = np.argsort(size, kind="stable")[::-1]
+        which = 0 if loop is None else loop
+        if isinstance(which, bool) or not isinstance(which, (int, np.integer)) or not 0 <= which < len(loops):
+            raise InputError(f"`loop` must be an integer in [0, {len(loops)}), got {loop!r}")
+        chain = loops[int(order[which])]
+        if len(chain) < 3:
+            raise DegenerateError(f"`mesh`: boundary loop {which} has only {len(chain)} vertices")
+        return cls(_fit_curve(mesh.vertices[chain], True, kind, controls, "mesh"), radius, **options)
+
+
+class WireDeformer(_DifferencedJacobian, Deformer):
+    """Several wires bound once and blended (Singh & Fiume 1998, section on multiple wires).
+
+    With ``dP_i`` the displacement of ``P`` by wire ``i`` alone (`Wire`),
+    over the wires that influence ``P`` (``F_i != 0``)::
+
+        "magnitude":  P' = P + sum |dP_i|^m dP_i / sum |dP_i|^m
+        "local":      P' = P + sum F_i^k  dP_i / sum F_i^k
+        "additive":   P' = P + sum dP_i
+
+    ``m = exponent`` (Maya's *tension*): 0 averages the influencing wires'
+    displacements (an unmoved wire near ``P`` counts, with ``dP = 0``),
+    large ``m`` tends to the largest, and two crossing wires moved by the
+    same ``d`` move their crossing by ``d``, not ``2d``.  ``k = exponent``
+    for ``"local"`` (the *local influence*): large ``k`` makes each point
+    follow its nearest wire, and an unmoved wire then holds what is near it.
+    ``"additive"`` is Maya's *crossing effect* 1.  Where every weight is
+    zero (every ``dP_i = 0`` with ``m > 0``) the point stays.
+
+    Parameters
+    ----------
+    wires : sequence of Wire
+    blend : {"magnitude", "local", "additive"}
+    exponent : float
+        ``m`` or ``k``, >= 0 (weights are kept in log form, so large values
+        neither overflow nor underflow).
+
+    Notes
+    -----
+    The pose is one pose per wire, in order (each as `Wire` accepts: a
+    curve parameterised like its reference, its control points, or a dict
+    with ``"curve"`` and ``"strength"``); ``rest`` is every wire's rest.
+
+    References
+    ----------
+    .. [1] K. Singh, E. Fiume, "Wires: a geometric deformation technique",
+       SIGGRAPH '98, 405-414, 1998.
+
+    Examples
+    --------
+    >>> import numpy as np, lattices
+    >>> a = lattices.Wire(lattices.Polyline([[-1, 0, 0], [1, 0, 0]]), radius=1.0)
+    >>> b = lattices.Wire(lattices.Polyline([[0, -1, 0], [0, 1, 0]]), radius=1.0)
+    >>> d = lattices.WireDeformer([a, b], blend="magnitude", exponent=1.0)
+    >>> lift = [0.0, 0.0, 0.5]
+    >>> pose = [a.reference.control_points + lift, b.reference.control_points + lift]
+    >>> d.deform(d.bind([[0.0, 0.0, 0.0]]), pose).tolist()     # the crossing moves once
+    [[0.0, 0.0, 0.5]]
+    """
+
+    def __init__(self, wires, blend: str = "magnitude", exponent=1.0):
+        if isinstance(wires, Wire) or not isinstance(wires, Sequence) or not len(wires):
+            raise InputError(f"`wires` must be a non-empty sequence of Wire, got {type(wires).__name__}")
+        for i, wire in enumerate(wires):
+            if not isinstance(wire, Wire):
+                raise InputError(f"`wires[{i}]` must be a Wire, got {type(wire).__name__}")
+        self.wires = tuple(wires)
+        self.blend = check_choice(blend, "blend", BLENDS)
+        self.exponent = as_positive(exponent, "exponent", allow_zero=True)
+        self._seal()
+
+    @property
+    def rest(self) -> tuple:
+        """Every wire's rest pose, in order."""
+        return tuple(wire.rest for wire in self.wires)
+
+    @property
+    def pose(self) -> tuple:
+        """Every wire's default pose (its reference with its scale and twist), in order."""
+        return tuple(wire.pose for wire in self.wires)
+
+    def _identity(self):
+        return {"wires": [wire._identity() for wire in self.wires], "blend": self.blend, "exponent": self.exponent}
+
+    def _extent(self) -> float:
+        return max(wire._extent() for wire in self.wires)
+
+    def check_pose(self, pose):
+        """One validated pose per wire."""
+        if isinstance(pose, (Mapping, Curve, np.ndarray)) or not isinstance(pose, Sequence) \
+                or len(pose) != len(self.wires):
+            raise InputError(f"`pose` must be a sequence of {len(self.wires)} wire poses (one per wire), "
+                             f"got {type(pose).__name__}"
+                             + (f" of length {len(pose)}" if isinstance(pose, Sequence) else ""))
+        return tuple(wire.check_pose(p, f"pose[{i}]") for i, (wire, p) in enumerate(zip(self.wires, pose)))
+
+    def _bind(self, points):
+        parts = [wire._bind_arrays(points) for wire in self.wires]
+        inside = np.zeros(points.shape[0], dtype=bool)
+        for arrays in parts:
+            inside[arrays["index"]] = True
+        rows = np.flatnonzero(inside)
+        arrays = {"rows": rows}
+        for i, part in enumerate(parts):
+            arrays.update({f"{i}.{key}": value for key, value in part.items()})
+            arrays[f"{i}.slot"] = np.searchsorted(rows, part["index"])
+        return self._binding(points, inside, arrays=arrays, meta={"wires": len(self.wires)})
+
+    def _deform(self, binding, pose):
+        rows = binding.rows
+        num = np.zeros((rows.size, 3))
+        den = np.zeros(rows.size)
+        top = np.full(rows.size, _NO_WEIGHT)
+        mode = _BLEND_MODES[self.blend]
+        for i, (wire, wire_pose) in enumerate(zip(self.wires, pose)):
+            arrays = {key.split(".", 1)[1]: value for key, value in binding.arrays.items() if key.startswith(f"{i}.")}
+            wire._accumulate(arrays, arrays["slot"], wire_pose, mode, self.exponent, num, den, top)
+        out = binding.points.copy()
+        if mode == 0:
+            out[rows] += num
+        else:
+            moved = den > 0
+            out[rows[moved]] += num[moved] / den[moved, None]
+        return out
