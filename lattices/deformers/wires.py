@@ -218,7 +218,11 @@ def _rotate(ax, ay, az, angle, vx, vy, vz):  # pragma: no cover - compiled
             vz * c + (ax * vy - ay * vx) * s + az * d)
 
 
-@nb.njit(parallel=True, cache=True, fastmath=True, boundscheck=False)
+#: fastmath without the no-NaN / no-inf assumptions: `wire_blend` tests for a zero tangent.
+_FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
+
+
+@nb.njit(parallel=True, cache=True, fastmath=_FAST, boundscheck=False)
 def wire_blend(slot, t, offset, tangent, weight, scale, twist, strength, rotation,
                coef, reference, mode, exponent, num, den, top):  # pragma: no cover - compiled
     """One wire's displacements ``dP``, accumulated into a running weighted sum.
@@ -234,6 +238,7 @@ def wire_blend(slot, t, offset, tangent, weight, scale, twist, strength, rotatio
     ``|F|^exponent``, kept as ``num = sum w dP / e^top``, ``den = sum w /
     e^top`` with ``top`` the largest log-weight so far, so that large
     exponents neither overflow nor underflow (a zero weight adds nothing).
+    Where ``W' = 0`` (a cusp of the deformed wire) the rotation is skipped.
     Slots are distinct within one call, so rows run in parallel without races.
     """
     n = t.size
@@ -252,7 +257,7 @@ def wire_blend(slot, t, offset, tangent, weight, scale, twist, strength, rotatio
                 qx, qy, qz = _rotate(ax, ay, az, tau, qx, qy, qz)
             wx, wy, wz, bx, by, bz = _point_and_unit_tangent(coef, t[p])
             hx, hy, hz, _, _, _ = _point_and_unit_tangent(reference, t[p])
-            if rotation > 0.0:
+            if rotation > 0.0 and bx * bx + by * by + bz * bz > 0.5:      # else W' = 0 here: no rotation
                 cx, cy, cz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
                 sine = np.sqrt(cx * cx + cy * cy + cz * cz)
                 cosine = ax * bx + ay * by + az * bz
@@ -310,6 +315,23 @@ def wire_blend(slot, t, offset, tangent, weight, scale, twist, strength, rotatio
             den[q] += w
 
 
+@nb.njit(parallel=True, cache=True, fastmath=True, boundscheck=False)
+def add_blend(rows, num, den, normalise, out):  # pragma: no cover - compiled
+    """``out[rows[q]] += num[q] / den[q]`` (``num[q]`` alone unless ``normalise``; nothing where ``den[q] = 0``)."""
+    n = rows.size
+    for blk in prange((n + BLOCK - 1) // BLOCK):
+        for q in range(blk * BLOCK, min(n, (blk + 1) * BLOCK)):
+            scale = 1.0
+            if normalise:
+                if not den[q] > 0.0:
+                    continue
+                scale = 1.0 / den[q]
+            r = rows[q]
+            out[r, 0] += num[q, 0] * scale
+            out[r, 1] += num[q, 1] * scale
+            out[r, 2] += num[q, 2] * scale
+
+
 # -- curve helpers -------------------------------------------------------------------------
 
 
@@ -360,6 +382,14 @@ def _mesh_edges(mesh):
 
 
 # -- the deformers ---------------------------------------------------------------------------
+
+
+def _add_rows(points, rows, num, den, normalise):
+    """A copy of ``points`` with the blended displacements added to ``rows`` (see `add_blend`)."""
+    out = points.copy()
+    with serial_below(-(-rows.size // BLOCK), SERIAL_BLOCKS):
+        add_blend(rows, num, den, normalise, out)
+    return out
 
 
 class _DifferencedJacobian:
@@ -498,7 +528,9 @@ class Wire(_DifferencedJacobian, Deformer):
     it.  A rigid motion of ``W`` is therefore reproduced at ``F = 1`` only up
     to a turn about the tangent, as in the paper; twist comes from locators.
     ``W`` stretching along itself reaches points only through the
-    translation.
+    translation.  A deformed wire with coincident consecutive control
+    points is refused (`DegenerateError`); at a cusp of ``W`` (``W' = 0``)
+    the rotation step is skipped.
 
     References
     ----------
@@ -575,7 +607,7 @@ class Wire(_DifferencedJacobian, Deformer):
         return float(np.ptp(self.reference._dense, axis=0).max())
 
     def check_pose(self, pose, name: str = "pose"):
-        """Validate a pose: ``{"curve": Curve, "strength": float}`` with the curve built."""
+        """Validate a pose: ``{"coefficients": W's piece coefficients, "strength": float}``."""
         strength = 1.0
         if isinstance(pose, Mapping):
             unknown = sorted(set(pose) - {"curve", "strength"})
@@ -594,7 +626,7 @@ class Wire(_DifferencedJacobian, Deformer):
                                  f"{type(reference).__name__} of {reference.control_points.shape[0]} points "
                                  f"(closed={reference.closed}, degree {reference.degree}); got {pose!r} "
                                  f"(degree {pose.degree})")
-            curve = pose
+            coefficients = pose._coef
         else:
             controls = as_array(pose, name)
             if controls.shape != reference.control_points.shape:
@@ -602,13 +634,13 @@ class Wire(_DifferencedJacobian, Deformer):
                                  f"{reference.control_points.shape} (the reference's parameterisation), "
                                  f"got shape {controls.shape}")
             if np.array_equal(controls, reference.control_points):
-                curve = reference
+                coefficients = reference._coef
             else:
                 try:
-                    curve = reference.with_control_points(controls)
+                    coefficients = reference.coefficients_for(controls, name)
                 except DegenerateError as exc:
                     raise DegenerateError(f"`{name}`: the deformed wire is degenerate: {exc}") from None
-        return {"curve": curve, "strength": strength}
+        return {"coefficients": coefficients, "strength": strength}
 
     # -- binding ------------------------------------------------------------------------
     def _warn_curvature(self):
@@ -683,17 +715,15 @@ class Wire(_DifferencedJacobian, Deformer):
         with serial_below(-(-t.size // BLOCK), SERIAL_BLOCKS):
             wire_blend(slot, t, arrays["offset"], arrays["tangent"], arrays["weight"],
                        arrays["scale"], arrays["twist"], float(pose["strength"]), self.rotation,
-                       pose["curve"]._coef, self.reference._coef, mode, float(exponent), num, den, top)
+                       pose["coefficients"], self.reference._coef, mode, float(exponent), num, den, top)
 
     def _deform(self, binding, pose):
-        out = binding.points.copy()
         arrays = dict(binding.arrays)
         index = arrays["index"]
         moved = np.zeros((index.size, 3))
         unused = np.empty(0)
         self._accumulate(arrays, np.arange(index.size), pose, 0, 0.0, moved, unused, unused)
-        out[index] += moved
-        return out
+        return _add_rows(binding.points, index, moved, unused, False)
 
     # -- construction from geometry -------------------------------------------------------------
     @classmethod
@@ -919,10 +949,4 @@ class WireDeformer(_DifferencedJacobian, Deformer):
         for i, (wire, wire_pose) in enumerate(zip(self.wires, pose)):
             arrays = {key.split(".", 1)[1]: value for key, value in binding.arrays.items() if key.startswith(f"{i}.")}
             wire._accumulate(arrays, arrays["slot"], wire_pose, mode, self.exponent, num, den, top)
-        out = binding.points.copy()
-        if mode == 0:
-            out[rows] += num
-        else:
-            moved = den > 0
-            out[rows[moved]] += num[moved] / den[moved, None]
-        return out
+        return _add_rows(binding.points, rows, num, den, mode != 0)

@@ -31,7 +31,9 @@ from __future__ import annotations
 
 import abc
 
+import numba as nb
 import numpy as np
+from numba import prange
 
 from ..core import read_only
 from ..errors import DegenerateError, InputError, as_array, as_points
@@ -60,8 +62,26 @@ DEVIATION_SAFETY = 1e-6
 LEAF_CHORDS = 4
 #: Samples per curve piece on which rotation-minimising frames are transported.
 FRAME_SAMPLES = 16
+#: Grid cells per culling band of `Curve.closest_within` (finer: tighter cull, bigger grid).
+GRID_CELLS_PER_BAND = 6
+#: Most cells of a `Curve.closest_within` culling grid (coarser cells beyond).
+GRID_MAX_CELLS = 1 << 22
 #: Gauss-Legendre nodes per sample interval for arc length.
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(5)
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def _lookup_cells(points, low, inverse_cell, shape, occupied, out):  # pragma: no cover - compiled
+    """``out[p]``: the grid cell of ``points[p]`` is marked in ``occupied`` (False off the grid)."""
+    n = points.shape[0]
+    for p in prange(n):
+        i = np.floor((points[p, 0] - low[0]) * inverse_cell)
+        j = np.floor((points[p, 1] - low[1]) * inverse_cell)
+        k = np.floor((points[p, 2] - low[2]) * inverse_cell)
+        if i < 0 or j < 0 or k < 0 or i >= shape[0] or j >= shape[1] or k >= shape[2]:
+            out[p] = False
+        else:
+            out[p] = occupied[(int(i) * shape[1] + int(j)) * shape[2] + int(k)]
 
 
 def _horner(coef, u, order=0):
@@ -146,6 +166,7 @@ class Curve(abc.ABC):
                                   f"t = {self._dense_t[bad]:.6g}; move coincident control points apart")
         self._frames = None
         self._candidates = None
+        self._grids = {}
 
     # -- parameters --------------------------------------------------------------
     def _parameters(self, t, name="t"):
@@ -313,10 +334,12 @@ class Curve(abc.ABC):
     def closest_within(self, points, reach: float):
         """`closest` for the points that can lie within ``reach`` of the curve only.
 
-        The libigl pass of `closest` runs on every point; a point whose
-        distance to the search polyline is at least ``reach`` plus the
-        largest `chord_deviation` is farther than ``reach`` from the curve
-        and is dropped before the Newton passes.  What is kept may still lie
+        A grid of cells marked around the search polyline drops most far
+        points first (`_near_cells`, conservative); the libigl pass of
+        `closest` runs on the rest, and a point whose distance to the search
+        polyline is at least ``reach`` plus the largest `chord_deviation` is
+        farther than ``reach`` from the curve and is dropped before the
+        Newton passes.  What is kept may still lie
         a little beyond ``reach``: compare ``distances`` with it.  Unlike
         `closest`, the candidate search runs on a `Polyline` too, so that
         points equally close to several parts of the curve (squared
@@ -346,11 +369,58 @@ class Curve(abc.ABC):
         ([0], [0.5], [1.0])
         """
         points = as_points(points, "points")
-        squared, t, foot, edge = self._search_closest(points)
         deviation = float(self.chord_deviation.max()) if self.degree > 1 else 0.0
         cull = float(reach) + deviation + 1e-9 * self.length
-        index = np.flatnonzero(squared < cull * cull)
-        return (index, *self._refine_closest(points[index], t[index], edge[index]))
+        near = np.flatnonzero(self._near_cells(cull, points))
+        squared, t, foot, edge = self._search_closest(points[near])
+        keep = squared < cull * cull
+        index = near[keep]
+        return (index, *self._refine_closest(points[index], t[keep], edge[keep]))
+
+    def _near_cells(self, band, points):
+        """Which ``points`` lie in grid cells that come within ``band`` of the search polyline.
+
+        A conservative pre-cull for `closest_within` (no point within
+        ``band`` of the polyline is dropped): cells of about ``band /
+        GRID_CELLS_PER_BAND`` are marked around samples of the chords
+        (spaced at most one cell apart) wherever a cell box can come within
+        ``band + cell / 2`` of the sample's cell box, so a point's cell is
+        one integer lookup.
+        """
+        grid = self._grids.get(band)
+        if grid is None:
+            grid = self._grids[band] = self._cell_grid(band)
+        low, cell, shape, occupied = grid
+        out = np.empty(points.shape[0], dtype=bool)
+        _lookup_cells(np.ascontiguousarray(points), low, 1.0 / cell, shape, occupied, out)
+        return out
+
+    def _cell_grid(self, band):
+        chords = self._search[self._edges]
+        cell = band / GRID_CELLS_PER_BAND
+        low = chords.reshape(-1, 3).min(axis=0) - band - cell
+        high = chords.reshape(-1, 3).max(axis=0) + band + cell
+        cells = float(np.prod(np.ceil((high - low) / cell)))
+        if cells > GRID_MAX_CELLS:
+            cell *= (cells / GRID_MAX_CELLS) ** (1.0 / 3.0)
+        shape = np.ceil((high - low) / cell).astype(np.int64) + 1
+        length = np.linalg.norm(chords[:, 1] - chords[:, 0], axis=1)
+        count = np.ceil(length / cell).astype(np.int64) + 1
+        chord = np.repeat(np.arange(chords.shape[0]), count)
+        fraction = (np.arange(chord.size) - np.repeat(np.cumsum(count) - count, count)) / np.repeat(count - 1, count)
+        samples = chords[chord, 0] + fraction[:, None] * (chords[chord, 1] - chords[chord, 0])
+        seeds = np.unique(np.floor((samples - low) / cell).astype(np.int64), axis=0)
+        # Cell offsets whose boxes come within band + cell / 2 of the seed cell's box.
+        k = int(np.ceil((band + 0.5 * cell) / cell)) + 1
+        axis = np.arange(-k, k + 1)
+        offsets = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), axis=-1).reshape(-1, 3)
+        gap = np.maximum(np.abs(offsets) - 1, 0) * cell
+        offsets = offsets[np.sqrt((gap * gap).sum(axis=1)) <= band + 0.5 * cell]
+        marked = (seeds[:, None, :] + offsets[None, :, :]).reshape(-1, 3)
+        marked = marked[np.all((marked >= 0) & (marked < shape), axis=1)]
+        occupied = np.zeros(int(np.prod(shape)), dtype=bool)
+        occupied[(marked[:, 0] * shape[1] + marked[:, 1]) * shape[2] + marked[:, 2]] = True
+        return low, cell, shape, read_only(occupied, copy=False)
 
     @property
     def chord_deviation(self) -> np.ndarray:
@@ -475,6 +545,34 @@ class Curve(abc.ABC):
         """A curve of the same type and options through other control points."""
         return self._like(control_points)
 
+    def coefficients_for(self, control_points, name: str = "control_points") -> np.ndarray:
+        """Piece coefficients of `with_control_points` without building the curve.
+
+        For callers that only evaluate the moved curve at known parameters
+        (a wire's deformed curve on every deform): the control points are
+        checked for shape, finiteness and coincident neighbours, but not for
+        cusps, and no arc length or search structure is made.
+
+        Parameters
+        ----------
+        control_points : (m, 3) float
+            As many as this curve has.
+        name : str
+            The argument's name in error messages.
+
+        Returns
+        -------
+        (pieces, degree + 1, 3) float
+            Power-basis coefficients per piece, as this curve stores them.
+        """
+        points = as_array(control_points, name, shape=self.control_points.shape)
+        _check_distinct(points, self.closed, name)
+        return self._coefficients(points)
+
+    @abc.abstractmethod
+    def _coefficients(self, points) -> np.ndarray:
+        ...
+
     @abc.abstractmethod
     def _like(self, control_points) -> "Curve":
         ...
@@ -541,9 +639,11 @@ class Polyline(Curve):
         points, extent = _curve_points(points, "points", closed, 3 if closed else 2)
         self.closed = bool(closed)
         self.control_points = read_only(points, dtype=np.float64)
+        self._setup(self._coefficients(points), extent)
+
+    def _coefficients(self, points):
         ends = np.vstack([points, points[:1]]) if self.closed else points
-        coef = np.stack([ends[:-1], ends[1:] - ends[:-1]], axis=1)
-        self._setup(coef, extent)
+        return np.stack([ends[:-1], ends[1:] - ends[:-1]], axis=1)
 
     def _like(self, control_points):
         return Polyline(control_points, self.closed)
@@ -589,6 +689,9 @@ class CatmullRom(Curve):
         points, extent = _curve_points(points, "points", closed, 3 if closed else 2)
         self.closed = bool(closed)
         self.control_points = read_only(points, dtype=np.float64)
+        self._setup(self._coefficients(points), extent)
+
+    def _coefficients(self, points):
         if self.closed:
             ext = np.vstack([points[-1:], points, points[:2]])
         else:
@@ -600,8 +703,7 @@ class CatmullRom(Curve):
         m2 = (p2 - p1) / d12 - (p3 - p1) / (d12 + d23) + (p3 - p2) / d23
         m1, m2 = m1 * d12, m2 * d12
         # Hermite -> power basis in the local parameter u.
-        coef = np.stack([p1, m1, 3 * (p2 - p1) - 2 * m1 - m2, 2 * (p1 - p2) + m1 + m2], axis=1)
-        self._setup(coef, extent)
+        return np.stack([p1, m1, 3 * (p2 - p1) - 2 * m1 - m2, 2 * (p1 - p2) + m1 + m2], axis=1)
 
     def _like(self, control_points):
         return CatmullRom(control_points, self.closed)
@@ -645,6 +747,11 @@ class BSplineCurve(Curve):
         points, extent = _curve_points(control_points, "control_points", closed, max(p + 1, 3 if closed else 2))
         self.closed = bool(closed)
         self.control_points = read_only(points, dtype=np.float64)
+        self._spline_degree = p
+        self._setup(self._coefficients(points), extent)
+
+    def _coefficients(self, points):
+        p = self._spline_degree
         n = points.shape[0]
         if self.closed:
             knots = np.arange(n + 2 * p + 1, dtype=np.float64)
@@ -664,7 +771,7 @@ class BSplineCurve(Curve):
             start, values = bspline_basis(knots, p, low, derivative=k, span=spans)
             index = start[:, None] + np.arange(p + 1)
             coef[:, k] = np.einsum("ij,ijk->ik", values, controls[index]) * (width ** k / factorial)[:, None]
-        self._setup(coef, extent)
+        return coef
 
     def _like(self, control_points):
         return BSplineCurve(control_points, self.degree, self.closed)
