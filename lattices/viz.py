@@ -104,7 +104,7 @@ def render(path: str | os.PathLike, mesh, deformer=None, pose=None, title: str |
 
 
 def panels(path: str | os.PathLike, items, window_size=None, direction=(1.0, 0.7, 1.6),
-           view_up=(0.0, 1.0, 0.0)) -> Path:
+           view_up=(0.0, 1.0, 0.0), frame=None) -> Path:
     """Several views side by side in one PNG, all under one camera.
 
     Parameters
@@ -119,13 +119,17 @@ def panels(path: str | os.PathLike, items, window_size=None, direction=(1.0, 0.7
     direction, view_up : (3,) float
         Camera direction (from the model towards the eye) and up vector; the
         camera frames everything drawn in every panel.
+    frame : (k, 3) float, optional
+        Points the camera frames instead (a close-up of part of the model).
     """
     pv = _pyvista()
     items = [(Mesh.coerce(mesh), deformer, pose, title) for mesh, deformer, pose, title in items]
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     window_size = window_size or (800 * len(items), 800)
-    camera = _camera(np.vstack([_drawn_points(m, d, p) for m, d, p, _ in items]), direction, view_up,
+    shown = np.vstack([_drawn_points(m, d, p) for m, d, p, _ in items]) if frame is None else \
+        np.asarray(frame, dtype=np.float64).reshape(-1, 3)
+    camera = _camera(shown, direction, view_up,
                      aspect=window_size[0] / len(items) / window_size[1])
     plotter = pv.Plotter(off_screen=True, window_size=window_size, shape=(1, len(items)))
     plotter.set_background("white")

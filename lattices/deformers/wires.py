@@ -64,6 +64,8 @@ _BLEND_MODES = {"additive": 0, "magnitude": 1, "local": 2}
 _NO_WEIGHT = -1e300
 #: What a domain curve does on the other side of the wire from it.
 OTHER_SIDES = ("radius", "none")
+#: How the reach changes between the two sides of a wire with a domain curve.
+DOMAIN_EDGES = ("sharp", "smooth")
 #: A user falloff must be within this of 1 at 0 and of 0 at 1.
 FALLOFF_TOLERANCE = 1e-9
 #: Tangents whose cross product is shorter than this are parallel or antiparallel.
@@ -497,6 +499,16 @@ class Wire(_DifferencedJacobian, Deformer):
         With a domain curve, points on the other side of the wire use the
         radius (``"radius"``, default) or are not influenced (``"none"``).
         Which of the two the paper means is not verified.
+    domain_edge : {"sharp", "smooth"}
+        ``"sharp"`` (default) is the formula above: the reach jumps from
+        ``|R - D|`` to the other side's (``r`` or 0) across the plane through
+        ``R(p_R)`` perpendicular to ``D(p_D) - R(p_R)``, so points offset along
+        that plane (past the ends of an open wire, or off a surface through
+        both curves) can tear.  ``"smooth"`` (our variant, not the paper's)
+        blends the reach by the cosine ``c`` between ``P - R(p_R)`` and
+        ``D(p_D) - R(p_R)``: ``other + (|R - D| - other) (3c^2 - 2c^3)`` for
+        ``c > 0``, which is continuous and still exactly ``|R - D|`` for points
+        on ``D`` (``c = 1``).
 
     Warns
     -----
@@ -549,7 +561,7 @@ class Wire(_DifferencedJacobian, Deformer):
     """
 
     def __init__(self, reference, radius, scale=1.0, rotation=1.0, falloff="smooth", locators=(),
-                 domain=None, other_side: str = "radius"):
+                 domain=None, other_side: str = "radius", domain_edge: str = "sharp"):
         self.reference = _check_curve(reference, "reference")
         self.radius = as_positive(radius, "radius")
         self.scale = _finite(scale, "scale")
@@ -569,6 +581,7 @@ class Wire(_DifferencedJacobian, Deformer):
         self.locators = tuple(locators)
         self.domain = None if domain is None else _check_curve(domain, "domain")
         self.other_side = check_choice(other_side, "other_side", OTHER_SIDES)
+        self.domain_edge = check_choice(domain_edge, "domain_edge", DOMAIN_EDGES)
         closed = self.reference.closed
         self._profiles = {name: _profile(self.locators, name, default, closed)
                           for name, default in (("radius", self.radius), ("scale", self.scale),
@@ -601,7 +614,8 @@ class Wire(_DifferencedJacobian, Deformer):
         return {"reference": self.reference._identity(), "radius": self.radius, "scale": self.scale,
                 "rotation": self.rotation, "falloff": self._falloff_label,
                 "locators": [[loc.t, loc.radius, loc.scale, loc.twist, loc.envelope] for loc in self.locators],
-                "domain": None if self.domain is None else self.domain._identity(), "other_side": self.other_side}
+                "domain": None if self.domain is None else self.domain._identity(), "other_side": self.other_side,
+                "domain_edge": self.domain_edge}
 
     def _extent(self) -> float:
         return float(np.ptp(self.reference._dense, axis=0).max())
@@ -685,11 +699,17 @@ class Wire(_DifferencedJacobian, Deformer):
             _, held, _ = self.domain.closest(points[index])
             gap = held - foot
             width = np.linalg.norm(gap, axis=1)
-            side = (np.einsum("ij,ij->i", points[index] - foot, gap) > 0) & (width > 0)
-            if self.other_side == "none":
-                x = np.where(side, 0.0, np.inf)
+            along = np.einsum("ij,ij->i", points[index] - foot, gap)
+            side = (along > 0) & (width > 0)
+            base = self._values("radius", t) if self.other_side == "radius" else np.zeros(t.size)
+            reach = np.where(side, width, base)
+            if self.domain_edge == "smooth":
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    c = np.where(side, along / np.where(side, width * distance, 1.0), 0.0)
+                c = np.clip(c, 0.0, 1.0)
+                reach = base + (width - base) * (c * c * (3.0 - 2.0 * c))
             with np.errstate(divide="ignore", invalid="ignore"):
-                x = np.where(side, distance / np.where(side, width, 1.0), x)
+                x = np.where(reach > 0, distance / np.where(reach > 0, reach, 1.0), np.inf)
         weight = self._falloff(x)
         if self._profiles["envelope"] is not None:
             weight = weight * self._values("envelope", t)

@@ -56,6 +56,7 @@ CONFIGS = {
                                lt.Locator(0.8, envelope=0.5, twist=-2.0))),
     "domain": dict(domain=lt.Polyline([[0, 0.7, 0], [4, 0.9, 0]])),
     "domain-none": dict(domain=lt.Polyline([[0, 0.7, 0], [4, 0.9, 0]]), other_side="none", scale=1.5),
+    "domain-smooth": dict(domain=lt.Polyline([[0, 0.7, 0], [4, 0.9, 0]]), domain_edge="smooth", scale=0.5),
 }
 
 
@@ -270,6 +271,25 @@ def test_a_domain_curve_bounds_the_region_and_holds_what_is_beyond():
     out = held.deform(held.bind(points), reference.control_points + [0.0, 0.0, 1.0])
     np.testing.assert_array_equal(out[90:], points[90:])
     np.testing.assert_allclose(out[60:90, 2], smooth(0.5), atol=0.02)
+
+
+def test_the_smooth_domain_edge_is_continuous_across_the_side_plane_and_still_holds_d():
+    reference = straight()
+    domain = lt.Polyline([[0.0, 0.6, 0.0], [4.0, 0.6, 0.0]])
+    lift = reference.control_points + [0.0, 0.0, 1.0]
+    # Around the wire's end, the side plane (y = 0) crossed at distance 0.2 from R(0).
+    angle = np.linspace(-0.3, 0.3, 601)
+    around = np.c_[-0.2 * np.cos(angle), 0.2 * np.sin(angle), np.zeros_like(angle)]
+    on = domain.evaluate(np.linspace(0.05, 0.95, 20))
+    sharp = lt.Wire(reference, radius=0.3, domain=domain)
+    smooth_edge = lt.Wire(reference, radius=0.3, domain=domain, domain_edge="smooth")
+    jumps = {}
+    for name, wire in (("sharp", sharp), ("smooth", smooth_edge)):
+        out = wire.deform(wire.bind(np.r_[around, on]), lift)
+        np.testing.assert_allclose(out[len(around):], on, atol=EXACT)
+        jumps[name] = np.abs(np.diff(out[:len(around), 2])).max()
+    assert jumps["sharp"] > 0.1                 # f(0.2 / 0.6) against f(0.2 / 0.3): a tear
+    assert jumps["smooth"] < 0.01
 
 
 # -- several wires ---------------------------------------------------------------------------------
