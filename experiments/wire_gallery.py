@@ -53,7 +53,7 @@ def flank_vertex(mesh: lt.Mesh, x: float, y: float) -> int:
 
 def flank_wire(mesh: lt.Mesh, height: float, radius: float, **options) -> lt.Wire:
     ends = [flank_vertex(mesh, SPAN[0], height), flank_vertex(mesh, SPAN[1], height)]
-    return lt.Wire.along_path(mesh, ends, radius=radius, controls=8, **options)
+    return lt.Wire.along_path(mesh, ends, radius=radius, kind="bspline", controls=8, **options)
 
 
 def pulled(wire: lt.Wire, tilt: float = 0.0) -> lt.Curve:
