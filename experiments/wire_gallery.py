@@ -7,8 +7,8 @@ same camera: the radius of influence ``r`` (dropoff distance), the radial
 scale ``s``, the tangent rotation (0 and 1, with the wire also tilted) and a
 domain curve (holder) below the wire that bounds the region on its side
 (with the smooth edge between the two sides, ``domain_edge="smooth"``).
-The rest panel draws the reference wire and the domain curve; the others
-draw the deformed wire (and the domain curve where one is used), close up.
+Each panel draws the posed wire (red) over its control polygon (blue), and
+the domain curve where one is used, close up.
 
 Usage::
 
@@ -33,15 +33,6 @@ from lattices import viz  # noqa: E402
 WIRE_HEIGHT, DOMAIN_HEIGHT, SPAN = 0.17, 0.08, (0.25, 0.52)
 #: How far the middle of the wire is pulled out of the flank (+z).
 PULL = 0.08
-
-
-class CurveNet:
-    """Sampled curves in the shape `viz.panels` draws as a control net (points and edges)."""
-
-    def __init__(self, curves, samples: int = 80):
-        self.rest = np.vstack([curve.evaluate(np.linspace(0.0, 1.0, samples)) for curve in curves])
-        first = np.arange(samples - 1)
-        self.control_edges = np.vstack([np.c_[first, first + 1] + k * samples for k in range(len(curves))])
 
 
 def flank_vertex(mesh: lt.Mesh, x: float, y: float) -> int:
@@ -69,21 +60,19 @@ def pulled(wire: lt.Wire, tilt: float = 0.0) -> lt.Curve:
 
 
 def panels(mesh: lt.Mesh) -> list:
-    """``(mesh, net, None, title)`` panels: rest, then one control varied per panel."""
+    """``(mesh, wire, pose, title)`` panels: rest, then one control varied per panel."""
     domain = flank_wire(mesh, DOMAIN_HEIGHT, radius=0.05).reference
     cases = [("r = 0.03", dict(radius=0.03), 0.0), ("r = 0.08", dict(radius=0.08), 0.0),
              ("s = 2.5, r = 0.05", dict(radius=0.05, scale=2.5), 0.0),
              ("tilted, rotation 0", dict(radius=0.07, rotation=0.0), 0.5),
              ("tilted, rotation 1", dict(radius=0.07, rotation=1.0), 0.5),
              ("r = 0.03, domain curve", dict(radius=0.03, domain=domain, domain_edge="smooth"), 0.0)]
-    rest_wire = flank_wire(mesh, WIRE_HEIGHT, radius=0.03)
-    items = [(mesh, CurveNet([rest_wire.reference, domain]), None, "rest: wire and domain curve")]
+    rest_wire = flank_wire(mesh, WIRE_HEIGHT, radius=0.03, domain=domain)
+    items = [(mesh, rest_wire, None, "rest: wire and domain curve")]
     for title, options, tilt in cases:
         wire = flank_wire(mesh, WIRE_HEIGHT, **options)
         moved = pulled(wire, tilt)
-        deformed = mesh.with_vertices(wire.deform(wire.bind(mesh.vertices), moved))
-        drawn = [moved] + ([domain] if "domain" in options else [])
-        items.append((deformed, CurveNet(drawn), None, title))
+        items.append((wire(mesh, moved), wire, moved, title))
     return items
 
 

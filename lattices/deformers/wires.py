@@ -77,6 +77,8 @@ CURVATURE_SAMPLES = 16
 #: Points a thinned mesh path keeps by default (`Wire.along_path`, `Wire.from_boundary`).
 PATH_CONTROLS = 8
 CURVE_KINDS = ("catmull-rom", "bspline", "polyline")
+#: Samples per curve in `Wire.picture_net`.
+PICTURE_SAMPLES = 96
 
 
 class CurvatureWarning(UserWarning):
@@ -610,6 +612,24 @@ class Wire(_DifferencedJacobian, Deformer):
         first = np.arange(m if self.reference.closed else m - 1)
         return np.c_[first, (first + 1) % m]
 
+    def picture_net(self, pose=None) -> dict:
+        """What `lattices.viz` draws: the posed wire's control polygon, the wire and the domain curve.
+
+        Returns the dict of `lattices.viz.net_of` (``"points"``, ``"edges"``,
+        ``"curves"``) for ``pose`` (default: rest).
+        """
+        curve = self._posed_curve(pose)
+        t = np.linspace(0.0, 1.0, PICTURE_SAMPLES)
+        curves = [curve.evaluate(t)] + ([] if self.domain is None else [self.domain.evaluate(t)])
+        return {"points": np.array(curve.control_points), "edges": self.control_edges, "curves": curves}
+
+    def _posed_curve(self, pose) -> Curve:
+        if pose is None:
+            return self.reference
+        self.check_pose(pose)
+        curve = pose["curve"] if isinstance(pose, Mapping) else pose
+        return curve if isinstance(curve, Curve) else self.reference.with_control_points(curve)
+
     def _identity(self):
         return {"reference": self.reference._identity(), "radius": self.radius, "scale": self.scale,
                 "rotation": self.rotation, "falloff": self._falloff_label,
@@ -932,6 +952,15 @@ class WireDeformer(_DifferencedJacobian, Deformer):
     def pose(self) -> tuple:
         """Every wire's default pose (its reference with its scale and twist), in order."""
         return tuple(wire.pose for wire in self.wires)
+
+    def picture_net(self, pose=None) -> dict:
+        """Every wire's `Wire.picture_net`, joined (for `lattices.viz`)."""
+        poses = [None] * len(self.wires) if pose is None else self.check_pose(pose) and pose
+        nets = [wire.picture_net(p) for wire, p in zip(self.wires, poses)]
+        offsets = np.cumsum([0] + [len(net["points"]) for net in nets[:-1]])
+        return {"points": np.vstack([net["points"] for net in nets]),
+                "edges": np.vstack([net["edges"] + k for net, k in zip(nets, offsets)]),
+                "curves": [curve for net in nets for curve in net["curves"]]}
 
     def _identity(self):
         return {"wires": [wire._identity() for wire in self.wires], "blend": self.blend, "exponent": self.exponent}

@@ -98,14 +98,17 @@ class Mesh:
 
     @classmethod
     def coerce(cls, mesh, name: str = "mesh") -> "Mesh":
-        """Accept a `Mesh`, a ``(vertices, faces)`` pair or a pyvista dataset."""
+        """Accept a `Mesh`, a ``(vertices, faces)`` pair, a pyvista dataset or an object with ``vertices`` and ``faces``."""
         if isinstance(mesh, Mesh):
             return mesh
         if isinstance(mesh, tuple) and len(mesh) == 2:
             return cls(*mesh)
         if hasattr(mesh, "points") and hasattr(mesh, "n_cells"):
             return cls.from_pyvista(mesh)
-        raise InputError(f"`{name}` must be a Mesh, a (vertices, faces) pair or a pyvista mesh, got {type(mesh).__name__}")
+        if hasattr(mesh, "vertices") and hasattr(mesh, "faces"):
+            return cls(mesh.vertices, mesh.faces)
+        raise InputError(f"`{name}` must be a Mesh, a (vertices, faces) pair, a pyvista mesh or an object with "
+                         f"vertices and faces, got {type(mesh).__name__}")
 
 
 def _suffix(path, name) -> str:
@@ -145,6 +148,9 @@ def save_mesh(mesh, path: str | os.PathLike) -> None:
     """Write a mesh (`Mesh`, ``(vertices, faces)`` or pyvista) to OBJ, PLY, STL, OFF, VTK or VTP."""
     mesh = Mesh.coerce(mesh)
     suffix = _suffix(path, "path")
+    folder = Path(path).resolve().parent
+    if not folder.is_dir():
+        raise InputError(f"`path` is in a folder that does not exist: {str(folder)!r}")
     if suffix in _PYVISTA:
         mesh.to_pyvista().save(str(path))
         return
