@@ -955,7 +955,9 @@ class WireDeformer(_DifferencedJacobian, Deformer):
 
     def picture_net(self, pose=None) -> dict:
         """Every wire's `Wire.picture_net`, joined (for `lattices.viz`)."""
-        poses = [None] * len(self.wires) if pose is None else self.check_pose(pose) and pose
+        if pose is not None:
+            self.check_pose(pose)
+        poses = [None] * len(self.wires) if pose is None else list(pose)
         nets = [wire.picture_net(p) for wire, p in zip(self.wires, poses)]
         offsets = np.cumsum([0] + [len(net["points"]) for net in nets[:-1]])
         return {"points": np.vstack([net["points"] for net in nets]),
