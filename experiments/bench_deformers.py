@@ -74,14 +74,20 @@ def run(quick: bool = False) -> list[dict]:
     return rows
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="10^5 points instead of 10^6")
-    args = parser.parse_args(argv)
-    rows = run(args.quick)
+def print_rows(rows) -> None:
+    """Benchmark rows as one Markdown table on stdout."""
     print("| section | case | median ms | runs | target ms |\n|---|---|---|---|---|")
     for row in rows:
         print(f"| {row['section']} | {row['case']} | {row['median_ms']:.1f} | {row['runs']} | {row['target_ms']:.0f} |")
+
+
+def main(argv=None, run=run, description=None):
+    """Run a benchmark section's ``run(quick)`` from the command line and print its rows."""
+    parser = argparse.ArgumentParser(description=description or __doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="10^5 points instead of 10^6")
+    args = parser.parse_args(argv)
+    rows = run(args.quick)
+    print_rows(rows)
     return rows
 
 

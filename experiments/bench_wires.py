@@ -11,7 +11,6 @@ Run alone: ``python experiments/bench_wires.py [--quick]``.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -67,14 +66,9 @@ def run(quick: bool = False) -> list[dict]:
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="10^5 points instead of 10^6")
-    args = parser.parse_args(argv)
-    rows = run(args.quick)
-    print("| section | case | median ms | runs | target ms |\n|---|---|---|---|---|")
-    for row in rows:
-        print(f"| {row['section']} | {row['case']} | {row['median_ms']:.1f} | {row['runs']} | {row['target_ms']:.0f} |")
-    return rows
+    import bench_deformers
+
+    return bench_deformers.main(argv, run=run, description=__doc__.splitlines()[0])
 
 
 if __name__ == "__main__":

@@ -917,8 +917,8 @@ class WireDeformer(_DifferencedJacobian, Deformer):
 
     References
     ----------
-    .. [1] K. Singh, E. Fiume, "Wires: a geometric deformation technique",
-       SIGGRAPH '98, 405-414, 1998.
+    .. [1] K. Singh, E. Fiume, SIGGRAPH '98, 405-414: the blends of several
+       wires (the lecture's "Multiple Wires" and "local control" slides).
 
     Examples
     --------
