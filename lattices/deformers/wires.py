@@ -77,6 +77,8 @@ CURVATURE_SAMPLES = 16
 #: Points a thinned mesh path keeps by default (`Wire.along_path`, `Wire.from_boundary`).
 PATH_CONTROLS = 8
 CURVE_KINDS = ("catmull-rom", "bspline", "polyline")
+#: Default radius of a wire built from mesh geometry, as a fraction of its curve's length.
+PATH_RADIUS = 0.1
 #: Samples per curve in `Wire.picture_net`.
 PICTURE_SAMPLES = 96
 
@@ -767,8 +769,8 @@ class Wire(_DifferencedJacobian, Deformer):
 
     # -- construction from geometry -------------------------------------------------------------
     @classmethod
-    def along_path(cls, mesh, vertex_ids, radius, kind: str = "catmull-rom", controls: int | None = PATH_CONTROLS,
-                   **options) -> "Wire":
+    def along_path(cls, mesh, vertex_ids, radius=None, kind: str = "catmull-rom",
+                   controls: int | None = PATH_CONTROLS, **options) -> "Wire":
         """A wire through a path of mesh vertices.
 
         Consecutive ``vertex_ids`` are joined by the shortest path along the
@@ -783,8 +785,9 @@ class Wire(_DifferencedJacobian, Deformer):
         mesh : Mesh, (vertices, faces) or pyvista mesh
         vertex_ids : sequence of int
             At least two vertex indices.
-        radius : float
-            The wire's radius of influence.
+        radius : float, optional
+            The wire's radius of influence; default `PATH_RADIUS` times the
+            fitted curve's length.
         kind : {"catmull-rom", "bspline", "polyline"}
         controls : int or None
             Points of the fitted curve (default 8).
@@ -822,10 +825,20 @@ class Wire(_DifferencedJacobian, Deformer):
                 step.append(node)
                 node = int(previous[node])
             chain += step[::-1]
-        return cls(_fit_curve(mesh.vertices[chain], False, kind, controls, "vertex_ids"), radius, **options)
+        return cls._fitted(_fit_curve(mesh.vertices[chain], False, kind, controls, "vertex_ids"), radius, options)
 
     @classmethod
-    def from_boundary(cls, mesh, radius, loop: int | None = None, kind: str = "catmull-rom",
+    def _fitted(cls, curve, radius, options):
+        radius = PATH_RADIUS * curve.length if radius is None else radius
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", CurvatureWarning)
+            wire = cls(curve, radius, **options)
+        for warning in caught:                    # re-issued at the caller of the constructor
+            warnings.warn(warning.message, warning.category, stacklevel=3)
+        return wire
+
+    @classmethod
+    def from_boundary(cls, mesh, radius=None, loop: int | None = None, kind: str = "catmull-rom",
                       controls: int | None = PATH_CONTROLS, **options) -> "Wire":
         """A closed wire along a boundary loop of a mesh.
 
@@ -835,7 +848,8 @@ class Wire(_DifferencedJacobian, Deformer):
         Parameters
         ----------
         mesh : Mesh, (vertices, faces) or pyvista mesh
-        radius : float
+        radius : float, optional
+            As in `along_path`.
         loop : int, optional
             Which loop, ordered by decreasing length; default the longest.
         kind, controls, **options
@@ -879,7 +893,7 @@ class Wire(_DifferencedJacobian, Deformer):
         chain = loops[int(order[which])]
         if len(chain) < 3:
             raise DegenerateError(f"`mesh`: boundary loop {which} has only {len(chain)} vertices")
-        return cls(_fit_curve(mesh.vertices[chain], True, kind, controls, "mesh"), radius, **options)
+        return cls._fitted(_fit_curve(mesh.vertices[chain], True, kind, controls, "mesh"), radius, options)
 
 
 class WireDeformer(_DifferencedJacobian, Deformer):

@@ -390,7 +390,8 @@ def test_along_path_follows_the_shortest_edge_path():
     index = [int(np.flatnonzero((v == p).all(axis=1))[0]) for p in points]
     edges = {tuple(sorted(e)) for f in bunny.faces.tolist() for e in ((f[0], f[1]), (f[1], f[2]), (f[2], f[0]))}
     assert all(tuple(sorted(pair)) in edges for pair in zip(index[:-1], index[1:]))
-    smooth_wire = lt.Wire.along_path(bunny, [start, stop], radius=0.02, controls=6)
+    smooth_wire = lt.Wire.along_path(bunny, [start, stop], controls=6)
+    assert smooth_wire.radius == pytest.approx(0.1 * smooth_wire.reference.length)
     assert isinstance(smooth_wire.reference, lt.CatmullRom) and smooth_wire.reference.control_points.shape == (6, 3)
     np.testing.assert_allclose(smooth_wire.reference.evaluate([0.0, 1.0]), v[[start, stop]], atol=EXACT)
 
@@ -405,6 +406,11 @@ def test_from_boundary_makes_a_closed_wire_on_the_boundary_loop():
     assert wire.reference.length == pytest.approx(8.0)
     with pytest.raises(lt.InputError, match="boundary"):
         lt.Wire.from_boundary(lt.data.load("bunny_coarse"), radius=0.1)
+    with pytest.raises(lt.InputError, match="vertex_ids"):
+        lt.Wire.along_path(plane, [0], radius=0.1)
+    with pytest.warns(CurvatureWarning) as record:                  # reported at the caller
+        lt.Wire.from_boundary(plane, radius=2.0, controls=4, kind="bspline")
+    assert record[0].filename == __file__
 
 
 # -- warnings and bad input ------------------------------------------------------------------------
