@@ -234,7 +234,7 @@ class AxialDeformer(Deformer):
 
     def _bind(self, points):
         curve = self.axis_curve
-        candidates, t, foot, distance = curve.closest_within(points, self.radius)
+        candidates, t, foot, distance = curve._closest_within(points, self.radius)
         weight = _falloff(self.falloff, distance, self.radius, self.inner_radius)
         keep = weight > 0
         index, t, foot, weight = candidates[keep], t[keep], foot[keep], weight[keep]

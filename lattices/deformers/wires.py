@@ -715,7 +715,7 @@ class Wire(_DifferencedJacobian, Deformer):
         """Per-point arrays of the bound points (``index`` into ``points``)."""
         reference = self.reference
         reach = self.max_radius if self.domain is None else max(self.max_radius, self._domain_reach())
-        index, t, foot, distance = reference.closest_within(points, reach)
+        index, t, foot, distance = reference._closest_within(np.ascontiguousarray(points, dtype=np.float64), reach)
         x = distance / self._values("radius", t)
         if self.domain is not None and index.size:
             _, held, _ = self.domain.closest(points[index])

@@ -36,7 +36,7 @@ import numpy as np
 from numba import prange
 
 from ..core import read_only
-from ..errors import DegenerateError, InputError, as_array, as_points
+from ..errors import DegenerateError, InputError, as_array, as_points, as_positive
 from .bases import bspline_basis, clamped_knots
 
 __all__ = ["Curve", "Polyline", "CatmullRom", "BSplineCurve", "RotationMinimisingFrames"]
@@ -368,7 +368,10 @@ class Curve(abc.ABC):
         >>> index.tolist(), t.tolist(), d.tolist()
         ([0], [0.5], [1.0])
         """
-        points = as_points(points, "points")
+        return self._closest_within(as_points(points, "points"), as_positive(reach, "reach"))
+
+    def _closest_within(self, points, reach):
+        """`closest_within` on validated points (a C-ordered float64 ``(n, 3)`` array)."""
         deviation = float(self.chord_deviation.max()) if self.degree > 1 else 0.0
         cull = float(reach) + deviation + 1e-9 * self.length
         near = np.flatnonzero(self._near_cells(cull, points))
