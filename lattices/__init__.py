@@ -18,6 +18,7 @@ from .backends.parallelepiped import Parallelepiped
 from .core import Binding, Deformer, LinearBinding, LinearDeformer, as_point_source
 from .deformers.axial import AxialDeformer, DeCasteljauFFD
 from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
+from .deformers.wires import Locator, Wire, WireDeformer
 from .deformers.wraps import Wrap, stitch
 from .errors import DegenerateError, InputError, LatticesError, UnknownNameError
 from .geometry.mesh import Mesh, load_mesh, save_mesh
@@ -45,6 +46,7 @@ __all__ = [
     "LatticesError",
     "LinearBinding",
     "LinearDeformer",
+    "Locator",
     "Mesh",
     "Parallelepiped",
     "Polyline",
@@ -52,6 +54,8 @@ __all__ = [
     "Taper",
     "Twist",
     "UnknownNameError",
+    "Wire",
+    "WireDeformer",
     "Wrap",
     "as_point_source",
     "backends",
