@@ -18,6 +18,7 @@ from .backends.parallelepiped import Parallelepiped
 from .core import Binding, Deformer, LinearBinding, LinearDeformer, as_point_source
 from .deformers.axial import AxialDeformer, DeCasteljauFFD
 from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
+from .deformers.skinning import LinearBlendSkinning, chain_transforms
 from .deformers.wires import Locator, Wire, WireDeformer
 from .deformers.wraps import Wrap, stitch
 from .errors import DegenerateError, InputError, LatticesError, UnknownNameError
@@ -45,6 +46,7 @@ __all__ = [
     "Inversion",
     "LatticesError",
     "LinearBinding",
+    "LinearBlendSkinning",
     "LinearDeformer",
     "Locator",
     "Mesh",
@@ -59,6 +61,7 @@ __all__ = [
     "Wrap",
     "as_point_source",
     "backends",
+    "chain_transforms",
     "create",
     "data",
     "errors",

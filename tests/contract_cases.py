@@ -116,6 +116,14 @@ def _wires_bad_poses(deformer):
     return [rest[:-1], rest + rest[:1], [_wire_bad_poses(deformer.wires[0])[0], rest[1]]]
 
 
+def _skinning(points):
+    """Two bones along x through the points' box."""
+    low, high = points.min(axis=0), points.max(axis=0)
+    middle = (low + high) / 2
+    joints = [[low[0], middle[1], middle[2]], [middle[0], middle[1], middle[2]], [high[0], middle[1], middle[2]]]
+    return lt.LinearBlendSkinning([joints[:2], joints[1:]])
+
+
 #: Deformers that are not registered lattice back-ends.
 OTHERS = {
     "Twist": Case(lambda points: lt.Twist(axis="x"), _twist_pose,
@@ -124,6 +132,7 @@ OTHERS = {
     "Wrap": Case(_box_wrap),
     "Wire": Case(_wire, _wire_pose, _wire_bad_poses),
     "WireDeformer": Case(_wires, _wires_pose, _wires_bad_poses),
+    "LinearBlendSkinning": Case(_skinning),
 }
 
 

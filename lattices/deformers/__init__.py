@@ -2,8 +2,9 @@
 
 from .axial import AxialDeformer, DeCasteljauFFD
 from .nonlinear import Affine, AnalyticDeformer, Bend, Compose, Taper, Twist
+from .skinning import LinearBlendSkinning, chain_transforms
 from .wires import Locator, Wire, WireDeformer
 from .wraps import Wrap, stitch
 
-__all__ = ["Affine", "AnalyticDeformer", "AxialDeformer", "DeCasteljauFFD", "Bend", "Compose", "Locator", "Taper", "Twist",
-           "Wire", "WireDeformer", "Wrap", "stitch"]
+__all__ = ["Affine", "AnalyticDeformer", "AxialDeformer", "DeCasteljauFFD", "Bend", "Compose", "LinearBlendSkinning", "Locator", "Taper", "Twist",
+           "Wire", "WireDeformer", "Wrap", "chain_transforms", "stitch"]
