@@ -1,0 +1,85 @@
+"""Smoke tests of the application scripts (quick mode into tmp_path) and checks of what they measure."""
+
+import re
+
+import numpy as np
+import pyvista as pv
+
+import lattices as lt
+
+#: Least pixel variance of a picture that shows something (a blank one has 0).
+MIN_VARIANCE = 10.0
+
+
+def run(experiment, name, tmp_path):
+    assert experiment(name).main(["--quick", "--out", str(tmp_path)]) == 0
+    report = (tmp_path / f"{name}.md").read_text()
+    assert "## What this run ran on" in report and "seed 0" in report and "numpy" in report
+    for picture in re.findall(r"\]\(([\w.]+\.png)\)", report):
+        image = pv.read(str(tmp_path / picture))
+        assert np.asarray(image.point_data.active_scalars, dtype=np.float64).var() > MIN_VARIANCE, picture
+    return report
+
+
+def test_signed_volume_and_tube_match_the_polygonal_prism(experiment):
+    kit = experiment("application_report")
+    mesh = kit.tube(2.0, 0.5, rings=5, sides=12)
+    prism = 2.0 * 12 / 2 * 0.5 ** 2 * np.sin(2 * np.pi / 12)       # closed form: a regular 12-gon prism
+    assert abs(kit.signed_volume(mesh.vertices, mesh.faces) - prism) < 1e-12
+    assert abs(kit.signed_volume(mesh.vertices, mesh.faces[:, ::-1]) + prism) < 1e-12
+    shifted = mesh.vertices + [3.0, -2.0, 1.0]                     # independent of the origin
+    assert abs(kit.signed_volume(shifted, mesh.faces) - prism) < 1e-12
+
+
+def test_face_domain_curves_keep_the_lips_apart(tmp_path, experiment):
+    face = experiment("app_face")
+    report = run(experiment, "app_face", tmp_path)
+    mesh, lips, rows = face.face(25, 31)
+    rest = np.asarray(mesh.vertices)
+    gaps = {}
+    for domains in (False, True):
+        rig = face.build(rows, domains)
+        gaps[domains] = face.separation(rig(rest, face.expression(rig, mouth=1.0)), lips)[0]
+    rest_gap = face.separation(rest, lips)[0]
+    assert gaps[True] > rest_gap + 1.5 * face.OPEN          # both lips follow their own wire
+    assert gaps[False] < rest_gap + 0.5 * face.OPEN         # without domain curves they hold each other back
+    assert "Lip separation" in report
+
+
+def test_wrinkles_grow_with_compression(tmp_path, experiment):
+    report = run(experiment, "app_wrinkles", tmp_path)
+    wrinkles = experiment("app_wrinkles")
+    mesh = wrinkles.skin(51, 11)
+    rest = np.asarray(mesh.vertices)
+    np.testing.assert_allclose(wrinkles.measured_compression(rest, wrinkles.squeeze(rest, 0.3), 0.0), 0.3, atol=0.01)
+    rows = [line.split("|") for line in report.splitlines() if re.match(r"\| 0(\.\d+)? \|", line)]
+    heights = [float(row[4]) for row in rows]
+    assert len(heights) == len(wrinkles.COMPRESSIONS) and abs(heights[0]) < 1e-12 and np.all(np.diff(heights) > 0)
+
+
+def test_flexible_skeleton_wire_keeps_more_volume(tmp_path, experiment):
+    report = run(experiment, "app_flexible_skeleton", tmp_path)
+    line = next(line for line in report.splitlines() if line.startswith("| elbow (one joint) | 90 |"))
+    lbs, wire = (float(cell.strip(" %")) for cell in line.split("|")[3:5])
+    assert lbs < 0 and abs(wire) < abs(lbs)
+
+
+def test_wrap_skinning_report_and_stitched_control_mesh(tmp_path, experiment):
+    report = run(experiment, "app_wrap_skinning", tmp_path)
+    assert "| faces per part |" in report
+    app = experiment("app_wrap_skinning")
+    arm = experiment("application_report").tube(app.LENGTH, app.RADIUS, 21, 8)
+    parts = app.arm_parts(arm)
+    assert sum(p.n_faces for p in parts) == arm.n_faces            # the cuts split the skin exactly
+    wrap = app.stitched_wrap(parts, 40)
+    edges = np.sort(np.vstack([wrap.faces[:, [0, 1]], wrap.faces[:, [1, 2]], wrap.faces[:, [2, 0]]]), axis=1)
+    _, uses = np.unique(edges, axis=0, return_counts=True)
+    assert (uses == 2).all()                                        # stitched into one closed control mesh
+
+
+def test_stitching_gap_stays_zero(tmp_path, experiment):
+    report = run(experiment, "app_stitching", tmp_path)
+    rows = [line.split("|") for line in report.splitlines() if line.startswith(("| lift", "| sideways", "| S-curve"))]
+    assert len(rows) == 3
+    for row in rows:
+        assert float(row[2]) < 1e-12 and float(row[3]) > 1e-3
