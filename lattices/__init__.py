@@ -21,6 +21,7 @@ from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
 from .errors import DegenerateError, InputError, LatticesError, UnknownNameError
 from .geometry.mesh import Mesh, load_mesh, save_mesh
 from .geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline, RotationMinimisingFrames
+from .geometry.sibson import sibson_coordinates
 from .inversion import BezierVolume, Inversion, invert
 
 __version__ = "0.1.0"
@@ -59,4 +60,5 @@ __all__ = [
     "invert",
     "load_mesh",
     "save_mesh",
+    "sibson_coordinates",
 ]
