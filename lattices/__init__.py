@@ -13,6 +13,7 @@ Public names are flat: ``lattices.Parallelepiped``, ``lattices.create``.
 
 from . import data, errors, inversion
 from .backends import backends, create
+from .backends.dirichlet import Dirichlet
 from .backends.extended import Extended
 from .backends.parallelepiped import Parallelepiped
 from .core import Binding, Deformer, LinearBinding, LinearDeformer
@@ -39,6 +40,7 @@ __all__ = [
     "DeCasteljauFFD",
     "Deformer",
     "DegenerateError",
+    "Dirichlet",
     "Extended",
     "InputError",
     "Inversion",

@@ -1,0 +1,317 @@
+r"""The ``dirichlet`` back-end: Dirichlet free-form deformation over scattered control points.
+
+The control points ``p_i`` have no lattice topology: the "lattice" is their
+Voronoi diagram (Dirichlet tessellation).  A point ``x`` is bound to its
+natural-neighbour (Sibson) coordinates ``λ_i(x)`` with respect to the
+control points and the hidden box sites (`lattices.sibson_coordinates`), and
+deforms, in displacement form, as ::
+
+    F(x) = x + Σ_i w_i(x) (P_i - p_i),
+
+with ``w = λ`` for ``degree=1`` (Moccozet & Magnenat-Thalmann [1]_).
+
+Smoothing (``degree`` 2 and 3).  The coordinates are taken as barycentric
+coordinates of a Bezier simplex over the natural neighbours (Farin [2]_)::
+
+    F(x) = Σ_{|α|=d} d!/(α_1!...α_N!) λ_1^α_1 ... λ_N^α_N b_α.
+
+The ordinates come from the control points and from a *frame* ``A_i`` per
+control point (a 3x3 / 2x2 linear map, the local Jacobian of the pose):
+
+* ``b_{d e_i} = P_i``;
+* tangent ordinates, next to vertex ``i``:
+  ``b_{(d-1) e_i + e_j} = P_i + A_i (b°_{(d-1) e_i + e_j} - p_i)``, where ``b°``
+  is the degree-elevated rest net ``b°_α = Σ_i (α_i/d) p_i``;
+* ``degree=2``: ``b_{e_i+e_j}`` is next to both ends and takes the mean of
+  the two predictions ``P_i + A_i (p_j - p_i)/2`` and ``P_j + A_j (p_i - p_j)/2``;
+* ``degree=3`` (Farin's cubic): ``b_{e_i+e_j+e_k} = (3/2) a - (1/2) c`` with
+  ``a`` the mean of the six tangent ordinates of ``i, j, k`` and ``c`` the mean
+  of the three vertex ordinates.
+
+At rest (``A_i = I``, ``P = p``) the net is the degree elevation of the
+linear one, so ``F`` is the identity.  Near a control point the cubic is
+``P_i + A_i (x - p_i) + O(|x - p_i|^2)``: it is C1 there too, where Sibson's
+coordinates themselves are only C0 (the quadratic keeps their C0 at the
+control points, since its mixed ordinates blend two frames).
+
+Frames.  ``A_i`` is the least-squares fit of the pose's motion over the
+Delaunay neighbours ``j`` of ``i``,
+``A_i = argmin Σ_j |A (p_j - p_i) - (P_j - P_i)|^2 / |p_j - p_i|^2``, which is
+linear in the pose: the identity at rest, the linear part of the map under an
+affine pose (so affine poses are reproduced exactly where every natural
+neighbour and its Delaunay neighbours are control points), and a rotation
+where the pose turns a neighbourhood.  The hidden box sites keep ``A = I``.
+Because the net is linear in the pose, so is ``F``: every degree keeps the
+sparse-weights contract ``F = P + W (pose - rest)``; a row of ``W`` spans the
+natural neighbours and, for degrees 2 and 3, their Delaunay neighbours.
+
+Outside the hull.  With ``hull="box"`` the box ``margin`` times the control
+points' extent beyond them carries fixed sites (its corners and face
+centres) that are never posed and are not part of ``rest``; points inside the
+box deform (their weights on the box sites multiply a zero displacement) and
+points beyond it, or beyond the control points' hull with ``hull="none"``,
+stay put (``inside`` False).
+
+References
+----------
+.. [1] L. Moccozet, N. Magnenat-Thalmann, "Dirichlet free-form deformations
+   and their application to hand simulation", Computer Animation '97, IEEE,
+   93-102, 1997.
+.. [2] G. Farin, "Surfaces over Dirichlet tessellations", Computer Aided
+   Geometric Design 7(1-4):281-292, 1990.
+.. [3] R. Sibson, "A brief description of natural neighbour interpolation",
+   in Interpreting Multivariate Data, Wiley, 21-36, 1981.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..core import LinearDeformer, chunks
+from ..errors import InputError, as_positive, check_choice
+from ..geometry.sibson import KINDS, NaturalNeighbours, check_sites
+from . import padded_box, register
+
+__all__ = ["Dirichlet"]
+
+HULLS = ("box", "none")
+DEGREES = (1, 2, 3)
+#: Points per step when assembling the smoothed weights (bounds the temporaries).
+SMOOTH_CHUNK = 4096
+
+
+def farthest_point_samples(points: np.ndarray, count: int) -> np.ndarray:
+    """Indices of ``count`` points spread over ``points`` (greedy farthest-point order).
+
+    Deterministic: starts at the point nearest the centroid.
+    """
+    count = min(count, len(points))
+    first = int(np.argmin(np.sum((points - points.mean(axis=0)) ** 2, axis=1)))
+    chosen = [first]
+    distance = np.sum((points - points[first]) ** 2, axis=1)
+    for _ in range(count - 1):
+        best = int(np.argmax(distance))
+        if distance[best] == 0:
+            break
+        chosen.append(best)
+        distance = np.minimum(distance, np.sum((points - points[best]) ** 2, axis=1))
+    return np.asarray(chosen, dtype=np.int64)
+
+
+def _box_sites(low, high) -> np.ndarray:
+    """Corners and face centres of the box ``[low, high]``."""
+    dim = len(low)
+    corners = np.array(list(itertools.product(*zip(low, high))), dtype=np.float64)
+    centre = (low + high) / 2
+    faces = []
+    for axis in range(dim):
+        for end in (low, high):
+            point = centre.copy()
+            point[axis] = end[axis]
+            faces.append(point)
+    return np.vstack([corners, faces])
+
+
+@register("dirichlet")
+class Dirichlet(LinearDeformer):
+    """Dirichlet free-form deformation: scattered control points, Sibson coordinates.
+
+    Parameters
+    ----------
+    control_points : (K, d) float
+        The rest control points ``p_i`` (d = 2 or 3): at least ``d + 1``,
+        distinct, not all on one line (2-D) or plane (3-D).
+    degree : {1, 2, 3}
+        1: the plain DFFD ``F = Σ λ_i P_i`` (C0 at the control points, C1
+        elsewhere); 2, 3: Bernstein smoothing in the coordinates with
+        per-control-point frames (3 is Farin's cubic, C1 everywhere).  See
+        the module docstring.
+    hull : {"box", "none"}
+        ``"box"``: fixed hidden sites on a box ``margin`` beyond the control
+        points, so that every point inside that box is inside the hull;
+        ``"none"``: only the control points' own convex hull is deformed.
+    margin : float
+        Gap between the control points' bounding box and the hidden box, as a
+        fraction of the control points' largest extent (default 0.5).
+    kind : {"sibson", "laplace"}
+        The coordinates (`lattices.sibson_coordinates`).
+
+    Examples
+    --------
+    >>> import numpy as np, lattices
+    >>> rng = np.random.default_rng(0)
+    >>> controls = rng.uniform(0, 1, (30, 3))
+    >>> dffd = lattices.Dirichlet(controls)
+    >>> points = rng.uniform(0.2, 0.8, (5, 3))
+    >>> b = dffd.bind(points)
+    >>> bool(np.allclose(dffd.deform(b, dffd.rest), points))
+    True
+    >>> moved = dffd.deform(b, dffd.rest + [0.1, 0.0, 0.0])  # every control point shifted
+    >>> bool(np.all(moved[:, 0] > points[:, 0]))
+    True
+    """
+
+    def __init__(self, control_points, degree: int = 1, hull: str = "box", margin: float = 0.5,
+                 kind: str = "sibson"):
+        controls = check_sites(control_points, "control_points")
+        if degree not in DEGREES or isinstance(degree, bool):
+            raise InputError(f"`degree` must be one of {DEGREES}, got {degree!r}")
+        self.degree = int(degree)
+        self.hull = check_choice(hull, "hull", HULLS)
+        self.kind = check_choice(kind, "kind", KINDS)
+        self.margin = as_positive(margin, "margin")
+        self.dim = controls.shape[1]
+        self._rest = controls
+        self._rest.flags.writeable = False
+        sites = controls
+        if self.hull == "box":
+            low, high = controls.min(axis=0), controls.max(axis=0)
+            gap = self.margin * float((high - low).max())
+            sites = np.vstack([controls, _box_sites(low - gap, high + gap)])
+        self.sites = sites
+        self.sites.flags.writeable = False
+        self._neighbours = NaturalNeighbours(sites)
+        self._frames = self._frame_operator() if self.degree > 1 else None
+        self._seal()
+
+    @classmethod
+    def around(cls, points, controls: int | None = None, padding: float = 0.05, **options) -> "Dirichlet":
+        """Control points in and around ``points``.
+
+        The corners of the box padded by ``padding`` (so that every point is
+        inside the control points' hull) plus about ``controls - 2^d``
+        points of the model spread over it by farthest-point sampling (on a
+        mesh's vertices these are samples of the surface).
+
+        Parameters
+        ----------
+        points : (n, d) float
+        controls : int, optional
+            About how many control points (default 64).
+        padding : float
+            Margin of the corner box, as a fraction of the largest extent.
+        **options
+            ``degree``, ``hull``, ``margin``, ``kind``.
+        """
+        points, low, extent = padded_box(points, padding, dim=None)
+        dim = points.shape[1]
+        count = 64 if controls is None else int(round(as_positive(controls, "controls")))
+        corners = np.array(list(itertools.product(*zip(low, low + extent))), dtype=np.float64)
+        samples = points[farthest_point_samples(points, max(count - len(corners), dim + 1))]
+        return cls(np.vstack([corners, samples]), **options)
+
+    # -- the contract -----------------------------------------------------------
+    @property
+    def rest(self) -> np.ndarray:
+        """Rest control points ``(K, d)`` (the hidden box sites are not included)."""
+        return self._rest
+
+    @property
+    def hidden_sites(self) -> np.ndarray:
+        """The fixed box sites ``(B, d)`` (empty with ``hull="none"``)."""
+        return self.sites[self.n_controls:]
+
+    @property
+    def control_edges(self) -> np.ndarray:
+        """``(E, 2)`` Delaunay edges between control points (the implied lattice)."""
+        indptr, indices = self._neighbours.delaunay_neighbours()
+        heads = np.repeat(np.arange(len(indptr) - 1), np.diff(indptr))
+        keep = (heads < indices) & (indices < self.n_controls)
+        return np.stack([heads[keep], indices[keep]], axis=1)
+
+    def _identity(self):
+        return {"degree": self.degree, "hull": self.hull, "margin": self.margin, "kind": self.kind}
+
+    def __repr__(self) -> str:
+        return (f"Dirichlet({self.n_controls} control points in {self.dim}-D, degree={self.degree}, "
+                f"hull={self.hull!r}, kind={self.kind!r})")
+
+    def coordinates(self, points, return_outside: bool = False):
+        """Natural-neighbour coordinates of ``points`` over the control points and box sites.
+
+        Returns the CSR matrix ``(n, K + B)`` (box columns last) and, with
+        ``return_outside``, the mask of points beyond the hull.
+        """
+        return self._neighbours.coordinates(points, kind=self.kind, return_outside=return_outside)
+
+    def _bind(self, points):
+        coords = self.coordinates(points)
+        if self.degree == 1:
+            weights = coords[:, :self.n_controls]
+        else:
+            weights = sp.vstack([self._smoothed(points[piece], coords[piece])
+                                 for piece in chunks(len(points), SMOOTH_CHUNK)], format="csr")
+        weights.eliminate_zeros()
+        inside = weights.getnnz(axis=1) > 0
+        return self._linear_binding(points, inside, weights=weights,
+                                    meta={"degree": self.degree, "kind": self.kind})
+
+    # -- smoothing ----------------------------------------------------------------
+    def _frame_operator(self) -> sp.csr_matrix:
+        """``G`` with ``A_m v = Σ_j (G[m·d + a, j] v_a)(P_j - P_m)``: the frame fit as a sparse map.
+
+        Row block ``m`` (``d`` rows) holds ``g_mj = ω_j M_m^{-1} e_j`` for the
+        Delaunay neighbours ``j`` of control point ``m``, with ``e_j = p_j - p_m``,
+        ``ω_j = 1 / |e_j|^2`` and ``M_m = Σ_j ω_j e_j e_j^T``.
+        """
+        indptr, indices = self._neighbours.delaunay_neighbours()
+        dim, count = self.dim, self.n_controls
+        heads = np.repeat(np.arange(len(indptr) - 1), np.diff(indptr))
+        keep = heads < count
+        heads, tails = heads[keep], indices[keep]
+        offsets = self.sites[tails] - self.sites[heads]
+        omega = 1.0 / np.sum(offsets ** 2, axis=1)
+        moments = np.zeros((count, dim, dim))
+        np.add.at(moments, heads, omega[:, None, None] * offsets[:, :, None] * offsets[:, None, :])
+        g = omega[:, None] * np.linalg.solve(moments[heads], offsets[..., None])[..., 0]
+        rows = (heads[:, None] * dim + np.arange(dim)).ravel()
+        cols = np.repeat(tails, dim)
+        return sp.csr_matrix((g.ravel(), (rows, cols)), shape=(count * dim, len(self.sites)))
+
+    def _smoothed(self, points, coords) -> sp.csr_matrix:
+        """Weights ``(n, K)`` of the degree 2 / 3 Bezier simplex (see the module docstring).
+
+        ``F = Σ_m c_m P_m + Σ_m A_m v_m``; with the frames linear in the pose,
+        the displacement weights are ``c_m`` on ``m`` plus ``g_mj · v_m`` on each
+        Delaunay neighbour ``j`` of ``m`` and minus their sum on ``m``.
+        """
+        coo = coords.tocoo()
+        rows, sites, lam = coo.row, coo.col, coo.data
+        x = points[rows]
+        p = self.sites[sites]
+        if self.degree == 2:
+            c = lam
+            v = 0.5 * lam[:, None] * (x - p)
+        else:
+            n = len(points)
+            sum2 = np.bincount(rows, lam ** 2, minlength=n)
+            q = np.stack([np.bincount(rows, lam ** 2 * p[:, a], minlength=n) for a in range(self.dim)], axis=1)
+            rest = 1.0 - lam
+            e2 = 0.5 * (rest ** 2 - (sum2[rows] - lam ** 2))     # Σ_{j<k, j,k≠m} λ_j λ_k
+            c = lam ** 3 + 3 * lam ** 2 * rest + 2 * lam * e2
+            v = (lam ** 2)[:, None] * (x - p) + 0.5 * lam[:, None] * (
+                rest[:, None] * (x - lam[:, None] * p) - (q[rows] - (lam ** 2)[:, None] * p) - 2 * e2[:, None] * p)
+        count = self.n_controls
+        mine = sites < count
+        out_rows, out_cols, out_vals = [rows[mine]], [sites[mine]], [c[mine]]
+        # frame terms of the control points (box sites keep A = I: no displacement)
+        frames = self._frames
+        pick = np.flatnonzero(mine)
+        for a in range(self.dim):
+            block = frames[sites[pick] * self.dim + a]          # (len(pick), S): g_mj[a]
+            block = sp.diags(v[pick, a]) @ block
+            block = block.tocoo()
+            out_rows += [rows[pick][block.row], rows[pick][block.row]]
+            out_cols += [block.col, sites[pick][block.row]]
+            out_vals += [block.data, -block.data]
+        rows_all = np.concatenate(out_rows)
+        cols_all = np.concatenate(out_cols)
+        vals_all = np.concatenate(out_vals)
+        keep = cols_all < count
+        weights = sp.csr_matrix((vals_all[keep], (rows_all[keep], cols_all[keep])),
+                                shape=(len(points), count))
+        weights.sum_duplicates()
+        return weights
