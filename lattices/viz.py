@@ -22,6 +22,7 @@ from .geometry.mesh import Mesh
 __all__ = ["lattice_lines", "render", "panels", "before_after"]
 
 MODEL_COLOR = "#d9c7a3"
+HIGHLIGHT_COLOR = "#c8553d"
 NET_COLOR = "#2f5d8a"
 WINDOW = (1600, 800)
 
@@ -81,9 +82,14 @@ def _drawn_points(mesh, deformer, pose):
     return np.vstack(points)
 
 
-def _add(plotter, mesh, deformer=None, pose=None, title=None):
-    plotter.add_mesh(Mesh.coerce(mesh).to_pyvista(), color=MODEL_COLOR, smooth_shading=True,
-                     specular=0.2)
+def _add(plotter, mesh, deformer=None, pose=None, title=None, highlight=None):
+    surface = Mesh.coerce(mesh).to_pyvista()
+    if highlight is None:
+        plotter.add_mesh(surface, color=MODEL_COLOR, smooth_shading=True, specular=0.2)
+    else:
+        surface.point_data["highlight"] = np.asarray(highlight, dtype=np.float64)
+        plotter.add_mesh(surface, scalars="highlight", cmap=[MODEL_COLOR, HIGHLIGHT_COLOR], clim=(0.0, 1.0),
+                         smooth_shading=True, specular=0.2, show_scalar_bar=False)
     if deformer is not None:
         net = lattice_lines(deformer, pose)
         plotter.add_mesh(net, color=NET_COLOR, line_width=2, render_lines_as_tubes=False)
@@ -111,9 +117,10 @@ def panels(path: str | os.PathLike, items, window_size=None, direction=(1.0, 0.7
     ----------
     path : str or PathLike
         PNG file to write (folders are created).
-    items : sequence of (mesh, deformer, pose, title)
+    items : sequence of (mesh, deformer, pose, title[, highlight])
         One panel each; ``deformer`` (or None) is whose control net to draw at
-        ``pose`` (None: its rest pose).
+        ``pose`` (None: its rest pose); an optional ``highlight`` (a value in
+        [0, 1] per vertex) blends the model colour towards `HIGHLIGHT_COLOR`.
     window_size : (int, int), optional
         Default: 800 x 800 pixels per panel.
     direction, view_up : (3,) float
@@ -121,17 +128,17 @@ def panels(path: str | os.PathLike, items, window_size=None, direction=(1.0, 0.7
         camera frames everything drawn in every panel.
     """
     pv = _pyvista()
-    items = [(Mesh.coerce(mesh), deformer, pose, title) for mesh, deformer, pose, title in items]
+    items = [(Mesh.coerce(item[0]), *item[1:4], item[4] if len(item) > 4 else None) for item in items]
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     window_size = window_size or (800 * len(items), 800)
-    camera = _camera(np.vstack([_drawn_points(m, d, p) for m, d, p, _ in items]), direction, view_up,
+    camera = _camera(np.vstack([_drawn_points(m, d, p) for m, d, p, _, _ in items]), direction, view_up,
                      aspect=window_size[0] / len(items) / window_size[1])
     plotter = pv.Plotter(off_screen=True, window_size=window_size, shape=(1, len(items)))
     plotter.set_background("white")
-    for column, (mesh, deformer, pose, title) in enumerate(items):
+    for column, (mesh, deformer, pose, title, highlight) in enumerate(items):
         plotter.subplot(0, column)
-        _add(plotter, mesh, deformer, pose, title)
+        _add(plotter, mesh, deformer, pose, title, highlight)
         plotter.camera_position = camera
     plotter.screenshot(str(path))
     plotter.close()

@@ -1,0 +1,89 @@
+"""Picture of Dirichlet free-form deformation (Moccozet & Magnenat-Thalmann 1997).
+
+Writes ``dirichlet_bunny.png`` into ``--out`` (default ``research/gallery``):
+the bunny inside a Dirichlet lattice of scattered control points
+(`lattices.Dirichlet.around`, Farin's cubic smoothing) with two control points
+moved -- the highest one on the model (an ear tip) pulled up and back, and
+the rearmost one (the tail) pulled out.  The vertices each moved control point
+influences, its natural-neighbour region (where its Sibson coordinate is
+non-zero; the cubic's frames carry a faint influence one Delaunay ring
+further), are painted red on both panels; the dots are the control points,
+at rest on the left and posed on the right.
+
+Usage::
+
+    python experiments/dirichlet_gallery.py [--out research/gallery] [--model bunny] [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+import lattices as lt  # noqa: E402
+from lattices import viz  # noqa: E402
+
+#: Control points placed in and around the model, and the smoothing degree.
+CONTROLS = 120
+DEGREE = 3
+#: Moves of the two chosen control points, as fractions of the model's size.
+PULL = np.array([0.12, 0.2, 0.0])
+PUSH = np.array([0.22, 0.06, 0.0])
+
+
+def posed_bunny(mesh: lt.Mesh, controls: int = CONTROLS):
+    """The lattice, the pose, the moved control indices, their influence mask and the deformed vertices.
+
+    Returns
+    -------
+    lattice : Dirichlet
+    pose : (K, 3) float
+    moved : (2,) int
+    region : (n,) bool
+        Vertices with a non-zero Sibson coordinate of a moved control point
+        (the cubic's weights reach one Delaunay ring further, through the frames).
+    deformed : (n, 3) float
+    """
+    lattice = lt.Dirichlet.around(mesh.vertices, controls=controls, degree=DEGREE)
+    binding = lattice.bind(mesh.vertices)
+    rest = lattice.rest
+    size = float(np.ptp(mesh.vertices, axis=0).max())
+    on_model = np.arange(2 ** 3, lattice.n_controls)   # after the corners of the padded box
+    top = int(on_model[np.argmax(rest[on_model, 1])])
+    tail = int(on_model[np.argmax(rest[on_model, 0])])
+    moved = np.array([top, tail])
+    pose = rest.copy()
+    pose[top] += PULL * size
+    pose[tail] += PUSH * size
+    region = np.asarray(lattice.coordinates(mesh.vertices)[:, moved].sum(axis=1)).ravel() > 0
+    return lattice, pose, moved, region, lattice.deform(binding, pose)
+
+
+def main(argv=None) -> list[Path]:
+    """Write the picture; returns its path in a list."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default=str(ROOT / "research" / "gallery"), help="folder for the PNG")
+    parser.add_argument("--model", default="bunny", choices=lt.data.names(), help="model to deform")
+    parser.add_argument("--quick", action="store_true", help="the coarse bunny")
+    args = parser.parse_args(argv)
+    mesh = lt.data.load("bunny_coarse" if args.quick else args.model)
+    lattice, pose, moved, region, deformed = posed_bunny(mesh)
+    dots = SimpleNamespace(rest=lattice.rest)          # the control points alone, without the Delaunay net
+    path = viz.panels(Path(args.out) / "dirichlet_bunny.png", [
+        (mesh, dots, None, f"rest: {lattice.n_controls} control points, natural-neighbour region of 2 in red",
+         region),
+        (mesh.with_vertices(deformed), dots, pose, "two control points moved (Farin cubic)", region),
+    ], window_size=viz.WINDOW, direction=(0.3, 0.25, 1.0))
+    print(path)
+    return [path]
+
+
+if __name__ == "__main__":
+    main()
