@@ -67,10 +67,11 @@ from __future__ import annotations
 
 import itertools
 
+import numba as nb
 import numpy as np
 import scipy.sparse as sp
 
-from ..core import LinearDeformer, chunks
+from ..core import LinearDeformer
 from ..errors import InputError, as_positive, check_choice
 from ..geometry.sibson import KINDS, NaturalNeighbours, check_sites
 from . import padded_box, register
@@ -79,8 +80,95 @@ __all__ = ["Dirichlet"]
 
 HULLS = ("box", "none")
 DEGREES = (1, 2, 3)
-#: Points per step when assembling the smoothed weights (bounds the temporaries).
-SMOOTH_CHUNK = 4096
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def _add_weighted(points, indptr, indices, data, displacement):
+    """``points + W @ displacement`` for CSR ``W``, one thread per block of rows."""
+    out = points.copy()
+    for i in nb.prange(points.shape[0]):
+        for k in range(indptr[i], indptr[i + 1]):
+            j, w = indices[k], data[k]
+            for a in range(points.shape[1]):
+                out[i, a] += w * displacement[j, a]
+    return out
+
+
+@nb.njit(cache=True, boundscheck=False)
+def _smoothed_rows(points, indptr, indices, data, sites, count, degree, frame_ptr, frame_idx, frame_g):
+    """CSR pieces of the degree 2 / 3 displacement weights (see `Dirichlet._smoothed`)."""
+    n, dim = points.shape
+    acc = np.zeros(sites.shape[0])
+    touched = np.zeros(sites.shape[0], dtype=np.bool_)
+    cols = np.empty(sites.shape[0], dtype=np.int64)
+    v = np.empty(dim)
+    q = np.empty(dim)
+    out_ptr = np.zeros(n + 1, dtype=np.int64)
+    out_idx = np.empty(max(16, 64 * n), dtype=np.int64)
+    out_val = np.empty(out_idx.shape[0])
+    used = 0
+    for i in range(n):
+        x = points[i]
+        start, stop = indptr[i], indptr[i + 1]
+        sum2 = 0.0
+        for a in range(dim):
+            q[a] = 0.0
+        for k in range(start, stop):
+            lam = data[k]
+            sum2 += lam * lam
+            for a in range(dim):
+                q[a] += lam * lam * sites[indices[k], a]
+        n_cols = 0
+        for k in range(start, stop):
+            m, lam = indices[k], data[k]
+            if degree == 2:
+                c = lam
+                for a in range(dim):
+                    v[a] = 0.5 * lam * (x[a] - sites[m, a])
+            else:
+                rest = 1.0 - lam
+                e2 = 0.5 * (rest * rest - (sum2 - lam * lam))
+                c = lam ** 3 + 3.0 * lam * lam * rest + 2.0 * lam * e2
+                for a in range(dim):
+                    p = sites[m, a]
+                    v[a] = lam * lam * (x[a] - p) + 0.5 * lam * (
+                        rest * (x[a] - lam * p) - (q[a] - lam * lam * p) - 2.0 * e2 * p)
+            if m >= count:
+                continue          # a box site: fixed, and its frame stays the identity
+            if not touched[m]:
+                touched[m] = True
+                cols[n_cols] = m
+                n_cols += 1
+            acc[m] += c
+            for r in range(frame_ptr[m], frame_ptr[m + 1]):
+                j = frame_idx[r]
+                dot = 0.0
+                for a in range(dim):
+                    dot += frame_g[r, a] * v[a]
+                acc[m] -= dot
+                if j < count:
+                    if not touched[j]:
+                        touched[j] = True
+                        cols[n_cols] = j
+                        n_cols += 1
+                    acc[j] += dot
+        if used + n_cols > out_idx.shape[0]:
+            grown = max(used + n_cols, 2 * out_idx.shape[0])
+            idx2 = np.empty(grown, dtype=np.int64)
+            val2 = np.empty(grown)
+            idx2[:used] = out_idx[:used]
+            val2[:used] = out_val[:used]
+            out_idx, out_val = idx2, val2
+        for r in range(n_cols):
+            j = cols[r]
+            if acc[j] != 0.0:
+                out_idx[used] = j
+                out_val[used] = acc[j]
+                used += 1
+            acc[j] = 0.0
+            touched[j] = False
+        out_ptr[i + 1] = used
+    return out_ptr, out_idx[:used], out_val[:used]
 
 
 def farthest_point_samples(points: np.ndarray, count: int) -> np.ndarray:
@@ -242,76 +330,54 @@ class Dirichlet(LinearDeformer):
         if self.degree == 1:
             weights = coords[:, :self.n_controls]
         else:
-            weights = sp.vstack([self._smoothed(points[piece], coords[piece])
-                                 for piece in chunks(len(points), SMOOTH_CHUNK)], format="csr")
+            weights = self._smoothed(points, coords)
         weights.eliminate_zeros()
         inside = weights.getnnz(axis=1) > 0
         return self._linear_binding(points, inside, weights=weights,
                                     meta={"degree": self.degree, "kind": self.kind})
 
     # -- smoothing ----------------------------------------------------------------
-    def _frame_operator(self) -> sp.csr_matrix:
-        """``G`` with ``A_m v = Σ_j (G[m·d + a, j] v_a)(P_j - P_m)``: the frame fit as a sparse map.
+    def _frame_operator(self):
+        """The frame fit as data: ``A_m v = Σ_j (g_mj · v)(P_j - P_m)`` over the Delaunay neighbours.
 
-        Row block ``m`` (``d`` rows) holds ``g_mj = ω_j M_m^{-1} e_j`` for the
-        Delaunay neighbours ``j`` of control point ``m``, with ``e_j = p_j - p_m``,
-        ``ω_j = 1 / |e_j|^2`` and ``M_m = Σ_j ω_j e_j e_j^T``.
+        ``g_mj = ω_j M_m^{-1} e_j`` with ``e_j = p_j - p_m``, ``ω_j = 1 / |e_j|^2`` and
+        ``M_m = Σ_j ω_j e_j e_j^T`` (the normal equations of the weighted
+        least-squares fit).  Returns ``(indptr, neighbours, g)`` for the control
+        points (rows ``0..K-1``).
         """
         indptr, indices = self._neighbours.delaunay_neighbours()
-        dim, count = self.dim, self.n_controls
-        heads = np.repeat(np.arange(len(indptr) - 1), np.diff(indptr))
-        keep = heads < count
-        heads, tails = heads[keep], indices[keep]
+        count = self.n_controls
+        indptr = indptr[:count + 1]
+        heads = np.repeat(np.arange(count), np.diff(indptr))
+        tails = indices[:indptr[-1]]
         offsets = self.sites[tails] - self.sites[heads]
         omega = 1.0 / np.sum(offsets ** 2, axis=1)
-        moments = np.zeros((count, dim, dim))
+        moments = np.zeros((count, self.dim, self.dim))
         np.add.at(moments, heads, omega[:, None, None] * offsets[:, :, None] * offsets[:, None, :])
         g = omega[:, None] * np.linalg.solve(moments[heads], offsets[..., None])[..., 0]
-        rows = (heads[:, None] * dim + np.arange(dim)).ravel()
-        cols = np.repeat(tails, dim)
-        return sp.csr_matrix((g.ravel(), (rows, cols)), shape=(count * dim, len(self.sites)))
+        return np.ascontiguousarray(indptr), np.ascontiguousarray(tails), np.ascontiguousarray(g)
 
     def _smoothed(self, points, coords) -> sp.csr_matrix:
         """Weights ``(n, K)`` of the degree 2 / 3 Bezier simplex (see the module docstring).
 
-        ``F = Σ_m c_m P_m + Σ_m A_m v_m``; with the frames linear in the pose,
-        the displacement weights are ``c_m`` on ``m`` plus ``g_mj · v_m`` on each
-        Delaunay neighbour ``j`` of ``m`` and minus their sum on ``m``.
+        ``F = Σ_m c_m P_m + Σ_m A_m v_m`` with, for the cubic,
+        ``c_m = λ_m^3 + 3 λ_m^2 (1 - λ_m) + 2 λ_m e_m`` and
+        ``v_m = λ_m^2 (x - p_m) + (λ_m/2) [(1 - λ_m)(x - λ_m p_m) - Σ_{j≠m} λ_j^2 p_j - 2 e_m p_m]``,
+        ``e_m = Σ_{j<k; j,k≠m} λ_j λ_k`` (collected from the ordinates), and for
+        the quadratic ``c_m = λ_m``, ``v_m = λ_m (x - p_m) / 2``.  With the frames
+        linear in the pose, the displacement weights are ``c_m`` on ``m`` plus
+        ``g_mj · v_m`` on each Delaunay neighbour ``j`` of ``m`` and minus their
+        sum on ``m``.
         """
-        coo = coords.tocoo()
-        rows, sites, lam = coo.row, coo.col, coo.data
-        x = points[rows]
-        p = self.sites[sites]
-        if self.degree == 2:
-            c = lam
-            v = 0.5 * lam[:, None] * (x - p)
-        else:
-            n = len(points)
-            sum2 = np.bincount(rows, lam ** 2, minlength=n)
-            q = np.stack([np.bincount(rows, lam ** 2 * p[:, a], minlength=n) for a in range(self.dim)], axis=1)
-            rest = 1.0 - lam
-            e2 = 0.5 * (rest ** 2 - (sum2[rows] - lam ** 2))     # Σ_{j<k, j,k≠m} λ_j λ_k
-            c = lam ** 3 + 3 * lam ** 2 * rest + 2 * lam * e2
-            v = (lam ** 2)[:, None] * (x - p) + 0.5 * lam[:, None] * (
-                rest[:, None] * (x - lam[:, None] * p) - (q[rows] - (lam ** 2)[:, None] * p) - 2 * e2[:, None] * p)
-        count = self.n_controls
-        mine = sites < count
-        out_rows, out_cols, out_vals = [rows[mine]], [sites[mine]], [c[mine]]
-        # frame terms of the control points (box sites keep A = I: no displacement)
-        frames = self._frames
-        pick = np.flatnonzero(mine)
-        for a in range(self.dim):
-            block = frames[sites[pick] * self.dim + a]          # (len(pick), S): g_mj[a]
-            block = sp.diags(v[pick, a]) @ block
-            block = block.tocoo()
-            out_rows += [rows[pick][block.row], rows[pick][block.row]]
-            out_cols += [block.col, sites[pick][block.row]]
-            out_vals += [block.data, -block.data]
-        rows_all = np.concatenate(out_rows)
-        cols_all = np.concatenate(out_cols)
-        vals_all = np.concatenate(out_vals)
-        keep = cols_all < count
-        weights = sp.csr_matrix((vals_all[keep], (rows_all[keep], cols_all[keep])),
-                                shape=(len(points), count))
-        weights.sum_duplicates()
+        coords = sp.csr_matrix(coords)
+        indptr, neighbours, g = self._frames
+        row_ptr, cols, values = _smoothed_rows(points, coords.indptr.astype(np.int64), coords.indices.astype(np.int64),
+                                               coords.data, self.sites, self.n_controls, self.degree, indptr,
+                                               neighbours, g)
+        weights = sp.csr_matrix((values, cols, row_ptr), shape=(len(points), self.n_controls))
+        weights.sort_indices()
         return weights
+
+    def _deform(self, binding, pose):
+        weights = binding.weights
+        return _add_weighted(binding.points, weights.indptr, weights.indices, weights.data, pose - self.rest)
