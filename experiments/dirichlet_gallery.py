@@ -6,9 +6,9 @@ the bunny inside a Dirichlet lattice of scattered control points
 moved -- the highest one on the model (an ear tip) pulled up and back, and
 the rearmost one (the tail) pulled out.  The vertices each moved control point
 influences, its natural-neighbour region (where its Sibson coordinate is
-non-zero; the cubic's frames carry a faint influence one Delaunay ring
-further), are painted red on both panels; the dots are the control points,
-at rest on the left and posed on the right.
+positive; the cubic's frames carry a faint influence one Delaunay ring
+further), are coloured yellow on both panels; the dots are the control
+points, at rest on the left and posed on the right.
 
 Usage::
 
@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 
@@ -39,16 +38,17 @@ PUSH = np.array([0.22, 0.06, 0.0])
 
 
 def posed_bunny(mesh: lt.Mesh, controls: int = CONTROLS):
-    """The lattice, the pose, the moved control indices, their influence mask and the deformed vertices.
+    """The lattice, the pose, the moved control indices, their Sibson coordinates and the deformed vertices.
 
     Returns
     -------
     lattice : Dirichlet
     pose : (K, 3) float
     moved : (2,) int
-    region : (n,) bool
-        Vertices with a non-zero Sibson coordinate of a moved control point
-        (the cubic's weights reach one Delaunay ring further, through the frames).
+    influence : (n,) float
+        Sum of the moved control points' Sibson coordinates at each vertex;
+        their natural-neighbour region is where it is positive (the cubic's
+        weights reach one Delaunay ring further, through the frames).
     deformed : (n, 3) float
     """
     lattice = lt.Dirichlet.around(mesh.vertices, controls=controls, degree=DEGREE)
@@ -62,8 +62,8 @@ def posed_bunny(mesh: lt.Mesh, controls: int = CONTROLS):
     pose = rest.copy()
     pose[top] += PULL * size
     pose[tail] += PUSH * size
-    region = np.asarray(lattice.coordinates(mesh.vertices)[:, moved].sum(axis=1)).ravel() > 0
-    return lattice, pose, moved, region, lattice.deform(binding, pose)
+    influence = np.asarray(lattice.coordinates(mesh.vertices)[:, moved].sum(axis=1)).ravel()
+    return lattice, pose, moved, influence, lattice.deform(binding, pose)
 
 
 def main(argv=None) -> list[Path]:
@@ -74,13 +74,12 @@ def main(argv=None) -> list[Path]:
     parser.add_argument("--quick", action="store_true", help="the coarse bunny")
     args = parser.parse_args(argv)
     mesh = lt.data.load("bunny_coarse" if args.quick else args.model)
-    lattice, pose, moved, region, deformed = posed_bunny(mesh)
-    dots = SimpleNamespace(rest=lattice.rest)          # the control points alone, without the Delaunay net
+    lattice, pose, moved, influence, deformed = posed_bunny(mesh)
+    region = (influence > 0).astype(np.float64)
     path = viz.panels(Path(args.out) / "dirichlet_bunny.png", [
-        (mesh, dots, None, f"rest: {lattice.n_controls} control points, natural-neighbour region of 2 in red",
-         region),
-        (mesh.with_vertices(deformed), dots, pose, "two control points moved (Farin cubic)", region),
-    ], window_size=viz.WINDOW, direction=(0.3, 0.25, 1.0))
+        (mesh, lattice, None, f"rest: {lattice.n_controls} control points; natural-neighbour region of 2", region),
+        (mesh.with_vertices(deformed), lattice, pose, "those 2 moved (Farin cubic)", region),
+    ], window_size=viz.WINDOW, direction=(0.3, 0.25, 1.0), label="in region")
     print(path)
     return [path]
 

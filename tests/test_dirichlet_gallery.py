@@ -13,14 +13,19 @@ def test_dirichlet_gallery_writes_its_picture(tmp_path, experiment):
     assert [Path(p) for p in written] == [tmp_path / "dirichlet_bunny.png"]
     image = pv.read(str(written[0]))
     pixels = np.asarray(image.point_data.active_scalars, dtype=np.float64)[:, :3]
-    red = np.abs(pixels - (0xC8, 0x55, 0x3D)).sum(axis=1) < 120
-    assert red.mean() > 0.002                      # the natural-neighbour regions are painted
+    rgb = pixels.reshape(-1, image.dimensions[0], 3)
+    left, right = np.array_split(rgb, 2, axis=1)
+    for panel in (left, right):
+        yellowish = (panel[..., 0] > 150) & (panel[..., 1] > 150) & (panel[..., 2] < 120)
+        assert yellowish.mean() > 0.001            # the top of the scale: inside the regions
+    assert np.abs(left - right).mean() > 1.0       # the posed panel differs from the rest one
 
 
 def test_dirichlet_gallery_moves_only_the_regions_it_paints(experiment):
     gallery = experiment("dirichlet_gallery")
     bunny = lattices.data.load("bunny_coarse")
-    lattice, pose, moved, region, deformed = gallery.posed_bunny(bunny, controls=60)
+    lattice, pose, moved, influence, deformed = gallery.posed_bunny(bunny, controls=60)
+    region = influence > 0
     shift = np.linalg.norm(deformed - bunny.vertices, axis=1)
     assert shift.max() > 0.05 and 0.01 < region.mean() < 0.9
     support = np.asarray(abs(lattice.bind(bunny.vertices).weights[:, moved]).sum(axis=1)).ravel() > 0

@@ -310,6 +310,10 @@ class Dirichlet(LinearDeformer):
         keep = (heads < indices) & (indices < self.n_controls)
         return np.stack([heads[keep], indices[keep]], axis=1)
 
+    def picture_net(self, pose=None) -> dict:
+        """What pictures draw (`lattices.viz.net_of`): the control points, without the Delaunay net."""
+        return {"points": self.rest if pose is None else self.check_pose(pose)}
+
     def _identity(self):
         return {"degree": self.degree, "hull": self.hull, "margin": self.margin, "kind": self.kind}
 
