@@ -13,6 +13,14 @@ import numpy as np
 
 #: Walk steps before a query is handed to Qhull's own point location.
 MAX_WALK = 4096
+#: Edges of a tetrahedron / triangle (pairs of vertex positions) and, per edge,
+#: the other positions: the facets opposite them are the facets holding the edge.
+EDGES = (np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]]),
+         np.array([[0, 1], [0, 2], [1, 2]]))
+OTHERS = (np.array([[2, 3], [1, 3], [1, 2], [0, 3], [0, 2], [0, 1]]),
+          np.array([[2, 2], [1, 1], [0, 0]]))
+EDGES3, OTHERS3 = EDGES[0], OTHERS[0]
+EDGES2, OTHERS2 = EDGES[1], OTHERS[1]
 
 
 @nb.njit(cache=True, boundscheck=False, nogil=True)
@@ -79,7 +87,7 @@ def _triangle_area(face_q, f, centres, t, ends, c, k):
 @nb.njit(cache=True, boundscheck=False)
 def _query_row(x, t0, sites, interior, simplices, neighbors, centres, radii2, power_tol, hull_tol, laplace,
                mark, cavity, powers, ends, local, faces, face_q, face_has, face_area, face_ends,
-               verts, vol, stamp):
+               verts, vol, lv, cav_face, bnd, stamp):
     """Natural-neighbour weights of one query into ``verts[:K]``, ``vol[:K]``.
 
     Returns ``K`` (number of neighbours), ``-1`` if the hull is touched
@@ -126,12 +134,14 @@ def _query_row(x, t0, sites, interior, simplices, neighbors, centres, radii2, po
                 local[v, 1] = n_loc
                 verts[n_loc] = v
                 n_loc += 1
+            lv[c, k] = local[v, 1]
     # -- vertices of the new cell on the old Voronoi edges leaving the cavity --
     for c in range(n_cav):
         t = cavity[c]
         for k in range(nv):
             nb_ = neighbors[t, k]
-            if nb_ >= 0 and mark[nb_] == stamp:
+            bnd[c, k] = not (nb_ >= 0 and mark[nb_] == stamp)
+            if not bnd[c, k]:
                 for a in range(dim):
                     ends[c, k, a] = 0.5 * (centres[t, a] + centres[nb_, a])
                 continue
@@ -176,83 +186,73 @@ def _query_row(x, t0, sites, interior, simplices, neighbors, centres, radii2, po
                 if dim == 3:
                     ends[c, k, 2] = centres[t, 2] + s * n2
     # -- faces B_ij of the stolen regions: one per Delaunay edge of the cavity --
+    if dim == 3:
+        edges, others = EDGES3, OTHERS3
+    else:
+        edges, others = EDGES2, OTHERS2
+    n_edges = edges.shape[0]
     n_face = 0
     fcap = face_area.shape[0]
     for c in range(n_cav):
-        t = cavity[c]
-        for r in range(nv):
-            for s_ in range(r + 1, nv):
-                a = local[simplices[t, r], 1]
-                b = local[simplices[t, s_], 1]
-                if a > b:
-                    a, b = b, a
-                if faces[a, b] < 0:
-                    if n_face >= fcap:
-                        for f in range(n_face):
-                            faces[face_ends[f, 0], face_ends[f, 1]] = -1
-                        return -2
-                    faces[a, b] = n_face
-                    face_ends[n_face, 0] = a
-                    face_ends[n_face, 1] = b
-                    face_has[n_face] = False
-                    face_area[n_face] = 0.0
-                    n_face += 1
+        for e in range(n_edges):
+            a = lv[c, edges[e, 0]]
+            b = lv[c, edges[e, 1]]
+            if a > b:
+                a, b = b, a
+            f = faces[a, b]
+            if f < 0:
+                if n_face >= fcap:
+                    for g in range(n_face):
+                        faces[face_ends[g, 0], face_ends[g, 1]] = -1
+                    return -2
+                f = n_face
+                faces[a, b] = f
+                face_ends[f, 0] = a
+                face_ends[f, 1] = b
+                face_has[f] = False
+                face_area[f] = 0.0
+                n_face += 1
+            cav_face[c, e] = f
     if dim == 3:
         # fan centre of each face: a vertex of it on the new cell if there is one,
         # so that the closing edge on the bisector of x adds nothing
         for c in range(n_cav):
-            t = cavity[c]
-            for k in range(nv):
-                nb_ = neighbors[t, k]
-                if nb_ >= 0 and mark[nb_] == stamp:
+            for e in range(n_edges):
+                f = cav_face[c, e]
+                if face_has[f]:
                     continue
-                for r in range(nv):
-                    if r == k:
-                        continue
-                    for s_ in range(r + 1, nv):
-                        if s_ == k:
-                            continue
-                        a = local[simplices[t, r], 1]
-                        b = local[simplices[t, s_], 1]
-                        f = faces[min(a, b), max(a, b)]
-                        if not face_has[f]:
-                            face_has[f] = True
-                            for e in range(3):
-                                face_q[f, e] = ends[c, k, e]
+                for side in range(2):
+                    k = others[e, side]
+                    if bnd[c, k]:
+                        face_has[f] = True
+                        face_q[f, 0] = ends[c, k, 0]
+                        face_q[f, 1] = ends[c, k, 1]
+                        face_q[f, 2] = ends[c, k, 2]
+                        break
         for c in range(n_cav):
             t = cavity[c]
-            for r in range(nv):
-                for s_ in range(r + 1, nv):
-                    a = local[simplices[t, r], 1]
-                    b = local[simplices[t, s_], 1]
-                    f = faces[min(a, b), max(a, b)]
-                    if not face_has[f]:
-                        face_has[f] = True
-                        for e in range(3):
-                            face_q[f, e] = centres[t, e]
+            for e in range(n_edges):
+                f = cav_face[c, e]
+                if not face_has[f]:
+                    face_has[f] = True
+                    face_q[f, 0] = centres[t, 0]
+                    face_q[f, 1] = centres[t, 1]
+                    face_q[f, 2] = centres[t, 2]
         # area of B_ij: fan of |triangles| over the (half) Voronoi edges around edge ij
         for c in range(n_cav):
             t = cavity[c]
-            for r in range(nv):
-                for s_ in range(r + 1, nv):
-                    a = local[simplices[t, r], 1]
-                    b = local[simplices[t, s_], 1]
-                    f = faces[min(a, b), max(a, b)]
-                    for k in range(nv):
-                        if k != r and k != s_:
-                            face_area[f] += _triangle_area(face_q, f, centres, t, ends, c, k)
+            for e in range(n_edges):
+                f = cav_face[c, e]
+                face_area[f] += (_triangle_area(face_q, f, centres, t, ends, c, others[e, 0])
+                                 + _triangle_area(face_q, f, centres, t, ends, c, others[e, 1]))
     else:
         for c in range(n_cav):
             t = cavity[c]
-            for r in range(nv):
-                for s_ in range(r + 1, nv):
-                    a = local[simplices[t, r], 1]
-                    b = local[simplices[t, s_], 1]
-                    f = faces[min(a, b), max(a, b)]
-                    k = 3 - r - s_
-                    d0 = ends[c, k, 0] - centres[t, 0]
-                    d1 = ends[c, k, 1] - centres[t, 1]
-                    face_area[f] += np.sqrt(d0 * d0 + d1 * d1)
+            for e in range(n_edges):
+                k = others[e, 0]
+                d0 = ends[c, k, 0] - centres[t, 0]
+                d1 = ends[c, k, 1] - centres[t, 1]
+                face_area[cav_face[c, e]] += np.sqrt(d0 * d0 + d1 * d1)
     # -- stolen volumes (cones from the midpoint of x and p_i) or Laplace areas --
     for i in range(n_loc):
         vol[i] = 0.0
@@ -309,6 +309,9 @@ def natural_neighbour_rows(queries, located, sites, interior, simplices, neighbo
     face_ends = np.empty((fcap, 2), dtype=np.int64)
     verts = np.empty(kcap, dtype=np.int64)
     vol = np.empty(kcap)
+    lv = np.empty((cap, nv), dtype=np.int64)
+    cav_face = np.empty((cap, 6), dtype=np.int64)
+    bnd = np.empty((cap, nv), dtype=np.bool_)
     indptr = np.zeros(n + 1, dtype=np.int64)
     indices = np.empty(max(16, n * (4 * dim)), dtype=np.int64)
     data = np.empty(indices.shape[0])
@@ -335,7 +338,7 @@ def natural_neighbour_rows(queries, located, sites, interior, simplices, neighbo
                 while True:
                     count = _query_row(x, t0, sites, interior, simplices, neighbors, centres, radii2, power_tol, hull_tol,
                                        laplace, mark, cavity, powers, ends, local, faces, face_q, face_has,
-                                       face_area, face_ends, verts, vol, q + 1)
+                                       face_area, face_ends, verts, vol, lv, cav_face, bnd, q + 1)
                     if count != -2:
                         break
                     cap, kcap, fcap = 2 * cap, 2 * kcap, 2 * fcap
@@ -349,6 +352,9 @@ def natural_neighbour_rows(queries, located, sites, interior, simplices, neighbo
                     face_ends = np.empty((fcap, 2), dtype=np.int64)
                     verts = np.empty(kcap, dtype=np.int64)
                     vol = np.empty(kcap)
+                    lv = np.empty((cap, nv), dtype=np.int64)
+                    cav_face = np.empty((cap, 6), dtype=np.int64)
+                    bnd = np.empty((cap, nv), dtype=np.bool_)
                     mark[:] = 0
                     local[:, 0] = 0
             if count == -1:

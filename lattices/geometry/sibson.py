@@ -282,7 +282,7 @@ def sibson_coordinates(sites, queries, kind: str = "sibson", return_outside: boo
     >>> sites = np.array([[0, 0], [1, 0], [0, 1], [1, 1], [0.4, 0.6]])
     >>> w, outside = lattices.sibson_coordinates(sites, [[0.5, 0.5], [2.0, 0.0]], return_outside=True)
     >>> outside.tolist(), w.getnnz(axis=1).tolist()
-    ([False, True], [5, 0])
+    ([False, True], [4, 0])
     >>> bool(np.allclose(w[0] @ sites, [0.5, 0.5])), round(float(w[0].sum()), 12)
     (True, 1.0)
     """
