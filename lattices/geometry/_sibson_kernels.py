@@ -289,6 +289,16 @@ def _query_row(x, t0, sites, interior, simplices, neighbors, centres, radii2, po
     return n_loc
 
 
+@nb.njit(cache=True)
+def _scratch(cap, kcap, fcap, dim):
+    """Work arrays of `_query_row` for ``cap`` cavity simplices, ``kcap`` neighbours, ``fcap`` faces."""
+    nv = dim + 1
+    return (np.empty(cap, dtype=np.int64), np.empty(cap), np.empty((cap, nv, dim)),
+            -np.ones((kcap, kcap), dtype=np.int64), np.empty((fcap, dim)), np.zeros(fcap, dtype=np.bool_),
+            np.empty(fcap), np.empty((fcap, 2), dtype=np.int64), np.empty(kcap, dtype=np.int64), np.empty(kcap),
+            np.empty((cap, nv), dtype=np.int64), np.empty((cap, 6), dtype=np.int64), np.empty((cap, nv), dtype=np.bool_))
+
+
 @nb.njit(cache=True, boundscheck=False, nogil=True)
 def natural_neighbour_rows(queries, located, sites, interior, simplices, neighbors, centres, radii2,
                            snap2, power_tol, hull_tol, laplace, drop):
@@ -299,19 +309,8 @@ def natural_neighbour_rows(queries, located, sites, interior, simplices, neighbo
     mark = np.zeros(m, dtype=np.int64)
     local = np.zeros((sites.shape[0], 2), dtype=np.int64)
     cap, kcap, fcap = 64, 64, 256
-    cavity = np.empty(cap, dtype=np.int64)
-    powers = np.empty(cap)
-    ends = np.empty((cap, nv, dim))
-    faces = -np.ones((kcap, kcap), dtype=np.int64)
-    face_q = np.empty((fcap, dim))
-    face_has = np.zeros(fcap, dtype=np.bool_)
-    face_area = np.empty(fcap)
-    face_ends = np.empty((fcap, 2), dtype=np.int64)
-    verts = np.empty(kcap, dtype=np.int64)
-    vol = np.empty(kcap)
-    lv = np.empty((cap, nv), dtype=np.int64)
-    cav_face = np.empty((cap, 6), dtype=np.int64)
-    bnd = np.empty((cap, nv), dtype=np.bool_)
+    (cavity, powers, ends, faces, face_q, face_has, face_area, face_ends, verts, vol, lv, cav_face,
+     bnd) = _scratch(cap, kcap, fcap, dim)
     indptr = np.zeros(n + 1, dtype=np.int64)
     indices = np.empty(max(16, n * (4 * dim)), dtype=np.int64)
     data = np.empty(indices.shape[0])
@@ -342,19 +341,8 @@ def natural_neighbour_rows(queries, located, sites, interior, simplices, neighbo
                     if count != -2:
                         break
                     cap, kcap, fcap = 2 * cap, 2 * kcap, 2 * fcap
-                    cavity = np.empty(cap, dtype=np.int64)
-                    powers = np.empty(cap)
-                    ends = np.empty((cap, nv, dim))
-                    faces = -np.ones((kcap, kcap), dtype=np.int64)
-                    face_q = np.empty((fcap, dim))
-                    face_has = np.zeros(fcap, dtype=np.bool_)
-                    face_area = np.empty(fcap)
-                    face_ends = np.empty((fcap, 2), dtype=np.int64)
-                    verts = np.empty(kcap, dtype=np.int64)
-                    vol = np.empty(kcap)
-                    lv = np.empty((cap, nv), dtype=np.int64)
-                    cav_face = np.empty((cap, 6), dtype=np.int64)
-                    bnd = np.empty((cap, nv), dtype=np.bool_)
+                    (cavity, powers, ends, faces, face_q, face_has, face_area, face_ends, verts, vol, lv,
+                     cav_face, bnd) = _scratch(cap, kcap, fcap, dim)
                     mark[:] = 0
                     local[:, 0] = 0
             if count == -1:

@@ -228,3 +228,16 @@ def test_bad_queries_and_kind_are_refused():
         lt.sibson_coordinates(sites, np.full((2, 3), np.nan))
     with pytest.raises(ValueError, match="kind"):
         lt.sibson_coordinates(sites, queries, kind="voronoi")
+
+
+def test_many_cospherical_sites_grow_the_work_arrays():
+    rng = np.random.default_rng(8)
+    sphere = rng.normal(size=(300, 3))
+    sphere /= np.linalg.norm(sphere, axis=1, keepdims=True)
+    queries = np.vstack([[0.0, 0.0, 0.0], rng.uniform(-0.3, 0.3, (20, 3))])   # the centre: every simplex conflicts
+    weights = lt.sibson_coordinates(sphere, queries)
+    dense = weights.toarray()
+    assert weights.getnnz(axis=1)[0] > 200
+    assert np.isfinite(dense).all() and dense.min() >= 0
+    np.testing.assert_allclose(dense.sum(axis=1), 1.0, atol=PRECISION)
+    np.testing.assert_allclose(dense @ sphere, queries, atol=PRECISION)
