@@ -2,7 +2,8 @@
 
 Sibson and Laplace coordinates of 10^5 random queries among 1,000 random
 sites in the unit cube (square), 3-D and 2-D, with the mean number of natural
-neighbours per query; then a Dirichlet lattice of 1,000 control points
+neighbours per query and the processor time of one call (all threads); then
+a Dirichlet lattice of 1,000 control points
 (degree 1 and Farin's cubic) binding and re-posing 10^5 points, with the
 binding's memory per point.
 
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +24,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from lattices import Dirichlet  # noqa: E402
 from lattices.geometry.sibson import NaturalNeighbours  # noqa: E402
 from lattices.timing import median_time  # noqa: E402
+
+
+def cpu_ms(call) -> float:
+    """Processor time of one ``call()`` over all threads, in ms (less sensitive to a busy machine)."""
+    start = time.process_time()
+    call()
+    return 1e3 * (time.process_time() - start)
 
 #: Wall-time targets in milliseconds for 10^5 queries / points.
 TARGETS = {("coordinates", 3): 2000.0, ("coordinates", 2): 1000.0, "repose": 5.0}
@@ -57,6 +66,7 @@ def run(quick: bool = False) -> list[dict]:
             rows.append({"section": "Natural-neighbour coordinates", "case": f"{kind}, {dim}-D, {label} queries, "
                          f"{SITES} sites", "median_ms": round(median, 1), "runs": runs,
                          "target_ms": TARGETS[("coordinates", dim)] * n / 100_000,
+                         "cpu_ms": round(cpu_ms(lambda k=kind: neighbours.coordinates(queries, kind=k)), 1),
                          "triangulate_ms": round(build_ms, 1),
                          "mean_neighbours": float(weights.getnnz(axis=1).mean())})
     controls = rng.uniform(0.0, 1.0, (SITES, 3))
@@ -72,6 +82,7 @@ def run(quick: bool = False) -> list[dict]:
         memory = binding.nbytes + weights.data.nbytes + weights.indices.nbytes + weights.indptr.nbytes
         rows.append({"section": "Dirichlet lattice", "case": f"degree {degree}, {label} points, {SITES} controls",
                      "bind_ms": round(bind_ms, 1), "repose_ms": round(deform_ms, 2),
+                     "repose_cpu_ms": round(cpu_ms(lambda lat=lattice, b=binding: lat.deform(b, pose)), 2),
                      "target_repose_ms": TARGETS["repose"] * n / 100_000,
                      "weights_per_point": float(weights.getnnz(axis=1).mean()),
                      "binding_bytes_per_point": round(memory / n, 1)})
