@@ -262,7 +262,9 @@ def sibson_coordinates(sites, queries, kind: str = "sibson", return_outside: boo
         The points to express.
     kind : {"sibson", "laplace"}
         Sibson's stolen-volume coordinates ``λ_i = vol(V(x) ∩ V(p_i)) / vol(V(x))``,
-        or the Laplace (non-Sibsonian) coordinates ``λ_i ∝ area(A_i)/|x - p_i|``.
+        or the Laplace (non-Sibsonian) coordinates ``λ_i ∝ area(A_i)/|x - p_i|``
+        (only C0 across circumspheres).  Both come from the same face areas
+        here, so Laplace costs about as much as Sibson.
     return_outside : bool
         Also return the per-query mask of queries outside the convex hull of
         the sites (their rows are empty).
