@@ -19,6 +19,8 @@ from .backends.parallelepiped import Parallelepiped
 from .core import Binding, Deformer, LinearBinding, LinearDeformer, as_point_source
 from .deformers.axial import AxialDeformer, DeCasteljauFFD
 from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
+from .deformers.wires import Locator, Wire, WireDeformer
+from .deformers.wraps import Wrap, stitch
 from .errors import DegenerateError, InputError, LatticesError, UnknownNameError
 from .geometry.mesh import Mesh, load_mesh, save_mesh
 from .geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline, RotationMinimisingFrames
@@ -47,6 +49,7 @@ __all__ = [
     "LatticesError",
     "LinearBinding",
     "LinearDeformer",
+    "Locator",
     "Mesh",
     "Parallelepiped",
     "Polyline",
@@ -54,6 +57,9 @@ __all__ = [
     "Taper",
     "Twist",
     "UnknownNameError",
+    "Wire",
+    "WireDeformer",
+    "Wrap",
     "as_point_source",
     "backends",
     "create",
@@ -64,4 +70,5 @@ __all__ = [
     "load_mesh",
     "save_mesh",
     "sibson_coordinates",
+    "stitch",
 ]
