@@ -255,14 +255,15 @@ def jacobian_determinant_bernstein(control_points) -> np.ndarray:
 
     Parameters
     ----------
-    control_points : (l+1, m+1, n+1, 3) float
-        The control net, degree at least 1 along each axis; not modified.
+    control_points : (..., l+1, m+1, n+1, 3) float
+        The control net, degree at least 1 along each axis, or a batch of nets
+        of one degree (leading axes); not modified.
 
     Returns
     -------
-    (3l, 3m, 3n) float
-        ``c[i, j, k]``, the coefficients of ``det J_p`` in the Bernstein basis
-        of degree ``(3l - 1, 3m - 1, 3n - 1)`` on the unit cube.
+    (..., 3l, 3m, 3n) float
+        ``c[..., i, j, k]``, the coefficients of ``det J_p`` in the Bernstein
+        basis of degree ``(3l - 1, 3m - 1, 3n - 1)`` on the unit cube.
 
     References
     ----------
@@ -281,13 +282,17 @@ def jacobian_determinant_bernstein(control_points) -> np.ndarray:
     ((9, 9, 9), True)
     """
     net = as_array(control_points, "control_points")
-    if net.ndim != 4 or net.shape[3] != 3 or min(net.shape[:3]) < 2:
-        raise InputError("`control_points` must have shape (l+1, m+1, n+1, 3) with l, m, n >= 1, "
+    if net.ndim < 4 or net.shape[-1] != 3 or min(net.shape[-4:-1]) < 2:
+        raise InputError("`control_points` must have shape (..., l+1, m+1, n+1, 3) with l, m, n >= 1, "
                          f"got shape {net.shape}")
+    batch = net.shape[:-4]
+    # The products keep batch axes last: (l+1, m+1, n+1, batch, 3).
+    net = np.moveaxis(net.reshape(-1, *net.shape[-4:]), 0, 3)
     ds, dt, du = ((s - 1) * np.diff(net, axis=a) for a, s in enumerate(net.shape[:3]))
     pairs = _bernstein_product(dt[..., :, None], du[..., None, :])
     cross = np.einsum("...bc,abc->...a", pairs, _LEVI_CIVITA)
-    return _bernstein_product(ds, cross).sum(axis=-1)
+    coefficients = _bernstein_product(ds, cross).sum(axis=-1)
+    return np.moveaxis(coefficients, 3, 0).reshape(*batch, *coefficients.shape[:3])
 
 
 def evaluate_bernstein(coefficients, params) -> np.ndarray:

@@ -1,0 +1,713 @@
+"""The ``tetrahedral`` back-end: a lattice whose cells are tetrahedra.
+
+The control points are the vertices of a tet mesh around the model, so the
+lattice follows the model's shape instead of a box ("arbitrary lattices:
+prismatic, tetrahedral").  A point ``x`` in tet ``(v0, v1, v2, v3)`` has
+barycentric coordinates ::
+
+    [l1 l2 l3]^T = M^{-1} (x - v0),  M = [v1 - v0, v2 - v0, v3 - v0],  l0 = 1 - l1 - l2 - l3
+
+and, at degree 1, deforms in displacement form as ::
+
+    F(x) = x + sum_a l_a (P_a - P°_a)
+
+which is C0 across faces, piecewise affine and exact for affine poses.  At
+degree ``d = 2, 3`` each tet is a Bernstein-Bezier tet (Farin) ::
+
+    F(x) = x + sum_{|alpha| = d} B_alpha^d(l) (P_alpha - P°_alpha),
+    P°_alpha = sum_a (alpha_a / d) v_a
+
+with control points on the edges (and, at degree 3, at the centre of each
+face), created from the linear lattice and shared between neighbouring tets,
+so the deformation stays C0 across faces; the rest net gives the identity and
+binding stays the linear barycentric solve.  A cubic tet has no interior
+control point (the first one, ``alpha = (1, 1, 1, 1)``, comes at degree 4).
+
+Points in no tet are left unchanged (``inside`` False).  Cages come from
+pytetwild (fTetWild) [2]_: `Tetrahedral.around` tetrahedralises a coarse
+offset of the points' convex hull, or of the model's surface when a mesh is
+given, coarsened with pymeshlab; `Tetrahedral.from_surface` a user's closed
+cage; `Tetrahedral.from_pyvista` reads any mesher's tets (``.vtu``, ``.msh``).
+
+`Tetrahedral.folds` lists the tets that turn inside out under a pose: exactly
+by signed volume at degree 1, and at degrees 2 and 3 by the Bernstein
+coefficients of ``det J`` (Gain & Dodgson [3]_), computed with the machinery
+of `lattices.inversion` for Bezier volumes on the tet written as a collapsed
+tensor Bezier volume (`lattices.geometry.tetmesh.simplex_to_tensor`).
+
+Binding locates points with libigl's AABB tree over the tets (``locate=
+"aabb"``, the default) or a k-d tree over tet centroids with barycentric tests
+(``"kdtree"``).  Measured on a 1,400-tet bunny cage and 10^6 points (2 cores,
+shared machine): AABB 1.35 s, k-d tree 2.9 s; the AABB tree is kept as the
+default (see ``experiments/bench_tetrahedral.py``).
+
+References
+----------
+.. [1] G. Farin, *Curves and Surfaces for CAGD*, 5th ed., Morgan Kaufmann, 2002,
+   ch. 18 (Bezier tetrahedra).
+.. [2] Y. Hu, T. Schneider, B. Wang, D. Zorin, D. Panozzo, "Fast tetrahedral
+   meshing in the wild", ACM Transactions on Graphics 39(4), 2020.
+.. [3] J. Gain, N. Dodgson, "Preventing self-intersection under free-form
+   deformation", IEEE Transactions on Visualization and Computer Graphics
+   7(4):289-298, 2001.
+.. [4] J. R. Shewchuk, "What is a good linear finite element?", 2002 (quality measures).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+
+import numba as nb
+import numpy as np
+import scipy.sparse as sp
+from numba import prange
+from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
+
+from .._kernels import SERIAL_BLOCKS, serial_below
+from ..core import LinearBinding, LinearDeformer
+from ..errors import DegenerateError, InputError, as_array, as_points, as_positive, check_choice
+from ..geometry.mesh import Mesh
+from ..geometry.tetmesh import (LOCATE_METHODS, check_tets, dihedral_angles, locate_points, radius_ratios,
+                                signed_volumes, simplex_bernstein, simplex_indices, simplex_to_tensor, tet_edges)
+from ..inversion import FOLD_TOLERANCE, certify_jacobian_sign, jacobian_determinant_bernstein
+from . import padded_box, register
+
+__all__ = ["Tetrahedral", "TetBinding", "DEGREES"]
+
+#: Polynomial degrees over each tet.
+DEGREES = (1, 2, 3)
+#: pytetwild settings used unless given: a coarse envelope (``epsilon`` relative
+#: to the bounding-box diagonal) and a short optimisation, which keep a cage of a
+#: few hundred vertices to seconds; pytetwild's own defaults (``epsilon=1e-3``,
+#: 80 iterations) take ten times longer for no gain on a cage.
+TETWILD = {"epsilon": 1e-2, "optimize": True, "coarsen": False, "iterations": 20, "stop_energy": 20.0}
+#: Default about-how-many control points of `around`.
+CONTROLS = 200
+#: Retries of `around` with a doubled clearance when a point ended up outside.
+RETRIES = 2
+#: Tets certified per call of the batched ``det J`` coefficients (bounds memory).
+FOLD_BATCH = 64
+
+
+class TetBinding(LinearBinding):
+    """Binding of a tetrahedral lattice: the tet of each point and its coordinates.
+
+    Arrays
+    ------
+    cell : (n,) int32
+        Containing tet, -1 for points in no tet.
+    bary : (n, 4) float
+        Barycentric coordinates in that tet (zeros outside).
+    cell_controls : (m, k) int32
+        Control point of each of the ``k`` Bezier indices of every tet.
+
+    ``weights`` is assembled on request: ``l`` at degree 1, the Bernstein
+    values ``B_alpha^d(l)`` at degree ``d``.
+    """
+
+    def _assemble_weights(self):
+        degree = int(self.meta["degree"])
+        rows = np.flatnonzero(self.cell >= 0)
+        bary = self.bary[rows]
+        values = bary if degree == 1 else simplex_bernstein(degree, bary)
+        columns = self.cell_controls[self.cell[rows]]
+        return sp.csr_matrix((values.ravel(), (np.repeat(rows, values.shape[1]), columns.ravel())),
+                             shape=(self.n_points, self.n_controls))
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def _add_bezier(points, cell, bary, nets, alpha, coefficient, out):  # pragma: no cover - compiled
+    """``out[p] = points[p] + sum_j coefficient[j] prod_a bary[p,a]^alpha[j,a] nets[cell[p], j]``.
+
+    ``nets`` holds the displacement of each tet's ``k`` control points,
+    ``(m, k, 3)``; rows with ``cell = -1`` are copied.  Blocks of 256 rows run
+    in parallel and write only their own rows.
+    """
+    n = points.shape[0]
+    k = alpha.shape[0]
+    degree = alpha[0].sum()
+    blocks = (n + 255) // 256
+    for blk in prange(blocks):
+        powers = np.empty((4, degree + 1))
+        for p in range(blk * 256, min(n, blk * 256 + 256)):
+            x0 = points[p, 0]
+            x1 = points[p, 1]
+            x2 = points[p, 2]
+            t = cell[p]
+            if t >= 0:
+                for a in range(4):
+                    powers[a, 0] = 1.0
+                    for e in range(1, degree + 1):
+                        powers[a, e] = powers[a, e - 1] * bary[p, a]
+                for j in range(k):
+                    w = coefficient[j] * powers[0, alpha[j, 0]] * powers[1, alpha[j, 1]] \
+                        * powers[2, alpha[j, 2]] * powers[3, alpha[j, 3]]
+                    x0 += w * nets[t, j, 0]
+                    x1 += w * nets[t, j, 1]
+                    x2 += w * nets[t, j, 2]
+            out[p, 0] = x0
+            out[p, 1] = x1
+            out[p, 2] = x2
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def _add_linear(points, cell, bary, nets, out):  # pragma: no cover - compiled
+    """Degree 1 of `_add_bezier`: ``out[p] = points[p] + sum_a bary[p,a] nets[cell[p], a]``."""
+    n = points.shape[0]
+    blocks = (n + 255) // 256
+    for blk in prange(blocks):
+        for p in range(blk * 256, min(n, blk * 256 + 256)):
+            t = cell[p]
+            for c in range(3):
+                x = points[p, c]
+                if t >= 0:
+                    x += bary[p, 0] * nets[t, 0, c] + bary[p, 1] * nets[t, 1, c] \
+                        + bary[p, 2] * nets[t, 2, c] + bary[p, 3] * nets[t, 3, c]
+                out[p, c] = x
+
+
+def _bezier_controls(vertices, tets, degree):
+    """Rest control points and the control index of every (tet, alpha).
+
+    A control point is named by the multiset of mesh vertices its multi-index
+    repeats (``alpha = (2, 1, 0, 0)`` on tet ``(a, b, c, d)`` is ``{a, a, b}``),
+    so neighbouring tets share it.  The mesh vertices come first, in order.
+    """
+    alpha = simplex_indices(degree)
+    n, m = len(vertices), len(tets)
+    if degree == 1:
+        return vertices.copy(), tets.astype(np.int32)
+    multisets = np.empty((m, len(alpha), degree), dtype=np.int64)
+    for j, a in enumerate(alpha):
+        columns = np.repeat(np.arange(4), a)
+        multisets[:, j] = np.sort(tets[:, columns], axis=1)
+    flat = multisets.reshape(-1, degree)
+    corner = (flat == flat[:, :1]).all(axis=1)
+    ids = np.empty(len(flat), dtype=np.int64)
+    ids[corner] = flat[corner, 0]
+    unique, inverse = np.unique(flat[~corner], axis=0, return_inverse=True)
+    ids[~corner] = n + inverse.reshape(-1)
+    rest = np.vstack([vertices, vertices[unique].mean(axis=1)])
+    return rest, ids.reshape(m, len(alpha)).astype(np.int32)
+
+
+def _net_pairs(degree):
+    """Index pairs ``(j, j')`` of neighbouring Bezier control points of one tet."""
+    alpha = simplex_indices(degree)
+    where = {tuple(a): j for j, a in enumerate(alpha)}
+    pairs = []
+    for j, a in enumerate(alpha):
+        for i in range(4):
+            for k in range(4):
+                if i != k and a[i] > 0:
+                    b = a.copy()
+                    b[i] -= 1
+                    b[k] += 1
+                    if where[tuple(b)] > j:
+                        pairs.append((j, where[tuple(b)]))
+    return np.array(pairs, dtype=np.int64)
+
+
+# -- cages --------------------------------------------------------------------
+def check_cage(vertices, faces, *, vertices_name: str = "vertices", faces_name: str = "faces"):
+    """Validate a closed triangle cage before tetrahedralising it.
+
+    The cage must be finite, index its vertices, be closed (every edge in two
+    faces), manifold (no edge in more), consistently oriented, and enclose a
+    volume.
+
+    Returns
+    -------
+    vertices : (n, 3) float
+    faces : (f, 3) int64
+        Oriented outward (flipped if the cage was oriented inward).
+
+    Raises
+    ------
+    InputError, DegenerateError
+    """
+    vertices = as_points(vertices, vertices_name, dim=3)
+    raw = np.asarray(faces)
+    if raw.size and raw.dtype.kind not in "iub" and not (np.all(np.isfinite(raw)) and np.all(raw == np.round(raw))):
+        raise InputError(f"`{faces_name}` must hold integer vertex indices, got {raw.dtype} values")
+    faces = as_array(raw, faces_name, shape=(None, 3), dtype=np.int64)
+    bad = np.flatnonzero((faces < 0).any(axis=1) | (faces >= len(vertices)).any(axis=1))
+    if bad.size:
+        raise InputError(f"`{faces_name}` must index the {len(vertices)} `{vertices_name}` (0..{len(vertices) - 1}); "
+                         f"row {int(bad[0])} is {faces[bad[0]].tolist()}")
+    repeats = np.flatnonzero((faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2]))
+    if repeats.size:
+        raise InputError(f"`{faces_name}` row {int(repeats[0])} repeats a vertex: {faces[repeats[0]].tolist()}")
+    directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    edges, counts = np.unique(np.sort(directed, axis=1), axis=0, return_counts=True)
+    if (counts == 1).any():
+        example = edges[counts == 1][0].tolist()
+        raise DegenerateError(f"`{faces_name}` is an open cage: {int((counts == 1).sum())} edge(s) belong to one face "
+                              f"only, e.g. vertices {example}; a cage must be closed")
+    if (counts > 2).any():
+        k = int(np.argmax(counts))
+        raise InputError(f"`{faces_name}` is non-manifold: the edge between vertices {edges[k].tolist()} is shared by "
+                         f"{int(counts[k])} faces")
+    _, directed_counts = np.unique(directed, axis=0, return_counts=True)
+    if (directed_counts > 1).any():
+        raise InputError(f"`{faces_name}` is not consistently oriented: neighbouring faces run a shared edge the same "
+                         "way; orient every face the same way round")
+    a, b, c = (vertices[faces[:, i]] for i in range(3))
+    volume = float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
+    diagonal = float(np.linalg.norm(vertices.max(axis=0) - vertices.min(axis=0)))
+    if abs(volume) <= 1e-9 * diagonal ** 3:
+        raise DegenerateError(f"`{vertices_name}` make a flat cage: it encloses volume {volume:.3g} (bounding-box "
+                              f"diagonal {diagonal:.3g})")
+    if volume < 0:
+        faces = faces[:, ::-1].copy()
+    return vertices, faces
+
+
+def _tetwild_options(options):
+    """pytetwild keyword arguments from ours (`TETWILD` defaults), checked."""
+    unknown = set(options) - set(TETWILD) - {"edge_length"}
+    if unknown:
+        raise InputError(f"unknown tetrahedralisation option(s) {sorted(unknown)}; valid: "
+                         f"{sorted(set(TETWILD) | {'edge_length'})}")
+    merged = {**TETWILD, **options}
+    result = {"epsilon": as_positive(merged["epsilon"], "epsilon"),
+              "optimize": bool(merged["optimize"]), "coarsen": bool(merged["coarsen"]),
+              "stop_energy": as_positive(merged["stop_energy"], "stop_energy")}
+    iterations = merged["iterations"]
+    if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or iterations < 0:
+        raise InputError(f"`iterations` must be an integer >= 0, got {iterations!r}")
+    result["num_opt_iter"] = int(iterations)
+    if merged.get("edge_length") is not None:
+        result["edge_length_fac"] = as_positive(merged["edge_length"], "edge_length")
+    return result
+
+
+def _tetrahedralise(vertices, faces, options):
+    """pytetwild on a checked cage; positively oriented tets over the used vertices only."""
+    import pytetwild
+
+    nodes, tets = pytetwild.tetrahedralize(np.array(vertices, dtype=np.float64, order="C"),
+                                           np.array(faces, dtype=np.uint32, order="C"), quiet=True, **options)
+    nodes = np.asarray(nodes, dtype=np.float64)
+    tets = np.asarray(tets, dtype=np.int64)
+    if len(tets) == 0:
+        raise DegenerateError("pytetwild returned no tets for the cage; check that it encloses a volume")
+    used, tets = np.unique(tets, return_inverse=True)
+    tets = tets.reshape(-1, 4)
+    nodes = nodes[used]
+    flip = signed_volumes(nodes, tets) < 0
+    tets[flip] = tets[flip][:, [0, 2, 1, 3]]
+    return nodes, tets
+
+
+def _decimate(vertices, faces, target):
+    """Quadric edge collapse (pymeshlab) down to about ``target`` faces."""
+    if len(faces) <= target:
+        return vertices, faces
+    import pymeshlab
+
+    meshes = pymeshlab.MeshSet()
+    meshes.add_mesh(pymeshlab.Mesh(np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int32)))
+    meshes.meshing_decimation_quadric_edge_collapse(targetfacenum=int(target), preservetopology=True,
+                                                    planarquadric=True)
+    mesh = meshes.current_mesh()
+    return mesh.vertex_matrix(), mesh.face_matrix().astype(np.int64)
+
+
+def _hull_surface(points):
+    """The convex hull of ``points`` as a closed surface: its corners and outward triangles."""
+    hull = ConvexHull(points)
+    faces = hull.simplices.copy()
+    a, b, c = (hull.points[faces[:, i]] for i in range(3))
+    inward = np.einsum("ij,ij->i", np.cross(b - a, c - a), hull.equations[:, :3]) < 0
+    faces[inward] = faces[inward][:, ::-1]
+    return hull.points[hull.vertices], np.searchsorted(hull.vertices, faces)
+
+
+def _box_cage(low, extent):
+    return _hull_surface(low + extent * np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], float))
+
+
+def _hull_cage(points, n_faces, clearance, low, extent):
+    """A convex cage ``clearance`` away from every point: the coarsened hull, its corners pushed out.
+
+    The hull is decimated to about ``n_faces`` faces; each corner of the convex
+    hull of what is left moves along its normal far enough that every face
+    plane it touches passes beyond the farthest point by ``clearance``.  The
+    cage is the convex hull of the moved corners, checked against every point
+    (and pushed twice as far until it holds them all).
+    """
+    try:
+        corners, faces = _hull_surface(points)
+        volume = ConvexHull(points).volume
+    except QhullError:
+        volume = 0.0
+    if volume <= 1e-9 * np.prod(extent):
+        return _box_cage(low - clearance, extent + 2 * clearance)
+    corners, faces = _hull_surface(_decimate(corners, faces, n_faces)[0])
+    a, b, c = (corners[faces[:, i]] for i in range(3))
+    normals = np.cross(b - a, c - a)
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    beyond = np.maximum((points @ normals.T - np.einsum("ij,ij->i", normals, a)).max(axis=0), 0.0)
+    directions = _vertex_normals(corners, faces)
+    push = np.zeros(len(corners))
+    for i in range(3):
+        # n_f . (push n_v) >= beyond_f + clearance for every face f at corner v.
+        cosine = np.maximum(np.einsum("ij,ij->i", normals, directions[faces[:, i]]), 0.05)
+        np.maximum.at(push, faces[:, i], (beyond + clearance) / cosine)
+    for _ in range(8):
+        cage = _hull_surface(corners + push[:, None] * directions)
+        hull = ConvexHull(cage[0])
+        if (points @ hull.equations[:, :3].T + hull.equations[:, 3]).max() <= -0.5 * clearance:
+            return cage
+        push *= 2.0
+    return cage
+
+
+def _vertex_normals(vertices, faces):
+    a, b, c = (vertices[faces[:, i]] for i in range(3))
+    area_normals = np.cross(b - a, c - a)
+    normals = np.zeros_like(vertices)
+    for i in range(3):
+        np.add.at(normals, faces[:, i], area_normals)
+    return normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), np.finfo(float).tiny)
+
+
+def _offset_cage(points, surface, n_faces, offset, clearance, diagonal):
+    """A cage that follows the model: pymeshlab's offset surface, decimated, inflated until clear of the points."""
+    import igl
+    import pymeshlab
+
+    meshes = pymeshlab.MeshSet()
+    meshes.add_mesh(pymeshlab.Mesh(np.asarray(surface.vertices, dtype=np.float64),
+                                   np.asarray(surface.faces, dtype=np.int32)))
+    value = getattr(pymeshlab, "PureValue", None) or pymeshlab.AbsoluteValue
+    meshes.generate_resampled_uniform_mesh(cellsize=value(diagonal / 50.0), offset=value(offset + clearance))
+    meshes.meshing_remove_connected_component_by_diameter(mincomponentdiag=value(0.5 * diagonal))
+    mesh = meshes.current_mesh()
+    vertices, faces = _decimate(mesh.vertex_matrix(), mesh.face_matrix().astype(np.int64), n_faces)
+    for _ in range(6):
+        distance = igl.signed_distance(points, vertices, faces.astype(np.int64))[0]
+        worst = float(distance.max())
+        if worst <= -clearance:
+            break
+        vertices = vertices + (worst + 1.5 * clearance) * _vertex_normals(vertices, faces)
+    return check_cage(vertices, faces, vertices_name="offset cage", faces_name="offset cage faces")
+
+
+@register("tetrahedral")
+class Tetrahedral(LinearDeformer):
+    """A tetrahedral lattice: barycentric (degree 1) or Bernstein-Bezier tets (2, 3).
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+        Vertices of the tet mesh (the corner control points).
+    tets : (m, 4) int
+        Vertex indices of each tet, positively oriented
+        (``det[v1 - v0, v2 - v0, v3 - v0] > 0``).  An inverted or flat tet, an
+        index out of range or a face shared by three tets is an error that
+        names the row.
+    degree : {1, 2, 3}
+        Polynomial degree over each tet.  Degree ``d`` adds ``d - 1`` control
+        points per edge and, at degree 3, one per face (at its centroid), all
+        shared between neighbouring tets; ``rest`` lists the mesh vertices
+        first, then these.
+    locate : {"aabb", "kdtree"}
+        Spatial index of `bind`: libigl's AABB tree over the tets (faster on
+        the benchmark, the default) or a k-d tree over the centroids with
+        barycentric tests (`lattices.geometry.tetmesh.locate_points`).
+
+    Examples
+    --------
+    >>> import numpy as np, lattices
+    >>> vertices = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]
+    >>> lat = lattices.Tetrahedral(vertices, [[0, 1, 2, 3]])
+    >>> b = lat.bind([[0.25, 0.25, 0.25], [1.0, 1.0, 1.0]])
+    >>> b.inside.tolist(), b.meta["outside"]
+    ([True, False], 1)
+    >>> pose = lat.rest.copy()
+    >>> pose[1] += [0.4, 0.0, 0.0]                      # pull vertex 1 along x
+    >>> lat.deform(b, pose).round(3).tolist()           # l1 = 0.25 of it; the outside point stays
+    [[0.35, 0.25, 0.25], [1.0, 1.0, 1.0]]
+    >>> lattices.Tetrahedral(vertices, [[0, 1, 2, 3]], degree=2).n_controls   # + 6 edge midpoints
+    10
+    """
+
+    def __init__(self, vertices, tets, degree: int = 1, locate: str = "aabb"):
+        vertices, tets = check_tets(vertices, tets)
+        if isinstance(degree, bool) or degree not in DEGREES:
+            raise InputError(f"`degree` must be one of {DEGREES}, got {degree!r}")
+        self.locate = check_choice(locate, "locate", LOCATE_METHODS)
+        self.degree = int(degree)
+        rest, cell_controls = _bezier_controls(vertices, tets, self.degree)
+        for array in (vertices, tets, rest, cell_controls):
+            array.flags.writeable = False
+        self.vertices = vertices
+        self.tets = tets
+        self._rest = rest
+        self._cell_controls = cell_controls
+        self._alpha = simplex_indices(self.degree)
+        self._seal()
+
+    # -- builders ---------------------------------------------------------------
+    @classmethod
+    def around(cls, points, controls: int | None = None, padding: float = 0.05, *, faces=None, degree: int = 1,
+               locate: str = "aabb", **options):
+        """A tet cage around ``points`` with about ``controls`` vertices; every point is inside.
+
+        The cage surface is an offset of the points' convex hull (no mesh
+        given) or of the model's surface (``points`` a `Mesh`, or ``faces``
+        given), coarsened with pymeshlab's quadric edge collapse, at a
+        distance ``padding`` times the largest extent of the points (plus the
+        tetrahedraliser's envelope ``epsilon`` times the diagonal, so its
+        surface approximation cannot cut into the points); pytetwild then
+        fills it with tets.  If a point still ends up outside (it should not),
+        the cage is rebuilt with twice the clearance, up to `RETRIES` times.
+
+        Parameters
+        ----------
+        points : (n, 3) float or Mesh
+            Points to enclose; a `Mesh` also gives the surface to offset.
+        controls : int, optional
+            About how many tet vertices (default `CONTROLS`); it sets the
+            number of cage faces and, unless ``edge_length`` is given, the tet
+            edge length.
+        padding : float
+            Distance of the cage from the points, as a fraction of their
+            largest extent.
+        faces : (f, 3) int, optional
+            Triangles over ``points``: offset this surface instead of the hull.
+        degree, locate
+            As in `Tetrahedral`.
+        **options
+            pytetwild settings: ``edge_length`` (target tet edge length as a
+            fraction of the bounding-box diagonal, pytetwild's
+            ``edge_length_fac``), ``epsilon`` (envelope, fraction of the
+            diagonal), ``optimize``, ``coarsen``, ``iterations``
+            (``num_opt_iter``), ``stop_energy``; defaults in `TETWILD`.
+
+        Returns
+        -------
+        Tetrahedral
+        """
+        surface = None
+        if isinstance(points, Mesh):
+            surface, points = points, points.vertices
+        points, low, extent = padded_box(points, padding)
+        if faces is not None:
+            surface = Mesh(points, faces)
+        controls = CONTROLS if controls is None else int(round(as_positive(controls, "controls")))
+        if controls < 8:
+            raise InputError(f"`controls` must be at least 8 (a cage needs some vertices), got {controls}")
+        options = dict(options)
+        # A cage of F faces has about F / 2 vertices; pytetwild adds about as many
+        # inside.  Its edge length follows from the count (fitted on the bunny).
+        n_faces = max(8, controls)
+        options.setdefault("edge_length", float(np.clip(0.2 * (100.0 / controls) ** 0.5, 0.02, 0.6)))
+        tetwild = _tetwild_options(options)
+        biggest = float(padded_box(points, 0.0)[2].max())
+        diagonal = float(np.linalg.norm(points.max(axis=0) - points.min(axis=0))) or biggest
+        offset = as_positive(padding, "padding", allow_zero=True) * biggest
+        clearance = max(2.0 * tetwild["epsilon"] * diagonal, 1e-3 * biggest)
+        for attempt in range(RETRIES + 1):
+            if surface is None:
+                cage = _hull_cage(points, n_faces, offset + clearance, low, extent)
+                cage = check_cage(*cage, vertices_name="hull cage", faces_name="hull cage faces")
+            else:
+                cage = _offset_cage(points, surface, n_faces, offset, clearance, diagonal)
+            nodes, tets = _tetrahedralise(*cage, tetwild)
+            index, _ = locate_points(nodes, tets, points, method=locate)
+            if (index >= 0).all():
+                return cls(nodes, tets, degree=degree, locate=locate)
+            clearance *= 2.0
+        raise DegenerateError(f"the cage around `points` leaves {int((index < 0).sum())} point(s) outside after "
+                              f"{RETRIES + 1} attempts; raise `padding` or lower `epsilon`")
+
+    @classmethod
+    def from_surface(cls, vertices, faces, *, degree: int = 1, locate: str = "aabb", **options):
+        """Tetrahedralise a user's own closed cage with pytetwild.
+
+        Parameters
+        ----------
+        vertices : (n, 3) float
+        faces : (f, 3) int
+            A closed, manifold, consistently oriented triangle surface that
+            encloses a volume; anything else is refused before meshing.
+        degree, locate
+            As in `Tetrahedral`.
+        **options
+            pytetwild settings as in `around` (``edge_length`` default 0.1).
+
+        Returns
+        -------
+        Tetrahedral
+        """
+        cage = check_cage(vertices, faces)
+        options = dict(options)
+        options.setdefault("edge_length", 0.1)
+        return cls(*_tetrahedralise(*cage, _tetwild_options(options)), degree=degree, locate=locate)
+
+    @classmethod
+    def from_pyvista(cls, grid, *, degree: int = 1, locate: str = "aabb"):
+        """The tets of a pyvista mesh or of a mesh file (``.vtu``, ``.msh``, ... read by pyvista).
+
+        Cells of lower dimension (boundary triangles, lines, points of a gmsh
+        file) are ignored; other volume cells (hexahedra, wedges) are refused.
+        Each tet is reordered to positive orientation, since meshers differ in
+        their conventions; vertices in no tet are dropped.
+
+        Parameters
+        ----------
+        grid : pyvista.DataSet or path
+        degree, locate
+            As in `Tetrahedral`.
+
+        Returns
+        -------
+        Tetrahedral
+        """
+        import pyvista as pv
+
+        if isinstance(grid, (str, os.PathLike)):
+            grid = pv.read(os.fspath(grid))
+        if not isinstance(grid, pv.DataSet):
+            raise InputError(f"`grid` must be a pyvista mesh or a path to one, got {type(grid).__name__}")
+        if not isinstance(grid, pv.UnstructuredGrid):
+            grid = grid.cast_to_unstructured_grid()
+        cells = grid.cells_dict
+        volume_types = {int(t) for t in (pv.CellType.HEXAHEDRON, pv.CellType.WEDGE, pv.CellType.PYRAMID,
+                                         pv.CellType.VOXEL, pv.CellType.QUADRATIC_TETRA)}
+        others = sorted(pv.CellType(int(t)).name for t in cells if int(t) in volume_types)
+        if others:
+            raise InputError(f"`grid` must hold linear tetrahedra only, it also has {', '.join(others)} cells")
+        if int(pv.CellType.TETRA) not in cells:
+            raise InputError(f"`grid` has no tetrahedra (cell types: {sorted(pv.CellType(int(t)).name for t in cells)})")
+        points = np.asarray(grid.points, dtype=np.float64)
+        used, tets = np.unique(np.asarray(cells[int(pv.CellType.TETRA)], dtype=np.int64), return_inverse=True)
+        tets = tets.reshape(-1, 4)
+        points = points[used]
+        flip = signed_volumes(points, tets) < 0
+        tets[flip] = tets[flip][:, [0, 2, 1, 3]]
+        return cls(points, tets, degree=degree, locate=locate)
+
+    def to_pyvista(self, pose=None):
+        """The tet mesh as a ``pyvista.UnstructuredGrid`` (vertices moved by ``pose`` if given)."""
+        import pyvista as pv
+
+        vertices = self.vertices if pose is None else self.check_pose(pose)[:len(self.vertices)]
+        cells = np.hstack([np.full((len(self.tets), 1), 4), self.tets]).ravel()
+        return pv.UnstructuredGrid(cells, np.full(len(self.tets), pv.CellType.TETRA, dtype=np.uint8), vertices)
+
+    # -- the contract -----------------------------------------------------------
+    @property
+    def rest(self) -> np.ndarray:
+        """Rest control points, ``(K, 3)``: the mesh vertices, then edge and face points."""
+        return self._rest
+
+    @property
+    def n_tets(self) -> int:
+        """Number of tets."""
+        return len(self.tets)
+
+    @property
+    def cell_controls(self) -> np.ndarray:
+        """``(m, k)`` control index of each Bezier index (`simplex_indices` order) of each tet."""
+        return self._cell_controls
+
+    @property
+    def control_edges(self) -> np.ndarray:
+        """``(E, 2)`` neighbouring control points: the tet edges at degree 1, the Bezier net above."""
+        if self.degree == 1:
+            return tet_edges(self.tets)
+        pairs = _net_pairs(self.degree)
+        edges = self._cell_controls[:, pairs].reshape(-1, 2).astype(np.int64)
+        return np.unique(np.sort(edges, axis=1), axis=0)
+
+    def _identity(self):
+        return {"degree": self.degree, "tets": hashlib.sha1(self.tets.tobytes()).hexdigest()}
+
+    def __repr__(self) -> str:
+        return (f"Tetrahedral(n_vertices={len(self.vertices)}, n_tets={self.n_tets}, degree={self.degree}, "
+                f"n_controls={self.n_controls})")
+
+    def _bind(self, points):
+        index, bary = locate_points(self.vertices, self.tets, points, method=self.locate)
+        inside = index >= 0
+        arrays = {"cell": index.astype(np.int32), "bary": bary, "cell_controls": self._cell_controls}
+        meta = {"degree": self.degree, "outside": int((~inside).sum()), "locate": self.locate}
+        return self._linear_binding(points, inside, arrays=arrays, meta=meta, cls=TetBinding)
+
+    def _deform(self, binding, pose):
+        nets = np.ascontiguousarray((pose - self._rest)[self._cell_controls])
+        out = np.empty_like(binding.points)
+        with serial_below(-(-binding.n_points // 256), SERIAL_BLOCKS):
+            if self.degree == 1:
+                _add_linear(binding.points, binding.cell, binding.bary, nets, out)
+            else:
+                coefficient = simplex_bernstein(self.degree, np.full((1, 4), 1.0))[0]
+                _add_bezier(binding.points, binding.cell, binding.bary, nets, self._alpha, coefficient, out)
+        return out
+
+    # -- analysis ---------------------------------------------------------------
+    def quality(self) -> dict:
+        """Shape quality of the cage's tets (at rest).
+
+        Returns
+        -------
+        dict
+            ``min_dihedral``, ``max_dihedral`` (degrees; 70.5 for the regular
+            tet, near 0 or 180 for slivers), ``min_radius_ratio``,
+            ``mean_radius_ratio`` (``3 r / R``: 1 regular, 0 flat),
+            ``worst_tet`` (index of the smallest radius ratio), ``n_tets``.
+        """
+        angles = np.degrees(dihedral_angles(self.vertices, self.tets))
+        ratios = radius_ratios(self.vertices, self.tets)
+        return {"min_dihedral": float(angles.min()), "max_dihedral": float(angles.max()),
+                "min_radius_ratio": float(ratios.min()), "mean_radius_ratio": float(ratios.mean()),
+                "worst_tet": int(np.argmin(ratios)), "n_tets": self.n_tets}
+
+    def folds(self, pose) -> np.ndarray:
+        """The tets that fold (turn inside out or flat) under ``pose``.
+
+        Degree 1: exactly the tets whose signed volume under the pose is
+        ``<= 0``.  Degrees 2 and 3: the tets where ``det J`` of the Bezier tet
+        is not certified positive.  Each tet is written as a tensor Bezier
+        volume on the collapsed cube (`simplex_to_tensor`; the collapse map's
+        Jacobian is ``>= 0``, so the sign is that of the tet), the Bernstein
+        coefficients of its ``det J`` are computed exactly
+        (`lattices.inversion.jacobian_determinant_bernstein`) and coefficients
+        all positive certify the tet; the others go through
+        `lattices.inversion.certify_jacobian_sign` (subdivision), and a tet
+        counts as folded unless that certifies it positive.  Values within
+        ``FOLD_TOLERANCE`` times the tet's size cubed count as zero.
+
+        Parameters
+        ----------
+        pose : (K, 3) float
+
+        Returns
+        -------
+        (f,) int64
+            Indices of the folded tets, ascending.
+        """
+        pose = self.check_pose(pose)
+        if self.degree == 1:
+            return np.flatnonzero(signed_volumes(pose, self.tets) <= 0)
+        d = self.degree
+        nets = pose[self._cell_controls]
+        tensor = np.einsum("gk,mkc->mgc", simplex_to_tensor(d), nets).reshape(-1, d + 1, d + 1, d + 1, 3)
+        size = np.linalg.norm(nets.max(axis=1) - nets.min(axis=1), axis=1)
+        tolerance = FOLD_TOLERANCE * size ** 3
+        folded = []
+        for start in range(0, len(tensor), FOLD_BATCH):
+            batch = slice(start, start + FOLD_BATCH)
+            coefficients = jacobian_determinant_bernstein(tensor[batch])
+            flat = coefficients.reshape(len(coefficients), -1)
+            fine = (flat.min(axis=1) >= -tolerance[batch]) & (flat.max(axis=1) > tolerance[batch])
+            for i in np.flatnonzero(~fine):
+                outcome = certify_jacobian_sign(coefficients[i], float(tolerance[start + i]))
+                if not (outcome.status == "certified" and outcome.sign == 1):
+                    folded.append(start + i)
+        return np.array(folded, dtype=np.int64)
