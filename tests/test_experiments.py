@@ -45,3 +45,25 @@ def test_extended_gallery_poses(experiment):
     radius = np.linalg.norm(deformed[:, :2], axis=1) / np.linalg.norm(tube.vertices[:, :2], axis=1).clip(1e-9)
     middle = np.abs(tube.vertices[:, 2] - gallery.HEIGHT / 2) < 0.2
     assert radius[middle & (np.linalg.norm(tube.vertices[:, :2], axis=1) > 0.5)].min() > 1.2  # the bulge
+
+
+def test_tetrahedral_gallery_writes_two_pictures(tmp_path, experiment):
+    written = experiment("tetrahedral_gallery").main(["--quick", "--out", str(tmp_path)])
+    pngs = sorted(tmp_path.glob("tetrahedral_*.png"))
+    assert len(pngs) == 2 and sorted(Path(p) for p in written) == pngs
+    for png in pngs:
+        image = pv.read(str(png))
+        rgb = np.asarray(image.point_data.active_scalars, dtype=np.float64)[:, :3].reshape(-1, image.dimensions[0], 3)
+        left, right = np.array_split(rgb, 2, axis=1)
+        for panel in (left, right):
+            assert (np.abs(panel - MODEL_RGB).sum(axis=2) < 200).mean() > MIN_MODEL_SHARE, png.name
+        assert np.abs(left - right).mean() > 1.0, png.name
+
+
+def test_tetrahedral_gallery_pose_twists_about_the_vertical(experiment):
+    gallery = experiment("tetrahedral_gallery")
+    vertices = np.array([[0.0, 0, 0], [1, 0, 0], [0, 0, 1], [0, 1, 0]])
+    lattice = lattices.Tetrahedral(vertices, [[0, 1, 3, 2]])
+    pose = gallery.twist_pose(lattice)
+    np.testing.assert_allclose(pose[:, 1], lattice.rest[:, 1])                 # heights kept
+    np.testing.assert_allclose(pose[[0, 1, 2]], lattice.rest[[0, 1, 2]])       # the bottom stays
