@@ -192,6 +192,28 @@ def _bezier_controls(vertices, tets, degree):
     return rest, ids.reshape(m, len(alpha)).astype(np.int32)
 
 
+def _jacobians_stay_positive(nets, degree, alpha):
+    """Tets whose ``det J`` is proved positive without Bernstein coefficients (a quick sufficient test).
+
+    The Jacobian of a Bezier tet (with respect to ``l1, l2, l3``) is a convex
+    combination of the difference matrices ``M_beta = d [P_{beta+e_a} -
+    P_{beta+e_0}]_{a=1..3}``, ``|beta| = d - 1``.  If every ``M_beta`` lies within
+    ``sigma_min(Mbar)`` of their mean ``Mbar`` (Frobenius norm, which bounds the
+    spectral norm) and ``det Mbar > 0``, every convex combination lies in that
+    ball of nonsingular matrices around ``Mbar`` and keeps the sign of
+    ``det Mbar``.  At rest all ``M_beta`` are equal.
+    """
+    lower = simplex_indices(degree - 1)
+    where = {tuple(a): j for j, a in enumerate(alpha)}
+    columns = np.array([[where[tuple(b + np.eye(4, dtype=np.int64)[a])] for a in range(4)] for b in lower])
+    corners = nets[:, columns]                                  # (m, k', 4, 3)
+    matrices = degree * (corners[:, :, 1:] - corners[:, :, :1])  # rows are the three differences
+    mean = matrices.mean(axis=1)
+    spread = np.linalg.norm(matrices - mean[:, None], axis=(2, 3)).max(axis=1)
+    smallest = np.linalg.svd(mean, compute_uv=False)[:, -1]
+    return (np.linalg.det(mean) > 0) & (spread < smallest)
+
+
 def _net_pairs(degree):
     """Index pairs ``(j, j')`` of neighbouring Bezier control points of one tet."""
     alpha = simplex_indices(degree)
@@ -502,9 +524,11 @@ class Tetrahedral(LinearDeformer):
         if controls < 8:
             raise InputError(f"`controls` must be at least 8 (a cage needs some vertices), got {controls}")
         options = dict(options)
-        # A cage of F faces has about F / 2 vertices; pytetwild adds about as many
-        # inside.  Its edge length follows from the count (fitted on the bunny).
-        n_faces = max(8, controls)
+        # A cage of F faces has about F / 2 vertices.  Coarsened, pytetwild keeps
+        # about those and few inside; refined, it adds some 150 or more whatever
+        # the edge length, to reach its quality target.
+        n_faces = max(8, 2 * controls)
+        options.setdefault("coarsen", True)
         options.setdefault("edge_length", float(np.clip(0.2 * (100.0 / controls) ** 0.5, 0.02, 0.6)))
         tetwild = _tetwild_options(options)
         biggest = float(padded_box(points, 0.0)[2].max())
@@ -697,6 +721,8 @@ class Tetrahedral(LinearDeformer):
             return np.flatnonzero(signed_volumes(pose, self.tets) <= 0)
         d = self.degree
         nets = pose[self._cell_controls]
+        undecided = np.flatnonzero(~_jacobians_stay_positive(nets, d, self._alpha))
+        nets = nets[undecided]
         tensor = np.einsum("gk,mkc->mgc", simplex_to_tensor(d), nets).reshape(-1, d + 1, d + 1, d + 1, 3)
         size = np.linalg.norm(nets.max(axis=1) - nets.min(axis=1), axis=1)
         tolerance = FOLD_TOLERANCE * size ** 3
@@ -709,5 +735,5 @@ class Tetrahedral(LinearDeformer):
             for i in np.flatnonzero(~fine):
                 outcome = certify_jacobian_sign(coefficients[i], float(tolerance[start + i]))
                 if not (outcome.status == "certified" and outcome.sign == 1):
-                    folded.append(start + i)
+                    folded.append(undecided[start + i])
         return np.array(folded, dtype=np.int64)

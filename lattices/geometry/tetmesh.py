@@ -45,7 +45,9 @@ from __future__ import annotations
 from itertools import product
 from math import factorial
 
+import numba as nb
 import numpy as np
+from numba import prange
 from scipy.spatial import cKDTree
 
 from ..errors import DegenerateError, InputError, as_array, as_points, check_choice
@@ -67,7 +69,9 @@ __all__ = [
 ]
 
 #: Spatial indices `locate_points` can use.
-LOCATE_METHODS = ("aabb", "kdtree")
+LOCATE_METHODS = ("aabb", "kdtree", "grid")
+#: Grid cells per tet of the ``"grid"`` index (about; the grid follows the bounding box).
+GRID_CELLS_PER_TET = 1.0
 #: The faces of a positively oriented tet, each ordered so that its normal points
 #: out of the tet: face ``i`` is opposite vertex ``i``.
 OUTWARD_FACES = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
@@ -249,7 +253,82 @@ def _first_inside(origin, inverse, points, candidates, tolerance):
     return np.where(found, candidates[rows, best], -1), lam[rows, best]
 
 
-def locate_points(vertices, tets, points, method: str = "aabb", tolerance: float = BARYCENTRIC_TOLERANCE,
+@nb.njit(cache=True)
+def _bucket_tets(low_cell, high_cell, shape):  # pragma: no cover - compiled
+    """CSR lists of the tets whose bounding box overlaps each grid cell, tets in ascending order."""
+    m = low_cell.shape[0]
+    counts = np.zeros(shape[0] * shape[1] * shape[2] + 1, dtype=np.int64)
+    for t in range(m):
+        for i in range(low_cell[t, 0], high_cell[t, 0] + 1):
+            for j in range(low_cell[t, 1], high_cell[t, 1] + 1):
+                for k in range(low_cell[t, 2], high_cell[t, 2] + 1):
+                    counts[(i * shape[1] + j) * shape[2] + k + 1] += 1
+    start = np.cumsum(counts)
+    fill = start[:-1].copy()
+    members = np.empty(start[-1], dtype=np.int64)
+    for t in range(m):
+        for i in range(low_cell[t, 0], high_cell[t, 0] + 1):
+            for j in range(low_cell[t, 1], high_cell[t, 1] + 1):
+                for k in range(low_cell[t, 2], high_cell[t, 2] + 1):
+                    c = (i * shape[1] + j) * shape[2] + k
+                    members[fill[c]] = t
+                    fill[c] += 1
+    return start, members
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def _locate_in_grid(points, low, size, shape, start, members, origin, inverse, tolerance,
+                    index, lam):  # pragma: no cover - compiled
+    """For each point, the tet of its grid cell it is most inside of (ties: lowest index)."""
+    n = points.shape[0]
+    for p in prange(n):
+        index[p] = -1
+        c0 = int(np.floor((points[p, 0] - low[0]) / size[0]))
+        c1 = int(np.floor((points[p, 1] - low[1]) / size[1]))
+        c2 = int(np.floor((points[p, 2] - low[2]) / size[2]))
+        if c0 < 0 or c0 >= shape[0] or c1 < 0 or c1 >= shape[1] or c2 < 0 or c2 >= shape[2]:
+            continue
+        flat = (c0 * shape[1] + c1) * shape[2] + c2
+        best = -np.inf
+        b0 = b1 = b2 = b3 = 0.0
+        for q in range(start[flat], start[flat + 1]):
+            t = members[q]
+            d0 = points[p, 0] - origin[t, 0]
+            d1 = points[p, 1] - origin[t, 1]
+            d2 = points[p, 2] - origin[t, 2]
+            l1 = inverse[t, 0, 0] * d0 + inverse[t, 0, 1] * d1 + inverse[t, 0, 2] * d2
+            l2 = inverse[t, 1, 0] * d0 + inverse[t, 1, 1] * d1 + inverse[t, 1, 2] * d2
+            l3 = inverse[t, 2, 0] * d0 + inverse[t, 2, 1] * d1 + inverse[t, 2, 2] * d2
+            l0 = 1.0 - l1 - l2 - l3
+            score = min(min(l0, l1), min(l2, l3))
+            if score > best and (inverse[t, 0, 0] != 0.0 or inverse[t, 1, 1] != 0.0 or inverse[t, 2, 2] != 0.0):
+                best = score
+                index[p] = t
+                b0, b1, b2, b3 = l0, l1, l2, l3
+        if best >= -tolerance:
+            lam[p, 0] = b0
+            lam[p, 1] = b1
+            lam[p, 2] = b2
+            lam[p, 3] = b3
+        else:
+            index[p] = -1
+
+
+def _grid(vertices, tets, cells_per_tet=GRID_CELLS_PER_TET):
+    """A uniform grid over the mesh's bounding box with the tets listed per cell."""
+    corners = vertices[tets]
+    low, high = vertices.min(axis=0), vertices.max(axis=0)
+    extent = np.maximum(high - low, 1e-12 * max(float((high - low).max()), 1.0))
+    side = (np.prod(extent) / max(1.0, cells_per_tet * len(tets))) ** (1.0 / 3.0)
+    shape = np.clip(np.ceil(extent / side), 1, 256).astype(np.int64)
+    size = extent / shape
+    low_cell = np.clip(np.floor((corners.min(axis=1) - low) / size), 0, shape - 1).astype(np.int64)
+    high_cell = np.clip(np.floor((corners.max(axis=1) - low) / size), 0, shape - 1).astype(np.int64)
+    start, members = _bucket_tets(low_cell, high_cell, shape)
+    return low, size, shape, start, members
+
+
+def locate_points(vertices, tets, points, method: str = "grid", tolerance: float = BARYCENTRIC_TOLERANCE,
                   chunk: int = 1 << 16) -> tuple[np.ndarray, np.ndarray]:
     """The tet containing each point and the point's barycentric coordinates.
 
@@ -259,12 +338,15 @@ def locate_points(vertices, tets, points, method: str = "aabb", tolerance: float
     tets : (m, 4) int
         The mesh (any orientation; flat tets never contain a point).
     points : (p, 3) float
-    method : {"aabb", "kdtree"}
+    method : {"grid", "aabb", "kdtree"}
+        ``"grid"``: a uniform grid over the bounding box (about
+        `GRID_CELLS_PER_TET` cells per tet) listing the tets whose bounding
+        box meets each cell, then compiled barycentric tests of those;
         ``"aabb"``: libigl's AABB tree over the tets (``igl.in_element``);
         ``"kdtree"``: a k-d tree over the tet centroids, barycentric tests on
         the ``KDTREE_CANDIDATES`` nearest, then on every tet whose centroid is
         within the largest centroid-to-vertex distance (which always holds the
-        containing tet).  Both give the same tets up to ties on shared faces.
+        containing tet).  All give the same tets up to ties on shared faces.
     tolerance : float
         Smallest barycentric coordinate still counted as inside is ``-tolerance``.
     chunk : int
@@ -296,7 +378,12 @@ def locate_points(vertices, tets, points, method: str = "aabb", tolerance: float
     origin, inverse = _inverse_frames(vertices, tets)
     index = np.full(len(points), -1, dtype=np.int64)
     lam = np.zeros((len(points), 4))
-    if method == "aabb":
+    if method == "grid":
+        low, size, shape, start, members = _grid(vertices, tets)
+        for sl in _slices(len(points), chunk):
+            _locate_in_grid(points[sl], low, size, shape, start, members, origin, inverse, float(tolerance),
+                            index[sl], lam[sl])
+    elif method == "aabb":
         import igl
 
         tree = igl.AABB()
@@ -309,12 +396,18 @@ def locate_points(vertices, tets, points, method: str = "aabb", tolerance: float
         centroids = vertices[tets].mean(axis=1)
         reach = float(np.linalg.norm(vertices[tets] - centroids[:, None], axis=2).max())
         tree = cKDTree(centroids)
-        k = min(KDTREE_CANDIDATES, len(tets))
         for sl in _slices(len(points), chunk):
-            distance, near = tree.query(points[sl], k=k)
-            near = near.reshape(len(near), -1)
-            index[sl], lam[sl] = _first_inside(origin, inverse, points[sl], near, tolerance)
-            missing = np.flatnonzero((index[sl] < 0) & (distance.reshape(len(near), -1)[:, 0] <= reach))
+            rows = np.arange(sl.start, sl.stop)
+            for k in (KDTREE_CANDIDATES, 8 * KDTREE_CANDIDATES):
+                distance, near = tree.query(points[rows], k=min(k, len(tets)))
+                near = near.reshape(len(rows), -1)
+                index[rows], lam[rows] = _first_inside(origin, inverse, points[rows], near, tolerance)
+                distance = distance.reshape(len(rows), -1)[:, 0]
+                keep = (index[rows] < 0) & (distance <= reach)
+                rows = rows[keep]
+                if k >= len(tets) or not rows.size:
+                    break
+            missing = rows - sl.start
             if missing.size:
                 groups = tree.query_ball_point(points[sl][missing], reach)
                 width = max(len(g) for g in groups)

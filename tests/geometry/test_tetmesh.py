@@ -56,16 +56,24 @@ def test_locate_points_agrees_with_a_brute_force_oracle(mesh, method):
     assert (lam >= 0).all() and (lam[~inside] == 0).all()
 
 
-def test_both_locators_give_the_same_coordinates_with_small_chunks(mesh):
+@pytest.mark.parametrize("method", ["kdtree", "grid"])
+def test_every_locator_gives_the_coordinates_of_the_aabb_tree_with_small_chunks(mesh, method):
     vertices, tets = mesh
     points = np.random.default_rng(5).uniform(-1, 1, (500, 3))
     first = locate_points(vertices, tets, points, method="aabb", chunk=37)
-    second = locate_points(vertices, tets, points, method="kdtree", chunk=64)
+    second = locate_points(vertices, tets, points, method=method, chunk=64)
     np.testing.assert_array_equal(first[0] >= 0, second[0] >= 0)
     # Interior points (away from shared faces) have one owner.
     clear = (first[0] >= 0) & (first[1].min(axis=1) > 1e-6)
     np.testing.assert_array_equal(first[0][clear], second[0][clear])
     np.testing.assert_allclose(first[1][clear], second[1][clear], atol=1e-12)
+
+
+def test_grid_locator_on_one_tet_and_far_points():
+    index, lam = locate_points(CORNER, [[0, 1, 2, 3]], [[0.1, 0.2, 0.3], [5.0, 5.0, 5.0], [0.6, 0.6, 0.6]],
+                               method="grid")
+    assert index.tolist() == [0, -1, -1]
+    np.testing.assert_allclose(lam[0], [0.4, 0.1, 0.2, 0.3], atol=1e-15)
 
 
 def test_locate_points_does_not_modify_its_inputs(mesh):
