@@ -439,3 +439,13 @@ def test_batch_of_twenty_thousand(curved, method):
 @pytest.mark.parametrize("method", METHODS)
 def test_batch_of_a_hundred_thousand(curved, method):
     _large(curved, 100_000, method)
+
+
+def test_det_j_coefficients_of_a_batch_are_those_of_each_net():
+    rng = np.random.default_rng(11)
+    grid = np.stack(np.meshgrid(*[np.linspace(0, 1, 3)] * 3, indexing="ij"), axis=-1)
+    nets = grid + rng.normal(0, 0.05, (2, 4) + grid.shape)
+    batch = jacobian_determinant_bernstein(nets)
+    assert batch.shape == (2, 4, 6, 6, 6)
+    for i, j in np.ndindex(2, 4):
+        np.testing.assert_allclose(batch[i, j], jacobian_determinant_bernstein(nets[i, j]), rtol=0, atol=1e-14)

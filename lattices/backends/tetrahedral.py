@@ -35,11 +35,14 @@ coefficients of ``det J`` (Gain & Dodgson [3]_), computed with the machinery
 of `lattices.inversion` for Bezier volumes on the tet written as a collapsed
 tensor Bezier volume (`lattices.geometry.tetmesh.simplex_to_tensor`).
 
-Binding locates points with libigl's AABB tree over the tets (``locate=
-"aabb"``, the default) or a k-d tree over tet centroids with barycentric tests
-(``"kdtree"``).  Measured on a 1,400-tet bunny cage and 10^6 points (2 cores,
-shared machine): AABB 1.35 s, k-d tree 2.9 s; the AABB tree is kept as the
-default (see ``experiments/bench_tetrahedral.py``).
+Binding locates points with a spatial index (`lattices.geometry.tetmesh.
+locate_points`).  Measured on the 1,137-tet cage around the coarse bunny,
+binding 10^5 points drawn inside it (``experiments/bench_tetrahedral.py``, 2
+cores shared with other jobs at a load of about 9, so absolute times are
+inflated several-fold): a k-d tree over the tet centroids plus barycentric
+tests 2,283 ms, libigl's AABB tree over the tets 594 ms, and a uniform grid of
+per-cell tet lists with compiled barycentric tests 365 ms.  The grid is the
+default (``locate="grid"``); the other two stay selectable.
 
 References
 ----------
@@ -436,10 +439,12 @@ class Tetrahedral(LinearDeformer):
         points per edge and, at degree 3, one per face (at its centroid), all
         shared between neighbouring tets; ``rest`` lists the mesh vertices
         first, then these.
-    locate : {"aabb", "kdtree"}
-        Spatial index of `bind`: libigl's AABB tree over the tets (faster on
-        the benchmark, the default) or a k-d tree over the centroids with
-        barycentric tests (`lattices.geometry.tetmesh.locate_points`).
+    locate : {"grid", "aabb", "kdtree"}
+        Spatial index of `bind` (`lattices.geometry.tetmesh.locate_points`):
+        a uniform grid of per-cell tet lists (the fastest measured, the
+        default), libigl's AABB tree over the tets, or a k-d tree over the
+        centroids with barycentric tests.  They differ only in which of two
+        tets gets a point on their shared face, where the deformation agrees.
 
     Examples
     --------
@@ -457,7 +462,7 @@ class Tetrahedral(LinearDeformer):
     10
     """
 
-    def __init__(self, vertices, tets, degree: int = 1, locate: str = "aabb"):
+    def __init__(self, vertices, tets, degree: int = 1, locate: str = "grid"):
         vertices, tets = check_tets(vertices, tets)
         if isinstance(degree, bool) or degree not in DEGREES:
             raise InputError(f"`degree` must be one of {DEGREES}, got {degree!r}")
@@ -476,7 +481,7 @@ class Tetrahedral(LinearDeformer):
     # -- builders ---------------------------------------------------------------
     @classmethod
     def around(cls, points, controls: int | None = None, padding: float = 0.05, *, faces=None, degree: int = 1,
-               locate: str = "aabb", **options):
+               locate: str = "grid", **options):
         """A tet cage around ``points`` with about ``controls`` vertices; every point is inside.
 
         The cage surface is an offset of the points' convex hull (no mesh
@@ -487,6 +492,13 @@ class Tetrahedral(LinearDeformer):
         surface approximation cannot cut into the points); pytetwild then
         fills it with tets.  If a point still ends up outside (it should not),
         the cage is rebuilt with twice the clearance, up to `RETRIES` times.
+
+        The number of vertices follows ``controls`` only roughly (within a
+        factor of about 2: pytetwild coarsens the cage as it sees fit), and
+        pytetwild is not bit-reproducible between runs (its mesh optimisation
+        differs from run to run even on one thread): the lattice built is
+        deterministic, the cage is not, so keep ``(vertices, tets)`` (for
+        example ``to_pyvista().save("cage.vtu")``) to rebuild a rig exactly.
 
         Parameters
         ----------
@@ -550,7 +562,7 @@ class Tetrahedral(LinearDeformer):
                               f"{RETRIES + 1} attempts; raise `padding` or lower `epsilon`")
 
     @classmethod
-    def from_surface(cls, vertices, faces, *, degree: int = 1, locate: str = "aabb", **options):
+    def from_surface(cls, vertices, faces, *, degree: int = 1, locate: str = "grid", **options):
         """Tetrahedralise a user's own closed cage with pytetwild.
 
         Parameters
@@ -574,7 +586,7 @@ class Tetrahedral(LinearDeformer):
         return cls(*_tetrahedralise(*cage, _tetwild_options(options)), degree=degree, locate=locate)
 
     @classmethod
-    def from_pyvista(cls, grid, *, degree: int = 1, locate: str = "aabb"):
+    def from_pyvista(cls, grid, *, degree: int = 1, locate: str = "grid"):
         """The tets of a pyvista mesh or of a mesh file (``.vtu``, ``.msh``, ... read by pyvista).
 
         Cells of lower dimension (boundary triangles, lines, points of a gmsh
@@ -705,7 +717,10 @@ class Tetrahedral(LinearDeformer):
         all positive certify the tet; the others go through
         `lattices.inversion.certify_jacobian_sign` (subdivision), and a tet
         counts as folded unless that certifies it positive.  Values within
-        ``FOLD_TOLERANCE`` times the tet's size cubed count as zero.
+        ``FOLD_TOLERANCE`` times the tet's size cubed count as zero.  Before
+        all that, tets whose Jacobian nets are close enough together to prove
+        ``det J > 0`` outright (`_jacobians_stay_positive`; every tet at rest)
+        are passed without coefficients.
 
         Parameters
         ----------

@@ -277,17 +277,25 @@ def _bucket_tets(low_cell, high_cell, shape):  # pragma: no cover - compiled
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
-def _locate_in_grid(points, low, size, shape, start, members, origin, inverse, tolerance,
+def _locate_in_grid(points, low, size, shape, start, members, origin, inverse, usable, tolerance,
                     index, lam):  # pragma: no cover - compiled
-    """For each point, the tet of its grid cell it is most inside of (ties: lowest index)."""
+    """For each point, the tet of its grid cell it is most inside of (ties: lowest index).
+
+    The first tet that holds the point by more than ``tolerance`` ends the search.
+    """
     n = points.shape[0]
     for p in prange(n):
         index[p] = -1
-        c0 = int(np.floor((points[p, 0] - low[0]) / size[0]))
-        c1 = int(np.floor((points[p, 1] - low[1]) / size[1]))
-        c2 = int(np.floor((points[p, 2] - low[2]) / size[2]))
-        if c0 < 0 or c0 >= shape[0] or c1 < 0 or c1 >= shape[1] or c2 < 0 or c2 >= shape[2]:
+        x0 = (points[p, 0] - low[0]) / size[0]
+        x1 = (points[p, 1] - low[1]) / size[1]
+        x2 = (points[p, 2] - low[2]) / size[2]
+        # Points on the bounding box (mesh vertices, boundary faces) belong to its edge cells.
+        if (x0 < -1e-9 or x0 > shape[0] + 1e-9 or x1 < -1e-9 or x1 > shape[1] + 1e-9
+                or x2 < -1e-9 or x2 > shape[2] + 1e-9):
             continue
+        c0 = min(max(int(np.floor(x0)), 0), shape[0] - 1)
+        c1 = min(max(int(np.floor(x1)), 0), shape[1] - 1)
+        c2 = min(max(int(np.floor(x2)), 0), shape[2] - 1)
         flat = (c0 * shape[1] + c1) * shape[2] + c2
         best = -np.inf
         b0 = b1 = b2 = b3 = 0.0
@@ -301,10 +309,12 @@ def _locate_in_grid(points, low, size, shape, start, members, origin, inverse, t
             l3 = inverse[t, 2, 0] * d0 + inverse[t, 2, 1] * d1 + inverse[t, 2, 2] * d2
             l0 = 1.0 - l1 - l2 - l3
             score = min(min(l0, l1), min(l2, l3))
-            if score > best and (inverse[t, 0, 0] != 0.0 or inverse[t, 1, 1] != 0.0 or inverse[t, 2, 2] != 0.0):
+            if score > best and usable[t]:
                 best = score
                 index[p] = t
                 b0, b1, b2, b3 = l0, l1, l2, l3
+                if score > tolerance:
+                    break  # strictly inside: no other tet of a conforming mesh holds the point
         if best >= -tolerance:
             lam[p, 0] = b0
             lam[p, 1] = b1
@@ -380,9 +390,10 @@ def locate_points(vertices, tets, points, method: str = "grid", tolerance: float
     lam = np.zeros((len(points), 4))
     if method == "grid":
         low, size, shape, start, members = _grid(vertices, tets)
+        usable = inverse.any(axis=(1, 2))                  # flat tets have a zero inverse
         for sl in _slices(len(points), chunk):
-            _locate_in_grid(points[sl], low, size, shape, start, members, origin, inverse, float(tolerance),
-                            index[sl], lam[sl])
+            _locate_in_grid(points[sl], low, size, shape, start, members, origin, inverse, usable,
+                            float(tolerance), index[sl], lam[sl])
     elif method == "aabb":
         import igl
 

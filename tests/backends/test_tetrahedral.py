@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import lattices as lt
+from lattices.backends.tetrahedral import _jacobians_stay_positive
 from lattices.errors import DegenerateError, InputError
 from lattices.geometry.tetmesh import OUTWARD_FACES, signed_volumes, simplex_indices, tet_edges
 
@@ -197,11 +198,20 @@ def test_folds_at_degree_two_see_a_fold_inside_a_tet():
 def test_folds_agree_with_sampled_det_j_on_random_poses(lattices_by_degree, degree):
     lattice = lattices_by_degree[degree]
     rng = np.random.default_rng(7)
-    pose = lattice.rest + rng.normal(0, 0.02, lattice.rest.shape)
-    folded = set(lattice.folds(pose).tolist())
-    for tet in rng.choice(lattice.n_tets, 12, replace=False):
-        if _sampled_det_j(lattice, tet, pose).min() <= 0:
-            assert tet in folded                             # a sampled fold is always reported
+    for noise in (0.005, 0.03):
+        pose = lattice.rest + rng.normal(0, noise, lattice.rest.shape)
+        folded = set(lattice.folds(pose).tolist())
+        quick = _jacobians_stay_positive(pose[lattice.cell_controls], degree, simplex_indices(degree))
+        if noise < 0.01:
+            assert quick.sum() > 0
+        else:
+            assert folded
+        for tet in rng.choice(lattice.n_tets, 10, replace=False):
+            low = _sampled_det_j(lattice, tet, pose).min()
+            if low <= 0:
+                assert tet in folded and not quick[tet]      # a sampled fold is always reported
+            if quick[tet]:
+                assert low > 0                               # what the quick test passes has det J > 0
 
 
 def test_quality_reports_angles_and_radius_ratios():
@@ -229,10 +239,11 @@ def test_both_spatial_indices_bind_the_same(mesh):
     points = np.vstack([_inner_points(), [[1.5, 0.2, 0.2]]])
     pose_noise = np.random.default_rng(9).normal(0, 0.05, (len(mesh[0]), 3))
     results = []
-    for locate in ("aabb", "kdtree"):
+    for locate in ("grid", "aabb", "kdtree"):
         lattice = lt.Tetrahedral(*mesh, locate=locate)
         results.append(lattice(points, lattice.rest + pose_noise))
-    np.testing.assert_allclose(results[0], results[1], atol=EXACT)
+    for other in results[1:]:
+        np.testing.assert_allclose(other, results[0], atol=EXACT)
 
 
 def test_constructor_refuses_bad_meshes(mesh):

@@ -74,6 +74,11 @@ def test_grid_locator_on_one_tet_and_far_points():
                                method="grid")
     assert index.tolist() == [0, -1, -1]
     np.testing.assert_allclose(lam[0], [0.4, 0.1, 0.2, 0.3], atol=1e-15)
+    # A tet listed from another corner (a permuted frame), located at its corners and on a face.
+    index, lam = locate_points(CORNER, [[1, 2, 3, 0]], np.vstack([CORNER, [[1 / 3, 1 / 3, 1 / 3]]]), method="grid")
+    assert index.tolist() == [0] * 5
+    np.testing.assert_allclose(lam[:4], np.eye(4)[[3, 0, 1, 2]], atol=1e-15)
+    np.testing.assert_allclose(lam[4], [1 / 3, 1 / 3, 1 / 3, 0.0], atol=1e-15)
 
 
 def test_locate_points_does_not_modify_its_inputs(mesh):
