@@ -16,7 +16,7 @@ from .backends import backends, create
 from .backends.extended import Extended
 from .backends.parallelepiped import Parallelepiped
 from .backends.tetrahedral import Tetrahedral
-from .core import Binding, Deformer, LinearBinding, LinearDeformer
+from .core import Binding, Deformer, LinearBinding, LinearDeformer, as_point_source
 from .deformers.axial import AxialDeformer, DeCasteljauFFD
 from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
 from .errors import DegenerateError, InputError, LatticesError, UnknownNameError
@@ -53,6 +53,7 @@ __all__ = [
     "Tetrahedral",
     "Twist",
     "UnknownNameError",
+    "as_point_source",
     "backends",
     "create",
     "data",
