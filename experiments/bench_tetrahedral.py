@@ -19,6 +19,7 @@ import tracemalloc
 import numpy as np
 
 import lattices as lt
+from lattices.geometry.tetmesh import signed_volumes
 from lattices.timing import median_time
 
 #: Targets: build (ms, tets), bind 10^6 points (ms), re-pose 10^6 points by degree (ms).
@@ -32,7 +33,7 @@ CONTROLS = 600
 def points_in_tets(lattice, n, seed=0):
     """``n`` points uniform in the cage: a tet drawn by volume, barycentric coordinates by Dirichlet(1)."""
     rng = np.random.default_rng(seed)
-    volumes = lt.geometry.tetmesh.signed_volumes(lattice.vertices, lattice.tets)
+    volumes = signed_volumes(lattice.vertices, lattice.tets)
     tets = rng.choice(lattice.n_tets, n, p=volumes / volumes.sum())
     lam = rng.dirichlet(np.ones(4), n)
     return np.einsum("ni,nij->nj", lam, lattice.vertices[lattice.tets[tets]])
@@ -46,8 +47,6 @@ def run(quick: bool = False) -> list[dict]:
     quick : bool
         The coarse bunny, 10^5 points and fewer runs (a smoke test).
     """
-    import lattices.geometry.tetmesh  # noqa: F401  (points_in_tets)
-
     n = 100_000 if quick else 1_000_000
     runs = 2 if quick else 5
     label = f"1e{int(round(np.log10(n)))} points"
@@ -66,16 +65,17 @@ def run(quick: bool = False) -> list[dict]:
     for locate in ("grid", "aabb", "kdtree"):
         located = lt.Tetrahedral(lattice.vertices, lattice.tets, locate=locate)
         located.bind(points[:1000])                                   # warm up
-        median, binding = median_time(lambda: located.bind(points), max(1, runs - 2))
-        tracemalloc.start()
-        located.bind(points)
-        peak = tracemalloc.get_traced_memory()[1]
-        tracemalloc.stop()
-        rows.append({"section": "Tetrahedral lattice", "case": f"bind {label} ({locate})",
-                     "median_ms": round(median, 1), "runs": max(1, runs - 2),
-                     "target_ms": BIND_TARGET_MS * n / 1e6, "inside_share": float(binding.inside.mean()),
-                     "binding_bytes_per_point": round(binding.nbytes / n, 1),
-                     "bind_peak_bytes_per_point": round(peak / n, 1)})
+        count = max(1, runs - 2) if locate == "grid" else 1
+        median, binding = median_time(lambda: located.bind(points), count)
+        row = {"section": "Tetrahedral lattice", "case": f"bind {label} ({locate})", "median_ms": round(median, 1),
+               "runs": count, "target_ms": BIND_TARGET_MS * n / 1e6, "inside_share": float(binding.inside.mean()),
+               "binding_bytes_per_point": round(binding.nbytes / n, 1)}
+        if locate == "grid":
+            tracemalloc.start()
+            located.bind(points)
+            row["bind_peak_bytes_per_point"] = round(tracemalloc.get_traced_memory()[1] / n, 1)
+            tracemalloc.stop()
+        rows.append(row)
     for degree in (1, 2, 3):
         curved = lt.Tetrahedral(lattice.vertices, lattice.tets, degree=degree)
         binding = curved.bind(points)
