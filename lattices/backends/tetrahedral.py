@@ -36,13 +36,14 @@ of `lattices.inversion` for Bezier volumes on the tet written as a collapsed
 tensor Bezier volume (`lattices.geometry.tetmesh.simplex_to_tensor`).
 
 Binding locates points with a spatial index (`lattices.geometry.tetmesh.
-locate_points`).  Measured on the 1,137-tet cage around the coarse bunny,
-binding 10^5 points drawn inside it (``experiments/bench_tetrahedral.py``, 2
-cores shared with other jobs at a load of about 9, so absolute times are
-inflated several-fold): a k-d tree over the tet centroids plus barycentric
-tests 2,283 ms, libigl's AABB tree over the tets 594 ms, and a uniform grid of
-per-cell tet lists with compiled barycentric tests 365 ms.  The grid is the
-default (``locate="grid"``); the other two stay selectable.
+locate_points`).  Measured on the 1,234-tet cage around the bunny, binding
+10^6 points drawn inside it (``experiments/bench_tetrahedral.py``, 2 cores
+shared with other jobs at a load of about 9, so absolute times are inflated
+several-fold): a k-d tree over the tet centroids plus barycentric tests
+50.5 s, libigl's AABB tree over the tets 7.2 s, and a uniform grid of per-cell
+tet lists with compiled barycentric tests 2.5 s.  The grid is the default
+(``locate="grid"``); the other two stay selectable.  A binding holds 61 bytes
+per point (the point, ``inside``, the tet index and four coordinates).
 
 References
 ----------
