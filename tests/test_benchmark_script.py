@@ -1,5 +1,7 @@
 """The benchmark script runs end to end with tiny arguments and writes its report."""
 
+import pytest
+
 
 def test_benchmark_writes_a_report(tmp_path, experiment):
     out = tmp_path / "performance.md"
@@ -21,3 +23,16 @@ def test_naive_reference_is_the_bernstein_ffd(experiment):
     pose = lattice.rest + rng.normal(0, 0.05, lattice.rest.shape)
     naive = benchmark.naive_ffd(points, lattice.origin, lattice.axes, lattice.shape, pose)
     np.testing.assert_allclose(naive, lattice(points, pose), atol=1e-12)
+
+
+@pytest.mark.slow
+def test_tetrahedral_section_has_rows_against_every_target(experiment):
+    rows = experiment("bench_tetrahedral").run(quick=True)
+    cases = [row["case"] for row in rows]
+    assert any(case.startswith("build") for case in cases)
+    assert {f"bind 1e5 points ({name})" for name in ("grid", "aabb", "kdtree")} <= set(cases)
+    assert {f"re-pose 1e5 points, degree {d}" for d in (1, 2, 3)} <= set(cases)
+    build = rows[0]
+    assert build["tets"] <= build["max_tets"] and build["target_ms"] == 20_000
+    assert all(row["binding_bytes_per_point"] < 100 for row in rows if "binding_bytes_per_point" in row)
+    assert all(row["inside_share"] == 1.0 for row in rows if "inside_share" in row)

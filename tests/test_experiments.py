@@ -15,10 +15,8 @@ MIN_MODEL_SHARE = 0.01
 MODEL_RGB = (0xD9, 0xC7, 0xA3)
 
 
-def test_extended_gallery_writes_two_pictures(tmp_path, experiment):
-    written = experiment("extended_gallery").main(["--quick", "--out", str(tmp_path)])
-    pngs = sorted(tmp_path.glob("*.png"))
-    assert len(pngs) == 2 and sorted(Path(p) for p in written) == pngs
+def _assert_before_after(pngs):
+    """Each picture shows the model in both panels, and the posed panel differs from the rest one."""
     for png in pngs:
         image = pv.read(str(png))
         pixels = np.asarray(image.point_data.active_scalars, dtype=np.float64)
@@ -29,6 +27,13 @@ def test_extended_gallery_writes_two_pictures(tmp_path, experiment):
             model = np.abs(panel - MODEL_RGB).sum(axis=2) < 200
             assert model.mean() > MIN_MODEL_SHARE, png.name
         assert np.abs(left - right).mean() > 1.0, png.name       # the posed panel differs from the rest one
+
+
+def test_extended_gallery_writes_two_pictures(tmp_path, experiment):
+    written = experiment("extended_gallery").main(["--quick", "--out", str(tmp_path)])
+    pngs = sorted(tmp_path.glob("*.png"))
+    assert len(pngs) == 2 and sorted(Path(p) for p in written) == pngs
+    _assert_before_after(pngs)
 
 
 def test_extended_gallery_poses(experiment):
@@ -51,13 +56,7 @@ def test_tetrahedral_gallery_writes_two_pictures(tmp_path, experiment):
     written = experiment("tetrahedral_gallery").main(["--quick", "--out", str(tmp_path)])
     pngs = sorted(tmp_path.glob("tetrahedral_*.png"))
     assert len(pngs) == 2 and sorted(Path(p) for p in written) == pngs
-    for png in pngs:
-        image = pv.read(str(png))
-        rgb = np.asarray(image.point_data.active_scalars, dtype=np.float64)[:, :3].reshape(-1, image.dimensions[0], 3)
-        left, right = np.array_split(rgb, 2, axis=1)
-        for panel in (left, right):
-            assert (np.abs(panel - MODEL_RGB).sum(axis=2) < 200).mean() > MIN_MODEL_SHARE, png.name
-        assert np.abs(left - right).mean() > 1.0, png.name
+    _assert_before_after(pngs)
 
 
 def test_tetrahedral_gallery_pose_twists_about_the_vertical(experiment):
