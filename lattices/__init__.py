@@ -19,6 +19,7 @@ from .backends.tetrahedral import Tetrahedral
 from .core import Binding, Deformer, LinearBinding, LinearDeformer, as_point_source
 from .deformers.axial import AxialDeformer, DeCasteljauFFD
 from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
+from .deformers.wraps import Wrap, stitch
 from .errors import DegenerateError, InputError, LatticesError, UnknownNameError
 from .geometry.mesh import Mesh, load_mesh, save_mesh
 from .geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline, RotationMinimisingFrames
@@ -53,6 +54,7 @@ __all__ = [
     "Tetrahedral",
     "Twist",
     "UnknownNameError",
+    "Wrap",
     "as_point_source",
     "backends",
     "create",
@@ -62,4 +64,5 @@ __all__ = [
     "invert",
     "load_mesh",
     "save_mesh",
+    "stitch",
 ]
