@@ -22,8 +22,8 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(HERE))
 
 #: The experiment scripts run, in order, with the arguments each takes.
-SCRIPTS = ("analytic_gallery", "extended_gallery", "wire_gallery", "wrap_gallery", "dirichlet_gallery",
-           "benchmark")
+SCRIPTS = ("analytic_gallery", "extended_gallery", "tetrahedral_gallery", "wire_gallery", "wrap_gallery",
+           "dirichlet_gallery", "benchmark")
 CAPTIONS = {
     "bunny_bernstein_bend.png": "Sederberg-Parry Bernstein lattice (5x4x4) whose net is bent: the bunny bends with it.",
     "bunny_bspline_local.png": "Cubic B-spline lattice (7x7x6) with a local edit around the head: only nearby vertices move.",
@@ -35,6 +35,8 @@ CAPTIONS = {
     "wires_bunny.png": ("Wires (Singh & Fiume 1998): a wire along the bunny's flank pulled out, varying the radius r, "
                         "the radial scale s, the tangent rotation (0 and 1, tilted wire) and a domain curve below it "
                         "that bounds the region on its side (smooth edge)."),
+    "tetrahedral_bunny.png": "Tetrahedral lattice: a tet cage that follows the bunny (pytetwild), twisted and leaning.",
+    "tetrahedral_bunny_quadratic.png": "The same cage and twist with Bernstein-Bezier tets of degree 2 (edge control points shared).",
     "dirichlet_bunny.png": "Dirichlet FFD (Farin cubic) over 120 scattered control points: an ear tip and the tail "
                            "moved; their natural-neighbour regions in yellow.",
 }

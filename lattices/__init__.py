@@ -16,6 +16,7 @@ from .backends import backends, create
 from .backends.dirichlet import Dirichlet
 from .backends.extended import Extended
 from .backends.parallelepiped import Parallelepiped
+from .backends.tetrahedral import Tetrahedral
 from .core import Binding, Deformer, LinearBinding, LinearDeformer, as_point_source
 from .deformers.axial import AxialDeformer, DeCasteljauFFD
 from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
@@ -55,6 +56,7 @@ __all__ = [
     "Polyline",
     "RotationMinimisingFrames",
     "Taper",
+    "Tetrahedral",
     "Twist",
     "UnknownNameError",
     "Wire",
