@@ -13,8 +13,10 @@ Public names are flat: ``lattices.Parallelepiped``, ``lattices.create``.
 
 from . import data, errors, inversion
 from .backends import backends, create
+from .backends.dirichlet import Dirichlet
 from .backends.extended import Extended
 from .backends.parallelepiped import Parallelepiped
+from .backends.tetrahedral import Tetrahedral
 from .core import Binding, Deformer, LinearBinding, LinearDeformer, as_point_source
 from .deformers.axial import AxialDeformer, DeCasteljauFFD
 from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
@@ -24,6 +26,7 @@ from .deformers.wraps import Wrap, stitch
 from .errors import DegenerateError, InputError, LatticesError, UnknownNameError
 from .geometry.mesh import Mesh, load_mesh, save_mesh
 from .geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline, RotationMinimisingFrames
+from .geometry.sibson import sibson_coordinates
 from .inversion import BezierVolume, Inversion, invert
 
 __version__ = "0.1.0"
@@ -41,6 +44,7 @@ __all__ = [
     "DeCasteljauFFD",
     "Deformer",
     "DegenerateError",
+    "Dirichlet",
     "Extended",
     "InputError",
     "Inversion",
@@ -54,6 +58,7 @@ __all__ = [
     "Polyline",
     "RotationMinimisingFrames",
     "Taper",
+    "Tetrahedral",
     "Twist",
     "UnknownNameError",
     "Wire",
@@ -69,5 +74,6 @@ __all__ = [
     "invert",
     "load_mesh",
     "save_mesh",
+    "sibson_coordinates",
     "stitch",
 ]
