@@ -29,15 +29,16 @@ sys.path.insert(0, str(HERE))
 SCRIPTS = ("analytic_gallery", "extended_gallery", "tetrahedral_gallery", "wire_gallery", "wrap_gallery",
            "dirichlet_gallery",
            "app_face", "app_wrinkles", "app_flexible_skeleton", "app_wrap_skinning", "app_stitching",
-           "benchmark")
+           "compare_backends", "benchmark")
 #: Scripts that write one report file (relative to the research folder) instead of into a folder.
-REPORTS = {"benchmark": "performance.md"}
+REPORTS = {"benchmark": "performance.md", "compare_backends": "comparison.md"}
 #: The folder of each script's pictures and reports when it writes no single report: applications or gallery.
 APPLICATION_PREFIX = "app_"
 #: Named subsets of `SCRIPTS`; "gallery" also draws the demo pictures.
 GROUPS = {
     "gallery": tuple(name for name in SCRIPTS if name.endswith("_gallery")),
     "applications": tuple(name for name in SCRIPTS if name.startswith(APPLICATION_PREFIX)),
+    "comparison": ("compare_backends",),
     "benchmark": ("benchmark",),
 }
 CAPTIONS = {

@@ -83,3 +83,37 @@ def test_stitching_gap_stays_zero(tmp_path, experiment):
     assert len(rows) == 3
     for row in rows:
         assert float(row[2]) < 1e-12 and float(row[3]) > 1e-3
+
+
+def test_compare_backends_quick_covers_every_backend(tmp_path, experiment):
+    out = tmp_path / "comparison.md"
+    assert experiment("compare_backends").main(["--quick", "--out", str(out)]) == 0
+    report = out.read_text()
+    for name in lt.backends():
+        assert f"| bunny_coarse | {name} |" in report
+    for target in ("bend", "twist", "bump"):
+        assert (tmp_path / "comparison" / f"{target}.png").is_file() and f"comparison/{target}.png" in report
+
+
+def test_compare_backends_fit_beats_controls_on_the_target(experiment):
+    """The least-squares pose is no worse on its samples than the target at the controls, and reproduces an
+    affine map wherever the weights are a partition of unity over the controls everywhere."""
+    compare = experiment("compare_backends")
+    points = np.asarray(lt.data.load("bunny_coarse").vertices)[::10]
+    A = np.array([[1.1, 0.2, 0.0], [0.0, 0.9, 0.1], [0.05, 0.0, 1.0]])
+    maps = dict(compare.targets(points), affine=lambda p: p @ A.T)
+    for name, cls in lt.backends().items():
+        if name == "tetrahedral":
+            continue                                   # its cage build (pytetwild) is slow; the suite covers it
+        deformer = cls.around(points, controls=27)
+        binding = deformer.bind(points)
+        for target, T in maps.items():
+            fit = deformer.deform(binding, compare.fitted_pose(deformer, binding, T(points)))
+            rest = np.asarray(deformer.rest)
+            at_controls = deformer.deform(binding, T(rest))
+            # The damped fit minimises |W d - g|^2 + damp^2 |d|^2: no worse than d = T(rest) - rest by more than
+            # that pose's damping term.
+            slack = compare.DAMP ** 2 * np.sum((T(rest) - rest) ** 2) + 1e-12
+            assert np.sum((fit - T(points)) ** 2) <= np.sum((at_controls - T(points)) ** 2) + slack, (name, target)
+        if np.allclose(np.asarray(binding.weights.sum(axis=1)).ravel(), 1.0, atol=1e-9):
+            np.testing.assert_allclose(fit, T(points), atol=2e-3, err_msg=name)
