@@ -93,14 +93,15 @@ def build(lip_rows, domains: bool) -> tuple:
     """The face's `WireDeformer` and the curves of each wire (upper, lower lip, brows, eyelids)."""
     xs = np.linspace(-MOUTH_HALF_WIDTH, MOUTH_HALF_WIDTH, 7)
     lower, upper = (curve_along(xs, np.full_like(xs, row)) for row in lip_rows)
-    wires = [lt.Wire(upper, LIP_RADIUS, domain=lower if domains else None),
-             lt.Wire(lower, LIP_RADIUS, domain=upper if domains else None)]
+    edge = dict(domain_edge="smooth") if domains else {}      # no crease past the ends of the wires
+    wires = [lt.Wire(upper, LIP_RADIUS, domain=lower if domains else None, **edge),
+             lt.Wire(lower, LIP_RADIUS, domain=upper if domains else None, **edge)]
     for center in (-EYES_X, EYES_X):
         bx = center + np.linspace(-0.2, 0.2, 5)
         brow = curve_along(bx, BROW_Y + 0.03 * np.cos(np.pi * (bx - center) / 0.4))
-        wires.append(lt.Wire(brow, BROW_RADIUS, domain=lid(center, +1) if domains else None))
+        wires.append(lt.Wire(brow, BROW_RADIUS, domain=lid(center, +1) if domains else None, **edge))
     for center in (-EYES_X, EYES_X):
-        wires.append(lt.Wire(lid(center, +1), LID_RADIUS, domain=lid(center, -1) if domains else None))
+        wires.append(lt.Wire(lid(center, +1), LID_RADIUS, domain=lid(center, -1) if domains else None, **edge))
     return lt.WireDeformer(wires, blend="magnitude", exponent=1.0)
 
 
@@ -170,7 +171,8 @@ def main(argv=None) -> int:
     body = [__doc__.split("\n\n")[1].replace("\n", " "), "",
             f"Lip wires: cubic B-splines of 7 controls along each lip, radius {LIP_RADIUS}; opening moves each by "
             f"up to {OPEN} (sine taper, corners fixed). Brows: radius {BROW_RADIUS}, raised {RAISE}. Eyelids: "
-            f"radius {LID_RADIUS}, closed onto the lower lid. Blend: magnitude, exponent 1.", "",
+            f"radius {LID_RADIUS}, closed onto the lower lid. Blend: magnitude, exponent 1. Domain curves use the "
+            "smooth domain edge (the sharp one creases the skin beside the ends of each wire).", "",
             "## Lip separation (distance between facing lip vertices)", ""]
     body += table(["pose", "domain curves", "separation at the middle", "mean separation",
                    "largest move of the lower lip"], table_rows)
