@@ -27,7 +27,7 @@ sys.path.insert(0, str(HERE))
 
 #: The experiment scripts run, in order.
 SCRIPTS = ("analytic_gallery", "extended_gallery", "tetrahedral_gallery", "wire_gallery", "wrap_gallery",
-           "dirichlet_gallery",
+           "dirichlet_gallery", "skinning_gallery",
            "app_face", "app_wrinkles", "app_flexible_skeleton", "app_wrap_skinning", "app_stitching",
            "compare_backends", "benchmark")
 #: Scripts that write one report file (relative to the research folder) instead of into a folder.
@@ -42,6 +42,8 @@ GROUPS = {
     "benchmark": ("benchmark",),
 }
 CAPTIONS = {
+    "bunny_skinning.png": ("Linear blend skinning: a spine and a head bone inside the bunny; the head bone turns "
+                           "and leans, and the upper head and ears follow, blended over the bones' joint."),
     "bunny_bernstein_bend.png": "Sederberg-Parry Bernstein lattice (5x4x4) whose net is bent: the bunny bends with it.",
     "bunny_bspline_local.png": "Cubic B-spline lattice (7x7x6) with a local edit around the head: only nearby vertices move.",
     "barr_deformations.png": "Barr's taper, twist, bounded bend and their compound on a bar.",

@@ -117,3 +117,21 @@ def test_compare_backends_fit_beats_controls_on_the_target(experiment):
             assert np.sum((fit - T(points)) ** 2) <= np.sum((at_controls - T(points)) ** 2) + slack, (name, target)
         if np.allclose(np.asarray(binding.weights.sum(axis=1)).ravel(), 1.0, atol=1e-9):
             np.testing.assert_allclose(fit, T(points), atol=2e-3, err_msg=name)
+
+
+def test_skinning_gallery_turns_the_head_only(tmp_path, experiment):
+    gallery = experiment("skinning_gallery")
+    [path] = gallery.main(["--quick", "--out", str(tmp_path)])
+    assert np.asarray(pv.read(str(path)).point_data.active_scalars, dtype=np.float64).var() > MIN_VARIANCE
+    mesh, skin, pose, deformed = gallery.posed_bunny("bunny_coarse")
+    moved = np.linalg.norm(deformed - mesh.vertices, axis=1)
+    joints = gallery.skeleton(mesh)
+
+    def distance(a, b):                                            # to the segment [a, b], sampled finely
+        samples = a + np.linspace(0.0, 1.0, 2001)[:, None] * (b - a)
+        return np.min(np.linalg.norm(mesh.vertices[:, None, :] - samples[None], axis=2), axis=1)
+
+    # At half the distance to the head bone or less, the head's weight is at most 2^-POWER (about 1e-3).
+    near_spine = distance(joints[0], joints[1]) < 0.5 * distance(joints[1], joints[2])
+    assert near_spine.mean() > 0.1
+    assert moved[near_spine].max() < 2e-3 and moved.max() > 0.05
