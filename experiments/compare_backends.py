@@ -236,7 +236,7 @@ def main(argv=None) -> int:
         lines += table(rows, ["model", "backend", "controls", f"{target} fit rms", f"{target} fit max",
                               f"{target} at controls rms", f"{target} at controls max"])
     lines += ["## Locality, smoothness and continuity", "",
-              "Smoothness is of the fitted bend (det J of the target is 1); continuity of the fitted bump.", ""]
+              "Smoothness is of the fitted bend, whose own det J is 1 - (pi/3) u_y (u_y the height over the model's size: 0.48 to 1.52 at most); continuity of the fitted bump. Back-ends whose `around` has a minimum size (extended: one tricubic cell, 64 controls) repeat rows at small counts.", ""]
     lines += table(rows, ["model", "backend", "controls", "locality %", "det J min", "det J mean", "det J std",
                           "folds %", "border jump", "interior jump"])
     lines += ["## Cost (one shared, loaded machine: timings are indicative)", ""]
