@@ -11,7 +11,8 @@ analysis tooling to compare them.  Every deformer keeps one contract::
 Public names are flat: ``lattices.Parallelepiped``, ``lattices.create``.
 """
 
-from . import data, errors, inversion
+from . import analysis, data, errors, inversion
+from .analysis import Blend, blend
 from .backends import backends, create
 from .backends.extended import Extended
 from .backends.parallelepiped import Parallelepiped
@@ -32,6 +33,7 @@ __all__ = [
     "Bend",
     "BezierVolume",
     "Binding",
+    "Blend",
     "CatmullRom",
     "Compose",
     "Curve",
@@ -51,7 +53,9 @@ __all__ = [
     "Taper",
     "Twist",
     "UnknownNameError",
+    "analysis",
     "backends",
+    "blend",
     "create",
     "data",
     "errors",
