@@ -80,7 +80,7 @@ def jacobian(deformer, binding, pose=None, step: float | None = None, method: st
     >>> lat = lattices.Parallelepiped([0, 0, 0], np.eye(3), shape=3)
     >>> b = lat.bind([[0.3, 0.4, 0.5]])
     >>> J = jacobian(lat, b, lat.rest * [2.0, 1.0, 1.0])
-    >>> np.round(J[0], 6).tolist()
+    >>> (np.round(J[0], 6) + 0.0).tolist()
     [[2.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
     """
     check_deformer(deformer)
