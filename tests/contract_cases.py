@@ -54,8 +54,19 @@ def _axial(points):
     return lt.AxialDeformer(axis, radius=0.5)
 
 
+def _blend(mode):
+    """Two overlapping lattices, each around one half of the points (and a bit of the other)."""
+    def build(points):
+        middle = np.median(points[:, 0])
+        left = lt.Parallelepiped.around(points[points[:, 0] <= middle + 0.2], controls=27)
+        right = lt.Parallelepiped.around(points[points[:, 0] >= middle - 0.2], controls=27)
+        return lt.blend([left, right], mode=mode)
+    return Case(build)
+
+
 #: Deformers that are not registered lattice back-ends.
 OTHERS = {
+    **{f"Blend-{mode}": _blend(mode) for mode in ("compose", "additive", "normalized")},
     "Twist": Case(lambda points: lt.Twist(axis="x"), _twist_pose,
                   lambda d: [{"rate": np.inf}, {"speed": 1.0}]),
     "AxialDeformer": Case(_axial),

@@ -165,8 +165,11 @@ def _rays(deformer, count, rng, extent):
     low, high = rest.min(axis=0), rest.max(axis=0)
     diameter = max(float(np.linalg.norm(high - low)), 1e-12)
     low, high = low - 0.5 * diameter, high + 0.5 * diameter
-    candidates = low + rng.random((16 * count, dim)) * (high - low)
-    starts = candidates[_inside(deformer, candidates)][:count]
+    # Starts: inside points near the controls (thin regions: tubes round a curve) and in the box.
+    near = rest[rng.integers(0, rest.shape[0], 4 * count)] + rng.normal(0.0, 0.02 * diameter, (4 * count, dim))
+    candidates = np.concatenate([near, low + rng.random((32 * count, dim)) * (high - low)])
+    inside = candidates[_inside(deformer, candidates)]
+    starts = inside[rng.permutation(inside.shape[0])[:count]]
     if starts.shape[0] == 0:
         raise NoBoundary(f"{type(deformer).__name__} influences no point near its controls")
     directions = rng.normal(size=starts.shape)
