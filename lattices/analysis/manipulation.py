@@ -29,8 +29,8 @@ Constraints on the result, each a linear row (or block) weighted by
 For deformers whose binding has no weight matrix (wires, wraps, axial and
 Barr deformers, compositions), the same problem is solved by Gauss-Newton on
 the Jacobian of the bound points with respect to the pose parameters
-(central differences), each step a minimum-norm least-squares solve with a
-halving line search.
+(central differences), each step a minimum-norm least-squares solve,
+damped (Levenberg-Marquardt) until it descends.
 
 References
 ----------
@@ -198,7 +198,12 @@ def solve_pose(deformer, binding, point_ids, targets, pose=None, regularization:
     targets = as_array(targets, "targets", shape=(ids.size, dim))
     regularization = as_positive(regularization, "regularization", allow_zero=True)
     omega = as_positive(constraint_weight, "constraint_weight")
-    pose = deformer.check_pose(deformer.rest if pose is None else pose)
+    given = deformer.rest if pose is None else pose
+    pose = deformer.check_pose(given)
+    if isinstance(given, (list, tuple, np.ndarray)) and isinstance(deformer.rest, np.ndarray):
+        given = as_array(given, "pose", shape=deformer.rest.shape)     # solve in the form of `rest`
+    elif not isinstance(given, np.ndarray):
+        given = pose
     keep = np.zeros(0, dtype=np.int64) if keep is None else _ids(keep, n, "keep")
     if volume is not None:
         volume = np.asarray(volume)
@@ -215,7 +220,7 @@ def solve_pose(deformer, binding, point_ids, targets, pose=None, regularization:
     if isinstance(binding, LinearBinding) and isinstance(pose, np.ndarray) and pose.ndim == 2:
         result, info = problem.linear(pose, fixed)
     else:
-        result, info = problem.gauss_newton(pose, fixed)
+        result, info = problem.gauss_newton(given, fixed)
     return (result, info) if return_info else result
 
 
@@ -280,8 +285,8 @@ class _Problem:
         return SolveInfo(residual, iterations, lsqr_iterations, converged, self._constraint_residual(positions),
                          self._volume_change(positions))
 
-    def _solve(self, matrix, rhs):
-        out = lsqr(matrix, rhs, damp=self.damp, atol=LSQR_TOLERANCE, btol=LSQR_TOLERANCE,
+    def _solve(self, matrix, rhs, extra=0.0):
+        out = lsqr(matrix, rhs, damp=np.sqrt(self.damp ** 2 + extra), atol=LSQR_TOLERANCE, btol=LSQR_TOLERANCE,
                    iter_lim=max(100, 20 * matrix.shape[1]))
         return out[0], int(out[2]), out[1] in (0, 1, 2, 4, 5)
 
@@ -359,6 +364,7 @@ class _Problem:
 
         total_lsqr, converged, iterations = 0, False, 0
         current = cost(positions)
+        mu = None
         for iterations in range(1, self.max_iter + 1):
             jac = np.empty((positions.size, free.size))
             for column, index in enumerate(free):
@@ -376,25 +382,29 @@ class _Problem:
                 return sp.csr_matrix(block)
 
             matrix, rhs = self._rows(positions, derivative)
-            step, count, _ = self._solve(matrix, rhs)
-            total_lsqr += count
+            if mu is None:
+                mu = 1e-6 * float(matrix.multiply(matrix).sum()) / max(matrix.shape[1], 1)
             accepted = False
-            for _ in range(12):
+            for _ in range(30):
+                # Levenberg-Marquardt: the damping grows until the step descends.
+                step, count, _ = self._solve(matrix, rhs, extra=mu)
+                total_lsqr += count
                 trial = vector.copy()
                 trial[free] += step
                 trial_positions = evaluate(trial)
                 trial_cost = cost(trial_positions)
                 if trial_cost < current or trial_cost <= 1e-30:
                     accepted = True
+                    mu = mu / 3.0
                     break
-                step = 0.5 * step
+                mu = max(mu * 4.0, 1e-12)
             if not accepted:
                 converged = True                  # no descent left: a (local) least-squares minimum
                 break
             small = np.linalg.norm(step) <= STEP_TOLERANCE * max(1.0, np.linalg.norm(vector))
             vector, positions, improvement = trial, trial_positions, current - trial_cost
             current = trial_cost
-            if small or current <= 1e-28 * self.scale ** 2 or improvement <= 1e-15 * max(current, 1e-300):
+            if small or current <= (1e-12 * self.scale) ** 2 or improvement <= 1e-12 * max(current, 1e-300):
                 converged = True
                 break
         return rebuild(vector), self._info(positions, iterations, total_lsqr, converged)

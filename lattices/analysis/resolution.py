@@ -120,8 +120,7 @@ def _cofactor(jac, normals):
 
 
 def _angle(u, v):
-    cos = np.sum(u * v, axis=1) / np.maximum(np.linalg.norm(u, axis=1) * np.linalg.norm(v, axis=1), 1e-300)
-    return np.arccos(np.clip(cos, -1.0, 1.0))
+    return np.arctan2(np.linalg.norm(np.cross(u, v), axis=1), np.sum(u * v, axis=1))
 
 
 class _State:
