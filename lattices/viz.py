@@ -81,9 +81,9 @@ def _drawn_points(mesh, deformer, pose):
     return np.vstack(points)
 
 
-def _add(plotter, mesh, deformer=None, pose=None, title=None):
-    plotter.add_mesh(Mesh.coerce(mesh).to_pyvista(), color=MODEL_COLOR, smooth_shading=True,
-                     specular=0.2)
+def _add(plotter, mesh, deformer=None, pose=None, title=None, show_edges=False):
+    plotter.add_mesh(Mesh.coerce(mesh).to_pyvista(), color=MODEL_COLOR, smooth_shading=not show_edges,
+                     specular=0.2, show_edges=show_edges, edge_color="#555555", line_width=1)
     if deformer is not None:
         net = lattice_lines(deformer, pose)
         plotter.add_mesh(net, color=NET_COLOR, line_width=2, render_lines_as_tubes=False)
@@ -104,7 +104,7 @@ def render(path: str | os.PathLike, mesh, deformer=None, pose=None, title: str |
 
 
 def panels(path: str | os.PathLike, items, window_size=None, direction=(1.0, 0.7, 1.6),
-           view_up=(0.0, 1.0, 0.0)) -> Path:
+           view_up=(0.0, 1.0, 0.0), show_edges: bool = False) -> Path:
     """Several views side by side in one PNG, all under one camera.
 
     Parameters
@@ -119,6 +119,8 @@ def panels(path: str | os.PathLike, items, window_size=None, direction=(1.0, 0.7
     direction, view_up : (3,) float
         Camera direction (from the model towards the eye) and up vector; the
         camera frames everything drawn in every panel.
+    show_edges : bool
+        Draw the triangle edges (flat shading), to show a mesh's resolution.
     """
     pv = _pyvista()
     items = [(Mesh.coerce(mesh), deformer, pose, title) for mesh, deformer, pose, title in items]
@@ -131,7 +133,7 @@ def panels(path: str | os.PathLike, items, window_size=None, direction=(1.0, 0.7
     plotter.set_background("white")
     for column, (mesh, deformer, pose, title) in enumerate(items):
         plotter.subplot(0, column)
-        _add(plotter, mesh, deformer, pose, title)
+        _add(plotter, mesh, deformer, pose, title, show_edges)
         plotter.camera_position = camera
     plotter.screenshot(str(path))
     plotter.close()

@@ -48,8 +48,11 @@ __all__ = ["boundary_samples", "jumps", "Jumps", "boundary_continuity", "freeze_
 
 #: One-sided step of `jumps`, relative to the lattice size.
 STEP = 1e-4
-#: Bisection steps of the ray search for a boundary.
-BISECTIONS = 48
+#: Bisection steps of the ray search for a boundary (the bracket starts 4 diameters long).
+BISECTIONS = 36
+#: Boundary samples kept per deformer fingerprint (the ray search binds many points).
+_CACHE: dict = {}
+CACHE_SIZE = 16
 #: Basis derivative values below this fraction of the largest count as zero in `freeze_boundary`.
 ZERO_BASIS = 1e-7
 
@@ -125,7 +128,13 @@ def boundary_samples(deformer, count: int = 256, seed: int = 0, extent=None) -> 
         return own(count, seed)
     if isinstance(deformer, Parallelepiped):
         return _faces(deformer, count, rng)
-    return _rays(deformer, count, rng, extent)
+    key = (deformer.fingerprint, count, seed, None if extent is None else np.asarray(extent, float).tobytes())
+    if key not in _CACHE:
+        if len(_CACHE) >= CACHE_SIZE:
+            _CACHE.pop(next(iter(_CACHE)))
+        _CACHE[key] = _rays(deformer, count, rng, extent)
+    points, normals = _CACHE[key]
+    return points.copy(), normals.copy()
 
 
 def _faces(lattice, count, rng):
@@ -147,9 +156,10 @@ def _inside(deformer, points):
     return np.asarray(deformer.bind(points).inside, dtype=bool)
 
 
-def _bisect(deformer, starts, ends):
-    low, high = np.zeros(len(starts)), np.ones(len(starts))
-    for _ in range(BISECTIONS):
+def _bisect(deformer, starts, ends, low=None, high=None, steps=BISECTIONS):
+    low = np.zeros(len(starts)) if low is None else low
+    high = np.ones(len(starts)) if high is None else high
+    for _ in range(steps):
         mid = 0.5 * (low + high)
         inside = _inside(deformer, starts + mid[:, None] * (ends - starts))
         low = np.where(inside, mid, low)
@@ -188,7 +198,18 @@ def _rays(deformer, count, rng, extent):
     tangents = [first]
     if dim == 3:
         tangents.append(np.cross(directions, first))
-    near = [_bisect(deformer, starts + spacing * t, ends + spacing * t) - found for t in tangents]
+    # The neighbours cross near the same ray parameter: bisect in a short bracket around it.
+    t_found = np.linalg.norm(found - starts, axis=1) / np.linalg.norm(ends - starts, axis=1)
+    width = 20 * spacing / (4.0 * diameter)
+    low, high = np.clip(t_found - width, 0.0, 1.0), np.clip(t_found + width, 0.0, 1.0)
+    near = []
+    for t in tangents:
+        a, b = starts + spacing * t, ends + spacing * t
+        bracketed = (_inside(deformer, a + low[:, None] * (b - a))
+                     & ~_inside(deformer, a + high[:, None] * (b - a)))
+        lo, hi = np.where(bracketed, low, 0.0), np.where(bracketed, high, 1.0)
+        steps = BISECTIONS - int(np.log2(1.0 / max(2 * width, 1e-12)))
+        near.append(_bisect(deformer, a, b, lo, hi, max(steps, 8)) - found)
     if dim == 3:
         normals = np.cross(near[0], near[1])
     else:
@@ -335,7 +356,12 @@ def freeze_boundary(lattice, k: int = 0) -> np.ndarray:
             raise InputError(f"`k` > 0 needs a tensor lattice (Parallelepiped); {type(lattice).__name__} "
                              "supports k = 0 only")
         points, normals = boundary_samples(lattice)
-        inner = points - STEP * size(lattice) * normals
-        weights = lattice.bind(inner).weights
-        return np.asarray(abs(weights).sum(axis=0)).ravel() > 0
+        inner = points - 1e-9 * size(lattice) * normals
+        weights = abs(lattice.bind(inner).weights).tocsr()
+        largest = np.asarray(weights.max(axis=1).todense()).ravel()
+        rows = np.repeat(np.arange(weights.shape[0]), np.diff(weights.indptr))
+        keep = weights.data > ZERO_BASIS * largest[rows]
+        mask = np.zeros(weights.shape[1], dtype=bool)
+        mask[weights.indices[keep]] = True
+        return mask
     raise InputError(f"`lattice` must be a linear deformer, got {type(lattice).__name__}")
