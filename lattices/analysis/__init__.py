@@ -15,7 +15,7 @@
   subdivision of a mesh under a deformation.
 """
 
-from .blend import Blend, BlendBinding, blend
+from .blend import Blend, BlendBinding, blend, box_influence
 from .continuity import Jumps, NoBoundary, boundary_continuity, boundary_samples, freeze_boundary, jumps
 from .jacobians import Folds, bezier_cells, closed_edges, determinant, folds, jacobian, signed_volume, singular_values
 from .manipulation import SolveInfo, solve_pose, volume_gradient
@@ -31,6 +31,7 @@ __all__ = [
     "SolveInfo",
     "bezier_cells",
     "blend",
+    "box_influence",
     "boundary_continuity",
     "boundary_samples",
     "chordal_error",

@@ -14,7 +14,8 @@ Three ways to combine deformers ``F_k = id + D_k`` whose regions overlap
   lattice parameters, ``w = prod_a S(min(s_a - lo_a, hi_a - s_a) / (width
   (hi_a - lo_a)))`` with ``S(t) = 6t^5 - 15t^4 + 10t^3`` clamped to [0, 1];
   other deformers use ``binding.inside`` (a hard switch) unless an
-  ``influence`` function is given.
+  ``influence`` function is given (`box_influence` is a C2 bump over the
+  box of a deformer's rest controls).
 
 A blend of linear deformers in the additive or normalised mode is itself
 linear: its pose is the stacked control points of all deformers and
@@ -41,7 +42,7 @@ from ..backends.parallelepiped import Parallelepiped
 from ..core import Binding, Deformer, LinearBinding, LinearDeformer
 from ..errors import InputError, as_array, as_positive, check_choice
 
-__all__ = ["Blend", "BlendBinding", "blend", "MODES"]
+__all__ = ["Blend", "BlendBinding", "blend", "box_influence", "lattice_influence", "MODES"]
 
 MODES = ("compose", "additive", "normalized")
 
@@ -57,6 +58,33 @@ def lattice_influence(lattice: Parallelepiped, points, width: float = 0.25) -> n
     low, high = lattice.region[:, 0], lattice.region[:, 1]
     margin = np.minimum(params - low, high - params) / (width * (high - low))
     return np.prod(_quintic(margin), axis=1)
+
+
+def box_influence(deformer, width: float = 0.25):
+    """An influence function: the C2 bump of the bounding box of ``deformer``'s rest controls.
+
+    For lattices whose region is (close to) that box -- an `Extended` box, a
+    tetrahedral or Dirichlet lattice around a box -- it makes the
+    ``"normalized"`` blend smooth across the seams, where the default
+    ``binding.inside`` indicator switches hard.  Points the deformer does not
+    influence get 0.
+
+    Returns
+    -------
+    callable
+        ``points (n, d) -> (n,)`` weights in [0, 1].
+    """
+    rest = np.asarray(deformer.rest, dtype=np.float64)
+    low, high = rest.min(axis=0), rest.max(axis=0)
+    span = np.maximum(high - low, 1e-300)
+
+    def influence(points):
+        points = np.asarray(points, dtype=np.float64)
+        margin = np.minimum(points - low, high - points) / (width * span)
+        return np.prod(_quintic(margin), axis=1) * deformer.bind(points).inside
+
+    influence.__qualname__ = f"box_influence({type(deformer).__name__} {deformer.fingerprint}, {width})"
+    return influence
 
 
 class BlendBinding(Binding):
