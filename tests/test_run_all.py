@@ -7,5 +7,9 @@ def test_run_all_quick_writes_every_report(tmp_path, experiment):
     assert len(pictures) == 5
     index = (tmp_path / "README.md").read_text()
     assert all(f"gallery/{name}" in index for name in pictures)
+    for name, _, _ in experiment("run_all").REPORTS:
+        assert (tmp_path / name).is_file() and f"]({name})" in index
+    for picture in ("continuity_sheet.png", "overlap_sheet.png", "resolution_bar.png"):
+        assert (tmp_path / picture).is_file() and f"]({picture})" in index
     report = (tmp_path / "performance.md").read_text()
     assert "## Tensor lattices" in report and "| bernstein | 5x5x5 |" in report
