@@ -59,13 +59,10 @@ def flatten_pose(pose) -> tuple[np.ndarray, callable]:
         return _join(pose, keys, parts, mapping=True)
     if isinstance(pose, Sequence) and not isinstance(pose, str):
         items = list(pose)
-        try:
-            array = np.asarray(items, dtype=np.float64)
-        except (TypeError, ValueError):
-            array = None
-        if array is not None and array.dtype != object:
-            shape = array.shape
-            return array.ravel().copy(), (lambda v: np.asarray(v, dtype=np.float64).reshape(shape))
+        if items and all(np.isscalar(item) and not isinstance(item, str) for item in items):
+            kind = type(pose)
+            return (np.asarray(items, dtype=np.float64),
+                    lambda v: kind(float(x) for x in v) if kind in (list, tuple) else list(map(float, v)))
         parts = {i: flatten_pose(p) for i, p in enumerate(items) if not callable(p) and p is not None}
         return _join(items, range(len(items)), parts, mapping=False)
     raise InputError(f"`pose` of type {type(pose).__name__} cannot be solved for numerically")

@@ -134,3 +134,13 @@ def test_bad_requests():
         solve_pose(lat, b, [10], points[[1]])
     with pytest.raises(InputError, match="volume|faces"):
         solve_pose(lat, b, [1], points[[1]], volume=[[0, 1, 2]])
+
+
+def test_gauss_newton_on_a_compound_pose():
+    compound = lt.Compose([lt.Twist("z", 0.0), lt.Bend(axis="z", toward="x", rate=0.0)])
+    points = np.random.default_rng(6).uniform(-1, 1, (50, 3))
+    b = compound.bind(points)
+    targets = compound.deform(b, ({"rate": 0.5}, {"rate": 0.3}))[:6]
+    pose = solve_pose(compound, b, np.arange(6), targets)
+    assert isinstance(pose, tuple)
+    assert pose[0]["rate"] == pytest.approx(0.5, abs=1e-8) and pose[1]["rate"] == pytest.approx(0.3, abs=1e-8)
