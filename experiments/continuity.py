@@ -30,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import lattices as lt  # noqa: E402
 from lattices import viz  # noqa: E402
 from lattices.analysis import NoBoundary, boundary_continuity, freeze_boundary  # noqa: E402
-from reports import header, sheet, table  # noqa: E402
+from reports import header, sheet, skipped, table, write  # noqa: E402
 
 #: Construction options tried on every back-end (those it refuses are listed as skipped).
 VARIANTS = ({}, {"basis": "bspline"}, {"basis": "bspline", "knots": "uniform"})
@@ -173,17 +173,13 @@ def main(argv=None) -> int:
     lines += ["The axial deformer's region is the tube of points within `radius` of the axis; its boundary "
               "is found by bisection on `binding.inside` along rays (the same search serves every deformer "
               "without lattice faces). The falloff `none` cuts hard (C-1), `linear` is C0, `smooth` C1.", ""]
-    if notes:
-        lines += ["## Skipped", ""] + [f"* {n}" for n in notes] + [""]
+    lines += skipped(notes)
     lines += ["## A sheet crossing the boundary", "",
               f"A flat sheet at z = 0.5 crosses the faces x = 0 and x = 1 of a 6x6x6 Bernstein lattice whose "
               f"control points are all lifted by {LIFT} (left to right: nothing frozen, one layer frozen, two "
               "layers frozen -- lifted four times as much, as only its two middle layers move -- and the "
               "falloff policy).", "", f"![sheet]({png.name})", ""]
-    path = args.out / "continuity.md"
-    path.write_text("\n".join(lines))
-    print(f"wrote {path}")
-    return 0
+    return write(args.out / "continuity.md", lines)
 
 
 if __name__ == "__main__":

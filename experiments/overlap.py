@@ -29,7 +29,7 @@ import lattices as lt  # noqa: E402
 from lattices import viz  # noqa: E402
 from lattices.analysis import NoBoundary, boundary_samples, box_influence, jumps  # noqa: E402
 from lattices.analysis.blend import MODES  # noqa: E402
-from reports import header, sheet, table  # noqa: E402
+from reports import header, sheet, skipped, table, write  # noqa: E402
 
 LEFT = np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]])
 RIGHT = LEFT + [0.6, 0.1, 0.1]
@@ -131,17 +131,13 @@ def main(argv=None) -> int:
               "`Parallelepiped` lattices; other back-ends fall back to their `inside` indicator, a hard switch "
               "that leaves the seams discontinuous, so they also get a row with `box_influence` (the bump over "
               "the box of the rest controls), which is smooth again.", ""]
-    if notes:
-        lines += ["## Skipped", ""] + [f"* {n}" for n in notes] + [""]
+    lines += skipped(notes)
     lines += ["## Pictures", "",
               "A sheet through two overlapping 4x4x4 Bernstein lattices, each with all control points lifted "
               "by 0.3: the rest state with both nets, then the three modes. `compose` and `additive` lift the "
               "overlap twice and tear at every face; `normalized` lifts everything once and fades out "
               "smoothly at the outer faces.", "", f"![overlap]({png.name})", ""]
-    path = args.out / "overlap.md"
-    path.write_text("\n".join(lines))
-    print(f"wrote {path}")
-    return 0
+    return write(args.out / "overlap.md", lines)
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""What the analysis reports share: the header line, Markdown tables, and a test sheet mesh."""
+"""What the analysis reports share: the header line, Markdown tables, writing, and a test sheet mesh."""
 
 from __future__ import annotations
 
@@ -43,6 +43,18 @@ def table(headers, rows) -> list[str]:
              "|" + "|".join("---:" if i else "---" for i in range(len(headers))) + "|"]
     lines += ["| " + " | ".join(number(c) for c in row) + " |" for row in rows]
     return lines + [""]
+
+
+def skipped(notes) -> list[str]:
+    """The "Skipped" section listing what a report could not measure, or nothing."""
+    return ["## Skipped", ""] + [f"* {n}" for n in notes] + [""] if notes else []
+
+
+def write(path, lines) -> int:
+    """Write the report and say so; the exit status of a report script."""
+    path.write_text("\n".join(lines))
+    print(f"wrote {path}")
+    return 0
 
 
 def sheet(x=(-0.6, 1.6), y=(0.1, 0.9), z=0.5, resolution=(80, 30)) -> lt.Mesh:

@@ -31,7 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import lattices as lt  # noqa: E402
 from lattices import viz  # noqa: E402
 from lattices.analysis import chordal_error, closed_edges, refine, signed_volume, uniform  # noqa: E402
-from reports import header, table  # noqa: E402
+from reports import header, skipped, table, write  # noqa: E402
 
 HEIGHT = 4.0
 #: The deformations: name -> (turns, height where the twist starts).
@@ -153,16 +153,12 @@ def main(argv=None) -> int:
     for name, adaptive, even in histories:
         rows = [[name, "adaptive", v, e] for v, e in adaptive] + [[name, "uniform", v, e] for v, e in even]
         lines += table(["back-end", "refinement", "vertices", "largest chordal deviation"], rows)
-    if notes:
-        lines += ["## Skipped", ""] + [f"* {n}" for n in notes] + [""]
+    lines += skipped(notes)
     lines += ["## Pictures", "",
               "The bar, the twisted coarse bar (its long faces stay flat: the twist is lost between vertices), "
               "adaptive refinement and uniform subdivision at the same chordal tolerance (parallelepiped "
               "back-end).", "", f"![bar]({png.name})", ""]
-    path = args.out / "resolution.md"
-    path.write_text("\n".join(lines))
-    print(f"wrote {path}")
-    return 0
+    return write(args.out / "resolution.md", lines)
 
 
 if __name__ == "__main__":

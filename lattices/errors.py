@@ -20,6 +20,7 @@ __all__ = [
     "as_array",
     "as_shape",
     "as_positive",
+    "as_count",
     "check_choice",
 ]
 
@@ -117,6 +118,13 @@ def as_shape(shape, name: str, dim: int, minimum: int | Iterable[int] = 2) -> tu
     if np.any(values < mins):
         raise InputError(f"`{name}` entries must be at least {tuple(int(m) for m in mins)}, got {tuple(int(v) for v in values)}")
     return tuple(int(v) for v in values)
+
+
+def as_count(value, name: str, minimum: int = 0) -> int:
+    """Check an integer (not a bool) ``>= minimum``."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise InputError(f"`{name}` must be an integer >= {minimum}, got {value!r}")
+    return int(value)
 
 
 def as_positive(value, name: str, *, allow_zero: bool = False) -> float:

@@ -41,7 +41,7 @@ import numpy as np
 
 from ..backends.parallelepiped import Parallelepiped
 from ..core import LinearDeformer
-from ..errors import InputError, as_array, as_positive
+from ..errors import InputError, as_array, as_count, as_positive
 from ._common import check_deformer, size
 
 __all__ = ["boundary_samples", "jumps", "Jumps", "boundary_continuity", "freeze_boundary", "NoBoundary"]
@@ -120,8 +120,7 @@ def boundary_samples(deformer, count: int = 256, seed: int = 0, extent=None) -> 
         If no boundary is found (the deformer influences all of space).
     """
     check_deformer(deformer)
-    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
-        raise InputError(f"`count` must be a positive integer, got {count!r}")
+    count = as_count(count, "count", 1)
     rng = np.random.default_rng(seed)
     own = getattr(deformer, "boundary_samples", None)
     if callable(own):
@@ -333,8 +332,7 @@ def freeze_boundary(lattice, k: int = 0) -> np.ndarray:
     >>> int(freeze_boundary(lat, 0).sum()), int((~freeze_boundary(lat, 1)).sum())
     (98, 1)
     """
-    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 0:
-        raise InputError(f"`k` must be an integer >= 0, got {k!r}")
+    k = as_count(k, "k")
     if isinstance(lattice, Parallelepiped):
         mask = np.zeros(lattice.shape, dtype=bool)
         for axis in range(lattice.dim):

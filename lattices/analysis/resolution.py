@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InputError, as_positive, check_choice
+from ..errors import InputError, as_count, as_positive, check_choice
 from ..geometry.mesh import Mesh
 from ._common import check_deformer
 from .jacobians import jacobian, singular_values
@@ -234,8 +234,7 @@ def _run(mesh, deformer, pose, tolerance, criterion, max_depth, everything):
     check_deformer(deformer)
     criterion = check_choice(criterion, "criterion", CRITERIA)
     tolerance = as_positive(tolerance, "tolerance")
-    if isinstance(max_depth, bool) or not isinstance(max_depth, (int, np.integer)) or max_depth < 0:
-        raise InputError(f"`max_depth` must be an integer >= 0, got {max_depth!r}")
+    max_depth = as_count(max_depth, "max_depth")
     if mesh.n_faces == 0:
         raise InputError("`mesh` must have at least one face")
     pose = deformer.pose if pose is None else pose

@@ -66,7 +66,7 @@ from scipy.sparse.linalg import lsqr
 from scipy.spatial import cKDTree
 
 from ..core import CHUNK, LinearBinding, LinearDeformer, chunks
-from ..errors import DegenerateError, InputError, as_array, as_points, as_positive, as_shape, check_choice
+from ..errors import DegenerateError, InputError, as_array, as_count, as_points, as_positive, as_shape, check_choice
 from ..geometry.bases import bernstein, bezier_extraction
 from ..inversion import METHODS, BezierVolume, invert
 from . import padded_box, register
@@ -191,12 +191,6 @@ def _as_edges(edges, n_controls: int):
     return edges
 
 
-def _count(value, name, minimum):
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise InputError(f"`{name}` must be an integer >= {minimum}, got {value!r}")
-    return int(value)
-
-
 @register("extended")
 class Extended(LinearDeformer):
     """Extended FFD lattice: Bezier volumes sharing control points (Coquillart).
@@ -293,7 +287,7 @@ class Extended(LinearDeformer):
         self._edges = None if control_edges is None else _as_edges(control_edges, rest.shape[0])
         self.continuity = check_choice(continuity, "continuity", CONTINUITY)
         self.tol = as_positive(tol, "tol")
-        self.max_iter = _count(max_iter, "max_iter", 1)
+        self.max_iter = as_count(max_iter, "max_iter", 1)
         rest.flags.writeable = False
         index.flags.writeable = False
         self._rest = rest
@@ -405,7 +399,7 @@ class Extended(LinearDeformer):
         origin = as_array(origin, "origin", shape=(3,))
         axes = as_array(axes, "axes", shape=(3, 3))
         counts = as_shape(cells, "cells", 3, minimum=1)
-        degree = _count(degree, "degree", 1)
+        degree = as_count(degree, "degree", 1)
         sizes = [degree * c + 1 for c in counts]
         grids = np.meshgrid(*[np.linspace(0.0, 1.0, s) for s in sizes], indexing="ij")
         rest = origin + np.stack([g.ravel() for g in grids], axis=1) @ axes
@@ -429,7 +423,7 @@ class Extended(LinearDeformer):
             ``degree``, ``continuity``, ``tol``, ``max_iter``.
         """
         points, low, extent = padded_box(points, padding)
-        degree = _count(options.pop("degree", 3), "degree", 1)
+        degree = as_count(options.pop("degree", 3), "degree", 1)
         if cells is None:
             if controls is None:
                 cells = (1, 1, 1)
@@ -504,8 +498,8 @@ class Extended(LinearDeformer):
         axis = axis / length
         radius = as_positive(radius, "radius")
         height = as_positive(height, "height")
-        sectors = _count(sectors, "sectors", 3)
-        layers = _count(layers, "layers", 1)
+        sectors = as_count(sectors, "sectors", 3)
+        layers = as_count(layers, "layers", 1)
         e1, e2 = _frame(axis)
         theta = 2.0 * np.pi / sectors
         handle = 4.0 / 3.0 * np.tan(theta / 4.0) * radius
@@ -548,7 +542,7 @@ class Extended(LinearDeformer):
         if not np.linalg.norm(height) > 0:
             raise InputError("`height` must be a non-zero vector")
         center = base.mean(axis=0) if center is None else as_array(center, "center", shape=(3,))
-        layers = _count(layers, "layers", 1)
+        layers = as_count(layers, "layers", 1)
         ends = np.roll(base, -1, axis=0)
         ramp = np.arange(4) / 3.0
         rims = base[:, None, :] + ramp[None, :, None] * (ends - base)[:, None, :] - center
