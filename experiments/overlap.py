@@ -125,7 +125,9 @@ def main(argv=None) -> int:
                     "translation error", "unity defect"], rows)
     lines += ["Reading: `compose` and `additive` inherit the jump of each lattice's identity-outside boundary "
               "where it cuts through the other lattice, and both count a common motion twice in the overlap "
-              "(translation error 1); `normalized` is continuous across the seams (its influences vanish "
+              "(translation error 1); `compose`'s e1 max is large where the first lattice's jump carries points "
+              "across a face of the second within the measuring stencil (composition moves the second seam); "
+              "`normalized` is continuous across the seams (its influences vanish "
               "with two derivatives at the faces) and reproduces the common translation exactly, being a "
               "partition of unity where the lattices overlap. Its default influence is a smooth bump only for "
               "`Parallelepiped` lattices; other back-ends fall back to their `inside` indicator, a hard switch "

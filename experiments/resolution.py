@@ -89,7 +89,7 @@ def _criteria(mesh, name, lattice, pose, deformation, quick, depth, rows, histor
             start = time.perf_counter()
             adaptive = refine(mesh, lattice, pose, tolerance, criterion, max_depth=depth)
             seconds = time.perf_counter() - start
-            even = uniform(mesh, lattice, pose, tolerance, criterion, max_depth=depth)
+            even = uniform(mesh, lattice, pose, tolerance, criterion, max_depth=depth - 1)
             error_a = chordal_error(adaptive.mesh, lattice, pose, adaptive.deformed).max()
             error_u = chordal_error(even.mesh, lattice, pose, even.deformed).max()
             rows.append([name, deformation, criterion, tolerance, adaptive.mesh.n_vertices, adaptive.levels,
@@ -130,7 +130,8 @@ def main(argv=None) -> int:
                    f"triangles (volume {volume:g}). Each back-end is built by `around(vertices, controls=64)` "
                    "and its control points are rotated about the bar's axis by an angle growing linearly with "
                    "their height: half a turn over the whole bar, or a quarter turn over its top quarter (a "
-                   "local deformation). Refinement stops at 3 (quick) or 5 levels. Criteria (lattices-math §9): `chordal` = "
+                   "local deformation). Adaptive refinement stops at 3 (quick) or 5 levels, uniform "
+                   "subdivision one level earlier (its next level would hold 4 times the vertices). Criteria (lattices-math §9): `chordal` = "
                    "|F(m) - (F(a) + F(b))/2| at edge midpoints (length), `normal` = angle between the face "
                    "normal carried by cof(J) at the two ends of an edge (radians), `stretch` = rest edge length "
                    "times the largest singular value of J at its ends (length). `refine` splits failing edges "
@@ -147,7 +148,10 @@ def main(argv=None) -> int:
               "asks for short deformed edges everywhere and so refines nearly uniformly. The normal "
               "criterion ignores how far a bent edge strays and the stretch criterion ignores bending, so "
               "their chordal errors differ from the chordal criterion's; each meets its own tolerance "
-              "(`met`) unless the level limit stopped it. Every refined mesh is closed.", ""]
+              "(`met`) unless the level limit stopped it. The extended lattice around the bar is a column of "
+              "three tricubic cells joined C0: its Jacobian jumps across their shared faces, so the normal criterion fails "
+              "there at every level (refinement cannot remove a crease of the map) and stops at the level "
+              "limit. Every refined mesh is closed.", ""]
     lines += ["## Error against vertex count", "",
               "Largest chordal deviation before each level (chordal criterion, finest tolerance of the run).", ""]
     for name, adaptive, even in histories:
