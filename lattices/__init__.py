@@ -16,7 +16,7 @@ from .analysis import Blend, blend
 from .backends import backends, create
 from .backends.extended import Extended
 from .backends.parallelepiped import Parallelepiped
-from .core import Binding, Deformer, LinearBinding, LinearDeformer
+from .core import Binding, Deformer, LinearBinding, LinearDeformer, as_point_source
 from .deformers.axial import AxialDeformer, DeCasteljauFFD
 from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
 from .errors import DegenerateError, InputError, LatticesError, UnknownNameError
@@ -54,6 +54,7 @@ __all__ = [
     "Twist",
     "UnknownNameError",
     "analysis",
+    "as_point_source",
     "backends",
     "blend",
     "create",
