@@ -30,6 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import lattices as lt  # noqa: E402
 from lattices import viz  # noqa: E402
+from lattices.cli import research_path  # noqa: E402
 from lattices.analysis import chordal_error, closed_edges, refine, signed_volume, uniform  # noqa: E402
 from reports import header, skipped, table, write  # noqa: E402
 
@@ -119,8 +120,11 @@ def picture(path: Path, mesh, quick: bool) -> Path:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer tolerances, shallower refinement, small pictures")
-    parser.add_argument("--out", type=Path, default=ROOT / "research", help="folder of the report")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="folder of the report (default: research/; with --quick ./lattices-research-quick/)")
     args = parser.parse_args(argv)
+    args.out = args.out or research_path("", args.quick)
+    args.out.mkdir(parents=True, exist_ok=True)
     mesh = bar(1)
     rows, histories, notes = measure(mesh, args.quick)
     png = picture(args.out / "resolution_bar.png", mesh, args.quick)
