@@ -17,7 +17,6 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -29,9 +28,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import lattices as lt  # noqa: E402
 from lattices import viz  # noqa: E402
-from lattices.cli import research_path  # noqa: E402
 from lattices.analysis import NoBoundary, boundary_continuity, freeze_boundary  # noqa: E402
-from reports import header, sheet, skipped, table, write  # noqa: E402
+from reports import arguments, header, sheet, skipped, table, write  # noqa: E402
 
 #: Construction options tried on every back-end (those it refuses are listed as skipped).
 VARIANTS = ({}, {"basis": "bspline"}, {"basis": "bspline", "knots": "uniform"})
@@ -144,13 +142,7 @@ def picture(path: Path, quick: bool) -> Path:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="fewer boundary samples, small pictures")
-    parser.add_argument("--out", type=Path, default=None,
-                        help="folder of the report (default: research/; with --quick ./lattices-research-quick/)")
-    args = parser.parse_args(argv)
-    args.out = args.out or research_path("", args.quick)
-    args.out.mkdir(parents=True, exist_ok=True)
+    args = arguments(__doc__.splitlines()[0], "fewer boundary samples, small pictures", argv)
     count = 48 if args.quick else 256
     rows, notes = measure(count)
     others = measure_others(24 if args.quick else 128)

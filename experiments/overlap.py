@@ -15,7 +15,6 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -27,10 +26,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import lattices as lt  # noqa: E402
 from lattices import viz  # noqa: E402
-from lattices.cli import research_path  # noqa: E402
 from lattices.analysis import NoBoundary, boundary_samples, box_influence, jumps  # noqa: E402
 from lattices.analysis.blend import MODES  # noqa: E402
-from reports import header, sheet, skipped, table, write  # noqa: E402
+from reports import arguments, header, sheet, skipped, table, write  # noqa: E402
 
 LEFT = np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]])
 RIGHT = LEFT + [0.6, 0.1, 0.1]
@@ -105,13 +103,7 @@ def picture(path: Path, quick: bool) -> Path:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="fewer samples, small pictures")
-    parser.add_argument("--out", type=Path, default=None,
-                        help="folder of the report (default: research/; with --quick ./lattices-research-quick/)")
-    args = parser.parse_args(argv)
-    args.out = args.out or research_path("", args.quick)
-    args.out.mkdir(parents=True, exist_ok=True)
+    args = arguments(__doc__.splitlines()[0], "fewer samples, small pictures", argv)
     rows, notes = measure(48 if args.quick else 256, args.quick)
     png = picture(args.out / "overlap_sheet.png", args.quick)
     lines = header("Overlapping lattices", "overlap", args.quick,

@@ -1,12 +1,28 @@
-"""What the analysis reports share: the header line, Markdown tables, writing, and a test sheet mesh."""
+"""What the analysis reports share: arguments, the header line, Markdown tables, writing, a test sheet mesh."""
 
 from __future__ import annotations
+
+import argparse
+from pathlib import Path
 
 import numpy as np
 
 from benchmark import machine
 
 import lattices as lt
+from lattices.cli import research_path
+
+
+def arguments(description: str, quick_help: str, argv=None) -> argparse.Namespace:
+    """``--quick`` and ``--out`` of a report script; ``out`` defaults to research/ (quick: the quick folder)."""
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--quick", action="store_true", help=quick_help)
+    parser.add_argument("--out", type=Path, default=None,
+                        help="folder of the report (default: research/; with --quick ./lattices-research-quick/)")
+    args = parser.parse_args(argv)
+    args.out = args.out or research_path("", args.quick)
+    args.out.mkdir(parents=True, exist_ok=True)
+    return args
 
 
 def header(title: str, script: str, quick: bool, notes: str = "") -> list[str]:

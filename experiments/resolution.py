@@ -17,7 +17,6 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from pathlib import Path
@@ -30,9 +29,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import lattices as lt  # noqa: E402
 from lattices import viz  # noqa: E402
-from lattices.cli import research_path  # noqa: E402
 from lattices.analysis import chordal_error, closed_edges, refine, signed_volume, uniform  # noqa: E402
-from reports import header, skipped, table, write  # noqa: E402
+from reports import arguments, header, skipped, table, write  # noqa: E402
 
 HEIGHT = 4.0
 #: The deformations: name -> (turns, height where the twist starts).
@@ -118,13 +116,7 @@ def picture(path: Path, mesh, quick: bool) -> Path:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="fewer tolerances, shallower refinement, small pictures")
-    parser.add_argument("--out", type=Path, default=None,
-                        help="folder of the report (default: research/; with --quick ./lattices-research-quick/)")
-    args = parser.parse_args(argv)
-    args.out = args.out or research_path("", args.quick)
-    args.out.mkdir(parents=True, exist_ok=True)
+    args = arguments(__doc__.splitlines()[0], "fewer tolerances, shallower refinement, small pictures", argv)
     mesh = bar(1)
     rows, histories, notes = measure(mesh, args.quick)
     png = picture(args.out / "resolution_bar.png", mesh, args.quick)
