@@ -23,7 +23,8 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(HERE))
 
 #: The experiment scripts run, in order.
-SCRIPTS = ("analytic_gallery", "extended_gallery", "continuity", "overlap", "resolution", "benchmark")
+SCRIPTS = ("analytic_gallery", "extended_gallery", "wire_gallery", "wrap_gallery", "continuity", "overlap",
+           "resolution", "benchmark")
 #: Where each script writes, relative to the research folder (default: the gallery folder).
 OUTPUTS = {"benchmark": "performance.md", "continuity": ".", "overlap": ".", "resolution": "."}
 #: The reports the index lists: file, title, one-line description.  A report's
@@ -43,6 +44,11 @@ CAPTIONS = {
     "barr_deformations.png": "Barr's taper, twist, bounded bend and their compound on a bar.",
     "extended_edited_bunny.png": "Extended FFD: a lattice bent before binding, then posed.",
     "extended_cylinder_twist.png": "Extended FFD: a cylindrical lattice of Bezier wedges, twisted and bulged.",
+    "bunny_wrap.png": "Wrap: the bunny bound to its own 500-face control mesh (quadric edge collapse); turning the "
+                      "head of the control mesh turns the dense skin with it.",
+    "wires_bunny.png": ("Wires (Singh & Fiume 1998): a wire along the bunny's flank pulled out, varying the radius r, "
+                        "the radial scale s, the tangent rotation (0 and 1, tilted wire) and a domain curve below it "
+                        "that bounds the region on its side (smooth edge)."),
 }
 
 

@@ -19,6 +19,8 @@ from .backends.parallelepiped import Parallelepiped
 from .core import Binding, Deformer, LinearBinding, LinearDeformer, as_point_source
 from .deformers.axial import AxialDeformer, DeCasteljauFFD
 from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
+from .deformers.wires import Locator, Wire, WireDeformer
+from .deformers.wraps import Wrap, stitch
 from .errors import DegenerateError, InputError, LatticesError, UnknownNameError
 from .geometry.mesh import Mesh, load_mesh, save_mesh
 from .geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline, RotationMinimisingFrames
@@ -46,6 +48,7 @@ __all__ = [
     "LatticesError",
     "LinearBinding",
     "LinearDeformer",
+    "Locator",
     "Mesh",
     "Parallelepiped",
     "Polyline",
@@ -53,6 +56,9 @@ __all__ = [
     "Taper",
     "Twist",
     "UnknownNameError",
+    "Wire",
+    "WireDeformer",
+    "Wrap",
     "analysis",
     "as_point_source",
     "backends",
@@ -64,4 +70,5 @@ __all__ = [
     "invert",
     "load_mesh",
     "save_mesh",
+    "stitch",
 ]
