@@ -113,7 +113,7 @@ def measure(count: int):
 
 
 def measure_others(count: int):
-    """Non-lattice deformers with a region boundary: the axial deformer's radius, per falloff."""
+    """Non-lattice deformers with a region boundary: the radius of an axial deformer (per falloff) and of a wire."""
     rows = []
     axis = lt.CatmullRom(np.linspace([0.0, 0.5, 0.5], [1.0, 0.5, 0.5], 5))
     for falloff in ("none", "linear", "smooth"):
@@ -122,6 +122,12 @@ def measure_others(count: int):
         s = boundary_continuity(axial, moved, count=count, extent=BOX).summary()
         rows.append(["AxialDeformer", f"radius 0.3, falloff={falloff}", s["e0_max"], s["e0_rms"], s["e1_max"],
                      s["e1_rms"], s["e2_max"], s["samples"]])
+    wire = lt.Wire(axis, radius=0.3)
+    moved = {"curve": axis.control_points + np.outer(np.sin(np.linspace(0, np.pi, 5)), [0.0, 0.0, 0.1]),
+             "strength": 1.0}
+    s = boundary_continuity(wire, moved, count=count, extent=BOX).summary()
+    rows.append(["Wire", "radius 0.3, default falloff", s["e0_max"], s["e0_rms"], s["e1_max"], s["e1_rms"],
+                 s["e2_max"], s["samples"]])
     return rows
 
 
@@ -166,9 +172,10 @@ def main(argv=None) -> int:
               "`degree` layers, so freezing for C0 already freezes those and gives C^(degree-1).", ""]
     lines += ["## Other deformers", ""]
     lines += table(["deformer", "options", "e0 max", "e0 RMS", "e1 max", "e1 RMS", "e2 max", "samples"], others)
-    lines += ["The axial deformer's region is the tube of points within `radius` of the axis; its boundary "
-              "is found by bisection on `binding.inside` along rays (the same search serves every deformer "
-              "without lattice faces). The falloff `none` cuts hard (C-1), `linear` is C0, `smooth` C1.", ""]
+    lines += ["The region of the axial deformer and of the wire is the tube of points within `radius` of the "
+              "curve; its boundary is found by bisection on `binding.inside` along rays (the same search serves "
+              "every deformer without lattice faces). The falloff `none` cuts hard (C-1), `linear` is C0, "
+              "`smooth` C1; the wire's default falloff is C1 at its radius as well.", ""]
     lines += skipped(notes)
     lines += ["## A sheet crossing the boundary", "",
               f"A flat sheet at z = 0.5 crosses the faces x = 0 and x = 1 of a 6x6x6 Bernstein lattice whose "
