@@ -23,8 +23,8 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(HERE))
 
 #: The experiment scripts run, in order.
-SCRIPTS = ("analytic_gallery", "extended_gallery", "wire_gallery", "wrap_gallery", "continuity", "overlap",
-           "resolution", "benchmark")
+SCRIPTS = ("analytic_gallery", "extended_gallery", "tetrahedral_gallery", "wire_gallery", "wrap_gallery",
+           "continuity", "overlap", "resolution", "benchmark")
 #: Where each script writes, relative to the research folder (default: the gallery folder).
 OUTPUTS = {"benchmark": "performance.md", "continuity": ".", "overlap": ".", "resolution": "."}
 #: The reports the index lists: file, title, one-line description.  A report's
@@ -49,6 +49,8 @@ CAPTIONS = {
     "wires_bunny.png": ("Wires (Singh & Fiume 1998): a wire along the bunny's flank pulled out, varying the radius r, "
                         "the radial scale s, the tangent rotation (0 and 1, tilted wire) and a domain curve below it "
                         "that bounds the region on its side (smooth edge)."),
+    "tetrahedral_bunny.png": "Tetrahedral lattice: a tet cage that follows the bunny (pytetwild), twisted and leaning.",
+    "tetrahedral_bunny_quadratic.png": "The same cage and twist with Bernstein-Bezier tets of degree 2 (edge control points shared).",
 }
 
 

@@ -15,10 +15,8 @@ MIN_MODEL_SHARE = 0.01
 MODEL_RGB = (0xD9, 0xC7, 0xA3)
 
 
-def test_extended_gallery_writes_two_pictures(tmp_path, experiment):
-    written = experiment("extended_gallery").main(["--quick", "--out", str(tmp_path)])
-    pngs = sorted(tmp_path.glob("*.png"))
-    assert len(pngs) == 2 and sorted(Path(p) for p in written) == pngs
+def _assert_before_after(pngs):
+    """Each picture shows the model in both panels, and the posed panel differs from the rest one."""
     for png in pngs:
         image = pv.read(str(png))
         pixels = np.asarray(image.point_data.active_scalars, dtype=np.float64)
@@ -29,6 +27,13 @@ def test_extended_gallery_writes_two_pictures(tmp_path, experiment):
             model = np.abs(panel - MODEL_RGB).sum(axis=2) < 200
             assert model.mean() > MIN_MODEL_SHARE, png.name
         assert np.abs(left - right).mean() > 1.0, png.name       # the posed panel differs from the rest one
+
+
+def test_extended_gallery_writes_two_pictures(tmp_path, experiment):
+    written = experiment("extended_gallery").main(["--quick", "--out", str(tmp_path)])
+    pngs = sorted(tmp_path.glob("*.png"))
+    assert len(pngs) == 2 and sorted(Path(p) for p in written) == pngs
+    _assert_before_after(pngs)
 
 
 def test_extended_gallery_poses(experiment):
@@ -45,3 +50,19 @@ def test_extended_gallery_poses(experiment):
     radius = np.linalg.norm(deformed[:, :2], axis=1) / np.linalg.norm(tube.vertices[:, :2], axis=1).clip(1e-9)
     middle = np.abs(tube.vertices[:, 2] - gallery.HEIGHT / 2) < 0.2
     assert radius[middle & (np.linalg.norm(tube.vertices[:, :2], axis=1) > 0.5)].min() > 1.2  # the bulge
+
+
+def test_tetrahedral_gallery_writes_two_pictures(tmp_path, experiment):
+    written = experiment("tetrahedral_gallery").main(["--quick", "--out", str(tmp_path)])
+    pngs = sorted(tmp_path.glob("tetrahedral_*.png"))
+    assert len(pngs) == 2 and sorted(Path(p) for p in written) == pngs
+    _assert_before_after(pngs)
+
+
+def test_tetrahedral_gallery_pose_twists_about_the_vertical(experiment):
+    gallery = experiment("tetrahedral_gallery")
+    vertices = np.array([[0.0, 0, 0], [1, 0, 0], [0, 0, 1], [0, 1, 0]])
+    lattice = lattices.Tetrahedral(vertices, [[0, 1, 3, 2]])
+    pose = gallery.twist_pose(lattice)
+    np.testing.assert_allclose(pose[:, 1], lattice.rest[:, 1])                 # heights kept
+    np.testing.assert_allclose(pose[[0, 1, 2]], lattice.rest[[0, 1, 2]])       # the bottom stays

@@ -512,3 +512,13 @@ def test_converged_means_the_residual_is_within_tolerance():
     result = invert(curved, curved.evaluate(params))
     assert np.all(result.residual[result.converged] <= 1e-10 * curved.size)
     assert not np.any(result.inside & ~result.converged)
+
+
+def test_det_j_coefficients_of_a_batch_are_those_of_each_net():
+    rng = np.random.default_rng(11)
+    grid = np.stack(np.meshgrid(*[np.linspace(0, 1, 3)] * 3, indexing="ij"), axis=-1)
+    nets = grid + rng.normal(0, 0.05, (2, 4) + grid.shape)
+    batch = jacobian_determinant_bernstein(nets)
+    assert batch.shape == (2, 4, 6, 6, 6)
+    for i, j in np.ndindex(2, 4):
+        np.testing.assert_allclose(batch[i, j], jacobian_determinant_bernstein(nets[i, j]), rtol=0, atol=1e-14)
