@@ -54,11 +54,10 @@ def _build(cls, options, policy):
     """
     try:
         return cls.around(BOX, controls=CONTROLS, padding=0.0, **options, outside=policy), policy, None
-    except TypeError as exc:
-        if "outside" not in str(exc):
-            return None, policy, f"does not take {_describe(options)}"
-    except ValueError as exc:
-        return None, policy, str(exc).split(";")[0]
+    except (TypeError, ValueError) as exc:
+        if "outside" not in str(exc):       # refused something else: say what
+            return None, policy, (f"does not take {_describe(options)}" if isinstance(exc, TypeError)
+                                  else str(exc).split(";")[0])
     try:
         return cls.around(BOX, controls=CONTROLS, padding=0.0, **options), "its own", None
     except TypeError:
@@ -169,7 +168,10 @@ def main(argv=None) -> int:
               "layers are; `clamp` is C0 by construction (the boundary value continues outward) but its "
               "normal derivative jumps; `falloff` is C0 at the faces and fades the boundary displacement to "
               "zero over the falloff distance with a C1 smoothstep. A uniform B-spline overlaps each face with "
-              "`degree` layers, so freezing for C0 already freezes those and gives C^(degree-1).", ""]
+              "`degree` layers, so freezing for C0 already freezes those and gives C^(degree-1). Back-ends other "
+              "than the tensor lattice freeze, for C0, the controls with weight on the boundary samples; a "
+              "tetrahedral lattice is piecewise linear, so where the 3h-deep one-sided stencil crosses an inner "
+              "tet face its C0 rows read O(h) (~1e-6) instead of rounding.", ""]
     lines += ["## Other deformers", ""]
     lines += table(["deformer", "options", "e0 max", "e0 RMS", "e1 max", "e1 RMS", "e2 max", "samples"], others)
     lines += ["The region of the axial deformer and of the wire is the tube of points within `radius` of the "

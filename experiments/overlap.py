@@ -128,7 +128,8 @@ def main(argv=None) -> int:
               "partition of unity where the lattices overlap. Its default influence is a smooth bump only for "
               "`Parallelepiped` lattices; other back-ends fall back to their `inside` indicator, a hard switch "
               "that leaves the seams discontinuous, so they also get a row with `box_influence` (the bump over "
-              "the box of the rest controls), which is smooth again.", ""]
+              "the box of the rest controls), which is smooth again where the lattice's region is that box (a "
+              "tetrahedral lattice's hull is not exactly its box, so a small jump remains there).", ""]
     lines += skipped(notes)
     lines += ["## Pictures", "",
               "A sheet through two overlapping 4x4x4 Bernstein lattices, each with all control points lifted "
