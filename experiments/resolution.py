@@ -147,7 +147,11 @@ def main(argv=None) -> int:
               "(`met`) unless the level limit stopped it. The extended lattice around the bar is a column of "
               "three tricubic cells joined C0: its Jacobian jumps across their shared faces, so the normal criterion fails "
               "there at every level (refinement cannot remove a crease of the map) and stops at the level "
-              "limit. Every refined mesh is closed.", ""]
+              "limit. The tetrahedral lattice is piecewise linear: the deformed surface creases on every tet face, "
+              "the chordal deviation of an edge across a crease falls only in proportion to its length, and "
+              "the green (one-edge) splits keep long edges from their corner, so adaptive refinement can stop "
+              "at the level limit where uniform subdivision, which halves every edge, converges. Every refined "
+              "mesh is closed.", ""]
     lines += ["## Error against vertex count", "",
               "Largest chordal deviation before each level (chordal criterion, finest tolerance of the run).", ""]
     for name, adaptive, even in histories:
