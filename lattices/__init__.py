@@ -18,7 +18,8 @@ from .backends.parallelepiped import Parallelepiped
 from .core import Binding, Deformer, LinearBinding, LinearDeformer
 from .deformers.axial import AxialDeformer, DeCasteljauFFD
 from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
-from .errors import DegenerateError, InputError, LatticesError, UnknownNameError
+from .deformers.scattered import IDW, RBF
+from .errors import ConditioningWarning, DegenerateError, InputError, LatticesError, UnknownNameError
 from .geometry.mesh import Mesh, load_mesh, save_mesh
 from .geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline, RotationMinimisingFrames
 from .inversion import BezierVolume, Inversion, invert
@@ -34,11 +35,13 @@ __all__ = [
     "Binding",
     "CatmullRom",
     "Compose",
+    "ConditioningWarning",
     "Curve",
     "DeCasteljauFFD",
     "Deformer",
     "DegenerateError",
     "Extended",
+    "IDW",
     "InputError",
     "Inversion",
     "LatticesError",
@@ -47,6 +50,7 @@ __all__ = [
     "Mesh",
     "Parallelepiped",
     "Polyline",
+    "RBF",
     "RotationMinimisingFrames",
     "Taper",
     "Twist",

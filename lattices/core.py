@@ -30,7 +30,7 @@ import scipy.sparse as sp
 
 from .errors import InputError, as_array, as_points
 
-__all__ = ["Deformer", "LinearDeformer", "Binding", "LinearBinding", "chunks", "read_only"]
+__all__ = ["Deformer", "LinearDeformer", "Binding", "LinearBinding", "DenseLinearBinding", "chunks", "read_only"]
 
 #: Points processed per kernel call; bounds the temporaries of bind and deform.
 CHUNK = 1 << 16
@@ -212,6 +212,30 @@ class LinearBinding(Binding):
             weights = sp.csr_matrix((extra["extra:data"], extra["extra:indices"], extra["extra:indptr"]),
                                     shape=(points.shape[0], n_controls))
         return cls(header["kind"], header["fingerprint"], points, inside, n_controls, weights, arrays, meta)
+
+
+class DenseLinearBinding(LinearBinding):
+    """A linear binding whose weights are dense: every control moves every point.
+
+    Scattered-data and cage coordinates (inverse distance, mean value) give a
+    weight to every control at every point.  The binding keeps them as one
+    dense array ``dense_weights`` of shape ``(n_controls, n_points)`` (a row
+    per control, so that `displacement` reads only the rows of the controls
+    that moved); ``weights`` is the same matrix as CSR, built on request.
+    """
+
+    def _assemble_weights(self) -> sp.csr_matrix:
+        return sp.csr_matrix(self.arrays["dense_weights"].T)
+
+    def displacement(self, delta: np.ndarray) -> np.ndarray:
+        """``W @ delta`` for a ``(n_controls, dim)`` control displacement, skipping unmoved controls."""
+        moved = np.flatnonzero(np.any(delta != 0, axis=1))
+        if moved.size == 0:
+            return np.zeros_like(self.points)
+        dense = self.arrays["dense_weights"]
+        if moved.size == dense.shape[0]:
+            return (delta.T @ dense).T
+        return (delta[moved].T @ dense[moved]).T
 
 
 class Deformer(abc.ABC):

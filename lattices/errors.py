@@ -16,6 +16,7 @@ __all__ = [
     "InputError",
     "DegenerateError",
     "UnknownNameError",
+    "ConditioningWarning",
     "as_points",
     "as_array",
     "as_shape",
@@ -41,6 +42,10 @@ class UnknownNameError(InputError, KeyError):
 
     def __str__(self) -> str:  # KeyError would quote the message
         return str(self.args[0]) if self.args else ""
+
+
+class ConditioningWarning(RuntimeWarning):
+    """A linear system is solvable but ill-conditioned; the message gives its condition number."""
 
 
 def _describe(array: np.ndarray) -> str:

@@ -1,6 +1,7 @@
-"""Deformers that are not lattices: analytic (Barr) maps and curve-driven deformers."""
+"""Deformers that are not lattices: analytic (Barr) maps, curve-driven, scattered-data and cage deformers."""
 
 from .axial import AxialDeformer, DeCasteljauFFD
 from .nonlinear import Affine, AnalyticDeformer, Bend, Compose, Taper, Twist
+from .scattered import IDW, RBF
 
-__all__ = ["Affine", "AnalyticDeformer", "AxialDeformer", "DeCasteljauFFD", "Bend", "Compose", "Taper", "Twist"]
+__all__ = ["Affine", "AnalyticDeformer", "AxialDeformer", "DeCasteljauFFD", "Bend", "Compose", "IDW", "RBF", "Taper", "Twist"]

@@ -1,0 +1,695 @@
+"""Scattered-data morphing: radial basis functions (RBF) and inverse distance weighting (IDW).
+
+Both move space by interpolating the displacements ``delta_k = pose_k -
+rest_k`` of scattered control points, with no lattice.  Both are linear in the
+pose, so they keep the displacement form ``F(P) = P + W(P) @ (pose - rest)``.
+
+**RBF** (Buhmann 2003; the saddle-point form of Forti & Rozza 2014, as PyGeM
+solves it).  The displacement field is
+
+    u(x) = sum_k gamma_k phi(|x - x_k|) + p(x),        p affine (``degree=1``),
+
+with ``[[Phi + smoothing I, Q], [Q^T, 0]] [gamma; beta] = [delta; 0]``, where
+``Phi_jk = phi(|x_j - x_k|)`` and ``Q`` holds the polynomial basis at the
+controls.  The matrix is factorised once, when the deformer is built; the
+operator ``A = H^-1[:, :m]`` maps any pose's displacements to the coefficients,
+so a pose costs one small product and no solve.  The affine term makes affine
+poses exact and the rest pose the identity.
+
+**IDW** (Shepard 1968): ``u(x) = sum_k w_k(x) delta_k / sum_k w_k(x)`` with
+``w_k = |x - x_k|^-power``; ``radius=R`` gives the modified (local) Shepard
+weights ``w_k = ((R - d_k)_+ / (R d_k))^power`` of Franke & Nielson (1980).
+
+References
+----------
+.. [1] M. D. Buhmann, *Radial Basis Functions*, Cambridge University Press, 2003.
+.. [2] D. Forti and G. Rozza, "Efficient geometrical parametrisation techniques
+   of interfaces for reduced-order modelling: application to fluid-structure
+   interaction coupling problems", Int. J. Comput. Fluid Dyn. 28(3-4), 2014.
+.. [3] H. Wendland, "Piecewise polynomial, positive definite and compactly
+   supported radial functions of minimal degree", Adv. Comput. Math. 4, 1995.
+.. [4] D. Shepard, "A two-dimensional interpolation function for irregularly
+   spaced data", Proc. 23rd ACM National Conference, 1968.
+.. [5] R. Franke and G. Nielson, "Smooth interpolation of large sets of
+   scattered data", Int. J. Numer. Methods Eng. 15, 1980.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numba as nb
+import numpy as np
+import scipy.linalg as la
+import scipy.sparse as sp
+from numba import prange
+from scipy.spatial import cKDTree
+from scipy.spatial.distance import cdist
+
+from ..backends import padded_box
+from ..core import DenseLinearBinding, LinearBinding, LinearDeformer, chunks, read_only
+from ..errors import ConditioningWarning, DegenerateError, InputError, as_positive, as_points, check_choice
+
+__all__ = ["RBF", "IDW", "RBFBinding", "KERNELS", "PYGEM_KERNELS", "kernel"]
+
+#: The built-in radial kernels, in terms of ``d = |x - x_k|`` and the radius ``r``.
+KERNELS = ("gaussian", "multiquadric", "inverse_multiquadric", "thin_plate_spline", "wendland_c2", "polyharmonic")
+#: PyGeM's kernel names (``RBFFactory``) and ours: the same functions of ``d`` and ``r``.
+PYGEM_KERNELS = {"gaussian_spline": "gaussian", "multi_quadratic_biharmonic_spline": "multiquadric",
+                 "inv_multi_quadratic_biharmonic_spline": "inverse_multiquadric",
+                 "thin_plate_spline": "thin_plate_spline", "beckert_wendland_c2_basis": "wendland_c2",
+                 "polyharmonic_spline": "polyharmonic"}
+#: A saddle-point system whose 1-norm condition number exceeds this gets a `ConditioningWarning`.
+WARN_CONDITION = 1e10
+#: Beyond this the solve keeps fewer than two digits: `DegenerateError`.
+MAX_CONDITION = 1e14
+#: Controls closer than this times the controls' extent count as coincident.
+COINCIDENT = 1e-12
+#: Points per chunk of the local RBF weight evaluation (bounds the ``(chunk, k + q, k)`` gather).
+LOCAL_CHUNK = 4096
+
+
+def kernel(name: str, distance, radius: float = 0.5, order: int | None = None) -> np.ndarray:
+    """Values of a built-in radial kernel, with PyGeM's definitions.
+
+    With ``s = d / r``:
+
+    ==========================  ====================================================
+    ``gaussian``                ``exp(-s^2)``
+    ``multiquadric``            ``sqrt(d^2 + r^2)``
+    ``inverse_multiquadric``    ``1 / sqrt(d^2 + r^2)``
+    ``thin_plate_spline``       ``s^k log s`` (``k = order``, default 2; 0 at ``d = 0``)
+    ``wendland_c2``             ``(1 - s)_+^4 (4 s + 1)`` (zero for ``d >= r``)
+    ``polyharmonic``            ``s^k`` for odd ``k``, ``s^k log s`` for even ``k`` (default 2)
+    ==========================  ====================================================
+
+    Parameters
+    ----------
+    name : str
+        One of `KERNELS` or a PyGeM name (`PYGEM_KERNELS`).
+    distance : (...) float
+        Distances ``d >= 0``.
+    radius : float
+        ``r > 0``.
+    order : int, optional
+        ``k`` of ``thin_plate_spline`` and ``polyharmonic`` (PyGeM's extra parameter ``k``).
+
+    Returns
+    -------
+    (...) float
+
+    Examples
+    --------
+    >>> kernel("wendland_c2", [0.0, 0.5, 1.0, 2.0], radius=1.0).tolist()
+    [1.0, 0.1875, 0.0, 0.0]
+    """
+    name = _kernel_name(name)
+    d = np.asarray(distance, dtype=np.float64)
+    r = float(radius)
+    s = d / r
+    if name == "gaussian":
+        return np.exp(-s * s)
+    if name == "multiquadric":
+        return np.sqrt(d * d + r * r)
+    if name == "inverse_multiquadric":
+        return 1.0 / np.sqrt(d * d + r * r)
+    if name == "wendland_c2":
+        t = np.maximum(1.0 - s, 0.0)
+        return t ** 4 * (4.0 * s + 1.0)
+    k = 2 if order is None else int(order)
+    if name == "polyharmonic" and k % 2 == 1:
+        return s ** k
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(s > 0, s ** k * np.log(np.where(s > 0, s, 1.0)), 0.0)
+
+
+def _kernel_name(name) -> str:
+    if isinstance(name, str) and name in PYGEM_KERNELS:
+        return PYGEM_KERNELS[name]
+    return check_choice(name, "kernel", KERNELS + tuple(PYGEM_KERNELS))
+
+
+def _minimum_degree(name: str, order: int) -> int:
+    """Lowest polynomial degree that makes the kernel's interpolation problem well posed."""
+    if name == "multiquadric":
+        return 0
+    if name == "thin_plate_spline":
+        return 1
+    if name == "polyharmonic":
+        return order // 2 if order % 2 == 0 else (order + 1) // 2 - 1
+    return -1
+
+
+def _polynomial(points: np.ndarray, origin: np.ndarray, scale: float, degree: int) -> np.ndarray:
+    """The polynomial basis ``[1, (x - origin) / scale]`` (degree 1), ``[1]`` (0) or none (-1)."""
+    n = points.shape[0]
+    if degree < 0:
+        return np.zeros((n, 0))
+    if degree == 0:
+        return np.ones((n, 1))
+    return np.hstack([np.ones((n, 1)), (points - origin) / scale])
+
+
+def _check_controls(controls: np.ndarray) -> float:
+    """Refuse coincident controls; return the controls' extent (at least 1e-300)."""
+    extent = float(np.ptp(controls, axis=0).max()) if len(controls) > 1 else 1.0
+    extent = max(extent, 1e-300)
+    pairs = cKDTree(controls).query_pairs(COINCIDENT * extent, output_type="ndarray")
+    if len(pairs):
+        i, j = sorted(int(v) for v in pairs[0])
+        raise DegenerateError(f"`control_points` rows {i} and {j} coincide ({controls[i].tolist()}); "
+                              f"{len(pairs)} coincident pair(s) in all: remove the duplicates")
+    return extent
+
+
+def _condition_check(condition: float, what: str) -> None:
+    if not np.isfinite(condition) or condition > MAX_CONDITION:
+        raise DegenerateError(f"{what} is singular or too ill-conditioned to solve (1-norm condition number "
+                              f"{condition:.3g} > {MAX_CONDITION:.0e}); change `radius`, the kernel, or add `smoothing`")
+    if condition > WARN_CONDITION:
+        warnings.warn(f"{what} is ill-conditioned (1-norm condition number {condition:.3g}); "
+                      f"results may carry errors around {condition * np.finfo(float).eps:.1g} relative",
+                      ConditioningWarning, stacklevel=4)
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def _gather_sum(group, stencils, weights, delta, out):  # pragma: no cover - compiled
+    """``out[i] = sum_j weights[i, j] delta[stencils[group[i], j]]``."""
+    n, k = weights.shape
+    dim = delta.shape[1]
+    for i in prange(n):
+        g = group[i]
+        for c in range(dim):
+            total = 0.0
+            for j in range(k):
+                total += weights[i, j] * delta[stencils[g, j], c]
+            out[i, c] = total
+
+
+class RBFBinding(LinearBinding):
+    """Binding of an `RBF`: kernel values at the points and the solved coefficient operator.
+
+    Layouts (``meta["layout"]``):
+
+    * ``"dense"``: ``kernel`` ``(n, m)`` = ``phi(|p_i - x_k|)``;
+    * ``"sparse"``: the same as CSR parts (``kernel_data``, ``kernel_indices``,
+      ``kernel_indptr``), for the compactly supported Wendland kernel;
+    * ``"local"``: ``stencils`` ``(G, k)`` (control indices of each local
+      system), ``group`` ``(n,)`` (which system a point uses) and
+      ``local_weights`` ``(n, k)``.
+
+    Global layouts also hold ``coefficients`` ``A = H^-1[:, :m]`` ``(m + q, m)``
+    and the polynomial basis' ``origin``, so that ``W = [Phi, Q(P)] @ A``.
+    """
+
+    def _kernel_matrix(self):
+        if self.meta["layout"] == "dense":
+            return self.arrays["kernel"]
+        return sp.csr_matrix((self.arrays["kernel_data"], self.arrays["kernel_indices"], self.arrays["kernel_indptr"]),
+                             shape=(self.n_points, self.n_controls))
+
+    def _polynomial(self):
+        return _polynomial(self.points, self.arrays["origin"], self.meta["scale"], self.meta["degree"])
+
+    def _assemble_weights(self) -> sp.csr_matrix:
+        if self.meta["layout"] == "local":
+            stencils, group, weights = self.arrays["stencils"], self.arrays["group"], self.arrays["local_weights"]
+            k = weights.shape[1]
+            indptr = np.arange(0, self.n_points * k + 1, k, dtype=np.int64)
+            return sp.csr_matrix((weights.ravel(), stencils[group].ravel(), indptr), shape=(self.n_points, self.n_controls))
+        coefficients = self.arrays["coefficients"]
+        m = self.n_controls
+        weights = self._kernel_matrix() @ coefficients[:m] + self._polynomial() @ coefficients[m:]
+        return sp.csr_matrix(weights)
+
+    def displacement(self, delta: np.ndarray) -> np.ndarray:
+        """``W @ delta`` without forming ``W``: ``Phi @ (A_phi delta) + Q(P) @ (A_q delta)``."""
+        if self.meta["layout"] == "local":
+            out = np.empty_like(self.points)
+            _gather_sum(self.arrays["group"], self.arrays["stencils"], self.arrays["local_weights"],
+                        np.ascontiguousarray(delta), out)
+            return out
+        m = self.n_controls
+        coefficients = self.arrays["coefficients"] @ delta
+        return self._kernel_matrix() @ coefficients[:m] + self._polynomial() @ coefficients[m:]
+
+
+class RBF(LinearDeformer):
+    """Radial basis function morphing with an affine term (PyGeM's ``RBF``).
+
+    The displacement field interpolates the controls' displacements::
+
+        F(x) = x + sum_k gamma_k phi(|x - x_k|) + p(x)
+
+    with the coefficients from the saddle-point system of Forti & Rozza
+    (see the module notes).  The system is LU-factorised once, here; a pose
+    costs only a product with the solved operator.  With ``neighbors=k`` each
+    point interpolates from a local system of ``k`` controls (the local RBF of
+    scipy's ``RBFInterpolator``), for thousands of controls.
+
+    Parameters
+    ----------
+    control_points : (m, d) float
+        The controls at rest (``d`` = 2 or 3); PyGeM's ``original_control_points``.
+    kernel : str or callable
+        One of `KERNELS` (or PyGeM's names, `PYGEM_KERNELS`), or a callable
+        ``phi(distance, radius) -> array`` (PyGeM's ``func``).
+    radius : float
+        The kernel's ``r`` (PyGeM's ``radius``, default 0.5 as there).
+    degree : {1, 0, -1}
+        Polynomial term: affine (1, PyGeM's ``c + Q x``), constant (0) or none
+        (-1).  Affine poses are exact only with ``degree=1``.  The basis is
+        centred and scaled on the controls, which changes the conditioning but
+        not the interpolant.
+    smoothing : float
+        Added to the diagonal of ``Phi``; 0 interpolates exactly (PyGeM has no
+        smoothing).
+    neighbors : int, optional
+        Local RBF: the number ``k`` of controls each local system uses.
+    order : int, optional
+        ``k`` of ``thin_plate_spline`` and ``polyharmonic`` (PyGeM's
+        ``extra_parameter={"k": ...}``; default 2).
+    stencil : {"point", "control"}
+        With ``neighbors``: ``"point"`` solves one system per distinct set of
+        ``k`` nearest controls of the points (exactly scipy's local RBF; costly
+        for many points, since most points have their own set), ``"control"``
+        uses the ``k`` nearest controls of the point's nearest control (one
+        system per control; fast).  Both equal the global RBF when ``k = m``,
+        interpolate the controls and reproduce affine poses.
+
+    Notes
+    -----
+    PyGeM's ``RBF(original_control_points, deformed_control_points, func,
+    radius, extra_parameter)`` maps to ``RBF(original_control_points, kernel=
+    PYGEM_KERNELS.get(func, func), radius=radius, order=extra_parameter.get("k"))``
+    and its deformed control points are the pose.  PyGeM solves for
+    positions, this for displacements; with the affine term the two
+    interpolants are the same.  The Wendland kernel is compactly supported:
+    the binding's kernel matrix is sparse, and with ``degree=-1`` a point
+    farther than ``radius`` from every control has a zero weight row and
+    ``inside`` False (with a polynomial term it still follows the affine part
+    of the fit).
+
+    Raises
+    ------
+    DegenerateError
+        Coincident controls, controls in a plane with ``degree=1``, or a system
+        whose condition number exceeds `MAX_CONDITION`.  Above `WARN_CONDITION`
+        a `ConditioningWarning` gives the condition number.
+
+    References
+    ----------
+    Forti & Rozza 2014; Buhmann 2003; Wendland 1995 (module notes).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> controls = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]], float)
+    >>> rbf = RBF(controls, kernel="thin_plate_spline", radius=1.0)
+    >>> pose = controls @ np.diag([2.0, 1.0, 1.0])          # an affine pose
+    >>> rbf([[0.5, 0.5, 0.5]], pose).round(12).tolist()
+    [[1.0, 0.5, 0.5]]
+    """
+
+    def __init__(self, control_points, kernel="gaussian", radius: float = 0.5, degree: int = 1,
+                 smoothing: float = 0.0, neighbors: int | None = None, order: int | None = None,
+                 stencil: str = "point"):
+        controls = as_points(control_points, "control_points", dim=(2, 3))
+        self.dim = controls.shape[1]
+        self._controls = read_only(controls)
+        self.radius = as_positive(radius, "radius")
+        self.smoothing = as_positive(smoothing, "smoothing", allow_zero=True)
+        if degree not in (-1, 0, 1) or isinstance(degree, bool):
+            raise InputError(f"`degree` must be -1, 0 or 1, got {degree!r}")
+        self.degree = int(degree)
+        if callable(kernel):
+            self.kernel_name, self._phi = getattr(kernel, "__name__", "callable"), kernel
+        else:
+            self.kernel_name, self._phi = _kernel_name(kernel), None
+        if order is not None and (isinstance(order, bool) or int(order) != order or order < 1):
+            raise InputError(f"`order` must be a positive integer, got {order!r}")
+        self.order = None if order is None else int(order)
+        self.stencil = check_choice(stencil, "stencil", ("point", "control"))
+        m = controls.shape[0]
+        q = 0 if self.degree < 0 else (1 if self.degree == 0 else self.dim + 1)
+        if neighbors is not None:
+            if isinstance(neighbors, bool) or int(neighbors) != neighbors or neighbors < 1:
+                raise InputError(f"`neighbors` must be a positive integer, got {neighbors!r}")
+            neighbors = min(int(neighbors), m)
+            if neighbors < max(q, 1):
+                raise InputError(f"`neighbors` must be at least {max(q, 1)} for degree={self.degree}, got {neighbors}")
+        self.neighbors = neighbors
+        if m < q:
+            raise DegenerateError(f"`control_points`: degree={self.degree} needs at least {q} controls, got {m}")
+        extent = _check_controls(controls)
+        if self._phi is None:
+            minimum = _minimum_degree(self.kernel_name, 2 if self.order is None else self.order)
+            if self.degree < minimum:
+                warnings.warn(f"kernel {self.kernel_name!r} needs a polynomial term of degree >= {minimum} for a "
+                              f"well-posed system; `degree` is {self.degree}", ConditioningWarning, stacklevel=2)
+        self._origin = read_only(controls.mean(axis=0))
+        self._scale = extent
+        polynomial = _polynomial(controls, self._origin, self._scale, self.degree)
+        if q > 1 and np.linalg.matrix_rank(polynomial) < q:
+            raise DegenerateError(f"`control_points` lie in a {'line' if self.dim == 2 else 'plane'} or on fewer "
+                                  f"dimensions; degree=1 needs controls spanning {self.dim}-D space")
+        if self.neighbors is None:
+            self._coefficients = read_only(self._solve(controls, polynomial, "the RBF system"), copy=False)
+        else:
+            self._tree = cKDTree(controls)
+            if self.stencil == "control":
+                _, stencils = self._tree.query(controls, self.neighbors)
+                stencils = np.sort(np.asarray(stencils, dtype=np.int64).reshape(m, -1), axis=1)
+                self._control_stencils = read_only(stencils, copy=False, dtype=np.int32)
+                self._control_operators = read_only(self._local_operators(self._control_stencils), copy=False)
+        self._seal()
+
+    # -- the deformer contract --------------------------------------------
+    @property
+    def rest(self) -> np.ndarray:
+        """The controls at rest, ``(m, d)`` (read-only)."""
+        return self._controls
+
+    @property
+    def control_points(self) -> np.ndarray:
+        """Same as ``rest``."""
+        return self._controls
+
+    def _identity(self) -> dict:
+        return {"kernel": self.kernel_name, "callable": self._phi is not None, "radius": self.radius,
+                "degree": self.degree, "smoothing": self.smoothing, "neighbors": self.neighbors,
+                "order": self.order, "stencil": self.stencil, "dim": self.dim}
+
+    def __repr__(self) -> str:
+        return (f"RBF(m={self.n_controls}, kernel={self.kernel_name!r}, radius={self.radius}, degree={self.degree}"
+                + (f", neighbors={self.neighbors}, stencil={self.stencil!r}" if self.neighbors else "") + ")")
+
+    # -- kernels and systems ----------------------------------------------
+    def kernel(self, distance) -> np.ndarray:
+        """The radial kernel ``phi(d)`` of this deformer at the given distances."""
+        distance = np.asarray(distance, dtype=np.float64)
+        if self._phi is not None:
+            values = np.asarray(self._phi(distance, self.radius), dtype=np.float64)
+            if values.shape != distance.shape:
+                raise InputError(f"`kernel` callable must return an array shaped like its distances "
+                                 f"{distance.shape}, got {values.shape}")
+            if not np.isfinite(values).all():
+                raise InputError("`kernel` callable returned NaN or inf")
+            return values
+        return kernel(self.kernel_name, distance, self.radius, self.order)
+
+    def _saddle(self, controls, polynomial) -> np.ndarray:
+        m, q = polynomial.shape
+        system = np.zeros((m + q, m + q))
+        system[:m, :m] = self.kernel(cdist(controls, controls))
+        system[:m, :m] += self.smoothing * np.eye(m)
+        system[:m, m:] = polynomial
+        system[m:, :m] = polynomial.T
+        return system
+
+    def _solve(self, controls, polynomial, what) -> np.ndarray:
+        """``H^-1[:, :m]`` of the global system, with its condition checked."""
+        system = self._saddle(controls, polynomial)
+        m = controls.shape[0]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", la.LinAlgWarning)
+            lu, pivots = la.lu_factor(system, check_finite=False)
+        rcond, info = la.lapack.dgecon(lu, np.abs(system).sum(axis=0).max(), norm="1")
+        has_zero_pivot = not np.all(np.abs(np.diag(lu)) > 0)
+        _condition_check(np.inf if has_zero_pivot or rcond <= 0 else 1.0 / rcond, what)
+        unit = np.zeros((system.shape[0], m))
+        unit[:m] = np.eye(m)
+        return la.lu_solve((lu, pivots), unit, check_finite=False)
+
+    def coefficients(self, pose) -> tuple[np.ndarray, np.ndarray]:
+        """Kernel weights ``gamma`` ``(m, d)`` and polynomial coefficients ``beta`` ``(q, d)`` of a pose.
+
+        The polynomial basis is ``[1, (x - origin) / scale]`` with the controls'
+        centroid and extent (global RBF only).
+        """
+        if self.neighbors is not None:
+            raise InputError("`coefficients` exist for the global RBF only (this one has `neighbors`)")
+        solved = self._coefficients @ (self.check_pose(pose) - self._controls)
+        return solved[:self.n_controls], solved[self.n_controls:]
+
+    def _local_operators(self, stencils: np.ndarray) -> np.ndarray:
+        """``H_g^-1[:, :k]`` of each local system ``(G, k + q, k)``, condition checked."""
+        count, k = stencils.shape
+        q = _polynomial(self._controls[:1], self._origin, self._scale, self.degree).shape[1]
+        operators = np.empty((count, k + q, k))
+        worst, worst_group = 0.0, 0
+        for groups in chunks(count, max(1, (1 << 22) // (k + q) ** 2)):
+            local = self._controls[stencils[groups]]                    # (g, k, d)
+            size = local.shape[0]
+            polynomial = _polynomial(local.reshape(-1, self.dim), self._origin, self._scale,
+                                     self.degree).reshape(size, k, q)
+            systems = np.zeros((size, k + q, k + q))
+            systems[:, :k, :k] = self.kernel(np.linalg.norm(local[:, :, None, :] - local[:, None, :, :], axis=3))
+            systems[:, :k, :k] += self.smoothing * np.eye(k)
+            systems[:, :k, k:] = polynomial
+            systems[:, k:, :k] = polynomial.transpose(0, 2, 1)
+            try:
+                inverses = np.linalg.inv(systems)
+            except np.linalg.LinAlgError:
+                inverses = np.full_like(systems, np.inf)
+            with np.errstate(invalid="ignore", over="ignore"):
+                condition = np.abs(systems).sum(axis=1).max(axis=1) * np.abs(inverses).sum(axis=1).max(axis=1)
+            condition = np.where(np.isfinite(condition), condition, np.inf)
+            at = int(np.argmax(condition))
+            if condition[at] > worst:
+                worst, worst_group = float(condition[at]), groups.start + at
+            operators[groups] = inverses[:, :, :k]
+        controls = stencils[worst_group].tolist()
+        _condition_check(worst, f"the local RBF system of controls {controls[:8]}" + ("..." if k > 8 else ""))
+        return operators
+
+    # -- bind ----------------------------------------------------------------
+    def _bind(self, points) -> RBFBinding:
+        meta = {"scale": self._scale, "degree": self.degree}
+        base = {"origin": self._origin}
+        n = points.shape[0]
+        if self.neighbors is not None:
+            stencils, group, operators = self._local_groups(points)
+            weights = self._local_weights(points, stencils, group, operators)
+            arrays = {"stencils": stencils, "group": group, "local_weights": weights, **base}
+            return self._linear_binding(points, np.ones(n, dtype=bool), arrays=arrays,
+                                        meta={**meta, "layout": "local"}, cls=RBFBinding)
+        arrays = {"coefficients": self._coefficients, **base}
+        if self.kernel_name == "wendland_c2" and self._phi is None:
+            kernel_matrix = self._sparse_kernel(points)
+            arrays.update(kernel_data=kernel_matrix.data, kernel_indices=kernel_matrix.indices,
+                          kernel_indptr=kernel_matrix.indptr)
+            inside = np.ones(n, dtype=bool) if self.degree >= 0 else np.diff(kernel_matrix.indptr) > 0
+            return self._linear_binding(points, inside, arrays=arrays, meta={**meta, "layout": "sparse"},
+                                        cls=RBFBinding)
+        kernel_matrix = np.empty((n, self.n_controls))
+        for rows in chunks(n, label="RBF bind"):
+            kernel_matrix[rows] = self.kernel(cdist(points[rows], self._controls))
+        arrays["kernel"] = kernel_matrix
+        return self._linear_binding(points, np.ones(n, dtype=bool), arrays=arrays, meta={**meta, "layout": "dense"},
+                                    cls=RBFBinding)
+
+    def _sparse_kernel(self, points) -> sp.csr_matrix:
+        tree = cKDTree(self._controls)
+        parts = []
+        for rows in chunks(points.shape[0], label="RBF bind"):
+            near = cKDTree(points[rows]).sparse_distance_matrix(tree, self.radius, output_type="coo_matrix")
+            near.data = self.kernel(near.data)
+            parts.append(near.tocsr())
+        matrix = sp.vstack(parts, format="csr")
+        matrix.eliminate_zeros()
+        matrix.sort_indices()
+        return matrix
+
+    def _local_groups(self, points):
+        """Per point, which local system it uses: ``(stencils (G, k), group (n,), operators)``."""
+        if self.stencil == "control":
+            _, nearest = self._tree.query(points, 1, workers=-1)
+            return self._control_stencils, np.asarray(nearest, dtype=np.int32), self._control_operators
+        _, stencils = self._tree.query(points, self.neighbors, workers=-1)
+        stencils = np.sort(np.asarray(stencils, dtype=np.int64).reshape(points.shape[0], -1), axis=1)
+        # Group equal stencils by a random 64-bit hash of each row, then verify.
+        salt = np.random.default_rng(0).integers(1, 2 ** 62, stencils.shape[1])
+        _, first, group = np.unique((stencils * salt).sum(axis=1), return_index=True, return_inverse=True)
+        if not np.array_equal(stencils[first][group.ravel()], stencils):
+            _, first, group = np.unique(stencils, axis=0, return_index=True, return_inverse=True)
+        unique = np.ascontiguousarray(stencils[first], dtype=np.int32)
+        return unique, group.ravel().astype(np.int32), self._local_operators(unique)
+
+    def _local_weights(self, points, stencils, group, operators) -> np.ndarray:
+        """``w(x) = [phi(|x - x_S|), Q(x)] @ H_g^-1[:, :k]`` per point."""
+        n, k = points.shape[0], stencils.shape[1]
+        weights = np.empty((n, k))
+        for rows in chunks(n, LOCAL_CHUNK, label="RBF bind"):
+            chunk_group = group[rows]
+            local = self._controls[stencils[chunk_group]]              # (c, k, d)
+            values = self.kernel(np.linalg.norm(points[rows, None, :] - local, axis=2))
+            basis = np.hstack([values, _polynomial(points[rows], self._origin, self._scale, self.degree)])
+            weights[rows] = np.einsum("ci,cij->cj", basis, operators[chunk_group])
+        return weights
+
+    def _deform(self, binding, pose):
+        return binding.points + binding.displacement(pose - self._controls)
+
+    @classmethod
+    def around(cls, points, controls: int | None = None, padding: float = 0.05, **options) -> "RBF":
+        """An RBF with about ``controls`` (default 27) controls on a grid over the padded box of ``points``.
+
+        The radius defaults to twice the grid spacing (``radius=`` overrides);
+        other ``options`` go to the constructor.
+        """
+        grid, spacing = _grid_controls(points, controls, padding)
+        options.setdefault("radius", 2.0 * spacing)
+        return cls(grid, **options)
+
+
+def _grid_controls(points, controls, padding):
+    """About ``controls`` points on a regular grid filling the padded box; and the largest spacing."""
+    points = as_points(points, "points", dim=(2, 3))
+    _, low, extent = padded_box(points, padding, dim=points.shape[1])
+    count = 27 if controls is None else int(controls)
+    if count < 2 ** points.shape[1]:
+        raise InputError(f"`controls` must be at least {2 ** points.shape[1]}, got {controls!r}")
+    per_axis = max(2, int(round(count ** (1.0 / points.shape[1]))))
+    axes = [np.linspace(low[a], low[a] + extent[a], per_axis) for a in range(points.shape[1])]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, points.shape[1])
+    return grid, float(extent.max()) / (per_axis - 1)
+
+
+class IDW(LinearDeformer):
+    """Inverse distance weighting: Shepard's method and its modified (local) form.
+
+    ``F(x) = x + sum_k w_k(x) delta_k / sum_k w_k(x)`` with
+
+    * ``radius=None``: ``w_k = d_k^-power`` (Shepard 1968), every control moves
+      every point;
+    * ``radius=R``: ``w_k = ((R - d_k)_+ / (R d_k))^power`` (Franke & Nielson
+      1980), so only controls closer than ``R`` count, the weights are sparse,
+      and a point with no control within ``R`` stays put (``inside`` False).
+
+    ``d_k = |x - x_k|_norm``; a point on a control takes that control's
+    displacement exactly.  IDW interpolates the controls and reproduces
+    translations but not other affine maps.
+
+    Parameters
+    ----------
+    control_points : (m, d) float
+        The controls at rest (``d`` = 2 or 3).
+    power : float
+        Exponent of the weights (> 0; 2 is Shepard's choice).
+    radius : float, optional
+        Support radius of the modified Shepard weights.
+    norm : float
+        Order of the Minkowski norm of the distance (2: Euclidean; ``inf`` allowed).
+
+    Notes
+    -----
+    PyGeM's ``IDW(original_control_points, deformed_control_points, power=p)``
+    weights by ``1 / |x - x_k|_p``: its ``power`` is the order of the norm and
+    the exponent is 1.  Reproduce it with ``IDW(original_control_points,
+    power=1, norm=p)`` and the deformed control points as the pose.
+
+    References
+    ----------
+    Shepard 1968; Franke & Nielson 1980 (module notes).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> idw = IDW([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    >>> pose = idw.rest + [[0.0, 0.0, 0.0], [0.0, 0.0, 1.0]]
+    >>> idw([[0.5, 0.0, 0.0], [1.0, 0.0, 0.0]], pose).tolist()
+    [[0.5, 0.0, 0.5], [1.0, 0.0, 1.0]]
+    """
+
+    def __init__(self, control_points, power: float = 2.0, radius: float | None = None, norm: float = 2.0):
+        controls = as_points(control_points, "control_points", dim=(2, 3))
+        self.dim = controls.shape[1]
+        self._controls = read_only(controls)
+        self.power = as_positive(power, "power")
+        self.radius = None if radius is None else as_positive(radius, "radius")
+        norm = float(norm) if not isinstance(norm, str) else norm
+        if not isinstance(norm, float) or np.isnan(norm) or norm < 1:
+            raise InputError(f"`norm` must be a number >= 1 (or inf), got {norm!r}")
+        self.norm = norm
+        _check_controls(controls)
+        self._tree = cKDTree(controls)
+        self._seal()
+
+    @property
+    def rest(self) -> np.ndarray:
+        """The controls at rest, ``(m, d)`` (read-only)."""
+        return self._controls
+
+    @property
+    def control_points(self) -> np.ndarray:
+        """Same as ``rest``."""
+        return self._controls
+
+    def _identity(self) -> dict:
+        return {"power": self.power, "radius": self.radius, "norm": self.norm, "dim": self.dim}
+
+    def __repr__(self) -> str:
+        return f"IDW(m={self.n_controls}, power={self.power}, radius={self.radius}, norm={self.norm})"
+
+    def _distances(self, points) -> np.ndarray:
+        if self.norm == 2.0:
+            return cdist(points, self._controls)
+        if np.isinf(self.norm):
+            return cdist(points, self._controls, "chebyshev")
+        return cdist(points, self._controls, "minkowski", p=self.norm)
+
+    def _bind(self, points):
+        n, m = points.shape[0], self.n_controls
+        if self.radius is not None:
+            return self._bind_local(points)
+        dense = np.empty((m, n))
+        for rows in chunks(n, label="IDW bind"):
+            distance = self._distances(points[rows])
+            with np.errstate(divide="ignore"):
+                weights = distance ** -self.power
+            on = distance == 0
+            hit = on.any(axis=1)
+            weights[hit] = on[hit]
+            dense[:, rows] = (weights / weights.sum(axis=1, keepdims=True)).T
+        return self._linear_binding(points, np.ones(n, dtype=bool), arrays={"dense_weights": dense},
+                                    cls=DenseLinearBinding)
+
+    def _bind_local(self, points):
+        n, radius = points.shape[0], self.radius
+        parts = []
+        for rows in chunks(n, label="IDW bind"):
+            near = cKDTree(points[rows]).sparse_distance_matrix(self._tree, radius, p=self.norm,
+                                                                  output_type="coo_matrix").tocsr()
+            near.sort_indices()
+            distance = near.data
+            # sparse_distance_matrix drops exact zeros: points on a control are found separately.
+            with np.errstate(divide="ignore"):
+                near.data = (np.maximum(radius - distance, 0.0) / (radius * distance)) ** self.power
+            near.data[distance == 0] = 0.0
+            gap, index = self._tree.query(points[rows], 1, p=self.norm)
+            on = np.flatnonzero(gap == 0)
+            if on.size:
+                keep = np.ones(near.shape[0], dtype=bool)
+                keep[on] = False
+                near = sp.diags(keep.astype(float)) @ near
+                near = near + sp.csr_matrix((np.ones(on.size), (on, index[on])), shape=near.shape)
+            near.eliminate_zeros()
+            parts.append(near.tocsr())
+        weights = sp.vstack(parts, format="csr")
+        totals = np.asarray(weights.sum(axis=1)).ravel()
+        inside = totals > 0
+        weights = sp.diags(np.where(inside, 1.0 / np.where(inside, totals, 1.0), 0.0)) @ weights
+        return self._linear_binding(points, inside, weights=weights.tocsr())
+
+    def _deform(self, binding, pose):
+        delta = pose - self._controls
+        if isinstance(binding, DenseLinearBinding):
+            return binding.points + binding.displacement(delta)
+        return binding.points + binding.weights @ delta
+
+    @classmethod
+    def around(cls, points, controls: int | None = None, padding: float = 0.05, **options) -> "IDW":
+        """An IDW with about ``controls`` (default 27) controls on a grid over the padded box of ``points``."""
+        grid, _ = _grid_controls(points, controls, padding)
+        return cls(grid, **options)
