@@ -17,6 +17,7 @@ from .backends.extended import Extended
 from .backends.parallelepiped import Parallelepiped
 from .core import Binding, Deformer, LinearBinding, LinearDeformer
 from .deformers.axial import AxialDeformer, DeCasteljauFFD
+from .deformers.cages import Cage
 from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
 from .deformers.scattered import IDW, RBF
 from .errors import ConditioningWarning, DegenerateError, InputError, LatticesError, UnknownNameError
@@ -33,6 +34,7 @@ __all__ = [
     "Bend",
     "BezierVolume",
     "Binding",
+    "Cage",
     "CatmullRom",
     "Compose",
     "ConditioningWarning",
