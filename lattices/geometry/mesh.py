@@ -3,7 +3,10 @@
 `Mesh` holds read-only ``vertices (n, 3)`` and triangle ``faces (m, 3)``.
 Files are read and written through pyvista (OBJ, PLY, STL, VTK, VTP) and
 pymeshlab (OFF, and OBJ/PLY/STL when pyvista cannot); polygon faces are
-triangulated on load.
+triangulated on load.  Every other format meshio knows (Gmsh, Abaqus,
+Nastran, Kratos MDPA, SU2, Exodus, Medit, VTU ...) goes through meshio and
+keeps its cells, volume cells included, in ``Mesh.cells``; an OpenFOAM
+``polyMesh/points`` file is read and written directly (`lattices.geometry.formats`).
 """
 
 from __future__ import annotations
@@ -42,6 +45,9 @@ class Mesh:
 
     vertices: np.ndarray
     faces: np.ndarray
+    #: Cell blocks of a solver mesh, ``((type, (k, c) int), ...)`` with meshio's
+    #: type names ("tetra", "hexahedron", "triangle" ...); empty for plain surfaces.
+    cells: tuple = ()
 
     def __post_init__(self):
         vertices = as_points(self.vertices, "vertices", dim=3)
@@ -57,6 +63,7 @@ class Mesh:
         faces.flags.writeable = False
         object.__setattr__(self, "vertices", vertices)
         object.__setattr__(self, "faces", faces)
+        object.__setattr__(self, "cells", _check_cells(self.cells, len(vertices)))
 
     @property
     def n_vertices(self) -> int:
@@ -76,7 +83,7 @@ class Mesh:
         vertices = as_points(vertices, "vertices", dim=3)
         if vertices.shape != self.vertices.shape:
             raise InputError(f"`vertices` must have shape {self.vertices.shape}, got {vertices.shape}")
-        return Mesh(vertices, self.faces)
+        return Mesh(vertices, self.faces, self.cells)
 
     def to_pyvista(self):
         """A ``pyvista.PolyData`` with the same vertices and triangles."""
@@ -108,31 +115,78 @@ class Mesh:
         raise InputError(f"`{name}` must be a Mesh, a (vertices, faces) pair or a pyvista mesh, got {type(mesh).__name__}")
 
 
+def _check_cells(cells, n_vertices: int) -> tuple:
+    """Read-only ``(type, connectivity)`` blocks indexing the vertices."""
+    checked = []
+    for index, block in enumerate(cells or ()):
+        if not (isinstance(block, (tuple, list)) and len(block) == 2 and isinstance(block[0], str)):
+            raise InputError(f"`cells` entry {index} must be a (type, connectivity) pair, got {type(block).__name__}")
+        data = as_array(block[1], f"cells[{index}]", dtype=np.int64)
+        if data.ndim != 2 or data.min() < 0 or data.max() >= n_vertices:
+            raise InputError(f"`cells[{index}]` ({block[0]}) must be a 2-D array indexing the {n_vertices} vertices")
+        data.flags.writeable = False
+        checked.append((block[0], data))
+    return tuple(checked)
+
+
+def _solver_format(path) -> str | None:
+    """``"openfoam"`` or ``"meshio"`` for a solver mesh file, None for the surface formats."""
+    from .formats import is_openfoam_points, meshio_suffix
+
+    if is_openfoam_points(path):
+        return "openfoam"
+    if Path(path).suffix.lower() not in MESH_FORMATS and meshio_suffix(path):
+        return "meshio"
+    return None
+
+
 def _suffix(path, name) -> str:
     suffix = Path(path).suffix.lower()
     if suffix not in MESH_FORMATS:
-        raise InputError(f"`{name}` must end in one of {', '.join(MESH_FORMATS)}, got {str(path)!r}")
+        raise InputError(f"`{name}` must end in one of {', '.join(MESH_FORMATS)}, a suffix meshio knows, "
+                         f"or be an OpenFOAM 'points' file; got {str(path)!r}")
     return suffix
 
 
 def load_mesh(path: str | os.PathLike) -> Mesh:
-    """Read a triangle mesh from OBJ, PLY, STL, OFF, VTK or VTP.
+    """Read a mesh: OBJ, PLY, STL, OFF, VTK, VTP, every meshio format, or OpenFOAM points.
 
     Parameters
     ----------
     path : str or PathLike
+        A meshio format (``.msh``, ``.inp``, ``.bdf``, ``.mdpa``, ``.su2``,
+        ``.e``, ``.mesh``, ``.vtu`` ...) keeps its cells in ``Mesh.cells``;
+        a file named ``points`` (OpenFOAM ``polyMesh/points``) gives the
+        points with no faces.  A VTK file holding volume cells is read
+        through meshio too.
 
     Returns
     -------
     Mesh
     """
+    kind = _solver_format(path)
+    if kind is not None:
+        if not Path(path).is_file():
+            raise InputError(f"`path` does not name a file: {str(path)!r}")
+        from . import formats
+
+        if kind == "openfoam":
+            return Mesh(formats.read_openfoam_points(path), np.zeros((0, 3), dtype=np.int64))
+        return formats.read_meshio(path)
     suffix = _suffix(path, "path")
     if not Path(path).is_file():
         raise InputError(f"`path` does not name a file: {str(path)!r}")
     if suffix in _PYVISTA:
         import pyvista as pv
 
-        return Mesh.from_pyvista(pv.read(str(path)))
+        dataset = pv.read(str(path))
+        volume = (pv.CellType.TETRA, pv.CellType.VOXEL, pv.CellType.HEXAHEDRON, pv.CellType.WEDGE,
+                  pv.CellType.PYRAMID, pv.CellType.QUADRATIC_TETRA, pv.CellType.QUADRATIC_HEXAHEDRON)
+        if suffix == ".vtk" and isinstance(dataset, pv.UnstructuredGrid) and np.isin(dataset.celltypes, volume).any():
+            from .formats import read_meshio
+
+            return read_meshio(path)
+        return Mesh.from_pyvista(dataset)
     import pymeshlab
 
     meshes = pymeshlab.MeshSet()
@@ -142,9 +196,27 @@ def load_mesh(path: str | os.PathLike) -> Mesh:
 
 
 def save_mesh(mesh, path: str | os.PathLike) -> None:
-    """Write a mesh (`Mesh`, ``(vertices, faces)`` or pyvista) to OBJ, PLY, STL, OFF, VTK or VTP."""
+    """Write a mesh (`Mesh`, ``(vertices, faces)`` or pyvista) in any format `load_mesh` reads.
+
+    A `Mesh` with ``cells`` keeps them in meshio formats (and in VTK); an
+    OpenFOAM ``points`` file gets the vertices only.
+    """
     mesh = Mesh.coerce(mesh)
+    kind = _solver_format(path)
+    if kind is not None:
+        from . import formats
+
+        if kind == "openfoam":
+            formats.write_openfoam_points(mesh.vertices, path)
+        else:
+            formats.write_meshio(mesh, path)
+        return
     suffix = _suffix(path, "path")
+    if suffix == ".vtk" and mesh.cells:
+        from .formats import write_meshio
+
+        write_meshio(mesh, path)
+        return
     if suffix in _PYVISTA:
         mesh.to_pyvista().save(str(path))
         return
