@@ -59,6 +59,12 @@ OTHERS = {
     "Twist": Case(lambda points: lt.Twist(axis="x"), _twist_pose,
                   lambda d: [{"rate": np.inf}, {"speed": 1.0}]),
     "AxialDeformer": Case(_axial),
+    "RBF": Case(lambda points: lt.RBF.around(points, controls=64)),
+    "RBF-wendland": Case(lambda points: lt.RBF.around(points, controls=64, kernel="wendland_c2", degree=-1)),
+    "RBF-local": Case(lambda points: lt.RBF.around(points, controls=64, neighbors=16)),
+    "IDW": Case(lambda points: lt.IDW.around(points, controls=64)),
+    "IDW-radius": Case(lambda points: lt.IDW.around(points, controls=64, radius=0.6)),
+    "Cage": Case(lambda points: lt.Cage.around(points, controls=26)),
 }
 
 

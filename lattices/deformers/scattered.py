@@ -284,7 +284,10 @@ class RBF(LinearDeformer):
     PYGEM_KERNELS.get(func, func), radius=radius, order=extra_parameter.get("k"))``
     and its deformed control points are the pose.  PyGeM solves for
     positions, this for displacements; with the affine term the two
-    interpolants are the same.  The Wendland kernel is compactly supported:
+    interpolants are the same.  A local stencil whose controls lie in a
+    plane (degree 1) cannot fix the affine part across that plane; it is
+    solved with the polynomials it does determine, so the displacement is
+    constant across the plane there.  The Wendland kernel is compactly supported:
     the binding's kernel matrix is sparse, and with ``degree=-1`` a point
     farther than ``radius`` from every control has a zero weight row and
     ``inside`` False (with a polynomial term it still follows the affine part
@@ -455,6 +458,8 @@ class RBF(LinearDeformer):
             with np.errstate(invalid="ignore", over="ignore"):
                 condition = np.abs(systems).sum(axis=1).max(axis=1) * np.abs(inverses).sum(axis=1).max(axis=1)
             condition = np.where(np.isfinite(condition), condition, np.inf)
+            for bad in np.flatnonzero(~(condition <= MAX_CONDITION)):
+                inverses[bad], condition[bad] = self._reduced_inverse(systems[bad], k)
             at = int(np.argmax(condition))
             if condition[at] > worst:
                 worst, worst_group = float(condition[at]), groups.start + at
@@ -462,6 +467,38 @@ class RBF(LinearDeformer):
         controls = stencils[worst_group].tolist()
         _condition_check(worst, f"the local RBF system of controls {controls[:8]}" + ("..." if k > 8 else ""))
         return operators
+
+    @staticmethod
+    def _reduced_inverse(system: np.ndarray, k: int):
+        """Inverse of a local system whose controls do not determine the whole polynomial.
+
+        Coplanar (or collinear) stencil controls leave the affine part across
+        their plane undetermined: the system is solved with the polynomials
+        the stencil does determine (the row space of its ``Q``), so the
+        displacement is constant across that plane.  Returns the inverse in
+        the full basis (zero rows for the dropped directions) and its
+        condition number; a stencil whose ``Q`` has full rank is returned as
+        it is (singular: the kernel is at fault).
+        """
+        polynomial = system[:k, k:]
+        _, values, rows = np.linalg.svd(polynomial, full_matrices=False)
+        rank = int(np.sum(values > values[0] * 1e-10)) if values.size and values[0] > 0 else 0
+        if rank == polynomial.shape[1]:
+            return np.full_like(system, np.inf), np.inf
+        basis = rows[:rank].T                                            # (q, r) orthonormal
+        reduced = np.zeros((k + rank, k + rank))
+        reduced[:k, :k] = system[:k, :k]
+        reduced[:k, k:] = polynomial @ basis
+        reduced[k:, :k] = reduced[:k, k:].T
+        try:
+            inverse = np.linalg.inv(reduced)
+        except np.linalg.LinAlgError:
+            return np.full_like(system, np.inf), np.inf
+        condition = np.abs(reduced).sum(axis=0).max() * np.abs(inverse).sum(axis=0).max()
+        full = np.zeros_like(system)
+        full[:k, :k] = inverse[:k, :k]
+        full[k:, :k] = basis @ inverse[k:, :k]
+        return full, condition
 
     # -- bind ----------------------------------------------------------------
     def _bind(self, points) -> RBFBinding:
@@ -535,11 +572,17 @@ class RBF(LinearDeformer):
     def around(cls, points, controls: int | None = None, padding: float = 0.05, **options) -> "RBF":
         """An RBF with about ``controls`` (default 27) controls on a grid over the padded box of ``points``.
 
-        The radius defaults to twice the grid spacing (``radius=`` overrides);
-        other ``options`` go to the constructor.
+        The radius defaults to the grid spacing ``h`` for the Gaussian and
+        (inverse) multiquadric kernels (condition number about 1e3-1e4 on a
+        4^3 grid; it grows fast with ``r / h``), ``3 h`` for the Wendland
+        kernel (so that supports overlap) and ``2 h`` otherwise
+        (``radius=`` overrides); other ``options`` go to the constructor.
         """
         grid, spacing = _grid_controls(points, controls, padding)
-        options.setdefault("radius", 2.0 * spacing)
+        name = options.get("kernel", "gaussian")
+        name = PYGEM_KERNELS.get(name, name) if isinstance(name, str) else None
+        factor = {"gaussian": 1.0, "multiquadric": 1.0, "inverse_multiquadric": 1.0, "wendland_c2": 3.0}.get(name, 2.0)
+        options.setdefault("radius", factor * spacing)
         return cls(grid, **options)
 
 
