@@ -65,6 +65,7 @@ OTHERS = {
     "IDW": Case(lambda points: lt.IDW.around(points, controls=64)),
     "IDW-radius": Case(lambda points: lt.IDW.around(points, controls=64, radius=0.6)),
     "Cage": Case(lambda points: lt.Cage.around(points, controls=26)),
+    "Cage-harmonic": Case(lambda points: lt.Cage.around(points, controls=26, coordinates="harmonic", resolution=0.15)),
 }
 
 

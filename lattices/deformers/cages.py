@@ -44,6 +44,8 @@ References
 
 from __future__ import annotations
 
+import hashlib
+
 import numba as nb
 import numpy as np
 from numba import prange
@@ -255,6 +257,19 @@ class Cage(LinearDeformer):
     resolution : float
         Harmonic only: tet edge length as a fraction of the cage's bounding-box
         diagonal (pytetwild's ``edge_length_fac``).
+    tet_mesh : ((N, 3) float, (T, 4) int), optional
+        Harmonic only: the interior's tet mesh to use (for example
+        ``cage.tet_mesh.nodes, cage.tet_mesh.tets`` of an earlier cage).
+        pytetwild is not deterministic, so two harmonic cages built from the
+        same cage differ slightly unless they share a tet mesh.
+
+    Notes
+    -----
+    Harmonic coordinates exist inside the tet mesh only: a point outside it
+    (outside the cage, or in the thin gaps the tet mesh leaves along convex
+    cage edges) has ``inside`` False and stays where it is, so the map is
+    discontinuous across the cage.  Mean value coordinates extend smoothly
+    outside the cage.
 
     References
     ----------
@@ -270,13 +285,15 @@ class Cage(LinearDeformer):
     [[0.2, 0.4, 0.6]]
     """
 
-    def __init__(self, vertices, faces, coordinates: str = "mean-value", resolution: float = 0.05):
+    def __init__(self, vertices, faces, coordinates: str = "mean-value", resolution: float = 0.05, tet_mesh=None):
         self.coordinates = check_choice(coordinates, "coordinates", COORDINATES)
         self._cage = check_cage(vertices, faces)
         self.resolution = float(resolution)
         if not 0 < self.resolution < 1:
             raise InputError(f"`resolution` must be in (0, 1), got {resolution!r}")
-        self._harmonic = self._solve_harmonic() if self.coordinates == "harmonic" else None
+        if tet_mesh is not None and self.coordinates != "harmonic":
+            raise InputError("`tet_mesh` is for coordinates='harmonic' only")
+        self._harmonic = self._solve_harmonic(tet_mesh) if self.coordinates == "harmonic" else None
         self._seal()
 
     @property
@@ -301,7 +318,11 @@ class Cage(LinearDeformer):
         return np.unique(edges, axis=0)
 
     def _identity(self) -> dict:
-        return {"coordinates": self.coordinates, "faces": self.faces.tolist(), "resolution": self.resolution}
+        identity = {"coordinates": self.coordinates, "faces": self.faces.tolist(), "resolution": self.resolution}
+        if self._harmonic is not None:
+            # The tet mesh is part of what a binding means (fTetWild differs between runs).
+            identity["tet_mesh"] = hashlib.sha1(self._harmonic.values.tobytes()).hexdigest()
+        return identity
 
     def __repr__(self) -> str:
         return f"Cage(nv={self.n_controls}, faces={len(self.faces)}, coordinates={self.coordinates!r})"
@@ -320,10 +341,10 @@ class Cage(LinearDeformer):
         return binding.points + binding.displacement(pose - self.rest)
 
     # -- harmonic coordinates ------------------------------------------------
-    def _solve_harmonic(self):
+    def _solve_harmonic(self, tet_mesh):
         from ..geometry.harmonic import harmonic_coordinates
 
-        return harmonic_coordinates(self._cage.vertices, self._cage.faces, self.resolution)
+        return harmonic_coordinates(self._cage.vertices, self._cage.faces, self.resolution, tet_mesh)
 
     @property
     def tet_mesh(self):
