@@ -286,8 +286,8 @@ class RBF(LinearDeformer):
     positions, this for displacements; with the affine term the two
     interpolants are the same.  A local stencil whose controls lie in a
     plane (degree 1) cannot fix the affine part across that plane; it is
-    solved with the polynomials it does determine, so the displacement is
-    constant across the plane there.  The Wendland kernel is compactly supported:
+    solved with the polynomials it does determine: the polynomial part is
+    constant across the plane (the kernel part still varies there).  The Wendland kernel is compactly supported:
     the binding's kernel matrix is sparse, and with ``degree=-1`` a point
     farther than ``radius`` from every control has a zero weight row and
     ``inside`` False (with a polynomial term it still follows the affine part
@@ -364,7 +364,9 @@ class RBF(LinearDeformer):
                 _, stencils = self._tree.query(controls, self.neighbors)
                 stencils = np.sort(np.asarray(stencils, dtype=np.int64).reshape(m, -1), axis=1)
                 self._control_stencils = read_only(stencils, copy=False, dtype=np.int32)
-                self._control_operators = read_only(self._local_operators(self._control_stencils), copy=False)
+                operators, centroids = self._local_operators(self._control_stencils)
+                self._control_operators = read_only(operators, copy=False)
+                self._control_centroids = read_only(centroids, copy=False)
         self._seal()
 
     # -- the deformer contract --------------------------------------------
@@ -435,16 +437,22 @@ class RBF(LinearDeformer):
         solved = self._coefficients @ (self.check_pose(pose) - self._controls)
         return solved[:self.n_controls], solved[self.n_controls:]
 
-    def _local_operators(self, stencils: np.ndarray) -> np.ndarray:
-        """``H_g^-1[:, :k]`` of each local system ``(G, k + q, k)``, condition checked."""
+    def _local_operators(self, stencils: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``H_g^-1[:, :k]`` of each local system ``(G, k + q, k)`` and its polynomial origin ``(G, d)``.
+
+        Each local polynomial basis is centred on its stencil's centroid, so
+        that a stencil in a plane leaves exactly the direction across the
+        plane undetermined (see `_reduced_inverse`).
+        """
         count, k = stencils.shape
         q = _polynomial(self._controls[:1], self._origin, self._scale, self.degree).shape[1]
         operators = np.empty((count, k + q, k))
+        centroids = self._controls[stencils].mean(axis=1)
         worst, worst_group = 0.0, 0
         for groups in chunks(count, max(1, (1 << 22) // (k + q) ** 2)):
             local = self._controls[stencils[groups]]                    # (g, k, d)
             size = local.shape[0]
-            polynomial = _polynomial(local.reshape(-1, self.dim), self._origin, self._scale,
+            polynomial = _polynomial((local - centroids[groups, None, :]).reshape(-1, self.dim), 0.0, self._scale,
                                      self.degree).reshape(size, k, q)
             systems = np.zeros((size, k + q, k + q))
             systems[:, :k, :k] = self.kernel(np.linalg.norm(local[:, :, None, :] - local[:, None, :, :], axis=3))
@@ -466,7 +474,7 @@ class RBF(LinearDeformer):
             operators[groups] = inverses[:, :, :k]
         controls = stencils[worst_group].tolist()
         _condition_check(worst, f"the local RBF system of controls {controls[:8]}" + ("..." if k > 8 else ""))
-        return operators
+        return operators, centroids
 
     @staticmethod
     def _reduced_inverse(system: np.ndarray, k: int):
@@ -474,8 +482,8 @@ class RBF(LinearDeformer):
 
         Coplanar (or collinear) stencil controls leave the affine part across
         their plane undetermined: the system is solved with the polynomials
-        the stencil does determine (the row space of its ``Q``), so the
-        displacement is constant across that plane.  Returns the inverse in
+        the stencil does determine (the row space of its ``Q``, centred on the
+        stencil): the polynomial part is constant across that plane.  Returns the inverse in
         the full basis (zero rows for the dropped directions) and its
         condition number; a stencil whose ``Q`` has full rank is returned as
         it is (singular: the kernel is at fault).
@@ -506,8 +514,8 @@ class RBF(LinearDeformer):
         base = {"origin": self._origin}
         n = points.shape[0]
         if self.neighbors is not None:
-            stencils, group, operators = self._local_groups(points)
-            weights = self._local_weights(points, stencils, group, operators)
+            stencils, group, operators, centroids = self._local_groups(points)
+            weights = self._local_weights(points, stencils, group, operators, centroids)
             arrays = {"stencils": stencils, "group": group, "local_weights": weights, **base}
             return self._linear_binding(points, np.ones(n, dtype=bool), arrays=arrays,
                                         meta={**meta, "layout": "local"}, cls=RBFBinding)
@@ -542,7 +550,8 @@ class RBF(LinearDeformer):
         """Per point, which local system it uses: ``(stencils (G, k), group (n,), operators)``."""
         if self.stencil == "control":
             _, nearest = self._tree.query(points, 1, workers=-1)
-            return self._control_stencils, np.asarray(nearest, dtype=np.int32), self._control_operators
+            return (self._control_stencils, np.asarray(nearest, dtype=np.int32), self._control_operators,
+                    self._control_centroids)
         _, stencils = self._tree.query(points, self.neighbors, workers=-1)
         stencils = np.sort(np.asarray(stencils, dtype=np.int64).reshape(points.shape[0], -1), axis=1)
         # Group equal stencils by a random 64-bit hash of each row, then verify.
@@ -551,17 +560,18 @@ class RBF(LinearDeformer):
         if not np.array_equal(stencils[first][group.ravel()], stencils):
             _, first, group = np.unique(stencils, axis=0, return_index=True, return_inverse=True)
         unique = np.ascontiguousarray(stencils[first], dtype=np.int32)
-        return unique, group.ravel().astype(np.int32), self._local_operators(unique)
+        return (unique, group.ravel().astype(np.int32)) + self._local_operators(unique)
 
-    def _local_weights(self, points, stencils, group, operators) -> np.ndarray:
-        """``w(x) = [phi(|x - x_S|), Q(x)] @ H_g^-1[:, :k]`` per point."""
+    def _local_weights(self, points, stencils, group, operators, centroids) -> np.ndarray:
+        """``w(x) = [phi(|x - x_S|), Q(x - c_g)] @ H_g^-1[:, :k]`` per point."""
         n, k = points.shape[0], stencils.shape[1]
         weights = np.empty((n, k))
         for rows in chunks(n, LOCAL_CHUNK, label="RBF bind"):
             chunk_group = group[rows]
             local = self._controls[stencils[chunk_group]]              # (c, k, d)
             values = self.kernel(np.linalg.norm(points[rows, None, :] - local, axis=2))
-            basis = np.hstack([values, _polynomial(points[rows], self._origin, self._scale, self.degree)])
+            basis = np.hstack([values, _polynomial(points[rows] - centroids[chunk_group], 0.0, self._scale,
+                                                   self.degree)])
             weights[rows] = np.einsum("ci,cij->cj", basis, operators[chunk_group])
         return weights
 
