@@ -461,8 +461,13 @@ class RBF(LinearDeformer):
             systems[:, k:, :k] = polynomial.transpose(0, 2, 1)
             try:
                 inverses = np.linalg.inv(systems)
-            except np.linalg.LinAlgError:
+            except np.linalg.LinAlgError:                             # some exactly singular: one by one
                 inverses = np.full_like(systems, np.inf)
+                for at, system in enumerate(systems):
+                    try:
+                        inverses[at] = np.linalg.inv(system)
+                    except np.linalg.LinAlgError:
+                        pass
             with np.errstate(invalid="ignore", over="ignore"):
                 condition = np.abs(systems).sum(axis=1).max(axis=1) * np.abs(inverses).sum(axis=1).max(axis=1)
             condition = np.where(np.isfinite(condition), condition, np.inf)
