@@ -1,0 +1,175 @@
+"""Cage coordinates: mean value (closed form) and harmonic (finite elements)."""
+
+import numpy as np
+import pytest
+import pyvista as pv
+
+import lattices as lt
+from lattices.deformers.cages import check_cage, mean_value_coordinates
+
+AFFINE = np.array([[1.1, 0.2, -0.1], [0.05, 0.9, 0.1], [0.0, -0.2, 1.2]]), np.array([0.3, -0.1, 0.2])
+
+
+def _box(level=1):
+    mesh = lt.Mesh.from_pyvista(pv.Box(level=level, quads=False).clean())
+    faces = mesh.faces
+    corners = mesh.vertices[faces]
+    if np.einsum("ij,ij->i", corners[:, 0], np.cross(corners[:, 1], corners[:, 2])).sum() < 0:
+        faces = faces[:, ::-1]
+    return np.array(mesh.vertices), np.array(faces)
+
+
+def _dented_box():
+    """A concave cage: the box with the centre of its top face pushed down."""
+    vertices, faces = _box(1)
+    top = np.flatnonzero(np.all(np.isclose(vertices, [0, 0, 1]), axis=1))[0]
+    vertices[top] = [0, 0, 0.3]
+    return vertices, faces
+
+
+def _inside(n, seed=0, scale=0.9):
+    return np.random.default_rng(seed).uniform(-scale, scale, (n, 3))
+
+
+@pytest.mark.parametrize("cage", [_box(1), _dented_box()], ids=["box", "dented"])
+def test_mean_value_partition_of_unity_and_linear_precision_inside_and_out(cage):
+    vertices, faces = cage
+    points = np.vstack([_inside(300), np.random.default_rng(1).uniform(-3, 3, (100, 3))])
+    lam = mean_value_coordinates(points, vertices, faces)
+    np.testing.assert_allclose(lam.sum(axis=1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(lam @ vertices, points, atol=1e-10)
+
+
+def test_mean_value_coordinates_do_not_depend_on_the_cage_orientation():
+    vertices, faces = _box(1)
+    points = _inside(50)
+    np.testing.assert_allclose(mean_value_coordinates(points, vertices, faces[:, ::-1]),
+                               mean_value_coordinates(points, vertices, faces), atol=1e-13)
+
+
+def test_mean_value_coordinates_on_the_cage_are_barycentric_and_continuous_across_faces():
+    vertices, faces = _dented_box()
+    corners = vertices[faces]
+    bary = np.array([0.2, 0.3, 0.5])
+    on = np.einsum("j,fjk->fk", bary, corners)
+    lam = mean_value_coordinates(on, vertices, faces)
+    expected = np.zeros_like(lam)
+    for row, face in enumerate(faces):
+        expected[row, face] = bary
+    np.testing.assert_allclose(lam, expected, atol=1e-12)
+    normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    previous = None
+    for eps in (1e-2, 1e-4, 1e-6):
+        gap = max(np.abs(mean_value_coordinates(on + eps * normals, vertices, faces) - expected).max(),
+                  np.abs(mean_value_coordinates(on - eps * normals, vertices, faces) - expected).max())
+        assert gap < 50 * eps
+        if previous is not None:
+            assert gap < previous
+        previous = gap
+    vertex = mean_value_coordinates(vertices[[3]], vertices, faces)
+    np.testing.assert_array_equal(vertex[0], np.eye(len(vertices))[3])
+
+
+def _numerical_mean_value(x, vertices, faces, level=48):
+    """``w_i = int_S hat_i(p) / |p - x| dsigma_x(p)``: the projected-sphere integral, by subdivided triangles.
+
+    The solid angle element of a cage triangle seen from ``x`` is
+    ``(p - x) . n / |p - x|^3 dA``; each triangle is split into ``level^2``
+    pieces evaluated at their centroids.
+    """
+    i, j = np.meshgrid(np.arange(level), np.arange(level), indexing="ij")
+    keep = i + j < level
+    up = np.stack([i[keep] + 1 / 3, j[keep] + 1 / 3], axis=1) / level
+    keep_down = i + j < level - 1
+    down = np.stack([i[keep_down] + 2 / 3, j[keep_down] + 2 / 3], axis=1) / level
+    st = np.vstack([up, down])                                # centroids of the level^2 sub-triangles
+    bary = np.column_stack([1 - st.sum(axis=1), st])
+    weights = np.zeros(len(vertices))
+    for face in faces:
+        a, b, c = vertices[face]
+        normal = np.cross(b - a, c - a)                      # length: twice the area
+        p = bary @ vertices[face]
+        r = p - x
+        distance = np.linalg.norm(r, axis=1)
+        element = (r @ normal) / 2 / len(st) / distance ** 3
+        weights[face] += (bary * (element / distance)[:, None]).sum(axis=0)
+    return weights / weights.sum()
+
+
+def test_mean_value_coordinates_match_a_numerical_integration_of_the_formula():
+    vertices, faces = _dented_box()
+    for x in np.array([[0.1, -0.2, 0.0], [-0.5, 0.4, -0.3], [0.3, 0.3, -0.6]]):
+        np.testing.assert_allclose(mean_value_coordinates([x], vertices, faces)[0],
+                                   _numerical_mean_value(x, vertices, faces), atol=2e-4)
+
+
+@pytest.mark.parametrize("coordinates", ["mean-value", "harmonic"])
+def test_cage_identity_and_affine_poses(coordinates, harmonic_cage):
+    cage = harmonic_cage if coordinates == "harmonic" else lt.Cage(*_dented_box())
+    points = _inside(400, scale=0.8)
+    points = points[~((np.abs(points[:, 0]) < 0.5) & (np.abs(points[:, 1]) < 0.5) & (points[:, 2] > 0.2))]
+    binding = cage.bind(points)
+    inside = binding.inside
+    assert inside.all() if coordinates == "mean-value" else inside.mean() > 0.98   # harmonic: tet-mesh gaps
+    np.testing.assert_allclose(cage.deform(binding, cage.rest), points, atol=1e-12)
+    matrix, shift = AFFINE
+    tolerance = 1e-10 if coordinates == "mean-value" else 1e-3
+    np.testing.assert_allclose(cage.deform(binding, cage.rest @ matrix.T + shift)[inside],
+                               (points @ matrix.T + shift)[inside], atol=tolerance)
+
+
+@pytest.fixture(scope="module")
+def harmonic_cage():
+    return lt.Cage(*_dented_box(), coordinates="harmonic", resolution=0.08)
+
+
+def test_harmonic_coordinates_are_non_negative_partition_of_unity_with_linear_precision(harmonic_cage):
+    tet = harmonic_cage.tet_mesh
+    assert tet.values.min() >= -1e-12
+    np.testing.assert_allclose(tet.values.sum(axis=1), 1.0, atol=1e-12)
+    extent = np.ptp(harmonic_cage.rest, axis=0).max()
+    assert np.abs(tet.values @ harmonic_cage.rest - tet.nodes).max() < 1e-3 * extent
+    points = _inside(500, seed=3, scale=0.95)
+    binding = harmonic_cage.bind(points)
+    weights = binding.weights.toarray()[binding.inside]
+    assert binding.inside.mean() > 0.8
+    assert weights.min() >= -1e-12
+    np.testing.assert_allclose(weights.sum(axis=1), 1.0, atol=1e-12)
+    assert np.abs(weights @ harmonic_cage.rest - points[binding.inside]).max() < 1e-3 * extent
+
+
+def test_harmonic_coordinates_respect_the_concavity_more_than_mean_value(harmonic_cage):
+    """Under the dent, the dent vertex pulls harder than the far bottom corners; harmonic stays >= 0."""
+    vertices, faces = _dented_box()
+    point = np.array([[0.6, 0.6, 0.8]])          # beside the dent, near the top rim
+    dent = int(np.flatnonzero(np.all(np.isclose(vertices, [0, 0, 0.3]), axis=1))[0])
+    harmonic = harmonic_cage.bind(point).weights.toarray()[0]
+    mean_value = mean_value_coordinates(point, vertices, faces)[0]
+    assert harmonic.min() >= 0 and mean_value[dent] > harmonic[dent]
+
+
+def test_harmonic_leaves_points_outside_the_cage_unchanged_and_reuses_a_tet_mesh(harmonic_cage):
+    outside = np.array([[2.0, 0.0, 0.0], [0.0, 0.0, 0.8], [0.0, -3.0, 1.0]])     # (0, 0, 0.8) is in the dent
+    binding = harmonic_cage.bind(outside)
+    assert not binding.inside.any()
+    np.testing.assert_array_equal(harmonic_cage.deform(binding, harmonic_cage.rest * 2), outside)
+    tet = harmonic_cage.tet_mesh
+    again = lt.Cage(*_dented_box(), coordinates="harmonic", tet_mesh=(tet.nodes, tet.tets))
+    np.testing.assert_allclose(again.tet_mesh.values, tet.values, atol=1e-12)
+
+
+def test_bad_cages_are_refused():
+    vertices, faces = _box(1)
+    with pytest.raises(lt.DegenerateError, match="not closed"):
+        check_cage(vertices, faces[1:])
+    flipped = faces.copy()
+    flipped[0] = flipped[0, ::-1]
+    with pytest.raises(lt.DegenerateError, match="oriented"):
+        check_cage(vertices, flipped)
+    with pytest.raises(lt.DegenerateError, match="not used"):
+        check_cage(np.vstack([vertices, [5, 5, 5]]), faces)
+    with pytest.raises(lt.UnknownNameError, match="mean-value"):
+        lt.Cage(vertices, faces, coordinates="green")
+    with pytest.raises(ValueError, match="tet_mesh"):
+        lt.Cage(vertices, faces, tet_mesh=(vertices, [[0, 1, 2, 3]]))
