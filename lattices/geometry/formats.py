@@ -125,7 +125,7 @@ def read_meshio(path: str | os.PathLike):
     except (ImportError, ModuleNotFoundError) as error:
         raise InputError(f"reading {str(path)!r} needs an optional package: {error} "
                          f"(pip install 'lattices-deform[formats]')") from None
-    except Exception as error:  # meshio raises bare exceptions for bad files
+    except (Exception, SystemExit) as error:  # meshio raises bare exceptions (or exits) on bad files
         raise InputError(f"`path` {str(path)!r} could not be read as {meshio_suffix(path)}: {error}") from None
     points = np.asarray(data.points, dtype=np.float64)
     if points.ndim == 2 and points.shape[1] == 2:
