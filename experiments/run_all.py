@@ -22,13 +22,20 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(HERE))
 
 #: The experiment scripts run, in order, with the arguments each takes.
-SCRIPTS = ("analytic_gallery", "extended_gallery", "benchmark")
+SCRIPTS = ("analytic_gallery", "extended_gallery", "scattered_gallery", "benchmark")
 CAPTIONS = {
     "bunny_bernstein_bend.png": "Sederberg-Parry Bernstein lattice (5x4x4) whose net is bent: the bunny bends with it.",
     "bunny_bspline_local.png": "Cubic B-spline lattice (7x7x6) with a local edit around the head: only nearby vertices move.",
     "barr_deformations.png": "Barr's taper, twist, bounded bend and their compound on a bar.",
     "extended_edited_bunny.png": "Extended FFD: a lattice bent before binding, then posed.",
     "extended_cylinder_twist.png": "Extended FFD: a cylindrical lattice of Bezier wedges, twisted and bulged.",
+    "bunny_rbf_pose.png": "RBF morphing (Gaussian kernel, affine term): 36 controls on the bunny and its box "
+                          "corners; the head's controls are lifted and turned, the rest held, and the surface "
+                          "interpolates them.",
+    "bunny_cage_coordinates.png": "A box cage pulled up at the head end, the bunny following by mean value "
+                                  "coordinates (closed form, smooth, defined everywhere, not always positive) and "
+                                  "by harmonic coordinates (finite elements on a tet mesh: non-negative and local, "
+                                  "inside the cage only). On a convex cage the two nearly agree.",
 }
 
 

@@ -45,3 +45,25 @@ def test_extended_gallery_poses(experiment):
     radius = np.linalg.norm(deformed[:, :2], axis=1) / np.linalg.norm(tube.vertices[:, :2], axis=1).clip(1e-9)
     middle = np.abs(tube.vertices[:, 2] - gallery.HEIGHT / 2) < 0.2
     assert radius[middle & (np.linalg.norm(tube.vertices[:, :2], axis=1) > 0.5)].min() > 1.2  # the bulge
+
+
+def test_scattered_gallery_writes_the_rbf_and_cage_pictures(tmp_path, experiment):
+    written = experiment("scattered_gallery").main(["--quick", "--out", str(tmp_path)])
+    assert sorted(p.name for p in written) == ["bunny_cage_coordinates.png", "bunny_rbf_pose.png"]
+    for png in written:
+        image = pv.read(str(png))
+        pixels = np.asarray(image.point_data.active_scalars, dtype=np.float64)
+        assert pixels.var() > MIN_VARIANCE, png.name
+        rgb = pixels[:, :3].reshape(-1, image.dimensions[0], 3)
+        panels = np.array_split(rgb, 2 if "rbf" in png.name else 3, axis=1)
+        for panel in panels:
+            assert (np.abs(panel - MODEL_RGB).sum(axis=2) < 200).mean() > MIN_MODEL_SHARE, png.name
+        assert np.abs(panels[0] - panels[1]).mean() > 1.0, png.name
+
+
+def test_scattered_gallery_poses_interpolate_and_agree_at_rest(experiment):
+    gallery = experiment("scattered_gallery")
+    bunny = lattices.data.load("bunny_coarse")
+    rbf, pose, moved = gallery.rbf_pose(bunny)
+    np.testing.assert_allclose(rbf(rbf.rest, pose), pose, atol=1e-9)      # the controls are interpolated
+    assert np.abs(moved - bunny.vertices).max() > 0.02
