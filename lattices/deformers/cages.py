@@ -77,19 +77,25 @@ def _half_angle(a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
-def _mvc_kernel(points, vertices, faces, on_vertex, out):  # pragma: no cover - compiled
+def _mvc_kernel(points, vertices, faces, edges, face_edges, on_vertex, out):  # pragma: no cover - compiled
     """Mean value coordinates of each point (rows of ``out``, ``(n, nv)``).
 
-    The half angles' sines and cosines are algebraic (`_half_angle`), so
-    ``sin h``, ``cos h`` and ``sin(h - theta_i)`` follow by the addition
-    formulas and only the three angles themselves need ``atan2``.
+    ``edges (E, 2)`` are the cage's edges and ``face_edges[f, i]`` the edge of
+    face ``f`` opposite its corner ``i``: each edge's angle is computed once per
+    point and shared by its two faces.  The half angles' sines and cosines are
+    algebraic (`_half_angle`), so ``sin h``, ``cos h`` and ``sin(h - theta_i)``
+    follow by the addition formulas and only the angles need ``atan2``.
     """
     n = points.shape[0]
     nv = vertices.shape[0]
+    ne = edges.shape[0]
     blocks = (n + MVC_BLOCK - 1) // MVC_BLOCK
     for block in prange(blocks):
         d = np.empty(nv)
         u = np.empty((nv, 3))
+        half_sin = np.empty(ne)
+        half_cos = np.empty(ne)
+        angle = np.empty(ne)
         for p in range(block * MVC_BLOCK, min(n, (block + 1) * MVC_BLOCK)):
             x0, x1, x2 = points[p, 0], points[p, 1], points[p, 2]
             row = out[p]
@@ -106,12 +112,18 @@ def _mvc_kernel(points, vertices, faces, on_vertex, out):  # pragma: no cover - 
             if snapped >= 0:
                 row[snapped] = 1.0
                 continue
+            for e in range(ne):
+                a, b = edges[e, 0], edges[e, 1]
+                sa, ca = _half_angle(u[a, 0], u[a, 1], u[a, 2], u[b, 0], u[b, 1], u[b, 2])
+                half_sin[e], half_cos[e] = sa, ca
+                angle[e] = 2.0 * np.arctan2(sa, ca)
             on_face = False
             for f in range(faces.shape[0]):
                 i0, i1, i2 = faces[f, 0], faces[f, 1], faces[f, 2]
-                sa0, ca0 = _half_angle(u[i1, 0], u[i1, 1], u[i1, 2], u[i2, 0], u[i2, 1], u[i2, 2])
-                sa1, ca1 = _half_angle(u[i2, 0], u[i2, 1], u[i2, 2], u[i0, 0], u[i0, 1], u[i0, 2])
-                sa2, ca2 = _half_angle(u[i0, 0], u[i0, 1], u[i0, 2], u[i1, 0], u[i1, 1], u[i1, 2])
+                g0, g1, g2 = face_edges[f, 0], face_edges[f, 1], face_edges[f, 2]
+                sa0, ca0, t0 = half_sin[g0], half_cos[g0], angle[g0]
+                sa1, ca1, t1 = half_sin[g1], half_cos[g1], angle[g1]
+                sa2, ca2, t2 = half_sin[g2], half_cos[g2], angle[g2]
                 s0, s1, s2 = 2.0 * sa0 * ca0, 2.0 * sa1 * ca1, 2.0 * sa2 * ca2          # sin theta_i
                 sin01 = sa0 * ca1 + ca0 * sa1
                 cos01 = ca0 * ca1 - sa0 * sa1
@@ -141,9 +153,6 @@ def _mvc_kernel(points, vertices, faces, on_vertex, out):  # pragma: no cover - 
                 q2 = sign * np.sqrt(max(0.0, 1.0 - c2 * c2))
                 if abs(q0) < COPLANAR or abs(q1) < COPLANAR or abs(q2) < COPLANAR:
                     continue
-                t0 = 2.0 * np.arctan2(sa0, ca0)
-                t1 = 2.0 * np.arctan2(sa1, ca1)
-                t2 = 2.0 * np.arctan2(sa2, ca2)
                 row[i0] += (t0 - c1 * t2 - c2 * t1) / (d[i0] * s1 * q2)
                 row[i1] += (t1 - c2 * t0 - c0 * t2) / (d[i1] * s2 * q0)
                 row[i2] += (t2 - c0 * t1 - c1 * t0) / (d[i2] * s0 * q1)
@@ -230,9 +239,12 @@ def mean_value_coordinates(points, vertices, faces) -> np.ndarray:
 
 def _mvc(points: np.ndarray, cage: Mesh) -> np.ndarray:
     scale = float(np.ptp(cage.vertices, axis=0).max())
+    faces = np.ascontiguousarray(cage.faces, dtype=np.int64)
+    opposite = np.stack([faces[:, [1, 2]], faces[:, [2, 0]], faces[:, [0, 1]]], axis=1)      # (F, 3, 2)
+    edges, face_edges = np.unique(np.sort(opposite.reshape(-1, 2), axis=1), axis=0, return_inverse=True)
     out = np.empty((points.shape[0], cage.n_vertices))
-    _mvc_kernel(points, np.ascontiguousarray(cage.vertices), np.ascontiguousarray(cage.faces, dtype=np.int64),
-                ON_VERTEX * scale, out)
+    _mvc_kernel(points, np.ascontiguousarray(cage.vertices), faces, np.ascontiguousarray(edges, dtype=np.int64),
+                np.ascontiguousarray(face_edges.reshape(-1, 3), dtype=np.int64), ON_VERTEX * scale, out)
     return out
 
 

@@ -1,0 +1,110 @@
+"""Speed of RBF, IDW and cage deformers: bind and re-pose.
+
+``run(quick)`` returns one row per case, ``{"section", "case", "points",
+"bind_ms", "re-pose_ms", "target_bind_ms", "target_re-pose_ms",
+"binding_MB"}``: medians of several runs (``time.perf_counter``).  The
+targets are for 2 cores: RBF with 100 controls on 10^6 points (bind <= 1 s,
+re-pose <= 60 ms), local RBF with 2,000 controls and 32 neighbours on 10^6
+points (bind <= 5 s, re-pose <= 80 ms), mean value coordinates of a
+1,000-triangle cage on 10^5 points (bind <= 3 s, re-pose <= 15 ms).
+``quick`` divides the point counts by 100 (no targets then).
+
+Run alone: ``python experiments/bench_scattered.py [--quick]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import lattices as lt  # noqa: E402
+from lattices.timing import median_time  # noqa: E402
+
+SECTION = "Scattered data and cages (RBF, IDW, cage coordinates)"
+
+
+def _sphere_cage(triangles: int = 1000) -> lt.Mesh:
+    """A UV sphere of radius 1 with about ``triangles`` triangles, faces outward."""
+    import pyvista as pv
+
+    resolution = int(round(np.sqrt(triangles / 2.0))) + 1
+    mesh = lt.Mesh.from_pyvista(pv.Sphere(radius=1.0, theta_resolution=resolution, phi_resolution=resolution).clean())
+    corners = mesh.vertices[mesh.faces]
+    faces = mesh.faces
+    if np.einsum("ij,ij->i", corners[:, 0], np.cross(corners[:, 1], corners[:, 2])).sum() < 0:
+        faces = faces[:, ::-1]
+    return lt.Mesh(mesh.vertices, faces)
+
+
+def _row(name, deformer, points, pose, runs, target_bind=None, target_pose=None):
+    box = {}
+
+    def bind():
+        box["binding"] = deformer.bind(points)
+
+    bind_ms = median_time(bind, max(1, runs // 2))[0]
+    binding = box["binding"]
+    deform_ms = median_time(lambda: deformer.deform(binding, pose), runs)[0]
+    row = {"section": SECTION, "case": name, "points": len(points), "bind_ms": bind_ms, "re-pose_ms": deform_ms,
+           "target_bind_ms": target_bind, "target_re-pose_ms": target_pose, "binding_MB": binding.nbytes / 2 ** 20}
+    print(f"{name:58s} n={len(points):>8d}  bind {bind_ms:9.1f} ms  re-pose {deform_ms:8.1f} ms", flush=True)
+    return row
+
+
+def run(quick: bool = False) -> list[dict]:
+    """Benchmark rows (see the module docstring)."""
+    rng = np.random.default_rng(0)
+    scale = 100 if quick else 1
+    runs = 3 if quick else 5
+    targets = (lambda value: None) if quick else (lambda value: value)
+    rows = []
+
+    million = rng.uniform(-1, 1, (10 ** 6 // scale, 3))
+    controls = rng.uniform(-1, 1, (100, 3))
+    pose = controls + rng.normal(0, 0.05, controls.shape)
+    rbf = lt.RBF(controls, kernel="gaussian", radius=0.5)
+    rows.append(_row("RBF gaussian, 100 controls", rbf, million, pose, runs, targets(1000), targets(60)))
+    rbf = lt.RBF(controls, kernel="wendland_c2", radius=0.5, degree=-1)
+    rows.append(_row("RBF wendland_c2 r=0.5 (sparse kernel), 100 controls", rbf, million, pose, runs))
+    idw = lt.IDW(controls)
+    rows.append(_row("IDW power 2, 100 controls", idw, million, pose, runs))
+
+    many = rng.uniform(-1, 1, (2000, 3))
+    pose = many + rng.normal(0, 0.02, many.shape)
+    local = lt.RBF(many, kernel="thin_plate_spline", radius=1.0, neighbors=32, stencil="control")
+    rows.append(_row("local RBF tps, 2,000 controls, 32 neighbours, control stencils", local, million, pose, runs,
+                     targets(5000), targets(80)))
+    local = lt.RBF(many, kernel="thin_plate_spline", radius=1.0, neighbors=32, stencil="point")
+    rows.append(_row("local RBF tps, 2,000 controls, 32 neighbours, point stencils", local,
+                     million[:10 ** 5 // scale], pose, max(1, runs // 2)))
+
+    cage = _sphere_cage(1000)
+    inside = rng.uniform(-0.55, 0.55, (10 ** 5 // scale, 3))
+    pose = cage.vertices * [1.2, 1.0, 0.9] + rng.normal(0, 0.01, cage.vertices.shape)
+    rows.append(_row(f"Cage mean value, {cage.n_faces} triangles", lt.Cage(cage.vertices, cage.faces), inside, pose,
+                     runs, targets(3000), targets(15)))
+    box = {}
+    build_ms = median_time(lambda: box.setdefault("cage", lt.Cage(cage.vertices, cage.faces, coordinates="harmonic",
+                                                                   resolution=0.08)), 1)[0]
+    harmonic = box["cage"]
+    row = _row(f"Cage harmonic, {cage.n_faces} triangles, {len(harmonic.tet_mesh.tets)} tets", harmonic, inside,
+               pose, runs)
+    row["case"] += f" (tetrahedralise + solve {build_ms / 1000:.1f} s)"
+    rows.append(row)
+    return rows
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="point counts divided by 100")
+    args = parser.parse_args(argv)
+    return run(args.quick)
+
+
+if __name__ == "__main__":
+    main()
