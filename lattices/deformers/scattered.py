@@ -234,7 +234,34 @@ class RBFBinding(LinearBinding):
         return self._kernel_matrix() @ coefficients[:m] + self._polynomial() @ coefficients[m:]
 
 
-class RBF(LinearDeformer):
+class _ScatteredControls(LinearDeformer):
+    """Shared by `RBF` and `IDW`: distinct control points (2-D or 3-D) as the rest pose."""
+
+    def _set_controls(self, control_points) -> tuple[np.ndarray, float]:
+        """Validate and keep the controls; returns them and their extent."""
+        controls = as_points(control_points, "control_points", dim=(2, 3))
+        self.dim = controls.shape[1]
+        self._controls = read_only(controls)
+        return controls, _check_controls(controls)
+
+    @property
+    def rest(self) -> np.ndarray:
+        """The controls at rest, ``(m, d)`` (read-only)."""
+        return self._controls
+
+    @property
+    def control_points(self) -> np.ndarray:
+        """Same as ``rest``."""
+        return self._controls
+
+    def _deform(self, binding, pose):
+        delta = pose - self._controls
+        if hasattr(binding, "displacement"):
+            return binding.points + binding.displacement(delta)
+        return binding.points + binding.weights @ delta
+
+
+class RBF(_ScatteredControls):
     """Radial basis function morphing with an affine term (PyGeM's ``RBF``).
 
     The displacement field interpolates the controls' displacements::
@@ -317,9 +344,7 @@ class RBF(LinearDeformer):
     def __init__(self, control_points, kernel="gaussian", radius: float = 0.5, degree: int = 1,
                  smoothing: float = 0.0, neighbors: int | None = None, order: int | None = None,
                  stencil: str = "point"):
-        controls = as_points(control_points, "control_points", dim=(2, 3))
-        self.dim = controls.shape[1]
-        self._controls = read_only(controls)
+        controls, extent = self._set_controls(control_points)
         self.radius = as_positive(radius, "radius")
         self.smoothing = as_positive(smoothing, "smoothing", allow_zero=True)
         if degree not in (-1, 0, 1) or isinstance(degree, bool):
@@ -344,7 +369,6 @@ class RBF(LinearDeformer):
         self.neighbors = neighbors
         if m < q:
             raise DegenerateError(f"`control_points`: degree={self.degree} needs at least {q} controls, got {m}")
-        extent = _check_controls(controls)
         if self._phi is None:
             minimum = _minimum_degree(self.kernel_name, 2 if self.order is None else self.order)
             if self.degree < minimum:
@@ -368,17 +392,6 @@ class RBF(LinearDeformer):
                 self._control_operators = read_only(operators, copy=False)
                 self._control_centroids = read_only(centroids, copy=False)
         self._seal()
-
-    # -- the deformer contract --------------------------------------------
-    @property
-    def rest(self) -> np.ndarray:
-        """The controls at rest, ``(m, d)`` (read-only)."""
-        return self._controls
-
-    @property
-    def control_points(self) -> np.ndarray:
-        """Same as ``rest``."""
-        return self._controls
 
     def _identity(self) -> dict:
         return {"kernel": self.kernel_name, "callable": self._phi is not None, "radius": self.radius,
@@ -580,9 +593,6 @@ class RBF(LinearDeformer):
             weights[rows] = np.einsum("ci,cij->cj", basis, operators[chunk_group])
         return weights
 
-    def _deform(self, binding, pose):
-        return binding.points + binding.displacement(pose - self._controls)
-
     @classmethod
     def around(cls, points, controls: int | None = None, padding: float = 0.05, **options) -> "RBF":
         """An RBF with about ``controls`` (default 27) controls on a grid over the padded box of ``points``.
@@ -614,7 +624,7 @@ def _grid_controls(points, controls, padding):
     return grid, float(extent.max()) / (per_axis - 1)
 
 
-class IDW(LinearDeformer):
+class IDW(_ScatteredControls):
     """Inverse distance weighting: Shepard's method and its modified (local) form.
 
     ``F(x) = x + sum_k w_k(x) delta_k / sum_k w_k(x)`` with
@@ -661,28 +671,15 @@ class IDW(LinearDeformer):
     """
 
     def __init__(self, control_points, power: float = 2.0, radius: float | None = None, norm: float = 2.0):
-        controls = as_points(control_points, "control_points", dim=(2, 3))
-        self.dim = controls.shape[1]
-        self._controls = read_only(controls)
+        controls, _ = self._set_controls(control_points)
         self.power = as_positive(power, "power")
         self.radius = None if radius is None else as_positive(radius, "radius")
         norm = float(norm) if not isinstance(norm, str) else norm
         if not isinstance(norm, float) or np.isnan(norm) or norm < 1:
             raise InputError(f"`norm` must be a number >= 1 (or inf), got {norm!r}")
         self.norm = norm
-        _check_controls(controls)
         self._tree = cKDTree(controls)
         self._seal()
-
-    @property
-    def rest(self) -> np.ndarray:
-        """The controls at rest, ``(m, d)`` (read-only)."""
-        return self._controls
-
-    @property
-    def control_points(self) -> np.ndarray:
-        """Same as ``rest``."""
-        return self._controls
 
     def _identity(self) -> dict:
         return {"power": self.power, "radius": self.radius, "norm": self.norm, "dim": self.dim}
@@ -739,12 +736,6 @@ class IDW(LinearDeformer):
         inside = totals > 0
         weights = sp.diags(np.where(inside, 1.0 / np.where(inside, totals, 1.0), 0.0)) @ weights
         return self._linear_binding(points, inside, weights=weights.tocsr())
-
-    def _deform(self, binding, pose):
-        delta = pose - self._controls
-        if isinstance(binding, DenseLinearBinding):
-            return binding.points + binding.displacement(delta)
-        return binding.points + binding.weights @ delta
 
     @classmethod
     def around(cls, points, controls: int | None = None, padding: float = 0.05, **options) -> "IDW":

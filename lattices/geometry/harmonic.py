@@ -75,7 +75,7 @@ def stiffness_matrix(nodes: np.ndarray, tets: np.ndarray) -> sp.csr_matrix:
     frames = np.transpose(corners[:, 1:] - corners[:, :1], (0, 2, 1))       # columns v_k - v_0
     inverse = np.linalg.inv(frames)                                         # rows: gradients of l_1..l_3
     gradients = np.concatenate([-inverse.sum(axis=1, keepdims=True), inverse], axis=1)   # (T, 4, 3)
-    volume = np.abs(np.linalg.det(frames)) / 6.0
+    volume = np.abs(signed_volumes(nodes, tets))
     local = volume[:, None, None] * np.einsum("tik,tjk->tij", gradients, gradients)
     rows = np.repeat(tets, 4, axis=1).ravel()
     cols = np.tile(tets, (1, 4)).ravel()
