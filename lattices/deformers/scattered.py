@@ -20,6 +20,23 @@ poses exact and the rest pose the identity.
 ``w_k = |x - x_k|^-power``; ``radius=R`` gives the modified (local) Shepard
 weights ``w_k = ((R - d_k)_+ / (R d_k))^power`` of Franke & Nielson (1980).
 
+PyGeM's parameter files map one to one onto these constructors (the pose
+is the file's deformed control points):
+
+=============================================  ==========================================
+``parameters_rbf.prm``                         ``RBF``
+=============================================  ==========================================
+``[Radial Basis Functions] basis function``    ``kernel`` (PyGeM's names, `PYGEM_KERNELS`)
+``[Radial Basis Functions] radius``            ``radius``
+other keys of that section (``k``)             ``order``
+``[Control points] original control points``   ``control_points``
+``[Control points] deformed control points``   the pose
+=============================================  ==========================================
+
+and for an IDW file, ``[Inverse Distance Weighting] power = p`` is
+``IDW(control_points, power=1, norm=p)`` (PyGeM's power is the order of the
+distance's norm, see `IDW`).
+
 References
 ----------
 .. [1] M. D. Buhmann, *Radial Basis Functions*, Cambridge University Press, 2003.
