@@ -272,3 +272,12 @@ def test_coefficients_are_the_kernel_and_polynomial_parts():
     gamma, beta = rbf.coefficients(controls + [1.0, 2.0, 3.0])
     np.testing.assert_allclose(gamma, 0, atol=1e-10)                 # a translation is all polynomial
     np.testing.assert_allclose(beta[0], [1.0, 2.0, 3.0], atol=1e-10)
+
+
+def test_dense_weights_displace_only_by_the_controls_that_moved():
+    controls, points = _controls(20), _points(100)
+    binding = lt.IDW(controls).bind(points)
+    delta = np.zeros_like(controls)
+    delta[4] = [0.1, -0.2, 0.3]
+    np.testing.assert_allclose(binding.displacement(delta), binding.weights @ delta, atol=1e-15)
+    np.testing.assert_array_equal(binding.displacement(np.zeros_like(controls)), 0)
