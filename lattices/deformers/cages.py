@@ -29,9 +29,10 @@ linear hat function of ``v_i`` on the cage.  The interior is
 tetrahedralised (pytetwild), the tet mesh's boundary nodes snapped onto the
 cage, one sparse Laplace (cotangent, i.e. linear finite element) solve per
 cage vertex gives ``lambda_i`` at the nodes, and points interpolate them
-barycentrically in their tetrahedron.  They are non-negative and local
-(interior distance: a concavity shields the far side), but only defined
-inside the cage: points outside stay where they are (``inside`` False).
+barycentrically in their tetrahedron.  They are non-negative (to the
+discretisation error: see `lattices.geometry.harmonic`) and local (interior
+distance: a concavity shields the far side), but only defined inside the
+cage: points outside stay where they are (``inside`` False).
 
 References
 ----------

@@ -13,8 +13,10 @@ the tet that contains them (`lattices.geometry.tetmesh.locate_points`).
 The discrete coordinates sum to one and reproduce linear functions exactly
 at the nodes (linear functions are finite-element harmonic); inside the tets
 they are piecewise linear.  The discrete maximum principle, hence
-non-negativity, holds when the tets have no obtuse dihedral angles and holds
-to the discretisation error otherwise.
+non-negativity, holds when the tets have no obtuse dihedral angles; fTetWild's
+meshes have a few, and the coordinates then dip below zero by the
+discretisation error (a few 1e-3 on a 5,000-tet mesh of a dented box; most
+meshes show none).
 
 References
 ----------
