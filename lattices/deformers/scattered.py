@@ -82,8 +82,8 @@ WARN_CONDITION = 1e10
 MAX_CONDITION = 1e14
 #: Controls closer than this times the controls' extent count as coincident.
 COINCIDENT = 1e-12
-#: Points per chunk of the local RBF weight evaluation (bounds the ``(chunk, k + q, k)`` gather).
-LOCAL_CHUNK = 4096
+#: Points per chunk of the local RBF weight evaluation (bounds the ``(chunk, k, d)`` temporaries).
+LOCAL_CHUNK = 1 << 14
 
 
 def kernel(name: str, distance, radius: float = 0.5, order: int | None = None) -> np.ndarray:
@@ -201,6 +201,21 @@ def _gather_sum(group, stencils, weights, delta, out):  # pragma: no cover - com
             for j in range(k):
                 total += weights[i, j] * delta[stencils[g, j], c]
             out[i, c] = total
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def _contract_rows(basis, group, operators, out):  # pragma: no cover - compiled
+    """``out[i, j] = sum_a basis[i, a] operators[group[i], a, j]`` (no gathered copy of the operators)."""
+    n, width = basis.shape
+    k = out.shape[1]
+    for i in prange(n):
+        g = group[i]
+        for j in range(k):
+            out[i, j] = 0.0
+        for a in range(width):
+            value = basis[i, a]
+            for j in range(k):
+                out[i, j] += value * operators[g, a, j]
 
 
 class RBFBinding(LinearBinding):
@@ -601,13 +616,14 @@ class RBF(_ScatteredControls):
         """``w(x) = [phi(|x - x_S|), Q(x - c_g)] @ H_g^-1[:, :k]`` per point."""
         n, k = points.shape[0], stencils.shape[1]
         weights = np.empty((n, k))
+        operators = np.ascontiguousarray(operators)
         for rows in chunks(n, LOCAL_CHUNK, label="RBF bind"):
             chunk_group = group[rows]
             local = self._controls[stencils[chunk_group]]              # (c, k, d)
             values = self.kernel(np.linalg.norm(points[rows, None, :] - local, axis=2))
             basis = np.hstack([values, _polynomial(points[rows] - centroids[chunk_group], 0.0, self._scale,
                                                    self.degree)])
-            weights[rows] = np.einsum("ci,cij->cj", basis, operators[chunk_group])
+            _contract_rows(np.ascontiguousarray(basis), np.ascontiguousarray(chunk_group), operators, weights[rows])
         return weights
 
     @classmethod
