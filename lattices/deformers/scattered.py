@@ -735,7 +735,7 @@ class IDW(_ScatteredControls):
         for rows in chunks(n, label="IDW bind"):
             distance = self._distances(points[rows])
             with np.errstate(divide="ignore"):
-                weights = distance ** -self.power
+                weights = 1.0 / (distance * distance) if self.power == 2 else distance ** -self.power
             on = distance == 0
             hit = on.any(axis=1)
             weights[hit] = on[hit]
