@@ -2,7 +2,9 @@
 
 ``run(quick)`` returns one row per case, ``{"section", "case", "points",
 "bind_ms", "re-pose_ms", "target_bind_ms", "target_re-pose_ms",
-"binding_MB"}``: medians of several runs (``time.perf_counter``).  The
+"bind_cpu_ms", "re-pose_cpu_ms", "binding_MB"}``: wall times are medians of
+several runs (``time.perf_counter``), CPU times (``time.process_time``, all
+threads) of one run.  The
 targets are for 2 cores: RBF with 100 controls on 10^6 points (bind <= 1 s,
 re-pose <= 60 ms), local RBF with 2,000 controls and 32 neighbours on 10^6
 points (bind <= 5 s, re-pose <= 80 ms), mean value coordinates of a
@@ -16,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -50,9 +53,18 @@ def _row(name, deformer, points, pose, runs, target_bind=None, target_pose=None)
     bind_ms = median_time(bind, max(1, runs // 2))[0]
     binding = box["binding"]
     deform_ms = median_time(lambda: deformer.deform(binding, pose), runs)[0]
+    # CPU time of one call (all threads): the work done, whatever else the machine runs.
+    start = time.process_time()
+    deformer.deform(binding, pose)
+    deform_cpu = 1e3 * (time.process_time() - start)
+    start = time.process_time()
+    deformer.bind(points)
+    bind_cpu = 1e3 * (time.process_time() - start)
     row = {"section": SECTION, "case": name, "points": len(points), "bind_ms": bind_ms, "re-pose_ms": deform_ms,
-           "target_bind_ms": target_bind, "target_re-pose_ms": target_pose, "binding_MB": binding.nbytes / 2 ** 20}
-    print(f"{name:58s} n={len(points):>8d}  bind {bind_ms:9.1f} ms  re-pose {deform_ms:8.1f} ms", flush=True)
+           "target_bind_ms": target_bind, "target_re-pose_ms": target_pose, "bind_cpu_ms": bind_cpu,
+           "re-pose_cpu_ms": deform_cpu, "binding_MB": binding.nbytes / 2 ** 20}
+    print(f"{name:58s} n={len(points):>8d}  bind {bind_ms:9.1f} ms  re-pose {deform_ms:8.1f} ms"
+          f"  (cpu {bind_cpu:9.1f} / {deform_cpu:8.1f} ms)", flush=True)
     return row
 
 
