@@ -1,5 +1,7 @@
 """The benchmark script runs end to end with tiny arguments and writes its report."""
 
+import pytest
+
 
 def test_benchmark_writes_a_report(tmp_path, experiment):
     out = tmp_path / "performance.md"
@@ -21,3 +23,11 @@ def test_naive_reference_is_the_bernstein_ffd(experiment):
     pose = lattice.rest + rng.normal(0, 0.05, lattice.rest.shape)
     naive = benchmark.naive_ffd(points, lattice.origin, lattice.axes, lattice.shape, pose)
     np.testing.assert_allclose(naive, lattice(points, pose), atol=1e-12)
+
+
+@pytest.mark.slow
+def test_scattered_section_rows(experiment):
+    rows = experiment("bench_scattered").run(quick=True)
+    assert {row["section"] for row in rows} == {experiment("bench_scattered").SECTION}
+    assert all(row["bind_ms"] > 0 and row["re-pose_ms"] > 0 for row in rows)
+    assert any("mean value" in row["case"] for row in rows) and any("neighbours" in row["case"] for row in rows)
