@@ -218,6 +218,19 @@ def _contract_rows(basis, group, operators, out):  # pragma: no cover - compiled
                 out[i, j] += value * operators[g, a, j]
 
 
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def _dense_rows(matrix, coefficients, out):  # pragma: no cover - compiled
+    """``out = matrix @ coefficients`` for a tall ``matrix`` and a thin ``coefficients``, row-parallel."""
+    n, m = matrix.shape
+    dim = coefficients.shape[1]
+    for i in prange(n):
+        for c in range(dim):
+            total = 0.0
+            for j in range(m):
+                total += matrix[i, j] * coefficients[j, c]
+            out[i, c] = total
+
+
 class RBFBinding(LinearBinding):
     """Binding of an `RBF`: kernel values at the points and the solved coefficient operator.
 
@@ -263,7 +276,12 @@ class RBFBinding(LinearBinding):
             return out
         m = self.n_controls
         coefficients = self.arrays["coefficients"] @ delta
-        return self._kernel_matrix() @ coefficients[:m] + self._polynomial() @ coefficients[m:]
+        if self.meta["layout"] == "dense":
+            out = np.empty_like(self.points)
+            _dense_rows(self.arrays["kernel"], np.ascontiguousarray(coefficients[:m]), out)
+        else:
+            out = self._kernel_matrix() @ coefficients[:m]
+        return out + self._polynomial() @ coefficients[m:]
 
 
 class _ScatteredControls(LinearDeformer):
