@@ -29,6 +29,7 @@ References
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
@@ -38,6 +39,9 @@ from ..errors import DegenerateError
 from .tetmesh import boundary_faces, check_tets, locate_points, signed_volumes
 
 __all__ = ["HarmonicCoordinates", "harmonic_coordinates", "stiffness_matrix", "interpolate"]
+
+#: fTetWild writes its tracked surface to this file in the working directory; it is removed again.
+FTETWILD_DEBRIS = "__tracked_surface.stl"
 
 
 @dataclass(frozen=True)
@@ -112,8 +116,14 @@ def harmonic_coordinates(vertices: np.ndarray, faces: np.ndarray, resolution: fl
     if tet_mesh is None:
         import pytetwild
 
-        nodes, tets = pytetwild.tetrahedralize(np.array(vertices), np.array(faces, dtype=np.int32),
-                                               edge_length_fac=resolution, quiet=True)
+        debris = Path(FTETWILD_DEBRIS)
+        existed = debris.exists()
+        try:
+            nodes, tets = pytetwild.tetrahedralize(np.array(vertices), np.array(faces, dtype=np.int32),
+                                                   edge_length_fac=resolution, quiet=True)
+        finally:
+            if not existed:
+                debris.unlink(missing_ok=True)
     else:
         nodes, tets = tet_mesh
     nodes, tets = np.array(nodes, dtype=np.float64), np.array(tets, dtype=np.int64)
