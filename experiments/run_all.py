@@ -6,7 +6,7 @@ Runs the demo pictures, every gallery script and the benchmark, then writes
 Usage::
 
     python experiments/run_all.py            # full benchmark (several minutes)
-    python experiments/run_all.py --quick    # small sizes, quick pictures
+    python experiments/run_all.py --quick    # small sizes, quick pictures, into ./lattices-research-quick/
 """
 
 from __future__ import annotations
@@ -22,13 +22,21 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(HERE))
 
 #: The experiment scripts run, in order, with the arguments each takes.
-SCRIPTS = ("analytic_gallery", "extended_gallery", "scattered_gallery", "benchmark")
+SCRIPTS = ("analytic_gallery", "extended_gallery", "tetrahedral_gallery", "wire_gallery", "wrap_gallery",
+           "scattered_gallery", "benchmark")
 CAPTIONS = {
     "bunny_bernstein_bend.png": "Sederberg-Parry Bernstein lattice (5x4x4) whose net is bent: the bunny bends with it.",
     "bunny_bspline_local.png": "Cubic B-spline lattice (7x7x6) with a local edit around the head: only nearby vertices move.",
     "barr_deformations.png": "Barr's taper, twist, bounded bend and their compound on a bar.",
     "extended_edited_bunny.png": "Extended FFD: a lattice bent before binding, then posed.",
     "extended_cylinder_twist.png": "Extended FFD: a cylindrical lattice of Bezier wedges, twisted and bulged.",
+    "bunny_wrap.png": "Wrap: the bunny bound to its own 500-face control mesh (quadric edge collapse); turning the "
+                      "head of the control mesh turns the dense skin with it.",
+    "wires_bunny.png": ("Wires (Singh & Fiume 1998): a wire along the bunny's flank pulled out, varying the radius r, "
+                        "the radial scale s, the tangent rotation (0 and 1, tilted wire) and a domain curve below it "
+                        "that bounds the region on its side (smooth edge)."),
+    "tetrahedral_bunny.png": "Tetrahedral lattice: a tet cage that follows the bunny (pytetwild), twisted and leaning.",
+    "tetrahedral_bunny_quadratic.png": "The same cage and twist with Bernstein-Bezier tets of degree 2 (edge control points shared).",
     "bunny_rbf_pose.png": "RBF morphing (Gaussian kernel, affine term): 36 controls on the bunny and its box "
                           "corners; the head's controls are lifted and turned, the rest held, and the surface "
                           "interpolates them.",
@@ -55,8 +63,15 @@ def write_index(research: Path) -> Path:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="small sizes and quick pictures")
-    parser.add_argument("--research", type=Path, default=ROOT / "research", help="the reports folder")
+    parser.add_argument("--research", type=Path, default=None,
+                        help="the reports folder (default: research/; with --quick ./lattices-research-quick/, "
+                             "so that quick runs never overwrite the checked-in reports)")
     args = parser.parse_args(argv)
+    from lattices.cli import research_path
+
+    if args.research is None:
+        args.research = research_path("", args.quick)
+    print(f"writing reports to {args.research.resolve()}")
     from lattices import cli
 
     gallery = args.research / "gallery"

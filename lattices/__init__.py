@@ -15,11 +15,14 @@ from . import data, errors, inversion
 from .backends import backends, create
 from .backends.extended import Extended
 from .backends.parallelepiped import Parallelepiped
-from .core import Binding, Deformer, LinearBinding, LinearDeformer
+from .backends.tetrahedral import Tetrahedral
+from .core import Binding, Deformer, LinearBinding, LinearDeformer, as_point_source
 from .deformers.axial import AxialDeformer, DeCasteljauFFD
 from .deformers.cages import Cage
 from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
 from .deformers.scattered import IDW, RBF
+from .deformers.wires import Locator, Wire, WireDeformer
+from .deformers.wraps import Wrap, stitch
 from .errors import ConditioningWarning, DegenerateError, InputError, LatticesError, UnknownNameError
 from .geometry.mesh import Mesh, load_mesh, save_mesh
 from .geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline, RotationMinimisingFrames
@@ -49,14 +52,20 @@ __all__ = [
     "LatticesError",
     "LinearBinding",
     "LinearDeformer",
+    "Locator",
     "Mesh",
     "Parallelepiped",
     "Polyline",
     "RBF",
     "RotationMinimisingFrames",
     "Taper",
+    "Tetrahedral",
     "Twist",
     "UnknownNameError",
+    "Wire",
+    "WireDeformer",
+    "Wrap",
+    "as_point_source",
     "backends",
     "create",
     "data",
@@ -65,4 +74,5 @@ __all__ = [
     "invert",
     "load_mesh",
     "save_mesh",
+    "stitch",
 ]
