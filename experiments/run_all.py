@@ -24,7 +24,7 @@ sys.path.insert(0, str(HERE))
 
 #: The experiment scripts run, in order.
 SCRIPTS = ("analytic_gallery", "extended_gallery", "tetrahedral_gallery", "wire_gallery", "wrap_gallery",
-           "continuity", "overlap", "resolution", "benchmark")
+           "dirichlet_gallery", "scattered_gallery", "continuity", "overlap", "resolution", "benchmark")
 #: Where each script writes, relative to the research folder (default: the gallery folder).
 OUTPUTS = {"benchmark": "performance.md", "continuity": ".", "overlap": ".", "resolution": "."}
 #: The reports the index lists: file, title, one-line description.  A report's
@@ -51,6 +51,15 @@ CAPTIONS = {
                         "that bounds the region on its side (smooth edge)."),
     "tetrahedral_bunny.png": "Tetrahedral lattice: a tet cage that follows the bunny (pytetwild), twisted and leaning.",
     "tetrahedral_bunny_quadratic.png": "The same cage and twist with Bernstein-Bezier tets of degree 2 (edge control points shared).",
+    "dirichlet_bunny.png": "Dirichlet FFD (Farin cubic) over 120 scattered control points: an ear tip and the tail "
+                           "moved; their natural-neighbour regions in yellow.",
+    "bunny_rbf_pose.png": "RBF morphing (Gaussian kernel, affine term): 36 controls on the bunny and its box "
+                          "corners; the head's controls are lifted and turned, the rest held, and the surface "
+                          "interpolates them.",
+    "bunny_cage_coordinates.png": "A box cage pulled up at the head end, the bunny following by mean value "
+                                  "coordinates (closed form, smooth, defined everywhere, not always positive) and "
+                                  "by harmonic coordinates (finite elements on a tet mesh: non-negative and local, "
+                                  "inside the cage only). On a convex cage the two nearly agree.",
 }
 
 

@@ -14,17 +14,21 @@ Public names are flat: ``lattices.Parallelepiped``, ``lattices.create``.
 from . import analysis, data, errors, inversion
 from .analysis import Blend, blend
 from .backends import backends, create
+from .backends.dirichlet import Dirichlet
 from .backends.extended import Extended
 from .backends.parallelepiped import Parallelepiped
 from .backends.tetrahedral import Tetrahedral
 from .core import Binding, Deformer, LinearBinding, LinearDeformer, as_point_source
 from .deformers.axial import AxialDeformer, DeCasteljauFFD
+from .deformers.cages import Cage
 from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
+from .deformers.scattered import IDW, RBF
 from .deformers.wires import Locator, Wire, WireDeformer
 from .deformers.wraps import Wrap, stitch
-from .errors import DegenerateError, InputError, LatticesError, UnknownNameError
+from .errors import ConditioningWarning, DegenerateError, InputError, LatticesError, UnknownNameError
 from .geometry.mesh import Mesh, load_mesh, save_mesh
 from .geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline, RotationMinimisingFrames
+from .geometry.sibson import sibson_coordinates
 from .inversion import BezierVolume, Inversion, invert
 
 __version__ = "0.1.0"
@@ -37,13 +41,17 @@ __all__ = [
     "BezierVolume",
     "Binding",
     "Blend",
+    "Cage",
     "CatmullRom",
     "Compose",
+    "ConditioningWarning",
     "Curve",
     "DeCasteljauFFD",
     "Deformer",
     "DegenerateError",
+    "Dirichlet",
     "Extended",
+    "IDW",
     "InputError",
     "Inversion",
     "LatticesError",
@@ -53,6 +61,7 @@ __all__ = [
     "Mesh",
     "Parallelepiped",
     "Polyline",
+    "RBF",
     "RotationMinimisingFrames",
     "Taper",
     "Tetrahedral",
@@ -72,5 +81,6 @@ __all__ = [
     "invert",
     "load_mesh",
     "save_mesh",
+    "sibson_coordinates",
     "stitch",
 ]
