@@ -46,6 +46,16 @@ def _describe(options):
     return ", ".join(f"{k}={v}" for k, v in options.items()) or "default"
 
 
+def _around(cls, **options):
+    """``around`` the unit box without padding, or with the default padding where a back-end needs a margin."""
+    try:
+        return cls.around(BOX, controls=CONTROLS, padding=0.0, **options)
+    except ValueError as exc:
+        if "duplicate" not in str(exc):
+            raise
+        return cls.around(BOX, controls=CONTROLS, **options)
+
+
 def _build(cls, options, policy):
     """The back-end around the unit box, or the reason it refuses the options.
 
@@ -53,13 +63,13 @@ def _build(cls, options, policy):
     ``outside`` option is built once with its own policy.
     """
     try:
-        return cls.around(BOX, controls=CONTROLS, padding=0.0, **options, outside=policy), policy, None
+        return _around(cls, **options, outside=policy), policy, None
     except (TypeError, ValueError) as exc:
         if "outside" not in str(exc):       # refused something else: say what
             return None, policy, (f"does not take {_describe(options)}" if isinstance(exc, TypeError)
                                   else str(exc).split(";")[0])
     try:
-        return cls.around(BOX, controls=CONTROLS, padding=0.0, **options), "its own", None
+        return _around(cls, **options), "its own", None
     except TypeError:
         return None, policy, f"does not take {_describe(options)}"
     except ValueError as exc:

@@ -38,7 +38,12 @@ SHIFT = np.array([0.0, 0.0, 0.1])
 
 def pair(cls, controls=64):
     """Two lattices of one back-end around the overlapping boxes."""
-    return cls.around(LEFT, controls=controls, padding=0.0), cls.around(RIGHT, controls=controls, padding=0.0)
+    try:
+        return cls.around(LEFT, controls=controls, padding=0.0), cls.around(RIGHT, controls=controls, padding=0.0)
+    except ValueError as exc:           # a back-end that needs a margin around the points (duplicate sites)
+        if "duplicate" not in str(exc):
+            raise
+        return cls.around(LEFT, controls=controls), cls.around(RIGHT, controls=controls)
 
 
 def seams(deformers, count):
