@@ -38,6 +38,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 
 from ..backends.parallelepiped import Parallelepiped
 from ..core import LinearDeformer
@@ -355,7 +356,8 @@ def freeze_boundary(lattice, k: int = 0) -> np.ndarray:
                              "supports k = 0 only")
         points, normals = boundary_samples(lattice)
         inner = points - 1e-9 * size(lattice) * normals
-        weights = abs(lattice.bind(inner).weights).tocsr()
+        weights = abs(sp.csr_matrix(lattice.bind(inner).weights, copy=True))    # a copy scipy may tidy in place
+        weights.sum_duplicates()
         largest = np.asarray(weights.max(axis=1).todense()).ravel()
         rows = np.repeat(np.arange(weights.shape[0]), np.diff(weights.indptr))
         keep = weights.data > ZERO_BASIS * largest[rows]
