@@ -13,12 +13,14 @@ Public names are flat: ``lattices.Parallelepiped``, ``lattices.create``.
 
 from . import data, errors, inversion
 from .backends import backends, create
+from .backends.catmull_clark import CatmullClark
 from .backends.extended import Extended
 from .backends.parallelepiped import Parallelepiped
 from .core import Binding, Deformer, LinearBinding, LinearDeformer
 from .deformers.axial import AxialDeformer, DeCasteljauFFD
 from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
 from .errors import DegenerateError, InputError, LatticesError, UnknownNameError
+from .geometry.hexmesh import HexMesh, catmull_clark_subdivide
 from .geometry.mesh import Mesh, load_mesh, save_mesh
 from .geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline, RotationMinimisingFrames
 from .inversion import BezierVolume, Inversion, invert
@@ -32,6 +34,7 @@ __all__ = [
     "Bend",
     "BezierVolume",
     "Binding",
+    "CatmullClark",
     "CatmullRom",
     "Compose",
     "Curve",
@@ -39,6 +42,7 @@ __all__ = [
     "Deformer",
     "DegenerateError",
     "Extended",
+    "HexMesh",
     "InputError",
     "Inversion",
     "LatticesError",
@@ -52,6 +56,7 @@ __all__ = [
     "Twist",
     "UnknownNameError",
     "backends",
+    "catmull_clark_subdivide",
     "create",
     "data",
     "errors",

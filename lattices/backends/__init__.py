@@ -87,3 +87,4 @@ def padded_box(points, padding: float, dim=3) -> tuple[np.ndarray, np.ndarray, n
 # Registration order is the order of the design table.
 from . import parallelepiped  # noqa: E402,F401
 from . import extended  # noqa: E402,F401
+from . import catmull_clark  # noqa: E402,F401

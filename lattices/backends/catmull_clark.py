@@ -1,0 +1,575 @@
+"""The ``catmull-clark`` back-end: subdivision-volume lattices of any topology.
+
+The lattice is a hexahedral control mesh (`lattices.geometry.hexmesh.HexMesh`)
+of any topology -- holes, branches, extraordinary edges and vertices -- and
+the space it deforms is defined by Catmull-Clark volume subdivision of that
+mesh (MacCracken & Joy 1996; boundary by Catmull-Clark surface rules, as in
+Bajaj, Schaefer, Warren & Xu 2002).  Following MacCracken & Joy, a point is
+bound by its *path through the subdivision*:
+
+1. locate it in a cell of the rest lattice (a k-d tree over cell centres,
+   then trilinear inversion of the nearest cells);
+2. follow it down ``levels`` subdivision steps, at each step to the child
+   cell that holds it (all points of a level in one vectorised batch: the
+   child predicted from the parent's parameters first, then the cells
+   around it for points near a child's face);
+3. invert the finest cell's trilinear map.
+
+Its row of the weight matrix is the trilinear weights of the finest cell
+pulled back through the subdivision matrices ``S_L ... S_1`` to the level-0
+control points, and deforming is ``P + W (pose - rest)``; deform evaluates
+this as ``D_L = S_L (... (S_1 D))`` and one gather of 8 fine displacements per
+point (compiled), never forming ``W`` unless it is asked for.
+
+With ``adaptive=True`` (feature-adaptive, as OpenSubdiv does for surfaces)
+cells whose neighbourhood is a regular 4 x 4 x 4 block of control points are
+evaluated exactly as their limit, the uniform tricubic B-spline of the block
+(no subdivision; the rest map of the cell is inverted as a cubic Bezier
+volume with `lattices.invert`); only the other cells are subdivided.
+
+Points outside the finest lattice (the subdivided lattice shrinks inside its
+control net near the boundary) are outside: unchanged, zero rows.
+
+References
+----------
+.. [1] R. MacCracken, K. I. Joy, "Free-form deformations with lattices of
+   arbitrary topology", SIGGRAPH '96, 181-188, 1996.
+.. [2] C. Bajaj, S. Schaefer, J. Warren, G. Xu, "A subdivision scheme for
+   hexahedral meshes", The Visual Computer 18(5-6):343-356, 2002.
+.. [3] M. Niessner, C. Loop, M. Meyer, T. DeRose, "Feature-adaptive GPU
+   rendering of Catmull-Clark subdivision surfaces", ACM TOG 31(1), 2012.
+"""
+
+from __future__ import annotations
+
+import hashlib
+
+import numba as nb
+import numpy as np
+import scipy.sparse as sp
+from scipy.spatial import cKDTree
+
+from ..core import LinearBinding, LinearDeformer, chunks
+from ..errors import InputError, as_array, as_positive, as_shape
+from ..geometry.hexmesh import (BSPLINE_TO_BEZIER, CORNER_PARAMS, HexMesh, invert_trilinear, regular_blocks,
+                                subdivision_step, trilinear_weights)
+from ..inversion import BezierVolume, invert
+from . import padded_box, register
+
+__all__ = ["CatmullClark", "SubdivisionBinding", "LEVELS"]
+
+#: Default subdivision levels: the measured trade-off of
+#: ``experiments/bench_catmull_clark.py`` (the error against the limit falls by
+#: about 4x per level, bind time grows by ~1.3x per level and the level-L mesh
+#: by 8x); 3 levels put the finest-cell error near 1 % of a control-cell
+#: displacement at a bind time within target.
+LEVELS = 3
+#: Parameters this far outside a cell's unit box still count as inside it.
+BOUNDARY = 1e-9
+#: Newton tolerance of the trilinear inversion, relative to the cell size.
+TOLERANCE = 1e-12
+#: Points further than this (in level-0 cell parameters) outside every rest
+#: cell are not followed down the levels.
+REACH = 0.75
+#: Adaptive mode: a point in a seam between a regular cell's limit and the
+#: finest cells of a subdivided neighbour (their faces differ by the
+#: discretisation error) is bound to the nearest of them if it lies this close
+#: (in parameters of that cell).
+SEAM = 0.5
+#: Points per bind step (bounds the corner arrays of the candidate cells).
+BIND_CHUNK = 1 << 14
+#: Neighbour rings tried for points that no predicted child holds.
+RINGS = 2
+
+_KIND_OUTSIDE, _KIND_FINE, _KIND_SPLINE = 0, 1, 2
+
+
+@nb.njit(parallel=True, cache=True, fastmath=True, boundscheck=False)
+def _add_displacements(kind, cell, params, fine_hexes, fine, blocks, coarse, out):  # pragma: no cover - compiled
+    """``out[p] += sum_j w_j D[v_j]``: trilinear over the finest cell or tricubic B-spline over a block."""
+    for p in nb.prange(kind.shape[0]):
+        k = kind[p]
+        if k == 0:
+            continue
+        s, t, u = params[p, 0], params[p, 1], params[p, 2]
+        c = cell[p]
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        if k == 1:
+            for j in range(8):
+                ws = s if (j == 1 or j == 2 or j == 5 or j == 6) else 1.0 - s
+                wt = t if (j == 2 or j == 3 or j == 6 or j == 7) else 1.0 - t
+                wu = u if j >= 4 else 1.0 - u
+                w = ws * wt * wu
+                v = fine_hexes[c, j]
+                a0 += w * fine[v, 0]
+                a1 += w * fine[v, 1]
+                a2 += w * fine[v, 2]
+        else:
+            bs = np.empty(4)
+            bt = np.empty(4)
+            bu = np.empty(4)
+            for axis in range(3):
+                x = params[p, axis]
+                y = 1.0 - x
+                b = bs if axis == 0 else (bt if axis == 1 else bu)
+                b[0] = y * y * y / 6.0
+                b[1] = (3.0 * x * x * x - 6.0 * x * x + 4.0) / 6.0
+                b[2] = (-3.0 * x * x * x + 3.0 * x * x + 3.0 * x + 1.0) / 6.0
+                b[3] = x * x * x / 6.0
+            for i in range(4):
+                for j in range(4):
+                    wij = bs[i] * bt[j]
+                    for l in range(4):
+                        w = wij * bu[l]
+                        v = blocks[c, 16 * i + 4 * j + l]
+                        a0 += w * coarse[v, 0]
+                        a1 += w * coarse[v, 1]
+                        a2 += w * coarse[v, 2]
+        out[p, 0] += a0
+        out[p, 1] += a1
+        out[p, 2] += a2
+
+
+def _cubic_bspline(x):
+    """Uniform cubic B-spline weights ``(n, 4)`` at ``x`` in [0, 1]."""
+    y = 1.0 - x
+    return np.stack([y ** 3, 3 * x ** 3 - 6 * x ** 2 + 4, -3 * x ** 3 + 3 * x ** 2 + 3 * x + 1, x ** 3], axis=1) / 6.0
+
+
+def _matrix_arrays(prefix, matrix):
+    return {f"{prefix}_data": matrix.data, f"{prefix}_indices": matrix.indices.astype(np.int32),
+            f"{prefix}_indptr": matrix.indptr.astype(np.int64)}
+
+
+def _matrix_from(arrays, prefix, shape):
+    return sp.csr_matrix((arrays[f"{prefix}_data"], arrays[f"{prefix}_indices"], arrays[f"{prefix}_indptr"]),
+                         shape=tuple(shape))
+
+
+class SubdivisionBinding(LinearBinding):
+    """Binding of a `CatmullClark` lattice: a subdivision path per point.
+
+    Arrays
+    ------
+    mode : (n,) int8
+        0 outside, 1 in a cell of the finest level, 2 in a regular cell
+        evaluated as its limit B-spline (``adaptive=True``).
+    cell : (n,) int32
+        The finest-level cell (mode 1) or the regular cell's row of ``blocks``
+        (mode 2).
+    params : (n, 3) float
+        Local coordinates in that cell.
+    fine_hexes : (m_L, 8) int32
+        Cells of the finest level (VTK order).
+    blocks : (r, 64) int32
+        Control points of each regular cell's 4 x 4 x 4 block.
+    level{k}_data, level{k}_indices, level{k}_indptr
+        The subdivision matrix ``S_k`` from level ``k - 1`` to ``k`` (CSR).
+
+    The lattice-wide arrays make the binding self-contained (``weights`` and
+    ``deform`` after `Binding.load`); they do not grow with the points.
+    """
+
+    def _matrices(self):
+        shapes = self.meta["level_shapes"]
+        return [_matrix_from(self.arrays, f"level{k + 1}", shape) for k, shape in enumerate(shapes)]
+
+    def _fine_displacement(self, displacement):
+        fine = displacement
+        for matrix in self._matrices():
+            fine = matrix @ fine
+        return fine
+
+    def _assemble_weights(self):
+        n, n0 = self.n_points, self.n_controls
+        kind, cell, params = self.mode, self.cell, self.params
+        parts = []
+        fine = np.flatnonzero(kind == _KIND_FINE)
+        if fine.size:
+            corners = self.fine_hexes[cell[fine]]
+            matrices = self._matrices()
+            n_fine = matrices[-1].shape[0] if matrices else n0
+            trilinear = sp.csr_matrix((trilinear_weights(params[fine]).ravel(), (np.repeat(fine, 8), corners.ravel())),
+                                      shape=(n, n_fine))
+            for matrix in reversed(matrices):
+                trilinear = trilinear @ matrix
+            parts.append(trilinear)
+        spline = np.flatnonzero(kind == _KIND_SPLINE)
+        if spline.size:
+            b = [_cubic_bspline(params[spline, a]) for a in range(3)]
+            values = (b[0][:, :, None, None] * b[1][:, None, :, None] * b[2][:, None, None, :]).reshape(-1, 64)
+            parts.append(sp.csr_matrix((values.ravel(), (np.repeat(spline, 64), self.blocks[cell[spline]].ravel())),
+                                       shape=(n, n0)))
+        weights = sp.csr_matrix((n, n0))
+        for part in parts:
+            weights = weights + part
+        weights.sum_duplicates()
+        return weights
+
+
+@register("catmull-clark")
+class CatmullClark(LinearDeformer):
+    """A lattice of any topology: Catmull-Clark volume subdivision of a hexahedral mesh.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+        Rest control points (the pose has this shape).
+    hexes : (m, 8) int
+        Hexahedra in VTK order (see `lattices.geometry.hexmesh.HexMesh`).
+    levels : int, optional
+        Subdivision levels a point follows before the trilinear inversion of
+        its finest cell.  Default `LEVELS` (3): measured in
+        ``experiments/bench_catmull_clark.py`` -- on a regular lattice the
+        deviation from the limit (the tricubic B-spline) falls about 4x per
+        level, to roughly 1 % of the control displacement at 3 levels, while
+        the finest mesh grows 8x per level; see ``research/performance.md``.
+    adaptive : bool
+        Evaluate cells whose neighbourhood is a regular 4 x 4 x 4 block as the
+        exact limit tricubic B-spline (no subdivision); subdivide only cells
+        touching extraordinary elements or the boundary.
+
+    Raises
+    ------
+    InputError, DegenerateError
+        For non-hexahedral, inverted or inconsistently oriented cells (the
+        message names the cell).
+
+    References
+    ----------
+    .. [1] R. MacCracken, K. I. Joy, "Free-form deformations with lattices of
+       arbitrary topology", SIGGRAPH '96, 181-188, 1996.
+    .. [2] C. Bajaj, S. Schaefer, J. Warren, G. Xu, "A subdivision scheme for
+       hexahedral meshes", The Visual Computer 18(5-6):343-356, 2002.
+
+    Examples
+    --------
+    >>> import numpy as np, lattices
+    >>> lat = lattices.CatmullClark.grid((4, 4, 4), size=3.0, levels=2)
+    >>> points = np.array([[1.5, 1.5, 1.5], [1.2, 1.7, 1.4], [9.0, 0.0, 0.0]])
+    >>> b = lat.bind(points)
+    >>> b.inside.tolist()
+    [True, True, False]
+    >>> pose = lat.rest + [0.5, 0.0, 0.0]            # translate the whole lattice
+    >>> lat.deform(b, pose).round(6).tolist()
+    [[2.0, 1.5, 1.5], [1.7, 1.7, 1.4], [9.0, 0.0, 0.0]]
+    """
+
+    def __init__(self, vertices, hexes, levels: int | None = None, adaptive: bool = False):
+        mesh = HexMesh(vertices, hexes)
+        if levels is None:
+            levels = LEVELS
+        if isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or levels < 0:
+            raise InputError(f"`levels` must be an integer >= 0, got {levels!r}")
+        if not isinstance(adaptive, (bool, np.bool_)):
+            raise InputError(f"`adaptive` must be True or False, got {adaptive!r}")
+        self.mesh = mesh
+        self.levels = int(levels)
+        self.adaptive = bool(adaptive)
+        meshes, matrices = [mesh], []
+        for _ in range(self.levels):
+            matrix, child_hexes, _ = subdivision_step(meshes[-1])
+            matrices.append(matrix)
+            meshes.append(HexMesh(matrix @ meshes[-1].vertices, child_hexes, check=False))
+        self._meshes = meshes
+        self._matrices = matrices
+        if self.adaptive:
+            cells, blocks = regular_blocks(mesh)
+        else:
+            cells, blocks = np.zeros(0, dtype=np.int64), np.zeros((0, 4, 4, 4), dtype=np.int64)
+        self._regular_cells = cells
+        self._blocks = np.ascontiguousarray(blocks.reshape(-1, 64), dtype=np.int32)
+        self._fine_hexes = np.ascontiguousarray(meshes[-1].hexes, dtype=np.int32)
+        self._centres = cKDTree(mesh.vertices[mesh.hexes].mean(axis=1))
+        self._neighbours = {}
+        for array in (self._blocks, self._fine_hexes):
+            array.flags.writeable = False
+        self._seal()
+
+    # -- construction helpers ---------------------------------------------------
+    @classmethod
+    def grid(cls, shape, origin=(0.0, 0.0, 0.0), size=1.0, **options) -> "CatmullClark":
+        """A box lattice of ``shape`` control points per axis (C order over ``(i, j, k)``).
+
+        Parameters
+        ----------
+        shape : int or (3,) int
+            Control points per axis, at least 2.
+        origin : (3,) float
+            Lowest corner of the control net.
+        size : float or (3,) float
+            Edge lengths of the control net.
+        **options
+            ``levels``, ``adaptive``.
+        """
+        mesh = HexMesh.grid(shape, origin, size)
+        return cls(mesh.vertices, mesh.hexes, **options)
+
+    @classmethod
+    def around(cls, points, controls: int | None = None, padding: float = 0.05, shape=None,
+               **options) -> "CatmullClark":
+        """A box lattice enclosing ``points`` with about ``controls`` control points.
+
+        The subdivided lattice shrinks inside its control net near the
+        boundary, so the net is grown by half a cell on each side: the padded
+        box then lies inside the finest lattice and every point is bound.
+
+        Parameters
+        ----------
+        points : (n, 3) float
+        controls : int, optional
+            About how many control points in all, shared among the axes in
+            proportion to the box (default 5 per axis), at least 3 per axis.
+        padding : float
+            Margin on each side, as a fraction of the box's largest extent.
+        shape : (3,) int, optional
+            Exact control points per axis (overrides ``controls``).
+        **options
+            ``levels``, ``adaptive``.
+        """
+        points, low, extent = padded_box(points, padding, dim=3)
+        if shape is None:
+            if controls is None:
+                shape = np.full(3, 5)
+            else:
+                controls = as_positive(controls, "controls")
+                shape = np.round((controls / np.prod(extent)) ** (1.0 / 3.0) * extent).astype(int)
+            shape = np.maximum(shape, 3)
+        shape = np.asarray(as_shape(shape, "shape", 3, minimum=3))
+        spacing = extent / (shape - 2.0)
+        return cls.grid(tuple(int(s) for s in shape), low - 0.5 * spacing, spacing * (shape - 1), **options)
+
+    # -- the contract -----------------------------------------------------------
+    @property
+    def rest(self) -> np.ndarray:
+        """Rest control points ``(n, 3)``, the vertices of the hexahedral mesh."""
+        return self.mesh.vertices
+
+    @property
+    def hexes(self) -> np.ndarray:
+        """``(m, 8)`` the control cells (VTK order)."""
+        return self.mesh.hexes
+
+    @property
+    def control_edges(self) -> np.ndarray:
+        """``(e, 2)`` the edges of the control net."""
+        return self.mesh.edges
+
+    @property
+    def regular_cells(self) -> np.ndarray:
+        """Cells evaluated as their limit B-spline (``adaptive=True``; empty otherwise)."""
+        return self._regular_cells
+
+    def subdivided(self, pose=None, levels: int | None = None) -> HexMesh:
+        """The lattice at ``pose`` (default rest) after ``levels`` (default all) subdivision steps."""
+        levels = self.levels if levels is None else int(levels)
+        vertices = self.check_pose(self.rest if pose is None else pose)
+        for matrix in self._matrices[:levels]:
+            vertices = matrix @ vertices
+        if levels > self.levels:
+            return HexMesh(vertices, self.mesh.hexes).subdivide(levels)
+        return HexMesh(vertices, self._meshes[levels].hexes, check=False)
+
+    def _identity(self):
+        digest = hashlib.sha1(np.ascontiguousarray(self.mesh.hexes).tobytes()).hexdigest()[:16]
+        return {"hexes": digest, "levels": self.levels, "adaptive": self.adaptive}
+
+    def __repr__(self) -> str:
+        return (f"CatmullClark(n_controls={self.n_controls}, n_cells={self.mesh.n_cells}, levels={self.levels}, "
+                f"adaptive={self.adaptive})")
+
+    # -- binding ------------------------------------------------------------------
+    def _cell_neighbours(self, level):
+        if level not in self._neighbours:
+            self._neighbours[level] = self._meshes[level].cell_neighbours()
+        return self._neighbours[level]
+
+    def _try(self, level, points, candidates, valid, start=None):
+        """Best candidate cell per point: (cell, params, out-of-box distance).
+
+        ``candidates`` (k, c) cell ids at ``level``, ``valid`` (k, c) bool;
+        the distance is infinite for invalid or unconverged candidates.
+        """
+        mesh = self._meshes[level]
+        k, c = candidates.shape
+        rows, cols = np.nonzero(valid)
+        corners = mesh.vertices[mesh.hexes[candidates[rows, cols]]]
+        params, residual = invert_trilinear(corners, points[rows], tol=TOLERANCE)
+        distance = np.maximum(np.maximum(-params, params - 1.0), 0.0).max(axis=1)
+        distance[~(residual <= 1e3 * TOLERANCE)] = np.inf
+        table = np.full((k, c), np.inf)
+        table[rows, cols] = distance
+        best = np.argmin(table, axis=1)
+        out_params = np.full((k, 3), 0.5)
+        slot = np.full((k, c), -1, dtype=np.int64)
+        slot[rows, cols] = np.arange(rows.size)
+        chosen = slot[np.arange(k), best]
+        ok = chosen >= 0
+        out_params[ok] = params[chosen[ok]]
+        return candidates[np.arange(k), best], out_params, table[np.arange(k), best]
+
+    def _rings(self, level, points, cell, params, distance, allowed):
+        """Retry points no cell holds yet in the cells around their best one."""
+        for _ in range(RINGS):
+            retry = np.flatnonzero(distance > BOUNDARY)
+            if retry.size == 0:
+                break
+            pattern = self._cell_neighbours(level)[cell[retry]]
+            counts = np.diff(pattern.indptr)
+            width = int(counts.max())
+            candidates = np.zeros((retry.size, width), dtype=np.int64)
+            valid = np.arange(width)[None, :] < counts[:, None]
+            candidates[valid] = pattern.indices
+            if allowed is not None:
+                valid &= allowed(level, candidates)
+            c, p, d = self._try(level, points[retry], candidates, valid)
+            better = d < distance[retry]
+            take = retry[better]
+            cell[take], params[take], distance[take] = c[better], p[better], d[better]
+        return cell, params, distance
+
+    def _descend(self, points, cell, params, distance, allowed=None):
+        """Follow points from level-0 cells down to the finest level."""
+        for level in range(1, self.levels + 1):
+            # The child predicted by the parent's parameters first.
+            bits = (params >= 0.5).astype(np.int64)
+            child = 8 * cell + _CHILD_OF_BITS[bits[:, 0] + 2 * bits[:, 1] + 4 * bits[:, 2]]
+            c, p, d = self._try(level, points, child[:, None], np.ones((len(child), 1), dtype=bool))
+            cell, params, distance = c, p, d
+            # Then all eight children of the parent, then the rings around the best.
+            retry = np.flatnonzero(distance > BOUNDARY)
+            if retry.size:
+                parent = (cell[retry] // 8)[:, None]
+                siblings = 8 * parent + np.arange(8)[None, :]
+                valid = np.ones(siblings.shape, dtype=bool) if allowed is None else allowed(level, siblings)
+                c, p, d = self._try(level, points[retry], siblings, valid)
+                better = d < distance[retry]
+                take = retry[better]
+                cell[take], params[take], distance[take] = c[better], p[better], d[better]
+            cell, params, distance = self._rings(level, points, cell, params, distance, allowed)
+        return cell, params, distance
+
+    def _locate(self, points, roots=None):
+        """Level-0 cells of the points: the nearest cell centres, then trilinear inversion."""
+        m = self.mesh.n_cells
+        count = min(m, 8)
+        _, candidates = self._centres.query(points, k=count)
+        candidates = np.asarray(candidates, dtype=np.int64).reshape(len(points), count)
+        valid = np.ones(candidates.shape, dtype=bool) if roots is None else roots[candidates]
+        cell, params, distance = self._try(0, points, candidates, valid)
+        allowed = None if roots is None else (lambda level, cells: roots[cells])
+        return self._rings(0, points, cell, params, distance, allowed)
+
+    def _bind_spline(self, points, candidates):
+        """Adaptive mode: invert each regular cell's limit (a cubic Bezier volume) at its candidate points.
+
+        ``candidates`` (n,) row of ``blocks`` per point or -1.  Returns
+        (params, distance) with infinite distance where no inversion converged.
+        """
+        n = len(points)
+        params = np.full((n, 3), 0.5)
+        distance = np.full(n, np.inf)
+        rest = self.rest
+        for row in np.unique(candidates[candidates >= 0]):
+            members = np.flatnonzero(candidates == row)
+            block = rest[self._blocks[row]].reshape(4, 4, 4, 3)
+            net = np.einsum("ai,bj,ck,ijkd->abcd", BSPLINE_TO_BEZIER, BSPLINE_TO_BEZIER, BSPLINE_TO_BEZIER, block)
+            result = invert(BezierVolume(net), points[members], tol=TOLERANCE)
+            good = result.converged
+            p = result.params
+            d = np.maximum(np.maximum(-p, p - 1.0), 0.0).max(axis=1)
+            d[~good] = np.inf
+            params[members] = p
+            distance[members] = d
+        return params, distance
+
+    def _bind(self, points):
+        n = points.shape[0]
+        kind = np.zeros(n, dtype=np.int8)
+        cell = np.zeros(n, dtype=np.int32)
+        params = np.zeros((n, 3))
+        regular_row = np.full(self.mesh.n_cells, -1, dtype=np.int64)
+        regular_row[self._regular_cells] = np.arange(self._regular_cells.size)
+        irregular_roots = regular_row < 0
+        for sl in chunks(n, BIND_CHUNK, label="bind"):
+            chunk = points[sl]
+            root, root_params, root_distance = self._locate(chunk)
+            near = root_distance <= REACH
+            k = np.zeros(len(chunk), dtype=np.int8)
+            c = np.zeros(len(chunk), dtype=np.int64)
+            p = np.zeros((len(chunk), 3))
+            pending = np.flatnonzero(near)
+            seam = None
+            if self._regular_cells.size and pending.size:
+                rows = regular_row[root[pending]]
+                sp_params, sp_distance = self._bind_spline(chunk[pending], rows)
+                hit = sp_distance <= BOUNDARY
+                k[pending[hit]] = _KIND_SPLINE
+                c[pending[hit]] = rows[hit]
+                p[pending[hit]] = np.clip(sp_params[hit], 0.0, 1.0)
+                seam = (pending[~hit], rows[~hit], sp_params[~hit], sp_distance[~hit])
+                pending = pending[~hit]
+            if pending.size and irregular_roots.any():
+                if self._regular_cells.size:
+                    # Start the descent from the nearest subdivided root.
+                    start, start_params, start_distance = self._locate(chunk[pending], irregular_roots)
+                    allowed = lambda level, cells: irregular_roots[cells >> (3 * level)]  # noqa: E731
+                else:
+                    start, start_params, start_distance = root[pending], root_params[pending], root_distance[pending]
+                    allowed = None
+                fine, fine_params, fine_distance = self._descend(chunk[pending], start.copy(), start_params.copy(),
+                                                                 start_distance.copy(), allowed)
+                hit = fine_distance <= BOUNDARY
+                if seam is not None:
+                    # Seams between a regular cell's limit and subdivided neighbours.
+                    _, seam_rows, seam_params, seam_distance = seam
+                    fill = ~hit & (fine_distance <= SEAM)
+                    use_spline = ~hit & ~fill & (seam_distance <= SEAM)
+                    k[pending[use_spline]] = _KIND_SPLINE
+                    c[pending[use_spline]] = seam_rows[use_spline]
+                    p[pending[use_spline]] = seam_params[use_spline]
+                    hit = hit | fill
+                k[pending[hit]] = _KIND_FINE
+                c[pending[hit]] = fine[hit]
+                p[pending[hit]] = np.where((fine_distance[hit] <= BOUNDARY)[:, None],
+                                           np.clip(fine_params[hit], 0.0, 1.0), fine_params[hit])
+            elif pending.size and seam is not None:
+                _, seam_rows, seam_params, seam_distance = seam
+                close = seam_distance <= SEAM
+                k[pending[close]] = _KIND_SPLINE
+                c[pending[close]] = seam_rows[close]
+                p[pending[close]] = seam_params[close]
+            kind[sl], cell[sl], params[sl] = k, c, p
+        arrays = {"mode": kind, "cell": cell, "params": params, "fine_hexes": self._fine_hexes,
+                  "blocks": self._blocks}
+        for level, matrix in enumerate(self._matrices, start=1):
+            arrays.update(_matrix_arrays(f"level{level}", matrix))
+        meta = {"levels": self.levels, "adaptive": self.adaptive,
+                "level_shapes": [list(matrix.shape) for matrix in self._matrices]}
+        return self._linear_binding(points, kind > 0, arrays=arrays, meta=meta, cls=SubdivisionBinding)
+
+    # -- deforming ----------------------------------------------------------------
+    def _deform(self, binding, pose):
+        displacement = np.ascontiguousarray(pose - self.rest)
+        kind = binding.mode
+        fine = displacement
+        if self.levels and self._matrices:
+            fine = displacement
+            for matrix in self._matrices:
+                fine = matrix @ fine
+        out = binding.points.copy()
+        _add_displacements(kind, binding.cell, binding.params, self._fine_hexes, np.ascontiguousarray(fine),
+                           self._blocks, displacement, out)
+        return out
+
+
+def _corner_index(code):
+    """VTK corner of the child picked by bits (s, t, u) = code's bits 0, 1, 2."""
+    q = (code & 1, (code >> 1) & 1, (code >> 2) & 1)
+    return int(np.flatnonzero(np.all(CORNER_PARAMS == q, axis=1))[0])
+
+
+#: Child (VTK corner) of a cell holding parameters whose halves are the bits (s, t, u).
+_CHILD_OF_BITS = np.array([_corner_index(code) for code in range(8)], dtype=np.int64)
