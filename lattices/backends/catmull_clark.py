@@ -389,14 +389,15 @@ class CatmullClark(LinearDeformer):
     def _try(self, level, points, candidates, valid, start=None):
         """Best candidate cell per point: (cell, params, out-of-box distance).
 
-        ``candidates`` (k, c) cell ids at ``level``, ``valid`` (k, c) bool;
-        the distance is infinite for invalid or unconverged candidates.
+        ``candidates`` (k, c) cell ids at ``level``, ``valid`` (k, c) bool,
+        ``start`` (k, 3) optional Newton start for a single candidate; the
+        distance is infinite for invalid or unconverged candidates.
         """
         mesh = self._meshes[level]
         k, c = candidates.shape
         rows, cols = np.nonzero(valid)
-        corners = mesh.vertices[mesh.hexes[candidates[rows, cols]]]
-        params, residual = invert_trilinear(corners, points[rows], tol=TOLERANCE)
+        params, residual = invert_trilinear(mesh.vertices, mesh.hexes, candidates[rows, cols], points[rows],
+                                            None if start is None else start[rows], tol=TOLERANCE)
         distance = np.maximum(np.maximum(-params, params - 1.0), 0.0).max(axis=1)
         distance[~(residual <= 1e3 * TOLERANCE)] = np.inf
         table = np.full((k, c), np.inf)
@@ -436,7 +437,8 @@ class CatmullClark(LinearDeformer):
             # The child predicted by the parent's parameters first.
             bits = (params >= 0.5).astype(np.int64)
             child = 8 * cell + _CHILD_OF_BITS[bits[:, 0] + 2 * bits[:, 1] + 4 * bits[:, 2]]
-            c, p, d = self._try(level, points, child[:, None], np.ones((len(child), 1), dtype=bool))
+            start = 2.0 * params - bits
+            c, p, d = self._try(level, points, child[:, None], np.ones((len(child), 1), dtype=bool), start)
             cell, params, distance = c, p, d
             # Then all eight children of the parent, then the rings around the best.
             retry = np.flatnonzero(distance > BOUNDARY)
@@ -453,12 +455,20 @@ class CatmullClark(LinearDeformer):
 
     def _locate(self, points, roots=None):
         """Level-0 cells of the points: the nearest cell centres, then trilinear inversion."""
-        m = self.mesh.n_cells
-        count = min(m, 8)
+        count = min(self.mesh.n_cells, 8)
         _, candidates = self._centres.query(points, k=count)
         candidates = np.asarray(candidates, dtype=np.int64).reshape(len(points), count)
         valid = np.ones(candidates.shape, dtype=bool) if roots is None else roots[candidates]
-        cell, params, distance = self._try(0, points, candidates, valid)
+        # The nearest (valid) centre's cell holds most points; the others are tried for the rest.
+        first = np.argmax(valid, axis=1)
+        nearest = candidates[np.arange(len(points)), first][:, None]
+        cell, params, distance = self._try(0, points, nearest, valid[np.arange(len(points)), first][:, None])
+        retry = np.flatnonzero(distance > BOUNDARY)
+        if retry.size:
+            c, p, d = self._try(0, points[retry], candidates[retry], valid[retry])
+            better = d < distance[retry]
+            take = retry[better]
+            cell[take], params[take], distance[take] = c[better], p[better], d[better]
         allowed = None if roots is None else (lambda level, cells: roots[cells])
         return self._rings(0, points, cell, params, distance, allowed)
 

@@ -20,7 +20,7 @@ boundary quad mesh (Bajaj, Schaefer, Warren and Xu 2002 use the same boundary
 treatment), so the boundary of a subdivided lattice is the Catmull-Clark
 subdivision surface of its boundary.
 
-Only numpy and scipy are used here: no deformer state.
+Only numpy, scipy and compiled (numba) kernels are used here: no deformer state.
 
 References
 ----------
@@ -37,6 +37,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import numba as nb
 import numpy as np
 import scipy.sparse as sp
 
@@ -122,57 +123,137 @@ def _trilinear_jacobian(corners, params):
     return np.einsum("nj,njk->nk", weights, corners), np.einsum("nja,njk->nka", derivative, corners)
 
 
-def invert_trilinear(corners, points, iterations: int = 12, tol: float = 1e-12):
-    """Local parameters of ``points`` in trilinear cells, one cell per point (vectorised Newton).
+@nb.njit(parallel=True, cache=True, fastmath=False, boundscheck=False)
+def _invert_cells(vertices, hexes, cells, points, params, iterations, tol, residual):  # pragma: no cover - compiled
+    """Newton on each point's trilinear cell, in place on ``params``; relative residual out."""
+    for p in nb.prange(points.shape[0]):
+        c = cells[p]
+        corners = np.empty((8, 3))
+        for j in range(8):
+            for k in range(3):
+                corners[j, k] = vertices[hexes[c, j], k]
+        d0 = 0.0
+        d1 = 0.0
+        for k in range(3):
+            d0 += (corners[6, k] - corners[0, k]) ** 2
+            d1 += (corners[7, k] - corners[1, k]) ** 2
+        size = np.sqrt(max(d0, d1))
+        if size == 0.0:
+            size = 1.0
+        s = params[p, 0]
+        t = params[p, 1]
+        u = params[p, 2]
+        res = np.inf
+        x = np.empty(3)
+        jac = np.empty((3, 3))
+        for it in range(iterations + 1):
+            for k in range(3):
+                x[k] = -points[p, k]
+                jac[k, 0] = 0.0
+                jac[k, 1] = 0.0
+                jac[k, 2] = 0.0
+            for j in range(8):
+                qs = _QS[j]
+                qt = _QT[j]
+                qu = _QU[j]
+                fs = s if qs == 1 else 1.0 - s
+                ft = t if qt == 1 else 1.0 - t
+                fu = u if qu == 1 else 1.0 - u
+                gs = 1.0 if qs == 1 else -1.0
+                gt = 1.0 if qt == 1 else -1.0
+                gu = 1.0 if qu == 1 else -1.0
+                w = fs * ft * fu
+                for k in range(3):
+                    v = corners[j, k]
+                    x[k] += w * v
+                    jac[k, 0] += gs * ft * fu * v
+                    jac[k, 1] += fs * gt * fu * v
+                    jac[k, 2] += fs * ft * gu * v
+            res = np.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]) / size
+            if res <= tol or it == iterations:
+                break
+            # Solve J step = -x by the adjugate.
+            a00, a01, a02 = jac[0, 0], jac[0, 1], jac[0, 2]
+            a10, a11, a12 = jac[1, 0], jac[1, 1], jac[1, 2]
+            a20, a21, a22 = jac[2, 0], jac[2, 1], jac[2, 2]
+            c00 = a11 * a22 - a12 * a21
+            c01 = a12 * a20 - a10 * a22
+            c02 = a10 * a21 - a11 * a20
+            det = a00 * c00 + a01 * c01 + a02 * c02
+            if det == 0.0 or not np.isfinite(det):
+                break
+            c10 = a02 * a21 - a01 * a22
+            c11 = a00 * a22 - a02 * a20
+            c12 = a01 * a20 - a00 * a21
+            c20 = a01 * a12 - a02 * a11
+            c21 = a02 * a10 - a00 * a12
+            c22 = a00 * a11 - a01 * a10
+            ds = -(c00 * x[0] + c10 * x[1] + c20 * x[2]) / det
+            dt = -(c01 * x[0] + c11 * x[1] + c21 * x[2]) / det
+            du = -(c02 * x[0] + c12 * x[1] + c22 * x[2]) / det
+            longest = max(abs(ds), abs(dt), abs(du))
+            if longest > 1.0:
+                ds /= longest
+                dt /= longest
+                du /= longest
+            s = min(max(s + ds, -2.0), 3.0)
+            t = min(max(t + dt, -2.0), 3.0)
+            u = min(max(u + du, -2.0), 3.0)
+        params[p, 0] = s
+        params[p, 1] = t
+        params[p, 2] = u
+        residual[p] = res
 
-    Newton on ``X(s) - x = 0`` from the cell centre with the step length
-    limited to one cell; the parameters may leave the unit box (the map
-    extrapolates), so the caller decides inside or outside.
+
+_QS = np.ascontiguousarray(CORNER_PARAMS[:, 0])
+_QT = np.ascontiguousarray(CORNER_PARAMS[:, 1])
+_QU = np.ascontiguousarray(CORNER_PARAMS[:, 2])
+
+
+def invert_trilinear(vertices, hexes, cells, points, start=None, iterations: int = 12, tol: float = 1e-12):
+    """Local parameters of ``points`` in trilinear cells, one cell per point (Newton, compiled).
+
+    Newton on ``X(s) - x = 0`` from ``start`` (default the cell centre) with
+    the step length limited to one cell; the parameters may leave the unit
+    box (the map extrapolates), so the caller decides inside or outside.
 
     Parameters
     ----------
-    corners : (n, 8, 3) float
-        Corners of each point's cell, VTK order.
+    vertices : (n_v, 3) float
+    hexes : (m, 8) int
+        Cells, VTK order.
+    cells : (n,) int
+        Each point's cell.
     points : (n, 3) float
+    start : (n, 3) float, optional
+        Starting parameters.
     iterations : int
         Newton steps at most.
     tol : float
-        Convergence tolerance on ``|X(s) - x|`` relative to the cell's size.
+        Convergence tolerance on ``|X(s) - x|`` relative to the cell's size
+        (its longer main diagonal).
 
     Returns
     -------
     params : (n, 3) float
     residual : (n,) float
-        ``|X(params) - x|`` relative to the cell's size (its longest diagonal).
+        ``|X(params) - x|`` relative to the cell's size.
+
+    Examples
+    --------
+    >>> mesh = HexMesh.grid((2, 2, 2), size=2.0)
+    >>> params, residual = invert_trilinear(mesh.vertices, mesh.hexes, [0], [[0.5, 1.0, 1.5]])
+    >>> params.round(12).tolist(), bool(residual[0] < 1e-12)
+    ([[0.25, 0.5, 0.75]], True)
     """
-    corners = np.asarray(corners, dtype=np.float64)
-    points = np.asarray(points, dtype=np.float64)
+    points = np.ascontiguousarray(points, dtype=np.float64)
     n = points.shape[0]
-    size = np.maximum(np.linalg.norm(corners[:, 6] - corners[:, 0], axis=1),
-                      np.linalg.norm(corners[:, 7] - corners[:, 1], axis=1))
-    size = np.where(size > 0, size, 1.0)
-    params = np.full((n, 3), 0.5)
-    residual = np.full(n, np.inf)
-    active = np.arange(n)
-    for _ in range(iterations):
-        X, J = _trilinear_jacobian(corners[active], params[active])
-        delta = X - points[active]
-        residual[active] = np.linalg.norm(delta, axis=1) / size[active]
-        going = residual[active] > tol
-        active, X, J, delta = active[going], X[going], J[going], delta[going]
-        if active.size == 0:
-            break
-        det = np.linalg.det(J)
-        safe = np.abs(det) > 1e-300
-        step = np.zeros_like(delta)
-        if safe.any():
-            step[safe] = -np.linalg.solve(J[safe], delta[safe][:, :, None])[:, :, 0]
-        longest = np.abs(step).max(axis=1)
-        step *= np.minimum(1.0, 1.0 / np.maximum(longest, 1e-300))[:, None]
-        params[active] = np.clip(params[active] + step, -2.0, 3.0)
-    if active.size:
-        X, _ = _trilinear_jacobian(corners[active], params[active])
-        residual[active] = np.linalg.norm(X - points[active], axis=1) / size[active]
+    params = np.full((n, 3), 0.5) if start is None else np.array(start, dtype=np.float64, order="C", copy=True)
+    residual = np.empty(n)
+    if n:
+        _invert_cells(np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(hexes, dtype=np.int64),
+                      np.ascontiguousarray(cells, dtype=np.int64), points, params, int(iterations), float(tol),
+                      residual)
     return params, residual
 
 
