@@ -268,12 +268,16 @@ class CatmullClark(LinearDeformer):
         self.mesh = mesh
         self.levels = int(levels)
         self.adaptive = bool(adaptive)
-        meshes, matrices = [mesh], []
-        for _ in range(self.levels):
-            matrix, child_hexes, _ = subdivision_step(meshes[-1])
+        # Rest vertices and cells of every level; the adjacency (a HexMesh) only
+        # where another step needs it.
+        current, matrices, levels_vh = mesh, [], [(mesh.vertices, mesh.hexes)]
+        for level in range(self.levels):
+            matrix, child_hexes, _ = subdivision_step(current)
             matrices.append(matrix)
-            meshes.append(HexMesh(matrix @ meshes[-1].vertices, child_hexes, check=False))
-        self._meshes = meshes
+            levels_vh.append((matrix @ current.vertices, child_hexes))
+            if level + 1 < self.levels:
+                current = HexMesh(*levels_vh[-1], check=False)
+        self._level_cells = levels_vh
         self._matrices = matrices
         if self.adaptive:
             cells, blocks = regular_blocks(mesh)
@@ -281,7 +285,7 @@ class CatmullClark(LinearDeformer):
             cells, blocks = np.zeros(0, dtype=np.int64), np.zeros((0, 4, 4, 4), dtype=np.int64)
         self._regular_cells = cells
         self._blocks = np.ascontiguousarray(blocks.reshape(-1, 64), dtype=np.int32)
-        self._fine_hexes = np.ascontiguousarray(meshes[-1].hexes, dtype=np.int32)
+        self._fine_hexes = np.ascontiguousarray(levels_vh[-1][1], dtype=np.int32)
         self._centres = cKDTree(mesh.vertices[mesh.hexes].mean(axis=1))
         self._neighbours = {}
         for array in (self._blocks, self._fine_hexes):
@@ -370,7 +374,7 @@ class CatmullClark(LinearDeformer):
             vertices = matrix @ vertices
         if levels > self.levels:
             return HexMesh(vertices, self.mesh.hexes).subdivide(levels)
-        return HexMesh(vertices, self._meshes[levels].hexes, check=False)
+        return HexMesh(vertices, self._level_cells[levels][1], check=False)
 
     def _identity(self):
         digest = hashlib.sha1(np.ascontiguousarray(self.mesh.hexes).tobytes()).hexdigest()[:16]
@@ -381,9 +385,17 @@ class CatmullClark(LinearDeformer):
                 f"adaptive={self.adaptive})")
 
     # -- binding ------------------------------------------------------------------
-    def _cell_neighbours(self, level):
+    def _cells_at_vertices(self, level):
+        """``(n_v, k)`` the cells around each vertex of ``level``, padded with -1 (cached)."""
         if level not in self._neighbours:
-            self._neighbours[level] = self._meshes[level].cell_neighbours()
+            vertices, hexes = self._level_cells[level]
+            flat = hexes.ravel()
+            order = np.argsort(flat, kind="stable")
+            counts = np.bincount(flat, minlength=len(vertices))
+            rank = np.arange(flat.size) - np.repeat(np.cumsum(counts) - counts, counts)
+            table = np.full((len(vertices), max(int(counts.max()), 1)), -1, dtype=np.int64)
+            table[flat[order], rank] = order // 8
+            self._neighbours[level] = table
         return self._neighbours[level]
 
     def _try(self, level, points, candidates, valid, start=None):
@@ -393,10 +405,10 @@ class CatmullClark(LinearDeformer):
         ``start`` (k, 3) optional Newton start for a single candidate; the
         distance is infinite for invalid or unconverged candidates.
         """
-        mesh = self._meshes[level]
+        vertices, hexes = self._level_cells[level]
         k, c = candidates.shape
         rows, cols = np.nonzero(valid)
-        params, residual = invert_trilinear(mesh.vertices, mesh.hexes, candidates[rows, cols], points[rows],
+        params, residual = invert_trilinear(vertices, hexes, candidates[rows, cols], points[rows],
                                             None if start is None else start[rows], tol=TOLERANCE)
         distance = np.maximum(np.maximum(-params, params - 1.0), 0.0).max(axis=1)
         distance[~(residual <= 1e3 * TOLERANCE)] = np.inf
@@ -417,12 +429,10 @@ class CatmullClark(LinearDeformer):
             retry = np.flatnonzero(distance > BOUNDARY)
             if retry.size == 0:
                 break
-            pattern = self._cell_neighbours(level)[cell[retry]]
-            counts = np.diff(pattern.indptr)
-            width = int(counts.max())
-            candidates = np.zeros((retry.size, width), dtype=np.int64)
-            valid = np.arange(width)[None, :] < counts[:, None]
-            candidates[valid] = pattern.indices
+            around = self._cells_at_vertices(level)
+            candidates = around[self._level_cells[level][1][cell[retry]]].reshape(retry.size, -1)
+            valid = candidates >= 0
+            candidates = np.where(valid, candidates, 0)
             if allowed is not None:
                 valid &= allowed(level, candidates)
             c, p, d = self._try(level, points[retry], candidates, valid)

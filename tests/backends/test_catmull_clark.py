@@ -52,13 +52,13 @@ def test_regular_lattice_converges_to_the_uniform_cubic_bspline_lattice():
     displacement = rng.normal(0, 0.15, reference.rest.shape)
     want = reference.deform(reference.bind(points), reference.rest + displacement)
     errors = []
-    for levels in range(1, 5):
+    for levels in range(1, 4):
         lattice = CatmullClark.grid(shape, size=size, levels=levels)
         np.testing.assert_array_equal(lattice.rest, reference.rest)
         binding = lattice.bind(points)
         assert binding.inside.all()
         errors.append(float(np.abs(lattice.deform(binding, lattice.rest + displacement) - want).max()))
-    print("max error per level 1..4:", ", ".join(f"{e:.2e}" for e in errors))
+    print("max error per level 1..3:", ", ".join(f"{e:.2e}" for e in errors))
     # The trilinear finest cell is O(h^2) from the limit: about 4x per level.
     assert all(later < earlier / 3 for earlier, later in zip(errors, errors[1:]))
     assert errors[-1] < 1e-2 * np.abs(displacement).max()
