@@ -370,10 +370,7 @@ class HexMesh:
     def _build_faces(self):
         m = len(self.hexes)
         quads = self.hexes[:, HEX_FACES].reshape(-1, 4)  # (6m, 4), outward
-        keys = np.sort(quads, axis=1)
-        unique, first, inverse, counts = np.unique(keys, axis=0, return_index=True, return_inverse=True,
-                                                   return_counts=True)
-        inverse = inverse.ravel()
+        unique, first, inverse, counts = _unique_rows(np.sort(quads, axis=1))
         if np.any(counts > 2):
             face = int(np.flatnonzero(counts > 2)[0])
             cells = np.flatnonzero(inverse == face) // 6
@@ -408,8 +405,7 @@ class HexMesh:
     def _build_edges(self):
         m = len(self.hexes)
         pairs = np.sort(self.hexes[:, HEX_EDGES].reshape(-1, 2), axis=1)
-        unique, inverse = np.unique(pairs, axis=0, return_inverse=True)
-        inverse = inverse.ravel()
+        unique, _, inverse, _ = _unique_rows(pairs)
         self.edges = unique
         self.cell_edges = inverse.reshape(m, 12)
         self.edge_valence = np.bincount(inverse, minlength=len(unique))
@@ -630,6 +626,20 @@ class HexMesh:
             matrix, hexes, _ = subdivision_step(mesh)
             mesh = HexMesh(matrix @ mesh.vertices, hexes, check=False)
         return mesh
+
+
+def _unique_rows(keys):
+    """``np.unique(keys, axis=0)`` with first indices, inverse and counts, by one lexicographic sort."""
+    order = np.lexsort(keys.T[::-1])
+    ordered = keys[order]
+    new = np.ones(len(keys), dtype=bool)
+    new[1:] = np.any(ordered[1:] != ordered[:-1], axis=1)
+    group = np.cumsum(new) - 1
+    inverse = np.empty(len(keys), dtype=np.int64)
+    inverse[order] = group
+    starts = np.flatnonzero(new)
+    counts = np.diff(np.append(starts, len(keys)))
+    return ordered[starts], order[starts], inverse, counts
 
 
 def _grid_hexes(shape):
