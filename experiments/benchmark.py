@@ -39,7 +39,7 @@ from lattices._kernels import BLOCK  # noqa: E402
 from lattices.backends.parallelepiped import BIND_CHUNK  # noqa: E402
 from lattices.timing import median_time as _median  # noqa: E402
 
-SECTIONS = ("bench_deformers", "bench_inversion")
+SECTIONS = ("bench_deformers", "bench_inversion", "bench_catmull_clark")
 
 
 def median_time(call, runs: int) -> float:
