@@ -49,10 +49,11 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
+from .._kernels import counting_order
 from ..core import LinearBinding, LinearDeformer, chunks
 from ..errors import InputError, as_array, as_positive, as_shape
-from ..geometry.hexmesh import (BSPLINE_TO_BEZIER, CORNER_PARAMS, HexMesh, invert_trilinear, regular_blocks,
-                                subdivision_step, trilinear_weights)
+from ..geometry.hexmesh import (BSPLINE_TO_BEZIER, CORNER_PARAMS, HexMesh, invert_blocks, invert_trilinear,
+                                regular_blocks, subdivision_step, trilinear_weights)
 from ..inversion import BezierVolume, invert
 from . import padded_box, register
 
@@ -389,10 +390,10 @@ class CatmullClark(LinearDeformer):
         """``(n_v, k)`` the cells around each vertex of ``level``, padded with -1 (cached)."""
         if level not in self._neighbours:
             vertices, hexes = self._level_cells[level]
-            flat = hexes.ravel()
-            order = np.argsort(flat, kind="stable")
-            counts = np.bincount(flat, minlength=len(vertices))
-            rank = np.arange(flat.size) - np.repeat(np.cumsum(counts) - counts, counts)
+            flat = np.ascontiguousarray(hexes, dtype=np.int64).ravel()
+            order, offsets = counting_order(flat, len(vertices))
+            counts = np.diff(offsets)
+            rank = np.arange(flat.size) - np.repeat(offsets[:-1], counts)
             table = np.full((len(vertices), max(int(counts.max()), 1)), -1, dtype=np.int64)
             table[flat[order], rank] = order // 8
             self._neighbours[level] = table
@@ -482,27 +483,31 @@ class CatmullClark(LinearDeformer):
         allowed = None if roots is None else (lambda level, cells: roots[cells])
         return self._rings(0, points, cell, params, distance, allowed)
 
-    def _bind_spline(self, points, candidates):
-        """Adaptive mode: invert each regular cell's limit (a cubic Bezier volume) at its candidate points.
+    def _bind_spline(self, points, rows, start):
+        """Adaptive mode: parameters in each point's regular cell, whose rest map is its limit B-spline.
 
-        ``candidates`` (n,) row of ``blocks`` per point or -1.  Returns
-        (params, distance) with infinite distance where no inversion converged.
+        ``rows`` (n,) row of ``blocks`` per point or -1.  Compiled Newton from
+        ``start`` (the trilinear parameters); points it leaves unconverged
+        are retried with `lattices.invert` on the cell's cubic Bezier form.
+        Returns (params, distance), the distance infinite where no inversion
+        converged.
         """
         n = len(points)
         params = np.full((n, 3), 0.5)
-        distance = np.full(n, np.inf)
-        rest = self.rest
-        for row in np.unique(candidates[candidates >= 0]):
-            members = np.flatnonzero(candidates == row)
-            block = rest[self._blocks[row]].reshape(4, 4, 4, 3)
+        residual = np.full(n, np.inf)
+        have = np.flatnonzero(rows >= 0)
+        params[have], residual[have] = invert_blocks(self.rest, self._blocks, rows[have], points[have],
+                                                     start[have], tol=TOLERANCE)
+        retry = have[~(residual[have] <= 1e3 * TOLERANCE)]
+        for row in np.unique(rows[retry]):
+            members = retry[rows[retry] == row]
+            block = self.rest[self._blocks[row]].reshape(4, 4, 4, 3)
             net = np.einsum("ai,bj,ck,ijkd->abcd", BSPLINE_TO_BEZIER, BSPLINE_TO_BEZIER, BSPLINE_TO_BEZIER, block)
             result = invert(BezierVolume(net), points[members], tol=TOLERANCE)
-            good = result.converged
-            p = result.params
-            d = np.maximum(np.maximum(-p, p - 1.0), 0.0).max(axis=1)
-            d[~good] = np.inf
-            params[members] = p
-            distance[members] = d
+            params[members] = result.params
+            residual[members] = np.where(result.converged, 0.0, np.inf)
+        distance = np.maximum(np.maximum(-params, params - 1.0), 0.0).max(axis=1)
+        distance[~(residual <= 1e3 * TOLERANCE)] = np.inf
         return params, distance
 
     def _bind(self, points):
@@ -524,7 +529,7 @@ class CatmullClark(LinearDeformer):
             seam = None
             if self._regular_cells.size and pending.size:
                 rows = regular_row[root[pending]]
-                sp_params, sp_distance = self._bind_spline(chunk[pending], rows)
+                sp_params, sp_distance = self._bind_spline(chunk[pending], rows, root_params[pending])
                 hit = sp_distance <= BOUNDARY
                 k[pending[hit]] = _KIND_SPLINE
                 c[pending[hit]] = rows[hit]
@@ -534,7 +539,11 @@ class CatmullClark(LinearDeformer):
             if pending.size and irregular_roots.any():
                 if self._regular_cells.size:
                     # Start the descent from the nearest subdivided root.
-                    start, start_params, start_distance = self._locate(chunk[pending], irregular_roots)
+                    start, start_params, start_distance = root[pending], root_params[pending], root_distance[pending]
+                    moved = np.flatnonzero(~irregular_roots[start])
+                    if moved.size:
+                        found = self._locate(chunk[pending[moved]], irregular_roots)
+                        start[moved], start_params[moved], start_distance[moved] = found
                     allowed = lambda level, cells: irregular_roots[cells >> (3 * level)]  # noqa: E731
                 else:
                     start, start_params, start_distance = root[pending], root_params[pending], root_distance[pending]

@@ -44,7 +44,7 @@ import scipy.sparse as sp
 from ..errors import DegenerateError, InputError, as_array, as_positive, as_shape
 
 __all__ = ["HexMesh", "subdivision_step", "catmull_clark_subdivide", "trilinear_weights", "invert_trilinear",
-           "regular_blocks", "BSPLINE_TO_BEZIER",
+           "regular_blocks", "invert_blocks", "BSPLINE_TO_BEZIER",
            "CORNER_PARAMS", "HEX_FACES", "HEX_EDGES", "VTK_HEXAHEDRON"]
 
 #: VTK's cell type id of a hexahedron.
@@ -254,6 +254,110 @@ def invert_trilinear(vertices, hexes, cells, points, start=None, iterations: int
         _invert_cells(np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(hexes, dtype=np.int64),
                       np.ascontiguousarray(cells, dtype=np.int64), points, params, int(iterations), float(tol),
                       residual)
+    return params, residual
+
+
+@nb.njit(cache=True, fastmath=False, boundscheck=False)
+def _cubic_values(x, values, slopes):  # pragma: no cover - compiled
+    y = 1.0 - x
+    values[0] = y * y * y / 6.0
+    values[1] = (3.0 * x * x * x - 6.0 * x * x + 4.0) / 6.0
+    values[2] = (-3.0 * x * x * x + 3.0 * x * x + 3.0 * x + 1.0) / 6.0
+    values[3] = x * x * x / 6.0
+    slopes[0] = -y * y / 2.0
+    slopes[1] = (9.0 * x * x - 12.0 * x) / 6.0
+    slopes[2] = (-9.0 * x * x + 6.0 * x + 3.0) / 6.0
+    slopes[3] = x * x / 2.0
+
+
+@nb.njit(parallel=True, cache=True, fastmath=False, boundscheck=False)
+def _invert_blocks(vertices, blocks, rows, points, params, iterations, tol, residual):  # pragma: no cover - compiled
+    """Newton on each point's uniform tricubic B-spline block, in place on ``params``."""
+    for p in nb.prange(points.shape[0]):
+        block = blocks[rows[p]]
+        size = 0.0
+        for k in range(3):
+            size += (vertices[block[42], k] - vertices[block[21], k]) ** 2  # corners (1,1,1) and (2,2,2)
+        size = np.sqrt(size)
+        if size == 0.0:
+            size = 1.0
+        prm = np.empty(3)
+        for a in range(3):
+            prm[a] = params[p, a]
+        vs = np.empty((3, 4))
+        ds = np.empty((3, 4))
+        x = np.empty(3)
+        jac = np.empty((3, 3))
+        res = np.inf
+        for it in range(iterations + 1):
+            for a in range(3):
+                _cubic_values(prm[a], vs[a], ds[a])
+            for k in range(3):
+                x[k] = -points[p, k]
+                jac[k, 0] = 0.0
+                jac[k, 1] = 0.0
+                jac[k, 2] = 0.0
+            for i in range(4):
+                for j in range(4):
+                    for l in range(4):
+                        v = block[16 * i + 4 * j + l]
+                        w = vs[0, i] * vs[1, j] * vs[2, l]
+                        w0 = ds[0, i] * vs[1, j] * vs[2, l]
+                        w1 = vs[0, i] * ds[1, j] * vs[2, l]
+                        w2 = vs[0, i] * vs[1, j] * ds[2, l]
+                        for k in range(3):
+                            c = vertices[v, k]
+                            x[k] += w * c
+                            jac[k, 0] += w0 * c
+                            jac[k, 1] += w1 * c
+                            jac[k, 2] += w2 * c
+            res = np.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]) / size
+            if res <= tol or it == iterations:
+                break
+            step = np.linalg.solve(jac, -x) if abs(np.linalg.det(jac)) > 0.0 else np.zeros(3)
+            longest = max(abs(step[0]), abs(step[1]), abs(step[2]))
+            for a in range(3):
+                if longest > 1.0:
+                    step[a] /= longest
+                prm[a] = min(max(prm[a] + step[a], -2.0), 3.0)
+        for a in range(3):
+            params[p, a] = prm[a]
+        residual[p] = res
+
+
+def invert_blocks(vertices, blocks, rows, points, start=None, iterations: int = 20, tol: float = 1e-12):
+    """Parameters of ``points`` in uniform tricubic B-spline blocks, one block per point (Newton, compiled).
+
+    The block's map is ``X(s) = sum_ijk b_i(s) b_j(t) b_k(u) P_ijk`` over its
+    4 x 4 x 4 control points (the limit of Catmull-Clark subdivision on a
+    regular cell, `regular_blocks`), with the uniform cubic B-spline weights
+    ``b`` on the middle span.
+
+    Parameters
+    ----------
+    vertices : (n_v, 3) float
+    blocks : (r, 64) int
+        Control points of each block, C order over ``(i, j, k)``.
+    rows : (n,) int
+        Each point's block.
+    points : (n, 3) float
+    start : (n, 3) float, optional
+        Starting parameters (default the centre).
+
+    Returns
+    -------
+    params : (n, 3) float
+    residual : (n,) float
+        ``|X(params) - x|`` relative to the size of the block's middle cell.
+    """
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    n = points.shape[0]
+    params = np.full((n, 3), 0.5) if start is None else np.array(start, dtype=np.float64, order="C", copy=True)
+    residual = np.empty(n)
+    if n:
+        _invert_blocks(np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(blocks, dtype=np.int64),
+                       np.ascontiguousarray(rows, dtype=np.int64), points, params, int(iterations), float(tol),
+                       residual)
     return params, residual
 
 
