@@ -22,13 +22,15 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(HERE))
 
 #: The experiment scripts run, in order, with the arguments each takes.
-SCRIPTS = ("analytic_gallery", "extended_gallery", "benchmark")
+SCRIPTS = ("analytic_gallery", "extended_gallery", "catmull_clark_gallery", "benchmark")
 CAPTIONS = {
     "bunny_bernstein_bend.png": "Sederberg-Parry Bernstein lattice (5x4x4) whose net is bent: the bunny bends with it.",
     "bunny_bspline_local.png": "Cubic B-spline lattice (7x7x6) with a local edit around the head: only nearby vertices move.",
     "barr_deformations.png": "Barr's taper, twist, bounded bend and their compound on a bar.",
     "extended_edited_bunny.png": "Extended FFD: a lattice bent before binding, then posed.",
     "extended_cylinder_twist.png": "Extended FFD: a cylindrical lattice of Bezier wedges, twisted and bulged.",
+    "catmull_clark_cow.png": "Catmull-Clark subdivision lattice (MacCracken & Joy) of branching topology fitted to "
+                             "the cow: the head's cells raised, the hind legs' swung back; the legs are separate branches.",
 }
 
 

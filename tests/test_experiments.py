@@ -45,3 +45,26 @@ def test_extended_gallery_poses(experiment):
     radius = np.linalg.norm(deformed[:, :2], axis=1) / np.linalg.norm(tube.vertices[:, :2], axis=1).clip(1e-9)
     middle = np.abs(tube.vertices[:, 2] - gallery.HEIGHT / 2) < 0.2
     assert radius[middle & (np.linalg.norm(tube.vertices[:, :2], axis=1) > 0.5)].min() > 1.2  # the bulge
+
+
+def test_catmull_clark_gallery_writes_its_picture(tmp_path, experiment):
+    written = experiment("catmull_clark_gallery").main(["--quick", "--out", str(tmp_path)])
+    assert [p.name for p in written] == ["catmull_clark_cow.png"]
+    image = pv.read(str(written[0]))
+    pixels = np.asarray(image.point_data.active_scalars, dtype=np.float64)
+    assert pixels.var() > MIN_VARIANCE
+    rgb = pixels[:, :3].reshape(-1, image.dimensions[0], 3)
+    left, right = np.array_split(rgb, 2, axis=1)
+    assert np.abs(left - right).mean() > 1.0
+
+
+def test_catmull_clark_gallery_lattice_branches_and_holds_the_cow(experiment):
+    gallery = experiment("catmull_clark_gallery")
+    cow = lattices.data.load("cow")
+    lattice, pose, deformed = gallery.posed_cow(cow, levels=1)
+    assert lattice.bind(cow.vertices).inside.all()
+    assert lattice.mesh.extraordinary_edge.any()          # not a box
+    np.testing.assert_array_equal(lattice(cow.vertices, lattice.rest), cow.vertices)
+    moved = np.linalg.norm(deformed - cow.vertices, axis=1)
+    middle = np.abs(cow.vertices[:, 2]) < 0.1              # the middle of the body stays
+    assert moved.max() > 0.1 and np.median(moved[middle]) < 0.02

@@ -4,7 +4,7 @@
 def test_run_all_quick_writes_every_report(tmp_path, experiment):
     assert experiment("run_all").main(["--quick", "--research", str(tmp_path)]) == 0
     pictures = sorted(p.name for p in (tmp_path / "gallery").glob("*.png"))
-    assert len(pictures) == 5
+    assert len(pictures) == 6
     index = (tmp_path / "README.md").read_text()
     assert all(f"gallery/{name}" in index for name in pictures)
     report = (tmp_path / "performance.md").read_text()
