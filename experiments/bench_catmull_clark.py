@@ -47,8 +47,9 @@ def _reference_error(levels, points, displacement, adaptive=False, runs=1):
     want = reference.deform(reference.bind(points), reference.rest + displacement)
     lattice = lt.CatmullClark.grid(shape, size=size, levels=levels, adaptive=adaptive)
     ms, binding = median_time(lambda: lattice.bind(points), runs)
-    error = float(np.abs(lattice.deform(binding, lattice.rest + displacement) - want).max())
-    return error, ms, lattice
+    deform_ms, moved = median_time(lambda: lattice.deform(binding, lattice.rest + displacement), 5)
+    error = float(np.abs(moved - want).max())
+    return error, ms, deform_ms
 
 
 def run(quick: bool = False) -> list[dict]:
@@ -90,9 +91,9 @@ def run(quick: bool = False) -> list[dict]:
     displacement = rng.normal(0, 0.15, (343, 3))
     scale = float(np.abs(displacement).max())
     for levels in range(0, 4 if quick else 5):
-        error, ms, _ = _reference_error(levels, sample, displacement, runs=1)
-        rows.append({"section": SECTION, "case": f"levels={levels}, 7x7x7 regular, {len(sample):,} points",
-                     "median_ms": round(ms, 1), "runs": 1, "target_ms": None,
+        error, ms, deform_ms = _reference_error(levels, sample, displacement, runs=1)
+        rows.append({"section": SECTION, "case": f"levels={levels}, 7x7x7 regular, {len(sample):,} points (bind)",
+                     "median_ms": round(ms, 1), "runs": 1, "target_ms": None, "deform_ms": round(deform_ms, 2),
                      "max_error": error, "relative_error": error / scale})
 
     # Adaptive against uniform subdivision on a lattice with regular inner cells.

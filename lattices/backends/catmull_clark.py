@@ -15,6 +15,14 @@ bound by its *path through the subdivision*:
    around it for points near a child's face);
 3. invert the finest cell's trilinear map.
 
+The inversions of steps 1-3 are many small problems, one cell per point, so
+they run as one compiled, vectorised Newton over all the points of a level
+(`lattices.geometry.hexmesh.invert_trilinear`) rather than through
+`lattices.invert`, which inverts one volume per call; a point sitting on a
+face or a vertex of the finest cells is held by the candidate with the
+smallest distance outside its parameter box (zero up to round-off), so every
+point inside the finest lattice is bound.
+
 Its row of the weight matrix is the trilinear weights of the finest cell
 pulled back through the subdivision matrices ``S_L ... S_1`` to the level-0
 control points, and deforming is ``P + W (pose - rest)``; deform evaluates
@@ -25,7 +33,8 @@ With ``adaptive=True`` (feature-adaptive, as OpenSubdiv does for surfaces)
 cells whose neighbourhood is a regular 4 x 4 x 4 block of control points are
 evaluated exactly as their limit, the uniform tricubic B-spline of the block
 (no subdivision; the rest map of the cell is inverted as a cubic Bezier
-volume with `lattices.invert`); only the other cells are subdivided.
+volume, by compiled Newton with `lattices.invert` for the points it leaves
+unconverged); only the other cells are subdivided.
 
 Points outside the finest lattice (the subdivided lattice shrinks inside its
 control net near the boundary) are outside: unchanged, zero rows.
@@ -51,7 +60,7 @@ from scipy.spatial import cKDTree
 
 from .._kernels import counting_order
 from ..core import LinearBinding, LinearDeformer, chunks
-from ..errors import InputError, as_array, as_positive, as_shape
+from ..errors import InputError, as_positive, as_shape
 from ..geometry.hexmesh import (BSPLINE_TO_BEZIER, CORNER_PARAMS, HexMesh, invert_blocks, invert_trilinear,
                                 regular_blocks, subdivision_step, trilinear_weights)
 from ..inversion import BezierVolume, invert
@@ -59,11 +68,14 @@ from . import padded_box, register
 
 __all__ = ["CatmullClark", "SubdivisionBinding", "LEVELS"]
 
-#: Default subdivision levels: the measured trade-off of
-#: ``experiments/bench_catmull_clark.py`` (the error against the limit falls by
-#: about 4x per level, bind time grows by ~1.3x per level and the level-L mesh
-#: by 8x); 3 levels put the finest-cell error near 1 % of a control-cell
-#: displacement at a bind time within target.
+#: Default subdivision levels, from the trade-off measured by
+#: ``experiments/bench_catmull_clark.py`` on a regular 7^3 lattice under a random
+#: pose: the largest deviation from the limit (the tricubic B-spline), relative
+#: to the largest control displacement, is 55 %, 8.6 %, 1.7 %, 0.39 % and 0.10 %
+#: at levels 0 to 4 (about 4x less per level), while the finest mesh grows 8x
+#: per level: re-pose time stays flat up to level 3 (the per-point gather
+#: dominates) and grows 9x at level 4 (the subdivision chain dominates), and
+#: bind time grows about 1.6x per level.  Level 3 is the knee.
 LEVELS = 3
 #: Parameters this far outside a cell's unit box still count as inside it.
 BOUNDARY = 1e-9
@@ -222,11 +234,12 @@ class CatmullClark(LinearDeformer):
         Hexahedra in VTK order (see `lattices.geometry.hexmesh.HexMesh`).
     levels : int, optional
         Subdivision levels a point follows before the trilinear inversion of
-        its finest cell.  Default `LEVELS` (3): measured in
-        ``experiments/bench_catmull_clark.py`` -- on a regular lattice the
-        deviation from the limit (the tricubic B-spline) falls about 4x per
-        level, to roughly 1 % of the control displacement at 3 levels, while
-        the finest mesh grows 8x per level; see ``research/performance.md``.
+        its finest cell.  Default `LEVELS` (3), measured in
+        ``experiments/bench_catmull_clark.py`` (``research/performance.md``):
+        on a regular lattice the deviation from the limit (the tricubic
+        B-spline) falls about 4x per level, to 0.4 % of the largest control
+        displacement at 3 levels, while the finest mesh grows 8x per level
+        and re-pose time jumps 9x from level 3 to 4.
     adaptive : bool
         Evaluate cells whose neighbourhood is a regular 4 x 4 x 4 block as the
         exact limit tricubic B-spline (no subdivision); subdivide only cells

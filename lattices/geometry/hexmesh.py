@@ -794,6 +794,11 @@ def subdivision_step(mesh: HexMesh):
       boundary points only and the lattice boundary is exactly the
       Catmull-Clark subdivision surface of its boundary quads.
 
+    The interior vertex weights ``(1, 3, 3, 1)/8`` are MacCracken & Joy's
+    regular weights; they reproduce the tricubic B-spline mask on regular
+    grids (tested) and are applied unchanged at extraordinary vertices (a
+    design choice: no valence-dependent variant is verified).
+
     On a regular grid the interior rules are the tensor products of the
     cubic B-spline masks ``(1, 6, 1)/8`` (vertex) and ``(1, 1)/2`` (edge), so
     regular regions converge to tricubic B-splines.  Every row of ``S`` sums
