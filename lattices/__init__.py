@@ -16,7 +16,7 @@ from .backends import backends, create
 from .backends.catmull_clark import CatmullClark
 from .backends.extended import Extended
 from .backends.parallelepiped import Parallelepiped
-from .core import Binding, Deformer, LinearBinding, LinearDeformer
+from .core import Binding, Deformer, LinearBinding, LinearDeformer, as_point_source
 from .deformers.axial import AxialDeformer, DeCasteljauFFD
 from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
 from .errors import DegenerateError, InputError, LatticesError, UnknownNameError
@@ -55,6 +55,7 @@ __all__ = [
     "Taper",
     "Twist",
     "UnknownNameError",
+    "as_point_source",
     "backends",
     "catmull_clark_subdivide",
     "create",
