@@ -73,9 +73,10 @@ __all__ = ["CatmullClark", "SubdivisionBinding", "LEVELS"]
 #: pose: the largest deviation from the limit (the tricubic B-spline), relative
 #: to the largest control displacement, is 55 %, 8.6 %, 1.7 %, 0.39 % and 0.10 %
 #: at levels 0 to 4 (about 4x less per level), while the finest mesh grows 8x
-#: per level: re-pose time stays flat up to level 3 (the per-point gather
-#: dominates) and grows 9x at level 4 (the subdivision chain dominates), and
-#: bind time grows about 1.6x per level.  Level 3 is the knee.
+#: per level.  Re-pose time grows slowly to level 2 (the per-point gather
+#: dominates), 2-4x from level 2 to 3 and another 4-9x to level 4 (the
+#: subdivision chain dominates); bind time grows 1.2-2x per level.  Level 3 is
+#: the first under 0.5 % and the last before re-pose is ruled by the chain.
 LEVELS = 3
 #: Parameters this far outside a cell's unit box still count as inside it.
 BOUNDARY = 1e-9
@@ -239,7 +240,7 @@ class CatmullClark(LinearDeformer):
         on a regular lattice the deviation from the limit (the tricubic
         B-spline) falls about 4x per level, to 0.4 % of the largest control
         displacement at 3 levels, while the finest mesh grows 8x per level
-        and re-pose time jumps 9x from level 3 to 4.
+        and re-pose time grows 4-9x from level 3 to 4.
     adaptive : bool
         Evaluate cells whose neighbourhood is a regular 4 x 4 x 4 block as the
         exact limit tricubic B-spline (no subdivision); subdivide only cells

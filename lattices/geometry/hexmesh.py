@@ -246,14 +246,18 @@ def invert_trilinear(vertices, hexes, cells, points, start=None, iterations: int
     >>> params.round(12).tolist(), bool(residual[0] < 1e-12)
     ([[0.25, 0.5, 0.75]], True)
     """
+    return _per_point_newton(_invert_cells, vertices, hexes, cells, points, start, iterations, tol)
+
+
+def _per_point_newton(kernel, vertices, table, rows, points, start, iterations, tol):
+    """Run a compiled per-point Newton ``kernel`` over cells or blocks ``table[rows]``."""
     points = np.ascontiguousarray(points, dtype=np.float64)
     n = points.shape[0]
     params = np.full((n, 3), 0.5) if start is None else np.array(start, dtype=np.float64, order="C", copy=True)
     residual = np.empty(n)
     if n:
-        _invert_cells(np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(hexes, dtype=np.int64),
-                      np.ascontiguousarray(cells, dtype=np.int64), points, params, int(iterations), float(tol),
-                      residual)
+        kernel(np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(table, dtype=np.int64),
+               np.ascontiguousarray(rows, dtype=np.int64), points, params, int(iterations), float(tol), residual)
     return params, residual
 
 
@@ -350,15 +354,7 @@ def invert_blocks(vertices, blocks, rows, points, start=None, iterations: int = 
     residual : (n,) float
         ``|X(params) - x|`` relative to the size of the block's middle cell.
     """
-    points = np.ascontiguousarray(points, dtype=np.float64)
-    n = points.shape[0]
-    params = np.full((n, 3), 0.5) if start is None else np.array(start, dtype=np.float64, order="C", copy=True)
-    residual = np.empty(n)
-    if n:
-        _invert_blocks(np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(blocks, dtype=np.int64),
-                       np.ascontiguousarray(rows, dtype=np.int64), points, params, int(iterations), float(tol),
-                       residual)
-    return params, residual
+    return _per_point_newton(_invert_blocks, vertices, blocks, rows, points, start, iterations, tol)
 
 
 class HexMesh:
