@@ -497,6 +497,23 @@ class CatmullClark(LinearDeformer):
         allowed = None if roots is None else (lambda level, cells: roots[cells])
         return self._rings(0, points, cell, params, distance, allowed)
 
+    def _invert_finest(self, points, cells):
+        """`lattices.invert` on finest cells (degree-1 Bezier volumes) for points the compiled Newton left.
+
+        Returns (params, distance outside the unit box; infinite where it did not converge).
+        """
+        vertices, hexes = self._level_cells[self.levels]
+        params = np.full((len(points), 3), 0.5)
+        distance = np.full(len(points), np.inf)
+        for c in np.unique(cells):
+            members = np.flatnonzero(cells == c)
+            net = np.empty((2, 2, 2, 3))
+            net[CORNER_PARAMS[:, 0], CORNER_PARAMS[:, 1], CORNER_PARAMS[:, 2]] = vertices[hexes[c]]
+            result = invert(BezierVolume(net), points[members], tol=TOLERANCE, method="subdivision")
+            params[members] = result.params
+            distance[members] = np.where(result.inside, 0.0, np.inf)
+        return params, distance
+
     def _bind_spline(self, points, rows, start):
         """Adaptive mode: parameters in each point's regular cell, whose rest map is its limit B-spline.
 
@@ -564,6 +581,9 @@ class CatmullClark(LinearDeformer):
                     allowed = None
                 fine, fine_params, fine_distance = self._descend(chunk[pending], start.copy(), start_params.copy(),
                                                                  start_distance.copy(), allowed)
+                stuck = np.flatnonzero(~np.isfinite(fine_distance))
+                if stuck.size:
+                    fine_params[stuck], fine_distance[stuck] = self._invert_finest(chunk[pending[stuck]], fine[stuck])
                 hit = fine_distance <= BOUNDARY
                 if seam is not None:
                     # Seams between a regular cell's limit and subdivided neighbours.

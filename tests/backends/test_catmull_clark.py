@@ -145,6 +145,19 @@ def test_the_deformation_is_continuous_across_cells(name):
     assert lattice.bind(np.vstack([centre - STEP * size * normal, centre + STEP * size * normal])).inside.all()
 
 
+def test_the_shared_inversion_layer_recovers_finest_cell_parameters():
+    mesh = lattices_of_any_topology()["branch"]
+    lattice = CatmullClark(mesh.vertices, mesh.hexes, levels=1)
+    fine = lattice.subdivided()
+    rng = np.random.default_rng(6)
+    cells = rng.integers(0, fine.n_cells, 30)
+    params = rng.uniform(0, 1, (30, 3))
+    points = np.einsum("nj,njk->nk", trilinear_weights(params), fine.vertices[fine.hexes[cells]])
+    found, distance = lattice._invert_finest(points, cells)
+    np.testing.assert_allclose(found, params, atol=1e-8)
+    assert np.all(distance == 0)
+
+
 def test_points_outside_the_lattice_are_unchanged():
     mesh = lattices_of_any_topology()["ring"]
     lattice = CatmullClark(mesh.vertices, mesh.hexes, levels=2)
