@@ -559,23 +559,6 @@ class HexMesh:
         """``(e,)`` bool: interior edges with other than 4 cells, boundary edges with other than 2."""
         return np.where(self.boundary_edge, self.edge_valence != 2, self.edge_valence != 4)
 
-    def cells_around_vertices(self) -> sp.csr_matrix:
-        """``(n, m)`` sparse incidence: entry ``(v, c)`` is 1 when cell ``c`` has vertex ``v``."""
-        m = self.n_cells
-        return sp.csr_matrix((np.ones(8 * m), (self.hexes.ravel(), np.repeat(np.arange(m), 8))),
-                             shape=(self.n_vertices, m))
-
-    def cell_neighbours(self) -> sp.csr_matrix:
-        """``(m, m)`` sparse pattern: cells sharing at least one vertex (each cell included)."""
-        incidence = self.cells_around_vertices()
-        pattern = (incidence.T @ incidence).tocsr()
-        pattern.data[:] = 1
-        return pattern
-
-    def control_edges(self) -> np.ndarray:
-        """``(e, 2)`` the edges, for drawing the net."""
-        return self.edges
-
     def __repr__(self) -> str:
         return (f"HexMesh(n_vertices={self.n_vertices}, n_cells={self.n_cells}, "
                 f"boundary_faces={int(self.boundary_face.sum())})")
