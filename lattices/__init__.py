@@ -19,6 +19,7 @@ from .backends.parallelepiped import Parallelepiped
 from .core import Binding, Deformer, LinearBinding, LinearDeformer, as_point_source
 from .deformers.axial import AxialDeformer, DeCasteljauFFD
 from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
+from .deformers.wraps import Wrap, stitch
 from .errors import DegenerateError, InputError, LatticesError, UnknownNameError
 from .geometry.hexmesh import HexMesh, catmull_clark_subdivide
 from .geometry.mesh import Mesh, load_mesh, save_mesh
@@ -55,6 +56,7 @@ __all__ = [
     "Taper",
     "Twist",
     "UnknownNameError",
+    "Wrap",
     "as_point_source",
     "backends",
     "catmull_clark_subdivide",
@@ -65,4 +67,5 @@ __all__ = [
     "invert",
     "load_mesh",
     "save_mesh",
+    "stitch",
 ]
