@@ -86,10 +86,12 @@ TOLERANCE = 1e-12
 #: cell are not followed down the levels.
 REACH = 0.75
 #: Adaptive mode: a point in a seam between a regular cell's limit and the
-#: finest cells of a subdivided neighbour (their faces differ by the
-#: discretisation error) is bound to the nearest of them if it lies this close
-#: (in parameters of that cell).
-SEAM = 0.5
+#: finest cells of a subdivided neighbour (on a curved rest lattice their faces
+#: differ by the discretisation error) is bound to the nearest of them, with
+#: extrapolated parameters, if it lies this close (in parameters of that cell).
+#: The same tolerance lets adaptive lattices reach this far past the outer
+#: boundary of their finest cells (uniform ones do not).
+SEAM = 0.05
 #: Points per bind step (bounds the corner arrays of the candidate cells).
 BIND_CHUNK = 1 << 14
 #: Neighbour rings tried for points that no predicted child holds.
