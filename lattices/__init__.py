@@ -16,9 +16,11 @@ from .backends import backends, create
 from .backends.catmull_clark import CatmullClark
 from .backends.extended import Extended
 from .backends.parallelepiped import Parallelepiped
+from .backends.tetrahedral import Tetrahedral
 from .core import Binding, Deformer, LinearBinding, LinearDeformer, as_point_source
 from .deformers.axial import AxialDeformer, DeCasteljauFFD
 from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
+from .deformers.wires import Locator, Wire, WireDeformer
 from .deformers.wraps import Wrap, stitch
 from .errors import DegenerateError, InputError, LatticesError, UnknownNameError
 from .geometry.hexmesh import HexMesh, catmull_clark_subdivide
@@ -49,13 +51,17 @@ __all__ = [
     "LatticesError",
     "LinearBinding",
     "LinearDeformer",
+    "Locator",
     "Mesh",
     "Parallelepiped",
     "Polyline",
     "RotationMinimisingFrames",
     "Taper",
+    "Tetrahedral",
     "Twist",
     "UnknownNameError",
+    "Wire",
+    "WireDeformer",
     "Wrap",
     "as_point_source",
     "backends",

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
+from .errors import InputError, as_points
 from .geometry.mesh import Mesh
 
 __all__ = ["net_of", "lattice_lines", "render", "panels", "before_after"]
@@ -191,7 +191,7 @@ def render(path: str | os.PathLike, mesh, deformer=None, pose=None, title: str |
 
 def panels(path: str | os.PathLike, items, window_size=None, direction=(1.0, 0.7, 1.6),
            view_up=(0.0, 1.0, 0.0), *, net: bool = True, moved_only: bool = False,
-           label: str = "displacement") -> Path:
+           label: str = "displacement", frame=None) -> Path:
     """Several views side by side in one PNG, all under one camera.
 
     Parameters
@@ -217,6 +217,9 @@ def panels(path: str | os.PathLike, items, window_size=None, direction=(1.0, 0.7
         touching them.
     label : str
         Title of the scale bar.
+    frame : (k, 3) float, optional
+        Points the camera frames instead of everything drawn (a close-up of
+        part of the model).
     """
     pv = _pyvista()
     prepared = []
@@ -246,7 +249,8 @@ def panels(path: str | os.PathLike, items, window_size=None, direction=(1.0, 0.7
     path.parent.mkdir(parents=True, exist_ok=True)
     window_size = window_size or (800 * len(prepared), 800)
     drawn_points = [np.vstack([m.vertices, d["points"], *d["curves"]]) for m, d, _, _ in prepared]
-    camera = _camera(np.vstack(drawn_points), direction, view_up,
+    shown = np.vstack(drawn_points) if frame is None else as_points(frame, "frame")
+    camera = _camera(shown, direction, view_up,
                      aspect=window_size[0] / len(prepared) / window_size[1])
     plotter = pv.Plotter(off_screen=True, window_size=window_size, shape=(1, len(prepared)))
     plotter.set_background("white")
