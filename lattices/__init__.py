@@ -14,6 +14,7 @@ Public names are flat: ``lattices.Parallelepiped``, ``lattices.create``.
 from . import data, errors, inversion
 from .backends import backends, create
 from .backends.catmull_clark import CatmullClark
+from .backends.dirichlet import Dirichlet
 from .backends.extended import Extended
 from .backends.parallelepiped import Parallelepiped
 from .backends.tetrahedral import Tetrahedral
@@ -26,6 +27,7 @@ from .errors import DegenerateError, InputError, LatticesError, UnknownNameError
 from .geometry.hexmesh import HexMesh, catmull_clark_subdivide
 from .geometry.mesh import Mesh, load_mesh, save_mesh
 from .geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline, RotationMinimisingFrames
+from .geometry.sibson import sibson_coordinates
 from .inversion import BezierVolume, Inversion, invert
 
 __version__ = "0.1.0"
@@ -44,6 +46,7 @@ __all__ = [
     "DeCasteljauFFD",
     "Deformer",
     "DegenerateError",
+    "Dirichlet",
     "Extended",
     "HexMesh",
     "InputError",
@@ -73,5 +76,6 @@ __all__ = [
     "invert",
     "load_mesh",
     "save_mesh",
+    "sibson_coordinates",
     "stitch",
 ]

@@ -89,3 +89,4 @@ from . import parallelepiped  # noqa: E402,F401
 from . import extended  # noqa: E402,F401
 from . import tetrahedral  # noqa: E402,F401
 from . import catmull_clark  # noqa: E402,F401
+from . import dirichlet  # noqa: E402,F401
