@@ -23,7 +23,7 @@ sys.path.insert(0, str(HERE))
 
 #: The experiment scripts run, in order, with the arguments each takes.
 SCRIPTS = ("analytic_gallery", "extended_gallery", "tetrahedral_gallery", "catmull_clark_gallery", "wire_gallery",
-           "wrap_gallery", "dirichlet_gallery", "benchmark")
+           "wrap_gallery", "dirichlet_gallery", "scattered_gallery", "benchmark")
 CAPTIONS = {
     "bunny_bernstein_bend.png": "Sederberg-Parry Bernstein lattice (5x4x4) whose net is bent: the bunny bends with it.",
     "bunny_bspline_local.png": "Cubic B-spline lattice (7x7x6) with a local edit around the head: only nearby vertices move.",
@@ -41,6 +41,13 @@ CAPTIONS = {
     "tetrahedral_bunny_quadratic.png": "The same cage and twist with Bernstein-Bezier tets of degree 2 (edge control points shared).",
     "dirichlet_bunny.png": "Dirichlet FFD (Farin cubic) over 120 scattered control points: an ear tip and the tail "
                            "moved; their natural-neighbour regions in yellow.",
+    "bunny_rbf_pose.png": "RBF morphing (Gaussian kernel, affine term): 36 controls on the bunny and its box "
+                          "corners; the head's controls are lifted and turned, the rest held, and the surface "
+                          "interpolates them.",
+    "bunny_cage_coordinates.png": "A box cage pulled up at the head end, the bunny following by mean value "
+                                  "coordinates (closed form, smooth, defined everywhere, not always positive) and "
+                                  "by harmonic coordinates (finite elements on a tet mesh: non-negative and local, "
+                                  "inside the cage only). On a convex cage the two nearly agree.",
 }
 
 

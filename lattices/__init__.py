@@ -20,10 +20,12 @@ from .backends.parallelepiped import Parallelepiped
 from .backends.tetrahedral import Tetrahedral
 from .core import Binding, Deformer, LinearBinding, LinearDeformer, as_point_source
 from .deformers.axial import AxialDeformer, DeCasteljauFFD
+from .deformers.cages import Cage
 from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
+from .deformers.scattered import IDW, RBF
 from .deformers.wires import Locator, Wire, WireDeformer
 from .deformers.wraps import Wrap, stitch
-from .errors import DegenerateError, InputError, LatticesError, UnknownNameError
+from .errors import ConditioningWarning, DegenerateError, InputError, LatticesError, UnknownNameError
 from .geometry.hexmesh import HexMesh, catmull_clark_subdivide
 from .geometry.mesh import Mesh, load_mesh, save_mesh
 from .geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline, RotationMinimisingFrames
@@ -39,9 +41,11 @@ __all__ = [
     "Bend",
     "BezierVolume",
     "Binding",
+    "Cage",
     "CatmullClark",
     "CatmullRom",
     "Compose",
+    "ConditioningWarning",
     "Curve",
     "DeCasteljauFFD",
     "Deformer",
@@ -49,6 +53,7 @@ __all__ = [
     "Dirichlet",
     "Extended",
     "HexMesh",
+    "IDW",
     "InputError",
     "Inversion",
     "LatticesError",
@@ -58,6 +63,7 @@ __all__ = [
     "Mesh",
     "Parallelepiped",
     "Polyline",
+    "RBF",
     "RotationMinimisingFrames",
     "Taper",
     "Tetrahedral",

@@ -36,3 +36,11 @@ def test_tetrahedral_section_has_rows_against_every_target(experiment):
     assert build["tets"] <= build["max_tets"] and build["target_ms"] == 20_000
     assert all(row["binding_bytes_per_point"] < 100 for row in rows if "binding_bytes_per_point" in row)
     assert all(row["inside_share"] == 1.0 for row in rows if "inside_share" in row)
+
+
+@pytest.mark.slow
+def test_scattered_section_rows(experiment):
+    rows = experiment("bench_scattered").run(quick=True)
+    assert {row["section"] for row in rows} == {experiment("bench_scattered").SECTION}
+    assert all(row["bind_ms"] > 0 and row["re-pose_ms"] > 0 for row in rows)
+    assert any("mean value" in row["case"] for row in rows) and any("neighbours" in row["case"] for row in rows)
