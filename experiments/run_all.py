@@ -23,8 +23,8 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(HERE))
 
 #: The experiment scripts run, in order.
-SCRIPTS = ("analytic_gallery", "extended_gallery", "tetrahedral_gallery", "wire_gallery", "wrap_gallery",
-           "dirichlet_gallery", "scattered_gallery", "continuity", "overlap", "resolution", "benchmark")
+SCRIPTS = ("analytic_gallery", "extended_gallery", "tetrahedral_gallery", "catmull_clark_gallery", "wire_gallery",
+           "wrap_gallery", "dirichlet_gallery", "scattered_gallery", "continuity", "overlap", "resolution", "benchmark")
 #: Where each script writes, relative to the research folder (default: the gallery folder).
 OUTPUTS = {"benchmark": "performance.md", "continuity": ".", "overlap": ".", "resolution": "."}
 #: The reports the index lists: file, title, one-line description.  A report's
@@ -44,6 +44,8 @@ CAPTIONS = {
     "barr_deformations.png": "Barr's taper, twist, bounded bend and their compound on a bar.",
     "extended_edited_bunny.png": "Extended FFD: a lattice bent before binding, then posed.",
     "extended_cylinder_twist.png": "Extended FFD: a cylindrical lattice of Bezier wedges, twisted and bulged.",
+    "catmull_clark_cow.png": "Catmull-Clark subdivision lattice (MacCracken & Joy) of branching topology fitted to "
+                             "the cow: the head's cells raised, the hind legs' swung back; the legs are separate branches.",
     "bunny_wrap.png": "Wrap: the bunny bound to its own 500-face control mesh (quadric edge collapse); turning the "
                       "head of the control mesh turns the dense skin with it.",
     "wires_bunny.png": ("Wires (Singh & Fiume 1998): a wire along the bunny's flank pulled out, varying the radius r, "

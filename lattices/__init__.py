@@ -14,6 +14,7 @@ Public names are flat: ``lattices.Parallelepiped``, ``lattices.create``.
 from . import analysis, data, errors, inversion
 from .analysis import Blend, blend
 from .backends import backends, create
+from .backends.catmull_clark import CatmullClark
 from .backends.dirichlet import Dirichlet
 from .backends.extended import Extended
 from .backends.parallelepiped import Parallelepiped
@@ -26,6 +27,7 @@ from .deformers.scattered import IDW, RBF
 from .deformers.wires import Locator, Wire, WireDeformer
 from .deformers.wraps import Wrap, stitch
 from .errors import ConditioningWarning, DegenerateError, InputError, LatticesError, UnknownNameError
+from .geometry.hexmesh import HexMesh, catmull_clark_subdivide
 from .geometry.mesh import Mesh, load_mesh, save_mesh
 from .geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline, RotationMinimisingFrames
 from .geometry.sibson import sibson_coordinates
@@ -42,6 +44,7 @@ __all__ = [
     "Binding",
     "Blend",
     "Cage",
+    "CatmullClark",
     "CatmullRom",
     "Compose",
     "ConditioningWarning",
@@ -51,6 +54,7 @@ __all__ = [
     "DegenerateError",
     "Dirichlet",
     "Extended",
+    "HexMesh",
     "IDW",
     "InputError",
     "Inversion",
@@ -74,6 +78,7 @@ __all__ = [
     "as_point_source",
     "backends",
     "blend",
+    "catmull_clark_subdivide",
     "create",
     "data",
     "errors",

@@ -88,3 +88,21 @@ def test_scattered_gallery_poses_interpolate_and_agree_at_rest(experiment):
     rbf, pose, moved = gallery.rbf_pose(bunny)
     np.testing.assert_allclose(rbf(rbf.rest, pose), pose, atol=1e-9)      # the controls are interpolated
     assert np.abs(moved - bunny.vertices).max() > 0.02
+
+
+def test_catmull_clark_gallery_writes_its_picture(tmp_path, experiment):
+    written = experiment("catmull_clark_gallery").main(["--quick", "--out", str(tmp_path)])
+    assert [p.name for p in written] == ["catmull_clark_cow.png"]
+    _assert_before_after(written)
+
+
+def test_catmull_clark_gallery_lattice_branches_and_holds_the_cow(experiment):
+    gallery = experiment("catmull_clark_gallery")
+    cow = lattices.data.load("cow")
+    lattice, pose, deformed = gallery.posed_cow(cow, levels=1)
+    assert lattice.bind(cow.vertices).inside.all()
+    assert lattice.mesh.extraordinary_edge.any()          # not a box
+    np.testing.assert_array_equal(lattice(cow.vertices, lattice.rest), cow.vertices)
+    moved = np.linalg.norm(deformed - cow.vertices, axis=1)
+    middle = np.abs(cow.vertices[:, 2]) < 0.1              # the middle of the body stays
+    assert moved.max() > 0.1 and np.median(moved[middle]) < 0.02
