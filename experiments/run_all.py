@@ -1,7 +1,8 @@
 """Regenerate everything in ``research/``: pictures, benchmark report and the index.
 
-Runs the demo pictures, every gallery script and the benchmark, then writes
-``research/README.md``, an index of the reports with the pictures inline.
+Runs the demo pictures, every gallery script, the analysis reports and the
+benchmark, then writes ``research/README.md``, an index of the reports (with
+links to their pictures) and of the gallery pictures inline.
 
 Usage::
 
@@ -26,18 +27,35 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(HERE))
 
 #: The experiment scripts run, in order.
-SCRIPTS = ("analytic_gallery", "extended_gallery", "tetrahedral_gallery", "wire_gallery", "wrap_gallery",
-           "dirichlet_gallery", "skinning_gallery",
+SCRIPTS = ("analytic_gallery", "extended_gallery", "tetrahedral_gallery", "catmull_clark_gallery", "wire_gallery",
+           "wrap_gallery", "dirichlet_gallery", "scattered_gallery", "skinning_gallery",
            "app_face", "app_wrinkles", "app_flexible_skeleton", "app_wrap_skinning", "app_stitching",
-           "compare_backends", "benchmark")
-#: Scripts that write one report file (relative to the research folder) instead of into a folder.
-REPORTS = {"benchmark": "performance.md", "compare_backends": "comparison.md"}
-#: The folder of each script's pictures and reports when it writes no single report: applications or gallery.
+           "continuity", "overlap", "resolution", "compare_backends", "benchmark")
+#: Where each script writes, relative to the research folder (default: the gallery folder; the
+#: applications, ``app_*``, write into ``applications/``).
+OUTPUTS = {"benchmark": "performance.md", "continuity": ".", "overlap": ".", "resolution": ".",
+           "compare_backends": "comparison.md"}
 APPLICATION_PREFIX = "app_"
-#: Named subsets of `SCRIPTS`; "gallery" also draws the demo pictures.
+#: The reports the index lists: file, title, one-line description.  A report's
+#: pictures are the PNGs beside it whose names start with its stem.  The
+#: applications' reports are listed from ``applications/`` as found.
+REPORTS = (
+    ("performance.md", "Performance", "bind and deform speed and memory of every deformer."),
+    ("comparison.md", "Lattice back-ends compared",
+     "every registered back-end fitted to the same bend, twist and bump: error against control count, locality, "
+     "Jacobians and folds, boundary continuity, cost."),
+    ("continuity.md", "Continuity at the lattice boundary",
+     "position and derivative jumps at the region boundary for every back-end, outside policy and frozen layers."),
+    ("overlap.md", "Overlapping lattices",
+     "two overlapping lattices blended by composition, added or normalised displacements; seams."),
+    ("resolution.md", "Surface resolution",
+     "adaptive crack-free refinement against uniform subdivision: vertices needed for a chordal tolerance."),
+)
+#: Named subsets of `SCRIPTS` for `main` (``run_all.main(["gallery"])``); "gallery" also draws the demo pictures.
 GROUPS = {
     "gallery": tuple(name for name in SCRIPTS if name.endswith("_gallery")),
     "applications": tuple(name for name in SCRIPTS if name.startswith(APPLICATION_PREFIX)),
+    "analysis": ("continuity", "overlap", "resolution"),
     "comparison": ("compare_backends",),
     "benchmark": ("benchmark",),
 }
@@ -49,6 +67,8 @@ CAPTIONS = {
     "barr_deformations.png": "Barr's taper, twist, bounded bend and their compound on a bar.",
     "extended_edited_bunny.png": "Extended FFD: a lattice bent before binding, then posed.",
     "extended_cylinder_twist.png": "Extended FFD: a cylindrical lattice of Bezier wedges, twisted and bulged.",
+    "catmull_clark_cow.png": "Catmull-Clark subdivision lattice (MacCracken & Joy) of branching topology fitted to "
+                             "the cow: the head's cells raised, the hind legs' swung back; the legs are separate branches.",
     "bunny_wrap.png": "Wrap: the bunny bound to its own 500-face control mesh (quadric edge collapse); turning the "
                       "head of the control mesh turns the dense skin with it.",
     "wires_bunny.png": ("Wires (Singh & Fiume 1998): a wire along the bunny's flank pulled out, varying the radius r, "
@@ -58,13 +78,20 @@ CAPTIONS = {
     "tetrahedral_bunny_quadratic.png": "The same cage and twist with Bernstein-Bezier tets of degree 2 (edge control points shared).",
     "dirichlet_bunny.png": "Dirichlet FFD (Farin cubic) over 120 scattered control points: an ear tip and the tail "
                            "moved; their natural-neighbour regions in yellow.",
+    "bunny_rbf_pose.png": "RBF morphing (Gaussian kernel, affine term): 36 controls on the bunny and its box "
+                          "corners; the head's controls are lifted and turned, the rest held, and the surface "
+                          "interpolates them.",
+    "bunny_cage_coordinates.png": "A box cage pulled up at the head end, the bunny following by mean value "
+                                  "coordinates (closed form, smooth, defined everywhere, not always positive) and "
+                                  "by harmonic coordinates (finite elements on a tet mesh: non-negative and local, "
+                                  "inside the cage only). On a convex cage the two nearly agree.",
 }
 
 
 def output_of(name: str, research: Path) -> Path:
-    """Where script ``name`` writes: its report file, ``applications/`` or ``gallery/``."""
-    if name in REPORTS:
-        return research / REPORTS[name]
+    """Where script ``name`` writes (`OUTPUTS`, ``applications/`` or ``gallery/``)."""
+    if name in OUTPUTS:
+        return research / OUTPUTS[name]
     return research / ("applications" if name.startswith(APPLICATION_PREFIX) else "gallery")
 
 
@@ -95,11 +122,12 @@ def _title(report: Path) -> str:
 
 
 def write_index(research: Path) -> Path:
-    """``research/README.md``: every report found in ``research`` and every picture in the gallery."""
+    """``research/README.md``: the reports, the applications found and every picture in the gallery."""
     lines = ["# Research reports", "", "Regenerated by `python experiments/run_all.py` (or `lattices research`).", ""]
-    reports = sorted(p for p in research.glob("*.md") if p.name != "README.md")
-    for report in reports:
-        lines.append(f"* [{_title(report)}]({report.name})")
+    for name, title, description in REPORTS:
+        pictures = sorted(research.glob(f"{Path(name).stem}_*.png"))
+        shown = "".join(f" [{p.stem}]({p.name})" for p in pictures)
+        lines.append(f"* [{title}]({name}) -- {description}" + (f" Pictures:{shown}." if shown else ""))
     applications = sorted((research / "applications").glob("*.md"))
     if applications:
         lines += ["", "## Applications", ""]

@@ -11,19 +11,24 @@ analysis tooling to compare them.  Every deformer keeps one contract::
 Public names are flat: ``lattices.Parallelepiped``, ``lattices.create``.
 """
 
-from . import data, errors, inversion
+from . import analysis, data, errors, inversion
+from .analysis import Blend, blend
 from .backends import backends, create
+from .backends.catmull_clark import CatmullClark
 from .backends.dirichlet import Dirichlet
 from .backends.extended import Extended
 from .backends.parallelepiped import Parallelepiped
 from .backends.tetrahedral import Tetrahedral
 from .core import Binding, Deformer, LinearBinding, LinearDeformer, as_point_source
 from .deformers.axial import AxialDeformer, DeCasteljauFFD
+from .deformers.cages import Cage
 from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
+from .deformers.scattered import IDW, RBF
 from .deformers.skinning import LinearBlendSkinning, chain_transforms
 from .deformers.wires import Locator, Wire, WireDeformer
 from .deformers.wraps import Wrap, stitch
-from .errors import DegenerateError, InputError, LatticesError, UnknownNameError
+from .errors import ConditioningWarning, DegenerateError, InputError, LatticesError, UnknownNameError
+from .geometry.hexmesh import HexMesh, catmull_clark_subdivide
 from .geometry.mesh import Mesh, load_mesh, save_mesh
 from .geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline, RotationMinimisingFrames
 from .geometry.sibson import sibson_coordinates
@@ -38,14 +43,20 @@ __all__ = [
     "Bend",
     "BezierVolume",
     "Binding",
+    "Blend",
+    "Cage",
+    "CatmullClark",
     "CatmullRom",
     "Compose",
+    "ConditioningWarning",
     "Curve",
     "DeCasteljauFFD",
     "Deformer",
     "DegenerateError",
     "Dirichlet",
     "Extended",
+    "HexMesh",
+    "IDW",
     "InputError",
     "Inversion",
     "LatticesError",
@@ -56,6 +67,7 @@ __all__ = [
     "Mesh",
     "Parallelepiped",
     "Polyline",
+    "RBF",
     "RotationMinimisingFrames",
     "Taper",
     "Tetrahedral",
@@ -64,8 +76,11 @@ __all__ = [
     "Wire",
     "WireDeformer",
     "Wrap",
+    "analysis",
     "as_point_source",
     "backends",
+    "blend",
+    "catmull_clark_subdivide",
     "chain_transforms",
     "create",
     "data",

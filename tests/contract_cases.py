@@ -54,6 +54,16 @@ def _axial(points):
     return lt.AxialDeformer(axis, radius=0.5)
 
 
+def _blend(mode):
+    """Two overlapping lattices, each around one half of the points (and a bit of the other)."""
+    def build(points):
+        middle = np.median(points[:, 0])
+        left = lt.Parallelepiped.around(points[points[:, 0] <= middle + 0.2], controls=27)
+        right = lt.Parallelepiped.around(points[points[:, 0] >= middle - 0.2], controls=27)
+        return lt.blend([left, right], mode=mode)
+    return Case(build)
+
+
 def _box_wrap(points):
     """A wrap whose control mesh is a quad box (4 x 3 x 3 faces a side) just around the points."""
     low, high = points.min(axis=0) - 0.1, points.max(axis=0) + 0.1
@@ -126,6 +136,7 @@ def _skinning(points):
 
 #: Deformers that are not registered lattice back-ends.
 OTHERS = {
+    **{f"Blend-{mode}": _blend(mode) for mode in ("compose", "additive", "normalized")},
     "Twist": Case(lambda points: lt.Twist(axis="x"), _twist_pose,
                   lambda d: [{"rate": np.inf}, {"speed": 1.0}]),
     "AxialDeformer": Case(_axial),
@@ -133,6 +144,13 @@ OTHERS = {
     "Wire": Case(_wire, _wire_pose, _wire_bad_poses),
     "WireDeformer": Case(_wires, _wires_pose, _wires_bad_poses),
     "LinearBlendSkinning": Case(_skinning),
+    "RBF": Case(lambda points: lt.RBF.around(points, controls=64)),
+    "RBF-wendland": Case(lambda points: lt.RBF.around(points, controls=64, kernel="wendland_c2", degree=-1)),
+    "RBF-local": Case(lambda points: lt.RBF.around(points, controls=64, neighbors=16)),
+    "IDW": Case(lambda points: lt.IDW.around(points, controls=64)),
+    "IDW-radius": Case(lambda points: lt.IDW.around(points, controls=64, radius=0.6)),
+    "Cage": Case(lambda points: lt.Cage.around(points, controls=26)),
+    "Cage-harmonic": Case(lambda points: lt.Cage.around(points, controls=26, coordinates="harmonic", resolution=0.15)),
 }
 
 

@@ -1,10 +1,13 @@
-"""Deformers that are not lattices: analytic (Barr) maps, curve-driven deformers and wraps."""
+"""Deformers that are not lattices: analytic (Barr) maps, curve-driven deformers, wraps, scattered-data and cage deformers."""
 
 from .axial import AxialDeformer, DeCasteljauFFD
+from .cages import Cage
 from .nonlinear import Affine, AnalyticDeformer, Bend, Compose, Taper, Twist
+from .scattered import IDW, RBF
 from .skinning import LinearBlendSkinning, chain_transforms
 from .wires import Locator, Wire, WireDeformer
 from .wraps import Wrap, stitch
 
-__all__ = ["Affine", "AnalyticDeformer", "AxialDeformer", "DeCasteljauFFD", "Bend", "Compose", "LinearBlendSkinning", "Locator", "Taper", "Twist",
-           "Wire", "WireDeformer", "Wrap", "chain_transforms", "stitch"]
+__all__ = ["Affine", "AnalyticDeformer", "AxialDeformer", "DeCasteljauFFD", "Bend", "Cage", "Compose", "IDW",
+           "LinearBlendSkinning", "Locator", "RBF", "Taper", "Twist", "Wire", "WireDeformer", "Wrap",
+           "chain_transforms", "stitch"]
