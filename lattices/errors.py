@@ -78,6 +78,13 @@ def as_array(value, name: str, *, shape: tuple | None = None, dtype=np.float64,
     """
     if np.dtype(dtype).kind in "fiu" and np.iscomplexobj(value):
         raise InputError(f"`{name}` must be real, got complex values")
+    if np.dtype(dtype).kind in "iu":  # indices: refuse what a cast would truncate or garble
+        source = np.asarray(value)
+        if source.dtype.kind == "f" and source.size and not (np.isfinite(source).all()
+                                                            and (source == np.round(source)).all()):
+            bad = np.argwhere(~np.isfinite(source) | (source != np.round(source)))[0]
+            raise InputError(f"`{name}` must hold integers, found {source[tuple(bad)]} at index "
+                             f"{tuple(int(i) for i in bad)}")
     try:
         array = np.array(value, dtype=dtype, copy=True, order="C")
     except (TypeError, ValueError) as exc:
