@@ -53,7 +53,7 @@ from numba import prange
 
 from ..backends import padded_box
 from ..core import CHUNK, DenseLinearBinding, LinearDeformer, chunks, read_only
-from ..errors import DegenerateError, InputError, as_array, as_points, check_choice
+from ..errors import DegenerateError, InputError, as_array, as_points, as_positive, check_choice
 from ..geometry.mesh import Mesh
 
 __all__ = ["Cage", "mean_value_coordinates", "check_cage", "COORDINATES"]
@@ -377,7 +377,9 @@ class Cage(LinearDeformer):
         import pyvista as pv
 
         points, low, extent = padded_box(points, padding)
-        count = 26 if controls is None else int(controls)
+        count = 26 if controls is None else int(round(as_positive(controls, "controls")))
+        if count < 8:
+            raise InputError(f"`controls` must be at least 8 (the corners of the box), got {controls!r}")
         # A box split ``level`` times per side has 6 level^2 + 2 vertices.
         level = max(1, int(round(np.sqrt(max(count - 2, 6) / 6.0))))
         high = low + extent

@@ -177,3 +177,9 @@ def test_bad_cages_are_refused():
         lt.Cage(vertices, faces, coordinates="green")
     with pytest.raises(ValueError, match="tet_mesh"):
         lt.Cage(vertices, faces, tet_mesh=(vertices, [[0, 1, 2, 3]]))
+
+
+@pytest.mark.parametrize("controls", [0, -3, 5, float("nan")])
+def test_around_refuses_fewer_controls_than_the_box_corners(controls):
+    with pytest.raises(lt.InputError, match="controls"):
+        lt.Cage.around(np.random.default_rng(0).random((20, 3)), controls=controls)
