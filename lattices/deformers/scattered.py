@@ -404,16 +404,12 @@ class RBF(_ScatteredControls):
             self.kernel_name, self._phi = getattr(kernel, "__name__", "callable"), kernel
         else:
             self.kernel_name, self._phi = _kernel_name(kernel), None
-        if order is not None and (isinstance(order, bool) or int(order) != order or order < 1):
-            raise InputError(f"`order` must be a positive integer, got {order!r}")
-        self.order = None if order is None else int(order)
+        self.order = None if order is None else _positive_integer(order, "order")
         self.stencil = check_choice(stencil, "stencil", ("point", "control"))
         m = controls.shape[0]
         q = 0 if self.degree < 0 else (1 if self.degree == 0 else self.dim + 1)
         if neighbors is not None:
-            if isinstance(neighbors, bool) or int(neighbors) != neighbors or neighbors < 1:
-                raise InputError(f"`neighbors` must be a positive integer, got {neighbors!r}")
-            neighbors = min(int(neighbors), m)
+            neighbors = min(_positive_integer(neighbors, "neighbors"), m)
             if neighbors < max(q, 1):
                 raise InputError(f"`neighbors` must be at least {max(q, 1)} for degree={self.degree}, got {neighbors}")
         self.neighbors = neighbors
@@ -660,6 +656,17 @@ class RBF(_ScatteredControls):
         factor = {"gaussian": 1.0, "multiquadric": 1.0, "inverse_multiquadric": 1.0, "wendland_c2": 3.0}.get(name, 2.0)
         options.setdefault("radius", factor * spacing)
         return cls(grid, **options)
+
+
+def _positive_integer(value, name):
+    """``value`` as an int >= 1 (integral floats too); anything else, NaN and inf included, is an `InputError`."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        number = float("nan")
+    if isinstance(value, bool) or not np.isfinite(number) or number != round(number) or number < 1:
+        raise InputError(f"`{name}` must be a positive integer, got {value!r}")
+    return int(number)
 
 
 def _grid_controls(points, controls, padding):

@@ -193,6 +193,10 @@ def test_bad_rbf_and_idw_arguments_name_themselves():
             lt.RBF(controls, **bad)
     with pytest.raises(ValueError, match="control_points"):
         lt.RBF(controls[:, :1])
+    for bad, name in [(dict(kernel="polyharmonic", order=np.nan), "order"), (dict(neighbors=np.inf), "neighbors"),
+                      (dict(neighbors="many"), "neighbors"), (dict(neighbors=4.5), "neighbors")]:
+        with pytest.raises(lt.InputError, match=name):
+            lt.RBF(controls, **bad)
     for bad, name in [(dict(power=0), "power"), (dict(radius=0), "radius"), (dict(norm=0.5), "norm")]:
         with pytest.raises(ValueError, match=name):
             lt.IDW(controls, **bad)
