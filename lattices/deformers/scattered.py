@@ -673,7 +673,7 @@ def _grid_controls(points, controls, padding):
     """About ``controls`` points on a regular grid filling the padded box; and the largest spacing."""
     points = as_points(points, "points", dim=(2, 3))
     _, low, extent = padded_box(points, padding, dim=points.shape[1])
-    count = 27 if controls is None else int(controls)
+    count = 27 if controls is None else int(round(as_positive(controls, "controls")))
     if count < 2 ** points.shape[1]:
         raise InputError(f"`controls` must be at least {2 ** points.shape[1]}, got {controls!r}")
     per_axis = max(2, int(round(count ** (1.0 / points.shape[1]))))

@@ -285,3 +285,10 @@ def test_dense_weights_displace_only_by_the_controls_that_moved():
     delta[4] = [0.1, -0.2, 0.3]
     np.testing.assert_allclose(binding.displacement(delta), binding.weights @ delta, atol=1e-15)
     np.testing.assert_array_equal(binding.displacement(np.zeros_like(controls)), 0)
+
+
+@pytest.mark.parametrize("cls", [lt.RBF, lt.IDW])
+@pytest.mark.parametrize("controls", [np.inf, np.nan, "many", 3])
+def test_around_refuses_bad_control_counts_by_name(cls, controls):
+    with pytest.raises(lt.InputError, match="controls"):
+        cls.around(_points(20), controls=controls)
