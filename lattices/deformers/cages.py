@@ -301,8 +301,8 @@ class Cage(LinearDeformer):
     def __init__(self, vertices, faces, coordinates: str = "mean-value", resolution: float = 0.05, tet_mesh=None):
         self.coordinates = check_choice(coordinates, "coordinates", COORDINATES)
         self._cage = check_cage(vertices, faces)
-        self.resolution = float(resolution)
-        if not 0 < self.resolution < 1:
+        self.resolution = as_positive(resolution, "resolution")
+        if not self.resolution < 1:
             raise InputError(f"`resolution` must be in (0, 1), got {resolution!r}")
         if tet_mesh is not None and self.coordinates != "harmonic":
             raise InputError("`tet_mesh` is for coordinates='harmonic' only")

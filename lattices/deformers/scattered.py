@@ -732,7 +732,10 @@ class IDW(_ScatteredControls):
         controls, _ = self._set_controls(control_points)
         self.power = as_positive(power, "power")
         self.radius = None if radius is None else as_positive(radius, "radius")
-        norm = float(norm) if not isinstance(norm, str) else norm
+        try:
+            norm = float(norm)
+        except (TypeError, ValueError):
+            pass
         if not isinstance(norm, float) or np.isnan(norm) or norm < 1:
             raise InputError(f"`norm` must be a number >= 1 (or inf), got {norm!r}")
         self.norm = norm

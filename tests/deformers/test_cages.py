@@ -183,3 +183,9 @@ def test_bad_cages_are_refused():
 def test_around_refuses_fewer_controls_than_the_box_corners(controls):
     with pytest.raises(lt.InputError, match="controls"):
         lt.Cage.around(np.random.default_rng(0).random((20, 3)), controls=controls)
+
+
+@pytest.mark.parametrize("resolution", [None, "fine", 0.0, 1.5, float("nan")])
+def test_a_bad_harmonic_resolution_is_refused_by_name(resolution):
+    with pytest.raises(lt.InputError, match="resolution"):
+        lt.Cage(*_box(1), coordinates="harmonic", resolution=resolution)

@@ -197,7 +197,8 @@ def test_bad_rbf_and_idw_arguments_name_themselves():
                       (dict(neighbors="many"), "neighbors"), (dict(neighbors=4.5), "neighbors")]:
         with pytest.raises(lt.InputError, match=name):
             lt.RBF(controls, **bad)
-    for bad, name in [(dict(power=0), "power"), (dict(radius=0), "radius"), (dict(norm=0.5), "norm")]:
+    for bad, name in [(dict(power=0), "power"), (dict(radius=0), "radius"), (dict(norm=0.5), "norm"),
+                      (dict(norm=None), "norm"), (dict(norm=[1, 2]), "norm")]:
         with pytest.raises(ValueError, match=name):
             lt.IDW(controls, **bad)
 
