@@ -33,6 +33,7 @@ from .geometry.mesh import Mesh
 __all__ = ["net_of", "lattice_lines", "render", "panels", "before_after"]
 
 MODEL_COLOR = "#d9c7a3"
+EDGE_COLOR = "#555555"
 NET_COLOR = "#2f5d8a"
 CURVE_COLOR = "#b03a2e"
 WINDOW = (1600, 800)
@@ -146,10 +147,11 @@ def _camera(points, direction=(1.0, 0.7, 1.6), view_up=(0.0, 1.0, 0.0), aspect=1
     return [tuple(center + direction * radius / np.sin(half) * 1.02), tuple(center), tuple(view_up)]
 
 
-def _add(plotter, mesh, net, title=None, scalars=None, scalar_range=None, label="displacement"):
+def _add(plotter, mesh, net, title=None, scalars=None, scalar_range=None, label="displacement", show_edges=False):
     model = mesh.to_pyvista()
     if scalars is None:
-        plotter.add_mesh(model, color=MODEL_COLOR, smooth_shading=True, specular=0.2)
+        plotter.add_mesh(model, color=MODEL_COLOR, smooth_shading=not show_edges, specular=0.2,
+                         show_edges=show_edges, edge_color=EDGE_COLOR, line_width=1)
     else:
         model.point_data[label] = scalars
         plotter.add_mesh(model, scalars=label, cmap="viridis", clim=scalar_range, smooth_shading=True,
@@ -191,7 +193,7 @@ def render(path: str | os.PathLike, mesh, deformer=None, pose=None, title: str |
 
 def panels(path: str | os.PathLike, items, window_size=None, direction=(1.0, 0.7, 1.6),
            view_up=(0.0, 1.0, 0.0), *, net: bool = True, moved_only: bool = False,
-           label: str = "displacement", frame=None) -> Path:
+           label: str = "displacement", frame=None, show_edges: bool = False) -> Path:
     """Several views side by side in one PNG, all under one camera.
 
     Parameters
@@ -220,6 +222,9 @@ def panels(path: str | os.PathLike, items, window_size=None, direction=(1.0, 0.7
     frame : (k, 3) float, optional
         Points the camera frames instead of everything drawn (a close-up of
         part of the model).
+    show_edges : bool
+        Draw the triangle edges with flat shading (uncoloured models), to show a
+        mesh's resolution.
     """
     pv = _pyvista()
     prepared = []
@@ -256,7 +261,7 @@ def panels(path: str | os.PathLike, items, window_size=None, direction=(1.0, 0.7
     plotter.set_background("white")
     for column, (mesh, drawn, title, scalars) in enumerate(prepared):
         plotter.subplot(0, column)
-        _add(plotter, mesh, drawn, title, scalars, scalar_range, label)
+        _add(plotter, mesh, drawn, title, scalars, scalar_range, label, show_edges)
         plotter.camera_position = camera
     plotter.screenshot(str(path))
     plotter.close()
