@@ -22,6 +22,7 @@ from .errors import DegenerateError, InputError, LatticesError, UnknownNameError
 from .geometry.mesh import Mesh, load_mesh, save_mesh
 from .geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline, RotationMinimisingFrames
 from .inversion import BezierVolume, Inversion, invert
+from .threads import get_threads, set_threads
 
 __version__ = "0.1.0"
 
@@ -56,8 +57,10 @@ __all__ = [
     "create",
     "data",
     "errors",
+    "get_threads",
     "inversion",
     "invert",
     "load_mesh",
     "save_mesh",
+    "set_threads",
 ]

@@ -137,7 +137,7 @@ class PointSource:
         return moved if self._rebuild is None else self._rebuild(moved)
 
 
-def as_point_source(value, name: str = "points", dim=3) -> PointSource:
+def as_point_source(value, name: str = "points", dim=3, float32: bool = False) -> PointSource:
     """Accept points in every form a user holds them; see `PointSource`.
 
     Parameters
@@ -151,6 +151,8 @@ def as_point_source(value, name: str = "points", dim=3) -> PointSource:
         The argument's name in error messages.
     dim : int or tuple of int or None
         As in `lattices.errors.as_points`.
+    float32 : bool
+        Keep float32 points float32 (else every input becomes float64).
 
     Returns
     -------
@@ -168,15 +170,15 @@ def as_point_source(value, name: str = "points", dim=3) -> PointSource:
     from .geometry.mesh import Mesh
 
     if isinstance(value, Mesh):
-        return PointSource(as_points(value.vertices, f"{name}.vertices", dim=dim), value.with_vertices)
+        return PointSource(as_points(value.vertices, f"{name}.vertices", dim=dim, float32=float32), value.with_vertices)
     if isinstance(value, np.ndarray) or isinstance(value, (list, tuple)):
-        return PointSource(as_points(value, name, dim=dim))
+        return PointSource(as_points(value, name, dim=dim, float32=float32))
     if hasattr(value, "points") and hasattr(value, "n_cells") and hasattr(value, "copy"):
         def rebuild_dataset(moved):                 # pyvista: cells and point data kept
             out = value.copy(deep=True)
             out.points = moved
             return out
-        return PointSource(as_points(value.points, f"{name}.points", dim=dim), rebuild_dataset)
+        return PointSource(as_points(value.points, f"{name}.points", dim=dim, float32=float32), rebuild_dataset)
     for attribute in ("vertices", "points"):
         if hasattr(value, attribute) and not callable(getattr(value, attribute)):
             def rebuild(moved, attribute=attribute):
@@ -185,8 +187,8 @@ def as_point_source(value, name: str = "points", dim=3) -> PointSource:
                 out = value.copy() if hasattr(value, "copy") else copy.copy(value)
                 setattr(out, attribute, moved)
                 return out
-            return PointSource(as_points(getattr(value, attribute), f"{name}.{attribute}", dim=dim), rebuild)
-    return PointSource(as_points(value, name, dim=dim))
+            return PointSource(as_points(getattr(value, attribute), f"{name}.{attribute}", dim=dim, float32=float32), rebuild)
+    return PointSource(as_points(value, name, dim=dim, float32=float32))
 
 
 def _short(value) -> str:
@@ -217,7 +219,8 @@ class Binding:
         Digest of the deformer's rest state and parameters; ``deform`` refuses
         a binding made by a different deformer.
     points : (n, d) float
-        The bound points (a read-only copy).
+        The bound points (a read-only copy; float32 stays float32, anything
+        else becomes float64).
     inside : (n,) bool
         Which points the deformer influences.
     arrays : dict of str to ndarray, optional
@@ -235,7 +238,7 @@ class Binding:
 
     def __init__(self, kind: str, fingerprint: str, points: np.ndarray, inside: np.ndarray,
                  arrays: Mapping[str, np.ndarray] | None = None, meta: Mapping | None = None):
-        points = read_only(points, copy=False, dtype=np.float64)
+        points = read_only(points, copy=False, dtype=np.float32 if np.asarray(points).dtype == np.float32 else np.float64)
         inside = read_only(inside, copy=False, dtype=bool)
         if inside.shape != (points.shape[0],):
             raise InputError(f"`inside` must have shape ({points.shape[0]},), got {inside.shape}")
@@ -382,6 +385,9 @@ class Deformer(abc.ABC):
 
     #: Spatial dimension of the points this deformer accepts (2 or 3).
     dim: int = 3
+    #: Whether float32 points stay float32 (binding and results; see `bind`).
+    #: Deformers without it convert every input to float64 and return float64.
+    float32: bool = False
 
     def __init_subclass__(cls, **kwargs):
         # Every array rest pose is handed out read-only, as a RestArray whose
@@ -423,7 +429,10 @@ class Deformer(abc.ABC):
         Parameters
         ----------
         points : (n, dim) float, Mesh, pyvista dataset, or object with ``vertices``/``points``
-            Points to bind (a mesh's vertices); never modified.
+            Points to bind (a mesh's vertices); never modified.  Deformers
+            with ``float32 = True`` keep float32 points in float32 (the
+            binding and the deformed points; half the memory and traffic),
+            the others compute in float64 and return float64.
         **options
             Passed to the deformer's ``_bind`` (for example ``method=`` of `Extended`).
 
@@ -431,7 +440,7 @@ class Deformer(abc.ABC):
         -------
         Binding
         """
-        return self._bind(as_point_source(points, "points", dim=self.dim).points, **options)
+        return self._bind(as_point_source(points, "points", dim=self.dim, float32=self.float32).points, **options)
 
     def deform(self, binding: Binding, pose=None) -> np.ndarray:
         """Deformed positions of the bound points under ``pose``.
@@ -475,7 +484,7 @@ class Deformer(abc.ABC):
         >>> type(moved).__name__, moved.vertices[:, 2].tolist()
         ('Mesh', [1.0, 1.0, 1.0])
         """
-        source = as_point_source(points, "points", dim=self.dim)
+        source = as_point_source(points, "points", dim=self.dim, float32=self.float32)
         return source.with_points(self.deform(self.bind(source.points, **options), pose))
 
     def __repr__(self) -> str:

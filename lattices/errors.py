@@ -89,13 +89,15 @@ def as_array(value, name: str, *, shape: tuple | None = None, dtype=np.float64,
     return array
 
 
-def as_points(points, name: str = "points", dim: int | Iterable[int] | None = 3) -> np.ndarray:
+def as_points(points, name: str = "points", dim: int | Iterable[int] | None = 3, float32: bool = False) -> np.ndarray:
     """Check a point array: ``(n, dim)`` finite float64, ``n >= 1``.
 
     ``dim`` may be an int, several allowed ints, or ``None`` for 2 or 3.
-    Returns a new float64 array.
+    Returns a new float64 array; with ``float32`` a float32 input stays
+    float32 (for deformers that compute in the input's precision).
     """
-    array = as_array(points, name, finite=False, allow_empty=True)
+    keep = float32 and getattr(points, "dtype", None) == np.float32
+    array = as_array(points, name, finite=False, allow_empty=True, dtype=np.float32 if keep else np.float64)
     allowed = (2, 3) if dim is None else ((dim,) if isinstance(dim, int) else tuple(dim))
     if array.ndim != 2 or array.shape[1] not in allowed:
         want = " or ".join(f"(n, {d})" for d in allowed)

@@ -37,12 +37,12 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.special import comb
 
-from .._kernels import (SERIAL_BLOCKS, add_contraction_2d, add_contraction_3d, bernstein_rows, blocks_of_cells,
-                        bspline_rows, counting_order, serial_below)
-from ..core import LinearBinding, LinearDeformer, chunks
+from ..core import LinearBinding, LinearDeformer
 from ..errors import DegenerateError, InputError, as_array, as_points, as_positive, as_shape, check_choice
-from ..geometry.bases import bernstein, bspline_basis, cardinal_knots, clamped_knots, find_span, greville
+from ..geometry.bases import bernstein, bspline_basis, cardinal_knots, clamped_knots, greville
+from ..threads import dynamic_blocks
 from . import padded_box, register
+from ._tensor_kernels import MODES, add_contraction_2d, add_contraction_3d, blocks_of_cells, count_cells, fill_binding
 
 __all__ = ["Parallelepiped", "TensorBinding"]
 
@@ -50,8 +50,15 @@ BASES = ("bernstein", "bspline")
 KNOTS = ("clamped", "uniform")
 OUTSIDE = ("identity", "clamp", "falloff")
 
-#: Points classified per step of the first bind pass (bounds its temporaries).
-BIND_CHUNK = 1 << 16
+#: Points per chunk of the bind passes (at least; more when the lattice has many cells).
+BIND_CHUNK = 1 << 12
+#: Chunks times cells at most: bounds the per-chunk cell counts of bind.
+BIND_COUNTS = 1 << 21
+#: Below this many bind chunks (or deform blocks of `BLOCK` points) the kernels run
+#: on one thread: waking the pool costs more than it saves, much more when other
+#: processes keep a core busy (crossover measured by ``experiments/benchmark.py``).
+SERIAL_CHUNKS = 4
+SERIAL_BLOCKS = 64
 #: Points this far outside the region (in parameter units) still count as inside:
 #: a lattice fitted tightly around a model must move every vertex.
 BOUNDARY_TOLERANCE = 1e-9
@@ -158,7 +165,11 @@ class Parallelepiped(LinearDeformer):
     >>> pose = lat.rest + [0.1, 0.0, 0.0]        # translate every control point
     >>> lat.deform(b, pose).round(3).tolist()   # the outside point stays put
     [[0.6, 0.5, 0.5], [2.0, 0.0, 0.0]]
+    >>> lat.deform(lat.bind(points.astype(np.float32)), pose).dtype    # float32 in, float32 out
+    dtype('float32')
     """
+
+    float32 = True
 
     def __init__(self, origin, axes, shape, basis: str = "bernstein", degree=None, knots: str = "clamped",
                  outside: str = "identity", falloff: float | None = None):
@@ -341,107 +352,112 @@ class Parallelepiped(LinearDeformer):
         start, values = bspline_basis(self._knots[axis], self.degree[axis], x * scale, derivative, span)
         return start, values * scale ** derivative
 
-    def _classify(self, points, params):
-        """Clamped parameters, influenced mask and fade weight (with its gradient inputs)."""
-        low, high = self._region[:, 0], self._region[:, 1]
-        tol = BOUNDARY_TOLERANCE
-        within = np.all((params >= low - tol) & (params <= high + tol), axis=1)
-        clamped = np.clip(params, low, high, out=params)     # `params` is a temporary of the caller
-        fade = None
-        if self.outside == "identity":
-            influenced = within
-        elif self.outside == "clamp":
-            influenced = np.ones(len(points), dtype=bool)
-        else:
-            distance = np.linalg.norm(points - (self.origin + clamped @ self.axes), axis=1)
-            distance[within] = 0.0
-            fade, _ = _smoothstep(1.0 - distance / self.falloff)
-            influenced = fade > 0
-        return clamped, influenced, fade
-
     def _bind(self, points):
+        # One fused pass, twice: count the influenced points per chunk and cell, then
+        # write each point's basis values straight into its place in cell order.
         n, dim = points.shape
+        dtype = points.dtype          # float32 points give a float32 binding
+        kernel = self._kernel_constants()
+        spans = kernel["spans"]
         cells = int(np.prod(self._spans))
-        # One column per axis, each freed once its basis values exist: the peak stays near the binding's size.
-        clamped = [np.empty(n) for _ in range(dim)]
-        influenced = np.empty(n, dtype=bool)
-        fade = np.empty(n) if self.outside == "falloff" else None
-        cell = np.zeros(n, dtype=np.int64) if cells > 1 else None
-        # First pass, in chunks: local coordinates, inside/outside, fade and cell of every point.
-        for sl in chunks(n, BIND_CHUNK, label="bind"):
-            chunk = points[sl]
-            params, influenced[sl], faded = self._classify(chunk, (chunk - self.origin) @ self._inverse.T)
-            for a in range(dim):
-                clamped[a][sl] = params[:, a]
-            if fade is not None:
-                fade[sl] = faded
-            if cell is not None:
-                starts = [find_span(self._knots[a], self.degree[a], params[:, a] * self._scale[a]) - self.degree[a]
-                          for a in range(dim)]
-                cell[sl] = np.ravel_multi_index(tuple(starts), self._spans)
-        index = np.flatnonzero(influenced)
-        # Second pass: group the influenced points by cell and evaluate each axis' basis in that order.
-        if cell is None:
-            rows, cell_offset = index, np.array([0, index.size], dtype=np.int64)
-            cell_start = np.zeros((1 if index.size else 0, dim), dtype=np.int64)
-            spans = [None if self.basis == "bernstein" else np.full(index.size, p, dtype=np.int64)
-                     for p in self.degree]
-        else:
-            order, offsets = counting_order(cell[index], cells)
-            rows = index[order]
-            present = np.flatnonzero(np.diff(offsets))
-            cell_offset = np.r_[offsets[present], index.size].astype(np.int64)
-            cell_start = np.stack(np.unravel_index(present, self._spans), axis=1).astype(np.int64)
-            starts = np.unravel_index(cell[rows], self._spans)
-            spans = [starts[a] + self.degree[a] for a in range(dim)]
-        arrays = {"index": rows, "cell_start": cell_start, "cell_offset": cell_offset}
-        for a in range(dim):
-            values = np.empty((self._widths[a], rows.size))
-            if self.basis == "bernstein":
-                bernstein_rows(clamped[a], rows, self.degree[a], comb(self.degree[a], np.arange(self._widths[a])),
-                               values)
-            else:
-                bspline_rows(clamped[a], rows, self._scale[a], self._knots[a], self.degree[a], spans[a], values)
-            arrays[f"values{a}"] = values
-            clamped[a] = None
-        if fade is not None:
-            arrays["fade"] = fade[rows]
-        return self._linear_binding(points, influenced, arrays=arrays, cls=TensorBinding,
+        chunk = max(BIND_CHUNK, -(-n * cells // BIND_COUNTS))
+        n_chunks = -(-n // chunk)
+        inside = np.empty(n, dtype=bool)
+        counts = np.zeros((n_chunks, cells), dtype=np.int64)
+        common = (points, self.origin, self._inverse, self.axes, self._region[:, 0], self._region[:, 1],
+                  BOUNDARY_TOLERANCE, MODES[self.outside], self.falloff or 1.0, kernel["knots"], kernel["n_knots"],
+                  kernel["degree"], kernel["scale"], spans)
+        with dynamic_blocks(n_chunks, SERIAL_CHUNKS):
+            count_cells(*common, chunk, inside, counts)
+        per_cell = counts.sum(axis=0)
+        present = np.flatnonzero(per_cell)
+        offsets = np.zeros(cells + 1, dtype=np.int64)
+        np.cumsum(per_cell, out=offsets[1:])
+        m = int(offsets[-1])
+        # Chunk c's first point of a cell goes after that cell's points of chunks 0..c-1.
+        position = np.cumsum(counts, axis=0)
+        position -= counts
+        position += offsets[:-1]
+        index = np.empty(m, dtype=np.int64)
+        values = tuple(np.empty((w, m), dtype=dtype) for w in self._widths)
+        fade = np.empty(m if self.outside == "falloff" else 0, dtype=dtype)
+        with dynamic_blocks(n_chunks, SERIAL_CHUNKS):
+            fill_binding(*common, kernel["binomial"], chunk, position, index, *values,
+                         *(() if dim == 3 else (values[0],)), fade)
+        del position, counts
+        cell_offset = np.r_[offsets[present], m].astype(np.int64)
+        cell_start = np.stack(np.unravel_index(present, self._spans), axis=1).astype(np.int64).reshape(-1, dim)
+        arrays = {"index": index, "cell_start": cell_start, "cell_offset": cell_offset}
+        arrays.update({f"values{a}": v for a, v in enumerate(values)})
+        if self.outside == "falloff":
+            arrays["fade"] = fade
+        return self._linear_binding(points, inside, arrays=arrays, cls=TensorBinding,
                                     meta={"shape": list(self.shape)})
 
-    def _add_displacement(self, binding, displacement, out, values=None, rows=None, fade=True):
-        """``out[rows] += W @ displacement`` with the fused kernel, skipping unmoved cells.
+    def _kernel_constants(self):
+        """Per-axis knots (padded), degrees, scales, spans and binomials, as the bind kernels take them."""
+        cached = self.__dict__.get("_constants")
+        if cached is None:
+            dim = self.dim
+            lengths = [0 if k is None else k.size for k in self._knots]
+            knots = np.zeros((dim, max(1, *lengths)))
+            for a, k in enumerate(self._knots):
+                if k is not None:
+                    knots[a, :k.size] = k
+            binomial = np.zeros((dim, max(self._widths)))
+            for a, w in enumerate(self._widths):
+                binomial[a, :w] = comb(w - 1, np.arange(w))
+            cached = {"knots": knots, "n_knots": np.array(lengths, dtype=np.int64),
+                      "degree": np.array(self.degree, dtype=np.int64), "scale": np.array(self._scale, dtype=np.float64),
+                      "spans": np.array(self._spans, dtype=np.int64), "binomial": binomial}
+            self.__dict__["_constants"] = cached
+        return cached
 
-        ``values`` replaces the stored per-axis basis values (the Jacobian
-        passes derivatives); ``rows`` defaults to the bound point indices.
+    def _add_displacement(self, binding, displacement, out, values=None, rows=None, fade=True, base=None):
+        """``out[rows] = base[rows] + W @ displacement`` with the fused kernel, skipping unmoved cells.
+
+        ``base`` defaults to ``out`` (then this adds).  ``values`` replaces
+        the stored per-axis basis values (the Jacobian passes derivatives);
+        ``rows`` defaults to the bound point indices.  Returns ``out``, or
+        None when no bound point moves (``out`` untouched).
         """
-        grid = np.ascontiguousarray(displacement.reshape(*self.shape, displacement.shape[-1]))
+        values = values or [binding.arrays[f"values{a}"] for a in range(self.dim)]
+        grid = np.ascontiguousarray(displacement.reshape(*self.shape, displacement.shape[-1]), dtype=values[0].dtype)
         moved = np.any(grid != 0, axis=-1)
         if not moved.any() or binding.index.size == 0:
-            return out
-        # A cell is active when any control point of its block moved: a box sum over the moved grid.
-        summed = np.pad(moved.astype(np.int64), [(1, 0)] * self.dim)
-        for axis in range(self.dim):
-            summed = np.cumsum(summed, axis=axis)
+            return None
         lo = binding.cell_start
-        hi = lo + np.asarray(self._widths)
-        corners = np.array(np.meshgrid(*[[0, 1]] * self.dim, indexing="ij")).reshape(self.dim, -1).T
-        count = np.zeros(len(lo), dtype=np.int64)
-        for corner in corners:
-            index = tuple(np.where(corner[a], hi[:, a], lo[:, a]) for a in range(self.dim))
-            count += (-1) ** (self.dim - int(corner.sum())) * summed[index]
-        active = np.flatnonzero(count > 0)
+        if moved.all():
+            active = np.arange(len(lo))
+        else:
+            # A cell is active when any control point of its block moved: a box sum over the moved grid.
+            summed = np.pad(moved.astype(np.int64), [(1, 0)] * self.dim)
+            for axis in range(self.dim):
+                summed = np.cumsum(summed, axis=axis)
+            hi = lo + np.asarray(self._widths)
+            corners = np.array(np.meshgrid(*[[0, 1]] * self.dim, indexing="ij")).reshape(self.dim, -1).T
+            count = np.zeros(len(lo), dtype=np.int64)
+            for corner in corners:
+                index = tuple(np.where(corner[a], hi[:, a], lo[:, a]) for a in range(self.dim))
+                count += (-1) ** (self.dim - int(corner.sum())) * summed[index]
+            active = np.flatnonzero(count > 0)
         first, last, start = blocks_of_cells(binding.cell_offset, lo, active)
-        values = values or [binding.arrays[f"values{a}"] for a in range(self.dim)]
         rows = binding.index if rows is None else rows
-        weight = binding.fade if fade and "fade" in binding.arrays else np.zeros(0)
+        weight = binding.fade if fade and "fade" in binding.arrays else np.zeros(0, dtype=values[0].dtype)
         kernel = add_contraction_3d if self.dim == 3 else add_contraction_2d
-        with serial_below(first.size, SERIAL_BLOCKS):
-            kernel(*values, first, last, start, grid, rows, weight, out)
+        with dynamic_blocks(first.size, SERIAL_BLOCKS):
+            kernel(*values, first, last, start, grid, rows, weight, out if base is None else base, out)
         return out
 
     def _deform(self, binding, pose):
-        return self._add_displacement(binding, pose - self._rest, binding.points.copy())
+        points = binding.points
+        displacement = pose - self._rest
+        if binding.index.size == binding.n_points and np.any(displacement != 0, axis=1).all():
+            # Every point is written by the kernel: no copy of the points first.
+            return self._add_displacement(binding, displacement, np.empty_like(points), base=points)
+        out = points.copy()
+        self._add_displacement(binding, displacement, out)
+        return out
 
     def jacobian(self, binding, pose=None) -> np.ndarray:
         """Jacobian of the deformation at the bound points, from the basis derivatives.
@@ -466,19 +482,20 @@ class Parallelepiped(LinearDeformer):
         displacement = pose - self._rest
         dim = self.dim
         index = binding.index
-        points = binding.points[index]
+        points = binding.points[index].astype(np.float64)
         params = (points - self.origin) @ self._inverse.T
         clamped = np.clip(params, self._region[:, 0], self._region[:, 1])
         free = (params >= self._region[:, 0] - BOUNDARY_TOLERANCE) & (params <= self._region[:, 1] + BOUNDARY_TOLERANCE)
         derivative = np.zeros((index.size, dim, dim))     # d(displacement_i) / d(param_a)
         starts = np.repeat(binding.cell_start, np.diff(binding.cell_offset), axis=0)
         local_rows = np.arange(index.size)
-        stored = [binding.arrays[f"values{a}"] for a in range(dim)]
+        stored = [np.asarray(binding.arrays[f"values{a}"], dtype=np.float64) for a in range(dim)]  # float64 inside
         for axis in range(dim):
             spans = None if self.basis == "bernstein" else starts[:, axis] + self.degree[axis]
             _, deriv = self._axis_basis(axis, clamped[:, axis], 1, spans)
             values = [np.ascontiguousarray(deriv.T) if a == axis else stored[a] for a in range(dim)]
-            column = self._add_displacement(binding, displacement, np.zeros((index.size, dim)), values, local_rows, fade=False)
+            column = np.zeros((index.size, dim))
+            self._add_displacement(binding, displacement, column, values, local_rows, fade=False)
             derivative[:, :, axis] = column * free[:, axis, None]
         jac = derivative @ self._inverse             # d param_a / d x_j = inverse[a, j]
         if "fade" in binding.arrays:
@@ -494,7 +511,8 @@ class Parallelepiped(LinearDeformer):
                 unit = np.where(distance[:, None] > 0, offset / distance[:, None], 0.0)
             grad_distance = np.einsum("pi,pij->pj", unit, np.eye(dim) - dcorner)
             grad_fade = -slope[:, None] / self.falloff * grad_distance
-            moved = self._add_displacement(binding, displacement, np.zeros((index.size, dim)), rows=local_rows, fade=False)
+            moved = np.zeros((index.size, dim))
+            self._add_displacement(binding, displacement, moved, stored, local_rows, fade=False)
             jac += moved[:, :, None] * grad_fade[:, None, :]
         out = np.broadcast_to(np.eye(dim), (binding.n_points, dim, dim)).copy()
         out[index] += jac
