@@ -1,0 +1,184 @@
+"""The compiled tensor-lattice paths: fused bind, float32, thread counts.
+
+The fused bind is checked against weights assembled here independently
+(parameters by a linear solve, Bernstein terms from binomials, B-splines from
+scipy's design matrix, the falloff from its definition); float32 against
+float64; the parallel kernels against the serial ones, bit for bit.
+"""
+
+from math import comb
+
+import numpy as np
+import pytest
+from scipy.interpolate import BSpline
+
+import lattices as lt
+from lattices.backends.parallelepiped import BIND_CHUNK, SERIAL_BLOCKS, SERIAL_CHUNKS
+from lattices.backends._tensor_kernels import BLOCK
+from lattices.errors import InputError
+
+# Every basis, degree, knots and outside policy, in 3-D and 2-D.
+CASES = [
+    dict(shape=(3, 4, 5)),
+    dict(shape=(2, 2, 2)),
+    dict(shape=(4, 5, 6), basis="bspline", degree=(1, 2, 3)),
+    dict(shape=(6, 6, 7), basis="bspline", degree=(3, 4, 5)),
+    dict(shape=(6, 7, 8), basis="bspline", degree=(1, 2, 3), knots="uniform"),
+    dict(shape=(7, 7, 7), basis="bspline", degree=(3, 4, 5), knots="uniform"),
+    dict(shape=(2, 3), dim=2),
+    dict(shape=(5, 6), basis="bspline", degree=(2, 3), dim=2),
+    dict(shape=(6, 6), basis="bspline", degree=(1, 3), knots="uniform", dim=2),
+]
+OUTSIDE = ("identity", "clamp", "falloff")
+
+
+def lattice(case, outside, rotated=True):
+    case = dict(case)
+    dim = case.pop("dim", 3)
+    axes = np.diag([1.2, 0.8, 1.0][:dim])
+    if rotated:
+        axes = axes + 0.15 * np.tri(dim, dim, -1)      # a sheared parallelepiped
+    origin = np.array([-0.1, 0.2, 0.05][:dim])
+    return lt.Parallelepiped(origin, axes, outside=outside, falloff=0.3, **case)
+
+
+def points_for(lat, n, seed=0):
+    rng = np.random.default_rng(seed)
+    params = rng.uniform(-0.25, 1.25, (n, lat.dim))
+    params[:20] = np.clip(params[:20], 0, 1)         # points on the faces and corners
+    params[:8] = np.round(params[:8])
+    return lat.origin + params @ lat.axes
+
+
+def reference_weights(lat, points):
+    """``W[p, control]`` from the definitions, one point at a time."""
+    dim = lat.dim
+    params = np.linalg.solve(lat.axes.T, (points - lat.origin).T).T
+    region = lat.region
+    weights = np.zeros((len(points), lat.n_controls))
+    for p, x in enumerate(params):
+        within = np.all((x >= region[:, 0] - 1e-9) & (x <= region[:, 1] + 1e-9))
+        clamped = np.clip(x, region[:, 0], region[:, 1])
+        if lat.outside == "identity" and not within:
+            continue
+        fade = 1.0
+        if lat.outside == "falloff" and not within:
+            distance = np.linalg.norm(points[p] - (lat.origin + clamped @ lat.axes))
+            t = np.clip(1.0 - distance / lat.falloff, 0.0, 1.0)
+            fade = t * t * (3 - 2 * t)
+        per_axis = []
+        for a in range(dim):
+            n, q = lat.shape[a], lat.degree[a]
+            if lat.basis == "bernstein":
+                s = clamped[a]
+                per_axis.append(np.array([comb(q, i) * s ** i * (1 - s) ** (q - i) for i in range(q + 1)]))
+            else:
+                if lat.knots == "clamped":
+                    knots = np.r_[np.zeros(q), np.linspace(0, 1, n - q + 1), np.ones(q)]
+                    u = clamped[a]
+                else:                                  # cardinal: basis i centred on node i
+                    knots = np.arange(n + q + 1) - (q + 1) / 2.0
+                    u = clamped[a] * (n - 1)
+                u = min(u, knots[n] - 1e-15 * max(1.0, abs(knots[n])))   # the far face belongs to the last span
+                per_axis.append(BSpline.design_matrix([u], knots, q).toarray()[0])
+        product = per_axis[0]
+        for values in per_axis[1:]:
+            product = np.multiply.outer(product, values)
+        weights[p] = fade * product.ravel()
+    return weights
+
+
+@pytest.mark.parametrize("outside", OUTSIDE)
+@pytest.mark.parametrize("case", CASES, ids=lambda c: "-".join(f"{v}" for v in c.values()))
+def test_fused_bind_equals_weights_assembled_independently(case, outside):
+    lat = lattice(case, outside)
+    points = points_for(lat, 300)
+    binding = lat.bind(points)
+    expected = reference_weights(lat, points)
+    assert np.array_equal(binding.inside, np.abs(expected).sum(axis=1) > 0)
+    assert np.abs(binding.weights.toarray() - expected).max() <= 1e-12
+    # The binding's layout: rows grouped by cell, increasing within each cell.
+    offsets = binding.cell_offset
+    for c in range(len(offsets) - 1):
+        assert np.all(np.diff(binding.index[offsets[c]:offsets[c + 1]]) > 0)
+
+
+@pytest.mark.parametrize("outside", OUTSIDE)
+@pytest.mark.parametrize("case", CASES, ids=lambda c: "-".join(f"{v}" for v in c.values()))
+def test_float32_agrees_with_float64_and_keeps_its_dtype(case, outside):
+    lat = lattice(case, outside)
+    points32 = points_for(lat, 400, seed=1).astype(np.float32)
+    points64 = points32.astype(np.float64)            # the same points, exactly
+    pose = lat.rest + np.random.default_rng(2).normal(0, 0.05, lat.rest.shape)
+    b32, b64 = lat.bind(points32), lat.bind(points64)
+    assert b32.points.dtype == np.float32 and b64.points.dtype == np.float64
+    assert all(b32.arrays[k].dtype == np.float32 for k in b32.arrays if k.startswith(("values", "fade")))
+    assert np.array_equal(b32.inside, b64.inside)
+    q32, q64 = lat.deform(b32, pose), lat.deform(b64, pose)
+    assert q32.dtype == np.float32 and q64.dtype == np.float64
+    scale = np.abs(q64).max()
+    assert np.abs(q32 - q64).max() <= 1e-6 * scale
+    assert np.array_equal(lat.deform(b32, lat.rest), points32)         # identity at rest, exactly
+    j32, j64 = lat.jacobian(b32, pose), lat.jacobian(b64, pose)
+    assert np.abs(j32 - j64).max() <= 1e-5 * np.abs(j64).max()
+
+
+def test_float32_binding_round_trips_and_other_backends_compute_in_float64(tmp_path):
+    lat = lt.Parallelepiped([0, 0, 0], np.eye(3), shape=4)
+    points = np.random.default_rng(3).random((50, 3)).astype(np.float32)
+    binding = lat.bind(points)
+    binding.save(tmp_path / "b.npz")
+    loaded = lt.Binding.load(tmp_path / "b.npz")
+    assert loaded.points.dtype == np.float32
+    pose = lat.rest + 0.1
+    assert np.array_equal(lat.deform(loaded, pose), lat.deform(binding, pose))
+    moved = lat(points, pose)
+    assert moved.dtype == np.float32
+    # A back-end without float32 kernels converts (documented on Deformer.bind).
+    assert lt.Affine(offset=[0, 0, 1])(points).dtype == np.float64
+
+
+@pytest.mark.skipif(lt.threads.max_threads() < 2, reason="needs two threads")
+@pytest.mark.parametrize("case", [CASES[0], CASES[3], CASES[4], CASES[7]], ids=["bernstein", "bspline", "uniform", "2d"])
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_serial_and_parallel_kernels_are_bit_identical(case, dtype):
+    lat = lattice(case, "falloff")
+    # Large enough for the parallel paths of bind and deform.
+    n = max(SERIAL_CHUNKS * BIND_CHUNK, SERIAL_BLOCKS * BLOCK) * 2
+    points = points_for(lat, n, seed=4).astype(dtype)
+    pose = lat.rest + np.random.default_rng(5).normal(0, 0.05, lat.rest.shape)
+    results = []
+    previous = lt.set_threads(1)
+    try:
+        for threads in (1, lt.threads.max_threads()):
+            lt.set_threads(threads)
+            binding = lat.bind(points)
+            results.append((binding, lat.deform(binding, pose), lat.jacobian(binding, pose)))
+    finally:
+        lt.set_threads(previous)
+    (b1, q1, j1), (b2, q2, j2) = results
+    assert sorted(b1.arrays) == sorted(b2.arrays)
+    for key in b1.arrays:
+        assert np.array_equal(b1.arrays[key], b2.arrays[key]), key
+    assert np.array_equal(b1.inside, b2.inside)
+    assert np.array_equal(q1, q2) and np.array_equal(j1, j2)
+
+
+@pytest.mark.parametrize("bad", [0, -1, 1.5, True, "2", None])
+def test_set_threads_refuses_non_positive_or_non_integer_counts(bad):
+    before = lt.get_threads()
+    with pytest.raises(InputError, match="`n`"):
+        lt.set_threads(bad)
+    assert lt.get_threads() == before
+
+
+def test_set_threads_refuses_more_than_the_pool_and_returns_the_previous_count():
+    before = lt.get_threads()
+    with pytest.raises(InputError, match="NUMBA_NUM_THREADS"):
+        lt.set_threads(lt.threads.max_threads() + 1)
+    assert lt.set_threads(1) == before
+    try:
+        assert lt.get_threads() == 1
+    finally:
+        lt.set_threads(before)
+    assert lt.get_threads() == before
