@@ -242,8 +242,7 @@ class _forced_parallel:
     """Context: the tensor kernels never fall back to one thread (to measure the crossover)."""
 
     def __enter__(self):
-        import lattices.backends.parallelepiped as module
-
+        module = importlib.import_module("lattices.backends.parallelepiped")
         self.module, self.saved = module, (module.SERIAL_CHUNKS, module.SERIAL_BLOCKS)
         module.SERIAL_CHUNKS = module.SERIAL_BLOCKS = 0
 
@@ -294,12 +293,15 @@ def edited_lattice(cells_per_axis: int = 4) -> lt.Extended:
 
 
 def extended_row(quick: bool) -> dict:
-    """Bind of 10^5 points (10^4 quick) to the 64-cell edited lattice."""
+    """Bind of 10^5 points (10^4 quick) inside the 64-cell edited lattice (random parameters of random cells)."""
     lattice = edited_lattice()
     rng = np.random.default_rng(4)
     n = 10**4 if quick else 10**5
-    low, high = lattice.rest.min(axis=0), lattice.rest.max(axis=0)
-    points = low + rng.random((n, 3)) * (high - low)
+    which = rng.integers(0, len(lattice.cells), n)
+    params = rng.random((n, 3))
+    points = np.empty((n, 3))
+    for c, volume in enumerate(lattice.volumes):
+        points[which == c] = volume.evaluate(params[which == c])
     lattice.bind(points[:100])
     best, median = best_and_median(lambda: lattice.bind(points), 2 if quick else 3)
     inside = float(lattice.bind(points[:2000]).inside.mean())

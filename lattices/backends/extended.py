@@ -65,10 +65,13 @@ from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import lsqr
 from scipy.spatial import cKDTree
 
-from ..core import CHUNK, LinearBinding, LinearDeformer, chunks
+from ..core import LinearBinding, LinearDeformer
 from ..errors import DegenerateError, InputError, as_array, as_points, as_positive, as_shape, check_choice
-from ..geometry.bases import bernstein, bezier_extraction
-from ..inversion import METHODS, BezierVolume, invert
+from ..geometry.bases import bezier_extraction
+from .._kernels import BLOCK, SERIAL_BLOCKS
+from ..inversion import BOUNDARY, HALVINGS, MAX_STEP, METHODS, SINGULAR, BezierVolume, invert
+from ..threads import dynamic_blocks
+from ._extended_kernels import newton_bind, voxel_index, weight_rows
 from . import padded_box, register
 from .parallelepiped import Parallelepiped
 
@@ -791,19 +794,22 @@ class Extended(LinearDeformer):
         iterations = np.zeros(n, dtype=np.int64)
         inside = np.zeros(n, dtype=bool)
         attempted = np.zeros(n, dtype=bool)
-        gap = np.full(n, np.inf)
         margin = MERGE * self.size
-        # Newton first in every candidate cell; only the points no cell took get
-        # the subdivision fallback (a point outside a cell but inside its box
-        # would otherwise be subdivided in every such cell).
-        passes = [(method, False)] + ([("subdivision", True)] if method == "newton" else [])
+        passes = [(method, False)]
+        if method == "newton":
+            # Newton in every candidate cell, one compiled pass; only the points no
+            # cell took get the subdivision fallback (a point outside a cell but
+            # inside its box would otherwise be subdivided in every such cell).
+            self._newton_pass(points, margin, cell, params, converged, residual, iterations, inside, attempted)
+            passes = [("subdivision", True)]
         for pass_method, retry in passes:
+            pending = np.flatnonzero(attempted & ~inside) if retry else np.arange(n)
             for c, volume in enumerate(self._volumes):
+                if pending.size == 0:
+                    break
                 low, high = self._boxes[c]
-                if not retry:
-                    gap = np.minimum(gap, np.linalg.norm(np.maximum(np.maximum(low - points, points - high), 0),
-                                                         axis=1))
-                rows = np.flatnonzero(np.all((points >= low - margin) & (points <= high + margin), axis=1))
+                held = np.all((points[pending] >= low - margin) & (points[pending] <= high + margin), axis=1)
+                rows = pending[held]
                 rows = rows[~inside[rows]]
                 if rows.size == 0:
                     continue
@@ -817,35 +823,82 @@ class Extended(LinearDeformer):
                 iterations[rows] += result.iterations
                 inside[take] = result.inside[better]
                 attempted[rows] = True
-        residual[~attempted] = gap[~attempted]
+        lone = np.flatnonzero(~attempted)
+        if lone.size:       # no cell's box holds these: the distance to the nearest box
+            gap = np.full(lone.size, np.inf)
+            for low, high in self._boxes:
+                gap = np.minimum(gap, np.linalg.norm(np.maximum(np.maximum(low - points[lone], points[lone] - high), 0),
+                                                     axis=1))
+            residual[lone] = gap
         weights = self._weights(cell, params, inside)
         arrays = {"cell": cell, "params": params, "converged": converged, "residual": residual,
                   "iterations": iterations}
         return self._linear_binding(points, inside, weights=weights, arrays=arrays,
                                     meta={"method": method, "continuity": self.continuity})
 
+    def _newton_pass(self, points, margin, *outputs):
+        """Newton in every candidate cell (from a voxel index of the cells' boxes), compiled; fills ``outputs``."""
+        data = self.__dict__.get("_newton_data")
+        if data is None:
+            bezier = self.bezier_points()
+            nets = np.ascontiguousarray(bezier[self._cells])
+            frames = [v._frame for v in self._volumes]
+            per_axis = max(5, 2 * max(self.degree) + 1)
+            unit = np.linspace(0.0, 1.0, per_axis)
+            sample_params = np.stack(np.meshgrid(unit, unit, unit, indexing="ij"), axis=-1).reshape(-1, 3)
+            samples = np.stack([v.evaluate(sample_params) for v in self._volumes])
+            voxels = max(1, min(64, int(round(2 * len(self._volumes) ** (1 / 3)))))
+            data = dict(nets=nets, boxes=np.ascontiguousarray(self._boxes, dtype=np.float64),
+                        origins=np.stack([f[0] for f in frames]), inverses=np.stack([f[1] for f in frames]),
+                        samples=samples, sample_params=sample_params,
+                        tol=np.array([self.tol * v.size for v in self._volumes]),
+                        index=voxel_index(self._boxes, margin, voxels), voxels=voxels)
+            self.__dict__["_newton_data"] = data
+        low, size, first, cells = data["index"]
+        with dynamic_blocks(-(-points.shape[0] // BLOCK), SERIAL_BLOCKS):
+            newton_bind(points, data["nets"], data["boxes"], margin, data["origins"], data["inverses"], data["samples"],
+                        data["sample_params"], data["tol"], BOUNDARY, self.max_iter, SINGULAR, MAX_STEP, HALVINGS,
+                        low, size, data["voxels"], first, cells, *outputs)
+
     def _weights(self, cell, params, inside):
-        """Sparse ``(n, K)`` Bernstein products at the bound coordinates (mapped through the extraction)."""
-        n_columns = self.n_controls if self._extraction is None else self._extraction.shape[0]
-        rows_all = np.flatnonzero(inside)
-        width = int(np.prod(self._cells.shape[1:]))
-        flat_cells = self._cells.reshape(self._cells.shape[0], width)
-        parts = []
-        for sl in chunks(rows_all.size, CHUNK, label="bind"):
-            rows = rows_all[sl]
-            p = params[rows]
-            b0, b1, b2 = (bernstein(d, p[:, a]) for a, d in enumerate(self.degree))
-            product = (b0[:, :, None, None] * b1[:, None, :, None] * b2[:, None, None, :]).reshape(rows.size, width)
-            parts.append(sp.csr_matrix((product.ravel(), (np.repeat(rows, width), flat_cells[cell[rows]].ravel())),
-                                       shape=(cell.size, n_columns)))
-        if not parts:
-            return sp.csr_matrix((cell.size, self.n_controls))
-        weights = parts[0]
-        for part in parts[1:]:
-            weights = weights + part
-        weights.sum_duplicates()
-        if self._extraction is not None:
-            weights = sp.csr_matrix(weights @ self._extraction)
-            weights.sum_duplicates()
-            weights.sort_indices()
-        return weights
+        """Sparse ``(n, K)`` Bernstein products at the bound coordinates (mapped through the extraction), compiled."""
+        maps, columns, widths = self._cell_maps()
+        cell = np.where(inside, cell, -1)
+        counts = np.where(cell >= 0, widths[np.maximum(cell, 0)], 0)
+        indptr = np.zeros(cell.size + 1, dtype=np.int64)
+        np.cumsum(counts, out=indptr[1:])
+        indices = np.empty(indptr[-1], dtype=np.int64)
+        data = np.empty(indptr[-1])
+        with dynamic_blocks(-(-cell.size // BLOCK), SERIAL_BLOCKS):
+            weight_rows(cell, params, np.array(self.degree, dtype=np.int64), maps, columns, widths, indptr, indices,
+                        data)
+        return sp.csr_matrix((data, indices, indptr), shape=(cell.size, self.n_controls))
+
+    def _cell_maps(self):
+        """Per cell: the dense map from its Bernstein products to the controls it touches, and their columns."""
+        cached = self.__dict__.get("_maps")
+        if cached is None:
+            width = int(np.prod(self._cells.shape[1:]))
+            flat = self._cells.reshape(self._cells.shape[0], width)
+            blocks = []
+            for taps in flat:
+                if self._extraction is None:
+                    # Several taps may share one control (collapsed faces): their products add up.
+                    cols, inverse = np.unique(taps, return_inverse=True)
+                    block = np.zeros((width, cols.size))
+                    block[np.arange(width), inverse.ravel()] = 1.0
+                else:
+                    rows = sp.csr_matrix(self._extraction[taps])
+                    cols = np.unique(rows.indices)
+                    block = rows[:, cols].toarray()
+                blocks.append((cols, block))
+            k = max(cols.size for cols, _ in blocks)
+            maps = np.zeros((len(blocks), width, k))
+            columns = np.zeros((len(blocks), k), dtype=np.int64)
+            widths = np.array([cols.size for cols, _ in blocks], dtype=np.int64)
+            for c, (cols, block) in enumerate(blocks):
+                maps[c, :, :cols.size] = block
+                columns[c, :cols.size] = cols
+            cached = (maps, columns, widths)
+            self.__dict__["_maps"] = cached
+        return cached

@@ -1,0 +1,346 @@
+"""Compiled bind of extended lattices: candidate cells from a voxel index, Newton in the kernel.
+
+Per point, the cells whose (slightly grown) control-net box holds it are
+found through a uniform voxel grid over all boxes; each candidate, in cell
+order, is inverted by the damped Newton / Levenberg-Marquardt iteration of
+`lattices.inversion` (the same steps, safeguards and inside/outside
+classification, one point at a time) until one takes the point.  The start
+is the cell's affine projection, and the nearest of a sample grid of the
+cell when Newton from there does not place the point inside.  Each point
+writes only its own outputs, so results do not depend on the thread count.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+from numba import prange
+
+from .._kernels import BLOCK
+
+__all__ = ["voxel_index", "newton_bind"]
+
+
+def voxel_index(boxes: np.ndarray, margin: float, per_axis: int):
+    """Uniform voxel grid over ``boxes`` ``(c, 2, 3)`` (grown by ``margin``): ``(low, size, first, cells)``.
+
+    Voxel ``v`` (C order over ``per_axis^3``) lists the cells
+    ``cells[first[v]:first[v + 1]]`` whose grown box meets it, in increasing order.
+    """
+    low = boxes[:, 0].min(axis=0) - margin
+    high = boxes[:, 1].max(axis=0) + margin
+    size = np.maximum(high - low, 1e-300) / per_axis
+    lists = [[] for _ in range(per_axis ** 3)]
+    for c, (lo, hi) in enumerate(boxes):
+        a = np.clip(np.floor((lo - margin - low) / size).astype(int), 0, per_axis - 1)
+        b = np.clip(np.floor((hi + margin - low) / size).astype(int), 0, per_axis - 1)
+        for i in range(a[0], b[0] + 1):
+            for j in range(a[1], b[1] + 1):
+                for k in range(a[2], b[2] + 1):
+                    lists[(i * per_axis + j) * per_axis + k].append(c)
+    first = np.zeros(per_axis ** 3 + 1, dtype=np.int64)
+    first[1:] = np.cumsum([len(v) for v in lists])
+    cells = np.array([c for v in lists for c in v], dtype=np.int64)
+    return low, size, first, cells
+
+
+@nb.njit(cache=True, inline="always")
+def _bernstein(n, x, out):  # pragma: no cover - compiled
+    """``out[i] = C(n, i) x^i (1 - x)^(n - i)`` by the de Casteljau triangle."""
+    out[0] = 1.0
+    for j in range(1, n + 1):
+        saved = 0.0
+        for i in range(j):
+            temp = out[i]
+            out[i] = saved + (1.0 - x) * temp
+            saved = x * temp
+        out[j] = saved
+
+
+@nb.njit(cache=True, inline="always")
+def _basis(n, x, b, db, low):  # pragma: no cover - compiled
+    """Bernstein values ``b`` and derivatives ``db = n (B^{n-1}_{i-1} - B^{n-1}_i)`` of degree ``n`` at ``x``."""
+    _bernstein(n, x, b)
+    _bernstein(n - 1, x, low)
+    for i in range(n + 1):
+        d = 0.0
+        if i >= 1:
+            d += low[i - 1]
+        if i <= n - 1:
+            d -= low[i]
+        db[i] = n * d
+
+
+@nb.njit(cache=True, boundscheck=False)
+def _evaluate(net, x, target, work, jac):  # pragma: no cover - compiled
+    """``X(x) - target`` into ``work[6, :3]`` (returned as its norm) and, if ``jac`` is not empty, ``dX/dx``."""
+    l, m, n = net.shape[0] - 1, net.shape[1] - 1, net.shape[2] - 1
+    want = jac.size > 0
+    _basis(l, x[0], work[0], work[1], work[7])
+    _basis(m, x[1], work[2], work[3], work[7])
+    _basis(n, x[2], work[4], work[5], work[7])
+    r0 = -target[0]
+    r1 = -target[1]
+    r2 = -target[2]
+    if want:
+        for e in range(3):
+            for a in range(3):
+                jac[e, a] = 0.0
+    for i in range(l + 1):
+        bi, dbi = work[0, i], work[1, i]
+        for j in range(m + 1):
+            bj, dbj = work[2, j], work[3, j]
+            for k in range(n + 1):
+                bk, dbk = work[4, k], work[5, k]
+                w = bi * bj * bk
+                p0, p1, p2 = net[i, j, k, 0], net[i, j, k, 1], net[i, j, k, 2]
+                r0 += w * p0
+                r1 += w * p1
+                r2 += w * p2
+                if want:
+                    ws, wt, wu = dbi * bj * bk, bi * dbj * bk, bi * bj * dbk
+                    jac[0, 0] += ws * p0
+                    jac[1, 0] += ws * p1
+                    jac[2, 0] += ws * p2
+                    jac[0, 1] += wt * p0
+                    jac[1, 1] += wt * p1
+                    jac[2, 1] += wt * p2
+                    jac[0, 2] += wu * p0
+                    jac[1, 2] += wu * p1
+                    jac[2, 2] += wu * p2
+    work[6, 0], work[6, 1], work[6, 2] = r0, r1, r2
+    return np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+
+
+@nb.njit(cache=True, inline="always")
+def _solve3(m, rhs, out):  # pragma: no cover - compiled
+    """``m @ out = rhs`` by the adjugate (rows of ``m``); ``out = 0`` when singular."""
+    c00 = m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1]
+    c01 = m[1, 2] * m[2, 0] - m[1, 0] * m[2, 2]
+    c02 = m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0]
+    c10 = m[2, 1] * m[0, 2] - m[2, 2] * m[0, 1]
+    c11 = m[2, 2] * m[0, 0] - m[2, 0] * m[0, 2]
+    c12 = m[2, 0] * m[0, 1] - m[2, 1] * m[0, 0]
+    c20 = m[0, 1] * m[1, 2] - m[0, 2] * m[1, 1]
+    c21 = m[0, 2] * m[1, 0] - m[0, 0] * m[1, 2]
+    c22 = m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0]
+    det = m[0, 0] * c00 + m[0, 1] * c01 + m[0, 2] * c02
+    if not (np.isfinite(det) and det != 0.0):
+        out[0] = out[1] = out[2] = 0.0
+        return
+    out[0] = (c00 * rhs[0] + c10 * rhs[1] + c20 * rhs[2]) / det
+    out[1] = (c01 * rhs[0] + c11 * rhs[1] + c21 * rhs[2]) / det
+    out[2] = (c02 * rhs[0] + c12 * rhs[1] + c22 * rhs[2]) / det
+
+
+@nb.njit(cache=True, boundscheck=False)
+def _newton(net, target, x, tol, max_iter, singular, max_step, halvings, work, jac, normal, rhs, step,
+            trial):  # pragma: no cover - compiled
+    """Damped Newton / Levenberg-Marquardt from ``x`` (updated); returns ``(converged, iterations)``.
+
+    The steps of `lattices.inversion`: Newton where ``J`` is well conditioned
+    and undamped, else Levenberg-Marquardt; steps longer than ``max_step``
+    shortened; a step that does not lower the residual halved up to
+    ``halvings`` times; damping down 10x after an accepted step, up 10x
+    (from 1e-3) after a rejected one, giving up above 1e8; iterates kept
+    within four widths of the box.
+    """
+    empty = jac[:0, :0]
+    damping = 0.0
+    for it in range(max_iter):
+        res = _evaluate(net, x, target, work, jac)
+        r0, r1, r2 = work[6, 0], work[6, 1], work[6, 2]
+        det = (jac[0, 0] * (jac[1, 1] * jac[2, 2] - jac[1, 2] * jac[2, 1])
+               - jac[0, 1] * (jac[1, 0] * jac[2, 2] - jac[1, 2] * jac[2, 0])
+               + jac[0, 2] * (jac[1, 0] * jac[2, 1] - jac[1, 1] * jac[2, 0]))
+        hadamard = 1.0
+        for e in range(3):
+            hadamard *= np.sqrt(jac[e, 0] ** 2 + jac[e, 1] ** 2 + jac[e, 2] ** 2)
+        if damping == 0.0 and abs(det) > singular * hadamard and hadamard > 0.0:
+            rhs[0], rhs[1], rhs[2] = -r0, -r1, -r2
+            _solve3(jac, rhs, step)
+        else:
+            trace = 0.0
+            for a in range(3):
+                for b in range(3):
+                    normal[a, b] = jac[0, a] * jac[0, b] + jac[1, a] * jac[1, b] + jac[2, a] * jac[2, b]
+                trace += normal[a, a]
+            lam = max(damping, 1e-10) * trace / 3.0 + 1e-300
+            for a in range(3):
+                normal[a, a] += lam
+                rhs[a] = -(jac[0, a] * r0 + jac[1, a] * r1 + jac[2, a] * r2)
+            _solve3(normal, rhs, step)
+        longest = max(abs(step[0]), abs(step[1]), abs(step[2]))
+        if longest > max_step:
+            for a in range(3):
+                step[a] *= max_step / longest
+        small = res <= tol
+        alpha = 1.0
+        accepted = False
+        for h in range(halvings + 1):
+            if h > 0:
+                if small:
+                    break
+                alpha *= 0.5
+            for a in range(3):
+                trial[a] = min(max(x[a] + alpha * step[a], -4.0), 5.0)
+            if _evaluate(net, trial, target, work, empty) < res:
+                accepted = True
+                break
+        if accepted:
+            for a in range(3):
+                x[a] = trial[a]
+            damping *= 0.1
+            if damping < 1e-9:
+                damping = 0.0
+        elif not small:
+            damping = max(damping * 10.0, 1e-3)
+        if small:
+            return True, it + 1
+        if not accepted and damping > 1e8:
+            return False, it + 1
+    return _evaluate(net, x, target, work, empty) <= tol, max_iter
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def newton_bind(points, nets, boxes, margin, origins, inverses, samples, sample_params, tol, boundary, max_iter,
+                singular, max_step, halvings, voxel_low, voxel_size, per_axis, voxel_first, voxel_cells,
+                cell, params, converged, residual, iterations, inside, attempted):  # pragma: no cover - compiled
+    """Invert every point through its candidate cells, in cell order, until one takes it.
+
+    ``nets`` ``(c, l+1, m+1, n+1, 3)``; ``boxes`` ``(c, 2, 3)`` (grown by
+    ``margin`` here); the affine projection of cell ``c`` is ``(x -
+    origins[c]) @ inverses[c].T``; ``samples[c]`` are the cell's points at
+    ``sample_params``; ``tol`` ``(c,)`` absolute tolerances.  Outputs as in
+    `Extended.bind`'s report: per point the cell that took it (-1: none),
+    its parameters, whether Newton converged, the residual, the iterations
+    over all candidates, inside, and whether any cell's box held it.  A
+    candidate's attempt replaces the current one when it is inside or has a
+    smaller residual.
+    """
+    n = points.shape[0]
+    for blk in prange((n + BLOCK - 1) // BLOCK):
+        width = max(nets.shape[1], nets.shape[2], nets.shape[3]) + 1
+        work = np.empty((8, width))
+        jac = np.empty((3, 3))
+        normal = np.empty((3, 3))
+        rhs = np.empty(3)
+        step = np.empty(3)
+        trial = np.empty(3)
+        x = np.empty(3)
+        clamped = np.empty(3)
+        target = np.empty(3)
+        for p in range(blk * BLOCK, min(n, (blk + 1) * BLOCK)):
+            target[0], target[1], target[2] = points[p, 0], points[p, 1], points[p, 2]
+            v = 0
+            outside_grid = False
+            for a in range(3):
+                g = int(np.floor((target[a] - voxel_low[a]) / voxel_size[a]))
+                if g < 0 or g >= per_axis:
+                    if g == per_axis and target[a] <= voxel_low[a] + per_axis * voxel_size[a]:
+                        g = per_axis - 1
+                    else:
+                        outside_grid = True
+                v = v * per_axis + min(max(g, 0), per_axis - 1)
+            best_res = np.inf
+            total = 0
+            if not outside_grid:
+                for q in range(voxel_first[v], voxel_first[v + 1]):
+                    c = voxel_cells[q]
+                    held = True
+                    for a in range(3):
+                        if target[a] < boxes[c, 0, a] - margin or target[a] > boxes[c, 1, a] + margin:
+                            held = False
+                    if not held:
+                        continue
+                    attempted[p] = True
+                    net = nets[c]
+                    for start in range(2):
+                        if start == 0:
+                            for a in range(3):
+                                s = 0.0
+                                for j in range(3):
+                                    s += inverses[c, a, j] * (target[j] - origins[c, j])
+                                x[a] = s
+                        else:                      # the nearest sample of the cell
+                            nearest, near_d = 0, np.inf
+                            for k in range(samples.shape[1]):
+                                d = ((samples[c, k, 0] - target[0]) ** 2 + (samples[c, k, 1] - target[1]) ** 2
+                                     + (samples[c, k, 2] - target[2]) ** 2)
+                                if d < near_d:
+                                    nearest, near_d = k, d
+                            for a in range(3):
+                                x[a] = sample_params[nearest, a]
+                        ok, its = _newton(net, target, x, tol[c], max_iter, singular, max_step, halvings, work, jac,
+                                          normal, rhs, step, trial)
+                        total += its
+                        # Inside/outside: clamp onto the box where that keeps the tolerance.
+                        res = _evaluate(net, x, target, work, jac[:0, :0])
+                        within = True
+                        moved = False
+                        for a in range(3):
+                            if x[a] < -boundary or x[a] > 1.0 + boundary:
+                                within = False
+                            clamped[a] = min(max(x[a], 0.0), 1.0)
+                            if clamped[a] != x[a]:
+                                moved = True
+                        clamped_res = res
+                        if ok and moved:
+                            clamped_res = _evaluate(net, clamped, target, work, jac[:0, :0])
+                        took = ok and (within or clamped_res <= tol[c])
+                        snap = took and clamped_res <= tol[c]
+                        if snap:
+                            for a in range(3):
+                                x[a] = clamped[a]
+                            res = clamped_res
+                        if took or res < best_res:
+                            cell[p] = c if took else -1
+                            params[p, 0], params[p, 1], params[p, 2] = x[0], x[1], x[2]
+                            converged[p] = ok
+                            residual[p] = res
+                            inside[p] = took
+                            best_res = res
+                        if took:
+                            break
+                    if inside[p]:
+                        break
+            iterations[p] = total
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def weight_rows(cell, params, degree, maps, columns, widths, indptr, indices, data):  # pragma: no cover - compiled
+    """CSR rows of ``W``: row ``p`` is the Bernstein products at ``params[p]`` times ``maps[cell[p]]``.
+
+    ``maps[c]`` ``(taps, k)`` takes cell ``c``'s Bernstein products to its
+    ``widths[c]`` columns ``columns[c, :widths[c]]`` (the extraction of the
+    cell's Bezier points; the identity without one); ``indptr`` is given.
+    """
+    n = cell.size
+    l, m, o = degree[0], degree[1], degree[2]
+    taps = (l + 1) * (m + 1) * (o + 1)
+    for blk in prange((n + BLOCK - 1) // BLOCK):
+        b0 = np.empty(l + 1)
+        b1 = np.empty(m + 1)
+        b2 = np.empty(o + 1)
+        product = np.empty(taps)
+        for p in range(blk * BLOCK, min(n, (blk + 1) * BLOCK)):
+            c = cell[p]
+            if c < 0:
+                continue
+            _bernstein(l, params[p, 0], b0)
+            _bernstein(m, params[p, 1], b1)
+            _bernstein(o, params[p, 2], b2)
+            t = 0
+            for i in range(l + 1):
+                for j in range(m + 1):
+                    w = b0[i] * b1[j]
+                    for k in range(o + 1):
+                        product[t] = w * b2[k]
+                        t += 1
+            start = indptr[p]
+            for q in range(widths[c]):
+                acc = 0.0
+                for t in range(taps):
+                    acc += product[t] * maps[c, t, q]
+                indices[start + q] = columns[c, q]
+                data[start + q] = acc
