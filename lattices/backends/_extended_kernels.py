@@ -206,7 +206,7 @@ def _newton(net, target, x, tol, max_iter, singular, max_step, halvings, work, j
 def newton_bind(points, nets, boxes, margin, origins, inverses, samples, sample_params, tol, boundary, max_iter,
                 singular, max_step, halvings, voxel_low, voxel_size, per_axis, voxel_first, voxel_cells,
                 cell, params, converged, residual, iterations, inside, attempted):  # pragma: no cover - compiled
-    """Invert every point through its candidate cells, in cell order, until one takes it.
+    """Invert every point through its candidate cells, the likeliest first, until one takes it.
 
     ``nets`` ``(c, l+1, m+1, n+1, 3)``; ``boxes`` ``(c, 2, 3)`` (grown by
     ``margin`` here); the affine projection of cell ``c`` is ``(x -
@@ -230,6 +230,8 @@ def newton_bind(points, nets, boxes, margin, origins, inverses, samples, sample_
         x = np.empty(3)
         clamped = np.empty(3)
         target = np.empty(3)
+        order = np.empty(nets.shape[0], dtype=np.int64)
+        order_key = np.empty(nets.shape[0])
         for p in range(blk * BLOCK, min(n, (blk + 1) * BLOCK)):
             target[0], target[1], target[2] = points[p, 0], points[p, 1], points[p, 2]
             v = 0
@@ -244,7 +246,11 @@ def newton_bind(points, nets, boxes, margin, origins, inverses, samples, sample_
                 v = v * per_axis + min(max(g, 0), per_axis - 1)
             best_res = np.inf
             total = 0
+            count = 0
             if not outside_grid:
+                # Candidates: the cells whose box holds the point, the likeliest first (the
+                # projection nearest the unit box), then, for any left, Newton again from
+                # the nearest sample of each.
                 for q in range(voxel_first[v], voxel_first[v + 1]):
                     c = voxel_cells[q]
                     held = True
@@ -253,56 +259,72 @@ def newton_bind(points, nets, boxes, margin, origins, inverses, samples, sample_
                             held = False
                     if not held:
                         continue
+                    away = 0.0
+                    for a in range(3):
+                        s = 0.0
+                        for j in range(3):
+                            s += inverses[c, a, j] * (target[j] - origins[c, j])
+                        away += max(0.0, -s, s - 1.0)
+                    k = count                      # insertion sort by (away, cell)
+                    while k > 0 and order_key[k - 1] > away:
+                        order[k] = order[k - 1]
+                        order_key[k] = order_key[k - 1]
+                        k -= 1
+                    order[k] = c
+                    order_key[k] = away
+                    count += 1
+                if count:
                     attempted[p] = True
+            for start in range(2):
+                if inside[p]:
+                    break
+                for q in range(count):
+                    c = order[q]
                     net = nets[c]
-                    for start in range(2):
-                        if start == 0:
-                            for a in range(3):
-                                s = 0.0
-                                for j in range(3):
-                                    s += inverses[c, a, j] * (target[j] - origins[c, j])
-                                x[a] = s
-                        else:                      # the nearest sample of the cell
-                            nearest, near_d = 0, np.inf
-                            for k in range(samples.shape[1]):
-                                d = ((samples[c, k, 0] - target[0]) ** 2 + (samples[c, k, 1] - target[1]) ** 2
-                                     + (samples[c, k, 2] - target[2]) ** 2)
-                                if d < near_d:
-                                    nearest, near_d = k, d
-                            for a in range(3):
-                                x[a] = sample_params[nearest, a]
-                        ok, its = _newton(net, target, x, tol[c], max_iter, singular, max_step, halvings, work, jac,
-                                          normal, rhs, step, trial)
-                        total += its
-                        # Inside/outside: clamp onto the box where that keeps the tolerance.
-                        res = _evaluate(net, x, target, work, jac[:0, :0])
-                        within = True
-                        moved = False
+                    if start == 0:
                         for a in range(3):
-                            if x[a] < -boundary or x[a] > 1.0 + boundary:
-                                within = False
-                            clamped[a] = min(max(x[a], 0.0), 1.0)
-                            if clamped[a] != x[a]:
-                                moved = True
-                        clamped_res = res
-                        if ok and moved:
-                            clamped_res = _evaluate(net, clamped, target, work, jac[:0, :0])
-                        took = ok and (within or clamped_res <= tol[c])
-                        snap = took and clamped_res <= tol[c]
-                        if snap:
-                            for a in range(3):
-                                x[a] = clamped[a]
-                            res = clamped_res
-                        if took or res < best_res:
-                            cell[p] = c if took else -1
-                            params[p, 0], params[p, 1], params[p, 2] = x[0], x[1], x[2]
-                            converged[p] = ok
-                            residual[p] = res
-                            inside[p] = took
-                            best_res = res
-                        if took:
-                            break
-                    if inside[p]:
+                            s = 0.0
+                            for j in range(3):
+                                s += inverses[c, a, j] * (target[j] - origins[c, j])
+                            x[a] = s
+                    else:                          # the nearest sample of the cell
+                        nearest, near_d = 0, np.inf
+                        for k in range(samples.shape[1]):
+                            d = ((samples[c, k, 0] - target[0]) ** 2 + (samples[c, k, 1] - target[1]) ** 2
+                                 + (samples[c, k, 2] - target[2]) ** 2)
+                            if d < near_d:
+                                nearest, near_d = k, d
+                        for a in range(3):
+                            x[a] = sample_params[nearest, a]
+                    ok, its = _newton(net, target, x, tol[c], max_iter, singular, max_step, halvings, work, jac,
+                                      normal, rhs, step, trial)
+                    total += its
+                    # Inside/outside: clamp onto the box where that keeps the tolerance.
+                    res = _evaluate(net, x, target, work, jac[:0, :0])
+                    within = True
+                    moved = False
+                    for a in range(3):
+                        if x[a] < -boundary or x[a] > 1.0 + boundary:
+                            within = False
+                        clamped[a] = min(max(x[a], 0.0), 1.0)
+                        if clamped[a] != x[a]:
+                            moved = True
+                    clamped_res = res
+                    if ok and moved:
+                        clamped_res = _evaluate(net, clamped, target, work, jac[:0, :0])
+                    took = ok and (within or clamped_res <= tol[c])
+                    if took and clamped_res <= tol[c]:
+                        for a in range(3):
+                            x[a] = clamped[a]
+                        res = clamped_res
+                    if took or res < best_res:
+                        cell[p] = c if took else -1
+                        params[p, 0], params[p, 1], params[p, 2] = x[0], x[1], x[2]
+                        converged[p] = ok
+                        residual[p] = res
+                        inside[p] = took
+                        best_res = res
+                    if took:
                         break
             iterations[p] = total
 
@@ -323,6 +345,7 @@ def weight_rows(cell, params, degree, maps, columns, widths, indptr, indices, da
         b1 = np.empty(m + 1)
         b2 = np.empty(o + 1)
         product = np.empty(taps)
+        acc = np.empty(maps.shape[2])
         for p in range(blk * BLOCK, min(n, (blk + 1) * BLOCK)):
             c = cell[p]
             if c < 0:
@@ -338,9 +361,15 @@ def weight_rows(cell, params, degree, maps, columns, widths, indptr, indices, da
                         product[t] = w * b2[k]
                         t += 1
             start = indptr[p]
-            for q in range(widths[c]):
-                acc = 0.0
-                for t in range(taps):
-                    acc += product[t] * maps[c, t, q]
+            k = widths[c]
+            for q in range(k):
+                acc[q] = 0.0
+            for t in range(taps):
+                w = product[t]
+                if w == 0.0:
+                    continue
+                for q in range(k):
+                    acc[q] += w * maps[c, t, q]
+            for q in range(k):
                 indices[start + q] = columns[c, q]
-                data[start + q] = acc
+                data[start + q] = acc[q]
