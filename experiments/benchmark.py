@@ -53,7 +53,8 @@ from lattices.backends.parallelepiped import BIND_CHUNK, SERIAL_BLOCKS, SERIAL_C
 from lattices.cli import research_path  # noqa: E402
 from lattices.timing import median_time as _median  # noqa: E402
 
-SECTIONS = ("bench_deformers", "bench_inversion")
+SECTIONS = ("bench_deformers", "bench_inversion", "bench_tetrahedral", "bench_wires", "bench_wraps",
+            "bench_dirichlet", "bench_scattered")
 
 
 def median_time(call, runs: int) -> float:
@@ -354,6 +355,25 @@ def _fmt(value, digits=1):
     return "" if value is None else (f"{value:.{digits}f}" if isinstance(value, float) else str(value))
 
 
+def section_lines(sections: dict[str, list[dict]]) -> list[str]:
+    """Markdown tables of the ``bench_*`` sections: one per ``"section"`` title (default: the module name)."""
+    grouped: dict[str, list[dict]] = {}
+    for name, section_rows in sections.items():
+        for row in section_rows:
+            grouped.setdefault(row.get("section", name), []).append(row)
+    lines = []
+    for title, section_rows in grouped.items():
+        keys = []
+        for row in section_rows:
+            keys += [k for k in row if k not in keys and k != "section"]
+        lines += [f"## {title}", "", "| " + " | ".join(k.replace("_", " ") for k in keys) + " |",
+                  "|" + "---|" * len(keys)]
+        for row in section_rows:
+            lines.append("| " + " | ".join(_cell(row.get(k)) for k in keys) + " |")
+        lines.append("")
+    return lines
+
+
 def _ratio(value, bound):
     return None if value is None or not bound else value / bound
 
@@ -494,19 +514,7 @@ def write_report(path: Path, rows, huge, sections, quick: bool, machine_figures=
                   f"blocks of {BLOCK} points): bind {huge['bind_s']:.1f} s, "
                   f"deform {huge['deform_s']:.2f} s, binding {huge['binding_bytes_per_point']:.0f} B/point, "
                   f"peak resident memory of the whole run {huge['peak_rss'] / 2**30:.2f} GiB.", ""]
-    grouped: dict[str, list[dict]] = {}
-    for name, section_rows in sections.items():
-        for row in section_rows:
-            grouped.setdefault(row.get("section", name), []).append(row)
-    for title, section_rows in grouped.items():
-        keys = []
-        for row in section_rows:
-            keys += [k for k in row if k not in keys and k != "section"]
-        lines += [f"## {title}", "", "| " + " | ".join(k.replace("_", " ") for k in keys) + " |",
-                  "|" + "---|" * len(keys)]
-        for row in section_rows:
-            lines.append("| " + " | ".join(_cell(row.get(k)) for k in keys) + " |")
-        lines.append("")
+    lines += section_lines(sections)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines) + "\n")
     plot(path.with_suffix(".png"), rows)

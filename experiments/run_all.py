@@ -22,13 +22,30 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(HERE))
 
 #: The experiment scripts run, in order, with the arguments each takes.
-SCRIPTS = ("analytic_gallery", "extended_gallery", "benchmark")
+SCRIPTS = ("analytic_gallery", "extended_gallery", "tetrahedral_gallery", "wire_gallery", "wrap_gallery",
+           "dirichlet_gallery", "scattered_gallery", "benchmark")
 CAPTIONS = {
     "bunny_bernstein_bend.png": "Sederberg-Parry Bernstein lattice (5x4x4) whose net is bent: the bunny bends with it.",
     "bunny_bspline_local.png": "Cubic B-spline lattice (7x7x6) with a local edit around the head: only nearby vertices move.",
     "barr_deformations.png": "Barr's taper, twist, bounded bend and their compound on a bar.",
     "extended_edited_bunny.png": "Extended FFD: a lattice bent before binding, then posed.",
     "extended_cylinder_twist.png": "Extended FFD: a cylindrical lattice of Bezier wedges, twisted and bulged.",
+    "bunny_wrap.png": "Wrap: the bunny bound to its own 500-face control mesh (quadric edge collapse); turning the "
+                      "head of the control mesh turns the dense skin with it.",
+    "wires_bunny.png": ("Wires (Singh & Fiume 1998): a wire along the bunny's flank pulled out, varying the radius r, "
+                        "the radial scale s, the tangent rotation (0 and 1, tilted wire) and a domain curve below it "
+                        "that bounds the region on its side (smooth edge)."),
+    "tetrahedral_bunny.png": "Tetrahedral lattice: a tet cage that follows the bunny (pytetwild), twisted and leaning.",
+    "tetrahedral_bunny_quadratic.png": "The same cage and twist with Bernstein-Bezier tets of degree 2 (edge control points shared).",
+    "dirichlet_bunny.png": "Dirichlet FFD (Farin cubic) over 120 scattered control points: an ear tip and the tail "
+                           "moved; their natural-neighbour regions in yellow.",
+    "bunny_rbf_pose.png": "RBF morphing (Gaussian kernel, affine term): 36 controls on the bunny and its box "
+                          "corners; the head's controls are lifted and turned, the rest held, and the surface "
+                          "interpolates them.",
+    "bunny_cage_coordinates.png": "A box cage pulled up at the head end, the bunny following by mean value "
+                                  "coordinates (closed form, smooth, defined everywhere, not always positive) and "
+                                  "by harmonic coordinates (finite elements on a tet mesh: non-negative and local, "
+                                  "inside the cage only). On a convex cage the two nearly agree.",
 }
 
 

@@ -13,14 +13,21 @@ Public names are flat: ``lattices.Parallelepiped``, ``lattices.create``.
 
 from . import data, errors, inversion
 from .backends import backends, create
+from .backends.dirichlet import Dirichlet
 from .backends.extended import Extended
 from .backends.parallelepiped import Parallelepiped
+from .backends.tetrahedral import Tetrahedral
 from .core import Binding, Deformer, LinearBinding, LinearDeformer, as_point_source
 from .deformers.axial import AxialDeformer, DeCasteljauFFD
+from .deformers.cages import Cage
 from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
-from .errors import DegenerateError, InputError, LatticesError, UnknownNameError
+from .deformers.scattered import IDW, RBF
+from .deformers.wires import Locator, Wire, WireDeformer
+from .deformers.wraps import Wrap, stitch
+from .errors import ConditioningWarning, DegenerateError, InputError, LatticesError, UnknownNameError
 from .geometry.mesh import Mesh, load_mesh, save_mesh
 from .geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline, RotationMinimisingFrames
+from .geometry.sibson import sibson_coordinates
 from .inversion import BezierVolume, Inversion, invert
 from .threads import get_threads, set_threads
 
@@ -33,25 +40,35 @@ __all__ = [
     "Bend",
     "BezierVolume",
     "Binding",
+    "Cage",
     "CatmullRom",
     "Compose",
+    "ConditioningWarning",
     "Curve",
     "DeCasteljauFFD",
     "Deformer",
     "DegenerateError",
+    "Dirichlet",
     "Extended",
+    "IDW",
     "InputError",
     "Inversion",
     "LatticesError",
     "LinearBinding",
     "LinearDeformer",
+    "Locator",
     "Mesh",
     "Parallelepiped",
     "Polyline",
+    "RBF",
     "RotationMinimisingFrames",
     "Taper",
+    "Tetrahedral",
     "Twist",
     "UnknownNameError",
+    "Wire",
+    "WireDeformer",
+    "Wrap",
     "as_point_source",
     "backends",
     "create",
@@ -63,4 +80,6 @@ __all__ = [
     "load_mesh",
     "save_mesh",
     "set_threads",
+    "sibson_coordinates",
+    "stitch",
 ]
