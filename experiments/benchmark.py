@@ -217,7 +217,7 @@ def thread_rows(quick: bool) -> list[dict]:
     rng = np.random.default_rng(2)
     lattice = _lattice("bernstein", 5)
     pose = lattice.rest + rng.normal(0, 0.03, lattice.rest.shape)
-    sizes = (2**10, 2**12, 2**14, 2**16) if quick else (2**10, 2**12, 2**13, 2**14, 2**15, 2**16, 2**18)
+    sizes = (2**10, 2**14) if quick else (2**10, 2**12, 2**13, 2**14, 2**15, 2**16, 2**18)
     most = lt.threads.max_threads()
     rows = []
     previous = lt.get_threads()
@@ -256,7 +256,7 @@ def busy_rows(quick: bool) -> list[dict]:
     rng = np.random.default_rng(3)
     lattice = _lattice("bernstein", 5)
     pose = lattice.rest + rng.normal(0, 0.03, lattice.rest.shape)
-    sizes = (3 * 10**4, 10**5) if quick else (3 * 10**4, 10**6)
+    sizes = (3 * 10**4,) if quick else (3 * 10**4, 10**6)
     most = lt.threads.max_threads()
     rows = []
     busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
@@ -404,7 +404,7 @@ def targets_table(rows, extended) -> list[str]:
                          f"{_fmt(_ratio(row['deform32_best_ms'], row.get('bound32_ms')), 2)} | "
                          f"{'yes' if gain >= FLOAT32_GAIN else 'no'} |")
     if extended:
-        add(f"extended bind ms, {extended['points']:,} points, {extended['cells']} cells (edited)",
+        add(f"extended bind ms (Newton), {extended['points']:,} points inside a {extended['cells']}-cell edited lattice",
             EXTENDED_TARGET_MS, extended["bind_best_ms"], extended["bind_ms"],
             met=extended["points"] >= 10**5 and extended["bind_best_ms"] <= EXTENDED_TARGET_MS)
     return lines
