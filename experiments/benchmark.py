@@ -18,7 +18,7 @@ size where the kernels go parallel), bind and re-pose with a competing busy
 process on one core, and the bind of an edited 64-cell extended lattice;
 the targets of the speed work stand in one table beside the figures, and a
 log-log plot of bind and re-pose time against points goes next to the report
-(``performance.png``).  Other sections (analytic and curve deformers,
+(``performance_timing.png``).  Other sections (analytic and curve deformers,
 inversion) come from ``experiments/bench_*.py`` modules with a ``run(quick)``
 function.
 
@@ -53,8 +53,8 @@ from lattices.backends.parallelepiped import BIND_CHUNK, SERIAL_BLOCKS, SERIAL_C
 from lattices.cli import research_path  # noqa: E402
 from lattices.timing import median_time as _median  # noqa: E402
 
-SECTIONS = ("bench_deformers", "bench_inversion", "bench_tetrahedral", "bench_wires", "bench_wraps",
-            "bench_dirichlet", "bench_scattered")
+SECTIONS = ("bench_deformers", "bench_inversion", "bench_tetrahedral", "bench_catmull_clark", "bench_wires",
+            "bench_wraps", "bench_dirichlet", "bench_scattered")
 
 
 def median_time(call, runs: int) -> float:
@@ -461,7 +461,7 @@ def write_report(path: Path, rows, huge, sections, quick: bool, machine_figures=
     target_lines = targets_table(rows, extended)
     if len(target_lines) > 2:
         lines += ["## Targets", ""] + target_lines + [""]
-    lines += ["![bind and re-pose time against points](performance.png)", "",
+    lines += [f"![bind and re-pose time against points]({path.stem}_timing.png)", "",
               "## Tensor lattices (`parallelepiped`)", "",
              "Bind = `bind` of fresh points (one fused compiled pass, twice: counts per chunk and cell, then every "
              "point's basis values written in cell order). Re-pose = `deform` with an existing binding, every "
@@ -517,7 +517,7 @@ def write_report(path: Path, rows, huge, sections, quick: bool, machine_figures=
     lines += section_lines(sections)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines) + "\n")
-    plot(path.with_suffix(".png"), rows)
+    plot(path.with_name(f"{path.stem}_timing.png"), rows)
     print(f"wrote {path}")
 
 

@@ -11,8 +11,10 @@ analysis tooling to compare them.  Every deformer keeps one contract::
 Public names are flat: ``lattices.Parallelepiped``, ``lattices.create``.
 """
 
-from . import data, errors, inversion
+from . import analysis, data, errors, inversion
+from .analysis import Blend, blend
 from .backends import backends, create
+from .backends.catmull_clark import CatmullClark
 from .backends.dirichlet import Dirichlet
 from .backends.extended import Extended
 from .backends.parallelepiped import Parallelepiped
@@ -25,6 +27,7 @@ from .deformers.scattered import IDW, RBF
 from .deformers.wires import Locator, Wire, WireDeformer
 from .deformers.wraps import Wrap, stitch
 from .errors import ConditioningWarning, DegenerateError, InputError, LatticesError, UnknownNameError
+from .geometry.hexmesh import HexMesh, catmull_clark_subdivide
 from .geometry.mesh import Mesh, load_mesh, save_mesh
 from .geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline, RotationMinimisingFrames
 from .geometry.sibson import sibson_coordinates
@@ -40,7 +43,9 @@ __all__ = [
     "Bend",
     "BezierVolume",
     "Binding",
+    "Blend",
     "Cage",
+    "CatmullClark",
     "CatmullRom",
     "Compose",
     "ConditioningWarning",
@@ -50,6 +55,7 @@ __all__ = [
     "DegenerateError",
     "Dirichlet",
     "Extended",
+    "HexMesh",
     "IDW",
     "InputError",
     "Inversion",
@@ -69,8 +75,11 @@ __all__ = [
     "Wire",
     "WireDeformer",
     "Wrap",
+    "analysis",
     "as_point_source",
     "backends",
+    "blend",
+    "catmull_clark_subdivide",
     "create",
     "data",
     "errors",

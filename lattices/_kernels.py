@@ -14,7 +14,7 @@ import numba as nb
 import numpy as np
 from numba import prange
 
-__all__ = ["BLOCK", "SERIAL_BLOCKS", "serial_below", "edge_parameters",
+__all__ = ["BLOCK", "SERIAL_BLOCKS", "counting_order", "serial_below", "edge_parameters",
            "refine_closest", "closest_candidates", "frame_coordinates", "axial_pose", "affine_rows"]
 
 #: Rows per block: small enough that a block's accumulators stay in L1 cache.
@@ -39,6 +39,22 @@ def serial_below(blocks: int, threshold: int):
         yield
     finally:
         nb.set_num_threads(previous)
+
+
+@nb.njit(cache=True)
+def counting_order(keys, n_keys):  # pragma: no cover - compiled
+    """Stable order of small non-negative integer ``keys`` and the offsets of each key."""
+    counts = np.zeros(n_keys + 1, dtype=np.int64)
+    for key in keys:
+        counts[key + 1] += 1
+    for k in range(n_keys):
+        counts[k + 1] += counts[k]
+    offsets = counts.copy()
+    order = np.empty(keys.size, dtype=np.int64)
+    for i in range(keys.size):
+        order[counts[keys[i]]] = i
+        counts[keys[i]] += 1
+    return order, offsets
 
 
 # -- curves ------------------------------------------------------------------------------

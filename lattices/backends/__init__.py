@@ -88,4 +88,5 @@ def padded_box(points, padding: float, dim=3) -> tuple[np.ndarray, np.ndarray, n
 from . import parallelepiped  # noqa: E402,F401
 from . import extended  # noqa: E402,F401
 from . import tetrahedral  # noqa: E402,F401
+from . import catmull_clark  # noqa: E402,F401
 from . import dirichlet  # noqa: E402,F401
