@@ -30,7 +30,8 @@ OUTPUTS = {"benchmark": "performance.md", "continuity": ".", "overlap": ".", "re
 #: The reports the index lists: file, title, one-line description.  A report's
 #: pictures are the PNGs beside it whose names start with its stem.
 REPORTS = (
-    ("performance.md", "Performance", "bind and deform speed and memory of every deformer."),
+    ("performance.md", "Performance", "bind and deform speed and memory of every deformer, the speed targets beside "
+     "this machine's roofline, and a log-log plot of bind and re-pose time."),
     ("continuity.md", "Continuity at the lattice boundary",
      "position and derivative jumps at the region boundary for every back-end, outside policy and frozen layers."),
     ("overlap.md", "Overlapping lattices",

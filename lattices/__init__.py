@@ -32,6 +32,7 @@ from .geometry.mesh import Mesh, load_mesh, save_mesh
 from .geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline, RotationMinimisingFrames
 from .geometry.sibson import sibson_coordinates
 from .inversion import BezierVolume, Inversion, invert
+from .threads import get_threads, set_threads
 
 __version__ = "0.1.0"
 
@@ -82,10 +83,12 @@ __all__ = [
     "create",
     "data",
     "errors",
+    "get_threads",
     "inversion",
     "invert",
     "load_mesh",
     "save_mesh",
+    "set_threads",
     "sibson_coordinates",
     "stitch",
 ]
