@@ -24,6 +24,7 @@ from .errors import DegenerateError, InputError, LatticesError, UnknownNameError
 from .geometry.mesh import Mesh, load_mesh, save_mesh
 from .geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline, RotationMinimisingFrames
 from .inversion import BezierVolume, Inversion, invert
+from . import rig  # noqa: E402  (after the deformers whose kinds it registers)
 
 __version__ = "0.1.0"
 
@@ -65,6 +66,7 @@ __all__ = [
     "inversion",
     "invert",
     "load_mesh",
+    "rig",
     "save_mesh",
     "stitch",
 ]

@@ -25,6 +25,8 @@ import hashlib
 import json
 import os
 import sys
+import zipfile
+import zlib
 from collections.abc import Iterator, Mapping
 from types import MappingProxyType
 
@@ -206,6 +208,32 @@ def _short(value) -> str:
     return text if len(text) <= 60 or isinstance(value, Deformer) else text[:57] + "..."
 
 
+def _check_npz(path: str) -> None:
+    """Refuse an ``.npz`` whose arrays declare more data than the file holds, or hold Python objects."""
+    try:
+        archive = zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise InputError(f"`path` {path!r} is not an .npz archive: {exc}") from None
+    with archive:
+        for info in archive.infolist():
+            with archive.open(info) as member:
+                try:
+                    version = np.lib.format.read_magic(member)
+                    reader = {(1, 0): np.lib.format.read_array_header_1_0,
+                              (2, 0): np.lib.format.read_array_header_2_0}.get(version)
+                    if reader is None:
+                        raise ValueError(f"unsupported .npy version {version}")
+                    shape, _, dtype = reader(member)
+                except (ValueError, EOFError, OSError, zipfile.BadZipFile, zlib.error) as exc:
+                    raise InputError(f"`path` {path!r}: member {info.filename!r} is not a numpy array: {exc}") from None
+            if dtype.hasobject:
+                raise InputError(f"`path` {path!r}: member {info.filename!r} holds Python objects, which are refused")
+            needed = int(np.prod(shape, dtype=object)) * dtype.itemsize
+            if needed > info.file_size:
+                raise InputError(f"`path` {path!r}: member {info.filename!r} declares shape {shape} ({needed} bytes) "
+                                 f"but holds {info.file_size} bytes (truncated or forged)")
+
+
 class Binding:
     """What a deformer computed once for a point set: frozen plain data.
 
@@ -291,15 +319,42 @@ class Binding:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Binding":
-        """Read a binding written by `Binding.save` to the same ``path``."""
+        """Read a binding written by `Binding.save` to the same ``path``.
+
+        The file is checked before anything large is read: a truncated or
+        foreign file, arrays declaring more data than the file holds, object
+        dtypes (no pickle), a malformed header or arrays of the wrong shape or
+        dtype raise `InputError` naming what was wrong.
+        """
         if not os.path.isfile(path):
             raise InputError(f"`path` does not name a file: {os.fspath(path)!r}")
-        with np.load(path, allow_pickle=False) as data:
-            header = json.loads(str(data["header"]))
-            arrays = {k[6:]: data[k] for k in data.files if k.startswith("array:")}
-            extra = {k: data[k] for k in data.files if k.startswith("extra:")}
-            target = Binding._classes.get(header["class"], Binding)
-            return target._from_state(header, data["points"], data["inside"], arrays, extra)
+        name = os.fspath(path)
+        try:
+            _check_npz(name)
+            with np.load(name, allow_pickle=False) as data:
+                header = json.loads(str(data["header"]))
+                if not isinstance(header, dict) or not {"class", "kind", "fingerprint", "meta"} <= set(header) \
+                        or not isinstance(header["meta"], dict):
+                    raise InputError(f"`path` {name!r}: the binding header lacks class, kind, fingerprint or meta")
+                for key in ("points", "inside"):
+                    if key not in data.files:
+                        raise InputError(f"`path` {name!r} holds no `{key}` array: not a binding file")
+                points, inside = data["points"], data["inside"]
+                if points.dtype != np.float64 or points.ndim != 2 or not np.isfinite(points).all():
+                    raise InputError(f"`points` in {name!r} must be finite float64 (n, d), got {points.dtype} "
+                                     f"shape {points.shape}")
+                if inside.dtype != bool or inside.shape != (points.shape[0],):
+                    raise InputError(f"`inside` in {name!r} must be bool ({points.shape[0]},), got {inside.dtype} "
+                                     f"shape {inside.shape}")
+                arrays = {k[6:]: data[k] for k in data.files if k.startswith("array:")}
+                extra = {k: data[k] for k in data.files if k.startswith("extra:")}
+                target = Binding._classes.get(header["class"], Binding)
+                return target._from_state(header, points, inside, arrays, extra)
+        except InputError:
+            raise
+        except (OSError, EOFError, ValueError, KeyError, TypeError, IndexError, zipfile.BadZipFile,
+                json.JSONDecodeError, zlib.error) as exc:
+            raise InputError(f"`path` {name!r} is not a readable binding file: {type(exc).__name__}: {exc}") from None
 
     @classmethod
     def _from_state(cls, header, points, inside, arrays, extra):

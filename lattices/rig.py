@@ -1,0 +1,718 @@
+"""Rig files: a stack of deformers with their poses, as versioned JSON.
+
+A rig file holds, for each deformer of a stack, its *kind* (the class name),
+the *parameters* that rebuild it, its *rest* pose (checked on load) and a
+*pose*::
+
+    {"format": "lattices-rig", "version": 1,
+     "deformers": [{"kind": "Parallelepiped", "params": {...}, "rest": ..., "pose": ...}, ...]}
+
+Values are plain JSON: floats are written by ``repr`` (the shortest text that
+reads back to the same double, so rebuilt deformers are bit-identical);
+arrays are ``{"$array": dtype, "shape": [...], "data": nested lists}``;
+sparse matrices ``{"$sparse": "csr", ...}``; tuples ``{"$tuple": [...]}``;
+nested objects (curves, locators, the wires of a `WireDeformer`, the parts of
+a `Compose`) ``{"$kind": name, "params": {...}}``.  No pickle: loading a file
+cannot run code, only build the registered kinds.  Bindings stay ``.npz``
+(`lattices.Binding.save`).
+
+Which classes a rig can hold is the registry `KINDS` (class name ->
+`RigKind`); `register_kind` adds one.  A kind says how to read an object's
+constructor parameters; by default they are the attributes named like the
+constructor's arguments.
+
+The stack is applied in order by `apply`: the points moved by the first
+deformer are bound by the second, and so on.
+
+PyGeM's FFD parameter files (``.prm``) are read and written by
+`read_pygem_prm` and `write_pygem_prm`.
+"""
+
+from __future__ import annotations
+
+import configparser
+import inspect
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+
+from .core import Deformer
+from .errors import InputError, LatticesError, UnknownNameError, as_array, as_shape
+
+__all__ = ["FORMAT", "VERSION", "MAX_ELEMENTS", "KINDS", "RigKind", "register_kind", "save", "load", "apply",
+           "to_json", "from_json", "read_pygem_prm", "write_pygem_prm"]
+
+#: The ``format`` field of every rig file.
+FORMAT = "lattices-rig"
+#: The format version this code writes; files of a newer version are refused.
+VERSION = 1
+#: Largest array a rig file may declare (elements): bigger shapes are refused before any allocation.
+MAX_ELEMENTS = 50_000_000
+#: Largest rig file read, in bytes.
+MAX_BYTES = 1 << 30
+_DTYPES = ("float64", "float32", "int64", "int32", "bool")
+
+
+@dataclass(frozen=True)
+class RigKind:
+    """How one class goes into a rig file and comes back.
+
+    Parameters
+    ----------
+    cls : type
+        The class; its name is the ``kind`` written.
+    params : callable
+        ``obj -> dict`` of constructor arguments (JSON-able values, arrays,
+        registered objects).
+    build : callable
+        ``dict -> obj``; default ``cls(**params)``.
+    """
+
+    cls: type
+    params: Callable
+    build: Callable
+
+    @property
+    def name(self) -> str:
+        return self.cls.__name__
+
+    def signature(self) -> tuple[set, set]:
+        """(all constructor argument names, the required ones)."""
+        parameters = inspect.signature(self.cls).parameters.values()
+        names = {p.name for p in parameters if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)}
+        required = {p.name for p in parameters
+                    if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and p.default is p.empty}
+        return names, required
+
+
+#: The registered kinds: class name -> `RigKind`.
+KINDS: dict[str, RigKind] = {}
+
+
+def register_kind(cls: type, params: Callable | Sequence[str] | None = None, build: Callable | None = None) -> type:
+    """Let rig files hold instances of ``cls``.
+
+    Parameters
+    ----------
+    cls : type
+        The class (a deformer, a curve, a locator ...), registered under its name.
+    params : callable or sequence of str, optional
+        ``obj -> dict`` of constructor arguments, or the attribute names to
+        read (each the name of a constructor argument).  Default: every
+        constructor argument, read from the attribute of the same name.
+    build : callable, optional
+        ``dict -> obj`` (default ``cls(**params)``).
+
+    Returns
+    -------
+    type
+        ``cls``, so that this can decorate a class.
+    """
+    if params is None or not callable(params):
+        names = tuple(inspect.signature(cls).parameters) if params is None else tuple(params)
+
+        def params(obj, names=names):
+            return {name: getattr(obj, name) for name in names}
+    KINDS[cls.__name__] = RigKind(cls, params, build or (lambda values, cls=cls: cls(**values)))
+    return cls
+
+
+def kind_of(obj) -> RigKind:
+    """The registered kind of ``obj``; `UnknownNameError` listing the kinds if there is none."""
+    kind = KINDS.get(type(obj).__name__)
+    if kind is None or kind.cls is not type(obj):
+        raise UnknownNameError(f"{type(obj).__name__} has no rig kind: register one with "
+                               f"lattices.rig.register_kind (registered: {', '.join(sorted(KINDS))})")
+    return kind
+
+
+# -- values <-> JSON -----------------------------------------------------------
+def _encode(value, field: str):
+    if value is None or isinstance(value, (bool, str)):
+        return value
+    if isinstance(value, (int, np.integer)) and not isinstance(value, np.bool_):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, (float, np.floating)):
+        if not math.isfinite(value):
+            raise InputError(f"`{field}` must be finite to be stored in a rig, got {value!r}")
+        return float(value)
+    if isinstance(value, np.ndarray):
+        if value.dtype.name not in _DTYPES:
+            raise InputError(f"`{field}` has dtype {value.dtype}, which a rig cannot store ({', '.join(_DTYPES)})")
+        if value.dtype.kind == "f" and not np.isfinite(value).all():
+            raise InputError(f"`{field}` must be finite to be stored in a rig")
+        return {"$array": value.dtype.name, "shape": list(value.shape), "data": value.tolist()}
+    if sp.issparse(value):
+        csr = sp.csr_matrix(value)
+        return {"$sparse": "csr", "shape": list(csr.shape), "data": _encode(csr.data, f"{field}.data"),
+                "indices": _encode(csr.indices.astype(np.int64), f"{field}.indices"),
+                "indptr": _encode(csr.indptr.astype(np.int64), f"{field}.indptr")}
+    if isinstance(value, tuple):
+        return {"$tuple": [_encode(v, f"{field}[{i}]") for i, v in enumerate(value)]}
+    if isinstance(value, list):
+        return [_encode(v, f"{field}[{i}]") for i, v in enumerate(value)]
+    if isinstance(value, Mapping):
+        out = {}
+        for key, item in value.items():
+            if not isinstance(key, str) or key.startswith("$"):
+                raise InputError(f"`{field}` keys must be strings not starting with '$', got {key!r}")
+            out[key] = _encode(item, f"{field}.{key}")
+        return out
+    if callable(value) and not isinstance(value, type) and type(value).__name__ not in KINDS:
+        raise InputError(f"`{field}` is a function ({getattr(value, '__name__', type(value).__name__)}), which a rig "
+                         "cannot store: rig files hold data only")
+    kind = kind_of(value)
+    return {"$kind": kind.name, "params": _encode(kind.params(value), f"{field}.params")}
+
+
+def _fail(field: str, message: str):
+    raise InputError(f"`{field}` {message}")
+
+
+def _decode_array(value: Mapping, field: str) -> np.ndarray:
+    unknown = set(value) - {"$array", "shape", "data"}
+    if unknown:
+        _fail(field, f"has unknown fields {sorted(unknown)}")
+    dtype = value["$array"]
+    if dtype not in _DTYPES:
+        _fail(f"{field}.$array", f"must be one of {', '.join(_DTYPES)}, got {dtype!r}")
+    shape = value.get("shape")
+    if not isinstance(shape, list) or len(shape) > 8 or \
+            not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in shape):
+        _fail(f"{field}.shape", f"must be a list of at most 8 non-negative integers, got {shape!r}")
+    if math.prod(shape) > MAX_ELEMENTS:
+        _fail(f"{field}.shape", f"declares {math.prod(shape)} elements, more than the {MAX_ELEMENTS} a rig may hold")
+    if "data" not in value:
+        _fail(field, "is missing field 'data'")
+    data = value["data"]
+    try:
+        array = np.array(data, dtype=dtype)
+    except (TypeError, ValueError, OverflowError) as exc:
+        _fail(f"{field}.data", f"must be nested lists of {dtype} numbers of shape {tuple(shape)}: {exc}")
+    if array.shape != tuple(shape):
+        _fail(f"{field}.data", f"has shape {array.shape}, but `shape` declares {tuple(shape)}")
+    if dtype == "bool" and not all(isinstance(v, bool) for v in np.ravel(np.array(data, dtype=object))):
+        _fail(f"{field}.data", "must hold true/false values")
+    if dtype.startswith("int") and array.size and not all(
+            isinstance(v, int) and not isinstance(v, bool) for v in np.ravel(np.array(data, dtype=object))):
+        _fail(f"{field}.data", f"must hold integers for dtype {dtype}")
+    if array.dtype.kind == "f" and not np.isfinite(array).all():
+        _fail(f"{field}.data", "must be finite")
+    return array
+
+
+def _decode(value, field: str):
+    if value is None or isinstance(value, (bool, str, int)):
+        return value
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            _fail(field, f"must be finite, got {value!r}")
+        return value
+    if isinstance(value, list):
+        return [_decode(v, f"{field}[{i}]") for i, v in enumerate(value)]
+    if not isinstance(value, dict):
+        _fail(field, f"holds a value of unexpected type {type(value).__name__}")
+    special = [key for key in value if key.startswith("$")]
+    if not special:
+        return {key: _decode(item, f"{field}.{key}") for key, item in value.items()}
+    if len(special) > 1:
+        _fail(field, f"mixes the markers {special}")
+    marker = special[0]
+    if marker == "$array":
+        return _decode_array(value, field)
+    if marker == "$tuple":
+        items = value["$tuple"]
+        if not isinstance(items, list) or len(value) != 1:
+            _fail(field, "must be {\"$tuple\": [...]}")
+        return tuple(_decode(v, f"{field}[{i}]") for i, v in enumerate(items))
+    if marker == "$sparse":
+        if value["$sparse"] != "csr":
+            _fail(f"{field}.$sparse", f"must be 'csr', got {value['$sparse']!r}")
+        for key in ("shape", "data", "indices", "indptr"):
+            if key not in value:
+                _fail(field, f"is missing field {key!r}")
+        shape = value["shape"]
+        if not isinstance(shape, list) or len(shape) != 2 or \
+                not all(isinstance(s, int) and not isinstance(s, bool) and 0 <= s <= MAX_ELEMENTS for s in shape):
+            _fail(f"{field}.shape", f"must be two non-negative integers, got {shape!r}")
+        parts = [_decode(value[key], f"{field}.{key}") for key in ("data", "indices", "indptr")]
+        if not all(isinstance(p, np.ndarray) and p.ndim == 1 for p in parts):
+            _fail(field, "data, indices and indptr must be 1-D arrays")
+        data, indices, indptr = parts
+        if indptr.size != shape[0] + 1 or indices.size != data.size or indptr[0] != 0 or indptr[-1] != data.size \
+                or np.any(np.diff(indptr) < 0) or (indices.size and (indices.min() < 0 or indices.max() >= shape[1])):
+            _fail(field, f"is not a valid CSR matrix of shape {tuple(shape)}")
+        return sp.csr_matrix((data.astype(np.float64), indices, indptr), shape=tuple(shape))
+    if marker == "$kind":
+        return _build(value, field, marker="$kind")
+    _fail(field, f"has the unknown marker {marker!r}")
+
+
+def _build(entry: Mapping, field: str, marker: str = "kind"):
+    name = entry.get(marker)
+    if not isinstance(name, str):
+        _fail(f"{field}.{marker}", f"must be a kind name (a string), got {name!r}")
+    if name not in KINDS:
+        raise UnknownNameError(f"`{field}.{marker}` is {name!r}, which is not a registered rig kind "
+                               f"({', '.join(sorted(KINDS))})")
+    kind = KINDS[name]
+    params = entry.get("params")
+    if not isinstance(params, dict):
+        _fail(f"{field}.params", f"must be an object of constructor arguments, got {type(params).__name__}")
+    names, required = kind.signature()
+    unknown = sorted(set(params) - names)
+    if unknown:
+        _fail(f"{field}.params", f"has unknown fields {unknown} for kind {name} (known: {sorted(names)})")
+    missing = sorted(required - set(params))
+    if missing:
+        _fail(f"{field}.params", f"is missing field {missing[0]!r} of kind {name}")
+    values = {key: _decode(item, f"{field}.params.{key}") for key, item in params.items()}
+    try:
+        return kind.build(values)
+    except LatticesError as exc:
+        raise InputError(f"`{field}.params` do not build a {name}: {exc}") from None
+    except (TypeError, ValueError, IndexError, KeyError, np.linalg.LinAlgError) as exc:
+        raise InputError(f"`{field}.params` do not build a {name}: {type(exc).__name__}: {exc}") from None
+
+
+# -- rig documents ---------------------------------------------------------------
+def _stack(deformers, poses):
+    if isinstance(deformers, Deformer):
+        deformers = [deformers]
+        poses = None if poses is None else [poses]
+    if not isinstance(deformers, Sequence) or isinstance(deformers, str) or not deformers:
+        raise InputError(f"`deformers` must be a deformer or a non-empty sequence of deformers, "
+                         f"got {type(deformers).__name__}")
+    for i, deformer in enumerate(deformers):
+        if not isinstance(deformer, Deformer):
+            raise InputError(f"`deformers[{i}]` must be a Deformer, got {type(deformer).__name__}")
+    if poses is None:
+        poses = [d.pose for d in deformers]
+    if not isinstance(poses, Sequence) or isinstance(poses, str) or len(poses) != len(deformers):
+        raise InputError(f"`poses` must hold one pose per deformer ({len(deformers)}), got "
+                         f"{type(poses).__name__}{f' of length {len(poses)}' if isinstance(poses, Sequence) else ''}")
+    return list(deformers), list(poses)
+
+
+def to_json(deformers, poses=None) -> dict:
+    """The rig document (a JSON-able dict) of ``deformers`` at ``poses`` (default: each one's ``pose``).
+
+    Every pose is validated by its deformer's ``check_pose`` first, and
+    stored as given (the form a user wrote, not the internal one).
+    """
+    deformers, poses = _stack(deformers, poses)
+    entries = []
+    for i, (deformer, pose) in enumerate(zip(deformers, poses)):
+        kind = kind_of(deformer)
+        field = f"deformers[{i}]"
+        try:
+            deformer.check_pose(pose)
+        except LatticesError as exc:
+            raise InputError(f"`poses[{i}]`: {exc}") from None
+        entries.append({"kind": kind.name, "params": _encode(kind.params(deformer), f"{field}.params"),
+                        "rest": _encode(_plain(deformer.rest), f"{field}.rest"),
+                        "pose": _encode(_plain(pose), f"{field}.pose")})
+    return {"format": FORMAT, "version": VERSION, "deformers": entries}
+
+
+def _plain(value):
+    """Poses and rest states with read-only rest arrays as plain arrays."""
+    if isinstance(value, np.ndarray):
+        return np.array(value.view(np.ndarray) if type(value) is not np.ndarray else value)
+    if isinstance(value, Mapping):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, tuple):
+        return tuple(_plain(v) for v in value)
+    if isinstance(value, list):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _same(a, b) -> bool:
+    """Exact equality of decoded rest states (arrays bit for bit)."""
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.shape == b.shape and \
+            np.array_equal(a, b)
+    if isinstance(a, Mapping) and isinstance(b, Mapping):
+        return set(a) == set(b) and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if isinstance(a, Deformer) or isinstance(b, Deformer):
+        return type(a) is type(b) and a.fingerprint == b.fingerprint
+    if hasattr(a, "control_points") and hasattr(b, "control_points"):
+        return type(a) is type(b) and _same(np.asarray(a.control_points), np.asarray(b.control_points))
+    return a == b
+
+
+def from_json(document) -> tuple[list, list]:
+    """``(deformers, poses)`` from a rig document; the inverse of `to_json`."""
+    if not isinstance(document, dict):
+        _fail("rig", f"must be a JSON object, got {type(document).__name__}")
+    if document.get("format") != FORMAT:
+        _fail("format", f"must be {FORMAT!r} (is this a rig file?), got {document.get('format')!r}")
+    version = document.get("version")
+    if not isinstance(version, int) or isinstance(version, bool) or version < 1:
+        _fail("version", f"must be a positive integer, got {version!r}")
+    if version > VERSION:
+        _fail("version", f"is {version}, newer than the {VERSION} this lattices reads: upgrade lattices")
+    unknown = sorted(set(document) - {"format", "version", "deformers"})
+    if unknown:
+        _fail("rig", f"has unknown fields {unknown}")
+    entries = document.get("deformers")
+    if not isinstance(entries, list) or not entries:
+        _fail("deformers", f"must be a non-empty list, got {type(entries).__name__}")
+    deformers, poses = [], []
+    for i, entry in enumerate(entries):
+        field = f"deformers[{i}]"
+        if not isinstance(entry, dict):
+            _fail(field, f"must be an object, got {type(entry).__name__}")
+        for key in ("kind", "params", "rest", "pose"):
+            if key not in entry:
+                _fail(field, f"is missing field {key!r}")
+        unknown = sorted(set(entry) - {"kind", "params", "rest", "pose"})
+        if unknown:
+            _fail(field, f"has unknown fields {unknown}")
+        deformer = _build(entry, field)
+        if not isinstance(deformer, Deformer):
+            _fail(f"{field}.kind", f"must name a deformer, {entry['kind']!r} is not one")
+        rest = _decode(entry["rest"], f"{field}.rest")
+        if not _same(_plain(deformer.rest), rest):
+            _fail(f"{field}.rest", "differs from the rest state the parameters build (edited or corrupt file)")
+        pose = _decode(entry["pose"], f"{field}.pose")
+        try:
+            deformer.check_pose(pose)
+        except LatticesError as exc:
+            raise InputError(f"`{field}.pose`: {exc}") from None
+        deformers.append(deformer)
+        poses.append(pose)
+    return deformers, poses
+
+
+def _atomic_write(path, text: str) -> None:
+    path = Path(os.fspath(path))
+    folder = path.resolve().parent
+    if not folder.is_dir():
+        raise InputError(f"`path` is in a folder that does not exist: {str(folder)!r}")
+    handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(handle, "w", encoding="utf-8") as file:
+            file.write(text)
+            file.flush()
+            os.fsync(file.fileno())
+        os.replace(temporary, path)
+    except BaseException:
+        if os.path.exists(temporary):
+            os.unlink(temporary)
+        raise
+
+
+def save(path, deformers, poses=None) -> Path:
+    """Write a rig file: ``deformers`` (one or a sequence) at ``poses`` (default: each one's ``pose``).
+
+    The whole document is built and checked before anything is written, and
+    it is written to a temporary file renamed over ``path``: a failure never
+    leaves a half-written rig.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The rig file (``.json`` by convention).
+    deformers : Deformer or sequence of Deformer
+        The stack, applied in order by `apply`.
+    poses : pose or sequence of poses, optional
+        One pose per deformer.
+
+    Returns
+    -------
+    pathlib.Path
+
+    Examples
+    --------
+    >>> import os, tempfile, numpy as np, lattices
+    >>> lat = lattices.Parallelepiped([0, 0, 0], np.eye(3), shape=3)
+    >>> pose = lat.rest + 0.1
+    >>> path = os.path.join(tempfile.mkdtemp(), "rig.json")
+    >>> _ = lattices.rig.save(path, lat, pose)
+    >>> (again,), (pose_again,) = lattices.rig.load(path)
+    >>> again.fingerprint == lat.fingerprint, bool(np.array_equal(pose_again, pose))
+    (True, True)
+    """
+    text = json.dumps(to_json(deformers, poses), allow_nan=False, indent=1)
+    _atomic_write(path, text + "\n")
+    return Path(path)
+
+
+def _no_constant(name):
+    raise InputError(f"`rig` holds the non-finite number {name}; rig numbers must be finite")
+
+
+def load(path) -> tuple[list, list]:
+    """Read a rig file written by `save`: ``(deformers, poses)``, lists in stack order.
+
+    Raises
+    ------
+    InputError
+        Naming the field, for a file that is not JSON, of another format or
+        a newer version, with unknown kinds or fields, missing fields, wrong
+        shapes or dtypes, non-finite numbers, shapes over `MAX_ELEMENTS`, or
+        a rest state that differs from the one its parameters build.
+    """
+    path = Path(os.fspath(path))
+    if not path.is_file():
+        raise InputError(f"`path` does not name a rig file: {str(path)!r}")
+    if path.stat().st_size > MAX_BYTES:
+        raise InputError(f"`path` is {path.stat().st_size} bytes, more than the {MAX_BYTES} a rig may be")
+    try:
+        text = path.read_text(encoding="utf-8")
+        document = json.loads(text, parse_constant=_no_constant)
+    except UnicodeDecodeError as exc:
+        raise InputError(f"`path` is not a UTF-8 rig file: {exc}") from None
+    except json.JSONDecodeError as exc:
+        raise InputError(f"`path` is not valid JSON (line {exc.lineno}, column {exc.colno}): {exc.msg}") from None
+    except RecursionError:
+        raise InputError("`path` nests JSON too deeply to be a rig file") from None
+    try:
+        return from_json(document)
+    except RecursionError:
+        raise InputError("`rig` nests values too deeply") from None
+
+
+def apply(deformers, poses, points):
+    """The stack applied in order: each deformer binds what the previous one moved.
+
+    ``points`` may be anything a deformer call takes (arrays, meshes); the
+    result has the input's type.
+    """
+    deformers, poses = _stack(deformers, poses)
+    for deformer, pose in zip(deformers, poses):
+        points = deformer(points, pose)
+    return points
+
+
+# -- PyGeM .prm ------------------------------------------------------------------
+def _pygem_rotation(angles_degrees) -> np.ndarray:
+    """PyGeM's box rotation ``R = Rx(a_x) @ Ry(a_y) @ Rz(a_z)`` (right-handed, angles in degrees)."""
+    ax, ay, az = np.radians(np.asarray(angles_degrees, dtype=np.float64))
+    rx = np.array([[1, 0, 0], [0, np.cos(ax), -np.sin(ax)], [0, np.sin(ax), np.cos(ax)]])
+    ry = np.array([[np.cos(ay), 0, np.sin(ay)], [0, 1, 0], [-np.sin(ay), 0, np.cos(ay)]])
+    rz = np.array([[np.cos(az), -np.sin(az), 0], [np.sin(az), np.cos(az), 0], [0, 0, 1]])
+    return rx @ ry @ rz
+
+
+_BOX = "Box info"
+_WEIGHTS = "Parameters weights"
+
+
+def _prm_float(config, key, name):
+    try:
+        value = config.getfloat(_BOX, key)
+    except configparser.NoOptionError:
+        raise InputError(f"`{name}`: the [{_BOX}] section is missing {key!r}") from None
+    except ValueError:
+        raise InputError(f"`{name}`: [{_BOX}] {key!r} must be a number, got {config.get(_BOX, key)!r}") from None
+    if not math.isfinite(value):
+        raise InputError(f"`{name}`: [{_BOX}] {key!r} must be finite, got {value!r}")
+    return value
+
+
+def read_pygem_prm(path):
+    """Read a PyGeM FFD parameter file as an equivalent Bernstein `Parallelepiped` and pose.
+
+    PyGeM's FFD box has an ``origin``, edge ``length`` per axis, ``rotation
+    angle x/y/z`` in degrees and ``n control points x/y/z``; its weights
+    ``mu_x[i, j, k]`` (and y, z) are the control-point displacements
+    normalised by the box length of that axis.  The conventions, as in
+    PyGeM's ``FFD``:
+
+    * the box rotation is ``R = Rx(a_x) @ Ry(a_y) @ Rz(a_z)`` (right-handed,
+      counter-clockwise, applied to column vectors; z first, then y, then
+      x), about the box origin;
+    * the lattice's edge vectors are the columns of ``R @ diag(length)``
+      (``axes[k] = length[k] * R[:, k]``);
+    * the displacement arrays are indexed ``[i, j, k]`` along the box's own
+      x, y, z axes, and ``mu_*`` are displacements along the *box's* axes:
+      control ``(i, j, k)`` moves to
+      ``origin + R @ (length * ((i, j, k) / (n - 1) + mu[i, j, k]))``;
+    * points outside the box are not moved (``outside="identity"``).
+
+    The pose is ``(n_controls, 3)`` in the lattice's C order over ``(i, j,
+    k)`` (``lattice.grid(pose)[i, j, k]`` is control ``(i, j, k)``).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    lattice : Parallelepiped
+    pose : (n_controls, 3) float
+
+    References
+    ----------
+    PyGeM, Python Geometrical Morphing, the ``FFD`` class and its
+    ``parameters.prm`` files (SISSA mathLab).
+    """
+    path = Path(os.fspath(path))
+    if not path.is_file():
+        raise InputError(f"`path` does not name a .prm file: {str(path)!r}")
+    config = configparser.RawConfigParser()
+    try:
+        config.read_string(path.read_text(encoding="utf-8"), source=str(path))
+    except (configparser.Error, UnicodeDecodeError) as exc:
+        raise InputError(f"`path` is not a PyGeM parameter file: {str(exc).splitlines()[0]}") from None
+    for section in (_BOX, _WEIGHTS):
+        if not config.has_section(section):
+            raise InputError(f"`path`: the PyGeM parameter file has no [{section}] section")
+    name = str(path)
+    counts = []
+    for axis in "xyz":
+        key = f"n control points {axis}"
+        try:
+            counts.append(config.getint(_BOX, key))
+        except configparser.NoOptionError:
+            raise InputError(f"`{name}`: the [{_BOX}] section is missing {key!r}") from None
+        except ValueError:
+            raise InputError(f"`{name}`: [{_BOX}] {key!r} must be an integer, got {config.get(_BOX, key)!r}") from None
+    shape = as_shape(counts, "n control points", 3, minimum=2)
+    if math.prod(shape) > MAX_ELEMENTS // 3:
+        raise InputError(f"`n control points` {shape} declares more controls than a rig may hold")
+    length = np.array([_prm_float(config, f"box length {a}", name) for a in "xyz"])
+    origin = np.array([_prm_float(config, f"box origin {a}", name) for a in "xyz"])
+    angles = np.array([_prm_float(config, f"rotation angle {a}", name) for a in "xyz"])
+    if np.any(length <= 0):
+        raise InputError(f"`box length` must be positive, got {length.tolist()}")
+    mu = np.zeros((3, *shape))
+    for c, axis in enumerate("xyz"):
+        key = f"parameter {axis}"
+        if not config.has_option(_WEIGHTS, key):
+            continue
+        for number, line in enumerate(config.get(_WEIGHTS, key).splitlines()):
+            words = line.split()
+            if not words:
+                continue
+            if len(words) != 4:
+                raise InputError(f"`{name}`: [{_WEIGHTS}] {key!r} line {number + 1} must be 'i j k weight', "
+                                 f"got {line.strip()!r}")
+            try:
+                i, j, k = (int(w) for w in words[:3])
+                weight = float(words[3])
+            except ValueError:
+                raise InputError(f"`{name}`: [{_WEIGHTS}] {key!r} line {number + 1} must be 'i j k weight', "
+                                 f"got {line.strip()!r}") from None
+            if not all(0 <= v < n for v, n in zip((i, j, k), shape)):
+                raise InputError(f"`{name}`: [{_WEIGHTS}] {key!r} line {number + 1}: index {(i, j, k)} is outside "
+                                 f"the {shape} control points")
+            if not math.isfinite(weight):
+                raise InputError(f"`{name}`: [{_WEIGHTS}] {key!r} line {number + 1}: weight must be finite")
+            mu[c, i, j, k] = weight
+    from .backends.parallelepiped import Parallelepiped
+
+    rotation = _pygem_rotation(angles)
+    lattice = Parallelepiped(origin, (rotation * length).T, shape)
+    local = np.moveaxis(mu, 0, -1).reshape(-1, 3) * length        # box-frame displacements
+    pose = lattice.rest + local @ rotation.T
+    return lattice, pose
+
+
+def _angles_of(rotation: np.ndarray) -> np.ndarray:
+    """Degrees ``(a_x, a_y, a_z)`` with ``Rx(a_x) Ry(a_y) Rz(a_z) = rotation``."""
+    ay = math.asin(max(-1.0, min(1.0, rotation[0, 2])))
+    if abs(rotation[0, 2]) < 1 - 1e-12:
+        ax = math.atan2(-rotation[1, 2], rotation[2, 2])
+        az = math.atan2(-rotation[0, 1], rotation[0, 0])
+    else:                                   # gimbal lock: put everything on x
+        ax, az = math.atan2(rotation[2, 1], rotation[1, 1]), 0.0
+    return np.degrees([ax, ay, az])
+
+
+def write_pygem_prm(path, lattice, pose=None) -> Path:
+    """Write a Bernstein `Parallelepiped` and pose as a PyGeM FFD parameter file (see `read_pygem_prm`).
+
+    The lattice must be 3-D, Bernstein, ``outside="identity"``, with
+    orthogonal edge vectors forming a right-handed frame (a rotated box:
+    PyGeM's boxes are rotated, never sheared or mirrored).  Written
+    atomically; numbers by ``repr``, so that reading the file back gives the
+    same lattice to rounding of the rotation angles.
+    """
+    from .backends.parallelepiped import Parallelepiped
+
+    if not isinstance(lattice, Parallelepiped) or lattice.dim != 3 or lattice.basis != "bernstein":
+        raise InputError("`lattice` must be a 3-D Bernstein Parallelepiped to be written as PyGeM FFD parameters")
+    if lattice.outside != "identity":
+        raise InputError(f"`lattice.outside` must be 'identity' (PyGeM leaves outside points alone), "
+                         f"got {lattice.outside!r}")
+    axes = np.asarray(lattice.axes)
+    length = np.linalg.norm(axes, axis=1)
+    rotation = (axes / length[:, None]).T
+    if not np.allclose(rotation.T @ rotation, np.eye(3), atol=1e-9) or np.linalg.det(rotation) < 0:
+        raise InputError("`lattice.axes` must be orthogonal and right-handed (a rotated box) for a PyGeM file")
+    pose = lattice.check_pose(lattice.rest if pose is None else pose)
+    mu = ((pose - lattice.rest) @ rotation) / length               # box-frame, normalised
+    mu = mu.reshape(*lattice.shape, 3)
+    angles = _angles_of(rotation)
+    lines = ["[Box info]", "# written by lattices.rig.write_pygem_prm: a Bernstein FFD box"]
+    lines += [f"n control points {a}: {n}" for a, n in zip("xyz", lattice.shape)]
+    lines += [f"box length {a}: {float(v)!r}" for a, v in zip("xyz", length)]
+    lines += [f"box origin {a}: {float(v)!r}" for a, v in zip("xyz", lattice.origin)]
+    lines += [f"rotation angle {a}: {float(v)!r}" for a, v in zip("xyz", angles)]
+    lines += ["", "[Parameters weights]",
+              "# displacements along the box's x, y, z axes, normalised by the box length"]
+    for c, axis in enumerate("xyz"):
+        rows = [f"{i} {j} {k} {float(mu[i, j, k, c])!r}" for i, j, k in np.ndindex(*lattice.shape)]
+        lines.append(f"parameter {axis}: " + "\n    ".join(rows))
+    _atomic_write(path, "\n".join(lines) + "\n")
+    return Path(path)
+
+
+# -- the registered kinds ----------------------------------------------------------
+def _register_base() -> None:
+    from .backends.extended import Extended
+    from .backends.parallelepiped import Parallelepiped
+    from .deformers.axial import AxialDeformer, DeCasteljauFFD
+    from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
+    from .deformers.wires import Locator, Wire, WireDeformer
+    from .deformers.wraps import Wrap
+    from .geometry.curves import BSplineCurve, CatmullRom, Polyline
+
+    register_kind(Polyline, lambda c: {"points": np.asarray(c.control_points), "closed": c.closed})
+    register_kind(CatmullRom, lambda c: {"points": np.asarray(c.control_points), "closed": c.closed})
+    register_kind(BSplineCurve, lambda c: {"control_points": np.asarray(c.control_points),
+                                           "degree": c._spline_degree, "closed": c.closed})
+    register_kind(Locator)
+    register_kind(Parallelepiped, lambda d: {"origin": np.asarray(d.origin), "axes": np.asarray(d.axes),
+                                             "shape": d.shape, "basis": d.basis,
+                                             "degree": None if d.basis == "bernstein" else d.degree,
+                                             "knots": d.knots, "outside": d.outside, "falloff": d.falloff})
+    register_kind(Extended, lambda d: {"control_points": np.asarray(d._rest), "cells": np.asarray(d._cells),
+                                       "continuity": d.continuity, "tol": d.tol, "max_iter": d.max_iter,
+                                       "extraction": d._extraction, "control_edges": d._edges,
+                                       "grid_index": d._grid})
+    register_kind(AxialDeformer)
+    register_kind(DeCasteljauFFD)
+    register_kind(Affine, lambda d: {"matrix": d._pose["matrix"], "offset": d._pose["offset"]})
+    register_kind(Taper, lambda d: {"axis": d.axis, "profile": d._pose["profile"],
+                                    "derivative": d._pose.get("derivative"), "bounds": d.bounds,
+                                    "origin": np.asarray(d.origin)})
+    register_kind(Twist, lambda d: {"axis": d.axis, "rate": d._pose["rate"], "center": d.center,
+                                    "bounds": d.bounds, "origin": np.asarray(d.origin)})
+    register_kind(Bend, lambda d: {"axis": d.axis, "toward": d.toward, "rate": d._pose["rate"],
+                                   "center": d.center, "bounds": d.bounds, "origin": np.asarray(d.origin)})
+    register_kind(Compose, lambda d: {"deformers": list(d.deformers)})
+    register_kind(Wire)
+    register_kind(WireDeformer)
+    register_kind(Wrap, lambda d: {"vertices": np.asarray(d._rest),
+                                   "faces": d._faces if isinstance(d._faces, np.ndarray) else list(d._faces),
+                                   "radius": d.radius, "locality": d.locality, "falloff": d.falloff,
+                                   "frame": d.frame, "no_influence": d.no_influence, "exclusive": d.exclusive})
+
+
+_register_base()
