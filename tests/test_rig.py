@@ -1,0 +1,275 @@
+"""Rig files: every deformer round-trips bit for bit; malformed files are refused naming the field."""
+
+import copy
+import io
+import json
+import os
+import zipfile
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+import lattices as lt
+from contract_cases import cases
+from lattices.errors import InputError, LatticesError, UnknownNameError
+
+CASES = cases()
+
+
+def _points(seed=0, n=200):
+    rng = np.random.default_rng(seed)
+    return rng.uniform(-1, 1, (n, 3)) * [1.0, 0.6, 0.8]
+
+
+def _round_trip(tmp_path, deformer, pose, points):
+    path = tmp_path / "rig.json"
+    lt.rig.save(path, deformer, pose)
+    (again,), (pose_again,) = lt.rig.load(path)
+    assert type(again) is type(deformer)
+    assert again.fingerprint == deformer.fingerprint
+    before = deformer.deform(deformer.bind(points), pose)
+    after = again.deform(again.bind(points), pose_again)
+    assert before.tobytes() == after.tobytes()          # bit-identical
+    return again, pose_again
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_every_backend_and_contract_case_round_trips_bit_identically(tmp_path, name):
+    # A deformer joining the contract suite without a rig kind fails here (UnknownNameError).
+    points = _points()
+    spec = CASES[name]
+    deformer = spec.build(points)
+    _round_trip(tmp_path, deformer, spec.random_pose(deformer, np.random.default_rng(3)), points)
+
+
+def _others(points):
+    rest = lt.Parallelepiped.around(points, shape=(3, 3, 2))
+    return {
+        "bspline uniform falloff": (lt.Parallelepiped.around(points, shape=(6, 5, 5), basis="bspline", degree=(3, 2, 3),
+                                                             knots="uniform", outside="falloff"), None),
+        "2-D lattice": (lt.Parallelepiped([0.1, -0.2], [[1.0, 0.1], [0.0, 0.7]], shape=(3, 4)), None),
+        "extended C1": (lt.Extended.around(points, cells=(2, 1, 1), continuity="C1"), None),
+        "edited": (lt.Extended.from_edited(rest, rest.rest + 0.01 * np.arange(rest.rest.size).reshape(-1, 3)), None),
+        "affine": (lt.Affine(np.diag([1.0, 2.0, 0.5]) + 0.1, [0.3, 0.0, -1.0]), None),
+        "taper": (lt.Taper(axis="y", profile=(-0.5, 0.5, 1.0, 1.7), bounds=(-0.6, 0.6)), None),
+        "bend": (lt.Bend(axis="x", toward="z", rate=0.7, center=0.1, bounds=(-0.8, 0.9), origin=[0.0, 0.1, 0.2]),
+                 None),
+        "compose": (lt.Compose([lt.Twist(axis="z", rate=0.4), lt.Bend(rate=0.3)]), None),
+        "de casteljau": (lt.DeCasteljauFFD([-1.0, 0.0, 0.0], [2.0, 0.0, 0.0], degree=4), None),
+        "axial closed bspline": (lt.AxialDeformer(lt.BSplineCurve(np.c_[np.cos(np.linspace(0, 5, 7)),
+                                                                         np.sin(np.linspace(0, 5, 7)),
+                                                                         np.linspace(0, 0.5, 7)], closed=True),
+                                                  radius=0.8, falloff="linear", inner_radius=0.1,
+                                                  normal=[0.0, 0.0, 1.0]), None),
+    }
+
+
+@pytest.mark.parametrize("label", list(_others(_points())))
+def test_other_deformers_round_trip_bit_identically(tmp_path, label):
+    points = _points()
+    deformer, _ = _others(points)[label]
+    rest = deformer.rest
+    if isinstance(rest, np.ndarray):
+        pose = rest + np.random.default_rng(1).normal(0, 0.05, rest.shape)
+        if getattr(deformer, "continuity", None) == "C1":
+            pose = deformer.constrain(pose)
+    else:
+        pose = deformer.pose
+    _round_trip(tmp_path, deformer, pose, points[:, :deformer.dim])
+
+
+def test_a_stack_round_trips_and_applies_in_order(tmp_path):
+    points = _points()
+    lattice = lt.Parallelepiped.around(points, shape=3)
+    twist = lt.Twist(axis="x", rate=0.5)
+    pose = lattice.rest + 0.05
+    lt.rig.save(tmp_path / "stack.json", [lattice, twist], [pose, {"rate": 0.9}])
+    deformers, poses = lt.rig.load(tmp_path / "stack.json")
+    expected = twist.deform(twist.bind(lattice.deform(lattice.bind(points), pose)), {"rate": 0.9})
+    assert np.array_equal(lt.rig.apply(deformers, poses, points), expected)
+
+
+def test_floats_are_written_losslessly(tmp_path):
+    origin = np.array([0.1, 1 / 3, np.nextafter(1.0, 2.0)])
+    lattice = lt.Parallelepiped(origin, np.eye(3) * np.pi, shape=2)
+    pose = lattice.rest + 1e-300
+    again, pose_again = _round_trip(tmp_path, lattice, pose, _points())
+    assert again.origin.tobytes() == origin.tobytes() and pose_again.tobytes() == pose.tobytes()
+
+
+def _document(tmp_path):
+    lattice = lt.Parallelepiped.around(_points(), shape=(2, 3, 2))
+    lt.rig.save(tmp_path / "good.json", lattice, lattice.rest + 0.1)
+    return json.loads((tmp_path / "good.json").read_text())
+
+
+def _load_text(tmp_path, text):
+    path = tmp_path / "bad.json"
+    path.write_text(text)
+    return lt.rig.load(path)
+
+
+def _edit(document, change):
+    document = copy.deepcopy(document)
+    change(document)
+    return json.dumps(document)
+
+
+BAD = {
+    "unknown kind": (lambda d: d["deformers"][0].update(kind="Nonesuch"), "deformers[0].kind"),
+    "missing params": (lambda d: d["deformers"][0].pop("params"), "'params'"),
+    "missing field": (lambda d: d["deformers"][0]["params"].pop("origin"), "'origin'"),
+    "unknown field": (lambda d: d["deformers"][0]["params"].update(speed=1), "speed"),
+    "wrong shape": (lambda d: d["deformers"][0]["pose"].update(shape=[3, 3]), "deformers[0].pose.data"),
+    "wrong dtype": (lambda d: d["deformers"][0]["pose"].update({"$array": "complex128"}), "$array"),
+    "strings in an array": (lambda d: d["deformers"][0]["pose"]["data"][0].__setitem__(0, "x"), "pose.data"),
+    "huge shape": (lambda d: d["deformers"][0]["pose"].update(shape=[10 ** 6, 10 ** 6, 3]), "pose.shape"),
+    "newer version": (lambda d: d.update(version=lt.rig.VERSION + 1), "newer"),
+    "other format": (lambda d: d.update(format="pygem"), "format"),
+    "tampered rest": (lambda d: d["deformers"][0]["rest"]["data"][0].__setitem__(0, 9.0), "deformers[0].rest"),
+    "bad pose": (lambda d: d["deformers"][0]["pose"].update(shape=[11, 3], data=[[0.0] * 3] * 11), "deformers[0].pose"),
+    "bad parameter": (lambda d: d["deformers"][0]["params"].update(basis="nurbs"), "deformers[0].params"),
+    "no deformers": (lambda d: d.update(deformers=[]), "deformers"),
+}
+
+
+@pytest.mark.parametrize("label", list(BAD))
+def test_malformed_rigs_are_refused_naming_the_field(tmp_path, label):
+    change, field = BAD[label]
+    with pytest.raises(InputError, match=field.replace("[", r"\[").replace("]", r"\]").replace("$", r"\$")):
+        _load_text(tmp_path, _edit(_document(tmp_path), change))
+
+
+@pytest.mark.parametrize("text", ["", "{", "[]", '{"format": "lattices-rig", "version": 1, "deformers": [NaN]}',
+                                  '{"format": "lattices-rig", "version": "1", "deformers": []}', "[" * 100000])
+def test_broken_json_is_refused(tmp_path, text):
+    with pytest.raises(InputError):
+        _load_text(tmp_path, text)
+
+
+def test_unknown_kind_lists_the_registered_ones(tmp_path):
+    with pytest.raises(UnknownNameError, match="Parallelepiped"):
+        _load_text(tmp_path, _edit(_document(tmp_path), BAD["unknown kind"][0]))
+
+
+def test_failed_saves_write_nothing_and_keep_the_old_file(tmp_path):
+    path = tmp_path / "rig.json"
+    lattice = lt.Parallelepiped.around(_points(), shape=2)
+    lt.rig.save(path, lattice)
+    before = path.read_bytes()
+    with pytest.raises(InputError, match="function"):
+        lt.rig.save(path, lt.Taper(profile=lambda a: 1 + a))
+    with pytest.raises(InputError, match="finite"):
+        lt.rig.save(path, lattice, np.full(lattice.rest.shape, np.nan))
+    with pytest.raises(InputError, match="poses"):
+        lt.rig.save(path, [lattice, lattice], [lattice.rest])
+    assert path.read_bytes() == before
+    assert sorted(os.listdir(tmp_path)) == ["rig.json"]        # no temporary left behind
+
+
+def test_an_unregistered_class_is_refused_by_name(tmp_path):
+    class Shift(lt.Affine):
+        pass
+
+    with pytest.raises(UnknownNameError, match="Shift has no rig kind"):
+        lt.rig.save(tmp_path / "x.json", Shift(offset=[1.0, 0, 0]))
+    assert not (tmp_path / "x.json").exists()
+
+
+# -- bindings -------------------------------------------------------------------
+def _binding_file(tmp_path):
+    lattice = lt.Parallelepiped.around(_points(), shape=3)
+    path = tmp_path / "b.npz"
+    lattice.bind(_points()).save(path)
+    return lattice, path
+
+
+def test_truncated_and_forged_bindings_are_refused(tmp_path):
+    lattice, path = _binding_file(tmp_path)
+    data = path.read_bytes()
+    for cut in (0, 10, len(data) // 2, len(data) - 5):
+        (tmp_path / "cut.npz").write_bytes(data[:cut])
+        with pytest.raises(InputError):
+            lt.Binding.load(tmp_path / "cut.npz")
+    # a member declaring a huge shape: refused from the header, nothing allocated
+    buffer = io.BytesIO()
+    np.lib.format.write_array_header_1_0(buffer, {"descr": "<f8", "fortran_order": False, "shape": (10 ** 7, 10 ** 6)})
+    with zipfile.ZipFile(tmp_path / "huge.npz", "w") as archive:
+        archive.writestr("points.npy", buffer.getvalue() + b"\0" * 64)
+    with pytest.raises(InputError, match="declares shape"):
+        lt.Binding.load(tmp_path / "huge.npz")
+
+
+def test_bindings_with_wrong_dtypes_are_refused(tmp_path):
+    header = np.array(json.dumps({"class": "Binding", "kind": "X", "fingerprint": "0", "meta": {}}))
+    np.savez(tmp_path / "ints.npz", header=header, points=np.zeros((3, 3), dtype=np.int64), inside=np.ones(3, bool))
+    np.savez(tmp_path / "inside.npz", header=header, points=np.zeros((3, 3)), inside=np.ones(3))
+    np.savez(tmp_path / "header.npz", header=np.array("[1, 2]"), points=np.zeros((3, 3)), inside=np.ones(3, bool))
+    for name in ("ints", "inside", "header"):
+        with pytest.raises(InputError):
+            lt.Binding.load(tmp_path / f"{name}.npz")
+
+
+# -- property-based fuzzing -----------------------------------------------------------
+FUZZ = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+_json_values = st.recursive(st.none() | st.booleans() | st.integers(-10 ** 12, 10 ** 12) | st.floats(allow_nan=False)
+                            | st.text(max_size=8),
+                            lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner,
+                                                                                       max_size=4),
+                            max_leaves=12)
+
+
+def _paths(value, prefix=()):
+    yield prefix
+    if isinstance(value, dict):
+        for key, item in value.items():
+            yield from _paths(item, prefix + (key,))
+    elif isinstance(value, list):
+        for index, item in enumerate(value):
+            yield from _paths(item, prefix + (index,))
+
+
+@FUZZ
+@given(data=st.data())
+def test_fuzzed_rig_documents_load_or_raise_a_lattices_error(tmp_path, data):
+    document = _document(tmp_path)
+    paths = [p for p in _paths(document) if p]
+    for _ in range(data.draw(st.integers(1, 3))):
+        path = data.draw(st.sampled_from(paths))
+        target = document
+        for key in path[:-1]:
+            target = target[key]
+        if isinstance(target, (dict, list)):
+            try:
+                target[path[-1]] = data.draw(_json_values)
+            except (IndexError, KeyError):
+                pass
+    try:
+        _load_text(tmp_path, json.dumps(document))
+    except LatticesError:
+        pass
+
+
+@FUZZ
+@given(data=st.data())
+def test_fuzzed_binding_files_load_or_raise_a_lattices_error(tmp_path, data):
+    _, path = _binding_file(tmp_path)
+    raw = bytearray(path.read_bytes())
+    for _ in range(data.draw(st.integers(1, 4))):
+        raw[data.draw(st.integers(0, len(raw) - 1))] = data.draw(st.integers(0, 255))
+    raw = raw[:data.draw(st.integers(0, len(raw)))]
+    (tmp_path / "fuzz.npz").write_bytes(bytes(raw))
+    try:
+        lt.Binding.load(tmp_path / "fuzz.npz")
+    except LatticesError:
+        pass
+
+
+@FUZZ
+@given(text=st.text(max_size=200))
+def test_fuzzed_rig_text_loads_or_raises_a_lattices_error(tmp_path, text):
+    try:
+        _load_text(tmp_path, text)
+    except LatticesError:
+        pass
