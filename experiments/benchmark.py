@@ -40,7 +40,7 @@ from lattices.backends.parallelepiped import BIND_CHUNK  # noqa: E402
 from lattices.cli import research_path  # noqa: E402
 from lattices.timing import median_time as _median  # noqa: E402
 
-SECTIONS = ("bench_deformers", "bench_inversion", "bench_wires", "bench_wraps")
+SECTIONS = ("bench_deformers", "bench_inversion", "bench_tetrahedral", "bench_wires", "bench_wraps")
 
 
 def median_time(call, runs: int) -> float:
