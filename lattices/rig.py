@@ -677,6 +677,7 @@ def write_pygem_prm(path, lattice, pose=None) -> Path:
 def _register_base() -> None:
     from .backends.extended import Extended
     from .backends.parallelepiped import Parallelepiped
+    from .backends.tetrahedral import Tetrahedral
     from .deformers.axial import AxialDeformer, DeCasteljauFFD
     from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
     from .deformers.wires import Locator, Wire, WireDeformer
@@ -696,6 +697,7 @@ def _register_base() -> None:
                                        "continuity": d.continuity, "tol": d.tol, "max_iter": d.max_iter,
                                        "extraction": d._extraction, "control_edges": d._edges,
                                        "grid_index": d._grid})
+    register_kind(Tetrahedral)
     register_kind(AxialDeformer)
     register_kind(DeCasteljauFFD)
     register_kind(Affine, lambda d: {"matrix": d._pose["matrix"], "offset": d._pose["offset"]})
