@@ -631,7 +631,7 @@ def _angles_of(rotation: np.ndarray) -> np.ndarray:
         az = math.atan2(-rotation[0, 1], rotation[0, 0])
     else:                                   # gimbal lock: put everything on x
         ax, az = math.atan2(rotation[2, 1], rotation[1, 1]), 0.0
-    return np.degrees([ax, ay, az])
+    return np.degrees([ax, ay, az]) + 0.0          # no negative zeros in files
 
 
 def write_pygem_prm(path, lattice, pose=None) -> Path:

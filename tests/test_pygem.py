@@ -1,0 +1,137 @@
+"""PyGeM .prm files: read against PyGeM's documented FFD formula, written independently here."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+from scipy.special import comb
+
+import lattices as lt
+from lattices.errors import InputError
+
+PRM = """
+[Box info]
+n control points x: 3
+n control points y: 2
+n control points z: 4
+box length x: 2.0
+box length y: 1.5
+box length z: 0.8
+box origin x: -0.5
+box origin y: 0.25
+box origin z: 0.1
+rotation angle x: 20.0
+rotation angle y: -35.0
+rotation angle z: 50.0
+
+[Parameters weights]
+parameter x: 0 0 0 0.2
+             1 1 2 -0.15
+             2 0 3 0.3
+parameter y: 1 0 1 0.25
+             2 1 0 -0.1
+parameter z: 0 1 3 0.4
+             1 0 2 -0.2
+"""
+
+
+def _pygem_formula(points, origin, length, angles, mu):
+    """PyGeM's FFD: map to the unit cube of the rotated box, add the Bernstein sum of mu, map back.
+
+    The box rotation is Rx(a_x) Ry(a_y) Rz(a_z) (intrinsic x-y-z Euler angles, degrees);
+    mu[c, i, j, k] are displacements along the box's axes normalised by its lengths;
+    points outside the closed unit cube stay put.
+    """
+    rotation = Rotation.from_euler("XYZ", angles, degrees=True).as_matrix()
+    local = (points - origin) @ rotation / length
+    inside = np.all((local >= 0) & (local <= 1), axis=1)
+    _, nx, ny, nz = mu.shape
+    shift = np.zeros_like(local)
+    for i in range(nx):
+        for j in range(ny):
+            for k in range(nz):
+                b = (comb(nx - 1, i) * local[:, 0] ** i * (1 - local[:, 0]) ** (nx - 1 - i)
+                     * comb(ny - 1, j) * local[:, 1] ** j * (1 - local[:, 1]) ** (ny - 1 - j)
+                     * comb(nz - 1, k) * local[:, 2] ** k * (1 - local[:, 2]) ** (nz - 1 - k))
+                shift += b[:, None] * mu[:, i, j, k]
+    moved = origin + ((local + shift) * length) @ rotation.T
+    return np.where(inside[:, None], moved, points), inside
+
+
+def _mu():
+    mu = np.zeros((3, 3, 2, 4))
+    mu[0, 0, 0, 0], mu[0, 1, 1, 2], mu[0, 2, 0, 3] = 0.2, -0.15, 0.3
+    mu[1, 1, 0, 1], mu[1, 2, 1, 0] = 0.25, -0.1
+    mu[2, 0, 1, 3], mu[2, 1, 0, 2] = 0.4, -0.2
+    return mu
+
+
+def test_a_rotated_displaced_prm_matches_pygems_formula(tmp_path):
+    (tmp_path / "p.prm").write_text(PRM)
+    lattice, pose = lt.rig.read_pygem_prm(tmp_path / "p.prm")
+    assert isinstance(lattice, lt.Parallelepiped) and lattice.shape == (3, 2, 4) and lattice.basis == "bernstein"
+    origin, length, angles = np.array([-0.5, 0.25, 0.1]), np.array([2.0, 1.5, 0.8]), [20.0, -35.0, 50.0]
+    rotation = Rotation.from_euler("XYZ", angles, degrees=True).as_matrix()
+    rng = np.random.default_rng(0)
+    local = rng.uniform(-0.2, 1.2, (400, 3))
+    points = origin + (local * length) @ rotation.T
+    expected, inside = _pygem_formula(points, origin, length, angles, _mu())
+    assert 50 < inside.sum() < 400
+    np.testing.assert_allclose(lattice(points, pose), expected, atol=1e-12, rtol=0)
+    # the rest box is PyGeM's box: its corner control points are the box corners
+    grid = lattice.grid()
+    np.testing.assert_allclose(grid[-1, 0, 0], origin + rotation[:, 0] * length[0], atol=1e-14)
+    np.testing.assert_allclose(grid[0, 0, -1], origin + rotation[:, 2] * length[2], atol=1e-14)
+
+
+def test_write_then_read_round_trips(tmp_path):
+    (tmp_path / "p.prm").write_text(PRM)
+    lattice, pose = lt.rig.read_pygem_prm(tmp_path / "p.prm")
+    lt.rig.write_pygem_prm(tmp_path / "q.prm", lattice, pose)
+    again, pose_again = lt.rig.read_pygem_prm(tmp_path / "q.prm")
+    assert again.shape == lattice.shape
+    np.testing.assert_allclose(again.origin, lattice.origin, atol=1e-14)
+    np.testing.assert_allclose(again.axes, lattice.axes, atol=1e-13)
+    np.testing.assert_allclose(pose_again, pose, atol=1e-13)
+
+
+def test_an_axis_aligned_lattice_is_written_as_an_unrotated_box(tmp_path):
+    lattice = lt.Parallelepiped([1.0, 2.0, 3.0], np.diag([2.0, 3.0, 4.0]), shape=(2, 3, 2))
+    pose = lattice.rest.copy()
+    pose[lattice.index(1, 2, 0)] += [0.2, 0.3, -0.4]
+    lt.rig.write_pygem_prm(tmp_path / "a.prm", lattice, pose)
+    text = (tmp_path / "a.prm").read_text()
+    assert all(f"rotation angle {a}: 0.0" in text for a in "xyz")
+    weight = next(line for line in text.splitlines() if line.startswith("parameter x")).split()
+    assert weight[2:5] == ["0", "0", "0"]
+    x_weights = text.split("parameter x:")[1].split("parameter y:")[0]
+    assert float(x_weights.split("1 2 0")[1].split()[0]) == pytest.approx(0.1, abs=1e-15)   # 0.2 / 2.0
+    again, pose_again = lt.rig.read_pygem_prm(tmp_path / "a.prm")
+    assert np.array_equal(again.rest, lattice.rest) and np.allclose(pose_again, pose, atol=1e-15)
+
+
+@pytest.mark.parametrize("lattice", [
+    lt.Parallelepiped([0, 0, 0], [[1, 0.5, 0], [0, 1, 0], [0, 0, 1]], shape=2),          # sheared
+    lt.Parallelepiped([0, 0, 0], np.diag([1.0, 1.0, -1.0]), shape=2),                     # mirrored
+    lt.Parallelepiped([0, 0, 0], np.eye(3), shape=4, basis="bspline"),
+    lt.Parallelepiped([0, 0], np.eye(2), shape=2),
+])
+def test_lattices_pygem_cannot_express_are_refused(tmp_path, lattice):
+    with pytest.raises(InputError):
+        lt.rig.write_pygem_prm(tmp_path / "x.prm", lattice)
+    assert not (tmp_path / "x.prm").exists()
+
+
+@pytest.mark.parametrize("edit, field", [
+    (lambda t: t.replace("n control points y: 2", "n control points y: two"), "n control points y"),
+    (lambda t: t.replace("box length z: 0.8\n", ""), "box length z"),
+    (lambda t: t.replace("box length z: 0.8", "box length z: -0.8"), "box length"),
+    (lambda t: t.replace("box origin x: -0.5", "box origin x: nan"), "box origin x"),
+    (lambda t: t.replace("2 0 3 0.3", "2 0 4 0.3"), "outside"),
+    (lambda t: t.replace("2 0 3 0.3", "2 0 3"), "i j k weight"),
+    (lambda t: t.replace("[Parameters weights]", "[Weights]"), "Parameters weights"),
+    (lambda t: "not an ini file", "PyGeM"),
+])
+def test_malformed_prm_files_are_refused_naming_the_field(tmp_path, edit, field):
+    (tmp_path / "bad.prm").write_text(edit(PRM))
+    with pytest.raises(InputError, match=field.replace("[", r"\[")):
+        lt.rig.read_pygem_prm(tmp_path / "bad.prm")
