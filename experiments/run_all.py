@@ -55,6 +55,8 @@ def write_index(research: Path) -> Path:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("names", nargs="*", metavar="NAMES",
+                        help=f"run only these ('demo' and the SCRIPTS: {', '.join(SCRIPTS)}); default all")
     parser.add_argument("--quick", action="store_true", help="small sizes and quick pictures")
     parser.add_argument("--research", type=Path, default=None,
                         help="the reports folder (default: research/; with --quick ./lattices-research-quick/, "
@@ -67,9 +69,14 @@ def main(argv=None) -> int:
     print(f"writing reports to {args.research.resolve()}")
     from lattices import cli
 
+    unknown = sorted(set(args.names) - {"demo", *SCRIPTS})
+    if unknown:
+        parser.error(f"unknown NAMES {unknown}; choose from demo, {', '.join(SCRIPTS)}")
+    chosen = set(args.names) or {"demo", *SCRIPTS}
     gallery = args.research / "gallery"
-    cli.demo(gallery, "bunny_coarse" if args.quick else "bunny", runs=1 if args.quick else 5)
-    for name in SCRIPTS:
+    if "demo" in chosen:
+        cli.demo(gallery, "bunny_coarse" if args.quick else "bunny", runs=1 if args.quick else 5)
+    for name in (name for name in SCRIPTS if name in chosen):
         options = ["--quick"] if args.quick else []
         if name == "benchmark":
             options += ["--out", str(args.research / "performance.md")]

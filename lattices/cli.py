@@ -11,10 +11,24 @@
                         ``--quick`` writes to ``./lattices-research-quick/``
                         instead, never over the checked-in reports.
 ``lattices backends``   list the registered lattice back-ends.
+``lattices apply RIG MESH -o OUT``
+                        deform a mesh file (or bundled model) by a rig file
+                        (`lattices.rig`), writing a mesh with the same faces;
+                        a progress bar on long binds unless ``--quiet``.
+``lattices render MESH [RIG] -o PNG``
+                        a picture of a mesh, or of it before and after a rig.
+``lattices info FILE``  what a mesh, rig (``.json``), binding (``.npz``) or
+                        PyGeM (``.prm``) file holds.
+``lattices convert IN.prm OUT.json``
+                        a PyGeM FFD parameter file as a rig.
+``lattices edit MESH [RIG]``
+                        drag the control points in a window (`lattices.viz.edit`);
+                        the rig is saved on exit.
 
 Each command is a function ``_command_<name>(args)`` registered in
-`COMMANDS` with its argument parser; errors in the user's input print one
-line on stderr and exit with status 2.
+`COMMANDS` with its argument parser; errors in the user's input (missing or
+malformed files, unsupported formats) print one line on stderr and exit with
+status 2, without a traceback.
 """
 
 from __future__ import annotations
@@ -59,7 +73,7 @@ def bend_controls(points: np.ndarray, along: int, toward: int, angle: float) -> 
     return bent
 
 
-def load_model(model: str):
+def load_model(model: str, name: str = "--model"):
     """A bundled model by name (`lattices.data.names`) or a mesh file by path; returns (Mesh, label)."""
     from lattices import data
     from lattices.errors import InputError, UnknownNameError
@@ -70,9 +84,9 @@ def load_model(model: str):
     path = Path(model)
     if path.suffix.lower() in MESH_FORMATS:
         if not path.is_file():
-            raise InputError(f"`--model` names a mesh file that does not exist: {model!r}")
+            raise InputError(f"`{name}` names a mesh file that does not exist: {model!r}")
         return load_mesh(path), path.stem
-    raise UnknownNameError(f"`--model` must be a bundled model ({', '.join(data.names())}) or a mesh file "
+    raise UnknownNameError(f"`{name}` must be a bundled model ({', '.join(data.names())}) or a mesh file "
                            f"({', '.join(MESH_FORMATS)}); got {model!r}")
 
 
@@ -133,7 +147,7 @@ def _command_research(args) -> int:
     spec = importlib.util.spec_from_file_location("run_all", script)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    options = ["--quick"] if args.quick else []
+    options = (["--quick"] if args.quick else []) + list(args.names)
     out = args.out if args.out is not None else (QUICK_RESEARCH_OUT if args.quick else None)
     if out is not None:
         options += ["--research", str(out)]
@@ -148,6 +162,130 @@ def _command_backends(args) -> int:
     return 0
 
 
+def _load_rig(path):
+    from lattices import rig
+    from lattices.errors import InputError
+
+    path = Path(path)
+    if path.suffix.lower() == ".prm":
+        lattice, pose = rig.read_pygem_prm(path)
+        return [lattice], [pose]
+    if path.suffix.lower() != ".json":
+        raise InputError(f"`RIG` must be a rig file (.json) or a PyGeM parameter file (.prm), got {str(path)!r}")
+    return rig.load(path)
+
+
+def _command_apply(args) -> int:
+    from lattices.core import deform_chunked
+    from lattices.geometry.mesh import save_mesh
+
+    deformers, poses = _load_rig(args.rig)
+    mesh, label = load_model(args.mesh, "MESH")
+    out = Path(args.out)
+    _check_mesh_path(out, "-o")
+    points = mesh.vertices
+    for i, (deformer, pose) in enumerate(zip(deformers, poses)):
+        points = deform_chunked(deformer, points, pose, label=None if args.quiet else
+                                f"{type(deformer).__name__} ({i + 1}/{len(deformers)})")
+    save_mesh(mesh.with_vertices(points), out)
+    if not args.quiet:
+        print(f"wrote {out} ({mesh.n_vertices} vertices, {mesh.n_faces} faces, {len(deformers)} deformer(s))")
+    return 0
+
+
+def _check_mesh_path(path, name):
+    from lattices.errors import InputError
+    from lattices.geometry.mesh import MESH_FORMATS
+
+    if path.suffix.lower() not in MESH_FORMATS:
+        raise InputError(f"`{name}` must end in one of {', '.join(MESH_FORMATS)}, got {str(path)!r}")
+    if not path.resolve().parent.is_dir():
+        raise InputError(f"`{name}` is in a folder that does not exist: {str(path.resolve().parent)!r}")
+
+
+def _command_render(args) -> int:
+    from lattices import rig, viz
+    from lattices.errors import InputError
+
+    mesh, label = load_model(args.mesh, "MESH")
+    out = Path(args.out)
+    if out.suffix.lower() != ".png" or not out.resolve().parent.is_dir():
+        raise InputError(f"`-o` must be a .png file in an existing folder, got {str(out)!r}")
+    if args.rig is None:
+        viz.render(out, mesh, title=label)
+    else:
+        deformers, poses = _load_rig(args.rig)
+        moved = rig.apply(deformers, poses, mesh)
+        viz.before_after(out, mesh, moved, deformers[0], poses[0], title=f"{label}: {Path(args.rig).name}")
+    print(f"wrote {out}")
+    return 0
+
+
+def _command_info(args) -> int:
+    import lattices as lt
+    from lattices.errors import InputError
+    from lattices.geometry.mesh import MESH_FORMATS
+
+    path = Path(args.file)
+    suffix = path.suffix.lower()
+    if suffix in (".json", ".prm"):
+        deformers, poses = _load_rig(path)
+        print(f"rig {path}: {len(deformers)} deformer(s), applied in order")
+        for i, deformer in enumerate(deformers):
+            moved = ""
+            rest, pose = deformer.rest, poses[i]
+            if isinstance(rest, np.ndarray) and isinstance(pose, np.ndarray) and pose.shape == rest.shape:
+                moved = f", {int(np.any(pose != rest, axis=-1).sum())} of {len(rest)} controls moved"
+            print(f"  [{i}] {deformer!r}{moved}")
+    elif suffix == ".npz":
+        binding = lt.Binding.load(path)
+        print(f"binding {path}: {binding!r}, {binding.nbytes} bytes")
+    elif suffix in MESH_FORMATS or str(args.file) in lt.data.names():
+        mesh, label = load_model(str(args.file), "FILE")
+        low, high = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
+        print(f"mesh {label}: {mesh.n_vertices} vertices, {mesh.n_faces} faces, box "
+              f"{np.round(low, 6).tolist()} to {np.round(high, 6).tolist()}")
+    else:
+        raise InputError(f"`FILE` must be a mesh ({', '.join(MESH_FORMATS)}), rig (.json), binding (.npz) or "
+                         f"PyGeM (.prm) file, got {str(path)!r}")
+    return 0
+
+
+def _command_convert(args) -> int:
+    from lattices import rig
+    from lattices.errors import InputError
+
+    source, target = Path(args.source), Path(args.target)
+    if source.suffix.lower() != ".prm" or target.suffix.lower() != ".json":
+        raise InputError(f"convert reads a PyGeM .prm file and writes a rig .json, got {str(source)!r} -> "
+                         f"{str(target)!r}")
+    lattice, pose = rig.read_pygem_prm(source)
+    rig.save(target, lattice, pose)
+    print(f"wrote {target} ({lattice!r})")
+    return 0
+
+
+def _command_edit(args) -> int:
+    import lattices as lt
+    from lattices import rig, viz
+
+    mesh, label = load_model(args.mesh, "MESH")
+    if args.rig is not None:
+        deformers, poses = _load_rig(args.rig)
+        deformer, pose = deformers[0], poses[0]
+    else:
+        deformer = lt.Parallelepiped.around(mesh.vertices, shape=(4, 4, 4))
+        pose = deformer.rest.copy()
+    out = Path(args.out) if args.out is not None else (
+        Path(args.rig).with_suffix(".json") if args.rig is not None else Path(f"{label}_rig.json"))
+    editor = viz.edit(deformer, mesh, pose, rig_path=out, off_screen=args.off_screen)
+    if not args.off_screen:
+        editor.show()
+    editor.close()
+    print(f"wrote {out}")
+    return 0
+
+
 def _demo_arguments(parser):
     parser.add_argument("--out", type=Path, default=None,
                         help=f"folder for the PNGs (default: ./{DEMO_OUT}/)")
@@ -157,9 +295,42 @@ def _demo_arguments(parser):
 
 
 def _research_arguments(parser):
+    parser.add_argument("names", nargs="*", metavar="NAMES",
+                        help="experiment scripts to run (default: all of experiments/run_all.py SCRIPTS)")
     parser.add_argument("--quick", action="store_true",
                         help=f"small sizes and quick pictures, written to ./{QUICK_RESEARCH_OUT}/ unless --out")
     parser.add_argument("--out", type=Path, default=None, help="the reports folder (default: research/)")
+
+
+def _apply_arguments(parser):
+    parser.add_argument("rig", metavar="RIG", help="a rig file (.json) or a PyGeM parameter file (.prm)")
+    parser.add_argument("mesh", metavar="MESH", help="a mesh file or a bundled model name")
+    parser.add_argument("-o", "--out", required=True, metavar="OUT", help="the deformed mesh file to write")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar and no summary line")
+
+
+def _render_arguments(parser):
+    parser.add_argument("mesh", metavar="MESH", help="a mesh file or a bundled model name")
+    parser.add_argument("rig", metavar="RIG", nargs="?", default=None, help="a rig: draw before and after")
+    parser.add_argument("-o", "--out", required=True, metavar="PNG", help="the picture to write")
+
+
+def _info_arguments(parser):
+    parser.add_argument("file", metavar="MESH|RIG|BINDING", help="a mesh, rig (.json), binding (.npz) or .prm file")
+
+
+def _convert_arguments(parser):
+    parser.add_argument("source", metavar="IN.prm", help="a PyGeM FFD parameter file")
+    parser.add_argument("target", metavar="OUT.json", help="the rig file to write")
+
+
+def _edit_arguments(parser):
+    parser.add_argument("mesh", metavar="MESH", help="a mesh file or a bundled model name")
+    parser.add_argument("rig", metavar="RIG", nargs="?", default=None,
+                        help="the rig to edit (default: a 4x4x4 Bernstein lattice around the mesh)")
+    parser.add_argument("-o", "--out", default=None, help="where the rig is saved on exit (default: RIG, or "
+                                                          "./<mesh>_rig.json)")
+    parser.add_argument("--off-screen", action="store_true", help=argparse.SUPPRESS)
 
 
 #: name -> (help, function adding the arguments, function running the command)
@@ -167,6 +338,11 @@ COMMANDS = {
     "demo": ("deform a model and write before/after pictures", _demo_arguments, _command_demo),
     "research": ("regenerate the reports and pictures in research/", _research_arguments, _command_research),
     "backends": ("list the registered lattice back-ends", lambda parser: None, _command_backends),
+    "apply": ("deform a mesh file by a rig", _apply_arguments, _command_apply),
+    "render": ("a picture of a mesh, before and after a rig", _render_arguments, _command_render),
+    "info": ("what a mesh, rig, binding or .prm file holds", _info_arguments, _command_info),
+    "convert": ("a PyGeM .prm file as a rig", _convert_arguments, _command_convert),
+    "edit": ("drag control points in a window; the rig is saved on exit", _edit_arguments, _command_edit),
 }
 
 
@@ -189,8 +365,15 @@ def main(argv=None) -> int:
     try:
         return COMMANDS[args.command][2](args)
     except LatticesError as exc:
-        print(f"lattices {args.command}: error: {exc}", file=sys.stderr)
+        print(f"lattices {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except OSError as exc:                 # unreadable or unwritable files
+        print(f"lattices {args.command}: error: {_one_line(exc)}", file=sys.stderr)
+        return 2
+
+
+def _one_line(exc) -> str:
+    return " ".join(str(exc).split())
 
 
 if __name__ == "__main__":

@@ -36,7 +36,7 @@ import scipy.sparse as sp
 from .errors import InputError, as_array, as_points
 
 __all__ = ["Deformer", "LinearDeformer", "Binding", "LinearBinding", "PointSource", "RestArray",
-           "as_point_source", "chunks", "read_only"]
+           "as_point_source", "chunks", "deform_chunked", "read_only"]
 
 #: Points processed per kernel call; bounds the temporaries of bind and deform.
 CHUNK = 1 << 16
@@ -58,6 +58,62 @@ def chunks(n: int, size: int = CHUNK, label: str | None = None) -> Iterator[slic
         yield slice(start, min(n, start + size))
     if show:
         sys.stderr.write("\n")
+
+
+def deform_chunked(deformer, points, pose=None, size: int = CHUNK, label: str | None = None,
+                   out: np.ndarray | None = None) -> np.ndarray:
+    """``deformer(points, pose)`` in bounded memory: bind and deform ``size`` points at a time.
+
+    Only one chunk's binding is alive at a time, so the memory is the output
+    plus a few hundred bytes per chunk point, whatever the number of points;
+    ``points`` and ``out`` may be memory-mapped arrays (`numpy.memmap`) for
+    inputs larger than memory.  Every point's result is the one of the
+    in-memory call, bit for bit (bind and deform work point by point).
+
+    Parameters
+    ----------
+    deformer : Deformer
+    points : (n, dim) float array_like
+        Never modified.
+    pose : optional
+        As in ``deform`` (default: the deformer's ``pose``).
+    size : int
+        Points per chunk.
+    label : str, optional
+        Draw a progress bar with this label on a terminal (see `chunks`).
+    out : (n, dim) float array, optional
+        Where to write the result (default: a new array).
+
+    Returns
+    -------
+    (n, dim) float
+        ``out``.
+
+    Examples
+    --------
+    >>> import numpy as np, lattices
+    >>> twist = lattices.Twist(axis="z", rate=1.0)
+    >>> points = np.random.default_rng(0).normal(size=(1000, 3))
+    >>> bool(np.array_equal(deform_chunked(twist, points, size=64), twist(points)))
+    True
+    """
+    if not isinstance(deformer, Deformer):
+        raise InputError(f"`deformer` must be a Deformer, got {type(deformer).__name__}")
+    if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1:
+        raise InputError(f"`size` must be a positive integer, got {size!r}")
+    if not isinstance(points, np.ndarray) or points.ndim != 2:
+        points = as_points(points, "points", dim=deformer.dim)
+    n, dim = points.shape
+    if dim != deformer.dim or n == 0:
+        raise InputError(f"`points` must have shape (n, {deformer.dim}) with n >= 1, got shape {points.shape}")
+    pose = deformer.check_pose(deformer.pose if pose is None else pose)
+    if out is None:
+        out = np.empty((n, dim))
+    elif not isinstance(out, np.ndarray) or out.shape != (n, dim) or out.dtype != np.float64:
+        raise InputError(f"`out` must be a float64 array of shape {(n, dim)}")
+    for rows in chunks(n, int(size), label):
+        out[rows] = deformer._deform(deformer.bind(points[rows]), pose)
+    return out
 
 
 def read_only(array, copy: bool = True, dtype=None) -> np.ndarray:

@@ -12,7 +12,8 @@ net.
 * `render` -- one view of some meshes and control nets;
 * `panels` -- several views side by side under one camera;
 * `before_after` -- the rest and the deformed model side by side, each with its
-  control net (optionally coloured by displacement, with a scale bar).
+  control net (optionally coloured by displacement, with a scale bar);
+* `edit` -- an interactive window: drag control points, the model follows.
 
 A deformer controls its picture with a ``picture_net(pose)`` method returning
 the same dict as `net_of`; without one, an array pose is drawn as its control
@@ -30,7 +31,7 @@ import numpy as np
 from .errors import InputError, as_points
 from .geometry.mesh import Mesh
 
-__all__ = ["net_of", "lattice_lines", "render", "panels", "before_after"]
+__all__ = ["net_of", "lattice_lines", "render", "panels", "before_after", "edit", "Editor", "handles_of"]
 
 MODEL_COLOR = "#d9c7a3"
 NET_COLOR = "#2f5d8a"
@@ -318,3 +319,164 @@ def before_after(path: str | os.PathLike, mesh, deformed, deformer=None, pose=No
         before = _rest_of(deformer, after)
     return panels(path, [(mesh, before, None, "rest"), (deformed, after, pose, title or "deformed", scalars)],
                   window_size, direction, view_up, net=net, moved_only=moved_only)
+
+
+# -- interactive editing ----------------------------------------------------------
+def handles_of(deformer, pose):
+    """The draggable points of a pose and how to put moved ones back.
+
+    Returns ``(points, put)``: ``points`` ``(m, 3)`` are the control points
+    (lattice nodes, wrap vertices, axis or wire curve points; a
+    `WireDeformer`'s wires one after the other) and ``put(points)`` returns a
+    new pose with them.  Raises `InputError` for deformers whose pose has no
+    points (analytic deformers).
+    """
+    from .geometry.curves import Curve
+
+    rest = deformer.rest
+    if isinstance(rest, np.ndarray) and rest.ndim == 2:
+        pose = np.array(deformer.check_pose(pose) if not isinstance(pose, np.ndarray) or pose.shape != rest.shape
+                        else pose, dtype=np.float64)
+        return pose.copy(), lambda points: np.array(points, dtype=np.float64)
+    wires = getattr(deformer, "wires", None)
+    if isinstance(rest, dict) and "curve" in rest:
+        wires, pose = None, [pose]
+    elif wires is None:
+        raise InputError(f"{type(deformer).__name__} has no control points to drag (its pose is parameters)")
+    parts = []
+    for wire_pose in pose:
+        curve = wire_pose["curve"] if isinstance(wire_pose, dict) else wire_pose
+        parts.append((np.array(curve.control_points if isinstance(curve, Curve) else curve, dtype=np.float64),
+                      wire_pose["strength"] if isinstance(wire_pose, dict) and "strength" in wire_pose else 1.0))
+    sizes = np.cumsum([0] + [len(p) for p, _ in parts])
+
+    def put(points):
+        posed = [{"curve": np.array(points[a:b]), "strength": strength}
+                 for (a, b), (_, strength) in zip(zip(sizes[:-1], sizes[1:]), parts)]
+        return posed[0] if wires is None else posed
+
+    return np.vstack([p for p, _ in parts]), put
+
+
+class Editor:
+    """A pyvista window in which the control points of ``deformer`` are dragged and ``mesh`` follows.
+
+    Built by `edit`.  Each control point is a sphere widget; releasing one
+    calls `drag`, which moves that control, deforms the bound mesh (with the
+    same binding, so the model is exactly ``deformer.deform(binding,
+    pose)``) and redraws.  ``u`` undoes the last drag; closing the window
+    (`close`) saves the rig to ``rig_path``.
+
+    Attributes
+    ----------
+    pose
+        The current pose.
+    points : (n, 3) float
+        The model's current vertices.
+    history : list
+        ``(index, previous position)`` of each drag, for `undo`.
+    """
+
+    def __init__(self, deformer, mesh, pose=None, rig_path=None, off_screen: bool = False,
+                 window_size=(1000, 800)):
+        from .core import Deformer
+
+        if not isinstance(deformer, Deformer):
+            raise InputError(f"`deformer` must be a Deformer, got {type(deformer).__name__}")
+        self.deformer = deformer
+        self.mesh = Mesh.coerce(mesh)
+        self.binding = deformer.bind(self.mesh.vertices)
+        self.handles, self._put = handles_of(deformer, deformer.pose if pose is None else pose)
+        self.pose = self._put(self.handles)
+        self.points = deformer.deform(self.binding, self.pose)
+        self.history: list = []
+        self.rig_path = None if rig_path is None else Path(rig_path)
+        pv = _pyvista()
+        self.plotter = pv.Plotter(off_screen=off_screen, window_size=window_size)
+        self.surface = self.mesh.with_vertices(self.points).to_pyvista()
+        self.plotter.add_mesh(self.surface, color=MODEL_COLOR, smooth_shading=True, specular=0.2)
+        size = float(np.ptp(np.vstack([self.mesh.vertices, self.handles]), axis=0).max())
+        self.widgets = self.plotter.add_sphere_widget(self._on_widget, center=self.handles, radius=0.015 * size,
+                                                      color=NET_COLOR, selected_color=CURVE_COLOR,
+                                                      test_callback=False)
+        if not isinstance(self.widgets, list):
+            self.widgets = [self.widgets]
+        self.plotter.add_key_event("u", self.undo)
+        self.plotter.add_text("drag the control points; u: undo; close the window to save", font_size=10,
+                              color="black")
+        self.plotter.set_background("white")
+
+    def _on_widget(self, center, index=0):
+        self.drag(int(index), center)
+
+    def drag(self, index: int, position) -> np.ndarray:
+        """Move control point ``index`` to ``position`` and redraw; returns the model's vertices."""
+        if isinstance(index, bool) or not 0 <= index < len(self.handles):
+            raise InputError(f"`index` must lie in [0, {len(self.handles)}), got {index!r}")
+        position = np.asarray(position, dtype=np.float64).reshape(3)
+        if not np.isfinite(position).all():
+            raise InputError(f"`position` must be finite, got {position.tolist()}")
+        self.history.append((index, self.handles[index].copy()))
+        return self._set(index, position)
+
+    def _set(self, index, position):
+        self.handles[index] = position
+        self.pose = self._put(self.handles)
+        self.points = self.deformer.deform(self.binding, self.pose)
+        self.surface.points = self.points
+        self.widgets[index].SetCenter(*position)
+        self.plotter.render()
+        return self.points
+
+    def undo(self) -> bool:
+        """Undo the last drag; False when there is nothing to undo."""
+        if not self.history:
+            return False
+        index, position = self.history.pop()
+        self._set(index, position)
+        return True
+
+    def save(self, path=None) -> Path:
+        """Write the deformer at the current pose as a rig file (default: ``rig_path``)."""
+        from . import rig
+
+        path = self.rig_path if path is None else Path(path)
+        if path is None:
+            raise InputError("`path` is needed: the editor was opened without a rig path")
+        return rig.save(path, self.deformer, self.pose)
+
+    def show(self):
+        """Open the window (blocks until it is closed)."""
+        self.plotter.show()
+
+    def close(self):
+        """Save the rig (when there is a ``rig_path``) and close the window."""
+        if self.rig_path is not None:
+            self.save()
+        self.plotter.close()
+
+
+def edit(deformer, mesh, pose=None, rig_path=None, off_screen: bool = False) -> Editor:
+    """Open an `Editor` on ``deformer`` and ``mesh``: drag its control points, the model follows.
+
+    Call ``show()`` to interact (it blocks until the window closes) and
+    ``close()`` to save the rig to ``rig_path``.  With ``off_screen=True``
+    nothing is shown and the editor is driven by `Editor.drag` (or the
+    widgets' callbacks), which is how it is tested.
+
+    Parameters
+    ----------
+    deformer : Deformer
+        One whose pose holds points: a lattice, wrap, axial deformer, wire or wires.
+    mesh : Mesh, (vertices, faces) or pyvista surface
+    pose : optional
+        Starting pose (default: the deformer's ``pose``).
+    rig_path : str or PathLike, optional
+        Where `Editor.close` saves the rig.
+    off_screen : bool
+
+    Returns
+    -------
+    Editor
+    """
+    return Editor(deformer, mesh, pose, rig_path, off_screen)
