@@ -13,17 +13,21 @@ Public names are flat: ``lattices.Parallelepiped``, ``lattices.create``.
 
 from . import data, errors, inversion
 from .backends import backends, create
+from .backends.dirichlet import Dirichlet
 from .backends.extended import Extended
 from .backends.parallelepiped import Parallelepiped
 from .backends.tetrahedral import Tetrahedral
 from .core import Binding, Deformer, LinearBinding, LinearDeformer, as_point_source
 from .deformers.axial import AxialDeformer, DeCasteljauFFD
+from .deformers.cages import Cage
 from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
+from .deformers.scattered import IDW, RBF
 from .deformers.wires import Locator, Wire, WireDeformer
 from .deformers.wraps import Wrap, stitch
-from .errors import DegenerateError, InputError, LatticesError, UnknownNameError
+from .errors import ConditioningWarning, DegenerateError, InputError, LatticesError, UnknownNameError
 from .geometry.mesh import Mesh, load_mesh, save_mesh
 from .geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline, RotationMinimisingFrames
+from .geometry.sibson import sibson_coordinates
 from .inversion import BezierVolume, Inversion, invert
 from . import rig  # noqa: E402  (after the deformers whose kinds it registers)
 
@@ -36,13 +40,17 @@ __all__ = [
     "Bend",
     "BezierVolume",
     "Binding",
+    "Cage",
     "CatmullRom",
     "Compose",
+    "ConditioningWarning",
     "Curve",
     "DeCasteljauFFD",
     "Deformer",
     "DegenerateError",
+    "Dirichlet",
     "Extended",
+    "IDW",
     "InputError",
     "Inversion",
     "LatticesError",
@@ -52,6 +60,7 @@ __all__ = [
     "Mesh",
     "Parallelepiped",
     "Polyline",
+    "RBF",
     "RotationMinimisingFrames",
     "Taper",
     "Tetrahedral",
@@ -70,5 +79,6 @@ __all__ = [
     "load_mesh",
     "rig",
     "save_mesh",
+    "sibson_coordinates",
     "stitch",
 ]

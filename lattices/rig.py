@@ -674,10 +674,21 @@ def write_pygem_prm(path, lattice, pose=None) -> Path:
 
 
 # -- the registered kinds ----------------------------------------------------------
+def _rbf_params(d) -> dict:
+    if d._phi is not None:
+        raise InputError(f"`RBF.kernel` is a function ({d.kernel_name}), which a rig cannot store: use a named kernel")
+    return {"control_points": np.asarray(d.rest), "kernel": d.kernel_name, "radius": d.radius, "degree": d.degree,
+            "smoothing": d.smoothing, "neighbors": d.neighbors, "order": d.order, "stencil": d.stencil}
+
+
 def _register_base() -> None:
     from .backends.extended import Extended
     from .backends.parallelepiped import Parallelepiped
+    from .backends.dirichlet import Dirichlet
     from .backends.tetrahedral import Tetrahedral
+    from .deformers.cages import Cage
+    from .geometry.harmonic import HarmonicCoordinates
+    from .deformers.scattered import IDW, RBF
     from .deformers.axial import AxialDeformer, DeCasteljauFFD
     from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
     from .deformers.wires import Locator, Wire, WireDeformer
@@ -698,6 +709,15 @@ def _register_base() -> None:
                                        "extraction": d._extraction, "control_edges": d._edges,
                                        "grid_index": d._grid})
     register_kind(Tetrahedral)
+    register_kind(Dirichlet, lambda d: {"control_points": np.asarray(d.rest), "degree": d.degree, "hull": d.hull,
+                                        "margin": d.margin, "kind": d.kind})
+    register_kind(RBF, _rbf_params)
+    register_kind(IDW, lambda d: {"control_points": np.asarray(d.rest), "power": d.power, "radius": d.radius,
+                                  "norm": d.norm})
+    register_kind(Cage, lambda d: {"vertices": np.asarray(d.rest), "faces": np.asarray(d.faces),
+                                   "coordinates": d.coordinates, "resolution": d.resolution,
+                                   "tet_mesh": None if d.coordinates != "harmonic" else d.tet_mesh})
+    register_kind(HarmonicCoordinates)
     register_kind(AxialDeformer)
     register_kind(DeCasteljauFFD)
     register_kind(Affine, lambda d: {"matrix": d._pose["matrix"], "offset": d._pose["offset"]})

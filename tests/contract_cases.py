@@ -124,6 +124,13 @@ OTHERS = {
     "Wrap": Case(_box_wrap),
     "Wire": Case(_wire, _wire_pose, _wire_bad_poses),
     "WireDeformer": Case(_wires, _wires_pose, _wires_bad_poses),
+    "RBF": Case(lambda points: lt.RBF.around(points, controls=64)),
+    "RBF-wendland": Case(lambda points: lt.RBF.around(points, controls=64, kernel="wendland_c2", degree=-1)),
+    "RBF-local": Case(lambda points: lt.RBF.around(points, controls=64, neighbors=16)),
+    "IDW": Case(lambda points: lt.IDW.around(points, controls=64)),
+    "IDW-radius": Case(lambda points: lt.IDW.around(points, controls=64, radius=0.6)),
+    "Cage": Case(lambda points: lt.Cage.around(points, controls=26)),
+    "Cage-harmonic": Case(lambda points: lt.Cage.around(points, controls=26, coordinates="harmonic", resolution=0.15)),
 }
 
 
