@@ -524,7 +524,7 @@ def _prm_float(config, key, name):
     return value
 
 
-def read_pygem_prm(path):
+def _read_ffd(path, config):
     """Read a PyGeM FFD parameter file as an equivalent Bernstein `Parallelepiped` and pose.
 
     PyGeM's FFD box has an ``origin``, edge ``length`` per axis, ``rotation
@@ -561,14 +561,6 @@ def read_pygem_prm(path):
     PyGeM, Python Geometrical Morphing, the ``FFD`` class and its
     ``parameters.prm`` files (SISSA mathLab).
     """
-    path = Path(os.fspath(path))
-    if not path.is_file():
-        raise InputError(f"`path` does not name a .prm file: {str(path)!r}")
-    config = configparser.RawConfigParser()
-    try:
-        config.read_string(path.read_text(encoding="utf-8"), source=str(path))
-    except (configparser.Error, UnicodeDecodeError) as exc:
-        raise InputError(f"`path` is not a PyGeM parameter file: {str(exc).splitlines()[0]}") from None
     for section in (_BOX, _WEIGHTS):
         if not config.has_section(section):
             raise InputError(f"`path`: the PyGeM parameter file has no [{section}] section")
@@ -634,7 +626,7 @@ def _angles_of(rotation: np.ndarray) -> np.ndarray:
     return np.degrees([ax, ay, az]) + 0.0          # no negative zeros in files
 
 
-def write_pygem_prm(path, lattice, pose=None) -> Path:
+def _write_ffd(path, lattice, pose=None) -> Path:
     """Write a Bernstein `Parallelepiped` and pose as a PyGeM FFD parameter file (see `read_pygem_prm`).
 
     The lattice must be 3-D, Bernstein, ``outside="identity"``, with
@@ -643,9 +635,7 @@ def write_pygem_prm(path, lattice, pose=None) -> Path:
     atomically; numbers by ``repr``, so that reading the file back gives the
     same lattice to rounding of the rotation angles.
     """
-    from .backends.parallelepiped import Parallelepiped
-
-    if not isinstance(lattice, Parallelepiped) or lattice.dim != 3 or lattice.basis != "bernstein":
+    if lattice.dim != 3 or lattice.basis != "bernstein":
         raise InputError("`lattice` must be a 3-D Bernstein Parallelepiped to be written as PyGeM FFD parameters")
     if lattice.outside != "identity":
         raise InputError(f"`lattice.outside` must be 'identity' (PyGeM leaves outside points alone), "
@@ -669,6 +659,153 @@ def write_pygem_prm(path, lattice, pose=None) -> Path:
     for c, axis in enumerate("xyz"):
         rows = [f"{i} {j} {k} {float(mu[i, j, k, c])!r}" for i, j, k in np.ndindex(*lattice.shape)]
         lines.append(f"parameter {axis}: " + "\n    ".join(rows))
+    _atomic_write(path, "\n".join(lines) + "\n")
+    return Path(path)
+
+
+_RBF, _IDW, _POINTS = "Radial Basis Functions", "Inverse Distance Weighting", "Control points"
+
+
+def read_pygem_prm(path):
+    """Read a PyGeM parameter file: FFD (``parameters.prm``), RBF (``parameters_rbf.prm``) or IDW.
+
+    The kind is told by the file's sections: ``[Box info]`` is an FFD box,
+    read as an equivalent Bernstein `Parallelepiped` (conventions in
+    `_read_ffd`, repeated here):
+
+    * the box rotation is ``R = Rx(a_x) @ Ry(a_y) @ Rz(a_z)`` (right-handed,
+      angles in degrees, applied to column vectors: z first, then y, then x),
+      about the box origin; the lattice's edge vectors are
+      ``axes[k] = length[k] * R[:, k]``;
+    * ``parameter x/y/z`` lines ``i j k mu`` index the box's own x, y, z
+      axes, and ``mu`` is a displacement along the *box's* axis, normalised
+      by its length: control ``(i, j, k)`` moves to
+      ``origin + R @ (length * ((i, j, k) / (n - 1) + mu[i, j, k]))``;
+    * points outside the box stay put (``outside="identity"``); the pose is
+      in the lattice's C order over ``(i, j, k)``.
+
+    ``[Radial Basis Functions]`` is an `lattices.RBF` (PyGeM's kernel names,
+    ``radius``, an extra ``k`` as ``order``) and ``[Inverse Distance
+    Weighting]`` an `lattices.IDW` with ``power=1, norm=p`` (PyGeM's power is
+    the order of the norm); their pose is the ``deformed control points``.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    deformer : Parallelepiped, RBF or IDW
+    pose : (n_controls, 3) float
+
+    References
+    ----------
+    PyGeM, Python Geometrical Morphing (SISSA mathLab): the ``FFD``, ``RBF``
+    and ``IDW`` classes and their parameter files.
+    """
+    path = Path(os.fspath(path))
+    if not path.is_file():
+        raise InputError(f"`path` does not name a .prm file: {str(path)!r}")
+    config = configparser.RawConfigParser()
+    try:
+        config.read_string(path.read_text(encoding="utf-8"), source=str(path))
+    except (configparser.Error, UnicodeDecodeError) as exc:
+        raise InputError(f"`path` is not a PyGeM parameter file: {str(exc).splitlines()[0]}") from None
+    if config.has_section(_BOX):
+        return _read_ffd(path, config)
+    if config.has_section(_RBF) or config.has_section(_IDW):
+        return _read_scattered(path, config)
+    raise InputError(f"`path` {str(path)!r} is not a PyGeM parameter file: no [{_BOX}] ([{_WEIGHTS}]), "
+                     f"[{_RBF}] or [{_IDW}] section")
+
+
+def _prm_points(config, key, name):
+    if not config.has_section(_POINTS) or not config.has_option(_POINTS, key):
+        raise InputError(f"`{name}`: the [{_POINTS}] section is missing {key!r}")
+    rows = [line.split() for line in config.get(_POINTS, key).splitlines() if line.strip()]
+    if not rows or any(len(row) != 3 for row in rows):
+        raise InputError(f"`{name}`: [{_POINTS}] {key!r} must be lines of 'x y z'")
+    if len(rows) > MAX_ELEMENTS // 3:
+        raise InputError(f"`{name}`: [{_POINTS}] {key!r} holds more points than a rig may")
+    try:
+        points = np.array(rows, dtype=np.float64)
+    except ValueError:
+        raise InputError(f"`{name}`: [{_POINTS}] {key!r} must hold numbers") from None
+    if not np.isfinite(points).all():
+        raise InputError(f"`{name}`: [{_POINTS}] {key!r} must be finite")
+    return points
+
+
+def _read_scattered(path, config):
+    from .deformers.scattered import IDW, RBF
+
+    name = str(path)
+    rest = _prm_points(config, "original control points", name)
+    pose = _prm_points(config, "deformed control points", name)
+    if pose.shape != rest.shape:
+        raise InputError(f"`{name}`: {len(pose)} deformed control points for {len(rest)} original ones")
+    try:
+        if config.has_section(_RBF):
+            options = dict(config.items(_RBF))
+            for key in ("basis function", "radius"):
+                if key not in options:
+                    raise InputError(f"`{name}`: the [{_RBF}] section is missing {key!r}")
+            extra = sorted(set(options) - {"basis function", "radius", "k"})
+            if extra:
+                raise InputError(f"`{name}`: [{_RBF}] has unknown keys {extra}")
+            order = None if "k" not in options else int(options["k"])
+            deformer = RBF(rest, kernel=options["basis function"].strip(), radius=float(options["radius"]),
+                           order=order)
+        else:
+            if not config.has_option(_IDW, "power"):
+                raise InputError(f"`{name}`: the [{_IDW}] section is missing 'power'")
+            deformer = IDW(rest, power=1.0, norm=float(config.get(_IDW, "power")))
+    except ValueError as exc:
+        if isinstance(exc, LatticesError):
+            raise InputError(f"`{name}`: {exc}") from None
+        raise InputError(f"`{name}`: a number is malformed: {exc}") from None
+    return deformer, pose
+
+
+def write_pygem_prm(path, deformer, pose=None) -> Path:
+    """Write a deformer and pose as a PyGeM parameter file (see `read_pygem_prm` for the conventions).
+
+    ``deformer`` is a 3-D Bernstein `Parallelepiped` with ``outside="identity"``
+    and orthogonal, right-handed edge vectors (PyGeM's boxes are rotated,
+    never sheared or mirrored), an `RBF` with a named kernel and no
+    polynomial or neighbourhood options PyGeM lacks, or an `IDW` with
+    ``power=1`` and no radius.  Numbers are written by ``repr`` and the file
+    atomically; reading it back gives the same deformer (FFD boxes to the
+    rounding of the rotation angles).
+    """
+    from .backends.parallelepiped import Parallelepiped
+    from .deformers.scattered import IDW, PYGEM_KERNELS, RBF
+
+    if isinstance(deformer, Parallelepiped):
+        return _write_ffd(path, deformer, pose)
+    if not isinstance(deformer, (RBF, IDW)) or deformer.dim != 3:
+        raise InputError(f"`deformer` must be a 3-D Parallelepiped, RBF or IDW to be written as PyGeM parameters, "
+                         f"got {type(deformer).__name__}")
+    pose = deformer.check_pose(deformer.rest if pose is None else pose)
+    if isinstance(deformer, RBF):
+        params = _rbf_params(deformer)
+        names = {v: k for k, v in PYGEM_KERNELS.items()}
+        if params["neighbors"] is not None or params["smoothing"] != 0 or params["stencil"] != "point":
+            raise InputError("`deformer`: PyGeM's RBF has no neighbors, smoothing or stencil options")
+        lines = ["[Radial Basis Functions]", f"basis function: {names[params['kernel']]}",
+                 f"radius: {float(params['radius'])!r}"] + ([] if params["order"] is None else
+                                                          [f"k: {params['order']}"])
+        if RBF(np.asarray(deformer.rest), kernel=params["kernel"], radius=params["radius"],
+               order=params["order"]).fingerprint != deformer.fingerprint:
+            raise InputError("`deformer`: its polynomial degree differs from PyGeM's (affine) default")
+    else:
+        if deformer.power != 1.0 or deformer.radius is not None:
+            raise InputError("`deformer`: PyGeM's IDW weights by 1 / |x - x_k|_p: use power=1 and no radius")
+        lines = ["[Inverse Distance Weighting]", f"power: {deformer.norm!r}"]
+    lines += ["", "[Control points]"]
+    for key, points in (("original control points", np.asarray(deformer.rest)), ("deformed control points", pose)):
+        rows = ["   ".join(repr(float(v)) for v in row) for row in points]
+        lines.append(f"{key}: " + "\n    ".join(rows))
     _atomic_write(path, "\n".join(lines) + "\n")
     return Path(path)
 

@@ -135,3 +135,93 @@ def test_malformed_prm_files_are_refused_naming_the_field(tmp_path, edit, field)
     (tmp_path / "bad.prm").write_text(edit(PRM))
     with pytest.raises(InputError, match=field.replace("[", r"\[")):
         lt.rig.read_pygem_prm(tmp_path / "bad.prm")
+
+
+RBF_PRM = """
+[Radial Basis Functions]
+basis function: gaussian_spline
+radius: 0.6
+
+[Control points]
+original control points: 0.0 0.0 0.0
+                         1.0 0.0 0.0
+                         0.0 1.0 0.0
+                         0.0 0.0 1.0
+                         1.0 1.0 1.0
+                         0.5 0.2 0.7
+deformed control points: 0.0 0.0 0.1
+                         1.1 0.0 0.0
+                         0.0 1.0 0.0
+                         0.0 -0.1 1.0
+                         1.0 1.2 1.0
+                         0.6 0.2 0.7
+"""
+
+
+def _pygem_rbf(points, original, deformed, radius):
+    """PyGeM's RBF: gaussian kernel exp(-(d/r)^2) plus an affine term, weights from the saddle system."""
+    m = len(original)
+    h = np.zeros((m + 4, m + 4))
+    h[:m, :m] = np.exp(-(np.linalg.norm(original[:, None] - original[None], axis=2) / radius) ** 2)
+    h[m, :m] = h[:m, m] = 1.0
+    h[:m, -3:] = original
+    h[-3:, :m] = original.T
+    rhs = np.zeros((m + 4, 3))
+    rhs[:m] = deformed
+    weights = np.linalg.solve(h, rhs)
+    rows = np.zeros((len(points), m + 4))
+    rows[:, :m] = np.exp(-(np.linalg.norm(points[:, None] - original[None], axis=2) / radius) ** 2)
+    rows[:, m] = 1.0
+    rows[:, -3:] = points
+    return rows @ weights
+
+
+def _pygem_idw(points, original, deformed, p):
+    """PyGeM's IDW: weights 1 / |x - x_k|_p (the file's power is the norm's order)."""
+    distance = np.sum(np.abs(points[:, None] - original[None]) ** p, axis=2) ** (1 / p)
+    weights = 1 / distance
+    return points + (weights @ (deformed - original)) / weights.sum(axis=1, keepdims=True)
+
+
+def _prm_points(text, key):
+    block = text.split(key + ":")[1].split("\n")
+    rows = []
+    for line in block:
+        if ":" in line or not line.strip():
+            break
+        rows.append([float(v) for v in line.split()])
+    return np.array(rows)
+
+
+def test_rbf_parameter_files_match_pygems_formula_and_round_trip(tmp_path):
+    (tmp_path / "parameters_rbf.prm").write_text(RBF_PRM)
+    rbf, pose = lt.rig.read_pygem_prm(tmp_path / "parameters_rbf.prm")
+    assert isinstance(rbf, lt.RBF) and rbf.radius == 0.6
+    original, deformed = _prm_points(RBF_PRM, "original control points"), _prm_points(RBF_PRM, "deformed control points")
+    points = np.random.default_rng(0).uniform(-0.2, 1.2, (100, 3))
+    np.testing.assert_allclose(rbf(points, pose), _pygem_rbf(points, original, deformed, 0.6), atol=1e-9)
+    lt.rig.write_pygem_prm(tmp_path / "again.prm", rbf, pose)
+    again, pose_again = lt.rig.read_pygem_prm(tmp_path / "again.prm")
+    assert again.fingerprint == rbf.fingerprint and np.array_equal(pose_again, pose)
+
+
+def test_idw_parameter_files_match_pygems_formula_and_round_trip(tmp_path):
+    text = RBF_PRM.replace("[Radial Basis Functions]\nbasis function: gaussian_spline\nradius: 0.6",
+                           "[Inverse Distance Weighting]\npower = 3")
+    (tmp_path / "parameters_idw.prm").write_text(text)
+    idw, pose = lt.rig.read_pygem_prm(tmp_path / "parameters_idw.prm")
+    assert isinstance(idw, lt.IDW)
+    original, deformed = _prm_points(text, "original control points"), _prm_points(text, "deformed control points")
+    points = np.random.default_rng(1).uniform(-0.2, 1.2, (100, 3))
+    np.testing.assert_allclose(idw(points, pose), _pygem_idw(points, original, deformed, 3), atol=1e-12)
+    lt.rig.write_pygem_prm(tmp_path / "again.prm", idw, pose)
+    again, pose_again = lt.rig.read_pygem_prm(tmp_path / "again.prm")
+    assert again.fingerprint == idw.fingerprint and np.array_equal(pose_again, pose)
+    with pytest.raises(InputError, match="power=1"):
+        lt.rig.write_pygem_prm(tmp_path / "x.prm", lt.IDW(original), pose)
+
+
+def test_scattered_files_with_unequal_point_counts_are_refused(tmp_path):
+    (tmp_path / "bad.prm").write_text(RBF_PRM.replace("                         0.6 0.2 0.7\n", ""))
+    with pytest.raises(InputError, match="deformed control points"):
+        lt.rig.read_pygem_prm(tmp_path / "bad.prm")
