@@ -178,21 +178,32 @@ def _rest_view(array, owner: str):
 
 
 class PointSource:
-    """Points taken from an array, a `Mesh`, a pyvista dataset or an object with ``vertices``/``points``.
+    """Points taken from an array, a `Mesh`, a pyvista dataset, a trimesh mesh or an object with ``vertices``/``points``.
 
     ``points`` is a fresh validated ``(n, dim)`` float64 array;
-    ``with_points(moved)`` returns an object of the input's type carrying
-    ``moved`` instead (the same faces, cells and point data), or the array
-    itself for array input.  Built by `as_point_source`.
+    ``with_points(moved, normals=None)`` returns an object of the input's
+    type carrying ``moved`` instead (the same faces, cells, point and cell
+    data), or the array itself for array input.  ``has_normals`` says whether
+    the input carries point normals; ``normals`` is then a callable mapping
+    them to the deformed ones (from the deformer's Jacobian), and without it
+    the normals are recomputed from the deformed surface.  Built by
+    `as_point_source`.
     """
 
-    def __init__(self, points: np.ndarray, rebuild=None):
+    def __init__(self, points: np.ndarray, rebuild=None, has_normals: bool = False):
         self.points = points
         self._rebuild = rebuild
+        self.has_normals = has_normals
 
-    def with_points(self, moved: np.ndarray):
+    def with_points(self, moved: np.ndarray, normals=None):
         """The input with its points replaced by ``moved`` (never modifying the input)."""
-        return moved if self._rebuild is None else self._rebuild(moved)
+        if self._rebuild is None:
+            return moved
+        return self._rebuild(moved, normals if self.has_normals else None)
+
+
+def _is_trimesh(value) -> bool:
+    return type(value).__module__.split(".")[0] == "trimesh" and hasattr(value, "vertices") and hasattr(value, "faces")
 
 
 def as_point_source(value, name: str = "points", dim=3) -> PointSource:
@@ -200,11 +211,15 @@ def as_point_source(value, name: str = "points", dim=3) -> PointSource:
 
     Parameters
     ----------
-    value : (n, dim) array_like, Mesh, pyvista dataset, or object with ``vertices`` or ``points``
+    value : (n, dim) array_like, Mesh, pyvista dataset, trimesh mesh, or object with ``vertices`` or ``points``
         Pyvista datasets (``PolyData``, ``UnstructuredGrid``, ...) keep their
-        cells and point data; other objects are rebuilt by their
-        ``with_vertices`` method, or by a shallow copy with the attribute
-        replaced.
+        cells, point and cell data; a ``"Normals"`` point array is
+        transformed (or recomputed, see `PointSource`) and cell normals are
+        recomputed.  Trimesh meshes (the optional ``trimesh`` extra) keep
+        their faces and vertex and face attributes; their vertex normals are
+        transformed, their face normals recomputed.  Other objects are
+        rebuilt by their ``with_vertices`` method, or by a shallow copy with
+        the attribute replaced.
     name : str
         The argument's name in error messages.
     dim : int or tuple of int or None
@@ -226,18 +241,43 @@ def as_point_source(value, name: str = "points", dim=3) -> PointSource:
     from .geometry.mesh import Mesh
 
     if isinstance(value, Mesh):
-        return PointSource(as_points(value.vertices, f"{name}.vertices", dim=dim), value.with_vertices)
+        return PointSource(as_points(value.vertices, f"{name}.vertices", dim=dim),
+                           lambda moved, normals: value.with_vertices(moved))
     if isinstance(value, np.ndarray) or isinstance(value, (list, tuple)):
         return PointSource(as_points(value, name, dim=dim))
+    if _is_trimesh(value):
+        def rebuild_trimesh(moved, normals):        # faces, vertex and face attributes kept
+            out = value.copy()
+            out.vertices = moved
+            if normals is not None:
+                out.vertex_normals = normals(np.asarray(value.vertex_normals, dtype=np.float64))
+            return out
+        return PointSource(as_points(value.vertices, f"{name}.vertices", dim=dim), rebuild_trimesh, True)
     if hasattr(value, "points") and hasattr(value, "n_cells") and hasattr(value, "copy"):
-        def rebuild_dataset(moved):                 # pyvista: cells and point data kept
+        given = value.point_data.get("Normals") if hasattr(value, "point_data") else None
+
+        def rebuild_dataset(moved, normals):          # pyvista: cells, point and cell data kept
             out = value.copy(deep=True)
             out.points = moved
+            cell_normals = hasattr(out, "cell_data") and "Normals" in out.cell_data
+            if given is not None or cell_normals:
+                fresh = None
+                if hasattr(out, "compute_normals") and (normals is None or cell_normals):
+                    bare = out.copy(deep=True)            # stale normal arrays would be passed through
+                    bare.clear_data()
+                    fresh = bare.compute_normals(point_normals=given is not None, cell_normals=cell_normals,
+                                                 split_vertices=False, consistent_normals=False,
+                                                 auto_orient_normals=False)
+                if given is not None:
+                    out.point_data["Normals"] = normals(np.asarray(given, dtype=np.float64)) if normals is not None \
+                        else fresh.point_data["Normals"]
+                if cell_normals and fresh is not None:
+                    out.cell_data["Normals"] = fresh.cell_data["Normals"]
             return out
-        return PointSource(as_points(value.points, f"{name}.points", dim=dim), rebuild_dataset)
+        return PointSource(as_points(value.points, f"{name}.points", dim=dim), rebuild_dataset, given is not None)
     for attribute in ("vertices", "points"):
         if hasattr(value, attribute) and not callable(getattr(value, attribute)):
-            def rebuild(moved, attribute=attribute):
+            def rebuild(moved, normals, attribute=attribute):
                 if attribute == "vertices" and hasattr(value, "with_vertices"):
                     return value.with_vertices(moved)
                 out = value.copy() if hasattr(value, "copy") else copy.copy(value)
@@ -245,6 +285,24 @@ def as_point_source(value, name: str = "points", dim=3) -> PointSource:
                 return out
             return PointSource(as_points(getattr(value, attribute), f"{name}.{attribute}", dim=dim), rebuild)
     return PointSource(as_points(value, name, dim=dim))
+
+
+def _normal_map(deformer, binding, pose):
+    """``normals -> deformed normals`` through ``deformer.jacobian`` (cofactor rule), or None without one."""
+    jacobian = getattr(deformer, "jacobian", None)
+    if jacobian is None or binding.points.shape[1] != 3:
+        return None
+    import inspect
+
+    from .deformers.nonlinear import _cofactor_normals
+
+    first = next(iter(inspect.signature(jacobian).parameters))
+
+    def transform(normals):
+        if normals.shape != binding.points.shape:
+            raise InputError(f"`normals` must have shape {binding.points.shape}, got shape {normals.shape}")
+        return _cofactor_normals(jacobian(binding if first == "binding" else binding.points, pose), normals)
+    return transform
 
 
 def _short(value) -> str:
@@ -600,7 +658,10 @@ class Deformer(abc.ABC):
         ``points`` may be an array (an array comes back), a `Mesh`, a pyvista
         dataset or an object with ``vertices``/``points``: the result is then
         of the same type, with the same faces, cells and point data and the
-        deformed points.  ``options`` go to `bind`.
+        deformed points; point normals the input carries are transformed by
+        the deformer's ``jacobian`` where it has one (``n' ~ cof(J) n``) and
+        recomputed from the deformed surface otherwise.  ``options`` go to
+        `bind`.
 
         Examples
         --------
@@ -611,7 +672,11 @@ class Deformer(abc.ABC):
         ('Mesh', [1.0, 1.0, 1.0])
         """
         source = as_point_source(points, "points", dim=self.dim)
-        return source.with_points(self.deform(self.bind(source.points, **options), pose))
+        binding = self.bind(source.points, **options)
+        moved = self.deform(binding, pose)
+        if not source.has_normals:
+            return source.with_points(moved)
+        return source.with_points(moved, _normal_map(self, binding, self.pose if pose is None else pose))
 
     def __repr__(self) -> str:
         fields = ", ".join(f"{k}={_short(v)}" for k, v in self._repr_fields().items())
