@@ -41,7 +41,7 @@ from lattices.cli import research_path  # noqa: E402
 from lattices.timing import median_time as _median  # noqa: E402
 
 SECTIONS = ("bench_deformers", "bench_inversion", "bench_tetrahedral", "bench_wires", "bench_wraps",
-            "bench_dirichlet", "bench_scattered")
+            "bench_dirichlet", "bench_scattered", "bench_dask")
 
 
 def median_time(call, runs: int) -> float:

@@ -44,3 +44,11 @@ def test_scattered_section_rows(experiment):
     assert {row["section"] for row in rows} == {experiment("bench_scattered").SECTION}
     assert all(row["bind_ms"] > 0 and row["re-pose_ms"] > 0 for row in rows)
     assert any("mean value" in row["case"] for row in rows) and any("neighbours" in row["case"] for row in rows)
+
+
+@pytest.mark.slow
+def test_dask_section_streams_and_matches_bit_for_bit(experiment):
+    rows = experiment("bench_dask").run(quick=True)
+    assert [row["case"] for row in rows][:2] == ["in-memory call", "deform_chunked"]
+    assert all(row["bit_identical"] in (None, True) for row in rows)
+    assert rows[1]["peak_bytes_per_point"] < rows[0]["peak_bytes_per_point"]
