@@ -6,7 +6,9 @@ wires, wraps, scattered-data and cage deformers ...) joins by adding one
 `Case` to `OTHERS` in the module that adds the deformer: a ``build(points)``
 that makes it around the test points and, where its pose is not an array
 shaped like ``rest``, a ``random_pose(deformer, rng)`` and the ``bad_poses``
-it must refuse.
+it must refuse.  Every case must also round-trip through a rig file
+(`tests/test_rig.py`): a new deformer class registers its rig kind in
+`lattices.rig` (`register_kind`) in the same change.
 """
 
 from __future__ import annotations

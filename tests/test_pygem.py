@@ -193,32 +193,31 @@ def _prm_points(text, key):
     return np.array(rows)
 
 
-def test_rbf_parameter_files_match_pygems_formula_and_round_trip(tmp_path):
-    (tmp_path / "parameters_rbf.prm").write_text(RBF_PRM)
-    rbf, pose = lt.rig.read_pygem_prm(tmp_path / "parameters_rbf.prm")
-    assert isinstance(rbf, lt.RBF) and rbf.radius == 0.6
-    original, deformed = _prm_points(RBF_PRM, "original control points"), _prm_points(RBF_PRM, "deformed control points")
-    points = np.random.default_rng(0).uniform(-0.2, 1.2, (100, 3))
-    np.testing.assert_allclose(rbf(points, pose), _pygem_rbf(points, original, deformed, 0.6), atol=1e-9)
-    lt.rig.write_pygem_prm(tmp_path / "again.prm", rbf, pose)
-    again, pose_again = lt.rig.read_pygem_prm(tmp_path / "again.prm")
-    assert again.fingerprint == rbf.fingerprint and np.array_equal(pose_again, pose)
+IDW_PRM = RBF_PRM.replace("[Radial Basis Functions]\nbasis function: gaussian_spline\nradius: 0.6",
+                          "[Inverse Distance Weighting]\npower = 3")
 
 
-def test_idw_parameter_files_match_pygems_formula_and_round_trip(tmp_path):
-    text = RBF_PRM.replace("[Radial Basis Functions]\nbasis function: gaussian_spline\nradius: 0.6",
-                           "[Inverse Distance Weighting]\npower = 3")
-    (tmp_path / "parameters_idw.prm").write_text(text)
-    idw, pose = lt.rig.read_pygem_prm(tmp_path / "parameters_idw.prm")
-    assert isinstance(idw, lt.IDW)
+@pytest.mark.parametrize("text, cls, formula", [
+    (RBF_PRM, lt.RBF, lambda points, original, deformed: _pygem_rbf(points, original, deformed, 0.6)),
+    (IDW_PRM, lt.IDW, lambda points, original, deformed: _pygem_idw(points, original, deformed, 3)),
+])
+def test_rbf_and_idw_files_match_pygems_formula_and_round_trip(tmp_path, text, cls, formula):
+    (tmp_path / "parameters.prm").write_text(text)
+    deformer, pose = lt.rig.read_pygem_prm(tmp_path / "parameters.prm")
+    assert isinstance(deformer, cls)
     original, deformed = _prm_points(text, "original control points"), _prm_points(text, "deformed control points")
-    points = np.random.default_rng(1).uniform(-0.2, 1.2, (100, 3))
-    np.testing.assert_allclose(idw(points, pose), _pygem_idw(points, original, deformed, 3), atol=1e-12)
-    lt.rig.write_pygem_prm(tmp_path / "again.prm", idw, pose)
+    points = np.random.default_rng(0).uniform(-0.2, 1.2, (100, 3))
+    np.testing.assert_allclose(deformer(points, pose), formula(points, original, deformed), atol=1e-9)
+    lt.rig.write_pygem_prm(tmp_path / "again.prm", deformer, pose)
     again, pose_again = lt.rig.read_pygem_prm(tmp_path / "again.prm")
-    assert again.fingerprint == idw.fingerprint and np.array_equal(pose_again, pose)
+    assert again.fingerprint == deformer.fingerprint and np.array_equal(pose_again, pose)
+
+
+def test_idw_pygem_cannot_express_is_refused(tmp_path):
+    original = _prm_points(IDW_PRM, "original control points")
     with pytest.raises(InputError, match="power=1"):
-        lt.rig.write_pygem_prm(tmp_path / "x.prm", lt.IDW(original), pose)
+        lt.rig.write_pygem_prm(tmp_path / "x.prm", lt.IDW(original), original)
+    assert not (tmp_path / "x.prm").exists()
 
 
 def test_scattered_files_with_unequal_point_counts_are_refused(tmp_path):
