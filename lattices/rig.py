@@ -821,6 +821,8 @@ def _rbf_params(d) -> dict:
 def _register_base() -> None:
     from .backends.extended import Extended
     from .backends.parallelepiped import Parallelepiped
+    from .analysis.blend import Blend
+    from .backends.catmull_clark import CatmullClark
     from .backends.dirichlet import Dirichlet
     from .backends.tetrahedral import Tetrahedral
     from .deformers.cages import Cage
@@ -846,6 +848,11 @@ def _register_base() -> None:
                                        "extraction": d._extraction, "control_edges": d._edges,
                                        "grid_index": d._grid})
     register_kind(Tetrahedral)
+    register_kind(CatmullClark, lambda d: {"vertices": np.asarray(d.mesh.vertices), "hexes": np.asarray(d.mesh.hexes),
+                                           "levels": d.levels, "adaptive": d.adaptive})
+    register_kind(Blend, lambda d: {"deformers": list(d.deformers), "mode": d.mode, "width": d.width,
+                                    "influence": None if all(f is None for f in d.influence_functions)
+                                    else list(d.influence_functions)})
     register_kind(Dirichlet, lambda d: {"control_points": np.asarray(d.rest), "degree": d.degree, "hull": d.hull,
                                         "margin": d.margin, "kind": d.kind})
     register_kind(RBF, _rbf_params)

@@ -56,6 +56,8 @@ def _others(points):
         "bend": (lt.Bend(axis="x", toward="z", rate=0.7, center=0.1, bounds=(-0.8, 0.9), origin=[0.0, 0.1, 0.2]),
                  None),
         "compose": (lt.Compose([lt.Twist(axis="z", rate=0.4), lt.Bend(rate=0.3)]), None),
+        "blend": (lt.blend([rest, lt.Parallelepiped.around(points * 0.5, shape=2)], mode="additive"), None),
+        "blend of analytic": (lt.blend([lt.Twist(axis="z", rate=0.4), lt.Bend(rate=0.3)], mode="compose"), None),
         "de casteljau": (lt.DeCasteljauFFD([-1.0, 0.0, 0.0], [2.0, 0.0, 0.0], degree=4), None),
         "axial closed bspline": (lt.AxialDeformer(lt.BSplineCurve(np.c_[np.cos(np.linspace(0, 5, 7)),
                                                                          np.sin(np.linspace(0, 5, 7)),
