@@ -280,7 +280,7 @@ def _build(entry: Mapping, field: str, marker: str = "kind"):
         return kind.build(values)
     except LatticesError as exc:
         raise InputError(f"`{field}.params` do not build a {name}: {exc}") from None
-    except (TypeError, ValueError, IndexError, KeyError, np.linalg.LinAlgError) as exc:
+    except (TypeError, ValueError, IndexError, KeyError, np.linalg.LinAlgError, MemoryError) as exc:
         raise InputError(f"`{field}.params` do not build a {name}: {type(exc).__name__}: {exc}") from None
 
 
@@ -811,6 +811,16 @@ def write_pygem_prm(path, deformer, pose=None) -> Path:
 
 
 # -- the registered kinds ----------------------------------------------------------
+def _lattice_within_limits(values):
+    from .backends.parallelepiped import Parallelepiped
+
+    shape = values.get("shape")
+    counts = np.atleast_1d(np.asarray(shape if isinstance(shape, (int, list, tuple)) else 2, dtype=object))
+    if all(isinstance(c, int) for c in counts) and math.prod(int(c) for c in counts) * len(counts) > MAX_ELEMENTS:
+        raise InputError(f"`shape` {shape!r} declares more control points than a rig may hold ({MAX_ELEMENTS} values)")
+    return Parallelepiped(**values)
+
+
 def _rbf_params(d) -> dict:
     if d._phi is not None:
         raise InputError(f"`RBF.kernel` is a function ({d.kernel_name}), which a rig cannot store: use a named kernel")
@@ -842,7 +852,8 @@ def _register_base() -> None:
     register_kind(Parallelepiped, lambda d: {"origin": np.asarray(d.origin), "axes": np.asarray(d.axes),
                                              "shape": d.shape, "basis": d.basis,
                                              "degree": None if d.basis == "bernstein" else d.degree,
-                                             "knots": d.knots, "outside": d.outside, "falloff": d.falloff})
+                                             "knots": d.knots, "outside": d.outside, "falloff": d.falloff},
+                  _lattice_within_limits)
     register_kind(Extended, lambda d: {"control_points": np.asarray(d._rest), "cells": np.asarray(d._cells),
                                        "continuity": d.continuity, "tol": d.tol, "max_iter": d.max_iter,
                                        "extraction": d._extraction, "control_edges": d._edges,

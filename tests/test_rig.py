@@ -127,6 +127,7 @@ BAD = {
     "wrong dtype": (lambda d: d["deformers"][0]["pose"].update({"$array": "complex128"}), "$array"),
     "strings in an array": (lambda d: d["deformers"][0]["pose"]["data"][0].__setitem__(0, "x"), "pose.data"),
     "huge shape": (lambda d: d["deformers"][0]["pose"].update(shape=[10 ** 6, 10 ** 6, 3]), "pose.shape"),
+    "huge lattice": (lambda d: d["deformers"][0]["params"].update(shape={"$tuple": [2000, 2000, 2000]}), "shape"),
     "newer version": (lambda d: d.update(version=lt.rig.VERSION + 1), "newer"),
     "other format": (lambda d: d.update(format="pygem"), "format"),
     "tampered rest": (lambda d: d["deformers"][0]["rest"]["data"][0].__setitem__(0, 9.0), "deformers[0].rest"),
