@@ -33,6 +33,7 @@ from .geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline, Rotation
 from .geometry.sibson import sibson_coordinates
 from .inversion import BezierVolume, Inversion, invert
 from .threads import get_threads, set_threads
+from . import rig  # noqa: E402  (after the deformers whose kinds it registers)
 
 __version__ = "0.1.0"
 
@@ -87,6 +88,7 @@ __all__ = [
     "inversion",
     "invert",
     "load_mesh",
+    "rig",
     "save_mesh",
     "set_threads",
     "sibson_coordinates",

@@ -25,6 +25,8 @@ import hashlib
 import json
 import os
 import sys
+import zipfile
+import zlib
 from collections.abc import Iterator, Mapping
 from types import MappingProxyType
 
@@ -34,7 +36,7 @@ import scipy.sparse as sp
 from .errors import InputError, as_array, as_points
 
 __all__ = ["Deformer", "LinearDeformer", "Binding", "LinearBinding", "DenseLinearBinding", "PointSource", "RestArray",
-           "as_point_source", "chunks", "read_only"]
+           "as_point_source", "chunks", "deform_chunked", "read_only"]
 
 #: Points processed per kernel call; bounds the temporaries of bind and deform.
 CHUNK = 1 << 16
@@ -56,6 +58,62 @@ def chunks(n: int, size: int = CHUNK, label: str | None = None) -> Iterator[slic
         yield slice(start, min(n, start + size))
     if show:
         sys.stderr.write("\n")
+
+
+def deform_chunked(deformer, points, pose=None, size: int = CHUNK, label: str | None = None,
+                   out: np.ndarray | None = None) -> np.ndarray:
+    """``deformer(points, pose)`` in bounded memory: bind and deform ``size`` points at a time.
+
+    Only one chunk's binding is alive at a time, so the memory is the output
+    plus a few hundred bytes per chunk point, whatever the number of points;
+    ``points`` and ``out`` may be memory-mapped arrays (`numpy.memmap`) for
+    inputs larger than memory.  Every point's result is the one of the
+    in-memory call, bit for bit (bind and deform work point by point).
+
+    Parameters
+    ----------
+    deformer : Deformer
+    points : (n, dim) float array_like
+        Never modified.
+    pose : optional
+        As in ``deform`` (default: the deformer's ``pose``).
+    size : int
+        Points per chunk.
+    label : str, optional
+        Draw a progress bar with this label on a terminal (see `chunks`).
+    out : (n, dim) float array, optional
+        Where to write the result (default: a new array).
+
+    Returns
+    -------
+    (n, dim) float
+        ``out``.
+
+    Examples
+    --------
+    >>> import numpy as np, lattices
+    >>> twist = lattices.Twist(axis="z", rate=1.0)
+    >>> points = np.random.default_rng(0).normal(size=(1000, 3))
+    >>> bool(np.array_equal(deform_chunked(twist, points, size=64), twist(points)))
+    True
+    """
+    if not isinstance(deformer, Deformer):
+        raise InputError(f"`deformer` must be a Deformer, got {type(deformer).__name__}")
+    if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1:
+        raise InputError(f"`size` must be a positive integer, got {size!r}")
+    if not isinstance(points, np.ndarray) or points.ndim != 2:
+        points = as_points(points, "points", dim=deformer.dim)
+    n, dim = points.shape
+    if dim != deformer.dim or n == 0:
+        raise InputError(f"`points` must have shape (n, {deformer.dim}) with n >= 1, got shape {points.shape}")
+    pose = deformer.check_pose(deformer.pose if pose is None else pose)
+    if out is None:
+        out = np.empty((n, dim))
+    elif not isinstance(out, np.ndarray) or out.shape != (n, dim) or out.dtype != np.float64:
+        raise InputError(f"`out` must be a float64 array of shape {(n, dim)}")
+    for rows in chunks(n, int(size), label):
+        out[rows] = deformer._deform(deformer.bind(points[rows]), pose)
+    return out
 
 
 def read_only(array, copy: bool = True, dtype=None) -> np.ndarray:
@@ -120,21 +178,32 @@ def _rest_view(array, owner: str):
 
 
 class PointSource:
-    """Points taken from an array, a `Mesh`, a pyvista dataset or an object with ``vertices``/``points``.
+    """Points taken from an array, a `Mesh`, a pyvista dataset, a trimesh mesh or an object with ``vertices``/``points``.
 
     ``points`` is a fresh validated ``(n, dim)`` float64 array;
-    ``with_points(moved)`` returns an object of the input's type carrying
-    ``moved`` instead (the same faces, cells and point data), or the array
-    itself for array input.  Built by `as_point_source`.
+    ``with_points(moved, normals=None)`` returns an object of the input's
+    type carrying ``moved`` instead (the same faces, cells, point and cell
+    data), or the array itself for array input.  ``has_normals`` says whether
+    the input carries point normals; ``normals`` is then a callable mapping
+    them to the deformed ones (from the deformer's Jacobian), and without it
+    the normals are recomputed from the deformed surface.  Built by
+    `as_point_source`.
     """
 
-    def __init__(self, points: np.ndarray, rebuild=None):
+    def __init__(self, points: np.ndarray, rebuild=None, has_normals: bool = False):
         self.points = points
         self._rebuild = rebuild
+        self.has_normals = has_normals
 
-    def with_points(self, moved: np.ndarray):
+    def with_points(self, moved: np.ndarray, normals=None):
         """The input with its points replaced by ``moved`` (never modifying the input)."""
-        return moved if self._rebuild is None else self._rebuild(moved)
+        if self._rebuild is None:
+            return moved
+        return self._rebuild(moved, normals if self.has_normals else None)
+
+
+def _is_trimesh(value) -> bool:
+    return type(value).__module__.split(".")[0] == "trimesh" and hasattr(value, "vertices") and hasattr(value, "faces")
 
 
 def as_point_source(value, name: str = "points", dim=3, float32: bool = False) -> PointSource:
@@ -142,11 +211,15 @@ def as_point_source(value, name: str = "points", dim=3, float32: bool = False) -
 
     Parameters
     ----------
-    value : (n, dim) array_like, Mesh, pyvista dataset, or object with ``vertices`` or ``points``
+    value : (n, dim) array_like, Mesh, pyvista dataset, trimesh mesh, or object with ``vertices`` or ``points``
         Pyvista datasets (``PolyData``, ``UnstructuredGrid``, ...) keep their
-        cells and point data; other objects are rebuilt by their
-        ``with_vertices`` method, or by a shallow copy with the attribute
-        replaced.
+        cells, point and cell data; a ``"Normals"`` point array is
+        transformed (or recomputed, see `PointSource`) and cell normals are
+        recomputed.  Trimesh meshes (the optional ``trimesh`` extra) keep
+        their faces and vertex and face attributes; their vertex normals are
+        transformed, their face normals recomputed.  Other objects are
+        rebuilt by their ``with_vertices`` method, or by a shallow copy with
+        the attribute replaced.
     name : str
         The argument's name in error messages.
     dim : int or tuple of int or None
@@ -170,18 +243,44 @@ def as_point_source(value, name: str = "points", dim=3, float32: bool = False) -
     from .geometry.mesh import Mesh
 
     if isinstance(value, Mesh):
-        return PointSource(as_points(value.vertices, f"{name}.vertices", dim=dim, float32=float32), value.with_vertices)
+        return PointSource(as_points(value.vertices, f"{name}.vertices", dim=dim, float32=float32),
+                           lambda moved, normals: value.with_vertices(moved))
     if isinstance(value, np.ndarray) or isinstance(value, (list, tuple)):
         return PointSource(as_points(value, name, dim=dim, float32=float32))
+    if _is_trimesh(value):
+        def rebuild_trimesh(moved, normals):        # faces, vertex and face attributes kept
+            out = value.copy()
+            out.vertices = moved
+            if normals is not None:
+                out.vertex_normals = normals(np.asarray(value.vertex_normals, dtype=np.float64))
+            return out
+        return PointSource(as_points(value.vertices, f"{name}.vertices", dim=dim, float32=float32), rebuild_trimesh, True)
     if hasattr(value, "points") and hasattr(value, "n_cells") and hasattr(value, "copy"):
-        def rebuild_dataset(moved):                 # pyvista: cells and point data kept
+        given = value.point_data.get("Normals") if hasattr(value, "point_data") else None
+
+        def rebuild_dataset(moved, normals):          # pyvista: cells, point and cell data kept
             out = value.copy(deep=True)
             out.points = moved
+            cell_normals = hasattr(out, "cell_data") and "Normals" in out.cell_data
+            if given is not None or cell_normals:
+                fresh = None
+                if hasattr(out, "compute_normals") and (normals is None or cell_normals):
+                    bare = out.copy(deep=True)            # stale normal arrays would be passed through
+                    bare.clear_data()
+                    fresh = bare.compute_normals(point_normals=given is not None, cell_normals=cell_normals,
+                                                 split_vertices=False, consistent_normals=False,
+                                                 auto_orient_normals=False)
+                if given is not None:
+                    out.point_data["Normals"] = normals(np.asarray(given, dtype=np.float64)) if normals is not None \
+                        else fresh.point_data["Normals"]
+                if cell_normals and fresh is not None:
+                    out.cell_data["Normals"] = fresh.cell_data["Normals"]
             return out
-        return PointSource(as_points(value.points, f"{name}.points", dim=dim, float32=float32), rebuild_dataset)
+        return PointSource(as_points(value.points, f"{name}.points", dim=dim, float32=float32), rebuild_dataset,
+                           given is not None)
     for attribute in ("vertices", "points"):
         if hasattr(value, attribute) and not callable(getattr(value, attribute)):
-            def rebuild(moved, attribute=attribute):
+            def rebuild(moved, normals, attribute=attribute):
                 if attribute == "vertices" and hasattr(value, "with_vertices"):
                     return value.with_vertices(moved)
                 out = value.copy() if hasattr(value, "copy") else copy.copy(value)
@@ -189,6 +288,24 @@ def as_point_source(value, name: str = "points", dim=3, float32: bool = False) -
                 return out
             return PointSource(as_points(getattr(value, attribute), f"{name}.{attribute}", dim=dim, float32=float32), rebuild)
     return PointSource(as_points(value, name, dim=dim, float32=float32))
+
+
+def _normal_map(deformer, binding, pose):
+    """``normals -> deformed normals`` through ``deformer.jacobian`` (cofactor rule), or None without one."""
+    jacobian = getattr(deformer, "jacobian", None)
+    if jacobian is None or binding.points.shape[1] != 3:
+        return None
+    import inspect
+
+    from .deformers.nonlinear import _cofactor_normals
+
+    first = next(iter(inspect.signature(jacobian).parameters))
+
+    def transform(normals):
+        if normals.shape != binding.points.shape:
+            raise InputError(f"`normals` must have shape {binding.points.shape}, got shape {normals.shape}")
+        return _cofactor_normals(jacobian(binding if first == "binding" else binding.points, pose), normals)
+    return transform
 
 
 def _short(value) -> str:
@@ -206,6 +323,32 @@ def _short(value) -> str:
         return "{" + ", ".join(f"{k!r}: {_short(v)}" for k, v in value.items()) + "}"
     text = repr(value)
     return text if len(text) <= 60 or isinstance(value, Deformer) else text[:57] + "..."
+
+
+def _check_npz(path: str) -> None:
+    """Refuse an ``.npz`` whose arrays declare more data than the file holds, or hold Python objects."""
+    try:
+        archive = zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise InputError(f"`path` {path!r} is not an .npz archive: {exc}") from None
+    with archive:
+        for info in archive.infolist():
+            with archive.open(info) as member:
+                try:
+                    version = np.lib.format.read_magic(member)
+                    reader = {(1, 0): np.lib.format.read_array_header_1_0,
+                              (2, 0): np.lib.format.read_array_header_2_0}.get(version)
+                    if reader is None:
+                        raise ValueError(f"unsupported .npy version {version}")
+                    shape, _, dtype = reader(member)
+                except (ValueError, EOFError, OSError, zipfile.BadZipFile, zlib.error) as exc:
+                    raise InputError(f"`path` {path!r}: member {info.filename!r} is not a numpy array: {exc}") from None
+            if dtype.hasobject:
+                raise InputError(f"`path` {path!r}: member {info.filename!r} holds Python objects, which are refused")
+            needed = int(np.prod(shape, dtype=object)) * dtype.itemsize
+            if needed > info.file_size:
+                raise InputError(f"`path` {path!r}: member {info.filename!r} declares shape {shape} ({needed} bytes) "
+                                 f"but holds {info.file_size} bytes (truncated or forged)")
 
 
 class Binding:
@@ -294,15 +437,42 @@ class Binding:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Binding":
-        """Read a binding written by `Binding.save` to the same ``path``."""
+        """Read a binding written by `Binding.save` to the same ``path``.
+
+        The file is checked before anything large is read: a truncated or
+        foreign file, arrays declaring more data than the file holds, object
+        dtypes (no pickle), a malformed header or arrays of the wrong shape or
+        dtype raise `InputError` naming what was wrong.
+        """
         if not os.path.isfile(path):
             raise InputError(f"`path` does not name a file: {os.fspath(path)!r}")
-        with np.load(path, allow_pickle=False) as data:
-            header = json.loads(str(data["header"]))
-            arrays = {k[6:]: data[k] for k in data.files if k.startswith("array:")}
-            extra = {k: data[k] for k in data.files if k.startswith("extra:")}
-            target = Binding._classes.get(header["class"], Binding)
-            return target._from_state(header, data["points"], data["inside"], arrays, extra)
+        name = os.fspath(path)
+        try:
+            _check_npz(name)
+            with np.load(name, allow_pickle=False) as data:
+                header = json.loads(str(data["header"]))
+                if not isinstance(header, dict) or not {"class", "kind", "fingerprint", "meta"} <= set(header) \
+                        or not isinstance(header["meta"], dict):
+                    raise InputError(f"`path` {name!r}: the binding header lacks class, kind, fingerprint or meta")
+                for key in ("points", "inside"):
+                    if key not in data.files:
+                        raise InputError(f"`path` {name!r} holds no `{key}` array: not a binding file")
+                points, inside = data["points"], data["inside"]
+                if points.dtype != np.float64 or points.ndim != 2 or not np.isfinite(points).all():
+                    raise InputError(f"`points` in {name!r} must be finite float64 (n, d), got {points.dtype} "
+                                     f"shape {points.shape}")
+                if inside.dtype != bool or inside.shape != (points.shape[0],):
+                    raise InputError(f"`inside` in {name!r} must be bool ({points.shape[0]},), got {inside.dtype} "
+                                     f"shape {inside.shape}")
+                arrays = {k[6:]: data[k] for k in data.files if k.startswith("array:")}
+                extra = {k: data[k] for k in data.files if k.startswith("extra:")}
+                target = Binding._classes.get(header["class"], Binding)
+                return target._from_state(header, points, inside, arrays, extra)
+        except InputError:
+            raise
+        except (OSError, EOFError, ValueError, KeyError, TypeError, IndexError, zipfile.BadZipFile,
+                json.JSONDecodeError, zlib.error) as exc:
+            raise InputError(f"`path` {name!r} is not a readable binding file: {type(exc).__name__}: {exc}") from None
 
     @classmethod
     def _from_state(cls, header, points, inside, arrays, extra):
@@ -498,7 +668,10 @@ class Deformer(abc.ABC):
         ``points`` may be an array (an array comes back), a `Mesh`, a pyvista
         dataset or an object with ``vertices``/``points``: the result is then
         of the same type, with the same faces, cells and point data and the
-        deformed points.  ``options`` go to `bind`.
+        deformed points; point normals the input carries are transformed by
+        the deformer's ``jacobian`` where it has one (``n' ~ cof(J) n``) and
+        recomputed from the deformed surface otherwise.  ``options`` go to
+        `bind`.
 
         Examples
         --------
@@ -509,7 +682,11 @@ class Deformer(abc.ABC):
         ('Mesh', [1.0, 1.0, 1.0])
         """
         source = as_point_source(points, "points", dim=self.dim, float32=self.float32)
-        return source.with_points(self.deform(self.bind(source.points, **options), pose))
+        binding = self.bind(source.points, **options)
+        moved = self.deform(binding, pose)
+        if not source.has_normals:
+            return source.with_points(moved)
+        return source.with_points(moved, _normal_map(self, binding, self.pose if pose is None else pose))
 
     def __repr__(self) -> str:
         fields = ", ".join(f"{k}={_short(v)}" for k, v in self._repr_fields().items())

@@ -274,7 +274,10 @@ class Cage(LinearDeformer):
         Harmonic only: the interior's tet mesh to use (for example
         ``cage.tet_mesh.nodes, cage.tet_mesh.tets`` of an earlier cage).
         pytetwild is not deterministic, so two harmonic cages built from the
-        same cage differ slightly unless they share a tet mesh.
+        same cage differ slightly unless they share a tet mesh.  A
+        `HarmonicCoordinates` (``cage.tet_mesh`` of an earlier cage with the
+        same vertices and faces) is used as it is, without a solve: the cage
+        is then bit-identical to that one (how rig files rebuild it).
 
     Notes
     -----
@@ -355,8 +358,17 @@ class Cage(LinearDeformer):
 
     # -- harmonic coordinates ------------------------------------------------
     def _solve_harmonic(self, tet_mesh):
-        from ..geometry.harmonic import harmonic_coordinates
+        from ..geometry.harmonic import HarmonicCoordinates, harmonic_coordinates
+        from ..geometry.tetmesh import check_tets
 
+        if isinstance(tet_mesh, HarmonicCoordinates):       # an earlier solution, used as it is
+            values = np.asarray(tet_mesh.values)
+            if values.shape != (len(tet_mesh.nodes), self.n_controls) or not np.isfinite(values).all():
+                raise InputError(f"`tet_mesh.values` must be finite of shape ({len(tet_mesh.nodes)}, "
+                                 f"{self.n_controls}), got shape {values.shape}")
+            nodes, tets = check_tets(tet_mesh.nodes, tet_mesh.tets, vertices_name="tet_mesh nodes",
+                                     tets_name="tet_mesh tets")
+            return HarmonicCoordinates(nodes, tets, values)
         return harmonic_coordinates(self._cage.vertices, self._cage.faces, self.resolution, tet_mesh)
 
     @property
