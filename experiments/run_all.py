@@ -40,7 +40,8 @@ APPLICATION_PREFIX = "app_"
 #: pictures are the PNGs beside it whose names start with its stem.  The
 #: applications' reports are listed from ``applications/`` as found.
 REPORTS = (
-    ("performance.md", "Performance", "bind and deform speed and memory of every deformer."),
+    ("performance.md", "Performance", "bind and deform speed and memory of every deformer, the speed targets beside "
+     "this machine's roofline, and a log-log plot of bind and re-pose time."),
     ("comparison.md", "Lattice back-ends compared",
      "every registered back-end fitted to the same bend, twist and bump: error against control count, locality, "
      "Jacobians and folds, boundary continuity, cost."),
@@ -96,21 +97,21 @@ def output_of(name: str, research: Path) -> Path:
 
 
 def selected(names) -> tuple[bool, list[str]]:
-    """``(demo, scripts)`` for the group or script names given (none: everything), in `SCRIPTS` order."""
+    """``(demo, scripts)`` for the group, ``"demo"`` or script names given (none: everything), in `SCRIPTS` order."""
     if not names:
         return True, list(SCRIPTS)
     chosen = set()
     for name in names:
         if name in GROUPS:
             chosen.update(GROUPS[name])
-        elif name in SCRIPTS:
+        elif name in SCRIPTS or name == "demo":
             chosen.add(name)
         else:
             from lattices.errors import UnknownNameError
 
-            raise UnknownNameError(f"`names` must be groups ({', '.join(GROUPS)}) or scripts "
+            raise UnknownNameError(f"`names` must be groups ({', '.join(GROUPS)}), 'demo' or scripts "
                                    f"({', '.join(SCRIPTS)}); got {name!r}")
-    return "gallery" in names, [name for name in SCRIPTS if name in chosen]
+    return "gallery" in names or "demo" in chosen, [name for name in SCRIPTS if name in chosen]
 
 
 def _title(report: Path) -> str:
@@ -143,7 +144,9 @@ def write_index(research: Path) -> Path:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("names", nargs="*", help=f"groups ({', '.join(GROUPS)}) or scripts to run (default: all)")
+    parser.add_argument("names", nargs="*", metavar="NAMES",
+                        help=f"run only these: groups ({', '.join(GROUPS)}), 'demo' or scripts "
+                             f"({', '.join(SCRIPTS)}); default all")
     parser.add_argument("--quick", action="store_true", help="small sizes and quick pictures")
     parser.add_argument("--research", type=Path, default=None,
                         help="the reports folder (default: research/; with --quick ./lattices-research-quick/, "

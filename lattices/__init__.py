@@ -33,6 +33,8 @@ from .geometry.mesh import Mesh, load_mesh, save_mesh
 from .geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline, RotationMinimisingFrames
 from .geometry.sibson import sibson_coordinates
 from .inversion import BezierVolume, Inversion, invert
+from .threads import get_threads, set_threads
+from . import rig  # noqa: E402  (after the deformers whose kinds it registers)
 
 __version__ = "0.1.0"
 
@@ -85,10 +87,13 @@ __all__ = [
     "create",
     "data",
     "errors",
+    "get_threads",
     "inversion",
     "invert",
     "load_mesh",
+    "rig",
     "save_mesh",
+    "set_threads",
     "sibson_coordinates",
     "stitch",
 ]

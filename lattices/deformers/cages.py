@@ -53,7 +53,7 @@ from numba import prange
 
 from ..backends import padded_box
 from ..core import CHUNK, DenseLinearBinding, LinearDeformer, chunks, read_only
-from ..errors import DegenerateError, InputError, as_array, as_points, check_choice
+from ..errors import DegenerateError, InputError, as_array, as_points, as_positive, check_choice
 from ..geometry.mesh import Mesh
 
 __all__ = ["Cage", "mean_value_coordinates", "check_cage", "COORDINATES"]
@@ -274,7 +274,10 @@ class Cage(LinearDeformer):
         Harmonic only: the interior's tet mesh to use (for example
         ``cage.tet_mesh.nodes, cage.tet_mesh.tets`` of an earlier cage).
         pytetwild is not deterministic, so two harmonic cages built from the
-        same cage differ slightly unless they share a tet mesh.
+        same cage differ slightly unless they share a tet mesh.  A
+        `HarmonicCoordinates` (``cage.tet_mesh`` of an earlier cage with the
+        same vertices and faces) is used as it is, without a solve: the cage
+        is then bit-identical to that one (how rig files rebuild it).
 
     Notes
     -----
@@ -301,8 +304,8 @@ class Cage(LinearDeformer):
     def __init__(self, vertices, faces, coordinates: str = "mean-value", resolution: float = 0.05, tet_mesh=None):
         self.coordinates = check_choice(coordinates, "coordinates", COORDINATES)
         self._cage = check_cage(vertices, faces)
-        self.resolution = float(resolution)
-        if not 0 < self.resolution < 1:
+        self.resolution = as_positive(resolution, "resolution")
+        if not self.resolution < 1:
             raise InputError(f"`resolution` must be in (0, 1), got {resolution!r}")
         if tet_mesh is not None and self.coordinates != "harmonic":
             raise InputError("`tet_mesh` is for coordinates='harmonic' only")
@@ -355,8 +358,17 @@ class Cage(LinearDeformer):
 
     # -- harmonic coordinates ------------------------------------------------
     def _solve_harmonic(self, tet_mesh):
-        from ..geometry.harmonic import harmonic_coordinates
+        from ..geometry.harmonic import HarmonicCoordinates, harmonic_coordinates
+        from ..geometry.tetmesh import check_tets
 
+        if isinstance(tet_mesh, HarmonicCoordinates):       # an earlier solution, used as it is
+            values = np.asarray(tet_mesh.values)
+            if values.shape != (len(tet_mesh.nodes), self.n_controls) or not np.isfinite(values).all():
+                raise InputError(f"`tet_mesh.values` must be finite of shape ({len(tet_mesh.nodes)}, "
+                                 f"{self.n_controls}), got shape {values.shape}")
+            nodes, tets = check_tets(tet_mesh.nodes, tet_mesh.tets, vertices_name="tet_mesh nodes",
+                                     tets_name="tet_mesh tets")
+            return HarmonicCoordinates(nodes, tets, values)
         return harmonic_coordinates(self._cage.vertices, self._cage.faces, self.resolution, tet_mesh)
 
     @property
@@ -377,7 +389,9 @@ class Cage(LinearDeformer):
         import pyvista as pv
 
         points, low, extent = padded_box(points, padding)
-        count = 26 if controls is None else int(controls)
+        count = 26 if controls is None else int(round(as_positive(controls, "controls")))
+        if count < 8:
+            raise InputError(f"`controls` must be at least 8 (the corners of the box), got {controls!r}")
         # A box split ``level`` times per side has 6 level^2 + 2 vertices.
         level = max(1, int(round(np.sqrt(max(count - 2, 6) / 6.0))))
         high = low + extent

@@ -404,16 +404,12 @@ class RBF(_ScatteredControls):
             self.kernel_name, self._phi = getattr(kernel, "__name__", "callable"), kernel
         else:
             self.kernel_name, self._phi = _kernel_name(kernel), None
-        if order is not None and (isinstance(order, bool) or int(order) != order or order < 1):
-            raise InputError(f"`order` must be a positive integer, got {order!r}")
-        self.order = None if order is None else int(order)
+        self.order = None if order is None else _positive_integer(order, "order")
         self.stencil = check_choice(stencil, "stencil", ("point", "control"))
         m = controls.shape[0]
         q = 0 if self.degree < 0 else (1 if self.degree == 0 else self.dim + 1)
         if neighbors is not None:
-            if isinstance(neighbors, bool) or int(neighbors) != neighbors or neighbors < 1:
-                raise InputError(f"`neighbors` must be a positive integer, got {neighbors!r}")
-            neighbors = min(int(neighbors), m)
+            neighbors = min(_positive_integer(neighbors, "neighbors"), m)
             if neighbors < max(q, 1):
                 raise InputError(f"`neighbors` must be at least {max(q, 1)} for degree={self.degree}, got {neighbors}")
         self.neighbors = neighbors
@@ -662,11 +658,22 @@ class RBF(_ScatteredControls):
         return cls(grid, **options)
 
 
+def _positive_integer(value, name):
+    """``value`` as an int >= 1 (integral floats too); anything else, NaN and inf included, is an `InputError`."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        number = float("nan")
+    if isinstance(value, bool) or not np.isfinite(number) or number != round(number) or number < 1:
+        raise InputError(f"`{name}` must be a positive integer, got {value!r}")
+    return int(number)
+
+
 def _grid_controls(points, controls, padding):
     """About ``controls`` points on a regular grid filling the padded box; and the largest spacing."""
     points = as_points(points, "points", dim=(2, 3))
     _, low, extent = padded_box(points, padding, dim=points.shape[1])
-    count = 27 if controls is None else int(controls)
+    count = 27 if controls is None else int(round(as_positive(controls, "controls")))
     if count < 2 ** points.shape[1]:
         raise InputError(f"`controls` must be at least {2 ** points.shape[1]}, got {controls!r}")
     per_axis = max(2, int(round(count ** (1.0 / points.shape[1]))))
@@ -725,7 +732,10 @@ class IDW(_ScatteredControls):
         controls, _ = self._set_controls(control_points)
         self.power = as_positive(power, "power")
         self.radius = None if radius is None else as_positive(radius, "radius")
-        norm = float(norm) if not isinstance(norm, str) else norm
+        try:
+            norm = float(norm)
+        except (TypeError, ValueError):
+            pass
         if not isinstance(norm, float) or np.isnan(norm) or norm < 1:
             raise InputError(f"`norm` must be a number >= 1 (or inf), got {norm!r}")
         self.norm = norm

@@ -193,7 +193,12 @@ def test_bad_rbf_and_idw_arguments_name_themselves():
             lt.RBF(controls, **bad)
     with pytest.raises(ValueError, match="control_points"):
         lt.RBF(controls[:, :1])
-    for bad, name in [(dict(power=0), "power"), (dict(radius=0), "radius"), (dict(norm=0.5), "norm")]:
+    for bad, name in [(dict(kernel="polyharmonic", order=np.nan), "order"), (dict(neighbors=np.inf), "neighbors"),
+                      (dict(neighbors="many"), "neighbors"), (dict(neighbors=4.5), "neighbors")]:
+        with pytest.raises(lt.InputError, match=name):
+            lt.RBF(controls, **bad)
+    for bad, name in [(dict(power=0), "power"), (dict(radius=0), "radius"), (dict(norm=0.5), "norm"),
+                      (dict(norm=None), "norm"), (dict(norm=[1, 2]), "norm")]:
         with pytest.raises(ValueError, match=name):
             lt.IDW(controls, **bad)
 
@@ -281,3 +286,10 @@ def test_dense_weights_displace_only_by_the_controls_that_moved():
     delta[4] = [0.1, -0.2, 0.3]
     np.testing.assert_allclose(binding.displacement(delta), binding.weights @ delta, atol=1e-15)
     np.testing.assert_array_equal(binding.displacement(np.zeros_like(controls)), 0)
+
+
+@pytest.mark.parametrize("cls", [lt.RBF, lt.IDW])
+@pytest.mark.parametrize("controls", [np.inf, np.nan, "many", 3])
+def test_around_refuses_bad_control_counts_by_name(cls, controls):
+    with pytest.raises(lt.InputError, match="controls"):
+        cls.around(_points(20), controls=controls)
