@@ -154,7 +154,12 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     from lattices.cli import research_path
 
-    demo, scripts = selected(args.names)
+    from lattices.errors import UnknownNameError
+
+    try:
+        demo, scripts = selected(args.names)
+    except UnknownNameError as error:
+        parser.error(str(error))
     if args.research is None:
         args.research = research_path("", args.quick)
     print(f"writing reports to {args.research.resolve()}")
