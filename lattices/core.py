@@ -458,8 +458,8 @@ class Binding:
                     if key not in data.files:
                         raise InputError(f"`path` {name!r} holds no `{key}` array: not a binding file")
                 points, inside = data["points"], data["inside"]
-                if points.dtype != np.float64 or points.ndim != 2 or not np.isfinite(points).all():
-                    raise InputError(f"`points` in {name!r} must be finite float64 (n, d), got {points.dtype} "
+                if points.dtype not in (np.float64, np.float32) or points.ndim != 2 or not np.isfinite(points).all():
+                    raise InputError(f"`points` in {name!r} must be finite float64 or float32 (n, d), got {points.dtype} "
                                      f"shape {points.shape}")
                 if inside.dtype != bool or inside.shape != (points.shape[0],):
                     raise InputError(f"`inside` in {name!r} must be bool ({points.shape[0]},), got {inside.dtype} "

@@ -237,17 +237,15 @@ def _paths(value, prefix=()):
 @given(data=st.data())
 def test_fuzzed_rig_documents_load_or_raise_a_lattices_error(tmp_path, data):
     document = _document(tmp_path)
-    paths = [p for p in _paths(document) if p]
     for _ in range(data.draw(st.integers(1, 3))):
+        paths = [p for p in _paths(document) if p]      # again after each change: the tree changes shape
+        if not paths:
+            break
         path = data.draw(st.sampled_from(paths))
         target = document
         for key in path[:-1]:
             target = target[key]
-        if isinstance(target, (dict, list)):
-            try:
-                target[path[-1]] = data.draw(_json_values)
-            except (IndexError, KeyError):
-                pass
+        target[path[-1]] = data.draw(_json_values)
     try:
         _load_text(tmp_path, json.dumps(document))
     except LatticesError:
