@@ -840,6 +840,7 @@ def _register_base() -> None:
     from .deformers.scattered import IDW, RBF
     from .deformers.axial import AxialDeformer, DeCasteljauFFD
     from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
+    from .deformers.skinning import LinearBlendSkinning
     from .deformers.wires import Locator, Wire, WireDeformer
     from .deformers.wraps import Wrap
     from .geometry.curves import BSplineCurve, CatmullRom, Polyline
@@ -884,6 +885,7 @@ def _register_base() -> None:
     register_kind(Bend, lambda d: {"axis": d.axis, "toward": d.toward, "rate": d._pose["rate"],
                                    "center": d.center, "bounds": d.bounds, "origin": np.asarray(d.origin)})
     register_kind(Compose, lambda d: {"deformers": list(d.deformers)})
+    register_kind(LinearBlendSkinning)
     register_kind(Wire)
     register_kind(WireDeformer)
     register_kind(Wrap, lambda d: {"vertices": np.asarray(d._rest),
