@@ -464,7 +464,8 @@ def write_report(path: Path, rows, huge, sections, quick: bool, machine_figures=
     lines += [f"![bind and re-pose time against points]({path.stem}_timing.png)", "",
               "## Tensor lattices (`parallelepiped`)", "",
              "Bind = `bind` of fresh points (one fused compiled pass, twice: counts per chunk and cell, then every "
-             "point's basis values written in cell order). Re-pose = `deform` with an existing binding, every "
+             "point's row and clamped parameters written in cell order; the basis values are recomputed from them on "
+             "each re-pose). Re-pose = `deform` with an existing binding, every "
              "control point moved. First = bind + re-pose. One-point edit = only the middle control point of the list "
              "moved from rest (the kernel skips untouched cells and taps). Naive = every Bernstein term of every "
              "point evaluated on each call, in numpy (looping over control points), timed in the same run. "

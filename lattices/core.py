@@ -484,7 +484,8 @@ class LinearBinding(Binding):
 
     ``weights`` is a scipy CSR matrix ``(n_points, n_controls)``.  Either it is
     given, or a subclass assembles it on first request from its own compact
-    arrays (tensor lattices keep per-axis basis values instead).
+    arrays (tensor lattices keep per-point parameters grouped by cell, and
+    evaluate their basis on each re-pose).
     """
 
     def __init__(self, kind, fingerprint, points, inside, n_controls: int, weights=None,

@@ -1,23 +1,31 @@
 """Compiled kernels (numba) of tensor lattices: the fused bind and the re-pose contraction.
 
+A binding stores, per influenced point, its row and its clamped local
+parameters, grouped by cell; the basis values are recomputed from the
+parameters on every re-pose, block by block in cache (a few dozen flops per
+point against hundreds for the contraction), so a binding is 4-5x smaller and
+a bind writes that much less memory.
+
 Bind is two passes over the points, neither with a full-size temporary:
 
 1. `count_cells`: local coordinates (cross-product formula), inside/outside,
    and the cell of each influenced point, counted per chunk of points;
 2. `fill_binding`: the same per-point work again (a dozen flops, cheaper than
-   storing and re-reading it) and each point's basis values written straight
-   into their place in the binding, grouped by cell (a counting sort whose
+   storing and re-reading it) and each point's row, parameters and fade
+   written straight into their place in cell order (a counting sort whose
    write positions come from the counts of pass 1).
 
 Within a cell, points stay in increasing order, so the binding does not depend
 on the chunking or the thread count.  Parameters are computed in float64 for
-float32 points too; basis values are stored in the points' precision.
+float32 points too and stored in the points' precision.
 
 Re-pose (`add_contraction_3d`, `add_contraction_2d`) contracts the per-axis
 basis values with each cell's displacement block, ``sum_abc v0[a] v1[b] v2[c]
-D[i0+a, j0+b, k0+c]``: points are processed in blocks whose rows share one
-control block, the loops over points are innermost (so they vectorise), and
-each block writes only its own rows.
+D[i0+a, j0+b, k0+c]``: points are processed in blocks of `REPOSE_BLOCK` rows
+that share one control block; a block's basis values are computed into local
+buffers, the sum over the last axis is unrolled four taps at a time with
+their displacements in registers, and the loops over points are innermost
+(so they vectorise); each block writes only its own rows.
 """
 
 from __future__ import annotations
@@ -26,27 +34,31 @@ import numba as nb
 import numpy as np
 from numba import prange
 
-from .._kernels import BLOCK
-
-__all__ = ["BLOCK", "MODES", "add_contraction_2d", "add_contraction_3d", "blocks_of_cells", "count_cells",
-           "fill_binding"]
+__all__ = ["MODES", "REPOSE_BLOCK", "add_contraction_2d", "add_contraction_3d", "add_values_3d", "blocks_of_cells",
+           "count_cells", "fill_binding", "tensor_values"]
 
 #: Outside policies, as the kernels number them.
 MODES = {"identity": 0, "clamp": 1, "falloff": 2}
+#: Floating-point licence of the kernels: fused multiply-adds, but no reassociation,
+#: so a point's result does not depend on where it falls in its block (vector body
+#: or scalar remainder).
+EXACT_ORDER = {"contract"}
+#: Rows per re-pose block: the block's basis values and accumulators stay in L1 cache.
+REPOSE_BLOCK = 64
 
 
-def blocks_of_cells(cell_offset: np.ndarray, cell_start: np.ndarray, cells: np.ndarray):
-    """Split the rows of the chosen ``cells`` into blocks of at most `BLOCK` rows.
+def blocks_of_cells(cell_offset: np.ndarray, cell_start: np.ndarray, cells: np.ndarray, block: int = REPOSE_BLOCK):
+    """Split the rows of the chosen ``cells`` into blocks of at most ``block`` rows.
 
     Returns ``(first, last, start)``: block ``b`` covers rows
     ``first[b]:last[b]`` and its control block starts at ``start[b]``.
     """
     counts = cell_offset[cells + 1] - cell_offset[cells]
-    per_cell = -(-counts // BLOCK)
+    per_cell = -(-counts // block)
     owner = np.repeat(cells, per_cell)
     rank = np.arange(owner.size) - np.repeat(np.cumsum(per_cell) - per_cell, per_cell)
-    first = cell_offset[owner] + rank * BLOCK
-    last = np.minimum(first + BLOCK, cell_offset[owner + 1])
+    first = cell_offset[owner] + rank * block
+    last = np.minimum(first + block, cell_offset[owner + 1])
     return first.astype(np.int64), last.astype(np.int64), np.ascontiguousarray(cell_start[owner], dtype=np.int64)
 
 
@@ -86,6 +98,28 @@ def _locate(points, p, origin, inverse, axes, low, high, tol, mode, falloff, x):
 
 
 @nb.njit(cache=True, boundscheck=False, inline="always")
+def _span(u, knots, a, n_knots, degree):  # pragma: no cover - compiled
+    """Knot span ``k`` of axis ``a`` with ``t_k <= u < t_{k+1}``, clipped to the valid spans.
+
+    The knots of these lattices are evenly spaced between the first and last
+    valid span, so the span is guessed from the spacing and corrected by a
+    walk (a step at most after round-off; correct for any knot vector).
+    """
+    first, last = degree, n_knots - degree - 2
+    span = first
+    spacing = knots[a, first + 1] - knots[a, first]
+    if spacing > 0.0:
+        guess = (u - knots[a, first]) / spacing
+        if guess > 0.0:
+            span = first + int(min(guess, last - first))
+    while span > first and knots[a, span] > u:
+        span -= 1
+    while span < last and knots[a, span + 1] <= u:
+        span += 1
+    return span
+
+
+@nb.njit(cache=True, boundscheck=False, inline="always")
 def _cell_of(x, knots, n_knots, degree, scale, spans, first):  # pragma: no cover - compiled
     """Flat cell index (C order over ``spans``) of clamped parameters ``x``; the first control per axis into ``first``.
 
@@ -97,16 +131,7 @@ def _cell_of(x, knots, n_knots, degree, scale, spans, first):  # pragma: no cove
     for a in range(x.size):
         start = 0
         if n_knots[a] > 0:
-            u = scale[a] * x[a]
-            lo, hi = 0, n_knots[a]          # first knot > u, by bisection
-            while lo < hi:
-                mid = (lo + hi) // 2
-                if knots[a, mid] <= u:
-                    lo = mid + 1
-                else:
-                    hi = mid
-            span = min(max(lo - 1, degree[a]), n_knots[a] - degree[a] - 2)
-            start = span - degree[a]
+            start = _span(scale[a] * x[a], knots, a, n_knots[a], degree[a]) - degree[a]
         first[a] = start
         cell = cell * spans[a] + start
     return cell
@@ -133,47 +158,14 @@ def count_cells(points, origin, inverse, axes, low, high, tol, mode, falloff, kn
                 inside[p] = False
 
 
-@nb.njit(cache=True, boundscheck=False, inline="always")
-def _basis(x, a, knots, n_knots, degree, scale, binomial, span, left, right, values):  # pragma: no cover - compiled
-    """Non-zero basis values of axis ``a`` at ``x`` into ``values[:degree + 1]``.
-
-    Bernstein: ``C(n, i) x^i (1 - x)^(n - i)``; B-spline: Cox-de Boor at
-    ``scale x`` in knot span ``span`` (``left``, ``right`` are buffers).
-    """
-    p = degree[a]
-    if n_knots[a] == 0:
-        r = 1.0 - x
-        power = 1.0
-        for i in range(p + 1):
-            values[i] = binomial[a, i] * power
-            power *= x
-        power = 1.0
-        for i in range(p, -1, -1):
-            values[i] *= power
-            power *= r
-        return
-    u = scale[a] * x
-    values[0] = 1.0
-    for q in range(1, p + 1):
-        left[q] = u - knots[a, span + 1 - q]
-        right[q] = knots[a, span + q] - u
-        saved = 0.0
-        for r in range(q):
-            temp = values[r] / (right[r + 1] + left[q - r])
-            values[r] = saved + right[r + 1] * temp
-            saved = left[q - r] * temp
-        values[q] = saved
-
-
 @nb.njit(parallel=True, cache=True, boundscheck=False)
 def fill_binding(points, origin, inverse, axes, low, high, tol, mode, falloff, knots, n_knots, degree, scale, spans,
-                 binomial, chunk, position, index, v0, v1, v2, fade):  # pragma: no cover - compiled
-    """Pass 2: each influenced point's row, basis values and fade, at its place in cell order.
+                 chunk, position, index, params, fade):  # pragma: no cover - compiled
+    """Pass 2: each influenced point's row, clamped parameters and fade, at its place in cell order.
 
     ``position[c, cell]`` is where chunk ``c``'s first point of ``cell`` goes
-    (advanced in place); ``v0, v1, v2`` are the ``(degree + 1, m)`` basis
-    values per axis (``v2`` unused in 2-D); ``fade`` is empty unless ``mode``
-    is falloff.
+    (advanced in place); ``params`` is ``(d, m)``; ``fade`` is empty unless
+    ``mode`` is falloff.
     """
     n = points.shape[0]
     dim = origin.size
@@ -181,10 +173,6 @@ def fill_binding(points, origin, inverse, axes, low, high, tol, mode, falloff, k
     for c in prange(position.shape[0]):
         x = np.empty(dim)
         first = np.empty(dim, dtype=np.int64)
-        width = binomial.shape[1]
-        buffer = np.empty(width)
-        left = np.empty(width)
-        right = np.empty(width)
         for p in range(c * chunk, min(n, (c + 1) * chunk)):
             weight = _locate(points, p, origin, inverse, axes, low, high, tol, mode, falloff, x)
             if weight <= 0.0:
@@ -195,94 +183,216 @@ def fill_binding(points, origin, inverse, axes, low, high, tol, mode, falloff, k
             index[q] = p
             if has_fade:
                 fade[q] = weight
-            _basis(x[0], 0, knots, n_knots, degree, scale, binomial, first[0] + degree[0], left, right, buffer)
-            for i in range(v0.shape[0]):
-                v0[i, q] = buffer[i]
-            _basis(x[1], 1, knots, n_knots, degree, scale, binomial, first[1] + degree[1], left, right, buffer)
-            for i in range(v1.shape[0]):
-                v1[i, q] = buffer[i]
-            if dim == 3:
-                _basis(x[2], 2, knots, n_knots, degree, scale, binomial, first[2] + degree[2], left, right, buffer)
-                for i in range(v2.shape[0]):
-                    v2[i, q] = buffer[i]
+            for a in range(dim):
+                params[a, q] = x[a]
+
+
+# -- basis values -------------------------------------------------------------------------
+
+
+@nb.njit(cache=True, fastmath=EXACT_ORDER, boundscheck=False, inline="always")
+def _block_values(params, lo, m, a, start, knots, n_knots, degree, scale, binomial, u, saved,
+                  values):  # pragma: no cover - compiled
+    """Non-zero basis values of axis ``a`` for rows ``lo:lo + m`` of one cell into ``values[:degree + 1, :m]``.
+
+    Bernstein: ``C(n, i) x^i (1 - x)^(n - i)``; B-spline: Cox-de Boor at
+    ``scale x`` in the cell's knot span ``start + degree`` (the knot
+    differences are constants of the cell, so their reciprocals are taken
+    once).  The loops over points are innermost, so they vectorise; ``u``
+    and ``saved`` are ``(m,)`` buffers of the values' dtype.
+    """
+    n = degree[a]
+    if n_knots[a] == 0:
+        for p in range(m):
+            u[p] = params[a, lo + p]
+            values[0, p] = 1.0
+            saved[p] = 1.0
+        for i in range(1, n + 1):             # x^i
+            for p in range(m):
+                values[i, p] = values[i - 1, p] * u[p]
+        for i in range(n, -1, -1):            # times C(n, i) (1 - x)^(n - i)
+            c = binomial[a, i]
+            for p in range(m):
+                values[i, p] *= c * saved[p]
+                saved[p] *= 1.0 - u[p]
+        return
+    span = start + n
+    for p in range(m):
+        u[p] = scale[a] * params[a, lo + p]
+        values[0, p] = 1.0
+    for q in range(1, n + 1):
+        for p in range(m):
+            saved[p] = 0.0
+        for r in range(q):
+            high = knots[a, span + r + 1]
+            low = knots[a, span + 1 + r - q]
+            inverse = 1.0 / (high - low)
+            for p in range(m):
+                temp = values[r, p] * inverse
+                values[r, p] = saved[p] + (high - u[p]) * temp
+                saved[p] = (u[p] - low) * temp
+        for p in range(m):
+            values[q, p] = saved[p]
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def tensor_values(params, cell_start, cell_offset, knots, n_knots, degree, scale, binomial, v0, v1, v2):  # pragma: no cover
+    """Every bound row's per-axis basis values, ``v_a`` ``(w_a, m)`` (``v2`` unused in 2-D)."""
+    dim = params.shape[0]
+    for c in prange(cell_start.shape[0]):
+        lo = cell_offset[c]
+        m = cell_offset[c + 1] - lo
+        u = np.empty(m, v0.dtype)
+        saved = np.empty(m, v0.dtype)
+        view = v0[:, lo:lo + m]
+        _block_values(params, lo, m, 0, cell_start[c, 0], knots, n_knots, degree, scale, binomial, u, saved, view)
+        view = v1[:, lo:lo + m]
+        _block_values(params, lo, m, 1, cell_start[c, 1], knots, n_knots, degree, scale, binomial, u, saved, view)
+        if dim == 3:
+            view = v2[:, lo:lo + m]
+            _block_values(params, lo, m, 2, cell_start[c, 2], knots, n_knots, degree, scale, binomial, u, saved,
+                          view)
 
 
 # -- re-pose ------------------------------------------------------------------------------
 
 
-@nb.njit(parallel=True, cache=True, fastmath=True, boundscheck=False)
-def add_contraction_3d(v0, v1, v2, first, last, start, grid, rows, fade, base, out):  # pragma: no cover - compiled
+@nb.njit(cache=True, fastmath=EXACT_ORDER, boundscheck=False, inline="always")
+def _contract_block(v0, v1, v2, m, i0, j0, k0, grid, wab, acc0, acc1, acc2):  # pragma: no cover - compiled
+    """``acc_e[p] = sum_abc v0[a,p] v1[b,p] v2[c,p] grid[i0+a, j0+b, k0+c, e]`` for one block.
+
+    The sum over the last axis runs four taps at a time with their
+    displacements held in registers (then one tap at a time for the rest);
+    the loops over points are innermost.  Taps of zero displacement are
+    skipped.
+    """
+    w2 = v2.shape[0]
+    for p in range(m):
+        acc0[p] = 0.0
+        acc1[p] = 0.0
+        acc2[p] = 0.0
+    for a in range(v0.shape[0]):
+        for b in range(v1.shape[0]):
+            for p in range(m):
+                wab[p] = v0[a, p] * v1[b, p]
+            g = grid[i0 + a, j0 + b]
+            c = 0
+            while c + 4 <= w2:
+                k = k0 + c
+                x0, y0, z0 = g[k, 0], g[k, 1], g[k, 2]
+                x1, y1, z1 = g[k + 1, 0], g[k + 1, 1], g[k + 1, 2]
+                x2, y2, z2 = g[k + 2, 0], g[k + 2, 1], g[k + 2, 2]
+                x3, y3, z3 = g[k + 3, 0], g[k + 3, 1], g[k + 3, 2]
+                if (x0 != 0.0 or y0 != 0.0 or z0 != 0.0 or x1 != 0.0 or y1 != 0.0 or z1 != 0.0
+                        or x2 != 0.0 or y2 != 0.0 or z2 != 0.0 or x3 != 0.0 or y3 != 0.0 or z3 != 0.0):
+                    for p in range(m):
+                        u0, u1, u2, u3 = v2[c, p], v2[c + 1, p], v2[c + 2, p], v2[c + 3, p]
+                        w = wab[p]
+                        acc0[p] += w * (u0 * x0 + u1 * x1 + u2 * x2 + u3 * x3)
+                        acc1[p] += w * (u0 * y0 + u1 * y1 + u2 * y2 + u3 * y3)
+                        acc2[p] += w * (u0 * z0 + u1 * z1 + u2 * z2 + u3 * z3)
+                c += 4
+            while c < w2:
+                k = k0 + c
+                x0, y0, z0 = g[k, 0], g[k, 1], g[k, 2]
+                if x0 != 0.0 or y0 != 0.0 or z0 != 0.0:
+                    for p in range(m):
+                        w = wab[p] * v2[c, p]
+                        acc0[p] += w * x0
+                        acc1[p] += w * y0
+                        acc2[p] += w * z0
+                c += 1
+
+
+@nb.njit(cache=True, boundscheck=False, inline="always")
+def _write_rows(lo, m, rows, fade, base, out, acc0, acc1, acc2):  # pragma: no cover - compiled
+    """``out[rows[lo + p]] = base[rows[lo + p]] + fade[lo + p] * acc[p]`` (no fade when ``fade`` is empty)."""
+    for p in range(m):
+        r = rows[lo + p]
+        f = fade[lo + p] if fade.size else 1.0
+        out[r, 0] = base[r, 0] + f * acc0[p]
+        out[r, 1] = base[r, 1] + f * acc1[p]
+        out[r, 2] = base[r, 2] + f * acc2[p]
+
+
+@nb.njit(parallel=True, cache=True, fastmath=EXACT_ORDER, boundscheck=False)
+def add_contraction_3d(params, first, last, start, grid, rows, fade, base, out, knots, n_knots, degree, scale,
+                       binomial):  # pragma: no cover - compiled
     """``out[rows[p]] = base[rows[p]] + fade[p] * sum_abc v0[a,p] v1[b,p] v2[c,p] grid[i0+a, j0+b, k0+c]``.
 
-    ``v*`` are ``(w, m)`` basis values, ``grid`` is ``(n0, n1, n2, 3)`` (of
-    their dtype: float32 bindings accumulate in float32) and ``fade`` is
+    The basis values ``v_a`` are computed from the stored ``params`` block by
+    block.  ``grid`` is ``(n0, n1, n2, 3)``, in the binding's dtype (float32 bindings accumulate in float32); ``fade`` is
     empty when there is no fade.  ``base`` may be ``out`` itself (then this
     adds).  Zero displacements are skipped.
     """
-    w0, w1, w2 = v0.shape[0], v1.shape[0], v2.shape[0]
-    dtype = v0.dtype
+    dtype = grid.dtype
+    w0, w1, w2 = degree[0] + 1, degree[1] + 1, degree[2] + 1
     for blk in prange(first.size):
         lo = first[blk]
-        hi = last[blk]
-        m = hi - lo
+        m = last[blk] - lo
         i0, j0, k0 = start[blk, 0], start[blk, 1], start[blk, 2]
-        acc0 = np.zeros(m, dtype)
-        acc1 = np.zeros(m, dtype)
-        acc2 = np.zeros(m, dtype)
-        in0 = np.empty(m, dtype)
-        in1 = np.empty(m, dtype)
-        in2 = np.empty(m, dtype)
-        for a in range(w0):
-            va = v0[a, lo:hi]
-            for b in range(w1):
-                vb = v1[b, lo:hi]
-                touched = False
-                for c in range(w2):
-                    d0 = grid[i0 + a, j0 + b, k0 + c, 0]
-                    d1 = grid[i0 + a, j0 + b, k0 + c, 1]
-                    d2 = grid[i0 + a, j0 + b, k0 + c, 2]
-                    if d0 == 0.0 and d1 == 0.0 and d2 == 0.0:
-                        continue
-                    vc = v2[c, lo:hi]
-                    if not touched:
-                        for p in range(m):
-                            in0[p] = vc[p] * d0
-                            in1[p] = vc[p] * d1
-                            in2[p] = vc[p] * d2
-                        touched = True
-                        continue
-                    for p in range(m):
-                        in0[p] += vc[p] * d0
-                        in1[p] += vc[p] * d1
-                        in2[p] += vc[p] * d2
-                if touched:
-                    for p in range(m):
-                        w = va[p] * vb[p]
-                        acc0[p] += w * in0[p]
-                        acc1[p] += w * in1[p]
-                        acc2[p] += w * in2[p]
-        if fade.size:
-            for p in range(m):
-                acc0[p] *= fade[lo + p]
-                acc1[p] *= fade[lo + p]
-                acc2[p] *= fade[lo + p]
-        for p in range(m):
-            r = rows[lo + p]
-            out[r, 0] = base[r, 0] + acc0[p]
-            out[r, 1] = base[r, 1] + acc1[p]
-            out[r, 2] = base[r, 2] + acc2[p]
+        wab = np.empty(m, dtype)
+        saved = np.empty(m, dtype)
+        v0 = np.empty((w0, m), dtype)
+        v1 = np.empty((w1, m), dtype)
+        v2 = np.empty((w2, m), dtype)
+        _block_values(params, lo, m, 0, i0, knots, n_knots, degree, scale, binomial, wab, saved, v0)
+        _block_values(params, lo, m, 1, j0, knots, n_knots, degree, scale, binomial, wab, saved, v1)
+        _block_values(params, lo, m, 2, k0, knots, n_knots, degree, scale, binomial, wab, saved, v2)
+        acc0 = np.empty(m, dtype)
+        acc1 = np.empty(m, dtype)
+        acc2 = np.empty(m, dtype)
+        _contract_block(v0, v1, v2, m, i0, j0, k0, grid, wab, acc0, acc1, acc2)
+        _write_rows(lo, m, rows, fade, base, out, acc0, acc1, acc2)
 
 
-@nb.njit(parallel=True, cache=True, fastmath=True, boundscheck=False)
-def add_contraction_2d(v0, v1, first, last, start, grid, rows, fade, base, out):  # pragma: no cover - compiled
-    """The 2-D version of `add_contraction_3d` (``grid`` is ``(n0, n1, e)``)."""
-    w0, w1 = v0.shape[0], v1.shape[0]
+@nb.njit(parallel=True, cache=True, fastmath=EXACT_ORDER, boundscheck=False)
+def add_values_3d(v0, v1, v2, first, last, start, grid, rows, fade, base, out):  # pragma: no cover - compiled
+    """`add_contraction_3d` with given per-axis values ``v_a`` ``(w_a, m)`` (the Jacobian's derivatives)."""
+    dtype = grid.dtype
+    for blk in prange(first.size):
+        lo = first[blk]
+        m = last[blk] - lo
+        wab = np.empty(m, dtype)
+        acc0 = np.empty(m, dtype)
+        acc1 = np.empty(m, dtype)
+        acc2 = np.empty(m, dtype)
+        _contract_block(v0[:, lo:lo + m], v1[:, lo:lo + m], v2[:, lo:lo + m], m, start[blk, 0], start[blk, 1],
+                        start[blk, 2], grid, wab, acc0, acc1, acc2)
+        _write_rows(lo, m, rows, fade, base, out, acc0, acc1, acc2)
+
+
+@nb.njit(parallel=True, cache=True, fastmath=EXACT_ORDER, boundscheck=False)
+def add_contraction_2d(params, first, last, start, grid, rows, fade, base, out, knots, n_knots, degree, scale,
+                       binomial, given0, given1):  # pragma: no cover - compiled
+    """The 2-D version of `add_contraction_3d` (``grid`` is ``(n0, n1, e)``, unpadded).
+
+    With non-empty ``given0``, ``given1`` (``(w_a, m)``) those values are
+    used instead of the basis values of ``params`` (the Jacobian's
+    derivatives).
+    """
     e_dim = grid.shape[2]
+    dtype = grid.dtype
+    w0 = degree[0] + 1
+    w1 = degree[1] + 1
     for blk in prange(first.size):
         lo = first[blk]
         m = last[blk] - lo
         i0, j0 = start[blk, 0], start[blk, 1]
-        acc = np.zeros((e_dim, m), v0.dtype)
+        v0 = np.empty((w0, m), dtype)
+        v1 = np.empty((w1, m), dtype)
+        if given0.shape[1] > 0:
+            for p in range(m):
+                for a in range(w0):
+                    v0[a, p] = given0[a, lo + p]
+                for b in range(w1):
+                    v1[b, p] = given1[b, lo + p]
+        else:
+            u = np.empty(m, dtype)
+            saved = np.empty(m, dtype)
+            _block_values(params, lo, m, 0, i0, knots, n_knots, degree, scale, binomial, u, saved, v0)
+            _block_values(params, lo, m, 1, j0, knots, n_knots, degree, scale, binomial, u, saved, v1)
+        acc = np.zeros((e_dim, m), dtype)
         for a in range(w0):
             for b in range(w1):
                 for e in range(e_dim):
@@ -290,11 +400,8 @@ def add_contraction_2d(v0, v1, first, last, start, grid, rows, fade, base, out):
                     if d == 0.0:
                         continue
                     for p in range(m):
-                        acc[e, p] += v0[a, lo + p] * v1[b, lo + p] * d
-        if fade.size:
-            for e in range(e_dim):
-                for p in range(m):
-                    acc[e, p] *= fade[lo + p]
+                        acc[e, p] += v0[a, p] * v1[b, p] * d
         for p in range(m):
+            f = fade[lo + p] if fade.size else 1.0
             for e in range(e_dim):
-                out[rows[lo + p], e] = base[rows[lo + p], e] + acc[e, p]
+                out[rows[lo + p], e] = base[rows[lo + p], e] + f * acc[e, p]

@@ -42,7 +42,8 @@ from ..errors import DegenerateError, InputError, as_array, as_points, as_positi
 from ..geometry.bases import bernstein, bspline_basis, cardinal_knots, clamped_knots, greville
 from ..threads import dynamic_blocks
 from . import padded_box, register
-from ._tensor_kernels import MODES, add_contraction_2d, add_contraction_3d, blocks_of_cells, count_cells, fill_binding
+from ._tensor_kernels import (MODES, add_contraction_2d, add_contraction_3d, add_values_3d, blocks_of_cells, count_cells,
+                              fill_binding, tensor_values)
 
 __all__ = ["Parallelepiped", "TensorBinding"]
 
@@ -54,11 +55,12 @@ OUTSIDE = ("identity", "clamp", "falloff")
 BIND_CHUNK = 1 << 12
 #: Chunks times cells at most: bounds the per-chunk cell counts of bind.
 BIND_COUNTS = 1 << 21
-#: Below this many bind chunks (or deform blocks of `BLOCK` points) the kernels run
-#: on one thread: waking the pool costs more than it saves, much more when other
-#: processes keep a core busy (crossover measured by ``experiments/benchmark.py``).
+#: Below this many bind chunks (or re-pose blocks of `REPOSE_BLOCK` points) the
+#: kernels run on one thread: waking the pool costs more than it saves, much more
+#: when other processes keep a core busy (crossover measured by
+#: ``experiments/benchmark.py``).
 SERIAL_CHUNKS = 4
-SERIAL_BLOCKS = 64
+SERIAL_BLOCKS = 256
 #: Points this far outside the region (in parameter units) still count as inside:
 #: a lattice fitted tightly around a model must move every vertex.
 BOUNDARY_TOLERANCE = 1e-9
@@ -68,27 +70,45 @@ DEGENERACY = 1e-10
 
 
 class TensorBinding(LinearBinding):
-    """Binding of a tensor lattice: per-axis basis values grouped by cell.
+    """Binding of a tensor lattice: per-point rows and clamped parameters, grouped by cell.
+
+    The basis values are not stored: the re-pose kernel recomputes them from
+    the parameters block by block, which costs a few dozen flops per point
+    and saves the memory traffic of storing them (a bind writes 4-5x less).
 
     Arrays
     ------
     index : (m,) int64
         Rows of the influenced points, sorted by cell.
-    values0, values1[, values2] : (w_a, m) float
-        Non-zero basis values of each axis for those points (one row per tap,
-        so that the deform kernel reads them contiguously).
+    params : (d, m) float
+        Their local parameters, clamped to the region (one row per axis, so
+        that the kernels read them contiguously).
     cell_start : (c, d) int
         First control index of each cell's block, per axis.
     cell_offset : (c + 1,) int64
         Points ``cell_offset[c]:cell_offset[c+1]`` (of ``index``) lie in cell ``c``.
     fade : (m,) float, optional
         Falloff weight of each point (``outside="falloff"`` only).
+    knots, n_knots, degree, scale, binomial : small arrays
+        The basis per axis, as the kernels take it (padded knots and their
+        counts, zero for Bernstein axes; degrees; parameter scales;
+        binomial coefficients).
     """
+
+    def basis_values(self, dtype=None) -> list[np.ndarray]:
+        """Per-axis non-zero basis values of the bound rows, ``(w_a, m)`` each, computed from ``params``."""
+        params = self.params
+        dtype = params.dtype if dtype is None else dtype
+        widths = self.degree + 1
+        values = [np.empty((w, params.shape[1]), dtype=dtype) for w in widths]
+        tensor_values(params, self.cell_start, self.cell_offset, self.knots, self.n_knots, self.degree, self.scale,
+                      self.binomial, *values, *(() if len(values) == 3 else (values[0],)))
+        return values
 
     def _assemble_weights(self):
         shape = tuple(self.meta["shape"])
         dim = len(shape)
-        values = [self.arrays[f"values{a}"] for a in range(dim)]
+        values = self.basis_values(np.float64)
         widths = [v.shape[0] for v in values]
         rows, cols, vals = [], [], []
         offsets = self.cell_offset
@@ -379,18 +399,17 @@ class Parallelepiped(LinearDeformer):
         position -= counts
         position += offsets[:-1]
         index = np.empty(m, dtype=np.int64)
-        values = tuple(np.empty((w, m), dtype=dtype) for w in self._widths)
+        params = np.empty((dim, m), dtype=dtype)
         fade = np.empty(m if self.outside == "falloff" else 0, dtype=dtype)
         with dynamic_blocks(n_chunks, SERIAL_CHUNKS):
-            fill_binding(*common, kernel["binomial"], chunk, position, index, *values,
-                         *(() if dim == 3 else (values[0],)), fade)
+            fill_binding(*common, chunk, position, index, params, fade)
         del position, counts
         cell_offset = np.r_[offsets[present], m].astype(np.int64)
         cell_start = np.stack(np.unravel_index(present, self._spans), axis=1).astype(np.int64).reshape(-1, dim)
-        arrays = {"index": index, "cell_start": cell_start, "cell_offset": cell_offset}
-        arrays.update({f"values{a}": v for a, v in enumerate(values)})
+        arrays = {"index": index, "params": params, "cell_start": cell_start, "cell_offset": cell_offset}
         if self.outside == "falloff":
             arrays["fade"] = fade
+        arrays.update({key: kernel[key] for key in ("knots", "n_knots", "degree", "scale", "binomial")})
         return self._linear_binding(points, inside, arrays=arrays, cls=TensorBinding,
                                     meta={"shape": list(self.shape)})
 
@@ -421,9 +440,8 @@ class Parallelepiped(LinearDeformer):
         ``rows`` defaults to the bound point indices.  Returns ``out``, or
         None when no bound point moves (``out`` untouched).
         """
-        values = values or [binding.arrays[f"values{a}"] for a in range(self.dim)]
-        grid = np.ascontiguousarray(displacement.reshape(*self.shape, displacement.shape[-1]), dtype=values[0].dtype)
-        moved = np.any(grid != 0, axis=-1)
+        dtype = binding.params.dtype if values is None else values[0].dtype
+        moved = np.any(displacement.reshape(*self.shape, displacement.shape[-1]) != 0, axis=-1)
         if not moved.any() or binding.index.size == 0:
             return None
         lo = binding.cell_start
@@ -443,10 +461,21 @@ class Parallelepiped(LinearDeformer):
             active = np.flatnonzero(count > 0)
         first, last, start = blocks_of_cells(binding.cell_offset, lo, active)
         rows = binding.index if rows is None else rows
-        weight = binding.fade if fade and "fade" in binding.arrays else np.zeros(0, dtype=values[0].dtype)
-        kernel = add_contraction_3d if self.dim == 3 else add_contraction_2d
+        weight = binding.fade if fade and "fade" in binding.arrays else np.zeros(0, dtype=dtype)
+        base = out if base is None else base
+        kernel = self._kernel_constants()
+        constants = (kernel["knots"], kernel["n_knots"], kernel["degree"], kernel["scale"], kernel["binomial"])
+        grid = np.ascontiguousarray(displacement.reshape(*self.shape, displacement.shape[-1]), dtype=dtype)
+        if self.dim == 3:
+            with dynamic_blocks(first.size, SERIAL_BLOCKS):
+                if values is None:
+                    add_contraction_3d(binding.params, first, last, start, grid, rows, weight, base, out, *constants)
+                else:
+                    add_values_3d(*values, first, last, start, grid, rows, weight, base, out)
+            return out
+        given = values or [np.zeros((w, 0), dtype=dtype) for w in self._widths]
         with dynamic_blocks(first.size, SERIAL_BLOCKS):
-            kernel(*values, first, last, start, grid, rows, weight, out if base is None else base, out)
+            add_contraction_2d(binding.params, first, last, start, grid, rows, weight, base, out, *constants, *given)
         return out
 
     def _deform(self, binding, pose):
@@ -489,7 +518,7 @@ class Parallelepiped(LinearDeformer):
         derivative = np.zeros((index.size, dim, dim))     # d(displacement_i) / d(param_a)
         starts = np.repeat(binding.cell_start, np.diff(binding.cell_offset), axis=0)
         local_rows = np.arange(index.size)
-        stored = [np.asarray(binding.arrays[f"values{a}"], dtype=np.float64) for a in range(dim)]  # float64 inside
+        stored = binding.basis_values(np.float64)        # float64 inside
         for axis in range(dim):
             spans = None if self.basis == "bernstein" else starts[:, axis] + self.degree[axis]
             _, deriv = self._axis_basis(axis, clamped[:, axis], 1, spans)

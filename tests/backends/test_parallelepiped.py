@@ -270,7 +270,7 @@ def test_binding_is_frozen_and_round_trips_through_a_file(tmp_path):
     with pytest.raises(AttributeError):
         binding.inside = None
     with pytest.raises(ValueError):
-        binding.values0[0, 0] = 1.0
+        binding.params[0, 0] = 1.0
     path = tmp_path / "binding.npz"
     binding.save(path)
     loaded = lt.Binding.load(path)

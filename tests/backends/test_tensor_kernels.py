@@ -14,7 +14,7 @@ from scipy.interpolate import BSpline
 
 import lattices as lt
 from lattices.backends.parallelepiped import BIND_CHUNK, SERIAL_BLOCKS, SERIAL_CHUNKS
-from lattices.backends._tensor_kernels import BLOCK
+from lattices.backends._tensor_kernels import REPOSE_BLOCK
 from lattices.errors import InputError
 
 # Every basis, degree, knots and outside policy, in 3-D and 2-D.
@@ -112,7 +112,7 @@ def test_float32_agrees_with_float64_and_keeps_its_dtype(case, outside):
     pose = lat.rest + np.random.default_rng(2).normal(0, 0.05, lat.rest.shape)
     b32, b64 = lat.bind(points32), lat.bind(points64)
     assert b32.points.dtype == np.float32 and b64.points.dtype == np.float64
-    assert all(b32.arrays[k].dtype == np.float32 for k in b32.arrays if k.startswith(("values", "fade")))
+    assert all(b32.arrays[k].dtype == np.float32 for k in b32.arrays if k.startswith(("params", "fade")))
     assert np.array_equal(b32.inside, b64.inside)
     q32, q64 = lat.deform(b32, pose), lat.deform(b64, pose)
     assert q32.dtype == np.float32 and q64.dtype == np.float64
@@ -144,7 +144,7 @@ def test_float32_binding_round_trips_and_other_backends_compute_in_float64(tmp_p
 def test_serial_and_parallel_kernels_are_bit_identical(case, dtype):
     lat = lattice(case, "falloff")
     # Large enough for the parallel paths of bind and deform.
-    n = max(SERIAL_CHUNKS * BIND_CHUNK, SERIAL_BLOCKS * BLOCK) * 2
+    n = max(SERIAL_CHUNKS * BIND_CHUNK, SERIAL_BLOCKS * REPOSE_BLOCK) * 2
     points = points_for(lat, n, seed=4).astype(dtype)
     pose = lat.rest + np.random.default_rng(5).normal(0, 0.05, lat.rest.shape)
     results = []
