@@ -12,9 +12,11 @@ from contextlib import contextmanager
 
 import numba as nb
 import numpy as np
-from numba import prange
+from llvmlite import ir
+from numba import prange, types
+from numba.extending import intrinsic
 
-__all__ = ["BLOCK", "SERIAL_BLOCKS", "counting_order", "serial_below", "edge_parameters",
+__all__ = ["BLOCK", "SERIAL_BLOCKS", "counting_order", "finite_copy", "fma", "serial_below", "edge_parameters",
            "refine_closest", "closest_candidates", "frame_coordinates", "axial_pose", "affine_rows"]
 
 #: Rows per block: small enough that a block's accumulators stay in L1 cache.
@@ -25,6 +27,24 @@ SERIAL_BLOCKS = 64
 #: Closest-point candidates whose squared distances differ by at most this fraction
 #: are equally close; the one of least parameter wins (`closest_candidates`).
 TIE = 1e-12
+
+
+@intrinsic
+def fma(typingctx, a, b, c):
+    """``a * b + c`` rounded once (LLVM's ``fma``), for float32 or float64 of one type.
+
+    Explicit fused multiply-adds give the same bits in a loop's vector body
+    and in its scalar remainder, which compiler-chosen contraction does not.
+    """
+    if not (a == b == c and isinstance(a, types.Float)):
+        return None
+
+    def codegen(context, builder, signature, args):  # pragma: no cover - compiled
+        kind = context.get_value_type(signature.return_type)
+        function = builder.module.declare_intrinsic("llvm.fma", [kind], ir.FunctionType(kind, [kind] * 3))
+        return builder.call(function, args)
+
+    return a(a, b, c), codegen
 
 
 @contextmanager
@@ -55,6 +75,31 @@ def counting_order(keys, n_keys):  # pragma: no cover - compiled
         order[counts[keys[i]]] = i
         counts[keys[i]] += 1
     return order, offsets
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def finite_copy(source, out):  # pragma: no cover - compiled
+    """Copy ``source`` into ``out`` (both ``(n, d)``) and return the first row holding NaN or inf, or -1.
+
+    One pass over the points, in blocks of `BLOCK` rows in parallel: the copy
+    and the finiteness check of point validation share their memory traffic.
+    """
+    n, d = source.shape
+    blocks = -(-n // BLOCK)
+    first_bad = np.full(blocks, -1, dtype=np.int64)
+    for b in prange(blocks):
+        for p in range(b * BLOCK, min(n, (b + 1) * BLOCK)):
+            finite = True
+            for j in range(d):
+                value = source[p, j]
+                out[p, j] = value
+                finite = finite and np.isfinite(value)
+            if not finite and first_bad[b] < 0:
+                first_bad[b] = p
+    for b in range(blocks):
+        if first_bad[b] >= 0:
+            return first_bad[b]
+    return -1
 
 
 # -- curves ------------------------------------------------------------------------------

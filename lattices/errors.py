@@ -26,6 +26,10 @@ __all__ = [
 ]
 
 
+#: Point arrays of at least this many rows are copied and checked by a compiled pass.
+FAST_COPY = 1 << 14
+
+
 class LatticesError(Exception):
     """Base class of every error raised by ``lattices``."""
 
@@ -110,7 +114,18 @@ def as_points(points, name: str = "points", dim: int | Iterable[int] | None = 3,
     float32 (for deformers that compute in the input's precision).
     """
     keep = float32 and getattr(points, "dtype", None) == np.float32
-    array = as_array(points, name, finite=False, allow_empty=True, dtype=np.float32 if keep else np.float64)
+    dtype = np.float32 if keep else np.float64
+    if (isinstance(points, np.ndarray) and points.dtype == dtype and points.ndim == 2 and points.shape[0] >= FAST_COPY
+            and points.shape[1] in ((2, 3) if dim is None else ((dim,) if isinstance(dim, int) else tuple(dim)))):
+        # Large point arrays: copy and check finiteness in one compiled pass.
+        from ._kernels import finite_copy
+
+        array = np.empty(points.shape, dtype=dtype)
+        row = int(finite_copy(points, array))
+        if row >= 0:
+            raise InputError(f"`{name}` must be finite, row {row} is {array[row].tolist()}")
+        return array
+    array = as_array(points, name, finite=False, allow_empty=True, dtype=dtype)
     allowed = (2, 3) if dim is None else ((dim,) if isinstance(dim, int) else tuple(dim))
     if array.ndim != 2 or array.shape[1] not in allowed:
         want = " or ".join(f"(n, {d})" for d in allowed)

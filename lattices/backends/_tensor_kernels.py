@@ -34,15 +34,13 @@ import numba as nb
 import numpy as np
 from numba import prange
 
+from .._kernels import fma
+
 __all__ = ["MODES", "REPOSE_BLOCK", "add_contraction_2d", "add_contraction_3d", "add_values_3d", "blocks_of_cells",
            "count_cells", "fill_binding", "tensor_values"]
 
 #: Outside policies, as the kernels number them.
 MODES = {"identity": 0, "clamp": 1, "falloff": 2}
-#: Floating-point licence of the kernels: fused multiply-adds, but no reassociation,
-#: so a point's result does not depend on where it falls in its block (vector body
-#: or scalar remainder).
-EXACT_ORDER = {"contract"}
 #: Rows per re-pose block: the block's basis values and accumulators stay in L1 cache.
 REPOSE_BLOCK = 64
 
@@ -98,29 +96,26 @@ def _locate(points, p, origin, inverse, axes, low, high, tol, mode, falloff, x):
 
 
 @nb.njit(cache=True, boundscheck=False, inline="always")
-def _span(u, knots, a, n_knots, degree):  # pragma: no cover - compiled
-    """Knot span ``k`` of axis ``a`` with ``t_k <= u < t_{k+1}``, clipped to the valid spans.
+def _span(u, knots, a, n_knots, degree, reciprocal):  # pragma: no cover - compiled
+    """Knot span ``k`` of axis ``a`` with ``t_k <= u < t_{k+1}`` (to round-off), clipped to the valid spans.
 
     The knots of these lattices are evenly spaced between the first and last
-    valid span, so the span is guessed from the spacing and corrected by a
-    walk (a step at most after round-off; correct for any knot vector).
+    valid span (``reciprocal`` is one over that spacing), so the span follows
+    from the spacing.  A point within round-off of an inner knot may get the
+    span on either side: the basis is continuous there, so its weights differ
+    by round-off only.  (A search that corrects this cost more than the rest
+    of the bind of a B-spline lattice.)
     """
     first, last = degree, n_knots - degree - 2
     span = first
-    spacing = knots[a, first + 1] - knots[a, first]
-    if spacing > 0.0:
-        guess = (u - knots[a, first]) / spacing
-        if guess > 0.0:
-            span = first + int(min(guess, last - first))
-    while span > first and knots[a, span] > u:
-        span -= 1
-    while span < last and knots[a, span + 1] <= u:
-        span += 1
+    guess = (u - knots[a, first]) * reciprocal
+    if guess > 0.0:
+        span = first + int(min(guess, last - first))
     return span
 
 
 @nb.njit(cache=True, boundscheck=False, inline="always")
-def _cell_of(x, knots, n_knots, degree, scale, spans, first):  # pragma: no cover - compiled
+def _cell_of(x, knots, n_knots, degree, scale, reciprocal, spans, first):  # pragma: no cover - compiled
     """Flat cell index (C order over ``spans``) of clamped parameters ``x``; the first control per axis into ``first``.
 
     Bernstein axes (``n_knots[a] == 0``) have one cell.  B-spline axes take
@@ -131,15 +126,15 @@ def _cell_of(x, knots, n_knots, degree, scale, spans, first):  # pragma: no cove
     for a in range(x.size):
         start = 0
         if n_knots[a] > 0:
-            start = _span(scale[a] * x[a], knots, a, n_knots[a], degree[a]) - degree[a]
+            start = _span(scale[a] * x[a], knots, a, n_knots[a], degree[a], reciprocal[a]) - degree[a]
         first[a] = start
         cell = cell * spans[a] + start
     return cell
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
-def count_cells(points, origin, inverse, axes, low, high, tol, mode, falloff, knots, n_knots, degree, scale, spans,
-                chunk, inside, counts):  # pragma: no cover - compiled
+def count_cells(points, origin, inverse, axes, low, high, tol, mode, falloff, knots, n_knots, degree, scale, reciprocal,
+                spans, chunk, inside, counts):  # pragma: no cover - compiled
     """Pass 1: ``inside[p]`` (influenced) and ``counts[c, cell]``, influenced points per chunk and cell.
 
     Chunk ``c`` holds points ``c * chunk`` up to ``(c + 1) * chunk``.
@@ -153,14 +148,14 @@ def count_cells(points, origin, inverse, axes, low, high, tol, mode, falloff, kn
             weight = _locate(points, p, origin, inverse, axes, low, high, tol, mode, falloff, x)
             if weight > 0.0:
                 inside[p] = True
-                counts[c, _cell_of(x, knots, n_knots, degree, scale, spans, first)] += 1
+                counts[c, _cell_of(x, knots, n_knots, degree, scale, reciprocal, spans, first)] += 1
             else:
                 inside[p] = False
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
-def fill_binding(points, origin, inverse, axes, low, high, tol, mode, falloff, knots, n_knots, degree, scale, spans,
-                 chunk, position, index, params, fade):  # pragma: no cover - compiled
+def fill_binding(points, origin, inverse, axes, low, high, tol, mode, falloff, knots, n_knots, degree, scale,
+                 reciprocal, spans, chunk, position, index, params, fade):  # pragma: no cover - compiled
     """Pass 2: each influenced point's row, clamped parameters and fade, at its place in cell order.
 
     ``position[c, cell]`` is where chunk ``c``'s first point of ``cell`` goes
@@ -177,7 +172,7 @@ def fill_binding(points, origin, inverse, axes, low, high, tol, mode, falloff, k
             weight = _locate(points, p, origin, inverse, axes, low, high, tol, mode, falloff, x)
             if weight <= 0.0:
                 continue
-            cell = _cell_of(x, knots, n_knots, degree, scale, spans, first)
+            cell = _cell_of(x, knots, n_knots, degree, scale, reciprocal, spans, first)
             q = position[c, cell]
             position[c, cell] = q + 1
             index[q] = p
@@ -190,7 +185,7 @@ def fill_binding(points, origin, inverse, axes, low, high, tol, mode, falloff, k
 # -- basis values -------------------------------------------------------------------------
 
 
-@nb.njit(cache=True, fastmath=EXACT_ORDER, boundscheck=False, inline="always")
+@nb.njit(cache=True, boundscheck=False, inline="always")
 def _block_values(params, lo, m, a, start, knots, n_knots, degree, scale, binomial, u, saved,
                   values):  # pragma: no cover - compiled
     """Non-zero basis values of axis ``a`` for rows ``lo:lo + m`` of one cell into ``values[:degree + 1, :m]``.
@@ -199,9 +194,12 @@ def _block_values(params, lo, m, a, start, knots, n_knots, degree, scale, binomi
     ``scale x`` in the cell's knot span ``start + degree`` (the knot
     differences are constants of the cell, so their reciprocals are taken
     once).  The loops over points are innermost, so they vectorise; ``u``
-    and ``saved`` are ``(m,)`` buffers of the values' dtype.
+    and ``saved`` are ``(m,)`` buffers of the values' dtype, and ``knots``,
+    ``scale`` and ``binomial`` have that dtype too, so that float32 values
+    are computed in float32 without conversions in the loops.
     """
     n = degree[a]
+    one = binomial[a, 0]                      # C(n, 0) = 1, in the values' dtype
     if n_knots[a] == 0:
         for p in range(m):
             u[p] = params[a, lo + p]
@@ -214,7 +212,7 @@ def _block_values(params, lo, m, a, start, knots, n_knots, degree, scale, binomi
             c = binomial[a, i]
             for p in range(m):
                 values[i, p] *= c * saved[p]
-                saved[p] *= 1.0 - u[p]
+                saved[p] *= one - u[p]
         return
     span = start + n
     for p in range(m):
@@ -226,7 +224,7 @@ def _block_values(params, lo, m, a, start, knots, n_knots, degree, scale, binomi
         for r in range(q):
             high = knots[a, span + r + 1]
             low = knots[a, span + 1 + r - q]
-            inverse = 1.0 / (high - low)
+            inverse = one / (high - low)
             for p in range(m):
                 temp = values[r, p] * inverse
                 values[r, p] = saved[p] + (high - u[p]) * temp
@@ -257,14 +255,15 @@ def tensor_values(params, cell_start, cell_offset, knots, n_knots, degree, scale
 # -- re-pose ------------------------------------------------------------------------------
 
 
-@nb.njit(cache=True, fastmath=EXACT_ORDER, boundscheck=False, inline="always")
+@nb.njit(cache=True, boundscheck=False, inline="always")
 def _contract_block(v0, v1, v2, m, i0, j0, k0, grid, wab, acc0, acc1, acc2):  # pragma: no cover - compiled
     """``acc_e[p] = sum_abc v0[a,p] v1[b,p] v2[c,p] grid[i0+a, j0+b, k0+c, e]`` for one block.
 
     The sum over the last axis runs four taps at a time with their
     displacements held in registers (then one tap at a time for the rest);
     the loops over points are innermost.  Taps of zero displacement are
-    skipped.
+    skipped.  Explicit fused multiply-adds (no compiler reassociation) make a
+    point's result independent of its place in the block.
     """
     w2 = v2.shape[0]
     for p in range(m):
@@ -288,9 +287,9 @@ def _contract_block(v0, v1, v2, m, i0, j0, k0, grid, wab, acc0, acc1, acc2):  # 
                     for p in range(m):
                         u0, u1, u2, u3 = v2[c, p], v2[c + 1, p], v2[c + 2, p], v2[c + 3, p]
                         w = wab[p]
-                        acc0[p] += w * (u0 * x0 + u1 * x1 + u2 * x2 + u3 * x3)
-                        acc1[p] += w * (u0 * y0 + u1 * y1 + u2 * y2 + u3 * y3)
-                        acc2[p] += w * (u0 * z0 + u1 * z1 + u2 * z2 + u3 * z3)
+                        acc0[p] = fma(w, fma(u3, x3, fma(u2, x2, fma(u1, x1, u0 * x0))), acc0[p])
+                        acc1[p] = fma(w, fma(u3, y3, fma(u2, y2, fma(u1, y1, u0 * y0))), acc1[p])
+                        acc2[p] = fma(w, fma(u3, z3, fma(u2, z2, fma(u1, z1, u0 * z0))), acc2[p])
                 c += 4
             while c < w2:
                 k = k0 + c
@@ -298,9 +297,9 @@ def _contract_block(v0, v1, v2, m, i0, j0, k0, grid, wab, acc0, acc1, acc2):  # 
                 if x0 != 0.0 or y0 != 0.0 or z0 != 0.0:
                     for p in range(m):
                         w = wab[p] * v2[c, p]
-                        acc0[p] += w * x0
-                        acc1[p] += w * y0
-                        acc2[p] += w * z0
+                        acc0[p] = fma(w, x0, acc0[p])
+                        acc1[p] = fma(w, y0, acc1[p])
+                        acc2[p] = fma(w, z0, acc2[p])
                 c += 1
 
 
@@ -315,7 +314,7 @@ def _write_rows(lo, m, rows, fade, base, out, acc0, acc1, acc2):  # pragma: no c
         out[r, 2] = base[r, 2] + f * acc2[p]
 
 
-@nb.njit(parallel=True, cache=True, fastmath=EXACT_ORDER, boundscheck=False)
+@nb.njit(parallel=True, cache=True, boundscheck=False)
 def add_contraction_3d(params, first, last, start, grid, rows, fade, base, out, knots, n_knots, degree, scale,
                        binomial):  # pragma: no cover - compiled
     """``out[rows[p]] = base[rows[p]] + fade[p] * sum_abc v0[a,p] v1[b,p] v2[c,p] grid[i0+a, j0+b, k0+c]``.
@@ -346,23 +345,26 @@ def add_contraction_3d(params, first, last, start, grid, rows, fade, base, out, 
         _write_rows(lo, m, rows, fade, base, out, acc0, acc1, acc2)
 
 
-@nb.njit(parallel=True, cache=True, fastmath=EXACT_ORDER, boundscheck=False)
+@nb.njit(parallel=True, cache=True, boundscheck=False)
 def add_values_3d(v0, v1, v2, first, last, start, grid, rows, fade, base, out):  # pragma: no cover - compiled
     """`add_contraction_3d` with given per-axis values ``v_a`` ``(w_a, m)`` (the Jacobian's derivatives)."""
     dtype = grid.dtype
     for blk in prange(first.size):
         lo = first[blk]
         m = last[blk] - lo
+        # Contiguous copies of the block's values: the contraction's loops vectorise on them.
+        b0 = np.ascontiguousarray(v0[:, lo:lo + m])
+        b1 = np.ascontiguousarray(v1[:, lo:lo + m])
+        b2 = np.ascontiguousarray(v2[:, lo:lo + m])
         wab = np.empty(m, dtype)
         acc0 = np.empty(m, dtype)
         acc1 = np.empty(m, dtype)
         acc2 = np.empty(m, dtype)
-        _contract_block(v0[:, lo:lo + m], v1[:, lo:lo + m], v2[:, lo:lo + m], m, start[blk, 0], start[blk, 1],
-                        start[blk, 2], grid, wab, acc0, acc1, acc2)
+        _contract_block(b0, b1, b2, m, start[blk, 0], start[blk, 1], start[blk, 2], grid, wab, acc0, acc1, acc2)
         _write_rows(lo, m, rows, fade, base, out, acc0, acc1, acc2)
 
 
-@nb.njit(parallel=True, cache=True, fastmath=EXACT_ORDER, boundscheck=False)
+@nb.njit(parallel=True, cache=True, boundscheck=False)
 def add_contraction_2d(params, first, last, start, grid, rows, fade, base, out, knots, n_knots, degree, scale,
                        binomial, given0, given1):  # pragma: no cover - compiled
     """The 2-D version of `add_contraction_3d` (``grid`` is ``(n0, n1, e)``, unpadded).

@@ -101,8 +101,9 @@ class TensorBinding(LinearBinding):
         dtype = params.dtype if dtype is None else dtype
         widths = self.degree + 1
         values = [np.empty((w, params.shape[1]), dtype=dtype) for w in widths]
-        tensor_values(params, self.cell_start, self.cell_offset, self.knots, self.n_knots, self.degree, self.scale,
-                      self.binomial, *values, *(() if len(values) == 3 else (values[0],)))
+        tensor_values(params, self.cell_start, self.cell_offset, self.knots.astype(dtype), self.n_knots, self.degree,
+                      self.scale.astype(dtype), self.binomial.astype(dtype), *values,
+                      *(() if len(values) == 3 else (values[0],)))
         return values
 
     def _assemble_weights(self):
@@ -386,7 +387,7 @@ class Parallelepiped(LinearDeformer):
         counts = np.zeros((n_chunks, cells), dtype=np.int64)
         common = (points, self.origin, self._inverse, self.axes, self._region[:, 0], self._region[:, 1],
                   BOUNDARY_TOLERANCE, MODES[self.outside], self.falloff or 1.0, kernel["knots"], kernel["n_knots"],
-                  kernel["degree"], kernel["scale"], spans)
+                  kernel["degree"], kernel["scale"], kernel["reciprocal"], spans)
         with dynamic_blocks(n_chunks, SERIAL_CHUNKS):
             count_cells(*common, chunk, inside, counts)
         per_cell = counts.sum(axis=0)
@@ -426,11 +427,19 @@ class Parallelepiped(LinearDeformer):
             binomial = np.zeros((dim, max(self._widths)))
             for a, w in enumerate(self._widths):
                 binomial[a, :w] = comb(w - 1, np.arange(w))
-            cached = {"knots": knots, "n_knots": np.array(lengths, dtype=np.int64),
+            # One over the interior knot spacing per axis (the knots are evenly spaced there).
+            reciprocal = np.array([0.0 if k is None else 1.0 / (k[q + 1] - k[q]) for k, q in zip(self._knots, self.degree)])
+            cached = {"knots": knots, "n_knots": np.array(lengths, dtype=np.int64), "reciprocal": reciprocal,
                       "degree": np.array(self.degree, dtype=np.int64), "scale": np.array(self._scale, dtype=np.float64),
                       "spans": np.array(self._spans, dtype=np.int64), "binomial": binomial}
             self.__dict__["_constants"] = cached
         return cached
+
+    def _basis_constants(self, dtype):
+        """``(knots, n_knots, degree, scale, binomial)`` for the basis kernels, the floats in ``dtype``."""
+        kernel = self._kernel_constants()
+        cast = {key: kernel[key].astype(dtype) for key in ("knots", "scale", "binomial")}
+        return cast["knots"], kernel["n_knots"], kernel["degree"], cast["scale"], cast["binomial"]
 
     def _add_displacement(self, binding, displacement, out, values=None, rows=None, fade=True, base=None):
         """``out[rows] = base[rows] + W @ displacement`` with the fused kernel, skipping unmoved cells.
@@ -463,8 +472,7 @@ class Parallelepiped(LinearDeformer):
         rows = binding.index if rows is None else rows
         weight = binding.fade if fade and "fade" in binding.arrays else np.zeros(0, dtype=dtype)
         base = out if base is None else base
-        kernel = self._kernel_constants()
-        constants = (kernel["knots"], kernel["n_knots"], kernel["degree"], kernel["scale"], kernel["binomial"])
+        constants = self._basis_constants(dtype)
         grid = np.ascontiguousarray(displacement.reshape(*self.shape, displacement.shape[-1]), dtype=dtype)
         if self.dim == 3:
             with dynamic_blocks(first.size, SERIAL_BLOCKS):
