@@ -72,42 +72,93 @@ def _basis(n, x, b, db, low):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, boundscheck=False)
-def _evaluate(net, x, target, work, jac):  # pragma: no cover - compiled
-    """``X(x) - target`` into ``work[6, :3]`` (returned as its norm) and, if ``jac`` is not empty, ``dX/dx``."""
+def _value(net, x, target, work):  # pragma: no cover - compiled
+    """``X(x) - target`` into ``work[6, :3]``, returned as its norm.
+
+    By sum factorisation, ``X = sum_i B_i (sum_j B_j (sum_k B_k P_ijk))``, in
+    the same order as `_value_jacobian` (the two agree bit for bit).
+    """
     l, m, n = net.shape[0] - 1, net.shape[1] - 1, net.shape[2] - 1
-    want = jac.size > 0
+    _bernstein(l, x[0], work[0])
+    _bernstein(m, x[1], work[2])
+    _bernstein(n, x[2], work[4])
+    x0 = x1 = x2 = 0.0
+    for i in range(l + 1):
+        b0 = b1 = b2 = 0.0
+        for j in range(m + 1):
+            a0 = a1 = a2 = 0.0
+            for k in range(n + 1):
+                bk = work[4, k]
+                a0 += bk * net[i, j, k, 0]
+                a1 += bk * net[i, j, k, 1]
+                a2 += bk * net[i, j, k, 2]
+            bj = work[2, j]
+            b0 += bj * a0
+            b1 += bj * a1
+            b2 += bj * a2
+        bi = work[0, i]
+        x0 += bi * b0
+        x1 += bi * b1
+        x2 += bi * b2
+    r0, r1, r2 = x0 - target[0], x1 - target[1], x2 - target[2]
+    work[6, 0], work[6, 1], work[6, 2] = r0, r1, r2
+    return np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+
+
+@nb.njit(cache=True, boundscheck=False)
+def _value_jacobian(net, x, target, work, jac):  # pragma: no cover - compiled
+    """As `_value`, and ``dX/dx`` into ``jac`` (columns: ``d/ds``, ``d/dt``, ``d/du``)."""
+    l, m, n = net.shape[0] - 1, net.shape[1] - 1, net.shape[2] - 1
     _basis(l, x[0], work[0], work[1], work[7])
     _basis(m, x[1], work[2], work[3], work[7])
     _basis(n, x[2], work[4], work[5], work[7])
-    r0 = -target[0]
-    r1 = -target[1]
-    r2 = -target[2]
-    if want:
-        for e in range(3):
-            for a in range(3):
-                jac[e, a] = 0.0
+    x0 = x1 = x2 = 0.0
+    s0 = s1 = s2 = 0.0
+    t0 = t1 = t2 = 0.0
+    u0 = u1 = u2 = 0.0
     for i in range(l + 1):
-        bi, dbi = work[0, i], work[1, i]
+        b0 = b1 = b2 = 0.0
+        bt0 = bt1 = bt2 = 0.0
+        bu0 = bu1 = bu2 = 0.0
         for j in range(m + 1):
-            bj, dbj = work[2, j], work[3, j]
+            a0 = a1 = a2 = 0.0
+            au0 = au1 = au2 = 0.0
             for k in range(n + 1):
                 bk, dbk = work[4, k], work[5, k]
-                w = bi * bj * bk
                 p0, p1, p2 = net[i, j, k, 0], net[i, j, k, 1], net[i, j, k, 2]
-                r0 += w * p0
-                r1 += w * p1
-                r2 += w * p2
-                if want:
-                    ws, wt, wu = dbi * bj * bk, bi * dbj * bk, bi * bj * dbk
-                    jac[0, 0] += ws * p0
-                    jac[1, 0] += ws * p1
-                    jac[2, 0] += ws * p2
-                    jac[0, 1] += wt * p0
-                    jac[1, 1] += wt * p1
-                    jac[2, 1] += wt * p2
-                    jac[0, 2] += wu * p0
-                    jac[1, 2] += wu * p1
-                    jac[2, 2] += wu * p2
+                a0 += bk * p0
+                a1 += bk * p1
+                a2 += bk * p2
+                au0 += dbk * p0
+                au1 += dbk * p1
+                au2 += dbk * p2
+            bj, dbj = work[2, j], work[3, j]
+            b0 += bj * a0
+            b1 += bj * a1
+            b2 += bj * a2
+            bt0 += dbj * a0
+            bt1 += dbj * a1
+            bt2 += dbj * a2
+            bu0 += bj * au0
+            bu1 += bj * au1
+            bu2 += bj * au2
+        bi, dbi = work[0, i], work[1, i]
+        x0 += bi * b0
+        x1 += bi * b1
+        x2 += bi * b2
+        s0 += dbi * b0
+        s1 += dbi * b1
+        s2 += dbi * b2
+        t0 += bi * bt0
+        t1 += bi * bt1
+        t2 += bi * bt2
+        u0 += bi * bu0
+        u1 += bi * bu1
+        u2 += bi * bu2
+    jac[0, 0], jac[1, 0], jac[2, 0] = s0, s1, s2
+    jac[0, 1], jac[1, 1], jac[2, 1] = t0, t1, t2
+    jac[0, 2], jac[1, 2], jac[2, 2] = u0, u1, u2
+    r0, r1, r2 = x0 - target[0], x1 - target[1], x2 - target[2]
     work[6, 0], work[6, 1], work[6, 2] = r0, r1, r2
     return np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
 
@@ -134,22 +185,28 @@ def _solve3(m, rhs, out):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, boundscheck=False)
-def _newton(net, target, x, tol, max_iter, singular, max_step, halvings, work, jac, normal, rhs, step,
+def _newton(net, target, x, tol, max_iter, singular, max_step, halvings, work, jac, spare, normal, rhs, step,
             trial):  # pragma: no cover - compiled
-    """Damped Newton / Levenberg-Marquardt from ``x`` (updated); returns ``(converged, iterations)``.
+    """Damped Newton / Levenberg-Marquardt from ``x`` (updated); returns ``(converged, iterations, residual)``.
 
     The steps of `lattices.inversion`: Newton where ``J`` is well conditioned
     and undamped, else Levenberg-Marquardt; steps longer than ``max_step``
     shortened; a step that does not lower the residual halved up to
     ``halvings`` times; damping down 10x after an accepted step, up 10x
     (from 1e-3) after a rejected one, giving up above 1e8; iterates kept
-    within four widths of the box.
+    within four widths of the box.  A full step is evaluated with its
+    Jacobian (into ``spare``), which the next iteration reuses when the step
+    is taken; ``residual`` is ``|X(x) - target|`` at the returned ``x``.
     """
-    empty = jac[:0, :0]
     damping = 0.0
+    res = _value_jacobian(net, x, target, work, jac)
+    r0, r1, r2 = work[6, 0], work[6, 1], work[6, 2]
+    fresh = True                                   # jac holds J(x)
     for it in range(max_iter):
-        res = _evaluate(net, x, target, work, jac)
-        r0, r1, r2 = work[6, 0], work[6, 1], work[6, 2]
+        if not fresh:
+            res = _value_jacobian(net, x, target, work, jac)
+            r0, r1, r2 = work[6, 0], work[6, 1], work[6, 2]
+            fresh = True
         det = (jac[0, 0] * (jac[1, 1] * jac[2, 2] - jac[1, 2] * jac[2, 1])
                - jac[0, 1] * (jac[1, 0] * jac[2, 2] - jac[1, 2] * jac[2, 0])
                + jac[0, 2] * (jac[1, 0] * jac[2, 1] - jac[1, 1] * jac[2, 0]))
@@ -177,6 +234,7 @@ def _newton(net, target, x, tol, max_iter, singular, max_step, halvings, work, j
         small = res <= tol
         alpha = 1.0
         accepted = False
+        carried = False
         for h in range(halvings + 1):
             if h > 0:
                 if small:
@@ -184,22 +242,35 @@ def _newton(net, target, x, tol, max_iter, singular, max_step, halvings, work, j
                 alpha *= 0.5
             for a in range(3):
                 trial[a] = min(max(x[a] + alpha * step[a], -4.0), 5.0)
-            if _evaluate(net, trial, target, work, empty) < res:
+            if h == 0 and not small:               # the likely next iterate: its Jacobian too
+                trial_res = _value_jacobian(net, trial, target, work, spare)
+            else:
+                trial_res = _value(net, trial, target, work)
+            if trial_res < res:
                 accepted = True
+                carried = h == 0 and not small
                 break
         if accepted:
             for a in range(3):
                 x[a] = trial[a]
+            res = trial_res
+            r0, r1, r2 = work[6, 0], work[6, 1], work[6, 2]
+            if carried:
+                for e in range(3):
+                    for a in range(3):
+                        jac[e, a] = spare[e, a]
+            else:
+                fresh = False
             damping *= 0.1
             if damping < 1e-9:
                 damping = 0.0
         elif not small:
             damping = max(damping * 10.0, 1e-3)
         if small:
-            return True, it + 1
+            return True, it + 1, res
         if not accepted and damping > 1e8:
-            return False, it + 1
-    return _evaluate(net, x, target, work, empty) <= tol, max_iter
+            return False, it + 1, res
+    return res <= tol, max_iter, res
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
@@ -223,6 +294,7 @@ def newton_bind(points, nets, boxes, margin, origins, inverses, samples, sample_
         width = max(nets.shape[1], nets.shape[2], nets.shape[3]) + 1
         work = np.empty((8, width))
         jac = np.empty((3, 3))
+        spare = np.empty((3, 3))
         normal = np.empty((3, 3))
         rhs = np.empty(3)
         step = np.empty(3)
@@ -296,11 +368,10 @@ def newton_bind(points, nets, boxes, margin, origins, inverses, samples, sample_
                                 nearest, near_d = k, d
                         for a in range(3):
                             x[a] = sample_params[nearest, a]
-                    ok, its = _newton(net, target, x, tol[c], max_iter, singular, max_step, halvings, work, jac,
-                                      normal, rhs, step, trial)
+                    ok, its, res = _newton(net, target, x, tol[c], max_iter, singular, max_step, halvings, work,
+                                           jac, spare, normal, rhs, step, trial)
                     total += its
                     # Inside/outside: clamp onto the box where that keeps the tolerance.
-                    res = _evaluate(net, x, target, work, jac[:0, :0])
                     within = True
                     moved = False
                     for a in range(3):
@@ -311,7 +382,7 @@ def newton_bind(points, nets, boxes, margin, origins, inverses, samples, sample_
                             moved = True
                     clamped_res = res
                     if ok and moved:
-                        clamped_res = _evaluate(net, clamped, target, work, jac[:0, :0])
+                        clamped_res = _value(net, clamped, target, work)
                     took = ok and (within or clamped_res <= tol[c])
                     if took and clamped_res <= tol[c]:
                         for a in range(3):
