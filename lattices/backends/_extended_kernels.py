@@ -18,7 +18,7 @@ from numba import prange
 
 from .._kernels import BLOCK
 
-__all__ = ["voxel_index", "newton_bind"]
+__all__ = ["voxel_index", "newton_bind", "weight_rows", "weight_rows_slots", "weight_rows_tensor"]
 
 
 def voxel_index(boxes: np.ndarray, margin: float, per_axis: int):
@@ -273,7 +273,7 @@ def _newton(net, target, x, tol, max_iter, singular, max_step, halvings, work, j
     return res <= tol, max_iter, res
 
 
-@nb.njit(parallel=True, cache=True, boundscheck=False)
+@nb.njit(parallel=True, cache=True)
 def newton_bind(points, nets, boxes, margin, origins, inverses, samples, sample_params, tol, boundary, max_iter,
                 singular, max_step, halvings, voxel_low, voxel_size, per_axis, voxel_first, voxel_cells,
                 cell, params, converged, residual, iterations, inside, attempted):  # pragma: no cover - compiled
@@ -291,113 +291,124 @@ def newton_bind(points, nets, boxes, margin, origins, inverses, samples, sample_
     """
     n = points.shape[0]
     for blk in prange((n + BLOCK - 1) // BLOCK):
-        width = max(nets.shape[1], nets.shape[2], nets.shape[3]) + 1
-        work = np.empty((8, width))
-        jac = np.empty((3, 3))
-        spare = np.empty((3, 3))
-        normal = np.empty((3, 3))
-        rhs = np.empty(3)
-        step = np.empty(3)
-        trial = np.empty(3)
-        x = np.empty(3)
-        clamped = np.empty(3)
-        target = np.empty(3)
-        order = np.empty(nets.shape[0], dtype=np.int64)
-        order_key = np.empty(nets.shape[0])
-        for p in range(blk * BLOCK, min(n, (blk + 1) * BLOCK)):
-            target[0], target[1], target[2] = points[p, 0], points[p, 1], points[p, 2]
-            v = 0
-            outside_grid = False
-            for a in range(3):
-                g = int(np.floor((target[a] - voxel_low[a]) / voxel_size[a]))
-                if g < 0 or g >= per_axis:
-                    if g == per_axis and target[a] <= voxel_low[a] + per_axis * voxel_size[a]:
-                        g = per_axis - 1
-                    else:
-                        outside_grid = True
-                v = v * per_axis + min(max(g, 0), per_axis - 1)
-            best_res = np.inf
-            total = 0
-            count = 0
-            if not outside_grid:
-                # Candidates: the cells whose box holds the point, the likeliest first (the
-                # projection nearest the unit box), then, for any left, Newton again from
-                # the nearest sample of each.
-                for q in range(voxel_first[v], voxel_first[v + 1]):
-                    c = voxel_cells[q]
-                    held = True
-                    for a in range(3):
-                        if target[a] < boxes[c, 0, a] - margin or target[a] > boxes[c, 1, a] + margin:
-                            held = False
-                    if not held:
-                        continue
-                    away = 0.0
+        _bind_points(blk * BLOCK, min(n, (blk + 1) * BLOCK), points, nets, boxes, margin, origins, inverses, samples,
+                     sample_params, tol, boundary, max_iter, singular, max_step, halvings, voxel_low, voxel_size,
+                     per_axis, voxel_first, voxel_cells, cell, params, converged, residual, iterations, inside,
+                     attempted)
+
+
+@nb.njit(cache=True, boundscheck=False)
+def _bind_points(first, last, points, nets, boxes, margin, origins, inverses, samples, sample_params, tol, boundary,
+                 max_iter, singular, max_step, halvings, voxel_low, voxel_size, per_axis, voxel_first, voxel_cells,
+                 cell, params, converged, residual, iterations, inside, attempted):  # pragma: no cover - compiled
+    """Points ``first:last`` of `newton_bind` (a plain loop: compiled apart from the parallel one)."""
+    width = max(nets.shape[1], nets.shape[2], nets.shape[3]) + 1
+    work = np.empty((8, width))
+    jac = np.empty((3, 3))
+    spare = np.empty((3, 3))
+    normal = np.empty((3, 3))
+    rhs = np.empty(3)
+    step = np.empty(3)
+    trial = np.empty(3)
+    x = np.empty(3)
+    clamped = np.empty(3)
+    target = np.empty(3)
+    order = np.empty(nets.shape[0], dtype=np.int64)
+    order_key = np.empty(nets.shape[0])
+    for p in range(first, last):
+        target[0], target[1], target[2] = points[p, 0], points[p, 1], points[p, 2]
+        v = 0
+        outside_grid = False
+        for a in range(3):
+            g = int(np.floor((target[a] - voxel_low[a]) / voxel_size[a]))
+            if g < 0 or g >= per_axis:
+                if g == per_axis and target[a] <= voxel_low[a] + per_axis * voxel_size[a]:
+                    g = per_axis - 1
+                else:
+                    outside_grid = True
+            v = v * per_axis + min(max(g, 0), per_axis - 1)
+        best_res = np.inf
+        total = 0
+        count = 0
+        if not outside_grid:
+            # Candidates: the cells whose box holds the point, the likeliest first (the
+            # projection nearest the unit box), then, for any left, Newton again from
+            # the nearest sample of each.
+            for q in range(voxel_first[v], voxel_first[v + 1]):
+                c = voxel_cells[q]
+                held = True
+                for a in range(3):
+                    if target[a] < boxes[c, 0, a] - margin or target[a] > boxes[c, 1, a] + margin:
+                        held = False
+                if not held:
+                    continue
+                away = 0.0
+                for a in range(3):
+                    s = 0.0
+                    for j in range(3):
+                        s += inverses[c, a, j] * (target[j] - origins[c, j])
+                    away += max(0.0, -s, s - 1.0)
+                k = count                      # insertion sort by (away, cell)
+                while k > 0 and order_key[k - 1] > away:
+                    order[k] = order[k - 1]
+                    order_key[k] = order_key[k - 1]
+                    k -= 1
+                order[k] = c
+                order_key[k] = away
+                count += 1
+            if count:
+                attempted[p] = True
+        for start in range(2):
+            if inside[p]:
+                break
+            for q in range(count):
+                c = order[q]
+                net = nets[c]
+                if start == 0:
                     for a in range(3):
                         s = 0.0
                         for j in range(3):
                             s += inverses[c, a, j] * (target[j] - origins[c, j])
-                        away += max(0.0, -s, s - 1.0)
-                    k = count                      # insertion sort by (away, cell)
-                    while k > 0 and order_key[k - 1] > away:
-                        order[k] = order[k - 1]
-                        order_key[k] = order_key[k - 1]
-                        k -= 1
-                    order[k] = c
-                    order_key[k] = away
-                    count += 1
-                if count:
-                    attempted[p] = True
-            for start in range(2):
-                if inside[p]:
-                    break
-                for q in range(count):
-                    c = order[q]
-                    net = nets[c]
-                    if start == 0:
-                        for a in range(3):
-                            s = 0.0
-                            for j in range(3):
-                                s += inverses[c, a, j] * (target[j] - origins[c, j])
-                            x[a] = s
-                    else:                          # the nearest sample of the cell
-                        nearest, near_d = 0, np.inf
-                        for k in range(samples.shape[1]):
-                            d = ((samples[c, k, 0] - target[0]) ** 2 + (samples[c, k, 1] - target[1]) ** 2
-                                 + (samples[c, k, 2] - target[2]) ** 2)
-                            if d < near_d:
-                                nearest, near_d = k, d
-                        for a in range(3):
-                            x[a] = sample_params[nearest, a]
-                    ok, its, res = _newton(net, target, x, tol[c], max_iter, singular, max_step, halvings, work,
-                                           jac, spare, normal, rhs, step, trial)
-                    total += its
-                    # Inside/outside: clamp onto the box where that keeps the tolerance.
-                    within = True
-                    moved = False
+                        x[a] = s
+                else:                          # the nearest sample of the cell
+                    nearest, near_d = 0, np.inf
+                    for k in range(samples.shape[1]):
+                        d = ((samples[c, k, 0] - target[0]) ** 2 + (samples[c, k, 1] - target[1]) ** 2
+                             + (samples[c, k, 2] - target[2]) ** 2)
+                        if d < near_d:
+                            nearest, near_d = k, d
                     for a in range(3):
-                        if x[a] < -boundary or x[a] > 1.0 + boundary:
-                            within = False
-                        clamped[a] = min(max(x[a], 0.0), 1.0)
-                        if clamped[a] != x[a]:
-                            moved = True
-                    clamped_res = res
-                    if ok and moved:
-                        clamped_res = _value(net, clamped, target, work)
-                    took = ok and (within or clamped_res <= tol[c])
-                    if took and clamped_res <= tol[c]:
-                        for a in range(3):
-                            x[a] = clamped[a]
-                        res = clamped_res
-                    if took or res < best_res:
-                        cell[p] = c if took else -1
-                        params[p, 0], params[p, 1], params[p, 2] = x[0], x[1], x[2]
-                        converged[p] = ok
-                        residual[p] = res
-                        inside[p] = took
-                        best_res = res
-                    if took:
-                        break
-            iterations[p] = total
+                        x[a] = sample_params[nearest, a]
+                ok, its, res = _newton(net, target, x, tol[c], max_iter, singular, max_step, halvings, work,
+                                       jac, spare, normal, rhs, step, trial)
+                total += its
+                # Inside/outside: clamp onto the box where that keeps the tolerance.
+                within = True
+                moved = False
+                for a in range(3):
+                    if x[a] < -boundary or x[a] > 1.0 + boundary:
+                        within = False
+                    clamped[a] = min(max(x[a], 0.0), 1.0)
+                    if clamped[a] != x[a]:
+                        moved = True
+                clamped_res = res
+                if ok and moved:
+                    clamped_res = _value(net, clamped, target, work)
+                took = ok and (within or clamped_res <= tol[c])
+                if took and clamped_res <= tol[c]:
+                    for a in range(3):
+                        x[a] = clamped[a]
+                    res = clamped_res
+                if took or res < best_res:
+                    cell[p] = c if took else -1
+                    params[p, 0], params[p, 1], params[p, 2] = x[0], x[1], x[2]
+                    converged[p] = ok
+                    residual[p] = res
+                    inside[p] = took
+                    best_res = res
+                if took:
+                    break
+        iterations[p] = total
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
@@ -444,3 +455,100 @@ def weight_rows(cell, params, degree, maps, columns, widths, indptr, indices, da
             for q in range(k):
                 indices[start + q] = columns[c, q]
                 data[start + q] = acc[q]
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def weight_rows_slots(cell, params, degree, slots, columns, widths, indptr, indices,
+                      data):  # pragma: no cover - compiled
+    """As `weight_rows` for cells that index the controls themselves: tap ``t`` adds to column ``slots[c, t]``.
+
+    The same sums in the same order as `weight_rows` with 0/1 maps (bit for
+    bit), at one addition per tap.
+    """
+    n = cell.size
+    l, m, o = degree[0], degree[1], degree[2]
+    for blk in prange((n + BLOCK - 1) // BLOCK):
+        b0 = np.empty(l + 1)
+        b1 = np.empty(m + 1)
+        b2 = np.empty(o + 1)
+        for p in range(blk * BLOCK, min(n, (blk + 1) * BLOCK)):
+            c = cell[p]
+            if c < 0:
+                continue
+            _bernstein(l, params[p, 0], b0)
+            _bernstein(m, params[p, 1], b1)
+            _bernstein(o, params[p, 2], b2)
+            start = indptr[p]
+            for q in range(widths[c]):
+                indices[start + q] = columns[c, q]
+                data[start + q] = 0.0
+            t = 0
+            for i in range(l + 1):
+                for j in range(m + 1):
+                    w = b0[i] * b1[j]
+                    for k in range(o + 1):
+                        data[start + slots[c, t]] += w * b2[k]
+                        t += 1
+
+
+@nb.njit(parallel=True, cache=True)
+def weight_rows_tensor(cell, params, degree, axis0, axis1, axis2, sizes, position, columns, widths, indptr, indices,
+                       data):  # pragma: no cover - compiled
+    """As `weight_rows` for a cell map that is a Kronecker product of per-axis maps.
+
+    Row ``p`` in cell ``c`` is ``(b_s M0) (x) (b_t M1) (x) (b_u M2)`` with
+    the Bernstein values ``b`` at ``params[p]`` and ``M0 = axis0[c, :, :sizes[c,
+    0]]`` (and so on); entry ``q`` of the Kronecker product (C order) goes to
+    position ``position[c, q]`` of the row, whose columns are
+    ``columns[c, :widths[c]]``.
+    """
+    n = cell.size
+    for blk in prange((n + BLOCK - 1) // BLOCK):
+        _tensor_rows(blk * BLOCK, min(n, (blk + 1) * BLOCK), cell, params, degree, axis0, axis1, axis2, sizes,
+                     position, columns, widths, indptr, indices, data)
+
+
+@nb.njit(cache=True, boundscheck=False)
+def _tensor_rows(first, last, cell, params, degree, axis0, axis1, axis2, sizes, position, columns, widths, indptr,
+                 indices, data):  # pragma: no cover - compiled
+    """Rows ``first:last`` of `weight_rows_tensor` (a plain loop: compiled apart from the parallel one)."""
+    l, m, o = degree[0], degree[1], degree[2]
+    b0 = np.empty(l + 1)
+    b1 = np.empty(m + 1)
+    b2 = np.empty(o + 1)
+    v0 = np.empty(axis0.shape[2])
+    v1 = np.empty(axis1.shape[2])
+    v2 = np.empty(axis2.shape[2])
+    for p in range(first, last):
+        c = cell[p]
+        if c < 0:
+            continue
+        _bernstein(l, params[p, 0], b0)
+        _bernstein(m, params[p, 1], b1)
+        _bernstein(o, params[p, 2], b2)
+        k0, k1, k2 = sizes[c, 0], sizes[c, 1], sizes[c, 2]
+        for a in range(k0):
+            acc = 0.0
+            for i in range(l + 1):
+                acc += b0[i] * axis0[c, i, a]
+            v0[a] = acc
+        for a in range(k1):
+            acc = 0.0
+            for i in range(m + 1):
+                acc += b1[i] * axis1[c, i, a]
+            v1[a] = acc
+        for a in range(k2):
+            acc = 0.0
+            for i in range(o + 1):
+                acc += b2[i] * axis2[c, i, a]
+            v2[a] = acc
+        start = indptr[p]
+        for q in range(widths[c]):
+            indices[start + q] = columns[c, q]
+        q = 0
+        for a in range(k0):
+            for b in range(k1):
+                w = v0[a] * v1[b]
+                for d in range(k2):
+                    data[start + position[c, q]] = w * v2[d]
+                    q += 1

@@ -71,7 +71,7 @@ from ..geometry.bases import bezier_extraction
 from .._kernels import BLOCK, SERIAL_BLOCKS
 from ..inversion import BOUNDARY, HALVINGS, MAX_STEP, METHODS, SINGULAR, BezierVolume, invert
 from ..threads import dynamic_blocks
-from ._extended_kernels import newton_bind, voxel_index, weight_rows
+from ._extended_kernels import newton_bind, voxel_index, weight_rows, weight_rows_slots, weight_rows_tensor
 from . import padded_box, register
 from .parallelepiped import Parallelepiped
 
@@ -181,6 +181,14 @@ def _as_extraction(extraction, n_bezier: int, n_controls: int):
     for part in (matrix.data, matrix.indices, matrix.indptr):
         part.flags.writeable = False
     return matrix
+
+
+def _padded(rows):
+    """Integer rows of different lengths as one zero-padded ``(len(rows), longest)`` array."""
+    out = np.zeros((len(rows), max(len(r) for r in rows)), dtype=np.int64)
+    for c, r in enumerate(rows):
+        out[c, :len(r)] = r
+    return out
 
 
 def _as_edges(edges, n_controls: int):
@@ -856,43 +864,96 @@ class Extended(LinearDeformer):
 
     def _weights(self, cell, params, inside):
         """Sparse ``(n, K)`` Bernstein products at the bound coordinates (mapped through the extraction), compiled."""
-        maps, columns, widths = self._cell_maps()
+        maps = self._cell_maps()
+        columns, widths = maps["columns"], maps["widths"]
         cell = np.where(inside, cell, -1)
         counts = np.where(cell >= 0, widths[np.maximum(cell, 0)], 0)
         indptr = np.zeros(cell.size + 1, dtype=np.int64)
         np.cumsum(counts, out=indptr[1:])
-        indices = np.empty(indptr[-1], dtype=np.int64)
+        # scipy keeps int32 indices while they fit (and would otherwise copy ours down to them).
+        index_dtype = np.int32 if max(indptr[-1], self.n_controls) < 2**31 else np.int64
+        indptr = indptr.astype(index_dtype, copy=False)
+        indices = np.empty(indptr[-1], dtype=index_dtype)
         data = np.empty(indptr[-1])
+        degree = np.array(self.degree, dtype=np.int64)
         with dynamic_blocks(-(-cell.size // BLOCK), SERIAL_BLOCKS):
-            weight_rows(cell, params, np.array(self.degree, dtype=np.int64), maps, columns, widths, indptr, indices,
-                        data)
+            if maps["kind"] == "slots":
+                weight_rows_slots(cell, params, degree, maps["slots"], columns, widths, indptr, indices, data)
+            elif maps["kind"] == "tensor":
+                weight_rows_tensor(cell, params, degree, *maps["axes"], maps["sizes"], maps["position"], columns,
+                                   widths, indptr, indices, data)
+            else:
+                weight_rows(cell, params, degree, maps["maps"], columns, widths, indptr, indices, data)
         return sp.csr_matrix((data, indices, indptr), shape=(cell.size, self.n_controls))
 
     def _cell_maps(self):
-        """Per cell: the dense map from its Bernstein products to the controls it touches, and their columns."""
+        """Per cell, how its Bernstein products reach the controls it touches (sorted columns), cached.
+
+        ``kind`` says how: ``"slots"`` without an extraction (tap ``t`` adds to
+        column ``slots[c, t]``; collapsed faces send several taps to one
+        column); ``"tensor"`` when every cell's block of the extraction is a
+        Kronecker product of per-axis maps over the control grid (B-spline
+        lattices: ``E_s (x) E_t (x) E_u``); ``"dense"`` otherwise (a dense
+        ``(taps, k)`` map per cell).
+        """
         cached = self.__dict__.get("_maps")
-        if cached is None:
-            width = int(np.prod(self._cells.shape[1:]))
-            flat = self._cells.reshape(self._cells.shape[0], width)
+        if cached is not None:
+            return cached
+        width = int(np.prod(self._cells.shape[1:]))
+        flat = self._cells.reshape(self._cells.shape[0], width)
+        if self._extraction is None:
+            blocks = [np.unique(taps, return_inverse=True) for taps in flat]
+            cached = dict(kind="slots", slots=_padded([inverse.ravel() for _, inverse in blocks]))
+        else:
             blocks = []
             for taps in flat:
-                if self._extraction is None:
-                    # Several taps may share one control (collapsed faces): their products add up.
-                    cols, inverse = np.unique(taps, return_inverse=True)
-                    block = np.zeros((width, cols.size))
-                    block[np.arange(width), inverse.ravel()] = 1.0
-                else:
-                    rows = sp.csr_matrix(self._extraction[taps])
-                    cols = np.unique(rows.indices)
-                    block = rows[:, cols].toarray()
-                blocks.append((cols, block))
-            k = max(cols.size for cols, _ in blocks)
-            maps = np.zeros((len(blocks), width, k))
-            columns = np.zeros((len(blocks), k), dtype=np.int64)
-            widths = np.array([cols.size for cols, _ in blocks], dtype=np.int64)
-            for c, (cols, block) in enumerate(blocks):
-                maps[c, :, :cols.size] = block
-                columns[c, :cols.size] = cols
-            cached = (maps, columns, widths)
-            self.__dict__["_maps"] = cached
+                rows = sp.csr_matrix(self._extraction[taps])
+                cols = np.unique(rows.indices)
+                blocks.append((cols, rows[:, cols].toarray()))
+            cached = self._tensor_maps(blocks)
+            if cached is None:
+                maps = np.zeros((len(blocks), width, max(cols.size for cols, _ in blocks)))
+                for c, (cols, block) in enumerate(blocks):
+                    maps[c, :, :cols.size] = block
+                cached = dict(kind="dense", maps=maps)
+        cached["columns"] = _padded([cols for cols, _ in blocks])
+        cached["widths"] = np.array([cols.size for cols, _ in blocks], dtype=np.int64)
+        self.__dict__["_maps"] = cached
         return cached
+
+    def _tensor_maps(self, blocks):
+        """Per-axis factors of every cell's extraction block ``(cols, block)``, or None if one does not factor.
+
+        The columns must form a box ``A x B x C`` of the control grid
+        (``grid_index``, one position per control) and the block, as a tensor
+        ``(i, j, k, a, b, c)``, the product ``S[i, a] T[j, b] U[k, c]`` to
+        round-off; the factors are read off the slices through its largest entry.
+        """
+        grid = self._grid
+        if grid is None or grid.ndim != 3 or grid.size != self.n_controls:
+            return None
+        where = np.empty((self.n_controls, 3), dtype=np.int64)
+        where[grid.ravel()] = np.indices(grid.shape).reshape(3, -1).T
+        shape = tuple(d + 1 for d in self.degree)
+        factors, positions, sizes = [], [], []
+        for cols, block in blocks:
+            axes = [np.unique(where[cols, a]) for a in range(3)]
+            box = tuple(v.size for v in axes)
+            if int(np.prod(box)) != cols.size:
+                return None
+            spots = tuple(np.searchsorted(axes[a], where[cols, a]) for a in range(3))
+            full = np.zeros(shape + box)
+            full[(slice(None),) * 3 + spots] = block.reshape(shape + (cols.size,))
+            i, j, k, a, b, c = np.unravel_index(int(np.argmax(np.abs(full))), full.shape)
+            pivot = full[i, j, k, a, b, c]
+            s, t, u = full[:, j, k, :, b, c] / pivot, full[i, :, k, a, :, c] / pivot, full[i, j, :, a, b, :]
+            if np.abs(np.einsum("ia,jb,kc->ijkabc", s, t, u) - full).max() > EXTRACTION_TOLERANCE * abs(pivot):
+                return None
+            # Entry (a, b, c) of the Kronecker product is control grid[A[a], B[b], C[c]].
+            kron = grid[np.ix_(*axes)].ravel()
+            positions.append(np.searchsorted(cols, kron))
+            factors.append((s, t, u))
+            sizes.append(box)
+        axes = tuple(np.stack([np.pad(f[a], ((0, 0), (0, max(z[a] for z in sizes) - f[a].shape[1])))
+                               for f in factors]) for a in range(3))
+        return dict(kind="tensor", axes=axes, sizes=np.array(sizes, dtype=np.int64), position=_padded(positions))
