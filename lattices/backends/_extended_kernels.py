@@ -77,8 +77,17 @@ def _value(net, x, target, work):  # pragma: no cover - compiled
 
     By sum factorisation, ``X = sum_i B_i (sum_j B_j (sum_k B_k P_ijk))``, in
     the same order as `_value_jacobian` (the two agree bit for bit).
+    Tricubic cells take a copy of the loops with constant bounds (unrolled
+    by the compiler; the same arithmetic).
     """
     l, m, n = net.shape[0] - 1, net.shape[1] - 1, net.shape[2] - 1
+    if l == 3 and m == 3 and n == 3:
+        return _value_of_degree(net, x, target, work, 3, 3, 3)
+    return _value_of_degree(net, x, target, work, l, m, n)
+
+
+@nb.njit(cache=True, boundscheck=False, inline="always")
+def _value_of_degree(net, x, target, work, l, m, n):  # pragma: no cover - compiled
     _bernstein(l, x[0], work[0])
     _bernstein(m, x[1], work[2])
     _bernstein(n, x[2], work[4])
@@ -109,6 +118,13 @@ def _value(net, x, target, work):  # pragma: no cover - compiled
 def _value_jacobian(net, x, target, work, jac):  # pragma: no cover - compiled
     """As `_value`, and ``dX/dx`` into ``jac`` (columns: ``d/ds``, ``d/dt``, ``d/du``)."""
     l, m, n = net.shape[0] - 1, net.shape[1] - 1, net.shape[2] - 1
+    if l == 3 and m == 3 and n == 3:
+        return _value_jacobian_of_degree(net, x, target, work, jac, 3, 3, 3)
+    return _value_jacobian_of_degree(net, x, target, work, jac, l, m, n)
+
+
+@nb.njit(cache=True, boundscheck=False, inline="always")
+def _value_jacobian_of_degree(net, x, target, work, jac, l, m, n):  # pragma: no cover - compiled
     _basis(l, x[0], work[0], work[1], work[7])
     _basis(m, x[1], work[2], work[3], work[7])
     _basis(n, x[2], work[4], work[5], work[7])
