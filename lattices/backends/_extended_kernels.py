@@ -427,84 +427,101 @@ def _bind_points(first, last, points, nets, boxes, margin, origins, inverses, sa
         iterations[p] = total
 
 
-@nb.njit(parallel=True, cache=True, boundscheck=False)
+@nb.njit(parallel=True, cache=True)
 def weight_rows(cell, params, degree, maps, columns, widths, indptr, indices, data):  # pragma: no cover - compiled
     """CSR rows of ``W``: row ``p`` is the Bernstein products at ``params[p]`` times ``maps[cell[p]]``.
 
     ``maps[c]`` ``(taps, k)`` takes cell ``c``'s Bernstein products to its
     ``widths[c]`` columns ``columns[c, :widths[c]]`` (the extraction of the
-    cell's Bezier points; the identity without one); ``indptr`` is given.
+    cell's Bezier points); ``indptr`` is given.
     """
     n = cell.size
+    for blk in prange((n + BLOCK - 1) // BLOCK):
+        _dense_rows(blk * BLOCK, min(n, (blk + 1) * BLOCK), cell, params, degree, maps, columns, widths, indptr,
+                    indices, data)
+
+
+@nb.njit(cache=True, boundscheck=False)
+def _dense_rows(first, last, cell, params, degree, maps, columns, widths, indptr, indices,
+                data):  # pragma: no cover - compiled
+    """Rows ``first:last`` of `weight_rows`."""
     l, m, o = degree[0], degree[1], degree[2]
     taps = (l + 1) * (m + 1) * (o + 1)
-    for blk in prange((n + BLOCK - 1) // BLOCK):
-        b0 = np.empty(l + 1)
-        b1 = np.empty(m + 1)
-        b2 = np.empty(o + 1)
-        product = np.empty(taps)
-        acc = np.empty(maps.shape[2])
-        for p in range(blk * BLOCK, min(n, (blk + 1) * BLOCK)):
-            c = cell[p]
-            if c < 0:
+    b0 = np.empty(l + 1)
+    b1 = np.empty(m + 1)
+    b2 = np.empty(o + 1)
+    product = np.empty(taps)
+    acc = np.empty(maps.shape[2])
+    for p in range(first, last):
+        c = cell[p]
+        if c < 0:
+            continue
+        _bernstein(l, params[p, 0], b0)
+        _bernstein(m, params[p, 1], b1)
+        _bernstein(o, params[p, 2], b2)
+        t = 0
+        for i in range(l + 1):
+            for j in range(m + 1):
+                w = b0[i] * b1[j]
+                for k in range(o + 1):
+                    product[t] = w * b2[k]
+                    t += 1
+        start = indptr[p]
+        k = widths[c]
+        for q in range(k):
+            acc[q] = 0.0
+        for t in range(taps):
+            w = product[t]
+            if w == 0.0:
                 continue
-            _bernstein(l, params[p, 0], b0)
-            _bernstein(m, params[p, 1], b1)
-            _bernstein(o, params[p, 2], b2)
-            t = 0
-            for i in range(l + 1):
-                for j in range(m + 1):
-                    w = b0[i] * b1[j]
-                    for k in range(o + 1):
-                        product[t] = w * b2[k]
-                        t += 1
-            start = indptr[p]
-            k = widths[c]
             for q in range(k):
-                acc[q] = 0.0
-            for t in range(taps):
-                w = product[t]
-                if w == 0.0:
-                    continue
-                for q in range(k):
-                    acc[q] += w * maps[c, t, q]
-            for q in range(k):
-                indices[start + q] = columns[c, q]
-                data[start + q] = acc[q]
+                acc[q] += w * maps[c, t, q]
+        for q in range(k):
+            indices[start + q] = columns[c, q]
+            data[start + q] = acc[q]
 
 
-@nb.njit(parallel=True, cache=True, boundscheck=False)
+@nb.njit(parallel=True, cache=True)
 def weight_rows_slots(cell, params, degree, slots, columns, widths, indptr, indices,
                       data):  # pragma: no cover - compiled
     """As `weight_rows` for cells that index the controls themselves: tap ``t`` adds to column ``slots[c, t]``.
 
     The same sums in the same order as `weight_rows` with 0/1 maps (bit for
-    bit), at one addition per tap.
+    bit), at one addition per tap; several taps share a column where a face
+    is collapsed.
     """
     n = cell.size
-    l, m, o = degree[0], degree[1], degree[2]
     for blk in prange((n + BLOCK - 1) // BLOCK):
-        b0 = np.empty(l + 1)
-        b1 = np.empty(m + 1)
-        b2 = np.empty(o + 1)
-        for p in range(blk * BLOCK, min(n, (blk + 1) * BLOCK)):
-            c = cell[p]
-            if c < 0:
-                continue
-            _bernstein(l, params[p, 0], b0)
-            _bernstein(m, params[p, 1], b1)
-            _bernstein(o, params[p, 2], b2)
-            start = indptr[p]
-            for q in range(widths[c]):
-                indices[start + q] = columns[c, q]
-                data[start + q] = 0.0
-            t = 0
-            for i in range(l + 1):
-                for j in range(m + 1):
-                    w = b0[i] * b1[j]
-                    for k in range(o + 1):
-                        data[start + slots[c, t]] += w * b2[k]
-                        t += 1
+        _slot_rows(blk * BLOCK, min(n, (blk + 1) * BLOCK), cell, params, degree, slots, columns, widths, indptr,
+                   indices, data)
+
+
+@nb.njit(cache=True, boundscheck=False)
+def _slot_rows(first, last, cell, params, degree, slots, columns, widths, indptr, indices,
+               data):  # pragma: no cover - compiled
+    """Rows ``first:last`` of `weight_rows_slots`."""
+    l, m, o = degree[0], degree[1], degree[2]
+    b0 = np.empty(l + 1)
+    b1 = np.empty(m + 1)
+    b2 = np.empty(o + 1)
+    for p in range(first, last):
+        c = cell[p]
+        if c < 0:
+            continue
+        _bernstein(l, params[p, 0], b0)
+        _bernstein(m, params[p, 1], b1)
+        _bernstein(o, params[p, 2], b2)
+        start = indptr[p]
+        for q in range(widths[c]):
+            indices[start + q] = columns[c, q]
+            data[start + q] = 0.0
+        t = 0
+        for i in range(l + 1):
+            for j in range(m + 1):
+                w = b0[i] * b1[j]
+                for k in range(o + 1):
+                    data[start + slots[c, t]] += w * b2[k]
+                    t += 1
 
 
 @nb.njit(parallel=True, cache=True)
