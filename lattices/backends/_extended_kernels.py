@@ -59,9 +59,18 @@ def _bernstein(n, x, out):  # pragma: no cover - compiled
 
 @nb.njit(cache=True, inline="always")
 def _basis(n, x, b, db, low):  # pragma: no cover - compiled
-    """Bernstein values ``b`` and derivatives ``db = n (B^{n-1}_{i-1} - B^{n-1}_i)`` of degree ``n`` at ``x``."""
-    _bernstein(n, x, b)
+    """Bernstein values ``b`` and derivatives ``db = n (B^{n-1}_{i-1} - B^{n-1}_i)`` of degree ``n`` at ``x``.
+
+    ``b`` is the last row of the triangle whose row ``n - 1`` is ``low``: the
+    same arithmetic as `_bernstein` of degree ``n``.
+    """
     _bernstein(n - 1, x, low)
+    saved = 0.0
+    for i in range(n):
+        temp = low[i]
+        b[i] = saved + (1.0 - x) * temp
+        saved = x * temp
+    b[n] = saved
     for i in range(n + 1):
         d = 0.0
         if i >= 1:
