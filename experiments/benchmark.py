@@ -304,7 +304,7 @@ def extended_row(quick: bool) -> dict:
     for c, volume in enumerate(lattice.volumes):
         points[which == c] = volume.evaluate(params[which == c])
     lattice.bind(points[:100])
-    best, median = best_and_median(lambda: lattice.bind(points), 2 if quick else 3)
+    best, median = best_and_median(lambda: lattice.bind(points), 2 if quick else 5)
     inside = float(lattice.bind(points[:2000]).inside.mean())
     print(f"extended: {len(lattice.cells)} cells, n={n}: bind {best:.0f}/{median:.0f} ms", flush=True)
     return dict(cells=len(lattice.cells), points=n, bind_best_ms=best, bind_ms=median, inside_share=inside)

@@ -1,13 +1,26 @@
 """Compiled bind of extended lattices: candidate cells from a voxel index, Newton in the kernel.
 
 Per point, the cells whose (slightly grown) control-net box holds it are
-found through a uniform voxel grid over all boxes; each candidate, in cell
-order, is inverted by the damped Newton / Levenberg-Marquardt iteration of
-`lattices.inversion` (the same steps, safeguards and inside/outside
-classification, one point at a time) until one takes the point.  The start
-is the cell's affine projection, and the nearest of a sample grid of the
-cell when Newton from there does not place the point inside.  Each point
-writes only its own outputs, so results do not depend on the thread count.
+found through a uniform voxel grid over all boxes; each candidate, the
+likeliest first (its affine projection nearest the unit box), is inverted by
+the damped Newton / Levenberg-Marquardt iteration of `lattices.inversion`
+(the same steps, safeguards and inside/outside classification, one point at
+a time) until one takes the point.  The start is the cell's affine
+projection, and the nearest of a sample grid of the cell when Newton from
+there does not place the point inside.  Each point writes only its own
+outputs, so results do not depend on the thread count.
+
+Cost.  A cell is evaluated by sum factorisation (``sum_i B_i sum_j B_j
+sum_k B_k P_ijk``: ``O(l m n)`` per component instead of one product per
+tap and component, the Jacobian alongside), tricubic cells through loops
+with constant bounds; a full Newton step is evaluated with its Jacobian,
+which the next iteration reuses, so a point placed in three iterations
+costs three Jacobian evaluations and one plain one.  The weight rows use the
+structure of the cell's map to the controls: one addition per tap without
+an extraction, per-axis factors for B-spline extraction (``(b_s M_s) (x)
+(b_t M_t) (x) (b_u M_u)``), a dense map otherwise.  The parallel loops call
+plain compiled functions per block of points (numba optimises those better
+than the body of a parallel loop).
 """
 
 from __future__ import annotations
