@@ -85,6 +85,9 @@ MERGE = 1e-9
 C1_TOLERANCE = 1e-9
 #: Rows of an extraction matrix must sum to 1 within this (affine combinations).
 EXTRACTION_TOLERANCE = 1e-9
+#: A cell's extraction block is taken as a product of per-axis maps when it is one to this
+#: (relative to its largest entry): the products of a Kronecker extraction are exact to round-off.
+FACTOR_TOLERANCE = 1e-13
 
 
 def _c1_constraints(cells: np.ndarray):
@@ -947,7 +950,7 @@ class Extended(LinearDeformer):
             i, j, k, a, b, c = np.unravel_index(int(np.argmax(np.abs(full))), full.shape)
             pivot = full[i, j, k, a, b, c]
             s, t, u = full[:, j, k, :, b, c] / pivot, full[i, :, k, a, :, c] / pivot, full[i, j, :, a, b, :]
-            if np.abs(np.einsum("ia,jb,kc->ijkabc", s, t, u) - full).max() > EXTRACTION_TOLERANCE * abs(pivot):
+            if np.abs(np.einsum("ia,jb,kc->ijkabc", s, t, u) - full).max() > FACTOR_TOLERANCE * abs(pivot):
                 return None
             # Entry (a, b, c) of the Kronecker product is control grid[A[a], B[b], C[c]].
             kron = grid[np.ix_(*axes)].ravel()
