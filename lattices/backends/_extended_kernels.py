@@ -31,7 +31,7 @@ from numba import prange
 
 from .._kernels import BLOCK
 
-__all__ = ["voxel_index", "newton_bind", "weight_rows", "weight_rows_slots", "weight_rows_tensor"]
+__all__ = ["WEIGHT_KINDS", "voxel_index", "newton_bind", "weight_rows"]
 
 
 def voxel_index(boxes: np.ndarray, margin: float, per_axis: int):
@@ -104,36 +104,8 @@ def _value(net, x, target, work):  # pragma: no cover - compiled
     """
     l, m, n = net.shape[0] - 1, net.shape[1] - 1, net.shape[2] - 1
     if l == 3 and m == 3 and n == 3:
-        return _value_of_degree(net, x, target, work, 3, 3, 3)
-    return _value_of_degree(net, x, target, work, l, m, n)
-
-
-@nb.njit(cache=True, boundscheck=False, inline="always")
-def _value_of_degree(net, x, target, work, l, m, n):  # pragma: no cover - compiled
-    _bernstein(l, x[0], work[0])
-    _bernstein(m, x[1], work[2])
-    _bernstein(n, x[2], work[4])
-    x0 = x1 = x2 = 0.0
-    for i in range(l + 1):
-        b0 = b1 = b2 = 0.0
-        for j in range(m + 1):
-            a0 = a1 = a2 = 0.0
-            for k in range(n + 1):
-                bk = work[4, k]
-                a0 += bk * net[i, j, k, 0]
-                a1 += bk * net[i, j, k, 1]
-                a2 += bk * net[i, j, k, 2]
-            bj = work[2, j]
-            b0 += bj * a0
-            b1 += bj * a1
-            b2 += bj * a2
-        bi = work[0, i]
-        x0 += bi * b0
-        x1 += bi * b1
-        x2 += bi * b2
-    r0, r1, r2 = x0 - target[0], x1 - target[1], x2 - target[2]
-    work[6, 0], work[6, 1], work[6, 2] = r0, r1, r2
-    return np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+        return _evaluate(net, x, target, work, work, False, 3, 3, 3)
+    return _evaluate(net, x, target, work, work, False, l, m, n)
 
 
 @nb.njit(cache=True, boundscheck=False)
@@ -141,61 +113,54 @@ def _value_jacobian(net, x, target, work, jac):  # pragma: no cover - compiled
     """As `_value`, and ``dX/dx`` into ``jac`` (columns: ``d/ds``, ``d/dt``, ``d/du``)."""
     l, m, n = net.shape[0] - 1, net.shape[1] - 1, net.shape[2] - 1
     if l == 3 and m == 3 and n == 3:
-        return _value_jacobian_of_degree(net, x, target, work, jac, 3, 3, 3)
-    return _value_jacobian_of_degree(net, x, target, work, jac, l, m, n)
+        return _evaluate(net, x, target, work, jac, True, 3, 3, 3)
+    return _evaluate(net, x, target, work, jac, True, l, m, n)
 
 
 @nb.njit(cache=True, boundscheck=False, inline="always")
-def _value_jacobian_of_degree(net, x, target, work, jac, l, m, n):  # pragma: no cover - compiled
-    _basis(l, x[0], work[0], work[1], work[7])
-    _basis(m, x[1], work[2], work[3], work[7])
-    _basis(n, x[2], work[4], work[5], work[7])
+def _evaluate(net, x, target, work, jac, want, l, m, n):  # pragma: no cover - compiled
+    """`_value` (``want`` False) or `_value_jacobian` (True) of degree ``(l, m, n)``; inlined with constant
+    ``want`` (and degree), so the compiler drops the unused parts."""
+    if want:
+        _basis(l, x[0], work[0], work[1], work[7])
+        _basis(m, x[1], work[2], work[3], work[7])
+        _basis(n, x[2], work[4], work[5], work[7])
+    else:
+        _bernstein(l, x[0], work[0])
+        _bernstein(m, x[1], work[2])
+        _bernstein(n, x[2], work[4])
     x0 = x1 = x2 = 0.0
-    s0 = s1 = s2 = 0.0
-    t0 = t1 = t2 = 0.0
-    u0 = u1 = u2 = 0.0
+    s0 = s1 = s2 = t0 = t1 = t2 = u0 = u1 = u2 = 0.0
     for i in range(l + 1):
         b0 = b1 = b2 = 0.0
-        bt0 = bt1 = bt2 = 0.0
-        bu0 = bu1 = bu2 = 0.0
+        bt0 = bt1 = bt2 = bu0 = bu1 = bu2 = 0.0
         for j in range(m + 1):
             a0 = a1 = a2 = 0.0
             au0 = au1 = au2 = 0.0
             for k in range(n + 1):
-                bk, dbk = work[4, k], work[5, k]
+                bk = work[4, k]
                 p0, p1, p2 = net[i, j, k, 0], net[i, j, k, 1], net[i, j, k, 2]
-                a0 += bk * p0
-                a1 += bk * p1
-                a2 += bk * p2
-                au0 += dbk * p0
-                au1 += dbk * p1
-                au2 += dbk * p2
-            bj, dbj = work[2, j], work[3, j]
-            b0 += bj * a0
-            b1 += bj * a1
-            b2 += bj * a2
-            bt0 += dbj * a0
-            bt1 += dbj * a1
-            bt2 += dbj * a2
-            bu0 += bj * au0
-            bu1 += bj * au1
-            bu2 += bj * au2
-        bi, dbi = work[0, i], work[1, i]
-        x0 += bi * b0
-        x1 += bi * b1
-        x2 += bi * b2
-        s0 += dbi * b0
-        s1 += dbi * b1
-        s2 += dbi * b2
-        t0 += bi * bt0
-        t1 += bi * bt1
-        t2 += bi * bt2
-        u0 += bi * bu0
-        u1 += bi * bu1
-        u2 += bi * bu2
-    jac[0, 0], jac[1, 0], jac[2, 0] = s0, s1, s2
-    jac[0, 1], jac[1, 1], jac[2, 1] = t0, t1, t2
-    jac[0, 2], jac[1, 2], jac[2, 2] = u0, u1, u2
+                a0, a1, a2 = a0 + bk * p0, a1 + bk * p1, a2 + bk * p2
+                if want:
+                    dbk = work[5, k]
+                    au0, au1, au2 = au0 + dbk * p0, au1 + dbk * p1, au2 + dbk * p2
+            bj = work[2, j]
+            b0, b1, b2 = b0 + bj * a0, b1 + bj * a1, b2 + bj * a2
+            if want:
+                dbj = work[3, j]
+                bt0, bt1, bt2 = bt0 + dbj * a0, bt1 + dbj * a1, bt2 + dbj * a2
+                bu0, bu1, bu2 = bu0 + bj * au0, bu1 + bj * au1, bu2 + bj * au2
+        bi = work[0, i]
+        x0, x1, x2 = x0 + bi * b0, x1 + bi * b1, x2 + bi * b2
+        if want:
+            dbi = work[1, i]
+            s0, s1, s2 = s0 + dbi * b0, s1 + dbi * b1, s2 + dbi * b2
+            t0, t1, t2 = t0 + bi * bt0, t1 + bi * bt1, t2 + bi * bt2
+            u0, u1, u2 = u0 + bi * bu0, u1 + bi * bu1, u2 + bi * bu2
+    if want:
+        jac[0, 0], jac[1, 0], jac[2, 0] = s0, s1, s2
+        jac[0, 1], jac[1, 1], jac[2, 1] = t0, t1, t2
+        jac[0, 2], jac[1, 2], jac[2, 2] = u0, u1, u2
     r0, r1, r2 = x0 - target[0], x1 - target[1], x2 - target[2]
     work[6, 0], work[6, 1], work[6, 2] = r0, r1, r2
     return np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
@@ -449,128 +414,45 @@ def _bind_points(first, last, points, nets, boxes, margin, origins, inverses, sa
         iterations[p] = total
 
 
-@nb.njit(parallel=True, cache=True)
-def weight_rows(cell, params, degree, maps, columns, widths, indptr, indices, data):  # pragma: no cover - compiled
-    """CSR rows of ``W``: row ``p`` is the Bernstein products at ``params[p]`` times ``maps[cell[p]]``.
+#: How `weight_rows` takes a cell's Bernstein products to its columns (the ``kind`` argument is the index).
+WEIGHT_KINDS = ("dense", "slots", "tensor")
 
-    ``maps[c]`` ``(taps, k)`` takes cell ``c``'s Bernstein products to its
-    ``widths[c]`` columns ``columns[c, :widths[c]]`` (the extraction of the
-    cell's Bezier points); ``indptr`` is given.
+
+@nb.njit(parallel=True, cache=True)
+def weight_rows(cell, params, degree, kind, maps, slots, axis0, axis1, axis2, sizes, position, columns, widths,
+                indptr, indices, data):  # pragma: no cover - compiled
+    """CSR rows of ``W``: row ``p`` holds the Bernstein products at ``params[p]`` mapped to cell ``cell[p]``'s columns.
+
+    Cell ``c``'s columns are ``columns[c, :widths[c]]`` (``indptr`` is
+    given); ``kind`` (an index into `WEIGHT_KINDS`) says how its products
+    reach them, and only that kind's arrays are read:
+
+    * ``"dense"``: times ``maps[c]`` ``(taps, k)`` (the extraction of the
+      cell's Bezier points);
+    * ``"slots"``: tap ``t`` adds to column ``slots[c, t]`` (cells that index
+      the controls themselves; several taps share a column where a face is
+      collapsed; the sums of ``"dense"`` with 0/1 maps, bit for bit);
+    * ``"tensor"``: ``(b_s M0) (x) (b_t M1) (x) (b_u M2)`` with the per-axis
+      Bernstein values ``b`` and ``M0 = axis0[c, :, :sizes[c, 0]]`` (and so
+      on); entry ``q`` of the Kronecker product (C order) goes to position
+      ``position[c, q]`` of the row.
     """
     n = cell.size
     for blk in prange((n + BLOCK - 1) // BLOCK):
-        _dense_rows(blk * BLOCK, min(n, (blk + 1) * BLOCK), cell, params, degree, maps, columns, widths, indptr,
-                    indices, data)
+        _weight_rows(blk * BLOCK, min(n, (blk + 1) * BLOCK), cell, params, degree, kind, maps, slots, axis0, axis1,
+                     axis2, sizes, position, columns, widths, indptr, indices, data)
 
 
 @nb.njit(cache=True, boundscheck=False)
-def _dense_rows(first, last, cell, params, degree, maps, columns, widths, indptr, indices,
-                data):  # pragma: no cover - compiled
+def _weight_rows(first, last, cell, params, degree, kind, maps, slots, axis0, axis1, axis2, sizes, position, columns,
+                 widths, indptr, indices, data):  # pragma: no cover - compiled
     """Rows ``first:last`` of `weight_rows`."""
     l, m, o = degree[0], degree[1], degree[2]
-    taps = (l + 1) * (m + 1) * (o + 1)
     b0 = np.empty(l + 1)
     b1 = np.empty(m + 1)
     b2 = np.empty(o + 1)
-    product = np.empty(taps)
+    product = np.empty((l + 1) * (m + 1) * (o + 1))
     acc = np.empty(maps.shape[2])
-    for p in range(first, last):
-        c = cell[p]
-        if c < 0:
-            continue
-        _bernstein(l, params[p, 0], b0)
-        _bernstein(m, params[p, 1], b1)
-        _bernstein(o, params[p, 2], b2)
-        t = 0
-        for i in range(l + 1):
-            for j in range(m + 1):
-                w = b0[i] * b1[j]
-                for k in range(o + 1):
-                    product[t] = w * b2[k]
-                    t += 1
-        start = indptr[p]
-        k = widths[c]
-        for q in range(k):
-            acc[q] = 0.0
-        for t in range(taps):
-            w = product[t]
-            if w == 0.0:
-                continue
-            for q in range(k):
-                acc[q] += w * maps[c, t, q]
-        for q in range(k):
-            indices[start + q] = columns[c, q]
-            data[start + q] = acc[q]
-
-
-@nb.njit(parallel=True, cache=True)
-def weight_rows_slots(cell, params, degree, slots, columns, widths, indptr, indices,
-                      data):  # pragma: no cover - compiled
-    """As `weight_rows` for cells that index the controls themselves: tap ``t`` adds to column ``slots[c, t]``.
-
-    The same sums in the same order as `weight_rows` with 0/1 maps (bit for
-    bit), at one addition per tap; several taps share a column where a face
-    is collapsed.
-    """
-    n = cell.size
-    for blk in prange((n + BLOCK - 1) // BLOCK):
-        _slot_rows(blk * BLOCK, min(n, (blk + 1) * BLOCK), cell, params, degree, slots, columns, widths, indptr,
-                   indices, data)
-
-
-@nb.njit(cache=True, boundscheck=False)
-def _slot_rows(first, last, cell, params, degree, slots, columns, widths, indptr, indices,
-               data):  # pragma: no cover - compiled
-    """Rows ``first:last`` of `weight_rows_slots`."""
-    l, m, o = degree[0], degree[1], degree[2]
-    b0 = np.empty(l + 1)
-    b1 = np.empty(m + 1)
-    b2 = np.empty(o + 1)
-    for p in range(first, last):
-        c = cell[p]
-        if c < 0:
-            continue
-        _bernstein(l, params[p, 0], b0)
-        _bernstein(m, params[p, 1], b1)
-        _bernstein(o, params[p, 2], b2)
-        start = indptr[p]
-        for q in range(widths[c]):
-            indices[start + q] = columns[c, q]
-            data[start + q] = 0.0
-        t = 0
-        for i in range(l + 1):
-            for j in range(m + 1):
-                w = b0[i] * b1[j]
-                for k in range(o + 1):
-                    data[start + slots[c, t]] += w * b2[k]
-                    t += 1
-
-
-@nb.njit(parallel=True, cache=True)
-def weight_rows_tensor(cell, params, degree, axis0, axis1, axis2, sizes, position, columns, widths, indptr, indices,
-                       data):  # pragma: no cover - compiled
-    """As `weight_rows` for a cell map that is a Kronecker product of per-axis maps.
-
-    Row ``p`` in cell ``c`` is ``(b_s M0) (x) (b_t M1) (x) (b_u M2)`` with
-    the Bernstein values ``b`` at ``params[p]`` and ``M0 = axis0[c, :, :sizes[c,
-    0]]`` (and so on); entry ``q`` of the Kronecker product (C order) goes to
-    position ``position[c, q]`` of the row, whose columns are
-    ``columns[c, :widths[c]]``.
-    """
-    n = cell.size
-    for blk in prange((n + BLOCK - 1) // BLOCK):
-        _tensor_rows(blk * BLOCK, min(n, (blk + 1) * BLOCK), cell, params, degree, axis0, axis1, axis2, sizes,
-                     position, columns, widths, indptr, indices, data)
-
-
-@nb.njit(cache=True, boundscheck=False)
-def _tensor_rows(first, last, cell, params, degree, axis0, axis1, axis2, sizes, position, columns, widths, indptr,
-                 indices, data):  # pragma: no cover - compiled
-    """Rows ``first:last`` of `weight_rows_tensor` (a plain loop: compiled apart from the parallel one)."""
-    l, m, o = degree[0], degree[1], degree[2]
-    b0 = np.empty(l + 1)
-    b1 = np.empty(m + 1)
-    b2 = np.empty(o + 1)
     v0 = np.empty(axis0.shape[2])
     v1 = np.empty(axis1.shape[2])
     v2 = np.empty(axis2.shape[2])
@@ -581,29 +463,56 @@ def _tensor_rows(first, last, cell, params, degree, axis0, axis1, axis2, sizes, 
         _bernstein(l, params[p, 0], b0)
         _bernstein(m, params[p, 1], b1)
         _bernstein(o, params[p, 2], b2)
-        k0, k1, k2 = sizes[c, 0], sizes[c, 1], sizes[c, 2]
-        for a in range(k0):
-            acc = 0.0
-            for i in range(l + 1):
-                acc += b0[i] * axis0[c, i, a]
-            v0[a] = acc
-        for a in range(k1):
-            acc = 0.0
-            for i in range(m + 1):
-                acc += b1[i] * axis1[c, i, a]
-            v1[a] = acc
-        for a in range(k2):
-            acc = 0.0
-            for i in range(o + 1):
-                acc += b2[i] * axis2[c, i, a]
-            v2[a] = acc
         start = indptr[p]
-        for q in range(widths[c]):
+        k = widths[c]
+        for q in range(k):
             indices[start + q] = columns[c, q]
-        q = 0
-        for a in range(k0):
-            for b in range(k1):
-                w = v0[a] * v1[b]
-                for d in range(k2):
-                    data[start + position[c, q]] = w * v2[d]
-                    q += 1
+        if kind == 1:
+            for q in range(k):
+                data[start + q] = 0.0
+            t = 0
+            for i in range(l + 1):
+                for j in range(m + 1):
+                    w = b0[i] * b1[j]
+                    for d in range(o + 1):
+                        data[start + slots[c, t]] += w * b2[d]
+                        t += 1
+        elif kind == 2:
+            _apply(b0, axis0[c], sizes[c, 0], v0)
+            _apply(b1, axis1[c], sizes[c, 1], v1)
+            _apply(b2, axis2[c], sizes[c, 2], v2)
+            q = 0
+            for a in range(sizes[c, 0]):
+                for b in range(sizes[c, 1]):
+                    w = v0[a] * v1[b]
+                    for d in range(sizes[c, 2]):
+                        data[start + position[c, q]] = w * v2[d]
+                        q += 1
+        else:
+            t = 0
+            for i in range(l + 1):
+                for j in range(m + 1):
+                    w = b0[i] * b1[j]
+                    for d in range(o + 1):
+                        product[t] = w * b2[d]
+                        t += 1
+            for q in range(k):
+                acc[q] = 0.0
+            for t in range(product.size):
+                w = product[t]
+                if w == 0.0:
+                    continue
+                for q in range(k):
+                    acc[q] += w * maps[c, t, q]
+            for q in range(k):
+                data[start + q] = acc[q]
+
+
+@nb.njit(cache=True, inline="always")
+def _apply(values, matrix, width, out):  # pragma: no cover - compiled
+    """``out[:width] = values @ matrix[:, :width]``."""
+    for a in range(width):
+        total = 0.0
+        for i in range(values.size):
+            total += values[i] * matrix[i, a]
+        out[a] = total

@@ -71,7 +71,7 @@ from ..geometry.bases import bezier_extraction
 from .._kernels import BLOCK, SERIAL_BLOCKS
 from ..inversion import BOUNDARY, HALVINGS, MAX_STEP, METHODS, SINGULAR, BezierVolume, invert
 from ..threads import dynamic_blocks
-from ._extended_kernels import newton_bind, voxel_index, weight_rows, weight_rows_slots, weight_rows_tensor
+from ._extended_kernels import WEIGHT_KINDS, newton_bind, voxel_index, weight_rows
 from . import padded_box, register
 from .parallelepiped import Parallelepiped
 
@@ -878,15 +878,10 @@ class Extended(LinearDeformer):
         indptr = indptr.astype(index_dtype, copy=False)
         indices = np.empty(indptr[-1], dtype=index_dtype)
         data = np.empty(indptr[-1])
-        degree = np.array(self.degree, dtype=np.int64)
         with dynamic_blocks(-(-cell.size // BLOCK), SERIAL_BLOCKS):
-            if maps["kind"] == "slots":
-                weight_rows_slots(cell, params, degree, maps["slots"], columns, widths, indptr, indices, data)
-            elif maps["kind"] == "tensor":
-                weight_rows_tensor(cell, params, degree, *maps["axes"], maps["sizes"], maps["position"], columns,
-                                   widths, indptr, indices, data)
-            else:
-                weight_rows(cell, params, degree, maps["maps"], columns, widths, indptr, indices, data)
+            weight_rows(cell, params, np.array(self.degree, dtype=np.int64), WEIGHT_KINDS.index(maps["kind"]),
+                        maps["maps"], maps["slots"], *maps["axes"], maps["sizes"], maps["position"], columns, widths,
+                        indptr, indices, data)
         return sp.csr_matrix((data, indices, indptr), shape=(cell.size, self.n_controls))
 
     def _cell_maps(self):
@@ -921,6 +916,11 @@ class Extended(LinearDeformer):
                 cached = dict(kind="dense", maps=maps)
         cached["columns"] = _padded([cols for cols, _ in blocks])
         cached["widths"] = np.array([cols.size for cols, _ in blocks], dtype=np.int64)
+        # The arrays of the other kinds, empty (the kernel reads only its kind's).
+        empty = dict(maps=np.zeros((0, 0, 0)), slots=np.zeros((0, 0), dtype=np.int64),
+                     axes=(np.zeros((0, 0, 0)),) * 3, sizes=np.zeros((0, 3), dtype=np.int64),
+                     position=np.zeros((0, 0), dtype=np.int64))
+        cached = {**empty, **cached}
         self.__dict__["_maps"] = cached
         return cached
 
