@@ -194,7 +194,7 @@ def test_points_on_cell_faces_edges_and_corners(build):
         assert residual.max() <= 1e-9 * lattice.size
 
 
-def test_points_newton_leaves_are_bound_by_subdivision():
+def test_points_newton_cannot_place_go_to_the_subdivision_fallback():
     """With too few Newton iterations for a strongly bent cell, the subdivision fallback takes the rest."""
     from lattices.backends.extended import MERGE
     g = np.stack(np.meshgrid(*[np.linspace(0.0, 1.0, 4)] * 3, indexing="ij"), axis=-1)
