@@ -19,8 +19,9 @@ vertex (RMS and largest, relative to the model's diagonal), locality (the
 share of the lattice box's volume that one control point -- the one nearest
 the model's centre -- influences, from its weights on a grid
 over the controls' bounding box), smoothness
-(statistics of the Jacobian determinant of the fitted bend by central
-differences at the vertices, and the share of folds, ``det J <= 0``),
+(statistics of the Jacobian determinant of the fitted bend at the vertices,
+from `lattices.analysis.jacobian`: analytic where the back-end has one,
+central differences otherwise; and the share of folds, ``det J <= 0``),
 boundary continuity (the largest jump of displacement between neighbouring
 grid points across the border of the bound region, relative to the grid
 step, next to the largest such jump inside), bind and deform time (median
@@ -56,7 +57,7 @@ CONTROLS, QUICK_CONTROLS = (27, 64, 125, 216), (64,)
 MODELS, QUICK_MODELS = ("bunny_coarse", "cow"), ("bunny_coarse",)
 #: Grid points per axis of the locality and continuity probes.
 GRID, QUICK_GRID = 16, 9
-#: Finite-difference step of the Jacobian, relative to the model's diagonal.
+#: Central-difference step of the Jacobian (back-ends without an analytic one), relative to the model's diagonal.
 STEP = 1e-4
 #: Tikhonov damping of the least-squares fit (keeps controls that few samples constrain near rest).
 DAMP = 1e-3
@@ -102,17 +103,6 @@ def fitted_pose(deformer, binding, target_points):
     delta = np.column_stack([spla.lsqr(weights, goal[:, k], damp=DAMP, atol=1e-12, btol=1e-12, iter_lim=5000)[0]
                              for k in range(goal.shape[1])])
     return np.asarray(deformer.rest) + delta
-
-
-def jacobian_dets(deformer, points, pose, step):
-    """``det J`` at ``points`` by central differences of the deformation (6 extra bindings)."""
-    columns = []
-    for k in range(3):
-        shift = np.zeros(3)
-        shift[k] = step
-        plus, minus = (deformer.deform(deformer.bind(points + sign * shift), pose) for sign in (1, -1))
-        columns.append((plus - minus) / (2 * step))
-    return np.linalg.det(np.stack(columns, axis=2))
 
 
 def probe_grid(deformer, points, count):
@@ -180,7 +170,8 @@ def measure(name, cls, model, mesh, controls, grid_count, quick, pictures):
                     (mesh.with_vertices(deformer.deform(binding, pose)), deformer, pose, name))
                 if target == "bend":
                     row["deform ms"], _ = median_time(lambda: deformer.deform(binding, pose), runs=3 if quick else 7)
-                    dets = jacobian_dets(deformer, points, pose, STEP * diagonal)
+                    jac = lt.analysis.jacobian(deformer, binding, pose, step=STEP * diagonal)
+                    dets = lt.analysis.determinant(jac)
                     row["det J min"], row["det J mean"], row["det J std"] = dets.min(), dets.mean(), dets.std()
                     row["folds %"] = 100.0 * float(np.mean(dets <= 0))
                 if target == "bump":
@@ -250,7 +241,8 @@ def main(argv=None) -> int:
               f"* mode: {'quick' if args.quick else 'full'}; seed {args.seed}; "
               f"written {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}",
               f"* back-ends: {', '.join(backends)}; models: {', '.join(models)}; controls asked: {counts}; "
-              f"probe grid {grid_count}^3; Jacobian step {STEP} of the diagonal", ""]
+              f"probe grid {grid_count}^3; Jacobian: `lattices.analysis.jacobian` (analytic where the "
+              f"back-end has one, central differences of step {STEP} of the diagonal otherwise)", ""]
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text("\n".join(lines))
     print(f"wrote {args.out}", flush=True)

@@ -61,8 +61,9 @@ GROUPS = {
     "benchmark": ("benchmark",),
 }
 CAPTIONS = {
-    "bunny_skinning.png": ("Linear blend skinning: a spine and a head bone inside the bunny; the head bone turns "
-                           "and leans, and the upper head and ears follow, blended over the bones' joint."),
+    "bunny_skinning.png": ("Linear blend skinning: a spine and a head bone inside the bunny, drawn over the bunny "
+                           "cut open at the bones' plane; the head bone turns and leans, and the upper head and "
+                           "ears follow, blended over the bones' joint."),
     "bunny_bernstein_bend.png": "Sederberg-Parry Bernstein lattice (5x4x4) whose net is bent: the bunny bends with it.",
     "bunny_bspline_local.png": "Cubic B-spline lattice (7x7x6) with a local edit around the head: only nearby vertices move.",
     "barr_deformations.png": "Barr's taper, twist, bounded bend and their compound on a bar.",

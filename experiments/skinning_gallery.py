@@ -4,7 +4,10 @@ Writes ``research/gallery/bunny_skinning.png``: a spine bone from the tail to
 the neck and a head bone from the neck to the top of the head
 (`LinearBlendSkinning`, inverse-distance weights); the head bone turns about
 the vertical through the neck and leans forward (`chain_transforms`), and
-the skin blends the two bones' motions over the neck.
+the skin blends the two bones' motions over the neck.  The bones lie inside
+the bunny, so the first two panels show it cut open at the bones' plane
+(the faces behind it, chosen at rest) with the skeleton drawn over the cut;
+the last two show the whole bunny at rest and posed.
 
 Usage::
 
@@ -50,16 +53,32 @@ def posed_bunny(model: str):
     return mesh, skin, pose, skin(mesh.vertices, pose)
 
 
+def skeleton_net(skin: lt.LinearBlendSkinning, pose=None) -> dict:
+    """The bones at ``pose`` as one polyline through the joints (drawn thick, over the model's cut)."""
+    ends = skin.picture_net(pose)["points"]
+    chain = np.vstack([ends[0::2], ends[-1:]])
+    return {"points": chain, "edges": np.zeros((0, 2), dtype=np.int64), "curves": [chain]}
+
+
+def cut_open(mesh: lt.Mesh, vertices, depth: float) -> lt.Mesh:
+    """``vertices`` on the faces of ``mesh`` whose rest vertices all lie at ``z <= depth`` (the back half)."""
+    back = (np.asarray(mesh.vertices)[mesh.faces][..., 2] <= depth).all(axis=1)
+    return lt.Mesh(vertices, mesh.faces[back])
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "research" / "gallery")
     parser.add_argument("--quick", action="store_true", help="the coarse bunny and small pictures")
     args = parser.parse_args(argv)
     mesh, skin, pose, deformed = posed_bunny("bunny_coarse" if args.quick else "bunny")
-    size = (900, 450) if args.quick else (1800, 900)
-    path = viz.before_after(args.out / "bunny_skinning.png", mesh, deformed, skin, pose,
-                            title="posed: the head bone turned and leaning", window_size=size,
-                            direction=(-0.35, 0.35, 1.0))
+    depth = float(skeleton(mesh)[0, 2])
+    items = [(cut_open(mesh, mesh.vertices, depth), skeleton_net(skin), None, "rest, cut open at the bones"),
+             (cut_open(mesh, deformed, depth), skeleton_net(skin, pose), None, "posed, cut open"),
+             (mesh, None, None, "rest"),
+             (mesh.with_vertices(deformed), None, None, "posed: the head bone turned and leaning")]
+    size = (1200, 300) if args.quick else (2800, 700)
+    path = viz.panels(args.out / "bunny_skinning.png", items, window_size=size, direction=(-0.35, 0.35, 1.0))
     print(f"wrote {path}")
     return [path]
 

@@ -64,17 +64,46 @@ def test_flexible_skeleton_wire_keeps_more_volume(tmp_path, experiment):
     assert lbs < 0 and abs(wire) < abs(lbs)
 
 
-def test_wrap_skinning_report_and_stitched_control_mesh(tmp_path, experiment):
+def test_wrap_skinning_report_and_stitched_control_meshes(tmp_path, experiment):
     report = run(experiment, "app_wrap_skinning", tmp_path)
-    assert "| faces per part |" in report
+    assert "## Findings" in report and "| made by |" in report and "| weight exponent |" in report
+    rows = {line.split("|")[1].strip(): line.split("|") for line in report.splitlines()
+            if line.startswith(("| quadric decimation", "| coarse hull"))}
+    direct, hull = (float(rows["coarse hull"][k].strip(" %")) for k in (8, 9))
+    assert direct < 0 and abs(hull) < abs(direct)          # the lecture's claim, with a control mesh like the skin
     app = experiment("app_wrap_skinning")
     arm = experiment("application_report").tube(app.LENGTH, app.RADIUS, 21, 8)
     parts = app.arm_parts(arm)
     assert sum(p.n_faces for p in parts) == arm.n_faces            # the cuts split the skin exactly
-    wrap = app.stitched_wrap(parts, 40)
-    edges = np.sort(np.vstack([wrap.faces[:, [0, 1]], wrap.faces[:, [1, 2]], wrap.faces[:, [2, 0]]]), axis=1)
-    _, uses = np.unique(edges, axis=0, return_counts=True)
-    assert (uses == 2).all()                                        # stitched into one closed control mesh
+    for vertices, faces in (app.decimated(parts, 40), app.hull(8)):
+        edges = np.sort(np.vstack([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+        _, uses = np.unique(edges, axis=0, return_counts=True)
+        assert (uses == 2).all()                                    # stitched into one closed control mesh
+    vertices, faces = app.hull(8)
+    assert set(app.CUTS) <= set(np.round(vertices[:, 0], 12))       # the hull has rings at the cuts
+    assert app.span_along_arm(vertices, faces) < app.CUTS[0]       # and no face across a part
+
+
+def test_wrap_skinning_follows_a_rigid_motion_of_the_skeleton_exactly(experiment):
+    """Every bone moved by the same rigid motion: the skin through the wrap moves rigidly with it."""
+    app = experiment("app_wrap_skinning")
+    arm = experiment("application_report").tube(app.LENGTH, app.RADIUS, 21, 8)
+    bones, _ = app.skeleton()
+    turn = experiment("application_report").turn_z(0.7) @ np.array([[1.0, 0, 0], [0, 0.6, -0.8], [0, 0.8, 0.6]])
+    moved = np.tile(np.hstack([turn, [[0.5], [-1.0], [2.0]]]), (bones.n_bones, 1, 1))
+    for frame in ("affine", "rigid"):
+        wrap = app.wrap_of(*app.hull(8), frame=frame)
+        carried, _ = app.through_wrap(arm, wrap, bones, moved)
+        np.testing.assert_allclose(carried, arm.vertices @ turn.T + [0.5, -1.0, 2.0], atol=1e-12)
+
+
+def test_self_intersecting_faces_counts_a_crossing(experiment):
+    app = experiment("app_wrap_skinning")
+    square = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    crossing = np.array([[0.2, 0.2, -1.0], [0.3, 0.2, 1.0], [0.2, 0.3, 1.0]])   # pierces the first triangle
+    apart = crossing + [0.0, 0.0, 5.0]
+    for other, expected in ((crossing, 2), (apart, 0)):
+        assert app.self_intersecting_faces(np.vstack([square, other]), [[0, 1, 2], [3, 4, 5]]) == expected
 
 
 def test_stitching_gap_stays_zero(tmp_path, experiment):
