@@ -204,7 +204,7 @@ def main(argv=None) -> int:
             f"says otherwise. The parts are cut at x = {CUTS}. Unless varied, the wrap's radius is "
             f"{EDGES_PER_RADIUS:g} mean edge lengths of its control mesh (the default of `Wrap.from_mesh`), "
             "with affine face frames, locality 1 and unreached points bound to their nearest face.", ""]
-    body += findings(results, direct_change, variation_rows, weight_results)
+    body += findings(results, direct_change, variation_rows, weight_results, studied)
     body += ["## Control meshes (volume change at a 90-degree elbow, relative to rest)", ""]
     body += table(["made by", "size", "control vertices", "control faces", "longest face along the arm",
                    "wrap radius", "control mesh itself", "direct skinning", "skin through the wrap",
@@ -229,7 +229,7 @@ def main(argv=None) -> int:
     return 0
 
 
-def findings(results, direct_change, variation_rows, weight_results) -> list[str]:
+def findings(results, direct_change, variation_rows, weight_results, sides: int) -> list[str]:
     """The report's conclusions, from the measured values."""
     def span(values):
         return f"{percent(min(values))} to {percent(max(values))}" if len(values) > 1 else percent(values[0])
@@ -257,15 +257,19 @@ def findings(results, direct_change, variation_rows, weight_results) -> list[str
         less = all(abs(c) < abs(direct_change) for c in changes)
         more = all(abs(c) > abs(direct_change) for c in changes)
         verdict = ("less volume than" if less else "more volume than" if more else "about as much volume as")
-        gaps = [abs(c) - abs(direct_change) for c in changes]
+        gaps = [100 * abs(abs(c) - abs(direct_change)) for c in changes]
+        size = (f"{min(gaps):.2f} to {max(gaps):.2f}" if len(gaps) > 1 else f"{gaps[0]:.2f}") + " percentage points"
+        finer = [abs(r[1] - direct_change) for r in hull_rows]
         lines.append(
             f"* **With control meshes that resemble the skin** (coarse hulls with rings across the elbow), the "
             f"skin through the wrap changes volume by {span(changes)}, against {percent(direct_change)} for "
-            f"direct skinning with the same weights: it loses {verdict} direct skinning ("
-            f"{span(gaps).replace(' %', ' points')} in the size of the loss). The control meshes themselves "
-            f"change by {span([r[2] for r in hull_rows])}: the wrap follows its control mesh, whose vertices get "
-            "the same blended bone transforms as the skin's, so it inherits the collapse of linear blend "
-            "skinning; what it keeps beyond that depends on the radius (next point).")
+            f"direct skinning with the same weights: it loses {verdict} direct skinning"
+            + (f", {size} {'less' if less else 'more'}" if less or more else "") + ". "
+            + ("The finer the hull, the closer it comes to direct skinning (its vertices approach the skin's). "
+               if len(finer) > 1 and np.all(np.diff(finer) < 0) else "")
+            + f"The control meshes themselves change by {span([r[2] for r in hull_rows])}: the wrap follows its "
+            "control mesh, whose vertices get the same blended bone transforms as the skin's, so it inherits the "
+            "collapse of linear blend skinning; what it keeps beyond that depends on the radius (next point).")
     def volume(row):
         return float(row[-1].split()[0])
 
@@ -279,18 +283,29 @@ def findings(results, direct_change, variation_rows, weight_results) -> list[str
             by_local.setdefault(row[4], []).append(volume(row))
     frame_gap = max(abs(v["affine"] - v["rigid"]) for v in frames.values() if len(v) == 2)
     diameter = [volume(row) for row in variation_rows if row[2] == "1.00"]
+    default = [volume(row) for row in variation_rows
+               if float(row[1]) == EDGES_PER_RADIUS and row[3] == "affine" and row[4] == "1"]
+    volumes = [volume(row) for row in variation_rows]
     lines.append(
-        "* **Wrap parameters** move it by about a point. Larger radii average the frames of more faces per "
-        "point and keep more volume (on average "
-        + ", ".join(f"{np.mean(by_radius[k]):+.2f} % at {k:g} mean edges" for k in sorted(by_radius)) + "). "
+        f"* **Wrap parameters** move it by up to {max(volumes) - min(volumes):.2f} points. Larger radii average "
+        "the frames of more faces per point and "
+        + ("keep more volume" if np.all(np.diff([np.mean(by_radius[k]) for k in sorted(by_radius)]) > 0)
+           else "change the volume") + " (on average "
+        + ", ".join(f"{np.mean(by_radius[k]):+.2f} % at {k:g} times the mean edge" for k in sorted(by_radius))
+        + "). "
         + (f"A radius of a whole tube diameter ({2 * RADIUS:g}), which reaches faces on the far side of the arm, "
-           f"gives {min(diameter):+.2f} % to {max(diameter):+.2f} %: the radius is not what makes the decimated "
-           "control meshes lose so much. " if diameter else "")
-        + "A larger locality exponent favours the nearest faces and brings the skin back toward its control "
-        "mesh (" + ", ".join(f"locality {k}: {np.mean(v):+.2f} %" for k, v in by_local.items())
+           f"gives {min(diameter):+.2f} % to {max(diameter):+.2f} %, "
+           + ("no worse than the default radius: reaching across the tube is not what makes the decimated "
+              "control meshes lose so much, their own collapse is (first point). "
+              if default and max(abs(d) for d in diameter) <= abs(default[0]) else
+              "worse than the default radius. ")
+           if diameter else "")
+        + "A larger locality exponent favours the nearest faces"
+        + (" and brings the skin back toward its control mesh's loss (" if np.mean(by_local[max(by_local, key=float)])
+           < np.mean(by_local[min(by_local, key=float)]) else " (") + ", ".join(f"locality {k}: {np.mean(v):+.2f} %" for k, v in by_local.items())
         + f" on average). Rigid and affine frames differ by at most {frame_gap:.2f} points: the skin lies close "
         "to the control faces (a hull inscribed in the tube, at most about "
-        f"{RADIUS * (1 - np.cos(np.pi / HULLS[0])):.3f} off them for {HULLS[0]} sides), so whether the normal "
+        f"{RADIUS * (1 - np.cos(np.pi / sides)):.3f} off them for {sides} sides), so whether the normal "
         "offset keeps its length matters little.")
     first, last = weight_results[0], weight_results[-1]
     folded = last[3] > first[3] and last[4] > first[4]

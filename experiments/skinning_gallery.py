@@ -77,7 +77,7 @@ def main(argv=None):
              (cut_open(mesh, deformed, depth), skeleton_net(skin, pose), None, "posed, cut open"),
              (mesh, None, None, "rest"),
              (mesh.with_vertices(deformed), None, None, "posed: the head bone turned and leaning")]
-    size = (1200, 300) if args.quick else (2800, 700)
+    size = (1200, 320) if args.quick else (2200, 600)
     path = viz.panels(args.out / "bunny_skinning.png", items, window_size=size, direction=(-0.35, 0.35, 1.0))
     print(f"wrote {path}")
     return [path]
