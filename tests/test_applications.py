@@ -1,4 +1,5 @@
-"""Smoke tests of the application scripts (quick mode into tmp_path) and checks of what they measure."""
+"""Smoke tests of the application scripts (their quick-mode output from the shared quick run) and checks of
+what they measure."""
 
 import re
 
@@ -11,12 +12,13 @@ import lattices as lt
 MIN_VARIANCE = 10.0
 
 
-def run(experiment, name, tmp_path):
-    assert experiment(name).main(["--quick", "--out", str(tmp_path)]) == 0
-    report = (tmp_path / f"{name}.md").read_text()
+def run(quick_research, name):
+    """The report of application ``name`` from the shared quick run (`quick_research`), its pictures checked."""
+    folder = quick_research[0] / "applications"
+    report = (folder / f"{name}.md").read_text()
     assert "## What this run ran on" in report and "seed 0" in report and "numpy" in report
     for picture in re.findall(r"\]\(([\w.]+\.png)\)", report):
-        image = pv.read(str(tmp_path / picture))
+        image = pv.read(str(folder / picture))
         assert np.asarray(image.point_data.active_scalars, dtype=np.float64).var() > MIN_VARIANCE, picture
     return report
 
@@ -31,9 +33,9 @@ def test_signed_volume_and_tube_match_the_polygonal_prism(experiment):
     assert abs(kit.signed_volume(shifted, mesh.faces) - prism) < 1e-12
 
 
-def test_face_domain_curves_keep_the_lips_apart(tmp_path, experiment):
+def test_face_domain_curves_keep_the_lips_apart(quick_research, experiment):
     face = experiment("app_face")
-    report = run(experiment, "app_face", tmp_path)
+    report = run(quick_research, "app_face")
     mesh, lips, rows = face.face(25, 31)
     rest = np.asarray(mesh.vertices)
     gaps = {}
@@ -46,8 +48,8 @@ def test_face_domain_curves_keep_the_lips_apart(tmp_path, experiment):
     assert "Lip separation" in report
 
 
-def test_wrinkles_grow_with_compression(tmp_path, experiment):
-    report = run(experiment, "app_wrinkles", tmp_path)
+def test_wrinkles_grow_with_compression(quick_research, experiment):
+    report = run(quick_research, "app_wrinkles")
     wrinkles = experiment("app_wrinkles")
     mesh = wrinkles.skin(51, 11)
     rest = np.asarray(mesh.vertices)
@@ -57,15 +59,15 @@ def test_wrinkles_grow_with_compression(tmp_path, experiment):
     assert len(heights) == len(wrinkles.COMPRESSIONS) and abs(heights[0]) < 1e-12 and np.all(np.diff(heights) > 0)
 
 
-def test_flexible_skeleton_wire_keeps_more_volume(tmp_path, experiment):
-    report = run(experiment, "app_flexible_skeleton", tmp_path)
+def test_flexible_skeleton_wire_keeps_more_volume(quick_research, experiment):
+    report = run(quick_research, "app_flexible_skeleton")
     line = next(line for line in report.splitlines() if line.startswith("| elbow (one joint) | 90 |"))
     lbs, wire = (float(cell.strip(" %")) for cell in line.split("|")[3:5])
     assert lbs < 0 and abs(wire) < abs(lbs)
 
 
-def test_wrap_skinning_report_and_stitched_control_meshes(tmp_path, experiment):
-    report = run(experiment, "app_wrap_skinning", tmp_path)
+def test_wrap_skinning_report_and_stitched_control_meshes(quick_research, experiment):
+    report = run(quick_research, "app_wrap_skinning")
     assert "## Findings" in report and "| made by |" in report and "| weight exponent |" in report
     rows = {line.split("|")[1].strip(): line.split("|") for line in report.splitlines()
             if line.startswith(("| quadric decimation", "| coarse hull"))}
@@ -106,22 +108,21 @@ def test_self_intersecting_faces_counts_a_crossing(experiment):
         assert app.self_intersecting_faces(np.vstack([square, other]), [[0, 1, 2], [3, 4, 5]]) == expected
 
 
-def test_stitching_gap_stays_zero(tmp_path, experiment):
-    report = run(experiment, "app_stitching", tmp_path)
+def test_stitching_gap_stays_zero(quick_research, experiment):
+    report = run(quick_research, "app_stitching")
     rows = [line.split("|") for line in report.splitlines() if line.startswith(("| lift", "| sideways", "| S-curve"))]
     assert len(rows) == 3
     for row in rows:
         assert float(row[2]) < 1e-12 and float(row[3]) > 1e-3
 
 
-def test_compare_backends_quick_covers_every_backend(tmp_path, experiment):
-    out = tmp_path / "comparison.md"
-    assert experiment("compare_backends").main(["--quick", "--out", str(out)]) == 0
+def test_compare_backends_quick_covers_every_backend(quick_research):
+    out = quick_research[0] / "comparison.md"
     report = out.read_text()
     for name in lt.backends():
         assert f"| bunny_coarse | {name} |" in report
     for target in ("bend", "twist", "bump"):
-        assert (tmp_path / "comparison" / f"{target}.png").is_file() and f"comparison/{target}.png" in report
+        assert (out.parent / "comparison" / f"{target}.png").is_file() and f"comparison/{target}.png" in report
 
 
 def test_compare_backends_fit_beats_controls_on_the_target(experiment):
@@ -148,9 +149,9 @@ def test_compare_backends_fit_beats_controls_on_the_target(experiment):
             np.testing.assert_allclose(fit, T(points), atol=2e-3, err_msg=name)
 
 
-def test_skinning_gallery_turns_the_head_only(tmp_path, experiment):
+def test_skinning_gallery_turns_the_head_only(quick_research, experiment):
     gallery = experiment("skinning_gallery")
-    [path] = gallery.main(["--quick", "--out", str(tmp_path)])
+    path = quick_research[0] / "gallery" / "bunny_skinning.png"
     assert np.asarray(pv.read(str(path)).point_data.active_scalars, dtype=np.float64).var() > MIN_VARIANCE
     mesh, skin, pose, deformed = gallery.posed_bunny("bunny_coarse")
     moved = np.linalg.norm(deformed - mesh.vertices, axis=1)

@@ -1,31 +1,45 @@
 """One command regenerates research/: pictures, the benchmark report, the analyses, the applications and the index."""
 
+import re
+import shutil
+
 import pytest
 
 from lattices.errors import UnknownNameError
 
 
-def test_run_all_quick_writes_every_report(tmp_path, experiment):
+def test_quick_research_into_a_folder_writes_every_index_entry_and_leaves_research_untouched(
+        quick_research, experiment, tmp_path):
+    """``lattices research --quick --out DIR`` (every script): all reports and pictures land in DIR."""
+    out, before, after = quick_research
     run_all = experiment("run_all")
-    assert run_all.main(["--quick", "--research", str(tmp_path), "gallery", "analysis", "benchmark"]) == 0
-    pictures = sorted(p.name for p in (tmp_path / "gallery").glob("*.png"))
-    assert len(pictures) == len(run_all.CAPTIONS)       # one picture per caption (quick demo names differ)
-    assert "wires_bunny.png" in pictures
-    index = (tmp_path / "README.md").read_text()
-    assert all(f"gallery/{name}" in index for name in pictures)
+    assert after == before                                 # the tracked research/ is untouched
+    index = (out / "README.md").read_text()
+    links = re.findall(r"\]\(([^)\s]+)\)", index)
+    assert links and all((out / link).is_file() for link in links)  # every index entry was written
     for name, _, _ in run_all.REPORTS:
-        assert f"]({name})" in index
-        assert (tmp_path / name).is_file() or name == "comparison.md"      # the comparison did not run here
+        assert (out / name).is_file() and f"]({name})" in index
+    for name in run_all.CAPTIONS:                          # one picture per caption, under its full-run name
+        assert f"](gallery/{name})" in index
+    assert sorted(p.name for p in (out / "gallery").glob("*.png")) == sorted(run_all.CAPTIONS)
+    for name in run_all.GROUPS["applications"]:
+        assert f"](applications/{name}.md)" in index
     for picture in ("continuity_sheet.png", "overlap_sheet.png", "resolution_bar.png"):
-        assert (tmp_path / picture).is_file() and f"]({picture})" in index
-    report = (tmp_path / "performance.md").read_text()
+        assert f"]({picture})" in index
+    for report in [out / name for name, _, _ in run_all.REPORTS] + sorted((out / "applications").glob("*.md")):
+        text = report.read_text()
+        assert "quick" in text and "numpy" in text, report.name        # each records what it ran on
+    report = (out / "performance.md").read_text()
     assert "## Tensor lattices" in report and "| bernstein | 5x5x5 |" in report
     assert "## Wires" in report
     # A later partial run adds its report; the index keeps linking the earlier ones.
-    assert run_all.main(["--quick", "--research", str(tmp_path), "app_stitching"]) == 0
-    index = (tmp_path / "README.md").read_text()
+    partial = tmp_path / "research"
+    shutil.copytree(out, partial)
+    (partial / "applications" / "app_stitching.md").unlink()
+    assert run_all.main(["--quick", "--research", str(partial), "app_stitching"]) == 0
+    index = (partial / "README.md").read_text()
     assert "(applications/app_stitching.md)" in index and "(performance.md)" in index
-    assert all(f"gallery/{name}" in index for name in pictures)
+    assert all(f"](gallery/{name})" in index for name in run_all.CAPTIONS)
 
 
 def test_run_all_groups_cover_every_script_once(experiment):
