@@ -240,10 +240,11 @@ def findings(results, direct_change, variation_rows, weight_results, sides: int)
     if decimated_rows:
         losses = [abs(r[1]) for r in decimated_rows]
         lines.append(
-            f"* **Decimated control meshes collapse at the elbow themselves.** Quadric edge collapse of a tube "
-            "keeps hardly any vertices inside a part (a cylinder is ruled: collapsing an edge along the axis "
-            f"costs nothing), so control faces run up to {max(r[3] for r in decimated_rows):.2f} along the arm "
-            f"across the elbow (the elbow part is {CUTS[1] - CUTS[0]:g} long). Skinned at their vertices they "
+            f"* **Decimated control meshes collapse at the elbow themselves.** Quadric edge collapse has no "
+            "preferred place along a tube's axis (a cylinder is ruled: every face's plane contains the axis "
+            "direction, so the error quadric is flat along it), so the decimated parts keep few vertices near "
+            f"the elbow and their control faces run up to {max(r[3] for r in decimated_rows):.2f} along the arm "
+            f"across it (the elbow part itself is {CUTS[1] - CUTS[0]:g} long). Skinned at their vertices they "
             f"become chords across the bend: the control mesh changes volume by {span([r[2] for r in decimated_rows])}, "
             f"the skin through it by {span([r[1] for r in decimated_rows])}, against {percent(direct_change)} "
             "for direct skinning."
@@ -303,10 +304,11 @@ def findings(results, direct_change, variation_rows, weight_results, sides: int)
         + "A larger locality exponent favours the nearest faces"
         + (" and brings the skin back toward its control mesh's loss (" if np.mean(by_local[max(by_local, key=float)])
            < np.mean(by_local[min(by_local, key=float)]) else " (") + ", ".join(f"locality {k}: {np.mean(v):+.2f} %" for k, v in by_local.items())
-        + f" on average). Rigid and affine frames differ by at most {frame_gap:.2f} points: the skin lies close "
-        "to the control faces (a hull inscribed in the tube, at most about "
-        f"{RADIUS * (1 - np.cos(np.pi / sides)):.3f} off them for {sides} sides), so whether the normal "
-        "offset keeps its length matters little.")
+        + f" on average). Rigid and affine frames differ by at most {frame_gap:.2f} points: both keep the "
+        "length of a point's offset along the face normal and differ only in the face plane (the affine frame "
+        "carries the faces' stretch and shear, the rigid one only their rotation), and the skin lies close to "
+        f"the control faces (a hull inscribed in the tube, at most about {RADIUS * (1 - np.cos(np.pi / sides)):.3f} "
+        f"off them for {sides} sides).")
     first, last = weight_results[0], weight_results[-1]
     folded = last[3] > first[3] and last[4] > first[4]
     lines.append(
