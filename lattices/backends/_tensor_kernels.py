@@ -367,7 +367,7 @@ def add_values_3d(v0, v1, v2, first, last, start, grid, rows, fade, base, out): 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
 def add_contraction_2d(params, first, last, start, grid, rows, fade, base, out, knots, n_knots, degree, scale,
                        binomial, given0, given1):  # pragma: no cover - compiled
-    """The 2-D version of `add_contraction_3d` (``grid`` is ``(n0, n1, e)``, unpadded).
+    """The 2-D version of `add_contraction_3d` (``grid`` is ``(n0, n1, e)``).
 
     With non-empty ``given0``, ``given1`` (``(w_a, m)``) those values are
     used instead of the basis values of ``params`` (the Jacobian's
