@@ -16,7 +16,6 @@ Run: ``python experiments/bench_catmull_clark.py [--quick]``.
 
 from __future__ import annotations
 
-import argparse
 
 import numpy as np
 
@@ -117,19 +116,10 @@ def run(quick: bool = False) -> list[dict]:
 
 
 def main(argv=None) -> int:
-    """Command line: print the rows as a Markdown table."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="10^4 points, fewer runs")
-    args = parser.parse_args(argv)
-    rows = run(args.quick)
-    keys = []
-    for row in rows:
-        keys += [k for k in row if k not in keys and k != "section"]
-    print("| " + " | ".join(keys) + " |")
-    print("|" + "---|" * len(keys))
-    for row in rows:
-        print("| " + " | ".join("" if row.get(k) is None else str(row.get(k)) for k in keys) + " |")
-    return 0
+    """Command line: ``--quick`` (10^4 points, fewer runs); prints the rows as the report's table."""
+    from benchmark import section_main
+
+    return section_main(run, __doc__, "10^4 points, fewer runs", argv)
 
 
 if __name__ == "__main__":

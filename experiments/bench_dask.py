@@ -21,7 +21,6 @@ Run alone: ``python experiments/bench_dask.py [--quick]``.
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 import tracemalloc
@@ -92,12 +91,12 @@ def run(quick: bool = False) -> list[dict]:
     return rows
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="10^5 points instead of 10^7")
-    args = parser.parse_args(argv)
-    return run(args.quick)
+def main(argv=None) -> int:
+    """Command line: ``--quick`` (10^5 points instead of 10^7); prints the rows as the report's table."""
+    from benchmark import section_main
+
+    return section_main(run, __doc__, "10^5 points instead of 10^7", argv)
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -8,7 +8,6 @@ Run alone: ``python experiments/bench_deformers.py [--quick]``.
 
 from __future__ import annotations
 
-import argparse
 
 import numpy as np
 
@@ -74,22 +73,12 @@ def run(quick: bool = False) -> list[dict]:
     return rows
 
 
-def print_rows(rows) -> None:
-    """Benchmark rows as one Markdown table on stdout."""
-    print("| section | case | median ms | runs | target ms |\n|---|---|---|---|---|")
-    for row in rows:
-        print(f"| {row['section']} | {row['case']} | {row['median_ms']:.1f} | {row['runs']} | {row['target_ms']:.0f} |")
+def main(argv=None) -> int:
+    """Command line: ``--quick`` (10^5 points instead of 10^6); prints the rows as the report's table."""
+    from benchmark import section_main
 
-
-def main(argv=None, run=run, description=None):
-    """Run a benchmark section's ``run(quick)`` from the command line and print its rows."""
-    parser = argparse.ArgumentParser(description=description or __doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="10^5 points instead of 10^6")
-    args = parser.parse_args(argv)
-    rows = run(args.quick)
-    print_rows(rows)
-    return rows
+    return section_main(run, __doc__, "10^5 points instead of 10^6", argv)
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

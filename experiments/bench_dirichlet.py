@@ -12,7 +12,6 @@ Run: ``python experiments/bench_dirichlet.py [--quick]``.
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from pathlib import Path
@@ -90,13 +89,10 @@ def run(quick: bool = False) -> list[dict]:
 
 
 def main(argv=None) -> int:
-    """Command line: print the rows."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="10^4 queries, fewer runs")
-    args = parser.parse_args(argv)
-    for row in run(args.quick):
-        print(row)
-    return 0
+    """Command line: ``--quick`` (10^4 queries, fewer runs); prints the rows as the report's table."""
+    from benchmark import section_main
+
+    return section_main(run, __doc__, "10^4 queries, fewer runs", argv)
 
 
 if __name__ == "__main__":

@@ -11,7 +11,6 @@ Run: ``python experiments/bench_inversion.py [--quick]``.
 
 from __future__ import annotations
 
-import argparse
 
 import numpy as np
 
@@ -78,18 +77,10 @@ def run(quick: bool = False) -> list[dict]:
 
 
 def main(argv=None) -> int:
-    """Command line: print the rows as a Markdown table."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="10^4 points, fewer runs")
-    args = parser.parse_args(argv)
-    rows = run(args.quick)
-    print("| case | median ms | runs | target ms | median iterations | converged |")
-    print("| --- | ---: | ---: | ---: | ---: | ---: |")
-    for row in rows:
-        target = "" if row["target_ms"] is None else f"{row['target_ms']:.0f}"
-        print(f"| {row['case']} | {row['median_ms']:.1f} | {row['runs']} | {target} | "
-              f"{row['median_iterations']:.0f} | {row['converged_share']:.4f} |")
-    return 0
+    """Command line: ``--quick`` (10^4 points, fewer runs); prints the rows as the report's table."""
+    from benchmark import section_main
+
+    return section_main(run, __doc__, "10^4 points, fewer runs", argv)
 
 
 if __name__ == "__main__":

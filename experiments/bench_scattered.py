@@ -16,7 +16,6 @@ Run alone: ``python experiments/bench_scattered.py [--quick]``.
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from pathlib import Path
@@ -111,12 +110,12 @@ def run(quick: bool = False) -> list[dict]:
     return rows
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="point counts divided by 100")
-    args = parser.parse_args(argv)
-    return run(args.quick)
+def main(argv=None) -> int:
+    """Command line: ``--quick`` (point counts divided by 100); prints the rows as the report's table."""
+    from benchmark import section_main
+
+    return section_main(run, __doc__, "point counts divided by 100", argv)
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

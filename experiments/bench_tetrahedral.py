@@ -12,7 +12,6 @@ Run: ``python experiments/bench_tetrahedral.py [--quick]``.
 
 from __future__ import annotations
 
-import argparse
 import time
 import tracemalloc
 
@@ -95,19 +94,10 @@ def run(quick: bool = False) -> list[dict]:
 
 
 def main(argv=None) -> int:
-    """Command line: print the rows as a Markdown table."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="coarse bunny, 10^5 points, fewer runs")
-    args = parser.parse_args(argv)
-    rows = run(args.quick)
-    print("| case | median ms | runs | target ms | extra |")
-    print("| --- | ---: | ---: | ---: | --- |")
-    for row in rows:
-        target = "" if row["target_ms"] is None else f"{row['target_ms']:.0f}"
-        extra = ", ".join(f"{k}={v}" for k, v in row.items()
-                          if k not in ("section", "case", "median_ms", "runs", "target_ms"))
-        print(f"| {row['case']} | {row['median_ms']} | {row['runs']} | {target} | {extra} |")
-    return 0
+    """Command line: ``--quick`` (coarse bunny, 10^5 points, fewer runs); prints the rows as the report's table."""
+    from benchmark import section_main
+
+    return section_main(run, __doc__, "coarse bunny, 10^5 points, fewer runs", argv)
 
 
 if __name__ == "__main__":

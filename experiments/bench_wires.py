@@ -65,11 +65,12 @@ def run(quick: bool = False) -> list[dict]:
     return rows
 
 
-def main(argv=None):
-    import bench_deformers
+def main(argv=None) -> int:
+    """Command line: ``--quick`` (10^5 points instead of 10^6); prints the rows as the report's table."""
+    from benchmark import section_main
 
-    return bench_deformers.main(argv, run=run, description=__doc__.splitlines()[0])
+    return section_main(run, __doc__, "10^5 points instead of 10^6", argv)
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

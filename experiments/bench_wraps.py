@@ -12,7 +12,6 @@ Run alone: ``python experiments/bench_wraps.py [--quick]``.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -76,12 +75,12 @@ def run(quick: bool = False) -> list[dict]:
     return rows
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="10^4 points, no 10^6")
-    args = parser.parse_args(argv)
-    return run(args.quick)
+def main(argv=None) -> int:
+    """Command line: ``--quick`` (10^4 points, no 10^6); prints the rows as the report's table."""
+    from benchmark import section_main
+
+    return section_main(run, __doc__, "10^4 points, no 10^6", argv)
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

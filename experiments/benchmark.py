@@ -374,6 +374,15 @@ def section_lines(sections: dict[str, list[dict]]) -> list[str]:
     return lines
 
 
+def section_main(run, doc: str, quick_help: str, argv=None) -> int:
+    """Command line of a ``bench_*`` section: ``--quick``, then its rows printed as the report's Markdown table."""
+    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help=quick_help)
+    args = parser.parse_args(argv)
+    print("\n".join(section_lines({"rows": run(args.quick)})))
+    return 0
+
+
 def _ratio(value, bound):
     return None if value is None or not bound else value / bound
 

@@ -52,3 +52,22 @@ def test_dask_section_streams_and_matches_bit_for_bit(experiment):
     assert [row["case"] for row in rows][:2] == ["in-memory call", "deform_chunked"]
     assert all(row["bit_identical"] in (None, True) for row in rows)
     assert rows[1]["peak_bytes_per_point"] < rows[0]["peak_bytes_per_point"]
+
+
+def test_every_section_runs_from_its_command_line_through_the_shared_table(experiment, capsys):
+    benchmark = experiment("benchmark")
+    seen = []
+
+    def run(quick):
+        seen.append(quick)
+        return [{"section": "Demo section", "case": "a", "median_ms": 1.25, "runs": 3},
+                {"section": "Demo section", "case": "b", "median_ms": None, "runs": 3, "extra": "x"}]
+
+    assert benchmark.section_main(run, "Demo.\n\nMore.", "small sizes", ["--quick"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert seen == [True]
+    assert lines[:3] == ["## Demo section", "", "| case | median ms | runs | extra |"]
+    assert lines[4].startswith("| a | ") and lines[5].startswith("| b | ") and lines[5].rstrip().endswith("| x |")
+    for name in benchmark.SECTIONS:                   # every section's command line is the shared one
+        source = (benchmark.Path(benchmark.__file__).parent / f"{name}.py").read_text()
+        assert "section_main(run, __doc__" in source, name
