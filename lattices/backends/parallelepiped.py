@@ -64,6 +64,8 @@ SERIAL_BLOCKS = 256
 #: Points this far outside the region (in parameter units) still count as inside:
 #: a lattice fitted tightly around a model must move every vertex.
 BOUNDARY_TOLERANCE = 1e-9
+#: The basis constants a binding keeps, in the order the basis kernels take them.
+BASIS_KEYS = ("knots", "n_knots", "degree", "scale", "binomial")
 #: A parallelepiped is degenerate when |det(axes)| falls below this fraction of
 #: the cube of its longest edge (flat, or one edge vanishingly short).
 DEGENERACY = 1e-10
@@ -101,8 +103,7 @@ class TensorBinding(LinearBinding):
         dtype = params.dtype if dtype is None else dtype
         widths = self.degree + 1
         values = [np.empty((w, params.shape[1]), dtype=dtype) for w in widths]
-        tensor_values(params, self.cell_start, self.cell_offset, self.knots.astype(dtype), self.n_knots, self.degree,
-                      self.scale.astype(dtype), self.binomial.astype(dtype), *values,
+        tensor_values(params, self.cell_start, self.cell_offset, *_basis_constants(self.arrays, dtype), *values,
                       *(() if len(values) == 3 else (values[0],)))
         return values
 
@@ -128,6 +129,12 @@ class TensorBinding(LinearBinding):
         if rows:
             rows, cols, vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
         return sp.csr_matrix((vals, (rows, cols)), shape=(self.n_points, self.n_controls))
+
+
+def _basis_constants(constants, dtype):
+    """``constants[BASIS_KEYS]`` as the basis kernels take them, the floats in ``dtype`` (from a lattice or a binding)."""
+    return tuple(constants[key].astype(dtype) if key in ("knots", "scale", "binomial") else constants[key]
+                 for key in BASIS_KEYS)
 
 
 def _smoothstep(t):
@@ -410,7 +417,7 @@ class Parallelepiped(LinearDeformer):
         arrays = {"index": index, "params": params, "cell_start": cell_start, "cell_offset": cell_offset}
         if self.outside == "falloff":
             arrays["fade"] = fade
-        arrays.update({key: kernel[key] for key in ("knots", "n_knots", "degree", "scale", "binomial")})
+        arrays.update({key: kernel[key] for key in BASIS_KEYS})
         return self._linear_binding(points, inside, arrays=arrays, cls=TensorBinding,
                                     meta={"shape": list(self.shape)})
 
@@ -434,12 +441,6 @@ class Parallelepiped(LinearDeformer):
                       "spans": np.array(self._spans, dtype=np.int64), "binomial": binomial}
             self.__dict__["_constants"] = cached
         return cached
-
-    def _basis_constants(self, dtype):
-        """``(knots, n_knots, degree, scale, binomial)`` for the basis kernels, the floats in ``dtype``."""
-        kernel = self._kernel_constants()
-        cast = {key: kernel[key].astype(dtype) for key in ("knots", "scale", "binomial")}
-        return cast["knots"], kernel["n_knots"], kernel["degree"], cast["scale"], cast["binomial"]
 
     def _add_displacement(self, binding, displacement, out, values=None, rows=None, fade=True, base=None):
         """``out[rows] = base[rows] + W @ displacement`` with the fused kernel, skipping unmoved cells.
@@ -472,7 +473,7 @@ class Parallelepiped(LinearDeformer):
         rows = binding.index if rows is None else rows
         weight = binding.fade if fade and "fade" in binding.arrays else np.zeros(0, dtype=dtype)
         base = out if base is None else base
-        constants = self._basis_constants(dtype)
+        constants = _basis_constants(self._kernel_constants(), dtype)
         grid = np.ascontiguousarray(displacement.reshape(*self.shape, displacement.shape[-1]), dtype=dtype)
         if self.dim == 3:
             with dynamic_blocks(first.size, SERIAL_BLOCKS):
