@@ -115,25 +115,24 @@ def as_points(points, name: str = "points", dim: int | Iterable[int] | None = 3,
     """
     keep = float32 and getattr(points, "dtype", None) == np.float32
     dtype = np.float32 if keep else np.float64
+    allowed = (2, 3) if dim is None else ((dim,) if isinstance(dim, int) else tuple(dim))
     if (isinstance(points, np.ndarray) and points.dtype == dtype and points.ndim == 2 and points.shape[0] >= FAST_COPY
-            and points.shape[1] in ((2, 3) if dim is None else ((dim,) if isinstance(dim, int) else tuple(dim)))):
+            and points.shape[1] in allowed):
         # Large point arrays: copy and check finiteness in one compiled pass.
         from ._kernels import finite_copy
 
         array = np.empty(points.shape, dtype=dtype)
         row = int(finite_copy(points, array))
-        if row >= 0:
-            raise InputError(f"`{name}` must be finite, row {row} is {array[row].tolist()}")
-        return array
-    array = as_array(points, name, finite=False, allow_empty=True, dtype=dtype)
-    allowed = (2, 3) if dim is None else ((dim,) if isinstance(dim, int) else tuple(dim))
-    if array.ndim != 2 or array.shape[1] not in allowed:
-        want = " or ".join(f"(n, {d})" for d in allowed)
-        raise InputError(f"`{name}` must have shape {want}, got {_describe(array)}")
-    if array.shape[0] == 0:
-        raise InputError(f"`{name}` must hold at least one point, got {_describe(array)}")
-    if not np.isfinite(array).all():
-        row = int(np.argwhere(~np.isfinite(array))[0, 0])
+    else:
+        array = as_array(points, name, finite=False, allow_empty=True, dtype=dtype)
+        if array.ndim != 2 or array.shape[1] not in allowed:
+            want = " or ".join(f"(n, {d})" for d in allowed)
+            raise InputError(f"`{name}` must have shape {want}, got {_describe(array)}")
+        if array.shape[0] == 0:
+            raise InputError(f"`{name}` must hold at least one point, got {_describe(array)}")
+        finite = np.isfinite(array).all(axis=1)
+        row = -1 if finite.all() else int(np.argmin(finite))
+    if row >= 0:
         raise InputError(f"`{name}` must be finite, row {row} is {array[row].tolist()}")
     return array
 
