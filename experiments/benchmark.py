@@ -49,7 +49,7 @@ sys.path.insert(0, str(ROOT))
 
 import lattices as lt  # noqa: E402
 from lattices.backends._tensor_kernels import REPOSE_BLOCK as BLOCK  # noqa: E402
-from lattices.backends.parallelepiped import BIND_CHUNK, SERIAL_BLOCKS, SERIAL_CHUNKS  # noqa: E402
+from lattices.backends.parallelepiped import BIND_CHUNK, BIND_WINDOW, SERIAL_BLOCKS, SERIAL_CHUNKS  # noqa: E402
 from lattices.cli import research_path  # noqa: E402
 from lattices.timing import median_time as _median  # noqa: E402
 
@@ -473,8 +473,9 @@ def write_report(path: Path, rows, huge, sections, quick: bool, machine_figures=
     lines += [f"![bind and re-pose time against points]({path.stem}_timing.png)", "",
               "## Tensor lattices (`parallelepiped`)", "",
              "Bind = `bind` of fresh points (one fused compiled pass, twice: counts per chunk and cell, then every "
-             "point's row and clamped parameters written in cell order; the basis values are recomputed from them on "
-             "each re-pose). Re-pose = `deform` with an existing binding, every "
+             f"point's row and clamped parameters written in cell order, window by window of {BIND_WINDOW:,} points; "
+             "the basis values are recomputed from them on each re-pose, B-splines by Horner's rule on each span's "
+             f"polynomials). Re-pose = `deform` with an existing binding, in blocks of {BLOCK} points, every "
              "control point moved. First = bind + re-pose. One-point edit = only the middle control point of the list "
              "moved from rest (the kernel skips untouched cells and taps). Naive = every Bernstein term of every "
              "point evaluated on each call, in numpy (looping over control points), timed in the same run. "

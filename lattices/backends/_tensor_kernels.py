@@ -20,12 +20,15 @@ on the chunking or the thread count.  Parameters are computed in float64 for
 float32 points too and stored in the points' precision.
 
 Re-pose (`add_contraction_3d`, `add_contraction_2d`) contracts the per-axis
-basis values with each cell's displacement block, ``sum_abc v0[a] v1[b] v2[c]
-D[i0+a, j0+b, k0+c]``: points are processed in blocks of `REPOSE_BLOCK` rows
-that share one control block; a block's basis values are computed into local
-buffers, the sum over the last axis is unrolled four taps at a time with
-their displacements in registers, and the loops over points are innermost
-(so they vectorise); each block writes only its own rows.
+basis values with each segment's displacement block, ``sum_abc v0[a] v1[b]
+v2[c] D[i0+a, j0+b, k0+c]``: points are processed in blocks of `REPOSE_BLOCK`
+rows that share one control block, a few blocks per parallel task (which
+allocates its buffers once); a block's basis values are computed into local
+buffers (B-splines by Horner's rule on each span's polynomials), each row of
+the sum over the last axis is written out for its number of taps with its
+displacements in registers, and the loops over points are innermost (so
+they vectorise); each block writes only its own rows.  Segments hold one
+window of the points (see `Parallelepiped`), so a re-pose writes in cache.
 """
 
 from __future__ import annotations
@@ -42,7 +45,9 @@ __all__ = ["MODES", "REPOSE_BLOCK", "add_contraction_2d", "add_contraction_3d", 
 #: Outside policies, as the kernels number them.
 MODES = {"identity": 0, "clamp": 1, "falloff": 2}
 #: Rows per re-pose block: the block's basis values and accumulators stay in L1 cache.
-REPOSE_BLOCK = 64
+REPOSE_BLOCK = 256
+#: Re-pose blocks per parallel task: a task allocates its buffers once.
+GROUP_BLOCKS = 4
 
 
 def blocks_of_cells(cell_offset: np.ndarray, cell_start: np.ndarray, cells: np.ndarray, block: int = REPOSE_BLOCK):
@@ -185,26 +190,28 @@ def fill_binding(points, origin, inverse, axes, low, high, tol, mode, falloff, k
 # -- basis values -------------------------------------------------------------------------
 
 
-@nb.njit(cache=True, boundscheck=False, inline="always")
-def _block_values(params, lo, m, a, start, knots, n_knots, degree, scale, binomial, u, saved,
+@nb.njit(cache=True, boundscheck=False)
+def _block_values(params, lo, m, a, start, n_knots, degree, binomial, coefficients, lead, shift, u, saved,
                   values):  # pragma: no cover - compiled
     """Non-zero basis values of axis ``a`` for rows ``lo:lo + m`` of one cell into ``values[:degree + 1, :m]``.
 
-    Bernstein: ``C(n, i) x^i (1 - x)^(n - i)``; B-spline: Cox-de Boor at
-    ``scale x`` in the cell's knot span ``start + degree`` (the knot
-    differences are constants of the cell, so their reciprocals are taken
-    once).  The loops over points are innermost, so they vectorise; ``u``
-    and ``saved`` are ``(m,)`` buffers of the values' dtype, and ``knots``,
-    ``scale`` and ``binomial`` have that dtype too, so that float32 values
-    are computed in float32 without conversions in the loops.
+    Bernstein: ``C(n, i) x^i (1 - x)^(n - i)``.  B-spline: the cell's span
+    polynomials (`lattices.geometry.bases.span_polynomials`) in the local
+    coordinate ``t = x lead - shift[span]``, by Horner's rule with the
+    degree written out, so that a point's values stay in registers.  (Not
+    inlined into its callers: five written-out degrees per axis made their
+    first compilation twice as long.)  The loops over points
+    are innermost, so they vectorise; ``u`` and ``saved`` are ``(m,)``
+    buffers of the values' dtype, and the constants have that dtype too, so
+    that float32 values are computed in float32 without conversions.
     """
     n = degree[a]
     one = binomial[a, 0]                      # C(n, 0) = 1, in the values' dtype
     if n_knots[a] == 0:
         for p in range(m):
             u[p] = params[a, lo + p]
-            values[0, p] = 1.0
-            saved[p] = 1.0
+            values[0, p] = one
+            saved[p] = one
         for i in range(1, n + 1):             # x^i
             for p in range(m):
                 values[i, p] = values[i - 1, p] * u[p]
@@ -214,27 +221,42 @@ def _block_values(params, lo, m, a, start, knots, n_knots, degree, scale, binomi
                 values[i, p] *= c * saved[p]
                 saved[p] *= one - u[p]
         return
-    span = start + n
+    scale = lead[a]
+    offset = shift[a, start]
     for p in range(m):
-        u[p] = scale[a] * params[a, lo + p]
-        values[0, p] = 1.0
-    for q in range(1, n + 1):
-        for p in range(m):
-            saved[p] = 0.0
-        for r in range(q):
-            high = knots[a, span + r + 1]
-            low = knots[a, span + 1 + r - q]
-            inverse = one / (high - low)
+        u[p] = params[a, lo + p]               # in the values' dtype
+    for p in range(m):
+        u[p] = fma(u[p], scale, -offset)
+    for r in range(n + 1):
+        h = coefficients[a, start, r]
+        if n == 1:
+            h0, h1 = h[0], h[1]
             for p in range(m):
-                temp = values[r, p] * inverse
-                values[r, p] = saved[p] + (high - u[p]) * temp
-                saved[p] = (u[p] - low) * temp
-        for p in range(m):
-            values[q, p] = saved[p]
+                values[r, p] = fma(h1, u[p], h0)
+        elif n == 2:
+            h0, h1, h2 = h[0], h[1], h[2]
+            for p in range(m):
+                t = u[p]
+                values[r, p] = fma(fma(h2, t, h1), t, h0)
+        elif n == 3:
+            h0, h1, h2, h3 = h[0], h[1], h[2], h[3]
+            for p in range(m):
+                t = u[p]
+                values[r, p] = fma(fma(fma(h3, t, h2), t, h1), t, h0)
+        elif n == 4:
+            h0, h1, h2, h3, h4 = h[0], h[1], h[2], h[3], h[4]
+            for p in range(m):
+                t = u[p]
+                values[r, p] = fma(fma(fma(fma(h4, t, h3), t, h2), t, h1), t, h0)
+        else:
+            h0, h1, h2, h3, h4, h5 = h[0], h[1], h[2], h[3], h[4], h[5]
+            for p in range(m):
+                t = u[p]
+                values[r, p] = fma(fma(fma(fma(fma(h5, t, h4), t, h3), t, h2), t, h1), t, h0)
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
-def tensor_values(params, cell_start, cell_offset, knots, n_knots, degree, scale, binomial, v0, v1, v2):  # pragma: no cover
+def tensor_values(params, cell_start, cell_offset, n_knots, degree, binomial, coefficients, lead, shift, v0, v1, v2):  # pragma: no cover
     """Every bound row's per-axis basis values, ``v_a`` ``(w_a, m)`` (``v2`` unused in 2-D)."""
     dim = params.shape[0]
     for c in prange(cell_start.shape[0]):
@@ -243,12 +265,12 @@ def tensor_values(params, cell_start, cell_offset, knots, n_knots, degree, scale
         u = np.empty(m, v0.dtype)
         saved = np.empty(m, v0.dtype)
         view = v0[:, lo:lo + m]
-        _block_values(params, lo, m, 0, cell_start[c, 0], knots, n_knots, degree, scale, binomial, u, saved, view)
+        _block_values(params, lo, m, 0, cell_start[c, 0], n_knots, degree, binomial, coefficients, lead, shift, u, saved, view)
         view = v1[:, lo:lo + m]
-        _block_values(params, lo, m, 1, cell_start[c, 1], knots, n_knots, degree, scale, binomial, u, saved, view)
+        _block_values(params, lo, m, 1, cell_start[c, 1], n_knots, degree, binomial, coefficients, lead, shift, u, saved, view)
         if dim == 3:
             view = v2[:, lo:lo + m]
-            _block_values(params, lo, m, 2, cell_start[c, 2], knots, n_knots, degree, scale, binomial, u, saved,
+            _block_values(params, lo, m, 2, cell_start[c, 2], n_knots, degree, binomial, coefficients, lead, shift, u, saved,
                           view)
 
 
@@ -256,13 +278,82 @@ def tensor_values(params, cell_start, cell_offset, knots, n_knots, degree, scale
 
 
 @nb.njit(cache=True, boundscheck=False, inline="always")
+def _row3(v0, v1, v2, a, b, m, g, k, acc0, acc1, acc2):  # pragma: no cover - compiled
+    """One ``(a, b)`` row of 3 taps (see `_contract_block`): ``acc_e += v0[a] v1[b] sum_c v2[c] g[k + c, e]``, none if all zero."""
+    x0, y0, z0 = g[k + 0, 0], g[k + 0, 1], g[k + 0, 2]
+    x1, y1, z1 = g[k + 1, 0], g[k + 1, 1], g[k + 1, 2]
+    x2, y2, z2 = g[k + 2, 0], g[k + 2, 1], g[k + 2, 2]
+    if not (x0 != 0.0 or y0 != 0.0 or z0 != 0.0 or x1 != 0.0 or y1 != 0.0 or z1 != 0.0 or x2 != 0.0 or y2 != 0.0 or z2 != 0.0):
+        return
+    for p in range(m):
+        w = v0[a, p] * v1[b, p]
+        u0, u1, u2 = v2[0, p], v2[1, p], v2[2, p]
+        acc0[p] = fma(w, fma(u2, x2, fma(u1, x1, u0 * x0)), acc0[p])
+        acc1[p] = fma(w, fma(u2, y2, fma(u1, y1, u0 * y0)), acc1[p])
+        acc2[p] = fma(w, fma(u2, z2, fma(u1, z1, u0 * z0)), acc2[p])
+
+
+@nb.njit(cache=True, boundscheck=False, inline="always")
+def _row4(v0, v1, v2, a, b, m, g, k, acc0, acc1, acc2):  # pragma: no cover - compiled
+    """One ``(a, b)`` row of 4 taps (see `_contract_block`): ``acc_e += v0[a] v1[b] sum_c v2[c] g[k + c, e]``, none if all zero."""
+    x0, y0, z0 = g[k + 0, 0], g[k + 0, 1], g[k + 0, 2]
+    x1, y1, z1 = g[k + 1, 0], g[k + 1, 1], g[k + 1, 2]
+    x2, y2, z2 = g[k + 2, 0], g[k + 2, 1], g[k + 2, 2]
+    x3, y3, z3 = g[k + 3, 0], g[k + 3, 1], g[k + 3, 2]
+    if not (x0 != 0.0 or y0 != 0.0 or z0 != 0.0 or x1 != 0.0 or y1 != 0.0 or z1 != 0.0 or x2 != 0.0 or y2 != 0.0 or z2 != 0.0 or x3 != 0.0 or y3 != 0.0 or z3 != 0.0):
+        return
+    for p in range(m):
+        w = v0[a, p] * v1[b, p]
+        u0, u1, u2, u3 = v2[0, p], v2[1, p], v2[2, p], v2[3, p]
+        acc0[p] = fma(w, fma(u3, x3, fma(u2, x2, fma(u1, x1, u0 * x0))), acc0[p])
+        acc1[p] = fma(w, fma(u3, y3, fma(u2, y2, fma(u1, y1, u0 * y0))), acc1[p])
+        acc2[p] = fma(w, fma(u3, z3, fma(u2, z2, fma(u1, z1, u0 * z0))), acc2[p])
+
+
+@nb.njit(cache=True, boundscheck=False, inline="always")
+def _row5(v0, v1, v2, a, b, m, g, k, acc0, acc1, acc2):  # pragma: no cover - compiled
+    """One ``(a, b)`` row of 5 taps (see `_contract_block`): ``acc_e += v0[a] v1[b] sum_c v2[c] g[k + c, e]``, none if all zero."""
+    x0, y0, z0 = g[k + 0, 0], g[k + 0, 1], g[k + 0, 2]
+    x1, y1, z1 = g[k + 1, 0], g[k + 1, 1], g[k + 1, 2]
+    x2, y2, z2 = g[k + 2, 0], g[k + 2, 1], g[k + 2, 2]
+    x3, y3, z3 = g[k + 3, 0], g[k + 3, 1], g[k + 3, 2]
+    x4, y4, z4 = g[k + 4, 0], g[k + 4, 1], g[k + 4, 2]
+    if not (x0 != 0.0 or y0 != 0.0 or z0 != 0.0 or x1 != 0.0 or y1 != 0.0 or z1 != 0.0 or x2 != 0.0 or y2 != 0.0 or z2 != 0.0 or x3 != 0.0 or y3 != 0.0 or z3 != 0.0 or x4 != 0.0 or y4 != 0.0 or z4 != 0.0):
+        return
+    for p in range(m):
+        w = v0[a, p] * v1[b, p]
+        u0, u1, u2, u3, u4 = v2[0, p], v2[1, p], v2[2, p], v2[3, p], v2[4, p]
+        acc0[p] = fma(w, fma(u4, x4, fma(u3, x3, fma(u2, x2, fma(u1, x1, u0 * x0)))), acc0[p])
+        acc1[p] = fma(w, fma(u4, y4, fma(u3, y3, fma(u2, y2, fma(u1, y1, u0 * y0)))), acc1[p])
+        acc2[p] = fma(w, fma(u4, z4, fma(u3, z3, fma(u2, z2, fma(u1, z1, u0 * z0)))), acc2[p])
+
+
+@nb.njit(cache=True, boundscheck=False, inline="always")
+def _row(v0, v1, v2, a, b, m, g, k, w2, acc0, acc1, acc2):  # pragma: no cover - compiled
+    """Row ``(a, b)`` of a block by the written-out kernel of ``w2`` taps; False when there is none for ``w2``."""
+    if w2 == 3:
+        _row3(v0, v1, v2, a, b, m, g, k, acc0, acc1, acc2)
+    elif w2 == 4:
+        _row4(v0, v1, v2, a, b, m, g, k, acc0, acc1, acc2)
+    elif w2 == 5:
+        _row5(v0, v1, v2, a, b, m, g, k, acc0, acc1, acc2)
+    else:
+        return False
+    return True
+
+
+@nb.njit(cache=True, boundscheck=False, inline="always")
 def _contract_block(v0, v1, v2, m, i0, j0, k0, grid, wab, acc0, acc1, acc2):  # pragma: no cover - compiled
     """``acc_e[p] = sum_abc v0[a,p] v1[b,p] v2[c,p] grid[i0+a, j0+b, k0+c, e]`` for one block.
 
-    The sum over the last axis runs four taps at a time with their
-    displacements held in registers (then one tap at a time for the rest);
-    the loops over points are innermost.  Taps of zero displacement are
-    skipped.  Explicit fused multiply-adds (no compiler reassociation) make a
+    Rows of three to five taps (quadratic to quartic B-splines and
+    Bernstein axes) go through `_row`: the row's displacements are scalars
+    and a point's whole row sum stays in registers, so each point costs one
+    load and one store of its sums per row.  Other rows run four taps at a
+    time (then one at a time for the rest): longer written-out rows measured
+    no faster (they spill registers) and each one written out adds seconds
+    to the kernel's first compilation.  The loops over points are innermost,
+    so they vectorise.  Rows (and taps) of zero displacement are skipped.  Explicit fused multiply-adds (no compiler reassociation) make a
     point's result independent of its place in the block.
     """
     w2 = v2.shape[0]
@@ -272,9 +363,11 @@ def _contract_block(v0, v1, v2, m, i0, j0, k0, grid, wab, acc0, acc1, acc2):  # 
         acc2[p] = 0.0
     for a in range(v0.shape[0]):
         for b in range(v1.shape[0]):
+            g = grid[i0 + a, j0 + b]
+            if _row(v0, v1, v2, a, b, m, g, k0, w2, acc0, acc1, acc2):
+                continue
             for p in range(m):
                 wab[p] = v0[a, p] * v1[b, p]
-            g = grid[i0 + a, j0 + b]
             c = 0
             while c + 4 <= w2:
                 k = k0 + c
@@ -306,67 +399,88 @@ def _contract_block(v0, v1, v2, m, i0, j0, k0, grid, wab, acc0, acc1, acc2):  # 
 @nb.njit(cache=True, boundscheck=False, inline="always")
 def _write_rows(lo, m, rows, fade, base, out, acc0, acc1, acc2):  # pragma: no cover - compiled
     """``out[rows[lo + p]] = base[rows[lo + p]] + fade[lo + p] * acc[p]`` (no fade when ``fade`` is empty)."""
+    if fade.size == 0:
+        for p in range(m):
+            r = rows[lo + p]
+            out[r, 0] = base[r, 0] + acc0[p]
+            out[r, 1] = base[r, 1] + acc1[p]
+            out[r, 2] = base[r, 2] + acc2[p]
+        return
     for p in range(m):
         r = rows[lo + p]
-        f = fade[lo + p] if fade.size else 1.0
+        f = fade[lo + p]
         out[r, 0] = base[r, 0] + f * acc0[p]
         out[r, 1] = base[r, 1] + f * acc1[p]
         out[r, 2] = base[r, 2] + f * acc2[p]
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
-def add_contraction_3d(params, first, last, start, grid, rows, fade, base, out, knots, n_knots, degree, scale,
-                       binomial):  # pragma: no cover - compiled
+def add_contraction_3d(params, first, last, start, grid, rows, fade, base, out, n_knots, degree, binomial,
+                       coefficients, lead, shift):  # pragma: no cover - compiled
     """``out[rows[p]] = base[rows[p]] + fade[p] * sum_abc v0[a,p] v1[b,p] v2[c,p] grid[i0+a, j0+b, k0+c]``.
 
     The basis values ``v_a`` are computed from the stored ``params`` block by
     block.  ``grid`` is ``(n0, n1, n2, 3)``, in the binding's dtype (float32 bindings accumulate in float32); ``fade`` is
     empty when there is no fade.  ``base`` may be ``out`` itself (then this
-    adds).  Zero displacements are skipped.
+    adds).  Zero displacements are skipped.  Blocks are taken in groups of
+    `GROUP_BLOCKS`, and a group allocates its buffers once.
     """
     dtype = grid.dtype
     w0, w1, w2 = degree[0] + 1, degree[1] + 1, degree[2] + 1
-    for blk in prange(first.size):
-        lo = first[blk]
-        m = last[blk] - lo
-        i0, j0, k0 = start[blk, 0], start[blk, 1], start[blk, 2]
-        wab = np.empty(m, dtype)
-        saved = np.empty(m, dtype)
-        v0 = np.empty((w0, m), dtype)
-        v1 = np.empty((w1, m), dtype)
-        v2 = np.empty((w2, m), dtype)
-        _block_values(params, lo, m, 0, i0, knots, n_knots, degree, scale, binomial, wab, saved, v0)
-        _block_values(params, lo, m, 1, j0, knots, n_knots, degree, scale, binomial, wab, saved, v1)
-        _block_values(params, lo, m, 2, k0, knots, n_knots, degree, scale, binomial, wab, saved, v2)
-        acc0 = np.empty(m, dtype)
-        acc1 = np.empty(m, dtype)
-        acc2 = np.empty(m, dtype)
-        _contract_block(v0, v1, v2, m, i0, j0, k0, grid, wab, acc0, acc1, acc2)
-        _write_rows(lo, m, rows, fade, base, out, acc0, acc1, acc2)
+    size = 0
+    for blk in range(first.size):
+        size = max(size, last[blk] - first[blk])
+    n_groups = -(-first.size // GROUP_BLOCKS)
+    for group in prange(n_groups):
+        wab = np.empty(size, dtype)
+        saved = np.empty(size, dtype)
+        v0 = np.empty((w0, size), dtype)
+        v1 = np.empty((w1, size), dtype)
+        v2 = np.empty((w2, size), dtype)
+        acc0 = np.empty(size, dtype)
+        acc1 = np.empty(size, dtype)
+        acc2 = np.empty(size, dtype)
+        for blk in range(group * GROUP_BLOCKS, min(first.size, (group + 1) * GROUP_BLOCKS)):
+            lo = first[blk]
+            m = last[blk] - lo
+            i0, j0, k0 = start[blk, 0], start[blk, 1], start[blk, 2]
+            _block_values(params, lo, m, 0, i0, n_knots, degree, binomial, coefficients, lead, shift, wab, saved, v0)
+            _block_values(params, lo, m, 1, j0, n_knots, degree, binomial, coefficients, lead, shift, wab, saved, v1)
+            _block_values(params, lo, m, 2, k0, n_knots, degree, binomial, coefficients, lead, shift, wab, saved, v2)
+            _contract_block(v0, v1, v2, m, i0, j0, k0, grid, wab, acc0, acc1, acc2)
+            _write_rows(lo, m, rows, fade, base, out, acc0, acc1, acc2)
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
 def add_values_3d(v0, v1, v2, first, last, start, grid, rows, fade, base, out):  # pragma: no cover - compiled
     """`add_contraction_3d` with given per-axis values ``v_a`` ``(w_a, m)`` (the Jacobian's derivatives)."""
     dtype = grid.dtype
-    for blk in prange(first.size):
-        lo = first[blk]
-        m = last[blk] - lo
-        # Contiguous copies of the block's values: the contraction's loops vectorise on them.
-        b0 = np.ascontiguousarray(v0[:, lo:lo + m])
-        b1 = np.ascontiguousarray(v1[:, lo:lo + m])
-        b2 = np.ascontiguousarray(v2[:, lo:lo + m])
-        wab = np.empty(m, dtype)
-        acc0 = np.empty(m, dtype)
-        acc1 = np.empty(m, dtype)
-        acc2 = np.empty(m, dtype)
-        _contract_block(b0, b1, b2, m, start[blk, 0], start[blk, 1], start[blk, 2], grid, wab, acc0, acc1, acc2)
-        _write_rows(lo, m, rows, fade, base, out, acc0, acc1, acc2)
+    size = 0
+    for blk in range(first.size):
+        size = max(size, last[blk] - first[blk])
+    n_groups = -(-first.size // GROUP_BLOCKS)
+    for group in prange(n_groups):
+        # Contiguous copies of a block's values: the contraction's loops vectorise on them.
+        b0 = np.empty((v0.shape[0], size), dtype)
+        b1 = np.empty((v1.shape[0], size), dtype)
+        b2 = np.empty((v2.shape[0], size), dtype)
+        wab = np.empty(size, dtype)
+        acc0 = np.empty(size, dtype)
+        acc1 = np.empty(size, dtype)
+        acc2 = np.empty(size, dtype)
+        for blk in range(group * GROUP_BLOCKS, min(first.size, (group + 1) * GROUP_BLOCKS)):
+            lo = first[blk]
+            m = last[blk] - lo
+            b0[:, :m] = v0[:, lo:lo + m]
+            b1[:, :m] = v1[:, lo:lo + m]
+            b2[:, :m] = v2[:, lo:lo + m]
+            _contract_block(b0, b1, b2, m, start[blk, 0], start[blk, 1], start[blk, 2], grid, wab, acc0, acc1, acc2)
+            _write_rows(lo, m, rows, fade, base, out, acc0, acc1, acc2)
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
-def add_contraction_2d(params, first, last, start, grid, rows, fade, base, out, knots, n_knots, degree, scale,
-                       binomial, given0, given1):  # pragma: no cover - compiled
+def add_contraction_2d(params, first, last, start, grid, rows, fade, base, out, n_knots, degree, binomial,
+                       coefficients, lead, shift, given0, given1):  # pragma: no cover - compiled
     """The 2-D version of `add_contraction_3d` (``grid`` is ``(n0, n1, e)``).
 
     With non-empty ``given0``, ``given1`` (``(w_a, m)``) those values are
@@ -392,8 +506,8 @@ def add_contraction_2d(params, first, last, start, grid, rows, fade, base, out, 
         else:
             u = np.empty(m, dtype)
             saved = np.empty(m, dtype)
-            _block_values(params, lo, m, 0, i0, knots, n_knots, degree, scale, binomial, u, saved, v0)
-            _block_values(params, lo, m, 1, j0, knots, n_knots, degree, scale, binomial, u, saved, v1)
+            _block_values(params, lo, m, 0, i0, n_knots, degree, binomial, coefficients, lead, shift, u, saved, v0)
+            _block_values(params, lo, m, 1, j0, n_knots, degree, binomial, coefficients, lead, shift, u, saved, v1)
         acc = np.zeros((e_dim, m), dtype)
         for a in range(w0):
             for b in range(w1):

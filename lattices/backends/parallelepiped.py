@@ -39,7 +39,7 @@ from scipy.special import comb
 
 from ..core import LinearBinding, LinearDeformer
 from ..errors import DegenerateError, InputError, as_array, as_points, as_positive, as_shape, check_choice
-from ..geometry.bases import bernstein, bspline_basis, cardinal_knots, clamped_knots, greville
+from ..geometry.bases import bernstein, bspline_basis, cardinal_knots, clamped_knots, greville, span_polynomials
 from ..threads import dynamic_blocks
 from . import padded_box, register
 from ._tensor_kernels import (MODES, add_contraction_2d, add_contraction_3d, add_values_3d, blocks_of_cells, count_cells,
@@ -53,6 +53,9 @@ OUTSIDE = ("identity", "clamp", "falloff")
 
 #: Points per chunk of the bind passes (at least; more when the lattice has many cells).
 BIND_CHUNK = 1 << 12
+#: Rows per window of a binding: its points are grouped by cell window by window, so
+#: that a re-pose writes (and reads) one window's rows, in cache, at a time.
+BIND_WINDOW = 1 << 16
 #: Chunks times cells at most: bounds the per-chunk cell counts of bind.
 BIND_COUNTS = 1 << 21
 #: Below this many bind chunks (or re-pose blocks of `REPOSE_BLOCK` points) the
@@ -60,12 +63,15 @@ BIND_COUNTS = 1 << 21
 #: when other processes keep a core busy (crossover measured by
 #: ``experiments/benchmark.py``).
 SERIAL_CHUNKS = 4
-SERIAL_BLOCKS = 256
+SERIAL_BLOCKS = 64
 #: Points this far outside the region (in parameter units) still count as inside:
 #: a lattice fitted tightly around a model must move every vertex.
 BOUNDARY_TOLERANCE = 1e-9
-#: The basis constants a binding keeps, in the order the basis kernels take them.
-BASIS_KEYS = ("knots", "n_knots", "degree", "scale", "binomial")
+#: The basis constants a binding keeps, in the order the basis kernels take them
+#: (``n_knots`` is zero on Bernstein axes; the last three are B-spline span polynomials).
+BASIS_KEYS = ("n_knots", "degree", "binomial", "coefficients", "lead", "shift")
+#: Of those, the ones cast to the binding's float type.
+FLOAT_KEYS = ("binomial", "coefficients", "lead", "shift")
 #: A parallelepiped is degenerate when |det(axes)| falls below this fraction of
 #: the cube of its longest edge (flat, or one edge vanishingly short).
 DEGENERACY = 1e-10
@@ -74,6 +80,10 @@ DEGENERACY = 1e-10
 class TensorBinding(LinearBinding):
     """Binding of a tensor lattice: per-point rows and clamped parameters, grouped by cell.
 
+    The grouping is window by window (`BIND_WINDOW` rows): a segment holds
+    the points of one window in one cell, in increasing order, and a cell
+    has a segment in every window that has points in it.
+
     The basis values are not stored: the re-pose kernel recomputes them from
     the parameters block by block, which costs a few dozen flops per point
     and saves the memory traffic of storing them (a bind writes 4-5x less).
@@ -81,20 +91,21 @@ class TensorBinding(LinearBinding):
     Arrays
     ------
     index : (m,) int64
-        Rows of the influenced points, sorted by cell.
+        Rows of the influenced points, by segment.
     params : (d, m) float
         Their local parameters, clamped to the region (one row per axis, so
         that the kernels read them contiguously).
     cell_start : (c, d) int
-        First control index of each cell's block, per axis.
+        First control index of each segment's cell block, per axis.
     cell_offset : (c + 1,) int64
-        Points ``cell_offset[c]:cell_offset[c+1]`` (of ``index``) lie in cell ``c``.
+        Points ``cell_offset[c]:cell_offset[c+1]`` (of ``index``) form segment ``c``.
     fade : (m,) float, optional
         Falloff weight of each point (``outside="falloff"`` only).
-    knots, n_knots, degree, scale, binomial : small arrays
-        The basis per axis, as the kernels take it (padded knots and their
-        counts, zero for Bernstein axes; degrees; parameter scales;
-        binomial coefficients).
+    n_knots, degree, binomial, coefficients, lead, shift : small arrays
+        The basis per axis, as the kernels take it: knot counts (zero on
+        Bernstein axes), degrees, binomial coefficients, and each knot
+        span's B-spline functions as polynomials in the span's local
+        coordinate (`lattices.geometry.bases.span_polynomials`).
     """
 
     def basis_values(self, dtype=None) -> list[np.ndarray]:
@@ -133,8 +144,7 @@ class TensorBinding(LinearBinding):
 
 def _basis_constants(constants, dtype):
     """``constants[BASIS_KEYS]`` as the basis kernels take them, the floats in ``dtype`` (from a lattice or a binding)."""
-    return tuple(constants[key].astype(dtype) if key in ("knots", "scale", "binomial") else constants[key]
-                 for key in BASIS_KEYS)
+    return tuple(constants[key].astype(dtype) if key in FLOAT_KEYS else constants[key] for key in BASIS_KEYS)
 
 
 def _smoothstep(t):
@@ -397,15 +407,20 @@ class Parallelepiped(LinearDeformer):
                   kernel["degree"], kernel["scale"], kernel["reciprocal"], spans)
         with dynamic_blocks(n_chunks, SERIAL_CHUNKS):
             count_cells(*common, chunk, inside, counts)
-        per_cell = counts.sum(axis=0)
-        present = np.flatnonzero(per_cell)
-        offsets = np.zeros(cells + 1, dtype=np.int64)
-        np.cumsum(per_cell, out=offsets[1:])
+        # Segments: the points of one window of `BIND_WINDOW` rows and one cell, window by
+        # window; chunk c's first point of a segment goes after the segment's points of the
+        # window's earlier chunks.  A re-pose then writes one window's rows at a time.
+        window = np.arange(n_chunks) // max(1, BIND_WINDOW // chunk)
+        first_chunk = np.flatnonzero(np.r_[True, window[1:] != window[:-1]])
+        per_segment = np.add.reduceat(counts, first_chunk, axis=0)          # (windows, cells)
+        offsets = np.zeros(per_segment.size + 1, dtype=np.int64)
+        np.cumsum(per_segment.ravel(), out=offsets[1:])
         m = int(offsets[-1])
-        # Chunk c's first point of a cell goes after that cell's points of chunks 0..c-1.
         position = np.cumsum(counts, axis=0)
         position -= counts
-        position += offsets[:-1]
+        position -= np.repeat(position[first_chunk], np.diff(np.r_[first_chunk, n_chunks]), axis=0)
+        position += offsets[:-1].reshape(per_segment.shape)[window]
+        present = np.flatnonzero(per_segment.ravel())
         index = np.empty(m, dtype=np.int64)
         params = np.empty((dim, m), dtype=dtype)
         fade = np.empty(m if self.outside == "falloff" else 0, dtype=dtype)
@@ -413,7 +428,7 @@ class Parallelepiped(LinearDeformer):
             fill_binding(*common, chunk, position, index, params, fade)
         del position, counts
         cell_offset = np.r_[offsets[present], m].astype(np.int64)
-        cell_start = np.stack(np.unravel_index(present, self._spans), axis=1).astype(np.int64).reshape(-1, dim)
+        cell_start = np.stack(np.unravel_index(present % cells, self._spans), axis=1).astype(np.int64).reshape(-1, dim)
         arrays = {"index": index, "params": params, "cell_start": cell_start, "cell_offset": cell_offset}
         if self.outside == "falloff":
             arrays["fade"] = fade
@@ -436,9 +451,19 @@ class Parallelepiped(LinearDeformer):
                 binomial[a, :w] = comb(w - 1, np.arange(w))
             # One over the interior knot spacing per axis (the knots are evenly spaced there).
             reciprocal = np.array([0.0 if k is None else 1.0 / (k[q + 1] - k[q]) for k, q in zip(self._knots, self.degree)])
+            # Each span's B-spline functions as polynomials in its local coordinate (Horner in the re-pose).
+            width = max(self._widths)
+            coefficients = np.zeros((dim, max(self._spans), width, width))
+            lead, shift = np.zeros(dim), np.zeros((dim, max(self._spans)))
+            for a, k in enumerate(self._knots):
+                if k is not None:
+                    polynomials, lead[a], shifts = span_polynomials(k, self.degree[a], self._scale[a])
+                    coefficients[a, :shifts.size, :self._widths[a], :self._widths[a]] = polynomials
+                    shift[a, :shifts.size] = shifts
             cached = {"knots": knots, "n_knots": np.array(lengths, dtype=np.int64), "reciprocal": reciprocal,
                       "degree": np.array(self.degree, dtype=np.int64), "scale": np.array(self._scale, dtype=np.float64),
-                      "spans": np.array(self._spans, dtype=np.int64), "binomial": binomial}
+                      "spans": np.array(self._spans, dtype=np.int64), "binomial": binomial,
+                      "coefficients": coefficients, "lead": lead, "shift": shift}
             self.__dict__["_constants"] = cached
         return cached
 

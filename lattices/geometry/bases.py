@@ -30,6 +30,7 @@ from ..errors import InputError
 __all__ = [
     "bernstein",
     "bspline_basis",
+    "span_polynomials",
     "clamped_knots",
     "cardinal_knots",
     "greville",
@@ -188,6 +189,38 @@ def bspline_basis(knots, degree: int, x, derivative: int = 0, span=None):
         span = find_span(knots, degree, x)
     table = _table(knots, degree, span, x)
     return span - degree, _derivative(knots, degree, derivative, span, table)
+
+
+def span_polynomials(knots: np.ndarray, degree: int, scale: float):
+    """Each knot span's non-zero B-spline functions as polynomials in the span's local coordinate.
+
+    Returns ``(coefficients, lead, shift)``: in span ``s`` (knots ``t_{s+p}``
+    to ``t_{s+p+1}``) a lattice parameter ``x`` has local coordinate
+    ``t = x lead - shift[s]`` in [0, 1], and function ``s + r`` is
+    ``sum_k coefficients[s, r, k] t^k``.  The coefficients are fitted
+    exactly (a square Vandermonde system at Chebyshev nodes) to the
+    Cox-de Boor values of `bspline_basis`.  The knots must be evenly spaced
+    between the first and last valid span (clamped and cardinal knots are),
+    so that ``lead`` is one number.
+    """
+    knots = np.asarray(knots, dtype=np.float64)
+    width = degree + 1
+    n_spans = knots.size - 2 * degree - 1
+    spacing = knots[degree + 1] - knots[degree]
+    inner = np.diff(knots[degree:degree + n_spans + 1])
+    if not np.allclose(inner, spacing, rtol=1e-12, atol=0.0):
+        raise ValueError("`knots` must be evenly spaced between the first and last valid span")
+    nodes = 0.5 - 0.5 * np.cos(np.pi * (np.arange(width) + 0.5) / width)
+    vandermonde = nodes[:, None] ** np.arange(width)
+    coefficients = np.empty((n_spans, width, width))
+    for s in range(n_spans):
+        span = s + degree
+        u = knots[span] + nodes * spacing
+        _, values = bspline_basis(knots, degree, u, span=np.full(width, span))
+        coefficients[s] = np.linalg.solve(vandermonde, values).T
+    lead = scale / spacing
+    shift = knots[degree:degree + n_spans] / spacing
+    return coefficients, lead, shift
 
 
 def _insert_knot(knots, degree, rows, x):

@@ -182,3 +182,44 @@ def test_set_threads_refuses_more_than_the_pool_and_returns_the_previous_count()
     finally:
         lt.set_threads(before)
     assert lt.get_threads() == before
+
+
+# Every row length of the contraction: the written-out ones (3-5 taps) and the general path.
+WIDTHS = [dict(shape=(3, 2, w)) for w in range(2, 10)] + [
+    dict(shape=(4, 5, w + 1), basis="bspline", degree=(2, 3, w)) for w in range(1, 6)]
+
+
+@pytest.mark.parametrize("case", WIDTHS, ids=lambda c: "-".join(f"{v}" for v in c.values()))
+def test_repose_of_every_row_length_equals_independent_weights(case):
+    lat = lattice(case, "falloff")
+    points = points_for(lat, 200, seed=5)
+    pose = lat.rest + np.random.default_rng(6).normal(0, 0.05, lat.rest.shape)
+    expected = points + reference_weights(lat, points) @ (pose - lat.rest)
+    assert np.abs(lat.deform(lat.bind(points), pose) - expected).max() <= 1e-12
+    one = lat.rest.copy()
+    one[lat.n_controls // 2] += 0.1                       # one control moves: the zero rows are skipped
+    expected = points + reference_weights(lat, points) @ (one - lat.rest)
+    assert np.abs(lat.deform(lat.bind(points), one) - expected).max() <= 1e-12
+
+
+@pytest.mark.parametrize("case", [CASES[0], CASES[3]], ids=["bernstein", "bspline"])
+def test_windows_group_points_by_cell_window_by_window_and_do_not_change_results(case, monkeypatch):
+    from lattices.backends import parallelepiped
+    lat = lattice(case, "clamp")
+    points = points_for(lat, 3 * BIND_CHUNK + 100, seed=7)
+    pose = lat.rest + np.random.default_rng(8).normal(0, 0.05, lat.rest.shape)
+    whole = lat.bind(points)
+    monkeypatch.setattr(parallelepiped, "BIND_WINDOW", BIND_CHUNK)
+    windowed = lat.bind(points)
+    offsets = windowed.cell_offset
+    window = windowed.index // BIND_CHUNK
+    assert len(offsets) - 1 > len(whole.cell_offset) - 1          # cells split by window
+    for c in range(len(offsets) - 1):
+        rows = windowed.index[offsets[c]:offsets[c + 1]]
+        assert np.all(np.diff(rows) > 0) and np.unique(rows // BIND_CHUNK).size == 1
+    assert np.all(np.diff(window) >= 0)                              # window by window
+    assert np.array_equal(np.sort(windowed.index), np.sort(whole.index))
+    assert abs(windowed.weights - whole.weights).max() == 0
+    # A point's arithmetic does not depend on its segment: the same bits.
+    assert np.array_equal(lat.deform(windowed, pose), lat.deform(whole, pose))
+    assert np.array_equal(lat.jacobian(windowed, pose), lat.jacobian(whole, pose))

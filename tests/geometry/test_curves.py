@@ -432,3 +432,30 @@ def test_candidate_search_matches_newton_from_every_chord(curve):
     _, _, distance = curve.closest(points)
     expected = slow_global_closest(curve, points)
     np.testing.assert_allclose(distance, expected, atol=1e-12)
+
+
+@pytest.mark.parametrize("degree", [1, 2, 3, 4, 5])
+@pytest.mark.parametrize("kind", ["clamped", "cardinal"])
+def test_span_polynomials_equal_scipys_bsplines_in_every_span(kind, degree):
+    from lattices.geometry.bases import cardinal_knots, span_polynomials
+    n = degree + 4
+    knots = clamped_knots(n, degree) if kind == "clamped" else cardinal_knots(n, degree)
+    scale = 1.0 if kind == "clamped" else n - 1.0
+    coefficients, lead, shift = span_polynomials(knots, degree, scale)
+    assert coefficients.shape == (n - degree, degree + 1, degree + 1)
+    rng = np.random.default_rng(degree)
+    for s in range(n - degree):
+        t = np.r_[0.0, 1.0, rng.random(20)]                 # local coordinates, ends included
+        u = knots[s + degree] + t * (knots[s + degree + 1] - knots[s + degree])
+        x = u / scale
+        assert np.allclose(x * lead - shift[s], t, atol=1e-12)
+        values = np.polynomial.polynomial.polyval(t, coefficients[s].T).T     # (points, functions)
+        inside = np.minimum(u, knots[n] - 1e-15 * max(1.0, abs(knots[n])))   # scipy: last span half-open
+        expected = BSpline.design_matrix(inside, knots, degree).toarray()[:, s:s + degree + 1]
+        assert np.abs(values - expected).max() <= 1e-11
+
+
+def test_span_polynomials_refuse_unevenly_spaced_knots():
+    from lattices.geometry.bases import span_polynomials
+    with pytest.raises(ValueError, match="evenly spaced"):
+        span_polynomials(np.array([0, 0, 0, 0.3, 1, 1, 1.0]), 2, 1.0)
