@@ -12,11 +12,13 @@ Bind is two passes over the points, neither with a full-size temporary:
    and the cell of each influenced point, counted per chunk of points;
 2. `fill_binding`: the same per-point work again (a dozen flops, cheaper than
    storing and re-reading it) and each point's row, parameters and fade
-   written straight into their place in cell order (a counting sort whose
-   write positions come from the counts of pass 1).
+   written straight into their place in segment order (a counting sort whose
+   write positions come from the counts of pass 1; a segment is one cell's
+   points within one window of rows).
 
-Within a cell, points stay in increasing order, so the binding does not depend
-on the chunking or the thread count.  Parameters are computed in float64 for
+Within a segment, points stay in increasing order; the windows depend on the
+point count and the lattice only, so the binding does not depend on the
+thread count.  Parameters are computed in float64 for
 float32 points too and stored in the points' precision.
 
 Re-pose (`add_contraction_3d`, `add_contraction_2d`) contracts the per-axis
@@ -161,7 +163,7 @@ def count_cells(points, origin, inverse, axes, low, high, tol, mode, falloff, kn
 @nb.njit(parallel=True, cache=True, boundscheck=False)
 def fill_binding(points, origin, inverse, axes, low, high, tol, mode, falloff, knots, n_knots, degree, scale,
                  reciprocal, spans, chunk, position, index, params, fade):  # pragma: no cover - compiled
-    """Pass 2: each influenced point's row, clamped parameters and fade, at its place in cell order.
+    """Pass 2: each influenced point's row, clamped parameters and fade, at its place in segment order.
 
     ``position[c, cell]`` is where chunk ``c``'s first point of ``cell`` goes
     (advanced in place); ``params`` is ``(d, m)``; ``fade`` is empty unless

@@ -392,7 +392,7 @@ class Parallelepiped(LinearDeformer):
 
     def _bind(self, points):
         # One fused pass, twice: count the influenced points per chunk and cell, then
-        # write each point's basis values straight into its place in cell order.
+        # write each point's row and parameters straight into its place in segment order.
         n, dim = points.shape
         dtype = points.dtype          # float32 points give a float32 binding
         kernel = self._kernel_constants()
