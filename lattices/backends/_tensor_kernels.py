@@ -81,13 +81,23 @@ def _locate(points, p, origin, inverse, axes, low, high, tol, mode, falloff, x):
     """
     dim = origin.size
     within = True
-    for a in range(dim):
-        s = 0.0
-        for j in range(dim):
-            s += inverse[a, j] * (np.float64(points[p, j]) - origin[j])
-        if s < low[a] - tol or s > high[a] + tol:
-            within = False
-        x[a] = min(max(s, low[a]), high[a])
+    if dim == 3:                              # written out: the common case, in registers
+        d0 = np.float64(points[p, 0]) - origin[0]
+        d1 = np.float64(points[p, 1]) - origin[1]
+        d2 = np.float64(points[p, 2]) - origin[2]
+        for a in range(3):
+            s = inverse[a, 0] * d0 + inverse[a, 1] * d1 + inverse[a, 2] * d2
+            if s < low[a] - tol or s > high[a] + tol:
+                within = False
+            x[a] = min(max(s, low[a]), high[a])
+    else:
+        for a in range(dim):
+            s = 0.0
+            for j in range(dim):
+                s += inverse[a, j] * (np.float64(points[p, j]) - origin[j])
+            if s < low[a] - tol or s > high[a] + tol:
+                within = False
+            x[a] = min(max(s, low[a]), high[a])
     if within or mode == 1:
         return 1.0
     if mode == 0:
