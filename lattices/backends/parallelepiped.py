@@ -110,6 +110,10 @@ class TensorBinding(LinearBinding):
 
     def basis_values(self, dtype=None) -> list[np.ndarray]:
         """Per-axis non-zero basis values of the bound rows, ``(w_a, m)`` each, computed from ``params``."""
+        missing = [key for key in BASIS_KEYS if key not in self.arrays]
+        if missing:
+            raise InputError(f"this binding lacks the basis constants {missing} (saved by an earlier version of "
+                             "lattices, which kept knots instead of span polynomials); bind the points again")
         params = self.params
         dtype = params.dtype if dtype is None else dtype
         widths = self.degree + 1

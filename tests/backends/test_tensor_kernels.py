@@ -223,3 +223,16 @@ def test_windows_group_points_by_cell_window_by_window_and_do_not_change_results
     # A point's arithmetic does not depend on its segment: the same bits.
     assert np.array_equal(lat.deform(windowed, pose), lat.deform(whole, pose))
     assert np.array_equal(lat.jacobian(windowed, pose), lat.jacobian(whole, pose))
+
+
+def test_a_binding_without_the_span_polynomials_says_to_bind_again(tmp_path):
+    lat = lt.Parallelepiped([0, 0, 0], np.eye(3), shape=5, basis="bspline", degree=3)
+    points = np.random.default_rng(9).random((40, 3))
+    binding = lat.bind(points)
+    binding.save(tmp_path / "b.npz")
+    with np.load(tmp_path / "b.npz", allow_pickle=False) as saved:
+        kept = {key: saved[key] for key in saved.files if not key.endswith("coefficients")}
+    np.savez(tmp_path / "old.npz", **kept)
+    old = lt.Binding.load(tmp_path / "old.npz")
+    with pytest.raises(InputError, match="bind the points again"):
+        old.weights
