@@ -268,7 +268,8 @@ def _block_values(params, lo, m, a, start, n_knots, degree, binomial, coefficien
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
-def tensor_values(params, cell_start, cell_offset, n_knots, degree, binomial, coefficients, lead, shift, v0, v1, v2):  # pragma: no cover
+def tensor_values(params, cell_start, cell_offset, n_knots, degree, binomial, coefficients, lead, shift, v0, v1,
+                  v2):  # pragma: no cover - compiled
     """Every bound row's per-axis basis values, ``v_a`` ``(w_a, m)`` (``v2`` unused in 2-D)."""
     dim = params.shape[0]
     for c in prange(cell_start.shape[0]):
@@ -277,13 +278,15 @@ def tensor_values(params, cell_start, cell_offset, n_knots, degree, binomial, co
         u = np.empty(m, v0.dtype)
         saved = np.empty(m, v0.dtype)
         view = v0[:, lo:lo + m]
-        _block_values(params, lo, m, 0, cell_start[c, 0], n_knots, degree, binomial, coefficients, lead, shift, u, saved, view)
+        _block_values(params, lo, m, 0, cell_start[c, 0], n_knots, degree, binomial, coefficients, lead, shift, u,
+                      saved, view)
         view = v1[:, lo:lo + m]
-        _block_values(params, lo, m, 1, cell_start[c, 1], n_knots, degree, binomial, coefficients, lead, shift, u, saved, view)
+        _block_values(params, lo, m, 1, cell_start[c, 1], n_knots, degree, binomial, coefficients, lead, shift, u,
+                      saved, view)
         if dim == 3:
             view = v2[:, lo:lo + m]
-            _block_values(params, lo, m, 2, cell_start[c, 2], n_knots, degree, binomial, coefficients, lead, shift, u, saved,
-                          view)
+            _block_values(params, lo, m, 2, cell_start[c, 2], n_knots, degree, binomial, coefficients, lead, shift,
+                          u, saved, view)
 
 
 # -- re-pose ------------------------------------------------------------------------------
@@ -291,11 +294,12 @@ def tensor_values(params, cell_start, cell_offset, n_knots, degree, binomial, co
 
 @nb.njit(cache=True, boundscheck=False, inline="always")
 def _row3(v0, v1, v2, a, b, m, g, k, acc0, acc1, acc2):  # pragma: no cover - compiled
-    """One ``(a, b)`` row of 3 taps (see `_contract_block`): ``acc_e += v0[a] v1[b] sum_c v2[c] g[k + c, e]``, none if all zero."""
-    x0, y0, z0 = g[k + 0, 0], g[k + 0, 1], g[k + 0, 2]
+    """Row ``(a, b)`` of 3 taps: ``acc_e += v0[a] v1[b] sum_c v2[c] g[k + c, e]`` (nothing if all zero)."""
+    x0, y0, z0 = g[k, 0], g[k, 1], g[k, 2]
     x1, y1, z1 = g[k + 1, 0], g[k + 1, 1], g[k + 1, 2]
     x2, y2, z2 = g[k + 2, 0], g[k + 2, 1], g[k + 2, 2]
-    if not (x0 != 0.0 or y0 != 0.0 or z0 != 0.0 or x1 != 0.0 or y1 != 0.0 or z1 != 0.0 or x2 != 0.0 or y2 != 0.0 or z2 != 0.0):
+    if not (x0 != 0.0 or y0 != 0.0 or z0 != 0.0 or x1 != 0.0 or y1 != 0.0 or z1 != 0.0 or x2 != 0.0 or
+            y2 != 0.0 or z2 != 0.0):
         return
     for p in range(m):
         w = v0[a, p] * v1[b, p]
@@ -307,12 +311,13 @@ def _row3(v0, v1, v2, a, b, m, g, k, acc0, acc1, acc2):  # pragma: no cover - co
 
 @nb.njit(cache=True, boundscheck=False, inline="always")
 def _row4(v0, v1, v2, a, b, m, g, k, acc0, acc1, acc2):  # pragma: no cover - compiled
-    """One ``(a, b)`` row of 4 taps (see `_contract_block`): ``acc_e += v0[a] v1[b] sum_c v2[c] g[k + c, e]``, none if all zero."""
-    x0, y0, z0 = g[k + 0, 0], g[k + 0, 1], g[k + 0, 2]
+    """Row ``(a, b)`` of 4 taps: ``acc_e += v0[a] v1[b] sum_c v2[c] g[k + c, e]`` (nothing if all zero)."""
+    x0, y0, z0 = g[k, 0], g[k, 1], g[k, 2]
     x1, y1, z1 = g[k + 1, 0], g[k + 1, 1], g[k + 1, 2]
     x2, y2, z2 = g[k + 2, 0], g[k + 2, 1], g[k + 2, 2]
     x3, y3, z3 = g[k + 3, 0], g[k + 3, 1], g[k + 3, 2]
-    if not (x0 != 0.0 or y0 != 0.0 or z0 != 0.0 or x1 != 0.0 or y1 != 0.0 or z1 != 0.0 or x2 != 0.0 or y2 != 0.0 or z2 != 0.0 or x3 != 0.0 or y3 != 0.0 or z3 != 0.0):
+    if not (x0 != 0.0 or y0 != 0.0 or z0 != 0.0 or x1 != 0.0 or y1 != 0.0 or z1 != 0.0 or x2 != 0.0 or
+            y2 != 0.0 or z2 != 0.0 or x3 != 0.0 or y3 != 0.0 or z3 != 0.0):
         return
     for p in range(m):
         w = v0[a, p] * v1[b, p]
@@ -324,13 +329,15 @@ def _row4(v0, v1, v2, a, b, m, g, k, acc0, acc1, acc2):  # pragma: no cover - co
 
 @nb.njit(cache=True, boundscheck=False, inline="always")
 def _row5(v0, v1, v2, a, b, m, g, k, acc0, acc1, acc2):  # pragma: no cover - compiled
-    """One ``(a, b)`` row of 5 taps (see `_contract_block`): ``acc_e += v0[a] v1[b] sum_c v2[c] g[k + c, e]``, none if all zero."""
-    x0, y0, z0 = g[k + 0, 0], g[k + 0, 1], g[k + 0, 2]
+    """Row ``(a, b)`` of 5 taps: ``acc_e += v0[a] v1[b] sum_c v2[c] g[k + c, e]`` (nothing if all zero)."""
+    x0, y0, z0 = g[k, 0], g[k, 1], g[k, 2]
     x1, y1, z1 = g[k + 1, 0], g[k + 1, 1], g[k + 1, 2]
     x2, y2, z2 = g[k + 2, 0], g[k + 2, 1], g[k + 2, 2]
     x3, y3, z3 = g[k + 3, 0], g[k + 3, 1], g[k + 3, 2]
     x4, y4, z4 = g[k + 4, 0], g[k + 4, 1], g[k + 4, 2]
-    if not (x0 != 0.0 or y0 != 0.0 or z0 != 0.0 or x1 != 0.0 or y1 != 0.0 or z1 != 0.0 or x2 != 0.0 or y2 != 0.0 or z2 != 0.0 or x3 != 0.0 or y3 != 0.0 or z3 != 0.0 or x4 != 0.0 or y4 != 0.0 or z4 != 0.0):
+    if not (x0 != 0.0 or y0 != 0.0 or z0 != 0.0 or x1 != 0.0 or y1 != 0.0 or z1 != 0.0 or x2 != 0.0 or
+            y2 != 0.0 or z2 != 0.0 or x3 != 0.0 or y3 != 0.0 or z3 != 0.0 or x4 != 0.0 or y4 != 0.0 or
+            z4 != 0.0):
         return
     for p in range(m):
         w = v0[a, p] * v1[b, p]
@@ -365,8 +372,9 @@ def _contract_block(v0, v1, v2, m, i0, j0, k0, grid, wab, acc0, acc1, acc2):  # 
     time (then one at a time for the rest): longer written-out rows measured
     no faster (they spill registers) and each one written out adds seconds
     to the kernel's first compilation.  The loops over points are innermost,
-    so they vectorise.  Rows (and taps) of zero displacement are skipped.  Explicit fused multiply-adds (no compiler reassociation) make a
-    point's result independent of its place in the block.
+    so they vectorise.  Rows (and taps) of zero displacement are skipped.
+    Explicit fused multiply-adds (no compiler reassociation) make a point's
+    result independent of its place in the block.
     """
     w2 = v2.shape[0]
     for p in range(m):
