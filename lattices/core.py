@@ -810,7 +810,11 @@ class LinearDeformer(Deformer):
         """Validate a pose: ``(n_controls, dim)``, or ``(*grid_shape, dim)`` for a control grid."""
         index = self._grid_index()
         rest_shape = np.shape(self.rest)
-        if index is not None and np.ndim(pose) == index.ndim + 1 and np.ndim(pose) != 2:
+        try:
+            ndim = np.ndim(pose)
+        except ValueError:            # ragged nesting: the shape checks below say what is wrong
+            ndim = -1
+        if index is not None and ndim == index.ndim + 1 and ndim != 2:
             grid = as_array(pose, "pose", shape=(*index.shape, rest_shape[1]))
             flat = np.empty(rest_shape)
             flat[index.ravel()] = grid.reshape(-1, rest_shape[1])

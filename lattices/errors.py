@@ -81,10 +81,13 @@ def as_array(value, name: str, *, shape: tuple | None = None, dtype=np.float64,
     numpy.ndarray
         A new array (never a view of ``value``).
     """
-    if np.dtype(dtype).kind in "fiu" and np.iscomplexobj(value):
+    try:
+        source = np.asarray(value)
+    except (TypeError, ValueError):   # ragged nesting and the like: the conversion below says what is wrong
+        source = np.zeros(0)
+    if np.dtype(dtype).kind in "fiu" and np.iscomplexobj(source):
         raise InputError(f"`{name}` must be real, got complex values")
     if np.dtype(dtype).kind in "iu":  # indices: refuse what a cast would truncate or garble
-        source = np.asarray(value)
         if source.dtype.kind == "f" and source.size and not (np.isfinite(source).all()
                                                             and (source == np.round(source)).all()):
             bad = np.argwhere(~np.isfinite(source) | (source != np.round(source)))[0]

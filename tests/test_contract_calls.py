@@ -78,6 +78,14 @@ def test_complex_points_are_refused(built):
         deformer.bind(np.ones((4, 3)) * (1 + 1j))
 
 
+def test_ragged_points_and_poses_are_refused_with_the_argument_named(built):
+    deformer, _ = built
+    with pytest.raises(lt.InputError, match="`points`"):
+        deformer.bind([[0.0, 0.0, 0.0], [1.0]])
+    with pytest.raises(lt.InputError):
+        deformer.check_pose([None, []])
+
+
 def test_repr_shows_the_class_and_its_parameters(built):
     deformer, _ = built
     text = repr(deformer)

@@ -233,6 +233,14 @@ def _paths(value, prefix=()):
             yield from _paths(item, prefix + (index,))
 
 
+def test_a_ragged_pose_in_a_rig_document_is_an_input_error(tmp_path):
+    # Found by the fuzzer below: a nested list numpy cannot make an array of.
+    document = _document(tmp_path)
+    document["deformers"][0]["pose"] = [None, []]
+    with pytest.raises(InputError, match="deformers\\[0\\].pose"):
+        _load_text(tmp_path, json.dumps(document))
+
+
 @FUZZ
 @given(data=st.data())
 def test_fuzzed_rig_documents_load_or_raise_a_lattices_error(tmp_path, data):
