@@ -82,9 +82,9 @@ def as_array(value, name: str, *, shape: tuple | None = None, dtype=np.float64,
         A new array (never a view of ``value``).
     """
     try:
-        source = np.asarray(value)
-    except (TypeError, ValueError):   # ragged nesting and the like: the conversion below says what is wrong
-        source = np.zeros(0)
+        source = np.asarray(value)    # once: ragged nesting and the like fail here
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"`{name}` must be numeric array-like, got {type(value).__name__}: {exc}") from None
     if np.dtype(dtype).kind in "fiu" and np.iscomplexobj(source):
         raise InputError(f"`{name}` must be real, got complex values")
     if np.dtype(dtype).kind in "iu":  # indices: refuse what a cast would truncate or garble
@@ -94,7 +94,7 @@ def as_array(value, name: str, *, shape: tuple | None = None, dtype=np.float64,
             raise InputError(f"`{name}` must hold integers, found {source[tuple(bad)]} at index "
                              f"{tuple(int(i) for i in bad)}")
     try:
-        array = np.array(value, dtype=dtype, copy=True, order="C")
+        array = np.array(source, dtype=dtype, copy=True, order="C")
     except (TypeError, ValueError) as exc:
         raise InputError(f"`{name}` must be numeric array-like, got {type(value).__name__}: {exc}") from None
     if shape is not None:

@@ -434,6 +434,15 @@ def _write_rows(lo, m, rows, fade, base, out, acc0, acc1, acc2):  # pragma: no c
         out[r, 2] = base[r, 2] + f * acc2[p]
 
 
+@nb.njit(cache=True, boundscheck=False, inline="always")
+def _largest_block(first, last):  # pragma: no cover - compiled
+    """Rows of the largest block (0 when there are none): the size of a task's buffers."""
+    size = 0
+    for blk in range(first.size):
+        size = max(size, last[blk] - first[blk])
+    return size
+
+
 @nb.njit(parallel=True, cache=True, boundscheck=False)
 def add_contraction_3d(params, first, last, start, grid, rows, fade, base, out, n_knots, degree, binomial,
                        coefficients, lead, shift):  # pragma: no cover - compiled
@@ -447,9 +456,7 @@ def add_contraction_3d(params, first, last, start, grid, rows, fade, base, out, 
     """
     dtype = grid.dtype
     w0, w1, w2 = degree[0] + 1, degree[1] + 1, degree[2] + 1
-    size = 0
-    for blk in range(first.size):
-        size = max(size, last[blk] - first[blk])
+    size = _largest_block(first, last)
     n_groups = -(-first.size // GROUP_BLOCKS)
     for group in prange(n_groups):
         wab = np.empty(size, dtype)
@@ -475,9 +482,7 @@ def add_contraction_3d(params, first, last, start, grid, rows, fade, base, out, 
 def add_values_3d(v0, v1, v2, first, last, start, grid, rows, fade, base, out):  # pragma: no cover - compiled
     """`add_contraction_3d` with given per-axis values ``v_a`` ``(w_a, m)`` (the Jacobian's derivatives)."""
     dtype = grid.dtype
-    size = 0
-    for blk in range(first.size):
-        size = max(size, last[blk] - first[blk])
+    size = _largest_block(first, last)
     n_groups = -(-first.size // GROUP_BLOCKS)
     for group in prange(n_groups):
         # Contiguous copies of a block's values: the contraction's loops vectorise on them.
