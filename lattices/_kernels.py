@@ -16,7 +16,7 @@ from llvmlite import ir
 from numba import prange, types
 from numba.extending import intrinsic
 
-__all__ = ["BLOCK", "SERIAL_BLOCKS", "counting_order", "finite_copy", "fma", "serial_below", "edge_parameters",
+__all__ = ["BLOCK", "SERIAL_BLOCKS", "counting_order", "finite_copy", "fma", "widest_vectors", "serial_below", "edge_parameters",
            "refine_closest", "closest_candidates", "frame_coordinates", "axial_pose", "affine_rows"]
 
 #: Rows per block: small enough that a block's accumulators stay in L1 cache.
@@ -45,6 +45,31 @@ def fma(typingctx, a, b, c):
         return builder.call(function, args)
 
     return a(a, b, c), codegen
+
+
+@intrinsic
+def widest_vectors(typingctx):
+    """Let the compiler vectorise the calling function with the machine's widest registers (512-bit on AVX-512).
+
+    LLVM prefers 256-bit vectors on AVX-512 processors (wider ones can lower
+    the clock); the FMA-bound contraction loops of the tensor re-pose are
+    faster with 512-bit ones on the machines measured (see
+    ``research/performance.md``).  Called in a kernel's body, this sets the
+    LLVM function attributes ``prefer-vector-width`` and
+    ``min-legal-vector-width`` to 512 on the function that holds it (a
+    ``prange`` body is its own function, so call it there).  On processors
+    without 512-bit vectors LLVM uses the widest they have; results do not
+    change (explicit `fma` fixes the rounding).
+    """
+
+    def codegen(context, builder, signature, args):  # pragma: no cover - compiled
+        attributes = builder.function.attributes
+        # String attributes: llvmlite's attribute set knows only the keyword ones.
+        set.add(attributes, '"prefer-vector-width"="512"')
+        set.add(attributes, '"min-legal-vector-width"="512"')
+        return context.get_dummy_value()
+
+    return types.none(), codegen
 
 
 @contextmanager

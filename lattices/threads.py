@@ -77,11 +77,12 @@ def set_threads(n: int) -> int:
 
 
 @contextmanager
-def dynamic_blocks(blocks: int, serial_below: int):
+def dynamic_blocks(blocks: int, serial_below: int, chunk: int = DYNAMIC_CHUNK):
     """Run the enclosed kernel call on one thread below ``serial_below`` blocks, else with dynamic scheduling.
 
-    Dynamic scheduling hands each thread `DYNAMIC_CHUNK` blocks at a time, so
-    a thread slowed by a busy core takes fewer; results do not change.
+    Dynamic scheduling hands each thread ``chunk`` iterations of the
+    kernel's parallel loop at a time (default `DYNAMIC_CHUNK`), so a thread
+    slowed by a busy core takes fewer; results do not change.
     """
     threads = get_threads()
     if blocks < serial_below and threads > 1:
@@ -92,7 +93,7 @@ def dynamic_blocks(blocks: int, serial_below: int):
             nb.set_num_threads(threads)
         return
     previous = nb.get_parallel_chunksize()
-    nb.set_parallel_chunksize(DYNAMIC_CHUNK)
+    nb.set_parallel_chunksize(chunk)
     try:
         yield
     finally:

@@ -39,10 +39,10 @@ import numba as nb
 import numpy as np
 from numba import prange
 
-from .._kernels import fma
+from .._kernels import fma, widest_vectors
 
-__all__ = ["MODES", "REPOSE_BLOCK", "add_contraction_2d", "add_contraction_3d", "add_values_3d", "blocks_of_cells",
-           "count_cells", "fill_binding", "tensor_values"]
+__all__ = ["HORNER_WIDTH", "MODES", "REPOSE_BLOCK", "add_contraction_2d", "add_contraction_3d", "add_polynomial_3d",
+           "add_values_3d", "blocks_of_cells", "cell_polynomials", "count_cells", "fill_binding", "tensor_values"]
 
 #: Outside policies, as the kernels number them.
 MODES = {"identity": 0, "clamp": 1, "falloff": 2}
@@ -50,6 +50,11 @@ MODES = {"identity": 0, "clamp": 1, "falloff": 2}
 REPOSE_BLOCK = 256
 #: Re-pose blocks per parallel task: a task allocates its buffers once.
 GROUP_BLOCKS = 4
+#: The polynomial re-pose pads a block to a multiple of this many rows, so that its loops run whole
+#: (unrolled) vector iterations and no scalar remainder (which cost as much as the block's vector part).
+LANES = 32
+#: Widest axis of a cell the polynomial re-pose takes (degree 7: its Horner rows are written out).
+HORNER_WIDTH = 8
 
 
 def blocks_of_cells(cell_offset: np.ndarray, cell_start: np.ndarray, cells: np.ndarray, block: int = REPOSE_BLOCK):
@@ -459,6 +464,7 @@ def add_contraction_3d(params, first, last, start, grid, rows, fade, base, out, 
     size = _largest_block(first, last)
     n_groups = -(-first.size // GROUP_BLOCKS)
     for group in prange(n_groups):
+        widest_vectors()
         wab = np.empty(size, dtype)
         saved = np.empty(size, dtype)
         v0 = np.empty((w0, size), dtype)
@@ -478,6 +484,266 @@ def add_contraction_3d(params, first, last, start, grid, rows, fade, base, out, 
             _write_rows(lo, m, rows, fade, base, out, acc0, acc1, acc2)
 
 
+# -- re-pose by each cell's polynomial ------------------------------------------------------
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def cell_polynomials(grid, starts, monomials, out):  # pragma: no cover - compiled
+    """Each cell's displacement as a polynomial: ``out[c, i, j, k]`` multiplies ``s0^i s1^j s2^k``.
+
+    Cell ``c``'s controls start at ``starts[c]``; ``monomials[a, start, r,
+    k]`` is the coefficient of ``s^k`` in basis function ``r`` of the axis-
+    ``a`` span whose controls start at ``start``.  Sum-factorised (one axis
+    at a time), in float64, in the same order for every cell.
+    """
+    w0, w1, w2, e_dim = out.shape[1], out.shape[2], out.shape[3], out.shape[4]
+    for c in prange(starts.shape[0]):
+        i0, j0, k0 = starts[c, 0], starts[c, 1], starts[c, 2]
+        m0, m1, m2 = monomials[0, i0], monomials[1, j0], monomials[2, k0]
+        first = np.zeros((w0, w1, w2, e_dim))
+        for a in range(w0):
+            for b in range(w1):
+                for r in range(w2):
+                    for k in range(w2):
+                        for e in range(e_dim):
+                            first[a, b, k, e] += m2[r, k] * grid[i0 + a, j0 + b, k0 + r, e]
+        second = np.zeros((w0, w1, w2, e_dim))
+        for a in range(w0):
+            for r in range(w1):
+                for j in range(w1):
+                    for k in range(w2):
+                        for e in range(e_dim):
+                            second[a, j, k, e] += m1[r, j] * first[a, r, k, e]
+        for i in range(w0):
+            for j in range(w1):
+                for k in range(w2):
+                    for e in range(e_dim):
+                        total = 0.0
+                        for r in range(w0):
+                            total += m0[r, i] * second[r, j, k, e]
+                        out[c, i, j, k, e] = total
+
+
+@nb.njit(cache=True, boundscheck=False, inline="always")
+def _horner1(g, m, t1, t2, s0, s1, s2):  # pragma: no cover - compiled
+    """``s_e = s_e t1 + sum_k g[k, e] t2^k`` for degree 1, the coefficients in registers."""
+    x0, x1 = g[0, 0], g[1, 0]
+    y0, y1 = g[0, 1], g[1, 1]
+    z0, z1 = g[0, 2], g[1, 2]
+    for p in range(m):
+        t, v = t2[p], t1[p]
+        s0[p] = fma(s0[p], v, fma(x1, t, x0))
+        s1[p] = fma(s1[p], v, fma(y1, t, y0))
+        s2[p] = fma(s2[p], v, fma(z1, t, z0))
+
+
+@nb.njit(cache=True, boundscheck=False, inline="always")
+def _horner2(g, m, t1, t2, s0, s1, s2):  # pragma: no cover - compiled
+    """``s_e = s_e t1 + sum_k g[k, e] t2^k`` for degree 2, the coefficients in registers."""
+    x0, x1, x2 = g[0, 0], g[1, 0], g[2, 0]
+    y0, y1, y2 = g[0, 1], g[1, 1], g[2, 1]
+    z0, z1, z2 = g[0, 2], g[1, 2], g[2, 2]
+    for p in range(m):
+        t, v = t2[p], t1[p]
+        s0[p] = fma(s0[p], v, fma(fma(x2, t, x1), t, x0))
+        s1[p] = fma(s1[p], v, fma(fma(y2, t, y1), t, y0))
+        s2[p] = fma(s2[p], v, fma(fma(z2, t, z1), t, z0))
+
+
+@nb.njit(cache=True, boundscheck=False, inline="always")
+def _horner3(g, m, t1, t2, s0, s1, s2):  # pragma: no cover - compiled
+    """``s_e = s_e t1 + sum_k g[k, e] t2^k`` for degree 3, the coefficients in registers."""
+    x0, x1, x2, x3 = g[0, 0], g[1, 0], g[2, 0], g[3, 0]
+    y0, y1, y2, y3 = g[0, 1], g[1, 1], g[2, 1], g[3, 1]
+    z0, z1, z2, z3 = g[0, 2], g[1, 2], g[2, 2], g[3, 2]
+    for p in range(m):
+        t, v = t2[p], t1[p]
+        s0[p] = fma(s0[p], v, fma(fma(fma(x3, t, x2), t, x1), t, x0))
+        s1[p] = fma(s1[p], v, fma(fma(fma(y3, t, y2), t, y1), t, y0))
+        s2[p] = fma(s2[p], v, fma(fma(fma(z3, t, z2), t, z1), t, z0))
+
+
+@nb.njit(cache=True, boundscheck=False, inline="always")
+def _horner4(g, m, t1, t2, s0, s1, s2):  # pragma: no cover - compiled
+    """``s_e = s_e t1 + sum_k g[k, e] t2^k`` for degree 4, the coefficients in registers."""
+    x0, x1, x2, x3, x4 = g[0, 0], g[1, 0], g[2, 0], g[3, 0], g[4, 0]
+    y0, y1, y2, y3, y4 = g[0, 1], g[1, 1], g[2, 1], g[3, 1], g[4, 1]
+    z0, z1, z2, z3, z4 = g[0, 2], g[1, 2], g[2, 2], g[3, 2], g[4, 2]
+    for p in range(m):
+        t, v = t2[p], t1[p]
+        s0[p] = fma(s0[p], v, fma(fma(fma(fma(x4, t, x3), t, x2), t, x1), t, x0))
+        s1[p] = fma(s1[p], v, fma(fma(fma(fma(y4, t, y3), t, y2), t, y1), t, y0))
+        s2[p] = fma(s2[p], v, fma(fma(fma(fma(z4, t, z3), t, z2), t, z1), t, z0))
+
+
+@nb.njit(cache=True, boundscheck=False, inline="always")
+def _horner5(g, m, t1, t2, s0, s1, s2):  # pragma: no cover - compiled
+    """``s_e = s_e t1 + sum_k g[k, e] t2^k`` for degree 5, the coefficients in registers."""
+    x0, x1, x2, x3, x4, x5 = g[0, 0], g[1, 0], g[2, 0], g[3, 0], g[4, 0], g[5, 0]
+    y0, y1, y2, y3, y4, y5 = g[0, 1], g[1, 1], g[2, 1], g[3, 1], g[4, 1], g[5, 1]
+    z0, z1, z2, z3, z4, z5 = g[0, 2], g[1, 2], g[2, 2], g[3, 2], g[4, 2], g[5, 2]
+    for p in range(m):
+        t, v = t2[p], t1[p]
+        s0[p] = fma(s0[p], v, fma(fma(fma(fma(fma(x5, t, x4), t, x3), t, x2), t, x1), t, x0))
+        s1[p] = fma(s1[p], v, fma(fma(fma(fma(fma(y5, t, y4), t, y3), t, y2), t, y1), t, y0))
+        s2[p] = fma(s2[p], v, fma(fma(fma(fma(fma(z5, t, z4), t, z3), t, z2), t, z1), t, z0))
+
+
+@nb.njit(cache=True, boundscheck=False, inline="always")
+def _horner6(g, m, t1, t2, s0, s1, s2):  # pragma: no cover - compiled
+    """``s_e = s_e t1 + sum_k g[k, e] t2^k`` for degree 6, the coefficients in registers."""
+    x0, x1, x2, x3, x4, x5, x6 = g[0, 0], g[1, 0], g[2, 0], g[3, 0], g[4, 0], g[5, 0], g[6, 0]
+    y0, y1, y2, y3, y4, y5, y6 = g[0, 1], g[1, 1], g[2, 1], g[3, 1], g[4, 1], g[5, 1], g[6, 1]
+    z0, z1, z2, z3, z4, z5, z6 = g[0, 2], g[1, 2], g[2, 2], g[3, 2], g[4, 2], g[5, 2], g[6, 2]
+    for p in range(m):
+        t, v = t2[p], t1[p]
+        s0[p] = fma(s0[p], v, fma(fma(fma(fma(fma(fma(x6, t, x5), t, x4), t, x3), t, x2), t, x1), t, x0))
+        s1[p] = fma(s1[p], v, fma(fma(fma(fma(fma(fma(y6, t, y5), t, y4), t, y3), t, y2), t, y1), t, y0))
+        s2[p] = fma(s2[p], v, fma(fma(fma(fma(fma(fma(z6, t, z5), t, z4), t, z3), t, z2), t, z1), t, z0))
+
+
+@nb.njit(cache=True, boundscheck=False, inline="always")
+def _horner7(g, m, t1, t2, s0, s1, s2):  # pragma: no cover - compiled
+    """``s_e = s_e t1 + sum_k g[k, e] t2^k`` for degree 7, the coefficients in registers."""
+    x0, x1, x2, x3, x4, x5, x6, x7 = g[0, 0], g[1, 0], g[2, 0], g[3, 0], g[4, 0], g[5, 0], g[6, 0], g[7, 0]
+    y0, y1, y2, y3, y4, y5, y6, y7 = g[0, 1], g[1, 1], g[2, 1], g[3, 1], g[4, 1], g[5, 1], g[6, 1], g[7, 1]
+    z0, z1, z2, z3, z4, z5, z6, z7 = g[0, 2], g[1, 2], g[2, 2], g[3, 2], g[4, 2], g[5, 2], g[6, 2], g[7, 2]
+    for p in range(m):
+        t, v = t2[p], t1[p]
+        s0[p] = fma(s0[p], v, fma(fma(fma(fma(fma(fma(fma(x7, t, x6), t, x5), t, x4), t, x3), t, x2), t, x1), t, x0))
+        s1[p] = fma(s1[p], v, fma(fma(fma(fma(fma(fma(fma(y7, t, y6), t, y5), t, y4), t, y3), t, y2), t, y1), t, y0))
+        s2[p] = fma(s2[p], v, fma(fma(fma(fma(fma(fma(fma(z7, t, z6), t, z5), t, z4), t, z3), t, z2), t, z1), t, z0))
+
+
+@nb.njit(cache=True, boundscheck=False, inline="always")
+def _horner_rows(q, a, w1, m, t1, t2, s0, s1, s2):  # pragma: no cover - compiled
+    """``s_e = sum_j t1^j sum_k q[a, j, k, e] t2^k`` by Horner's rule over ``j`` (rows written out per degree)."""
+    n2 = q.shape[2] - 1
+    for p in range(m):
+        s0[p] = 0.0
+        s1[p] = 0.0
+        s2[p] = 0.0
+    for b in range(w1 - 1, -1, -1):
+        g = q[a, b]
+        if n2 == 1:
+            _horner1(g, m, t1, t2, s0, s1, s2)
+        elif n2 == 2:
+            _horner2(g, m, t1, t2, s0, s1, s2)
+        elif n2 == 3:
+            _horner3(g, m, t1, t2, s0, s1, s2)
+        elif n2 == 4:
+            _horner4(g, m, t1, t2, s0, s1, s2)
+        elif n2 == 5:
+            _horner5(g, m, t1, t2, s0, s1, s2)
+        elif n2 == 6:
+            _horner6(g, m, t1, t2, s0, s1, s2)
+        else:
+            _horner7(g, m, t1, t2, s0, s1, s2)
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def add_polynomial_3d(params, first, last, groups, cell, poly, lead, center, rows, fade, base, out, window,
+                      misplaced):  # pragma: no cover - compiled
+    """``out[rows[p]] = base[rows[p]] + fade[p] * P_c(s)``: the re-pose from each cell's polynomial.
+
+    Block ``b`` (rows ``first[b]:last[b]``) lies in cell ``cell[b]``, whose
+    displacement is ``P_c(s) = sum_ijk poly[c, i, j, k] s0^i s1^j s2^k``
+    (`cell_polynomials`, in the binding's dtype) in the centred local
+    coordinates ``s_a = params[a] lead[a] - center[c, a]`` (in [-1/2, 1/2]).
+    Nested Horner's rule: no basis values, and per row of the last axis one
+    load of each coordinate and of the row sums.  The last axis's degree is
+    1 to 7 (`HORNER_WIDTH`).  A parallel task takes the blocks
+    ``groups[g]:groups[g + 1]``, one window of the binding's rows, so that
+    no two threads write rows of one window (their cache lines) at once, and
+    allocates its buffers once.  With ``window > 0`` (the binding's rows per
+    window; lattices of several cells, whose blocks' rows interleave) a task
+    keeps its window's results in binding order and then writes ``out`` row
+    by row in increasing order, looking each row up: scattered stores each
+    wait for their cache line, and cost about as much as the contraction.
+    Either way a row gets the same bits.  A group with rows outside the
+    window of its first row (which the caller rules out) is flagged in
+    ``misplaced`` and those rows are not written.  Blocks are padded with zero coordinates to
+    whole multiples of `LANES` rows.  ``base`` may be ``out`` itself (then
+    this adds).
+    """
+    dtype = poly.dtype
+    w0, w1 = poly.shape[1], poly.shape[2]
+    size = -(-_largest_block(first, last) // LANES) * LANES
+    gather = window > 0
+    span = window if gather else 0
+    for group in prange(groups.size - 1):
+        widest_vectors()
+        g_first, g_last = groups[group], groups[group + 1]
+        q_lo = first[g_first] if g_last > g_first else 0
+        q_hi = last[g_last - 1] if g_last > g_first else 0
+        held = np.empty((q_hi - q_lo if gather else 0, 3), dtype)     # the window's results, in binding order
+        where = np.full(span, -1, np.int64)                            # row - r_lo -> place in `held`
+        r_lo = (rows[q_lo] // window) * window if gather and g_last > g_first else 0
+        t0 = np.empty(size, dtype)
+        t1 = np.empty(size, dtype)
+        t2 = np.empty(size, dtype)
+        s0 = np.empty(size, dtype)
+        s1 = np.empty(size, dtype)
+        s2 = np.empty(size, dtype)
+        acc0 = np.empty(size, dtype)
+        acc1 = np.empty(size, dtype)
+        acc2 = np.empty(size, dtype)
+        for blk in range(g_first, g_last):
+            lo = first[blk]
+            m = last[blk] - lo
+            padded = -(-m // LANES) * LANES       # whole vector iterations: no scalar remainder
+            c = cell[blk]
+            q = poly[c]
+            l0, l1, l2 = lead[0], lead[1], lead[2]
+            h0, h1, h2 = center[c, 0], center[c, 1], center[c, 2]
+            for p in range(m):
+                t0[p] = fma(params[0, lo + p], l0, -h0)
+                t1[p] = fma(params[1, lo + p], l1, -h1)
+                t2[p] = fma(params[2, lo + p], l2, -h2)
+                acc0[p] = 0.0
+                acc1[p] = 0.0
+                acc2[p] = 0.0
+            for p in range(m, padded):
+                t0[p] = 0.0
+                t1[p] = 0.0
+                t2[p] = 0.0
+                acc0[p] = 0.0
+                acc1[p] = 0.0
+                acc2[p] = 0.0
+            for a in range(w0 - 1, -1, -1):
+                _horner_rows(q, a, w1, padded, t1, t2, s0, s1, s2)
+                for p in range(padded):
+                    u = t0[p]
+                    acc0[p] = fma(acc0[p], u, s0[p])
+                    acc1[p] = fma(acc1[p], u, s1[p])
+                    acc2[p] = fma(acc2[p], u, s2[p])
+            if not gather:
+                _write_rows(lo, m, rows, fade, base, out, acc0, acc1, acc2)
+                continue
+            if fade.size > 0:
+                for p in range(m):
+                    acc0[p] *= fade[lo + p]
+                    acc1[p] *= fade[lo + p]
+                    acc2[p] *= fade[lo + p]
+            for p in range(m):
+                j = lo + p - q_lo
+                held[j, 0] = acc0[p]
+                held[j, 1] = acc1[p]
+                held[j, 2] = acc2[p]
+                k = rows[lo + p] - r_lo
+                if 0 <= k < span:
+                    where[k] = j
+                else:
+                    misplaced[group] = True
+        if gather:
+            for r in range(r_lo, min(r_lo + span, out.shape[0])):
+                j = where[r - r_lo]
+                if j >= 0:
+                    out[r, 0] = base[r, 0] + held[j, 0]
+                    out[r, 1] = base[r, 1] + held[j, 1]
+                    out[r, 2] = base[r, 2] + held[j, 2]
+
+
 @nb.njit(parallel=True, cache=True, boundscheck=False)
 def add_values_3d(v0, v1, v2, first, last, start, grid, rows, fade, base, out):  # pragma: no cover - compiled
     """`add_contraction_3d` with given per-axis values ``v_a`` ``(w_a, m)`` (the Jacobian's derivatives)."""
@@ -485,6 +751,7 @@ def add_values_3d(v0, v1, v2, first, last, start, grid, rows, fade, base, out): 
     size = _largest_block(first, last)
     n_groups = -(-first.size // GROUP_BLOCKS)
     for group in prange(n_groups):
+        widest_vectors()
         # Contiguous copies of a block's values: the contraction's loops vectorise on them.
         b0 = np.empty((v0.shape[0], size), dtype)
         b1 = np.empty((v1.shape[0], size), dtype)

@@ -39,11 +39,12 @@ from scipy.special import comb
 
 from ..core import LinearBinding, LinearDeformer
 from ..errors import DegenerateError, InputError, as_array, as_points, as_positive, as_shape, check_choice
-from ..geometry.bases import bernstein, bspline_basis, cardinal_knots, clamped_knots, greville, span_polynomials
+from ..geometry.bases import (bernstein, bernstein_polynomials, bspline_basis, cardinal_knots, clamped_knots, greville,
+                              shifted_polynomials, span_polynomials)
 from ..threads import dynamic_blocks
 from . import padded_box, register
-from ._tensor_kernels import (MODES, add_contraction_2d, add_contraction_3d, add_values_3d, blocks_of_cells, count_cells,
-                              fill_binding, tensor_values)
+from ._tensor_kernels import (HORNER_WIDTH, MODES, add_contraction_2d, add_contraction_3d, add_polynomial_3d, add_values_3d,
+                              blocks_of_cells, cell_polynomials, count_cells, fill_binding, tensor_values)
 
 __all__ = ["Parallelepiped", "TensorBinding"]
 
@@ -55,7 +56,7 @@ OUTSIDE = ("identity", "clamp", "falloff")
 BIND_CHUNK = 1 << 12
 #: Rows per window of a binding: its points are grouped by cell window by window, so
 #: that a re-pose writes (and reads) one window's rows, in cache, at a time.
-BIND_WINDOW = 1 << 16
+BIND_WINDOW = 1 << 14
 #: Chunks times cells at most: bounds the per-chunk cell counts of bind.
 BIND_COUNTS = 1 << 21
 #: Below this many bind chunks (or re-pose blocks of `REPOSE_BLOCK` points) the
@@ -64,6 +65,10 @@ BIND_COUNTS = 1 << 21
 #: ``experiments/benchmark.py``).
 SERIAL_CHUNKS = 4
 SERIAL_BLOCKS = 64
+#: A 3-D re-pose evaluates a cell's polynomial (`add_polynomial_3d`) when at least this
+#: fraction of the cell's rows of controls (along the last axis) moved; sparser edits
+#: contract the basis values, skipping the unmoved rows (`add_contraction_3d`).
+DENSE_ROWS = 0.5
 #: Points this far outside the region (in parameter units) still count as inside:
 #: a lattice fitted tightly around a model must move every vertex.
 BOUNDARY_TOLERANCE = 1e-9
@@ -80,13 +85,15 @@ DEGENERACY = 1e-10
 class TensorBinding(LinearBinding):
     """Binding of a tensor lattice: per-point rows and clamped parameters, grouped by cell.
 
-    The grouping is window by window (`BIND_WINDOW` rows): a segment holds
-    the points of one window in one cell, in increasing order, and a cell
-    has a segment in every window that has points in it.
+    The grouping is window by window (about `BIND_WINDOW` rows, whole bind
+    chunks; ``meta["window"]`` holds the number): a segment holds the points
+    of one window in one cell, in increasing order, and a cell has a segment
+    in every window that has points in it.
 
-    The basis values are not stored: the re-pose kernel recomputes them from
-    the parameters block by block, which costs a few dozen flops per point
-    and saves the memory traffic of storing them (a bind writes 4-5x less).
+    The basis values are not stored: a re-pose evaluates each cell's
+    displacement polynomial at the parameters (or recomputes the basis
+    values from them block by block, for sparse edits), which saves the
+    memory traffic of storing them (a bind writes 4-5x less).
 
     Arrays
     ------
@@ -402,7 +409,7 @@ class Parallelepiped(LinearDeformer):
         kernel = self._kernel_constants()
         spans = kernel["spans"]
         cells = int(np.prod(self._spans))
-        chunk = max(BIND_CHUNK, -(-n * cells // BIND_COUNTS))
+        chunk, window_rows = self._chunk_and_window(n)
         n_chunks = -(-n // chunk)
         inside = np.empty(n, dtype=bool)
         counts = np.zeros((n_chunks, cells), dtype=np.int64)
@@ -414,7 +421,7 @@ class Parallelepiped(LinearDeformer):
         # Segments: the points of one window of `BIND_WINDOW` rows and one cell, window by
         # window; chunk c's first point of a segment goes after the segment's points of the
         # window's earlier chunks.  A re-pose then writes one window's rows at a time.
-        window = np.arange(n_chunks) // max(1, BIND_WINDOW // chunk)
+        window = np.arange(n_chunks) // (window_rows // chunk)
         first_chunk = np.flatnonzero(np.r_[True, window[1:] != window[:-1]])
         per_segment = np.add.reduceat(counts, first_chunk, axis=0)          # (windows, cells)
         offsets = np.zeros(per_segment.size + 1, dtype=np.int64)
@@ -438,7 +445,12 @@ class Parallelepiped(LinearDeformer):
             arrays["fade"] = fade
         arrays.update({key: kernel[key] for key in BASIS_KEYS})
         return self._linear_binding(points, inside, arrays=arrays, cls=TensorBinding,
-                                    meta={"shape": list(self.shape)})
+                                    meta={"shape": list(self.shape), "window": int(window_rows)})
+
+    def _chunk_and_window(self, n):
+        """Points per bind chunk and per window (whole chunks) for a bind of ``n`` points."""
+        chunk = max(BIND_CHUNK, -(-n * int(np.prod(self._spans)) // BIND_COUNTS))
+        return chunk, chunk * max(1, BIND_WINDOW // chunk)
 
     def _kernel_constants(self):
         """Per-axis knots (padded), degrees, scales, spans and binomials, as the bind kernels take them."""
@@ -464,10 +476,21 @@ class Parallelepiped(LinearDeformer):
                     polynomials, lead[a], shifts = span_polynomials(k, self.degree[a], self._scale[a])
                     coefficients[a, :shifts.size, :self._widths[a], :self._widths[a]] = polynomials
                     shift[a, :shifts.size] = shifts
+            # The same functions centred on each span's midpoint, and Bernstein axes as one span
+            # (the polynomial re-pose: s = x poly_lead - center).
+            monomials = np.zeros_like(coefficients)
+            poly_lead, center = np.ones(dim), np.full((dim, max(self._spans)), 0.5)
+            for a, w in enumerate(self._widths):
+                if self._knots[a] is None:
+                    monomials[a, 0, :w, :w] = shifted_polynomials(bernstein_polynomials(w - 1), 0.5)
+                else:
+                    monomials[a] = shifted_polynomials(coefficients[a], 0.5)
+                    poly_lead[a], center[a] = lead[a], shift[a] + 0.5
             cached = {"knots": knots, "n_knots": np.array(lengths, dtype=np.int64), "reciprocal": reciprocal,
                       "degree": np.array(self.degree, dtype=np.int64), "scale": np.array(self._scale, dtype=np.float64),
                       "spans": np.array(self._spans, dtype=np.int64), "binomial": binomial,
-                      "coefficients": coefficients, "lead": lead, "shift": shift}
+                      "coefficients": coefficients, "lead": lead, "shift": shift, "monomials": monomials,
+                      "poly_lead": poly_lead, "center": center}
             self.__dict__["_constants"] = cached
         return cached
 
@@ -498,10 +521,17 @@ class Parallelepiped(LinearDeformer):
                 index = tuple(np.where(corner[a], hi[:, a], lo[:, a]) for a in range(self.dim))
                 count += (-1) ** (self.dim - int(corner.sum())) * summed[index]
             active = np.flatnonzero(count > 0)
-        first, last, start = blocks_of_cells(binding.cell_offset, lo, active)
-        rows = binding.index if rows is None else rows
         weight = binding.fade if fade and "fade" in binding.arrays else np.zeros(0, dtype=dtype)
         base = out if base is None else base
+        if (self.dim == 3 and values is None and rows is None and 2 <= min(self._widths)
+                and max(self._widths) <= HORNER_WIDTH):
+            dense = np.ones(active.size, dtype=bool) if moved.all() else self._dense_cells(moved, lo[active])
+            self._add_polynomials(binding, displacement, active[dense], weight, base, out)
+            active = active[~dense]
+            if active.size == 0:
+                return out
+        rows = binding.index if rows is None else rows
+        first, last, start = blocks_of_cells(binding.cell_offset, lo, active)
         constants = _basis_constants(self._kernel_constants(), dtype)
         grid = np.ascontiguousarray(displacement.reshape(*self.shape, displacement.shape[-1]), dtype=dtype)
         if self.dim == 3:
@@ -515,6 +545,51 @@ class Parallelepiped(LinearDeformer):
         with dynamic_blocks(first.size, SERIAL_BLOCKS):
             add_contraction_2d(binding.params, first, last, start, grid, rows, weight, base, out, *constants, *given)
         return out
+
+    def _dense_cells(self, moved, starts):
+        """Which cells (by their first controls ``starts``) have at least `DENSE_ROWS` of their rows moved."""
+        w0, w1, w2 = self._widths
+        row_moved = np.lib.stride_tricks.sliding_window_view(moved, w2, axis=2).any(axis=-1)
+        per_cell = np.lib.stride_tricks.sliding_window_view(row_moved, (w0, w1), axis=(0, 1)).sum(axis=(-2, -1))
+        return per_cell[starts[:, 0], starts[:, 1], starts[:, 2]] >= DENSE_ROWS * w0 * w1
+
+    def _add_polynomials(self, binding, displacement, segments, weight, base, out):
+        """`_add_displacement` over the chosen ``segments`` by each cell's polynomial (`add_polynomial_3d`).
+
+        A cell's displacement is one trivariate polynomial in its centred local
+        coordinates, computed here once per re-pose from its block of
+        displacements (`cell_polynomials`, in float64, then in the binding's
+        dtype).  Centred monomials lose at most about ``2^degree`` times more
+        bits per axis than the basis values do (`shifted_polynomials`);
+        measured at degree 7, float32 re-poses of an adversarial sign pattern
+        stay within 2.1e-7 of float64, relative to the coordinates.
+        """
+        if segments.size == 0:
+            return
+        dtype = binding.params.dtype
+        constants = self._kernel_constants()
+        first, last, start = blocks_of_cells(binding.cell_offset, binding.cell_start, segments)
+        cells_shape = tuple(n - w + 1 for n, w in zip(self.shape, self._widths))
+        keys, cell = np.unique(np.ravel_multi_index(start.T, cells_shape), return_inverse=True)
+        starts = np.stack(np.unravel_index(keys, cells_shape), axis=1).astype(np.int64)
+        grid = np.ascontiguousarray(displacement.reshape(*self.shape, displacement.shape[-1]), dtype=np.float64)
+        poly = np.empty((keys.size, *self._widths, grid.shape[-1]))
+        cell_polynomials(grid, starts, constants["monomials"], poly)
+        center = constants["center"][np.arange(self.dim), starts].astype(dtype)
+        # One parallel task per window of rows (blocks are in window order); with several
+        # cells, whose blocks' rows interleave within a window, the task writes row by row.
+        # (A block's rows increase, so its first and last rows tell whether it lies in one window.)
+        window_rows = int(binding.meta.get("window", BIND_WINDOW))     # bindings saved before it: a guess
+        window = binding.index[first] // window_rows
+        in_order = keys.size > 1 and np.array_equal(window, binding.index[last - 1] // window_rows)
+        groups = np.r_[np.flatnonzero(np.r_[True, window[1:] != window[:-1]]), first.size].astype(np.int64)
+        misplaced = np.zeros(groups.size - 1, dtype=bool)
+        with dynamic_blocks(first.size, SERIAL_BLOCKS, chunk=1):
+            add_polynomial_3d(binding.params, first, last, groups, cell.astype(np.int64).ravel(), poly.astype(dtype),
+                              constants["poly_lead"].astype(dtype), center, binding.index, weight, base, out,
+                              window_rows if in_order else 0, misplaced)
+        if misplaced.any():
+            raise InputError("`binding`: its rows do not increase within its segments; bind the points again")
 
     def _deform(self, binding, pose):
         points = binding.points

@@ -31,6 +31,8 @@ __all__ = [
     "bernstein",
     "bspline_basis",
     "span_polynomials",
+    "bernstein_polynomials",
+    "shifted_polynomials",
     "clamped_knots",
     "cardinal_knots",
     "greville",
@@ -221,6 +223,35 @@ def span_polynomials(knots: np.ndarray, degree: int, scale: float):
     lead = scale / spacing
     shift = knots[degree:degree + n_spans] / spacing
     return coefficients, lead, shift
+
+
+def bernstein_polynomials(degree: int) -> np.ndarray:
+    """Monomial coefficients of the Bernstein polynomials: ``B_i^n(s) = sum_k out[i, k] s^k``.
+
+    From the binomial expansion ``C(n, i) s^i (1 - s)^(n - i) = sum_k
+    C(n, i) C(n - i, k - i) (-1)^(k - i) s^k``; exact integers below degree 50.
+    """
+    n = int(degree)
+    i, k = np.meshgrid(np.arange(n + 1), np.arange(n + 1), indexing="ij")
+    signs = np.where((k - i) % 2 == 0, 1.0, -1.0)
+    return np.where(k >= i, comb(n, i) * comb(n - i, k - i) * signs, 0.0)
+
+
+def shifted_polynomials(coefficients, offset: float) -> np.ndarray:
+    """Coefficients in ``s = t - offset`` of polynomials given by their coefficients in ``t`` (last axis).
+
+    ``sum_k c_k t^k = sum_j d_j s^j`` with ``d_j = sum_{k >= j} c_k C(k, j)
+    offset^(k - j)`` (a Taylor shift).  Centring a span's polynomials on its
+    midpoint (offset 1/2) keeps their coefficients small: for degree ``n``
+    the sum of ``|d_j| / 2^j`` is at most ``2^n`` times the largest function
+    value, against about ``3^n`` without the shift, so Horner's rule loses
+    fewer bits.
+    """
+    c = np.asarray(coefficients, dtype=np.float64)
+    width = c.shape[-1]
+    k, j = np.meshgrid(np.arange(width), np.arange(width), indexing="ij")
+    taylor = np.where(k >= j, comb(k, j) * float(offset) ** np.maximum(k - j, 0), 0.0)
+    return c @ taylor
 
 
 def _insert_knot(knots, degree, rows, x):

@@ -236,3 +236,124 @@ def test_a_binding_without_the_span_polynomials_says_to_bind_again(tmp_path):
     old = lt.Binding.load(tmp_path / "old.npz")
     with pytest.raises(InputError, match="bind the points again"):
         old.weights
+
+
+# The polynomial re-pose (each cell's displacement by nested Horner) against the basis-value
+# contraction and the independent weights: every degree it takes (Bernstein 1-7, B-splines 1-5 per axis).
+POLYNOMIAL = [dict(shape=(2, 8, w)) for w in range(2, 9)] + [
+    dict(shape=(6, 5, w + 2), basis="bspline", degree=(3, 2, w)) for w in range(1, 6)] + [
+    dict(shape=(8, 7, 6), basis="bspline", degree=(5, 4, 2), knots="uniform")]
+
+
+def repose_by(monkeypatch, path, lat, binding, pose):
+    """``lat.deform(binding, pose)`` by the polynomial path (``"polynomial"``) or the basis values (``"basis"``)."""
+    from lattices.backends import parallelepiped
+    monkeypatch.setattr(parallelepiped, "DENSE_ROWS", 0.0 if path == "polynomial" else 2.0)
+    try:
+        return lat.deform(binding, pose)
+    finally:
+        monkeypatch.undo()
+
+
+@pytest.mark.parametrize("case", POLYNOMIAL, ids=lambda c: "-".join(f"{v}" for v in c.values()))
+def test_polynomial_repose_equals_the_basis_contraction_and_independent_weights(case, monkeypatch):
+    lat = lattice(case, "falloff")
+    points = points_for(lat, 300, seed=10)
+    weights = reference_weights(lat, points)
+    binding = lat.bind(points)
+    dense = lat.rest + np.random.default_rng(11).normal(0, 0.05, lat.rest.shape)
+    one = lat.rest.copy()
+    one[lat.n_controls // 3] += 0.1
+    for pose in (dense, one):
+        expected = points + weights @ (pose - lat.rest)
+        by_polynomial = repose_by(monkeypatch, "polynomial", lat, binding, pose)
+        by_basis = repose_by(monkeypatch, "basis", lat, binding, pose)
+        assert np.abs(by_polynomial - expected).max() <= 1e-12
+        assert np.abs(by_basis - expected).max() <= 1e-12
+    points32 = points.astype(np.float32)
+    q32 = repose_by(monkeypatch, "polynomial", lat, lat.bind(points32), dense)
+    q64 = points32.astype(np.float64) + reference_weights(lat, points32.astype(np.float64)) @ (dense - lat.rest)
+    assert q32.dtype == np.float32
+    assert np.abs(q32 - q64).max() <= 1e-6 * np.abs(q64).max()
+
+
+def test_a_partial_edit_takes_both_paths_and_each_cell_gets_its_own(monkeypatch):
+    from lattices.backends import parallelepiped
+    lat = lattice(dict(shape=(8, 7, 6), basis="bspline", degree=3), "clamp")
+    points = points_for(lat, 2000, seed=12)
+    pose = lat.rest.copy().reshape(*lat.shape, 3)
+    pose[:4] += np.random.default_rng(13).normal(0, 0.05, pose[:4].shape)   # a dense edit of one end
+    pose[7, 3, 2] += 0.2                                                     # a single control at the other
+    pose = pose.reshape(-1, 3)
+    binding = lat.bind(points)
+    moved = np.any((pose - lat.rest).reshape(*lat.shape, 3) != 0, axis=-1)
+    dense = lat._dense_cells(moved, binding.cell_start)
+    assert dense.any() and not dense.all()
+    calls = []
+    for name in ("add_polynomial_3d", "add_contraction_3d"):
+        kernel = getattr(parallelepiped, name)
+        monkeypatch.setattr(parallelepiped, name, lambda *a, kernel=kernel, name=name: (calls.append(name), kernel(*a)))
+    result = lat.deform(binding, pose)
+    assert set(calls) == {"add_polynomial_3d", "add_contraction_3d"}
+    expected = points + reference_weights(lat, points) @ (pose - lat.rest)
+    assert np.abs(result - expected).max() <= 1e-12
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_rows_written_in_order_are_the_bits_of_the_scattered_writes(dtype, monkeypatch):
+    from lattices.backends import parallelepiped
+    lat = lattice(dict(shape=(6, 6, 6), basis="bspline", degree=3), "falloff")
+    monkeypatch.setattr(parallelepiped, "BIND_WINDOW", BIND_CHUNK)        # several windows
+    points = points_for(lat, 5 * BIND_CHUNK + 77, seed=14).astype(dtype)
+    pose = lat.rest + np.random.default_rng(15).normal(0, 0.05, lat.rest.shape)
+    binding = lat.bind(points)
+    assert binding.meta["window"] == BIND_CHUNK
+    windows = []
+    kernel = parallelepiped.add_polynomial_3d
+
+    def spy(*args):
+        windows.append(args[-2])
+        return kernel(*args)
+
+    monkeypatch.setattr(parallelepiped, "add_polynomial_3d", spy)
+    in_order = lat.deform(binding, pose)
+    assert windows == [BIND_CHUNK]                                          # no fall-back: rows in order
+
+    def scattered(*args):
+        return kernel(*args[:-2], 0, args[-1])
+
+    monkeypatch.setattr(parallelepiped, "add_polynomial_3d", scattered)
+    assert np.array_equal(lat.deform(binding, pose), in_order)
+    # A binding grouped by other windows than it says (as an older one may be) gets scattered writes.
+    monkeypatch.setattr(parallelepiped, "add_polynomial_3d", spy)
+    windows.clear()
+    other = parallelepiped.TensorBinding(binding.kind, binding.fingerprint, binding.points, binding.inside,
+                                         binding.n_controls, None, dict(binding.arrays),
+                                         {**binding.meta, "window": BIND_CHUNK // 4})
+    assert np.array_equal(lat.deform(other, pose), in_order)
+    assert windows == [0]
+
+
+def test_widest_vectors_marks_the_function_that_calls_it_and_changes_no_result():
+    import numba as nb
+    from lattices._kernels import fma, widest_vectors
+
+    @nb.njit
+    def wide(a, b, out):
+        widest_vectors()
+        for p in range(a.size):
+            out[p] = fma(a[p], b[p], out[p])
+
+    @nb.njit
+    def plain(a, b, out):
+        for p in range(a.size):
+            out[p] = fma(a[p], b[p], out[p])
+    a, b = np.random.default_rng(16).random((2, 1001))
+    out_wide, out_plain = np.ones(1001), np.ones(1001)
+    wide(a, b, out_wide)
+    plain(a, b, out_plain)
+    assert np.array_equal(out_wide, out_plain)
+    ir_wide, = wide.inspect_llvm().values()
+    ir_plain, = plain.inspect_llvm().values()
+    assert '"prefer-vector-width"="512"' in ir_wide and '"min-legal-vector-width"="512"' in ir_wide
+    assert "prefer-vector-width" not in ir_plain

@@ -455,6 +455,30 @@ def test_span_polynomials_equal_scipys_bsplines_in_every_span(kind, degree):
         assert np.abs(values - expected).max() <= 1e-11
 
 
+@pytest.mark.parametrize("degree", [1, 2, 4, 7, 10])
+def test_bernstein_polynomials_are_the_bernstein_basis_in_monomials(degree):
+    from math import comb as exact_comb
+    from lattices.geometry.bases import bernstein_polynomials
+    s = np.r_[0.0, 1.0, np.random.default_rng(degree).random(30)]
+    values = np.polynomial.polynomial.polyval(s, bernstein_polynomials(degree).T).T
+    expected = np.array([[exact_comb(degree, i) * x ** i * (1 - x) ** (degree - i) for i in range(degree + 1)] for x in s])
+    assert np.abs(values - expected).max() <= 1e-12 * 2 ** degree
+
+
+@pytest.mark.parametrize("offset", [0.5, -0.25, 2.0])
+def test_shifted_polynomials_are_the_same_functions_of_the_shifted_variable(offset):
+    from lattices.geometry.bases import shifted_polynomials
+    rng = np.random.default_rng(7)
+    coefficients = rng.normal(size=(3, 4, 6))               # any leading axes
+    shifted = shifted_polynomials(coefficients, offset)
+    assert shifted.shape == coefficients.shape
+    t = rng.uniform(-1, 2, 25)
+    before = np.polynomial.polynomial.polyval(t, np.moveaxis(coefficients, -1, 0))
+    after = np.polynomial.polynomial.polyval(t - offset, np.moveaxis(shifted, -1, 0))
+    assert np.allclose(after, before, rtol=1e-12, atol=1e-11)
+    assert np.array_equal(shifted_polynomials(coefficients, 0.0), coefficients)
+
+
 def test_span_polynomials_refuse_unevenly_spaced_knots():
     from lattices.geometry.bases import span_polynomials
     with pytest.raises(ValueError, match="evenly spaced"):
