@@ -474,10 +474,12 @@ def write_report(path: Path, rows, huge, sections, quick: bool, machine_figures=
               "## Tensor lattices (`parallelepiped`)", "",
              "Bind = `bind` of fresh points (one fused compiled pass, twice: counts per chunk and cell, then every "
              f"point's row and clamped parameters written in cell order, window by window of {BIND_WINDOW:,} points; "
-             "the basis values are recomputed from them on each re-pose, B-splines by Horner's rule on each span's "
-             f"polynomials). Re-pose = `deform` with an existing binding, in blocks of {BLOCK} points, every "
-             "control point moved. First = bind + re-pose. One-point edit = only the middle control point of the list "
-             "moved from rest (the kernel skips untouched cells and taps). Naive = every Bernstein term of every "
+             "a re-pose turns each cell's block of displacements into one polynomial in the cell's centred local "
+             "coordinates and evaluates it at the parameters by nested Horner's rule, 512-bit vectors on AVX-512; "
+             "sparse edits recompute the basis values instead and skip the unmoved rows). Re-pose = `deform` with an "
+             f"existing binding, in blocks of {BLOCK} points, every control point moved. First = bind + re-pose. "
+             "One-point edit = only the middle control point of the list moved from rest (the basis path: untouched "
+             "cells and rows skipped). Naive = every Bernstein term of every "
              "point evaluated on each call, in numpy (looping over control points), timed in the same run. "
              "The cubic B-spline needs 4 control points per axis, so its 3^3 row runs at 4^3.", "",
              "| basis | lattice | points | bind ms | re-pose ms | bound ms | re-pose / bound | first ms | float32 bind ms "

@@ -21,7 +21,18 @@ point count and the lattice only, so the binding does not depend on the
 thread count.  Parameters are computed in float64 for
 float32 points too and stored in the points' precision.
 
-Re-pose (`add_contraction_3d`, `add_contraction_2d`) contracts the per-axis
+Re-pose of a 3-D lattice of degree 1 to 7 per axis, when the edit moves
+most rows of a cell's controls (`add_polynomial_3d`), first writes each cell's displacement as one
+polynomial in the cell's centred local coordinates (`cell_polynomials`, a
+few thousand flops per cell and re-pose) and then evaluates it at every
+point by nested Horner's rule: no basis values and no weight products, and
+per row of the last axis only the point's coordinate and row sums are
+loaded.  Its loops use 512-bit vectors on AVX-512 (`widest_vectors`),
+10-30% faster on the machine measured.  For lattices of several cells a parallel task keeps one
+window's results in binding order and writes the output rows in increasing
+order, because scattered writes wait for their cache lines.
+
+Sparse edits (and 2-D lattices, wider axes and Jacobians) contract the per-axis
 basis values with each segment's displacement block, ``sum_abc v0[a] v1[b]
 v2[c] D[i0+a, j0+b, k0+c]``: points are processed in blocks of `REPOSE_BLOCK`
 rows that share one control block, a few blocks per parallel task (which
