@@ -16,7 +16,10 @@ Bind is two passes over the points, neither with a full-size temporary:
    write positions come from the counts of pass 1; a segment is one cell's
    points within one window of rows).
 
-Within a segment, points stay in increasing order; the windows depend on the
+A lattice of one cell (every Bernstein lattice) binds in one pass
+(`fill_one_cell`: each chunk writes from its own start, then `close_gaps`
+moves the rows together when some points are not influenced), to the same
+binding.  Within a segment, points stay in increasing order; the windows depend on the
 point count and the lattice only, so the binding does not depend on the
 thread count.  Parameters are computed in float64 for
 float32 points too and stored in the points' precision.
@@ -53,7 +56,8 @@ from numba import prange
 from .._kernels import fma, widest_vectors
 
 __all__ = ["HORNER_WIDTH", "MODES", "REPOSE_BLOCK", "add_contraction_2d", "add_contraction_3d", "add_polynomial_3d",
-           "add_values_3d", "blocks_of_cells", "cell_polynomials", "count_cells", "fill_binding", "tensor_values"]
+           "add_values_3d", "blocks_of_cells", "cell_polynomials", "close_gaps", "count_cells", "fill_binding",
+           "fill_one_cell", "tensor_values"]
 
 #: Outside policies, as the kernels number them.
 MODES = {"identity": 0, "clamp": 1, "falloff": 2}
@@ -213,6 +217,59 @@ def fill_binding(points, origin, inverse, axes, low, high, tol, mode, falloff, k
                 fade[q] = weight
             for a in range(dim):
                 params[a, q] = x[a]
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def fill_one_cell(points, origin, inverse, axes, low, high, tol, mode, falloff, chunk, inside, index, params, fade,
+                  counts):  # pragma: no cover - compiled
+    """The bind of a one-cell lattice (every Bernstein lattice) in one pass: `count_cells` and `fill_binding` at once.
+
+    Chunk ``c`` writes its influenced points' rows, parameters and fades from
+    place ``c * chunk`` on, in increasing order, and their number into
+    ``counts[c]``; `close_gaps` then moves them together when some points
+    are not influenced.
+    """
+    n = points.shape[0]
+    dim = origin.size
+    has_fade = fade.size > 0
+    for c in prange(counts.shape[0]):
+        x = np.empty(dim)
+        q = c * chunk
+        for p in range(c * chunk, min(n, (c + 1) * chunk)):
+            weight = _locate(points, p, origin, inverse, axes, low, high, tol, mode, falloff, x)
+            if weight <= 0.0:
+                inside[p] = False
+                continue
+            inside[p] = True
+            index[q] = p
+            if has_fade:
+                fade[q] = weight
+            for a in range(dim):
+                params[a, q] = x[a]
+            q += 1
+        counts[c] = q - c * chunk
+
+
+@nb.njit(cache=True, boundscheck=False)
+def close_gaps(chunk, counts, index, params, fade):  # pragma: no cover - compiled
+    """Move chunk ``c``'s ``counts[c]`` rows (from ``c * chunk``) to follow the earlier chunks'; returns the total.
+
+    Every row moves towards the front, chunk by chunk in order, so copying
+    forwards in place is safe.
+    """
+    has_fade = fade.size > 0
+    q = 0
+    for c in range(counts.size):
+        start = c * chunk
+        if q != start:
+            for j in range(counts[c]):
+                index[q + j] = index[start + j]
+                for a in range(params.shape[0]):
+                    params[a, q + j] = params[a, start + j]
+                if has_fade:
+                    fade[q + j] = fade[start + j]
+        q += counts[c]
+    return q
 
 
 # -- basis values -------------------------------------------------------------------------

@@ -44,7 +44,8 @@ from ..geometry.bases import (bernstein, bernstein_polynomials, bspline_basis, c
 from ..threads import dynamic_blocks
 from . import padded_box, register
 from ._tensor_kernels import (HORNER_WIDTH, MODES, add_contraction_2d, add_contraction_3d, add_polynomial_3d, add_values_3d,
-                              blocks_of_cells, cell_polynomials, count_cells, fill_binding, tensor_values)
+                              blocks_of_cells, cell_polynomials, close_gaps, count_cells, fill_binding, fill_one_cell,
+                              tensor_values)
 
 __all__ = ["Parallelepiped", "TensorBinding"]
 
@@ -57,6 +58,8 @@ BIND_CHUNK = 1 << 12
 #: Rows per window of a binding: its points are grouped by cell window by window, so
 #: that a re-pose writes (and reads) one window's rows, in cache, at a time.
 BIND_WINDOW = 1 << 14
+#: One-cell lattices (every Bernstein lattice) bind in one pass (`fill_one_cell`), not two.
+ONE_PASS = True
 #: Chunks times cells at most: bounds the per-chunk cell counts of bind.
 BIND_COUNTS = 1 << 21
 #: Below this many bind chunks (or re-pose blocks of `REPOSE_BLOCK` points) the
@@ -413,9 +416,12 @@ class Parallelepiped(LinearDeformer):
         n_chunks = -(-n // chunk)
         inside = np.empty(n, dtype=bool)
         counts = np.zeros((n_chunks, cells), dtype=np.int64)
-        common = (points, self.origin, self._inverse, self.axes, self._region[:, 0], self._region[:, 1],
-                  BOUNDARY_TOLERANCE, MODES[self.outside], self.falloff or 1.0, kernel["knots"], kernel["n_knots"],
-                  kernel["degree"], kernel["scale"], kernel["reciprocal"], spans)
+        located = (points, self.origin, self._inverse, self.axes, self._region[:, 0], self._region[:, 1],
+                   BOUNDARY_TOLERANCE, MODES[self.outside], self.falloff or 1.0)
+        if cells == 1 and ONE_PASS:
+            return self._bind_one_cell(points, located, chunk, window_rows, inside, counts[:, 0])
+        common = located + (kernel["knots"], kernel["n_knots"], kernel["degree"], kernel["scale"], kernel["reciprocal"],
+                            spans)
         with dynamic_blocks(n_chunks, SERIAL_CHUNKS):
             count_cells(*common, chunk, inside, counts)
         # Segments: the points of one window of `BIND_WINDOW` rows and one cell, window by
@@ -440,9 +446,38 @@ class Parallelepiped(LinearDeformer):
         del position, counts
         cell_offset = np.r_[offsets[present], m].astype(np.int64)
         cell_start = np.stack(np.unravel_index(present % cells, self._spans), axis=1).astype(np.int64).reshape(-1, dim)
+        return self._tensor_binding(points, inside, index, params, fade, cell_start, cell_offset, window_rows)
+
+    def _bind_one_cell(self, points, located, chunk, window_rows, inside, counts):
+        """`_bind` of a one-cell lattice: one pass (`fill_one_cell`), then the rows moved together if some are out.
+
+        The same binding as the two passes: the segments are the windows, each
+        holding its influenced points in increasing order.
+        """
+        n, dim = points.shape
+        falloff = self.outside == "falloff"
+        index = np.empty(n, dtype=np.int64)
+        params = np.empty((dim, n), dtype=points.dtype)
+        fade = np.empty(n if falloff else 0, dtype=points.dtype)
+        with dynamic_blocks(counts.size, SERIAL_CHUNKS):
+            fill_one_cell(*located, chunk, inside, index, params, fade, counts)
+        m = int(counts.sum())
+        if m < n:
+            close_gaps(chunk, counts, index, params, fade)
+            index, params, fade = index[:m].copy(), params[:, :m].copy(), fade[:m].copy() if falloff else fade
+        per_window = np.add.reduceat(counts, np.arange(0, counts.size, window_rows // chunk))
+        offsets = np.r_[0, np.cumsum(per_window)]
+        present = np.flatnonzero(per_window)
+        cell_offset = np.r_[offsets[present], m].astype(np.int64)
+        cell_start = np.zeros((present.size, dim), dtype=np.int64)
+        return self._tensor_binding(points, inside, index, params, fade, cell_start, cell_offset, window_rows)
+
+    def _tensor_binding(self, points, inside, index, params, fade, cell_start, cell_offset, window_rows):
+        """The `TensorBinding` of bind's arrays."""
         arrays = {"index": index, "params": params, "cell_start": cell_start, "cell_offset": cell_offset}
         if self.outside == "falloff":
             arrays["fade"] = fade
+        kernel = self._kernel_constants()
         arrays.update({key: kernel[key] for key in BASIS_KEYS})
         return self._linear_binding(points, inside, arrays=arrays, cls=TensorBinding,
                                     meta={"shape": list(self.shape), "window": int(window_rows)})

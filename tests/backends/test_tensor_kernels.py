@@ -357,3 +357,23 @@ def test_widest_vectors_marks_the_function_that_calls_it_and_changes_no_result()
     ir_plain, = plain.inspect_llvm().values()
     assert '"prefer-vector-width"="512"' in ir_wide and '"min-legal-vector-width"="512"' in ir_wide
     assert "prefer-vector-width" not in ir_plain
+
+
+@pytest.mark.parametrize("outside", OUTSIDE)
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_the_one_pass_bind_of_a_one_cell_lattice_equals_the_two_pass_bind(outside, dtype, monkeypatch):
+    from lattices.backends import parallelepiped
+    lat = lattice(CASES[0], outside)
+    points = points_for(lat, 3 * parallelepiped.BIND_WINDOW + 555, seed=17).astype(dtype)
+    one = lat.bind(points)
+    monkeypatch.setattr(parallelepiped, "ONE_PASS", False)
+    two = lat.bind(points)
+    assert sorted(one.arrays) == sorted(two.arrays)
+    for key in one.arrays:
+        assert one.arrays[key].dtype == two.arrays[key].dtype, key
+        assert np.array_equal(one.arrays[key], two.arrays[key]), key
+        assert one.arrays[key].flags.c_contiguous, key
+    assert np.array_equal(one.inside, two.inside) and dict(one.meta) == dict(two.meta)
+    if outside != "clamp":
+        assert one.index.size < len(points)              # some points out: the rows were moved together
+    assert len(one.cell_offset) - 1 == 4                 # one segment per window
