@@ -30,7 +30,8 @@ polynomial in the cell's centred local coordinates (`cell_polynomials`, a
 few thousand flops per cell and re-pose) and then evaluates it at every
 point by nested Horner's rule: no basis values and no weight products, and
 per row of the last axis only the point's coordinate and row sums are
-loaded.  Its loops use 512-bit vectors on AVX-512 (`widest_vectors`),
+loaded (cubic last two axes, the common B-spline, take both in one pass
+with the accumulators: `_horner_square3`).  Its loops use 512-bit vectors on AVX-512 (`widest_vectors`),
 10-30% faster on the machine measured.  For lattices of several cells a parallel task keeps one
 window's results in binding order and writes the output rows in increasing
 order, because scattered writes wait for their cache lines.
@@ -684,6 +685,45 @@ def _horner7(g, m, t1, t2, s0, s1, s2):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, boundscheck=False, inline="always")
+def _horner_square3(q, a, m, t0, t1, t2, acc0, acc1, acc2):  # pragma: no cover - compiled
+    """``acc_e = acc_e t0 + sum_jk q[a, j, k, e] t1^j t2^k`` for cubic last two axes, in one pass.
+
+    `_horner_rows` and the update of ``acc`` at once, with all 16 coefficients
+    per coordinate in registers: the same operations in the same order (so
+    the same bits), without storing and reloading the row sums.
+    """
+    x00, x01, x02, x03 = q[a, 0, 0, 0], q[a, 0, 1, 0], q[a, 0, 2, 0], q[a, 0, 3, 0]
+    x10, x11, x12, x13 = q[a, 1, 0, 0], q[a, 1, 1, 0], q[a, 1, 2, 0], q[a, 1, 3, 0]
+    x20, x21, x22, x23 = q[a, 2, 0, 0], q[a, 2, 1, 0], q[a, 2, 2, 0], q[a, 2, 3, 0]
+    x30, x31, x32, x33 = q[a, 3, 0, 0], q[a, 3, 1, 0], q[a, 3, 2, 0], q[a, 3, 3, 0]
+    y00, y01, y02, y03 = q[a, 0, 0, 1], q[a, 0, 1, 1], q[a, 0, 2, 1], q[a, 0, 3, 1]
+    y10, y11, y12, y13 = q[a, 1, 0, 1], q[a, 1, 1, 1], q[a, 1, 2, 1], q[a, 1, 3, 1]
+    y20, y21, y22, y23 = q[a, 2, 0, 1], q[a, 2, 1, 1], q[a, 2, 2, 1], q[a, 2, 3, 1]
+    y30, y31, y32, y33 = q[a, 3, 0, 1], q[a, 3, 1, 1], q[a, 3, 2, 1], q[a, 3, 3, 1]
+    z00, z01, z02, z03 = q[a, 0, 0, 2], q[a, 0, 1, 2], q[a, 0, 2, 2], q[a, 0, 3, 2]
+    z10, z11, z12, z13 = q[a, 1, 0, 2], q[a, 1, 1, 2], q[a, 1, 2, 2], q[a, 1, 3, 2]
+    z20, z21, z22, z23 = q[a, 2, 0, 2], q[a, 2, 1, 2], q[a, 2, 2, 2], q[a, 2, 3, 2]
+    z30, z31, z32, z33 = q[a, 3, 0, 2], q[a, 3, 1, 2], q[a, 3, 2, 2], q[a, 3, 3, 2]
+    for p in range(m):
+        t, v, u = t2[p], t1[p], t0[p]
+        h3 = fma(fma(fma(x33, t, x32), t, x31), t, x30)
+        h2 = fma(fma(fma(x23, t, x22), t, x21), t, x20)
+        h1 = fma(fma(fma(x13, t, x12), t, x11), t, x10)
+        h0 = fma(fma(fma(x03, t, x02), t, x01), t, x00)
+        acc0[p] = fma(acc0[p], u, fma(fma(fma(h3, v, h2), v, h1), v, h0))
+        h3 = fma(fma(fma(y33, t, y32), t, y31), t, y30)
+        h2 = fma(fma(fma(y23, t, y22), t, y21), t, y20)
+        h1 = fma(fma(fma(y13, t, y12), t, y11), t, y10)
+        h0 = fma(fma(fma(y03, t, y02), t, y01), t, y00)
+        acc1[p] = fma(acc1[p], u, fma(fma(fma(h3, v, h2), v, h1), v, h0))
+        h3 = fma(fma(fma(z33, t, z32), t, z31), t, z30)
+        h2 = fma(fma(fma(z23, t, z22), t, z21), t, z20)
+        h1 = fma(fma(fma(z13, t, z12), t, z11), t, z10)
+        h0 = fma(fma(fma(z03, t, z02), t, z01), t, z00)
+        acc2[p] = fma(acc2[p], u, fma(fma(fma(h3, v, h2), v, h1), v, h0))
+
+
+@nb.njit(cache=True, boundscheck=False, inline="always")
 def _horner_rows(q, a, w1, m, t1, t2, s0, s1, s2):  # pragma: no cover - compiled
     """``s_e = sum_j t1^j sum_k q[a, j, k, e] t2^k`` by Horner's rule over ``j`` (rows written out per degree)."""
     n2 = q.shape[2] - 1
@@ -735,7 +775,7 @@ def add_polynomial_3d(params, first, last, groups, cell, poly, lead, center, row
     this adds).
     """
     dtype = poly.dtype
-    w0, w1 = poly.shape[1], poly.shape[2]
+    w0, w1, w2 = poly.shape[1], poly.shape[2], poly.shape[3]
     size = -(-_largest_block(first, last) // LANES) * LANES
     gather = window > 0
     span = window if gather else 0
@@ -779,6 +819,9 @@ def add_polynomial_3d(params, first, last, groups, cell, poly, lead, center, row
                 acc1[p] = 0.0
                 acc2[p] = 0.0
             for a in range(w0 - 1, -1, -1):
+                if w1 == 4 and w2 == 4:
+                    _horner_square3(q, a, padded, t0, t1, t2, acc0, acc1, acc2)
+                    continue
                 _horner_rows(q, a, w1, padded, t1, t2, s0, s1, s2)
                 for p in range(padded):
                     u = t0[p]

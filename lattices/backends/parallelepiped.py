@@ -43,9 +43,9 @@ from ..geometry.bases import (bernstein, bernstein_polynomials, bspline_basis, c
                               shifted_polynomials, span_polynomials)
 from ..threads import dynamic_blocks
 from . import padded_box, register
-from ._tensor_kernels import (HORNER_WIDTH, MODES, add_contraction_2d, add_contraction_3d, add_polynomial_3d, add_values_3d,
-                              blocks_of_cells, cell_polynomials, close_gaps, count_cells, fill_binding, fill_one_cell,
-                              tensor_values)
+from ._tensor_kernels import (HORNER_WIDTH, MODES, add_contraction_2d, add_contraction_3d, add_polynomial_3d,
+                              add_values_3d, blocks_of_cells, cell_polynomials, close_gaps, count_cells, fill_binding,
+                              fill_one_cell, tensor_values)
 
 __all__ = ["Parallelepiped", "TensorBinding"]
 

@@ -377,3 +377,35 @@ def test_the_one_pass_bind_of_a_one_cell_lattice_equals_the_two_pass_bind(outsid
     if outside != "clamp":
         assert one.index.size < len(points)              # some points out: the rows were moved together
     assert len(one.cell_offset) - 1 == 4                 # one segment per window
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_the_fused_cubic_pass_gives_the_bits_of_the_row_by_row_horner(dtype):
+    # A zero leading coefficient on the last axis adds only exact operations (0 t + c = c), so the
+    # (4, 4, 5) polynomial, which takes the row-by-row path, must give the bits of the fused (4, 4, 4) pass.
+    from lattices.backends._tensor_kernels import add_polynomial_3d
+    rng = np.random.default_rng(18)
+    n, cells = 3000, 3
+    params = rng.random((3, n)).astype(dtype)
+    cut = np.array([0, 700, 1000, 1800, 2600, n])
+    first, last = cut[:-1].astype(np.int64), cut[1:].astype(np.int64)
+    groups = np.array([0, 2, first.size], dtype=np.int64)
+    cell = np.array([0, 1, 2, 0, 1], dtype=np.int64)
+    poly = rng.normal(0, 0.1, (cells, 4, 4, 4, 3))
+    padded = np.concatenate([poly, np.zeros((cells, 4, 4, 1, 3))], axis=3)
+    lead = np.array([1.0, 2.0, 0.5], dtype=dtype)
+    center = rng.random((cells, 3)).astype(dtype)
+    rows = rng.permutation(n).astype(np.int64)
+    base = rng.random((n, 3)).astype(dtype)
+    results = []
+    for q in (poly, padded):
+        out = np.zeros((n, 3), dtype=dtype)
+        add_polynomial_3d(params, first, last, groups, cell, q.astype(dtype), lead, center, rows, np.zeros(0, dtype),
+                          base, out, 0, np.zeros(2, dtype=bool))
+        results.append(out)
+    assert np.array_equal(results[0], results[1])
+    owner = np.repeat(cell, last - first)                                   # each bound row's cell
+    s = params.astype(np.float64).T * lead - center[owner]
+    powers = s[:, :, None] ** np.arange(4)                                   # (n, axis, power)
+    expected = np.einsum("pi,pj,pk,pijke->pe", powers[:, 0], powers[:, 1], powers[:, 2], poly[owner])
+    assert np.allclose(results[0][rows] - base[rows], expected.astype(dtype), atol=1e-5 if dtype == np.float32 else 1e-12)
