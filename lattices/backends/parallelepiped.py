@@ -532,10 +532,12 @@ class Parallelepiped(LinearDeformer):
     def _add_displacement(self, binding, displacement, out, values=None, rows=None, fade=True, base=None):
         """``out[rows] = base[rows] + W @ displacement`` with the fused kernel, skipping unmoved cells.
 
-        ``base`` defaults to ``out`` (then this adds).  ``values`` replaces
-        the stored per-axis basis values (the Jacobian passes derivatives);
-        ``rows`` defaults to the bound point indices.  Returns ``out``, or
-        None when no bound point moves (``out`` untouched).
+        ``base`` defaults to ``out`` (then this adds).  ``out=None`` makes a
+        new array: left unfilled when the kernels write every row (every
+        point bound, every segment's cell moved), else a copy of ``base``.
+        ``values`` replaces the stored per-axis basis values (the Jacobian
+        passes derivatives); ``rows`` defaults to the bound point indices.
+        Returns ``out``, or None when no bound point moves (``out`` untouched).
         """
         dtype = binding.params.dtype if values is None else values[0].dtype
         moved = np.any(displacement.reshape(*self.shape, displacement.shape[-1]) != 0, axis=-1)
@@ -557,6 +559,11 @@ class Parallelepiped(LinearDeformer):
                 count += (-1) ** (self.dim - int(corner.sum())) * summed[index]
             active = np.flatnonzero(count > 0)
         weight = binding.fade if fade and "fade" in binding.arrays else np.zeros(0, dtype=dtype)
+        if out is None:
+            # Every row written by the kernels: no copy of the points first.
+            every_row = binding.index.size == binding.n_points and active.size == len(lo)
+            out = np.empty_like(base) if every_row else base.copy()
+            base = base if every_row else out
         base = out if base is None else base
         if (self.dim == 3 and values is None and rows is None and 2 <= min(self._widths)
                 and max(self._widths) <= HORNER_WIDTH):
@@ -627,14 +634,8 @@ class Parallelepiped(LinearDeformer):
             raise InputError("`binding`: its rows do not increase within its segments; bind the points again")
 
     def _deform(self, binding, pose):
-        points = binding.points
-        displacement = pose - self._rest
-        if binding.index.size == binding.n_points and np.any(displacement != 0, axis=1).all():
-            # Every point is written by the kernel: no copy of the points first.
-            return self._add_displacement(binding, displacement, np.empty_like(points), base=points)
-        out = points.copy()
-        self._add_displacement(binding, displacement, out)
-        return out
+        out = self._add_displacement(binding, pose - self._rest, None, base=binding.points)
+        return binding.points.copy() if out is None else out
 
     def jacobian(self, binding, pose=None) -> np.ndarray:
         """Jacobian of the deformation at the bound points, from the basis derivatives.
