@@ -16,8 +16,8 @@ from llvmlite import ir
 from numba import prange, types
 from numba.extending import intrinsic
 
-__all__ = ["BLOCK", "SERIAL_BLOCKS", "counting_order", "finite_copy", "fma", "widest_vectors", "serial_below", "edge_parameters",
-           "refine_closest", "closest_candidates", "frame_coordinates", "axial_pose", "affine_rows"]
+__all__ = ["BLOCK", "SERIAL_BLOCKS", "counting_order", "finite_copy", "fma", "widest_vectors", "serial_below",
+           "edge_parameters", "refine_closest", "closest_candidates", "frame_coordinates", "axial_pose", "affine_rows"]
 
 #: Rows per block: small enough that a block's accumulators stay in L1 cache.
 BLOCK = 256
