@@ -6,22 +6,20 @@ parameters on every re-pose, block by block in cache (a few dozen flops per
 point against hundreds for the contraction), so a binding is 4-5x smaller and
 a bind writes that much less memory.
 
-Bind is two passes over the points, neither with a full-size temporary:
-
-1. `count_cells`: local coordinates (cross-product formula), inside/outside,
-   and the cell of each influenced point, counted per chunk of points;
-2. `fill_binding`: the same per-point work again (a dozen flops, cheaper than
-   storing and re-reading it) and each point's row, parameters and fade
-   written straight into their place in segment order (a counting sort whose
-   write positions come from the counts of pass 1; a segment is one cell's
-   points within one window of rows).
-
-A lattice of one cell (every Bernstein lattice) binds in one pass
-(`fill_one_cell`: each chunk writes from its own start, then `close_gaps`
-moves the rows together when some points are not influenced), to the same
-binding.  Within a segment, points stay in increasing order; the windows depend on the
-point count and the lattice only, so the binding does not depend on the
-thread count.  Parameters are computed in float64 for
+Bind is one pass over the points, window by window of rows (`fill_windows`),
+with no full-size temporary: each point's local coordinates (cross-product
+formula), inside/outside, clamped parameters and cell are computed once into
+the window task's buffers (in cache), counted per cell, and then each
+influenced point's row, parameters and fade are written at their place in
+segment order (a counting sort within the window; a segment is one cell's
+points within one window of rows).  Window ``w`` writes from place
+``w * window``; `close_gaps` moves the windows together when some points are
+not influenced.  One-cell lattices (every Bernstein lattice) write straight
+away.  Within a segment, points stay in increasing order; the windows depend
+on the point count and the lattice only, so the binding does not depend on
+the thread count.  The two passes it replaced (`count_cells`, then
+`fill_binding` at positions from the counts) give the same binding and stay
+as its reference.  Parameters are computed in float64 for
 float32 points too and stored in the points' precision.
 
 Re-pose of a 3-D lattice of degree 1 to 7 per axis, when the edit moves
@@ -58,7 +56,7 @@ from .._kernels import fma, widest_vectors
 
 __all__ = ["HORNER_WIDTH", "MODES", "REPOSE_BLOCK", "add_contraction_2d", "add_contraction_3d", "add_polynomial_3d",
            "add_values_3d", "blocks_of_cells", "cell_polynomials", "close_gaps", "count_cells", "fill_binding",
-           "fill_one_cell", "tensor_values"]
+           "fill_windows", "tensor_values"]
 
 #: Outside policies, as the kernels number them.
 MODES = {"identity": 0, "clamp": 1, "falloff": 2}
@@ -221,47 +219,84 @@ def fill_binding(points, origin, inverse, axes, low, high, tol, mode, falloff, k
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
-def fill_one_cell(points, origin, inverse, axes, low, high, tol, mode, falloff, chunk, inside, index, params, fade,
-                  counts):  # pragma: no cover - compiled
-    """The bind of a one-cell lattice (every Bernstein lattice) in one pass: `count_cells` and `fill_binding` at once.
+def fill_windows(points, origin, inverse, axes, low, high, tol, mode, falloff, knots, n_knots, degree, scale,
+                 reciprocal, spans, window, inside, index, params, fade, counts):  # pragma: no cover - compiled
+    """The bind in one pass: window ``w``'s influenced points, sorted by cell, from place ``w * window`` on.
 
-    Chunk ``c`` writes its influenced points' rows, parameters and fades from
-    place ``c * chunk`` on, in increasing order, and their number into
-    ``counts[c]``; `close_gaps` then moves them together when some points
+    A window holds points ``w * window`` up to ``(w + 1) * window``; its
+    task locates each once, keeps the parameters, fades and cells in its
+    own buffers (in cache), counts the points per cell into ``counts[w]``
+    and then writes the rows, parameters and fades in cell order (points in
+    increasing order within a cell).  One-cell lattices write straight
+    away.  `close_gaps` then moves the windows together when some points
     are not influenced.
     """
     n = points.shape[0]
     dim = origin.size
+    cells = counts.shape[1]
     has_fade = fade.size > 0
-    for c in prange(counts.shape[0]):
+    for w in prange(counts.shape[0]):
+        lo = w * window
+        hi = min(n, lo + window)
         x = np.empty(dim)
-        q = c * chunk
-        for p in range(c * chunk, min(n, (c + 1) * chunk)):
-            weight = _locate(points, p, origin, inverse, axes, low, high, tol, mode, falloff, x)
-            if weight <= 0.0:
-                inside[p] = False
-                continue
-            inside[p] = True
-            index[q] = p
-            if has_fade:
-                fade[q] = weight
-            for a in range(dim):
-                params[a, q] = x[a]
-            q += 1
-        counts[c] = q - c * chunk
+        first = np.empty(dim, dtype=np.int64)
+        if cells == 1:
+            q = lo
+            for p in range(lo, hi):
+                weight = _locate(points, p, origin, inverse, axes, low, high, tol, mode, falloff, x)
+                inside[p] = weight > 0.0
+                if weight > 0.0:
+                    index[q] = p
+                    if has_fade:
+                        fade[q] = weight
+                    for a in range(dim):
+                        params[a, q] = x[a]
+                    q += 1
+            counts[w, 0] = q - lo
+        else:
+            held = np.empty((hi - lo, dim), dtype=params.dtype)        # one point's parameters together
+            held_fade = np.empty(hi - lo if has_fade else 0, dtype=fade.dtype)
+            cell_of = np.empty(hi - lo, dtype=np.int32)
+            for p in range(lo, hi):
+                weight = _locate(points, p, origin, inverse, axes, low, high, tol, mode, falloff, x)
+                inside[p] = weight > 0.0
+                cell = -1
+                if weight > 0.0:
+                    cell = _cell_of(x, knots, n_knots, degree, scale, reciprocal, spans, first)
+                    counts[w, cell] += 1
+                    for a in range(dim):
+                        held[p - lo, a] = x[a]
+                    if has_fade:
+                        held_fade[p - lo] = weight
+                cell_of[p - lo] = cell
+            position = np.empty(cells, dtype=np.int64)
+            q = lo
+            for c in range(cells):
+                position[c] = q
+                q += counts[w, c]
+            for j in range(hi - lo):
+                cell = cell_of[j]
+                if cell >= 0:
+                    q = position[cell]
+                    position[cell] = q + 1
+                    index[q] = lo + j
+                    for a in range(dim):
+                        params[a, q] = held[j, a]
+                    if has_fade:
+                        fade[q] = held_fade[j]
 
 
 @nb.njit(cache=True, boundscheck=False)
-def close_gaps(chunk, counts, index, params, fade):  # pragma: no cover - compiled
-    """Move chunk ``c``'s ``counts[c]`` rows (from ``c * chunk``) to follow the earlier chunks'; returns the total.
+def close_gaps(window, counts, index, params, fade):  # pragma: no cover - compiled
+    """Move window ``w``'s ``counts[w]`` rows (from ``w * window``) to follow the earlier windows'; returns the total.
 
-    Every row moves towards the front, chunk by chunk in order, so copying
+    Every row moves towards the front, window by window in order, so copying
     forwards in place is safe.
     """
     has_fade = fade.size > 0
     q = 0
     for c in range(counts.size):
-        start = c * chunk
+        start = c * window
         if q != start:
             for j in range(counts[c]):
                 index[q + j] = index[start + j]

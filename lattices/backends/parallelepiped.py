@@ -45,7 +45,7 @@ from ..threads import dynamic_blocks
 from . import padded_box, register
 from ._tensor_kernels import (HORNER_WIDTH, MODES, add_contraction_2d, add_contraction_3d, add_polynomial_3d,
                               add_values_3d, blocks_of_cells, cell_polynomials, close_gaps, count_cells, fill_binding,
-                              fill_one_cell, tensor_values)
+                              fill_windows, tensor_values)
 
 __all__ = ["Parallelepiped", "TensorBinding"]
 
@@ -58,7 +58,7 @@ BIND_CHUNK = 1 << 12
 #: Rows per window of a binding: its points are grouped by cell window by window, so
 #: that a re-pose writes (and reads) one window's rows, in cache, at a time.
 BIND_WINDOW = 1 << 14
-#: One-cell lattices (every Bernstein lattice) bind in one pass (`fill_one_cell`), not two.
+#: Bind in one pass (`fill_windows`), not two (`count_cells`, `fill_binding`: the same binding).
 ONE_PASS = True
 #: Chunks times cells at most: bounds the per-chunk cell counts of bind.
 BIND_COUNTS = 1 << 21
@@ -405,28 +405,45 @@ class Parallelepiped(LinearDeformer):
         return start, values * scale ** derivative
 
     def _bind(self, points):
-        # One fused pass, twice: count the influenced points per chunk and cell, then
-        # write each point's row and parameters straight into its place in segment order.
+        # One fused pass (`fill_windows`): per window of rows, locate each point once and write
+        # its row and parameters into their place in segment order.
         n, dim = points.shape
         dtype = points.dtype          # float32 points give a float32 binding
         kernel = self._kernel_constants()
-        spans = kernel["spans"]
         cells = int(np.prod(self._spans))
         chunk, window_rows = self._chunk_and_window(n)
         n_chunks = -(-n // chunk)
         inside = np.empty(n, dtype=bool)
-        counts = np.zeros((n_chunks, cells), dtype=np.int64)
-        located = (points, self.origin, self._inverse, self.axes, self._region[:, 0], self._region[:, 1],
-                   BOUNDARY_TOLERANCE, MODES[self.outside], self.falloff or 1.0)
-        if cells == 1 and ONE_PASS:
-            return self._bind_one_cell(points, located, chunk, window_rows, inside, counts[:, 0])
-        common = located + (kernel["knots"], kernel["n_knots"], kernel["degree"], kernel["scale"], kernel["reciprocal"],
-                            spans)
+        common = (points, self.origin, self._inverse, self.axes, self._region[:, 0], self._region[:, 1],
+                  BOUNDARY_TOLERANCE, MODES[self.outside], self.falloff or 1.0, kernel["knots"], kernel["n_knots"],
+                  kernel["degree"], kernel["scale"], kernel["reciprocal"], kernel["spans"])
+        if not ONE_PASS:
+            return self._bind_two_pass(points, common, chunk, window_rows, inside)
+        # Segments: the points of one window of rows and one cell, window by window.  A
+        # re-pose then writes one window's rows at a time.
+        counts = np.zeros((-(-n // window_rows), cells), dtype=np.int64)
+        index = np.empty(n, dtype=np.int64)
+        params = np.empty((dim, n), dtype=dtype)
+        falloff = self.outside == "falloff"
+        fade = np.empty(n if falloff else 0, dtype=dtype)
+        with dynamic_blocks(n_chunks, SERIAL_CHUNKS, chunk=1):
+            fill_windows(*common, window_rows, inside, index, params, fade, counts)
+        per_window = counts.sum(axis=1)
+        m = int(per_window.sum())
+        if m < n:
+            close_gaps(window_rows, per_window, index, params, fade)
+            index, params, fade = index[:m].copy(), params[:, :m].copy(), fade[:m].copy() if falloff else fade
+        return self._tensor_binding(points, inside, index, params, fade, counts, window_rows)
+
+    def _bind_two_pass(self, points, common, chunk, window_rows, inside):
+        """`_bind` in two passes (`count_cells`, then `fill_binding`): the same binding, kept as its reference."""
+        n, dim = points.shape
+        n_chunks = -(-n // chunk)
+        counts = np.zeros((n_chunks, int(np.prod(self._spans))), dtype=np.int64)
         with dynamic_blocks(n_chunks, SERIAL_CHUNKS):
             count_cells(*common, chunk, inside, counts)
-        # Segments: the points of one window of `BIND_WINDOW` rows and one cell, window by
-        # window; chunk c's first point of a segment goes after the segment's points of the
-        # window's earlier chunks.  A re-pose then writes one window's rows at a time.
+        # Chunk c's first point of a segment goes after the segment's points of the window's
+        # earlier chunks.
         window = np.arange(n_chunks) // (window_rows // chunk)
         first_chunk = np.flatnonzero(np.r_[True, window[1:] != window[:-1]])
         per_segment = np.add.reduceat(counts, first_chunk, axis=0)          # (windows, cells)
@@ -437,44 +454,21 @@ class Parallelepiped(LinearDeformer):
         position -= counts
         position -= np.repeat(position[first_chunk], np.diff(np.r_[first_chunk, n_chunks]), axis=0)
         position += offsets[:-1].reshape(per_segment.shape)[window]
-        present = np.flatnonzero(per_segment.ravel())
         index = np.empty(m, dtype=np.int64)
-        params = np.empty((dim, m), dtype=dtype)
-        fade = np.empty(m if self.outside == "falloff" else 0, dtype=dtype)
+        params = np.empty((dim, m), dtype=points.dtype)
+        fade = np.empty(m if self.outside == "falloff" else 0, dtype=points.dtype)
         with dynamic_blocks(n_chunks, SERIAL_CHUNKS):
             fill_binding(*common, chunk, position, index, params, fade)
-        del position, counts
-        cell_offset = np.r_[offsets[present], m].astype(np.int64)
-        cell_start = np.stack(np.unravel_index(present % cells, self._spans), axis=1).astype(np.int64).reshape(-1, dim)
-        return self._tensor_binding(points, inside, index, params, fade, cell_start, cell_offset, window_rows)
+        return self._tensor_binding(points, inside, index, params, fade, per_segment, window_rows)
 
-    def _bind_one_cell(self, points, located, chunk, window_rows, inside, counts):
-        """`_bind` of a one-cell lattice: one pass (`fill_one_cell`), then the rows moved together if some are out.
-
-        The same binding as the two passes: the segments are the windows, each
-        holding its influenced points in increasing order.
-        """
-        n, dim = points.shape
-        falloff = self.outside == "falloff"
-        index = np.empty(n, dtype=np.int64)
-        params = np.empty((dim, n), dtype=points.dtype)
-        fade = np.empty(n if falloff else 0, dtype=points.dtype)
-        with dynamic_blocks(counts.size, SERIAL_CHUNKS):
-            fill_one_cell(*located, chunk, inside, index, params, fade, counts)
-        m = int(counts.sum())
-        if m < n:
-            close_gaps(chunk, counts, index, params, fade)
-            index, params, fade = index[:m].copy(), params[:, :m].copy(), fade[:m].copy() if falloff else fade
-        per_window = np.add.reduceat(counts, np.arange(0, counts.size, window_rows // chunk))
-        offsets = np.r_[0, np.cumsum(per_window)]
-        present = np.flatnonzero(per_window)
-        cell_offset = np.r_[offsets[present], m].astype(np.int64)
-        cell_start = np.zeros((present.size, dim), dtype=np.int64)
-        return self._tensor_binding(points, inside, index, params, fade, cell_start, cell_offset, window_rows)
-
-    def _tensor_binding(self, points, inside, index, params, fade, cell_start, cell_offset, window_rows):
-        """The `TensorBinding` of bind's arrays."""
-        arrays = {"index": index, "params": params, "cell_start": cell_start, "cell_offset": cell_offset}
+    def _tensor_binding(self, points, inside, index, params, fade, per_segment, window_rows):
+        """The `TensorBinding` of bind's arrays; ``per_segment[w, cell]`` counts window ``w``'s points of ``cell``."""
+        counts = per_segment.ravel()
+        present = np.flatnonzero(counts)
+        cell_offset = np.r_[0, np.cumsum(counts)[present]].astype(np.int64)
+        cell_start = np.stack(np.unravel_index(present % per_segment.shape[1], self._spans), axis=1)
+        arrays = {"index": index, "params": params, "cell_start": cell_start.astype(np.int64).reshape(-1, self.dim),
+                  "cell_offset": cell_offset}
         if self.outside == "falloff":
             arrays["fade"] = fade
         kernel = self._kernel_constants()

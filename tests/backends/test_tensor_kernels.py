@@ -361,9 +361,11 @@ def test_widest_vectors_marks_the_function_that_calls_it_and_changes_no_result()
 
 @pytest.mark.parametrize("outside", OUTSIDE)
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
-def test_the_one_pass_bind_of_a_one_cell_lattice_equals_the_two_pass_bind(outside, dtype, monkeypatch):
+@pytest.mark.parametrize("case", [0, 3, 8])
+def test_the_one_pass_bind_equals_the_two_pass_bind(case, outside, dtype, monkeypatch):
+    # Case 0 has one cell (rows written straight away), 3 and 8 many (sorted by cell per window).
     from lattices.backends import parallelepiped
-    lat = lattice(CASES[0], outside)
+    lat = lattice(CASES[case], outside)
     points = points_for(lat, 3 * parallelepiped.BIND_WINDOW + 555, seed=17).astype(dtype)
     one = lat.bind(points)
     monkeypatch.setattr(parallelepiped, "ONE_PASS", False)
@@ -375,8 +377,10 @@ def test_the_one_pass_bind_of_a_one_cell_lattice_equals_the_two_pass_bind(outsid
         assert one.arrays[key].flags.c_contiguous, key
     assert np.array_equal(one.inside, two.inside) and dict(one.meta) == dict(two.meta)
     if outside != "clamp":
-        assert one.index.size < len(points)              # some points out: the rows were moved together
-    assert len(one.cell_offset) - 1 == 4                 # one segment per window
+        assert one.index.size < len(points)              # some points out: the windows were moved together
+    cells = int(np.prod(lat._spans))
+    assert len(one.cell_offset) - 1 == 4 if cells == 1 else len(one.cell_offset) - 1 > 4 * cells // 2
+    assert np.all(np.diff(one.cell_offset) > 0)          # no empty segment is stored
 
 
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
