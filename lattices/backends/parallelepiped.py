@@ -37,7 +37,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.special import comb
 
-from ..core import LinearBinding, LinearDeformer
+from ..core import LinearBinding, LinearDeformer, read_only
 from ..errors import DegenerateError, InputError, as_array, as_points, as_positive, as_shape, check_choice
 from ..geometry.bases import (bernstein, bernstein_polynomials, bspline_basis, cardinal_knots, clamped_knots, greville,
                               shifted_polynomials, span_polynomials)
@@ -603,15 +603,39 @@ class Parallelepiped(LinearDeformer):
         if segments.size == 0:
             return
         dtype = binding.params.dtype
-        constants = self._kernel_constants()
+        first, last, groups, cell, starts, center, window = self._polynomial_plan(binding, segments)
+        grid = np.ascontiguousarray(displacement.reshape(*self.shape, displacement.shape[-1]), dtype=np.float64)
+        poly = np.empty((starts.shape[0], *self._widths, grid.shape[-1]))
+        cell_polynomials(grid, starts, self._kernel_constants()["monomials"], poly)
+        misplaced = np.zeros(groups.size - 1, dtype=bool)
+        with dynamic_blocks(first.size, SERIAL_BLOCKS, chunk=1):
+            add_polynomial_3d(binding.params, first, last, groups, cell, poly.astype(dtype, copy=False),
+                              self._kernel_constants()["poly_lead"].astype(dtype), center, binding.index, weight, base,
+                              out, window, misplaced)
+        if misplaced.any():
+            raise InputError("`binding`: its rows do not increase within its segments; bind the points again")
+
+    def _polynomial_plan(self, binding, segments):
+        """The blocks of `_add_polynomials` over ``segments``; cached on the binding when they are all of them.
+
+        Returns ``(first, last, groups, cell, starts, center, window)``: block
+        ``b`` covers rows ``first[b]:last[b]`` of cell ``cell[b]``, whose
+        controls start at ``starts[cell[b]]`` and whose centre (in the
+        kernel's coordinates) is ``center[cell[b]]``; a parallel task takes
+        the blocks ``groups[g]:groups[g + 1]`` (one window of rows), and
+        ``window`` is the binding's rows per window when the tasks write their
+        rows in order (several cells), else 0.  Every re-pose that moves the
+        whole lattice reuses one plan (it depends on the binding only).
+        """
+        every = segments.size == len(binding.cell_start)
+        cached = binding.__dict__.get("_polynomial_plan") if every else None
+        if cached is not None:
+            return cached
         first, last, start = blocks_of_cells(binding.cell_offset, binding.cell_start, segments)
         cells_shape = tuple(n - w + 1 for n, w in zip(self.shape, self._widths))
         keys, cell = np.unique(np.ravel_multi_index(start.T, cells_shape), return_inverse=True)
         starts = np.stack(np.unravel_index(keys, cells_shape), axis=1).astype(np.int64)
-        grid = np.ascontiguousarray(displacement.reshape(*self.shape, displacement.shape[-1]), dtype=np.float64)
-        poly = np.empty((keys.size, *self._widths, grid.shape[-1]))
-        cell_polynomials(grid, starts, constants["monomials"], poly)
-        center = constants["center"][np.arange(self.dim), starts].astype(dtype)
+        center = self._kernel_constants()["center"][np.arange(self.dim), starts].astype(binding.params.dtype)
         # One parallel task per window of rows (blocks are in window order); with several
         # cells, whose blocks' rows interleave within a window, the task writes row by row.
         # (A block's rows increase, so its first and last rows tell whether it lies in one window.)
@@ -619,13 +643,11 @@ class Parallelepiped(LinearDeformer):
         window = binding.index[first] // window_rows
         in_order = keys.size > 1 and np.array_equal(window, binding.index[last - 1] // window_rows)
         groups = np.r_[np.flatnonzero(np.r_[True, window[1:] != window[:-1]]), first.size].astype(np.int64)
-        misplaced = np.zeros(groups.size - 1, dtype=bool)
-        with dynamic_blocks(first.size, SERIAL_BLOCKS, chunk=1):
-            add_polynomial_3d(binding.params, first, last, groups, cell.astype(np.int64).ravel(), poly.astype(dtype),
-                              constants["poly_lead"].astype(dtype), center, binding.index, weight, base, out,
-                              window_rows if in_order else 0, misplaced)
-        if misplaced.any():
-            raise InputError("`binding`: its rows do not increase within its segments; bind the points again")
+        plan = tuple(read_only(a, copy=False) for a in (first, last, groups, cell.astype(np.int64).ravel(), starts,
+                                                          center)) + (window_rows if in_order else 0,)
+        if every:
+            object.__setattr__(binding, "_polynomial_plan", plan)
+        return plan
 
     def _deform(self, binding, pose):
         out = self._add_displacement(binding, pose - self._rest, None, base=binding.points)

@@ -299,6 +299,28 @@ def test_a_partial_edit_takes_both_paths_and_each_cell_gets_its_own(monkeypatch)
     assert np.abs(result - expected).max() <= 1e-12
 
 
+def test_the_plan_of_a_whole_lattice_repose_is_made_once_and_gives_the_bits_of_a_fresh_one(monkeypatch):
+    from lattices.backends import parallelepiped
+    lat = lattice(dict(shape=(7, 6, 6), basis="bspline", degree=3), "falloff")
+    points = points_for(lat, 3000, seed=19)
+    rng = np.random.default_rng(20)
+    first_pose, pose = (lat.rest + rng.normal(0, 0.05, lat.rest.shape) for _ in range(2))
+    binding = lat.bind(points)
+    lat.deform(binding, first_pose)
+    plans = []
+    planner = parallelepiped.blocks_of_cells
+    monkeypatch.setattr(parallelepiped, "blocks_of_cells", lambda *a, **k: (plans.append(1), planner(*a, **k))[1])
+    again = lat.deform(binding, pose)
+    assert plans == []                                                       # the cached plan
+    assert all(not a.flags.writeable for a in binding._polynomial_plan if isinstance(a, np.ndarray))
+    assert np.array_equal(again, lat.deform(lat.bind(points), pose))         # a fresh binding plans anew
+    assert plans
+    partial = lat.rest.copy()
+    partial[:36 * 3] = pose[:36 * 3]                                         # a dense edit of one end only
+    reference = points + reference_weights(lat, points) @ (partial - lat.rest)
+    assert np.abs(lat.deform(binding, partial) - reference).max() <= 1e-12    # not the whole lattice's plan
+
+
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 def test_rows_written_in_order_are_the_bits_of_the_scattered_writes(dtype, monkeypatch):
     from lattices.backends import parallelepiped
