@@ -99,6 +99,27 @@ def settle_allocator() -> None:
     del block
 
 
+def cpu_ticks() -> tuple[int, int] | None:
+    """The machine's (stolen, total) CPU ticks since boot, from ``/proc/stat``; None where it is not there.
+
+    Steal is the time a virtual machine's CPUs were ready but the host ran
+    something else: wall-clock timings taken meanwhile are that much slower.
+    """
+    try:
+        fields = Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]
+    except OSError:
+        return None
+    ticks = [int(f) for f in fields[:8]]
+    return (ticks[7], sum(ticks)) if len(ticks) == 8 else None
+
+
+def steal_between(start, end) -> float | None:
+    """The fraction of CPU time stolen between two `cpu_ticks` readings (None without them)."""
+    if start is None or end is None or end[1] <= start[1]:
+        return None
+    return (end[0] - start[0]) / (end[1] - start[1])
+
+
 def roofline(quick: bool) -> dict:
     """This machine's dense-matmul throughput (flop/s, float64 and float32) and memory bandwidth (B/s).
 
@@ -483,14 +504,18 @@ def write_report(path: Path, rows, huge, sections, quick: bool, machine_figures=
                   "of a re-pose is the larger of its flops (a multiply-add per tensor-product tap and coordinate) "
                   "over the throughput and its bytes (the binding's arrays, the points read, the result written) "
                   "over the bandwidth.", ""]
+        if machine_figures.get("steal") is not None:
+            lines += [f"CPU time stolen by the host during the lattice tables (`/proc/stat`): "
+                      f"{100 * machine_figures['steal']:.0f}% of this virtual machine's CPU time; the timings "
+                      "are that much above an unshared machine's.", ""]
     target_lines = targets_table(rows, extended)
     if len(target_lines) > 2:
         lines += ["## Targets", ""] + target_lines + [""]
     lines += [f"![bind and re-pose time against points]({path.stem}_timing.png)", "",
               "## Tensor lattices (`parallelepiped`)", "",
-             "Bind = `bind` of fresh points (one fused compiled pass, twice: counts per chunk and cell, then every "
-             f"point's row and clamped parameters written in cell order, window by window of {BIND_WINDOW:,} points; "
-             "once for one-cell lattices, the Bernstein ones, whose chunks write from their own starts; "
+             "Bind = `bind` of fresh points (one fused compiled pass: window by window of "
+             f"{BIND_WINDOW:,} points, each point located once, counted per cell and written in cell order; "
+             "one-cell lattices, the Bernstein ones, write straight away; "
              "a re-pose turns each cell's block of displacements into one polynomial in the cell's centred local "
              "coordinates and evaluates it at the parameters by nested Horner's rule, 512-bit vectors on AVX-512; "
              "sparse edits recompute the basis values instead and skip the unmoved rows). Re-pose = `deform` with an "
@@ -564,7 +589,9 @@ def main(argv=None) -> int:
     args.out = args.out or research_path("performance.md", args.quick)
     settle_allocator()
     machine_figures = roofline(args.quick)
+    ticks = cpu_ticks()
     rows = lattice_rows(args.quick, args.sizes, args.runs, machine_figures)
+    machine_figures["steal"] = steal_between(ticks, cpu_ticks())
     huge = None if args.quick or args.sizes else huge_row()
     threads = busy = extended = None
     sections = {}
