@@ -406,9 +406,10 @@ def test_the_one_pass_bind_equals_the_two_pass_bind(case, outside, dtype, monkey
 
 
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
-def test_the_fused_cubic_pass_gives_the_bits_of_the_row_by_row_horner(dtype):
+@pytest.mark.parametrize("width", [4, 5])
+def test_the_fused_cubic_and_quartic_passes_give_the_bits_of_the_row_by_row_horner(width, dtype):
     # A zero leading coefficient on the last axis adds only exact operations (0 t + c = c), so the
-    # (4, 4, 5) polynomial, which takes the row-by-row path, must give the bits of the fused (4, 4, 4) pass.
+    # (w, w, w + 1) polynomial, which takes the row-by-row path, must give the bits of the fused (w, w, w) pass.
     from lattices.backends._tensor_kernels import add_polynomial_3d
     rng = np.random.default_rng(18)
     n, cells = 3000, 3
@@ -417,8 +418,8 @@ def test_the_fused_cubic_pass_gives_the_bits_of_the_row_by_row_horner(dtype):
     first, last = cut[:-1].astype(np.int64), cut[1:].astype(np.int64)
     groups = np.array([0, 2, first.size], dtype=np.int64)
     cell = np.array([0, 1, 2, 0, 1], dtype=np.int64)
-    poly = rng.normal(0, 0.1, (cells, 4, 4, 4, 3))
-    padded = np.concatenate([poly, np.zeros((cells, 4, 4, 1, 3))], axis=3)
+    poly = rng.normal(0, 0.1, (cells, width, width, width, 3))
+    padded = np.concatenate([poly, np.zeros((cells, width, width, 1, 3))], axis=3)
     lead = np.array([1.0, 2.0, 0.5], dtype=dtype)
     center = rng.random((cells, 3)).astype(dtype)
     rows = rng.permutation(n).astype(np.int64)
@@ -432,6 +433,6 @@ def test_the_fused_cubic_pass_gives_the_bits_of_the_row_by_row_horner(dtype):
     assert np.array_equal(results[0], results[1])
     owner = np.repeat(cell, last - first)                                   # each bound row's cell
     s = params.astype(np.float64).T * lead - center[owner]
-    powers = s[:, :, None] ** np.arange(4)                                   # (n, axis, power)
+    powers = s[:, :, None] ** np.arange(width)                               # (n, axis, power)
     expected = np.einsum("pi,pj,pk,pijke->pe", powers[:, 0], powers[:, 1], powers[:, 2], poly[owner])
     assert np.allclose(results[0][rows] - base[rows], expected.astype(dtype), atol=1e-5 if dtype == np.float32 else 1e-12)
