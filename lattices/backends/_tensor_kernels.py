@@ -67,7 +67,7 @@ REPOSE_BLOCK = 256
 GROUP_BLOCKS = 4
 #: The polynomial re-pose pads a block to a multiple of this many rows, so that its loops run whole
 #: (unrolled) vector iterations and no scalar remainder (which cost as much as the block's vector part).
-LANES = 32
+LANES = 16
 #: Widest axis of a cell the polynomial re-pose takes (degree 7: its Horner rows are written out).
 HORNER_WIDTH = 8
 
@@ -528,20 +528,45 @@ def _contract_block(v0, v1, v2, m, i0, j0, k0, grid, wab, acc0, acc1, acc2):  # 
 
 @nb.njit(cache=True, boundscheck=False, inline="always")
 def _write_rows(lo, m, rows, fade, base, out, acc0, acc1, acc2):  # pragma: no cover - compiled
-    """``out[rows[lo + p]] = base[rows[lo + p]] + fade[lo + p] * acc[p]`` (no fade when ``fade`` is empty)."""
+    """``out[rows[lo + p]] = base[rows[lo + p]] + fade[lo + p] * acc[p]`` (no fade when ``fade`` is empty).
+
+    When the rows are consecutive (every point of a one-cell lattice bound)
+    they are written through views, which vectorise (see `add_polynomial_3d`).
+    """
+    if m == 0:
+        return
+    r = rows[lo:lo + m]
+    gaps = 0
+    for p in range(m):
+        gaps += r[p] != r[0] + p
+    if gaps == 0:
+        o = out[r[0]:r[0] + m]
+        b = base[r[0]:r[0] + m]
+        if fade.size == 0:
+            for p in range(m):
+                o[p, 0] = b[p, 0] + acc0[p]
+                o[p, 1] = b[p, 1] + acc1[p]
+                o[p, 2] = b[p, 2] + acc2[p]
+            return
+        f = fade[lo:lo + m]
+        for p in range(m):
+            o[p, 0] = b[p, 0] + f[p] * acc0[p]
+            o[p, 1] = b[p, 1] + f[p] * acc1[p]
+            o[p, 2] = b[p, 2] + f[p] * acc2[p]
+        return
     if fade.size == 0:
         for p in range(m):
-            r = rows[lo + p]
-            out[r, 0] = base[r, 0] + acc0[p]
-            out[r, 1] = base[r, 1] + acc1[p]
-            out[r, 2] = base[r, 2] + acc2[p]
+            k = r[p]
+            out[k, 0] = base[k, 0] + acc0[p]
+            out[k, 1] = base[k, 1] + acc1[p]
+            out[k, 2] = base[k, 2] + acc2[p]
         return
+    f = fade[lo:lo + m]
     for p in range(m):
-        r = rows[lo + p]
-        f = fade[lo + p]
-        out[r, 0] = base[r, 0] + f * acc0[p]
-        out[r, 1] = base[r, 1] + f * acc1[p]
-        out[r, 2] = base[r, 2] + f * acc2[p]
+        k = r[p]
+        out[k, 0] = base[k, 0] + f[p] * acc0[p]
+        out[k, 1] = base[k, 1] + f[p] * acc1[p]
+        out[k, 2] = base[k, 2] + f[p] * acc2[p]
 
 
 @nb.njit(cache=True, boundscheck=False, inline="always")
@@ -811,7 +836,7 @@ def _horner_rows(q, a, w1, m, t1, t2, s0, s1, s2):  # pragma: no cover - compile
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
-def add_polynomial_3d(params, first, last, groups, cell, poly, lead, center, rows, fade, base, out, window,
+def add_polynomial_3d(params, first, last, groups, cell, poly, lead, center, rows, fade, base, out, window, slot,
                       misplaced):  # pragma: no cover - compiled
     """``out[rows[p]] = base[rows[p]] + fade[p] * P_c(s)``: the re-pose from each cell's polynomial.
 
@@ -829,11 +854,18 @@ def add_polynomial_3d(params, first, last, groups, cell, poly, lead, center, row
     keeps its window's results in binding order and then writes ``out`` row
     by row in increasing order, looking each row up: scattered stores each
     wait for their cache line, and cost about as much as the contraction.
-    Either way a row gets the same bits.  A group with rows outside the
-    window of its first row (which the caller rules out) is flagged in
-    ``misplaced`` and those rows are not written.  Blocks are padded with zero coordinates to
-    whole multiples of `LANES` rows.  ``base`` may be ``out`` itself (then
-    this adds).
+    The place of row ``r`` is ``slot[r]`` when ``slot`` is given (every
+    segment: -1 for rows not bound, see `Parallelepiped._polynomial_plan`),
+    else the task inverts its blocks' rows.  Either way a row gets the same
+    bits.  A group with rows outside the window of its first row (which the
+    caller rules out) is flagged in ``misplaced`` and those rows are not
+    written.  Blocks are padded with zero coordinates to whole multiples of
+    `LANES` rows.  ``base`` may be ``out`` itself (then this adds).
+
+    Loops over a block read and write through views that start at the
+    block (``params[a, lo:lo + m]``, not ``params[a, lo + p]``): an index
+    that might be negative is wrapped around, which turns the vector loads
+    into gathers (measured 3.5x slower in cache).
     """
     dtype = poly.dtype
     w0, w1, w2 = poly.shape[1], poly.shape[2], poly.shape[3]
@@ -846,7 +878,7 @@ def add_polynomial_3d(params, first, last, groups, cell, poly, lead, center, row
         q_lo = first[g_first] if g_last > g_first else 0
         q_hi = last[g_last - 1] if g_last > g_first else 0
         held = np.empty((q_hi - q_lo if gather else 0, 3), dtype)     # the window's results, in binding order
-        where = np.full(span, -1, np.int64)                            # row - r_lo -> place in `held`
+        where = np.full(span if slot.size == 0 else 0, -1, np.int64)  # row - r_lo -> place in `held`
         r_lo = (rows[q_lo] // window) * window if gather and g_last > g_first else 0
         t0 = np.empty(size, dtype)
         t1 = np.empty(size, dtype)
@@ -857,6 +889,7 @@ def add_polynomial_3d(params, first, last, groups, cell, poly, lead, center, row
         acc0 = np.empty(size, dtype)
         acc1 = np.empty(size, dtype)
         acc2 = np.empty(size, dtype)
+        r_hi = min(r_lo + span, out.shape[0])
         for blk in range(g_first, g_last):
             lo = first[blk]
             m = last[blk] - lo
@@ -865,10 +898,11 @@ def add_polynomial_3d(params, first, last, groups, cell, poly, lead, center, row
             q = poly[c]
             l0, l1, l2 = lead[0], lead[1], lead[2]
             h0, h1, h2 = center[c, 0], center[c, 1], center[c, 2]
+            x0, x1, x2 = params[0, lo:lo + m], params[1, lo:lo + m], params[2, lo:lo + m]
             for p in range(m):
-                t0[p] = fma(params[0, lo + p], l0, -h0)
-                t1[p] = fma(params[1, lo + p], l1, -h1)
-                t2[p] = fma(params[2, lo + p], l2, -h2)
+                t0[p] = fma(x0[p], l0, -h0)
+                t1[p] = fma(x1[p], l1, -h1)
+                t2[p] = fma(x2[p], l2, -h2)
                 acc0[p] = 0.0
                 acc1[p] = 0.0
                 acc2[p] = 0.0
@@ -898,27 +932,47 @@ def add_polynomial_3d(params, first, last, groups, cell, poly, lead, center, row
                 _write_rows(lo, m, rows, fade, base, out, acc0, acc1, acc2)
                 continue
             if fade.size > 0:
+                f = fade[lo:lo + m]
                 for p in range(m):
-                    acc0[p] *= fade[lo + p]
-                    acc1[p] *= fade[lo + p]
-                    acc2[p] *= fade[lo + p]
+                    acc0[p] *= f[p]
+                    acc1[p] *= f[p]
+                    acc2[p] *= f[p]
+            kept = held[lo - q_lo:lo - q_lo + m]
             for p in range(m):
-                j = lo + p - q_lo
-                held[j, 0] = acc0[p]
-                held[j, 1] = acc1[p]
-                held[j, 2] = acc2[p]
-                k = rows[lo + p] - r_lo
+                kept[p, 0] = acc0[p]
+                kept[p, 1] = acc1[p]
+                kept[p, 2] = acc2[p]
+            if slot.size > 0:
+                continue
+            r = rows[lo:lo + m]
+            for p in range(m):
+                k = r[p] - r_lo
                 if 0 <= k < span:
-                    where[k] = j
+                    where[k] = lo - q_lo + p
                 else:
                     misplaced[group] = True
-        if gather:
-            for r in range(r_lo, min(r_lo + span, out.shape[0])):
-                j = where[r - r_lo]
-                if j >= 0:
-                    out[r, 0] = base[r, 0] + held[j, 0]
-                    out[r, 1] = base[r, 1] + held[j, 1]
-                    out[r, 2] = base[r, 2] + held[j, 2]
+        if not gather:
+            continue
+        o = out[r_lo:r_hi]
+        b = base[r_lo:r_hi]
+        if slot.size > 0:
+            places = slot[r_lo:r_hi]
+            kept_rows = q_hi - q_lo
+            for k in range(r_hi - r_lo):
+                j = places[k] - q_lo
+                if 0 <= j < kept_rows:
+                    o[k, 0] = b[k, 0] + held[j, 0]
+                    o[k, 1] = b[k, 1] + held[j, 1]
+                    o[k, 2] = b[k, 2] + held[j, 2]
+                elif places[k] >= 0:
+                    misplaced[group] = True
+            continue
+        for k in range(r_hi - r_lo):
+            j = where[k]
+            if j >= 0:
+                o[k, 0] = b[k, 0] + held[j, 0]
+                o[k, 1] = b[k, 1] + held[j, 1]
+                o[k, 2] = b[k, 2] + held[j, 2]
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)

@@ -603,7 +603,7 @@ class Parallelepiped(LinearDeformer):
         if segments.size == 0:
             return
         dtype = binding.params.dtype
-        first, last, groups, cell, starts, center, window = self._polynomial_plan(binding, segments)
+        first, last, groups, cell, starts, center, window, slot = self._polynomial_plan(binding, segments)
         grid = np.ascontiguousarray(displacement.reshape(*self.shape, displacement.shape[-1]), dtype=np.float64)
         poly = np.empty((starts.shape[0], *self._widths, grid.shape[-1]))
         cell_polynomials(grid, starts, self._kernel_constants()["monomials"], poly)
@@ -611,21 +611,25 @@ class Parallelepiped(LinearDeformer):
         with dynamic_blocks(first.size, SERIAL_BLOCKS, chunk=1):
             add_polynomial_3d(binding.params, first, last, groups, cell, poly.astype(dtype, copy=False),
                               self._kernel_constants()["poly_lead"].astype(dtype), center, binding.index, weight, base,
-                              out, window, misplaced)
+                              out, window, slot, misplaced)
         if misplaced.any():
             raise InputError("`binding`: its rows do not increase within its segments; bind the points again")
 
     def _polynomial_plan(self, binding, segments):
         """The blocks of `_add_polynomials` over ``segments``; cached on the binding when they are all of them.
 
-        Returns ``(first, last, groups, cell, starts, center, window)``: block
-        ``b`` covers rows ``first[b]:last[b]`` of cell ``cell[b]``, whose
+        Returns ``(first, last, groups, cell, starts, center, window, slot)``:
+        block ``b`` covers rows ``first[b]:last[b]`` of cell ``cell[b]``, whose
         controls start at ``starts[cell[b]]`` and whose centre (in the
         kernel's coordinates) is ``center[cell[b]]``; a parallel task takes
         the blocks ``groups[g]:groups[g + 1]`` (one window of rows), and
         ``window`` is the binding's rows per window when the tasks write their
-        rows in order (several cells), else 0.  Every re-pose that moves the
-        whole lattice reuses one plan (it depends on the binding only).
+        rows in order (several cells), else 0.  With every segment and
+        ``window``, ``slot[r]`` is point ``r``'s place in the binding (-1 when
+        it is not bound; int32, 4 bytes per point), which the tasks read
+        instead of building the inverse of the window's rows on every re-pose;
+        else ``slot`` is empty.  Every re-pose that moves the whole lattice
+        reuses one plan (it depends on the binding only).
         """
         every = segments.size == len(binding.cell_start)
         cached = binding.__dict__.get("_polynomial_plan") if every else None
@@ -643,8 +647,12 @@ class Parallelepiped(LinearDeformer):
         window = binding.index[first] // window_rows
         in_order = keys.size > 1 and np.array_equal(window, binding.index[last - 1] // window_rows)
         groups = np.r_[np.flatnonzero(np.r_[True, window[1:] != window[:-1]]), first.size].astype(np.int64)
+        slot = np.zeros(0, dtype=np.int32)
+        if every and in_order:
+            slot = np.full(binding.n_points, -1, dtype=np.int32 if binding.index.size < 2**31 else np.int64)
+            slot[binding.index] = np.arange(binding.index.size)
         plan = tuple(read_only(a, copy=False) for a in (first, last, groups, cell.astype(np.int64).ravel(), starts,
-                                                          center)) + (window_rows if in_order else 0,)
+                                                          center)) + (window_rows if in_order else 0, read_only(slot, copy=False))
         if every:
             object.__setattr__(binding, "_polynomial_plan", plan)
         return plan

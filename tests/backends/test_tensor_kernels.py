@@ -334,18 +334,25 @@ def test_rows_written_in_order_are_the_bits_of_the_scattered_writes(dtype, monke
     kernel = parallelepiped.add_polynomial_3d
 
     def spy(*args):
-        windows.append(args[-2])
+        windows.append(args[-3])
         return kernel(*args)
 
     monkeypatch.setattr(parallelepiped, "add_polynomial_3d", spy)
     in_order = lat.deform(binding, pose)
     assert windows == [BIND_CHUNK]                                          # no fall-back: rows in order
+    slot = binding._polynomial_plan[-1]
+    assert np.array_equal(slot[binding.index], np.arange(binding.index.size))
+    assert np.all(np.delete(slot, binding.index) == -1)                    # the rows not bound
 
     def scattered(*args):
-        return kernel(*args[:-2], 0, args[-1])
+        return kernel(*args[:-3], 0, args[-2], args[-1])
 
-    monkeypatch.setattr(parallelepiped, "add_polynomial_3d", scattered)
-    assert np.array_equal(lat.deform(binding, pose), in_order)
+    def inverted(*args):                                                   # each task inverts its rows
+        return kernel(*args[:-2], np.zeros(0, np.int32), args[-1])
+
+    for variant in (scattered, inverted):
+        monkeypatch.setattr(parallelepiped, "add_polynomial_3d", variant)
+        assert np.array_equal(lat.deform(binding, pose), in_order)
     # A binding grouped by other windows than it says (as an older one may be) gets scattered writes.
     monkeypatch.setattr(parallelepiped, "add_polynomial_3d", spy)
     windows.clear()
@@ -428,7 +435,7 @@ def test_the_fused_cubic_and_quartic_passes_give_the_bits_of_the_row_by_row_horn
     for q in (poly, padded):
         out = np.zeros((n, 3), dtype=dtype)
         add_polynomial_3d(params, first, last, groups, cell, q.astype(dtype), lead, center, rows, np.zeros(0, dtype),
-                          base, out, 0, np.zeros(2, dtype=bool))
+                          base, out, 0, np.zeros(0, np.int32), np.zeros(2, dtype=bool))
         results.append(out)
     assert np.array_equal(results[0], results[1])
     owner = np.repeat(cell, last - first)                                   # each bound row's cell
