@@ -329,9 +329,10 @@ def _block_values(params, lo, m, a, start, n_knots, degree, binomial, coefficien
     """
     n = degree[a]
     one = binomial[a, 0]                      # C(n, 0) = 1, in the values' dtype
+    x = params[a, lo:lo + m]                  # a view: no wrapped index, so vector loads (see add_polynomial_3d)
     if n_knots[a] == 0:
         for p in range(m):
-            u[p] = params[a, lo + p]
+            u[p] = x[p]
             values[0, p] = one
             saved[p] = one
         for i in range(1, n + 1):             # x^i
@@ -346,7 +347,7 @@ def _block_values(params, lo, m, a, start, n_knots, degree, binomial, coefficien
     scale = lead[a]
     offset = shift[a, start]
     for p in range(m):
-        u[p] = params[a, lo + p]               # in the values' dtype
+        u[p] = x[p]                            # in the values' dtype
     for p in range(m):
         u[p] = fma(u[p], scale, -offset)
     for r in range(n + 1):
@@ -1021,11 +1022,8 @@ def add_contraction_2d(params, first, last, start, grid, rows, fade, base, out, 
         v0 = np.empty((w0, m), dtype)
         v1 = np.empty((w1, m), dtype)
         if given0.shape[1] > 0:
-            for p in range(m):
-                for a in range(w0):
-                    v0[a, p] = given0[a, lo + p]
-                for b in range(w1):
-                    v1[b, p] = given1[b, lo + p]
+            v0[:, :] = given0[:, lo:lo + m]
+            v1[:, :] = given1[:, lo:lo + m]
         else:
             u = np.empty(m, dtype)
             saved = np.empty(m, dtype)
@@ -1040,7 +1038,8 @@ def add_contraction_2d(params, first, last, start, grid, rows, fade, base, out, 
                         continue
                     for p in range(m):
                         acc[e, p] += v0[a, p] * v1[b, p] * d
+        r = rows[lo:lo + m]
         for p in range(m):
             f = fade[lo + p] if fade.size else 1.0
             for e in range(e_dim):
-                out[rows[lo + p], e] = base[rows[lo + p], e] + f * acc[e, p]
+                out[r[p], e] = base[r[p], e] + f * acc[e, p]
