@@ -33,7 +33,13 @@ with the accumulators: `_horner_square3`; quartic ones, the 5^3 Bernstein
 lattice, one coordinate at a time: `_horner_square4`).  Its loops use 512-bit vectors on AVX-512 (`widest_vectors`),
 10-30% faster on the machine measured.  For lattices of several cells a parallel task keeps one
 window's results in binding order and writes the output rows in increasing
-order, because scattered writes wait for their cache lines.
+order, because scattered writes wait for their cache lines; each row's place
+in the binding (its ``slot``) is computed once per binding.
+
+Loops over a block index views that start at the block (``x = params[a,
+lo:lo + m]`` and then ``x[p]``), never ``params[a, lo + p]``: numba wraps a
+negative index around, and since ``lo`` could be negative for all LLVM
+knows, that select makes each vector load a gather (3.5x slower in cache).
 
 Sparse edits (and 2-D lattices, wider axes and Jacobians) contract the per-axis
 basis values with each segment's displacement block, ``sum_abc v0[a] v1[b]

@@ -651,8 +651,8 @@ class Parallelepiped(LinearDeformer):
         if every and in_order:
             slot = np.full(binding.n_points, -1, dtype=np.int32 if binding.index.size < 2**31 else np.int64)
             slot[binding.index] = np.arange(binding.index.size)
-        plan = tuple(read_only(a, copy=False) for a in (first, last, groups, cell.astype(np.int64).ravel(), starts,
-                                                          center)) + (window_rows if in_order else 0, read_only(slot, copy=False))
+        arrays = (first, last, groups, cell.astype(np.int64).ravel(), starts, center)
+        plan = (*(read_only(a, copy=False) for a in arrays), window_rows if in_order else 0, read_only(slot, copy=False))
         if every:
             object.__setattr__(binding, "_polynomial_plan", plan)
         return plan
