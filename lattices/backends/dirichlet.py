@@ -84,12 +84,32 @@ DEGREES = (1, 2, 3)
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
 def _add_weighted(points, indptr, indices, data, displacement):
-    """``points + W @ displacement`` for CSR ``W``, one thread per block of rows."""
-    out = points.copy()
+    """``points + W @ displacement`` for CSR ``W``, one thread per block of rows.
+
+    A row's sums stay in registers (3-D) while its weights are added in
+    order: the bits of adding them into ``out`` in place, without a store
+    and reload per weight.  The row's weights are read through views and
+    the control index as unsigned, so that no index is wrapped around.
+    """
+    out = np.empty_like(points)
+    dim = points.shape[1]
     for i in nb.prange(points.shape[0]):
-        for k in range(indptr[i], indptr[i + 1]):
-            j, w = indices[k], data[k]
-            for a in range(points.shape[1]):
+        lo, hi = indptr[i], indptr[i + 1]
+        columns, weights = indices[lo:hi], data[lo:hi]
+        if dim == 3:
+            s0, s1, s2 = points[i, 0], points[i, 1], points[i, 2]
+            for k in range(hi - lo):
+                j, w = np.uint64(columns[k]), weights[k]
+                s0 += w * displacement[j, 0]
+                s1 += w * displacement[j, 1]
+                s2 += w * displacement[j, 2]
+            out[i, 0], out[i, 1], out[i, 2] = s0, s1, s2
+            continue
+        for a in range(dim):
+            out[i, a] = points[i, a]
+        for k in range(hi - lo):
+            j, w = columns[k], weights[k]
+            for a in range(dim):
                 out[i, a] += w * displacement[j, a]
     return out
 

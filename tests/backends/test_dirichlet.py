@@ -128,6 +128,30 @@ def test_around_encloses_the_points_with_about_the_asked_controls():
     assert flat.n_controls == 20
 
 
+@pytest.mark.parametrize("dim, degree", [(3, 1), (3, 3), (2, 3)])
+def test_a_repose_adds_each_points_weights_in_order_whatever_the_threads(dim, degree):
+    # Oracle: the point plus its weights times the displacements, one at a time in CSR order.
+    import numba
+
+    controls, points = _controls(dim)
+    dffd = lt.Dirichlet(controls, degree=degree)
+    binding = dffd.bind(points)
+    pose = dffd.rest + np.random.default_rng(5).normal(0.0, 0.02, dffd.rest.shape)
+    delta = pose - dffd.rest
+    w = binding.weights
+    expected = binding.points.copy()
+    for i in range(len(points)):
+        for k in range(w.indptr[i], w.indptr[i + 1]):
+            expected[i] += w.data[k] * delta[w.indices[k]]
+    assert np.array_equal(dffd.deform(binding, pose), expected)
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        assert np.array_equal(dffd.deform(binding, pose), expected)
+    finally:
+        numba.set_num_threads(threads)
+
+
 def test_laplace_coordinates_and_2d():
     controls, points = _controls(2)
     matrix, shift = _affine(2)
