@@ -224,8 +224,9 @@ def _dense_rows(matrix, coefficients, out):  # pragma: no cover - compiled
 
     Each output is summed over ``j`` in order from 0 (the same bits
     whatever the threads or chunks).  With three columns, four rows are
-    summed together: twelve independent sums, where one at a time each
-    addition waited for the one before (3-4x slower).
+    summed together: twelve independent sums instead of three, each of
+    which waited for its previous addition (the gaussian RBF re-pose of
+    10^6 points over 100 controls: 183 -> 155 ms measured).
     """
     n, m = matrix.shape
     dim = coefficients.shape[1]
