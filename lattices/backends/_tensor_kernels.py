@@ -34,7 +34,10 @@ lattice, one coordinate at a time: `_horner_square4`).  Its loops use 512-bit ve
 10-30% faster on the machine measured.  For lattices of several cells a parallel task keeps one
 window's results in binding order and writes the output rows in increasing
 order, because scattered writes wait for their cache lines; each row's place
-in the binding (its ``slot``) is computed once per binding.
+in the binding (its ``slot``) is computed once per binding.  A re-pose
+of the bound points without a fade writes positions (each cell's polynomial
+plus its rest position, an affine function of the local coordinates) and
+does not read the points, a quarter of its memory traffic.
 
 Loops over a block index views that start at the block (``x = params[a,
 lo:lo + m]`` and then ``x[p]``), never ``params[a, lo + p]``: numba wraps a
@@ -71,9 +74,11 @@ MODES = {"identity": 0, "clamp": 1, "falloff": 2}
 REPOSE_BLOCK = 256
 #: Re-pose blocks per parallel task: a task allocates its buffers once.
 GROUP_BLOCKS = 4
-#: The polynomial re-pose pads a block to a multiple of this many rows, so that its loops run whole
-#: (unrolled) vector iterations and no scalar remainder (which cost as much as the block's vector part).
-LANES = 16
+#: The polynomial re-pose pads a block to a multiple of this many bytes of one coordinate (8 float64
+#: rows, 16 float32 ones), so that its loops run whole (unrolled) vector iterations and no scalar
+#: remainder (which cost as much as the block's vector part).  Measured against 16 rows for both: float64
+#: about 4% faster (less padding), float32 8% slower with 8.
+LANE_BYTES = 64
 #: Widest axis of a cell the polynomial re-pose takes (degree 7: its Horner rows are written out).
 HORNER_WIDTH = 8
 
@@ -577,6 +582,29 @@ def _write_rows(lo, m, rows, fade, base, out, acc0, acc1, acc2):  # pragma: no c
 
 
 @nb.njit(cache=True, boundscheck=False, inline="always")
+def _put_rows(lo, m, rows, out, acc0, acc1, acc2):  # pragma: no cover - compiled
+    """``out[rows[lo + p]] = acc[p]``: `_write_rows` for results that are positions, not displacements."""
+    if m == 0:
+        return
+    r = rows[lo:lo + m]
+    gaps = 0
+    for p in range(m):
+        gaps += r[p] != r[0] + p
+    if gaps == 0:
+        o = out[r[0]:r[0] + m]
+        for p in range(m):
+            o[p, 0] = acc0[p]
+            o[p, 1] = acc1[p]
+            o[p, 2] = acc2[p]
+        return
+    for p in range(m):
+        k = r[p]
+        out[k, 0] = acc0[p]
+        out[k, 1] = acc1[p]
+        out[k, 2] = acc2[p]
+
+
+@nb.njit(cache=True, boundscheck=False, inline="always")
 def _largest_block(first, last):  # pragma: no cover - compiled
     """Rows of the largest block (0 when there are none): the size of a task's buffers."""
     size = 0
@@ -843,8 +871,8 @@ def _horner_rows(q, a, w1, m, t1, t2, s0, s1, s2):  # pragma: no cover - compile
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
-def add_polynomial_3d(params, first, last, groups, cell, poly, lead, center, rows, fade, base, out, window, slot,
-                      misplaced):  # pragma: no cover - compiled
+def add_polynomial_3d(params, first, last, groups, cell, poly, lead, center, rows, fade, base, out, absolute, window,
+                      slot, misplaced):  # pragma: no cover - compiled
     """``out[rows[p]] = base[rows[p]] + fade[p] * P_c(s)``: the re-pose from each cell's polynomial.
 
     Block ``b`` (rows ``first[b]:last[b]``) lies in cell ``cell[b]``, whose
@@ -867,7 +895,13 @@ def add_polynomial_3d(params, first, last, groups, cell, poly, lead, center, row
     bits.  A group with rows outside the window of its first row (which the
     caller rules out) is flagged in ``misplaced`` and those rows are not
     written.  Blocks are padded with zero coordinates to whole multiples of
-    `LANES` rows.  ``base`` may be ``out`` itself (then this adds).
+    `LANE_BYTES` of rows.  ``base`` may be ``out`` itself (then this adds).
+
+    With ``absolute`` the polynomials give positions, not displacements
+    (the caller has added each cell's rest position, an affine function of
+    ``s``): then ``out[rows[p]] = P_c(s)``, ``base`` is not read and
+    ``fade`` must be empty.  That saves reading the points, a quarter of
+    the bytes a re-pose moves.
 
     Loops over a block read and write through views that start at the
     block (``params[a, lo:lo + m]``, not ``params[a, lo + p]``): an index
@@ -876,7 +910,8 @@ def add_polynomial_3d(params, first, last, groups, cell, poly, lead, center, row
     """
     dtype = poly.dtype
     w0, w1, w2 = poly.shape[1], poly.shape[2], poly.shape[3]
-    size = -(-_largest_block(first, last) // LANES) * LANES
+    lanes = LANE_BYTES // params.itemsize
+    size = -(-_largest_block(first, last) // lanes) * lanes
     gather = window > 0
     span = window if gather else 0
     for group in prange(groups.size - 1):
@@ -900,7 +935,7 @@ def add_polynomial_3d(params, first, last, groups, cell, poly, lead, center, row
         for blk in range(g_first, g_last):
             lo = first[blk]
             m = last[blk] - lo
-            padded = -(-m // LANES) * LANES       # whole vector iterations: no scalar remainder
+            padded = -(-m // lanes) * lanes       # whole vector iterations: no scalar remainder
             c = cell[blk]
             q = poly[c]
             l0, l1, l2 = lead[0], lead[1], lead[2]
@@ -936,7 +971,10 @@ def add_polynomial_3d(params, first, last, groups, cell, poly, lead, center, row
                     acc1[p] = fma(acc1[p], u, s1[p])
                     acc2[p] = fma(acc2[p], u, s2[p])
             if not gather:
-                _write_rows(lo, m, rows, fade, base, out, acc0, acc1, acc2)
+                if absolute:
+                    _put_rows(lo, m, rows, out, acc0, acc1, acc2)
+                else:
+                    _write_rows(lo, m, rows, fade, base, out, acc0, acc1, acc2)
                 continue
             if fade.size > 0:
                 f = fade[lo:lo + m]
@@ -965,7 +1003,15 @@ def add_polynomial_3d(params, first, last, groups, cell, poly, lead, center, row
         if slot.size > 0:
             places = slot[r_lo:r_hi]
             kept_rows = q_hi - q_lo
-            for k in range(r_hi - r_lo):
+            for k in range(r_hi - r_lo if absolute else 0):         # no point read
+                j = places[k] - q_lo
+                if 0 <= j < kept_rows:
+                    o[k, 0] = held[j, 0]
+                    o[k, 1] = held[j, 1]
+                    o[k, 2] = held[j, 2]
+                elif places[k] >= 0:
+                    misplaced[group] = True
+            for k in range(0 if absolute else r_hi - r_lo):
                 j = places[k] - q_lo
                 if 0 <= j < kept_rows:
                     o[k, 0] = b[k, 0] + held[j, 0]
@@ -976,7 +1022,11 @@ def add_polynomial_3d(params, first, last, groups, cell, poly, lead, center, row
             continue
         for k in range(r_hi - r_lo):
             j = where[k]
-            if j >= 0:
+            if j >= 0 and absolute:
+                o[k, 0] = held[j, 0]
+                o[k, 1] = held[j, 1]
+                o[k, 2] = held[j, 2]
+            elif j >= 0:
                 o[k, 0] = b[k, 0] + held[j, 0]
                 o[k, 1] = b[k, 1] + held[j, 1]
                 o[k, 2] = b[k, 2] + held[j, 2]

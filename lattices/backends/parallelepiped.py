@@ -553,6 +553,8 @@ class Parallelepiped(LinearDeformer):
                 count += (-1) ** (self.dim - int(corner.sum())) * summed[index]
             active = np.flatnonzero(count > 0)
         weight = binding.fade if fade and "fade" in binding.arrays else np.zeros(0, dtype=dtype)
+        # The kernels may write positions instead of adding displacements to the points (`_add_polynomials`).
+        positions = out is None and base is binding.points and weight.size == 0
         if out is None:
             # Every row written by the kernels: no copy of the points first.
             every_row = binding.index.size == binding.n_points and active.size == len(lo)
@@ -562,7 +564,7 @@ class Parallelepiped(LinearDeformer):
         if (self.dim == 3 and values is None and rows is None and 2 <= min(self._widths)
                 and max(self._widths) <= HORNER_WIDTH):
             dense = np.ones(active.size, dtype=bool) if moved.all() else self._dense_cells(moved, lo[active])
-            self._add_polynomials(binding, displacement, active[dense], weight, base, out)
+            self._add_polynomials(binding, displacement, active[dense], weight, base, out, positions)
             active = active[~dense]
             if active.size == 0:
                 return out
@@ -589,7 +591,7 @@ class Parallelepiped(LinearDeformer):
         per_cell = np.lib.stride_tricks.sliding_window_view(row_moved, (w0, w1), axis=(0, 1)).sum(axis=(-2, -1))
         return per_cell[starts[:, 0], starts[:, 1], starts[:, 2]] >= DENSE_ROWS * w0 * w1
 
-    def _add_polynomials(self, binding, displacement, segments, weight, base, out):
+    def _add_polynomials(self, binding, displacement, segments, weight, base, out, positions=False):
         """`_add_displacement` over the chosen ``segments`` by each cell's polynomial (`add_polynomial_3d`).
 
         A cell's displacement is one trivariate polynomial in its centred local
@@ -599,6 +601,18 @@ class Parallelepiped(LinearDeformer):
         bits per axis than the basis values do (`shifted_polynomials`);
         measured at degree 7, float32 re-poses of an adversarial sign pattern
         stay within 2.1e-7 of float64, relative to the coordinates.
+
+        With ``positions`` (``base`` holds the bound points and there is no
+        fade) each polynomial also gets its cell's rest position, an affine
+        function of the local coordinates, and the kernel writes positions
+        without reading the points (a quarter less memory traffic).  A
+        result then carries the round-off of the rest position rebuilt from
+        the parameters (a few units in the last place of the coordinates)
+        instead of the point's own bits.  Points whose parameters were
+        clamped (`_clamped_places`) are not at that rest position; they get
+        their point plus the difference afterwards.  When they are more
+        than 1/16 of the rows (``outside="clamp"``, many points out), the
+        displacements are added to the points instead.
         """
         if segments.size == 0:
             return
@@ -607,13 +621,42 @@ class Parallelepiped(LinearDeformer):
         grid = np.ascontiguousarray(displacement.reshape(*self.shape, displacement.shape[-1]), dtype=np.float64)
         poly = np.empty((starts.shape[0], *self._widths, grid.shape[-1]))
         cell_polynomials(grid, starts, self._kernel_constants()["monomials"], poly)
+        lead = self._kernel_constants()["poly_lead"].astype(dtype)
+        clamped = self._clamped_places(binding) if positions else None
+        positions = positions and clamped.size <= binding.index.size // 16
+        if positions:
+            # x = origin + params @ axes with params_a = (s_a + center_a) / lead_a: constant and linear terms.
+            scaled = self.axes / lead.astype(np.float64)[:, None]
+            poly[:, 0, 0, 0] += self.origin + center.astype(np.float64) @ scaled
+            poly[:, 1, 0, 0] += scaled[0]
+            poly[:, 0, 1, 0] += scaled[1]
+            poly[:, 0, 0, 1] += scaled[2]
         misplaced = np.zeros(groups.size - 1, dtype=bool)
         with dynamic_blocks(first.size, SERIAL_BLOCKS, chunk=1):
-            add_polynomial_3d(binding.params, first, last, groups, cell, poly.astype(dtype, copy=False),
-                              self._kernel_constants()["poly_lead"].astype(dtype), center, binding.index, weight, base,
-                              out, window, slot, misplaced)
+            add_polynomial_3d(binding.params, first, last, groups, cell, poly.astype(dtype, copy=False), lead, center,
+                              binding.index, weight, base, out, positions, window, slot, misplaced)
         if misplaced.any():
             raise InputError("`binding`: its rows do not increase within its segments; bind the points again")
+        if positions and clamped.size:
+            if segments.size < len(binding.cell_start):
+                owner = np.searchsorted(binding.cell_offset, clamped, side="right") - 1
+                clamped = clamped[np.isin(owner, segments)]
+            rows = binding.index[clamped]
+            rest = self.origin + binding.params[:, clamped].T.astype(np.float64) @ self.axes
+            out[rows] = binding.points[rows] + (out[rows] - rest)
+
+    def _clamped_places(self, binding):
+        """Places in ``binding`` of the points with a parameter on the region's edge (clamped there, or on it).
+
+        Computed once per binding.
+        """
+        cached = binding.__dict__.get("_clamped_places")
+        if cached is None:
+            params = binding.params
+            low, high = self._region.T.astype(params.dtype)[:, :, None]
+            cached = read_only(np.flatnonzero(np.any((params == low) | (params == high), axis=0)), copy=False)
+            object.__setattr__(binding, "_clamped_places", cached)
+        return cached
 
     def _polynomial_plan(self, binding, segments):
         """The blocks of `_add_polynomials` over ``segments``; cached on the binding when they are all of them.

@@ -321,10 +321,11 @@ def test_the_plan_of_a_whole_lattice_repose_is_made_once_and_gives_the_bits_of_a
     assert np.abs(lat.deform(binding, partial) - reference).max() <= 1e-12    # not the whole lattice's plan
 
 
+@pytest.mark.parametrize("outside", ["falloff", "identity"])      # displacements added, positions written
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
-def test_rows_written_in_order_are_the_bits_of_the_scattered_writes(dtype, monkeypatch):
+def test_rows_written_in_order_are_the_bits_of_the_scattered_writes(dtype, outside, monkeypatch):
     from lattices.backends import parallelepiped
-    lat = lattice(dict(shape=(6, 6, 6), basis="bspline", degree=3), "falloff")
+    lat = lattice(dict(shape=(6, 6, 6), basis="bspline", degree=3), outside)
     monkeypatch.setattr(parallelepiped, "BIND_WINDOW", BIND_CHUNK)        # several windows
     points = points_for(lat, 5 * BIND_CHUNK + 77, seed=14).astype(dtype)
     pose = lat.rest + np.random.default_rng(15).normal(0, 0.05, lat.rest.shape)
@@ -335,11 +336,14 @@ def test_rows_written_in_order_are_the_bits_of_the_scattered_writes(dtype, monke
 
     def spy(*args):
         windows.append(args[-3])
+        positions.append(args[-4])
         return kernel(*args)
 
+    positions = []
     monkeypatch.setattr(parallelepiped, "add_polynomial_3d", spy)
     in_order = lat.deform(binding, pose)
     assert windows == [BIND_CHUNK]                                          # no fall-back: rows in order
+    assert positions == [outside == "identity"]
     slot = binding._polynomial_plan[-1]
     assert np.array_equal(slot[binding.index], np.arange(binding.index.size))
     assert np.all(np.delete(slot, binding.index) == -1)                    # the rows not bound
@@ -435,7 +439,7 @@ def test_the_fused_cubic_and_quartic_passes_give_the_bits_of_the_row_by_row_horn
     for q in (poly, padded):
         out = np.zeros((n, 3), dtype=dtype)
         add_polynomial_3d(params, first, last, groups, cell, q.astype(dtype), lead, center, rows, np.zeros(0, dtype),
-                          base, out, 0, np.zeros(0, np.int32), np.zeros(2, dtype=bool))
+                          base, out, False, 0, np.zeros(0, np.int32), np.zeros(2, dtype=bool))
         results.append(out)
     assert np.array_equal(results[0], results[1])
     owner = np.repeat(cell, last - first)                                   # each bound row's cell
@@ -443,3 +447,83 @@ def test_the_fused_cubic_and_quartic_passes_give_the_bits_of_the_row_by_row_horn
     powers = s[:, :, None] ** np.arange(width)                               # (n, axis, power)
     expected = np.einsum("pi,pj,pk,pijke->pe", powers[:, 0], powers[:, 1], powers[:, 2], poly[owner])
     assert np.allclose(results[0][rows] - base[rows], expected.astype(dtype), atol=1e-5 if dtype == np.float32 else 1e-12)
+
+
+def _spy_positions(monkeypatch):
+    """Record, per polynomial re-pose, whether the kernel was asked to write positions."""
+    from lattices.backends import parallelepiped
+    kernel = parallelepiped.add_polynomial_3d
+    seen = []
+    monkeypatch.setattr(parallelepiped, "add_polynomial_3d", lambda *a: (seen.append(a[-4]), kernel(*a))[1])
+    return seen
+
+
+def _displacements_added(lat, binding, pose, monkeypatch):
+    """The re-pose with the displacements added to the points (positions never written)."""
+    from lattices.backends import parallelepiped
+    with monkeypatch.context() as patch:
+        method = parallelepiped.Parallelepiped._add_polynomials
+        patch.setattr(parallelepiped.Parallelepiped, "_add_polynomials", lambda self, *a: method(self, *a[:6]))
+        return lat.deform(binding, pose)
+
+
+def _few_outside(lat, n, seed):
+    """Points inside the region but for 1% a little outside, 8 on corners and 12 on faces."""
+    rng = np.random.default_rng(seed)
+    unit = rng.uniform(0.02, 0.98, (n, lat.dim))
+    unit[:n // 100, 0] = rng.choice([-0.1, 1.1], n // 100)
+    unit[-8:] = np.round(rng.random((8, lat.dim)))
+    unit[-20:-8, 0] = 1.0
+    low, high = lat.region.T
+    return lat.origin + (low + unit * (high - low)) @ lat.axes
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+@pytest.mark.parametrize("outside", ["identity", "clamp"])
+@pytest.mark.parametrize("case", [0, 3, 5])
+def test_positions_written_without_reading_the_points_agree_with_displacements_added(case, outside, dtype,
+                                                                                      monkeypatch):
+    lat = lattice(CASES[case], outside)
+    points = _few_outside(lat, 4000, seed=21).astype(dtype)
+    pose = lat.rest + np.random.default_rng(22).normal(0, 0.05, lat.rest.shape)
+    binding = lat.bind(points)
+    rows = binding.index[lat._clamped_places(binding)]
+    assert np.all((rows < 40) | (rows >= 4000 - 20)) and rows.size <= binding.index.size // 16
+    assert np.isin(np.arange(40), rows).all() == (outside == "clamp")  # the 1% out: clamped, or not bound
+    seen = _spy_positions(monkeypatch)
+    result = lat.deform(binding, pose)
+    assert seen == [True] and result.dtype == dtype
+    added = _displacements_added(lat, binding, pose, monkeypatch)
+    scale = np.abs(added).max()
+    assert np.abs(result - added).max() <= 8 * np.finfo(dtype).eps * scale   # a few units in the last place
+    expected = points.astype(np.float64) + reference_weights(lat, points.astype(np.float64)) @ (pose - lat.rest)
+    tolerance = 1e-12 if dtype == np.float64 else 1e-6 * scale
+    assert np.abs(result - expected).max() <= tolerance
+    assert np.array_equal(result, lat.deform(binding, pose))              # same inputs, same bits
+
+
+def test_positions_are_not_written_for_fades_or_many_clamped_points(monkeypatch):
+    seen = _spy_positions(monkeypatch)
+    for outside in ("falloff", "clamp"):
+        lat = lattice(CASES[3], outside)
+        points = points_for(lat, 3000, seed=23)                          # most points outside
+        pose = lat.rest + np.random.default_rng(24).normal(0, 0.05, lat.rest.shape)
+        expected = points + reference_weights(lat, points) @ (pose - lat.rest)
+        assert np.abs(lat.deform(lat.bind(points), pose) - expected).max() <= 1e-12
+    assert seen == [False, False]
+
+
+def test_a_partial_edit_writes_positions_and_fixes_only_its_own_clamped_points(monkeypatch):
+    lat = lattice(dict(shape=(8, 7, 6), basis="bspline", degree=3), "identity")
+    points = _few_outside(lat, 3000, seed=25)
+    pose = lat.rest.copy().reshape(*lat.shape, 3)
+    pose[:4] += np.random.default_rng(26).normal(0, 0.05, pose[:4].shape)   # a dense edit of one end
+    pose = pose.reshape(-1, 3)
+    seen = _spy_positions(monkeypatch)
+    binding = lat.bind(points)
+    result = lat.deform(binding, pose)
+    assert seen == [True]
+    expected = points + reference_weights(lat, points) @ (pose - lat.rest)
+    assert np.abs(result - expected).max() <= 1e-12
+    untouched = np.all(expected == points, axis=1)
+    assert untouched.any() and np.array_equal(result[untouched], points[untouched])
