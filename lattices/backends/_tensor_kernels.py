@@ -658,35 +658,68 @@ def cell_polynomials(grid, starts, monomials, out):  # pragma: no cover - compil
 
     Cell ``c``'s controls start at ``starts[c]``; ``monomials[a, start, r,
     k]`` is the coefficient of ``s^k`` in basis function ``r`` of the axis-
-    ``a`` span whose controls start at ``start``.  Sum-factorised (one axis
-    at a time), in float64, in the same order for every cell.
+    ``a`` span whose controls start at ``start``.  Sum-factorised, one axis
+    at a time, in float64, each sum in increasing ``r``.  The first two
+    stages depend on fewer indices than a cell has (the last axis's span,
+    then the last two axes' spans), so they are computed once for all the
+    cells that share them, only where a requested cell needs them: for an
+    8^3 cubic lattice about half the work of stage-by-stage per cell, and
+    no allocation per cell.
     """
-    w0, w1, w2, e_dim = out.shape[1], out.shape[2], out.shape[3], out.shape[4]
+    n0, n1, n2, e_dim = grid.shape
+    w0, w1, w2 = out.shape[1], out.shape[2], out.shape[3]
+    spans1, spans2 = n1 - w1 + 1, n2 - w2 + 1
+    need2 = np.zeros((n0, spans1, spans2), np.bool_)       # second stage at (i, j0, k0)
+    for c in range(starts.shape[0]):
+        for a in range(w0):
+            need2[starts[c, 0] + a, starts[c, 1], starts[c, 2]] = True
+    need1 = np.zeros((n0, n1, spans2), np.bool_)           # first stage at (i, j, k0)
+    for i in range(n0):
+        for j0 in range(spans1):
+            for k0 in range(spans2):
+                if need2[i, j0, k0]:
+                    for b in range(w1):
+                        need1[i, j0 + b, k0] = True
+    # first[i, j, k0, k, e] = sum_r m2[k0][r, k] grid[i, j, k0 + r, e]
+    first = np.zeros((n0, n1, spans2, w2, e_dim))
+    for i in prange(n0):
+        for j in range(n1):
+            for k0 in range(spans2):
+                if need1[i, j, k0]:
+                    m2 = monomials[2, k0]
+                    f = first[i, j, k0]
+                    for r in range(w2):
+                        g = grid[i, j, k0 + r]
+                        for k in range(w2):
+                            for e in range(e_dim):
+                                f[k, e] += m2[r, k] * g[e]
+    # second[i, j0, k0, j, k, e] = sum_r m1[j0][r, j] first[i, j0 + r, k0, k, e]
+    second = np.zeros((n0, spans1, spans2, w1, w2, e_dim))
+    for i in prange(n0):
+        for j0 in range(spans1):
+            m1 = monomials[1, j0]
+            for k0 in range(spans2):
+                if need2[i, j0, k0]:
+                    h = second[i, j0, k0]
+                    for r in range(w1):
+                        f = first[i, j0 + r, k0]
+                        for j in range(w1):
+                            for k in range(w2):
+                                for e in range(e_dim):
+                                    h[j, k, e] += m1[r, j] * f[k, e]
+    # out[c, i, j, k, e] = sum_r m0[i0][r, i] second[i0 + r, j0, k0, j, k, e]
     for c in prange(starts.shape[0]):
         i0, j0, k0 = starts[c, 0], starts[c, 1], starts[c, 2]
-        m0, m1, m2 = monomials[0, i0], monomials[1, j0], monomials[2, k0]
-        first = np.zeros((w0, w1, w2, e_dim))
-        for a in range(w0):
-            for b in range(w1):
-                for r in range(w2):
-                    for k in range(w2):
-                        for e in range(e_dim):
-                            first[a, b, k, e] += m2[r, k] * grid[i0 + a, j0 + b, k0 + r, e]
-        second = np.zeros((w0, w1, w2, e_dim))
-        for a in range(w0):
-            for r in range(w1):
-                for j in range(w1):
-                    for k in range(w2):
-                        for e in range(e_dim):
-                            second[a, j, k, e] += m1[r, j] * first[a, r, k, e]
+        m0 = monomials[0, i0]
+        o = out[c]
         for i in range(w0):
             for j in range(w1):
                 for k in range(w2):
                     for e in range(e_dim):
                         total = 0.0
                         for r in range(w0):
-                            total += m0[r, i] * second[r, j, k, e]
-                        out[c, i, j, k, e] = total
+                            total += m0[r, i] * second[i0 + r, j0, k0, j, k, e]
+                        o[i, j, k, e] = total
 
 
 @nb.njit(cache=True, boundscheck=False, inline="always")

@@ -527,3 +527,35 @@ def test_a_partial_edit_writes_positions_and_fixes_only_its_own_clamped_points(m
     assert np.abs(result - expected).max() <= 1e-12
     untouched = np.all(expected == points, axis=1)
     assert untouched.any() and np.array_equal(result[untouched], points[untouched])
+
+
+@pytest.mark.parametrize("widths", [(4, 4, 4), (2, 3, 4), (5, 3, 2)])
+def test_cell_polynomials_shared_stages_give_the_bits_of_each_cell_on_its_own(widths):
+    # The oracle: each cell sum-factorised on its own block, one axis at a time, each sum in increasing r.
+    from lattices.backends._tensor_kernels import cell_polynomials
+    rng = np.random.default_rng(27)
+    shape = (7, 6, 8)
+    grid = rng.normal(0, 0.1, (*shape, 3))
+    spans = [n - w + 1 for n, w in zip(shape, widths)]
+    width = max(widths)
+    monomials = np.zeros((3, max(spans), width, width))
+    for a, (w, n) in enumerate(zip(widths, spans)):
+        monomials[a, :n, :w, :w] = rng.normal(0, 1, (n, w, w))
+    every = np.stack(np.meshgrid(*[np.arange(n) for n in spans], indexing="ij"), axis=-1).reshape(-1, 3)
+    starts = every[rng.choice(len(every), len(every) // 3, replace=False)]   # some cells, in any order
+    out = np.empty((len(starts), *widths, 3))
+    cell_polynomials(grid, starts, monomials, out)
+    w0, w1, w2 = widths
+    for c, (i0, j0, k0) in enumerate(starts):
+        block = grid[i0:i0 + w0, j0:j0 + w1, k0:k0 + w2]
+        m0, m1, m2 = monomials[0, i0, :w0, :w0], monomials[1, j0, :w1, :w1], monomials[2, k0, :w2, :w2]
+        first = np.zeros((w0, w1, w2, 3))
+        for r in range(w2):
+            first = first + m2[r][None, None, :, None] * block[:, :, r, None, :]
+        second = np.zeros((w0, w1, w2, 3))
+        for r in range(w1):
+            second = second + m1[r][None, :, None, None] * first[:, r, None, :, :]
+        expected = np.zeros((w0, w1, w2, 3))
+        for r in range(w0):
+            expected = expected + m0[r][:, None, None, None] * second[r, None, :, :, :]
+        assert np.array_equal(out[c], expected), c
