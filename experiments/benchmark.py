@@ -158,9 +158,35 @@ def repose_bound(lattice, binding, machine_figures) -> dict:
     taps = int(np.prod([d + 1 for d in lattice.degree]))
     flops = 2.0 * lattice.dim * taps * binding.index.size
     touched = sum(a.nbytes for a in binding.arrays.values()) + 2 * binding.points.nbytes
-    compute = flops / machine_figures[f"flops_{dtype.name}"]
+    return bound_of((flops, touched, dtype.name), machine_figures)
+
+
+def bound_of(work, machine_figures) -> dict:
+    """`repose_bound` from its ``work`` (flops, bytes, dtype name) and the machine's figures."""
+    flops, touched, dtype = work
+    compute = flops / machine_figures[f"flops_{dtype}"]
     memory = touched / machine_figures["bandwidth"]
-    return {"bound_ms": 1e3 * max(compute, memory), "bound_by": "flops" if compute > memory else "memory"}
+    return {"bound_ms": 1e3 * max(compute, memory), "bound_by": "flops" if compute > memory else "memory",
+            "work": work}
+
+
+def best_figures(runs: list[dict]) -> dict:
+    """The machine's figures from several `roofline` runs: the best of each (the strictest bounds).
+
+    A run that coincides with work of the host's other tenants measures less;
+    taking the best of the measurements before and after the lattice tables
+    keeps a depressed one from making the bounds lenient.
+    """
+    keys = ("flops_float64", "flops_float32", "bandwidth")
+    return {**{key: max(run[key] for run in runs) for key in keys}, "runs": runs}
+
+
+def rebound(rows, machine_figures):
+    """Recompute each row's bounds (`bound_of`) from ``machine_figures``."""
+    for row in rows:
+        if "work" in row:
+            row.update(bound_of(row["work"], machine_figures))
+            row["bound32_ms"] = bound_of(row["work32"], machine_figures)["bound_ms"]
 
 
 def naive_ffd(points, origin, axes, shape, pose):
@@ -231,7 +257,8 @@ def lattice_rows(quick: bool, sizes=None, runs=None, machine_figures=None) -> li
                            peak_bind_bytes_per_point=peak / n, target_ms=TARGETS_MS.get((basis, controls, n)))
                 if machine_figures:
                     row.update(repose_bound(lattice, binding, machine_figures))
-                    row["bound32_ms"] = repose_bound(lattice, binding32, machine_figures)["bound_ms"]
+                    bound32 = repose_bound(lattice, binding32, machine_figures)
+                    row["bound32_ms"], row["work32"] = bound32["bound_ms"], bound32["work"]
                 if basis == "bernstein" and n <= (10**5 if quick else 10**6):
                     naive_runs = min(runs, 3) if n >= 10**6 else runs
                     row["naive_ms"] = median_time(
@@ -498,9 +525,14 @@ def write_report(path: Path, rows, huge, sections, quick: bool, machine_figures=
              "other work inflates them. The run starts by allocating and freeing 31 MiB, so that the allocator "
              "serves every case's arrays from its heap, as in a long-running process (see `settle_allocator`).", ""]
     if machine_figures:
+        runs = machine_figures.get("runs", [])
+        each = "; ".join(f"{run['flops_float64'] / 1e9:.1f} / {run['flops_float32'] / 1e9:.1f} GFLOP/s and "
+                         f"{run['bandwidth'] / 1e9:.1f} GB/s" for run in runs)
         lines += [f"Measured in this run: dense matmul {machine_figures['flops_float64'] / 1e9:.1f} GFLOP/s (float64), "
                   f"{machine_figures['flops_float32'] / 1e9:.1f} GFLOP/s (float32); memory bandwidth "
-                  f"{machine_figures['bandwidth'] / 1e9:.1f} GB/s (`c = a + b`, three arrays' bytes). The lower bound "
+                  f"{machine_figures['bandwidth'] / 1e9:.1f} GB/s (`c = a + b`, three arrays' bytes)"
+                  + (f": the best of the measurements before and after the lattice tables ({each})" if runs else "")
+                  + ". The lower bound "
                   "of a re-pose is the larger of its flops (a multiply-add per tensor-product tap and coordinate) "
                   "over the throughput and its bytes (the binding's arrays, the points read, the result written) "
                   "over the bandwidth.", ""]
@@ -589,10 +621,13 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     args.out = args.out or research_path("performance.md", args.quick)
     settle_allocator()
-    machine_figures = roofline(args.quick)
+    before = roofline(args.quick)
     ticks = cpu_ticks()
-    rows = lattice_rows(args.quick, args.sizes, args.runs, machine_figures)
-    machine_figures["steal"] = steal_between(ticks, cpu_ticks())
+    rows = lattice_rows(args.quick, args.sizes, args.runs, before)
+    steal = steal_between(ticks, cpu_ticks())
+    machine_figures = best_figures([before, roofline(args.quick)])
+    machine_figures["steal"] = steal
+    rebound(rows, machine_figures)
     huge = None if args.quick or args.sizes else huge_row()
     threads = busy = extended = None
     sections = {}
