@@ -66,7 +66,7 @@ from .._kernels import fma, widest_vectors
 
 __all__ = ["HORNER_WIDTH", "MODES", "REPOSE_BLOCK", "add_contraction_2d", "add_contraction_3d", "add_polynomial_3d",
            "add_values_3d", "blocks_of_cells", "cell_polynomials", "close_gaps", "count_cells", "fill_binding",
-           "fill_windows", "tensor_values"]
+           "fill_windows", "on_edge", "tensor_values"]
 
 #: Outside policies, as the kernels number them.
 MODES = {"identity": 0, "clamp": 1, "falloff": 2}
@@ -79,6 +79,8 @@ GROUP_BLOCKS = 4
 #: remainder (which cost as much as the block's vector part).  Measured against 16 rows for both: float64
 #: about 4% faster (less padding), float32 8% slower with 8.
 LANE_BYTES = 64
+#: Rows per parallel task of `on_edge`.
+BIND_CHUNK_ROWS = 1 << 16
 #: Widest axis of a cell the polynomial re-pose takes (degree 7: its Horner rows are written out).
 HORNER_WIDTH = 8
 
@@ -650,6 +652,23 @@ def add_contraction_3d(params, first, last, start, grid, rows, fade, base, out, 
 
 
 # -- re-pose by each cell's polynomial ------------------------------------------------------
+
+
+@nb.njit(parallel=True, cache=True, boundscheck=False)
+def on_edge(params, low, high, out):  # pragma: no cover - compiled
+    """``out[p]``: whether a parameter of row ``p`` equals its axis's ``low`` or ``high`` (one pass, no temporaries)."""
+    dim, n = params.shape
+    for chunk in prange(-(-n // BIND_CHUNK_ROWS)):
+        lo = chunk * BIND_CHUNK_ROWS
+        m = min(n, lo + BIND_CHUNK_ROWS) - lo
+        o = out[lo:lo + m]
+        for p in range(m):
+            o[p] = False
+        for a in range(dim):
+            x = params[a, lo:lo + m]
+            l, h = low[a], high[a]
+            for p in range(m):
+                o[p] |= (x[p] == l) | (x[p] == h)
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)

@@ -45,7 +45,7 @@ from ..threads import dynamic_blocks
 from . import padded_box, register
 from ._tensor_kernels import (HORNER_WIDTH, MODES, add_contraction_2d, add_contraction_3d, add_polynomial_3d,
                               add_values_3d, blocks_of_cells, cell_polynomials, close_gaps, count_cells, fill_binding,
-                              fill_windows, tensor_values)
+                              fill_windows, on_edge, tensor_values)
 
 __all__ = ["Parallelepiped", "TensorBinding"]
 
@@ -653,8 +653,10 @@ class Parallelepiped(LinearDeformer):
         cached = binding.__dict__.get("_clamped_places")
         if cached is None:
             params = binding.params
-            low, high = self._region.T.astype(params.dtype)[:, :, None]
-            cached = read_only(np.flatnonzero(np.any((params == low) | (params == high), axis=0)), copy=False)
+            low, high = self._region.T.astype(params.dtype)
+            flags = np.empty(params.shape[1], dtype=bool)
+            on_edge(params, low, high, flags)
+            cached = read_only(np.flatnonzero(flags), copy=False)
             object.__setattr__(binding, "_clamped_places", cached)
         return cached
 
