@@ -559,3 +559,19 @@ def test_cell_polynomials_shared_stages_give_the_bits_of_each_cell_on_its_own(wi
         for r in range(w0):
             expected = expected + m0[r][:, None, None, None] * second[r, None, :, :, :]
         assert np.array_equal(out[c], expected), c
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_on_edge_flags_exactly_the_rows_with_a_parameter_on_a_bound(dtype):
+    from lattices.backends._tensor_kernels import BIND_CHUNK_ROWS, on_edge
+    rng = np.random.default_rng(28)
+    n = 2 * BIND_CHUNK_ROWS + 123                                          # several tasks and a short one
+    low, high = np.array([0.0, 0.25, -1.0], dtype=dtype), np.array([1.0, 0.75, 2.0], dtype=dtype)
+    params = (low[:, None] + rng.random((3, n)) * (high - low)[:, None]).astype(dtype)
+    hit = rng.choice(n, 300, replace=False)
+    axis = rng.integers(0, 3, 300)
+    params[axis, hit] = np.where(rng.random(300) < 0.5, low[axis], high[axis])
+    flags = np.ones(n, dtype=bool)                                         # every entry written
+    on_edge(params, low, high, flags)
+    expected = np.any((params == low[:, None]) | (params == high[:, None]), axis=0)
+    assert expected.sum() >= 100 and np.array_equal(flags, expected)
