@@ -541,6 +541,15 @@ def _contract_block(v0, v1, v2, m, i0, j0, k0, grid, wab, acc0, acc1, acc2):  # 
 
 
 @nb.njit(cache=True, boundscheck=False, inline="always")
+def _consecutive(r):  # pragma: no cover - compiled
+    """Whether the rows ``r`` (not empty) are ``r[0], r[0] + 1, ...``: then they are written through a view."""
+    gaps = 0
+    for p in range(r.size):
+        gaps += r[p] != r[0] + p
+    return gaps == 0
+
+
+@nb.njit(cache=True, boundscheck=False, inline="always")
 def _write_rows(lo, m, rows, fade, base, out, acc0, acc1, acc2):  # pragma: no cover - compiled
     """``out[rows[lo + p]] = base[rows[lo + p]] + fade[lo + p] * acc[p]`` (no fade when ``fade`` is empty).
 
@@ -550,10 +559,7 @@ def _write_rows(lo, m, rows, fade, base, out, acc0, acc1, acc2):  # pragma: no c
     if m == 0:
         return
     r = rows[lo:lo + m]
-    gaps = 0
-    for p in range(m):
-        gaps += r[p] != r[0] + p
-    if gaps == 0:
+    if _consecutive(r):
         o = out[r[0]:r[0] + m]
         b = base[r[0]:r[0] + m]
         if fade.size == 0:
@@ -589,10 +595,7 @@ def _put_rows(lo, m, rows, out, acc0, acc1, acc2):  # pragma: no cover - compile
     if m == 0:
         return
     r = rows[lo:lo + m]
-    gaps = 0
-    for p in range(m):
-        gaps += r[p] != r[0] + p
-    if gaps == 0:
+    if _consecutive(r):
         o = out[r[0]:r[0] + m]
         for p in range(m):
             o[p, 0] = acc0[p]
