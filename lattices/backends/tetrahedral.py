@@ -59,8 +59,11 @@ References
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
+import tempfile
+import threading
 
 import numba as nb
 import numpy as np
@@ -86,6 +89,10 @@ DEGREES = (1, 2, 3)
 #: few hundred vertices to seconds; pytetwild's own defaults (``epsilon=1e-3``,
 #: 80 iterations) take ten times longer for no gain on a cage.
 TETWILD = {"epsilon": 1e-2, "optimize": True, "coarsen": False, "iterations": 20, "stop_energy": 20.0}
+#: Smallest dihedral angle (degrees) below which `Tetrahedral.quality` advises
+#: rebuilding the cage: a sliver this thin makes barycentric coordinates, and so
+#: the deformation inside it, change fast across a short distance.
+SLIVER_DEGREES = 10.0
 #: Default about-how-many control points of `around`.
 CONTROLS = 200
 #: Retries of `around` with a doubled clearance when a point ended up outside.
@@ -309,12 +316,37 @@ def _tetwild_options(options):
     return result
 
 
+#: One pytetwild run at a time: each changes the process's working folder.
+_MESHER_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def _scratch_folder():
+    """Run the body in a fresh temporary working folder, restoring the caller's afterwards.
+
+    fTetWild writes its tracked surface (``__tracked_surface.stl``) into the
+    current working folder and offers no option to put it elsewhere, so
+    meshing there would litter the caller's folder.  The working folder is
+    process-wide: the lock keeps two meshers from changing it under each
+    other, and other threads that open relative paths while a mesher runs
+    would see the scratch folder (the library itself opens none then).
+    """
+    with _MESHER_LOCK, tempfile.TemporaryDirectory(prefix="lattices-tetwild-") as scratch:
+        previous = os.getcwd()
+        os.chdir(scratch)
+        try:
+            yield
+        finally:
+            os.chdir(previous)
+
+
 def _tetrahedralise(vertices, faces, options):
-    """pytetwild on a checked cage; positively oriented tets over the used vertices only."""
+    """pytetwild on a checked cage (in a scratch folder); positively oriented tets over the used vertices only."""
     import pytetwild
 
-    nodes, tets = pytetwild.tetrahedralize(np.array(vertices, dtype=np.float64, order="C"),
-                                           np.array(faces, dtype=np.uint32, order="C"), quiet=True, **options)
+    with _scratch_folder():
+        nodes, tets = pytetwild.tetrahedralize(np.array(vertices, dtype=np.float64, order="C"),
+                                               np.array(faces, dtype=np.uint32, order="C"), quiet=True, **options)
     nodes = np.asarray(nodes, dtype=np.float64)
     tets = np.asarray(tets, dtype=np.int64)
     if len(tets) == 0:
@@ -697,13 +729,38 @@ class Tetrahedral(LinearDeformer):
             ``min_dihedral``, ``max_dihedral`` (degrees; 70.5 for the regular
             tet, near 0 or 180 for slivers), ``min_radius_ratio``,
             ``mean_radius_ratio`` (``3 r / R``: 1 regular, 0 flat),
-            ``worst_tet`` (index of the smallest radius ratio), ``n_tets``.
+            ``worst_tet`` (index of the smallest radius ratio), ``n_tets``,
+            ``slivers`` (tets with a dihedral angle below `SLIVER_DEGREES`)
+            and ``advice``: empty when there are no slivers, otherwise a
+            sentence naming the meshing options that improve the cage.
+
+        Notes
+        -----
+        The advice names the pytetwild settings of `around` and
+        `from_surface` that act on slivers: a lower ``stop_energy`` (the
+        AMIPS energy fTetWild optimises down to; `TETWILD` has 20,
+        pytetwild's own default is 10), more optimisation ``iterations``
+        (20 in `TETWILD`, pytetwild's default 80) and ``coarsen=False``
+        with them (coarsening trades shape for fewer vertices).  On the
+        coarse bunny the default cage's smallest angle is about 5-6 degrees;
+        ``stop_energy=10, iterations=80`` gives about 11, and
+        ``stop_energy=5, iterations=100`` about 15 for a much longer run.
+        pytetwild is not reproducible run to run, so these are typical
+        figures, not guarantees.
         """
         angles = np.degrees(dihedral_angles(self.vertices, self.tets))
         ratios = radius_ratios(self.vertices, self.tets)
+        slivers = int(np.count_nonzero(angles.reshape(self.n_tets, -1).min(axis=1) < SLIVER_DEGREES))
+        advice = ""
+        if slivers:
+            advice = (f"{slivers} of {self.n_tets} tets are slivers (smallest dihedral {angles.min():.1f} deg, "
+                      f"below {SLIVER_DEGREES:g}); rebuild the cage with Tetrahedral.around(...) or "
+                      "from_surface(...) passing a lower `stop_energy` (default "
+                      f"{TETWILD['stop_energy']:g}; e.g. 10) and more `iterations` (default "
+                      f"{TETWILD['iterations']}; e.g. 80), with `coarsen=False`, or a smaller `edge_length`")
         return {"min_dihedral": float(angles.min()), "max_dihedral": float(angles.max()),
                 "min_radius_ratio": float(ratios.min()), "mean_radius_ratio": float(ratios.mean()),
-                "worst_tet": int(np.argmin(ratios)), "n_tets": self.n_tets}
+                "worst_tet": int(np.argmin(ratios)), "n_tets": self.n_tets, "slivers": slivers, "advice": advice}
 
     def folds(self, pose) -> np.ndarray:
         """The tets that fold (turn inside out or flat) under ``pose``.

@@ -1,5 +1,6 @@
 """The tetrahedral back-end: affine precision, C0 across faces, weights, folds, builders, bad cages."""
 
+import os
 from itertools import permutations
 
 import numpy as np
@@ -224,6 +225,25 @@ def test_quality_reports_angles_and_radius_ratios():
     assert corner["max_dihedral"] == pytest.approx(90.0) and corner["min_radius_ratio"] < 1.0
 
 
+def test_quality_points_to_the_options_that_remove_slivers():
+    regular = np.array([[1.0, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]])
+    good = lt.Tetrahedral(regular, [[1, 0, 2, 3]]).quality()
+    assert good["slivers"] == 0 and good["advice"] == ""
+    # A regular tet and a sliver on its face (0, 1, 2): a fourth vertex just off the face's centre.
+    centre = regular[[1, 0, 2]].mean(axis=0)
+    normal = np.cross(regular[0] - regular[1], regular[2] - regular[1])
+    normal /= np.linalg.norm(normal)
+    vertices = np.vstack([regular, centre + 0.02 * normal * np.sign(normal @ (centre - regular[3]))])
+    tets = np.array([[1, 0, 2, 3], [0, 1, 2, 4]])
+    tets[signed_volumes(vertices, tets) < 0] = tets[signed_volumes(vertices, tets) < 0][:, [1, 0, 2, 3]]
+    poor = lt.Tetrahedral(vertices, tets).quality()
+    assert poor["min_dihedral"] < 10.0
+    assert poor["slivers"] == 1
+    assert "1 of 2 tets" in poor["advice"]
+    for option in ("stop_energy", "iterations", "coarsen", "edge_length"):
+        assert option in poor["advice"]
+
+
 @pytest.mark.parametrize("degree", (1, 3))
 def test_binding_round_trips_with_its_weights(lattices_by_degree, degree, tmp_path):
     lattice = lattices_by_degree[degree]
@@ -356,6 +376,32 @@ def test_from_surface_fills_the_cube():
     assert volume == pytest.approx(1.0, rel=0.02)
     inside = lattice.bind(np.random.default_rng(10).uniform(0.05, 0.95, (200, 3))).inside
     assert inside.all()
+
+
+def test_the_mesher_leaves_the_working_folder_as_it_found_it(tmp_path, monkeypatch):
+    # fTetWild writes __tracked_surface.stl into the working folder; it must not reach the caller's.
+    monkeypatch.chdir(tmp_path)
+    corners, faces = _cube_surface()
+    lattice = lt.Tetrahedral.from_surface(corners, faces, edge_length=0.5)
+    assert lattice.n_tets > 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    assert os.path.samefile(os.getcwd(), tmp_path)
+
+
+def test_the_working_folder_is_restored_when_the_mesher_fails(tmp_path, monkeypatch):
+    import pytetwild
+
+    def fail(*args, **kwargs):
+        open("__tracked_surface.stl", "w").close()  # what fTetWild leaves, then a failure
+        raise RuntimeError("mesher failed")
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(pytetwild, "tetrahedralize", fail)
+    corners, faces = _cube_surface()
+    with pytest.raises(RuntimeError, match="mesher failed"):
+        lt.Tetrahedral.from_surface(corners, faces)
+    assert os.path.samefile(os.getcwd(), tmp_path)
+    assert list(tmp_path.iterdir()) == []
 
 
 @pytest.mark.slow
