@@ -16,7 +16,9 @@ binary, CGNS, H5M) need ``h5py``: install the ``formats`` extra.
 
 from __future__ import annotations
 
+import contextlib
 import gzip
+import io
 import os
 import re
 from pathlib import Path
@@ -46,6 +48,9 @@ def _suffixes() -> tuple[str, ...]:
 
 #: Nastran bulk data files: points are written with 10 significant digits.
 NASTRAN_SUFFIXES = (".bdf", ".nas", ".fem")
+#: The meshio format written for a suffix that names several: ``.msh`` is Gmsh's (meshio would take the
+#: first of its candidates, ANSYS Fluent); both are read, whichever the file holds.
+WRITE_FORMATS = {".msh": "gmsh"}
 #: File suffixes handed to meshio (longest first, so ``.vol.gz`` wins over ``.gz``).
 MESHIO_SUFFIXES = _suffixes()
 
@@ -108,45 +113,81 @@ def surface_triangles(cells) -> np.ndarray:
 
 
 def read_meshio(path: str | os.PathLike):
-    """Read any meshio format into a `Mesh` that keeps every cell block.
+    """Read any meshio format into a `Mesh` that keeps every cell block and its data.
 
     Returns
     -------
     Mesh
         ``vertices`` are the file's points (2-D points get ``z = 0``),
         ``cells`` its cell blocks, ``faces`` its surface triangles
-        (`surface_triangles`).
+        (`surface_triangles`), ``point_data`` and ``cell_data`` its numeric
+        fields (meshio's layout: one cell-data array per block).
     """
     from .mesh import Mesh
 
     meshio = _meshio()
+    printed = io.StringIO()
     try:
-        data = meshio.read(str(path))
+        # meshio prints each failed attempt (``.msh`` is tried as ANSYS, then Gmsh) and its final error, then
+        # exits: the caller gets one InputError instead.
+        with contextlib.redirect_stdout(printed), contextlib.redirect_stderr(printed):
+            data = meshio.read(str(path))
     except (ImportError, ModuleNotFoundError) as error:
         raise InputError(f"reading {str(path)!r} needs an optional package: {error} "
                          f"(pip install 'lattices-deform[formats]')") from None
     except (Exception, SystemExit) as error:  # meshio raises bare exceptions (or exits) on bad files
-        raise InputError(f"`path` {str(path)!r} could not be read as {meshio_suffix(path)}: {error}") from None
+        said = [line.strip() for line in printed.getvalue().splitlines() if line.strip()]
+        why = re.sub(r"^error:\s*", "", said[-1], flags=re.IGNORECASE) if isinstance(error, SystemExit) and said \
+            else f"{type(error).__name__}: {error}"
+        raise InputError(f"`path` {str(path)!r} could not be read as {meshio_suffix(path)}: {why}") from None
     points = np.asarray(data.points, dtype=np.float64)
     if points.ndim == 2 and points.shape[1] == 2:
         points = np.hstack([points, np.zeros((len(points), 1))])
     cells = tuple((block.type, np.asarray(block.data, dtype=np.int64)) for block in data.cells)
-    return Mesh(points, surface_triangles(cells), cells)
+    point_data = {name: np.asarray(values) for name, values in data.point_data.items()
+                  if np.asarray(values).dtype.kind in "biuf"}
+    cell_data = {name: tuple(np.asarray(block) for block in blocks) for name, blocks in data.cell_data.items()
+                 if all(np.asarray(block).dtype.kind in "biuf" for block in blocks)}
+    return Mesh(points, surface_triangles(cells), cells, point_data, cell_data)
 
 
 def write_meshio(mesh, path: str | os.PathLike) -> None:
-    """Write a `Mesh` (its ``cells``, or its triangles when it has none) in any meshio format."""
+    """Write a `Mesh` (its ``cells``, or its triangles when it has none) and its data in any meshio format.
+
+    ``.msh`` is written as Gmsh 4.1 (`WRITE_FORMATS`).
+
+    Raises
+    ------
+    InputError
+        Naming the path, when meshio cannot write the mesh in that format
+        (a cell type or field the format does not hold) or needs an optional
+        package.
+    """
     meshio = _meshio()
     cells = list(mesh.cells) if mesh.cells else [("triangle", np.asarray(mesh.faces))]
     points = np.array(mesh.vertices)
     if meshio_suffix(path) in NASTRAN_SUFFIXES:
         # Nastran's large fields hold 16 characters: 10 significant digits (and meshio checks the width).
         points = np.array([float(f"{value:.9e}") for value in points.ravel()]).reshape(points.shape)
+    point_data = {name: np.array(values) for name, values in mesh.point_data.items()}
+    cell_data = {name: [np.array(block) for block in blocks] for name, blocks in mesh.cell_data.items()}
+    if WRITE_FORMATS.get(meshio_suffix(path)) == "gmsh" and "gmsh:physical" not in cell_data:
+        # meshio's Gmsh 4.1 writer builds the optional $Entities section from the node tags and then needs a
+        # physical tag per cell block; without physical groups (a file meshio wrote itself) leave the section out.
+        point_data.pop("gmsh:dim_tags", None)
     try:
-        meshio.write(str(path), meshio.Mesh(points, [(k, np.asarray(c)) for k, c in cells]))
+        meshio.write(str(path), meshio.Mesh(points, [(k, np.asarray(c)) for k, c in cells],
+                                            point_data=point_data, cell_data=cell_data),
+                     file_format=WRITE_FORMATS.get(meshio_suffix(path)))
     except (ImportError, ModuleNotFoundError) as error:
         raise InputError(f"writing {str(path)!r} needs an optional package: {error} "
                          f"(pip install 'lattices-deform[formats]')") from None
+    except OSError:
+        raise
+    except Exception as error:  # meshio's writers raise bare exceptions on what a format cannot hold
+        Path(path).unlink(missing_ok=True)          # no half-written file left behind
+        raise InputError(f"`path` {str(path)!r}: meshio could not write this mesh as {meshio_suffix(path)}: "
+                         f"{type(error).__name__}: {error}") from None
 
 
 # -- OpenFOAM points -------------------------------------------------------------
