@@ -183,6 +183,19 @@ class Folds:
         """Any fold, at a point or certified in a cell."""
         return bool(self.at_points.any() or (self.folded_cells is not None and self.folded_cells.any()))
 
+    def __repr__(self) -> str:
+        # Counts, not arrays: a report over a model's vertices holds tens of thousands of entries.
+        n = int(self.determinant.shape[0])
+        parts = [f"n_points={n}", f"folded_points={int(np.count_nonzero(self.at_points))}"]
+        if n:
+            parts.append(f"min_determinant={float(np.min(self.determinant)):.3g}")
+        if self.folded_cells is None:
+            parts.append("cells=None")
+        else:
+            parts += [f"n_cells={int(self.folded_cells.shape[0])}",
+                      f"folded_cells={int(np.count_nonzero(self.folded_cells))}"]
+        return f"Folds({', '.join(parts)})"
+
 
 def folds(deformer, binding, pose=None, certify: bool = True) -> Folds:
     """Where the deformation folds: ``det J <= 0`` at the points, certified per cell where possible.

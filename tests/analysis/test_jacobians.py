@@ -145,3 +145,18 @@ def test_bad_arguments():
         jacobian(lt.Parallelepiped([0, 0, 0], 2 * np.eye(3), shape=2), b)
     with pytest.raises(InputError, match="jac"):
         determinant(np.ones((3, 3)))
+
+
+def test_folds_repr_summarises_instead_of_printing_arrays():
+    lat = lt.Parallelepiped([0, 0, 0], np.eye(3), shape=3)
+    pose = lat.rest.copy()
+    pose[13, 0] = 3.5  # drag the centre control point far past the far face: folds
+    points = np.random.default_rng(0).uniform(0, 1, (5000, 3))
+    report = folds(lat, lat.bind(points), pose)
+    text = repr(report)
+    assert len(text) < 200
+    assert "n_points=5000" in text
+    assert f"folded_points={int(report.at_points.sum())}" in text
+    assert report.folded_cells is not None
+    assert f"folded_cells={int(report.folded_cells.sum())}" in text and "n_cells=" in text
+    assert 0 < report.at_points.sum() < 5000
