@@ -5,23 +5,53 @@ vertices ``v_i``, partition of unity and linear precision (``sum lambda_i v_i
 = x``); a posed cage moves it to ``sum lambda_i v'_i``, which in displacement
 form is ``x + W @ (pose - rest)`` with ``W_xi = lambda_i(x)``.
 
-**Mean value coordinates** (Ju, Schaefer & Warren 2005).  The closed form per
-triangle: with ``d_i = |v_i - x|``, ``u_i = (v_i - x) / d_i`` and ``theta_i``
-the angle between ``u_{i+1}`` and ``u_{i-1}`` (the spherical triangle's edge
-opposite ``i``), ``h = (theta_1 + theta_2 + theta_3) / 2``::
+**Mean value coordinates** (Ju, Schaefer & Warren 2005).  The weight of
+vertex ``i`` is the integral over the cage of its hat function ``phi_i``
+against the signed solid angle seen from ``x``, divided by the distance:
+``w_i = int_S phi_i(y) / |y - x| dsigma_x(y)`` and ``lambda = w / sum w``.
+On a triangle ``T`` with outward unit normal ``n`` and ``x`` at height ``t =
+(v_0 - x) . n`` below its plane, ``dsigma = t / |y - x|^3 dA``, so::
 
-    c_i = 2 sin(h) sin(h - theta_i) / (sin theta_{i+1} sin theta_{i-1}) - 1
-    s_i = sign(det[u_1, u_2, u_3]) sqrt(1 - c_i^2)
-    w_i += (theta_i - c_{i+1} theta_{i-1} - c_{i-1} theta_{i+1}) / (d_i sin theta_{i+1} s_{i-1})
+    w_i^T = t int_T b_i(y) / (|y - p|^2 + t^2)^2 dA
 
-and ``lambda = w / sum w``.  A point on a cage triangle (``pi - h`` below
-`ON_FACE`) takes its barycentric coordinates on that triangle, a point on a
-vertex that vertex; a triangle coplanar with ``x`` but not containing it
-contributes nothing.  The angles are computed as ``2 atan2(|a - b|, |a +
-b|)``, accurate for every angle, and ``sin theta = |a - b| |a + b| / 2``.
-Mean value coordinates are smooth (C-infinity away from the cage, C0 across
-it), defined everywhere including outside the cage, but not positive: they
-go negative in concave cages and outside.
+with ``p`` the foot of ``x`` on the plane and ``b_i`` the barycentric
+coordinates on ``T``.  Writing ``b_i(y) = b_i(p) + grad b_i . (y - p)``
+leaves two integrals, ``J0 = int_T dA / (r^2 + t^2)^2`` and ``J1 = int_T (y -
+p) / (r^2 + t^2)^2 dA`` (``r = |y - p|``), which the divergence theorem in the
+plane turns into sums over the edges ``e`` (inward distance ``rho_e`` of ``p``
+to the edge's line, arc length ``s`` from the foot of ``p`` on it, outward
+normal ``nu_e``, ``c_e^2 = rho_e^2 + t^2``)::
+
+    J1 = -1/2 sum_e nu_e A_e,          A_e = int_e ds / (c_e^2 + s^2)
+    J0 = 1 / (2 t^2) sum_e rho_e A_e                 (p in T, or within |t| of it)
+    J0 = -1/2 sum_e rho_e int_e ds / ((rho_e^2 + s^2)(c_e^2 + s^2))   (otherwise)
+
+The second form of ``J0`` (from the potential ``-1 / (2 r^2 (r^2 + t^2))``,
+singular at ``p``) is used where the first would cancel: for ``p`` outside
+``T``, the first form's edge terms sum to zero as ``t -> 0``.  Every integral
+is an arctangent difference taken in closed form (`_rho_e`), so each
+triangle's ``w^T`` is accurate to round-off relative to the largest weight
+whatever the point's height over its plane.  The paper's spherical-triangle
+form (angles ``theta_i``, cosines ``c_i`` of the dihedral angles, ``s_i =
+sqrt(1 - c_i^2)``) cancels in ``1 - c_i^2`` and ``theta_i - c theta - c
+theta`` as ``x`` approaches a triangle's plane, and needs thresholds that
+snap nearby points onto faces and drop nearly coplanar triangles; this form
+needs neither (Floater, Kos & Reimers 2005 give the weights as the same
+surface integral).
+
+A point within `ON_CAGE` times the cage's extent of a cage triangle takes
+its barycentric coordinates on that triangle (an edge or vertex the same from
+every triangle it lies on); no other threshold is involved.  Linear
+precision and partition of unity then hold to round-off (a few ``1e-14`` of
+the extent measured) everywhere near the cage: inside, on and near faces,
+edges and vertices, and outside along the faces' extended planes.  Far
+outside, the weights grow like the distance ``d`` and cancel: the error of
+``lambda . V`` grows like ``(d / L)^3`` at distance ``d`` from a cage of
+extent ``L``: about ``1e-15 (d / L)^3 L`` measured (``1e-10 L`` at ``d = 50
+L``).  Mean value coordinates are smooth
+(C-infinity away from the cage, C0 across it), defined everywhere including
+outside the cage, but not positive: they go negative in concave cages and
+outside.
 
 **Harmonic coordinates** (Joshi, Meyer, DeRose, Green & Sanocki 2007):
 ``lambda_i`` solves Laplace's equation inside the cage with the piecewise
@@ -41,6 +71,8 @@ References
 .. [2] P. Joshi, M. Meyer, T. DeRose, B. Green and T. Sanocki, "Harmonic
    coordinates for character articulation", ACM Trans. Graph. 26(3)
    (SIGGRAPH 2007).
+.. [3] M. S. Floater, G. Kos and M. Reimers, "Mean value coordinates in 3D",
+   Computer Aided Geometric Design 22(7) (2005), 623-631.
 """
 
 from __future__ import annotations
@@ -59,109 +91,123 @@ from ..geometry.mesh import Mesh
 __all__ = ["Cage", "mean_value_coordinates", "check_cage", "COORDINATES"]
 
 COORDINATES = ("mean-value", "harmonic")
-#: ``pi - h`` below this: the point lies on the triangle (relative, radians).
-ON_FACE = 1e-10
-#: A point closer than this (times the cage's extent) to a vertex takes that vertex.
-ON_VERTEX = 1e-12
-#: ``|det[u1, u2, u3]|`` or ``|s_i|`` below this: the triangle is coplanar with the point.
-COPLANAR = 1e-14
+#: A point this close to a cage triangle (times the cage's extent) takes its barycentric coordinates on it.
+ON_CAGE = 1e-14
+#: A triangle whose plane passes within this (times the extent) of a point whose foot is outside the
+#: triangle contributes nothing to it: the weight is of order ``t`` there, and ``t^2`` would underflow.
+UNDERFLOW = 1e-150
 #: Points per block of the mean-value kernel.
 MVC_BLOCK = 64
 
 
 @nb.njit(cache=True, boundscheck=False)
-def _half_angle(a0, a1, a2, b0, b1, b2):  # pragma: no cover - compiled
-    """Sine and cosine of half the angle between unit vectors ``a`` and ``b``: ``|a - b| / 2``, ``|a + b| / 2``."""
-    m0, m1, m2 = a0 - b0, a1 - b1, a2 - b2
-    p0, p1, p2 = a0 + b0, a1 + b1, a2 + b2
-    return 0.5 * np.sqrt(m0 * m0 + m1 * m1 + m2 * m2), 0.5 * np.sqrt(p0 * p0 + p1 * p1 + p2 * p2)
+def _ratio_atan(z):  # pragma: no cover - compiled
+    """``atan(z) / z``, 1 at ``z = 0``."""
+    if abs(z) < 1e-8:
+        return 1.0 - z * z / 3.0
+    return np.arctan(z) / z
+
+
+@nb.njit(cache=True, boundscheck=False)
+def _rho_e(rho, t, c, s0, s1, length, ac):  # pragma: no cover - compiled
+    """``rho E``, ``E = int_{s0}^{s1} ds / ((rho^2 + s^2)(rho^2 + t^2 + s^2))``, without cancellation.
+
+    ``|rho| >= |t|``: by ``s = |rho| tan(alpha)``, ``|rho| E = Q(s1) - Q(s0)`` with ``Q = atan(z) / t^2 +
+    atan(s / c) / (c (c + |rho|))`` and ``z = t^2 R``, ``R = s / ((c + |rho|)(|rho| c + s^2))``.  Both
+    differences are taken in closed form, ``atan(z1) - atan(z0) = atan((z1 - z0) / (1 + z0 z1))`` with
+    ``R1 - R0 = length (|rho| c - s0 s1) / ((c + |rho|)(|rho| c + s0^2)(|rho| c + s1^2))`` (``|z| < 0.2``
+    here) and ``atan(s1 / c) - atan(s0 / c) = c A(c)``, so nothing cancels but the two terms of ``Q``,
+    each bounded by ``1 / rho^2``.  ``|rho| < |t|``: the partial fractions ``(A(|rho|) - A(c)) / t^2``,
+    ``A(a) = int ds / (a^2 + s^2)``, cancel by at most ``t^2 / (rho^2 + s^2)``, bounded because the
+    edge then passes farther than ``|t|`` from the point's foot.  ``ac`` is ``A(c)``.
+    """
+    r = abs(rho)
+    sign = 1.0 if rho > 0 else -1.0
+    if r >= abs(t):
+        k = c + r
+        rc = r * c
+        q0, q1 = rc + s0 * s0, rc + s1 * s1
+        slope = length * (rc - s0 * s1) / (k * q0 * q1) / (1.0 + t * t * t * t * s0 * s1 / (k * k * q0 * q1))
+        return sign * (slope * _ratio_atan(t * t * slope) + ac / k)
+    return (sign * np.arctan2(r * length, r * r + s0 * s1) - rho * ac) / (t * t)
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
-def _mvc_kernel(points, vertices, faces, edges, face_edges, on_vertex, out):  # pragma: no cover - compiled
-    """Mean value coordinates of each point (rows of ``out``, ``(n, nv)``).
+def _mvc_kernel(points, frames, geometry, faces, inverse_scale, out):  # pragma: no cover - compiled
+    """Mean value coordinates of each point (rows of ``out``, ``(n, nv)``), triangle by triangle in its plane.
 
-    ``edges (E, 2)`` are the cage's edges and ``face_edges[f, i]`` the edge of
-    face ``f`` opposite its corner ``i``: each edge's angle is computed once per
-    point and shared by its two faces.  The half angles' sines and cosines are
-    algebraic (`_half_angle`), so ``sin h``, ``cos h`` and ``sin(h - theta_i)``
-    follow by the addition formulas and only the angles need ``atan2``.
+    ``frames (F, 12)`` and ``geometry (F, 3, 6)`` are the triangles' data (`_triangle_frames`), lengths in
+    units of ``1 / inverse_scale``.  The module notes give the formulas.
     """
     n = points.shape[0]
-    nv = vertices.shape[0]
-    ne = edges.shape[0]
+    nf = faces.shape[0]
     blocks = (n + MVC_BLOCK - 1) // MVC_BLOCK
     for block in prange(blocks):
-        d = np.empty(nv)
-        u = np.empty((nv, 3))
-        half_sin = np.empty(ne)
-        half_cos = np.empty(ne)
-        angle = np.empty(ne)
+        rho = np.empty(3)
+        s0 = np.empty(3)
+        cs = np.empty(3)
+        ac = np.empty(3)
         for p in range(block * MVC_BLOCK, min(n, (block + 1) * MVC_BLOCK)):
-            x0, x1, x2 = points[p, 0], points[p, 1], points[p, 2]
             row = out[p]
             row[:] = 0.0
-            snapped = -1
-            for j in range(nv):
-                e0, e1, e2 = vertices[j, 0] - x0, vertices[j, 1] - x1, vertices[j, 2] - x2
-                dj = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
-                d[j] = dj
-                if dj < on_vertex:
-                    snapped = j
-                    break
-                u[j, 0], u[j, 1], u[j, 2] = e0 / dj, e1 / dj, e2 / dj
-            if snapped >= 0:
-                row[snapped] = 1.0
-                continue
-            for e in range(ne):
-                a, b = edges[e, 0], edges[e, 1]
-                sa, ca = _half_angle(u[a, 0], u[a, 1], u[a, 2], u[b, 0], u[b, 1], u[b, 2])
-                half_sin[e], half_cos[e] = sa, ca
-                angle[e] = 2.0 * np.arctan2(sa, ca)
-            on_face = False
-            for f in range(faces.shape[0]):
-                i0, i1, i2 = faces[f, 0], faces[f, 1], faces[f, 2]
-                g0, g1, g2 = face_edges[f, 0], face_edges[f, 1], face_edges[f, 2]
-                sa0, ca0, t0 = half_sin[g0], half_cos[g0], angle[g0]
-                sa1, ca1, t1 = half_sin[g1], half_cos[g1], angle[g1]
-                sa2, ca2, t2 = half_sin[g2], half_cos[g2], angle[g2]
-                s0, s1, s2 = 2.0 * sa0 * ca0, 2.0 * sa1 * ca1, 2.0 * sa2 * ca2          # sin theta_i
-                sin01 = sa0 * ca1 + ca0 * sa1
-                cos01 = ca0 * ca1 - sa0 * sa1
-                sh = sin01 * ca2 + cos01 * sa2                                        # sin h
-                ch = cos01 * ca2 - sin01 * sa2                                        # cos h
-                if ch < 0.0 and sh < ON_FACE:                                         # h = pi: on the triangle
-                    b0 = s0 * d[i1] * d[i2]
-                    b1 = s1 * d[i2] * d[i0]
-                    b2 = s2 * d[i0] * d[i1]
-                    total = b0 + b1 + b2
+            on_cage = False
+            for f in range(nf):
+                frame = frames[f]
+                d0 = (points[p, 0] - frame[0]) * inverse_scale
+                d1 = (points[p, 1] - frame[1]) * inverse_scale
+                d2 = (points[p, 2] - frame[2]) * inverse_scale
+                x = d0 * frame[3] + d1 * frame[4] + d2 * frame[5]
+                y = d0 * frame[6] + d1 * frame[7] + d2 * frame[8]
+                t = -(d0 * frame[9] + d1 * frame[10] + d2 * frame[11])      # height of x below the plane
+                outside = 0.0                                              # max over the edges of -rho
+                for k in range(3):
+                    g = geometry[f, k]
+                    dx, dy = g[0] - x, g[1] - y
+                    rho[k] = dx * g[3] - dy * g[2]                         # inward distance of the foot to edge k
+                    s0[k] = dx * g[2] + dy * g[3]
+                    outside = max(outside, -rho[k])
+                if abs(t) <= ON_CAGE and outside <= ON_CAGE:               # on the triangle: barycentric
+                    # Round-off-sized coordinates are zeroed, so that a point on an edge or a vertex gets
+                    # the same row from every triangle it lies on (a vertex exactly that vertex).
                     row[:] = 0.0
-                    row[i0], row[i1], row[i2] = b0 / total, b1 / total, b2 / total
-                    on_face = True
+                    total = 0.0
+                    for k in range(3):
+                        b = rho[k] * geometry[f, k, 5]
+                        if abs(b) > ON_CAGE:
+                            row[faces[f, k]] = b
+                            total += b
+                    for k in range(3):
+                        row[faces[f, k]] /= total
+                    on_cage = True
                     break
-                det = (u[i0, 0] * (u[i1, 1] * u[i2, 2] - u[i1, 2] * u[i2, 1])
-                       - u[i0, 1] * (u[i1, 0] * u[i2, 2] - u[i1, 2] * u[i2, 0])
-                       + u[i0, 2] * (u[i1, 0] * u[i2, 1] - u[i1, 1] * u[i2, 0]))
-                if abs(det) < COPLANAR or s0 < COPLANAR or s1 < COPLANAR or s2 < COPLANAR:
+                if abs(t) < UNDERFLOW:
                     continue
-                sign = 1.0 if det > 0 else -1.0
-                # sin(h - theta_i) = sin h cos theta_i - cos h sin theta_i
-                c0 = 2.0 * sh * (sh * (ca0 * ca0 - sa0 * sa0) - ch * s0) / (s1 * s2) - 1.0
-                c1 = 2.0 * sh * (sh * (ca1 * ca1 - sa1 * sa1) - ch * s1) / (s2 * s0) - 1.0
-                c2 = 2.0 * sh * (sh * (ca2 * ca2 - sa2 * sa2) - ch * s2) / (s0 * s1) - 1.0
-                q0 = sign * np.sqrt(max(0.0, 1.0 - c0 * c0))
-                q1 = sign * np.sqrt(max(0.0, 1.0 - c1 * c1))
-                q2 = sign * np.sqrt(max(0.0, 1.0 - c2 * c2))
-                if abs(q0) < COPLANAR or abs(q1) < COPLANAR or abs(q2) < COPLANAR:
-                    continue
-                row[i0] += (t0 - c1 * t2 - c2 * t1) / (d[i0] * s1 * q2)
-                row[i1] += (t1 - c2 * t0 - c0 * t2) / (d[i1] * s2 * q0)
-                row[i2] += (t2 - c0 * t1 - c1 * t0) / (d[i2] * s0 * q1)
-            if not on_face:
+                jx, jy = 0.0, 0.0                                          # J1 = -1/2 sum_e nu_e A_e(c_e)
+                inner = 0.0                                                # sum_e rho_e A_e(c_e)
+                for k in range(3):
+                    g = geometry[f, k]
+                    c = np.sqrt(rho[k] * rho[k] + t * t)
+                    cs[k] = c
+                    ac[k] = np.arctan2(c * g[4], c * c + s0[k] * (s0[k] + g[4])) / c
+                    jx -= 0.5 * g[3] * ac[k]
+                    jy += 0.5 * g[2] * ac[k]
+                    inner += rho[k] * ac[k]
+                if outside <= abs(t):
+                    t_j0 = inner / (2.0 * t)                               # t J0, regular kernel
+                else:
+                    total = 0.0
+                    for k in range(3):
+                        length = geometry[f, k, 4]
+                        total += _rho_e(rho[k], t, cs[k], s0[k], s0[k] + length, length, ac[k])
+                    t_j0 = -0.5 * t * total                                # t J0, kernel singular at the foot
+                for k in range(3):
+                    g = geometry[f, k]
+                    row[faces[f, k]] += g[5] * (rho[k] * t_j0 - t * (g[3] * jx - g[2] * jy))
+            if not on_cage:
                 total = 0.0
-                for j in range(nv):
+                for j in range(row.shape[0]):
                     total += row[j]
-                for j in range(nv):
+                for j in range(row.shape[0]):
                     row[j] /= total
 
 
@@ -218,11 +264,20 @@ def mean_value_coordinates(points, vertices, faces) -> np.ndarray:
     Returns
     -------
     (n, nv) float
-        Rows sum to 1 and reproduce the points (``lambda @ vertices = points``).
+        Rows sum to 1 and reproduce the points (``lambda @ vertices = points``) to round-off near
+        the cage, on and near its faces and their planes included; far outside the error grows like
+        ``(d / L)^3``, about ``1e-15 (d / L)^3 L`` at distance ``d`` from a cage of extent ``L``
+        (module notes).  A point
+        within `ON_CAGE` times ``L`` of a triangle takes its barycentric coordinates there.
+
+    Raises
+    ------
+    InputError
+        A point so far from the cage (relative to its extent) that squared distances overflow.
 
     References
     ----------
-    Ju, Schaefer & Warren 2005 (module notes).
+    Ju, Schaefer & Warren 2005; Floater, Kos & Reimers 2005 (module notes).
 
     Examples
     --------
@@ -238,14 +293,42 @@ def mean_value_coordinates(points, vertices, faces) -> np.ndarray:
     return _mvc(points, cage)
 
 
-def _mvc(points: np.ndarray, cage: Mesh) -> np.ndarray:
+def _triangle_frames(cage: Mesh) -> tuple[np.ndarray, np.ndarray, float]:
+    """Each triangle's frame and its edges in its plane, lengths in units of the cage's extent.
+
+    Returns ``frames (F, 12)``: the triangle's first corner, in-plane unit axes ``e1`` (along its first
+    edge) and ``e2``, and unit normal ``n = e1 x e2`` (the face's orientation); ``geometry (F, 3, 6)``:
+    per edge ``k`` (from corner ``k + 1`` to ``k + 2``, opposite corner ``k``) its start in ``(e1, e2)``
+    coordinates (2), unit direction (2), length, and ``length / (2 area)`` (``b_k = rho_k`` times that);
+    and the extent.
+    """
     scale = float(np.ptp(cage.vertices, axis=0).max())
-    faces = np.ascontiguousarray(cage.faces, dtype=np.int64)
-    opposite = np.stack([faces[:, [1, 2]], faces[:, [2, 0]], faces[:, [0, 1]]], axis=1)      # (F, 3, 2)
-    edges, face_edges = np.unique(np.sort(opposite.reshape(-1, 2), axis=1), axis=0, return_inverse=True)
+    corners = cage.vertices[cage.faces] / scale                                    # (F, 3, 3)
+    first = corners[:, 1] - corners[:, 0]
+    e1 = first / np.linalg.norm(first, axis=1, keepdims=True)
+    normal = np.cross(first, corners[:, 2] - corners[:, 0])
+    area = 0.5 * np.linalg.norm(normal, axis=1)
+    normal /= 2.0 * area[:, None]
+    e2 = np.cross(normal, e1)
+    relative = corners - corners[:, :1]
+    plane = np.stack([np.einsum("fij,fj->fi", relative, e1), np.einsum("fij,fj->fi", relative, e2)], axis=-1)
+    start = plane[:, [1, 2, 0]]                                                    # edge k runs k+1 -> k+2
+    along = plane[:, [2, 0, 1]] - start
+    length = np.linalg.norm(along, axis=-1)
+    geometry = np.concatenate([start, along / length[..., None], length[..., None],
+                               (length / (2.0 * area[:, None]))[..., None]], axis=-1)
+    frames = np.concatenate([cage.vertices[cage.faces[:, 0]], e1, e2, normal], axis=1)
+    return np.ascontiguousarray(frames), np.ascontiguousarray(geometry), scale
+
+
+def _mvc(points: np.ndarray, cage: Mesh) -> np.ndarray:
+    frames, geometry, scale = _triangle_frames(cage)
     out = np.empty((points.shape[0], cage.n_vertices))
-    _mvc_kernel(points, np.ascontiguousarray(cage.vertices), faces, np.ascontiguousarray(edges, dtype=np.int64),
-                np.ascontiguousarray(face_edges.reshape(-1, 3), dtype=np.int64), ON_VERTEX * scale, out)
+    _mvc_kernel(points, frames, geometry, np.ascontiguousarray(cage.faces, dtype=np.int64), 1.0 / scale, out)
+    if not np.isfinite(out).all():     # only for points absurdly far from a tiny cage (squares overflow)
+        row = int(np.flatnonzero(~np.isfinite(out).all(axis=1))[0])
+        raise InputError(f"`points` row {row} {points[row].tolist()} is too far from the cage (extent {scale:g}) "
+                         f"for its mean value coordinates to be computed")
     return out
 
 

@@ -44,6 +44,69 @@ def test_mean_value_partition_of_unity_and_linear_precision_inside_and_out(cage)
     np.testing.assert_allclose(lam @ vertices, points, atol=1e-10)
 
 
+#: Linear precision and partition of unity near the cage, relative to its extent: round-off, with room
+#: for the few dozen triangles summed.
+NEAR_CAGE = 1e-13
+
+
+def _near_cage_points(vertices, faces, n, seed):
+    """Points near each kind of place where mean value coordinates are hard to evaluate.
+
+    Heights ``10^U(-16, -2)`` (either side) over random points of random faces, over points of their
+    extended planes outside them (barycentric coordinates in ``[-3, 3]``), and random offsets of the same
+    sizes from points on edges and from vertices.
+    """
+    rng = np.random.default_rng(seed)
+    corners = vertices[faces]
+    normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    face = rng.integers(0, len(faces), n)
+    height = 10 ** rng.uniform(-16, -2, (n, 1)) * rng.choice([-1, 1], (n, 1))
+    inside = rng.dirichlet([1, 1, 1], n)
+    plane = rng.uniform(-3, 3, (n, 3))
+    plane[:, 2] = 1 - plane[:, :2].sum(axis=1)
+    along = rng.uniform(0, 1, n)
+    edge = np.column_stack([along, 1 - along, np.zeros(n)])
+    return {
+        "near a face": np.einsum("nj,njk->nk", inside, corners[face]) + height * normals[face],
+        "near a face's extended plane": np.einsum("nj,njk->nk", plane, corners[face]) + height * normals[face],
+        "near an edge": np.einsum("nj,njk->nk", edge, corners[face]) + np.abs(height) * rng.normal(size=(n, 3)),
+        "near a vertex": corners[face, 0] + np.abs(height) * rng.normal(size=(n, 3)),
+    }
+
+
+@pytest.mark.parametrize("cage", [_box(1), _dented_box()], ids=["box", "dented"])
+def test_mean_value_linear_precision_holds_to_round_off_near_faces_edges_vertices_and_planes(cage):
+    """Issue 26 item 3: points within ~3e-6 of a face were snapped onto it and nearly coplanar triangles
+    dropped, so ``lambda . V`` missed ``x`` by up to the distance (1e-6 at ``[-0.69, 0.19, 1 - 1e-6]``)."""
+    vertices, faces = cage
+    extent = np.ptp(vertices, axis=0).max()
+    for label, points in _near_cage_points(vertices, faces, 1500, seed=7).items():
+        lam = mean_value_coordinates(points, vertices, faces)
+        assert np.isfinite(lam).all(), label
+        assert np.abs(lam.sum(axis=1) - 1).max() < NEAR_CAGE, label
+        assert np.abs(lam @ vertices - points).max() < NEAR_CAGE * extent, label
+    heights = 10.0 ** -np.arange(1, 14)
+    reported = np.array([-0.69, 0.19, 1.0]) - heights[:, None] * [0, 0, 1]
+    reported = np.vstack([reported, reported + 2 * heights[:, None] * [0, 0, 1]])      # and just outside
+    lam = mean_value_coordinates(reported, vertices, faces)
+    assert np.abs(lam @ vertices - reported).max() < NEAR_CAGE * extent
+
+
+def test_mean_value_linear_precision_far_outside_stays_within_the_documented_bound():
+    """Far outside, the weights grow like the distance and cancel: about ``1e-15 (d / L)^3 L`` (module notes;
+    1.3e-15 is the largest factor measured over three cages and 1,000 directions)."""
+    vertices, faces = _dented_box()
+    extent = np.ptp(vertices, axis=0).max()
+    directions = np.random.default_rng(5).normal(size=(200, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    for ratio in (2.0, 10.0, 50.0):
+        points = ratio * extent * directions
+        lam = mean_value_coordinates(points, vertices, faces)
+        error = np.abs(lam @ vertices - points).max()
+        assert error < max(3e-15 * ratio ** 3, NEAR_CAGE) * extent, (ratio, error)
+
+
 def test_mean_value_coordinates_do_not_depend_on_the_cage_orientation():
     vertices, faces = _box(1)
     points = _inside(50)
