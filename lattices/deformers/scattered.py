@@ -729,7 +729,11 @@ class IDW(_ScatteredControls):
 
     ``d_k = |x - x_k|_norm``; a point on a control takes that control's
     displacement exactly.  IDW interpolates the controls and reproduces
-    translations but not other affine maps.
+    translations but not other affine maps.  The weights are evaluated
+    divided by the nearest control's, ``(d_min / d_k)^power`` (modified:
+    ``((R - d_k)_+ d_min / ((R - d_min) d_k))^power``), which lie in ``[0,
+    1]``: the same normalised weights, but no ``d^-power`` to overflow near a
+    control or underflow far from all of them (``power=200`` at distance 100).
 
     Parameters
     ----------
@@ -789,6 +793,14 @@ class IDW(_ScatteredControls):
             return cdist(points, self._controls, "chebyshev")
         return cdist(points, self._controls, "minkowski", p=self.norm)
 
+    def _nearest(self, distance: np.ndarray, rows: slice) -> np.ndarray:
+        """The distance to the nearest control, checked finite (``|x - x_k|`` overflows past ~1e308)."""
+        if not np.isfinite(distance).all():
+            row = int(np.flatnonzero(~np.isfinite(distance))[0])
+            raise InputError(f"`points` row {rows.start + row} is too far from the controls for its distance "
+                             f"to them to be computed")
+        return distance
+
     def _bind(self, points):
         n, m = points.shape[0], self.n_controls
         if self.radius is not None:
@@ -796,10 +808,14 @@ class IDW(_ScatteredControls):
         dense = np.empty((m, n))
         for rows in chunks(n, label="IDW bind"):
             distance = self._distances(points[rows])
-            with np.errstate(divide="ignore"):
-                weights = 1.0 / (distance * distance) if self.power == 2 else distance ** -self.power
+            nearest = self._nearest(distance.min(axis=1), rows)
             on = distance == 0
-            hit = on.any(axis=1)
+            hit = nearest == 0
+            # (d_min / d_k)^power: in [0, 1], 1 for the nearest control, so neither d^-power's overflow
+            # near a control nor its underflow far from all of them (both gave 0/0) can occur.
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ratio = nearest[:, None] / distance
+            weights = ratio * ratio if self.power == 2 else ratio ** self.power
             weights[hit] = on[hit]
             dense[:, rows] = (weights / weights.sum(axis=1, keepdims=True)).T
         return self._linear_binding(points, np.ones(n, dtype=bool), arrays={"dense_weights": dense},
@@ -813,11 +829,17 @@ class IDW(_ScatteredControls):
                                                                   output_type="coo_matrix").tocsr()
             near.sort_indices()
             distance = near.data
-            # sparse_distance_matrix drops exact zeros: points on a control are found separately.
-            with np.errstate(divide="ignore"):
-                near.data = (np.maximum(radius - distance, 0.0) / (radius * distance)) ** self.power
-            near.data[distance == 0] = 0.0
             gap, index = self._tree.query(points[rows], 1, p=self.norm)
+            # Normalised by the nearest control's weight, ((R - d_k) d_min / ((R - d_min) d_k))^power is in
+            # [0, 1] (both factors are), where the raw weight overflows near a control.
+            # sparse_distance_matrix drops exact zeros: points on a control are found separately.
+            nearest = np.repeat(self._nearest(gap, rows), np.diff(near.indptr))
+            support = np.maximum(radius - distance, 0.0)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ratio = np.where(support > 0, support / (radius - nearest) * (nearest / distance), 0.0)
+            # The tree's nearest distance and the matrix's may differ in the last bit: the nearest stays 1.
+            near.data = np.minimum(ratio, 1.0) ** self.power
+            near.data[distance == 0] = 0.0
             on = np.flatnonzero(gap == 0)
             if on.size:
                 keep = np.ones(near.shape[0], dtype=bool)

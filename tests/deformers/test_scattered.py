@@ -239,6 +239,49 @@ def test_idw_is_shepards_formula(power, radius):
     np.testing.assert_allclose(moved[binding.inside], points[binding.inside] + [0.2, -0.1, 0.3], atol=1e-12)
 
 
+def _shepard_in_logs(points, controls, delta, power, radius=None):
+    """Shepard's weights from their logarithms (``-power log d_k``, shifted by the largest), point by point:
+    no power of a distance is ever formed, so nothing under- or overflows."""
+    out = []
+    for x in points:
+        d = np.linalg.norm(x - controls, axis=1)
+        if np.any(d == 0):
+            out.append(x + delta[np.argmin(d)])
+            continue
+        if radius is None:
+            log_w = -power * np.log(d)
+        else:
+            with np.errstate(divide="ignore"):
+                log_w = power * (np.log(np.maximum(radius - d, 0)) - np.log(radius * d))
+        if not np.isfinite(log_w).any():
+            out.append(x)
+            continue
+        w = np.exp(log_w - log_w.max())
+        out.append(x + (w @ delta) / w.sum())
+    return np.array(out)
+
+
+@pytest.mark.parametrize("radius", [None, 200.0])
+@pytest.mark.parametrize("power", [1.0, 2.0, 50.0, 200.0, 700.0])
+def test_idw_weights_neither_underflow_nor_overflow(power, radius):
+    """Issue 26 item 4: ``d^-power`` underflowed far away (power=200 at [100, 0, 0]) and overflowed next to a
+    control (power=2 at [1e-160, 0, 0]); both gave 0 / 0, NaN even at rest."""
+    controls = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    rng = np.random.default_rng(int(power))
+    directions = rng.normal(size=(60, 3))
+    points = directions * 10.0 ** rng.uniform(-160, 2, (60, 1))
+    points = np.vstack([points, [[100.0, 0, 0], [1e-160, 0, 0], [1 + 1e-200, 0, 0]]])
+    pose = controls + rng.normal(0, 0.3, controls.shape)
+    idw = lt.IDW(controls, power=power, radius=radius)
+    binding = idw.bind(points)
+    at_rest = idw.deform(binding, idw.rest)
+    assert np.isfinite(at_rest).all()
+    np.testing.assert_array_equal(at_rest, points)
+    moved = idw.deform(binding, pose)
+    expected = _shepard_in_logs(points, controls, pose - controls, power, radius)
+    np.testing.assert_allclose(moved, expected, rtol=1e-12, atol=1e-12)
+
+
 def test_modified_shepard_is_local():
     controls, points = _controls(30) * 0.5, _points(300) * 2
     idw = lt.IDW(controls, radius=0.3)
