@@ -30,7 +30,7 @@ import numpy as np
 
 from ..errors import InputError, as_array, as_points
 
-__all__ = ["Mesh", "load_mesh", "save_mesh", "check_mesh_path", "MESH_FORMATS"]
+__all__ = ["Mesh", "load_mesh", "save_mesh", "check_mesh_path", "mesh_format", "MESH_FORMATS"]
 
 #: File suffixes of the surface formats `load_mesh` and `save_mesh` understand (meshio's are added to these).
 MESH_FORMATS = (".obj", ".ply", ".stl", ".off", ".vtk", ".vtp")
@@ -293,11 +293,9 @@ def check_mesh_path(path, name: str = "path", write: bool = False) -> str:
     if not isinstance(path, (str, os.PathLike)):
         raise InputError(f"`{name}` must be a file path, got {type(path).__name__}")
     path = Path(path)
-    kind = _solver_format(path)
+    kind = mesh_format(path)
     if kind is None:
-        if path.suffix.lower() not in MESH_FORMATS:
-            raise InputError(f"`{name}` must be {_FORMATS_TEXT}; got {str(path)!r}")
-        kind = "surface"
+        raise InputError(f"`{name}` must be {_FORMATS_TEXT}; got {str(path)!r}")
     if path.is_dir():
         raise InputError(f"`{name}` names a folder, not a mesh file: {str(path)!r}")
     if write:
@@ -306,6 +304,15 @@ def check_mesh_path(path, name: str = "path", write: bool = False) -> str:
             raise InputError(f"`{name}` is in a folder that does not exist: {str(folder)!r}")
     elif not path.is_file():
         raise InputError(f"`{name}` does not name a file: {str(path)!r}")
+    return kind
+
+
+def mesh_format(path) -> str | None:
+    """Which reader `load_mesh` uses for ``path``, from its name alone: ``"surface"``, ``"meshio"``,
+    ``"openfoam"``, or None for a name no reader knows (`check_mesh_path` also checks the file)."""
+    kind = _solver_format(path)
+    if kind is None and Path(path).suffix.lower() in MESH_FORMATS:
+        kind = "surface"
     return kind
 
 

@@ -161,3 +161,14 @@ def test_paths_are_checked_before_anything_is_read_or_written(tmp_path):
     assert check_mesh_path(tmp_path / "points", write=True) == "openfoam"
     with pytest.raises(lt.InputError, match=r"`MESH` must be .*meshio"):
         check_mesh_path(tmp_path / "x.docx", "MESH")
+
+
+@pytest.mark.parametrize("name", ["parallelepiped", "extended", "catmull-clark", "dirichlet"])
+def test_around_a_mesh_says_which_array_to_pass(name):
+    bunny = data.load("bunny_coarse")
+    cls = lt.backends()[name]
+    with pytest.raises(lt.InputError, match=r"got a Mesh: pass mesh\.vertices"):
+        cls.around(bunny)
+    with pytest.raises(lt.InputError, match=r"got a PolyData: pass mesh\.points"):
+        cls.around(bunny.to_pyvista())
+    assert cls.around(bunny.vertices).n_controls > 0
