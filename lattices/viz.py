@@ -12,8 +12,10 @@ net.
 * `render` -- one view of some meshes and control nets;
 * `panels` -- several views side by side under one camera;
 * `before_after` -- the rest and the deformed model side by side, each with its
-  control net (optionally coloured by displacement, with a scale bar);
-* `edit` -- an interactive window: drag control points, the model follows.
+  control net (or every net of a stack), optionally coloured by displacement
+  with a scale bar in a column of its own;
+* `edit` -- an interactive window: drag control points, the model follows
+  (of one deformer, or of the `editable` deformers of a stack).
 
 A deformer controls its picture with a ``picture_net(pose)`` method returning
 the same dict as `net_of`; without one, an array pose is drawn as its control
@@ -31,13 +33,16 @@ import numpy as np
 from .errors import InputError, as_points
 from .geometry.mesh import Mesh
 
-__all__ = ["net_of", "lattice_lines", "render", "panels", "before_after", "edit", "Editor", "handles_of"]
+__all__ = ["net_of", "lattice_lines", "render", "panels", "before_after", "edit", "editable", "Editor",
+           "handles_of"]
 
 MODEL_COLOR = "#d9c7a3"
 EDGE_COLOR = "#555555"
 NET_COLOR = "#2f5d8a"
 CURVE_COLOR = "#b03a2e"
 WINDOW = (1600, 800)
+#: Width of the colour bar's column, relative to a panel's width (`BAR_WEIGHT` / `PANEL_WEIGHT`).
+PANEL_WEIGHT, BAR_WEIGHT = 10, 3
 #: A control counts as moved when it moved farther than this fraction of the net's size.
 MOVED = 1e-9
 
@@ -60,14 +65,43 @@ def _three(points):
     return points if points.shape[1] == 3 else np.hstack([points, np.zeros((len(points), 1))])
 
 
+def _stack_of(deformer, pose):
+    """``(deformers, poses)`` when ``deformer`` is a stack (a list or tuple of deformers), else None."""
+    if not isinstance(deformer, (list, tuple)):
+        return None
+    if pose is None:
+        pose = [None] * len(deformer)
+    if not isinstance(pose, (list, tuple)) or len(pose) != len(deformer):
+        raise InputError(f"`pose` must hold one pose per deformer of the stack ({len(deformer)}), got "
+                         f"{type(pose).__name__}{f' of length {len(pose)}' if isinstance(pose, (list, tuple)) else ''}")
+    return list(deformer), list(pose)
+
+
+def _merged(nets) -> dict:
+    """One net drawing every net of ``nets`` (a stack's): points stacked, edges renumbered."""
+    merged = net_of(None)
+    if not nets:
+        return merged
+    offsets = np.cumsum([0] + [len(n["points"]) for n in nets])
+    merged["points"] = np.vstack([n["points"] for n in nets])
+    merged["edges"] = np.vstack([np.asarray(n["edges"], np.int64).reshape(-1, 2) + o for n, o in zip(nets, offsets)])
+    merged["curves"] = [curve for n in nets for curve in n["curves"]]
+    if any("moved" in n for n in nets):
+        merged["moved"] = np.concatenate([n.get("moved", np.ones(len(n["points"]), bool)) for n in nets])
+    return merged
+
+
 def net_of(deformer, pose=None, moved_only: bool = False) -> dict:
     """What a picture draws for ``deformer`` at ``pose`` (default: its rest pose).
 
     Parameters
     ----------
-    deformer : Deformer or None
+    deformer : Deformer, sequence of Deformer, or None
+        A sequence is a stack (`lattices.rig`): every net of it is drawn,
+        each where its controls are (not carried through the deformers
+        after it).
     pose : optional
-        Any pose the deformer accepts.
+        Any pose the deformer accepts; for a stack, one per deformer (or None).
     moved_only : bool
         Keep only the controls that moved away from ``rest`` (and the net
         lines touching them).
@@ -82,6 +116,10 @@ def net_of(deformer, pose=None, moved_only: bool = False) -> dict:
     empty = {"points": np.zeros((0, 3)), "edges": np.zeros((0, 2), dtype=np.int64), "curves": []}
     if deformer is None:
         return empty
+    stack = _stack_of(deformer, pose)
+    if stack is not None:
+        nets = [net_of(d, p, moved_only) for d, p in zip(*stack)]
+        return _merged(nets)
     hook = getattr(deformer, "picture_net", None)
     if hook is not None:
         net = dict(empty, **hook(pose))
@@ -149,16 +187,15 @@ def _camera(points, direction=(1.0, 0.7, 1.6), view_up=(0.0, 1.0, 0.0), aspect=1
 
 
 def _add(plotter, mesh, net, title=None, scalars=None, scalar_range=None, label="displacement", show_edges=False):
-    model = mesh.to_pyvista()
+    """Draw one panel; returns the model's actor."""
+    model = mesh.to_pyvista(data=False)
     if scalars is None:
-        plotter.add_mesh(model, color=MODEL_COLOR, smooth_shading=not show_edges, specular=0.2,
-                         show_edges=show_edges, edge_color=EDGE_COLOR, line_width=1)
+        actor = plotter.add_mesh(model, color=MODEL_COLOR, smooth_shading=not show_edges, specular=0.2,
+                                 show_edges=show_edges, edge_color=EDGE_COLOR, line_width=1)
     else:
         model.point_data[label] = scalars
-        plotter.add_mesh(model, scalars=label, cmap="viridis", clim=scalar_range, smooth_shading=True,
-                         specular=0.2, scalar_bar_args={"title": label, "color": "black", "vertical": True,
-                                                        "position_x": 0.86, "position_y": 0.1, "height": 0.7,
-                                                        "width": 0.06, "fmt": "%.3g"})
+        actor = plotter.add_mesh(model, scalars=label, cmap="viridis", clim=scalar_range, smooth_shading=True,
+                                 specular=0.2, show_scalar_bar=False)     # the bar gets a column of its own
     pv = _pyvista()
     if len(net["points"]) and len(net["edges"]):
         lines = pv.PolyData(net["points"])
@@ -177,6 +214,7 @@ def _add(plotter, mesh, net, title=None, scalars=None, scalar_range=None, label=
         plotter.add_mesh(points, color=NET_COLOR, point_size=8, render_points_as_spheres=True, style="points")
     if title:
         plotter.add_text(title, font_size=12, color="black")
+    return actor
 
 
 def render(path: str | os.PathLike, mesh, deformer=None, pose=None, title: str | None = None,
@@ -209,7 +247,10 @@ def panels(path: str | os.PathLike, items, window_size=None, direction=(1.0, 0.7
         float, optional, colour the model (with a scale bar; one colour range
         over all panels).
     window_size : (int, int), optional
-        Default: 800 x 800 pixels per panel.
+        Default: 800 x 800 pixels per panel.  With ``scalars``, the scale
+        bar takes a column of its own right of the panels
+        (`BAR_WEIGHT` / `PANEL_WEIGHT` of a panel's width, out of the same
+        window), so it never covers a model or its net.
     direction, view_up : (3,) float
         Camera direction (from the model towards the eye) and up vector; the
         camera frames everything drawn in every panel.
@@ -226,6 +267,26 @@ def panels(path: str | os.PathLike, items, window_size=None, direction=(1.0, 0.7
     show_edges : bool
         Draw the triangle edges with flat shading (uncoloured models), to show a
         mesh's resolution.
+    """
+    plotter = _panels_plotter(items, window_size, direction, view_up, net=net, moved_only=moved_only, label=label,
+                              frame=frame, show_edges=show_edges)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        plotter.screenshot(str(path))
+    finally:
+        plotter.close()
+    return path
+
+
+def _panels_plotter(items, window_size=None, direction=(1.0, 0.7, 1.6), view_up=(0.0, 1.0, 0.0), *,
+                    net: bool = True, moved_only: bool = False, label: str = "displacement", frame=None,
+                    show_edges: bool = False):
+    """The off-screen plotter `panels` takes its picture of (not yet rendered); the caller closes it.
+
+    Coloured models get their scale bar in a narrow column of its own right
+    of the panels, so that it never covers a model or its net (in a corner
+    of a panel it hid the cow's tail).
     """
     pv = _pyvista()
     prepared = []
@@ -251,22 +312,29 @@ def panels(path: str | os.PathLike, items, window_size=None, direction=(1.0, 0.7
         scalar_range = (float(min(s.min() for s in coloured)), float(max(s.max() for s in coloured)))
         if scalar_range[1] <= scalar_range[0]:
             scalar_range = (scalar_range[0], scalar_range[0] + 1e-12)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    window_size = window_size or (800 * len(prepared), 800)
+    n_panels = len(prepared)
+    window_size = window_size or (800 * n_panels, 800)
+    weights = [PANEL_WEIGHT] * n_panels + ([BAR_WEIGHT] if coloured else [])
+    panel_width = window_size[0] * PANEL_WEIGHT / sum(weights)
     drawn_points = [np.vstack([m.vertices, d["points"], *d["curves"]]) for m, d, _, _ in prepared]
     shown = np.vstack(drawn_points) if frame is None else as_points(frame, "frame")
-    camera = _camera(shown, direction, view_up,
-                     aspect=window_size[0] / len(prepared) / window_size[1])
-    plotter = pv.Plotter(off_screen=True, window_size=window_size, shape=(1, len(prepared)))
+    camera = _camera(shown, direction, view_up, aspect=panel_width / window_size[1])
+    plotter = pv.Plotter(off_screen=True, window_size=window_size, shape=(1, len(weights)),
+                         col_weights=weights if coloured else None)
     plotter.set_background("white")
+    bar_mapper = None
     for column, (mesh, drawn, title, scalars) in enumerate(prepared):
         plotter.subplot(0, column)
-        _add(plotter, mesh, drawn, title, scalars, scalar_range, label, show_edges)
+        actor = _add(plotter, mesh, drawn, title, scalars, scalar_range, label, show_edges)
+        if scalars is not None:
+            bar_mapper = actor.mapper
         plotter.camera_position = camera
-    plotter.screenshot(str(path))
-    plotter.close()
-    return path
+    if bar_mapper is not None:
+        plotter.subplot(0, n_panels)
+        plotter.set_background("white")
+        plotter.add_scalar_bar(title=label, mapper=bar_mapper, color="black", vertical=True, fmt="%.3g",
+                               position_x=0.12, position_y=0.1, width=0.5, height=0.75)
+    return plotter
 
 
 def before_after(path: str | os.PathLike, mesh, deformed, deformer=None, pose=None, title: str | None = None,
@@ -282,11 +350,12 @@ def before_after(path: str | os.PathLike, mesh, deformed, deformer=None, pose=No
         The rest model.
     deformed : (n, 3) float or a mesh
         Deformed vertices (or the deformed mesh, as ``deformer(mesh, pose)`` returns it).
-    deformer : Deformer, optional
+    deformer : Deformer or sequence of Deformer, optional
         Whose control net (or curve) to draw; a deformer driven by parameters
-        draws none.
+        draws none.  A sequence is a stack (`lattices.rig.apply`): the net
+        of every deformer in it is drawn (see `net_of`).
     pose : optional
-        The pose that produced ``deformed``.
+        The pose that produced ``deformed``; for a stack, one per deformer.
     direction, view_up : (3,) float
         As in `panels`.
     net, moved_only : bool
@@ -319,7 +388,15 @@ def before_after(path: str | os.PathLike, mesh, deformed, deformer=None, pose=No
     if color_by == "displacement":
         scalars = np.linalg.norm(deformed.vertices - mesh.vertices, axis=1)
     before = after = deformer
-    if moved_only and deformer is not None:
+    stack = _stack_of(deformer, pose)
+    if stack is not None:
+        # Nets, not deformers, go to the panels: each panel draws every deformer of the stack.
+        if moved_only:
+            moved = [net_of(d, p, moved_only=True) for d, p in zip(*stack)]
+            after, before = _merged(moved), _merged([_rest_of(d, m) for d, m in zip(stack[0], moved)])
+        else:
+            after, before = net_of(*stack), net_of(stack[0])
+    elif moved_only and deformer is not None:
         after = net_of(deformer, pose, moved_only=True)
         before = _rest_of(deformer, after)
     return panels(path, [(mesh, before, None, "rest"), (deformed, after, pose, title or "deformed", scalars)],
@@ -363,6 +440,30 @@ def handles_of(deformer, pose):
     return np.vstack([p for p, _ in parts]), put
 
 
+def editable(deformers) -> list[int]:
+    """Which deformers of a stack `Editor` can drag: the indices of those whose pose holds points.
+
+    Lattices, wraps, axial deformers and wires are editable; analytic
+    deformers (`Twist`, `Affine` ...), whose pose is parameters, are not and
+    are kept as they are.
+
+    Examples
+    --------
+    >>> import lattices
+    >>> lattice = lattices.Parallelepiped([0, 0, 0], [[1, 0, 0], [0, 1, 0], [0, 0, 1]], shape=2)
+    >>> editable([lattices.Twist(rate=1.0), lattice, lattices.Bend(rate=0.5)])
+    [1]
+    """
+    found = []
+    for index, deformer in enumerate(deformers):
+        try:
+            handles_of(deformer, deformer.rest)
+        except InputError:
+            continue
+        found.append(index)
+    return found
+
+
 class Editor:
     """A pyvista window in which the control points of ``deformer`` are dragged and ``mesh`` follows.
 
@@ -372,10 +473,20 @@ class Editor:
     pose)``) and redraws.  ``u`` undoes the last drag; closing the window
     (`close`) saves the rig to ``rig_path``.
 
+    ``deformer`` may be a stack (a list, as `lattices.rig.load` returns it,
+    with ``pose`` one pose per deformer): the controls of every `editable`
+    deformer are dragged together and the window shows the whole stack
+    applied in order (`lattices.rig.apply`), the others keep their poses.  A
+    drag rebinds only the deformers after the edited one, whose input moved.
+
     Attributes
     ----------
     pose
-        The current pose.
+        The current pose (for a stack, the list `poses`).
+    poses : list
+        The current pose of every deformer of the stack (one for a single deformer).
+    editable : list of int
+        The stack positions whose controls are handles (see `editable`).
     points : (n, 3) float
         The model's current vertices.
     history : list
@@ -386,19 +497,42 @@ class Editor:
                  window_size=(1000, 800)):
         from .core import Deformer
 
-        if not isinstance(deformer, Deformer):
-            raise InputError(f"`deformer` must be a Deformer, got {type(deformer).__name__}")
-        self.deformer = deformer
+        stack = _stack_of(deformer, pose)
+        self._single = stack is None
+        deformers, poses = ([deformer], [pose]) if stack is None else stack
+        if not deformers:
+            raise InputError("`deformer` must be a Deformer or a non-empty stack of them, got an empty sequence")
+        for index, item in enumerate(deformers):
+            if not isinstance(item, Deformer):
+                where = "" if self._single else f"[{index}]"
+                raise InputError(f"`deformer{where}` must be a Deformer, got {type(item).__name__}")
+        self.deformers = deformers
+        self.editable = editable(deformers)
+        if not self.editable:
+            names = ", ".join(type(d).__name__ for d in deformers)
+            raise InputError(f"{names} has no control points to drag (its pose is parameters)" if self._single else
+                             f"no deformer of the stack has control points to drag (all are driven by parameters: "
+                             f"{names})")
         self.mesh = Mesh.coerce(mesh)
-        self.binding = deformer.bind(self.mesh.vertices)
-        self.handles, self._put = handles_of(deformer, deformer.pose if pose is None else pose)
-        self.pose = self._put(self.handles)
-        self.points = deformer.deform(self.binding, self.pose)
+        poses = [d.pose if p is None else p for d, p in zip(deformers, poses)]
+        # Handles of every editable deformer, one after the other: (stack index, first row, end row, put).
+        self._parts, handles = [], []
+        for index in self.editable:
+            points, put = handles_of(deformers[index], poses[index])
+            start = sum(len(h) for h in handles)
+            self._parts.append((index, start, start + len(points), put))
+            handles.append(points)
+            poses[index] = put(points)
+        self.handles = np.vstack(handles)
+        self.poses = poses
+        self.bindings = [None] * len(deformers)
+        self._inputs = [self.mesh.vertices] + [None] * len(deformers)
+        self.points = self._run(0)
         self.history: list = []
         self.rig_path = None if rig_path is None else Path(rig_path)
         pv = _pyvista()
         self.plotter = pv.Plotter(off_screen=off_screen, window_size=window_size)
-        self.surface = self.mesh.with_vertices(self.points).to_pyvista()
+        self.surface = self.mesh.with_vertices(self.points).to_pyvista(data=False)
         self.plotter.add_mesh(self.surface, color=MODEL_COLOR, smooth_shading=True, specular=0.2)
         size = float(np.ptp(np.vstack([self.mesh.vertices, self.handles]), axis=0).max())
         self.widgets = self.plotter.add_sphere_widget(self._on_widget, center=self.handles, radius=0.015 * size,
@@ -410,6 +544,34 @@ class Editor:
         self.plotter.add_text("drag the control points; u: undo; close the window to save", font_size=10,
                               color="black")
         self.plotter.set_background("white")
+
+    @property
+    def deformer(self):
+        """The deformer edited (for a stack, the list `deformers`)."""
+        return self.deformers[0] if self._single else self.deformers
+
+    @property
+    def pose(self):
+        return self.poses[0] if self._single else self.poses
+
+    @property
+    def binding(self):
+        """The binding of the model to the deformer (for a stack, the list of each stage's binding)."""
+        return self.bindings[0] if self._single else self.bindings
+
+    def _run(self, first: int) -> np.ndarray:
+        """Apply the stack from position ``first`` on; the stages before it are unchanged.
+
+        Stage ``first`` keeps its binding (its input did not move); every
+        later stage binds what the stage before it produced, as
+        `lattices.rig.apply` does.
+        """
+        for stage in range(first, len(self.deformers)):
+            deformer, points = self.deformers[stage], self._inputs[stage]
+            if stage > first or self.bindings[stage] is None:
+                self.bindings[stage] = deformer.bind(points)
+            self._inputs[stage + 1] = deformer.deform(self.bindings[stage], self.poses[stage])
+        return self._inputs[-1]
 
     def _on_widget(self, center, index=0):
         self.drag(int(index), center)
@@ -426,8 +588,9 @@ class Editor:
 
     def _set(self, index, position):
         self.handles[index] = position
-        self.pose = self._put(self.handles)
-        self.points = self.deformer.deform(self.binding, self.pose)
+        stage, start, end, put = next(part for part in self._parts if part[1] <= index < part[2])
+        self.poses[stage] = put(self.handles[start:end])
+        self.points = self._run(stage)
         self.surface.points = self.points
         self.widgets[index].SetCenter(*position)
         self.plotter.render()
@@ -442,13 +605,13 @@ class Editor:
         return True
 
     def save(self, path=None) -> Path:
-        """Write the deformer at the current pose as a rig file (default: ``rig_path``)."""
+        """Write the deformer (or the whole stack) at the current pose as a rig file (default: ``rig_path``)."""
         from . import rig
 
         path = self.rig_path if path is None else Path(path)
         if path is None:
             raise InputError("`path` is needed: the editor was opened without a rig path")
-        return rig.save(path, self.deformer, self.pose)
+        return rig.save(path, self.deformers, self.poses)
 
     def show(self):
         """Open the window (blocks until it is closed)."""
@@ -471,13 +634,16 @@ def edit(deformer, mesh, pose=None, rig_path=None, off_screen: bool = False) -> 
 
     Parameters
     ----------
-    deformer : Deformer
-        One whose pose holds points: a lattice, wrap, axial deformer, wire or wires.
+    deformer : Deformer or sequence of Deformer
+        One whose pose holds points: a lattice, wrap, axial deformer, wire or
+        wires; or a stack (as `lattices.rig.load` returns it), of which the
+        `editable` deformers are dragged and the others kept.
     mesh : Mesh, (vertices, faces) or pyvista surface
     pose : optional
-        Starting pose (default: the deformer's ``pose``).
+        Starting pose (default: the deformer's ``pose``); for a stack, one
+        per deformer.
     rig_path : str or PathLike, optional
-        Where `Editor.close` saves the rig.
+        Where `Editor.close` saves the rig (the whole stack).
     off_screen : bool
 
     Returns

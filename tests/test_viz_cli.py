@@ -1,6 +1,7 @@
 """Pictures render off-screen, and the demo writes them."""
 
 import numpy as np
+import pytest
 
 import lattices as lt
 from lattices import cli, data, viz
@@ -165,3 +166,122 @@ def test_quick_research_runs_default_to_their_own_folder(tmp_path, monkeypatch):
     assert cli.research_path("gallery", quick=True).resolve() == tmp_path / cli.QUICK_RESEARCH_OUT / "gallery"
     assert cli.research_path("gallery") == cli.research_path().resolve() / "gallery"
     assert cli.research_path().name == "research" and (cli.research_path().parent / "lattices").is_dir()
+
+
+# -- the colour bar and stacks (issue 26) ----------------------------------------------------------
+
+def _display_rect(renderer, corners):
+    """The screen rectangle (x0, y0, x1, y1) in pixels that ``corners`` project to in ``renderer``."""
+    projected = []
+    for corner in corners:
+        renderer.SetWorldPoint(*corner, 1.0)
+        renderer.WorldToDisplay()
+        projected.append(renderer.GetDisplayPoint()[:2])
+    projected = np.array(projected)
+    return (*projected.min(axis=0), *projected.max(axis=0))
+
+
+def _overlap(a, b):
+    return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
+
+
+def _bar_and_models(plotter):
+    """The colour bar's viewport and box, and the projected bounding box of each panel's 3-D props, in pixels."""
+    from vtkmodules.vtkRenderingAnnotation import vtkScalarBarActor
+
+    width, height = plotter.window_size
+    bars, models = [], []
+    for renderer in plotter.renderers:
+        x0, y0, x1, y1 = renderer.GetViewport()
+        overlays = renderer.GetActors2D()
+        for actor in [overlays.GetItemAsObject(i) for i in range(overlays.GetNumberOfItems())]:
+            if isinstance(actor, vtkScalarBarActor):
+                low = actor.GetPositionCoordinate().GetComputedDisplayValue(renderer)
+                high = actor.GetPosition2Coordinate().GetComputedDisplayValue(renderer)
+                bars.append(((x0 * width, y0 * height, x1 * width, y1 * height), (*low, *high)))
+        props = renderer.GetViewProps()
+        bounds = [props.GetItemAsObject(i).GetBounds() for i in range(props.GetNumberOfItems())]
+        bounds = [b for b in bounds if b is not None and b[0] <= b[1]]
+        if bounds:
+            b = np.array(bounds)
+            low, high = b[:, 0::2].min(axis=0), b[:, 1::2].max(axis=0)
+            corners = [[(low, high)[i][0], (low, high)[j][1], (low, high)[k][2]]
+                       for i in (0, 1) for j in (0, 1) for k in (0, 1)]
+            models.append(_display_rect(renderer, corners))
+    return bars, models
+
+
+def _box_mesh():
+    import pyvista as pv
+
+    return lt.Mesh.from_pyvista(pv.Box().triangulate().subdivide(2))
+
+
+@pytest.mark.parametrize("model", ["cow", "box"])
+@pytest.mark.parametrize("window_size", [viz.WINDOW, (400, 200)])
+def test_the_colour_bar_stays_off_the_models(tmp_path, model, window_size):
+    mesh = data.load("cow") if model == "cow" else _box_mesh()
+    if model == "cow":        # a lattice pulling the tail end up, its net reaching the panel's right side
+        deformer = lt.Parallelepiped.around(mesh.vertices, shape=(4, 4, 4))
+        pose = deformer.rest.copy()
+        deformer.grid(pose)[3, :, :, 1] += 0.15
+    else:
+        deformer, pose = lt.Twist("y", rate=1.0), None
+    deformed = deformer(mesh, pose)
+    scalars = np.linalg.norm(deformed.vertices - mesh.vertices, axis=1)
+    plotter = viz._panels_plotter([(mesh, deformer, None, "rest"), (deformed, deformer, pose, "deformed", scalars)],
+                                  window_size)
+    try:
+        plotter.ren_win.Render()
+        bars, models = _bar_and_models(plotter)
+        assert len(bars) == 1 and len(models) == 2
+        (viewport, box), = bars
+        assert viewport[0] <= box[0] and box[2] <= viewport[2] + 1      # the bar lies in its own column ...
+        for rect in models:                                            # ... which no model reaches into
+            assert not _overlap(rect, viewport) and not _overlap(rect, box)
+    finally:
+        plotter.close()
+    path = viz.before_after(tmp_path / "coloured.png", mesh, deformed, deformer, pose, color_by="displacement",
+                            window_size=window_size)
+    pixels = _rgb(path)
+    assert pixels.shape[:2] == (window_size[1], window_size[0])
+    bar_column = pixels[:, -int(window_size[0] * viz.BAR_WEIGHT / (2 * viz.PANEL_WEIGHT + viz.BAR_WEIGHT)):]
+    assert _share(bar_column, _hex(viz.MODEL_COLOR), 40) == 0 and (np.abs(bar_column - 255).sum(-1) > 60).any()
+
+
+def _two_lattices(mesh):
+    low, high = mesh.bounds
+    middle = (low + high) / 2
+    first = lt.Parallelepiped.around(np.vstack([low, [high[0], middle[1], high[2]]]), shape=3)
+    second = lt.Parallelepiped.around(np.vstack([[low[0], middle[1], low[2]], high]), shape=(3, 2, 3))
+    pose_first, pose_second = first.rest.copy(), second.rest.copy()
+    pose_first[first.index(2, 2, 2)] += [0.0, 0.05, 0.0]
+    pose_second[second.index(0, 1, 0)] += [0.05, 0.0, 0.0]
+    return [lt.Twist(axis="y", rate=0.5, origin=middle), first, second], [{"rate": 0.5}, pose_first, pose_second]
+
+
+def test_a_stack_draws_the_net_of_every_lattice(tmp_path):
+    mesh = data.load("bunny_coarse")
+    deformers, poses = _two_lattices(mesh)
+    net = viz.net_of(deformers, poses)
+    first, second = viz.net_of(deformers[1], poses[1]), viz.net_of(deformers[2], poses[2])
+    np.testing.assert_array_equal(net["points"], np.vstack([first["points"], second["points"]]))
+    np.testing.assert_array_equal(net["edges"], np.vstack([first["edges"], second["edges"] + len(first["points"])]))
+    moved = viz.net_of(deformers, poses, moved_only=True)
+    assert moved["moved"].sum() == 2
+    moved_pictured = lt.rig.apply(deformers, poses, mesh)
+    net_colour = _hex(viz.NET_COLOR)
+    for options in ({}, {"moved_only": True}):
+        path = viz.before_after(tmp_path / "stack.png", mesh, moved_pictured, deformers, poses,
+                                window_size=(400, 200), **options)
+        left, right = np.array_split(_rgb(path), 2, axis=1)
+        assert _share(left, net_colour) > 0.001 and _share(right, net_colour) > 0.001
+    # Each lattice alone draws less net than the stack does.
+    alone = viz.before_after(tmp_path / "alone.png", mesh, moved_pictured, deformers[1], poses[1],
+                             window_size=(400, 200))
+    stacked = viz.before_after(tmp_path / "stacked.png", mesh, moved_pictured, deformers, poses,
+                               window_size=(400, 200))
+    assert _share(_rgb(stacked), net_colour) > 1.2 * _share(_rgb(alone), net_colour)
+    with pytest.raises(lt.InputError, match="one pose per deformer"):
+        viz.net_of(deformers, poses[:2])
+
