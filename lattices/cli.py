@@ -13,17 +13,26 @@
 ``lattices backends``   list the registered lattice back-ends.
 ``lattices apply RIG MESH -o OUT``
                         deform a mesh file (or bundled model) by a rig file
-                        (`lattices.rig`), writing a mesh with the same faces;
-                        a progress bar on long binds unless ``--quiet``.
+                        (`lattices.rig`), writing a mesh with the same faces,
+                        cells and data; a progress bar on long binds unless
+                        ``--quiet``.  MESH and OUT may be any format
+                        `lattices.load_mesh` reads (surface formats, every
+                        meshio format such as ``.vtu`` and ``.msh``, OpenFOAM
+                        ``points``).
 ``lattices render MESH [RIG] -o PNG``
-                        a picture of a mesh, or of it before and after a rig.
+                        a picture of a mesh, or of it before and after a rig
+                        (with the net of every lattice of the stack).
 ``lattices info FILE``  what a mesh, rig (``.json``), binding (``.npz``) or
                         PyGeM (``.prm``) file holds.
 ``lattices convert IN.prm OUT.json``
                         a PyGeM FFD parameter file as a rig.
 ``lattices edit MESH [RIG]``
                         drag the control points in a window (`lattices.viz.edit`);
-                        the rig is saved on exit.
+                        the rig is saved on exit.  In a stack, the lattices
+                        (and other deformers with control points) are
+                        dragged and the analytic deformers kept.  Without a
+                        display (`display_problem`) it says so and writes
+                        nothing.
 
 Each command is a function ``_command_<name>(args)`` registered in
 `COMMANDS` with its argument parser; errors in the user's input (missing or
@@ -34,12 +43,14 @@ status 2, without a traceback.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["main", "demo", "bend_controls", "load_model", "research_path", "DEMO_OUT", "QUICK_RESEARCH_OUT"]
+__all__ = ["main", "demo", "bend_controls", "load_model", "research_path", "display_problem", "pose_summary",
+           "DEMO_OUT", "QUICK_RESEARCH_OUT"]
 
 #: Where `lattices demo` writes unless given ``--out`` (relative to the current directory).
 DEMO_OUT = Path("lattices-demo")
@@ -74,20 +85,21 @@ def bend_controls(points: np.ndarray, along: int, toward: int, angle: float) -> 
 
 
 def load_model(model: str, name: str = "--model"):
-    """A bundled model by name (`lattices.data.names`) or a mesh file by path; returns (Mesh, label)."""
+    """A bundled model by name (`lattices.data.names`) or a mesh file by path; returns (Mesh, label).
+
+    A file may be in any format `lattices.load_mesh` reads (`lattices.geometry.mesh.mesh_format`).
+    """
     from lattices import data
-    from lattices.errors import InputError, UnknownNameError
-    from lattices.geometry.mesh import MESH_FORMATS, load_mesh
+    from lattices.errors import UnknownNameError
+    from lattices.geometry.mesh import check_mesh_path, load_mesh, mesh_format
 
     if model in data.names():
         return data.load(model), model
-    path = Path(model)
-    if path.suffix.lower() in MESH_FORMATS:
-        if not path.is_file():
-            raise InputError(f"`{name}` names a mesh file that does not exist: {model!r}")
-        return load_mesh(path), path.stem
-    raise UnknownNameError(f"`{name}` must be a bundled model ({', '.join(data.names())}) or a mesh file "
-                           f"({', '.join(MESH_FORMATS)}); got {model!r}")
+    if mesh_format(model) is None:
+        raise UnknownNameError(f"`{name}` must be a bundled model ({', '.join(data.names())}) or a mesh file "
+                               f"(a surface, meshio or OpenFOAM points file); got {model!r}")
+    check_mesh_path(model, name)
+    return load_mesh(model), Path(model).stem
 
 
 def demo(out: Path, model: str = "bunny", runs: int = 5) -> list[Path]:
@@ -177,77 +189,118 @@ def _load_rig(path):
 
 def _command_apply(args) -> int:
     from lattices.core import deform_chunked
-    from lattices.geometry.mesh import save_mesh
+    from lattices.errors import InputError
+    from lattices.geometry.mesh import check_mesh_path, save_mesh
 
+    out = Path(args.out)
+    check_mesh_path(out, "-o", write=True)          # before the work: a folder or a bad suffix is refused at once
     deformers, poses = _load_rig(args.rig)
     mesh, label = load_model(args.mesh, "MESH")
-    out = Path(args.out)
-    _check_mesh_path(out, "-o")
     points = mesh.vertices
     for i, (deformer, pose) in enumerate(zip(deformers, poses)):
         points = deform_chunked(deformer, points, pose, label=None if args.quiet else
                                 f"{type(deformer).__name__} ({i + 1}/{len(deformers)})")
-    save_mesh(mesh.with_vertices(points), out)
+    try:
+        save_mesh(mesh.with_vertices(points), out)
+    except InputError as exc:
+        raise InputError(f"the deformed mesh was not written to {str(out)!r}: {exc}") from None
     if not args.quiet:
         print(f"wrote {out} ({mesh.n_vertices} vertices, {mesh.n_faces} faces, {len(deformers)} deformer(s))")
     return 0
-
-
-def _check_mesh_path(path, name):
-    from lattices.errors import InputError
-    from lattices.geometry.mesh import MESH_FORMATS
-
-    if path.suffix.lower() not in MESH_FORMATS:
-        raise InputError(f"`{name}` must end in one of {', '.join(MESH_FORMATS)}, got {str(path)!r}")
-    if not path.resolve().parent.is_dir():
-        raise InputError(f"`{name}` is in a folder that does not exist: {str(path.resolve().parent)!r}")
 
 
 def _command_render(args) -> int:
     from lattices import rig, viz
     from lattices.errors import InputError
 
-    mesh, label = load_model(args.mesh, "MESH")
     out = Path(args.out)
-    if out.suffix.lower() != ".png" or not out.resolve().parent.is_dir():
+    if out.suffix.lower() != ".png" or out.is_dir() or not out.resolve().parent.is_dir():
         raise InputError(f"`-o` must be a .png file in an existing folder, got {str(out)!r}")
+    mesh, label = load_model(args.mesh, "MESH")
     if args.rig is None:
         viz.render(out, mesh, title=label)
     else:
         deformers, poses = _load_rig(args.rig)
         moved = rig.apply(deformers, poses, mesh)
-        viz.before_after(out, mesh, moved, deformers[0], poses[0], title=f"{label}: {Path(args.rig).name}")
+        viz.before_after(out, mesh, moved, deformers, poses, title=f"{label}: {Path(args.rig).name}")
     print(f"wrote {out}")
     return 0
+
+
+def _format_value(value) -> str:
+    """A pose value in one short line: numbers to 6 digits, big arrays by their shape."""
+    if isinstance(value, dict):
+        return ", ".join(f"{key}={_format_value(item)}" for key, item in value.items())
+    if isinstance(value, (list, tuple)):
+        return "[" + "; ".join(_format_value(item) for item in value) + "]"
+    if hasattr(value, "control_points"):                       # a curve
+        return f"{type(value).__name__} of {len(value.control_points)} points"
+    array = np.asarray(value) if isinstance(value, (np.ndarray, float, int, np.number)) else None
+    if array is None or array.dtype.kind not in "biuf":
+        return repr(value)
+    if array.size > 12:
+        return f"array of shape {array.shape}"
+    if array.ndim == 0:
+        return f"{float(array):.6g}" if array.dtype.kind == "f" else str(array.item())
+    return np.array2string(array, precision=6, separator=", ", max_line_width=10_000).replace("\n", "")
+
+
+def pose_summary(deformer, pose) -> str:
+    """What a rig's pose does, in one line: ``"3 of 27 controls moved"`` or its parameters (``"pose rate=2.5"``).
+
+    Controls are compared with the rest pose whatever form the pose was
+    written in (an ``$array``, a plain nested list, curves); a pose of
+    parameters (analytic deformers) is shown as ``name=value`` pairs, and
+    the other parameters of a pose with points (a wire's ``strength``) after
+    the count.
+    """
+    from lattices import viz
+    from lattices.errors import InputError
+
+    try:
+        points, _ = viz.handles_of(deformer, pose)
+        rest, _ = viz.handles_of(deformer, deformer.rest)
+    except InputError:
+        return f"pose {_format_value(deformer.check_pose(pose))}"
+    if points.shape != rest.shape:
+        return f"{len(points)} controls (the rest pose has {len(rest)})"
+    text = f"{int(np.any(points != rest, axis=-1).sum())} of {len(rest)} controls moved"
+    if isinstance(pose, dict):
+        others = {key: value for key, value in pose.items() if key != "curve"}
+        if others:
+            text += f", {_format_value(others)}"
+    return text
 
 
 def _command_info(args) -> int:
     import lattices as lt
     from lattices.errors import InputError
-    from lattices.geometry.mesh import MESH_FORMATS
+    from lattices.geometry.mesh import mesh_format
 
     path = Path(args.file)
     suffix = path.suffix.lower()
     if suffix in (".json", ".prm"):
         deformers, poses = _load_rig(path)
         print(f"rig {path}: {len(deformers)} deformer(s), applied in order")
-        for i, deformer in enumerate(deformers):
-            moved = ""
-            rest, pose = deformer.rest, poses[i]
-            if isinstance(rest, np.ndarray) and isinstance(pose, np.ndarray) and pose.shape == rest.shape:
-                moved = f", {int(np.any(pose != rest, axis=-1).sum())} of {len(rest)} controls moved"
-            print(f"  [{i}] {deformer!r}{moved}")
+        for i, (deformer, pose) in enumerate(zip(deformers, poses)):
+            print(f"  [{i}] {deformer!r}: {pose_summary(deformer, pose)}")
     elif suffix == ".npz":
         binding = lt.Binding.load(path)
         print(f"binding {path}: {binding!r}, {binding.nbytes} bytes")
-    elif suffix in MESH_FORMATS or str(args.file) in lt.data.names():
+    elif mesh_format(path) is not None or str(args.file) in lt.data.names():
         mesh, label = load_model(str(args.file), "FILE")
         low, high = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
         print(f"mesh {label}: {mesh.n_vertices} vertices, {mesh.n_faces} faces, box "
               f"{np.round(low, 6).tolist()} to {np.round(high, 6).tolist()}")
+        if mesh.cells:
+            print("  cells: " + ", ".join(f"{len(data)} {kind}" for kind, data in mesh.cells))
+        if mesh.point_data:
+            print("  point data: " + ", ".join(f"{name} {data.shape}" for name, data in mesh.point_data.items()))
+        if mesh.cell_data:
+            print("  cell data: " + ", ".join(mesh.cell_data))
     else:
-        raise InputError(f"`FILE` must be a mesh ({', '.join(MESH_FORMATS)}), rig (.json), binding (.npz) or "
-                         f"PyGeM (.prm) file, got {str(path)!r}")
+        raise InputError(f"`FILE` must be a mesh (a surface, meshio or OpenFOAM points file), rig (.json), binding "
+                         f"(.npz) or PyGeM (.prm) file, got {str(path)!r}")
     return 0
 
 
@@ -265,24 +318,49 @@ def _command_convert(args) -> int:
     return 0
 
 
+def display_problem(environ=None, platform: str | None = None) -> str | None:
+    """Why no window can open here, or None when one can.
+
+    A Linux session needs ``DISPLAY`` (X11) or ``WAYLAND_DISPLAY``; pyvista's
+    off-screen mode (``PYVISTA_OFF_SCREEN=true``) opens no window anywhere.
+    Other platforms are assumed to have a desktop.  Both inputs default to
+    this process's (`os.environ`, `sys.platform`); tests pass their own.
+    """
+    environ = os.environ if environ is None else environ
+    platform = sys.platform if platform is None else platform
+    if environ.get("PYVISTA_OFF_SCREEN", "false").lower() == "true":
+        return "pyvista is in off-screen mode (PYVISTA_OFF_SCREEN=true): no window can open"
+    if platform.startswith("linux") and not (environ.get("DISPLAY") or environ.get("WAYLAND_DISPLAY")):
+        return ("no display to open the editor's window on (neither DISPLAY nor WAYLAND_DISPLAY is set); "
+                "run it in a desktop session or over ssh -X")
+    return None
+
+
 def _command_edit(args) -> int:
     import lattices as lt
-    from lattices import rig, viz
+    from lattices import viz
+    from lattices.errors import LatticesError
 
+    if not args.off_screen:
+        # Before anything is loaded or built: without a window the editor would save the unedited rig.
+        problem = display_problem()
+        if problem is not None:
+            raise LatticesError(problem)
     mesh, label = load_model(args.mesh, "MESH")
     if args.rig is not None:
         deformers, poses = _load_rig(args.rig)
-        deformer, pose = deformers[0], poses[0]
     else:
         deformer = lt.Parallelepiped.around(mesh.vertices, shape=(4, 4, 4))
-        pose = deformer.rest.copy()
+        deformers, poses = [deformer], [deformer.rest.copy()]
     out = Path(args.out) if args.out is not None else (
         Path(args.rig).with_suffix(".json") if args.rig is not None else Path(f"{label}_rig.json"))
-    editor = viz.edit(deformer, mesh, pose, rig_path=out, off_screen=args.off_screen)
+    editor = viz.edit(deformers, mesh, poses, rig_path=out, off_screen=args.off_screen)
     if not args.off_screen:
         editor.show()
     editor.close()
-    print(f"wrote {out}")
+    kept = len(deformers) - len(editor.editable)
+    print(f"wrote {out} ({len(deformers)} deformer(s), edited {', '.join(f'[{i}]' for i in editor.editable)}"
+          f"{f'; {kept} driven by parameters kept as they were' if kept else ''})")
     return 0
 
 

@@ -285,3 +285,11 @@ def test_a_stack_draws_the_net_of_every_lattice(tmp_path):
     with pytest.raises(lt.InputError, match="one pose per deformer"):
         viz.net_of(deformers, poses[:2])
 
+
+def test_render_command_draws_every_net_of_a_stack(tmp_path):
+    mesh = data.load("bunny_coarse")
+    deformers, poses = _two_lattices(mesh)
+    lt.rig.save(tmp_path / "stack.json", deformers, poses)
+    assert cli.main(["render", "bunny_coarse", str(tmp_path / "stack.json"), "-o", str(tmp_path / "s.png")]) == 0
+    left, right = np.array_split(_rgb(tmp_path / "s.png"), 2, axis=1)
+    assert _share(left, _hex(viz.NET_COLOR)) > 0.001 and _share(right, _hex(viz.NET_COLOR)) > 0.001
