@@ -22,6 +22,7 @@ References
 from __future__ import annotations
 
 import hashlib
+import warnings
 from collections.abc import Sequence
 
 import numba as nb
@@ -37,7 +38,7 @@ from ..errors import DegenerateError, InputError, as_array, as_positive, check_c
 from ..geometry.mesh import Mesh
 from .axial import FALLOFFS, _falloff
 
-__all__ = ["Wrap", "stitch"]
+__all__ = ["Wrap", "stitch", "NonManifoldWarning"]
 
 FRAMES = ("affine", "rigid")
 NO_INFLUENCE = ("identity", "nearest")
@@ -48,10 +49,18 @@ AUTO_MARGIN = 1e-6
 #: Largest number of cells of the bind grid, and of face entries per face.
 GRID_CELLS = 1 << 22
 GRID_ENTRIES = 64
+#: Growth of the bind grid's cell per sizing step.
+GRID_GROWTH = 1.5
+#: The largest radius: its square (and a squared distance within it) must stay finite.
+MAX_RADIUS = float(np.sqrt(np.finfo(np.float64).max))
 #: A face whose area is below this fraction of the squared size of the mesh is degenerate.
 DEGENERATE_AREA = 1e-12
 #: A frame whose |det| is below this fraction of the product of its axis lengths is degenerate.
 DEGENERATE_FRAME = 1e-9
+
+
+class NonManifoldWarning(UserWarning):
+    """A wrap's control mesh has an edge shared by more than two faces."""
 
 
 # -- polygons ---------------------------------------------------------------
@@ -129,6 +138,41 @@ def _edges(offsets, corners):
     rings = _Rings(offsets, corners)
     pairs = np.sort(np.stack([corners, rings.following], axis=1), axis=1)
     return np.unique(pairs, axis=0, return_counts=True)
+
+
+def _check_topology(offsets, corners) -> None:
+    """Refuse a face given twice; warn of edges shared by more than two faces.
+
+    Two faces with the same vertices (in any order or orientation) are one
+    control element counted twice: it would carry double weight in every
+    point near it, so this is refused.  A non-manifold edge is allowed:
+    every face is a control element on its own (its frame and its distance
+    to a point use no neighbour), so the wrap is well defined on a fin or a
+    T-junction; but such edges usually mean faces stitched or duplicated by
+    mistake, hence the warning.
+    """
+    sizes = np.diff(offsets)
+    original = np.arange(sizes.size)                  # per face: the first face with its vertices
+    for size in np.unique(sizes):
+        members = np.flatnonzero(sizes == size)
+        rings = np.sort(corners[offsets[members][:, None] + np.arange(size)], axis=1)
+        _, first, inverse = np.unique(rings, axis=0, return_index=True, return_inverse=True)
+        original[members] = members[first[inverse.ravel()]]
+    repeated = np.flatnonzero(original != np.arange(sizes.size))
+    if repeated.size:
+        later = int(repeated[0])
+        earlier = int(original[later])
+        raise InputError(f"`faces` {earlier} and {later} use the same vertices "
+                         f"{corners[offsets[earlier]:offsets[earlier + 1]].tolist()}: a face given twice "
+                         f"({repeated.size} such faces)")
+    edges, uses = _edges(offsets, corners)
+    crowded = np.flatnonzero(uses > 2)
+    if crowded.size:
+        a, b = edges[crowded[0]]
+        warnings.warn(f"`faces`: edge ({int(a)}, {int(b)}) is shared by {int(uses[crowded[0]])} faces "
+                      f"({crowded.size} edge(s) shared by more than two in all): the control mesh is not manifold "
+                      f"(allowed, every face is its own control element; check for faces added by mistake)",
+                      NonManifoldWarning, stacklevel=3)
 
 
 def _fan(offsets, corners):
@@ -376,8 +420,13 @@ class Wrap(Deformer):
         The rest control mesh ``R`` (the rest pose).
     faces : (m, k) int or sequence of int sequences
         Faces of the control mesh (``k >= 3``), or polygons of mixed sizes.
+        A face with the same vertices as another (in any order) is refused;
+        an edge shared by more than two faces is allowed, with a
+        `NonManifoldWarning` (each face is a control element on its own, so
+        fins and T-junctions are well defined).
     radius : float or "auto"
-        Radius of influence ``r``.  ``"auto"``: at bind time, the smallest
+        Radius of influence ``r``, at most `MAX_RADIUS` (its square must be
+        finite).  ``"auto"``: at bind time, the smallest
         radius that reaches every bound point (the largest nearest-face
         distance, plus a relative margin of 1e-6), as animation packages
         offer; the radius used is ``binding.meta["radius"]``.
@@ -432,7 +481,10 @@ class Wrap(Deformer):
                  frame: str = "affine", no_influence: str = "identity", exclusive: bool = False):
         vertices = as_array(vertices, "vertices", shape=(None, 3))
         offsets, corners, given = _polygons(faces, vertices.shape[0])
+        _check_topology(offsets, corners)
         self.radius = "auto" if isinstance(radius, str) and radius == "auto" else as_positive(radius, "radius")
+        if self.radius != "auto" and self.radius > MAX_RADIUS:
+            raise InputError(f"`radius` must be at most {MAX_RADIUS:.4g} (its square must be finite), got {radius!r}")
         self.locality = as_positive(locality, "locality", allow_zero=True)
         self.falloff = check_choice(falloff, "falloff", FALLOFFS)
         self.frame = check_choice(frame, "frame", FRAMES)
@@ -565,18 +617,37 @@ class Wrap(Deformer):
         return distance, face
 
     def _grid(self, radius):
-        """A uniform grid of the faces' bounding boxes grown by ``radius``: (origin, cell, dims, starts, entries, boxes)."""
+        """A uniform grid of the faces' bounding boxes grown by ``radius``: (origin, cell, dims, starts, entries, boxes).
+
+        The cell is sized in units of the grid's largest span ``size``, where
+        every box lies in ``[0, 1]^3``: it starts at half the median box (at
+        least ``1 / GRID_CELLS``, below which the cells cannot fit) and grows
+        by `GRID_GROWTH` until the grid has at most `GRID_CELLS` cells and
+        `GRID_ENTRIES` entries per face.  A cell of 1 (one cell, at most 8
+        entries per face) meets both, so at most ``log(GRID_CELLS) /
+        log(GRID_GROWTH)`` steps are taken: the loop is bounded by that count,
+        not by a test on values that could overflow.
+        """
         ring = self._rest[self._corners]
         low = np.minimum.reduceat(ring, self._rings.starts, axis=0) - radius
         high = np.maximum.reduceat(ring, self._rings.starts, axis=0) + radius
-        origin, span = low.min(axis=0), high.max(axis=0) - low.min(axis=0)
-        cell = float(np.median((high - low).max(axis=1))) / 2
-        while True:
+        origin = low.min(axis=0)
+        size = float((high.max(axis=0) - origin).max())
+        if not np.isfinite(size) or not size > 0:
+            raise InputError(f"`radius` {radius!r} and the control mesh give a bind grid of span {size}: "
+                             f"it must be finite and positive")
+        unit_low, unit_high = (low - origin) / size, (high - origin) / size
+        span = unit_high.max(axis=0)
+        cell = max(float(np.median((unit_high - unit_low).max(axis=1))) / 2, 1.0 / GRID_CELLS)
+        for _ in range(int(np.ceil(np.log(GRID_CELLS) / np.log(GRID_GROWTH))) + 1):
             dims = np.maximum(1, np.ceil(span / cell)).astype(np.int64)
-            covered = np.prod(np.floor((high - origin) / cell) - np.floor((low - origin) / cell) + 1, axis=1)
+            covered = np.prod(np.floor(unit_high / cell) - np.floor(unit_low / cell) + 1, axis=1)
             if np.prod(dims) <= GRID_CELLS and covered.sum() <= GRID_ENTRIES * self.n_faces:
                 break
-            cell *= 1.5
+            cell = min(1.0, cell * GRID_GROWTH)
+        else:
+            cell, dims = 1.0, np.ones(3, dtype=np.int64)
+        cell *= size
         starts = np.zeros(int(np.prod(dims)) + 1, dtype=np.int64)
         _grid_fill(low, high, origin, cell, dims, starts, np.zeros(0, dtype=np.int64))
         np.cumsum(starts, out=starts)
@@ -625,6 +696,10 @@ class Wrap(Deformer):
             nearest, nearest_face = self._nearest(points)
         if self.radius == "auto":
             radius = float(nearest.max()) * (1.0 + AUTO_MARGIN) + 1e-12 * self._scale
+            if not radius <= MAX_RADIUS:
+                row = int(np.argmax(nearest))
+                raise InputError(f"`points` row {row} {points[row].tolist()} is too far from the control mesh for "
+                                 f'radius="auto" (its distance must be at most {MAX_RADIUS:.4g})')
         else:
             radius = self.radius
         grid = None if self.exclusive else self._grid(radius)

@@ -1,5 +1,10 @@
 """Wraps (Singh & Kokkevis 2000): a control mesh whose faces carry the points bound to them."""
 
+import subprocess
+import sys
+import textwrap
+import warnings
+
 import igl
 import numpy as np
 import pytest
@@ -383,6 +388,69 @@ def test_bad_control_meshes_are_refused():
         lattices.Wrap(vertices, faces[:0], radius=0.3)
     with pytest.raises(lattices.DegenerateError, match="repeats"):
         lattices.Wrap(vertices, [[0, 1, 1, 2]], radius=0.3)
+
+
+def test_a_face_given_twice_is_refused_naming_both():
+    vertices, faces = grid()
+    for again in (faces[3], faces[3][::-1], np.roll(faces[3], 2)):       # as given, reversed, rotated
+        with pytest.raises(lattices.InputError, match=r"`faces` 3 and 20 use the same vertices"):
+            lattices.Wrap(vertices, np.vstack([faces, again]), radius=0.3)
+    quads, triangle = [list(f) for f in faces], [int(v) for v in fan(faces[0])[0]]      # polygons of mixed sizes
+    with pytest.raises(lattices.InputError, match=r"`faces` 5 and 20 .*\(2 such faces\)"):
+        lattices.Wrap(vertices, quads + [quads[5], triangle, triangle[::-1]], radius=0.3)
+    with pytest.raises(lattices.InputError, match=r"`faces` 20 and 21 .*\(2 such faces\)"):
+        lattices.Wrap(vertices, quads + [triangle, triangle[1:] + triangle[:1], quads[0]], radius=0.3)
+    with pytest.warns(wraps.NonManifoldWarning):                    # a triangle over a quad: not the same face
+        lattices.Wrap(vertices, quads + [triangle], radius=0.3)
+
+
+def test_a_non_manifold_control_mesh_warns_and_still_wraps():
+    vertices, faces = grid()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        lattices.Wrap(vertices, faces, radius=0.3)                  # manifold: no warning
+    a, b = faces[6][:2]                                             # an interior edge, shared by faces 5 and 6
+    fin = np.vstack([vertices, (vertices[a] + vertices[b]) / 2 + [0.0, 0.0, 0.4]])
+    with pytest.warns(wraps.NonManifoldWarning, match=rf"edge \({min(a, b)}, {max(a, b)}\) is shared by 3 faces"):
+        wrap = lattices.Wrap(fin, [list(f) for f in faces] + [[a, b, len(vertices)]], radius=0.3)
+    points = around_patch(vertices, n=100)
+    np.testing.assert_allclose(wrap.deform(wrap.bind(points), wrap.rest), points, atol=RIGID_TOL)
+
+
+def _finishes(code: str, seconds: float = 240.0) -> str:
+    """Run ``code`` in a fresh interpreter with a deadline; its standard output."""
+    try:
+        done = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True,
+                              timeout=seconds)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"did not finish within {seconds} s (a loop that cannot exit)")
+    assert done.returncode == 0, done.stderr
+    return done.stdout
+
+
+def test_bind_ends_when_a_squared_distance_or_the_radius_overflows():
+    """Issue 26 item 6: the grid-sizing loop never exited when ``radius`` (given, or "auto" from a far point)
+    made the grid's span inf."""
+    out = _finishes("""
+        import numpy as np
+        import lattices
+        from lattices.deformers import wraps
+
+        quad = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float)
+        far = np.array([[0.5, 0.5, 0.1], [1e200, 0.0, 0.0]])
+        auto = lattices.Wrap(quad, [[0, 1, 2, 3]], radius="auto")
+        for call in (lambda: auto.bind(far), lambda: auto._bind(far),     # past the shared point check too
+                     lambda: lattices.Wrap(quad, [[0, 1, 2, 3]], radius=1e308)):
+            try:
+                call()
+                print("accepted")
+            except lattices.InputError as error:
+                print("refused", "points" in str(error) or "radius" in str(error))
+        for radius in (wraps.MAX_RADIUS, 1e-300):
+            wrap = lattices.Wrap(quad, [[0, 1, 2, 3]], radius=radius)
+            print("bound", wrap.bind([[0.5, 0.5, 0.1], [1e90, 0.0, 0.0]]).inside.tolist())
+    """)
+    assert out.split("\n")[:5] == ["refused True"] * 3 + ["bound [True, True]", "bound [False, False]"], out
 
 
 def test_bad_parameters_are_refused():
