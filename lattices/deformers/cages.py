@@ -41,14 +41,16 @@ surface integral).
 
 A point within `ON_CAGE` times the cage's extent of a cage triangle takes
 its barycentric coordinates on that triangle (an edge or vertex the same from
-every triangle it lies on); no other threshold is involved.  Linear
+every triangle it lies on); no other threshold enters the formulas.  Linear
 precision and partition of unity then hold to round-off (a few ``1e-14`` of
 the extent measured) everywhere near the cage: inside, on and near faces,
 edges and vertices, and outside along the faces' extended planes.  Far
 outside, the weights grow like the distance ``d`` and cancel: the error of
 ``lambda . V`` grows like ``(d / L)^3`` at distance ``d`` from a cage of
 extent ``L``: about ``1e-15 (d / L)^3 L`` measured (``1e-10 L`` at ``d = 50
-L``).  Mean value coordinates are smooth
+L``).  A point whose coordinates miss linear precision or partition of unity
+by more than `FAR_RESIDUAL` (``1e-6`` of ``L``, about ``1e3 L`` away) is
+refused with an `InputError` rather than given noise.  Mean value coordinates are smooth
 (C-infinity away from the cage, C0 across it), defined everywhere including
 outside the cage, but not positive: they go negative in concave cages and
 outside.
@@ -96,6 +98,9 @@ ON_CAGE = 1e-14
 #: A triangle whose plane passes within this (times the extent) of a point whose foot is outside the
 #: triangle contributes nothing to it: the weight is of order ``t`` there, and ``t^2`` would underflow.
 UNDERFLOW = 1e-150
+#: Linear precision or partition of unity missed by more than this (relative to the extent): the point is
+#: too far from the cage for mean value coordinates in double precision (about 1e3 extents), refused.
+FAR_RESIDUAL = 1e-6
 #: Points per block of the mean-value kernel.
 MVC_BLOCK = 64
 
@@ -273,7 +278,8 @@ def mean_value_coordinates(points, vertices, faces) -> np.ndarray:
     Raises
     ------
     InputError
-        A point so far from the cage (relative to its extent) that squared distances overflow.
+        A point so far from the cage (beyond about 1e3 extents) that its coordinates would miss linear
+        precision or partition of unity by more than `FAR_RESIDUAL` of the extent.
 
     References
     ----------
@@ -321,14 +327,22 @@ def _triangle_frames(cage: Mesh) -> tuple[np.ndarray, np.ndarray, float]:
     return np.ascontiguousarray(frames), np.ascontiguousarray(geometry), scale
 
 
-def _mvc(points: np.ndarray, cage: Mesh) -> np.ndarray:
+def _mvc(points: np.ndarray, cage: Mesh, first_row: int = 0) -> np.ndarray:
+    """`mean_value_coordinates` of checked points (``first_row``: the index of ``points[0]``, for messages)."""
     frames, geometry, scale = _triangle_frames(cage)
     out = np.empty((points.shape[0], cage.n_vertices))
     _mvc_kernel(points, frames, geometry, np.ascontiguousarray(cage.faces, dtype=np.int64), 1.0 / scale, out)
-    if not np.isfinite(out).all():     # only for points absurdly far from a tiny cage (squares overflow)
-        row = int(np.flatnonzero(~np.isfinite(out).all(axis=1))[0])
-        raise InputError(f"`points` row {row} {points[row].tolist()} is too far from the cage (extent {scale:g}) "
-                         f"for its mean value coordinates to be computed")
+    # Far outside, the weights cancel (module notes): past about 1e3 extents the coordinates would miss
+    # linear precision by more than FAR_RESIDUAL, and past that they are noise (or overflow); refuse them.
+    with np.errstate(invalid="ignore", over="ignore"):
+        residual = np.maximum(np.abs(out @ cage.vertices - points).max(axis=1) / scale, np.abs(out.sum(axis=1) - 1))
+    bad = ~(residual <= FAR_RESIDUAL)
+    if bad.any():
+        row = int(np.flatnonzero(bad)[0])
+        distance = float(np.linalg.norm(points[row] - cage.vertices.mean(axis=0))) / scale
+        raise InputError(f"`points` row {first_row + row} {points[row].tolist()} is too far from the cage "
+                         f"({distance:.3g} extents) for mean value coordinates in double precision: they would "
+                         f"miss linear precision by {residual[row]:.3g} of the extent (more than {FAR_RESIDUAL:g})")
     return out
 
 
@@ -433,7 +447,7 @@ class Cage(LinearDeformer):
         else:
             weights, inside = np.empty((self.n_controls, n)), np.ones(n, dtype=bool)
             for rows in chunks(n, CHUNK // 4, label="Cage bind"):
-                weights[:, rows] = _mvc(points[rows], self._cage).T
+                weights[:, rows] = _mvc(points[rows], self._cage, rows.start).T
         return self._linear_binding(points, inside, arrays={"dense_weights": weights}, cls=DenseLinearBinding)
 
     def _deform(self, binding, pose):

@@ -105,6 +105,11 @@ def test_mean_value_linear_precision_far_outside_stays_within_the_documented_bou
         lam = mean_value_coordinates(points, vertices, faces)
         error = np.abs(lam @ vertices - points).max()
         assert error < max(3e-15 * ratio ** 3, NEAR_CAGE) * extent, (ratio, error)
+    for ratio in (1e5, 1e50):                    # noise there (partition of unity off by 0.5 at 1e50): refused
+        with pytest.raises(lt.InputError, match=r"`points` row 1 .* too far from the cage"):
+            mean_value_coordinates([[0.1, 0.2, 0.3], ratio * extent * directions[0]], vertices, faces)
+        with pytest.raises(lt.InputError, match=r"`points` row 1 "):
+            lt.Cage(vertices, faces).bind([[0.1, 0.2, 0.3], ratio * extent * directions[0]])
 
 
 def test_mean_value_coordinates_do_not_depend_on_the_cage_orientation():
