@@ -103,11 +103,13 @@ def counting_order(keys, n_keys):  # pragma: no cover - compiled
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
-def finite_copy(source, out):  # pragma: no cover - compiled
-    """Copy ``source`` into ``out`` (both ``(n, d)``) and return the first row holding NaN or inf, or -1.
+def finite_copy(source, out, limit):  # pragma: no cover - compiled
+    """Copy ``source`` into ``out`` (both ``(n, d)``); the first row holding NaN, inf or a value above ``limit``, or -1.
 
     One pass over the points, in blocks of `BLOCK` rows in parallel: the copy
-    and the finiteness check of point validation share their memory traffic.
+    and the check of point validation share their memory traffic.  One
+    comparison per value, ``abs(value) <= limit``, is false for NaN, inf and
+    far values alike (no ``fastmath`` here: it would assume NaN away).
     """
     n, d = source.shape
     blocks = -(-n // BLOCK)
@@ -118,7 +120,7 @@ def finite_copy(source, out):  # pragma: no cover - compiled
             for j in range(d):
                 value = source[p, j]
                 out[p, j] = value
-                finite = finite and np.isfinite(value)
+                finite = finite and abs(value) <= limit
             if not finite and first_bad[b] < 0:
                 first_bad[b] = p
     for b in range(blocks):

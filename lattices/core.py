@@ -33,7 +33,7 @@ from types import MappingProxyType
 import numpy as np
 import scipy.sparse as sp
 
-from .errors import InputError, as_array, as_points
+from .errors import InputError, as_array, as_count, as_points
 
 __all__ = ["Deformer", "LinearDeformer", "Binding", "LinearBinding", "DenseLinearBinding", "PointSource", "RestArray",
            "as_point_source", "chunks", "deform_chunked", "read_only"]
@@ -99,8 +99,7 @@ def deform_chunked(deformer, points, pose=None, size: int = CHUNK, label: str | 
     """
     if not isinstance(deformer, Deformer):
         raise InputError(f"`deformer` must be a Deformer, got {type(deformer).__name__}")
-    if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1:
-        raise InputError(f"`size` must be a positive integer, got {size!r}")
+    size = as_count(size, "size", 1)
     if not isinstance(points, np.ndarray) or points.ndim != 2:
         points = as_points(points, "points", dim=deformer.dim)
     n, dim = points.shape

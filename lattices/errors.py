@@ -7,6 +7,7 @@ message, so that a user sees which argument was wrong and what it held.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 
 import numpy as np
@@ -23,11 +24,30 @@ __all__ = [
     "as_positive",
     "as_count",
     "check_choice",
+    "MAX_COORDINATE",
+    "MAX_COUNT",
 ]
 
 
 #: Point arrays of at least this many rows are copied and checked by a compiled pass.
 FAST_COPY = 1 << 14
+#: Largest magnitude of a coordinate (and of any entry of a checked float array).
+#: Geometry squares, multiplies and cubes coordinate differences (squared
+#: distances, cross products, the determinants of tetrahedra and mean-value
+#: triangles, ``r^3`` kernels); with every entry at most ``1e100`` a difference
+#: is at most ``2e100`` and a sum of six such cubes at most ``4.8e301``, below
+#: the float64 maximum (``1.8e308``), so no intermediate of the library's
+#: formulas overflows to inf and turns into NaN.  Larger values are refused by
+#: `as_points` and `as_array` with an `InputError` naming the argument and the
+#: row, rather than failing far inside a deformer.  (Float32 inputs are never
+#: refused by this bound: their largest value, ``3.4e38``, is below it, and the
+#: deformers that keep float32 compute safely over its whole range.)
+MAX_COORDINATE = 1e100
+#: Largest integer parameter (counts, iterations, levels, shape entries and the
+#: product of a shape): ``2**31 - 1``, so that every count fits the 32- and
+#: 64-bit integers compiled kernels and external libraries are typed with, and
+#: index arithmetic on it cannot overflow.
+MAX_COUNT = 2**31 - 1
 
 
 class LatticesError(Exception):
@@ -58,7 +78,7 @@ def _describe(array: np.ndarray) -> str:
 
 
 def as_array(value, name: str, *, shape: tuple | None = None, dtype=np.float64,
-             finite: bool = True, allow_empty: bool = False) -> np.ndarray:
+             finite: bool = True, allow_empty: bool = False, limit: float | None = MAX_COORDINATE) -> np.ndarray:
     """Convert ``value`` to a fresh C-ordered array and check it.
 
     Parameters
@@ -72,9 +92,14 @@ def as_array(value, name: str, *, shape: tuple | None = None, dtype=np.float64,
     dtype : numpy dtype
         Target dtype (float64 by default).
     finite : bool
-        Refuse NaN and inf.
+        Refuse NaN and inf, and (for floating dtypes) entries of magnitude
+        above ``limit``.
     allow_empty : bool
         Accept arrays with zero elements.
+    limit : float or None
+        Largest magnitude accepted when ``finite`` (default `MAX_COORDINATE`,
+        which keeps products and cubes of the entries finite); ``None``
+        checks finiteness only.
 
     Returns
     -------
@@ -103,18 +128,29 @@ def as_array(value, name: str, *, shape: tuple | None = None, dtype=np.float64,
             raise InputError(f"`{name}` must have shape {want}, got {_describe(array)}")
     if not allow_empty and array.size == 0:
         raise InputError(f"`{name}` must not be empty, got {_describe(array)}")
-    if finite and np.issubdtype(array.dtype, np.floating) and not np.isfinite(array).all():
-        bad = np.argwhere(~np.isfinite(array))[0]
-        raise InputError(f"`{name}` must be finite, found {array[tuple(bad)]} at index {tuple(int(i) for i in bad)}")
+    if finite and np.issubdtype(array.dtype, np.floating):
+        # The bound in the array's precision: a float32 cast of 1e100 would be inf and let inf through.
+        bound = np.finfo(array.dtype).max if limit is None else min(limit, np.finfo(array.dtype).max)
+        within = np.abs(array) <= bound                                      # False for NaN and inf
+        if not within.all():
+            bad = tuple(int(i) for i in np.argwhere(~within)[0])
+            if not np.isfinite(array[bad]):
+                raise InputError(f"`{name}` must be finite, found {array[bad]} at index {bad}")
+            raise InputError(f"`{name}` entries must be at most {limit:g} in magnitude "
+                             f"(lattices.errors.MAX_COORDINATE), found {array[bad]} at index {bad}")
     return array
 
 
-def as_points(points, name: str = "points", dim: int | Iterable[int] | None = 3, float32: bool = False) -> np.ndarray:
-    """Check a point array: ``(n, dim)`` finite float64, ``n >= 1``.
+def as_points(points, name: str = "points", dim: int | Iterable[int] | None = 3, float32: bool = False,
+              limit: float = MAX_COORDINATE) -> np.ndarray:
+    """Check a point array: ``(n, dim)`` finite float64, ``n >= 1``, coordinates at most ``limit`` in magnitude.
 
     ``dim`` may be an int, several allowed ints, or ``None`` for 2 or 3.
     Returns a new float64 array; with ``float32`` a float32 input stays
-    float32 (for deformers that compute in the input's precision).
+    float32 (for deformers that compute in the input's precision).  Far
+    points (a coordinate above ``limit``, by default `MAX_COORDINATE`) are
+    refused like NaN and inf, naming the first such row: every deformer
+    squares and multiplies coordinate differences, which would overflow.
     """
     keep = float32 and getattr(points, "dtype", None) == np.float32
     dtype = np.float32 if keep else np.float64
@@ -125,7 +161,7 @@ def as_points(points, name: str = "points", dim: int | Iterable[int] | None = 3,
         from ._kernels import finite_copy
 
         array = np.empty(points.shape, dtype=dtype)
-        row = int(finite_copy(points, array))
+        row = int(finite_copy(points, array, float(limit)))
     else:
         array = as_array(points, name, finite=False, allow_empty=True, dtype=dtype)
         if array.ndim != 2 or array.shape[1] not in allowed:
@@ -133,30 +169,67 @@ def as_points(points, name: str = "points", dim: int | Iterable[int] | None = 3,
             raise InputError(f"`{name}` must have shape {want}, got {_describe(array)}")
         if array.shape[0] == 0:
             raise InputError(f"`{name}` must hold at least one point, got {_describe(array)}")
-        finite = np.isfinite(array).all(axis=1)
-        row = -1 if finite.all() else int(np.argmin(finite))
+        bound = min(limit, np.finfo(dtype).max)        # in float32, 1e100 would round to inf
+        within = (np.abs(array) <= bound).all(axis=1)  # False for NaN and inf
+        row = -1 if within.all() else int(np.argmin(within))
     if row >= 0:
-        raise InputError(f"`{name}` must be finite, row {row} is {array[row].tolist()}")
+        if not np.isfinite(array[row]).all():
+            raise InputError(f"`{name}` must be finite, row {row} is {array[row].tolist()}")
+        raise InputError(f"`{name}` coordinates must be at most {limit:g} in magnitude "
+                         f"(lattices.errors.MAX_COORDINATE: their squares and cubes must stay finite), "
+                         f"row {row} is {array[row].tolist()}")
     return array
 
 
-def as_shape(shape, name: str, dim: int, minimum: int | Iterable[int] = 2) -> tuple[int, ...]:
-    """Check a per-axis count: ``dim`` ints each at least ``minimum``."""
-    values = np.atleast_1d(np.asarray(shape))
-    if values.shape == (1,):
-        values = np.repeat(values, dim)
-    if values.shape != (dim,) or not np.issubdtype(values.dtype, np.integer) and not np.all(values == np.round(values)):
+def _integer(value) -> int | None:
+    """``value`` as a Python int if it is an integer (an integral float counts, a bool does not), else None."""
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value[()]
+    if isinstance(value, (bool, np.bool_)):
+        return None
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)) and math.isfinite(value) and float(value).is_integer():
+        return int(value)
+    return None
+
+
+def as_shape(shape, name: str, dim: int, minimum: int | Iterable[int] = 2, maximum: int = MAX_COUNT,
+             max_elements: int = MAX_COUNT) -> tuple[int, ...]:
+    """Check a per-axis count: ``dim`` ints each from ``minimum`` to ``maximum``.
+
+    A single integer (or a one-entry sequence) is the count of every axis.  The product of the counts
+    (the number of grid points) must be at most ``max_elements``; both bounds
+    default to `MAX_COUNT`, so that no size computed from a shape overflows
+    an integer and oversized grids are refused before anything is allocated.
+    """
+    try:
+        scalar = np.ndim(shape) == 0
+        items = [shape] * dim if scalar else list(shape)
+        if len(items) == 1:                     # (n,): n along every axis
+            items = items * dim
+    except (TypeError, ValueError):             # ragged nesting, objects numpy cannot size
+        items = None
+    values = None if items is None else [_integer(v) for v in items]
+    if values is None or len(values) != dim or any(v is None for v in values):
         raise InputError(f"`{name}` must be {dim} integers, got {shape!r}")
-    mins = np.broadcast_to(np.asarray(tuple(minimum) if not isinstance(minimum, int) else minimum), (dim,))
-    if np.any(values < mins):
-        raise InputError(f"`{name}` entries must be at least {tuple(int(m) for m in mins)}, got {tuple(int(v) for v in values)}")
-    return tuple(int(v) for v in values)
+    mins = [int(m) for m in np.broadcast_to(np.asarray(tuple(minimum) if not isinstance(minimum, int) else minimum),
+                                            (dim,))]
+    if any(v < m for v, m in zip(values, mins)):
+        raise InputError(f"`{name}` entries must be at least {tuple(mins)}, got {tuple(values)}")
+    if any(v > maximum for v in values):
+        raise InputError(f"`{name}` entries must be at most {maximum}, got {tuple(values)}")
+    if math.prod(values) > max_elements:
+        raise InputError(f"`{name}` {tuple(values)} makes {math.prod(values)} grid points, more than the "
+                         f"{max_elements} allowed")
+    return tuple(values)
 
 
-def as_count(value, name: str, minimum: int = 0) -> int:
-    """Check an integer (not a bool) ``>= minimum``."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise InputError(f"`{name}` must be an integer >= {minimum}, got {value!r}")
+def as_count(value, name: str, minimum: int = 0, maximum: int = MAX_COUNT) -> int:
+    """Check an integer (not a bool) from ``minimum`` to ``maximum`` (default `MAX_COUNT`)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) \
+            or not minimum <= value <= maximum:
+        raise InputError(f"`{name}` must be an integer >= {minimum} and <= {maximum}, got {value!r}")
     return int(value)
 
 

@@ -82,7 +82,7 @@ from scipy.spatial import cKDTree
 from scipy.special import comb
 
 from .core import read_only
-from .errors import DegenerateError, InputError, as_array, as_points, as_positive, check_choice
+from .errors import DegenerateError, InputError, as_array, as_count, as_points, as_positive, check_choice
 from .geometry.bases import bernstein
 
 __all__ = ["ParametricVolume", "BezierVolume", "Inversion", "invert", "jacobian_determinant_bernstein",
@@ -111,6 +111,9 @@ HALVINGS = 8
 #: Points per Newton block and per subdivision block.
 NEWTON_CHUNK = 1 << 16
 SUBDIVISION_CHUNK = 1 << 13
+#: Deepest subdivision: a parameter box halved 64 times is below float64
+#: resolution of [0, 1], so deeper levels cannot separate anything.
+MAX_DEPTH = 64
 
 
 # -- volumes -------------------------------------------------------------------
@@ -420,9 +423,8 @@ def certify_jacobian_sign(coefficients, tolerance: float = 0.0, depth: int = FOL
     if coefficients.ndim != 3:
         raise InputError(f"`coefficients` must have shape (a+1, b+1, c+1), got shape {coefficients.shape}")
     tol = as_positive(tolerance, "tolerance", allow_zero=True)
-    for value, name in ((depth, "depth"), (max_boxes, "max_boxes")):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < (name == "max_boxes"):
-            raise InputError(f"`{name}` must be an integer >= {int(name == 'max_boxes')}, got {value!r}")
+    depth = as_count(depth, "depth", 0, MAX_DEPTH)
+    max_boxes = as_count(max_boxes, "max_boxes", 1)
     nets = coefficients[None]
     codes = np.zeros((1, 3), dtype=np.int64)
     best = {1: (-np.inf, None), -1: (-np.inf, None)}
@@ -1091,9 +1093,9 @@ def invert(volume, points, method: str = "newton", tol: float = 1e-10, max_iter:
     points = as_points(points, "points", dim=3)
     tol = as_positive(tol, "tol")
     boundary = as_positive(boundary, "boundary", allow_zero=True)
-    for value, name in ((max_iter, "max_iter"), (depth, "depth"), (candidates, "candidates")):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < (0 if name == "depth" else 1):
-            raise InputError(f"`{name}` must be an integer >= {0 if name == 'depth' else 1}, got {value!r}")
+    max_iter = as_count(max_iter, "max_iter", 1)
+    depth = as_count(depth, "depth", 0, MAX_DEPTH)
+    candidates = as_count(candidates, "candidates", 1)
     size = float(getattr(volume, "size", 0.0) or 0.0)
     frame = getattr(volume, "_frame", None) or _affine_frame(volume)
     if size <= 0:

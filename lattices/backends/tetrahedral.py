@@ -73,7 +73,7 @@ from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
 
 from .._kernels import SERIAL_BLOCKS, serial_below
 from ..core import LinearBinding, LinearDeformer
-from ..errors import DegenerateError, InputError, as_array, as_points, as_positive, check_choice
+from ..errors import DegenerateError, InputError, as_array, as_count, as_points, as_positive, check_choice
 from ..geometry.mesh import Mesh
 from ..geometry.tetmesh import (LOCATE_METHODS, check_tets, dihedral_angles, locate_points, radius_ratios,
                                 signed_volumes, simplex_bernstein, simplex_indices, simplex_to_tensor, tet_edges)
@@ -307,10 +307,7 @@ def _tetwild_options(options):
     result = {"epsilon": as_positive(merged["epsilon"], "epsilon"),
               "optimize": bool(merged["optimize"]), "coarsen": bool(merged["coarsen"]),
               "stop_energy": as_positive(merged["stop_energy"], "stop_energy")}
-    iterations = merged["iterations"]
-    if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or iterations < 0:
-        raise InputError(f"`iterations` must be an integer >= 0, got {iterations!r}")
-    result["num_opt_iter"] = int(iterations)
+    result["num_opt_iter"] = as_count(merged["iterations"], "iterations", 0)     # a C int in pytetwild
     if merged.get("edge_length") is not None:
         result["edge_length_fac"] = as_positive(merged["edge_length"], "edge_length")
     return result

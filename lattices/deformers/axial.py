@@ -440,6 +440,13 @@ class DeCasteljauFFD(LinearDeformer):
         spine = row_basis(n)
         section = spine if self.reading == "frames" else np.hstack([row_basis(n - 1), np.zeros((u.size, 1))])
         block = np.stack([spine, v[:, None] * section, w[:, None] * section], axis=2)   # (points, n+1, 3)
+        finite = np.isfinite(block).all(axis=(1, 2))
+        if not finite.all():
+            # A degree-n extrapolation grows like |u|^n: far along the spine its weights
+            # overflow, and inf * 0 would make even the rest pose NaN.
+            row = int(np.argmin(finite))
+            raise InputError(f"`points` row {row} ({points[row].tolist()}) is too far along the spine for a degree-{n} "
+                             f"extrapolation (its weights overflow, u = {u[row]:.3g}): use outside='tangent'")
         count = points.shape[0]
         weights = sp.csr_matrix((block.reshape(-1), np.tile(np.arange(3 * (n + 1)), count),
                                  np.arange(0, count * 3 * (n + 1) + 1, 3 * (n + 1))),
