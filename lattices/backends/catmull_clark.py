@@ -62,11 +62,11 @@ from .._kernels import counting_order
 from ..core import LinearBinding, LinearDeformer, chunks
 from ..errors import InputError, as_positive, as_shape
 from ..geometry.hexmesh import (BSPLINE_TO_BEZIER, CORNER_PARAMS, HexMesh, invert_blocks, invert_trilinear,
-                                regular_blocks, subdivision_step, trilinear_weights)
+                                regular_blocks, subdivision_counts, subdivision_step, trilinear_weights)
 from ..inversion import BezierVolume, invert
 from . import padded_box, register
 
-__all__ = ["CatmullClark", "SubdivisionBinding", "LEVELS"]
+__all__ = ["CatmullClark", "SubdivisionBinding", "LEVELS", "MAX_LEVELS"]
 
 #: Default subdivision levels, from the trade-off measured by
 #: ``experiments/bench_catmull_clark.py`` on a regular 7^3 lattice under a random
@@ -92,6 +92,9 @@ REACH = 0.75
 #: The same tolerance lets adaptive lattices reach this far past the outer
 #: boundary of their finest cells (uniform ones do not).
 SEAM = 0.05
+#: Largest ``levels``: one cell subdivided 8 times is 8^8 cells, whose corner
+#: table alone exceeds `lattices.rig.MAX_ELEMENTS`.
+MAX_LEVELS = 7
 #: Points per bind step (bounds the corner arrays of the candidate cells).
 BIND_CHUNK = 1 << 14
 #: Neighbour rings tried for points that no predicted child holds.
@@ -237,7 +240,9 @@ class CatmullClark(LinearDeformer):
         Hexahedra in VTK order (see `lattices.geometry.hexmesh.HexMesh`).
     levels : int, optional
         Subdivision levels a point follows before the trilinear inversion of
-        its finest cell.  Default `LEVELS` (3), measured in
+        its finest cell, 0 to `MAX_LEVELS`; lattices whose finest level would
+        hold more than `lattices.rig.MAX_ELEMENTS` corner indices or
+        coordinates are refused before anything is built.  Default `LEVELS` (3), measured in
         ``experiments/bench_catmull_clark.py`` (``research/performance.md``):
         on a regular lattice the deviation from the limit (the tricubic
         B-spline) falls about 4x per level, to 0.4 % of the largest control
@@ -252,7 +257,8 @@ class CatmullClark(LinearDeformer):
     ------
     InputError, DegenerateError
         For non-hexahedral, inverted or inconsistently oriented cells (the
-        message names the cell).
+        message names the cell), and for ``levels`` out of range or too
+        large for the lattice.
 
     References
     ----------
@@ -278,12 +284,11 @@ class CatmullClark(LinearDeformer):
         mesh = HexMesh(vertices, hexes)
         if levels is None:
             levels = LEVELS
-        if isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or levels < 0:
-            raise InputError(f"`levels` must be an integer >= 0, got {levels!r}")
+        levels = _check_levels(mesh, levels)
         if not isinstance(adaptive, (bool, np.bool_)):
             raise InputError(f"`adaptive` must be True or False, got {adaptive!r}")
         self.mesh = mesh
-        self.levels = int(levels)
+        self.levels = levels
         self.adaptive = bool(adaptive)
         # Rest vertices and cells of every level; the adjacency (a HexMesh) only
         # where another step needs it.
@@ -385,7 +390,7 @@ class CatmullClark(LinearDeformer):
 
     def subdivided(self, pose=None, levels: int | None = None) -> HexMesh:
         """The lattice at ``pose`` (default rest) after ``levels`` (default all) subdivision steps."""
-        levels = self.levels if levels is None else int(levels)
+        levels = self.levels if levels is None else _check_levels(self.mesh, levels)
         vertices = self.check_pose(self.rest if pose is None else pose)
         for matrix in self._matrices[:levels]:
             vertices = matrix @ vertices
@@ -628,6 +633,22 @@ class CatmullClark(LinearDeformer):
         _add_displacements(kind, binding.cell, binding.params, self._fine_hexes, np.ascontiguousarray(fine),
                            self._blocks, displacement, out)
         return out
+
+
+def _check_levels(mesh, levels) -> int:
+    """``levels`` as an int, 0 to `MAX_LEVELS`, whose finest level fits `lattices.rig.MAX_ELEMENTS` (counted)."""
+    # The rig module registers every back-end as it loads, so its limit is read here, not at import.
+    from ..rig import MAX_ELEMENTS
+
+    if isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or not 0 <= levels <= MAX_LEVELS:
+        raise InputError(f"`levels` must be an integer from 0 to {MAX_LEVELS}, got {levels!r}")
+    levels = int(levels)
+    n_vertices, n_cells = subdivision_counts(mesh, levels)[-1]
+    if max(8 * n_cells, 3 * n_vertices) > MAX_ELEMENTS:
+        raise InputError(f"`levels`={levels} would subdivide the {mesh.n_cells} cells into {n_cells:,} cells with "
+                         f"{n_vertices:,} vertices, more than the {MAX_ELEMENTS:,} elements a lattice may hold; "
+                         "use fewer levels (each multiplies the cells by 8)")
+    return levels
 
 
 def _corner_index(code):

@@ -43,7 +43,8 @@ import scipy.sparse as sp
 
 from ..errors import DegenerateError, InputError, as_array, as_positive, as_shape
 
-__all__ = ["HexMesh", "subdivision_step", "catmull_clark_subdivide", "trilinear_weights", "invert_trilinear",
+__all__ = ["HexMesh", "subdivision_step", "catmull_clark_subdivide", "subdivision_counts", "trilinear_weights",
+           "invert_trilinear",
            "regular_blocks", "invert_blocks", "BSPLINE_TO_BEZIER",
            "CORNER_PARAMS", "HEX_FACES", "HEX_EDGES", "VTK_HEXAHEDRON"]
 
@@ -355,6 +356,36 @@ def invert_blocks(vertices, blocks, rows, points, start=None, iterations: int = 
         ``|X(params) - x|`` relative to the size of the block's middle cell.
     """
     return _per_point_newton(_invert_blocks, vertices, blocks, rows, points, start, iterations, tol)
+
+
+def subdivision_counts(mesh: "HexMesh", levels: int) -> list:
+    """Vertices and cells of ``mesh`` after each of ``levels`` subdivision steps, counted without subdividing.
+
+    Each step makes a new vertex of every vertex, edge, face and cell; an
+    edge becomes two, a face four faces and the four edges inside it, a
+    cell eight cells with the twelve faces and six edges inside it ::
+
+        V' = V + E + F + C,  E' = 2 E + 4 F + 6 C,  F' = 4 F + 12 C,  C' = 8 C
+
+    (exact for every hexahedral mesh; Python integers, so no overflow).
+
+    Returns
+    -------
+    list of (int, int)
+        ``(n_vertices, n_cells)`` at levels ``0 .. levels``.
+
+    Examples
+    --------
+    >>> subdivision_counts(HexMesh.grid((2, 2, 2)), 2)
+    [(8, 1), (27, 8), (125, 64)]
+    """
+    counts = [len(mesh.vertices), len(mesh.edges), len(mesh.faces), len(mesh.hexes)]
+    out = [(counts[0], counts[3])]
+    for _ in range(int(levels)):
+        v, e, f, c = counts
+        counts = [v + e + f + c, 2 * e + 4 * f + 6 * c, 4 * f + 12 * c, 8 * c]
+        out.append((counts[0], counts[3]))
+    return out
 
 
 class HexMesh:

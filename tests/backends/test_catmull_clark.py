@@ -201,6 +201,32 @@ def test_bad_lattices_and_options_are_refused():
         CatmullClark(np.full((12, 3), np.nan), mesh.hexes)
 
 
+def test_levels_are_checked_before_anything_is_subdivided(monkeypatch):
+    import importlib
+
+    from lattices.rig import MAX_ELEMENTS
+
+    module = importlib.import_module(CatmullClark.__module__)
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("subdivided before the size check")
+
+    mesh = HexMesh.grid((5, 5, 5))
+    monkeypatch.setattr(module, "subdivision_step", refuse)
+    for levels in (9, module.MAX_LEVELS + 1, 10 ** 30, 2.0, True):
+        with pytest.raises(InputError, match="`levels`"):
+            CatmullClark(mesh.vertices, mesh.hexes, levels=levels)
+    # In range, but 64 cells * 8^6 = 16.8 million cells: their corner table exceeds the element limit.
+    assert 64 * 8 ** 6 * 8 > MAX_ELEMENTS
+    with pytest.raises(InputError, match=r"`levels`=6 would subdivide the 64 cells into 16,777,216 cells"):
+        CatmullClark(mesh.vertices, mesh.hexes, levels=6)
+    monkeypatch.undo()
+    lattice = CatmullClark(mesh.vertices, mesh.hexes, levels=1)
+    monkeypatch.setattr(module.HexMesh, "subdivide", refuse)
+    with pytest.raises(InputError, match="`levels`"):
+        lattice.subdivided(levels=9)
+
+
 def test_registered_and_default_levels():
     assert lt.backends()["catmull-clark"] is CatmullClark
     lattice = lt.create("catmull-clark", vertices=HexMesh.grid(3).vertices, hexes=HexMesh.grid(3).hexes)

@@ -7,7 +7,7 @@ from scipy.spatial import cKDTree
 import lattices
 from lattices.errors import DegenerateError, InputError
 from lattices.geometry.hexmesh import (CORNER_PARAMS, HexMesh, catmull_clark_subdivide, invert_trilinear,
-                                       regular_blocks, subdivision_step, trilinear_weights)
+                                       regular_blocks, subdivision_counts, subdivision_step, trilinear_weights)
 
 #: Named tolerances.
 EXACT = 1e-12
@@ -242,3 +242,16 @@ def test_trilinear_inversion_round_trips_on_curved_cells():
 def test_public_names():
     assert lattices.HexMesh is HexMesh
     assert lattices.catmull_clark_subdivide is catmull_clark_subdivide
+
+
+@pytest.mark.parametrize("name", ["grid", "ring", "branch"])
+def test_subdivision_counts_match_the_subdivided_mesh(name):
+    meshes = {"grid": HexMesh.grid((3, 4, 5)), "ring": HexMesh.ring(sectors=6, layers=2), "branch": HexMesh.branch(2)}
+    mesh = meshes[name]
+    counts = subdivision_counts(mesh, 2)
+    assert counts[0] == (mesh.n_vertices, mesh.n_cells)
+    for level in (1, 2):
+        fine = mesh.subdivide(level)
+        assert counts[level] == (fine.n_vertices, fine.n_cells)
+    assert subdivision_counts(mesh, 30)[-1][1] == mesh.n_cells * 8 ** 30   # Python integers: no overflow
+
