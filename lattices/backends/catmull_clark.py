@@ -29,12 +29,30 @@ control points, and deforming is ``P + W (pose - rest)``; deform evaluates
 this as ``D_L = S_L (... (S_1 D))`` and one gather of 8 fine displacements per
 point (compiled), never forming ``W`` unless it is asked for.
 
-With ``adaptive=True`` (feature-adaptive, as OpenSubdiv does for surfaces)
-cells whose neighbourhood is a regular 4 x 4 x 4 block of control points are
-evaluated exactly as their limit, the uniform tricubic B-spline of the block
-(no subdivision; the rest map of the cell is inverted as a cubic Bezier
-volume, by compiled Newton with `lattices.invert` for the points it leaves
-unconverged); only the other cells are subdivided.
+With ``adaptive=True`` (after feature-adaptive subdivision [3]_, which
+OpenSubdiv does for surfaces) cells whose neighbourhood is a regular
+4 x 4 x 4 block of control points (*regular cells*) are evaluated as their
+limit, the uniform tricubic B-spline ``L`` of the block, and only the other
+cells are subdivided.  The two meet without a crack: a regular cell maps by
+the blend ::
+
+    X(p) = phi(p) L(p) + (1 - phi(p)) T(p)
+
+of its limit and ``T``, the piecewise-trilinear map of its own finest cells
+(what uniform subdivision evaluates there), with ``phi`` the trilinear
+interpolation of corner weights that are 1 at a vertex all of whose cells are
+regular and 0 at a vertex of a subdivided cell.  So every face, edge and
+vertex a regular cell shares with a subdivided one has ``phi = 0`` and is
+evaluated as the same finest cells from both sides; between two regular cells
+both sides blend the same ``L`` (the B-spline is C2 across them), the same
+``T`` (the finest mesh is conforming) with the same ``phi``; and cells whose
+eight corners have weight 1 are exactly the limit.  The map is continuous
+at rest and under every pose, and linear in the pose (a row of ``W`` is
+``phi`` times the B-spline weights plus ``1 - phi`` times the pulled-back
+trilinear ones).  The price is a transition ring one cell wide, where the
+deformation is between the limit and the level-``levels`` approximation
+rather than the limit itself.  Points in regular cells are bound by compiled
+Newton on the blended rest map (`lattices.geometry.hexmesh.invert_blended`).
 
 Points outside the finest lattice (the subdivided lattice shrinks inside its
 control net near the boundary) are outside: unchanged, zero rows.
@@ -61,8 +79,9 @@ from scipy.spatial import cKDTree
 from .._kernels import counting_order
 from ..core import LinearBinding, LinearDeformer, chunks
 from ..errors import InputError, as_positive, as_shape
-from ..geometry.hexmesh import (BSPLINE_TO_BEZIER, CORNER_PARAMS, HexMesh, invert_blocks, invert_trilinear,
-                                regular_blocks, subdivision_counts, subdivision_step, trilinear_weights)
+from ..geometry.hexmesh import (BSPLINE_TO_BEZIER, CORNER_PARAMS, HexMesh, finest_cells,
+                                invert_blended, invert_trilinear, regular_blocks, subdivision_counts,
+                                subdivision_step, trilinear_weights)
 from ..inversion import BezierVolume, invert
 from . import padded_box, register
 
@@ -85,13 +104,6 @@ TOLERANCE = 1e-12
 #: Points further than this (in level-0 cell parameters) outside every rest
 #: cell are not followed down the levels.
 REACH = 0.75
-#: Adaptive mode: a point in a seam between a regular cell's limit and the
-#: finest cells of a subdivided neighbour (on a curved rest lattice their faces
-#: differ by the discretisation error) is bound to the nearest of them, with
-#: extrapolated parameters, if it lies this close (in parameters of that cell).
-#: The same tolerance lets adaptive lattices reach this far past the outer
-#: boundary of their finest cells (uniform ones do not).
-SEAM = 0.05
 #: Largest ``levels``: one cell subdivided 8 times is 8^8 cells, whose corner
 #: table alone exceeds `lattices.rig.MAX_ELEMENTS`.
 MAX_LEVELS = 7
@@ -104,8 +116,11 @@ _KIND_OUTSIDE, _KIND_FINE, _KIND_SPLINE = 0, 1, 2
 
 
 @nb.njit(parallel=True, cache=True, fastmath=True, boundscheck=False)
-def _add_displacements(kind, cell, params, fine_hexes, fine, blocks, coarse, out):  # pragma: no cover - compiled
-    """``out[p] += sum_j w_j D[v_j]``: trilinear over the finest cell or tricubic B-spline over a block."""
+def _add_displacements(kind, cell, params, fine_hexes, fine, blocks, coarse, regular, limit, levels,
+                       out):  # pragma: no cover - compiled
+    """``out[p] += sum_j w_j D[v_j]``: trilinear over the finest cell, or over a regular cell the blend
+    ``phi`` tricubic B-spline over its block + ``(1 - phi)`` trilinear over its finest cell."""
+    side = 1 << levels
     for p in nb.prange(kind.shape[0]):
         k = kind[p]
         if k == 0:
@@ -115,17 +130,51 @@ def _add_displacements(kind, cell, params, fine_hexes, fine, blocks, coarse, out
         a0 = 0.0
         a1 = 0.0
         a2 = 0.0
-        if k == 1:
+        phi = 0.0
+        if k == 2:
+            low = 1.0
+            high = 0.0
             for j in range(8):
                 ws = s if (j == 1 or j == 2 or j == 5 or j == 6) else 1.0 - s
                 wt = t if (j == 2 or j == 3 or j == 6 or j == 7) else 1.0 - t
                 wu = u if j >= 4 else 1.0 - u
+                phi += limit[c, j] * ws * wt * wu
+                low = min(low, limit[c, j])
+                high = max(high, limit[c, j])
+            if low == 1.0:
+                phi = 1.0
+            elif high == 0.0:
+                phi = 0.0
+        if phi < 1.0:
+            f = c
+            fs, ft, fu = s, t, u
+            if k == 2:
+                # The regular cell's finest descendant holding (s, t, u), and the parameters there.
+                ks = min(max(int(np.floor(s * side)), 0), side - 1)
+                kt = min(max(int(np.floor(t * side)), 0), side - 1)
+                ku = min(max(int(np.floor(u * side)), 0), side - 1)
+                f = regular[c]
+                for level in range(levels):
+                    shift = levels - 1 - level
+                    f = 8 * f + _CHILD_OF_BITS[((ks >> shift) & 1) + 2 * ((kt >> shift) & 1) + 4 * ((ku >> shift) & 1)]
+                fs, ft, fu = s * side - ks, t * side - kt, u * side - ku
+            for j in range(8):
+                ws = fs if (j == 1 or j == 2 or j == 5 or j == 6) else 1.0 - fs
+                wt = ft if (j == 2 or j == 3 or j == 6 or j == 7) else 1.0 - ft
+                wu = fu if j >= 4 else 1.0 - fu
                 w = ws * wt * wu
-                v = fine_hexes[c, j]
+                v = fine_hexes[f, j]
                 a0 += w * fine[v, 0]
                 a1 += w * fine[v, 1]
                 a2 += w * fine[v, 2]
-        else:
+            if k == 2:
+                a0 *= 1.0 - phi
+                a1 *= 1.0 - phi
+                a2 *= 1.0 - phi
+        if phi > 0.0:
+            b0 = 0.0
+            b1 = 0.0
+            b2 = 0.0
             bs = np.empty(4)
             bt = np.empty(4)
             bu = np.empty(4)
@@ -143,12 +192,36 @@ def _add_displacements(kind, cell, params, fine_hexes, fine, blocks, coarse, out
                     for l in range(4):
                         w = wij * bu[l]
                         v = blocks[c, 16 * i + 4 * j + l]
-                        a0 += w * coarse[v, 0]
-                        a1 += w * coarse[v, 1]
-                        a2 += w * coarse[v, 2]
+                        b0 += w * coarse[v, 0]
+                        b1 += w * coarse[v, 1]
+                        b2 += w * coarse[v, 2]
+            a0 += phi * b0
+            a1 += phi * b1
+            a2 += phi * b2
         out[p, 0] += a0
         out[p, 1] += a1
         out[p, 2] += a2
+
+
+def blend_weights(limit, params) -> np.ndarray:
+    """The blend weight ``phi`` of `CatmullClark`'s regular cells at ``params``.
+
+    Parameters
+    ----------
+    limit : (n, 8) float
+        Corner weights (VTK order) of each point's cell.
+    params : (n, 3) float
+
+    Returns
+    -------
+    (n,) float
+        The trilinear interpolation of the corner weights; exactly 1 (0) in
+        cells whose corner weights are all 1 (0), as the compiled deform has it.
+    """
+    phi = np.einsum("nj,nj->n", trilinear_weights(params), limit)
+    phi[np.all(limit == 1.0, axis=1)] = 1.0
+    phi[np.all(limit == 0.0, axis=1)] = 0.0
+    return phi
 
 
 def _cubic_bspline(x):
@@ -174,16 +247,21 @@ class SubdivisionBinding(LinearBinding):
     ------
     mode : (n,) int8
         0 outside, 1 in a cell of the finest level, 2 in a regular cell
-        evaluated as its limit B-spline (``adaptive=True``).
+        evaluated as the blend of its limit B-spline and its finest cells
+        (``adaptive=True``; see `CatmullClark`).
     cell : (n,) int32
         The finest-level cell (mode 1) or the regular cell's row of ``blocks``
         (mode 2).
     params : (n, 3) float
-        Local coordinates in that cell.
+        Local coordinates in that cell (mode 2: in the level-0 cell).
     fine_hexes : (m_L, 8) int32
         Cells of the finest level (VTK order).
     blocks : (r, 64) int32
         Control points of each regular cell's 4 x 4 x 4 block.
+    regular : (r,) int64
+        The level-0 cell of each row of ``blocks``.
+    limit : (r, 8) float
+        Corner weights of the blend (1: limit, 0: finest cells), VTK order.
     level{k}_data, level{k}_indices, level{k}_indptr
         The subdivision matrix ``S_k`` from level ``k - 1`` to ``k`` (CSR).
 
@@ -206,21 +284,34 @@ class SubdivisionBinding(LinearBinding):
         kind, cell, params = self.mode, self.cell, self.params
         parts = []
         fine = np.flatnonzero(kind == _KIND_FINE)
+        spline = np.flatnonzero(kind == _KIND_SPLINE)
+        fine_rows, fine_cells, fine_params = [fine], [cell[fine]], [params[fine]]
+        fine_scale = [np.ones(fine.size)]
+        if spline.size:
+            rows = cell[spline]
+            phi = blend_weights(self.limit[rows], params[spline])
+            b = [_cubic_bspline(params[spline, a]) for a in range(3)]
+            values = (b[0][:, :, None, None] * b[1][:, None, :, None] * b[2][:, None, None, :]).reshape(-1, 64)
+            values *= phi[:, None]
+            parts.append(sp.csr_matrix((values.ravel(), (np.repeat(spline, 64), self.blocks[rows].ravel())),
+                                       shape=(n, n0)))
+            blended = phi < 1.0
+            descendant, descendant_params = finest_cells(self.regular[rows[blended]], params[spline[blended]],
+                                                         self.meta["levels"])
+            fine_rows.append(spline[blended])
+            fine_cells.append(descendant)
+            fine_params.append(descendant_params)
+            fine_scale.append(1.0 - phi[blended])
+        fine, cells_l, params_l, scale = (np.concatenate(a) for a in (fine_rows, fine_cells, fine_params, fine_scale))
         if fine.size:
-            corners = self.fine_hexes[cell[fine]]
+            corners = self.fine_hexes[cells_l]
             matrices = self._matrices()
             n_fine = matrices[-1].shape[0] if matrices else n0
-            trilinear = sp.csr_matrix((trilinear_weights(params[fine]).ravel(), (np.repeat(fine, 8), corners.ravel())),
-                                      shape=(n, n_fine))
+            values = trilinear_weights(params_l) * scale[:, None]
+            trilinear = sp.csr_matrix((values.ravel(), (np.repeat(fine, 8), corners.ravel())), shape=(n, n_fine))
             for matrix in reversed(matrices):
                 trilinear = trilinear @ matrix
             parts.append(trilinear)
-        spline = np.flatnonzero(kind == _KIND_SPLINE)
-        if spline.size:
-            b = [_cubic_bspline(params[spline, a]) for a in range(3)]
-            values = (b[0][:, :, None, None] * b[1][:, None, :, None] * b[2][:, None, None, :]).reshape(-1, 64)
-            parts.append(sp.csr_matrix((values.ravel(), (np.repeat(spline, 64), self.blocks[cell[spline]].ravel())),
-                                       shape=(n, n0)))
         weights = sp.csr_matrix((n, n0))
         for part in parts:
             weights = weights + part
@@ -249,9 +340,12 @@ class CatmullClark(LinearDeformer):
         displacement at 3 levels, while the finest mesh grows 8x per level
         and re-pose time grows 4-9x from level 3 to 4.
     adaptive : bool
-        Evaluate cells whose neighbourhood is a regular 4 x 4 x 4 block as the
-        exact limit tricubic B-spline (no subdivision); subdivide only cells
-        touching extraordinary elements or the boundary.
+        Evaluate cells whose neighbourhood is a regular 4 x 4 x 4 block by
+        their limit tricubic B-spline (exactly, away from subdivided cells),
+        blended to their finest cells over a transition ring one cell wide
+        so that the map stays continuous (see the module notes); subdivide
+        only cells touching extraordinary elements or the boundary.  Points
+        in subdivided cells deform exactly as with ``adaptive=False``.
 
     Raises
     ------
@@ -305,12 +399,18 @@ class CatmullClark(LinearDeformer):
             cells, blocks = regular_blocks(mesh)
         else:
             cells, blocks = np.zeros(0, dtype=np.int64), np.zeros((0, 4, 4, 4), dtype=np.int64)
+        # Blend weights: 1 at vertices all of whose cells are regular, 0 at vertices of subdivided cells.
+        regular = np.zeros(mesh.n_cells, dtype=bool)
+        regular[cells] = True
+        limit_vertex = np.ones(mesh.n_vertices)
+        limit_vertex[mesh.hexes[~regular].ravel()] = 0.0
         self._regular_cells = cells
+        self._limit = np.ascontiguousarray(limit_vertex[mesh.hexes[cells]].reshape(-1, 8))
         self._blocks = np.ascontiguousarray(blocks.reshape(-1, 64), dtype=np.int32)
         self._fine_hexes = np.ascontiguousarray(levels_vh[-1][1], dtype=np.int32)
         self._centres = cKDTree(mesh.vertices[mesh.hexes].mean(axis=1))
         self._neighbours = {}
-        for array in (self._blocks, self._fine_hexes):
+        for array in (self._regular_cells, self._limit, self._blocks, self._fine_hexes):
             array.flags.writeable = False
         self._seal()
 
@@ -385,8 +485,13 @@ class CatmullClark(LinearDeformer):
 
     @property
     def regular_cells(self) -> np.ndarray:
-        """Cells evaluated as their limit B-spline (``adaptive=True``; empty otherwise)."""
+        """Cells evaluated by their limit B-spline, blended near subdivided cells (``adaptive=True``; else empty)."""
         return self._regular_cells
+
+    @property
+    def limit_cells(self) -> np.ndarray:
+        """The regular cells evaluated exactly as their limit (all eight corner weights 1)."""
+        return self._regular_cells[np.all(self._limit == 1.0, axis=1)]
 
     def subdivided(self, pose=None, levels: int | None = None) -> HexMesh:
         """The lattice at ``pose`` (default rest) after ``levels`` (default all) subdivision steps."""
@@ -400,7 +505,12 @@ class CatmullClark(LinearDeformer):
 
     def _identity(self):
         digest = hashlib.sha1(np.ascontiguousarray(self.mesh.hexes).tobytes()).hexdigest()[:16]
-        return {"hexes": digest, "levels": self.levels, "adaptive": self.adaptive}
+        identity = {"hexes": digest, "levels": self.levels, "adaptive": self.adaptive}
+        if self.adaptive:
+            # Bindings of the earlier adaptive evaluation (limit cells next to
+            # subdivided ones, with cracks between) mean something else.
+            identity["transition"] = "blend"
+        return identity
 
     def __repr__(self) -> str:
         return (f"CatmullClark(n_controls={self.n_controls}, n_cells={self.mesh.n_cells}, levels={self.levels}, "
@@ -521,32 +631,73 @@ class CatmullClark(LinearDeformer):
             distance[members] = np.where(result.inside, 0.0, np.inf)
         return params, distance
 
-    def _bind_spline(self, points, rows, start):
-        """Adaptive mode: parameters in each point's regular cell, whose rest map is its limit B-spline.
+    def _bind_regular(self, points, rows, start):
+        """Adaptive mode: parameters of each point in its regular cell, whose rest map is the blend.
 
-        ``rows`` (n,) row of ``blocks`` per point or -1.  Compiled Newton from
-        ``start`` (the trilinear parameters); points it leaves unconverged
-        are retried with `lattices.invert` on the cell's cubic Bezier form.
-        Returns (params, distance), the distance infinite where no inversion
-        converged.
+        ``rows`` (n,) row of ``blocks`` per point.  Compiled Newton on the
+        blended rest map from ``start`` (the cell's trilinear parameters),
+        then from the cell centre for the points it leaves unconverged or
+        outside the cell; in cells that are exactly their limit,
+        `lattices.invert` on the cubic Bezier form of the block for what
+        remains unconverged.  Returns (params, distance outside the unit
+        box), the distance infinite where no inversion converged.
         """
-        n = len(points)
-        params = np.full((n, 3), 0.5)
-        residual = np.full(n, np.inf)
-        have = np.flatnonzero(rows >= 0)
-        params[have], residual[have] = invert_blocks(self.rest, self._blocks, rows[have], points[have],
-                                                     start[have], tol=TOLERANCE)
-        retry = have[~(residual[have] <= 1e3 * TOLERANCE)]
-        for row in np.unique(rows[retry]):
-            members = retry[rows[retry] == row]
+        fine_vertices, fine_hexes = self._level_cells[self.levels]
+
+        def newton(members, begin):
+            return invert_blended(self.rest, self._blocks, rows[members], self._regular_cells, self._limit,
+                                  fine_vertices, fine_hexes, self.levels, points[members], begin, tol=TOLERANCE)
+
+        def outside(params, residual):
+            distance = np.maximum(np.maximum(-params, params - 1.0), 0.0).max(axis=1)
+            return np.where(residual <= 1e3 * TOLERANCE, distance, np.inf)
+
+        params, residual = newton(np.arange(len(points)), start)
+        # Unconverged, or converged outside the cell (the extrapolated map can reach a point twice): once
+        # more from the centre, keeping whichever lands nearer the cell.
+        retry = np.flatnonzero(~(outside(params, residual) <= BOUNDARY))
+        if retry.size:
+            p, r = newton(retry, None)
+            better = outside(p, r) < outside(params[retry], residual[retry])
+            params[retry[better]], residual[retry[better]] = p[better], r[better]
+            retry = retry[~(residual[retry] <= 1e3 * TOLERANCE)]
+        pure = np.all(self._limit[rows[retry]] == 1.0, axis=1)
+        for row in np.unique(rows[retry[pure]]):
+            members = retry[pure][rows[retry[pure]] == row]
             block = self.rest[self._blocks[row]].reshape(4, 4, 4, 3)
             net = np.einsum("ai,bj,ck,ijkd->abcd", BSPLINE_TO_BEZIER, BSPLINE_TO_BEZIER, BSPLINE_TO_BEZIER, block)
             result = invert(BezierVolume(net), points[members], tol=TOLERANCE)
             params[members] = result.params
             residual[members] = np.where(result.converged, 0.0, np.inf)
-        distance = np.maximum(np.maximum(-params, params - 1.0), 0.0).max(axis=1)
-        distance[~(residual <= 1e3 * TOLERANCE)] = np.inf
-        return params, distance
+        return params, outside(params, residual)
+
+    def _regular_around(self, points, root, regular_row):
+        """Adaptive mode: points no cell of their own holds, tried in the regular cells around their root.
+
+        Where the rest lattice is curved, a point's nearest level-0 trilinear
+        cell can be a subdivided cell's while the point lies in a regular
+        neighbour's blended image.  Returns (row, params, distance) of the
+        best regular cell among those sharing a vertex with ``root``.
+        """
+        around = self._cells_at_vertices(0)[self.mesh.hexes[root]].reshape(len(root), -1)
+        rows = np.where(around >= 0, regular_row[np.maximum(around, 0)], -1)
+        rows.sort(axis=1)
+        rows[:, 1:][rows[:, 1:] == rows[:, :-1]] = -1  # each cell once
+        point, slot = np.nonzero(rows >= 0)
+        best_row = np.full(len(root), -1, dtype=np.int64)
+        best_params = np.full((len(root), 3), 0.5)
+        best = np.full(len(root), np.inf)
+        if point.size:
+            candidate = rows[point, slot]
+            start, _ = invert_trilinear(self.mesh.vertices, self.mesh.hexes, self._regular_cells[candidate],
+                                        points[point], tol=TOLERANCE)
+            params, distance = self._bind_regular(points[point], candidate, np.clip(start, -1.0, 2.0))
+            order = np.lexsort((distance, point))
+            first = order[np.r_[True, point[order][1:] != point[order][:-1]]]
+            best_row[point[first]] = candidate[first]
+            best_params[point[first]] = params[first]
+            best[point[first]] = distance[first]
+        return best_row, best_params, best
 
     def _bind(self, points):
         n = points.shape[0]
@@ -556,64 +707,61 @@ class CatmullClark(LinearDeformer):
         regular_row = np.full(self.mesh.n_cells, -1, dtype=np.int64)
         regular_row[self._regular_cells] = np.arange(self._regular_cells.size)
         irregular_roots = regular_row < 0
+        adaptive = self._regular_cells.size > 0
         for sl in chunks(n, BIND_CHUNK, label="bind"):
             chunk = points[sl]
             root, root_params, root_distance = self._locate(chunk)
-            near = root_distance <= REACH
             k = np.zeros(len(chunk), dtype=np.int8)
             c = np.zeros(len(chunk), dtype=np.int64)
             p = np.zeros((len(chunk), 3))
-            pending = np.flatnonzero(near)
-            seam = None
-            if self._regular_cells.size and pending.size:
-                rows = regular_row[root[pending]]
-                sp_params, sp_distance = self._bind_spline(chunk[pending], rows, root_params[pending])
-                hit = sp_distance <= BOUNDARY
-                k[pending[hit]] = _KIND_SPLINE
-                c[pending[hit]] = rows[hit]
-                p[pending[hit]] = np.clip(sp_params[hit], 0.0, 1.0)
-                seam = (pending[~hit], rows[~hit], sp_params[~hit], sp_distance[~hit])
-                pending = pending[~hit]
+            pending = np.flatnonzero(root_distance <= REACH)
+            if adaptive and pending.size:
+                # Points whose root is regular: the blended map of that cell.
+                mine = pending[regular_row[root[pending]] >= 0]
+                rows = regular_row[root[mine]]
+                found, distance = self._bind_regular(chunk[mine], rows, root_params[mine])
+                hit = distance <= BOUNDARY
+                k[mine[hit]], c[mine[hit]], p[mine[hit]] = _KIND_SPLINE, rows[hit], np.clip(found[hit], 0.0, 1.0)
+                pending = np.setdiff1d(pending, mine[hit], assume_unique=True)
             if pending.size and irregular_roots.any():
-                if self._regular_cells.size:
-                    # Start the descent from the nearest subdivided root.
-                    start, start_params, start_distance = root[pending], root_params[pending], root_distance[pending]
+                start, start_params, start_distance = root[pending], root_params[pending], root_distance[pending]
+                allowed = None
+                if adaptive:
+                    # Descend from the nearest subdivided root, through subdivided cells only.
                     moved = np.flatnonzero(~irregular_roots[start])
                     if moved.size:
                         found = self._locate(chunk[pending[moved]], irregular_roots)
                         start[moved], start_params[moved], start_distance[moved] = found
                     allowed = lambda level, cells: irregular_roots[cells >> (3 * level)]  # noqa: E731
-                else:
-                    start, start_params, start_distance = root[pending], root_params[pending], root_distance[pending]
-                    allowed = None
                 fine, fine_params, fine_distance = self._descend(chunk[pending], start.copy(), start_params.copy(),
                                                                  start_distance.copy(), allowed)
+                missed = ~(fine_distance <= BOUNDARY)
+                if adaptive and missed.any():
+                    # Before the slow inversion of stuck points: the regular cells around the root.
+                    rest = np.flatnonzero(missed)
+                    rows, found, distance = self._regular_around(chunk[pending[rest]], root[pending[rest]],
+                                                                 regular_row)
+                    held = distance <= BOUNDARY
+                    take = pending[rest[held]]
+                    k[take], c[take], p[take] = _KIND_SPLINE, rows[held], np.clip(found[held], 0.0, 1.0)
+                    keep = np.ones(len(pending), dtype=bool)
+                    keep[rest[held]] = False
+                    pending, fine, fine_params, fine_distance = (pending[keep], fine[keep], fine_params[keep],
+                                                                 fine_distance[keep])
                 stuck = np.flatnonzero(~np.isfinite(fine_distance))
                 if stuck.size:
                     fine_params[stuck], fine_distance[stuck] = self._invert_finest(chunk[pending[stuck]], fine[stuck])
                 hit = fine_distance <= BOUNDARY
-                if seam is not None:
-                    # Seams between a regular cell's limit and subdivided neighbours.
-                    _, seam_rows, seam_params, seam_distance = seam
-                    fill = ~hit & (fine_distance <= SEAM)
-                    use_spline = ~hit & ~fill & (seam_distance <= SEAM)
-                    k[pending[use_spline]] = _KIND_SPLINE
-                    c[pending[use_spline]] = seam_rows[use_spline]
-                    p[pending[use_spline]] = seam_params[use_spline]
-                    hit = hit | fill
-                k[pending[hit]] = _KIND_FINE
-                c[pending[hit]] = fine[hit]
-                p[pending[hit]] = np.where((fine_distance[hit] <= BOUNDARY)[:, None],
-                                           np.clip(fine_params[hit], 0.0, 1.0), fine_params[hit])
-            elif pending.size and seam is not None:
-                _, seam_rows, seam_params, seam_distance = seam
-                close = seam_distance <= SEAM
-                k[pending[close]] = _KIND_SPLINE
-                c[pending[close]] = seam_rows[close]
-                p[pending[close]] = seam_params[close]
+                k[pending[hit]], c[pending[hit]] = _KIND_FINE, fine[hit]
+                p[pending[hit]] = np.clip(fine_params[hit], 0.0, 1.0)
+            elif adaptive and pending.size:
+                rows, found, distance = self._regular_around(chunk[pending], root[pending], regular_row)
+                hit = distance <= BOUNDARY
+                k[pending[hit]], c[pending[hit]] = _KIND_SPLINE, rows[hit]
+                p[pending[hit]] = np.clip(found[hit], 0.0, 1.0)
             kind[sl], cell[sl], params[sl] = k, c, p
         arrays = {"mode": kind, "cell": cell, "params": params, "fine_hexes": self._fine_hexes,
-                  "blocks": self._blocks}
+                  "blocks": self._blocks, "regular": self._regular_cells, "limit": self._limit}
         for level, matrix in enumerate(self._matrices, start=1):
             arrays.update(_matrix_arrays(f"level{level}", matrix))
         meta = {"levels": self.levels, "adaptive": self.adaptive,
@@ -623,15 +771,12 @@ class CatmullClark(LinearDeformer):
     # -- deforming ----------------------------------------------------------------
     def _deform(self, binding, pose):
         displacement = np.ascontiguousarray(pose - self.rest)
-        kind = binding.mode
         fine = displacement
-        if self.levels and self._matrices:
-            fine = displacement
-            for matrix in self._matrices:
-                fine = matrix @ fine
+        for matrix in self._matrices:
+            fine = matrix @ fine
         out = binding.points.copy()
-        _add_displacements(kind, binding.cell, binding.params, self._fine_hexes, np.ascontiguousarray(fine),
-                           self._blocks, displacement, out)
+        _add_displacements(binding.mode, binding.cell, binding.params, self._fine_hexes, np.ascontiguousarray(fine),
+                           self._blocks, displacement, self._regular_cells, self._limit, self.levels, out)
         return out
 
 

@@ -44,8 +44,7 @@ import scipy.sparse as sp
 from ..errors import DegenerateError, InputError, as_array, as_positive, as_shape
 
 __all__ = ["HexMesh", "subdivision_step", "catmull_clark_subdivide", "subdivision_counts", "trilinear_weights",
-           "invert_trilinear",
-           "regular_blocks", "invert_blocks", "BSPLINE_TO_BEZIER",
+           "invert_trilinear", "regular_blocks", "invert_blocks", "finest_cells", "invert_blended", "BSPLINE_TO_BEZIER",
            "CORNER_PARAMS", "HEX_FACES", "HEX_EDGES", "VTK_HEXAHEDRON"]
 
 #: VTK's cell type id of a hexahedron.
@@ -356,6 +355,257 @@ def invert_blocks(vertices, blocks, rows, points, start=None, iterations: int = 
         ``|X(params) - x|`` relative to the size of the block's middle cell.
     """
     return _per_point_newton(_invert_blocks, vertices, blocks, rows, points, start, iterations, tol)
+
+
+#: Child (VTK corner) of a cell that holds parameters whose halves are the bits
+#: ``(s, t, u)`` (index ``s + 2 t + 4 u``): child ``8 c + j`` holds corner ``j``.
+CHILD_OF_BITS = np.array([_CORNER_OF[(code & 1, (code >> 1) & 1, (code >> 2) & 1)] for code in range(8)],
+                         dtype=np.int64)
+
+
+def finest_cells(cells, params, levels: int):
+    """The level-``levels`` descendant of each cell holding level-0 ``params``, and the parameters in it.
+
+    Children keep their parent's orientation with the parameters halved
+    (`subdivision_step`), so a cell's descendants at level ``L`` tile its
+    parameter box as a ``2^L`` grid: the descendant of ``params`` is the grid
+    box holding them (the last box for parameters equal to 1, the nearest
+    box for parameters outside [0, 1]), and its parameters are
+    ``2^L params - box``.
+
+    Parameters
+    ----------
+    cells : (n,) int
+        Level-0 cells.
+    params : (n, 3) float
+        Parameters in them.
+    levels : int
+
+    Returns
+    -------
+    fine : (n,) int64
+        Cells of level ``levels`` (numbered as `subdivision_step` numbers children).
+    fine_params : (n, 3) float
+        Parameters in them (outside [0, 1] where ``params`` are).
+
+    Examples
+    --------
+    >>> fine, q = finest_cells([0], [[0.3, 0.8, 1.0]], 1)
+    >>> int(fine[0]), q.round(12).tolist()
+    (7, [[0.6, 0.6, 1.0]])
+    """
+    cells = np.asarray(cells, dtype=np.int64).ravel()
+    params = np.asarray(params, dtype=np.float64).reshape(-1, 3)
+    side = 1 << int(levels)
+    box = np.clip(np.floor(params * side), 0, side - 1).astype(np.int64)
+    fine = cells.copy()
+    for level in range(int(levels)):
+        bits = (box >> (int(levels) - 1 - level)) & 1
+        fine = 8 * fine + CHILD_OF_BITS[bits[:, 0] + 2 * bits[:, 1] + 4 * bits[:, 2]]
+    return fine, params * side - box
+
+
+@nb.njit(parallel=True, cache=True, fastmath=False, boundscheck=False)
+def _invert_blended(vertices, blocks, rows, cells, weights, fine_vertices, fine_hexes, levels, points, params,
+                    iterations, tol, residual):  # pragma: no cover - compiled
+    """Newton on each point's blended regular cell (see `invert_blended`), in place on ``params``."""
+    side = 1 << levels
+    for p in nb.prange(points.shape[0]):
+        r = rows[p]
+        block = blocks[r]
+        size = 0.0
+        for k in range(3):
+            size += (vertices[block[42], k] - vertices[block[21], k]) ** 2  # corners (1,1,1) and (2,2,2)
+        size = np.sqrt(size)
+        if size == 0.0:
+            size = 1.0
+        low = 1.0
+        high = 0.0
+        for j in range(8):
+            low = min(low, weights[r, j])
+            high = max(high, weights[r, j])
+        limit = high > 0.0      # some of the limit B-spline
+        subdivided = low < 1.0  # some of the finest trilinear cells
+        prm = np.empty(3)
+        for a in range(3):
+            prm[a] = params[p, a]
+        vs = np.empty((3, 4))
+        ds = np.empty((3, 4))
+        xl = np.empty(3)
+        xt = np.empty(3)
+        jl = np.empty((3, 3))
+        jt = np.empty((3, 3))
+        grad = np.empty(3)
+        x = np.empty(3)
+        jac = np.empty((3, 3))
+        box = np.empty(3, dtype=np.int64)
+        q = np.empty(3)
+        res = np.inf
+        for it in range(iterations + 1):
+            s, t, u = prm[0], prm[1], prm[2]
+            # The blend weight: trilinear over the corner weights.
+            phi = 0.0
+            grad[0] = 0.0
+            grad[1] = 0.0
+            grad[2] = 0.0
+            for j in range(8):
+                fs = s if _QS[j] == 1 else 1.0 - s
+                ft = t if _QT[j] == 1 else 1.0 - t
+                fu = u if _QU[j] == 1 else 1.0 - u
+                gs = 1.0 if _QS[j] == 1 else -1.0
+                gt = 1.0 if _QT[j] == 1 else -1.0
+                gu = 1.0 if _QU[j] == 1 else -1.0
+                w = weights[r, j]
+                phi += w * fs * ft * fu
+                grad[0] += w * gs * ft * fu
+                grad[1] += w * fs * gt * fu
+                grad[2] += w * fs * ft * gu
+            if not subdivided:
+                phi = 1.0
+            elif not limit:
+                phi = 0.0
+            for k in range(3):
+                xl[k] = 0.0
+                xt[k] = 0.0
+                for a in range(3):
+                    jl[k, a] = 0.0
+                    jt[k, a] = 0.0
+            if limit:
+                for a in range(3):
+                    _cubic_values(prm[a], vs[a], ds[a])
+                for i in range(4):
+                    for j in range(4):
+                        for l in range(4):
+                            v = block[16 * i + 4 * j + l]
+                            w = vs[0, i] * vs[1, j] * vs[2, l]
+                            w0 = ds[0, i] * vs[1, j] * vs[2, l]
+                            w1 = vs[0, i] * ds[1, j] * vs[2, l]
+                            w2 = vs[0, i] * vs[1, j] * ds[2, l]
+                            for k in range(3):
+                                c = vertices[v, k]
+                                xl[k] += w * c
+                                jl[k, 0] += w0 * c
+                                jl[k, 1] += w1 * c
+                                jl[k, 2] += w2 * c
+            if subdivided:
+                for a in range(3):
+                    b = int(np.floor(prm[a] * side))
+                    box[a] = min(max(b, 0), side - 1)
+                    q[a] = prm[a] * side - box[a]
+                fine = cells[r]
+                for level in range(levels):
+                    shift = levels - 1 - level
+                    code = ((box[0] >> shift) & 1) + 2 * ((box[1] >> shift) & 1) + 4 * ((box[2] >> shift) & 1)
+                    fine = 8 * fine + CHILD_OF_BITS[code]
+                for j in range(8):
+                    fs = q[0] if _QS[j] == 1 else 1.0 - q[0]
+                    ft = q[1] if _QT[j] == 1 else 1.0 - q[1]
+                    fu = q[2] if _QU[j] == 1 else 1.0 - q[2]
+                    gs = side if _QS[j] == 1 else -side   # d/d(level-0 parameter)
+                    gt = side if _QT[j] == 1 else -side
+                    gu = side if _QU[j] == 1 else -side
+                    w = fs * ft * fu
+                    v = fine_hexes[fine, j]
+                    for k in range(3):
+                        c = fine_vertices[v, k]
+                        xt[k] += w * c
+                        jt[k, 0] += gs * ft * fu * c
+                        jt[k, 1] += fs * gt * fu * c
+                        jt[k, 2] += fs * ft * gu * c
+            for k in range(3):
+                x[k] = phi * xl[k] + (1.0 - phi) * xt[k] - points[p, k]
+                for a in range(3):
+                    jac[k, a] = phi * jl[k, a] + (1.0 - phi) * jt[k, a]
+                    if limit and subdivided:
+                        jac[k, a] += (xl[k] - xt[k]) * grad[a]
+            res = np.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]) / size
+            if res <= tol or it == iterations:
+                break
+            a00, a01, a02 = jac[0, 0], jac[0, 1], jac[0, 2]
+            a10, a11, a12 = jac[1, 0], jac[1, 1], jac[1, 2]
+            a20, a21, a22 = jac[2, 0], jac[2, 1], jac[2, 2]
+            c00 = a11 * a22 - a12 * a21
+            c01 = a12 * a20 - a10 * a22
+            c02 = a10 * a21 - a11 * a20
+            det = a00 * c00 + a01 * c01 + a02 * c02
+            if det == 0.0 or not np.isfinite(det):
+                break
+            c10 = a02 * a21 - a01 * a22
+            c11 = a00 * a22 - a02 * a20
+            c12 = a01 * a20 - a00 * a21
+            c20 = a01 * a12 - a02 * a11
+            c21 = a02 * a10 - a00 * a12
+            c22 = a00 * a11 - a01 * a10
+            step0 = -(c00 * x[0] + c10 * x[1] + c20 * x[2]) / det
+            step1 = -(c01 * x[0] + c11 * x[1] + c21 * x[2]) / det
+            step2 = -(c02 * x[0] + c12 * x[1] + c22 * x[2]) / det
+            longest = max(abs(step0), abs(step1), abs(step2))
+            if longest > 1.0:
+                step0 /= longest
+                step1 /= longest
+                step2 /= longest
+            prm[0] = min(max(prm[0] + step0, -2.0), 3.0)
+            prm[1] = min(max(prm[1] + step1, -2.0), 3.0)
+            prm[2] = min(max(prm[2] + step2, -2.0), 3.0)
+        for a in range(3):
+            params[p, a] = prm[a]
+        residual[p] = res
+
+
+def invert_blended(vertices, blocks, rows, cells, weights, fine_vertices, fine_hexes, levels: int, points,
+                   start=None, iterations: int = 30, tol: float = 1e-12):
+    """Parameters of ``points`` in regular cells evaluated as a blend of their limit and their finest cells.
+
+    A regular cell (`regular_blocks`) is mapped by ::
+
+        X(p) = phi(p) L(p) + (1 - phi(p)) T(p)
+
+    with ``L`` the uniform tricubic B-spline of its 4 x 4 x 4 block (the limit
+    of subdivision there), ``T`` the trilinear maps of its level-``levels``
+    descendants (`finest_cells`: the piecewise-trilinear map uniform
+    subdivision evaluates) and ``phi`` the trilinear interpolation of the
+    eight corner ``weights``.  Weights all 1 give the limit, all 0 the
+    finest cells.  Newton as in `invert_blocks` on the blended map and its
+    Jacobian ``phi J_L + (1 - phi) J_T + (L - T) grad(phi)^T``.
+
+    Parameters
+    ----------
+    vertices : (n_v, 3) float
+        Level-0 vertices.
+    blocks : (r, 64) int
+        Control points of each regular cell's block, C order over ``(i, j, k)``.
+    rows : (n,) int
+        Each point's row of ``blocks``.
+    cells : (r,) int
+        The level-0 cell of each row.
+    weights : (r, 8) float
+        Corner weights of ``phi`` (VTK corner order).
+    fine_vertices : (n_L, 3) float
+    fine_hexes : (m_L, 8) int
+        The finest level's vertices and cells.
+    levels : int
+    points : (n, 3) float
+    start : (n, 3) float, optional
+        Starting parameters (default the centre).
+
+    Returns
+    -------
+    params : (n, 3) float
+    residual : (n,) float
+        ``|X(params) - x|`` relative to the size of the block's middle cell.
+    """
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    n = points.shape[0]
+    params = np.full((n, 3), 0.5) if start is None else np.array(start, dtype=np.float64, order="C", copy=True)
+    residual = np.empty(n)
+    if n:
+        _invert_blended(np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(blocks, dtype=np.int64),
+                        np.ascontiguousarray(rows, dtype=np.int64), np.ascontiguousarray(cells, dtype=np.int64),
+                        np.ascontiguousarray(weights, dtype=np.float64),
+                        np.ascontiguousarray(fine_vertices, dtype=np.float64),
+                        np.ascontiguousarray(fine_hexes, dtype=np.int64), int(levels), points, params,
+                        int(iterations), float(tol), residual)
+    return params, residual
 
 
 def subdivision_counts(mesh: "HexMesh", levels: int) -> list:

@@ -64,13 +64,16 @@ def test_regular_lattice_converges_to_the_uniform_cubic_bspline_lattice():
     assert errors[-1] < 1e-2 * np.abs(displacement).max()
 
 
-def test_adaptive_matches_the_bspline_lattice_to_round_off_in_regular_cells():
+def test_adaptive_is_the_bspline_limit_to_round_off_away_from_subdivided_cells():
     shape, size = (7, 7, 7), 6.0
     reference = uniform_bspline(shape, size)
     lattice = CatmullClark.grid(shape, size=size, levels=2, adaptive=True)
-    assert len(lattice.regular_cells) == 4 ** 3
+    assert len(lattice.regular_cells) == 4 ** 3     # they span [1, 5]^3
+    assert len(lattice.limit_cells) == 2 ** 3       # and those all of whose corners are regular: [2, 4]^3
     rng = np.random.default_rng(1)
-    points = rng.uniform(1.0, 5.0, (400, 3))  # the regular cells span [1, 5]^3
+    ring = lattice.bind(rng.uniform(1.0, 5.0, (400, 3)))
+    assert np.all(ring.mode == 2)
+    points = rng.uniform(2.0, 4.0, (400, 3))
     binding = lattice.bind(points)
     assert np.all(binding.mode == 2)
     pose = reference.rest + rng.normal(0, 0.2, reference.rest.shape)
@@ -79,23 +82,112 @@ def test_adaptive_matches_the_bspline_lattice_to_round_off_in_regular_cells():
     np.testing.assert_allclose(binding.weights.toarray(), reference.bind(points).weights.toarray(), atol=ROUND_OFF)
 
 
-def test_adaptive_binds_the_whole_lattice_and_stays_continuous_at_the_seams():
-    lattice = CatmullClark.grid((6, 6, 6), size=5.0, levels=3, adaptive=True)
-    uniform = CatmullClark.grid((6, 6, 6), size=5.0, levels=3)
-    rng = np.random.default_rng(2)
-    points = rng.uniform(0.3, 4.7, (3000, 3))
-    binding = lattice.bind(points)
-    np.testing.assert_array_equal(binding.inside, uniform.bind(points).inside)
+def jittered_grid(shape, levels, jitter, seed):
+    """A box lattice with every control point moved by up to ``jitter`` cells (curved rest cells)."""
+    mesh = HexMesh.grid(shape, size=np.asarray(shape, dtype=float) - 1.0)
+    rng = np.random.default_rng(seed)
+    vertices = mesh.vertices + jitter * rng.uniform(-1, 1, mesh.vertices.shape)
+    return CatmullClark(vertices, mesh.hexes, levels=levels, adaptive=True), mesh
+
+
+def owner(lattice, binding):
+    """The level-0 cell holding each bound point (-1 outside)."""
+    row = np.minimum(binding.cell, len(lattice.regular_cells) - 1)
+    level0 = np.where(binding.mode == 2, lattice.regular_cells[row],
+                      binding.cell.astype(np.int64) >> (3 * lattice.levels))
+    return np.where(binding.inside, level0, -1)
+
+
+def seam_pairs(lattice, mesh, count, seed, steps=24):
+    """Pairs of points a hair apart on either side of a seam between two level-0 cells (bisection)."""
+    rng = np.random.default_rng(seed)
+    low, high = mesh.vertices.min(axis=0) + 0.6, mesh.vertices.max(axis=0) - 0.6
+    a = rng.uniform(low, high, (count, 3))
+    direction = rng.normal(size=(count, 3))
+    b = a + 0.4 * direction / np.linalg.norm(direction, axis=1, keepdims=True)
+    ba, bb = lattice.bind(a), lattice.bind(b)
+    keep = (owner(lattice, ba) != owner(lattice, bb)) & ba.inside & bb.inside
+    a, b = a[keep], b[keep]
+    first = owner(lattice, lattice.bind(a))
+    for _ in range(steps):
+        mid = 0.5 * (a + b)
+        same = owner(lattice, lattice.bind(mid)) == first
+        a = np.where(same[:, None], mid, a)
+        b = np.where(same[:, None], b, mid)
+    return a, b
+
+
+@pytest.mark.parametrize("shape, levels, jitter, seed", [((5, 5, 5), 2, 0.0, 0), ((6, 5, 7), 1, 0.15, 1),
+                                                         ((7, 6, 6), 2, 0.1, 2), ((6, 6, 6), 3, 0.2, 3),
+                                                         ((5, 7, 5), 2, 0.25, 4), ((4, 6, 6), 2, 0.1, 5)])
+def test_adaptive_is_continuous_across_every_seam_under_random_poses(shape, levels, jitter, seed):
+    # Seams between the blended regular cells and subdivided ones, and between regular cells, found by
+    # bisection on the cell that binds: the jump across must be of the order of the points' distance.
+    lattice, mesh = jittered_grid(shape, levels, jitter, seed)
+    a, b = seam_pairs(lattice, mesh, 200, seed)
+    modes = {tuple(sorted(m)) for m in zip(lattice.bind(a).mode.tolist(), lattice.bind(b).mode.tolist())}
+    assert (1, 2) in modes and len(a) > 50
+    gap = np.linalg.norm(a - b, axis=1)
+    assert gap.max() < 3e-8
+    rng = np.random.default_rng(seed + 100)
+    worst = 0.0
+    for _ in range(8):
+        pose = lattice.rest + rng.uniform(0.05, 0.3) * rng.normal(size=lattice.rest.shape)
+        jump = np.linalg.norm(lattice(a, pose) - lattice(b, pose), axis=1)
+        worst = max(worst, float((jump / gap).max()))
+    # Lipschitz across the seam (uniform subdivision gives about 1.3 on the same pairs); a crack of the
+    # discretisation error, 1e-3 here, over a gap of 2e-8 would be a ratio of 5e4.  Much smaller gaps
+    # would measure the binding's round-off (parameters within `BOUNDARY` of a face are clipped onto it).
+    print(f"largest jump / gap: {worst:.3g}")
+    assert worst < 10.0, worst
+
+
+def test_the_adaptive_seam_of_the_issue_does_not_tear():
+    lattice = CatmullClark.grid((5, 5, 5), size=4.0, levels=2, adaptive=True)
+    uniform = CatmullClark.grid((5, 5, 5), size=4.0, levels=2)
+    pose = lattice.rest + 0.2 * np.random.default_rng(0).normal(size=lattice.rest.shape)
+    a, b = [[1 - 1e-9, 1.7, 2.3]], [[1 + 1e-9, 1.7, 2.3]]
+    assert lattice.bind(a).mode[0] != lattice.bind(b).mode[0]   # one subdivided, one regular cell
+    assert np.linalg.norm(lattice(a, pose) - lattice(b, pose)) < 10 * 2e-9
+    # The face a regular cell shares with a subdivided one is evaluated as the finest cells from both sides.
+    np.testing.assert_allclose(lattice([[1.0, 1.7, 2.3]], pose), uniform([[1.0, 1.7, 2.3]], pose), atol=1e-12)
+
+
+@pytest.mark.parametrize("jitter", [0.0, 0.2])
+def test_adaptive_keeps_the_contract_and_equals_uniform_in_subdivided_cells(jitter):
+    lattice, mesh = jittered_grid((6, 6, 6), 2, jitter, 7)
+    uniform = CatmullClark(lattice.rest, mesh.hexes, levels=2)
+    points = inside_samples(uniform, 1500, seed=8)
+    binding, reference = lattice.bind(points), uniform.bind(points)
+    np.testing.assert_array_equal(binding.inside, reference.inside)   # the same region, no gaps at rest
     assert {1, 2} <= set(np.unique(binding.mode).tolist())
-    pose = random_pose(lattice, 0.1)
-    # Across the faces between regular (limit) cells and subdivided ones: x = 1 and x = 4.
-    on_seam = np.column_stack([np.full(200, 1.0), rng.uniform(1.2, 3.8, (200, 2))])
-    below, above = on_seam - [STEP * 5, 0, 0], on_seam + [STEP * 5, 0, 0]
-    jump = np.abs(lattice(below, pose) - lattice(above, pose)).max()
-    # The seam joins the limit to the level-3 trilinear cells: a jump of at most the discretisation error.
-    uniform_error = np.abs(uniform(on_seam, pose) - lattice(on_seam, pose)).max()
-    assert jump <= 2 * uniform_error + 1e-6
-    np.testing.assert_allclose(np.asarray(binding.weights.sum(axis=1)).ravel()[binding.inside], 1.0, atol=1e-12)
+    weights = binding.weights
+    np.testing.assert_allclose(np.asarray(weights.sum(axis=1)).ravel()[binding.inside], 1.0, atol=1e-12)
+    np.testing.assert_allclose((weights @ lattice.rest)[binding.inside], points[binding.inside], atol=ROUND_OFF)
+    rng = np.random.default_rng(9)
+    pose = random_pose(lattice, 0.2, seed=10)
+    moved = lattice.deform(binding, pose)
+    np.testing.assert_allclose(moved, points + weights @ (pose - lattice.rest), atol=1e-12)
+    matrix, shift = np.eye(3) + rng.normal(0, 0.2, (3, 3)), rng.normal(0, 1, 3)
+    np.testing.assert_allclose(lattice.deform(binding, lattice.rest @ matrix.T + shift), points @ matrix.T + shift,
+                               atol=1e-9)
+    # Points in subdivided cells are bound and deformed as uniform subdivision does (a point on a face
+    # shared by two finest cells may be held by either).
+    fine = binding.mode == 1
+    np.testing.assert_allclose(moved[fine], uniform.deform(reference, pose)[fine], atol=1e-12)
+
+
+def test_adaptive_bindings_round_trip_and_refuse_the_uniform_lattice(tmp_path):
+    lattice, mesh = jittered_grid((6, 6, 6), 2, 0.1, 11)
+    points = inside_samples(lattice, 300, seed=12)
+    binding = lattice.bind(points)
+    binding.save(tmp_path / "binding.npz")
+    loaded = lt.Binding.load(tmp_path / "binding.npz")
+    pose = random_pose(lattice, 0.2, seed=13)
+    np.testing.assert_array_equal(lattice.deform(loaded, pose), lattice.deform(binding, pose))
+    np.testing.assert_array_equal(loaded.weights.toarray(), binding.weights.toarray())
+    with pytest.raises(ValueError, match="fingerprint"):
+        CatmullClark(lattice.rest, mesh.hexes, levels=2).deform(binding, pose)
 
 
 # -- the contract on lattices of any topology -----------------------------------------

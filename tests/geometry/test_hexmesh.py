@@ -6,8 +6,9 @@ from scipy.spatial import cKDTree
 
 import lattices
 from lattices.errors import DegenerateError, InputError
-from lattices.geometry.hexmesh import (CORNER_PARAMS, HexMesh, catmull_clark_subdivide, invert_trilinear,
-                                       regular_blocks, subdivision_counts, subdivision_step, trilinear_weights)
+from lattices.geometry.hexmesh import (CORNER_PARAMS, HexMesh, catmull_clark_subdivide, finest_cells,
+                                       invert_blended, invert_trilinear, subdivision_counts,
+                                       regular_blocks, subdivision_step, trilinear_weights)
 
 #: Named tolerances.
 EXACT = 1e-12
@@ -255,3 +256,36 @@ def test_subdivision_counts_match_the_subdivided_mesh(name):
         assert counts[level] == (fine.n_vertices, fine.n_cells)
     assert subdivision_counts(mesh, 30)[-1][1] == mesh.n_cells * 8 ** 30   # Python integers: no overflow
 
+
+def test_finest_cells_follow_the_children_down():
+    mesh = HexMesh.ring(sectors=5, layers=1)
+    rng = np.random.default_rng(3)
+    cells = rng.integers(0, mesh.n_cells, 200)
+    params = rng.uniform(0, 1, (200, 3))
+    params[:10] = np.round(params[:10])
+    levels = 2
+    fine_mesh = mesh.subdivide(levels)
+    fine, q = finest_cells(cells, params, levels)
+    assert np.all((q >= 0) & (q <= 1))
+    assert np.all(fine >> (3 * levels) == cells)   # descendants of their own cell
+    # The child path from the halved parameters, level by level (as the descent predicts it).
+    expected = cells.copy()
+    p = params.copy()
+    for _ in range(levels):
+        bits = np.minimum((p >= 0.5).astype(int), 1)
+        corner = [int(np.flatnonzero(np.all(CORNER_PARAMS == b, axis=1))[0]) for b in bits]
+        expected = 8 * expected + np.array(corner)
+        p = 2 * p - bits
+    np.testing.assert_array_equal(fine, expected)
+    np.testing.assert_allclose(q, p, atol=1e-15)
+    # Blend weights all 0: the blended inversion is the inversion of the finest trilinear cells.
+    x = np.einsum("nj,njk->nk", trilinear_weights(q), fine_mesh.vertices[fine_mesh.hexes[fine]])
+    fake_blocks = np.zeros((mesh.n_cells, 64), dtype=np.int64)   # unused where the weights are 0
+    # Started near the answer: from the centre, a corner point of a wedge-shaped cell can also be reached
+    # by the extrapolated map outside the unit box (the caller tells inside from outside).
+    start = params + rng.uniform(-0.1, 0.1, params.shape)
+    found, residual = invert_blended(mesh.vertices, fake_blocks, cells, np.arange(mesh.n_cells),
+                                     np.zeros((mesh.n_cells, 8)), fine_mesh.vertices, fine_mesh.hexes, levels, x,
+                                     start)
+    assert np.all(residual < 1e-12)
+    np.testing.assert_allclose(found, params, atol=1e-9)
