@@ -9,7 +9,9 @@
   regular 7 x 7 x 7 lattice under a random pose, in its interior, with the
   bind time of each level -- the trade-off behind the default ``levels``;
 * the adaptive gain: bind time and error of ``adaptive=True`` against
-  uniform subdivision on an 8 x 8 x 8 lattice.
+  uniform subdivision on an 8 x 8 x 8 lattice (the limit share counts the
+  points evaluated exactly as the limit, outside the blended transition
+  ring).
 
 Run: ``python experiments/bench_catmull_clark.py [--quick]``.
 """
@@ -102,7 +104,11 @@ def run(quick: bool = False) -> list[dict]:
         lat = lt.CatmullClark.grid(shape, size=size, levels=LEVELS, adaptive=adaptive)
         lat.bind(cloud[:100])
         ms, bound = median_time(lambda lat=lat: lat.bind(cloud), max(1, runs - 3))
-        regular = np.isin(bound.mode, [2])
+        # Points evaluated exactly as the limit: in regular cells all of whose corners are regular (the
+        # regular cells next to subdivided ones blend the limit with their finest cells).
+        regular = np.zeros(len(cloud), dtype=bool)
+        in_regular = np.flatnonzero(bound.mode == 2)
+        regular[in_regular] = np.isin(lat.regular_cells[bound.cell[in_regular]], lat.limit_cells)
         rows.append({"section": SECTION, "case": f"{'adaptive' if adaptive else 'uniform'} bind, 8x8x8, "
                      f"levels={LEVELS}, {n:,} points", "median_ms": round(ms, 1), "runs": max(1, runs - 3),
                      "target_ms": None, "inside_share": float(bound.inside.mean()),
