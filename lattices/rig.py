@@ -1,20 +1,30 @@
 """Rig files: a stack of deformers with their poses, as versioned JSON.
 
 A rig file holds, for each deformer of a stack, its *kind* (the class name),
-the *parameters* that rebuild it, its *rest* pose (checked on load) and a
-*pose*::
+the *parameters* that rebuild it, its *rest* pose (optional, checked on load)
+and a *pose*::
 
     {"format": "lattices-rig", "version": 1,
      "deformers": [{"kind": "Parallelepiped", "params": {...}, "rest": ..., "pose": ...}, ...]}
 
 Values are plain JSON: floats are written by ``repr`` (the shortest text that
-reads back to the same double, so rebuilt deformers are bit-identical);
-arrays are ``{"$array": dtype, "shape": [...], "data": nested lists}``;
-sparse matrices ``{"$sparse": "csr", ...}``; tuples ``{"$tuple": [...]}``;
-nested objects (curves, locators, the wires of a `WireDeformer`, the parts of
-a `Compose`) ``{"$kind": name, "params": {...}}``.  No pickle: loading a file
-cannot run code, only build the registered kinds.  Bindings stay ``.npz``
-(`lattices.Binding.save`).
+reads back to the same double, so rebuilt deformers are bit-identical), and
+the infinities JSON lacks as ``{"$float": "inf"}`` and ``{"$float": "-inf"}``
+(NaN is never stored); arrays are ``{"$array": dtype, "shape": [...], "data":
+nested lists}``; sparse matrices ``{"$sparse": "csr", ...}``; tuples
+``{"$tuple": [...]}``; nested objects (curves, locators, the wires of a
+`WireDeformer`, the parts of a `Compose`) ``{"$kind": name, "params":
+{...}}``.  No pickle: loading a file cannot run code, only build the
+registered kinds.  Bindings stay ``.npz`` (`lattices.Binding.save`).
+
+Hand-written rigs: wherever an ``$array`` is read, a plain nested list of
+numbers is read too (as float64, or int64 where indices are expected), and
+``rest`` may be left out, since the deformer builds it from its parameters.
+A ``rest`` that is given is a check that the file says what its author
+meant: it must match the built one to `REST_TOLERANCE` of the rest's extent,
+else loading names the first row that differs and by how much; within the
+tolerance the built rest is used.  A pose written as a plain list comes back
+as a float64 array for deformers whose rest is an array.
 
 Which classes a rig can hold is the registry `KINDS` (class name ->
 `RigKind`); `register_kind` adds one.  A kind says how to read an object's
@@ -46,8 +56,8 @@ import scipy.sparse as sp
 from .core import Deformer
 from .errors import InputError, LatticesError, UnknownNameError, as_array, as_shape
 
-__all__ = ["FORMAT", "VERSION", "MAX_ELEMENTS", "KINDS", "RigKind", "register_kind", "save", "load", "apply",
-           "to_json", "from_json", "read_pygem_prm", "write_pygem_prm"]
+__all__ = ["FORMAT", "VERSION", "MAX_ELEMENTS", "REST_TOLERANCE", "KINDS", "RigKind", "register_kind", "save", "load",
+           "apply", "to_json", "from_json", "read_pygem_prm", "write_pygem_prm"]
 
 #: The ``format`` field of every rig file.
 FORMAT = "lattices-rig"
@@ -57,6 +67,12 @@ VERSION = 1
 MAX_ELEMENTS = 50_000_000
 #: Largest rig file read, in bytes.
 MAX_BYTES = 1 << 30
+#: How far a ``rest`` given in a file may be from the one the parameters build: this
+#: fraction of the rest's extent (the longest side of its bounding box), plus four
+#: units in the last place of each coordinate.  Loose enough for rests computed by
+#: another program or printed to 12 digits, tight enough that an edited rest (a
+#: moved control written into ``rest`` instead of ``pose``) is caught.
+REST_TOLERANCE = 1e-9
 _DTYPES = ("float64", "float32", "int64", "int32", "bool")
 
 
@@ -142,8 +158,10 @@ def _encode(value, field: str):
     if isinstance(value, np.bool_):
         return bool(value)
     if isinstance(value, (float, np.floating)):
+        if math.isinf(value):                   # JSON has no infinities: a marker, as for arrays and tuples
+            return {"$float": "inf" if value > 0 else "-inf"}
         if not math.isfinite(value):
-            raise InputError(f"`{field}` must be finite to be stored in a rig, got {value!r}")
+            raise InputError(f"`{field}` must not be NaN to be stored in a rig, got {value!r}")
         return float(value)
     if isinstance(value, np.ndarray):
         if value.dtype.name not in _DTYPES:
@@ -210,6 +228,18 @@ def _decode_array(value: Mapping, field: str) -> np.ndarray:
     return array
 
 
+_INFINITIES = {"inf": math.inf, "-inf": -math.inf}
+
+
+def _decode_vector(value, field: str, dtype: str):
+    """A 1-D array given as an ``$array`` or as a plain list (read as ``dtype``)."""
+    if isinstance(value, list):
+        if len(value) > MAX_ELEMENTS:
+            _fail(field, f"holds {len(value)} values, more than the {MAX_ELEMENTS} a rig may hold")
+        return _decode_array({"$array": dtype, "shape": [len(value)], "data": value}, field)
+    return _decode(value, field)
+
+
 def _decode(value, field: str):
     if value is None or isinstance(value, (bool, str, int)):
         return value
@@ -229,6 +259,11 @@ def _decode(value, field: str):
     marker = special[0]
     if marker == "$array":
         return _decode_array(value, field)
+    if marker == "$float":
+        if len(value) != 1 or value["$float"] not in _INFINITIES:
+            _fail(field, f"must be {{\"$float\": \"inf\"}} or {{\"$float\": \"-inf\"}} (finite numbers are "
+                         f"plain JSON numbers, NaN is never stored), got {value!r}")
+        return _INFINITIES[value["$float"]]
     if marker == "$tuple":
         items = value["$tuple"]
         if not isinstance(items, list) or len(value) != 1:
@@ -244,7 +279,8 @@ def _decode(value, field: str):
         if not isinstance(shape, list) or len(shape) != 2 or \
                 not all(isinstance(s, int) and not isinstance(s, bool) and 0 <= s <= MAX_ELEMENTS for s in shape):
             _fail(f"{field}.shape", f"must be two non-negative integers, got {shape!r}")
-        parts = [_decode(value[key], f"{field}.{key}") for key in ("data", "indices", "indptr")]
+        parts = [_decode_vector(value[key], f"{field}.{key}", dtype)
+                 for key, dtype in (("data", "float64"), ("indices", "int64"), ("indptr", "int64"))]
         if not all(isinstance(p, np.ndarray) and p.ndim == 1 for p in parts):
             _fail(field, "data, indices and indptr must be 1-D arrays")
         data, indices, indptr = parts
@@ -337,20 +373,84 @@ def _plain(value):
     return value
 
 
-def _same(a, b) -> bool:
-    """Exact equality of decoded rest states (arrays bit for bit)."""
-    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-        return isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.shape == b.shape and \
-            np.array_equal(a, b)
-    if isinstance(a, Mapping) and isinstance(b, Mapping):
-        return set(a) == set(b) and all(_same(a[k], b[k]) for k in a)
-    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
-        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
-    if isinstance(a, Deformer) or isinstance(b, Deformer):
-        return type(a) is type(b) and a.fingerprint == b.fingerprint
-    if hasattr(a, "control_points") and hasattr(b, "control_points"):
-        return type(a) is type(b) and _same(np.asarray(a.control_points), np.asarray(b.control_points))
-    return a == b
+def _extent(rest: np.ndarray) -> float:
+    """Longest side of the bounding box of a rest array's rows (its largest entry, or 1, if that is 0)."""
+    rows = rest.reshape(-1, rest.shape[-1] if rest.ndim else 1).astype(np.float64)
+    if rows.size == 0:
+        return 1.0
+    side = float((rows.max(axis=0) - rows.min(axis=0)).max())
+    return side if side > 0 else (float(np.abs(rows).max()) or 1.0)
+
+
+def _check_rest(built, given, field: str) -> None:
+    """Refuse a ``given`` rest state (decoded from a file) that differs from the ``built`` one.
+
+    Arrays (given as ``$array`` or plain lists) and numbers agree within
+    `REST_TOLERANCE`; the error names the first row that differs, by how
+    much, and the tolerance.  Other values (names, curves, deformers) must
+    be equal.
+    """
+    if isinstance(built, np.ndarray):
+        try:
+            array = given if isinstance(given, np.ndarray) else np.array(given, dtype=np.float64)
+        except (TypeError, ValueError, OverflowError):
+            _fail(field, f"must be an array of shape {built.shape} like the rest the parameters build, "
+                         f"got {type(given).__name__}")
+        if array.shape != built.shape or array.dtype.kind not in "fiu":
+            _fail(field, f"has shape {array.shape} (dtype {array.dtype}), but the parameters build a rest of shape "
+                         f"{built.shape}")
+        if built.size == 0:
+            return
+        built64 = built.astype(np.float64)
+        extent = _extent(built64)
+        allowed = REST_TOLERANCE * extent + 4 * np.spacing(np.abs(built64))
+        difference = np.abs(array.astype(np.float64) - built64)
+        outside = (~(difference <= allowed)).reshape(len(built64) if built64.ndim else 1, -1)
+        rows = np.flatnonzero(outside.any(axis=1))
+        if rows.size:
+            row = int(rows[0])
+            where = (row,) if built64.ndim else ()
+            worst = float(difference[where].max())
+            _fail(field, f"row {row} differs by {worst:.3g} from the rest the parameters build "
+                         f"({built64[where].tolist()}), beyond the tolerance {REST_TOLERANCE:g} x extent "
+                         f"{extent:.6g}; {rows.size} of {outside.shape[0]} rows differ.  Leave `rest` out (it is "
+                         f"built from `params`), or put moved controls in `pose`")
+        return
+    if isinstance(built, Mapping):
+        if not isinstance(given, Mapping) or set(given) != set(built):
+            _fail(field, f"must hold the fields {sorted(built)} like the rest the parameters build, got "
+                         f"{sorted(given) if isinstance(given, Mapping) else type(given).__name__}")
+        for key in built:
+            _check_rest(built[key], given[key], f"{field}.{key}")
+        return
+    if isinstance(built, (list, tuple)):
+        if not isinstance(given, (list, tuple)) or len(given) != len(built):
+            _fail(field, f"must hold {len(built)} entries like the rest the parameters build, got "
+                         f"{len(given) if isinstance(given, (list, tuple)) else type(given).__name__}")
+        for i, (a, b) in enumerate(zip(built, given)):
+            _check_rest(a, b, f"{field}[{i}]")
+        return
+    number = (int, float, np.integer, np.floating)
+    if isinstance(built, number) and not isinstance(built, (bool, np.bool_)):
+        if isinstance(given, bool) or not isinstance(given, number):
+            _fail(field, f"must be a number like the rest the parameters build ({built!r}), got {given!r}")
+        allowed = REST_TOLERANCE * max(1.0, abs(float(built))) if math.isfinite(built) else 0.0
+        try:
+            difference = abs(float(given) - float(built))
+        except OverflowError:                   # a JSON integer beyond float range
+            difference = math.inf
+        if not (given == built or difference <= allowed):
+            _fail(field, f"is {given!r}, but the parameters build {built!r} (tolerance {allowed:.3g})")
+        return
+    if isinstance(built, Deformer) or isinstance(given, Deformer):
+        same = type(built) is type(given) and built.fingerprint == given.fingerprint
+    elif hasattr(built, "control_points") and hasattr(given, "control_points"):
+        same = type(built) is type(given) and np.array_equal(np.asarray(built.control_points),
+                                                               np.asarray(given.control_points))
+    else:
+        same = type(built) is type(given) and built == given
+    if not same:
+        _fail(field, f"differs from the rest the parameters build ({built!r}, got {given!r})")
 
 
 def from_json(document) -> tuple[list, list]:
@@ -375,7 +475,7 @@ def from_json(document) -> tuple[list, list]:
         field = f"deformers[{i}]"
         if not isinstance(entry, dict):
             _fail(field, f"must be an object, got {type(entry).__name__}")
-        for key in ("kind", "params", "rest", "pose"):
+        for key in ("kind", "params", "pose"):          # `rest` is optional: the parameters build it
             if key not in entry:
                 _fail(field, f"is missing field {key!r}")
         unknown = sorted(set(entry) - {"kind", "params", "rest", "pose"})
@@ -384,14 +484,15 @@ def from_json(document) -> tuple[list, list]:
         deformer = _build(entry, field)
         if not isinstance(deformer, Deformer):
             _fail(f"{field}.kind", f"must name a deformer, {entry['kind']!r} is not one")
-        rest = _decode(entry["rest"], f"{field}.rest")
-        if not _same(_plain(deformer.rest), rest):
-            _fail(f"{field}.rest", "differs from the rest state the parameters build (edited or corrupt file)")
+        if "rest" in entry:
+            _check_rest(_plain(deformer.rest), _decode(entry["rest"], f"{field}.rest"), f"{field}.rest")
         pose = _decode(entry["pose"], f"{field}.pose")
         try:
             deformer.check_pose(pose)
         except LatticesError as exc:
             raise InputError(f"`{field}.pose`: {exc}") from None
+        if isinstance(pose, list) and isinstance(deformer.rest, np.ndarray):
+            pose = np.array(pose, dtype=np.float64)     # a hand-written list: the array an $array gives
         deformers.append(deformer)
         poses.append(pose)
     return deformers, poses
@@ -452,7 +553,8 @@ def save(path, deformers, poses=None) -> Path:
 
 
 def _no_constant(name):
-    raise InputError(f"`rig` holds the non-finite number {name}; rig numbers must be finite")
+    raise InputError(f"`rig` holds the bare JSON constant {name}; write infinities as {{\"$float\": \"inf\"}} or "
+                     "{\"$float\": \"-inf\"} (NaN is never stored)")
 
 
 def load(path) -> tuple[list, list]:
@@ -463,8 +565,10 @@ def load(path) -> tuple[list, list]:
     InputError
         Naming the field, for a file that is not JSON, of another format or
         a newer version, with unknown kinds or fields, missing fields, wrong
-        shapes or dtypes, non-finite numbers, shapes over `MAX_ELEMENTS`, or
-        a rest state that differs from the one its parameters build.
+        shapes or dtypes, NaN, shapes over `MAX_ELEMENTS` (checked from
+        the parameters, before anything is built), or a rest state that
+        differs from the one its parameters build by more than
+        `REST_TOLERANCE` (naming the first row that differs).
     """
     path = Path(os.fspath(path))
     if not path.is_file():
@@ -812,12 +916,21 @@ def write_pygem_prm(path, deformer, pose=None) -> Path:
 
 # -- the registered kinds ----------------------------------------------------------
 def _lattice_within_limits(values):
+    """Build a `Parallelepiped` from rig parameters, its size checked from them first.
+
+    ``shape`` is read for the lattice's dimension (the rows of ``axes``), so
+    a single count ``n`` means ``n ** dim`` controls: a rig cannot make the
+    constructor allocate more than `MAX_ELEMENTS` values before it is refused.
+    """
     from .backends.parallelepiped import Parallelepiped
 
-    shape = values.get("shape")
-    counts = np.atleast_1d(np.asarray(shape if isinstance(shape, (int, list, tuple)) else 2, dtype=object))
-    if all(isinstance(c, int) for c in counts) and math.prod(int(c) for c in counts) * len(counts) > MAX_ELEMENTS:
-        raise InputError(f"`shape` {shape!r} declares more control points than a rig may hold ({MAX_ELEMENTS} values)")
+    axes = values.get("axes")
+    dim = len(axes) if isinstance(axes, (list, tuple, np.ndarray)) and len(axes) in (2, 3) else 3
+    # (a malformed `axes` is the constructor's to name, after the size check)
+    counts = as_shape(values.get("shape"), "shape", dim, minimum=1)       # the constructor checks the rest
+    if math.prod(counts) * dim > MAX_ELEMENTS:
+        raise InputError(f"`shape` {values.get('shape')!r} declares {math.prod(counts)} controls of {dim} "
+                         f"coordinates, more than the {MAX_ELEMENTS} values a rig may hold")
     return Parallelepiped(**values)
 
 

@@ -1,6 +1,7 @@
 """Rig files: every deformer round-trips bit for bit; malformed files are refused naming the field."""
 
 import copy
+import functools
 import io
 import json
 import os
@@ -178,6 +179,165 @@ def test_an_unregistered_class_is_refused_by_name(tmp_path):
     with pytest.raises(UnknownNameError, match="Shift has no rig kind"):
         lt.rig.save(tmp_path / "x.json", Shift(offset=[1.0, 0, 0]))
     assert not (tmp_path / "x.json").exists()
+
+
+# -- sizes checked from the parameters ------------------------------------------------
+def _lattice_document(shape, axes=None):
+    axes = np.eye(3).tolist() if axes is None else axes
+    return {"format": "lattices-rig", "version": 1, "deformers": [
+        {"kind": "Parallelepiped", "params": {"origin": [0.0] * len(axes), "axes": axes, "shape": shape},
+         "pose": [[0.0] * len(axes)]}]}
+
+
+@pytest.mark.parametrize("shape,axes", [(420, None), ([420], None), ({"$tuple": [420, 420, 420]}, None),
+                                        (10 ** 30, None), (6000, [[1.0, 0.0], [0.0, 1.0]])])
+def test_a_lattice_too_big_for_a_rig_is_refused_before_it_is_built(tmp_path, monkeypatch, shape, axes):
+    # An int shape counts along every axis: 420 is 420^3 controls (7.4e7), not 420.
+    @functools.wraps(lt.Parallelepiped.__init__)             # the same signature for the rig reader
+    def never(*args, **kwargs):
+        raise AssertionError("the lattice was built before its size was checked")
+
+    monkeypatch.setattr(lt.Parallelepiped, "__init__", never)
+    with pytest.raises(InputError, match=r"deformers\[0\]\.params.*`shape`"):
+        lt.rig.from_json(_lattice_document(shape, axes))
+
+
+def test_a_lattice_within_the_rig_limit_is_built_from_an_int_shape():
+    document = _lattice_document(3)
+    document["deformers"][0]["pose"] = lt.Parallelepiped([0, 0, 0], np.eye(3), shape=3).rest.tolist()
+    (lattice,), (pose,) = lt.rig.from_json(document)
+    assert lattice.shape == (3, 3, 3) and pose.shape == (27, 3)
+
+
+def test_huge_integers_in_rig_parameters_and_prm_files_are_named(tmp_path):
+    document = lt.rig.to_json(lt.Extended.around(_points()))
+    document["deformers"][0]["params"]["max_iter"] = 10 ** 30
+    with pytest.raises(InputError, match="max_iter"):
+        lt.rig.from_json(json.loads(json.dumps(document)))
+    lattice = lt.Parallelepiped([0, 0, 0], np.eye(3), shape=(2, 2, 2))
+    lt.rig.write_pygem_prm(tmp_path / "box.prm", lattice)
+    text = (tmp_path / "box.prm").read_text().replace("n control points y: 2", "n control points y: " + "9" * 30)
+    (tmp_path / "huge.prm").write_text(text)
+    with pytest.raises(InputError, match="n control points"):
+        lt.rig.read_pygem_prm(tmp_path / "huge.prm")
+
+
+# -- hand-written rigs -------------------------------------------------------------
+def _plain_json(value):
+    """A rig document as a person would write it: plain lists for arrays and tuples, no markers but $kind."""
+    if isinstance(value, dict):
+        if "$array" in value:
+            return _plain_json(value["data"])
+        if "$tuple" in value:
+            return [_plain_json(v) for v in value["$tuple"]]
+        return {key: _plain_json(item) for key, item in value.items()}
+    if isinstance(value, list):
+        return [_plain_json(v) for v in value]
+    return value
+
+
+def _all_deformers(points):
+    built = {name: (spec.build(points), spec.random_pose) for name, spec in CASES.items()}
+    built.update({label: (deformer, None) for label, (deformer, _) in _others(points).items()})
+    return built
+
+
+@pytest.mark.parametrize("name", list(CASES) + list(_others(_points())))
+def test_a_hand_written_rig_of_plain_lists_without_rest_loads_the_same_deformer(name):
+    points = _points()
+    deformer, random_pose = _all_deformers(points)[name]
+    pose = deformer.pose if random_pose is None else random_pose(deformer, np.random.default_rng(3))
+    document = lt.rig.to_json(deformer, pose)
+    plain = _plain_json(document)
+    del plain["deformers"][0]["rest"]
+    (again,), (pose_again,) = lt.rig.from_json(json.loads(json.dumps(plain)))
+    assert type(again) is type(deformer) and again.fingerprint == deformer.fingerprint
+    points = points[:, :deformer.dim]
+    expected = deformer.deform(deformer.bind(points), pose)
+    assert again.deform(again.bind(points), pose_again).tobytes() == expected.tobytes()
+    if isinstance(deformer.rest, np.ndarray):
+        assert isinstance(pose_again, np.ndarray) and pose_again.dtype == np.float64
+    # the plain rest itself, given back, is accepted too
+    plain["deformers"][0]["rest"] = _plain_json(document["deformers"][0]["rest"])
+    lt.rig.from_json(json.loads(json.dumps(plain)))
+
+
+def _lattice_with_rest(rest):
+    lattice = lt.Parallelepiped([0.0, 0.0, 0.0], np.diag([2.0, 1.0, 1.0]), shape=(3, 2, 2))
+    document = _plain_json(lt.rig.to_json(lattice))
+    document["deformers"][0]["rest"] = rest
+    return lattice, document
+
+
+def test_a_rest_within_the_tolerance_is_accepted_and_the_built_one_used():
+    lattice, _ = _lattice_with_rest(None)
+    extent = 2.0                                       # the longest side of the controls' box
+    nudged = lattice.rest + 0.5 * lt.rig.REST_TOLERANCE * extent * np.random.default_rng(0).choice([-1, 1],
+                                                                                                    lattice.rest.shape)
+    _, document = _lattice_with_rest(nudged.tolist())
+    (again,), _ = lt.rig.from_json(document)
+    assert again.rest.tobytes() == lattice.rest.tobytes()
+
+
+@pytest.mark.parametrize("row,delta", [(0, 1e-6), (4, 1e-8), (10, -3e-9)])
+def test_a_rest_beyond_the_tolerance_names_the_first_row_and_the_difference(row, delta):
+    lattice, _ = _lattice_with_rest(None)
+    assert abs(delta) > 2.0 * lt.rig.REST_TOLERANCE            # beyond 1e-9 of the extent 2
+    rest = lattice.rest.copy()
+    rest[row, 1] += delta
+    rest[-1, 2] += 1.0                                  # a later row also differs: the first one is named
+    _, document = _lattice_with_rest(rest.tolist())
+    with pytest.raises(InputError, match=rf"deformers\[0\]\.rest` row {row} differs by {abs(delta):.3g} .*"
+                                         rf"2 of 12 rows differ"):
+        lt.rig.from_json(document)
+
+
+@pytest.mark.parametrize("rest,message", [([[0.0, 0.0, 0.0]], r"shape \(1, 3\)"), ("box", "shape"),
+                                          ({"rate": 0.0}, "shape")])
+def test_a_rest_of_the_wrong_form_is_refused_by_name(rest, message):
+    _, document = _lattice_with_rest(rest)
+    with pytest.raises(InputError, match=rf"deformers\[0\]\.rest.*{message}"):
+        lt.rig.from_json(document)
+
+
+def test_a_parameter_rest_is_compared_within_the_tolerance():
+    twist = lt.Twist(axis="x")
+    document = lt.rig.to_json(twist, {"rate": 2.5})
+    document["deformers"][0]["rest"] = {"rate": 1e-12}
+    lt.rig.from_json(document)
+    document["deformers"][0]["rest"] = {"rate": 1e-6}
+    with pytest.raises(InputError, match=r"deformers\[0\]\.rest\.rate` is 1e-06"):
+        lt.rig.from_json(document)
+
+
+# -- non-finite parameters ------------------------------------------------------------
+def test_infinite_parameters_round_trip(tmp_path):
+    points = _points()
+    idw = lt.IDW(lt.IDW.around(points, controls=27).rest, norm=np.inf)
+    again, _ = _round_trip(tmp_path, idw, idw.rest + 0.01, points)
+    assert again.norm == np.inf
+    taper = lt.Taper(axis="y", profile=(-0.5, 0.5, 1.0, 1.7), bounds=(-np.inf, 0.6))
+    again, _ = _round_trip(tmp_path, taper, taper.pose, points)
+    assert again.bounds == (-np.inf, 0.6)
+    text = (tmp_path / "rig.json").read_text()
+    assert '"$float": "-inf"' in text and "Infinity" not in text
+    json.loads(text, parse_constant=lambda name: pytest.fail(f"bare {name} in a rig"))
+
+
+@pytest.mark.parametrize("marker,message", [({"$float": "nan"}, r"\$float"), ({"$float": 1.0}, r"\$float"),
+                                            ({"$float": "inf", "x": 1}, r"\$float")])
+def test_bad_float_markers_are_refused(marker, message):
+    document = lt.rig.to_json(lt.IDW(lt.IDW.around(_points(), controls=27).rest, norm=np.inf))
+    document["deformers"][0]["params"]["norm"] = marker
+    with pytest.raises(InputError, match=rf"deformers\[0\]\.params\.norm.*{message}"):
+        lt.rig.from_json(document)
+
+
+def test_nan_and_bare_json_infinities_are_refused(tmp_path):
+    for text in ('{"format": "lattices-rig", "version": 1, "deformers": [Infinity]}',
+                 '{"format": "lattices-rig", "version": 1, "deformers": [NaN]}'):
+        with pytest.raises(InputError, match=r'"\$float": "inf"'):
+            _load_text(tmp_path, text)
 
 
 # -- bindings -------------------------------------------------------------------
