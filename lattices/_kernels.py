@@ -4,6 +4,18 @@ Kernels run over blocks of `BLOCK` points in parallel; each block writes only
 its own rows, so results do not depend on thread scheduling.  The tensor
 lattices' kernels live beside them in `lattices.backends._tensor_kernels`,
 the extended lattices' in `lattices.backends._extended_kernels`.
+
+No kernel here uses fast-math flags.  Numba caches a kernel together with
+private copies of the compiled functions it calls (`_newton_closest` in
+`refine_closest`, say), while a process that compiles the kernel itself, or
+has already loaded a callee, runs the callee's own machine code instead.  The
+two copies are optimised in different modules, and flags that let LLVM change
+values (reassociation, contraction into fused multiply-adds, reciprocals,
+approximate functions, ignoring the sign of zero) let them round differently:
+a wire's closest-point distances, and with them its weights, differed in the
+last bits between a process with a cold cache and one with a warm cache.
+Under strict IEEE semantics every compiled variant gives the same bits;
+where a fused multiply-add pays, `fma` asks for one explicitly.
 """
 
 from __future__ import annotations
@@ -137,7 +149,7 @@ def finite_copy(source, out, limit):  # pragma: no cover - compiled
 # point), in blocks of `BLOCK` rows in parallel; each point writes only its own rows.
 
 
-@nb.njit(cache=True, fastmath=True, boundscheck=False)
+@nb.njit(cache=True, boundscheck=False)
 def _locate(t, n_pieces):  # pragma: no cover - compiled
     """Piece and local parameter of ``t`` in [0, 1] (the last piece keeps ``t = 1``)."""
     scaled = t * n_pieces
@@ -145,7 +157,7 @@ def _locate(t, n_pieces):  # pragma: no cover - compiled
     return piece, scaled - piece
 
 
-@nb.njit(cache=True, fastmath=True, boundscheck=False)
+@nb.njit(cache=True, boundscheck=False)
 def _piece_point(coef, piece, u):  # pragma: no cover - compiled
     """``C`` on one piece by Horner's rule."""
     degree = coef.shape[1] - 1
@@ -157,7 +169,7 @@ def _piece_point(coef, piece, u):  # pragma: no cover - compiled
     return x, y, z
 
 
-@nb.njit(cache=True, fastmath=True, boundscheck=False)
+@nb.njit(cache=True, boundscheck=False)
 def _piece_derivatives(coef, piece, u, out):  # pragma: no cover - compiled
     """``out[j] = d^j C / du^j`` for ``j = 0, 1, 2`` on one piece (Horner's rule, one pass)."""
     degree = coef.shape[1] - 1
@@ -174,7 +186,7 @@ def _piece_derivatives(coef, piece, u, out):  # pragma: no cover - compiled
         out[2, e] = v2
 
 
-@nb.njit(parallel=True, cache=True, fastmath=True, boundscheck=False)
+@nb.njit(parallel=True, cache=True, boundscheck=False)
 def edge_parameters(vertices, dense_t, edge, foot, closed, out):  # pragma: no cover - compiled
     """Curve parameters of feet on the edges of a dense polyline sampling.
 
@@ -204,7 +216,7 @@ def edge_parameters(vertices, dense_t, edge, foot, closed, out):  # pragma: no c
             out[p] = t
 
 
-@nb.njit(cache=True, fastmath=True, boundscheck=False)
+@nb.njit(cache=True, boundscheck=False)
 def _newton_closest(px, py, pz, t0, coef, closed, window, steps, tolerance, der):  # pragma: no cover - compiled
     """Safeguarded Newton for one point (see `refine_closest`).
 
@@ -250,7 +262,7 @@ def _newton_closest(px, py, pz, t0, coef, closed, window, steps, tolerance, der)
     return best, best_d, bx, by, bz
 
 
-@nb.njit(parallel=True, cache=True, fastmath=True, boundscheck=False)
+@nb.njit(parallel=True, cache=True, boundscheck=False)
 def refine_closest(points, start, coef, closed, window, steps, tolerance,
                    out_t, out_c, out_d):  # pragma: no cover - compiled
     """Safeguarded Newton on ``f(t) = |C(t) - p|^2 / 2`` from ``start``, per point.
@@ -274,7 +286,7 @@ def refine_closest(points, start, coef, closed, window, steps, tolerance,
             out_d[p] = np.sqrt(d2)
 
 
-@nb.njit(parallel=True, cache=True, fastmath=True, boundscheck=False)
+@nb.njit(parallel=True, cache=True, boundscheck=False)
 def closest_candidates(points, skip, chords, chord_t, chord_deviation, node_center, node_reach, node_first,
                        node_last, node_child, coef, closed, step, window, steps, tolerance,
                        out_t, out_c, out_d):  # pragma: no cover - compiled
@@ -365,7 +377,7 @@ def closest_candidates(points, skip, chords, chord_t, chord_deviation, node_cent
             out_d[p] = best_d
 
 
-@nb.njit(cache=True, fastmath=True, boundscheck=False)
+@nb.njit(cache=True, boundscheck=False)
 def _point_and_unit_tangent(coef, t):  # pragma: no cover - compiled
     """``C(t)`` and ``C'(t) / |C'(t)|`` for ``t`` in [0, 1]."""
     piece, u = _locate(t, coef.shape[0])
@@ -383,7 +395,7 @@ def _point_and_unit_tangent(coef, t):  # pragma: no cover - compiled
     return x, y, z, dx / length, dy / length, dz / length
 
 
-@nb.njit(cache=True, fastmath=True, boundscheck=False)
+@nb.njit(cache=True, boundscheck=False)
 def _frame_normal(t, tx, ty, tz, normals, tangents, residual, closed):  # pragma: no cover - compiled
     """Interpolated rotation-minimising normal and binormal at ``t`` (unit tangent ``tx, ty, tz``).
 
@@ -415,7 +427,7 @@ def _frame_normal(t, tx, ty, tz, normals, tangents, residual, closed):  # pragma
     return nx, ny, nz, ty * nz - tz * ny, tz * nx - tx * nz, tx * ny - ty * nx
 
 
-@nb.njit(parallel=True, cache=True, fastmath=True, boundscheck=False)
+@nb.njit(parallel=True, cache=True, boundscheck=False)
 def frame_coordinates(coef, t, vectors, normals, tangents, residual, closed, out):  # pragma: no cover - compiled
     """``out[p] = (T.v, N.v, B.v)``: ``vectors[p]`` in the rotation-minimising frame at ``t[p]``.
 
@@ -433,7 +445,7 @@ def frame_coordinates(coef, t, vectors, normals, tangents, residual, closed, out
             out[p, 2] = bx * vx + by * vy + bz * vz
 
 
-@nb.njit(parallel=True, cache=True, fastmath=True, boundscheck=False)
+@nb.njit(parallel=True, cache=True, boundscheck=False)
 def axial_pose(coef, t, coords, weight, index, points, normals, tangents, residual, closed,
                twist, scale, out):  # pragma: no cover - compiled
     """Axial re-pose: ``out[index[p]] = P + w (A(t) + sc ((x, y) in the twisted N, B) + z T - P)``.
@@ -468,13 +480,18 @@ def axial_pose(coef, t, coords, weight, index, points, normals, tangents, residu
 # -- analytic deformers ------------------------------------------------------------------
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True, boundscheck=False)
+@nb.njit(cache=True, nogil=True, boundscheck=False)
 def affine_rows(points, matrix, offset, out):  # pragma: no cover - compiled
-    """``out[p] = matrix @ points[p] + offset`` for ``(n, d)`` rows, one thread (callers chunk it)."""
+    """``out[p] = matrix @ points[p] + offset`` for ``(n, d)`` rows, one thread (callers chunk it).
+
+    Each row is ``offset[i]`` plus the products in column order, each added by
+    one `fma`: as fast as compiler-chosen contraction, and the same bits in
+    every compiled variant.
+    """
     d = points.shape[1]
     for p in range(points.shape[0]):
         for i in range(d):
             acc = offset[i]
             for j in range(d):
-                acc += matrix[i, j] * points[p, j]
+                acc = fma(matrix[i, j], points[p, j], acc)
             out[p, i] = acc

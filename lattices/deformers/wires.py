@@ -60,7 +60,7 @@ FALLOFFS = {
 BLENDS = ("magnitude", "local", "additive")
 #: `wire_blend`'s mode number of each blend.
 _BLEND_MODES = {"additive": 0, "magnitude": 1, "local": 2}
-#: Start of the running log-weight of `wire_blend` (finite: the kernels use fastmath).
+#: Start of the running log-weight of `wire_blend`: below any real one (``exp(_NO_WEIGHT - w)`` is 0).
 _NO_WEIGHT = -1e300
 #: What a domain curve does on the other side of the wire from it.
 OTHER_SIDES = ("radius", "none")
@@ -212,9 +212,14 @@ def _interpolate(profile, t):
 
 
 # -- compiled kernels ----------------------------------------------------------------------
+#
+# No fast-math flags: a cached kernel runs its own copies of the functions it calls, a
+# freshly compiled one may run theirs, and value-changing flags let the two round
+# differently (see `lattices._kernels`).  Strict IEEE arithmetic gives every compiled
+# variant, process and thread count the same bits.
 
 
-@nb.njit(cache=True, fastmath=True, boundscheck=False)
+@nb.njit(cache=True, boundscheck=False)
 def _rotate(ax, ay, az, angle, vx, vy, vz):  # pragma: no cover - compiled
     """``v`` rotated by ``angle`` about unit ``a`` (Rodrigues)."""
     c, s = np.cos(angle), np.sin(angle)
@@ -224,11 +229,7 @@ def _rotate(ax, ay, az, angle, vx, vy, vz):  # pragma: no cover - compiled
             vz * c + (ax * vy - ay * vx) * s + az * d)
 
 
-#: fastmath without the no-NaN / no-inf assumptions: `wire_blend` tests for a zero tangent.
-_FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
-
-
-@nb.njit(parallel=True, cache=True, fastmath=_FAST, boundscheck=False)
+@nb.njit(parallel=True, cache=True, boundscheck=False)
 def wire_blend(slot, t, offset, tangent, weight, scale, twist, strength, rotation,
                coef, reference, mode, exponent, num, den, top):  # pragma: no cover - compiled
     """One wire's displacements ``dP``, accumulated into a running weighted sum.
@@ -321,7 +322,7 @@ def wire_blend(slot, t, offset, tangent, weight, scale, twist, strength, rotatio
             den[q] += w
 
 
-@nb.njit(parallel=True, cache=True, fastmath=True, boundscheck=False)
+@nb.njit(parallel=True, cache=True, boundscheck=False)
 def add_blend(rows, num, den, normalise, out):  # pragma: no cover - compiled
     """``out[rows[q]] += num[q] / den[q]`` (``num[q]`` alone unless ``normalise``; nothing where ``den[q] = 0``)."""
     n = rows.size
