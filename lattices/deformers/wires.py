@@ -391,6 +391,13 @@ def _mesh_edges(mesh):
 # -- the deformers ---------------------------------------------------------------------------
 
 
+def _frozen(array):
+    """A read-only view of ``array`` (the array itself is left as it is)."""
+    view = array.view()
+    view.flags.writeable = False
+    return view
+
+
 def _add_rows(points, rows, num, den, normalise):
     """A copy of ``points`` with the blended displacements added to ``rows`` (see `add_blend`)."""
     out = points.copy()
@@ -753,12 +760,18 @@ class Wire(_DifferencedJacobian, Deformer):
 
     # -- deformation --------------------------------------------------------------------
     def _accumulate(self, arrays, slot, pose, mode, exponent, num, den, top):
-        """Add this wire's displacements of the bound rows into the blend sums (see `wire_blend`)."""
-        t = arrays["t"]
+        """Add this wire's displacements of the bound rows into the blend sums (see `wire_blend`).
+
+        The inputs go in as read-only views, so that `Wire` and `WireDeformer`
+        (whose slots and posed coefficients may be writable or not) share one
+        compiled specialisation of `wire_blend` instead of compiling four.
+        """
+        inputs = [_frozen(arrays[key]) for key in ("t", "offset", "tangent", "weight", "scale", "twist")]
+        t = inputs[0]
         with serial_below(-(-t.size // BLOCK), SERIAL_BLOCKS):
-            wire_blend(slot, t, arrays["offset"], arrays["tangent"], arrays["weight"],
-                       arrays["scale"], arrays["twist"], float(pose["strength"]), self.rotation,
-                       pose["coefficients"], self.reference._coef, mode, float(exponent), num, den, top)
+            wire_blend(_frozen(slot), *inputs, float(pose["strength"]), self.rotation,
+                       _frozen(pose["coefficients"]), _frozen(self.reference._coef), mode, float(exponent),
+                       num, den, top)
 
     def _deform(self, binding, pose):
         arrays = dict(binding.arrays)

@@ -346,6 +346,22 @@ def test_large_local_exponent_makes_each_point_follow_its_nearest_wire():
     np.testing.assert_allclose(out, points + (weights[0] / (weights[0] + weights[1]))[:, None] * alone, atol=EXACT)
 
 
+
+def test_wires_and_blends_share_one_compiled_blend_kernel():
+    from lattices.deformers.wires import wire_blend
+
+    wire = lt.Wire(bent(), radius=0.6)
+    points = cloud(3)
+    binding = wire.bind(points)
+    reference = wire.reference
+    # Posed coefficients computed here (writable), the reference's own (read-only) and a curve's (read-only).
+    for pose in (reference.control_points + 0.1, reference.control_points, lt.BSplineCurve(reference.control_points)):
+        wire.deform(binding, pose)
+    pair = lt.WireDeformer([wire, lt.Wire(straight(), 0.5)], blend="local")
+    pair(points, [reference.control_points + 0.1, straight().control_points])
+    assert len(wire_blend.signatures) == 1, wire_blend.signatures
+
+
 # -- Jacobian and normals -----------------------------------------------------------------------
 
 
