@@ -220,8 +220,8 @@ def as_shape(shape, name: str, dim: int, minimum: int | Iterable[int] = 2, maxim
     if any(v > maximum for v in values):
         raise InputError(f"`{name}` entries must be at most {maximum}, got {tuple(values)}")
     if math.prod(values) > max_elements:
-        raise InputError(f"`{name}` {tuple(values)} makes {math.prod(values)} grid points, more than the "
-                         f"{max_elements} allowed")
+        raise InputError(f"`{name}` {tuple(values)} multiplies to {math.prod(values)} (grid points or cells), "
+                         f"more than the {max_elements} allowed")
     return tuple(values)
 
 

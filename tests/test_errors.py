@@ -173,7 +173,7 @@ def test_as_count_accepts_its_whole_range():
     (10 ** 30, "at most 2147483647"),
     ((2, 2, 10 ** 30), "at most 2147483647"),
     (np.uint64(2 ** 63), "at most 2147483647"),
-    ((2000, 2000, 2000), "8000000000 grid points"),
+    ((2000, 2000, 2000), "multiplies to 8000000000"),
     ("abc", "3 integers"),
     (np.inf, "3 integers"),
     (True, "3 integers"),
