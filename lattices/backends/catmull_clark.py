@@ -115,11 +115,15 @@ RINGS = 2
 _KIND_OUTSIDE, _KIND_FINE, _KIND_SPLINE = 0, 1, 2
 
 
-@nb.njit(parallel=True, cache=True, fastmath=True, boundscheck=False)
+@nb.njit(parallel=True, cache=True, boundscheck=False)
 def _add_displacements(kind, cell, params, fine_hexes, fine, blocks, coarse, regular, limit, levels,
                        out):  # pragma: no cover - compiled
     """``out[p] += sum_j w_j D[v_j]``: trilinear over the finest cell, or over a regular cell the blend
-    ``phi`` tricubic B-spline over its block + ``(1 - phi)`` trilinear over its finest cell."""
+    ``phi`` tricubic B-spline over its block + ``(1 - phi)`` trilinear over its finest cell.
+
+    Strict IEEE arithmetic (no ``fastmath``): a reassociated sum may round differently in a freshly
+    compiled and a cache-loaded copy of the kernel, and results must not depend on which one runs.
+    """
     side = 1 << levels
     for p in nb.prange(kind.shape[0]):
         k = kind[p]
