@@ -240,3 +240,18 @@ def test_integer_options_of_inversion_and_chunking_have_ranges():
     from lattices.backends.tetrahedral import _tetwild_options
     with pytest.raises(InputError, match="`iterations`"):
         _tetwild_options({"iterations": 10 ** 30})
+
+
+def test_far_queries_and_sites_of_the_free_functions_and_kdtree_location_are_named(deformers):
+    # The reproductions of the issue outside the contract cases: raw IndexErrors before.
+    sites = deformers["dirichlet"].rest
+    with pytest.raises(InputError, match=r"`queries` coordinates must be at most .*row 0"):
+        lt.sibson_coordinates(sites, [[FAR, 0.0, 0.0]])
+    with pytest.raises(InputError, match=rf"`sites` coordinates must be at most .*row {len(sites)}"):
+        lt.sibson_coordinates(np.vstack([sites, [[FAR, 0.0, 0.0]]]), [[0.1, 0.2, 0.3]])
+    lattice = deformers["tetrahedral"]
+    kdtree = lt.Tetrahedral(lattice.rest, lattice.tets, locate="kdtree")
+    with pytest.raises(InputError, match=r"`points` coordinates must be at most .*row 0"):
+        kdtree.bind([[FAR, 0.0, 0.0]])
+    far = np.array([[errors.MAX_COORDINATE, 0.0, 0.0], [0.1, 0.2, 0.3]])
+    np.testing.assert_allclose(kdtree.deform(kdtree.bind(far), kdtree.rest), far, rtol=1e-12, atol=1e-12)
