@@ -27,7 +27,8 @@ from .deformers.scattered import IDW, RBF
 from .deformers.skinning import LinearBlendSkinning, chain_transforms
 from .deformers.wires import Locator, Wire, WireDeformer
 from .deformers.wraps import Wrap, stitch
-from .errors import ConditioningWarning, DegenerateError, InputError, LatticesError, UnknownNameError
+from .errors import (ConditioningWarning, DegenerateError, InputError, LatticesError, NonManifoldWarning,
+                     UnknownNameError)
 from .geometry.hexmesh import HexMesh, catmull_clark_subdivide
 from .geometry.mesh import Mesh, load_mesh, save_mesh
 from .geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline, RotationMinimisingFrames
@@ -67,6 +68,7 @@ __all__ = [
     "LinearDeformer",
     "Locator",
     "Mesh",
+    "NonManifoldWarning",
     "Parallelepiped",
     "Polyline",
     "RBF",

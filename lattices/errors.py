@@ -18,6 +18,7 @@ __all__ = [
     "DegenerateError",
     "UnknownNameError",
     "ConditioningWarning",
+    "NonManifoldWarning",
     "as_points",
     "as_array",
     "as_shape",
@@ -26,6 +27,7 @@ __all__ = [
     "check_choice",
     "MAX_COORDINATE",
     "MAX_COUNT",
+    "MAX_ELEMENTS",
 ]
 
 
@@ -48,6 +50,10 @@ MAX_COORDINATE = 1e100
 #: 64-bit integers compiled kernels and external libraries are typed with, and
 #: index arithmetic on it cannot overflow.
 MAX_COUNT = 2**31 - 1
+#: Largest array built from parameters (elements: a lattice's coordinates or a
+#: cell table, an array declared in a rig file): sizes are checked against it
+#: from the parameters, before anything is allocated.
+MAX_ELEMENTS = 50_000_000
 
 
 class LatticesError(Exception):
@@ -73,8 +79,20 @@ class ConditioningWarning(RuntimeWarning):
     """A linear system is solvable but ill-conditioned; the message gives its condition number."""
 
 
+class NonManifoldWarning(UserWarning):
+    """A control mesh has an edge shared by more than two faces: accepted, but usually a mistake."""
+
+
 def _describe(array: np.ndarray) -> str:
     return f"shape {array.shape}"
+
+
+def _not_numeric(value, name: str, exc: Exception) -> InputError:
+    """The error for a value that is no numeric array; a mesh is told which of its arrays to pass."""
+    if not isinstance(value, np.ndarray) and (hasattr(value, "vertices") or hasattr(value, "n_cells")):
+        held = "vertices" if hasattr(value, "vertices") else "points"
+        return InputError(f"`{name}` must be an array, got a {type(value).__name__}: pass mesh.{held}")
+    return InputError(f"`{name}` must be numeric array-like, got {type(value).__name__}: {exc}")
 
 
 def as_array(value, name: str, *, shape: tuple | None = None, dtype=np.float64,
@@ -109,7 +127,7 @@ def as_array(value, name: str, *, shape: tuple | None = None, dtype=np.float64,
     try:
         source = np.asarray(value)    # once: ragged nesting and the like fail here
     except (TypeError, ValueError) as exc:
-        raise InputError(f"`{name}` must be numeric array-like, got {type(value).__name__}: {exc}") from None
+        raise _not_numeric(value, name, exc) from None
     if np.dtype(dtype).kind in "fiu" and np.iscomplexobj(source):
         raise InputError(f"`{name}` must be real, got complex values")
     if np.dtype(dtype).kind in "iu":  # indices: refuse what a cast would truncate or garble
@@ -121,7 +139,7 @@ def as_array(value, name: str, *, shape: tuple | None = None, dtype=np.float64,
     try:
         array = np.array(source, dtype=dtype, copy=True, order="C")
     except (TypeError, ValueError) as exc:
-        raise InputError(f"`{name}` must be numeric array-like, got {type(value).__name__}: {exc}") from None
+        raise _not_numeric(value, name, exc) from None
     if shape is not None:
         if array.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, array.shape)):
             want = "(" + ", ".join("n" if s is None else str(s) for s in shape) + ")"

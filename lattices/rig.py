@@ -54,7 +54,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .core import Deformer
-from .errors import InputError, LatticesError, UnknownNameError, as_array, as_shape
+from .errors import MAX_ELEMENTS, InputError, LatticesError, UnknownNameError, as_array, as_shape
 
 __all__ = ["FORMAT", "VERSION", "MAX_ELEMENTS", "REST_TOLERANCE", "KINDS", "RigKind", "register_kind", "save", "load",
            "apply", "to_json", "from_json", "read_pygem_prm", "write_pygem_prm"]
@@ -63,8 +63,6 @@ __all__ = ["FORMAT", "VERSION", "MAX_ELEMENTS", "REST_TOLERANCE", "KINDS", "RigK
 FORMAT = "lattices-rig"
 #: The format version this code writes; files of a newer version are refused.
 VERSION = 1
-#: Largest array a rig file may declare (elements): bigger shapes are refused before any allocation.
-MAX_ELEMENTS = 50_000_000
 #: Largest rig file read, in bytes.
 MAX_BYTES = 1 << 30
 #: How far a ``rest`` given in a file may be from the one the parameters build: this

@@ -78,7 +78,7 @@ from scipy.spatial import cKDTree
 
 from .._kernels import counting_order
 from ..core import LinearBinding, LinearDeformer, chunks
-from ..errors import InputError, as_positive, as_shape
+from ..errors import MAX_ELEMENTS, InputError, as_positive, as_shape
 from ..geometry.hexmesh import (BSPLINE_TO_BEZIER, CORNER_PARAMS, HexMesh, finest_cells,
                                 invert_blended, invert_trilinear, regular_blocks, subdivision_counts,
                                 subdivision_step, trilinear_weights)
@@ -105,7 +105,7 @@ TOLERANCE = 1e-12
 #: cell are not followed down the levels.
 REACH = 0.75
 #: Largest ``levels``: one cell subdivided 8 times is 8^8 cells, whose corner
-#: table alone exceeds `lattices.rig.MAX_ELEMENTS`.
+#: table alone exceeds `lattices.errors.MAX_ELEMENTS`.
 MAX_LEVELS = 7
 #: Points per bind step (bounds the corner arrays of the candidate cells).
 BIND_CHUNK = 1 << 14
@@ -336,7 +336,7 @@ class CatmullClark(LinearDeformer):
     levels : int, optional
         Subdivision levels a point follows before the trilinear inversion of
         its finest cell, 0 to `MAX_LEVELS`; lattices whose finest level would
-        hold more than `lattices.rig.MAX_ELEMENTS` corner indices or
+        hold more than `lattices.errors.MAX_ELEMENTS` corner indices or
         coordinates are refused before anything is built.  Default `LEVELS` (3), measured in
         ``experiments/bench_catmull_clark.py`` (``research/performance.md``):
         on a regular lattice the deviation from the limit (the tricubic
@@ -785,10 +785,7 @@ class CatmullClark(LinearDeformer):
 
 
 def _check_levels(mesh, levels) -> int:
-    """``levels`` as an int, 0 to `MAX_LEVELS`, whose finest level fits `lattices.rig.MAX_ELEMENTS` (counted)."""
-    # The rig module registers every back-end as it loads, so its limit is read here, not at import.
-    from ..rig import MAX_ELEMENTS
-
+    """``levels`` as an int, 0 to `MAX_LEVELS`, whose finest level fits `lattices.errors.MAX_ELEMENTS` (counted)."""
     if isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or not 0 <= levels <= MAX_LEVELS:
         raise InputError(f"`levels` must be an integer from 0 to {MAX_LEVELS}, got {levels!r}")
     levels = int(levels)

@@ -34,7 +34,7 @@ from scipy.spatial import cKDTree
 
 from .._kernels import BLOCK, SERIAL_BLOCKS, serial_below
 from ..core import Deformer, chunks
-from ..errors import DegenerateError, InputError, as_array, as_positive, check_choice
+from ..errors import DegenerateError, InputError, NonManifoldWarning, as_array, as_positive, check_choice
 from ..geometry.mesh import Mesh
 from .axial import FALLOFFS, _falloff
 
@@ -57,10 +57,6 @@ MAX_RADIUS = float(np.sqrt(np.finfo(np.float64).max))
 DEGENERATE_AREA = 1e-12
 #: A frame whose |det| is below this fraction of the product of its axis lengths is degenerate.
 DEGENERATE_FRAME = 1e-9
-
-
-class NonManifoldWarning(UserWarning):
-    """A wrap's control mesh has an edge shared by more than two faces."""
 
 
 # -- polygons ---------------------------------------------------------------

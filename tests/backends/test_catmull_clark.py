@@ -296,7 +296,7 @@ def test_bad_lattices_and_options_are_refused():
 def test_levels_are_checked_before_anything_is_subdivided(monkeypatch):
     import importlib
 
-    from lattices.rig import MAX_ELEMENTS
+    from lattices.errors import MAX_ELEMENTS
 
     module = importlib.import_module(CatmullClark.__module__)
 
