@@ -87,7 +87,7 @@ from numba import prange
 
 from ..backends import padded_box
 from ..core import CHUNK, DenseLinearBinding, LinearDeformer, chunks, read_only
-from ..errors import DegenerateError, InputError, as_array, as_points, as_positive, check_choice
+from ..errors import MAX_ELEMENTS, DegenerateError, InputError, as_array, as_points, as_positive, check_choice
 from ..geometry.mesh import Mesh
 
 __all__ = ["Cage", "mean_value_coordinates", "check_cage", "COORDINATES"]
@@ -101,6 +101,8 @@ UNDERFLOW = 1e-150
 #: Linear precision or partition of unity missed by more than this (relative to the extent): the point is
 #: too far from the cage for mean value coordinates in double precision (about 1e3 extents), refused.
 FAR_RESIDUAL = 1e-6
+#: Smallest harmonic ``resolution``: its ``resolution^-3`` tets times 4 corners stay within `MAX_ELEMENTS`.
+MIN_RESOLUTION = float(np.cbrt(4.0 / MAX_ELEMENTS))
 #: Points per block of the mean-value kernel.
 MVC_BLOCK = 64
 
@@ -366,7 +368,7 @@ class Cage(LinearDeformer):
         are left unchanged.
     resolution : float
         Harmonic only: tet edge length as a fraction of the cage's bounding-box
-        diagonal (pytetwild's ``edge_length_fac``).
+        diagonal (pytetwild's ``edge_length_fac``), at least `MIN_RESOLUTION`.
     tet_mesh : ((N, 3) float, (T, 4) int), optional
         Harmonic only: the interior's tet mesh to use (for example
         ``cage.tet_mesh.nodes, cage.tet_mesh.tets`` of an earlier cage).
@@ -404,6 +406,12 @@ class Cage(LinearDeformer):
         self.resolution = as_positive(resolution, "resolution")
         if not self.resolution < 1:
             raise InputError(f"`resolution` must be in (0, 1), got {resolution!r}")
+        if self.coordinates == "harmonic" and tet_mesh is None and self.resolution < MIN_RESOLUTION:
+            # The mesher's tets number about resolution^-3 (edge length over the box's diagonal):
+            # checked from the parameter, before a mesh of that size is started.
+            raise InputError(f"`resolution` must be at least {MIN_RESOLUTION:.3g} (about "
+                             f"{MIN_RESOLUTION ** -3:.2g} tets; the library builds at most MAX_ELEMENTS = "
+                             f"{MAX_ELEMENTS:,} elements), got {resolution!r}")
         if tet_mesh is not None and self.coordinates != "harmonic":
             raise InputError("`tet_mesh` is for coordinates='harmonic' only")
         self._harmonic = self._solve_harmonic(tet_mesh) if self.coordinates == "harmonic" else None

@@ -257,3 +257,19 @@ def test_around_refuses_fewer_controls_than_the_box_corners(controls):
 def test_a_bad_harmonic_resolution_is_refused_by_name(resolution):
     with pytest.raises(lt.InputError, match="resolution"):
         lt.Cage(*_box(1), coordinates="harmonic", resolution=resolution)
+
+
+def test_a_harmonic_resolution_too_fine_to_mesh_is_refused_before_meshing(monkeypatch):
+    from lattices.deformers import cages
+    from lattices.geometry import harmonic
+
+    def never(*args, **kwargs):
+        raise AssertionError("the mesher ran before the size check")
+
+    monkeypatch.setattr(harmonic, "harmonic_coordinates", never)
+    vertices = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]])
+    faces = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]
+    with pytest.raises(lt.InputError, match="`resolution` must be at least"):
+        lt.Cage(vertices, faces, coordinates="harmonic", resolution=cages.MIN_RESOLUTION / 2)
+    # Mean-value cages never mesh, so the bound does not apply to them.
+    assert lt.Cage(vertices, faces, resolution=cages.MIN_RESOLUTION / 2).resolution == cages.MIN_RESOLUTION / 2
