@@ -14,7 +14,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-from ..errors import InputError, UnknownNameError, as_points, as_positive
+from ..errors import UnknownNameError, as_points, as_positive
 
 __all__ = ["register", "backends", "create", "padded_box"]
 
@@ -73,11 +73,6 @@ def padded_box(points, padding: float, dim=3) -> tuple[np.ndarray, np.ndarray, n
     extent : (d,) float
         Its edge lengths.
     """
-    if not isinstance(points, np.ndarray) and (hasattr(points, "vertices") or hasattr(points, "n_cells")):
-        # A mesh where points are wanted: say which of its arrays to pass.
-        held = "vertices" if hasattr(points, "vertices") else "points"
-        raise InputError(f"`points` must be an (n, d) array of points, got a {type(points).__name__}: "
-                         f"pass mesh.{held}")
     points = as_points(points, "points", dim=dim)
     padding = as_positive(padding, "padding", allow_zero=True)
     low, high = points.min(axis=0), points.max(axis=0)

@@ -163,10 +163,10 @@ def test_paths_are_checked_before_anything_is_read_or_written(tmp_path):
         check_mesh_path(tmp_path / "x.docx", "MESH")
 
 
-@pytest.mark.parametrize("name", ["parallelepiped", "extended", "catmull-clark", "dirichlet"])
+@pytest.mark.parametrize("name", ["parallelepiped", "extended", "catmull-clark", "dirichlet", "RBF", "IDW"])
 def test_around_a_mesh_says_which_array_to_pass(name):
     bunny = data.load("bunny_coarse")
-    cls = lt.backends()[name]
+    cls = getattr(lt, name) if name in ("RBF", "IDW") else lt.backends()[name]
     with pytest.raises(lt.InputError, match=r"got a Mesh: pass mesh\.vertices"):
         cls.around(bunny)
     with pytest.raises(lt.InputError, match=r"got a PolyData: pass mesh\.points"):
