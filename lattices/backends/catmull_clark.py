@@ -78,9 +78,9 @@ from scipy.spatial import cKDTree
 
 from .._kernels import counting_order
 from ..core import LinearBinding, LinearDeformer, chunks
-from ..errors import MAX_ELEMENTS, InputError, as_positive, as_shape
-from ..geometry.hexmesh import (BSPLINE_TO_BEZIER, CORNER_PARAMS, HexMesh, finest_cells,
-                                invert_blended, invert_trilinear, regular_blocks, subdivision_counts,
+from ..errors import InputError, as_positive, as_shape
+from ..geometry.hexmesh import (BSPLINE_TO_BEZIER, CORNER_PARAMS, MAX_LEVELS, HexMesh, check_levels,
+                                finest_cells, invert_blended, invert_trilinear, regular_blocks,
                                 subdivision_step, trilinear_weights)
 from ..inversion import BezierVolume, invert
 from . import padded_box, register
@@ -104,9 +104,6 @@ TOLERANCE = 1e-12
 #: Points further than this (in level-0 cell parameters) outside every rest
 #: cell are not followed down the levels.
 REACH = 0.75
-#: Largest ``levels``: one cell subdivided 8 times is 8^8 cells, whose corner
-#: table alone exceeds `lattices.errors.MAX_ELEMENTS`.
-MAX_LEVELS = 7
 #: Points per bind step (bounds the corner arrays of the candidate cells).
 BIND_CHUNK = 1 << 14
 #: Neighbour rings tried for points that no predicted child holds.
@@ -382,7 +379,7 @@ class CatmullClark(LinearDeformer):
         mesh = HexMesh(vertices, hexes)
         if levels is None:
             levels = LEVELS
-        levels = _check_levels(mesh, levels)
+        levels = check_levels(mesh, levels)
         if not isinstance(adaptive, (bool, np.bool_)):
             raise InputError(f"`adaptive` must be True or False, got {adaptive!r}")
         self.mesh = mesh
@@ -499,7 +496,7 @@ class CatmullClark(LinearDeformer):
 
     def subdivided(self, pose=None, levels: int | None = None) -> HexMesh:
         """The lattice at ``pose`` (default rest) after ``levels`` (default all) subdivision steps."""
-        levels = self.levels if levels is None else _check_levels(self.mesh, levels)
+        levels = self.levels if levels is None else check_levels(self.mesh, levels)
         vertices = self.check_pose(self.rest if pose is None else pose)
         for matrix in self._matrices[:levels]:
             vertices = matrix @ vertices
@@ -782,19 +779,6 @@ class CatmullClark(LinearDeformer):
         _add_displacements(binding.mode, binding.cell, binding.params, self._fine_hexes, np.ascontiguousarray(fine),
                            self._blocks, displacement, self._regular_cells, self._limit, self.levels, out)
         return out
-
-
-def _check_levels(mesh, levels) -> int:
-    """``levels`` as an int, 0 to `MAX_LEVELS`, whose finest level fits `lattices.errors.MAX_ELEMENTS` (counted)."""
-    if isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or not 0 <= levels <= MAX_LEVELS:
-        raise InputError(f"`levels` must be an integer from 0 to {MAX_LEVELS}, got {levels!r}")
-    levels = int(levels)
-    n_vertices, n_cells = subdivision_counts(mesh, levels)[-1]
-    if max(8 * n_cells, 3 * n_vertices) > MAX_ELEMENTS:
-        raise InputError(f"`levels`={levels} would subdivide the {mesh.n_cells} cells into {n_cells:,} cells with "
-                         f"{n_vertices:,} vertices, more than the {MAX_ELEMENTS:,} elements a lattice may hold; "
-                         "use fewer levels (each multiplies the cells by 8)")
-    return levels
 
 
 def _corner_index(code):

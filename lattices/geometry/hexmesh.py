@@ -41,12 +41,15 @@ import numba as nb
 import numpy as np
 import scipy.sparse as sp
 
-from ..errors import DegenerateError, InputError, as_array, as_positive, as_shape
+from ..errors import MAX_ELEMENTS, DegenerateError, InputError, as_array, as_positive, as_shape
 
 __all__ = ["HexMesh", "subdivision_step", "catmull_clark_subdivide", "subdivision_counts", "trilinear_weights",
            "invert_trilinear", "regular_blocks", "invert_blocks", "finest_cells", "invert_blended", "BSPLINE_TO_BEZIER",
-           "CORNER_PARAMS", "HEX_FACES", "HEX_EDGES", "VTK_HEXAHEDRON"]
+           "CORNER_PARAMS", "HEX_FACES", "HEX_EDGES", "VTK_HEXAHEDRON", "MAX_LEVELS", "check_levels"]
 
+#: Largest subdivision ``levels``: one cell subdivided 8 times is 8^8 cells, whose
+#: corner table alone exceeds `lattices.errors.MAX_ELEMENTS`.
+MAX_LEVELS = 7
 #: VTK's cell type id of a hexahedron.
 VTK_HEXAHEDRON = 12
 #: Local parameters (s, t, u) of the eight corners, in VTK order.
@@ -986,7 +989,7 @@ class HexMesh:
     def subdivide(self, levels: int = 1) -> "HexMesh":
         """The mesh after ``levels`` Catmull-Clark volume subdivision steps (see `subdivision_step`)."""
         mesh = self
-        for _ in range(_as_levels(levels)):
+        for _ in range(check_levels(self, levels)):
             matrix, hexes, _ = subdivision_step(mesh)
             mesh = HexMesh(matrix @ mesh.vertices, hexes, check=False)
         return mesh
@@ -1014,10 +1017,21 @@ def _grid_hexes(shape):
     return np.stack(corners, axis=1)
 
 
-def _as_levels(levels) -> int:
-    if isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or levels < 0:
-        raise InputError(f"`levels` must be an integer >= 0, got {levels!r}")
-    return int(levels)
+def check_levels(mesh: "HexMesh", levels) -> int:
+    """``levels`` as an int, 0 to `MAX_LEVELS`, whose finest level fits `lattices.errors.MAX_ELEMENTS`.
+
+    The finest level's size is counted from the mesh (`subdivision_counts`),
+    so a request too large is refused before anything is subdivided.
+    """
+    if isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or not 0 <= levels <= MAX_LEVELS:
+        raise InputError(f"`levels` must be an integer from 0 to {MAX_LEVELS}, got {levels!r}")
+    levels = int(levels)
+    n_vertices, n_cells = subdivision_counts(mesh, levels)[-1]
+    if max(8 * n_cells, 3 * n_vertices) > MAX_ELEMENTS:
+        raise InputError(f"`levels`={levels} would subdivide the {mesh.n_cells} cells into {n_cells:,} cells with "
+                         f"{n_vertices:,} vertices, more than the {MAX_ELEMENTS:,} elements a lattice may hold; "
+                         "use fewer levels (each multiplies the cells by 8)")
+    return levels
 
 
 def _averaging(rows, cols, n_rows, n_cols):
@@ -1288,7 +1302,7 @@ def catmull_clark_subdivide(vertices, hexes, levels: int = 1):
     True
     """
     mesh = HexMesh(vertices, hexes)
-    levels = _as_levels(levels)
+    levels = check_levels(mesh, levels)
     current_vertices, current = np.array(mesh.vertices), mesh
     for level in range(levels):
         matrix, child_hexes, _ = subdivision_step(current)

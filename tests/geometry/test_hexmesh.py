@@ -289,3 +289,20 @@ def test_finest_cells_follow_the_children_down():
                                      start)
     assert np.all(residual < 1e-12)
     np.testing.assert_allclose(found, params, atol=1e-9)
+
+
+def test_subdivision_refuses_a_level_too_large_before_subdividing(monkeypatch):
+    from lattices.geometry import hexmesh
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("subdivided before the size check")
+
+    mesh = HexMesh.grid((5, 5, 5))
+    monkeypatch.setattr(hexmesh, "subdivision_step", refuse)
+    for levels in (6, hexmesh.MAX_LEVELS + 1, 10 ** 30, -1, 1.0, True):
+        with pytest.raises(InputError, match="`levels`"):
+            mesh.subdivide(levels)
+        with pytest.raises(InputError, match="`levels`"):
+            hexmesh.catmull_clark_subdivide(mesh.vertices, mesh.hexes, levels)
+    monkeypatch.undo()
+    assert mesh.subdivide(1).n_cells == 8 * mesh.n_cells
