@@ -126,6 +126,35 @@ def _trilinear_jacobian(corners, params):
     return np.einsum("nj,njk->nk", weights, corners), np.einsum("nja,njk->nka", derivative, corners)
 
 
+@nb.njit(cache=True, fastmath=False, boundscheck=False)
+def _newton_step(jac, x, step):  # pragma: no cover - compiled
+    """``step = -J^-1 x`` by the adjugate, scaled to a longest entry of at most 1; False if ``J`` is singular."""
+    a00, a01, a02 = jac[0, 0], jac[0, 1], jac[0, 2]
+    a10, a11, a12 = jac[1, 0], jac[1, 1], jac[1, 2]
+    a20, a21, a22 = jac[2, 0], jac[2, 1], jac[2, 2]
+    c00 = a11 * a22 - a12 * a21
+    c01 = a12 * a20 - a10 * a22
+    c02 = a10 * a21 - a11 * a20
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    if det == 0.0 or not np.isfinite(det):
+        return False
+    c10 = a02 * a21 - a01 * a22
+    c11 = a00 * a22 - a02 * a20
+    c12 = a01 * a20 - a00 * a21
+    c20 = a01 * a12 - a02 * a11
+    c21 = a02 * a10 - a00 * a12
+    c22 = a00 * a11 - a01 * a10
+    step[0] = -(c00 * x[0] + c10 * x[1] + c20 * x[2]) / det
+    step[1] = -(c01 * x[0] + c11 * x[1] + c21 * x[2]) / det
+    step[2] = -(c02 * x[0] + c12 * x[1] + c22 * x[2]) / det
+    longest = max(abs(step[0]), abs(step[1]), abs(step[2]))
+    if longest > 1.0:
+        step[0] /= longest
+        step[1] /= longest
+        step[2] /= longest
+    return True
+
+
 @nb.njit(parallel=True, cache=True, fastmath=False, boundscheck=False)
 def _invert_cells(vertices, hexes, cells, points, params, iterations, tol, residual):  # pragma: no cover - compiled
     """Newton on each point's trilinear cell, in place on ``params``; relative residual out."""
@@ -149,6 +178,7 @@ def _invert_cells(vertices, hexes, cells, points, params, iterations, tol, resid
         res = np.inf
         x = np.empty(3)
         jac = np.empty((3, 3))
+        step = np.empty(3)
         for it in range(iterations + 1):
             for k in range(3):
                 x[k] = -points[p, k]
@@ -175,33 +205,11 @@ def _invert_cells(vertices, hexes, cells, points, params, iterations, tol, resid
             res = np.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]) / size
             if res <= tol or it == iterations:
                 break
-            # Solve J step = -x by the adjugate.
-            a00, a01, a02 = jac[0, 0], jac[0, 1], jac[0, 2]
-            a10, a11, a12 = jac[1, 0], jac[1, 1], jac[1, 2]
-            a20, a21, a22 = jac[2, 0], jac[2, 1], jac[2, 2]
-            c00 = a11 * a22 - a12 * a21
-            c01 = a12 * a20 - a10 * a22
-            c02 = a10 * a21 - a11 * a20
-            det = a00 * c00 + a01 * c01 + a02 * c02
-            if det == 0.0 or not np.isfinite(det):
+            if not _newton_step(jac, x, step):
                 break
-            c10 = a02 * a21 - a01 * a22
-            c11 = a00 * a22 - a02 * a20
-            c12 = a01 * a20 - a00 * a21
-            c20 = a01 * a12 - a02 * a11
-            c21 = a02 * a10 - a00 * a12
-            c22 = a00 * a11 - a01 * a10
-            ds = -(c00 * x[0] + c10 * x[1] + c20 * x[2]) / det
-            dt = -(c01 * x[0] + c11 * x[1] + c21 * x[2]) / det
-            du = -(c02 * x[0] + c12 * x[1] + c22 * x[2]) / det
-            longest = max(abs(ds), abs(dt), abs(du))
-            if longest > 1.0:
-                ds /= longest
-                dt /= longest
-                du /= longest
-            s = min(max(s + ds, -2.0), 3.0)
-            t = min(max(t + dt, -2.0), 3.0)
-            u = min(max(u + du, -2.0), 3.0)
+            s = min(max(s + step[0], -2.0), 3.0)
+            t = min(max(t + step[1], -2.0), 3.0)
+            u = min(max(u + step[2], -2.0), 3.0)
         params[p, 0] = s
         params[p, 1] = t
         params[p, 2] = u
@@ -441,6 +449,7 @@ def _invert_blended(vertices, blocks, rows, cells, weights, fine_vertices, fine_
         grad = np.empty(3)
         x = np.empty(3)
         jac = np.empty((3, 3))
+        step = np.empty(3)
         box = np.empty(3, dtype=np.int64)
         q = np.empty(3)
         res = np.inf
@@ -524,32 +533,11 @@ def _invert_blended(vertices, blocks, rows, cells, weights, fine_vertices, fine_
             res = np.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]) / size
             if res <= tol or it == iterations:
                 break
-            a00, a01, a02 = jac[0, 0], jac[0, 1], jac[0, 2]
-            a10, a11, a12 = jac[1, 0], jac[1, 1], jac[1, 2]
-            a20, a21, a22 = jac[2, 0], jac[2, 1], jac[2, 2]
-            c00 = a11 * a22 - a12 * a21
-            c01 = a12 * a20 - a10 * a22
-            c02 = a10 * a21 - a11 * a20
-            det = a00 * c00 + a01 * c01 + a02 * c02
-            if det == 0.0 or not np.isfinite(det):
+            if not _newton_step(jac, x, step):
                 break
-            c10 = a02 * a21 - a01 * a22
-            c11 = a00 * a22 - a02 * a20
-            c12 = a01 * a20 - a00 * a21
-            c20 = a01 * a12 - a02 * a11
-            c21 = a02 * a10 - a00 * a12
-            c22 = a00 * a11 - a01 * a10
-            step0 = -(c00 * x[0] + c10 * x[1] + c20 * x[2]) / det
-            step1 = -(c01 * x[0] + c11 * x[1] + c21 * x[2]) / det
-            step2 = -(c02 * x[0] + c12 * x[1] + c22 * x[2]) / det
-            longest = max(abs(step0), abs(step1), abs(step2))
-            if longest > 1.0:
-                step0 /= longest
-                step1 /= longest
-                step2 /= longest
-            prm[0] = min(max(prm[0] + step0, -2.0), 3.0)
-            prm[1] = min(max(prm[1] + step1, -2.0), 3.0)
-            prm[2] = min(max(prm[2] + step2, -2.0), 3.0)
+            prm[0] = min(max(prm[0] + step[0], -2.0), 3.0)
+            prm[1] = min(max(prm[1] + step[1], -2.0), 3.0)
+            prm[2] = min(max(prm[2] + step[2], -2.0), 3.0)
         for a in range(3):
             params[p, a] = prm[a]
         residual[p] = res
