@@ -1,8 +1,10 @@
 """Compiled (numba) inner loops of `lattices.geometry.sibson`.
 
-`locate` walks the Delaunay triangulation to the simplex holding each query;
-`natural_neighbour_rows` builds, per query, the Bowyer-Watson cavity and the
-exact stolen volumes (or the Laplace facet areas).  The derivation is in the
+Once per triangulation, `orientations` orients the simplices consistently and
+`hyperplanes` computes their lifted hyperplanes and merges the slivers of
+nearly cospherical sites; per query, `locate` walks to the simplex holding it
+and `natural_neighbour_rows` builds the Bowyer-Watson cavity and the exact
+stolen volumes (or the Laplace facet areas).  The derivation is in the
 docstring of `lattices.geometry.sibson`.
 """
 
@@ -11,6 +13,8 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+#: A facet whose area is below this times its longest edge^2 has no normal.
+DEGENERATE_FACET = 1e-12
 #: Walk steps before a query is handed to Qhull's own point location.
 MAX_WALK = 4096
 #: Edges of a tetrahedron / triangle (pairs of vertex positions) and, per edge,
@@ -20,74 +24,514 @@ EDGES = (np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]]),
 OTHERS = (np.array([[2, 3], [1, 3], [1, 2], [0, 3], [0, 2], [0, 1]]),
           np.array([[2, 2], [1, 1], [0, 0]]))
 EDGES3, OTHERS3 = EDGES[0], OTHERS[0]
+#: Parity of the permutation (edge, others) of a tetrahedron's positions, per edge.
+EDGE_PARITY3 = np.array([1.0, -1.0, 1.0, 1.0, -1.0, 1.0])
 EDGES2, OTHERS2 = EDGES[1], OTHERS[1]
 
 
 @nb.njit(cache=True, boundscheck=False, nogil=True)
-def locate(queries, start, transform, neighbors, eps):
+def locate(queries, start, sites, simplices, neighbors, orientation, solid, eps, flat_eps, reach):
     """Simplex holding each query by a visibility walk (-1 outside, -2 unresolved).
 
-    ``start`` is a simplex near each query; ``transform`` is Qhull's
-    barycentric transform (NaN rows for flat simplices).
+    ``start`` is a simplex near each query.  The walk crosses the facet the
+    query is farthest beyond, measured along the facets' outward normals,
+    which the consistent ``orientation`` gives even where a simplex has no
+    volume (Qhull triangulates cospherical sites with flat simplices, and
+    the rounded determinant of a sliver may have either sign).  It stops in
+    a ``solid`` simplex whose barycentric coordinates of the query are all
+    above ``-eps`` (a flat one is left by a facet the query is beyond by
+    more than ``flat_eps``, else by any but the way in); it never turns back into the simplex it came from
+    while another way is open, and leaves the hull only from a ``solid``
+    simplex (Qhull may fold a flat one so that its hull facet faces inward)
+    and only when the query is more than ``reach`` beyond it.
     """
     n, dim = queries.shape
+    nv = dim + 1
     out = np.empty(n, dtype=np.int64)
-    bary = np.empty(dim + 1)
+    normal = np.empty(dim)
     for q in range(n):
         t = start[q]
+        previous = -1
         found = -2
         for _ in range(MAX_WALK):
-            if not np.isfinite(transform[t, dim, 0]):
-                break
-            last = 1.0
-            for a in range(dim):
-                value = 0.0
-                for b in range(dim):
-                    value += transform[t, a, b] * (queries[q, b] - transform[t, dim, b])
-                bary[a] = value
-                last -= value
-            bary[dim] = last
-            worst, k = -eps, -1
-            for a in range(dim + 1):
-                if bary[a] < worst:
-                    worst, k = bary[a], a
+            # In a solid simplex the unnormalised outward normals (all twice a
+            # facet area) rank the facets as the barycentric coordinates do, and
+            # the query is inside when every side is within eps times the volume.
+            # Flat ones are crossed by distances, along unit normals.
+            solid_t = solid[t]
+            beyond, k_out, farthest, k, back, k_back, volume = -np.inf, -1, -np.inf, -1, -np.inf, -1, 0.0
+            for j in range(nv):
+                if solid_t:
+                    _outward_raw(sites, simplices, orientation, t, j, normal)
+                else:
+                    _outward(sites, simplices, orientation, t, j, normal)
+                f = simplices[t, (j + 1) % nv]
+                distance = 0.0
+                for a in range(dim):
+                    distance += normal[a] * (queries[q, a] - sites[f, a])
+                if solid_t and j == 0:
+                    for a in range(dim):
+                        volume -= normal[a] * (sites[simplices[t, 0], a] - sites[f, a])
+                if neighbors[t, j] < 0:
+                    if solid_t and distance > beyond:
+                        beyond, k_out = distance, j
+                elif neighbors[t, j] == previous:
+                    back, k_back = distance, j
+                elif distance > farthest:
+                    farthest, k = distance, j
+            tolerance = eps * volume if solid_t else flat_eps
+            if beyond > tolerance:
+                _outward(sites, simplices, orientation, t, k_out, normal)
+                f = simplices[t, (k_out + 1) % nv]
+                distance = 0.0
+                for a in range(dim):
+                    distance += normal[a] * (queries[q, a] - sites[f, a])
+                if distance > reach:
+                    found = -1
+                    break
+            if farthest <= tolerance:
+                if back > tolerance:
+                    k = k_back
+                elif solid_t:
+                    found = t
+                    break
+                elif k < 0:
+                    k = k_back
             if k < 0:
-                found = t
                 break
+            previous = t
             t = neighbors[t, k]
-            if t < 0:
-                found = -1
-                break
         out[q] = found
     return out
 
 
 @nb.njit(cache=True, boundscheck=False, inline="always")
-def _power(centres, radii2, t, x):
-    """``R^2 - |c - x|^2``: positive when ``x`` is inside the circumsphere of ``t``."""
-    value = radii2[t]
+def _lifted(anchor, alpha, beta, t, x):
+    """``ĥ_t(x) = α_t · (x - o_t) + β_t |x - o_t|^2``: positive when ``x`` is inside the circumsphere of ``t``."""
+    value = 0.0
+    square = 0.0
     for a in range(x.shape[0]):
-        diff = centres[t, a] - x[a]
-        value -= diff * diff
-    return value
+        diff = x[a] - anchor[t, a]
+        value += alpha[t, a] * diff
+        square += diff * diff
+    return value + beta[t] * square
 
 
 @nb.njit(cache=True, boundscheck=False, inline="always")
-def _triangle_area(face_q, f, centres, t, ends, c, k):
-    """Area of the triangle (face_q[f], centres[t], ends[c, k]) in 3-D."""
-    q0, q1, q2 = face_q[f, 0], face_q[f, 1], face_q[f, 2]
-    u0, u1, u2 = centres[t, 0] - q0, centres[t, 1] - q1, centres[t, 2] - q2
-    v0, v1, v2 = ends[c, k, 0] - q0, ends[c, k, 1] - q1, ends[c, k, 2] - q2
-    c0 = u1 * v2 - u2 * v1
-    c1 = u2 * v0 - u0 * v2
-    c2 = u0 * v1 - u1 * v0
-    return 0.5 * np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+def _outward_raw(sites, simplices, orientation, t, k, normal):
+    """Outward normal of the facet of ``t`` opposite its vertex ``k``, of length
+    twice the facet's area (3-D) or its length (2-D), into ``normal``.
+
+    ``∇_{v_k} det[v_1 - v_0, ..., v_d - v_0]`` points from the facet towards
+    ``v_k`` in a positively oriented simplex; it is ``(-1)^k perp(a_1 - a_0)``
+    in 2-D and ``(-1)^(k+1) (a_1 - a_0) × (a_2 - a_0)`` in 3-D, ``a`` being
+    the facet's vertices in their order in the simplex.  Built from the
+    facet alone and the simplex's orientation, so it is right for flat
+    simplices too.  Returns the facet's size (its longest edge from ``a_0``).
+    """
+    dim = sites.shape[1]
+    # the facet's positions in increasing order
+    a0 = simplices[t, 1 if k == 0 else 0]
+    a1 = simplices[t, 2 if k <= 1 else 1]
+    a2 = simplices[t, (3 if k <= 2 else 2) if dim == 3 else 0]
+    sign = orientation[t] * (1.0 if k % 2 == 0 else -1.0)     # outward = -gradient
+    if dim == 2:
+        u0 = sites[a1, 0] - sites[a0, 0]
+        u1 = sites[a1, 1] - sites[a0, 1]
+        normal[0], normal[1] = sign * u1, -sign * u0          # -(-1)^k perp(u), perp(u) = (-u1, u0)
+        return np.sqrt(u0 * u0 + u1 * u1)
+    u0, u1, u2 = sites[a1, 0] - sites[a0, 0], sites[a1, 1] - sites[a0, 1], sites[a1, 2] - sites[a0, 2]
+    w0, w1, w2 = sites[a2, 0] - sites[a0, 0], sites[a2, 1] - sites[a0, 1], sites[a2, 2] - sites[a0, 2]
+    normal[0] = sign * (u1 * w2 - u2 * w1)
+    normal[1] = sign * (u2 * w0 - u0 * w2)
+    normal[2] = sign * (u0 * w1 - u1 * w0)
+    return max(np.sqrt(u0 * u0 + u1 * u1 + u2 * u2), np.sqrt(w0 * w0 + w1 * w1 + w2 * w2))
+
+
+@nb.njit(cache=True, boundscheck=False, inline="always")
+def _outward(sites, simplices, orientation, t, k, normal):
+    """Unit outward normal of the facet of ``t`` opposite its vertex ``k`` into
+    ``normal`` (see `_outward_raw`; zero for a facet of collinear sites, which
+    has no plane, so that no side of it is beyond).  Returns the facet's size."""
+    dim = sites.shape[1]
+    size = _outward_raw(sites, simplices, orientation, t, k, normal)
+    length = 0.0
+    for a in range(dim):
+        length += normal[a] * normal[a]
+    length = np.sqrt(length)
+    scale = length if length > DEGENERATE_FACET * size ** (dim - 1) else np.inf
+    for a in range(dim):
+        normal[a] /= scale
+    return size
 
 
 @nb.njit(cache=True, boundscheck=False)
-def _query_row(x, t0, sites, interior, simplices, neighbors, centres, radii2, power_tol, hull_tol, laplace,
-               mark, cavity, powers, ends, local, faces, face_q, face_has, face_area, face_ends,
-               verts, vol, lv, cav_face, bnd, stamp):
+def orientations(sites, simplices, neighbors, reliable):
+    """Orientation (+1 / -1) of every simplex, consistent over the triangulation.
+
+    Simplices whose volume is at least ``reliable`` times their longest edge^d
+    take the sign of their determinant; the others (flat or nearly so, where
+    the sign of a rounded determinant means nothing) take the sign their
+    neighbours imply: across a shared facet two consistently oriented
+    simplices list their vertices as an odd permutation of each other after
+    the two opposite vertices are exchanged.
+    """
+    m = simplices.shape[0]
+    dim = sites.shape[1]
+    nv = dim + 1
+    sign = np.zeros(m)
+    queue = np.empty(m, dtype=np.int64)
+    tail = 0
+    for t in range(m):
+        det, longest = _determinant(sites, simplices, t)
+        if abs(det) >= reliable * longest ** dim:
+            sign[t] = 1.0 if det > 0.0 else -1.0
+            queue[tail] = t
+            tail += 1
+    if tail == 0:
+        # no simplex can be trusted: start from the one of largest relative volume
+        best, t_best = -1.0, 0
+        for t in range(m):
+            det, longest = _determinant(sites, simplices, t)
+            if longest > 0.0 and abs(det) / longest ** dim > best:
+                best, t_best = abs(det) / longest ** dim, t
+        det, _ = _determinant(sites, simplices, t_best)
+        sign[t_best] = 1.0 if det >= 0.0 else -1.0
+        queue[0] = t_best
+        tail = 1
+    listed = np.empty(nv, dtype=np.int64)
+    head = 0
+    while head < tail:
+        t = queue[head]
+        head += 1
+        for k in range(nv):
+            n = neighbors[t, k]
+            if n < 0 or sign[n] != 0.0:
+                continue
+            # the vertex of n across the facet, in place of vertex k of t
+            for j in range(nv):
+                listed[j] = simplices[t, j]
+            for j in range(nv):
+                v = simplices[n, j]
+                shared = False
+                for i in range(nv):
+                    if i != k and simplices[t, i] == v:
+                        shared = True
+                if not shared:
+                    listed[k] = v
+            # parity of the permutation taking `listed` to the vertex list of n
+            inversions = 0
+            for i in range(nv):
+                for j in range(i + 1, nv):
+                    pi, pj = 0, 0
+                    for r in range(nv):
+                        if listed[r] == simplices[n, i]:
+                            pi = r
+                        if listed[r] == simplices[n, j]:
+                            pj = r
+                    if pi > pj:
+                        inversions += 1
+            parity = 1.0 if inversions % 2 == 0 else -1.0
+            sign[n] = -parity * sign[t]
+            queue[tail] = n
+            tail += 1
+    for t in range(m):
+        if sign[t] == 0.0:
+            sign[t] = 1.0
+    return sign
+
+
+@nb.njit(cache=True, boundscheck=False, inline="always")
+def _determinant(sites, simplices, t):
+    """``det[v_1 - v_0, ..., v_d - v_0]`` of simplex ``t`` and its longest edge from ``v_0``."""
+    dim = sites.shape[1]
+    o = simplices[t, 0]
+    if dim == 2:
+        a0, a1 = sites[simplices[t, 1], 0] - sites[o, 0], sites[simplices[t, 1], 1] - sites[o, 1]
+        b0, b1 = sites[simplices[t, 2], 0] - sites[o, 0], sites[simplices[t, 2], 1] - sites[o, 1]
+        longest = np.sqrt(max(a0 * a0 + a1 * a1, b0 * b0 + b1 * b1))
+        return a0 * b1 - a1 * b0, longest
+    a, b, c = simplices[t, 1], simplices[t, 2], simplices[t, 3]
+    a0, a1, a2 = sites[a, 0] - sites[o, 0], sites[a, 1] - sites[o, 1], sites[a, 2] - sites[o, 2]
+    b0, b1, b2 = sites[b, 0] - sites[o, 0], sites[b, 1] - sites[o, 1], sites[b, 2] - sites[o, 2]
+    c0, c1, c2 = sites[c, 0] - sites[o, 0], sites[c, 1] - sites[o, 1], sites[c, 2] - sites[o, 2]
+    longest = max(a0 * a0 + a1 * a1 + a2 * a2, b0 * b0 + b1 * b1 + b2 * b2, c0 * c0 + c1 * c1 + c2 * c2)
+    det = a0 * (b1 * c2 - b2 * c1) - a1 * (b0 * c2 - b2 * c0) + a2 * (b0 * c1 - b1 * c0)
+    return det, np.sqrt(longest)
+
+
+@nb.njit(cache=True, boundscheck=False)
+def hyperplanes(sites, simplices, neighbors, orientation, cospherical, sliver, flat, fit):
+    """Lifted hyperplane, circumcentre and kind of every simplex (see `lattices.geometry.sibson`).
+
+    Returns ``anchor (m, d)`` (the vertex ``o_t``), ``alpha (m, d)``, ``beta (m,)``,
+    ``centres (m, d)``, ``kinds (m,)`` (0: a sphere; 1: flat, its sphere too large to hold a
+    query; 2: merged into the outside), ``quality (m,)``, the normalised
+    volume of the lifted simplex (zero for cospherical sites), ``own (m,)``
+    (the simplex keeps a sphere of its own) and whether every simplex was
+    settled.
+    """
+    m = simplices.shape[0]
+    dim = sites.shape[1]
+    nv = dim + 1
+    anchor = np.empty((m, dim))
+    alpha = np.zeros((m, dim))
+    beta = np.zeros(m)
+    centres = np.zeros((m, dim))
+    kinds = np.zeros(m, dtype=np.int8)
+    quality = np.zeros(m)
+    done = np.zeros(m, dtype=np.bool_)
+    lifted = np.empty((dim, dim + 1))
+    normal = np.empty(dim + 1)
+    basis = np.empty((dim, dim + 1))
+    for t in range(m):
+        o = simplices[t, 0]
+        for a in range(dim):
+            anchor[t, a] = sites[o, a]
+        size = 0.0
+        for r in range(dim):
+            length = 0.0
+            for a in range(dim):
+                diff = sites[simplices[t, r + 1], a] - sites[o, a]
+                length += diff * diff
+            size = max(size, length)
+        size = np.sqrt(size)
+        # lifted edges of the simplex scaled by its size: (e/h, |e/h|^2)
+        product = 1.0
+        for r in range(dim):
+            square = 0.0
+            for a in range(dim):
+                value = (sites[simplices[t, r + 1], a] - sites[o, a]) / size
+                lifted[r, a] = value
+                square += value * value
+            lifted[r, dim] = square
+            product *= np.sqrt(square + square * square)
+        # normal . u = det[lifted rows; u]; its last entry is det(e/h)
+        if dim == 2:
+            normal[0] = lifted[0, 1] * lifted[1, 2] - lifted[0, 2] * lifted[1, 1]
+            normal[1] = lifted[0, 2] * lifted[1, 0] - lifted[0, 0] * lifted[1, 2]
+            normal[2] = lifted[0, 0] * lifted[1, 1] - lifted[0, 1] * lifted[1, 0]
+        else:
+            for j in range(4):
+                c0 = 0 if j > 0 else 1
+                c1 = 1 if j > 1 else 2
+                c2 = 2 if j > 2 else 3
+                minor = (lifted[0, c0] * (lifted[1, c1] * lifted[2, c2] - lifted[1, c2] * lifted[2, c1])
+                         - lifted[0, c1] * (lifted[1, c0] * lifted[2, c2] - lifted[1, c2] * lifted[2, c0])
+                         + lifted[0, c2] * (lifted[1, c0] * lifted[2, c1] - lifted[1, c1] * lifted[2, c0]))
+                normal[j] = minor if j % 2 == 1 else -minor
+        length = 0.0
+        for a in range(dim + 1):
+            length += normal[a] * normal[a]
+        length = np.sqrt(length)
+        quality[t] = length / product
+        if quality[t] < cospherical:
+            continue
+        if quality[t] < sliver:
+            length = _orthogonalise(lifted, normal, basis)
+        # inside the sphere <=> ĥ > 0 <=> beta < 0 in a positively oriented simplex
+        scale = -orientation[t] / length
+        for a in range(dim):
+            alpha[t, a] = scale * normal[a] / size
+        unit_beta = scale * normal[dim]
+        if unit_beta > flat:
+            continue              # inverted against its neighbours: merged below
+        done[t] = True
+        if unit_beta > -flat:
+            kinds[t] = 1
+            beta[t] = unit_beta / (size * size)
+            for a in range(dim):
+                centres[t, a] = sites[o, a]
+            continue
+        beta[t] = unit_beta / (size * size)
+        for a in range(dim):
+            centres[t, a] = sites[o, a] - alpha[t, a] / (2.0 * beta[t])
+    # A sliver that Qhull kept although it is not locally Delaunay with a
+    # neighbour (a far vertex inside the other's sphere, tested both ways:
+    # Qhull decides within its round-off, and the sphere of a sliver of nearly
+    # cospherical sites is not determined by them to that precision) is not a
+    # Voronoi vertex of the sites: it is merged like a cospherical one.  The
+    # far vertex misses the neighbour's sphere by that round-off only.
+    suspect = np.zeros(m, dtype=np.bool_)
+    for t in range(m):
+        if not done[t] or quality[t] >= sliver:
+            continue
+        for k in range(nv):
+            n = neighbors[t, k]
+            if n < 0:
+                continue
+            # the same test from the neighbour's side, where its sphere is well
+            # determined: the sliver's own vertex across the facet inside it
+            if done[n] and _lifted(anchor, alpha, beta, n, sites[simplices[t, k]]) > 0.0:
+                suspect[t] = True
+            for j in range(nv):
+                v = simplices[n, j]
+                if v == simplices[t, 0] or v == simplices[t, 1] or v == simplices[t, 2] or v == simplices[t, nv - 1]:
+                    continue
+                if _lifted(anchor, alpha, beta, t, sites[v]) > 0.0:
+                    suspect[t] = True
+    for t in range(m):
+        if suspect[t]:
+            done[t] = False
+            kinds[t] = 0
+    own = done & (kinds == 0)
+    # Cospherical simplices (flat, their sites on one circle) have no sphere of
+    # their own: each takes the hyperplane of the neighbour through whose
+    # sphere its last vertex passes most closely, or, on the hull, the facet's
+    # plane (then it belongs to the outside).  First every one that lies in
+    # the plane of a hull facet or of the outside joins the outside, and so
+    # does every flat one there (a flat simplex on the hull is no Voronoi
+    # vertex, and Qhull may fold it so that its own facets face the wrong
+    # way); then those that fit a settled
+    # neighbour within `fit`, in index order; when none does, the closest fit
+    # of all, so that a sliver never takes a poorly fitting sphere while a
+    # better one is still to be settled.
+    pending = np.flatnonzero(~done | (kinds == 1))
+    for outside in (True, False):
+        if not outside:
+            pending = np.flatnonzero(~done)
+        while len(pending):
+            progressed = False
+            best, best_t, best_k = np.inf, -1, -1
+            for t in pending:
+                miss, k = _best_fit(sites, simplices, neighbors, orientation, anchor, alpha, beta, kinds, done, t,
+                                    normal, outside)
+                if k < 0:
+                    continue
+                if miss <= fit:
+                    _adopt(sites, simplices, neighbors, orientation, anchor, alpha, beta, centres, kinds, t, k, normal)
+                    done[t] = True
+                    own[t] = False
+                    progressed = True
+                elif miss < best:
+                    best, best_t, best_k = miss, t, k
+            if not progressed:
+                if outside:
+                    break
+                if best_t < 0:
+                    return anchor, alpha, beta, centres, kinds, quality, own, False
+                _adopt(sites, simplices, neighbors, orientation, anchor, alpha, beta, centres, kinds, best_t, best_k,
+                       normal)
+                done[best_t] = True
+            pending = pending[~done[pending] | (outside & (kinds[pending] == 1))]
+    return anchor, alpha, beta, centres, kinds, quality, own, True
+
+
+@nb.njit(cache=True, boundscheck=False)
+def _orthogonalise(lifted, normal, basis):
+    """Make ``normal`` orthogonal to the rows of ``lifted`` to round-off; returns its length.
+
+    The cross product of a sliver's lifted edges is small (they nearly span a
+    plane only), and its rounding errors, of the order of the edges, then
+    tilt it off the edges: the hyperplane would miss the sliver's own lifted
+    vertices by round-off over its quality.  Gram-Schmidt twice over the rows
+    (an orthonormal basis of a space that holds each row to round-off,
+    whatever its conditioning) and over the normal removes the tilt; which
+    hyperplane of the nearly cospherical sites' pencil it picks is decided by
+    round-off, and any one passes through them.
+    """
+    rows, width = lifted.shape
+    for r in range(rows):
+        for a in range(width):
+            basis[r, a] = lifted[r, a]
+        for _ in range(2):
+            for p in range(r):
+                dot = 0.0
+                for a in range(width):
+                    dot += basis[p, a] * basis[r, a]
+                for a in range(width):
+                    basis[r, a] -= dot * basis[p, a]
+        length = 0.0
+        for a in range(width):
+            length += basis[r, a] * basis[r, a]
+        length = np.sqrt(length)
+        for a in range(width):
+            basis[r, a] /= length
+    for _ in range(2):
+        for p in range(rows):
+            dot = 0.0
+            for a in range(width):
+                dot += basis[p, a] * normal[a]
+            for a in range(width):
+                normal[a] -= dot * basis[p, a]
+    length = 0.0
+    for a in range(width):
+        length += normal[a] * normal[a]
+    return np.sqrt(length)
+
+
+@nb.njit(cache=True, boundscheck=False)
+def _best_fit(sites, simplices, neighbors, orientation, anchor, alpha, beta, kinds, done, t, normal, outside):
+    """``(miss, k)``: the settled neighbour across facet ``k`` (or the hull) whose
+    hyperplane passes closest to the lifted vertex ``k`` of ``t``; ``k = -1`` if none is settled.
+
+    With ``outside`` only the hull and neighbours merged into the outside count.
+    """
+    dim = sites.shape[1]
+    nv = dim + 1
+    best, choice = np.inf, -1
+    for k in range(nv):
+        n = neighbors[t, k]
+        v = simplices[t, k]
+        if n >= 0:
+            if not done[n] or (outside and kinds[n] != 2):
+                continue
+            miss = abs(_lifted(anchor, alpha, beta, n, sites[v]))
+        else:
+            size = _outward(sites, simplices, orientation, t, k, normal)
+            if normal[0] == 0.0 and normal[1] == 0.0 and normal[dim - 1] == 0.0:
+                continue          # a facet of collinear sites: no plane to merge into
+            f = simplices[t, (k + 1) % nv]
+            miss = 0.0
+            for a in range(dim):
+                miss += normal[a] * (sites[v, a] - sites[f, a])
+            miss = abs(miss) / size
+        if miss < best:
+            best, choice = miss, k
+    return best, choice
+
+
+@nb.njit(cache=True, boundscheck=False)
+def _adopt(sites, simplices, neighbors, orientation, anchor, alpha, beta, centres, kinds, t, k, normal):
+    """Give ``t`` the hyperplane of its neighbour across facet ``k`` (the facet's plane on the hull)."""
+    dim = sites.shape[1]
+    nv = dim + 1
+    n = neighbors[t, k]
+    if n >= 0:
+        beta[t] = beta[n]
+        kinds[t] = kinds[n]
+        for a in range(dim):
+            anchor[t, a] = anchor[n, a]
+            alpha[t, a] = alpha[n, a]
+            centres[t, a] = centres[n, a]
+    else:
+        size = _outward(sites, simplices, orientation, t, k, normal)
+        beta[t] = 0.0
+        kinds[t] = 2
+        for a in range(dim):
+            anchor[t, a] = sites[simplices[t, (k + 1) % nv], a]
+            alpha[t, a] = normal[a] / size
+            centres[t, a] = anchor[t, a]
+
+
+@nb.njit(cache=True, boundscheck=False, inline="always")
+def _triangle_area(face_q, f, centres, t, ends, c, k, n0, n1, n2):
+    """Signed area of the triangle (face_q[f], centres[t], ends[c, k]) about the unit normal ``n`` (3-D).
+
+    ``(c - q) × (e - c)`` rather than ``(c - q) × (e - q)``: the apex ``q`` may
+    be a far vertex of the new cell (a query near a hull facet), and two long,
+    nearly parallel sides would cancel in the product.
+    """
+    q0, q1, q2 = face_q[f, 0], face_q[f, 1], face_q[f, 2]
+    u0, u1, u2 = centres[t, 0] - q0, centres[t, 1] - q1, centres[t, 2] - q2
+    v0, v1, v2 = ends[c, k, 0] - centres[t, 0], ends[c, k, 1] - centres[t, 1], ends[c, k, 2] - centres[t, 2]
+    return 0.5 * (n0 * (u1 * v2 - u2 * v1) + n1 * (u2 * v0 - u0 * v2) + n2 * (u0 * v1 - u1 * v0))
+
+
+@nb.njit(cache=True, boundscheck=False)
+def _query_row(x, t0, sites, simplices, neighbors, orientation, anchor, alpha, beta, centres, kinds, power_tol,
+               hull_tol, laplace, mark, cavity, powers, ends, local, faces, face_q, face_has, face_area, face_ends,
+               face_n, verts, vol, lv, cav_face, bnd, stamp, normal, point):
     """Natural-neighbour weights of one query into ``verts[:K]``, ``vol[:K]``.
 
     Returns ``K`` (number of neighbours), ``-1`` if the hull is touched
@@ -97,10 +541,12 @@ def _query_row(x, t0, sites, interior, simplices, neighbors, centres, radii2, po
     dim = sites.shape[1]
     nv = dim + 1
     cap = cavity.shape[0]
+    if kinds[t0] != 0:
+        return -1                 # in a sliver of the hull
     # -- the Bowyer-Watson cavity: simplices whose circumsphere holds x ------
     n_cav = 1
     cavity[0] = t0
-    powers[0] = max(_power(centres, radii2, t0, x), 0.0)
+    powers[0] = max(_lifted(anchor, alpha, beta, t0, x), 0.0)
     mark[t0] = stamp
     head = 0
     while head < n_cav:
@@ -110,8 +556,10 @@ def _query_row(x, t0, sites, interior, simplices, neighbors, centres, radii2, po
             nb_ = neighbors[t, k]
             if nb_ < 0 or mark[nb_] == stamp or mark[nb_] == -stamp:
                 continue
-            p = _power(centres, radii2, nb_, x)
-            if p > power_tol * radii2[nb_]:
+            p = _lifted(anchor, alpha, beta, nb_, x)     # 0 on the outside (kind 2)
+            if p > power_tol:
+                if kinds[nb_] == 1:
+                    return -1     # inside a sphere of a flat simplex: x is on the hull
                 if n_cav >= cap:
                     return -2
                 mark[nb_] = stamp
@@ -145,46 +593,43 @@ def _query_row(x, t0, sites, interior, simplices, neighbors, centres, radii2, po
                 for a in range(dim):
                     ends[c, k, a] = 0.5 * (centres[t, a] + centres[nb_, a])
                 continue
-            if nb_ >= 0:
-                # the edge from c_T to c_N meets the bisector of x where the power vanishes
-                p_n = _power(centres, radii2, nb_, x)
-                s = powers[c] / (powers[c] - min(p_n, 0.0)) if powers[c] > 0.0 else 0.0
-                s = min(max(s, 0.0), 1.0)
+            # The new vertex u is the centre of the sphere through the facet's sites
+            # and x: its lifted hyperplane is the member of the pencil of those of t
+            # and of the outside neighbour n that holds x, h_n(x) H_t - h_t(x) H_n,
+            # so u = c_t + nu g / (mu b_t + nu b_n) with mu = h_n(x), nu = -h_t(x)
+            # and g = b_n (o_n - c_t) - a_n / 2 (= b_n (c_n - c_t) for a sphere).  It
+            # needs no centre of n: a flat neighbour, or the hull (n's hyperplane is
+            # the vertical one through the facet, b_n = 0), is no special case.
+            if nb_ >= 0 and kinds[nb_] != 2:
+                mu = min(_lifted(anchor, alpha, beta, nb_, x), 0.0)
+                b_n = beta[nb_]
                 for a in range(dim):
-                    ends[c, k, a] = centres[t, a] + s * (centres[nb_, a] - centres[t, a])
+                    normal[a] = alpha[nb_, a]
+                    point[a] = anchor[nb_, a]
             else:
-                # a hull facet: the old edge is the ray from c_T along the outward normal
-                f0 = simplices[t, (k + 1) % nv]
-                f1 = simplices[t, (k + 2) % nv]
-                if dim == 2:
-                    n0 = sites[f1, 1] - sites[f0, 1]
-                    n1 = sites[f0, 0] - sites[f1, 0]
-                    n2 = 0.0
-                else:
-                    f2 = simplices[t, (k + 3) % nv]
-                    u0, u1, u2 = sites[f1, 0] - sites[f0, 0], sites[f1, 1] - sites[f0, 1], sites[f1, 2] - sites[f0, 2]
-                    w0, w1, w2 = sites[f2, 0] - sites[f0, 0], sites[f2, 1] - sites[f0, 1], sites[f2, 2] - sites[f0, 2]
-                    n0 = u1 * w2 - u2 * w1
-                    n1 = u2 * w0 - u0 * w2
-                    n2 = u0 * w1 - u1 * w0
-                length = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
-                n0, n1, n2 = n0 / length, n1 / length, n2 / length
-                # outward: away from a point inside the (convex) hull; flat simplices
-                # on the hull have no opposite vertex off the facet's plane
-                side = n0 * (interior[0] - sites[f0, 0]) + n1 * (interior[1] - sites[f0, 1])
-                distance = n0 * (sites[f0, 0] - x[0]) + n1 * (sites[f0, 1] - x[1])
-                if dim == 3:
-                    side += n2 * (interior[2] - sites[f0, 2])
-                    distance += n2 * (sites[f0, 2] - x[2])
-                if side > 0.0:
-                    n0, n1, n2, distance = -n0, -n1, -n2, -distance
-                if distance <= hull_tol:
+                # the hull, or a flat simplex merged into the outside: the facet's
+                # own plane (a flat outside simplex may face either way)
+                _outward(sites, simplices, orientation, t, k, normal)
+                o = simplices[t, (k + 1) % nv]
+                for a in range(dim):
+                    point[a] = sites[o, a]
+                mu = 0.0
+                for a in range(dim):
+                    mu += normal[a] * (x[a] - point[a])
+                if mu >= -hull_tol:
                     return -1
-                s = powers[c] / (2.0 * distance)
-                ends[c, k, 0] = centres[t, 0] + s * n0
-                ends[c, k, 1] = centres[t, 1] + s * n1
-                if dim == 3:
-                    ends[c, k, 2] = centres[t, 2] + s * n2
+                b_n = 0.0
+            nu = -powers[c]
+            if nu == 0.0:
+                for a in range(dim):
+                    ends[c, k, a] = centres[t, a]
+                continue
+            denominator = mu * beta[t] + nu * b_n
+            if not denominator > 0.0:
+                return -1
+            ratio = nu / denominator
+            for a in range(dim):
+                ends[c, k, a] = centres[t, a] + ratio * (b_n * (point[a] - centres[t, a]) - 0.5 * normal[a])
     # -- faces B_ij of the stolen regions: one per Delaunay edge of the cavity --
     if dim == 3:
         edges, others = EDGES3, OTHERS3
@@ -211,6 +656,8 @@ def _query_row(x, t0, sites, interior, simplices, neighbors, centres, radii2, po
                 face_ends[f, 1] = b
                 face_has[f] = False
                 face_area[f] = 0.0
+                for g in range(dim):
+                    face_n[f, g] = sites[verts[b], g] - sites[verts[a], g]
                 n_face += 1
             cav_face[c, e] = f
     if dim == 3:
@@ -238,28 +685,44 @@ def _query_row(x, t0, sites, interior, simplices, neighbors, centres, radii2, po
                     face_q[f, 0] = centres[t, 0]
                     face_q[f, 1] = centres[t, 1]
                     face_q[f, 2] = centres[t, 2]
-        # area of B_ij: fan of |triangles| over the (half) Voronoi edges around edge ij
+        # Area of B_ij times |p_j - p_i|: fan of signed triangles over the (half)
+        # Voronoi edges around edge ij, about p_j - p_i, each signed by the
+        # orientation the triangulation gives it (for a positively oriented
+        # (i, j, k, l) the half edge from c_T to the facet opposite k turns
+        # positively about p_j - p_i, the one to the facet opposite l
+        # negatively).  Where Qhull's triangulation of nearly cospherical sites
+        # is not quite Delaunay the dual polygon folds back on itself, and the
+        # folds cancel instead of adding.
         for c in range(n_cav):
             t = cavity[c]
             for e in range(n_edges):
                 f = cav_face[c, e]
-                face_area[f] += (_triangle_area(face_q, f, centres, t, ends, c, others[e, 0])
-                                 + _triangle_area(face_q, f, centres, t, ends, c, others[e, 1]))
+                n0, n1, n2 = face_n[f, 0], face_n[f, 1], face_n[f, 2]
+                sign = orientation[t] * EDGE_PARITY3[e]
+                if lv[c, edges[e, 0]] > lv[c, edges[e, 1]]:
+                    sign = -sign
+                face_area[f] += sign * (_triangle_area(face_q, f, centres, t, ends, c, others[e, 0], n0, n1, n2)
+                                        - _triangle_area(face_q, f, centres, t, ends, c, others[e, 1], n0, n1, n2))
     else:
+        # length of B_ij times |p_j - p_i|, signed the same way: along the
+        # outward normal of edge ij, perp(p_j - p_i) up to its orientation
         for c in range(n_cav):
             t = cavity[c]
             for e in range(n_edges):
                 k = others[e, 0]
-                d0 = ends[c, k, 0] - centres[t, 0]
-                d1 = ends[c, k, 1] - centres[t, 1]
-                face_area[cav_face[c, e]] += np.sqrt(d0 * d0 + d1 * d1)
+                f = cav_face[c, e]
+                sign = orientation[t] * (1.0 if k % 2 == 0 else -1.0)
+                if lv[c, edges[e, 0]] > lv[c, edges[e, 1]]:
+                    sign = -sign
+                face_area[f] += sign * ((ends[c, k, 0] - centres[t, 0]) * face_n[f, 1]
+                                        - (ends[c, k, 1] - centres[t, 1]) * face_n[f, 0])
     # -- stolen volumes (cones from the midpoint of x and p_i) or Laplace areas --
     for i in range(n_loc):
         vol[i] = 0.0
     for f in range(n_face):
         a, b = face_ends[f, 0], face_ends[f, 1]
         faces[a, b] = -1
-        area = face_area[f]
+        area = face_area[f]         # times |p_b - p_a|
         if area == 0.0:
             continue
         ia, ib = verts[a], verts[b]
@@ -271,14 +734,13 @@ def _query_row(x, t0, sites, interior, simplices, neighbors, centres, radii2, po
             gap2 += g * g
             along_a += g * (sites[ib, e] - x[e])
             along_b -= g * (sites[ia, e] - x[e])
-        gap = np.sqrt(gap2)
         if laplace:
             # -(n_ab . n_a) with n_a from x to p_a: (p_b - p_a).(p_a - x) = gap2 - along_a
-            vol[a] += area * (gap2 - along_a) / gap
-            vol[b] += area * (gap2 - along_b) / gap
+            vol[a] += area * (gap2 - along_a) / gap2
+            vol[b] += area * (gap2 - along_b) / gap2
         else:
-            vol[a] += area * along_a / (2.0 * gap * dim)
-            vol[b] += area * along_b / (2.0 * gap * dim)
+            vol[a] += area * along_a / (2.0 * gap2 * dim)
+            vol[b] += area * along_b / (2.0 * gap2 * dim)
     if laplace:
         for i in range(n_loc):
             d2 = 0.0
@@ -295,22 +757,29 @@ def _scratch(cap, kcap, fcap, dim):
     nv = dim + 1
     return (np.empty(cap, dtype=np.int64), np.empty(cap), np.empty((cap, nv, dim)),
             -np.ones((kcap, kcap), dtype=np.int64), np.empty((fcap, dim)), np.zeros(fcap, dtype=np.bool_),
-            np.empty(fcap), np.empty((fcap, 2), dtype=np.int64), np.empty(kcap, dtype=np.int64), np.empty(kcap),
-            np.empty((cap, nv), dtype=np.int64), np.empty((cap, 6), dtype=np.int64), np.empty((cap, nv), dtype=np.bool_))
+            np.empty(fcap), np.empty((fcap, 2), dtype=np.int64), np.empty((fcap, dim)),
+            np.empty(kcap, dtype=np.int64), np.empty(kcap), np.empty((cap, nv), dtype=np.int64),
+            np.empty((cap, 6), dtype=np.int64), np.empty((cap, nv), dtype=np.bool_))
 
 
 @nb.njit(cache=True, boundscheck=False, nogil=True)
-def natural_neighbour_rows(queries, located, sites, interior, simplices, neighbors, centres, radii2,
-                           snap2, power_tol, hull_tol, laplace, drop):
-    """CSR pieces ``(indptr, indices, data)`` and the outside mask of every query."""
+def natural_neighbour_rows(queries, located, sites, simplices, neighbors, orientation, anchor, alpha, beta, centres,
+                           kinds, snap2, power_tol, hull_tol, laplace, drop):
+    """CSR pieces ``(indptr, indices, data)`` and the outside mask of every query.
+
+    The geometry (``sites``, ``queries``, the hyperplanes of `hyperplanes`) is
+    in the same units; ``snap2`` and ``hull_tol`` are in those units too.
+    """
     n, dim = queries.shape
     nv = dim + 1
     m = simplices.shape[0]
     mark = np.zeros(m, dtype=np.int64)
     local = np.zeros((sites.shape[0], 2), dtype=np.int64)
     cap, kcap, fcap = 64, 64, 256
-    (cavity, powers, ends, faces, face_q, face_has, face_area, face_ends, verts, vol, lv, cav_face,
+    (cavity, powers, ends, faces, face_q, face_has, face_area, face_ends, face_n, verts, vol, lv, cav_face,
      bnd) = _scratch(cap, kcap, fcap, dim)
+    normal = np.empty(dim)
+    point = np.empty(dim)
     indptr = np.zeros(n + 1, dtype=np.int64)
     indices = np.empty(max(16, n * (4 * dim)), dtype=np.int64)
     data = np.empty(indices.shape[0])
@@ -335,13 +804,14 @@ def natural_neighbour_rows(queries, located, sites, interior, simplices, neighbo
                 count = -3
             else:
                 while True:
-                    count = _query_row(x, t0, sites, interior, simplices, neighbors, centres, radii2, power_tol, hull_tol,
-                                       laplace, mark, cavity, powers, ends, local, faces, face_q, face_has,
-                                       face_area, face_ends, verts, vol, lv, cav_face, bnd, q + 1)
+                    count = _query_row(x, t0, sites, simplices, neighbors, orientation, anchor, alpha, beta, centres,
+                                       kinds, power_tol, hull_tol, laplace, mark, cavity, powers, ends, local, faces,
+                                       face_q, face_has, face_area, face_ends, face_n, verts, vol, lv, cav_face, bnd,
+                                       q + 1, normal, point)
                     if count != -2:
                         break
                     cap, kcap, fcap = 2 * cap, 2 * kcap, 2 * fcap
-                    (cavity, powers, ends, faces, face_q, face_has, face_area, face_ends, verts, vol, lv,
+                    (cavity, powers, ends, faces, face_q, face_has, face_area, face_ends, face_n, verts, vol, lv,
                      cav_face, bnd) = _scratch(cap, kcap, fcap, dim)
                     mark[:] = 0
                     local[:, 0] = 0

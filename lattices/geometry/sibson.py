@@ -17,33 +17,50 @@ non-zero exactly on the natural neighbours.  Sibson's are C1 away from the
 sites (C0 at them), Laplace's only C0 across the Delaunay circumspheres.
 
 Exact computation from the Delaunay triangulation (Qhull, via
-`scipy.spatial.Delaunay`):
+`scipy.spatial.Delaunay`), written with the lifting map ``y -> (y, |y|^2)``
+[5]_: a simplex ``T`` with vertex ``o_T`` is a hyperplane of the lifted
+points, ``ĥ_T(y) = α_T · (y - o_T) + β_T |y - o_T|^2 = β_T (|y - c_T|^2 -
+R_T^2)``, its normal ``(α_T, β_T)`` being the (normalised) cross product of
+the lifted edges, signed by the simplex's orientation so that ``ĥ_T > 0``
+exactly inside the circumsphere.  Unlike the centre and radius it is
+well-conditioned for any simplex whose lifted vertices span a hyperplane:
+for a flat simplex (a sliver on the hull, ``R_T`` huge) ``β_T`` goes to zero
+and ``ĥ_T`` becomes the distance to the simplex's plane.
 
 1. *Cavity.*  The natural neighbours are the vertices of the simplices whose
    circumsphere holds ``x`` (the Bowyer-Watson cavity), found by a walk to
    the simplex holding ``x`` and a breadth-first search over neighbours
-   while the power ``R_T^2 - |c_T - x|^2`` stays positive.  The circumcentre
-   ``c_T`` of a cavity simplex lies inside ``V(x)``: it is an old Voronoi
-   vertex that ``x`` takes over.
+   while ``ĥ_T(x)`` stays positive.  The circumcentre ``c_T`` of a cavity
+   simplex lies inside ``V(x)``: it is an old Voronoi vertex that ``x``
+   takes over.
 2. *Vertices of the new cell.*  Across each boundary facet ``F`` of the
    cavity (between cavity simplex ``T`` and the outside simplex ``N``) the old
    Voronoi edge from ``c_T`` to ``c_N`` crosses the bisector of ``x`` and the
-   facet's sites where the power, linear along that edge, vanishes:
-   ``u_F = c_T + s (c_N - c_T)``, ``s = p_T / (p_T - p_N)``, which is never an
-   ill-conditioned division (``p_T > 0 ≥ p_N``).  On a hull facet the old
-   edge is the ray from ``c_T`` along the outward normal ``n`` and
-   ``s = p_T / (2 n·(v - x))``.  Unlike Watson's formula, no circumcentre of a
-   "fake" simplex (``x`` with an interior cavity facet, unbounded when ``x``
-   is nearly coplanar with it) is ever formed.
+   facet's sites at the centre ``u_F`` of the sphere through ``F`` and ``x``.
+   Its lifted hyperplane is the member ``ĥ_N(x) H_T - ĥ_T(x) H_N`` of the
+   pencil of the two that holds ``x``, so ::
+
+       u_F = c_T + ν g / (μ β_T + ν β_N),   μ = ĥ_N(x) ≤ 0,  ν = -ĥ_T(x) < 0,
+       g = β_N (o_N - c_T) - α_N / 2        (= β_N (c_N - c_T)),
+
+   a sum of terms of one sign, and no centre of ``N`` is formed: a flat
+   ``N`` (``β_N → 0``), or the hull (``N``'s hyperplane is the vertical one
+   through ``F``: ``u_F`` moves along the outward normal), is no special
+   case.  Unlike Watson's formula, no circumcentre of a "fake" simplex
+   (``x`` with an interior cavity facet, unbounded when ``x`` is nearly
+   coplanar with it) is ever formed.
 3. *Faces of the stolen pieces.*  ``Π_i`` is bounded by ``A_i`` (on the
    bisector of ``x`` and ``p_i``) and, for each Delaunay edge ``ij`` of the
    cavity, by ``B_ij``, the part inside ``V(x)`` of the old Voronoi facet of
-   ``i`` and ``j``.  ``B_ij`` is convex; its edges are the old Voronoi edges
-   dual to the cavity facets around ``ij``, cut at the ``u_F`` (each cavity
-   simplex contributes its half of each edge), plus one edge on the bisector
-   of ``x``.  In 3-D its area is a fan of absolute triangle areas from one
-   of its vertices (a ``u_F`` when there is one, so the edge on the bisector
-   adds nothing); in 2-D ``B_ij`` is a segment.
+   ``i`` and ``j``.  Its edges are the old Voronoi edges dual to the cavity
+   facets around ``ij``, cut at the ``u_F`` (each cavity simplex contributes
+   its half of each edge), plus one edge on the bisector of ``x``.  In 3-D
+   its area is a fan of triangles from one of its vertices (a ``u_F`` when
+   there is one, so the edge on the bisector adds nothing), each signed by
+   the orientation the triangulation gives its edge and computed as
+   ``(c - q) × (e - c)`` so that no two long sides cancel when ``q`` is far
+   (a query next to a hull facet, whose cell reaches about ``1/depth``
+   out); in 2-D ``B_ij`` is a segment, signed the same way.
 4. *Volumes.*  By the divergence theorem with apex ``m_i = (x + p_i)/2``,
    which lies in the plane of ``A_i`` (so ``A_i`` adds nothing)::
 
@@ -55,15 +72,46 @@ Exact computation from the Delaunay triangulation (Qhull, via
    ``area(A_i) = -Σ_j (n_ij · n_i) area(B_ij)`` with ``n_ij`` the unit vector
    from ``p_i`` to ``p_j`` and ``n_i`` the one from ``x`` to ``p_i``.
 
-Degenerate configurations.  A query within ``SNAP`` (relative to the sites'
-extent) of a site gets that site's Lagrange row.  Simplices with a power
-below ``POWER_TOL · R^2`` are left out of the cavity: they would add volume of
-that order, so the coordinates stay continuous when a query crosses a
-circumsphere.  Qhull triangulates cospherical sites (grids, boxes) with flat
-simplices; each takes the circumsphere of a non-flat neighbour (its four
-cocircular sites lie on that sphere), so the Voronoi vertex they stand for is
-the neighbour's.  Queries outside the convex hull, or on it, get an empty row
-and are reported in the ``outside`` mask.
+Nearly cospherical sites (grids, boxes, a rotated or rounded grid).  Qhull
+decides the triangulation within its round-off and merges nearly cospherical
+facets [6]_, so its output there holds slivers whose spheres the sites do not
+determine (four nearly cocircular sites: any sphere of the pencil through
+their circle fits them), flat simplices, and simplices that are not Delaunay
+by a round-off.  Taken at face value they give a cavity with holes and a
+Voronoi diagram that folds over, and coordinates wrong by up to the whole
+extent.  So, once per triangulation:
+
+* the simplices are oriented consistently from those whose determinant can
+  be trusted, across shared facets (the sign of a sliver's rounded
+  determinant means nothing);
+* a simplex whose lifted simplex has no volume (``COSPHERICAL``), or a
+  sliver (``SLIVER``) that holds a neighbour's far vertex in its sphere, or
+  an inverted one, is merged with a neighbour: it takes the hyperplane of
+  the neighbour through whose sphere its last vertex passes most closely
+  (within ``FIT`` first), or, if it lies in the plane of a hull facet, it
+  joins the outside, as every flat simplex on the hull does.  Its sites are
+  then cospherical with the neighbour's to about Qhull's round-off, so the
+  merge moves a Voronoi vertex by about the sites' distance from
+  cospherical, and the (merged) cell is that of a consistent triangulation;
+* the faces are summed with signs (step 3), so that where the dual of a
+  not-quite-Delaunay triangulation folds, the folds cancel.
+
+Error bounds (measured over near-grids of 3^d to 8^3 sites with noise
+1e-16 to 1e-6 of the extent, rotated, scaled and with box sites): linear
+precision ``|Σ λ_i p_i - x|`` is within twice the sites' distance from
+cospherical where slivers are merged (at most ~4e-13 of the extent there),
+and at round-off (1e-14) elsewhere, next to hull facets included; the
+coordinates of a grid with noise ``δ`` are within ``~20 δ`` of the exact
+grid's, which is the Lipschitz constant of the coordinates in the sites
+themselves (it is the same at ``δ = 1e-7``, where nothing is merged).
+
+Other degenerate configurations.  A query within ``SNAP`` (relative to the
+sites' extent) of a site gets that site's Lagrange row.  Simplices with
+``ĥ_T(x)`` below ``POWER_TOL`` are left out of the cavity: they would add
+volume of that order, so the coordinates stay continuous when a query
+crosses a circumsphere.  Queries outside the convex hull, or on it (within
+``HULL_TOL``, or inside the sphere of a flat simplex), get an empty row and
+are reported in the ``outside`` mask.
 
 References
 ----------
@@ -78,6 +126,16 @@ References
    et al., "The non-Sibsonian interpolation", Comput. Math. Math. Phys. 37(1),
    1997; K. Sugihara, "Surface interpolation based on new local coordinates",
    Computer-Aided Design 31(1):51-58, 1999.
+.. [5] K. Q. Brown, "Voronoi diagrams from convex hulls", Information
+   Processing Letters 9(5):223-228, 1979; H. Edelsbrunner, R. Seidel,
+   "Voronoi diagrams and arrangements", Discrete & Computational Geometry
+   1:25-44, 1986.
+.. [6] C. B. Barber, D. P. Dobkin, H. Huhdanpaa, "The Quickhull algorithm for
+   convex hulls", ACM Transactions on Mathematical Software 22(4):469-483,
+   1996.
+.. [7] O. Devillers, S. Pion, M. Teillaud, "Walking in a triangulation",
+   International Journal of Foundations of Computer Science 13(2):181-199,
+   2002 (the visibility walk of `NaturalNeighbours.locate`).
 """
 
 from __future__ import annotations
@@ -97,8 +155,13 @@ __all__ = ["NaturalNeighbours", "sibson_coordinates", "check_sites"]
 KINDS = ("sibson", "laplace")
 #: Queries this close to a site (times the sites' extent) get its Lagrange row.
 SNAP = 1e-10
-#: Simplices whose power at the query is below this fraction of R^2 stay out of the cavity.
+#: Simplices whose lifted hyperplane passes below the lifted query by less than
+#: this (relative to the simplex) stay out of the cavity.
 POWER_TOL = 1e-13
+#: A walk stops in a simplex when each barycentric coordinate of the query is
+#: above minus this (in a flat simplex: each facet is nearer than this times
+#: the extent).
+LOCATE_TOL = 1e-12
 #: Queries this close to a hull facet (times the extent) count as outside.
 HULL_TOL = 1e-10
 #: Sites closer than this (times the extent) are duplicates.
@@ -106,8 +169,23 @@ DUPLICATE = 1e-9
 #: The sites are flat (coplanar / collinear) when the smallest spread of their
 #: cloud falls below this fraction of the largest.
 FLATNESS = 1e-9
-#: A simplex is flat when its volume is below this fraction of its longest edge^d.
-FLAT_SIMPLEX = 1e-10
+#: A simplex whose lifted simplex has a normalised volume below this is
+#: cospherical with a neighbour (its sphere is not determined by its sites):
+#: it takes the neighbour's sphere.
+COSPHERICAL = 1e-12
+#: A simplex below this lifted volume whose sphere holds a far vertex of a
+#: neighbour (Qhull's triangulation is Delaunay to its round-off only) is
+#: merged with a neighbour too.
+SLIVER = 1e-6
+#: A merged simplex takes a neighbour's sphere at once if its last vertex is
+#: this close to it (lifted, relative to the neighbour).
+FIT = 1e-10
+#: A simplex whose sphere's radius exceeds its size over this is flat: no
+#: query inside the hull is inside its sphere by more than round-off.
+FLAT = 1e-12
+#: Simplices at least this full (volume over longest edge^d) orient
+#: themselves by their determinant; the others by their neighbours.
+RELIABLE = 1e-6
 #: Threads that evaluate blocks of queries.
 THREADS = max(1, min(8, os.cpu_count() or 1))
 #: Weights below this fraction of the row's sum are dropped.
@@ -141,8 +219,8 @@ def check_sites(sites, name: str = "sites") -> np.ndarray:
 class NaturalNeighbours:
     """The Delaunay triangulation of scattered sites, ready for natural-neighbour queries.
 
-    Triangulating and the circumspheres are computed once; `coordinates` then
-    evaluates any number of queries.
+    Triangulating and the lifted hyperplanes are computed once; `coordinates`
+    then evaluates any number of queries.
 
     Parameters
     ----------
@@ -153,10 +231,21 @@ class NaturalNeighbours:
     ----------
     sites : (n, d) float
     triangulation : scipy.spatial.Delaunay
+        Of the sites less their centroid (Qhull's round-off grows with the
+        coordinates); ``simplices`` and ``neighbors`` index the sites.
+    orientation : (m,) float
+        +1 or -1 per simplex: the sign of its determinant, made consistent
+        over the triangulation where the determinant of a sliver cannot be
+        trusted.
+    kinds : (m,) int8
+        0: a simplex with a sphere (its own, or the neighbour's it was merged
+        with); 1: flat, its sphere out of reach; 2: a flat simplex on the hull,
+        merged into the outside.
     centres : (m, d) float
-        Circumcentre of each simplex (flat simplices: a neighbour's).
+        Circumcentre of each simplex (merged simplices: their neighbour's;
+        kinds 1 and 2: a vertex).
     radii2 : (m,) float
-        Squared circumradius of each simplex.
+        Squared circumradius of each simplex (``inf`` for kinds 1 and 2).
     """
 
     def __init__(self, sites):
@@ -164,51 +253,53 @@ class NaturalNeighbours:
         self.sites = sites
         self.dim = sites.shape[1]
         self.extent = float(np.ptp(sites, axis=0).max())
-        self.triangulation = Delaunay(sites)
+        # the kernels work in units of a power of two near the extent: exact, and
+        # the lifted coordinates |y|^2 are of the order of y
+        self._unit = float(2.0 ** np.ceil(np.log2(self.extent)))
+        self._scaled = sites / self._unit
+        # Qhull's round-off grows with the coordinates' magnitude: triangulate about the centroid
+        self._centroid = sites.mean(axis=0)
+        self.triangulation = Delaunay(sites - self._centroid)
         self.simplices = np.ascontiguousarray(self.triangulation.simplices, dtype=np.int64)
         self.neighbors = np.ascontiguousarray(self.triangulation.neighbors, dtype=np.int64)
-        self.centres, self.radii2 = self._circumspheres()
+        self.orientation = kernels.orientations(self._scaled, self.simplices, self.neighbors, RELIABLE)
+        anchor, alpha, beta, centres, kinds, _, own, complete = kernels.hyperplanes(
+            self._scaled, self.simplices, self.neighbors, self.orientation, COSPHERICAL, SLIVER, FLAT, FIT)
+        if not complete:
+            raise DegenerateError("`sites` triangulate into cospherical simplices only")
+        # the outside holds no query: a zero hyperplane keeps it out of every cavity
+        alpha[kinds == 2] = 0.0
+        beta[kinds == 2] = 0.0
+        # one row per simplex (anchor, alpha, beta, centre): the queries visit
+        # simplices in no order, and one cache line or two serves each visit
+        d = self.dim
+        packed = np.ascontiguousarray(np.hstack([anchor, alpha, beta[:, None], centres]))
+        self._planes = packed[:, :d], packed[:, d:2 * d], packed[:, 2 * d], packed[:, 2 * d + 1:], kinds
+        self.kinds = kinds
+        self.centres = centres * self._unit
+        radii2 = np.sum((centres - anchor) ** 2, axis=1) * self._unit ** 2
+        radii2[kinds != 0] = np.inf
+        self.radii2 = radii2
+        # simplices a walk may stop in: not flat, and with a sphere of their own
+        self._solid = own
         self._tree = cKDTree(sites)
         self._vertex_simplex = np.empty(len(sites), dtype=np.int64)
         self._vertex_simplex[self.simplices.ravel()] = np.repeat(np.arange(len(self.simplices)), self.dim + 1)
 
-    def _circumspheres(self):
-        corners = self.sites[self.simplices]
-        edges = corners[:, 1:] - corners[:, :1]
-        longest = np.linalg.norm(edges, axis=2).max(axis=1)
-        volume = np.abs(np.linalg.det(edges))
-        flat = volume <= FLAT_SIMPLEX * longest ** self.dim
-        centres = np.zeros((len(edges), self.dim))
-        good = ~flat
-        rhs = 0.5 * np.einsum("mkd,mkd->mk", edges[good], edges[good])
-        centres[good] = corners[good, 0] + np.linalg.solve(edges[good], rhs[..., None])[..., 0]
-        # Flat simplices of cospherical sites stand for the Voronoi vertex of a
-        # non-flat neighbour: take its circumsphere (spread until all have one).
-        while flat.any():
-            neighbours = self.neighbors[flat]
-            ok = (neighbours >= 0) & ~flat[np.maximum(neighbours, 0)]
-            has = ok.any(axis=1)
-            if not has.any():
-                raise DegenerateError("`sites` triangulate into flat simplices only")
-            rows = np.flatnonzero(flat)[has]
-            source = neighbours[has, np.argmax(ok[has], axis=1)]
-            centres[rows] = centres[source]
-            flat[rows] = False
-        radii2 = np.sum((centres - corners[:, 0]) ** 2, axis=1)
-        return centres, radii2
-
     def locate(self, queries) -> np.ndarray:
         """Index of the simplex holding each query, ``-1`` outside the hull.
 
-        A walk from a simplex at the nearest site; queries it cannot resolve
-        (flat simplices on the way) go to Qhull's own point location.
+        A walk from a simplex at the nearest site, through flat simplices
+        too; queries it cannot resolve in `kernels.MAX_WALK` steps go to
+        Qhull's own point location.
         """
         _, nearest = self._tree.query(queries, workers=THREADS)
         start = self._vertex_simplex[nearest]
-        located = kernels.locate(queries, start, self.triangulation.transform, self.neighbors, 1e-12)
+        located = kernels.locate(queries, start, self.sites, self.simplices, self.neighbors, self.orientation,
+                                 self._solid, LOCATE_TOL, LOCATE_TOL * self.extent, HULL_TOL * self.extent)
         rest = located == -2
         if rest.any():
-            located[rest] = self.triangulation.find_simplex(queries[rest])
+            located[rest] = self.triangulation.find_simplex(queries[rest] - self._centroid)
         return located
 
     def coordinates(self, queries, kind: str = "sibson", return_outside: bool = False):
@@ -216,12 +307,15 @@ class NaturalNeighbours:
         kind = check_choice(kind, "kind", KINDS)
         queries = as_points(queries, "queries", dim=self.dim)
         located = self.locate(queries)
-        interior = self.sites.mean(axis=0)
+        scaled = queries / self._unit
+        anchor, alpha, beta, centres, kinds = self._planes
+        relative = self.extent / self._unit
 
         def rows(piece):
             return kernels.natural_neighbour_rows(
-                queries[piece], located[piece], self.sites, interior, self.simplices, self.neighbors, self.centres,
-                self.radii2, (SNAP * self.extent) ** 2, POWER_TOL, HULL_TOL * self.extent, kind == "laplace", DROP)
+                scaled[piece], located[piece], self._scaled, self.simplices, self.neighbors, self.orientation, anchor,
+                alpha, beta, centres, kinds, (SNAP * relative) ** 2, POWER_TOL, HULL_TOL * relative,
+                kind == "laplace", DROP)
 
         # The kernel releases the GIL: blocks of queries run on threads, joined in order.
         size = max(1024, -(-len(queries) // (4 * THREADS)))
@@ -250,7 +344,13 @@ def sibson_coordinates(sites, queries, kind: str = "sibson", return_outside: boo
 
     Computed exactly from the Delaunay triangulation of the sites (stolen
     volumes of the Bowyer-Watson cavity; the construction is in the module
-    docstring of `lattices.geometry.sibson`).
+    docstring of `lattices.geometry.sibson`).  Nearly cospherical sites (a
+    grid, rotated, rounded or with noise) get the coordinates of a
+    consistent triangulation: the slivers Qhull leaves there are merged with
+    their neighbours, which moves the coordinates by about the sites'
+    distance from cospherical (below 1e-12 of the extent), and the
+    coordinates of a grid with noise ``δ`` stay within about ``20 δ`` of the
+    grid's, the coordinates' own sensitivity to the sites.
 
     Parameters
     ----------

@@ -162,6 +162,22 @@ def test_laplace_coordinates_and_2d():
     assert lt.create("dirichlet", control_points=controls).dim == 2
 
 
+@pytest.mark.parametrize("degree", [1, 3])
+def test_near_grid_control_points_reproduce_affine_poses(degree):
+    # issue 26: a 3x3x3 grid with 1e-13 noise missed 2x by 0.159 of the extent
+    grid = np.stack(np.meshgrid(*[np.linspace(0, 1, 3)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    controls = grid + 1e-13 * np.random.default_rng(0).normal(size=grid.shape)
+    points = np.vstack([[[0.3, 0.6, 0.2], [0.71, 0.42, 0.55], [0.12, 0.88, 0.47]],
+                        np.random.default_rng(1).uniform(0.02, 0.98, (300, 3))])
+    dffd = lt.Dirichlet(controls, degree=degree, hull="none")
+    binding = dffd.bind(points)
+    assert binding.inside.all()
+    np.testing.assert_allclose(dffd.deform(binding, 2.0 * dffd.rest), 2.0 * points, atol=1e-12, rtol=0)
+    matrix, shift = _affine(3)
+    np.testing.assert_allclose(dffd.deform(binding, dffd.rest @ matrix.T + shift), points @ matrix.T + shift,
+                               atol=1e-11, rtol=0)
+
+
 @pytest.mark.parametrize("bad, error, words", [
     (np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [0, 0, 1]], float), InputError, "duplicate"),
     (np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [0.3, 0.3, 0]], float), DegenerateError, "coplanar"),

@@ -241,3 +241,117 @@ def test_many_cospherical_sites_grow_the_work_arrays():
     assert np.isfinite(dense).all() and dense.min() >= 0
     np.testing.assert_allclose(dense.sum(axis=1), 1.0, atol=PRECISION)
     np.testing.assert_allclose(dense @ sphere, queries, atol=PRECISION)
+
+
+# -- nearly cospherical sites (issue 26, item 1) ---------------------------------
+#: Linear precision on sites within 1e-13 of cospherical: the merged slivers
+#: (lattices.geometry.sibson.COSPHERICAL) move a Voronoi vertex by about the
+#: sites' distance from cospherical; round-off elsewhere.
+NEAR_DEGENERATE = 1e-12
+#: Largest change of a coordinate per unit of site noise (relative to the
+#: extent).  Sibson coordinates are Lipschitz in the sites; at noise 1e-7,
+#: where nothing is merged, the measured constant is 15-20.
+LIPSCHITZ = 100.0
+
+
+def _grid(dim, count):
+    return np.stack(np.meshgrid(*[np.linspace(0.0, 1.0, count)] * dim, indexing="ij"), axis=-1).reshape(-1, dim)
+
+
+def test_the_issue_near_grid_reproduces_linear_functions():
+    grid = _grid(3, 3)
+    sites = grid + 1e-13 * np.random.default_rng(0).normal(size=grid.shape)
+    queries = np.array([[0.3, 0.6, 0.2], [0.71, 0.42, 0.55], [0.12, 0.88, 0.47]])
+    weights = lt.sibson_coordinates(sites, queries).toarray()
+    np.testing.assert_allclose(weights @ sites, queries, atol=NEAR_DEGENERATE, rtol=0)     # was 0.159
+    np.testing.assert_allclose(weights, lt.sibson_coordinates(grid, queries).toarray(), atol=LIPSCHITZ * 1e-13, rtol=0)
+
+
+@pytest.mark.parametrize("dim, counts", [(2, (3, 4, 6)), (3, (3, 4, 5))])
+@pytest.mark.parametrize("noise", [1e-13, 1e-10, 1e-7])
+def test_near_grids_give_the_coordinates_of_a_consistent_triangulation(dim, counts, noise):
+    worst_linear, worst_change = 0.0, 0.0
+    for count in counts:
+        grid = _grid(dim, count)
+        for seed in range(4):
+            rng = np.random.default_rng(seed)
+            sites = grid + noise * rng.normal(size=grid.shape)
+            queries = rng.uniform(0.02, 0.98, (150, dim))
+            for kind in ("sibson", "laplace"):
+                weights, outside = lt.sibson_coordinates(sites, queries, kind=kind, return_outside=True)
+                assert not outside.any()
+                dense = weights.toarray()
+                assert np.isfinite(dense).all() and dense.min() >= 0.0
+                np.testing.assert_allclose(dense.sum(axis=1), 1.0, atol=1e-14, rtol=0)
+                worst_linear = max(worst_linear, np.abs(dense @ sites - queries).max())
+                exact = lt.sibson_coordinates(grid, queries, kind=kind).toarray()
+                worst_change = max(worst_change, np.abs(dense - exact).max())
+    assert worst_linear <= NEAR_DEGENERATE
+    assert worst_change <= LIPSCHITZ * noise
+
+
+@pytest.mark.parametrize("noise", [1e-13, 1e-10])
+def test_near_grid_coordinates_match_explicit_clipping(noise):
+    # The oracles clip Voronoi cells with half-spaces: no triangulation, so a
+    # weight on a site that is not a natural neighbour shows as a mismatch.
+    rng = np.random.default_rng(11)
+    grid = _grid(2, 4)
+    sites = grid + noise * rng.normal(size=grid.shape)
+    nn = NaturalNeighbours(sites)
+    for x in rng.uniform(0.05, 0.95, (6, 2)):
+        stolen, _ = _stolen_2d(sites, x)
+        np.testing.assert_allclose(nn.coordinates([x]).toarray()[0], stolen / stolen.sum(), atol=ORACLE, rtol=0)
+    grid = _grid(3, 3)
+    sites = grid + noise * rng.normal(size=grid.shape)
+    nn = NaturalNeighbours(sites)
+    for x in rng.uniform(0.05, 0.95, (3, 3)):
+        stolen = _stolen_3d(sites, x)
+        np.testing.assert_allclose(nn.coordinates([x]).toarray()[0], stolen / stolen.sum(), atol=ORACLE, rtol=0)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_rotated_and_moved_grids_reproduce_linear_functions(dim):
+    # a rotated grid is cospherical up to the rounding of the rotation
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        matrix = np.linalg.qr(rng.normal(size=(dim, dim)))[0]
+        grid = _grid(dim, 4) @ matrix.T * 3.0 + 100.0
+        queries = rng.uniform(0.02, 0.98, (300, dim)) @ matrix.T * 3.0 + 100.0
+        weights, outside = lt.sibson_coordinates(grid, queries, return_outside=True)
+        assert not outside.any()
+        dense = weights.toarray()
+        assert dense.min() >= 0.0
+        np.testing.assert_allclose(dense @ grid, queries, atol=NEAR_DEGENERATE, rtol=0)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("depth", [1e-6, 1e-9])
+def test_linear_precision_holds_to_round_off_next_to_hull_facets(dim, depth):
+    # The new cell of a query at ``depth`` inside a hull facet reaches ~1/depth
+    # out; its faces are summed so that no long sides cancel (was 6e-10 in 3-D).
+    rng = np.random.default_rng(1)
+    sites = rng.uniform(0.0, 1.0, (60, dim))
+    hull = ConvexHull(sites)
+    queries = np.vstack([rng.dirichlet(np.ones(dim), 20) @ sites[simplex] - depth * plane[:dim]
+                         for plane, simplex in zip(hull.equations, hull.simplices)])
+    weights, outside = lt.sibson_coordinates(sites, queries, return_outside=True)
+    assert not outside.any()
+    dense = weights.toarray()
+    np.testing.assert_allclose(dense @ sites, queries, atol=1e-13, rtol=0)
+    np.testing.assert_allclose(dense.sum(axis=1), 1.0, atol=1e-14, rtol=0)
+
+
+def test_orientations_agree_with_the_determinants_and_hyperplanes_pass_through_the_sites():
+    grid = _grid(3, 4)
+    sites = grid + 1e-12 * np.random.default_rng(3).normal(size=grid.shape)
+    nn = NaturalNeighbours(sites)
+    corners = sites[nn.simplices]
+    edges = corners[:, 1:] - corners[:, :1]
+    det = np.linalg.det(edges)
+    full = np.abs(det) > 1e-3 * np.linalg.norm(edges, axis=2).max(axis=1) ** 3
+    assert full.sum() > 100
+    np.testing.assert_array_equal(nn.orientation[full], np.sign(det[full]))
+    sphere = nn.kinds == 0
+    for k in range(4):   # every vertex of a simplex with a sphere is on it (merged ones: nearly)
+        offset = corners[sphere, k] - nn.centres[sphere]
+        np.testing.assert_allclose(np.sum(offset ** 2, axis=1), nn.radii2[sphere], atol=1e-10, rtol=0)
