@@ -285,6 +285,29 @@ def _cubic_values(x, values, slopes):  # pragma: no cover - compiled
     slopes[3] = x * x / 2.0
 
 
+@nb.njit(cache=True, fastmath=False, boundscheck=False)
+def _add_tricubic(vertices, block, vs, ds, x, jac):  # pragma: no cover - compiled
+    """Add a block's tricubic B-spline point to ``x`` and its parameter derivatives to ``jac``.
+
+    ``vs``/``ds`` are the per-axis basis values and slopes (`_cubic_values`),
+    ``block`` the 64 control indices in (i, j, l) C order.
+    """
+    for i in range(4):
+        for j in range(4):
+            for l in range(4):
+                v = block[16 * i + 4 * j + l]
+                w = vs[0, i] * vs[1, j] * vs[2, l]
+                w0 = ds[0, i] * vs[1, j] * vs[2, l]
+                w1 = vs[0, i] * ds[1, j] * vs[2, l]
+                w2 = vs[0, i] * vs[1, j] * ds[2, l]
+                for k in range(3):
+                    c = vertices[v, k]
+                    x[k] += w * c
+                    jac[k, 0] += w0 * c
+                    jac[k, 1] += w1 * c
+                    jac[k, 2] += w2 * c
+
+
 @nb.njit(parallel=True, cache=True, fastmath=False, boundscheck=False)
 def _invert_blocks(vertices, blocks, rows, points, params, iterations, tol, residual):  # pragma: no cover - compiled
     """Newton on each point's uniform tricubic B-spline block, in place on ``params``."""
@@ -312,20 +335,7 @@ def _invert_blocks(vertices, blocks, rows, points, params, iterations, tol, resi
                 jac[k, 0] = 0.0
                 jac[k, 1] = 0.0
                 jac[k, 2] = 0.0
-            for i in range(4):
-                for j in range(4):
-                    for l in range(4):
-                        v = block[16 * i + 4 * j + l]
-                        w = vs[0, i] * vs[1, j] * vs[2, l]
-                        w0 = ds[0, i] * vs[1, j] * vs[2, l]
-                        w1 = vs[0, i] * ds[1, j] * vs[2, l]
-                        w2 = vs[0, i] * vs[1, j] * ds[2, l]
-                        for k in range(3):
-                            c = vertices[v, k]
-                            x[k] += w * c
-                            jac[k, 0] += w0 * c
-                            jac[k, 1] += w1 * c
-                            jac[k, 2] += w2 * c
+            _add_tricubic(vertices, block, vs, ds, x, jac)
             res = np.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]) / size
             if res <= tol or it == iterations:
                 break
@@ -485,20 +495,7 @@ def _invert_blended(vertices, blocks, rows, cells, weights, fine_vertices, fine_
             if limit:
                 for a in range(3):
                     _cubic_values(prm[a], vs[a], ds[a])
-                for i in range(4):
-                    for j in range(4):
-                        for l in range(4):
-                            v = block[16 * i + 4 * j + l]
-                            w = vs[0, i] * vs[1, j] * vs[2, l]
-                            w0 = ds[0, i] * vs[1, j] * vs[2, l]
-                            w1 = vs[0, i] * ds[1, j] * vs[2, l]
-                            w2 = vs[0, i] * vs[1, j] * ds[2, l]
-                            for k in range(3):
-                                c = vertices[v, k]
-                                xl[k] += w * c
-                                jl[k, 0] += w0 * c
-                                jl[k, 1] += w1 * c
-                                jl[k, 2] += w2 * c
+                _add_tricubic(vertices, block, vs, ds, xl, jl)
             if subdivided:
                 for a in range(3):
                     b = int(np.floor(prm[a] * side))

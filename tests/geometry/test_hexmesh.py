@@ -306,3 +306,24 @@ def test_subdivision_refuses_a_level_too_large_before_subdividing(monkeypatch):
             hexmesh.catmull_clark_subdivide(mesh.vertices, mesh.hexes, levels)
     monkeypatch.undo()
     assert mesh.subdivide(1).n_cells == 8 * mesh.n_cells
+
+
+def test_invert_blocks_recovers_the_parameters_of_tricubic_points():
+    from lattices.geometry.hexmesh import invert_blocks, regular_blocks
+
+    def cubic(s):   # uniform cubic B-spline weights on the middle span, written out
+        return np.stack([(1 - s) ** 3, 3 * s ** 3 - 6 * s ** 2 + 4, -3 * s ** 3 + 3 * s ** 2 + 3 * s + 1,
+                         s ** 3], axis=-1) / 6.0
+
+    rng = np.random.default_rng(11)
+    mesh = HexMesh.grid((6, 6, 6), size=5.0)
+    vertices = mesh.vertices + 0.1 * rng.uniform(-1, 1, mesh.vertices.shape)
+    cells, blocks = regular_blocks(HexMesh(vertices, mesh.hexes))
+    assert len(cells) == 27
+    rows = rng.integers(0, len(cells), 500)
+    want = rng.uniform(0.02, 0.98, (500, 3))
+    weights = np.einsum("pi,pj,pk->pijk", cubic(want[:, 0]), cubic(want[:, 1]), cubic(want[:, 2]))
+    points = np.einsum("pijk,pijkc->pc", weights, vertices[blocks[rows]])
+    params, residual = invert_blocks(vertices, blocks.reshape(len(cells), 64), rows, points)
+    assert residual.max() < 1e-11
+    np.testing.assert_allclose(params, want, rtol=0, atol=1e-10)
