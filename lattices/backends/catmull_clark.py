@@ -500,8 +500,8 @@ class CatmullClark(LinearDeformer):
         vertices = self.check_pose(self.rest if pose is None else pose)
         for matrix in self._matrices[:levels]:
             vertices = matrix @ vertices
-        if levels > self.levels:
-            return HexMesh(vertices, self.mesh.hexes).subdivide(levels)
+        if levels > self.levels:     # on from the lattice's finest level
+            return HexMesh(vertices, self._level_cells[self.levels][1], check=False).subdivide(levels - self.levels)
         return HexMesh(vertices, self._level_cells[levels][1], check=False)
 
     def _identity(self):

@@ -325,3 +325,13 @@ def test_registered_and_default_levels():
     from lattices.backends.catmull_clark import LEVELS
 
     assert lattice.levels == LEVELS
+
+
+def test_subdivided_past_the_lattice_levels_continues_its_subdivision():
+    mesh = HexMesh.grid((4, 4, 4), size=3.0)
+    vertices = mesh.vertices + 0.1 * np.random.default_rng(4).uniform(-1, 1, mesh.vertices.shape)
+    lattice = CatmullClark(vertices, mesh.hexes, levels=1)
+    want = HexMesh(vertices, mesh.hexes).subdivide(2)
+    got = lattice.subdivided(levels=2)
+    np.testing.assert_array_equal(got.hexes, want.hexes)
+    np.testing.assert_allclose(got.vertices, want.vertices, rtol=0, atol=1e-12)
