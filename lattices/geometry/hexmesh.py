@@ -41,7 +41,7 @@ import numba as nb
 import numpy as np
 import scipy.sparse as sp
 
-from ..errors import MAX_ELEMENTS, DegenerateError, InputError, as_array, as_positive, as_shape
+from ..errors import MAX_ELEMENTS, DegenerateError, InputError, as_array, as_count, as_positive, as_shape
 
 __all__ = ["HexMesh", "subdivision_step", "catmull_clark_subdivide", "subdivision_counts", "trilinear_weights",
            "invert_trilinear", "regular_blocks", "invert_blocks", "finest_cells", "invert_blended", "BSPLINE_TO_BEZIER",
@@ -1008,9 +1008,7 @@ def check_levels(mesh: "HexMesh", levels) -> int:
     The finest level's size is counted from the mesh (`subdivision_counts`),
     so a request too large is refused before anything is subdivided.
     """
-    if isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or not 0 <= levels <= MAX_LEVELS:
-        raise InputError(f"`levels` must be an integer from 0 to {MAX_LEVELS}, got {levels!r}")
-    levels = int(levels)
+    levels = as_count(levels, "levels", 0, MAX_LEVELS)
     n_vertices, n_cells = subdivision_counts(mesh, levels)[-1]
     if max(8 * n_cells, 3 * n_vertices) > MAX_ELEMENTS:
         raise InputError(f"`levels`={levels} would subdivide the {mesh.n_cells} cells into {n_cells:,} cells with "
