@@ -38,7 +38,7 @@ import scipy.sparse as sp
 from scipy.special import comb
 
 from ..core import LinearBinding, LinearDeformer, read_only
-from ..errors import DegenerateError, InputError, as_array, as_points, as_positive, as_shape, check_choice
+from ..errors import MAX_ELEMENTS, DegenerateError, InputError, as_array, as_points, as_positive, as_shape, check_choice
 from ..geometry.bases import (bernstein, bernstein_polynomials, bspline_basis, cardinal_knots, clamped_knots, greville,
                               shifted_polynomials, span_polynomials)
 from ..threads import dynamic_blocks
@@ -238,7 +238,8 @@ class Parallelepiped(LinearDeformer):
         self.basis = check_choice(basis, "basis", BASES)
         self.knots = check_choice(knots, "knots", KNOTS)
         self.outside = check_choice(outside, "outside", OUTSIDE)
-        shape = as_shape(shape, "shape", dim, minimum=2)
+        # Checked from the parameters: at most MAX_ELEMENTS control coordinates are ever built.
+        shape = as_shape(shape, "shape", dim, minimum=2, max_elements=MAX_ELEMENTS // dim)
         if self.basis == "bernstein":
             degrees = tuple(s - 1 for s in shape)
             if degree is not None and as_shape(degree, "degree", dim, minimum=1) != degrees:

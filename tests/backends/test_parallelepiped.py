@@ -399,3 +399,11 @@ def test_binding_in_chunks_matches_binding_in_pieces(options):
     whole = lattice(points, pose)
     parts = np.vstack([lattice(part, pose) for part in np.array_split(points, 7)])
     np.testing.assert_array_equal(whole, parts)
+
+
+def test_a_shape_too_large_to_build_is_refused_from_the_parameters():
+    from lattices.errors import MAX_ELEMENTS
+
+    side = int(round((MAX_ELEMENTS // 3) ** (1 / 3))) + 2
+    with pytest.raises(lt.InputError, match="`shape`"):
+        lt.Parallelepiped([0, 0, 0], np.eye(3), shape=side)
