@@ -231,9 +231,7 @@ _INFINITIES = {"inf": math.inf, "-inf": -math.inf}
 
 def _decode_vector(value, field: str, dtype: str):
     """A 1-D array given as an ``$array`` or as a plain list (read as ``dtype``)."""
-    if isinstance(value, list):
-        if len(value) > MAX_ELEMENTS:
-            _fail(field, f"holds {len(value)} values, more than the {MAX_ELEMENTS} a rig may hold")
+    if isinstance(value, list):        # sized by _decode_array, like an $array
         return _decode_array({"$array": dtype, "shape": [len(value)], "data": value}, field)
     return _decode(value, field)
 
