@@ -330,18 +330,25 @@ def _solver_format(path) -> str | None:
 @contextlib.contextmanager
 def _quiet_vtk():
     """Silence VTK's console messages (a bad file prints ~20 lines of them); failures are detected by the caller."""
-    from vtkmodules.vtkCommonCore import vtkLogger, vtkObject
+    from vtkmodules.vtkCommonCore import vtkObject
 
-    display, verbosity = vtkObject.GetGlobalWarningDisplay(), vtkLogger.GetCurrentVerbosityCutoff()
+    try:
+        from vtkmodules.vtkCommonCore import vtkLogger
+    except ImportError:  # pragma: no cover - older VTK: its warning display is all there is to silence
+        vtkLogger = None
+    display = vtkObject.GetGlobalWarningDisplay()
+    verbosity = None if vtkLogger is None else vtkLogger.GetCurrentVerbosityCutoff()
     vtkObject.GlobalWarningDisplayOff()
-    vtkLogger.SetStderrVerbosity(vtkLogger.VERBOSITY_OFF)
+    if vtkLogger is not None:
+        vtkLogger.SetStderrVerbosity(vtkLogger.VERBOSITY_OFF)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")     # pyvista repeats VTK's errors as warnings
             yield
     finally:
         vtkObject.SetGlobalWarningDisplay(display)
-        vtkLogger.SetStderrVerbosity(verbosity)
+        if vtkLogger is not None:
+            vtkLogger.SetStderrVerbosity(verbosity)
 
 
 def _unreadable(path, suffix: str, why: str) -> InputError:
