@@ -282,6 +282,9 @@ def test_apply_refuses_a_folder_as_output_before_the_work(tmp_path, rig_file, ca
     folder.mkdir()
     assert cli.main(["apply", str(rig_file[0]), "bunny_coarse", "-o", str(folder)]) == 2
     assert "folder" in _one_error_line(capsys, "apply") and list(folder.iterdir()) == []
+    # Before the work: with a mesh that does not exist, only the early check of -o can name the folder.
+    assert cli.main(["apply", str(rig_file[0]), str(tmp_path / "missing.ply"), "-o", str(folder)]) == 2
+    assert "folder" in _one_error_line(capsys, "apply")
 
 
 def test_apply_refuses_a_result_a_float32_file_cannot_hold(tmp_path, capsys):
