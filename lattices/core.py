@@ -33,6 +33,7 @@ from types import MappingProxyType
 import numpy as np
 import scipy.sparse as sp
 
+from .declared import Declared, Param
 from .errors import InputError, as_array, as_count, as_points
 
 __all__ = ["Deformer", "LinearDeformer", "Binding", "LinearBinding", "DenseLinearBinding", "PointSource", "RestArray",
@@ -394,6 +395,11 @@ class Binding:
     def __setattr__(self, name, value):
         raise AttributeError(f"{type(self).__name__} is frozen; bind again instead of setting `{name}`")
 
+    @property
+    def cache(self) -> dict:
+        """Values a deformer derives from this binding on first use (evaluation plans): part of no saved state."""
+        return self.__dict__.setdefault("_cache", {})
+
     def __getattr__(self, name):
         arrays = self.__dict__.get("arrays", {})
         if name in arrays:
@@ -558,7 +564,7 @@ class DenseLinearBinding(LinearBinding):
         return (delta[moved].T @ dense[moved]).T
 
 
-class Deformer(abc.ABC):
+class Deformer(Declared, abc.ABC):
     """Base of every deformer: ``bind`` once, ``deform`` many times.
 
     Subclasses implement ``rest``, ``_bind(points)`` (points already
@@ -597,15 +603,6 @@ class Deformer(abc.ABC):
 
             fget.__doc__, fget._rest_view = getter.__doc__, True
             cls.rest = property(fget, doc=rest.__doc__)
-
-    def _seal(self) -> None:
-        """Refuse attribute assignment from now on: bindings depend on this state."""
-        self.__dict__["_sealed"] = True
-
-    def __setattr__(self, name, value):
-        if self.__dict__.get("_sealed"):
-            raise AttributeError(f"{type(self).__name__} is immutable; build a new one instead of setting `{name}`")
-        object.__setattr__(self, name, value)
 
     @property
     @abc.abstractmethod
@@ -689,6 +686,8 @@ class Deformer(abc.ABC):
         return source.with_points(moved, _normal_map(self, binding, self.pose if pose is None else pose))
 
     def __repr__(self) -> str:
+        if "_arguments" in self.__dict__:
+            return Declared.__repr__(self)
         fields = ", ".join(f"{k}={_short(v)}" for k, v in self._repr_fields().items())
         return f"{type(self).__name__}({fields})"
 
@@ -716,8 +715,8 @@ class Deformer(abc.ABC):
         return cached
 
     def _identity(self) -> dict:
-        """Parameters that decide what a binding means (override in subclasses)."""
-        return {}
+        """What decides what a binding means: the declared parameters (less the pose ones)."""
+        return {"parameters": self.identity_digest()} if "_arguments" in self.__dict__ else {}
 
     def _binding(self, points, inside, arrays=None, meta=None) -> Binding:
         return Binding(type(self).__name__, self.fingerprint, points, inside, arrays, meta)
