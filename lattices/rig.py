@@ -4,7 +4,7 @@ A rig file holds, for each deformer of a stack, its *kind* (the class name),
 the *parameters* that rebuild it, its *rest* pose (optional, checked on load)
 and a *pose*::
 
-    {"format": "lattices-rig", "version": 1,
+    {"format": "lattices-rig", "version": 2,
      "deformers": [{"kind": "Parallelepiped", "params": {...}, "rest": ..., "pose": ...}, ...]}
 
 Values are plain JSON: floats are written by ``repr`` (the shortest text that
@@ -26,10 +26,14 @@ else loading names the first row that differs and by how much; within the
 tolerance the built rest is used.  A pose written as a plain list comes back
 as a float64 array for deformers whose rest is an array.
 
-Which classes a rig can hold is the registry `KINDS` (class name ->
-`RigKind`); `register_kind` adds one.  A kind says how to read an object's
-constructor parameters; by default they are the attributes named like the
-constructor's arguments.
+Which classes a rig can hold is `kinds()`: every class that declares its
+parameters (`lattices.declared`), written by its ``to_params()`` and rebuilt
+by its ``from_params``, so a new deformer needs no line here; other classes
+join by `register_kind` (the registry `KINDS`).
+
+Version 2 renamed parameters and choice strings to the glossary's names
+(`lattices.glossary`); files of version 1 are migrated on read by the old
+names each declared parameter lists (`_migrate`).
 
 The stack is applied in order by `apply`: the points moved by the first
 deformer are bound by the second, and so on.
@@ -54,15 +58,16 @@ import numpy as np
 import scipy.sparse as sp
 
 from .core import Deformer
+from .declared import declared_classes
 from .errors import MAX_ELEMENTS, InputError, LatticesError, UnknownNameError, as_array, as_shape
 
-__all__ = ["FORMAT", "VERSION", "MAX_ELEMENTS", "REST_TOLERANCE", "KINDS", "RigKind", "register_kind", "save", "load",
-           "apply", "to_json", "from_json", "read_pygem_prm", "write_pygem_prm"]
+__all__ = ["FORMAT", "VERSION", "MAX_ELEMENTS", "REST_TOLERANCE", "KINDS", "RigKind", "kinds", "register_kind",
+           "save", "load", "apply", "to_json", "from_json", "read_pygem_prm", "write_pygem_prm"]
 
 #: The ``format`` field of every rig file.
 FORMAT = "lattices-rig"
 #: The format version this code writes; files of a newer version are refused.
-VERSION = 1
+VERSION = 2
 #: Largest rig file read, in bytes.
 MAX_BYTES = 1 << 30
 #: How far a ``rest`` given in a file may be from the one the parameters build: this
@@ -138,12 +143,29 @@ def register_kind(cls: type, params: Callable | Sequence[str] | None = None, bui
     return cls
 
 
+def kinds() -> dict[str, RigKind]:
+    """Every kind a rig can hold: the declared classes (`lattices.declared`) and `KINDS`."""
+    found = {name: _declared_kind(cls) for name, cls in declared_classes().items()}
+    found.update({name: kind for name, kind in KINDS.items() if name not in found})
+    return found
+
+
+def _declared_kind(cls) -> RigKind:
+    return RigKind(cls, lambda obj: obj.to_params(), cls.from_params)
+
+
+def _kind_named(name: str) -> RigKind | None:
+    cls = declared_classes().get(name)
+    return _declared_kind(cls) if cls is not None else KINDS.get(name)
+
+
 def kind_of(obj) -> RigKind:
-    """The registered kind of ``obj``; `UnknownNameError` listing the kinds if there is none."""
-    kind = KINDS.get(type(obj).__name__)
+    """The kind of ``obj``; `UnknownNameError` listing the kinds if it has none."""
+    kind = _kind_named(type(obj).__name__)
     if kind is None or kind.cls is not type(obj):
-        raise UnknownNameError(f"{type(obj).__name__} has no rig kind: register one with "
-                               f"lattices.rig.register_kind (registered: {', '.join(sorted(KINDS))})")
+        raise UnknownNameError(f"{type(obj).__name__} has no rig kind: declare its parameters "
+                               f"(lattices.declared) or register one with lattices.rig.register_kind "
+                               f"(known: {', '.join(sorted(kinds()))})")
     return kind
 
 
@@ -183,7 +205,7 @@ def _encode(value, field: str):
                 raise InputError(f"`{field}` keys must be strings not starting with '$', got {key!r}")
             out[key] = _encode(item, f"{field}.{key}")
         return out
-    if callable(value) and not isinstance(value, type) and type(value).__name__ not in KINDS:
+    if callable(value) and not isinstance(value, type) and _kind_named(type(value).__name__) is None:
         raise InputError(f"`{field}` is a function ({getattr(value, '__name__', type(value).__name__)}), which a rig "
                          "cannot store: rig files hold data only")
     kind = kind_of(value)
@@ -293,10 +315,10 @@ def _build(entry: Mapping, field: str, marker: str = "kind"):
     name = entry.get(marker)
     if not isinstance(name, str):
         _fail(f"{field}.{marker}", f"must be a kind name (a string), got {name!r}")
-    if name not in KINDS:
-        raise UnknownNameError(f"`{field}.{marker}` is {name!r}, which is not a registered rig kind "
-                               f"({', '.join(sorted(KINDS))})")
-    kind = KINDS[name]
+    kind = _kind_named(name)
+    if kind is None:
+        raise UnknownNameError(f"`{field}.{marker}` is {name!r}, which is not a rig kind "
+                               f"({', '.join(sorted(kinds()))})")
     params = entry.get("params")
     if not isinstance(params, dict):
         _fail(f"{field}.params", f"must be an object of constructor arguments, got {type(params).__name__}")
@@ -464,6 +486,8 @@ def from_json(document) -> tuple[list, list]:
     if unknown:
         _fail("rig", f"has unknown fields {unknown}")
     entries = document.get("deformers")
+    if version < VERSION and isinstance(entries, list):
+        entries = [_migrate(entry, "kind") for entry in entries]
     if not isinstance(entries, list) or not entries:
         _fail("deformers", f"must be a non-empty list, got {type(entries).__name__}")
     deformers, poses = [], []
@@ -492,6 +516,36 @@ def from_json(document) -> tuple[list, list]:
         deformers.append(deformer)
         poses.append(pose)
     return deformers, poses
+
+
+def _migrate(value, marker: str = "$kind"):
+    """A version-1 entry (or any value inside one) in today's names.
+
+    Version 2 renamed parameters and choice strings to the glossary's names;
+    each declared `Param` lists its old names (``formerly``) and old choice
+    spellings (``formerly_choices``), and this applies them to every object
+    of a known kind, nested ones (``$kind``) included.  Unknown kinds and
+    fields are left for the reader to refuse by name.
+    """
+    if isinstance(value, list):
+        return [_migrate(item) for item in value]
+    if not isinstance(value, dict):
+        return value
+    if "$array" in value or "$sparse" in value:
+        return value
+    out = {key: (item if key == "params" else _migrate(item)) for key, item in value.items()}
+    cls = declared_classes().get(value.get(marker)) if isinstance(value.get(marker), str) else None
+    params = value.get("params")
+    if cls is not None and isinstance(params, dict):
+        params = {key: _migrate(item) for key, item in params.items()}
+        for p in cls.parameters:
+            for old in p.formerly:
+                if old in params and p.name not in params:
+                    params[p.name] = params.pop(old)
+            if p.formerly_choices and isinstance(params.get(p.name), str):
+                params[p.name] = p.formerly_choices.get(params[p.name], params[p.name])
+        out["params"] = params
+    return out
 
 
 def _atomic_write(path, text: str) -> None:
