@@ -567,20 +567,45 @@ class DenseLinearBinding(LinearBinding):
 class Deformer(Declared, abc.ABC):
     """Base of every deformer: ``bind`` once, ``deform`` many times.
 
-    Subclasses implement ``rest``, ``_bind(points)`` (points already
-    validated) and ``_deform(binding, pose)`` (binding and pose already
-    validated), and may override ``check_pose`` for poses that are not
-    control-point arrays.  Everything else is inherited:
+    The subclass protocol.  A deformer declares its constructor parameters
+    once (``parameters``, see `lattices.declared`; checking, immutability,
+    the fingerprint, ``repr``, equality and the rig round trip follow from
+    it) and implements:
+
+    * ``rest`` (property): the rest pose; ``deform(bind(P), rest)`` is ``P``;
+    * ``_bind(points)``: a `Binding` of validated ``(n, dim)`` points (made
+      by ``self._binding`` or ``self._linear_binding``);
+    * ``_deform(binding, pose)``: the deformed points for a validated pose;
+    * ``check_pose(pose)`` where poses are not arrays shaped like ``rest``:
+      the validated pose, idempotent (``check_pose(check_pose(p))`` equals
+      ``check_pose(p)``).
+
+    and may offer, each found by name by the analysis, pictures and rigs:
+
+    * ``jacobian(binding, pose=None)``: the ``(n, dim, dim)`` spatial
+      Jacobian ``dF/dx`` at the bound points (one signature everywhere;
+      `lattices.analysis.jacobian` falls back to central differences);
+    * for linear deformers (`LinearDeformer`): ``binding.weights``, and a
+      control grid through ``_grid_index`` (then ``grid(pose)``,
+      ``index(*position)`` and grid-shaped poses follow);
+    * ``control_edges``: ``(E, 2)`` pairs of control rows, the control net
+      `lattices.viz` draws; or ``picture_net(pose)`` for controls that are
+      not rows of the pose (curves, bones);
+    * a classmethod ``around(points, controls=None, padding=0.05,
+      **constructor_options)`` where the deformer can be fitted to a point
+      set, taking the same point sources as ``bind``.
+
+    ``pose`` is the pose used when none is given: the rest pose for
+    deformers whose controls are moved, the construction's parameters for
+    the analytic maps (whose rest is the identity's parameters).
+
+    Everything else is inherited:
 
     * ``bind`` and ``__call__`` take arrays, `lattices.Mesh`, pyvista datasets
       and objects with ``vertices``/``points`` (`as_point_source`), and a call
       returns the input's type with the deformed points;
     * an array ``rest`` is handed out read-only (`RestArray`), its write
-      errors saying how to make a moved pose;
-    * ``repr`` shows `_repr_fields` (default: `_identity`);
-    * `lattices.viz` draws the control points at the pose (joined by
-      ``control_edges`` if the deformer has them), or what a
-      ``picture_net(pose)`` method returns (see `lattices.viz.net_of`).
+      errors saying how to make a moved pose.
     """
 
     #: Spatial dimension of the points this deformer accepts (2 or 3).
