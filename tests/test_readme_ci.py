@@ -37,3 +37,12 @@ def test_the_readme_example_runs_and_keeps_its_promises():
     moved, points = namespace["moved"], namespace["points"]
     assert 0 < abs(moved - points).max() < 0.05
     assert namespace["weights"].shape == (len(points), 125)
+
+
+def test_every_readme_python_example_runs():
+    """Each ```python block of the README runs as written (the adding-a-deformer example asserts its result)."""
+    text = (ROOT / "README.md").read_text()
+    examples = re.findall(r"```python\n(.*?)```", text, re.S)
+    assert len(examples) >= 2
+    for example in examples:
+        exec(compile(example, "README.md", "exec"), {})
