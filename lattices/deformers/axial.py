@@ -33,33 +33,18 @@ import scipy.sparse as sp
 from ..core import Deformer, LinearDeformer
 from ..errors import DegenerateError, InputError, as_array, as_points, as_positive, check_choice
 from ..geometry.bases import bernstein
+from ..geometry.falloff import check_falloff, falloff_weights
 from .._kernels import BLOCK, SERIAL_BLOCKS, axial_pose, frame_coordinates, serial_below
 from ..geometry.curves import Curve, RotationMinimisingFrames, _twist_function
 
 __all__ = ["AxialDeformer", "DeCasteljauFFD"]
 
-FALLOFFS = ("smooth", "linear", "none")
 INITIAL_FRAMES = ("fit", "minimal")
 READINGS = ("segments", "frames")
 OUTSIDE = ("extrapolate", "tangent")
 #: Centred control points whose second singular value is below this fraction of
 #: the first are collinear: a rotation about their line cannot be fitted.
 COLLINEAR = 1e-9
-
-
-def _falloff(name, distance, radius, inner):
-    """Weight ``w`` in [0, 1] by distance from the axis; 0 at and beyond ``radius``."""
-    if inner is None:
-        x = distance / radius
-    else:
-        x = np.clip((distance - inner) / (radius - inner), 0.0, None)
-    if name == "smooth":
-        w = (1.0 - x * x) ** 2
-    elif name == "linear":
-        w = 1.0 - x
-    else:
-        w = np.ones_like(x)
-    return np.where(distance < radius, w, 0.0)
 
 
 def _minimal_rotation(vector, a, b):
@@ -114,9 +99,11 @@ class AxialDeformer(Deformer):
     radius : float
         Zone of influence: points at distance ``>= radius`` from the axis are
         not influenced (``binding.inside`` False, unchanged).
-    falloff : {"smooth", "linear", "none"}
-        ``w`` as a function of ``x = d / radius``: ``(1 - x^2)^2`` (C1, zero
-        slope at ``radius``), ``1 - x``, or 1 (a hard cut at ``radius``).
+    falloff : {"smooth", "cubic", "linear", "none"} or callable
+        ``w`` as a function of ``x = d / radius``, a profile of
+        `lattices.geometry.falloff`: ``(1 - x^2)^2`` (C1, zero slope at
+        ``radius``), ``1 - 3x^2 + 2x^3`` (C1), ``1 - x``, 1 (a hard cut at
+        ``radius``), or a callable on [0, 1] that is 1 at 0 and 0 at 1.
     inner_radius : float, optional
         Two-radius form: ``w = 1`` up to ``inner_radius`` (Lazarus et al.'s
         ``rho_0``), then the falloff over ``[inner_radius, radius]`` with
@@ -182,7 +169,7 @@ class AxialDeformer(Deformer):
                              f"got {type(axis_curve).__name__}")
         self.axis_curve = axis_curve
         self.radius = as_positive(radius, "radius")
-        self.falloff = check_choice(falloff, "falloff", FALLOFFS)
+        self.falloff = check_falloff(falloff)
         self.inner_radius = None if inner_radius is None else as_positive(inner_radius, "inner_radius", allow_zero=True)
         if self.inner_radius is not None and not self.inner_radius < self.radius:
             raise InputError(f"`inner_radius` must be below `radius` = {self.radius}, got {inner_radius!r}")
@@ -235,7 +222,7 @@ class AxialDeformer(Deformer):
     def _bind(self, points):
         curve = self.axis_curve
         candidates, t, foot, distance = curve._closest_within(points, self.radius)
-        weight = _falloff(self.falloff, distance, self.radius, self.inner_radius)
+        weight = falloff_weights(self.falloff, distance, self.radius, self.inner_radius)
         keep = weight > 0
         index, t, foot, weight = candidates[keep], t[keep], foot[keep], weight[keep]
         coords = np.empty((index.size, 3))        # (z, x, y) in the frame (T, N, B)

@@ -46,16 +46,11 @@ from .._kernels import BLOCK, SERIAL_BLOCKS, _point_and_unit_tangent, serial_bel
 from ..core import Binding, Deformer
 from ..errors import DegenerateError, InputError, as_array, as_positive, check_choice
 from ..geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline
+from ..geometry.falloff import FALLOFFS, check_falloff, falloff_values
 from .nonlinear import _cofactor_normals
 
 __all__ = ["Wire", "WireDeformer", "Locator", "CurvatureWarning", "FALLOFFS", "BLENDS"]
 
-#: Falloff profiles ``f(x)`` on ``x in [0, 1]`` (0 beyond).
-FALLOFFS = {
-    "smooth": lambda x: (1.0 - x * x) ** 2,            # C1 at both ends
-    "cubic": lambda x: 1.0 - x * x * (3.0 - 2.0 * x),   # smoothstep complement, C1 at both ends
-    "linear": lambda x: 1.0 - x,                        # C0: creases at 0 and at the radius
-}
 #: How `WireDeformer` combines the displacements of several wires.
 BLENDS = ("magnitude", "local", "additive")
 #: `wire_blend`'s mode number of each blend.
@@ -66,8 +61,6 @@ _NO_WEIGHT = -1e300
 OTHER_SIDES = ("radius", "none")
 #: How the reach changes between the two sides of a wire with a domain curve.
 DOMAIN_EDGES = ("sharp", "smooth")
-#: A user falloff must be within this of 1 at 0 and of 0 at 1.
-FALLOFF_TOLERANCE = 1e-9
 #: Tangents whose cross product is shorter than this are parallel or antiparallel.
 PARALLEL = 1e-12
 #: Central-difference step of `jacobian`, relative to the references' extent.
@@ -88,40 +81,6 @@ class CurvatureWarning(UserWarning):
 
 
 # -- falloffs and locators ---------------------------------------------------------------
-
-
-def _falloff(falloff):
-    """``(label, f)``: ``f`` vectorised, validated, zero for ``x >= 1``."""
-    if isinstance(falloff, str):
-        profile = FALLOFFS[check_choice(falloff, "falloff", tuple(FALLOFFS))]
-        label = falloff
-    elif callable(falloff):
-        probe = np.linspace(0.0, 1.0, 33)
-        try:
-            values = np.asarray(falloff(probe.copy()), dtype=np.float64)
-        except Exception as exc:  # noqa: BLE001 - a user function failing is an input problem
-            raise InputError(f"`falloff` failed on an array of x in [0, 1]: {exc}") from None
-        if values.shape != probe.shape or not np.isfinite(values).all():
-            raise InputError(f"`falloff` must return one finite value per x, got {values.shape}")
-        if abs(values[0] - 1.0) > FALLOFF_TOLERANCE or abs(values[-1]) > FALLOFF_TOLERANCE:
-            raise InputError(f"`falloff` must be 1 at 0 and 0 at 1, got f(0) = {values[0]:.6g}, "
-                             f"f(1) = {values[-1]:.6g}")
-        if values.min() < -FALLOFF_TOLERANCE or values.max() > 1 + FALLOFF_TOLERANCE:
-            raise InputError(f"`falloff` must stay in [0, 1] on [0, 1], got values in "
-                             f"[{values.min():.6g}, {values.max():.6g}]")
-        profile = falloff
-        label = [getattr(falloff, "__qualname__", type(falloff).__name__), np.round(values, 12).tolist()]
-    else:
-        raise InputError(f"`falloff` must be one of {', '.join(map(repr, FALLOFFS))} or a callable, "
-                         f"got {type(falloff).__name__}")
-
-    def f(x):
-        inside = x < 1.0
-        out = np.zeros_like(x)
-        out[inside] = np.clip(np.asarray(profile(x[inside]), dtype=np.float64), 0.0, 1.0)
-        return out
-
-    return label, f
 
 
 @dataclass(frozen=True)
@@ -492,10 +451,11 @@ class Wire(_DifferencedJacobian, Deformer):
     rotation : float
         In [0, 1]: the share of the tangent-alignment angle applied (Maya's
         *rotation*): 0 translation and scale only, 1 full tangency.
-    falloff : {"smooth", "cubic", "linear"} or callable
-        ``f`` on ``x in [0, 1]``: ``(1 - x^2)^2`` (default; C1, so the
-        deformed space is C1 where ``p_R`` is smooth), ``1 - 3x^2 + 2x^3``
-        (C1) or ``1 - x`` (creases at the wire and at the radius).  A callable
+    falloff : {"smooth", "cubic", "linear", "none"} or callable
+        ``f`` on ``x in [0, 1]``, a profile of `lattices.geometry.falloff`:
+        ``(1 - x^2)^2`` (default; C1, so the deformed space is C1 where
+        ``p_R`` is smooth), ``1 - 3x^2 + 2x^3`` (C1), ``1 - x`` (creases at
+        the wire and at the radius) or 1 (a cut at the radius).  A callable
         maps an array of ``x`` to values in [0, 1] and must be 1 at 0 and 0
         at 1; it is 0 beyond 1 whatever it returns there.
     locators : sequence of Locator
@@ -580,8 +540,7 @@ class Wire(_DifferencedJacobian, Deformer):
         self.rotation = _finite(rotation, "rotation")
         if not 0.0 <= self.rotation <= 1.0:
             raise InputError(f"`rotation` must lie in [0, 1], got {rotation!r}")
-        self._falloff_label, self._falloff = _falloff(falloff)
-        self.falloff = falloff
+        self.falloff = check_falloff(falloff)
         if isinstance(locators, Locator) or not isinstance(locators, Sequence):
             raise InputError(f"`locators` must be a sequence of Locator, got {type(locators).__name__}")
         for i, loc in enumerate(locators):
@@ -642,7 +601,7 @@ class Wire(_DifferencedJacobian, Deformer):
 
     def _identity(self):
         return {"reference": self.reference._identity(), "radius": self.radius, "scale": self.scale,
-                "rotation": self.rotation, "falloff": self._falloff_label,
+                "rotation": self.rotation, "falloff": self.falloff,
                 "locators": [[loc.t, loc.radius, loc.scale, loc.twist, loc.envelope] for loc in self.locators],
                 "domain": None if self.domain is None else self.domain._identity(), "other_side": self.other_side,
                 "domain_edge": self.domain_edge}
@@ -740,7 +699,7 @@ class Wire(_DifferencedJacobian, Deformer):
                 reach = base + (width - base) * (c * c * (3.0 - 2.0 * c))
             with np.errstate(divide="ignore", invalid="ignore"):
                 x = np.where(reach > 0, distance / np.where(reach > 0, reach, 1.0), np.inf)
-        weight = self._falloff(x)
+        weight = falloff_values(self.falloff, x)
         if self._profiles["envelope"] is not None:
             weight = weight * self._values("envelope", t)
         keep = weight != 0

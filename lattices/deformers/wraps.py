@@ -36,7 +36,7 @@ from .._kernels import BLOCK, SERIAL_BLOCKS, serial_below
 from ..core import Deformer, chunks
 from ..errors import DegenerateError, InputError, NonManifoldWarning, as_array, as_positive, check_choice
 from ..geometry.mesh import Mesh
-from .axial import FALLOFFS, _falloff
+from ..geometry.falloff import FALLOFFS, falloff_weights as _falloff
 
 __all__ = ["Wrap", "stitch", "NonManifoldWarning"]
 
