@@ -243,3 +243,46 @@ def test_around_takes_the_same_first_arguments_everywhere():
         names = list(parameters)
         assert names[:2] == [names[0], "controls"] and "padding" in names, (cls.__name__, names)
         assert parameters["controls"].default is None, cls.__name__
+
+
+# -- the contract in 2-D and in float32, where a class supports them -------------------------
+def _planar_cases():
+    rng = np.random.default_rng(3)
+    points = rng.uniform(-1, 1, (300, 2)) * [1.0, 0.6]
+    return points, {
+        "Parallelepiped": lambda: lt.Parallelepiped.around(points, shape=(4, 3)),
+        "Parallelepiped-bspline": lambda: lt.Parallelepiped.around(points, shape=(6, 5), basis="bspline"),
+        "Dirichlet": lambda: lt.Dirichlet.around(points, controls=20),
+        "RBF": lambda: lt.RBF.around(points, controls=20),
+        "IDW": lambda: lt.IDW.around(points, controls=20),
+        "Affine": lambda: lt.Affine(np.array([[1.0, 0.2], [0.0, 0.9]]), [0.1, 0.0]),
+    }
+
+
+@pytest.mark.parametrize("name", list(_planar_cases()[1]))
+def test_planar_deformers_keep_the_contract(name):
+    points, builders = _planar_cases()
+    deformer = builders[name]()
+    assert deformer.dim == 2
+    binding = deformer.bind(points)
+    np.testing.assert_allclose(deformer.deform(binding, deformer.rest), points, atol=1e-9, rtol=0)
+    if isinstance(deformer, lt.LinearDeformer):
+        rest = np.asarray(deformer.rest)
+        pose = rest + np.random.default_rng(4).normal(0.0, 0.05, rest.shape)
+        np.testing.assert_allclose(deformer.deform(binding, pose), points + binding.weights @ (pose - rest),
+                                   atol=1e-12)
+    else:
+        pose = deformer.pose
+    again = type(deformer).from_params(deformer.to_params())
+    assert again.fingerprint == deformer.fingerprint
+    assert np.array_equal(again.deform(again.bind(points), pose), deformer.deform(binding, pose))
+
+
+def test_float32_deformers_keep_float32_and_agree_with_float64(case):
+    deformer, points, random_pose = case
+    if not deformer.float32:
+        pytest.skip("computes in float64")
+    pose = random_pose(8)
+    single = deformer.deform(deformer.bind(points.astype(np.float32)), pose)
+    assert single.dtype == np.float32
+    np.testing.assert_allclose(single, deformer.deform(deformer.bind(points), pose), atol=1e-5)
