@@ -9,22 +9,35 @@ thread.  Small inputs run on one thread whatever the setting (below a size
 measured by ``experiments/benchmark.py``), and large ones hand out their
 blocks dynamically, so that a thread on a busy core takes fewer of them.
 
+Work that runs in Python threads instead (numpy releases the GIL; the
+analytic deformers map chunks of points this way) goes through `thread_map`,
+which the same setting bounds: one thread policy for the whole library.
+
 Results never depend on the thread count: every kernel splits its work into
 blocks that do not depend on it and each block writes only its own rows.
 """
 
 from __future__ import annotations
 
+import threading
+from collections.abc import Callable, Iterable
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 
 import numba as nb
 
 from .errors import InputError
 
-__all__ = ["dynamic_blocks", "get_threads", "max_threads", "set_threads"]
+__all__ = ["dynamic_blocks", "get_threads", "max_threads", "set_threads", "thread_map"]
 
 #: Blocks handed to a thread at a time by `dynamic_blocks`.
 DYNAMIC_CHUNK = 4
+
+#: The Python worker pools of `thread_map`, one per thread count, made on first use.
+#: A pool is never shut down when the count changes: a call still running on it
+#: must be able to finish.
+_POOLS: dict[int, ThreadPoolExecutor] = {}
+_POOLS_LOCK = threading.Lock()
 
 
 def max_threads() -> int:
@@ -98,3 +111,39 @@ def dynamic_blocks(blocks: int, serial_below: int, chunk: int = DYNAMIC_CHUNK):
         yield
     finally:
         nb.set_parallel_chunksize(previous)
+
+
+def _pool(threads: int) -> ThreadPoolExecutor:
+    with _POOLS_LOCK:
+        pool = _POOLS.get(threads)
+        if pool is None:
+            pool = _POOLS[threads] = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="lattices")
+        return pool
+
+
+def thread_map(function: Callable, items: Iterable) -> list:
+    """``[function(item) for item in items]`` on at most `get_threads` Python threads.
+
+    With one thread (or one item) everything runs in the calling thread.
+    Otherwise the items go to a shared pool of `get_threads` workers, each of
+    which runs compiled kernels on one thread (numba's count is per thread,
+    and the workers already use the cores the setting allows).  The results
+    come back in the order of ``items``; they do not depend on the thread
+    count when each call writes only its own rows.
+
+    Examples
+    --------
+    >>> thread_map(lambda x: x * x, range(4))
+    [0, 1, 4, 9]
+    """
+    items = list(items)
+    threads = get_threads()
+    if threads == 1 or len(items) <= 1:
+        return [function(item) for item in items]
+
+    def run(item):
+        if nb.get_num_threads() != 1:
+            nb.set_num_threads(1)
+        return function(item)
+
+    return list(_pool(threads).map(run, items))
