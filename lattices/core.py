@@ -20,7 +20,6 @@ state of its controls).  Every deformer keeps the same contract::
 from __future__ import annotations
 
 import abc
-import copy
 import hashlib
 import json
 import os
@@ -33,8 +32,10 @@ from types import MappingProxyType
 import numpy as np
 import scipy.sparse as sp
 
+from .arrays import read_only
 from .declared import Declared, Param
 from .errors import InputError, as_array, as_count, as_points
+from .geometry.points import PointSource, as_point_source
 
 __all__ = ["Deformer", "LinearDeformer", "Binding", "LinearBinding", "DenseLinearBinding", "PointSource", "RestArray",
            "as_point_source", "chunks", "deform_chunked", "read_only"]
@@ -116,22 +117,6 @@ def deform_chunked(deformer, points, pose=None, size: int = CHUNK, label: str | 
     return out
 
 
-def read_only(array, copy: bool = True, dtype=None) -> np.ndarray:
-    """A read-only C-ordered array of ``array``.
-
-    With ``copy=False`` an array that owns its data is frozen in place (no
-    copy; for the large arrays a binding builds itself); anything else is
-    copied first, so that the caller's array is never frozen or shared.
-    """
-    array = np.asarray(array, dtype=dtype)
-    if not copy and array.flags.c_contiguous and array.flags.writeable and array.base is None:
-        array.flags.writeable = False
-        return array
-    array = np.array(array, dtype=dtype, order="C", copy=True)
-    array.flags.writeable = False
-    return array
-
-
 class RestArray(np.ndarray):
     """A deformer's rest pose: a read-only array whose write errors say what to do.
 
@@ -177,134 +162,17 @@ def _rest_view(array, owner: str):
     return view
 
 
-class PointSource:
-    """Points taken from an array, a `Mesh`, a pyvista dataset, a trimesh mesh or an object with ``vertices``/``points``.
-
-    ``points`` is a fresh validated ``(n, dim)`` float64 array;
-    ``with_points(moved, normals=None)`` returns an object of the input's
-    type carrying ``moved`` instead (the same faces, cells, point and cell
-    data), or the array itself for array input.  ``has_normals`` says whether
-    the input carries point normals; ``normals`` is then a callable mapping
-    them to the deformed ones (from the deformer's Jacobian), and without it
-    the normals are recomputed from the deformed surface.  Built by
-    `as_point_source`.
-    """
-
-    def __init__(self, points: np.ndarray, rebuild=None, has_normals: bool = False):
-        self.points = points
-        self._rebuild = rebuild
-        self.has_normals = has_normals
-
-    def with_points(self, moved: np.ndarray, normals=None):
-        """The input with its points replaced by ``moved`` (never modifying the input)."""
-        if self._rebuild is None:
-            return moved
-        return self._rebuild(moved, normals if self.has_normals else None)
-
-
-def _is_trimesh(value) -> bool:
-    return type(value).__module__.split(".")[0] == "trimesh" and hasattr(value, "vertices") and hasattr(value, "faces")
-
-
-def as_point_source(value, name: str = "points", dim=3, float32: bool = False) -> PointSource:
-    """Accept points in every form a user holds them; see `PointSource`.
-
-    Parameters
-    ----------
-    value : (n, dim) array_like, Mesh, pyvista dataset, trimesh mesh, or object with ``vertices`` or ``points``
-        Pyvista datasets (``PolyData``, ``UnstructuredGrid``, ...) keep their
-        cells, point and cell data; a ``"Normals"`` point array is
-        transformed (or recomputed, see `PointSource`) and cell normals are
-        recomputed.  Trimesh meshes (the optional ``trimesh`` extra) keep
-        their faces and vertex and face attributes; their vertex normals are
-        transformed, their face normals recomputed.  Other objects are
-        rebuilt by their ``with_vertices`` method, or by a shallow copy with
-        the attribute replaced.
-    name : str
-        The argument's name in error messages.
-    dim : int or tuple of int or None
-        As in `lattices.errors.as_points`.
-    float32 : bool
-        Keep float32 points float32 (else every input becomes float64).
-
-    Returns
-    -------
-    PointSource
-
-    Examples
-    --------
-    >>> import lattices
-    >>> tri = lattices.Mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
-    >>> source = as_point_source(tri)
-    >>> moved = source.with_points(source.points + 1)
-    >>> type(moved).__name__, moved.faces.tolist(), moved.vertices[0].tolist()
-    ('Mesh', [[0, 1, 2]], [1.0, 1.0, 1.0])
-    """
-    from .geometry.mesh import Mesh
-
-    if isinstance(value, Mesh):
-        return PointSource(as_points(value.vertices, f"{name}.vertices", dim=dim, float32=float32),
-                           lambda moved, normals: value.with_vertices(moved))
-    if isinstance(value, np.ndarray) or isinstance(value, (list, tuple)):
-        return PointSource(as_points(value, name, dim=dim, float32=float32))
-    if _is_trimesh(value):
-        def rebuild_trimesh(moved, normals):        # faces, vertex and face attributes kept
-            out = value.copy()
-            out.vertices = moved
-            if normals is not None:
-                out.vertex_normals = normals(np.asarray(value.vertex_normals, dtype=np.float64))
-            return out
-        return PointSource(as_points(value.vertices, f"{name}.vertices", dim=dim, float32=float32), rebuild_trimesh, True)
-    if hasattr(value, "points") and hasattr(value, "n_cells") and hasattr(value, "copy"):
-        given = value.point_data.get("Normals") if hasattr(value, "point_data") else None
-
-        def rebuild_dataset(moved, normals):          # pyvista: cells, point and cell data kept
-            out = value.copy(deep=True)
-            out.points = moved
-            cell_normals = hasattr(out, "cell_data") and "Normals" in out.cell_data
-            if given is not None or cell_normals:
-                fresh = None
-                if hasattr(out, "compute_normals") and (normals is None or cell_normals):
-                    bare = out.copy(deep=True)            # stale normal arrays would be passed through
-                    bare.clear_data()
-                    fresh = bare.compute_normals(point_normals=given is not None, cell_normals=cell_normals,
-                                                 split_vertices=False, consistent_normals=False,
-                                                 auto_orient_normals=False)
-                if given is not None:
-                    out.point_data["Normals"] = normals(np.asarray(given, dtype=np.float64)) if normals is not None \
-                        else fresh.point_data["Normals"]
-                if cell_normals and fresh is not None:
-                    out.cell_data["Normals"] = fresh.cell_data["Normals"]
-            return out
-        return PointSource(as_points(value.points, f"{name}.points", dim=dim, float32=float32), rebuild_dataset,
-                           given is not None)
-    for attribute in ("vertices", "points"):
-        if hasattr(value, attribute) and not callable(getattr(value, attribute)):
-            def rebuild(moved, normals, attribute=attribute):
-                if attribute == "vertices" and hasattr(value, "with_vertices"):
-                    return value.with_vertices(moved)
-                out = value.copy() if hasattr(value, "copy") else copy.copy(value)
-                setattr(out, attribute, moved)
-                return out
-            return PointSource(as_points(getattr(value, attribute), f"{name}.{attribute}", dim=dim, float32=float32), rebuild)
-    return PointSource(as_points(value, name, dim=dim, float32=float32))
-
-
 def _normal_map(deformer, binding, pose):
     """``normals -> deformed normals`` through ``deformer.jacobian`` (cofactor rule), or None without one."""
     jacobian = getattr(deformer, "jacobian", None)
     if jacobian is None or binding.points.shape[1] != 3:
         return None
-    import inspect
-
-    from .deformers.nonlinear import _cofactor_normals
-
-    first = next(iter(inspect.signature(jacobian).parameters))
+    from .geometry.normals import cofactor_normals
 
     def transform(normals):
         if normals.shape != binding.points.shape:
             raise InputError(f"`normals` must have shape {binding.points.shape}, got shape {normals.shape}")
-        return _cofactor_normals(jacobian(binding if first == "binding" else binding.points, pose), normals)
+        return cofactor_normals(jacobian(binding, pose), normals)
     return transform
 
 

@@ -3,6 +3,11 @@
 Every public function validates its arguments once, at the boundary, with the
 helpers below.  Each helper takes the argument's ``name`` and puts it in the
 message, so that a user sees which argument was wrong and what it held.
+
+The validators are NumPy only: this module is the ground floor, and checking an
+argument starts no compiled kernel.  Large point sets entering a deformer are
+copied and checked in one compiled pass by
+`lattices.geometry.points.checked_points`, with the same answers.
 """
 
 from __future__ import annotations
@@ -25,14 +30,13 @@ __all__ = [
     "as_positive",
     "as_count",
     "check_choice",
+    "point_row_error",
     "MAX_COORDINATE",
     "MAX_COUNT",
     "MAX_ELEMENTS",
 ]
 
 
-#: Point arrays of at least this many rows are copied and checked by a compiled pass.
-FAST_COPY = 1 << 14
 #: Largest magnitude of a coordinate (and of any entry of a checked float array).
 #: Geometry squares, multiplies and cubes coordinate differences (squared
 #: distances, cross products, the determinants of tetrahedra and mean-value
@@ -148,7 +152,8 @@ def as_array(value, name: str, *, shape: tuple | None = None, dtype=np.float64,
         raise InputError(f"`{name}` must not be empty, got {_describe(array)}")
     if finite and np.issubdtype(array.dtype, np.floating):
         # The bound in the array's precision: a float32 cast of 1e100 would be inf and let inf through.
-        bound = np.finfo(array.dtype).max if limit is None else min(limit, np.finfo(array.dtype).max)
+        top = float(np.finfo(array.dtype).max)                              # a Python float: no cast warning
+        bound = top if limit is None else min(limit, top)
         within = np.abs(array) <= bound                                      # False for NaN and inf
         if not within.all():
             bad = tuple(int(i) for i in np.argwhere(~within)[0])
@@ -173,30 +178,27 @@ def as_points(points, name: str = "points", dim: int | Iterable[int] | None = 3,
     keep = float32 and getattr(points, "dtype", None) == np.float32
     dtype = np.float32 if keep else np.float64
     allowed = (2, 3) if dim is None else ((dim,) if isinstance(dim, int) else tuple(dim))
-    if (isinstance(points, np.ndarray) and points.dtype == dtype and points.ndim == 2 and points.shape[0] >= FAST_COPY
-            and points.shape[1] in allowed):
-        # Large point arrays: copy and check finiteness in one compiled pass.
-        from ._kernels import finite_copy
-
-        array = np.empty(points.shape, dtype=dtype)
-        row = int(finite_copy(points, array, float(limit)))
-    else:
-        array = as_array(points, name, finite=False, allow_empty=True, dtype=dtype)
-        if array.ndim != 2 or array.shape[1] not in allowed:
-            want = " or ".join(f"(n, {d})" for d in allowed)
-            raise InputError(f"`{name}` must have shape {want}, got {_describe(array)}")
-        if array.shape[0] == 0:
-            raise InputError(f"`{name}` must hold at least one point, got {_describe(array)}")
-        bound = min(limit, np.finfo(dtype).max)        # in float32, 1e100 would round to inf
-        within = (np.abs(array) <= bound).all(axis=1)  # False for NaN and inf
-        row = -1 if within.all() else int(np.argmin(within))
-    if row >= 0:
-        if not np.isfinite(array[row]).all():
-            raise InputError(f"`{name}` must be finite, row {row} is {array[row].tolist()}")
-        raise InputError(f"`{name}` coordinates must be at most {limit:g} in magnitude "
-                         f"(lattices.errors.MAX_COORDINATE: their squares and cubes must stay finite), "
-                         f"row {row} is {array[row].tolist()}")
+    array = as_array(points, name, finite=False, allow_empty=True, dtype=dtype)
+    if array.ndim != 2 or array.shape[1] not in allowed:
+        want = " or ".join(f"(n, {d})" for d in allowed)
+        raise InputError(f"`{name}` must have shape {want}, got {_describe(array)}")
+    if array.shape[0] == 0:
+        raise InputError(f"`{name}` must hold at least one point, got {_describe(array)}")
+    bound = min(limit, float(np.finfo(dtype).max))  # in float32, 1e100 would round to inf
+    within = (np.abs(array) <= bound).all(axis=1)  # False for NaN and inf
+    if not within.all():
+        row = int(np.argmin(within))
+        raise point_row_error(name, row, array[row], limit)
     return array
+
+
+def point_row_error(name: str, row: int, values: np.ndarray, limit: float = MAX_COORDINATE) -> InputError:
+    """The error `as_points` raises for the first refused row ``row`` holding ``values``: non-finite, or too far."""
+    if not np.isfinite(values).all():
+        return InputError(f"`{name}` must be finite, row {row} is {values.tolist()}")
+    return InputError(f"`{name}` coordinates must be at most {limit:g} in magnitude "
+                      f"(lattices.errors.MAX_COORDINATE: their squares and cubes must stay finite), "
+                      f"row {row} is {values.tolist()}")
 
 
 def _integer(value) -> int | None:

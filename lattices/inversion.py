@@ -81,7 +81,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 from scipy.special import comb
 
-from .core import read_only
+from .arrays import read_only
 from .errors import DegenerateError, InputError, as_array, as_count, as_points, as_positive, check_choice
 from .geometry.bases import bernstein
 

@@ -97,17 +97,21 @@ def test_validators_copy_their_input():
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 @pytest.mark.parametrize("layout", ["C", "F", "strided"])
 def test_large_point_arrays_take_the_compiled_check_with_the_same_answers(dtype, layout):
-    n = errors.FAST_COPY + 1000
+    from lattices.geometry.points import FAST_COPY, checked_points
+
+    n = FAST_COPY + 1000
     rng = np.random.default_rng(0)
     base = rng.normal(size=(n, 6)).astype(dtype)
     points = {"C": np.ascontiguousarray(base[:, :3]), "F": np.asfortranarray(base[:, :3]), "strided": base[:, ::2]}[layout]
-    checked = errors.as_points(points, float32=True)
+    checked = checked_points(points, float32=True)
     assert checked.dtype == dtype and checked.flags.c_contiguous
     assert np.array_equal(checked, points) and not np.shares_memory(checked, points)
+    assert np.array_equal(checked, errors.as_points(points, float32=True))
     for row in (0, n // 2, n - 1):
         bad = points.copy()
         bad[row, 1] = np.nan
         if row < n - 1:
             bad[n - 1, 2] = np.inf                      # a later bad row is not the one reported
-        with pytest.raises(errors.InputError, match=rf"`points` must be finite, row {row} is "):
-            errors.as_points(bad, float32=True)
+        for check in (checked_points, errors.as_points):
+            with pytest.raises(errors.InputError, match=rf"`points` must be finite, row {row} is "):
+                check(bad, float32=True)

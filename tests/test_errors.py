@@ -17,6 +17,7 @@ import lattices as lt
 from contract_cases import cases
 from lattices import errors
 from lattices.errors import InputError
+from lattices.geometry.points import FAST_COPY, checked_points
 
 CASES = cases()
 FAR = 1e200                      # |x|^2 overflows float64
@@ -121,25 +122,38 @@ def test_far_controls_are_refused_when_built(deformers, name):
         CONTROLS[name](deformers)
 
 
-@pytest.mark.parametrize("n", [5, errors.FAST_COPY + 5])          # the plain and the compiled path
+@pytest.mark.parametrize("check", [errors.as_points, checked_points])
+@pytest.mark.parametrize("n", [5, FAST_COPY + 5])          # checked_points: the plain and the compiled path
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
-def test_as_points_refuses_the_first_far_or_non_finite_row(n, dtype):
+def test_as_points_refuses_the_first_far_or_non_finite_row(check, n, dtype):
     points = np.zeros((n, 3), dtype=dtype)
-    assert errors.as_points(points, float32=True).dtype == dtype
+    assert check(points, float32=True).dtype == dtype
     edge = points.copy()
     edge[n - 1] = -np.finfo(dtype).max if dtype == np.float32 else -errors.MAX_COORDINATE
-    assert np.array_equal(errors.as_points(edge, float32=True), edge)      # the limit itself is accepted
+    assert np.array_equal(check(edge, float32=True), edge)      # the limit itself is accepted
     if dtype == np.float64:
         far = points.copy()
         far[n - 2, 1] = np.nextafter(errors.MAX_COORDINATE, np.inf)
         far[n - 1, 0] = np.nan                                                # a later bad row is not reported
         with pytest.raises(InputError, match=rf"`points` coordinates must be at most 1e\+100 .*row {n - 2} is"):
-            errors.as_points(far)
+            check(far)
     bad = points.copy()
     bad[n - 3, 2] = np.inf
     bad[n - 1, 0] = np.nan
     with pytest.raises(InputError, match=rf"`points` must be finite, row {n - 3} is"):
-        errors.as_points(bad, float32=True)
+        check(bad, float32=True)
+
+
+def test_importing_the_validators_starts_no_compiled_kernel():
+    # lattices/__init__ imports every deformer: load errors.py on its own to see what it needs.
+    code = ("import sys, importlib.util\n"
+            f"spec = importlib.util.spec_from_file_location('lattices_errors_alone', {errors.__file__!r})\n"
+            "module = importlib.util.module_from_spec(spec); spec.loader.exec_module(module)\n"
+            "import numpy as np\n"
+            "module.as_points(np.zeros((1 << 15, 3)))\n"
+            "print(sorted(m for m in ('numba', 'lattices', 'lattices._kernels') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
 
 
 def test_as_array_bounds_float_entries_unless_told_otherwise():

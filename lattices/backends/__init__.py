@@ -12,11 +12,9 @@ from __future__ import annotations
 
 from types import MappingProxyType
 
-import numpy as np
+from ..errors import UnknownNameError
 
-from ..errors import UnknownNameError, as_points, as_positive
-
-__all__ = ["register", "backends", "create", "padded_box"]
+__all__ = ["register", "backends", "create"]
 
 _REGISTRY: dict[str, type] = {}
 
@@ -55,33 +53,6 @@ def create(name: str, **params):
     if name not in _REGISTRY:
         raise UnknownNameError(f"`name` must be one of {', '.join(repr(k) for k in _REGISTRY)}; got {name!r}")
     return _REGISTRY[name](**params)
-
-
-def padded_box(points, padding: float, dim=3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The axis-aligned box that `around` constructors enclose ``points`` in.
-
-    Each side is pushed out by ``padding`` times the largest extent; a flat
-    direction gets at least 1e-3 of the largest extent, so the box never has
-    zero volume.
-
-    Returns
-    -------
-    points : (n, d) float
-        The validated points.
-    low : (d,) float
-        Lowest corner of the padded box.
-    extent : (d,) float
-        Its edge lengths.
-    """
-    points = as_points(points, "points", dim=dim)
-    padding = as_positive(padding, "padding", allow_zero=True)
-    low, high = points.min(axis=0), points.max(axis=0)
-    extent = high - low
-    biggest = float(extent.max())
-    if biggest == 0:
-        biggest = max(1.0, float(np.abs(low).max()))
-    extent = np.maximum(extent, 1e-3 * biggest)
-    return points, low - padding * biggest, extent + 2 * padding * biggest
 
 
 # Registration order is the order of the design table.

@@ -82,8 +82,9 @@ from ..errors import InputError, as_positive, as_shape
 from ..geometry.hexmesh import (BSPLINE_TO_BEZIER, CORNER_PARAMS, MAX_LEVELS, HexMesh, check_levels,
                                 finest_cells, invert_blended, invert_trilinear, regular_blocks,
                                 subdivision_step, trilinear_weights)
+from ..geometry.points import padded_box
 from ..inversion import BezierVolume, invert
-from . import padded_box, register
+from . import register
 
 __all__ = ["CatmullClark", "SubdivisionBinding", "LEVELS", "MAX_LEVELS"]
 

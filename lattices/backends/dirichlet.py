@@ -73,8 +73,9 @@ import scipy.sparse as sp
 
 from ..core import LinearDeformer
 from ..errors import InputError, as_positive, check_choice
+from ..geometry.points import padded_box
 from ..geometry.sibson import KINDS, NaturalNeighbours, check_sites
-from . import padded_box, register
+from . import register
 
 __all__ = ["Dirichlet"]
 

@@ -69,10 +69,11 @@ from ..core import LinearBinding, LinearDeformer
 from ..errors import DegenerateError, InputError, as_array, as_count, as_points, as_positive, as_shape, check_choice
 from ..geometry.bases import bezier_extraction
 from .._kernels import BLOCK, SERIAL_BLOCKS
+from ..geometry.points import padded_box
 from ..inversion import BOUNDARY, HALVINGS, MAX_STEP, METHODS, SINGULAR, BezierVolume, invert
 from ..threads import dynamic_blocks
 from ._extended_kernels import WEIGHT_KINDS, newton_bind, voxel_index, weight_rows
-from . import padded_box, register
+from . import register
 from .parallelepiped import Parallelepiped
 
 __all__ = ["Extended", "CONTINUITY"]

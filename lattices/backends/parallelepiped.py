@@ -37,12 +37,14 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.special import comb
 
-from ..core import LinearBinding, LinearDeformer, read_only
+from ..arrays import read_only
+from ..core import LinearBinding, LinearDeformer
 from ..errors import MAX_ELEMENTS, DegenerateError, InputError, as_array, as_points, as_positive, as_shape, check_choice
 from ..geometry.bases import (bernstein, bernstein_polynomials, bspline_basis, cardinal_knots, clamped_knots, greville,
                               shifted_polynomials, span_polynomials)
+from ..geometry.points import padded_box
 from ..threads import dynamic_blocks
-from . import padded_box, register
+from . import register
 from ._tensor_kernels import (HORNER_WIDTH, MODES, add_contraction_2d, add_contraction_3d, add_polynomial_3d,
                               add_values_3d, blocks_of_cells, cell_polynomials, close_gaps, count_cells, fill_binding,
                               fill_windows, on_edge, tensor_values)

@@ -77,8 +77,9 @@ from ..errors import DegenerateError, InputError, as_array, as_count, as_points,
 from ..geometry.mesh import Mesh
 from ..geometry.tetmesh import (LOCATE_METHODS, check_tets, dihedral_angles, locate_points, radius_ratios,
                                 signed_volumes, simplex_bernstein, simplex_indices, simplex_to_tensor, tet_edges)
+from ..geometry.points import padded_box
 from ..inversion import FOLD_TOLERANCE, certify_jacobian_sign, jacobian_determinant_bernstein
-from . import padded_box, register
+from . import register
 
 __all__ = ["Tetrahedral", "TetBinding", "DEGREES"]
 

@@ -85,10 +85,11 @@ import numba as nb
 import numpy as np
 from numba import prange
 
-from ..backends import padded_box
-from ..core import CHUNK, DenseLinearBinding, LinearDeformer, chunks, read_only
+from ..arrays import read_only
+from ..core import CHUNK, DenseLinearBinding, LinearDeformer, chunks
 from ..errors import MAX_ELEMENTS, DegenerateError, InputError, as_array, as_points, as_positive, check_choice
 from ..geometry.mesh import Mesh
+from ..geometry.points import padded_box
 
 __all__ = ["Cage", "mean_value_coordinates", "check_cage", "COORDINATES"]
 

@@ -63,9 +63,10 @@ from numba import prange
 from scipy.spatial import cKDTree
 from scipy.spatial.distance import cdist
 
-from ..backends import padded_box
-from ..core import DenseLinearBinding, LinearBinding, LinearDeformer, chunks, read_only
+from ..arrays import read_only
+from ..core import DenseLinearBinding, LinearBinding, LinearDeformer, chunks
 from ..errors import ConditioningWarning, DegenerateError, InputError, as_positive, as_points, check_choice
+from ..geometry.points import padded_box
 
 __all__ = ["RBF", "IDW", "RBFBinding", "KERNELS", "PYGEM_KERNELS", "kernel"]
 

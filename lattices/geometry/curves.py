@@ -35,7 +35,7 @@ import numba as nb
 import numpy as np
 from numba import prange
 
-from ..core import read_only
+from ..arrays import read_only
 from ..errors import DegenerateError, InputError, as_array, as_points, as_positive
 from .bases import bspline_basis, clamped_knots
 
