@@ -54,7 +54,7 @@ def test_jacobian_normals_are_the_cofactor_transform_of_the_input_normals(bunny)
     twist = lt.Twist(axis="y", rate=2.0)
     mesh = trimesh.Trimesh(bunny.vertices, bunny.faces, process=False)
     out = twist(mesh)
-    jac = twist.jacobian(bunny.vertices)
+    jac = twist.jacobian(twist.bind(bunny.vertices))
     expected = np.einsum("pji,pj->pi", np.linalg.inv(jac), np.asarray(mesh.vertex_normals))   # J^-T n
     expected /= np.linalg.norm(expected, axis=1, keepdims=True)
     np.testing.assert_allclose(out.vertex_normals, expected, atol=1e-10)

@@ -11,9 +11,10 @@ vary along one coordinate axis.  With ``a`` the coordinate along the chosen
 Each deformer here keeps the ``Deformer`` contract with its *parameters* as
 the pose: ``d(points)`` uses the parameters given at construction,
 ``d.deform(binding, pose)`` re-poses with other parameters, and ``d.rest`` is
-the identity parameters.  Every one has an analytic ``jacobian`` (``J[n, i, j]
-= dF_i / dx_j``) and ``transform_normals`` (normals map by the inverse
-transpose of ``J``, computed as the cofactor matrix, then renormalised).
+the identity parameters.  Every one has an analytic ``jacobian(binding,
+pose)`` (``J[n, i, j] = dF_i / dx_j``) and ``transform_normals`` (normals map
+by the inverse transpose of ``J``, computed as the cofactor matrix,
+`lattices.geometry.normals.cofactor_normals`, then renormalised).
 
 ``bounds=(low, high)`` limits the varying parameter to a slab along the axis:
 the coordinate is clamped to the bounds before the parameters are evaluated,
@@ -31,14 +32,14 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-import os
-from concurrent.futures import ThreadPoolExecutor
-
 import numpy as np
 
 from .._kernels import affine_rows
 from ..core import CHUNK, Binding, Deformer, chunks
+from ..declared import Param
 from ..errors import DegenerateError, InputError, as_array, as_points, check_choice
+from ..geometry.normals import cofactor_normals
+from ..threads import thread_map
 
 __all__ = ["AnalyticDeformer", "Affine", "Taper", "Twist", "Bend", "Compose"]
 
@@ -49,27 +50,20 @@ PROFILE_STEP = 1e-5
 #: Below this largest bend angle (radians) `Bend` uses the series of
 #: ``sin(t)/t`` and ``(1 - cos t)/t``, so that ``rate -> 0`` is exact and NaN-free.
 SERIES_ANGLE = 1e-4
-#: A transformed normal shorter than this (before renormalising) is degenerate.
-NORMAL_TOLERANCE = 1e-300
 
 
-_POOL: list = []
-
-
-def _pool() -> ThreadPoolExecutor:
-    """One shared worker pool, created on first use."""
-    if not _POOL:
-        _POOL.append(ThreadPoolExecutor(max_workers=os.cpu_count() or 1))
-    return _POOL[0]
+def _axis_name(value, name: str) -> str:
+    """An axis given as 0, 1, 2 or ``"x"``, ``"y"``, ``"z"`` (any case), as its letter."""
+    if isinstance(value, str):
+        return check_choice(value.lower(), name, AXIS_NAMES)
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool) and 0 <= int(value) <= 2:
+        return AXIS_NAMES[int(value)]
+    raise InputError(f"`{name}` must be 0, 1, 2 or one of 'x', 'y', 'z'; got {value!r}")
 
 
 def _axis(value, name: str) -> int:
-    """An axis given as 0, 1, 2 or ``"x"``, ``"y"``, ``"z"``."""
-    if isinstance(value, str):
-        return AXIS_NAMES.index(check_choice(value.lower(), name, AXIS_NAMES))
-    if isinstance(value, (int, np.integer)) and not isinstance(value, bool) and 0 <= int(value) <= 2:
-        return int(value)
-    raise InputError(f"`{name}` must be 0, 1, 2 or one of 'x', 'y', 'z'; got {value!r}")
+    """An axis given as 0, 1, 2 or ``"x"``, ``"y"``, ``"z"``, as its index."""
+    return AXIS_NAMES.index(_axis_name(value, name))
 
 
 def _scalar(value, name: str) -> float:
@@ -80,6 +74,14 @@ def _scalar(value, name: str) -> float:
     if not np.isfinite(number):
         raise InputError(f"`{name}` must be a finite number, got {value!r}")
     return number
+
+
+def _origin(value, name: str = "origin"):
+    """``None`` (the world origin) or a ``(3,)`` point; the world origin itself is ``None``."""
+    if value is None:
+        return None
+    array = as_array(value, name, shape=(3,))
+    return None if not array.any() else array
 
 
 def _bounds(value, name: str = "bounds"):
@@ -109,28 +111,23 @@ def _check_keys(pose: Mapping, name: str, keys: Sequence[str], required: Sequenc
         raise InputError(f"`{name}` is missing keys {missing}")
 
 
-def _cofactor_normals(jac: np.ndarray, normals: np.ndarray) -> np.ndarray:
-    """``sign(det J) cof(J) n`` renormalised: the direction of ``J^-T n``."""
-    c0, c1, c2 = jac[:, :, 0], jac[:, :, 1], jac[:, :, 2]
-    x12, x20, x01 = np.cross(c1, c2), np.cross(c2, c0), np.cross(c0, c1)
-    out = normals[:, 0:1] * x12 + normals[:, 1:2] * x20 + normals[:, 2:3] * x01
-    det = np.einsum("ij,ij->i", c0, x12)
-    out *= np.where(det < 0, -1.0, 1.0)[:, None]
-    length = np.linalg.norm(out, axis=1)
-    bad = ~(length > NORMAL_TOLERANCE)
-    if bad.any():
-        raise DegenerateError(f"`normals`: the deformation collapses the tangent plane at {int(bad.sum())} "
-                              f"point(s) (first: row {int(np.flatnonzero(bad)[0])}), so their normals are undefined")
-    return out / length[:, None]
-
-
 class AnalyticDeformer(Deformer):
     """Base of the analytic deformers: a closed-form map whose pose is its parameters.
 
     The binding holds only the points (every point is influenced); ``deform``
-    evaluates the map with the given parameters.  Subclasses implement
+    evaluates the map with the given parameters.  Subclasses declare their
+    parameters (the map's own ones with ``pose=True``), and implement
     ``rest``, ``check_pose``, ``_map(points, pose)`` and
     ``_jacobian(points, pose)`` on validated arguments.
+
+    **The default pose.**  ``pose`` (what ``deform`` and ``d(points)`` use
+    when no pose is given) is the parameters given at construction, so
+    ``Twist("z", rate=0.5)(points)`` twists; ``rest`` is the identity
+    parameters.  Every other deformer's default pose is its ``rest``: those
+    move controls, whereas an analytic map has none and its constructor
+    arguments are the map.  They are declared ``pose=True``, so they are
+    left out of the fingerprint: a binding serves every value of them, and
+    ``deform(binding, pose)`` re-poses with any.
     """
 
     def __init__(self, pose):
@@ -144,13 +141,6 @@ class AnalyticDeformer(Deformer):
     def _bind(self, points) -> Binding:
         return self._binding(points, np.ones(points.shape[0], dtype=bool))
 
-    def _repr_fields(self):
-        fields = {k: (AXIS_NAMES[v] if k in ("axis", "toward") else v) for k, v in self._identity().items()}
-        if "origin" in fields and not any(fields["origin"]):
-            del fields["origin"]
-        pose = self._pose
-        return {**(pose if isinstance(pose, Mapping) else {}), **fields}
-
     def _deform(self, binding, pose):
         points = binding.points
         if points.shape[0] <= 2 * CHUNK:
@@ -160,33 +150,44 @@ class AnalyticDeformer(Deformer):
         def run(rows):
             out[rows] = self._map(points[rows], pose)
 
-        # numpy (and the nogil kernels) release the GIL: chunks in threads use every core.
-        list(_pool().map(run, chunks(points.shape[0])))
+        # numpy releases the GIL: chunks in threads (as many as `set_threads` allows) share the cores.
+        thread_map(run, chunks(points.shape[0]))
         return out
 
-    def jacobian(self, points, pose=None) -> np.ndarray:
-        """Analytic Jacobian of the map.
+    def _bound_points(self, binding) -> np.ndarray:
+        """The points of a binding made by this deformer (the checks of ``deform``)."""
+        name = type(self).__name__
+        if not isinstance(binding, Binding):
+            raise InputError(f"`binding` must be a Binding from {name}.bind, got {type(binding).__name__} "
+                             f"(bind the points first: `d.jacobian(d.bind(points), pose)`)")
+        if binding.kind != name or binding.fingerprint != self.fingerprint:
+            raise InputError(f"`binding` was made by another deformer ({binding.kind}, fingerprint "
+                             f"{binding.fingerprint}; this {name}: {self.fingerprint}); bind the points with this one")
+        return binding.points
+
+    def jacobian(self, binding, pose=None) -> np.ndarray:
+        """Analytic Jacobian of the map at the bound points.
 
         Parameters
         ----------
-        points : (n, d) float
-            Where to evaluate it (never modified).
+        binding : Binding
+            From ``self.bind``.
         pose : optional
             Parameters (default: ``self.pose``).
 
         Returns
         -------
         (n, d, d) float
-            ``J[p, i, j] = dF_i / dx_j`` at ``points[p]``.
+            ``J[p, i, j] = dF_i / dx_j`` at ``binding.points[p]``.
         """
-        points = as_points(points, "points", dim=self.dim)
+        points = self._bound_points(binding)
         return self._jacobian(points, self.check_pose(self._pose if pose is None else pose))
 
     def transform_normals(self, points, normals, pose=None) -> np.ndarray:
         """Normals of a surface through ``points`` after the deformation.
 
         ``n' = J^-T n / |J^-T n|``, computed as ``sign(det J) cof(J) n`` so that
-        no inverse is needed (Barr 1984; cofactor of the Jacobian).
+        no inverse is needed (`lattices.geometry.normals.cofactor_normals`).
 
         Parameters
         ----------
@@ -211,13 +212,30 @@ class AnalyticDeformer(Deformer):
         normals = as_array(normals, "normals", shape=(points.shape[0], 3))
         if self.dim != 3:
             raise InputError(f"`transform_normals` needs a 3-D deformer, this one is {self.dim}-D")
-        return _cofactor_normals(self.jacobian(points, pose), normals)
+        pose = self.check_pose(self._pose if pose is None else pose)
+        return cofactor_normals(self._jacobian(points, pose), normals)
 
     def _map(self, points, pose):  # pragma: no cover - abstract
         raise NotImplementedError
 
     def _jacobian(self, points, pose):  # pragma: no cover - abstract
         raise NotImplementedError
+
+
+def _square(value, name: str) -> np.ndarray:
+    """A (2, 2) or (3, 3) float matrix."""
+    array = as_array(value, name)
+    if array.ndim != 2 or array.shape[0] != array.shape[1] or array.shape[0] not in (2, 3):
+        raise InputError(f"`{name}` must have shape (2, 2) or (3, 3), got shape {array.shape}")
+    return array
+
+
+def _vector(value, name: str) -> np.ndarray:
+    """A (2,) or (3,) float vector."""
+    array = as_array(value, name)
+    if array.shape not in ((2,), (3,)):
+        raise InputError(f"`{name}` must have shape (2,) or (3,), got shape {array.shape}")
+    return array
 
 
 class Affine(AnalyticDeformer):
@@ -234,7 +252,9 @@ class Affine(AnalyticDeformer):
     -----
     The pose is a dict ``{"matrix": (d, d), "offset": (d,)}``; a ``(d, d + 1)``
     array ``[A | c]`` or a homogeneous ``(d + 1, d + 1)`` matrix is accepted
-    too.  ``rest`` is the identity.  The Jacobian is ``A`` everywhere.
+    too.  ``rest`` is the identity.  The Jacobian is ``A`` everywhere.  Both
+    arguments are the default pose (``pose=True``): the fingerprint keeps
+    only the dimension ``d``.
 
     Examples
     --------
@@ -246,13 +266,18 @@ class Affine(AnalyticDeformer):
     [[1.0, 2.0, 3.0]]
     """
 
+    parameters = (
+        Param("matrix", "matrix", None, check=_square, pose=True,
+              doc="the linear part A, (d, d) with d 2 or 3 (default: the identity)"),
+        Param("offset", "vector", None, check=_vector, pose=True,
+              doc="the translation c, (d,) (default: zero)"),
+    )
+
     def __init__(self, matrix=None, offset=None):
-        if matrix is None:
-            dim = 3 if offset is None else np.asarray(offset).reshape(-1).size
-        else:
-            dim = np.asarray(matrix).shape[0] if np.ndim(matrix) == 2 else 0
-        if dim not in (2, 3):
-            raise InputError(f"`matrix` must have shape (2, 2) or (3, 3), got shape {np.shape(matrix)}")
+        dim = 3 if matrix is None and offset is None else (matrix if matrix is not None else offset).shape[0]
+        if matrix is not None and offset is not None and offset.shape[0] != dim:
+            raise InputError(f"`offset` must have shape ({dim},) like `matrix` ({dim}, {dim}), "
+                             f"got shape {offset.shape}")
         self.dim = dim
         pose = {"matrix": np.eye(dim) if matrix is None else matrix,
                 "offset": np.zeros(dim) if offset is None else offset}
@@ -264,7 +289,9 @@ class Affine(AnalyticDeformer):
         return {"matrix": np.eye(self.dim), "offset": np.zeros(self.dim)}
 
     def _identity(self):
-        return {"dim": self.dim}
+        # The dimension a binding's points have comes from the pose arguments, which the
+        # declared fingerprint leaves out.
+        return {**super()._identity(), "dim": self.dim}
 
     def check_pose(self, pose):
         d = self.dim
@@ -323,7 +350,8 @@ class _Origin(AnalyticDeformer):
     """
 
     def _set_origin(self, origin):
-        self.origin = np.zeros(3) if origin is None else as_array(origin, "origin", shape=(3,))
+        """``self.origin``: the checked ``origin`` (see `_origin`) as a read-only (3,) array."""
+        self.origin = np.zeros(3) if origin is None else np.array(origin, dtype=np.float64)
         self.origin.flags.writeable = False
 
     def _map(self, points, pose):
@@ -348,6 +376,39 @@ class _RateDeformer(AnalyticDeformer):
             _check_keys(pose, "pose", ("rate",), ("rate",))
             pose = pose["rate"]
         return {"rate": _scalar(pose, "rate")}
+
+
+def _axis_param(name="axis", default="z", doc="the coordinate axis the map varies along"):
+    return Param(name, "choice", default, check=_axis_name, doc=doc)
+
+
+def _rate_param(doc):
+    return Param("rate", "scalar", 0.0, check=_scalar, pose=True, doc=doc)
+
+
+_CENTER = Param("center", "distance", 0.0, check=_scalar,
+                doc="the axis coordinate (from `origin`) where the map is the identity")
+_BOUNDS = Param("bounds", "vector", None, check=_bounds,
+                doc="(low, high) along the axis (from `origin`); outside, the boundary slice's continuation")
+_ORIGIN = Param("origin", "vector", None, check=_origin,
+                doc="a point the axis passes through (default: the world origin)")
+
+
+def _profile(value, name: str):
+    """A taper profile: a callable, or a linear ``(start, end, scale_start, scale_end)`` with ``start != end``."""
+    if callable(value):
+        return value
+    values = as_array(value, name, shape=(4,))
+    if not values[1] != values[0]:
+        raise InputError(f"`{name}` (start, end, scale_start, scale_end) needs start != end, got {values.tolist()}")
+    return tuple(float(v) for v in values)
+
+
+def _derivative(value, name: str):
+    """The derivative of a callable taper profile."""
+    if not callable(value):
+        raise InputError(f"`{name}` must be callable or None, got {type(value).__name__}")
+    return value
 
 
 def _linear_profile(profile):
@@ -395,7 +456,9 @@ class Taper(_Origin, _AxisDeformer):
     The pose is a dict ``{"profile": callable or (start, end, scale_start,
     scale_end), "derivative": callable or None}``; a bare callable or
     4-sequence is accepted as the profile.  ``rest`` is the constant profile
-    ``(0, 1, 1, 1)``.  `Taper.to_point` builds the lecture's taper.
+    ``(0, 1, 1, 1)``.  ``profile`` and ``derivative`` are the default pose
+    (``pose=True``), left out of the fingerprint.  `Taper.to_point` builds the
+    taper that shrinks a model to a point on its axis.
 
     References
     ----------
@@ -410,19 +473,29 @@ class Taper(_Origin, _AxisDeformer):
     [[1.0, 1.0, 0.0], [0.5, 0.5, 1.0]]
     """
 
+    parameters = (
+        _axis_param(doc="the axis along which the scale varies (Barr: z)"),
+        Param("profile", "function", (0.0, 1.0, 1.0, 1.0), check=_profile, pose=True,
+              doc="the scale r(a): a callable, or a linear (start, end, scale_start, scale_end)"),
+        Param("derivative", "function", None, check=_derivative, pose=True,
+              doc="r'(a) for a callable profile (default: central differences)"),
+        _BOUNDS,
+        _ORIGIN,
+    )
+
     def __init__(self, axis="z", profile=(0.0, 1.0, 1.0, 1.0), derivative=None, bounds=None, origin=None):
         self.axis = _axis(axis, "axis")
-        self.bounds = _bounds(bounds)
+        self.bounds = bounds
         self._set_origin(origin)
         super().__init__({"profile": profile, "derivative": derivative})
 
     @classmethod
     def to_point(cls, points, axis="z", origin=None):
-        """The lecture's taper ``s(z) = (max z - z) / (max z - min z)``.
+        """The taper ``s(z) = (max z - z) / (max z - min z)`` that shrinks ``points`` to a point.
 
         Scale 1 at the lowest coordinate of ``points`` along ``axis`` and 0
         at the highest: the bottom stays, the top shrinks to a point on the
-        axis.
+        axis (Barr's taper with a linear profile).
 
         Parameters
         ----------
@@ -446,7 +519,8 @@ class Taper(_Origin, _AxisDeformer):
         """
         index = _axis(axis, "axis")
         points = as_points(points, "points")
-        shift = 0.0 if origin is None else float(as_array(origin, "origin", shape=(3,))[index])
+        origin = _origin(origin)
+        shift = 0.0 if origin is None else float(origin[index])
         low, high = float(points[:, index].min()) - shift, float(points[:, index].max()) - shift
         if not high > low:
             raise DegenerateError(f"`points` have no extent along axis {AXIS_NAMES[index]!r} (all at {low})")
@@ -457,25 +531,17 @@ class Taper(_Origin, _AxisDeformer):
         """The constant profile ``{"profile": (0, 1, 1, 1), "derivative": None}``."""
         return {"profile": (0.0, 1.0, 1.0, 1.0), "derivative": None}
 
-    def _identity(self):
-        return {"axis": self.axis, "bounds": self.bounds, "origin": self.origin.tolist()}
-
     def check_pose(self, pose):
         if isinstance(pose, Mapping):
             _check_keys(pose, "pose", ("profile", "derivative"), ("profile",))
             profile, derivative = pose["profile"], pose.get("derivative")
         else:
             profile, derivative = pose, None
-        if callable(profile):
-            if derivative is not None and not callable(derivative):
-                raise InputError(f"`derivative` must be callable or None, got {type(derivative).__name__}")
-            return {"profile": profile, "derivative": derivative}
-        values = as_array(profile, "profile", shape=(4,))
-        if not values[1] != values[0]:
-            raise InputError(f"`profile` (start, end, scale_start, scale_end) needs start != end, got {values.tolist()}")
-        if derivative is not None:
+        profile = _profile(profile, "profile")
+        derivative = None if derivative is None else _derivative(derivative, "derivative")
+        if derivative is not None and not callable(profile):
             raise InputError("`derivative` applies to a callable profile only; a linear profile has its own")
-        return {"profile": tuple(float(v) for v in values), "derivative": None}
+        return {"profile": profile, "derivative": derivative}
 
     def _profile(self, pose, coordinate, name="profile"):
         """Values of ``r`` (or ``r'``) at ``coordinate``, checked."""
@@ -559,7 +625,8 @@ class Twist(_Origin, _AxisDeformer, _RateDeformer):
     Notes
     -----
     The pose is ``{"rate": float}`` (a bare number is accepted); ``rest`` is
-    ``{"rate": 0.0}``.
+    ``{"rate": 0.0}``.  ``rate`` is the default pose (``pose=True``), left out
+    of the fingerprint.
 
     References
     ----------
@@ -576,15 +643,20 @@ class Twist(_Origin, _AxisDeformer, _RateDeformer):
     [[5.0, 1.0, 1.0]]
     """
 
+    parameters = (
+        _axis_param(doc="the axis of rotation (Barr: z)"),
+        _rate_param("the twist in radians per unit length along the axis (Barr: f'(z))"),
+        _CENTER,
+        _BOUNDS,
+        _ORIGIN,
+    )
+
     def __init__(self, axis="z", rate=0.0, center=0.0, bounds=None, origin=None):
         self.axis = _axis(axis, "axis")
-        self.center = _scalar(center, "center")
-        self.bounds = _bounds(bounds)
+        self.center = center
+        self.bounds = bounds
         self._set_origin(origin)
         super().__init__(rate)
-
-    def _identity(self):
-        return {"axis": self.axis, "center": self.center, "bounds": self.bounds, "origin": self.origin.tolist()}
 
     def _angle(self, a, pose):
         clamped, within = _clamp(a, self.bounds)
@@ -656,7 +728,8 @@ class Bend(_Origin, _RateDeformer):
     Notes
     -----
     The pose is ``{"rate": float}`` (a bare number is accepted); ``rest`` is
-    ``{"rate": 0.0}``.  ``center`` may lie outside ``bounds``; Barr places it
+    ``{"rate": 0.0}``; ``rate`` is the default pose (``pose=True``), left out
+    of the fingerprint.  ``center`` may lie outside ``bounds``; Barr places it
     inside.
 
     References
@@ -674,20 +747,25 @@ class Bend(_Origin, _RateDeformer):
 
     dim = 3
 
+    parameters = (
+        _axis_param(default="y", doc="the direction of the centre line (Barr: y)"),
+        _axis_param("toward", "z", doc="the direction the centre line bends toward (Barr: z)"),
+        _rate_param("the curvature k of the bent centre line (1 / its radius)"),
+        _CENTER,
+        _BOUNDS,
+        _ORIGIN,
+    )
+
     def __init__(self, axis="y", toward="z", rate=0.0, center=0.0, bounds=None, origin=None):
+        if toward == axis:
+            raise InputError(f"`toward` must differ from `axis`, both are {axis!r}")
         self.axis = _axis(axis, "axis")
         self.toward = _axis(toward, "toward")
-        if self.toward == self.axis:
-            raise InputError(f"`toward` must differ from `axis`, both are {AXIS_NAMES[self.axis]!r}")
         self.about = 3 - self.axis - self.toward
-        self.center = _scalar(center, "center")
-        self.bounds = _bounds(bounds)
+        self.center = center
+        self.bounds = bounds
         self._set_origin(origin)
         super().__init__(rate)
-
-    def _identity(self):
-        return {"axis": self.axis, "toward": self.toward, "center": self.center, "bounds": self.bounds,
-                "origin": self.origin.tolist()}
 
     def _terms(self, points, pose):
         y, z = points[:, self.axis], points[:, self.toward]
@@ -728,6 +806,23 @@ class Bend(_Origin, _RateDeformer):
         return jac
 
 
+def _parts(value, name: str) -> tuple:
+    """A non-empty sequence of analytic deformers of one dimension, as a tuple."""
+    if isinstance(value, AnalyticDeformer) or not isinstance(value, Sequence) or isinstance(value, str):
+        raise InputError(f"`{name}` must be a sequence of analytic deformers, got {type(value).__name__}")
+    parts = tuple(value)
+    if not parts:
+        raise InputError(f"`{name}` must not be empty")
+    for i, d in enumerate(parts):
+        if not isinstance(d, AnalyticDeformer):
+            raise InputError(f"`{name}[{i}]` must be an analytic deformer (Affine, Taper, Twist, Bend, "
+                             f"Compose), got {type(d).__name__}")
+    dims = {d.dim for d in parts}
+    if len(dims) != 1:
+        raise InputError(f"`{name}` must share one dimension, got {sorted(dims)}")
+    return parts
+
+
 class Compose(AnalyticDeformer):
     """Compound deformation: apply ``deformers`` in order, ``F = F_m o ... o F_1``.
 
@@ -758,20 +853,13 @@ class Compose(AnalyticDeformer):
     [[0.0, 1.0, 2.0]]
     """
 
+    parameters = (
+        Param("deformers", "deformers", check=_parts,
+              doc="the analytic deformers applied in order, the first first"),
+    )
+
     def __init__(self, deformers):
-        if isinstance(deformers, AnalyticDeformer) or not isinstance(deformers, Sequence):
-            raise InputError(f"`deformers` must be a sequence of analytic deformers, got {type(deformers).__name__}")
-        deformers = tuple(deformers)
-        if not deformers:
-            raise InputError("`deformers` must not be empty")
-        for i, d in enumerate(deformers):
-            if not isinstance(d, AnalyticDeformer):
-                raise InputError(f"`deformers[{i}]` must be an analytic deformer (Affine, Taper, Twist, Bend, "
-                                 f"Compose), got {type(d).__name__}")
-        dims = {d.dim for d in deformers}
-        if len(dims) != 1:
-            raise InputError(f"`deformers` must share one dimension, got {sorted(dims)}")
-        self.dim = dims.pop()
+        self.dim = deformers[0].dim
         self.deformers = deformers
         super().__init__(tuple(d.pose for d in deformers))
 
@@ -781,10 +869,9 @@ class Compose(AnalyticDeformer):
         return tuple(d.rest for d in self.deformers)
 
     def _identity(self):
+        # The parts' own parameters are this map's default pose, as they are theirs: the
+        # fingerprint is made of the parts' fingerprints, which leave those out.
         return {"deformers": [d.fingerprint for d in self.deformers]}
-
-    def _repr_fields(self):
-        return {"deformers": list(self.deformers)}
 
     def check_pose(self, pose):
         if isinstance(pose, (Mapping, str)) or not isinstance(pose, Sequence) or len(pose) != len(self.deformers):

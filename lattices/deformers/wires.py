@@ -47,7 +47,7 @@ from ..core import Binding, Deformer
 from ..errors import DegenerateError, InputError, as_array, as_positive, check_choice
 from ..geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline
 from ..geometry.falloff import FALLOFFS, check_falloff, falloff_values
-from .nonlinear import _cofactor_normals
+from ..geometry.normals import cofactor_normals
 
 __all__ = ["Wire", "WireDeformer", "Locator", "CurvatureWarning", "FALLOFFS", "BLENDS"]
 
@@ -422,7 +422,7 @@ class _DifferencedJacobian:
         (n, 3) float
         """
         normals = as_array(normals, "normals", shape=(binding.n_points if isinstance(binding, Binding) else None, 3))
-        return _cofactor_normals(self.jacobian(binding, pose), normals)
+        return cofactor_normals(self.jacobian(binding, pose), normals)
 
 
 class Wire(_DifferencedJacobian, Deformer):

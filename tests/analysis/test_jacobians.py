@@ -70,10 +70,10 @@ def test_analytic_deformers_use_their_closed_form():
     twist = lt.Twist("z", rate=0.8)
     points = _points(20)
     b = twist.bind(points)
-    np.testing.assert_allclose(jacobian(twist, b, {"rate": 0.8}), twist.jacobian(points, {"rate": 0.8}))
+    np.testing.assert_allclose(jacobian(twist, b, {"rate": 0.8}), twist.jacobian(b, {"rate": 0.8}))
     np.testing.assert_allclose(jacobian(twist, b, {"rate": 0.8}, method="differences"),
-                               twist.jacobian(points, {"rate": 0.8}), atol=1e-7)
-    np.testing.assert_allclose(determinant(twist.jacobian(points, {"rate": 0.8})), 1.0, atol=1e-12)
+                               twist.jacobian(b, {"rate": 0.8}), atol=1e-7)
+    np.testing.assert_allclose(determinant(twist.jacobian(b, {"rate": 0.8})), 1.0, atol=1e-12)
 
 
 def test_singular_values_are_the_stretches_of_a_scaling():

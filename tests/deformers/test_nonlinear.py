@@ -28,6 +28,11 @@ def rotation(axis, angle):
     return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
 
 
+def jac(d, points, pose=None):
+    """The deformer's analytic Jacobian at ``points`` (bound for it)."""
+    return d.jacobian(d.bind(points), pose)
+
+
 def finite_difference(func, points, step=FD_STEP):
     jac = np.empty((points.shape[0], 3, 3))
     for j in range(3):
@@ -102,7 +107,7 @@ def test_affine_in_2d():
     points = rng(5).normal(size=(10, 2))
     d = lattices.Affine([[0.0, -1.0], [1.0, 0.0]], [1.0, 2.0])
     np.testing.assert_allclose(d(points), np.c_[-points[:, 1] + 1, points[:, 0] + 2], atol=EXACT)
-    assert d.jacobian(points).shape == (10, 2, 2)
+    assert jac(d, points).shape == (10, 2, 2)
 
 
 @pytest.mark.parametrize("axis", [0, 1, 2])
@@ -139,7 +144,7 @@ def test_taper_callable_with_bounds():
 
 
 def barr_bend(points, k, y0, ymin, ymax):
-    """Barr's bend along y toward z, branch by branch as printed (wires-wraps-math §4.4)."""
+    """Barr's bend along y toward z, branch by branch as Barr (1984) prints it."""
     x, y, z = points.T
     yhat = np.clip(y, ymin, ymax)
     theta = k * (yhat - y0)
@@ -183,7 +188,7 @@ def test_bend_small_rate_tends_to_identity_without_nan():
         out = lattices.Bend("y", "z", k, bounds=(-1, 1))(points)
         assert np.isfinite(out).all()
         np.testing.assert_allclose(out, points, atol=10 * abs(k) * 4 + EXACT)
-        assert np.isfinite(lattices.Bend("y", "z", k).jacobian(points)).all()
+        assert np.isfinite(jac(lattices.Bend("y", "z", k), points)).all()
 
 
 def test_bend_is_continuous_and_g1_across_the_region_ends():
@@ -198,7 +203,7 @@ def test_bend_is_continuous_and_g1_across_the_region_ends():
         inner[:, 1] -= np.sign(end - 0.2) * eps
         outer[:, 1] += np.sign(end - 0.2) * eps
         np.testing.assert_allclose(d(inner), d(outer), atol=10 * eps)
-        j_in, j_out = d.jacobian(inner), d.jacobian(outer)
+        j_in, j_out = jac(d, inner), jac(d, outer)
         # Columns d/dx and d/dz agree; d/dy agrees in direction, and exactly on z = 0.
         np.testing.assert_allclose(j_in[:, :, [0, 2]], j_out[:, :, [0, 2]], atol=1e-8)
         u_in = j_in[:, :, 1] / np.linalg.norm(j_in[:, :, 1], axis=1)[:, None]
@@ -209,10 +214,10 @@ def test_bend_is_continuous_and_g1_across_the_region_ends():
         c_in, c_out = centre.copy(), centre.copy()
         c_in[:, 1] -= np.sign(end - 0.2) * eps
         c_out[:, 1] += np.sign(end - 0.2) * eps
-        np.testing.assert_allclose(d.jacobian(c_in), d.jacobian(c_out), atol=1e-8)
+        np.testing.assert_allclose(jac(d, c_in), jac(d, c_out), atol=1e-8)
 
 
-def test_lecture_taper_maps_top_to_point_and_keeps_bottom():
+def test_taper_to_point_maps_top_to_point_and_keeps_bottom():
     g = np.linspace(-1, 1, 5)
     box = np.array(np.meshgrid(g, g, np.linspace(0.5, 2.5, 5), indexing="ij")).reshape(3, -1).T
     d = lattices.Taper.to_point(box, axis="z")
@@ -231,14 +236,14 @@ def test_lecture_taper_maps_top_to_point_and_keeps_bottom():
 def test_identity_at_rest(d):
     points = cloud(seed=14)
     np.testing.assert_array_equal(d.deform(d.bind(points), d.rest), points)
-    np.testing.assert_allclose(d.jacobian(points, d.rest), np.broadcast_to(np.eye(3), (len(points), 3, 3)), atol=1e-9)
+    np.testing.assert_allclose(jac(d, points, d.rest), np.broadcast_to(np.eye(3), (len(points), 3, 3)), atol=1e-9)
 
 
 @pytest.mark.parametrize("d", all_deformers(), ids=IDS)
 def test_jacobian_matches_central_differences(d):
     points = cloud(300, seed=15)
     expected = finite_difference(lambda p: d(p), points)
-    np.testing.assert_allclose(d.jacobian(points), expected, atol=FD_TOL, rtol=FD_TOL)
+    np.testing.assert_allclose(jac(d, points), expected, atol=FD_TOL, rtol=FD_TOL)
 
 
 @pytest.mark.parametrize("d", all_deformers(), ids=IDS)
@@ -248,12 +253,12 @@ def test_normals_are_perpendicular_to_mapped_tangents(d):
     # Two tangents perpendicular to each normal.
     t1 = np.cross(normals, rng(18).normal(size=(200, 3)))
     t2 = np.cross(normals, t1)
-    jac = d.jacobian(points)
+    jacobian = jac(d, points)
     mapped = d.transform_normals(points, normals)
     np.testing.assert_allclose(np.linalg.norm(mapped, axis=1), 1.0, atol=EXACT)
     for t in (t1, t2):
-        np.testing.assert_allclose(np.einsum("ni,nij,nj->n", mapped, jac, t), 0.0, atol=1e-9)
-    expected = np.einsum("nji,nj->ni", np.linalg.inv(jac), normals)
+        np.testing.assert_allclose(np.einsum("ni,nij,nj->n", mapped, jacobian, t), 0.0, atol=1e-9)
+    expected = np.einsum("nji,nj->ni", np.linalg.inv(jacobian), normals)
     expected /= np.linalg.norm(expected, axis=1)[:, None]
     np.testing.assert_allclose(mapped, expected, atol=1e-9)
 
@@ -264,7 +269,7 @@ def test_inputs_not_modified_and_deterministic(d):
     normals = rng(20).normal(size=(100, 3))
     p0, n0 = points.copy(), normals.copy()
     first = d(points)
-    d.jacobian(points)
+    jac(d, points)
     d.transform_normals(points, normals)
     assert np.array_equal(points, p0) and np.array_equal(normals, n0)
     assert np.array_equal(first, d(points))
@@ -298,7 +303,7 @@ def test_taper_without_derivative_uses_profile_differences():
     points = cloud(100, seed=23)
     exact = lattices.Taper("z", np.sin, derivative=np.cos)
     approx = lattices.Taper("z", np.sin)
-    np.testing.assert_allclose(approx.jacobian(points), exact.jacobian(points), atol=1e-8)
+    np.testing.assert_allclose(jac(approx, points), jac(exact, points), atol=1e-8)
 
 
 def test_large_inputs_are_chunked_consistently():
@@ -344,7 +349,7 @@ def test_bad_points_name_the_argument(points):
     with pytest.raises(ValueError, match="`points`"):
         d(points)
     with pytest.raises(ValueError, match="`points`"):
-        d.jacobian(points)
+        d.bind(points)
 
 
 def test_bad_poses_and_normals():

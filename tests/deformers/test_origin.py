@@ -27,7 +27,7 @@ def test_origin_equals_the_affine_sandwich(make):
     moved = make(origin)
     sandwich = _sandwich(make(None), origin)
     np.testing.assert_allclose(moved(points), sandwich(points), atol=ROUND_OFF)
-    np.testing.assert_allclose(moved.jacobian(points), sandwich.jacobian(points), atol=1e-9)
+    np.testing.assert_allclose(moved.jacobian(moved.bind(points)), sandwich.jacobian(sandwich.bind(points)), atol=1e-9)
     np.testing.assert_allclose(moved.deform(moved.bind(points), moved.rest), points, atol=0)
     # The origin matters: about the world origin the same parameters give another map.
     assert np.abs(make(None)(points) - moved(points)).max() > 1e-9
@@ -35,7 +35,8 @@ def test_origin_equals_the_affine_sandwich(make):
 
 def test_origin_in_fingerprint_repr_and_validation():
     assert lt.Twist("z", 1.0).fingerprint != lt.Twist("z", 1.0, origin=[1, 0, 0]).fingerprint
-    assert "origin=[1, 0, 0]" in repr(lt.Twist("z", 1.0, origin=[1, 0, 0]))
+    assert "origin=[1.0, 0.0, 0.0]" in repr(lt.Twist("z", 1.0, origin=[1, 0, 0]))
+    assert lt.Twist("z", 1.0, origin=[0, 0, 0]) == lt.Twist("z", 1.0)      # the world origin is the default
     assert "origin" not in repr(lt.Twist("z", 1.0))
     with pytest.raises(lt.InputError, match="`origin`"):
         lt.Bend(origin=[0, 0])
