@@ -48,7 +48,7 @@ def joints() -> np.ndarray:
 
 def skeleton() -> lt.LinearBlendSkinning:
     chain = joints()
-    return lt.LinearBlendSkinning(np.stack([chain[:-1], chain[1:]], axis=1), power=4.0, influences=2)
+    return lt.LinearBlendSkinning(np.stack([chain[:-1], chain[1:]], axis=1), exponent=4.0, bones_per_point=2)
 
 
 def wire() -> lt.Wire:
@@ -104,7 +104,7 @@ def main(argv=None) -> int:
     at_90 = {row[0]: row for row in rows if row[1] == 90}
     body = [__doc__.split("\n\n")[1].replace("\n", " "), "",
             "Both methods use the same chain (4 bones along the limb) and the same skinning weights "
-            f"(inverse distance to the bones, power 4, two bones per point). The wire is a cubic B-spline of "
+            f"(inverse distance to the bones, exponent 4, two bones per point). The wire is a cubic B-spline of "
             f"{WIRE_CONTROLS} control points skinned to the chain; radius {WIRE_RADIUS} with a plateau falloff "
             f"(full influence up to {PLATEAU} of the radius), so the whole limb (radius {RADIUS}) follows it.", "",
             "## Volume change against bend angle (signed mesh volume, relative to rest)", ""]
@@ -117,7 +117,7 @@ def main(argv=None) -> int:
     write_report(args.out, "app_flexible_skeleton", "Flexible skeleton: a wire driven by a joint chain", body, args,
                  {"limb": f"tube length {LENGTH}, radius {RADIUS}, {rings} rings x {sides} sides "
                           f"({limb.n_vertices} vertices)",
-                  "skinning": "LinearBlendSkinning(power=4, influences=2)",
+                  "skinning": "LinearBlendSkinning(exponent=4, bones_per_point=2)",
                   "wire": f"BSplineCurve({WIRE_CONTROLS} controls), radius {WIRE_RADIUS}, plateau {PLATEAU}",
                   "angles": QUICK_ANGLES if args.quick else ANGLES})
     return 0

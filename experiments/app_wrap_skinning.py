@@ -44,7 +44,7 @@ EDGES_PER_RADIUS = 2.0
 VARIATIONS = [(k, frame, local) for k in (1.0, 2.0) for frame in ("affine", "rigid") for local in (1.0, 4.0)] \
     + [(f"{2 * RADIUS:g}", frame, 1.0) for frame in ("affine", "rigid")]
 #: Inverse-distance exponents of the skinning weights compared (the first is the default of the report).
-POWERS = (4.0, 8.0, 16.0)
+EXPONENTS = (4.0, 8.0, 16.0)
 
 
 # -- the model, the skeleton and the control meshes -------------------------------------------------------------------
@@ -63,10 +63,10 @@ def arm_parts(skin: lt.Mesh) -> list:
     return [part(skin, low, high) for low, high in zip(bounds[:-1], bounds[1:])]
 
 
-def skeleton(power: float = POWERS[0]) -> tuple:
-    """Two bones meeting at the elbow (inverse-distance weights of exponent ``power``) and the bent pose."""
+def skeleton(exponent: float = EXPONENTS[0]) -> tuple:
+    """Two bones meeting at the elbow (inverse-distance weights of exponent ``exponent``) and the bent pose."""
     joints = np.array([[0.0, 0.0, 0.0], [ELBOW_X, 0.0, 0.0], [LENGTH, 0.0, 0.0]])
-    skin = lt.LinearBlendSkinning(np.stack([joints[:-1], joints[1:]], axis=1), power=power, influences=2)
+    skin = lt.LinearBlendSkinning(np.stack([joints[:-1], joints[1:]], axis=1), exponent=exponent, bones_per_point=2)
     return skin, lt.chain_transforms(joints, [np.eye(3), turn_z(np.radians(ELBOW))])
 
 
@@ -179,14 +179,14 @@ def main(argv=None) -> int:
     # 3. Skinning weights: the same exponent for the control mesh and for the dense skin.
     weight_rows, weight_results = [], []
     wrap = wrap_of(vertices, polygons)
-    for power in POWERS:
-        skin, bent = skeleton(power)
+    for exponent in EXPONENTS:
+        skin, bent = skeleton(exponent)
         dense = skin(arm.vertices, bent)
         carried, _ = through_wrap(arm, wrap, skin, bent)
         pair = [volume_change(p, faces, rest_volume) for p in (dense, carried)]
         folds = [self_intersecting_faces(p, faces) for p in (dense, carried)]
-        weight_results.append((power, *pair, *folds))
-        weight_rows.append([f"{power:g}", percent(pair[0]), folds[0], percent(pair[1]), folds[1]])
+        weight_results.append((exponent, *pair, *folds))
+        weight_rows.append([f"{exponent:g}", percent(pair[0]), folds[0], percent(pair[1]), folds[1]])
         print(f"  {weight_rows[-1]}", flush=True)
 
     # The picture: direct skinning, then the skin through each kind of control mesh (posed nets drawn).
@@ -199,8 +199,8 @@ def main(argv=None) -> int:
 
     body = [__doc__.split("\n\n")[1].replace("\n", " "), "",
             f"The arm is a closed tube (length {LENGTH}, radius {RADIUS}, {arm.n_vertices} vertices); two bones "
-            f"meet at the elbow (x = {ELBOW_X:g}); skinning weights are inverse distance to the bones (power "
-            f"{POWERS[0]:g}, two bones per point) for both the control mesh and the dense skin unless a table "
+            f"meet at the elbow (x = {ELBOW_X:g}); skinning weights are inverse distance to the bones (exponent "
+            f"{EXPONENTS[0]:g}, two bones per point) for both the control mesh and the dense skin unless a table "
             f"says otherwise. The parts are cut at x = {CUTS}. Unless varied, the wrap's radius is "
             f"{EDGES_PER_RADIUS:g} mean edge lengths of its control mesh (the default of `Wrap.from_mesh`), "
             "with affine face frames, locality 1 and unreached points bound to their nearest face.", ""]
@@ -222,7 +222,7 @@ def main(argv=None) -> int:
              "decimated control mesh and of a coarse hull (each posed control mesh drawn).", ""]
     write_report(args.out, "app_wrap_skinning", "Character skinning through a stitched wrap", body, args,
                  {"arm": f"tube, {rings} rings x {sides} sides ({arm.n_vertices} vertices)",
-                  "skinning": f"LinearBlendSkinning(power={POWERS[0]:g}, influences=2); powers {POWERS}",
+                  "skinning": f"LinearBlendSkinning(exponent={EXPONENTS[0]:g}, bones_per_point=2); exponents {EXPONENTS}",
                   "cuts": CUTS, "decimated": QUICK_DECIMATED if args.quick else DECIMATED, "hulls (sides)": hulls,
                   "wrap": f"radius {EDGES_PER_RADIUS:g} mean edges, frame affine, locality 1, no_influence nearest",
                   "variations": VARIATIONS})

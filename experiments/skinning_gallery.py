@@ -31,7 +31,7 @@ from lattices import viz  # noqa: E402
 
 TURN, LEAN = np.radians(40.0), np.radians(15.0)
 #: Inverse-distance exponent of the weights: high, so the body far from the head bone stays put.
-POWER = 10.0
+EXPONENT = 10.0
 
 
 def skeleton(mesh: lt.Mesh) -> np.ndarray:
@@ -47,7 +47,7 @@ def skeleton(mesh: lt.Mesh) -> np.ndarray:
 def posed_bunny(model: str):
     mesh = lt.data.load(model)
     joints = skeleton(mesh)
-    skin = lt.LinearBlendSkinning(np.stack([joints[:-1], joints[1:]], axis=1), power=POWER)
+    skin = lt.LinearBlendSkinning(np.stack([joints[:-1], joints[1:]], axis=1), exponent=EXPONENT)
     turn = (Rotation.from_rotvec([0.0, 0.0, LEAN]) * Rotation.from_rotvec([0.0, TURN, 0.0])).as_matrix()
     pose = lt.chain_transforms(joints, [np.eye(3), turn])
     return mesh, skin, pose, skin(mesh.vertices, pose)

@@ -50,6 +50,42 @@ def _twist_pose(deformer, rng):
     return {"rate": float(rng.uniform(0.5, 1.5))}
 
 
+def _affine_pose(deformer, rng):
+    d = deformer.dim
+    return {"matrix": np.eye(d) + rng.normal(0.0, 0.05, (d, d)), "offset": rng.normal(0.0, 0.05, d)}
+
+
+def _affine_bad_poses(deformer):
+    return [{"matrix": np.eye(2)}, {"matrix": np.full((3, 3), np.inf)}, np.eye(3), {"matrix": np.eye(3), "scale": 1.0}]
+
+
+def _taper_pose(deformer, rng):
+    return {"profile": (-1.0, 1.0, 1.0, float(rng.uniform(0.5, 0.9))), "derivative": None}
+
+
+def _taper_bad_poses(deformer):
+    return [{"profile": (0.0, 0.0, 1.0, 0.5)}, {"profile": (0.0, 1.0, np.nan, 1.0)},
+            {"profile": (0.0, 1.0, 1.0, 0.5), "derivative": np.cos}, {"speed": 1.0}]
+
+
+#: The random pose of each analytic deformer, by class name (the parts of a `Compose`).
+_ANALYTIC_POSES = {"Affine": _affine_pose, "Taper": _taper_pose, "Twist": _twist_pose, "Bend": _twist_pose}
+
+
+def _compose(points):
+    # Parts at their default parameters: the random pose moves them (and their reprs stay one argument long).
+    return lt.Compose([lt.Affine(), lt.Twist(axis="x"), lt.Taper(), lt.Bend()])
+
+
+def _compose_pose(deformer, rng):
+    return tuple(_ANALYTIC_POSES[type(part).__name__](part, rng) for part in deformer.deformers)
+
+
+def _compose_bad_poses(deformer):
+    rest = deformer.rest
+    return [rest[:-1], (*rest, {"rate": 0.0}), ({"matrix": np.eye(2)}, *rest[1:]), {"rate": 1.0}]
+
+
 def _axial(points):
     low, high = points.min(axis=0), points.max(axis=0)
     axis = lt.CatmullRom(np.linspace([low[0], 0.0, 0.0], [high[0], 0.0, 0.0], 6))
@@ -136,16 +172,29 @@ def _skinning(points):
     return lt.LinearBlendSkinning([joints[:2], joints[1:]])
 
 
+def _one_bone(points):
+    """One bone along x through the points' box: the default bones_per_point (2) is clamped to it."""
+    low, high = points.min(axis=0), points.max(axis=0)
+    middle = (low + high) / 2
+    return lt.LinearBlendSkinning([[[low[0], middle[1], middle[2]], [high[0], middle[1], middle[2]]]])
+
+
 #: Deformers that are not registered lattice back-ends.
 OTHERS = {
     **{f"Blend-{mode}": _blend(mode) for mode in ("compose", "additive", "normalized")},
     "Twist": Case(lambda points: lt.Twist(axis="x"), _twist_pose,
                   lambda d: [{"rate": np.inf}, {"speed": 1.0}]),
+    "Affine": Case(lambda points: lt.Affine(), _affine_pose, _affine_bad_poses),
+    "Taper": Case(lambda points: lt.Taper(axis="x"), _taper_pose, _taper_bad_poses),
+    "Bend": Case(lambda points: lt.Bend(axis="x", toward="y", bounds=(-0.5, 0.5)), _twist_pose,
+                 lambda d: [{"rate": np.nan}, {"rate": 1.0, "toward": "z"}, "fast"]),
+    "Compose": Case(_compose, _compose_pose, _compose_bad_poses),
     "AxialDeformer": Case(_axial),
     "Wrap": Case(_box_wrap),
     "Wire": Case(_wire, _wire_pose, _wire_bad_poses),
     "WireDeformer": Case(_wires, _wires_pose, _wires_bad_poses),
     "LinearBlendSkinning": Case(_skinning),
+    "LinearBlendSkinning-one-bone": Case(_one_bone),
     "RBF": Case(lambda points: lt.RBF.around(points, controls=64)),
     "RBF-wendland": Case(lambda points: lt.RBF.around(points, controls=64, kernel="wendland_c2", degree=-1)),
     "RBF-local": Case(lambda points: lt.RBF.around(points, controls=64, neighbors=16)),

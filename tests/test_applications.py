@@ -161,7 +161,7 @@ def test_skinning_gallery_turns_the_head_only(quick_research, experiment):
         samples = a + np.linspace(0.0, 1.0, 2001)[:, None] * (b - a)
         return np.min(np.linalg.norm(mesh.vertices[:, None, :] - samples[None], axis=2), axis=1)
 
-    # At half the distance to the head bone or less, the head's weight is at most 2^-POWER (about 1e-3).
+    # At half the distance to the head bone or less, the head's weight is at most 2^-EXPONENT (about 1e-3).
     near_spine = distance(joints[0], joints[1]) < 0.5 * distance(joints[1], joints[2])
     assert near_spine.mean() > 0.1
     assert moved[near_spine].max() < 2e-3 and moved.max() > 0.05

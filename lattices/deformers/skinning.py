@@ -26,12 +26,28 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..core import Deformer
-from ..errors import DegenerateError, InputError, as_array, as_points, as_positive
+from ..declared import Param
+from ..errors import DegenerateError, InputError, as_array, as_count, as_points, as_positive
 
 __all__ = ["LinearBlendSkinning", "chain_transforms"]
 
 #: Distances below this fraction of the skeleton's size count as on the bone.
 ON_BONE = 1e-9
+
+
+def _bones(value, name: str) -> np.ndarray:
+    """``(b, 2, 3)`` bone segments, at least one, each of positive length."""
+    bones = as_array(value, name, shape=(None, 2, 3))
+    if bones.shape[0] == 0:
+        raise InputError(f"`{name}` must hold at least one bone, got none")
+    lengths = np.linalg.norm(bones[:, 1] - bones[:, 0], axis=1)
+    if (lengths <= 0.0).any():
+        raise DegenerateError(f"`{name}[{int(np.argmin(lengths))}]` has zero length")
+    return bones
+
+
+def _positive_count(value, name: str) -> int:
+    return as_count(value, name, 1)
 
 
 def _segment_distances(points, starts, ends):
@@ -47,20 +63,22 @@ class LinearBlendSkinning(Deformer):
     """Linear blend skinning of points to a skeleton of bone segments.
 
     Weights are inverse-distance weights to the bone segments,
-    ``w_i = d_i^-p / sum_j d_j^-p`` over the ``influences`` nearest bones
-    (``p = power``; a point on a bone gets that bone alone), so every point
-    is bound and the weights sum to 1.  Larger ``power`` gives a sharper
-    joint (``inf`` would be rigid skinning); the heuristic weighting is our
-    choice, since skinning weights are painted by hand in practice.
+    ``w_i = d_i^-p / sum_j d_j^-p`` over the ``bones_per_point`` nearest
+    bones (``p = exponent``; a point on a bone gets that bone alone), so every
+    point is bound and the weights sum to 1.  A larger ``exponent`` gives a
+    sharper joint (``inf`` would be rigid skinning); the heuristic weighting
+    is our choice, since skinning weights are painted by hand in practice.
 
     Parameters
     ----------
     bones : (b, 2, 3) float
         Rest bone segments ``[a_i, b_i]`` (each of positive length).
-    power : float
+    exponent : float
         The inverse-distance exponent ``p > 0``.
-    influences : int
-        Bones that may influence one point (1 .. b): rigid skinning with 1.
+    bones_per_point : int
+        How many of the nearest bones move each point, at least 1 (1 is
+        rigid skinning).  A skeleton of fewer bones uses them all: the count
+        is clamped to ``b``, so the default works with one bone.
 
     Notes
     -----
@@ -68,7 +86,10 @@ class LinearBlendSkinning(Deformer):
     on rest positions (``rest`` is ``b`` identities).  `chain_transforms`
     makes the pose of a joint chain from joint rotations.  The deformation
     is linear in the pose, ``P' = P + sum_i w_i ((A_i - I) P + t_i)``; a
-    binding stores the sparse weights ``(n, b)``.
+    binding stores the sparse weights ``(n, b)``.  It is not a
+    `lattices.LinearDeformer`: its pose is one ``(3, 4)`` transform per bone,
+    not an ``(n_controls, dim)`` array of control points, so
+    ``P + W @ (pose - rest)`` has no matrix form in that layout.
 
     References
     ----------
@@ -85,25 +106,27 @@ class LinearBlendSkinning(Deformer):
     [[0.0, 0.0, 0.0], [1.0, 1.0, 0.0], [2.0, 1.0, 0.0]]
     """
 
-    def __init__(self, bones, power: float = 4.0, influences: int = 2):
-        bones = as_array(bones, "bones", shape=(None, 2, 3))
-        if bones.shape[0] == 0:
-            raise InputError("`bones` must hold at least one bone, got none")
-        lengths = np.linalg.norm(bones[:, 1] - bones[:, 0], axis=1)
-        if (lengths <= 0.0).any():
-            raise DegenerateError(f"`bones[{int(np.argmin(lengths))}]` has zero length")
-        self.power = as_positive(power, "power")
-        if isinstance(influences, (bool, np.bool_)) or not isinstance(influences, (int, np.integer)) \
-                or not 1 <= influences <= bones.shape[0]:
-            raise InputError(f"`influences` must be an integer from 1 to {bones.shape[0]}, got {influences!r}")
-        self.influences = int(influences)
+    parameters = (
+        Param("bones", "points", check=_bones, doc="the rest bone segments, (b, 2, 3)"),
+        Param("exponent", "scalar", 4.0, check=as_positive, formerly=("power",),
+              doc="the inverse-distance exponent p of the skinning weights"),
+        Param("bones_per_point", "count", 2, check=_positive_count,
+              formerly=("influences",), doc="how many of the nearest bones move each point (clamped to b)"),
+    )
+
+    def __init__(self, bones, exponent: float = 4.0, bones_per_point: int = 2):
+        bones = np.array(bones)
         bones.flags.writeable = False
         self.bones = bones
+        self.exponent = exponent
+        self.bones_per_point = bones_per_point
+        # The bones that move each point: `bones_per_point`, or every bone of a smaller skeleton.
+        self._nearest = min(bones_per_point, bones.shape[0])
+        lengths = np.linalg.norm(bones[:, 1] - bones[:, 0], axis=1)
         self._size = float(np.linalg.norm(np.ptp(bones.reshape(-1, 3), axis=0))) or float(lengths.max())
         rest = np.tile(np.eye(3, 4), (bones.shape[0], 1, 1))
         rest.flags.writeable = False
         self._rest = rest
-        self._seal()
 
     @property
     def rest(self) -> np.ndarray:
@@ -115,9 +138,6 @@ class LinearBlendSkinning(Deformer):
         """Number of bones ``b``."""
         return self.bones.shape[0]
 
-    def _identity(self):
-        return {"bones": self.bones.tolist(), "power": self.power, "influences": self.influences}
-
     def picture_net(self, pose=None) -> dict:
         """The bones at ``pose`` as line segments (for `lattices.viz`)."""
         pose = self.rest if pose is None else self.check_pose(pose)
@@ -128,15 +148,15 @@ class LinearBlendSkinning(Deformer):
         """``(n, b)`` sparse skinning weights of ``points`` (rows sum to 1)."""
         points = as_points(points, "points", dim=3)
         distance = _segment_distances(points, self.bones[:, 0], self.bones[:, 1])
-        nearest = np.argsort(distance, axis=1, kind="stable")[:, :self.influences]
+        nearest = np.argsort(distance, axis=1, kind="stable")[:, :self._nearest]
         near = np.take_along_axis(distance, nearest, axis=1)
         on = near[:, 0] <= ON_BONE * self._size
         # d^-p relative to the nearest distance: no overflow, nearest weight 1 before normalising.
         ratio = near[:, :1] / np.maximum(near, ON_BONE * self._size)
-        values = np.where(on[:, None], 0.0, ratio ** self.power)
+        values = np.where(on[:, None], 0.0, ratio ** self.exponent)
         values[on, 0] = 1.0
         values /= values.sum(axis=1, keepdims=True)
-        rows = np.repeat(np.arange(points.shape[0]), self.influences)
+        rows = np.repeat(np.arange(points.shape[0]), self._nearest)
         return sp.csr_matrix((values.ravel(), (rows, nearest.ravel())), shape=(points.shape[0], self.n_bones))
 
     def _bind(self, points):
