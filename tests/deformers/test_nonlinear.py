@@ -383,3 +383,75 @@ def test_every_analytic_deformer_is_exported():
     for name in ("Affine", "Taper", "Twist", "Bend", "Compose"):
         assert name in lattices.__all__
         assert issubclass(getattr(lattices, name), AnalyticDeformer)
+
+
+# -- the declared parameters -------------------------------------------------------------
+
+def test_axes_read_back_as_letters_and_rebuild_bit_for_bit():
+    points = cloud(60, seed=31)
+    for d in all_deformers() + [lattices.Twist(0, 0.4, origin=[1.0, 2.0, 3.0]), lattices.Bend(2, 0, 0.3)]:
+        params = d.to_params()
+        assert all(params[name] in ("x", "y", "z") for name in ("axis", "toward") if name in params)
+        again = type(d).from_params(params)
+        assert again == d and again.fingerprint == d.fingerprint
+        assert np.array_equal(again(points), d(points))
+        assert np.array_equal(jac(again, points), jac(d, points))
+    assert lattices.Twist(2, 0.5) == lattices.Twist("Z", 0.5)
+    assert repr(lattices.Bend(0, 1, 0.5)) == "Bend(axis='x', toward='y', rate=0.5)"
+
+
+def test_the_map_parameters_are_the_pose_and_stay_out_of_the_fingerprint():
+    points = cloud(40, seed=32)
+    slow, fast = lattices.Twist("z", 0.5), lattices.Twist("z", 1.0)
+    assert slow.fingerprint == fast.fingerprint and slow != fast
+    np.testing.assert_array_equal(fast.deform(slow.bind(points)), fast(points))      # one binding, any rate
+    assert lattices.Twist("z", 0.5, center=1.0).fingerprint != slow.fingerprint
+    assert lattices.Affine(np.eye(3) * 2).fingerprint == lattices.Affine().fingerprint
+    assert lattices.Affine(np.eye(2)).fingerprint != lattices.Affine().fingerprint      # the dimension counts
+    parts = lambda rate: lattices.Compose([lattices.Twist("z", rate), lattices.Bend()])  # noqa: E731
+    assert parts(0.5).fingerprint == parts(1.0).fingerprint and parts(0.5) != parts(1.0)
+
+
+def test_analytic_deformers_are_immutable():
+    for d in all_deformers():
+        fingerprint = d.fingerprint
+        for name in ("axis", "center", "bounds", "origin", "dim", "deformers", "_pose"):
+            with pytest.raises(AttributeError, match="immutable"):
+                setattr(d, name, 3.0)
+        assert d.fingerprint == fingerprint
+
+
+def test_jacobian_takes_a_binding_of_this_deformer():
+    points = cloud(10, seed=33)
+    twist = lattices.Twist("z", 1.0)
+    with pytest.raises(ValueError, match="`binding`.*bind the points first"):
+        twist.jacobian(points)
+    with pytest.raises(ValueError, match="`binding`"):
+        twist.jacobian(lattices.Bend().bind(points))
+    with pytest.raises(ValueError, match="`binding`"):
+        twist.jacobian(lattices.Twist("z", 1.0, center=0.5).bind(points))
+    np.testing.assert_array_equal(twist.jacobian(twist.bind(points)), jac(twist, points, {"rate": 1.0}))
+
+
+def test_set_threads_bounds_the_threads_that_map_large_inputs():
+    import threading
+
+    seen = set()
+
+    def profile(a):
+        seen.add(threading.get_ident())
+        return 1.0 + 0.1 * a
+
+    d = lattices.Taper("z", profile)
+    points = rng(34).normal(size=(400_000, 3))
+    previous = lattices.set_threads(1)
+    try:
+        one = d(points)
+        assert seen == {threading.get_ident()}
+        seen.clear()
+        lattices.set_threads(lattices.threads.max_threads())
+        many = d(points)
+        assert len(seen) <= lattices.threads.max_threads()
+    finally:
+        lattices.set_threads(previous)
+    np.testing.assert_array_equal(one, many)
