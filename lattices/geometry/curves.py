@@ -36,10 +36,12 @@ import numpy as np
 from numba import prange
 
 from ..arrays import read_only
-from ..errors import DegenerateError, InputError, as_array, as_points, as_positive
+from ..declared import Declared, Param
+from ..errors import DegenerateError, InputError, as_array, as_count, as_points, as_positive, check_choice
 from .bases import bspline_basis, clamped_knots
 
-__all__ = ["Curve", "Polyline", "CatmullRom", "BSplineCurve", "RotationMinimisingFrames"]
+__all__ = ["Curve", "Polyline", "CatmullRom", "BSplineCurve", "RotationMinimisingFrames", "CURVE_KINDS",
+           "curve_of_kind", "principal_axis", "principal_axis_curve"]
 
 #: Consecutive points closer than this fraction of the curve's extent are coincident.
 COINCIDENT = 1e-12
@@ -118,11 +120,14 @@ def _dot(a, b):
     return np.einsum("ij,ij->i", a, b)
 
 
-class Curve(abc.ABC):
+class Curve(Declared, abc.ABC):
     """A piecewise polynomial curve on ``t in [0, 1]`` (see the module notes).
 
-    Subclasses set ``self.closed``, ``self.control_points`` and the piece
-    coefficients through ``_setup(coefficients)``.
+    Subclasses declare their parameters (`lattices.declared`), set
+    ``self.closed``, ``self.control_points`` and the piece coefficients
+    through ``_setup(coefficients)``.  A curve is immutable once built; the
+    search structures and frame field it builds on first use live in its
+    cache (`Declared._cache`).
     """
 
     #: Dense samples per piece for arc length.
@@ -159,14 +164,11 @@ class Curve(abc.ABC):
         self._dense_s = read_only(np.r_[0.0, np.cumsum(pieces)], dtype=np.float64)
         self.length = float(self._dense_s[-1])
         if not self.length > COINCIDENT * max(scale, 1e-300) or not np.isfinite(self.length):
-            raise DegenerateError(f"`{self._points_name}` describe a curve of zero length (length {self.length:.3g})")
+            raise DegenerateError(f"`control_points` describe a curve of zero length (length {self.length:.3g})")
         if speed.min() <= COINCIDENT * self.length:
             bad = int(np.argmin(speed))
-            raise DegenerateError(f"`{self._points_name}` give a curve with a zero tangent (a cusp) at "
+            raise DegenerateError(f"`control_points` give a curve with a zero tangent (a cusp) at "
                                   f"t = {self._dense_t[bad]:.6g}; move coincident control points apart")
-        self._frames = None
-        self._candidates = None
-        self._grids = {}
 
     # -- parameters --------------------------------------------------------------
     def _parameters(self, t, name="t"):
@@ -390,9 +392,10 @@ class Curve(abc.ABC):
         ``band + cell / 2`` of the sample's cell box, so a point's cell is
         one integer lookup.
         """
-        grid = self._grids.get(band)
+        grids = self._cache.setdefault("grids", {})
+        grid = grids.get(band)
         if grid is None:
-            grid = self._grids[band] = self._cell_grid(band)
+            grid = grids[band] = self._cell_grid(band)
         low, cell, shape, occupied = grid
         out = np.empty(points.shape[0], dtype=bool)
         _lookup_cells(np.ascontiguousarray(points), low, 1.0 / cell, shape, occupied, out)
@@ -447,8 +450,9 @@ class Curve(abc.ABC):
 
     def _candidate_search(self):
         """Chords, their start parameters, deviations and blocks for `closest` (computed once)."""
-        if self._candidates is not None:
-            return self._candidates
+        cached = self._cache.get("candidates")
+        if cached is not None:
+            return cached
         per_piece = self.search_per_piece
         chords = self._search[self._edges]                       # (m, 2, 3)
         count = chords.shape[0]
@@ -489,9 +493,9 @@ class Curve(abc.ABC):
             ends = chords[lo:hi].reshape(-1, 3)
             center[k] = 0.5 * (ends.min(axis=0) + ends.max(axis=0))
             reach[k] = np.linalg.norm(ends - center[k], axis=1).max() + deviation[lo:hi].max() + 1e-12 * extent
-        self._candidates = tuple(read_only(array) for array in (chords, self._search_t[:count], deviation, center,
-                                                                 reach, span[:, 0], span[:, 1], child))
-        return self._candidates
+        cached = self._cache["candidates"] = tuple(read_only(array) for array in (
+            chords, self._search_t[:count], deviation, center, reach, span[:, 0], span[:, 1], child))
+        return cached
 
     def _search_closest(self, points):
         """Squared distances, curve parameters, feet and chord indices on the search polyline (libigl)."""
@@ -536,13 +540,10 @@ class Curve(abc.ABC):
         Uses a frame field built once per curve with the default initial
         normal and no twist; build a `RotationMinimisingFrames` for others.
         """
-        if self._frames is None:
-            self._frames = RotationMinimisingFrames(self)
-        return self._frames(t)
-
-    def _identity(self) -> dict:
-        return {"type": type(self).__name__, "closed": self.closed, "degree": self.degree,
-                "control_points": self.control_points.tolist()}
+        field = self._cache.get("frames")
+        if field is None:
+            field = self._cache["frames"] = RotationMinimisingFrames(self)
+        return field(t)
 
     def with_control_points(self, control_points) -> "Curve":
         """A curve of the same type and options through other control points."""
@@ -568,21 +569,40 @@ class Curve(abc.ABC):
         (pieces, degree + 1, 3) float
             Power-basis coefficients per piece, as this curve stores them.
         """
+        return self._coefficients(self.check_control_points(control_points, name))
+
+    def check_control_points(self, control_points, name: str = "control_points") -> np.ndarray:
+        """Control points for `with_control_points`, checked: as many as this curve's, finite, no coincident neighbours.
+
+        Parameters
+        ----------
+        control_points : (m, 3) float
+        name : str
+            The argument's name in error messages.
+
+        Returns
+        -------
+        (m, 3) float
+            A new float64 array.
+
+        Raises
+        ------
+        InputError
+            A wrong shape or a non-finite value.
+        DegenerateError
+            Coincident consecutive points, or all points the same.
+        """
         points = as_array(control_points, name, shape=self.control_points.shape)
         _check_distinct(points, self.closed, name)
-        return self._coefficients(points)
+        return points
 
     @abc.abstractmethod
     def _coefficients(self, points) -> np.ndarray:
         ...
 
-    @abc.abstractmethod
     def _like(self, control_points) -> "Curve":
-        ...
-
-    def __repr__(self):
-        return (f"{type(self).__name__}({self.control_points.shape[0]} points, closed={self.closed}, "
-                f"length={self.length:.6g})")
+        options = {name: value for name, value in self.to_params().items() if name != "control_points"}
+        return type(self)(control_points, **options)
 
 
 def _check_distinct(points, closed, name):
@@ -599,10 +619,25 @@ def _check_distinct(points, closed, name):
     return extent
 
 
+def _as_flag(value, name):
+    """A bool argument (a NumPy bool too), checked."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise InputError(f"`{name}` must be True or False, got {value!r}")
+    return bool(value)
+
+
+def _spline_degree(value, name):
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 1 <= int(value) <= 5:
+        raise InputError(f"`{name}` must be an integer from 1 to 5, got {value!r}")
+    return int(value)
+
+
+#: The parameters every curve type shares (after its control points).
+_CLOSED = Param("closed", "flag", False, check=_as_flag, doc="the curve closes on itself")
+
+
 def _curve_points(points, name, closed, minimum):
     points = as_points(points, name)
-    if not isinstance(closed, (bool, np.bool_)):
-        raise InputError(f"`closed` must be True or False, got {closed!r}")
     if points.shape[0] < minimum:
         raise InputError(f"`{name}` must hold at least {minimum} points for a{' closed' if closed else 'n open'} "
                          f"curve, got {points.shape[0]}")
@@ -610,11 +645,11 @@ def _curve_points(points, name, closed, minimum):
 
 
 class Polyline(Curve):
-    """A polyline through ``points``; vertex ``i`` sits at ``t = i / m`` (``m`` segments).
+    """A polyline through ``control_points``; vertex ``i`` sits at ``t = i / m`` (``m`` segments).
 
     Parameters
     ----------
-    points : (n, 3) float
+    control_points : (n, 3) float
         Vertices, ``n >= 2`` (``n >= 3`` when closed), no two consecutive equal.
     closed : bool
         Join the last vertex to the first.
@@ -634,13 +669,14 @@ class Polyline(Curve):
     ([[0.5, 0.0, 0.0], [1.0, 0.5, 0.0]], 2.0)
     """
 
+    parameters = (Param("control_points", "points", check=as_points, formerly=("points",),
+                        doc="the vertices, in order"), _CLOSED)
     samples_per_piece = 1
     search_samples_per_piece = 1
 
-    def __init__(self, points, closed: bool = False):
-        self._points_name = "points"
-        points, extent = _curve_points(points, "points", closed, 3 if closed else 2)
-        self.closed = bool(closed)
+    def __init__(self, control_points, closed: bool = False):
+        points, extent = _curve_points(control_points, "control_points", closed, 3 if closed else 2)
+        self.closed = closed
         self.control_points = read_only(points, dtype=np.float64)
         self._setup(self._coefficients(points), extent)
 
@@ -648,12 +684,9 @@ class Polyline(Curve):
         ends = np.vstack([points, points[:1]]) if self.closed else points
         return np.stack([ends[:-1], ends[1:] - ends[:-1]], axis=1)
 
-    def _like(self, control_points):
-        return Polyline(control_points, self.closed)
-
 
 class CatmullRom(Curve):
-    """A centripetal Catmull-Rom spline through ``points``.
+    """A centripetal Catmull-Rom spline through ``control_points``.
 
     Segment ``i`` runs from ``P_i`` to ``P_{i+1}`` for ``t`` in
     ``[i/m, (i+1)/m]``; inside it the curve is the cubic with the
@@ -669,7 +702,7 @@ class CatmullRom(Curve):
 
     Parameters
     ----------
-    points : (n, 3) float
+    control_points : (n, 3) float
         Points to interpolate, ``n >= 2`` (``n >= 3`` when closed).
     closed : bool
         A closed loop through all points.
@@ -687,10 +720,12 @@ class CatmullRom(Curve):
     [[0.0, 0.0, 0.0], [1.0, 1.0, 0.0], [2.0, 0.0, 0.0]]
     """
 
-    def __init__(self, points, closed: bool = False):
-        self._points_name = "points"
-        points, extent = _curve_points(points, "points", closed, 3 if closed else 2)
-        self.closed = bool(closed)
+    parameters = (Param("control_points", "points", check=as_points, formerly=("points",),
+                        doc="the points the curve interpolates, in order"), _CLOSED)
+
+    def __init__(self, control_points, closed: bool = False):
+        points, extent = _curve_points(control_points, "control_points", closed, 3 if closed else 2)
+        self.closed = closed
         self.control_points = read_only(points, dtype=np.float64)
         self._setup(self._coefficients(points), extent)
 
@@ -707,9 +742,6 @@ class CatmullRom(Curve):
         m1, m2 = m1 * d12, m2 * d12
         # Hermite -> power basis in the local parameter u.
         return np.stack([p1, m1, 3 * (p2 - p1) - 2 * m1 - m2, 2 * (p1 - p2) + m1 + m2], axis=1)
-
-    def _like(self, control_points):
-        return CatmullRom(control_points, self.closed)
 
 
 class BSplineCurve(Curve):
@@ -742,19 +774,18 @@ class BSplineCurve(Curve):
     [[0.0, 0.0, 0.0], [2.0, 1.5, 0.0], [4.0, 0.0, 0.0]]
     """
 
+    parameters = (Param("control_points", "points", check=as_points, doc="the control polygon"),
+                  Param("degree", "count", 3, check=_spline_degree, doc="the spline degree, 1 to 5"), _CLOSED)
+
     def __init__(self, control_points, degree: int = 3, closed: bool = False):
-        self._points_name = "control_points"
-        if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)) or not 1 <= int(degree) <= 5:
-            raise InputError(f"`degree` must be an integer from 1 to 5, got {degree!r}")
-        p = int(degree)
-        points, extent = _curve_points(control_points, "control_points", closed, max(p + 1, 3 if closed else 2))
-        self.closed = bool(closed)
+        points, extent = _curve_points(control_points, "control_points", closed, max(degree + 1, 3 if closed else 2))
+        self.closed = closed
         self.control_points = read_only(points, dtype=np.float64)
-        self._spline_degree = p
+        self.degree = degree
         self._setup(self._coefficients(points), extent)
 
     def _coefficients(self, points):
-        p = self._spline_degree
+        p = self.degree
         n = points.shape[0]
         if self.closed:
             knots = np.arange(n + 2 * p + 1, dtype=np.float64)
@@ -776,8 +807,108 @@ class BSplineCurve(Curve):
             coef[:, k] = np.einsum("ij,ijk->ik", values, controls[index]) * (width ** k / factorial)[:, None]
         return coef
 
-    def _like(self, control_points):
-        return BSplineCurve(control_points, self.degree, self.closed)
+
+#: The curve types a builder can put through points, by name (`curve_of_kind`).
+CURVE_KINDS = ("catmull_rom", "bspline", "polyline")
+
+
+def curve_of_kind(points, kind: str = "catmull_rom", closed: bool = False) -> Curve:
+    """A curve of ``kind`` through (or, for ``"bspline"``, controlled by) ``points``.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+        The control points, in order.
+    kind : {"catmull_rom", "bspline", "polyline"}
+        `CatmullRom` (interpolating), `BSplineCurve` of degree ``min(3, n - 1)``
+        (approximating) or `Polyline`.
+    closed : bool
+
+    Returns
+    -------
+    Curve
+    """
+    kind = check_choice(kind, "kind", CURVE_KINDS)
+    if kind == "catmull_rom":
+        return CatmullRom(points, closed=closed)
+    if kind == "bspline":
+        return BSplineCurve(points, degree=min(3, np.shape(points)[0] - 1), closed=closed)
+    return Polyline(points, closed=closed)
+
+
+def principal_axis(points, padding: float = 0.0):
+    """The segment along the principal axis of a point set that spans it, and the farthest point's distance from it.
+
+    The axis is the line through the centroid along the eigenvector of the
+    largest eigenvalue of the points' scatter matrix (the direction of
+    greatest spread), oriented so that its largest component is positive.
+    The segment covers the points' projections onto it, extended by
+    ``padding`` times its length at each end.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+    padding : float
+        The margin at each end, a fraction of the projections' span (>= 0).
+
+    Returns
+    -------
+    start, end : (3,) float
+        The segment's ends.
+    reach : float
+        The largest distance of a point from the axis line.
+
+    Raises
+    ------
+    DegenerateError
+        All points are one point (no axis).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> start, end, reach = principal_axis(np.array([[0, 0, 0], [4, 1, 0], [8, 0, 0], [4, -1, 0.0]]))
+    >>> start.round(12).tolist(), end.round(12).tolist(), round(reach, 12)
+    ([0.0, 0.0, 0.0], [8.0, 0.0, 0.0], 1.0)
+    """
+    points = as_points(points, "points")
+    padding = as_positive(padding, "padding", allow_zero=True)
+    centre = points.mean(axis=0)
+    centred = points - centre
+    _, vectors = np.linalg.eigh(centred.T @ centred)
+    direction = vectors[:, -1]
+    if direction[int(np.argmax(np.abs(direction)))] < 0:
+        direction = -direction
+    along = centred @ direction
+    low, high = float(along.min()), float(along.max())
+    span = high - low
+    if not span > COINCIDENT * max(float(np.abs(points).max()), 1e-300):
+        raise DegenerateError("`points` are all one point: there is no axis to fit a curve along")
+    reach = float(np.linalg.norm(centred - along[:, None] * direction, axis=1).max())
+    return centre + (low - padding * span) * direction, centre + (high + padding * span) * direction, reach
+
+
+def principal_axis_curve(points, controls: int, padding: float = 0.0, kind: str = "catmull_rom"):
+    """A straight curve along the principal axis of a point set (`principal_axis`), and the farthest point's distance.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+    controls : int
+        Its control points, >= 2, evenly spaced from end to end.
+    padding : float
+        As for `principal_axis`.
+    kind : {"catmull_rom", "bspline", "polyline"}
+        As for `curve_of_kind`.
+
+    Returns
+    -------
+    curve : Curve
+    reach : float
+        The largest distance of a point from the curve's line.
+    """
+    count = as_count(controls, "controls", minimum=2)
+    start, end, reach = principal_axis(points, padding)
+    return curve_of_kind(start + np.linspace(0.0, 1.0, count)[:, None] * (end - start), kind), reach
 
 
 def _rotate_about(vectors, axes, angle):
@@ -805,7 +936,17 @@ def _twist_function(twist, name="twist"):
     return lambda t: np.interp(t, grid, values)
 
 
-class RotationMinimisingFrames:
+def _as_curve(value, name):
+    if not isinstance(value, Curve):
+        raise InputError(f"`{name}` must be a Curve, got {type(value).__name__}")
+    return value
+
+
+def _as_vector(value, name):
+    return as_array(value, name, shape=(3,))
+
+
+class RotationMinimisingFrames(Declared):
     """Rotation-minimising frames along a curve, by double reflection.
 
     The frames are computed once at 16 samples per curve piece with the
@@ -851,9 +992,13 @@ class RotationMinimisingFrames:
     [[[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]]
     """
 
+    parameters = (Param("curve", "curve", check=_as_curve, doc="the curve the frames follow"),
+                  Param("normal", "vector", None, check=_as_vector, doc="the initial normal at t = 0"),
+                  Param("twist", "scalar", None,
+                        doc="an extra rotation about the tangent in radians: a callable of t, or angles at evenly "
+                            "spaced t"))
+
     def __init__(self, curve: Curve, normal=None, twist=None):
-        if not isinstance(curve, Curve):
-            raise InputError(f"`curve` must be a Curve, got {type(curve).__name__}")
         self.curve = curve
         count = curve.n_pieces * FRAME_SAMPLES
         t = np.arange(count + (0 if curve.closed else 1)) / count
@@ -861,7 +1006,6 @@ class RotationMinimisingFrames:
         tangents = curve.unit_tangent(t)
         if normal is None:
             normal = np.eye(3)[int(np.argmin(np.abs(tangents[0])))]
-        normal = as_array(normal, "normal", shape=(3,))
         r = normal - np.dot(normal, tangents[0]) * tangents[0]
         if np.linalg.norm(r) <= 1e-9 * max(np.linalg.norm(normal), 1e-300):
             raise InputError(f"`normal` must not be parallel to the tangent at t = 0 {tangents[0].tolist()}, "

@@ -234,14 +234,14 @@ def test_inputs_not_modified():
 
 
 @pytest.mark.parametrize("make, name", [
-    (lambda: lattices.Polyline([[0, 0, 0]]), "points"),
-    (lambda: lattices.Polyline(np.zeros((0, 3))), "points"),
-    (lambda: lattices.Polyline([[0, 0, 0], [1, 0, 0]], closed=True), "points"),
-    (lambda: lattices.Polyline([[0, 0], [1, 0]]), "points"),
-    (lambda: lattices.Polyline([[0, 0, 0], [np.nan, 0, 0]]), "points"),
-    (lambda: lattices.Polyline([[0, 0, 0], [1, 0, 0], [1, 0, 0]]), "points"),
-    (lambda: lattices.Polyline([[1, 1, 1], [1, 1, 1]]), "points"),
-    (lambda: lattices.CatmullRom([[0, 0, 0], [0, 0, 0], [1, 0, 0]]), "points"),
+    (lambda: lattices.Polyline([[0, 0, 0]]), "control_points"),
+    (lambda: lattices.Polyline(np.zeros((0, 3))), "control_points"),
+    (lambda: lattices.Polyline([[0, 0, 0], [1, 0, 0]], closed=True), "control_points"),
+    (lambda: lattices.Polyline([[0, 0], [1, 0]]), "control_points"),
+    (lambda: lattices.Polyline([[0, 0, 0], [np.nan, 0, 0]]), "control_points"),
+    (lambda: lattices.Polyline([[0, 0, 0], [1, 0, 0], [1, 0, 0]]), "control_points"),
+    (lambda: lattices.Polyline([[1, 1, 1], [1, 1, 1]]), "control_points"),
+    (lambda: lattices.CatmullRom([[0, 0, 0], [0, 0, 0], [1, 0, 0]]), "control_points"),
     (lambda: lattices.CatmullRom([[0, 0, 0], [1, 0, 0], [0, 0, 0]], closed="yes"), "closed"),
     (lambda: lattices.BSplineCurve([[0, 0, 0], [1, 0, 0], [2, 0, 0]], degree=3), "control_points"),
     (lambda: lattices.BSplineCurve(helix(), degree=0), "degree"),
@@ -483,3 +483,55 @@ def test_span_polynomials_refuse_unevenly_spaced_knots():
     from lattices.geometry.bases import span_polynomials
     with pytest.raises(ValueError, match="evenly spaced"):
         span_polynomials(np.array([0, 0, 0, 0.3, 1, 1, 1.0]), 2, 1.0)
+
+
+# -- curves are declared: immutable, rebuilt from their parameters, caches outside their state ---------------
+
+
+@pytest.mark.parametrize("curve", curves(), ids=IDS)
+def test_curves_are_immutable_and_rebuild_from_their_params_bit_for_bit(curve):
+    for name in ("control_points", "closed", "degree", "_coef", "length"):
+        with pytest.raises(AttributeError, match="immutable"):
+            setattr(curve, name, None)
+    t = np.linspace(0, 1, 57)
+    frames = curve.frames(t)                                   # built once, in the cache
+    assert curve.frames(t) is not frames and np.array_equal(curve.frames(t), frames)
+    again = type(curve).from_params(curve.to_params())
+    assert again == curve and hash(again) == hash(curve)
+    assert np.array_equal(again._coef, curve._coef) and np.array_equal(again.frames(t), frames)
+    query = rng(4).normal(size=(50, 3))
+    assert all(np.array_equal(a, b) for a, b in zip(again.closest(query), curve.closest(query)))
+    moved = curve.with_control_points(curve.control_points + 0.1)
+    assert type(moved) is type(curve) and moved.to_params().keys() == curve.to_params().keys()
+    assert moved != curve and moved.closed == curve.closed and moved.degree == curve.degree
+    assert repr(curve).startswith(f"{type(curve).__name__}(control_points=")
+
+
+def test_control_points_are_copied_and_the_old_keyword_is_gone():
+    points = helix()
+    curve = lattices.CatmullRom(control_points=points)
+    points[0] = 9.0
+    assert curve.control_points[0, 0] == 1.0 and curve.to_params()["control_points"][0, 0] == 1.0
+    for kind in (lattices.Polyline, lattices.CatmullRom):
+        with pytest.raises(TypeError):
+            kind(points=helix())
+
+
+def test_principal_axis_follows_the_greatest_spread_whatever_the_rotation():
+    from lattices.geometry.curves import principal_axis, principal_axis_curve
+
+    base = rng(5).normal(size=(400, 3)) * [3.0, 0.4, 0.2]
+    start, end, reach = principal_axis(base, padding=0.1)
+    centre = base.mean(axis=0)
+    direction = (end - start) / np.linalg.norm(end - start)
+    assert abs(abs(direction[0]) - 1) < 1e-3
+    np.testing.assert_allclose(np.linalg.norm(end - start), 1.2 * np.ptp(base @ direction), rtol=1e-12)
+    assert reach == pytest.approx(np.linalg.norm(np.cross(base - centre, direction), axis=1).max(), rel=1e-12)
+    turn, _ = np.linalg.qr(rng(6).normal(size=(3, 3)))
+    s2, e2, r2 = principal_axis(base @ turn.T + [1.0, 2.0, 3.0], padding=0.1)
+    assert r2 == pytest.approx(reach, rel=1e-9)
+    assert np.linalg.norm(e2 - s2) == pytest.approx(np.linalg.norm(end - start), rel=1e-9)
+    curve, _ = principal_axis_curve(base, 5, kind="bspline")
+    assert isinstance(curve, lattices.BSplineCurve) and curve.control_points.shape == (5, 3)
+    with pytest.raises(lattices.DegenerateError, match="points"):
+        principal_axis(np.ones((4, 3)))
