@@ -69,6 +69,7 @@ TERMS: dict[str, Term] = {
     "axis": _term("choice", "a coordinate axis, 'x', 'y' or 'z' (or 0, 1, 2)"),
     "toward": _term("choice", "the coordinate axis a bend bends toward"),
     "direction": _term("vector", "a vector from `origin` spanning a deformer's extent (its length matters)"),
+    "handles": _term("matrix", "the rest cross-section vectors of a de Casteljau FFD's spine frames, one per row"),
     "normal": _term("vector", "a direction fixing the first frame of a curve's frame field"),
     "matrix": _term("matrix", "the linear part of an affine map"),
     "offset": _term("vector", "the translation of an affine map"),

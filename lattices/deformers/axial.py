@@ -30,12 +30,14 @@ from collections.abc import Mapping
 import numpy as np
 import scipy.sparse as sp
 
-from ..core import Deformer, LinearDeformer
-from ..errors import DegenerateError, InputError, as_array, as_points, as_positive, check_choice
+from ..core import Deformer, LinearDeformer, as_point_source
+from ..declared import Param
+from ..errors import DegenerateError, InputError, as_array, as_count, as_points, as_positive
 from ..geometry.bases import bernstein
-from ..geometry.falloff import check_falloff, falloff_weights
+from ..geometry.falloff import FALLOFFS, check_falloff, falloff_weights
+from ..glossary import DEFAULT_CURVE_CONTROLS
 from .._kernels import BLOCK, SERIAL_BLOCKS, axial_pose, frame_coordinates, serial_below
-from ..geometry.curves import Curve, RotationMinimisingFrames, _twist_function
+from ..geometry.curves import Curve, RotationMinimisingFrames, _twist_function, principal_axis_curve
 
 __all__ = ["AxialDeformer", "DeCasteljauFFD"]
 
@@ -45,6 +47,33 @@ OUTSIDE = ("extrapolate", "tangent")
 #: Centred control points whose second singular value is below this fraction of
 #: the first are collinear: a rotation about their line cannot be fitted.
 COLLINEAR = 1e-9
+#: The highest spine degree of a de Casteljau FFD (its Bernstein weights grow like ``u^n`` outside).
+MAX_SPINE_DEGREE = 10
+
+
+def _as_curve(value, name):
+    if not isinstance(value, Curve):
+        raise InputError(f"`{name}` must be a Curve (Polyline, CatmullRom, BSplineCurve), got {type(value).__name__}")
+    return value
+
+
+def _as_vector(value, name):
+    return as_array(value, name, shape=(3,))
+
+
+def _as_distance(value, name):
+    return as_positive(value, name, allow_zero=True)
+
+
+def _spine_degree(value, name):
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) \
+            or not 1 <= int(value) <= MAX_SPINE_DEGREE:
+        raise InputError(f"`{name}` must be an integer from 1 to {MAX_SPINE_DEGREE}, got {value!r}")
+    return int(value)
+
+
+def _controls(controls):
+    return DEFAULT_CURVE_CONTROLS if controls is None else as_count(controls, "controls", minimum=2)
 
 
 def _minimal_rotation(vector, a, b):
@@ -94,7 +123,7 @@ class AxialDeformer(Deformer):
 
     Parameters
     ----------
-    axis_curve : Curve
+    curve : Curve
         The rest axis (`Polyline`, `CatmullRom`, `BSplineCurve`; open or closed).
     radius : float
         Zone of influence: points at distance ``>= radius`` from the axis are
@@ -105,10 +134,11 @@ class AxialDeformer(Deformer):
         ``radius``), ``1 - 3x^2 + 2x^3`` (C1), ``1 - x``, 1 (a hard cut at
         ``radius``), or a callable on [0, 1] that is 1 at 0 and 0 at 1.
     inner_radius : float, optional
-        Two-radius form: ``w = 1`` up to ``inner_radius`` (Lazarus et al.'s
-        ``rho_0``), then the falloff over ``[inner_radius, radius]`` with
-        ``x = (d - rho_0) / (radius - rho_0)``.  Whether the paper uses two
-        radii is not verified; the default is the single-radius form.
+        Two-radius form: ``w = 1`` up to ``inner_radius`` (``rho_0``), then
+        the falloff over ``[inner_radius, radius]`` with ``x = (d - rho_0) /
+        (radius - rho_0)``, for a core that follows the axis rigidly.  The
+        default is the single-radius form, where the falloff starts at the
+        axis.
     initial_frame : {"fit", "minimal"}
         How the initial normal is carried to the moved axis.  ``"minimal"``:
         the smallest rotation taking ``T(0)`` to ``T'(0)``.  ``"fit"``: first
@@ -162,39 +192,82 @@ class AxialDeformer(Deformer):
     [[1.5, 0.0, 1.0], [3.0, 0.0, 1.0]]
     """
 
-    def __init__(self, axis_curve, radius, falloff: str = "smooth", inner_radius=None,
+    parameters = (
+        Param("curve", "curve", check=_as_curve, formerly=("axis_curve",), doc="the rest axis"),
+        Param("radius", "distance", check=as_positive, doc="the zone of influence around the axis"),
+        Param("falloff", "profile", "smooth", choices=FALLOFFS, check=check_falloff),
+        Param("inner_radius", "distance", None, check=_as_distance, doc="full influence up to this distance"),
+        Param("initial_frame", "choice", "fit", choices=INITIAL_FRAMES),
+        Param("normal", "vector", None, check=_as_vector, doc="the initial normal of the rest frames"),
+    )
+
+    def __init__(self, curve, radius, falloff: str = "smooth", inner_radius=None,
                  initial_frame: str = "fit", normal=None):
-        if not isinstance(axis_curve, Curve):
-            raise InputError(f"`axis_curve` must be a Curve (Polyline, CatmullRom, BSplineCurve), "
-                             f"got {type(axis_curve).__name__}")
-        self.axis_curve = axis_curve
-        self.radius = as_positive(radius, "radius")
-        self.falloff = check_falloff(falloff)
-        self.inner_radius = None if inner_radius is None else as_positive(inner_radius, "inner_radius", allow_zero=True)
-        if self.inner_radius is not None and not self.inner_radius < self.radius:
-            raise InputError(f"`inner_radius` must be below `radius` = {self.radius}, got {inner_radius!r}")
-        self.initial_frame = check_choice(initial_frame, "initial_frame", INITIAL_FRAMES)
-        self.normal = None if normal is None else as_array(normal, "normal", shape=(3,))
-        self._frames = RotationMinimisingFrames(axis_curve, normal=self.normal)
-        self._rest = axis_curve.control_points
+        if inner_radius is not None and not inner_radius < radius:
+            raise InputError(f"`inner_radius` must be below `radius` = {radius}, got {inner_radius!r}")
+        self.curve = curve
+        self.radius = radius
+        self.falloff = falloff
+        self.inner_radius = inner_radius
+        self.initial_frame = initial_frame
+        self.normal = normal
+        self._frames = RotationMinimisingFrames(curve, normal=normal)
+        self._rest = curve.control_points
+
+    @classmethod
+    def around(cls, points, controls=None, padding=0.05, radius=None, kind: str = "catmull_rom",
+               **options) -> "AxialDeformer":
+        """An axial deformer along the principal axis of a point set, reaching every point.
+
+        The axis is straight: ``controls`` evenly spaced control points on
+        the segment of the points' principal axis (the direction of greatest
+        spread, `lattices.geometry.curves.principal_axis_curve`) that spans their
+        projections, extended by ``padding`` times that span at each end, so
+        no point lies past an end.
+
+        Parameters
+        ----------
+        points : (n, 3) float, Mesh, pyvista dataset or trimesh
+            The points (a mesh's vertices) to fit.
+        controls : int, optional
+            Control points of the axis, >= 2; default
+            `lattices.glossary.DEFAULT_CURVE_CONTROLS` (8).
+        padding : float
+            The margin beyond the points at both ends of the axis, and added
+            to the default radius, a fraction of the axis's span.
+        radius : float, optional
+            Default: the largest distance of a point from the axis plus
+            ``padding`` times the axis's length, so every point is influenced.
+        kind : {"catmull_rom", "bspline", "polyline"}
+            The axis curve's type (`lattices.geometry.curves.curve_of_kind`).
+        **options
+            Passed to `AxialDeformer` (``falloff``, ``inner_radius`` ...).
+
+        Examples
+        --------
+        >>> import numpy as np, lattices
+        >>> points = np.random.default_rng(0).normal(size=(200, 3)) * [3.0, 0.5, 0.5]
+        >>> d = lattices.AxialDeformer.around(points, controls=5)
+        >>> d.rest.shape, bool(d.bind(points).inside.all())
+        ((5, 3), True)
+        """
+        points = as_point_source(points, "points", dim=3).points
+        padding = as_positive(padding, "padding", allow_zero=True)
+        curve, reach = principal_axis_curve(points, _controls(controls), padding, kind)
+        return cls(curve, reach + padding * curve.length if radius is None else radius, **options)
 
     @property
     def rest(self) -> np.ndarray:
         """The rest axis's control points, ``(m, 3)``."""
         return self._rest
 
-    def _identity(self):
-        return {"axis": self.axis_curve._identity(), "radius": self.radius, "falloff": self.falloff,
-                "inner_radius": self.inner_radius, "initial_frame": self.initial_frame,
-                "normal": None if self.normal is None else self.normal.tolist()}
-
     def picture_net(self, pose=None) -> dict:
         """What pictures draw (see `lattices.viz.net_of`): the axis curve at ``pose`` and its control polygon."""
         controls = self.check_pose(self.rest if pose is None else pose)["controls"]
-        curve = self.axis_curve.with_control_points(controls)
+        curve = self.curve.with_control_points(controls)
         count = controls.shape[0]
         edges = np.stack([np.arange(count), np.arange(1, count + 1) % count], axis=1)
-        return {"points": controls, "edges": edges if self.axis_curve.closed else edges[:-1],
+        return {"points": controls, "edges": edges if self.curve.closed else edges[:-1],
                 "curves": [curve.evaluate(np.linspace(0.0, 1.0, 40 * count + 1))]}
 
     def check_pose(self, pose):
@@ -220,7 +293,7 @@ class AxialDeformer(Deformer):
         return {"controls": controls, **profiles}
 
     def _bind(self, points):
-        curve = self.axis_curve
+        curve = self.curve
         candidates, t, foot, distance = curve._closest_within(points, self.radius)
         weight = falloff_weights(self.falloff, distance, self.radius, self.inner_radius)
         keep = weight > 0
@@ -235,7 +308,7 @@ class AxialDeformer(Deformer):
         return self._binding(points, inside, arrays={"index": index, "t": t, "coords": coords, "weight": weight})
 
     def _moved_frames(self, curve):
-        rest_curve = self.axis_curve
+        rest_curve = self.curve
         t0 = np.zeros(1)
         tangent0, tangent1 = rest_curve.unit_tangent(t0)[0], curve.unit_tangent(t0)[0]
         normal0 = self._frames(t0)[0, 1]
@@ -250,7 +323,7 @@ class AxialDeformer(Deformer):
         if np.array_equal(pose["controls"], self._rest) and pose["twist"] is None and pose["scale"] is None:
             return out
         try:
-            curve = self.axis_curve.with_control_points(pose["controls"])
+            curve = self.curve.with_control_points(pose["controls"])
         except DegenerateError as exc:
             raise DegenerateError(f"`pose`: the moved axis is degenerate: {exc}") from None
         frames = self._moved_frames(curve)
@@ -277,8 +350,8 @@ class DeCasteljauFFD(LinearDeformer):
 
         F(u, v, w) = C(u) + v S(u) + w T(u),   C(u) = sum_i B_i^n(u) P_i
 
-    Two readings of how the handles enter are offered (``reading``); the
-    paper's handle propagation through the higher levels is not verified:
+    Two readings of how the handles enter are offered (``reading``), both
+    linear in the pose:
 
     * ``"segments"`` (default): level 1 maps the cross-section affinely onto
       each control-polygon segment, ``X_i^1 = P_i + u (P_{i+1} - P_i) + v s_i
@@ -290,24 +363,25 @@ class DeCasteljauFFD(LinearDeformer):
 
     Both are linear in the pose, so the deformer works in displacement form
     with a sparse ``W``; both reproduce any affine change of all frames
-    exactly.  A third reading in which the handles are re-applied at every
-    level (non-linear in ``v, w``) is not implemented.
+    exactly.  A reading in which the handles are re-applied at every level
+    is left out: it is not linear in ``v, w``, so it would lose the sparse
+    ``W`` and everything solved on it.
 
     The rest spine is straight and evenly spaced, ``P°_i = origin + (i/n)
-    axis``, with constant handles, so binding is the affine inverse
-    ``(u, v, w) = [axis, s°, t°]^-1 (x - origin)``.
+    direction``, with constant handles, so binding is the affine inverse
+    ``(u, v, w) = [direction, s°, t°]^-1 (x - origin)``.
 
     Parameters
     ----------
     origin : (3,) float
         Start of the rest spine.
-    axis : (3,) float
+    direction : (3,) float
         Rest spine vector ``L`` (end minus start).
     handles : (2, 3) float, optional
         Rest handles ``s°, t°`` (rows); default: two unit vectors
-        perpendicular to ``axis`` and to each other.
+        perpendicular to ``direction`` and to each other.
     degree : int
-        Spine degree ``n``, 1 to 10.
+        Spine degree ``n``, 1 to `MAX_SPINE_DEGREE` (10).
     reading : {"segments", "frames"}
         See above.
     outside : {"extrapolate", "tangent"}
@@ -337,40 +411,99 @@ class DeCasteljauFFD(LinearDeformer):
     [[1.2, 0.1, 0.5]]
     """
 
-    def __init__(self, origin, axis, handles=None, degree: int = 3, reading: str = "segments",
+    parameters = (
+        Param("origin", "vector", check=_as_vector, doc="the start of the rest spine"),
+        Param("direction", "vector", check=_as_vector, formerly=("axis",), doc="the rest spine, end minus start"),
+        Param("handles", "matrix", None, check=lambda value, name: as_array(value, name, shape=(2, 3)),
+              doc="the rest cross-section handles"),
+        Param("degree", "count", 3, check=_spine_degree, doc="the spine degree"),
+        Param("reading", "choice", "segments", choices=READINGS),
+        Param("outside", "choice", "extrapolate", choices=OUTSIDE),
+    )
+
+    def __init__(self, origin, direction, handles=None, degree: int = 3, reading: str = "segments",
                  outside: str = "extrapolate"):
-        origin = as_array(origin, "origin", shape=(3,))
-        axis = as_array(axis, "axis", shape=(3,))
-        if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)) or not 1 <= int(degree) <= 10:
-            raise InputError(f"`degree` must be an integer from 1 to 10, got {degree!r}")
-        length = float(np.linalg.norm(axis))
+        length = float(np.linalg.norm(direction))
         if length == 0:
-            raise DegenerateError("`axis` must be non-zero (the rest spine has zero length)")
+            raise DegenerateError("`direction` must be non-zero (the rest spine has zero length)")
         if handles is None:
-            unit = axis / length
+            unit = direction / length
             helper = np.eye(3)[int(np.argmin(np.abs(unit)))]
             s = np.cross(unit, helper)
             s /= np.linalg.norm(s)
             handles = np.stack([s, np.cross(unit, s)])
-        handles = as_array(handles, "handles", shape=(2, 3))
-        basis = np.stack([axis, handles[0], handles[1]], axis=1)
+        basis = np.stack([direction, handles[0], handles[1]], axis=1)
         scale = length * np.linalg.norm(handles, axis=1).prod()
         if abs(np.linalg.det(basis)) <= 1e-10 * scale:
-            raise DegenerateError(f"`handles` must span the cross-section with `axis` (det {np.linalg.det(basis):.3g})")
-        self.reading = check_choice(reading, "reading", READINGS)
-        self.outside = check_choice(outside, "outside", OUTSIDE)
-        self.degree = int(degree)
-        self.origin, self.axis, self.handles = origin, axis, handles
-        for array in (origin, axis, handles):
+            raise DegenerateError(f"`handles` must span the cross-section with `direction` "
+                                  f"(det {np.linalg.det(basis):.3g})")
+        self.reading = reading
+        self.outside = outside
+        self.degree = degree
+        self.origin, self.direction, self.handles = origin, direction, handles
+        for array in (origin, direction, handles):
             array.flags.writeable = False
         self._inverse = np.linalg.inv(basis)
         n = self.degree
-        spine = origin + np.linspace(0.0, 1.0, n + 1)[:, None] * axis
+        spine = origin + np.linspace(0.0, 1.0, n + 1)[:, None] * direction
         rest = np.empty((n + 1, 3, 3))
         rest[:, 0], rest[:, 1], rest[:, 2] = spine, handles[0], handles[1]
         rest = rest.reshape(-1, 3)
         rest.flags.writeable = False
         self._rest = rest
+
+    @classmethod
+    def around(cls, points, controls=None, padding=0.05, **options) -> "DeCasteljauFFD":
+        """A de Casteljau FFD along the longest axis of a point set's bounding box.
+
+        The box is grown by ``padding`` times its longest side on every
+        side; the rest spine runs along its longest side through the centre
+        of its cross-section, and the handles are half the box's other two
+        sides (so ``v, w`` lie in [-1, 1] over the box and the frame
+        ``(direction, s°, t°)`` is right-handed).
+
+        Parameters
+        ----------
+        points : (n, 3) float, Mesh, pyvista dataset or trimesh
+            The points (a mesh's vertices) to enclose.
+        controls : int, optional
+            Control points of the spine (frames), ``degree + 1``: at least
+            2, more than ``MAX_SPINE_DEGREE + 1`` rounded down to it; default
+            `lattices.glossary.DEFAULT_CURVE_CONTROLS` (8, degree 7).  Give
+            ``degree=`` instead when that is the number meant.
+        padding : float
+            The margin on each side, a fraction of the box's longest side.
+        **options
+            Passed to `DeCasteljauFFD` (``degree``, ``reading``, ``outside``).
+
+        Examples
+        --------
+        >>> import numpy as np, lattices
+        >>> points = np.random.default_rng(0).uniform(-1, 1, (100, 3)) * [0.5, 2.0, 1.0]
+        >>> d = lattices.DeCasteljauFFD.around(points, controls=4)
+        >>> d.degree, np.flatnonzero(d.direction).tolist()
+        (3, [1])
+        """
+        points = as_point_source(points, "points", dim=3).points
+        padding = as_positive(padding, "padding", allow_zero=True)
+        if "degree" in options and controls is not None:
+            raise InputError("give `controls` (the spine's control points) or `degree`, not both")
+        if "degree" not in options:
+            count = _controls(controls)
+            options["degree"] = int(np.clip(count - 1, 1, MAX_SPINE_DEGREE))
+        low, high = points.min(axis=0), points.max(axis=0)
+        pad = padding * float(np.max(high - low))
+        low, high = low - pad, high + pad
+        size = high - low
+        k = int(np.argmax(size))
+        across = [(k + 1) % 3, (k + 2) % 3]
+        origin = (low + high) / 2
+        origin[k] = low[k]
+        direction = np.zeros(3)
+        direction[k] = size[k]
+        handles = np.zeros((2, 3))
+        handles[[0, 1], across] = size[across] / 2
+        return cls(origin, direction, handles, **options)
 
     @property
     def rest(self) -> np.ndarray:
@@ -401,10 +534,6 @@ class DeCasteljauFFD(LinearDeformer):
         if array.shape != self._rest.shape:
             raise InputError(f"`pose` must have shape ({3 * (n + 1)}, 3) or ({n + 1}, 3, 3), got shape {array.shape}")
         return array
-
-    def _identity(self):
-        return {"origin": self.origin.tolist(), "axis": self.axis.tolist(), "handles": self.handles.tolist(),
-                "degree": self.degree, "reading": self.reading, "outside": self.outside}
 
     def local_coordinates(self, points) -> np.ndarray:
         """``(u, v, w)`` of points in the rest spine's frame, ``(n, 3)``."""

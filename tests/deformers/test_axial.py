@@ -162,7 +162,7 @@ def test_axial_inputs_not_modified_and_bad_input():
     pose_copy = pose.copy()
     d.deform(b, pose)
     assert np.array_equal(points, keep) and np.array_equal(pose, pose_copy)
-    for make, name in [(lambda: lattices.AxialDeformer(arc(), 0.4), "axis_curve"),
+    for make, name in [(lambda: lattices.AxialDeformer(arc(), 0.4), "curve"),
                        (lambda: lattices.AxialDeformer(curve, 0.0), "radius"),
                        (lambda: lattices.AxialDeformer(curve, np.nan), "radius"),
                        (lambda: lattices.AxialDeformer(curve, 0.4, falloff="gauss"), "falloff"),
@@ -202,7 +202,7 @@ def test_de_casteljau_closed_form_and_cross_sections_map_affinely():
     d = lattices.DeCasteljauFFD([0, 0, 0], [0, 0, 1], degree=3, reading="segments")
     frames = d.frames_pose(d.rest) + rng(8).normal(scale=0.2, size=(4, 3, 3))
     uvw = rng(9).uniform(0, 1, (300, 3))
-    points = d.origin + uvw @ np.stack([d.axis, d.handles[0], d.handles[1]])
+    points = d.origin + uvw @ np.stack([d.direction, d.handles[0], d.handles[1]])
     out = d.deform(d.bind(points), frames)
     u, v, w = uvw.T
     from scipy.special import comb
@@ -222,7 +222,7 @@ def test_de_casteljau_tangent_outside_is_linear_in_u():
 
 
 def test_de_casteljau_bad_input():
-    for make, name in [(lambda: lattices.DeCasteljauFFD([0, 0, 0], [0, 0, 0]), "axis"),
+    for make, name in [(lambda: lattices.DeCasteljauFFD([0, 0, 0], [0, 0, 0]), "direction"),
                        (lambda: lattices.DeCasteljauFFD([0, 0], [0, 0, 1]), "origin"),
                        (lambda: lattices.DeCasteljauFFD([0, 0, 0], [0, 0, 1], handles=[[0, 0, 1], [1, 0, 0]]), "handles"),
                        (lambda: lattices.DeCasteljauFFD([0, 0, 0], [0, 0, 1], degree=0), "degree"),
@@ -279,3 +279,93 @@ def test_re_pose_matches_the_formula(curve):
     np.testing.assert_array_equal(out[~b.inside], points[~b.inside])
     again = d.deform(b, {"controls": pose, "twist": twist, "scale": scale})
     assert np.array_equal(out, again)
+
+
+# -- the declared model and the builders ----------------------------------------------------------------
+
+
+def _elongated(seed=11, n=300):
+    """Points spread most along a tilted direction, as a Mesh (faces are only carried along)."""
+    r = np.random.default_rng(seed)
+    vertices = r.normal(size=(n, 3)) * [2.5, 0.5, 0.3] @ rotation([1.0, 2.0, 0.5], 0.7).T + [1.0, -2.0, 0.5]
+    return lattices.Mesh(vertices, np.arange(n - n % 3).reshape(-1, 3))
+
+
+def test_axial_around_is_straight_along_the_principal_axis_and_reaches_every_point():
+    mesh = _elongated()
+    d = lattices.AxialDeformer.around(mesh)
+    assert d == lattices.AxialDeformer.around(mesh.vertices)
+    pyvista = pytest.importorskip("pyvista")
+    assert lattices.AxialDeformer.around(pyvista.PolyData(mesh.vertices)) == d
+    controls = d.curve.control_points
+    assert controls.shape == (8, 3) and isinstance(d.curve, lattices.CatmullRom)
+    direction = controls[-1] - controls[0]
+    direction /= np.linalg.norm(direction)
+    spread = np.linalg.svd(mesh.vertices - mesh.vertices.mean(axis=0), full_matrices=False)[2][0]
+    assert abs(abs(direction @ spread) - 1) < 1e-12
+    b = d.bind(mesh.vertices)
+    assert b.inside.all()
+    # A rigid translation of the whole axis moves every point by the weight of its distance.
+    moved = d.deform(b, controls + [0.0, 0.0, 1.0])
+    np.testing.assert_allclose(moved - mesh.vertices, b.weight[np.argsort(b.index)][:, None] * [0, 0, 1], atol=1e-12)
+    narrow = lattices.AxialDeformer.around(mesh, controls=3, radius=0.2, kind="bspline", falloff="linear")
+    assert narrow.radius == 0.2 and isinstance(narrow.curve, lattices.BSplineCurve)
+
+
+def test_de_casteljau_around_runs_along_the_longest_box_side():
+    mesh = _elongated(12)
+    d = lattices.DeCasteljauFFD.around(mesh)
+    assert d == lattices.DeCasteljauFFD.around(mesh.vertices)
+    low, high = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
+    k = int(np.argmax(high - low))
+    pad = 0.05 * (high - low).max()
+    assert d.degree == 7                                          # DEFAULT_CURVE_CONTROLS spine points
+    np.testing.assert_allclose(d.direction, np.eye(3)[k] * ((high - low)[k] + 2 * pad), atol=1e-12)
+    assert np.linalg.det(np.stack([d.direction, *d.handles])) > 0
+    uvw = d.local_coordinates(mesh.vertices)
+    assert uvw[:, 0].min() > 0 and uvw[:, 0].max() < 1 and np.abs(uvw[:, 1:]).max() < 1
+    assert lattices.DeCasteljauFFD.around(mesh, controls=2).degree == 1
+    with pytest.raises(lattices.InputError, match="controls"):
+        lattices.DeCasteljauFFD.around(mesh, controls=1)
+    assert lattices.DeCasteljauFFD.around(mesh, controls=40).degree == 10
+    assert lattices.DeCasteljauFFD.around(mesh, degree=2).degree == 2
+    with pytest.raises(lattices.InputError, match="not both"):
+        lattices.DeCasteljauFFD.around(mesh, controls=4, degree=2)
+
+
+@pytest.mark.parametrize("make", [
+    lambda: lattices.AxialDeformer(lattices.CatmullRom(arc()), 0.4, falloff="cubic", inner_radius=0.1,
+                                   normal=[0.0, 0.0, 1.0]),
+    lambda: lattices.DeCasteljauFFD([0, 0, 0], [0, 0, 1], handles=[[0.5, 0, 0], [0.1, 0.4, 0]], degree=4,
+                                    reading="frames", outside="tangent"),
+])
+def test_axial_deformers_are_immutable_and_rebuild_from_their_params_bit_for_bit(make):
+    d = make()
+    for name in [p.name for p in type(d).parameters] + ["_rest"]:
+        with pytest.raises(AttributeError, match="immutable"):
+            setattr(d, name, None)
+    again = type(d).from_params(d.to_params())
+    assert again == d and again.fingerprint == d.fingerprint
+    points = ffd_points(200)
+    pose = np.asarray(d.rest) + rng(3).normal(scale=0.05, size=np.shape(d.rest))
+    np.testing.assert_array_equal(again.deform(again.bind(points), pose), d.deform(d.bind(points), pose))
+    assert d.check_pose(d.check_pose(pose)) is not None
+
+
+def test_renamed_axial_parameters_are_refused_under_their_old_names():
+    curve = lattices.Polyline(arc())
+    with pytest.raises(TypeError, match="axis_curve"):
+        lattices.AxialDeformer(curve, 0.4, axis_curve=curve)
+    with pytest.raises(TypeError, match="axis"):
+        lattices.DeCasteljauFFD([0, 0, 0], [0, 0, 1], axis=[0, 0, 1])
+
+
+def test_a_callable_falloff_is_the_same_profile_as_its_name():
+    curve = lattices.CatmullRom(arc())
+    points = around(curve, 500)
+    named = lattices.AxialDeformer(curve, 0.45, falloff="linear")
+    given = lattices.AxialDeformer(curve, 0.45, falloff=lambda x: 1.0 - x)
+    pose = named.rest + [0.1, 0.0, 0.2]
+    np.testing.assert_array_equal(given(points, pose), named(points, pose))
+    with pytest.raises(lattices.InputError, match="1 at 0"):
+        lattices.AxialDeformer(curve, 0.45, falloff=lambda x: 0.5 - x / 2)
