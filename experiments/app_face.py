@@ -102,14 +102,14 @@ def build(lip_rows, domains: bool) -> tuple:
         wires.append(lt.Wire(brow, BROW_RADIUS, domain=lid(center, +1) if domains else None, **edge))
     for center in (-EYES_X, EYES_X):
         wires.append(lt.Wire(lid(center, +1), LID_RADIUS, domain=lid(center, -1) if domains else None, **edge))
-    return lt.WireDeformer(wires, blend="magnitude", exponent=1.0)
+    return lt.WireDeformer(wires, mode="magnitude", exponent=1.0)
 
 
 def expression(deformer: lt.WireDeformer, mouth: float = 0.0, brows: float = 0.0, blink: float = 0.0) -> list:
     """A pose: the lips opened by ``mouth * OPEN`` each, the brows raised by ``brows * RAISE``, lids closed by ``blink``."""
     poses = []
     for k, wire in enumerate(deformer.wires):
-        controls = np.asarray(wire.reference.control_points)
+        controls = np.asarray(wire.curve.control_points)
         taper = np.sin(np.pi * np.linspace(0.0, 1.0, len(controls)))[:, None]
         if k < 2:
             moved = controls + (1 if k == 0 else -1) * mouth * OPEN * taper * [0.0, 1.0, 0.0]

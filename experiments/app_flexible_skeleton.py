@@ -69,7 +69,7 @@ def bend(angle_degrees: float, spread: bool) -> np.ndarray:
 
 def driven_wire_pose(skin: lt.LinearBlendSkinning, w: lt.Wire, pose) -> np.ndarray:
     """The wire's control points skinned to the chain: the joint chain drives the wire."""
-    return skin(np.asarray(w.reference.control_points), pose)
+    return skin(np.asarray(w.curve.control_points), pose)
 
 
 def main(argv=None) -> int:

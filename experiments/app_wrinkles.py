@@ -75,7 +75,7 @@ def wrinkle_pose(deformer: lt.WireDeformer, heights) -> list:
     """Each wire raised by its height in the middle, tapering to 0 at its ends."""
     out = []
     for wire, h in zip(deformer.wires, heights):
-        controls = np.asarray(wire.reference.control_points)
+        controls = np.asarray(wire.curve.control_points)
         taper = np.sin(np.pi * np.linspace(0.0, 1.0, len(controls)))[:, None]
         out.append(controls + h * taper * [0.0, 0.0, 1.0])
     return out

@@ -45,8 +45,8 @@ def run(quick: bool = False) -> list[dict]:
     factor = n / 10 ** 6
     rng = np.random.default_rng(0)
     points = rng.uniform([-1.5, -1.5, -0.5], [1.5, 1.5, 2.5], (n, 3))
-    deformer = lattices.WireDeformer(wires(), blend="magnitude", exponent=1.0)
-    pose = [wire.reference.control_points + rng.normal(0.0, 0.05, wire.reference.control_points.shape)
+    deformer = lattices.WireDeformer(wires(), mode="magnitude", exponent=1.0)
+    pose = [wire.curve.control_points + rng.normal(0.0, 0.05, wire.curve.control_points.shape)
             for wire in deformer.wires]
     deformer.deform(deformer.bind(points[:1000]), pose)            # compile the kernels first
     bind_runs, runs = (2, 5) if quick else (3, 7)

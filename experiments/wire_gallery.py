@@ -49,19 +49,19 @@ def flank_wire(mesh: lt.Mesh, height: float, radius: float, **options) -> lt.Wir
 
 def pulled(wire: lt.Wire, tilt: float = 0.0) -> lt.Curve:
     """The wire pulled out of the flank in the middle (ends fixed), optionally tilted about +z."""
-    controls = wire.reference.control_points
+    controls = wire.curve.control_points
     u = np.linspace(0.0, 1.0, len(controls))
     moved = controls + PULL * np.sin(np.pi * u)[:, None] * [0.0, 0.0, 1.0]
     if tilt:
         middle = moved.mean(axis=0)
         c, s = np.cos(tilt), np.sin(tilt)
         moved = (moved - middle) @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]).T + middle
-    return wire.reference.with_control_points(moved)
+    return wire.curve.with_control_points(moved)
 
 
 def panels(mesh: lt.Mesh) -> list:
     """``(mesh, wire, pose, title)`` panels: rest, then one control varied per panel."""
-    domain = flank_wire(mesh, DOMAIN_HEIGHT, radius=0.05).reference
+    domain = flank_wire(mesh, DOMAIN_HEIGHT, radius=0.05).curve
     cases = [("r = 0.03", dict(radius=0.03), 0.0), ("r = 0.08", dict(radius=0.08), 0.0),
              ("s = 2.5, r = 0.05", dict(radius=0.05, scale=2.5), 0.0),
              ("tilted, rotation 0", dict(radius=0.07, rotation=0.0), 0.5),

@@ -28,8 +28,8 @@ def test_gallery_wires_hold_their_ends_and_pull_the_middle(experiment):
     bunny = lattices.data.load("bunny_coarse")
     wire = gallery.flank_wire(bunny, gallery.WIRE_HEIGHT, radius=0.03)
     moved = gallery.pulled(wire)
-    np.testing.assert_allclose(moved.evaluate([0.0, 1.0]), wire.reference.evaluate([0.0, 1.0]), atol=1e-12)
-    assert (moved.evaluate([0.5]) - wire.reference.evaluate([0.5]))[0, 2] > 0.5 * gallery.PULL
+    np.testing.assert_allclose(moved.evaluate([0.0, 1.0]), wire.curve.evaluate([0.0, 1.0]), atol=1e-12)
+    assert (moved.evaluate([0.5]) - wire.curve.evaluate([0.5]))[0, 2] > 0.5 * gallery.PULL
     out = wire.deform(wire.bind(bunny.vertices), moved)
     assert np.abs(out - bunny.vertices).max() > 0.5 * gallery.PULL
 
@@ -39,4 +39,4 @@ def test_wire_benchmark_rows(experiment, monkeypatch):
     rows = bench.run(quick=True)
     assert [row["section"] for row in rows] == ["Wires"] * 3
     assert all(row["median_ms"] > 0 and row["target_ms"] > 0 for row in rows)
-    assert all(wire.reference.n_pieces == 200 for wire in bench.wires())
+    assert all(wire.curve.n_pieces == 200 for wire in bench.wires())

@@ -36,25 +36,26 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
 from numba import prange
 
 from .._kernels import BLOCK, SERIAL_BLOCKS, _point_and_unit_tangent, serial_below
-from ..core import Binding, Deformer
-from ..errors import DegenerateError, InputError, as_array, as_positive, check_choice
-from ..geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline
+from ..core import Binding, Deformer, as_point_source
+from ..declared import Declared, Param
+from ..errors import DegenerateError, InputError, as_array, as_count, as_positive, check_choice
+from ..geometry.curves import CURVE_KINDS, Curve, curve_of_kind, principal_axis_curve
 from ..geometry.falloff import FALLOFFS, check_falloff, falloff_values
+from ..glossary import DEFAULT_CURVE_CONTROLS
 from ..geometry.normals import cofactor_normals
 
-__all__ = ["Wire", "WireDeformer", "Locator", "CurvatureWarning", "FALLOFFS", "BLENDS"]
+__all__ = ["Wire", "WireDeformer", "Locator", "CurvatureWarning", "FALLOFFS", "MODES"]
 
-#: How `WireDeformer` combines the displacements of several wires.
-BLENDS = ("magnitude", "local", "additive")
-#: `wire_blend`'s mode number of each blend.
-_BLEND_MODES = {"additive": 0, "magnitude": 1, "local": 2}
+#: How `WireDeformer` combines the displacements of several wires (its ``mode``).
+MODES = ("magnitude", "local", "additive")
+#: `wire_blend`'s number of each mode.
+_MODE_NUMBERS = {"additive": 0, "magnitude": 1, "local": 2}
 #: Start of the running log-weight of `wire_blend`: below any real one (``exp(_NO_WEIGHT - w)`` is 0).
 _NO_WEIGHT = -1e300
 #: What a domain curve does on the other side of the wire from it.
@@ -68,8 +69,7 @@ JACOBIAN_STEP = 1e-6
 #: Radius-of-curvature samples per curve piece for the curvature warning.
 CURVATURE_SAMPLES = 16
 #: Points a thinned mesh path keeps by default (`Wire.along_path`, `Wire.from_boundary`).
-PATH_CONTROLS = 8
-CURVE_KINDS = ("catmull-rom", "bspline", "polyline")
+PATH_CONTROLS = DEFAULT_CURVE_CONTROLS
 #: Default radius of a wire built from mesh geometry, as a fraction of its curve's length.
 PATH_RADIUS = 0.1
 #: Samples per curve in `Wire.picture_net`.
@@ -83,8 +83,24 @@ class CurvatureWarning(UserWarning):
 # -- falloffs and locators ---------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class Locator:
+def _finite(value, name):
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"`{name}` must be a finite number, got {value!r}") from None
+    if not np.isfinite(number):
+        raise InputError(f"`{name}` must be a finite number, got {value!r}")
+    return number
+
+
+def _curve_parameter(value, name):
+    t = _finite(value, name)
+    if not 0.0 <= t <= 1.0:
+        raise InputError(f"`{name}` must lie in [0, 1], got {value!r}")
+    return t
+
+
+class Locator(Declared):
     """Wire parameters set at one parameter ``t`` of the wire and interpolated between.
 
     Each value left ``None`` is not set here; between the locators that set
@@ -113,37 +129,20 @@ class Locator:
 
     Examples
     --------
-    >>> Locator(0.5, radius=2.0, twist=0.3)
-    Locator(t=0.5, radius=2.0, scale=None, twist=0.3, envelope=None)
+    >>> Locator(0.5, radius=2.5, twist=0.3)
+    Locator(t=0.5, radius=2.5, twist=0.3)
     """
 
-    t: float
-    radius: float | None = None
-    scale: float | None = None
-    twist: float | None = None
-    envelope: float | None = None
+    parameters = (
+        Param("t", "scalar", check=_curve_parameter, doc="where on the wire, in [0, 1]"),
+        Param("radius", "distance", None, check=as_positive, doc="the wire's radius of influence here"),
+        Param("scale", "scalar", None, check=_finite, doc="the wire's radial scale here"),
+        Param("twist", "scalar", None, check=_finite, doc="the twist here, radians about the wire's tangent"),
+        Param("envelope", "scalar", None, check=_finite, doc="the share of the wire's influence kept here"),
+    )
 
-    def __post_init__(self):
-        t = _finite(self.t, "t")
-        if not 0.0 <= t <= 1.0:
-            raise InputError(f"`t` must lie in [0, 1], got {self.t!r}")
-        object.__setattr__(self, "t", t)
-        if self.radius is not None:
-            object.__setattr__(self, "radius", as_positive(self.radius, "radius"))
-        for name in ("scale", "twist", "envelope"):
-            value = getattr(self, name)
-            if value is not None:
-                object.__setattr__(self, name, _finite(value, name))
-
-
-def _finite(value, name):
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"`{name}` must be a finite number, got {value!r}") from None
-    if not np.isfinite(number):
-        raise InputError(f"`{name}` must be a finite number, got {value!r}")
-    return number
+    def __init__(self, t, radius=None, scale=None, twist=None, envelope=None):
+        self.t, self.radius, self.scale, self.twist, self.envelope = t, radius, scale, twist, envelope
 
 
 def _profile(locators, name, default, closed):
@@ -307,6 +306,22 @@ def _check_curve(curve, name):
     return curve
 
 
+def _rotation_share(value, name):
+    share = _finite(value, name)
+    if not 0.0 <= share <= 1.0:
+        raise InputError(f"`{name}` must lie in [0, 1], got {value!r}")
+    return share
+
+
+def _as_locators(locators, name):
+    if isinstance(locators, Locator) or not isinstance(locators, Sequence) or isinstance(locators, str):
+        raise InputError(f"`{name}` must be a sequence of Locator, got {type(locators).__name__}")
+    for i, loc in enumerate(locators):
+        if not isinstance(loc, Locator):
+            raise InputError(f"`{name}[{i}]` must be a Locator, got {type(loc).__name__}")
+    return tuple(locators)
+
+
 def _curvature_radius(curve, t):
     """Radius of curvature ``|C'|^3 / |C' x C''|`` at ``t`` (inf where straight)."""
     first, second = curve.evaluate(t, 1), curve.evaluate(t, 2)
@@ -334,11 +349,7 @@ def _fit_curve(points, closed, kind, controls, name):
         if count < points.shape[0]:
             at = np.linspace(0.0, s[-1], count + (1 if closed else 0))[: count]
             points = np.stack([np.interp(at, s, ends[:, k]) for k in range(3)], axis=1)
-    if kind == "catmull-rom":
-        return CatmullRom(points, closed=closed)
-    if kind == "bspline":
-        return BSplineCurve(points, degree=min(3, points.shape[0] - 1), closed=closed)
-    return Polyline(points, closed=closed)
+    return curve_of_kind(points, kind, closed=closed)
 
 
 def _mesh_edges(mesh):
@@ -440,8 +451,9 @@ class Wire(_DifferencedJacobian, Deformer):
 
     Parameters
     ----------
-    reference : Curve
-        ``R``: a `Polyline`, `CatmullRom` or `BSplineCurve`, open or closed.
+    curve : Curve
+        The reference curve ``R``: a `Polyline`, `CatmullRom` or
+        `BSplineCurve`, open or closed (the wire's rest state).
     radius : float
         ``r`` (the dropoff distance), > 0: points at ``|P - R(p_R)| >= r``
         are not influenced.  Locators may vary it along the wire.
@@ -470,7 +482,8 @@ class Wire(_DifferencedJacobian, Deformer):
     other_side : {"radius", "none"}
         With a domain curve, points on the other side of the wire use the
         radius (``"radius"``, default) or are not influenced (``"none"``).
-        Which of the two the paper means is not verified.
+        The default keeps the wire's own reach there, so a domain curve
+        limits only the side it is on.
     domain_edge : {"sharp", "smooth"}
         ``"sharp"`` (default) is the formula above: the reach jumps from
         ``|R - D|`` to the other side's (``r`` or 0) across the plane through
@@ -494,15 +507,15 @@ class Wire(_DifferencedJacobian, Deformer):
     Notes
     -----
     The pose is the deformed wire ``W``: a curve of the same type, options
-    and number of control points as ``reference`` (so the same
+    and number of control points as ``curve`` (so the same
     parameterisation; anything else is an `InputError`), or its ``(m, 3)``
     control points, or a dict ``{"curve": W, "strength": g}``.  ``g``
     (default 1) is the share of the wire's own radial scale and twist
     applied (``s - 1`` and ``tau`` are multiplied by ``g``): those act even
-    when ``W = R`` (the lecture's "varying s" figure), so ``rest`` is ``R``
-    with ``g = 0``, and ``deform(bind(P), rest)`` returns ``P`` for every
-    ``r``, ``s``, locator and domain curve.  ``self.pose`` (used when no
-    pose is given) is ``R`` with ``g = 1``.
+    when ``W = R`` (a wire with ``s != 1`` swells what it holds without
+    moving), so ``rest`` is ``R`` with ``g = 0``, and ``deform(bind(P),
+    rest)`` returns ``P`` for every ``r``, ``s``, locator and domain curve.
+    ``self.pose`` (used when no pose is given) is ``R`` with ``g = 1``.
 
     The twist is measured about the *reference* tangent before the
     alignment rotation (the paper does not fix its place).  The alignment is
@@ -532,36 +545,82 @@ class Wire(_DifferencedJacobian, Deformer):
     [[1.0, 0.0, 1.0], [1.0, 0.25, 0.5625], [1.0, 2.0, 0.0]]
     """
 
-    def __init__(self, reference, radius, scale=1.0, rotation=1.0, falloff="smooth", locators=(),
+    parameters = (
+        Param("curve", "curve", check=_check_curve, formerly=("reference",), doc="the reference curve R"),
+        Param("radius", "distance", check=as_positive, doc="the radius of influence r (the dropoff distance)"),
+        Param("scale", "scalar", 1.0, check=_finite, doc="the radial scale s"),
+        Param("rotation", "scalar", 1.0, check=_rotation_share, doc="the share of the tangent alignment applied"),
+        Param("falloff", "profile", "smooth", choices=FALLOFFS, check=check_falloff),
+        Param("locators", "sequence", (), check=_as_locators),
+        Param("domain", "curve", None, check=_check_curve),
+        Param("other_side", "choice", "radius", choices=OTHER_SIDES),
+        Param("domain_edge", "choice", "sharp", choices=DOMAIN_EDGES),
+    )
+
+    def __init__(self, curve, radius, scale=1.0, rotation=1.0, falloff="smooth", locators=(),
                  domain=None, other_side: str = "radius", domain_edge: str = "sharp"):
-        self.reference = _check_curve(reference, "reference")
-        self.radius = as_positive(radius, "radius")
-        self.scale = _finite(scale, "scale")
-        self.rotation = _finite(rotation, "rotation")
-        if not 0.0 <= self.rotation <= 1.0:
-            raise InputError(f"`rotation` must lie in [0, 1], got {rotation!r}")
-        self.falloff = check_falloff(falloff)
-        if isinstance(locators, Locator) or not isinstance(locators, Sequence):
-            raise InputError(f"`locators` must be a sequence of Locator, got {type(locators).__name__}")
-        for i, loc in enumerate(locators):
-            if not isinstance(loc, Locator):
-                raise InputError(f"`locators[{i}]` must be a Locator, got {type(loc).__name__}")
         ts = sorted(loc.t for loc in locators)
-        if len(set(ts)) < len(ts) or (self.reference.closed and 0.0 in ts and 1.0 in ts):
+        if len(set(ts)) < len(ts) or (curve.closed and 0.0 in ts and 1.0 in ts):
             raise InputError(f"`locators` must sit at distinct parameters, got t = {ts}")
-        self.locators = tuple(locators)
-        self.domain = None if domain is None else _check_curve(domain, "domain")
-        self.other_side = check_choice(other_side, "other_side", OTHER_SIDES)
-        self.domain_edge = check_choice(domain_edge, "domain_edge", DOMAIN_EDGES)
-        closed = self.reference.closed
-        self._profiles = {name: _profile(self.locators, name, default, closed)
-                          for name, default in (("radius", self.radius), ("scale", self.scale),
-                                                ("twist", 0.0), ("envelope", 1.0))}
+        self.curve = curve
+        self.radius = radius
+        self.scale = scale
+        self.rotation = rotation
+        self.falloff = falloff
+        self.locators = locators
+        self.domain = domain
+        self.other_side = other_side
+        self.domain_edge = domain_edge
+        self._profiles = {name: _profile(locators, name, default, curve.closed)
+                          for name, default in (("radius", radius), ("scale", scale), ("twist", 0.0),
+                                                ("envelope", 1.0))}
         radius_profile = self._profiles["radius"]
-        self.max_radius = self.radius if radius_profile is None else float(radius_profile[1].max())
-        self._rest = {"curve": self.reference.control_points, "strength": 0.0}
+        self.max_radius = radius if radius_profile is None else float(radius_profile[1].max())
+        self._rest = {"curve": curve.control_points, "strength": 0.0}
         self._warn_curvature()
-        self._seal()
+
+    @classmethod
+    def around(cls, points, controls=None, padding=0.05, radius=None, kind: str = "catmull_rom",
+               **options) -> "Wire":
+        """A straight wire along the principal axis of a point set, reaching every point.
+
+        The wire has ``controls`` evenly spaced control points on the segment
+        of the points' principal axis (the direction of greatest spread,
+        `lattices.geometry.curves.principal_axis_curve`) that spans their projections,
+        extended by ``padding`` times that span at each end.  For a wire
+        along a path on a mesh, see `along_path` and `from_boundary`.
+
+        Parameters
+        ----------
+        points : (n, 3) float, Mesh, pyvista dataset or trimesh
+            The points (a mesh's vertices) to fit.
+        controls : int, optional
+            Control points of the wire, >= 2; default
+            `lattices.glossary.DEFAULT_CURVE_CONTROLS` (8).
+        padding : float
+            The margin beyond the points at both ends, and added to the
+            default radius, a fraction of the wire's span.
+        radius : float, optional
+            Default: the largest distance of a point from the wire plus
+            ``padding`` times the wire's length, so every point is influenced.
+        kind : {"catmull_rom", "bspline", "polyline"}
+            The curve type (`lattices.geometry.curves.curve_of_kind`).
+        **options
+            Passed to `Wire` (``scale``, ``falloff``, ``locators`` ...).
+
+        Examples
+        --------
+        >>> import numpy as np, lattices
+        >>> points = np.random.default_rng(0).normal(size=(200, 3)) * [3.0, 0.5, 0.5]
+        >>> wire = lattices.Wire.around(points, controls=6)
+        >>> wire.curve.control_points.shape, bool(wire.bind(points).inside.all())
+        ((6, 3), True)
+        """
+        points = as_point_source(points, "points", dim=3).points
+        padding = as_positive(padding, "padding", allow_zero=True)
+        count = DEFAULT_CURVE_CONTROLS if controls is None else as_count(controls, "controls", minimum=2)
+        curve, reach = principal_axis_curve(points, count, padding, kind)
+        return cls(curve, reach + padding * curve.length if radius is None else radius, **options)
 
     # -- pose and identity --------------------------------------------------------------
     @property
@@ -577,8 +636,8 @@ class Wire(_DifferencedJacobian, Deformer):
     @property
     def control_edges(self) -> np.ndarray:
         """``(E, 2)`` consecutive control points of ``R`` (for drawing its control polygon)."""
-        m = self.reference.control_points.shape[0]
-        first = np.arange(m if self.reference.closed else m - 1)
+        m = self.curve.control_points.shape[0]
+        first = np.arange(m if self.curve.closed else m - 1)
         return np.c_[first, (first + 1) % m]
 
     def picture_net(self, pose=None) -> dict:
@@ -594,23 +653,19 @@ class Wire(_DifferencedJacobian, Deformer):
 
     def _posed_curve(self, pose) -> Curve:
         if pose is None:
-            return self.reference
-        self.check_pose(pose)
-        curve = pose["curve"] if isinstance(pose, Mapping) else pose
-        return curve if isinstance(curve, Curve) else self.reference.with_control_points(curve)
-
-    def _identity(self):
-        return {"reference": self.reference._identity(), "radius": self.radius, "scale": self.scale,
-                "rotation": self.rotation, "falloff": self.falloff,
-                "locators": [[loc.t, loc.radius, loc.scale, loc.twist, loc.envelope] for loc in self.locators],
-                "domain": None if self.domain is None else self.domain._identity(), "other_side": self.other_side,
-                "domain_edge": self.domain_edge}
+            return self.curve
+        controls = self.check_pose(pose)["curve"]
+        return self.curve if np.array_equal(controls, self.curve.control_points) else \
+            self.curve.with_control_points(controls)
 
     def _extent(self) -> float:
-        return float(np.ptp(self.reference._dense, axis=0).max())
+        return float(np.ptp(self.curve._dense, axis=0).max())
 
     def check_pose(self, pose, name: str = "pose"):
-        """Validate a pose: ``{"coefficients": W's piece coefficients, "strength": float}``."""
+        """Validate a pose: ``{"curve": W's (m, 3) control points, "strength": float}``.
+
+        What it returns is a pose it accepts again unchanged.
+        """
         strength = 1.0
         if isinstance(pose, Mapping):
             unknown = sorted(set(pose) - {"curve", "strength"})
@@ -619,35 +674,37 @@ class Wire(_DifferencedJacobian, Deformer):
                                  f"optional 'strength'; got keys {sorted(pose)}")
             strength = _finite(pose.get("strength", 1.0), f"{name}['strength']")
             pose = pose["curve"]
-        reference = self.reference
+        reference = self.curve
         if isinstance(pose, Curve):
             same = (type(pose) is type(reference) and pose.closed == reference.closed
                     and pose.degree == reference.degree
                     and pose.control_points.shape == reference.control_points.shape)
             if not same:
-                raise InputError(f"`{name}` must be a curve parameterised like the reference, a "
+                raise InputError(f"`{name}` must be a curve parameterised like the wire's curve, a "
                                  f"{type(reference).__name__} of {reference.control_points.shape[0]} points "
                                  f"(closed={reference.closed}, degree {reference.degree}); got {pose!r} "
                                  f"(degree {pose.degree})")
-            coefficients = pose._coef
-        else:
-            controls = as_array(pose, name)
-            if controls.shape != reference.control_points.shape:
-                raise InputError(f"`{name}` must be {reference.control_points.shape[0]} control points of shape "
-                                 f"{reference.control_points.shape} (the reference's parameterisation), "
-                                 f"got shape {controls.shape}")
-            if np.array_equal(controls, reference.control_points):
-                coefficients = reference._coef
-            else:
-                try:
-                    coefficients = reference.coefficients_for(controls, name)
-                except DegenerateError as exc:
-                    raise DegenerateError(f"`{name}`: the deformed wire is degenerate: {exc}") from None
-        return {"coefficients": coefficients, "strength": strength}
+            return {"curve": pose.control_points, "strength": strength}
+        controls = as_array(pose, name)
+        if controls.shape != reference.control_points.shape:
+            raise InputError(f"`{name}` must be {reference.control_points.shape[0]} control points of shape "
+                             f"{reference.control_points.shape} (the wire curve's parameterisation), "
+                             f"got shape {controls.shape}")
+        if not np.array_equal(controls, reference.control_points):
+            try:
+                reference.check_control_points(controls, name)
+            except DegenerateError as exc:
+                raise DegenerateError(f"`{name}`: the deformed wire is degenerate: {exc}") from None
+        return {"curve": controls, "strength": strength}
+
+    def _pose_coefficients(self, controls) -> np.ndarray:
+        """The piece coefficients of the deformed wire ``W`` through checked ``controls``."""
+        curve = self.curve
+        return curve._coef if np.array_equal(controls, curve.control_points) else curve._coefficients(controls)
 
     # -- binding ------------------------------------------------------------------------
     def _warn_curvature(self):
-        reference = self.reference
+        reference = self.curve
         if reference.degree < 2:
             return
         count = reference.n_pieces * CURVATURE_SAMPLES
@@ -659,7 +716,7 @@ class Wire(_DifferencedJacobian, Deformer):
             worst = int(np.argmin(bending))
             warnings.warn(f"`radius` (up to {radius.max():.4g}) exceeds the reference curve's radius of curvature "
                           f"(min {bending[worst]:.4g} at t = {t[worst]:.4g}): the closest point jumps there and the "
-                          f"deformed space can tear", CurvatureWarning, stacklevel=3)
+                          f"deformed space can tear", CurvatureWarning, stacklevel=4)
 
     def _values(self, name, t):
         profile = self._profiles[name]
@@ -671,7 +728,7 @@ class Wire(_DifferencedJacobian, Deformer):
     def _domain_reach(self) -> float:
         """A bound on ``|R(p_R) - D(p_D)|``: the farthest pair of points of the two curves' boxes."""
         boxes = []
-        for curve in (self.reference, self.domain):
+        for curve in (self.curve, self.domain):
             slack = float(curve.chord_deviation.max()) if curve.degree > 1 else 0.0
             dense = curve._dense
             boxes.append((dense.min(axis=0) - slack, dense.max(axis=0) + slack))
@@ -680,7 +737,7 @@ class Wire(_DifferencedJacobian, Deformer):
 
     def _bind_arrays(self, points) -> dict:
         """Per-point arrays of the bound points (``index`` into ``points``)."""
-        reference = self.reference
+        reference = self.curve
         reach = self.max_radius if self.domain is None else max(self.max_radius, self._domain_reach())
         index, t, foot, distance = reference._closest_within(np.ascontiguousarray(points, dtype=np.float64), reach)
         x = distance / self._values("radius", t)
@@ -729,7 +786,8 @@ class Wire(_DifferencedJacobian, Deformer):
         t = inputs[0]
         with serial_below(-(-t.size // BLOCK), SERIAL_BLOCKS):
             wire_blend(_frozen(slot), *inputs, float(pose["strength"]), self.rotation,
-                       _frozen(pose["coefficients"]), _frozen(self.reference._coef), mode, float(exponent),
+                       _frozen(self._pose_coefficients(pose["curve"])), _frozen(self.curve._coef), mode,
+                       float(exponent),
                        num, den, top)
 
     def _deform(self, binding, pose):
@@ -742,7 +800,7 @@ class Wire(_DifferencedJacobian, Deformer):
 
     # -- construction from geometry -------------------------------------------------------------
     @classmethod
-    def along_path(cls, mesh, vertex_ids, radius=None, kind: str = "catmull-rom",
+    def along_path(cls, mesh, vertex_ids, radius=None, kind: str = "catmull_rom",
                    controls: int | None = PATH_CONTROLS, **options) -> "Wire":
         """A wire through a path of mesh vertices.
 
@@ -761,7 +819,7 @@ class Wire(_DifferencedJacobian, Deformer):
         radius : float, optional
             The wire's radius of influence; default `PATH_RADIUS` times the
             fitted curve's length.
-        kind : {"catmull-rom", "bspline", "polyline"}
+        kind : {"catmull_rom", "bspline", "polyline"}
         controls : int or None
             Points of the fitted curve (default 8).
         **options
@@ -772,7 +830,7 @@ class Wire(_DifferencedJacobian, Deformer):
         >>> import lattices
         >>> mesh = lattices.data.load("bunny_coarse")
         >>> wire = lattices.Wire.along_path(mesh, [852, 384], radius=0.02)
-        >>> wire.reference.control_points.shape
+        >>> wire.curve.control_points.shape
         (8, 3)
         """
         import scipy.sparse as sp
@@ -811,7 +869,7 @@ class Wire(_DifferencedJacobian, Deformer):
         return wire
 
     @classmethod
-    def from_boundary(cls, mesh, radius=None, loop: int | None = None, kind: str = "catmull-rom",
+    def from_boundary(cls, mesh, radius=None, loop: int | None = None, kind: str = "catmull_rom",
                       controls: int | None = PATH_CONTROLS, **options) -> "Wire":
         """A closed wire along a boundary loop of a mesh.
 
@@ -869,6 +927,15 @@ class Wire(_DifferencedJacobian, Deformer):
         return cls._fitted(_fit_curve(mesh.vertices[chain], True, kind, controls, "mesh"), radius, options)
 
 
+def _as_wires(wires, name):
+    if isinstance(wires, Wire) or not isinstance(wires, Sequence) or not len(wires):
+        raise InputError(f"`{name}` must be a non-empty sequence of Wire, got {type(wires).__name__}")
+    for i, wire in enumerate(wires):
+        if not isinstance(wire, Wire):
+            raise InputError(f"`{name}[{i}]` must be a Wire, got {type(wire).__name__}")
+    return tuple(wires)
+
+
 class WireDeformer(_DifferencedJacobian, Deformer):
     """Several wires bound once and blended (Singh & Fiume 1998, section on multiple wires).
 
@@ -891,7 +958,8 @@ class WireDeformer(_DifferencedJacobian, Deformer):
     Parameters
     ----------
     wires : sequence of Wire
-    blend : {"magnitude", "local", "additive"}
+    mode : {"magnitude", "local", "additive"}
+        How the wires' displacements combine (above).
     exponent : float
         ``m`` or ``k``, >= 0 (weights are kept in log form, so large values
         neither overflow nor underflow).
@@ -899,36 +967,37 @@ class WireDeformer(_DifferencedJacobian, Deformer):
     Notes
     -----
     The pose is one pose per wire, in order (each as `Wire` accepts: a
-    curve parameterised like its reference, its control points, or a dict
+    curve parameterised like its own, its control points, or a dict
     with ``"curve"`` and ``"strength"``); ``rest`` is every wire's rest.
 
     References
     ----------
-    .. [1] K. Singh, E. Fiume, SIGGRAPH '98, 405-414: the blends of several
-       wires (the lecture's "Multiple Wires" and "local control" slides).
+    .. [1] K. Singh, E. Fiume, "Wires: a geometric deformation technique",
+       SIGGRAPH '98, 405-414, 1998: the blends of several wires and their
+       local influence.
 
     Examples
     --------
     >>> import numpy as np, lattices
     >>> a = lattices.Wire(lattices.Polyline([[-1, 0, 0], [1, 0, 0]]), radius=1.0)
     >>> b = lattices.Wire(lattices.Polyline([[0, -1, 0], [0, 1, 0]]), radius=1.0)
-    >>> d = lattices.WireDeformer([a, b], blend="magnitude", exponent=1.0)
+    >>> d = lattices.WireDeformer([a, b], mode="magnitude", exponent=1.0)
     >>> lift = [0.0, 0.0, 0.5]
-    >>> pose = [a.reference.control_points + lift, b.reference.control_points + lift]
+    >>> pose = [a.curve.control_points + lift, b.curve.control_points + lift]
     >>> d.deform(d.bind([[0.0, 0.0, 0.0]]), pose).tolist()     # the crossing moves once
     [[0.0, 0.0, 0.5]]
     """
 
-    def __init__(self, wires, blend: str = "magnitude", exponent=1.0):
-        if isinstance(wires, Wire) or not isinstance(wires, Sequence) or not len(wires):
-            raise InputError(f"`wires` must be a non-empty sequence of Wire, got {type(wires).__name__}")
-        for i, wire in enumerate(wires):
-            if not isinstance(wire, Wire):
-                raise InputError(f"`wires[{i}]` must be a Wire, got {type(wire).__name__}")
-        self.wires = tuple(wires)
-        self.blend = check_choice(blend, "blend", BLENDS)
-        self.exponent = as_positive(exponent, "exponent", allow_zero=True)
-        self._seal()
+    parameters = (
+        Param("wires", "deformers", check=_as_wires),
+        Param("mode", "choice", "magnitude", choices=MODES, formerly=("blend",)),
+        Param("exponent", "scalar", 1.0, check=lambda value, name: as_positive(value, name, allow_zero=True)),
+    )
+
+    def __init__(self, wires, mode: str = "magnitude", exponent=1.0):
+        self.wires = wires
+        self.mode = mode
+        self.exponent = exponent
 
     @property
     def rest(self) -> tuple:
@@ -937,7 +1006,7 @@ class WireDeformer(_DifferencedJacobian, Deformer):
 
     @property
     def pose(self) -> tuple:
-        """Every wire's default pose (its reference with its scale and twist), in order."""
+        """Every wire's default pose (its curve with its scale and twist), in order."""
         return tuple(wire.pose for wire in self.wires)
 
     def picture_net(self, pose=None) -> dict:
@@ -950,9 +1019,6 @@ class WireDeformer(_DifferencedJacobian, Deformer):
         return {"points": np.vstack([net["points"] for net in nets]),
                 "edges": np.vstack([net["edges"] + k for net, k in zip(nets, offsets)]),
                 "curves": [curve for net in nets for curve in net["curves"]]}
-
-    def _identity(self):
-        return {"wires": [wire._identity() for wire in self.wires], "blend": self.blend, "exponent": self.exponent}
 
     def _extent(self) -> float:
         return max(wire._extent() for wire in self.wires)
@@ -983,7 +1049,7 @@ class WireDeformer(_DifferencedJacobian, Deformer):
         num = np.zeros((rows.size, 3))
         den = np.zeros(rows.size)
         top = np.full(rows.size, _NO_WEIGHT)
-        mode = _BLEND_MODES[self.blend]
+        mode = _MODE_NUMBERS[self.mode]
         for i, (wire, wire_pose) in enumerate(zip(self.wires, pose)):
             arrays = {key.split(".", 1)[1]: value for key, value in binding.arrays.items() if key.startswith(f"{i}.")}
             wire._accumulate(arrays, arrays["slot"], wire_pose, mode, self.exponent, num, den, top)

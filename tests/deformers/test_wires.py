@@ -74,7 +74,7 @@ def test_identity_at_rest_for_any_parameters(config, kind):
 @pytest.mark.parametrize("exponent", [0.0, 1.0, 8.0])
 def test_identity_at_rest_for_every_blend(blend, exponent):
     wires = [lt.Wire(bent(), 0.6, scale=2.0), lt.Wire(straight(kind=lt.CatmullRom), 0.8, **CONFIGS["locators"])]
-    deformer = lt.WireDeformer(wires, blend=blend, exponent=exponent)
+    deformer = lt.WireDeformer(wires, mode=blend, exponent=exponent)
     points = cloud(1)
     np.testing.assert_array_equal(deformer.deform(deformer.bind(points), deformer.rest), points)
 
@@ -99,8 +99,8 @@ def test_a_translated_wire_translates_what_it_holds_and_nothing_beyond_the_radiu
     wire = lt.Wire(bent(), radius=radius, falloff=plateau, rotation=1.0)
     points = cloud(3, n=3000)
     shift = np.array([0.3, -0.2, 0.5])
-    moved = wire.deform(wire.bind(points), wire.reference.control_points + shift)
-    _, _, distance = wire.reference.closest(points)
+    moved = wire.deform(wire.bind(points), wire.curve.control_points + shift)
+    _, _, distance = wire.curve.closest(points)
     held = distance < 0.5 * radius - 1e-6
     far = distance >= radius
     assert held.sum() > 100 and far.sum() > 100
@@ -118,7 +118,7 @@ def test_scale_acts_radially_about_the_closest_point():
     rho = np.linalg.norm(points[:, 1:], axis=1)
     expected = foot + (1 + (s - 1) * smooth(rho / radius))[:, None] * (points - foot)
     np.testing.assert_allclose(moved, expected, atol=EXACT)
-    half = wire.deform(wire.bind(points), {"curve": wire.reference, "strength": 0.5})
+    half = wire.deform(wire.bind(points), {"curve": wire.curve, "strength": 0.5})
     expected = foot + (1 + 0.5 * (s - 1) * smooth(rho / radius))[:, None] * (points - foot)
     np.testing.assert_allclose(half, expected, atol=EXACT)
 
@@ -160,13 +160,13 @@ def test_antiparallel_tangents_turn_half_way_and_stay_finite():
     points = np.r_[reference.evaluate(np.linspace(0, 1, 9)), cloud(7, n=200, low=(0, -0.9, -0.9), high=(4, 0.9, 0.9))]
     out = wire.deform(wire.bind(points), reversed_controls)
     assert np.isfinite(out).all()
-    np.testing.assert_allclose(out[:9], wire.reference.with_control_points(reversed_controls)
+    np.testing.assert_allclose(out[:9], wire.curve.with_control_points(reversed_controls)
                                .evaluate(np.linspace(0, 1, 9)), atol=EXACT)
     # A point with F in (0, 1) turns by F pi about an axis perpendicular to the tangent: its
     # distance to the reference point is kept.
     binding = wire.bind(points[9:])
     moved = out[9:][binding.inside] - (binding.points[binding.inside] - binding.offset) \
-        - binding.weight[:, None] * (wire.reference.with_control_points(reversed_controls).evaluate(binding.t)
+        - binding.weight[:, None] * (wire.curve.with_control_points(reversed_controls).evaluate(binding.t)
                                      - (binding.points[binding.inside] - binding.offset))
     np.testing.assert_allclose(np.linalg.norm(moved, axis=1), np.linalg.norm(binding.offset, axis=1), atol=1e-12)
 
@@ -182,7 +182,7 @@ def test_ties_go_to_the_least_parameter_and_open_ends_have_caps():
     np.testing.assert_array_equal(binding.inside, [True, True, False, True])
     np.testing.assert_array_equal(binding.t, [0.0, 0.0, 1.0])
     shift = np.array([0.0, 0.0, 1.0])
-    out = line.deform(binding, line.reference.control_points + shift)
+    out = line.deform(binding, line.curve.control_points + shift)
     distance = np.linalg.norm(beyond - [[0, 0, 0], [0, 0, 0], [0, 0, 0], [4, 0, 0]], axis=1)
     np.testing.assert_allclose(out, beyond + smooth(distance)[:, None] * shift, atol=EXACT)
 
@@ -210,7 +210,7 @@ def test_locators_vary_the_radius_and_envelope_along_the_wire():
     np.testing.assert_array_equal(wire.bind(points).inside, [True, False, False])
     off = lt.Wire(straight(), radius=0.5, locators=(lt.Locator(0.5, envelope=0.0),))
     near = np.array([[2.0, 0.1, 0.0], [0.5, 0.1, 0.0]])
-    out = off.deform(off.bind(near), off.reference.control_points + [0.0, 0.0, 1.0])
+    out = off.deform(off.bind(near), off.curve.control_points + [0.0, 0.0, 1.0])
     np.testing.assert_array_equal(out[0], near[0])            # switched off at the locator
     assert out[1, 2] > 0.5                                     # still on near the end
 
@@ -238,7 +238,7 @@ def test_positions_are_c1_across_the_radius_with_a_c1_falloff(falloff, smooth_ed
                    locators=(lt.Locator(0.0, twist=0.4), lt.Locator(1.0, twist=0.4)))
     y = np.arange(radius - 200 * h, radius + 200 * h, h)
     points = np.c_[np.full_like(y, 2.0), 0.96 * y, 0.28 * y]    # distance y from the wire
-    moved_controls = rotate_z(wire.reference.control_points, 0.3, (2.0, 0.0, 0.0)) + [0.0, 0.1, 0.4]
+    moved_controls = rotate_z(wire.curve.control_points, 0.3, (2.0, 0.0, 0.0)) + [0.0, 0.1, 0.4]
     binding = wire.bind(points)
     assert 0 < binding.inside.sum() < len(points)
     out = wire.deform(binding, moved_controls)
@@ -304,7 +304,7 @@ def crossing():
 def test_magnitude_blend_averages_at_zero_and_takes_the_largest_for_large_exponents():
     a, b = crossing()
     points = np.array([[0.3, 0.2, 0.1], [0.0, 0.0, 0.0], [-0.4, 0.5, 0.2]])
-    pose = [a.reference.control_points + [0.0, 0.0, 0.6], b.reference.control_points + [0.2, 0.0, -0.1]]
+    pose = [a.curve.control_points + [0.0, 0.0, 0.6], b.curve.control_points + [0.2, 0.0, -0.1]]
     alone = [w.deform(w.bind(points), p) - points for w, p in zip((a, b), pose)]
     average = lt.WireDeformer([a, b], exponent=0.0)
     np.testing.assert_allclose(average(points, pose), points + (alone[0] + alone[1]) / 2, atol=EXACT)
@@ -315,7 +315,7 @@ def test_magnitude_blend_averages_at_zero_and_takes_the_largest_for_large_expone
         np.testing.assert_allclose(lt.WireDeformer([a, b], exponent=m)(points, pose), expected, atol=EXACT)
     largest = np.where((size[0] > size[1])[:, None], alone[0], alone[1])
     np.testing.assert_allclose(lt.WireDeformer([a, b], exponent=2000.0)(points, pose), points + largest, atol=1e-9)
-    np.testing.assert_allclose(lt.WireDeformer([a, b], blend="additive")(points, pose),
+    np.testing.assert_allclose(lt.WireDeformer([a, b], mode="additive")(points, pose),
                                points + alone[0] + alone[1], atol=EXACT)
 
 
@@ -324,25 +324,25 @@ def test_magnitude_blend_averages_at_zero_and_takes_the_largest_for_large_expone
 def test_crossing_wires_moved_by_the_same_vector_move_their_crossing_once(blend, exponent):
     a, b = crossing()
     d = np.array([0.2, -0.1, 0.5])
-    deformer = lt.WireDeformer([a, b], blend=blend, exponent=exponent)
-    out = deformer([[0.0, 0.0, 0.0]], [a.reference.control_points + d, b.reference.control_points + d])
+    deformer = lt.WireDeformer([a, b], mode=blend, exponent=exponent)
+    out = deformer([[0.0, 0.0, 0.0]], [a.curve.control_points + d, b.curve.control_points + d])
     np.testing.assert_allclose(out, [d], atol=EXACT)
-    additive = lt.WireDeformer([a, b], blend="additive")
-    np.testing.assert_allclose(additive([[0.0, 0.0, 0.0]], [a.reference.control_points + d,
-                                                            b.reference.control_points + d]), [2 * d], atol=EXACT)
+    additive = lt.WireDeformer([a, b], mode="additive")
+    np.testing.assert_allclose(additive([[0.0, 0.0, 0.0]], [a.curve.control_points + d,
+                                                            b.curve.control_points + d]), [2 * d], atol=EXACT)
 
 
 def test_large_local_exponent_makes_each_point_follow_its_nearest_wire():
     near_a = lt.Wire(lt.Polyline([[-2, 0, 0], [2, 0, 0]]), radius=2.0)
     near_b = lt.Wire(lt.Polyline([[-2, 1, 0], [2, 1, 0]]), radius=2.0)
     points = np.array([[0.0, 0.2, 0.0], [0.5, 0.8, 0.0]])
-    pose = [near_a.reference.control_points + [0, 0, 1.0], near_b.reference.control_points]   # b holds
+    pose = [near_a.curve.control_points + [0, 0, 1.0], near_b.curve.control_points]   # b holds
     alone = near_a.deform(near_a.bind(points), pose[0]) - points
-    out = lt.WireDeformer([near_a, near_b], blend="local", exponent=200.0)(points, pose)
+    out = lt.WireDeformer([near_a, near_b], mode="local", exponent=200.0)(points, pose)
     np.testing.assert_allclose(out[0], points[0] + alone[0], atol=1e-9)     # follows a
     np.testing.assert_allclose(out[1], points[1], atol=1e-9)                # held by the unmoved b
     weights = smooth(np.array([0.2, 0.8]) / 2.0), smooth(np.array([0.8, 0.2]) / 2.0)
-    out = lt.WireDeformer([near_a, near_b], blend="local", exponent=1.0)(points, pose)
+    out = lt.WireDeformer([near_a, near_b], mode="local", exponent=1.0)(points, pose)
     np.testing.assert_allclose(out, points + (weights[0] / (weights[0] + weights[1]))[:, None] * alone, atol=EXACT)
 
 
@@ -353,11 +353,11 @@ def test_wires_and_blends_share_one_compiled_blend_kernel():
     wire = lt.Wire(bent(), radius=0.6)
     points = cloud(3)
     binding = wire.bind(points)
-    reference = wire.reference
+    reference = wire.curve
     # Posed coefficients computed here (writable), the reference's own (read-only) and a curve's (read-only).
     for pose in (reference.control_points + 0.1, reference.control_points, lt.BSplineCurve(reference.control_points)):
         wire.deform(binding, pose)
-    pair = lt.WireDeformer([wire, lt.Wire(straight(), 0.5)], blend="local")
+    pair = lt.WireDeformer([wire, lt.Wire(straight(), 0.5)], mode="local")
     pair(points, [reference.control_points + 0.1, straight().control_points])
     assert len(wire_blend.signatures) == 1, wire_blend.signatures
 
@@ -372,7 +372,7 @@ def test_jacobian_of_a_translation_matches_the_gradient_of_the_falloff():
     points = np.c_[rng.uniform(0.5, 3.5, 50), rng.uniform(-0.7, 0.7, (50, 2))]
     d = np.array([0.1, 0.3, -0.2])
     binding = wire.bind(points)
-    pose = wire.reference.control_points + d
+    pose = wire.curve.control_points + d
     jac = wire.jacobian(binding, pose)
     radial = points * [0.0, 1.0, 1.0]
     rho = np.linalg.norm(radial, axis=1)
@@ -399,7 +399,7 @@ def test_along_path_follows_the_shortest_edge_path():
     v = bunny.vertices
     start, stop = int(np.argmax(v[:, 0])), int(np.argmin(v[:, 0]))
     wire = lt.Wire.along_path(bunny, [start, stop], radius=0.02, controls=None, kind="polyline")
-    points = wire.reference.control_points
+    points = wire.curve.control_points
     np.testing.assert_array_equal(points[0], v[start])
     np.testing.assert_array_equal(points[-1], v[stop])
     # Every control point is a mesh vertex and consecutive ones share an edge.
@@ -407,9 +407,9 @@ def test_along_path_follows_the_shortest_edge_path():
     edges = {tuple(sorted(e)) for f in bunny.faces.tolist() for e in ((f[0], f[1]), (f[1], f[2]), (f[2], f[0]))}
     assert all(tuple(sorted(pair)) in edges for pair in zip(index[:-1], index[1:]))
     smooth_wire = lt.Wire.along_path(bunny, [start, stop], controls=6)
-    assert smooth_wire.radius == pytest.approx(0.1 * smooth_wire.reference.length)
-    assert isinstance(smooth_wire.reference, lt.CatmullRom) and smooth_wire.reference.control_points.shape == (6, 3)
-    np.testing.assert_allclose(smooth_wire.reference.evaluate([0.0, 1.0]), v[[start, stop]], atol=EXACT)
+    assert smooth_wire.radius == pytest.approx(0.1 * smooth_wire.curve.length)
+    assert isinstance(smooth_wire.curve, lt.CatmullRom) and smooth_wire.curve.control_points.shape == (6, 3)
+    np.testing.assert_allclose(smooth_wire.curve.evaluate([0.0, 1.0]), v[[start, stop]], atol=EXACT)
 
 
 def test_from_boundary_makes_a_closed_wire_on_the_boundary_loop():
@@ -417,9 +417,9 @@ def test_from_boundary_makes_a_closed_wire_on_the_boundary_loop():
 
     plane = lt.Mesh.from_pyvista(pv.Plane(i_size=2.0, j_size=2.0, i_resolution=6, j_resolution=6))
     wire = lt.Wire.from_boundary(plane, radius=0.2, controls=None, kind="polyline")
-    assert wire.reference.closed and wire.reference.control_points.shape == (24, 3)
-    assert np.allclose(np.abs(wire.reference.control_points[:, :2]).max(axis=1), 1.0)
-    assert wire.reference.length == pytest.approx(8.0)
+    assert wire.curve.closed and wire.curve.control_points.shape == (24, 3)
+    assert np.allclose(np.abs(wire.curve.control_points[:, :2]).max(axis=1), 1.0)
+    assert wire.curve.length == pytest.approx(8.0)
     with pytest.raises(lt.InputError, match="boundary"):
         lt.Wire.from_boundary(lt.data.load("bunny_coarse"), radius=0.1)
     with pytest.raises(lt.InputError, match="vertex_ids"):
@@ -445,7 +445,7 @@ def test_bad_input_is_refused_with_clear_errors():
     reference = bent()
     with pytest.raises(lt.DegenerateError):
         lt.Wire(lt.Polyline([[1, 1, 1], [1, 1, 1]]), radius=1.0)
-    with pytest.raises(lt.InputError, match="reference"):
+    with pytest.raises(lt.InputError, match="`curve`"):
         lt.Wire(reference.control_points, radius=1.0)
     for radius in (-1.0, 0.0, np.nan):
         with pytest.raises(lt.InputError, match="radius"):
@@ -481,7 +481,7 @@ def test_bad_input_is_refused_with_clear_errors():
     with pytest.raises(lt.InputError, match="exponent"):
         lt.WireDeformer([wire], exponent=-1.0)
     with pytest.raises(lt.UnknownNameError, match="magnitude"):
-        lt.WireDeformer([wire], blend="max")
+        lt.WireDeformer([wire], mode="max")
     deformer = lt.WireDeformer([wire, lt.Wire(straight(), 0.5)])
     with pytest.raises(lt.InputError, match="2 wire poses"):
         deformer.deform(deformer.bind(cloud()), [reference])
@@ -491,9 +491,100 @@ def test_bindings_store_only_influenced_points_and_round_trip(tmp_path):
     wire = lt.Wire(bent(), radius=0.4, locators=(lt.Locator(0.5, scale=2.0),))
     points = cloud(10)
     binding = wire.bind(points)
-    _, _, distance = wire.reference.closest(points)
+    _, _, distance = wire.curve.closest(points)
     np.testing.assert_array_equal(binding.inside, distance < 0.4)
     binding.save(tmp_path / "wire.npz")
-    pose = wire.reference.control_points + 0.1
+    pose = wire.curve.control_points + 0.1
     np.testing.assert_array_equal(wire.deform(lt.Binding.load(tmp_path / "wire.npz"), pose),
                                   wire.deform(binding, pose))
+
+
+# -- the declared model: one curve name, idempotent poses, rebuilt bit for bit, built around points ----------
+
+
+def _mesh(seed=3):
+    """A small triangle mesh elongated along a tilted axis (its vertices are a point cloud around it)."""
+    rng = np.random.default_rng(seed)
+    vertices = rng.normal(size=(60, 3)) * [2.0, 0.4, 0.3] @ np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    faces = np.array([[i, i + 1, i + 2] for i in range(0, 57, 3)])
+    return lt.Mesh(vertices, faces)
+
+
+@pytest.mark.parametrize("pose", ["array", "curve", "dict", "rest"])
+def test_wire_check_pose_is_idempotent_and_returns_a_pose_it_accepts(pose):
+    wire = lt.Wire(bent(), radius=0.6, scale=1.4)
+    moved = wire.curve.control_points + np.random.default_rng(4).normal(0, 0.1, wire.curve.control_points.shape)
+    given = {"array": moved, "curve": wire.curve.with_control_points(moved),
+             "dict": {"curve": moved, "strength": 0.5}, "rest": wire.rest}[pose]
+    once = wire.check_pose(given)
+    twice = wire.check_pose(once)
+    assert once.keys() == twice.keys() == {"curve", "strength"}
+    np.testing.assert_array_equal(twice["curve"], once["curve"])
+    assert twice["strength"] == once["strength"]
+    points = cloud(5, n=300)
+    binding = wire.bind(points)
+    np.testing.assert_array_equal(wire.deform(binding, once), wire.deform(binding, given))
+
+
+def test_wire_deformer_check_pose_is_idempotent():
+    a, b = lt.Wire(bent(), radius=0.6), lt.Wire(straight(kind=lt.CatmullRom), radius=0.5)
+    deformer = lt.WireDeformer([a, b], mode="local", exponent=2.0)
+    pose = [a.curve, {"curve": b.curve.control_points + 0.1, "strength": 0.3}]
+    once = deformer.check_pose(pose)
+    twice = deformer.check_pose(once)
+    for x, y in zip(once, twice):
+        np.testing.assert_array_equal(x["curve"], y["curve"])
+        assert x["strength"] == y["strength"]
+
+
+def test_wires_are_immutable_and_rebuild_from_their_params_bit_for_bit():
+    wire = lt.Wire(bent(), radius=0.7, scale=1.3, rotation=0.5, falloff="cubic",
+                   locators=(lt.Locator(0.4, radius=0.9, twist=0.2),), domain=straight(n=3))
+    deformer = lt.WireDeformer([wire, lt.Wire(straight(), radius=0.5)], mode="additive")
+    for obj, name in ((wire, "curve"), (wire, "radius"), (wire.locators[0], "t"), (deformer, "mode"),
+                      (wire.curve, "control_points")):
+        with pytest.raises(AttributeError, match="immutable"):
+            setattr(obj, name, None)
+    points = cloud(6, n=400)
+    for d, pose in ((wire, wire.curve.control_points + 0.2),
+                    (deformer, [w.curve.control_points + 0.1 for w in deformer.wires])):
+        again = type(d).from_params(d.to_params())
+        assert again == d and again.fingerprint == d.fingerprint
+        np.testing.assert_array_equal(again.deform(again.bind(points), pose), d.deform(d.bind(points), pose))
+    assert repr(wire.locators[0]) == "Locator(t=0.4, radius=0.9, twist=0.2)"
+
+
+def test_renamed_parameters_are_refused_under_their_old_names():
+    with pytest.raises(TypeError, match="reference"):
+        lt.Wire(bent(), 1.0, reference=bent())
+    with pytest.raises(TypeError, match="blend"):
+        lt.WireDeformer([lt.Wire(bent(), 1.0)], blend="local")
+    with pytest.raises(TypeError, match="'points'"):
+        lt.CatmullRom([[0, 0, 0], [1, 0, 0]], points=[[0, 0, 0], [1, 0, 0]])
+    with pytest.raises(lt.UnknownNameError, match="catmull_rom"):
+        lt.Wire.along_path(lt.data.load("bunny_coarse"), [852, 384], radius=0.02, kind="catmull-rom")
+
+
+def test_around_fits_a_straight_wire_along_the_principal_axis_that_reaches_every_point():
+    mesh = _mesh()
+    wire = lt.Wire.around(mesh)
+    again = lt.Wire.around(mesh.vertices)
+    assert wire == again and wire.fingerprint == again.fingerprint
+    pyvista = pytest.importorskip("pyvista")
+    assert lt.Wire.around(pyvista.PolyData(mesh.vertices)) == wire
+    trimesh = pytest.importorskip("trimesh")
+    assert lt.Wire.around(trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)) == wire
+    controls = wire.curve.control_points
+    assert isinstance(wire.curve, lt.CatmullRom) and controls.shape == (8, 3)     # DEFAULT_CURVE_CONTROLS
+    # Straight, along the direction of greatest spread.
+    direction = (controls[-1] - controls[0]) / np.linalg.norm(controls[-1] - controls[0])
+    centred = mesh.vertices - mesh.vertices.mean(axis=0)
+    spread = np.linalg.svd(centred, full_matrices=False)[2][0]
+    assert abs(abs(direction @ spread) - 1) < 1e-12
+    np.testing.assert_allclose(np.cross(controls - controls[0], direction), 0.0, atol=1e-12)
+    binding = wire.bind(mesh.vertices)
+    assert binding.inside.all()
+    lifted = lt.Wire.around(mesh, controls=3, radius=10.0, kind="polyline", falloff="none")
+    assert isinstance(lifted.curve, lt.Polyline) and lifted.radius == 10.0
+    np.testing.assert_allclose(lifted(mesh.vertices, lifted.curve.control_points + [0, 0, 1]),
+                               mesh.vertices + [0, 0, 1], atol=EXACT)

@@ -30,8 +30,8 @@ SCRIPT = textwrap.dedent("""
     wire = lt.Wire(curve, radius=0.5, scale=1.3, rotation=0.8, locators=(lt.Locator(0.5, radius=0.6, twist=0.4),))
     pose = {"curve": curve.control_points + rng.normal(0.0, 0.05, (6, 3)), "strength": 0.8}
     other = lt.Wire(lt.BSplineCurve(np.c_[x, 0.3 + 0.1 * np.sin(3 * x), np.full_like(x, 0.2)]), radius=0.4)
-    blend = lt.WireDeformer([wire, other], blend="magnitude", exponent=2.0)
-    other_pose = {"curve": other.reference.control_points + 0.05, "strength": 1.0}
+    blend = lt.WireDeformer([wire, other], mode="magnitude", exponent=2.0)
+    other_pose = {"curve": other.curve.control_points + 0.05, "strength": 1.0}
     binding = wire.bind(points)
     out = {"deformed": wire.deform(binding, pose), "blended": blend(points, (pose, other_pose))}
     out.update({"binding." + key: value for key, value in binding.arrays.items()})
