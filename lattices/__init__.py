@@ -9,6 +9,9 @@ analysis tooling to compare them.  Every deformer keeps one contract::
     q = d(points, pose)     # both
 
 Public names are flat: ``lattices.Parallelepiped``, ``lattices.create``.
+The submodules are attributes too: ``lattices.viz``, ``lattices.rig``,
+``lattices.dask``, ``lattices.cli`` and ``lattices.glossary`` are imported on
+first access, so that ``import lattices`` loads neither pyvista nor dask.
 """
 
 from . import analysis, data, errors, inversion
@@ -35,7 +38,10 @@ from .geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline, Rotation
 from .geometry.sibson import sibson_coordinates
 from .inversion import BezierVolume, Inversion, invert
 from .threads import get_threads, set_threads
-from . import rig  # noqa: E402  (after the deformers whose kinds it registers)
+
+#: Submodules imported on first access (`__getattr__`): ``viz`` loads pyvista, ``dask`` needs the
+#: ``dask`` extra, and ``rig``, ``cli``, ``glossary`` and ``timing`` are needed by few programs.
+_LAZY_MODULES = ("cli", "dask", "glossary", "rig", "timing", "viz")
 
 __version__ = "0.1.0"
 
@@ -86,10 +92,12 @@ __all__ = [
     "blend",
     "catmull_clark_subdivide",
     "chain_transforms",
+    "cli",
     "create",
     "data",
     "errors",
     "get_threads",
+    "glossary",
     "inversion",
     "invert",
     "load_mesh",
@@ -98,4 +106,21 @@ __all__ = [
     "set_threads",
     "sibson_coordinates",
     "stitch",
+    "viz",
 ]
+
+
+def __getattr__(name: str):
+    """Import the submodules of `_LAZY_MODULES` on first access (``lattices.viz.render(...)`` works after
+    ``import lattices``); importing sets the attribute, so this runs once per module."""
+    if name in _LAZY_MODULES:
+        import importlib
+
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    # ``dask`` is listed here but not in ``__all__``: it is an optional extra, and
+    # ``from lattices import *`` must work without it.
+    return sorted(set(globals()) | set(_LAZY_MODULES))

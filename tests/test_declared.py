@@ -139,7 +139,18 @@ def test_repr_follows_the_one_pattern(case):
     cls = type(deformer)
     match = re.fullmatch(rf"{cls.__name__}\((.*)\)", text, flags=re.S)
     assert match, text
-    shown = re.findall(r"(?:^|, )([a-z_]+)=", match.group(1))
+    shown, depth, start = [], 0, 0                   # the argument names at the top level only
+    body = match.group(1)
+    for i, char in enumerate(body + ","):
+        if char in "([{<":
+            depth += 1
+        elif char in ")]}>":
+            depth -= 1
+        elif char == "," and depth == 0:
+            item = body[start:i].strip()
+            if item:
+                shown.append(re.match(r"([a-z_]+)=", item).group(1))
+            start = i + 1
     declared = [p.name for p in cls.parameters]
     assert shown == [n for n in declared if n in shown], text        # declared names, in declared order
     assert {p.name for p in cls.parameters if p.required} <= set(shown), text

@@ -140,14 +140,12 @@ References
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ThreadPoolExecutor
-
 import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import Delaunay, cKDTree
 
 from ..errors import DegenerateError, InputError, as_points, check_choice
+from ..threads import get_threads, thread_map
 from . import _sibson_kernels as kernels
 
 __all__ = ["NaturalNeighbours", "sibson_coordinates", "check_sites"]
@@ -186,8 +184,6 @@ FLAT = 1e-12
 #: Simplices at least this full (volume over longest edge^d) orient
 #: themselves by their determinant; the others by their neighbours.
 RELIABLE = 1e-6
-#: Threads that evaluate blocks of queries.
-THREADS = max(1, min(8, os.cpu_count() or 1))
 #: Weights below this fraction of the row's sum are dropped.
 DROP = 1e-14
 
@@ -293,7 +289,7 @@ class NaturalNeighbours:
         too; queries it cannot resolve in `kernels.MAX_WALK` steps go to
         Qhull's own point location.
         """
-        _, nearest = self._tree.query(queries, workers=THREADS)
+        _, nearest = self._tree.query(queries, workers=get_threads())
         start = self._vertex_simplex[nearest]
         located = kernels.locate(queries, start, self.sites, self.simplices, self.neighbors, self.orientation,
                                  self._solid, LOCATE_TOL, LOCATE_TOL * self.extent, HULL_TOL * self.extent)
@@ -318,13 +314,9 @@ class NaturalNeighbours:
                 kind == "laplace", DROP)
 
         # The kernel releases the GIL: blocks of queries run on threads, joined in order.
-        size = max(1024, -(-len(queries) // (4 * THREADS)))
-        pieces = [slice(start, start + size) for start in range(0, len(queries), size)]
-        if len(pieces) > 1 and THREADS > 1:
-            with ThreadPoolExecutor(THREADS) as pool:
-                parts = list(pool.map(rows, pieces))
-        else:
-            parts = [rows(piece) for piece in pieces]
+        threads = get_threads()
+        size = max(1024, -(-len(queries) // (4 * threads)))
+        parts = thread_map(rows, [slice(start, start + size) for start in range(0, len(queries), size)])
         offsets = np.cumsum([0] + [len(part[1]) for part in parts])
         indptr = np.concatenate([[0]] + [part[0][1:] + offset for part, offset in zip(parts, offsets)])
         indices = np.concatenate([part[1] for part in parts])
