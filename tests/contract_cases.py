@@ -142,16 +142,16 @@ def _wires(points):
     return lt.WireDeformer([_wire(points),
                             lt.Wire(_wire_curve(points, 0.3, 0.2, lt.BSplineCurve), radius=0.4,
                                     domain=_wire_curve(points, 0.6, 0.2, lt.Polyline))],
-                           blend="magnitude", exponent=2.0)
+                           mode="magnitude", exponent=2.0)
 
 
 def _wire_pose(wire, rng, scale=0.05):
-    controls = wire.reference.control_points
+    controls = wire.curve.control_points
     return {"curve": controls + rng.normal(0.0, scale, controls.shape), "strength": float(rng.uniform(0.5, 1.0))}
 
 
 def _wire_bad_poses(wire):
-    controls = wire.reference.control_points
+    controls = wire.curve.control_points
     return [controls[:-1], np.full(controls.shape, np.inf), lt.Polyline(controls), {"curve": controls, "speed": 1}]
 
 
@@ -160,7 +160,7 @@ def _wires_pose(deformer, rng):
 
 
 def _wires_bad_poses(deformer):
-    rest = [wire.reference for wire in deformer.wires]
+    rest = [wire.curve for wire in deformer.wires]
     return [rest[:-1], rest + rest[:1], [_wire_bad_poses(deformer.wires[0])[0], rest[1]]]
 
 
@@ -190,8 +190,13 @@ OTHERS = {
                  lambda d: [{"rate": np.nan}, {"rate": 1.0, "toward": "z"}, "fast"]),
     "Compose": Case(_compose, _compose_pose, _compose_bad_poses),
     "AxialDeformer": Case(_axial),
+    "AxialDeformer-around": Case(lambda points: lt.AxialDeformer.around(points, controls=6)),
+    "DeCasteljauFFD": Case(lambda points: lt.DeCasteljauFFD.around(points, controls=4)),
+    "DeCasteljauFFD-frames": Case(lambda points: lt.DeCasteljauFFD.around(points, controls=3, reading="frames",
+                                                                          outside="tangent")),
     "Wrap": Case(_box_wrap),
     "Wire": Case(_wire, _wire_pose, _wire_bad_poses),
+    "Wire-around": Case(lambda points: lt.Wire.around(points, controls=5, scale=1.2), _wire_pose, _wire_bad_poses),
     "WireDeformer": Case(_wires, _wires_pose, _wires_bad_poses),
     "LinearBlendSkinning": Case(_skinning),
     "LinearBlendSkinning-one-bone": Case(_one_bone),

@@ -110,7 +110,7 @@ CONTROLS = {
     "Cage": lambda d: lt.Cage(_with_far_row(d["Cage"].rest), d["Cage"].faces),
     "Tetrahedral": lambda d: lt.Tetrahedral(_with_far_row(d["tetrahedral"].rest), d["tetrahedral"].tets),
     "LinearBlendSkinning": lambda d: lt.LinearBlendSkinning(_with_far_row(d["LinearBlendSkinning"].bones)),
-    "Wire": lambda d: lt.Wire(lt.CatmullRom(_with_far_row(d["Wire"].reference.control_points)), radius=0.5),
+    "Wire": lambda d: lt.Wire(lt.CatmullRom(_with_far_row(d["Wire"].curve.control_points)), radius=0.5),
     "Wrap": lambda d: lt.Wrap(_with_far_row(d["Wrap"].rest), d["Wrap"]._faces, radius=0.75),
 }
 
