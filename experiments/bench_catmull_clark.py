@@ -1,4 +1,4 @@
-"""Benchmark of the ``catmull-clark`` back-end: speed, memory and accuracy per level.
+"""Benchmark of the ``catmull_clark`` back-end: speed, memory and accuracy per level.
 
 * bind 10^5 points at the default level (target 5 s) and re-pose 10^5 and
   10^6 points (targets 5 ms and 50 ms) on a 5 x 5 x 5 lattice around them;
@@ -46,7 +46,7 @@ def _reference_error(levels, points, displacement, adaptive=False, runs=1):
     shape, size = (7, 7, 7), 6.0
     reference = lt.Parallelepiped([0, 0, 0], np.diag([size] * 3), shape=shape, basis="bspline", knots="uniform")
     want = reference.deform(reference.bind(points), reference.rest + displacement)
-    lattice = lt.CatmullClark.grid(shape, size=size, levels=levels, adaptive=adaptive)
+    lattice = lt.CatmullClark.box(shape, size=size, levels=levels, adaptive=adaptive)
     ms, binding = median_time(lambda: lattice.bind(points), runs)
     deform_ms, moved = median_time(lambda: lattice.deform(binding, lattice.rest + displacement), 5)
     error = float(np.abs(moved - want).max())
@@ -101,7 +101,7 @@ def run(quick: bool = False) -> list[dict]:
     shape, size = (8, 8, 8), 7.0
     cloud = rng.uniform(0.4, 6.6, (n, 3))
     for adaptive in (False, True):
-        lat = lt.CatmullClark.grid(shape, size=size, levels=LEVELS, adaptive=adaptive)
+        lat = lt.CatmullClark.box(shape, size=size, levels=LEVELS, adaptive=adaptive)
         lat.bind(cloud[:100])
         ms, bound = median_time(lambda lat=lat: lat.bind(cloud), max(1, runs - 3))
         # Points evaluated exactly as the limit: in regular cells all of whose corners are regular (the

@@ -103,7 +103,7 @@ def run(quick: bool = False) -> list[dict]:
     build_ms = median_time(lambda: box.setdefault("cage", lt.Cage(cage.vertices, cage.faces, coordinates="harmonic",
                                                                    resolution=0.08)), 1)[0]
     harmonic = box["cage"]
-    row = _row(f"Cage harmonic, {cage.n_faces} triangles, {len(harmonic.tet_mesh.tets)} tets", harmonic, inside,
+    row = _row(f"Cage harmonic, {cage.n_faces} triangles, {len(harmonic.tet_mesh.cells)} tets", harmonic, inside,
                pose, runs)
     row["case"] += f" (tetrahedralise + solve {build_ms / 1000:.1f} s)"
     rows.append(row)

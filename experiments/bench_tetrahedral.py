@@ -32,10 +32,10 @@ CONTROLS = 600
 def points_in_tets(lattice, n, seed=0):
     """``n`` points uniform in the cage: a tet drawn by volume, barycentric coordinates by Dirichlet(1)."""
     rng = np.random.default_rng(seed)
-    volumes = signed_volumes(lattice.vertices, lattice.tets)
+    volumes = signed_volumes(lattice.vertices, lattice.cells)
     tets = rng.choice(lattice.n_tets, n, p=volumes / volumes.sum())
     lam = rng.dirichlet(np.ones(4), n)
-    return np.einsum("ni,nij->nj", lam, lattice.vertices[lattice.tets[tets]])
+    return np.einsum("ni,nij->nj", lam, lattice.vertices[lattice.cells[tets]])
 
 
 def run(quick: bool = False) -> list[dict]:
@@ -62,7 +62,7 @@ def run(quick: bool = False) -> list[dict]:
     points = points_in_tets(lattice, n)
     rng = np.random.default_rng(1)
     for locate in ("grid", "aabb", "kdtree"):
-        located = lt.Tetrahedral(lattice.vertices, lattice.tets, locate=locate)
+        located = lt.Tetrahedral(lattice.vertices, lattice.cells, locate=locate)
         located.bind(points[:1000])                                   # warm up
         count = max(1, runs - 2) if locate == "grid" else 1
         median, binding = median_time(lambda: located.bind(points), count)
@@ -76,7 +76,7 @@ def run(quick: bool = False) -> list[dict]:
             tracemalloc.stop()
         rows.append(row)
     for degree in (1, 2, 3):
-        curved = lt.Tetrahedral(lattice.vertices, lattice.tets, degree=degree)
+        curved = lt.Tetrahedral(lattice.vertices, lattice.cells, degree=degree)
         binding = curved.bind(points)
         pose = curved.rest + rng.normal(0.0, 0.002, curved.rest.shape)
         curved.deform(binding, pose)                                  # compile and warm up

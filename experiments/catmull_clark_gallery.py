@@ -4,7 +4,7 @@ Writes ``catmull_clark_cow.png`` into ``--out`` (default ``research/gallery``):
 the cow inside a *branching* hexahedral lattice fitted to it -- the voxels
 the model occupies, grown by one voxel, so the legs and the head are
 branches of the body, with extraordinary edges and vertices where they meet
--- bound with the ``catmull-clark`` back-end, then posed by raising the head
+-- bound with the ``catmull_clark`` back-end, then posed by raising the head
 and swinging a hind leg back.  No box lattice has this topology: moving the
 head's cells does not drag the legs, because they are not neighbours.
 
@@ -119,7 +119,7 @@ def main(argv=None) -> list[Path]:
     lattice, pose, deformed = posed_cow(cow, levels=1 if args.quick else 2)
     size = (1000, 450) if args.quick else (2000, 900)
     path = viz.before_after(args.out / "catmull_clark_cow.png", cow, deformed, lattice, pose,
-                            title=f"catmull-clark, {lattice.mesh.n_cells} cells, levels={lattice.levels}",
+                            title=f"catmull_clark, {lattice.mesh.n_cells} cells, levels={lattice.levels}",
                             window_size=size, direction=(1.0, 0.35, 0.25))
     print(f"wrote {path}")
     return [path]

@@ -1,6 +1,6 @@
 """Every registered lattice back-end, side by side, approximating the same smooth deformations.
 
-Each back-end in `lattices.backends()` (iterated at run time, so new ones
+Each back-end in `lattices.available_backends()` (iterated at run time, so new ones
 join by registering) is built with ``around`` on the same bundled model at
 comparable control-point counts and driven to approximate known smooth
 target maps ``T`` -- a bend, a twist and a local bump -- by setting its
@@ -197,7 +197,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     counts, models = (QUICK_CONTROLS, QUICK_MODELS) if args.quick else (CONTROLS, MODELS)
     grid_count = QUICK_GRID if args.quick else GRID
-    backends = lt.backends()
+    backends = lt.available_backends()
     print(f"back-ends: {', '.join(backends)}; models {models}; controls {counts}", flush=True)
     rows, pictures = [], {}
     for model in models:

@@ -89,7 +89,7 @@ def measure(count: int):
     """Rows of the table and the notes on what was skipped."""
     rows, notes = [], []
     rng = np.random.default_rng(0)
-    for name, cls in lt.backends().items():
+    for name, cls in lt.available_backends().items():
         for options in VARIANTS:
             done = set()
             for policy in POLICIES:

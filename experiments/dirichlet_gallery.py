@@ -62,7 +62,7 @@ def posed_bunny(mesh: lt.Mesh, controls: int = CONTROLS):
     pose = rest.copy()
     pose[top] += PULL * size
     pose[tail] += PUSH * size
-    influence = np.asarray(lattice.coordinates(mesh.vertices)[:, moved].sum(axis=1)).ravel()
+    influence = np.asarray(lattice.natural_coordinates(mesh.vertices)[:, moved].sum(axis=1)).ravel()
     return lattice, pose, moved, influence, lattice.deform(binding, pose)
 
 

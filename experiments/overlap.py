@@ -64,7 +64,7 @@ def seams(deformers, count):
 def measure(count, quick):
     rows, notes = [], []
     rng = np.random.default_rng(0)
-    for name, cls in lt.backends().items():
+    for name, cls in lt.available_backends().items():
         try:
             left, right = pair(cls)
         except (TypeError, ValueError) as exc:

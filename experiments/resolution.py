@@ -66,7 +66,7 @@ def _closed(mesh) -> str:
 def measure(mesh, quick):
     rows, histories, notes = [], [], []
     depth = 3 if quick else 5
-    for name, cls in lt.backends().items():
+    for name, cls in lt.available_backends().items():
         try:
             lattice = cls.around(mesh.vertices, controls=64)
         except (TypeError, ValueError) as exc:

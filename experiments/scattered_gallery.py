@@ -103,7 +103,7 @@ def main(argv=None) -> list[Path]:
                                (mesh.with_vertices(by_mean_value), mean_value, pose, "mean value coordinates"),
                                (mesh.with_vertices(by_harmonic), harmonic, pose, "harmonic coordinates")],
                               window_size=(3 * panel[0], panel[1]), direction=DIRECTION))
-    print(f"harmonic: {len(harmonic.tet_mesh.tets)} tets, {unchanged} vertices outside the tet mesh left in place")
+    print(f"harmonic: {len(harmonic.tet_mesh.cells)} tets, {unchanged} vertices outside the tet mesh left in place")
     for path in written:
         print(f"wrote {path}")
     return written

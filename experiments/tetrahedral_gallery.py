@@ -81,7 +81,7 @@ def main(argv=None) -> list[Path]:
     written = [viz.before_after(out / "tetrahedral_bunny.png", mesh, deformed, lattice, pose,
                                 title=f"{lattice.n_tets} tets, twisted and leaning (degree 1)",
                                 direction=(0.25, 0.2, 1.0))]
-    quadratic, pose2, deformed2 = caged_bunny(mesh, degree=2, cage=(lattice.vertices, lattice.tets))
+    quadratic, pose2, deformed2 = caged_bunny(mesh, degree=2, cage=(lattice.vertices, lattice.cells))
     # The net drawn is the cage (the corner control points): the full quadratic net hides the model.
     written.append(viz.before_after(out / "tetrahedral_bunny_quadratic.png", mesh, deformed2, lattice,
                                     pose2[:len(lattice.vertices)],

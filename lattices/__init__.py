@@ -16,7 +16,7 @@ first access, so that ``import lattices`` loads neither pyvista nor dask.
 
 from . import analysis, data, errors, inversion
 from .analysis import Blend, blend
-from .backends import backends, create
+from .backends import available_backends, create
 from .backends.catmull_clark import CatmullClark
 from .backends.dirichlet import Dirichlet
 from .backends.extended import Extended
@@ -88,6 +88,7 @@ __all__ = [
     "Wrap",
     "analysis",
     "as_point_source",
+    "available_backends",
     "backends",
     "blend",
     "catmull_clark_subdivide",

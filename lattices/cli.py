@@ -169,7 +169,7 @@ def _command_research(args) -> int:
 def _command_backends(args) -> int:
     import lattices as lt
 
-    for name, cls in lt.backends().items():
+    for name, cls in lt.available_backends().items():
         print(f"{name:16s} lattices.{cls.__name__}")
     return 0
 

@@ -43,7 +43,7 @@ class Case:
 
 
 def _lattice(name):
-    return Case(lambda points: lt.backends()[name].around(points, controls=64))
+    return Case(lambda points: lt.available_backends()[name].around(points, controls=64))
 
 
 def _twist_pose(deformer, rng):
@@ -212,4 +212,4 @@ OTHERS = {
 
 def cases() -> dict[str, Case]:
     """Every case: the registered back-ends first, then `OTHERS`."""
-    return {**{name: _lattice(name) for name in lt.backends()}, **OTHERS}
+    return {**{name: _lattice(name) for name in lt.available_backends()}, **OTHERS}

@@ -26,7 +26,7 @@ def test_report_script_writes_markdown_and_a_picture(tmp_path, experiment, scrip
     assert f"]({picture})" in text
     for line in expected:
         assert line in text, line
-    for name in lt.backends():
+    for name in lt.available_backends():
         assert f"| {name} |" in text or f"`{name}`" in text, name     # every back-end measured or skipped
     image = pv.read(str(tmp_path / picture))
     assert np.asarray(image.point_data.active_scalars, dtype=np.float64).var() > MIN_VARIANCE

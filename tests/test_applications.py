@@ -119,7 +119,7 @@ def test_stitching_gap_stays_zero(quick_research, experiment):
 def test_compare_backends_quick_covers_every_backend(quick_research):
     out = quick_research[0] / "comparison.md"
     report = out.read_text()
-    for name in lt.backends():
+    for name in lt.available_backends():
         assert f"| bunny_coarse | {name} |" in report
     for target in ("bend", "twist", "bump"):
         assert (out.parent / "comparison" / f"{target}.png").is_file() and f"comparison/{target}.png" in report
@@ -132,7 +132,7 @@ def test_compare_backends_fit_beats_controls_on_the_target(experiment):
     points = np.asarray(lt.data.load("bunny_coarse").vertices)[::10]
     A = np.array([[1.1, 0.2, 0.0], [0.0, 0.9, 0.1], [0.05, 0.0, 1.0]])
     maps = dict(compare.targets(points), affine=lambda p: p @ A.T)
-    for name, cls in lt.backends().items():
+    for name, cls in lt.available_backends().items():
         if name == "tetrahedral":
             continue                                   # its cage build (pytetwild) is slow; the suite covers it
         deformer = cls.around(points, controls=27)

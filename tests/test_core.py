@@ -2,6 +2,7 @@
 
 import importlib
 import pkgutil
+import types
 
 import numpy as np
 import pytest
@@ -57,11 +58,32 @@ def test_a_binding_from_another_deformer_is_refused():
     np.testing.assert_array_equal(same.deform(a.bind(points), same.rest), points)
 
 
-def test_backends_survives_importing_every_submodule():
+def test_the_backends_subpackage_is_not_shadowed_by_the_registry():
+    import lattices.backends._tensor_kernels as kernels
+    import lattices.backends.parallelepiped
+
+    assert isinstance(lt.backends, types.ModuleType) and lt.backends.__name__ == "lattices.backends"
+    assert lattices.backends.parallelepiped.Parallelepiped is lt.Parallelepiped
+    assert kernels.__name__ == "lattices.backends._tensor_kernels"
+    assert "backends" in dir(lt) and callable(lt.available_backends)
+
+
+def test_the_registry_survives_importing_every_submodule():
     for module in pkgutil.walk_packages(lt.__path__, "lattices."):
         if module.name != "lattices.__main__":
             importlib.import_module(module.name)
-    assert callable(lt.backends) and "parallelepiped" in lt.backends()
+    assert isinstance(lt.backends, types.ModuleType)
+    assert list(lt.available_backends()) == ["parallelepiped", "extended", "tetrahedral", "catmull_clark", "dirichlet"]
+    assert all(cls.name == name for name, cls in lt.available_backends().items())
+
+
+def test_backend_names_are_lower_case_words_joined_by_underscores():
+    from lattices.backends import register
+
+    with pytest.raises(ValueError, match="underscores"):
+        register("catmull-clark")
+    with pytest.raises(lt.UnknownNameError, match="'catmull_clark'"):
+        lt.create("catmull-clark")
 
 
 def test_public_names_exist_and_are_sorted():

@@ -108,7 +108,7 @@ CONTROLS = {
     "RBF": lambda d: lt.RBF(_with_far_row(d["RBF"].rest)),
     "IDW": lambda d: lt.IDW(_with_far_row(d["IDW"].rest)),
     "Cage": lambda d: lt.Cage(_with_far_row(d["Cage"].rest), d["Cage"].faces),
-    "Tetrahedral": lambda d: lt.Tetrahedral(_with_far_row(d["tetrahedral"].rest), d["tetrahedral"].tets),
+    "Tetrahedral": lambda d: lt.Tetrahedral(_with_far_row(d["tetrahedral"].rest), d["tetrahedral"].cells),
     "LinearBlendSkinning": lambda d: lt.LinearBlendSkinning(_with_far_row(d["LinearBlendSkinning"].bones)),
     "Wire": lambda d: lt.Wire(lt.CatmullRom(_with_far_row(d["Wire"].curve.control_points)), radius=0.5),
     "Wrap": lambda d: lt.Wrap(_with_far_row(d["Wrap"].rest), d["Wrap"]._faces, radius=0.75),
@@ -224,7 +224,7 @@ def test_huge_integer_parameters_are_named_input_errors_at_construction():
 
 
 def test_a_far_point_never_reaches_a_compiled_kernel_in_a_fresh_process():
-    # Before the bound, catmull-clark's inversion crashed the interpreter (a NaN index
+    # Before the bound, catmull_clark's inversion crashed the interpreter (a NaN index
     # in a bounds-unchecked kernel); run it where a crash cannot take the suite down.
     code = ("import numpy as np, lattices as lt\n"
             "rng = np.random.default_rng(0)\n"
@@ -264,7 +264,7 @@ def test_far_queries_and_sites_of_the_free_functions_and_kdtree_location_are_nam
     with pytest.raises(InputError, match=rf"`sites` coordinates must be at most .*row {len(sites)}"):
         lt.sibson_coordinates(np.vstack([sites, [[FAR, 0.0, 0.0]]]), [[0.1, 0.2, 0.3]])
     lattice = deformers["tetrahedral"]
-    kdtree = lt.Tetrahedral(lattice.rest, lattice.tets, locate="kdtree")
+    kdtree = lt.Tetrahedral(lattice.rest, lattice.cells, locate="kdtree")
     with pytest.raises(InputError, match=r"`points` coordinates must be at most .*row 0"):
         kdtree.bind([[FAR, 0.0, 0.0]])
     far = np.array([[errors.MAX_COORDINATE, 0.0, 0.0], [0.1, 0.2, 0.3]])

@@ -1,26 +1,32 @@
 """Pluggable lattice back-ends and their registry.
 
 Each back-end is one class in this package, registered under a name with
-`register`.  `backends()` returns the registry (name -> class, in the order of
-the design table) and `create(name, **params)` builds one.  Every back-end
-class has ``around(points, controls=None, padding=0.05, **options)``, which
-builds a lattice enclosing a point set; experiments and the contract test
-suite run every back-end through it.
+`register`.  `available_backends()` returns the registry (name -> class, in the
+order of the design table) and `create(name, **params)` builds one.  Every
+back-end class has ``around(points, controls=None, padding=0.05,
+**constructor_options)``, which builds a lattice enclosing a point set (an
+array, a `lattices.Mesh`, a pyvista dataset or a trimesh); experiments and the
+contract test suite run every back-end through it.  Names are lower-case words
+joined by underscores, like every choice string.
 """
 
 from __future__ import annotations
 
+import re
 from types import MappingProxyType
 
 from ..errors import UnknownNameError
 
-__all__ = ["register", "backends", "create"]
+__all__ = ["register", "available_backends", "create"]
 
 _REGISTRY: dict[str, type] = {}
 
 
 def register(name: str):
-    """Class decorator: register a back-end under ``name``."""
+    """Class decorator: register a back-end under ``name`` (lower-case words joined by underscores)."""
+    if not re.fullmatch(r"[a-z][a-z0-9]*(_[a-z0-9]+)*", name):
+        raise ValueError(f"back-end name {name!r} must be lower-case words joined by underscores")
+
     def decorate(cls):
         if name in _REGISTRY and _REGISTRY[name] is not cls:
             raise ValueError(f"back-end name {name!r} is already registered to {_REGISTRY[name].__name__}")
@@ -30,14 +36,16 @@ def register(name: str):
     return decorate
 
 
-def backends() -> MappingProxyType:
+def available_backends() -> MappingProxyType:
     """The registered back-ends: a read-only ordered mapping from name to class.
+
+    Named so that ``lattices.backends`` stays this subpackage.
 
     Examples
     --------
     >>> import lattices
-    >>> "parallelepiped" in lattices.backends()
-    True
+    >>> list(lattices.available_backends())
+    ['parallelepiped', 'extended', 'tetrahedral', 'catmull_clark', 'dirichlet']
     """
     return MappingProxyType(dict(_REGISTRY))
 

@@ -1,4 +1,4 @@
-"""The ``catmull-clark`` back-end: subdivision-volume lattices of any topology.
+"""The ``catmull_clark`` back-end: subdivision-volume lattices of any topology.
 
 The lattice is a hexahedral control mesh (`lattices.geometry.hexmesh.HexMesh`)
 of any topology -- holes, branches, extraordinary edges and vertices -- and
@@ -321,7 +321,7 @@ class SubdivisionBinding(LinearBinding):
         return weights
 
 
-@register("catmull-clark")
+@register("catmull_clark")
 class CatmullClark(LinearDeformer):
     """A lattice of any topology: Catmull-Clark volume subdivision of a hexahedral mesh.
 

@@ -48,7 +48,7 @@ def test_bernstein_jacobian_analytic_agrees_with_differences_and_a_slow_oracle()
 
 def test_determinant_is_one_at_rest_for_every_backend():
     points = _points(40)
-    for name, cls in lt.backends().items():
+    for name, cls in lt.available_backends().items():
         lat = cls.around(points, controls=64)
         b = lat.bind(points)
         jac = jacobian(lat, b, lat.rest)

@@ -1,4 +1,4 @@
-"""Tests of the ``catmull-clark`` back-end (MacCracken & Joy subdivision lattices)."""
+"""Tests of the ``catmull_clark`` back-end (MacCracken & Joy subdivision lattices)."""
 
 import numpy as np
 import pytest
@@ -320,8 +320,8 @@ def test_levels_are_checked_before_anything_is_subdivided(monkeypatch):
 
 
 def test_registered_and_default_levels():
-    assert lt.backends()["catmull-clark"] is CatmullClark
-    lattice = lt.create("catmull-clark", vertices=HexMesh.grid(3).vertices, hexes=HexMesh.grid(3).hexes)
+    assert lt.available_backends()["catmull_clark"] is CatmullClark
+    lattice = lt.create("catmull_clark", vertices=HexMesh.grid(3).vertices, hexes=HexMesh.grid(3).hexes)
     from lattices.backends.catmull_clark import LEVELS
 
     assert lattice.levels == LEVELS

@@ -46,7 +46,7 @@ def cylinder_points(n, seed=0, max_radius=0.95):
 # -- registry and contract -------------------------------------------------------------
 
 def test_registered_and_exported():
-    assert lattices.backends()["extended"] is Extended
+    assert lattices.available_backends()["extended"] is Extended
     assert "Extended" in lattices.__all__
     lat = lattices.create("extended", control_points=Parallelepiped([0, 0, 0], np.eye(3), 4).rest,
                           cells=np.arange(64).reshape(1, 4, 4, 4))

@@ -163,10 +163,19 @@ def test_paths_are_checked_before_anything_is_read_or_written(tmp_path):
         check_mesh_path(tmp_path / "x.docx", "MESH")
 
 
-@pytest.mark.parametrize("name", ["parallelepiped", "extended", "catmull-clark", "dirichlet", "RBF", "IDW"])
+@pytest.mark.parametrize("name", [name for name in lt.available_backends() if name != "tetrahedral"])
+def test_around_a_mesh_is_around_its_vertices(name):
+    # (Tetrahedral.around offsets a mesh's surface instead of the points' hull: tests/backends.)
+    bunny = data.load("bunny_coarse")
+    cls = lt.available_backends()[name]
+    expected = cls.around(bunny.vertices)
+    assert cls.around(bunny) == expected and cls.around(bunny.to_pyvista()) == expected
+
+
+@pytest.mark.parametrize("name", ["RBF", "IDW"])
 def test_around_a_mesh_says_which_array_to_pass(name):
     bunny = data.load("bunny_coarse")
-    cls = getattr(lt, name) if name in ("RBF", "IDW") else lt.backends()[name]
+    cls = getattr(lt, name)
     with pytest.raises(lt.InputError, match=r"got a Mesh: pass mesh\.vertices"):
         cls.around(bunny)
     with pytest.raises(lt.InputError, match=r"got a PolyData: pass mesh\.points"):
