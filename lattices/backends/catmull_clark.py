@@ -69,8 +69,6 @@ References
 
 from __future__ import annotations
 
-import hashlib
-
 import numba as nb
 import numpy as np
 import scipy.sparse as sp
@@ -78,25 +76,24 @@ from scipy.spatial import cKDTree
 
 from .._kernels import counting_order
 from ..core import LinearBinding, LinearDeformer, chunks
-from ..errors import InputError, as_positive, as_shape
+from ..declared import Param
+from ..errors import InputError, as_array, as_count, as_points, as_positive, as_shape
 from ..geometry.hexmesh import (BSPLINE_TO_BEZIER, CORNER_PARAMS, MAX_LEVELS, HexMesh, check_levels,
                                 finest_cells, invert_blended, invert_trilinear, regular_blocks,
                                 subdivision_step, trilinear_weights)
 from ..geometry.points import padded_box
+from ..glossary import DEFAULT_CONTROLS
 from ..inversion import BezierVolume, invert
 from . import register
 
-__all__ = ["CatmullClark", "SubdivisionBinding", "LEVELS", "MAX_LEVELS"]
+__all__ = ["CatmullClark", "SubdivisionBinding", "LEVELS", "MAX_LEVELS", "box_grid_shape"]
 
-#: Default subdivision levels, from the trade-off measured by
-#: ``experiments/bench_catmull_clark.py`` on a regular 7^3 lattice under a random
-#: pose: the largest deviation from the limit (the tricubic B-spline), relative
-#: to the largest control displacement, is 55 %, 8.6 %, 1.7 %, 0.39 % and 0.10 %
-#: at levels 0 to 4 (about 4x less per level), while the finest mesh grows 8x
-#: per level.  Re-pose time grows slowly to level 2 (the per-point gather
-#: dominates), 2-4x from level 2 to 3 and another 4-9x to level 4 (the
-#: subdivision chain dominates); bind time grows 1.2-2x per level.  Level 3 is
-#: the first under 0.5 % and the last before re-pose is ruled by the chain.
+#: Default subdivision levels.  The deviation from the limit (the tricubic
+#: B-spline) falls about 4x per level while the finest mesh grows 8x per level;
+#: level 3 is the first whose deviation on a regular lattice is under 0.5 % of
+#: the largest control displacement, and the last before re-posing is ruled by
+#: the chain of subdivision matrices rather than the per-point gather
+#: (``experiments/bench_catmull_clark.py``, figures in ``research/performance.md``).
 LEVELS = 3
 #: Parameters this far outside a cell's unit box still count as inside it.
 BOUNDARY = 1e-9
@@ -111,6 +108,49 @@ BIND_CHUNK = 1 << 14
 RINGS = 2
 
 _KIND_OUTSIDE, _KIND_FINE, _KIND_SPLINE = 0, 1, 2
+
+
+def _check_cells(value, name):
+    """Cells as an ``(m, 8)`` int64 array (`HexMesh` then checks them against the vertices)."""
+    return as_array(value, name, shape=(None, 8), dtype=np.int64)
+
+
+def _check_levels(value, name):
+    return as_count(value, name, 0, MAX_LEVELS)
+
+
+def _check_flag(value, name):
+    if not isinstance(value, (bool, np.bool_)):
+        raise InputError(f"`{name}` must be True or False, got {value!r}")
+    return bool(value)
+
+
+def box_grid_shape(cells, n_vertices: int) -> tuple[int, int, int] | None:
+    """The grid shape of hexahedra laid out as a box of vertices in C order over ``(i, j, k)``, or None.
+
+    That is the layout of `lattices.HexMesh.grid` and `CatmullClark.box`:
+    the vertex at grid position ``(i, j, k)`` is row ``(i * n_j + j) * n_k + k``
+    and the cells run over the grid in the same order, corners in VTK order.
+    The strides are read off the first cell and every cell is then compared.
+
+    Parameters
+    ----------
+    cells : (m, 8) int
+    n_vertices : int
+
+    Returns
+    -------
+    (3,) int or None
+        Vertices per axis.
+    """
+    corner = {tuple(int(b) for b in q): int(v) for q, v in zip(CORNER_PARAMS, cells[0])}
+    n_k, stride_i = corner[(0, 1, 0)], corner[(1, 0, 0)]
+    if corner[(0, 0, 0)] != 0 or corner[(0, 0, 1)] != 1 or n_k < 2 or stride_i % n_k or n_vertices % stride_i:
+        return None
+    shape = (n_vertices // stride_i, stride_i // n_k, n_k)
+    if min(shape) < 2 or (shape[0] - 1) * (shape[1] - 1) * (shape[2] - 1) != len(cells):
+        return None
+    return shape if np.array_equal(cells, HexMesh.grid(shape).hexes) else None
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
@@ -329,18 +369,16 @@ class CatmullClark(LinearDeformer):
     ----------
     vertices : (n, 3) float
         Rest control points (the pose has this shape).
-    hexes : (m, 8) int
-        Hexahedra in VTK order (see `lattices.geometry.hexmesh.HexMesh`).
-    levels : int, optional
+    cells : (m, 8) int
+        The hexahedra, vertex indices in VTK order (see
+        `lattices.geometry.hexmesh.HexMesh`, which calls them ``hexes``).
+    levels : int
         Subdivision levels a point follows before the trilinear inversion of
         its finest cell, 0 to `MAX_LEVELS`; lattices whose finest level would
         hold more than `lattices.errors.MAX_ELEMENTS` corner indices or
-        coordinates are refused before anything is built.  Default `LEVELS` (3), measured in
-        ``experiments/bench_catmull_clark.py`` (``research/performance.md``):
-        on a regular lattice the deviation from the limit (the tricubic
-        B-spline) falls about 4x per level, to 0.4 % of the largest control
-        displacement at 3 levels, while the finest mesh grows 8x per level
-        and re-pose time grows 4-9x from level 3 to 4.
+        coordinates are refused before anything is built.  Default `LEVELS`
+        (3): the deviation from the limit (the tricubic B-spline) falls about
+        4x per level while the finest mesh grows 8x per level.
     adaptive : bool
         Evaluate cells whose neighbourhood is a regular 4 x 4 x 4 block by
         their limit tricubic B-spline (exactly, away from subdivided cells),
@@ -348,6 +386,15 @@ class CatmullClark(LinearDeformer):
         so that the map stays continuous (see the module notes); subdivide
         only cells touching extraordinary elements or the boundary.  Points
         in subdivided cells deform exactly as with ``adaptive=False``.
+
+    Notes
+    -----
+    A lattice whose cells lie on a box grid (`box`, `around`, or any cells
+    laid out as `lattices.HexMesh.grid` lays them out; see `box_grid_shape`)
+    has the grid methods of a tensor lattice: ``grid(pose)`` is the
+    ``(n_i, n_j, n_k, 3)`` view of a pose, ``index(i, j, k)`` the row of a
+    control and grid-shaped poses are accepted.  Other lattices refuse them
+    ("controls are not on a grid").
 
     Raises
     ------
@@ -366,7 +413,7 @@ class CatmullClark(LinearDeformer):
     Examples
     --------
     >>> import numpy as np, lattices
-    >>> lat = lattices.CatmullClark.grid((4, 4, 4), size=3.0, levels=2)
+    >>> lat = lattices.CatmullClark.box((4, 4, 4), size=3.0, levels=2)
     >>> points = np.array([[1.5, 1.5, 1.5], [1.2, 1.7, 1.4], [9.0, 0.0, 0.0]])
     >>> b = lat.bind(points)
     >>> b.inside.tolist()
@@ -374,18 +421,22 @@ class CatmullClark(LinearDeformer):
     >>> pose = lat.rest + [0.5, 0.0, 0.0]            # translate the whole lattice
     >>> lat.deform(b, pose).round(6).tolist()
     [[2.0, 1.5, 1.5], [1.7, 1.7, 1.4], [9.0, 0.0, 0.0]]
+    >>> lat.grid_shape, lat.grid(pose)[3, 3, 3].tolist()   # a box lattice has a grid
+    ((4, 4, 4), [3.5, 3.0, 3.0])
     """
 
-    def __init__(self, vertices, hexes, levels: int | None = None, adaptive: bool = False):
-        mesh = HexMesh(vertices, hexes)
-        if levels is None:
-            levels = LEVELS
-        levels = check_levels(mesh, levels)
-        if not isinstance(adaptive, (bool, np.bool_)):
-            raise InputError(f"`adaptive` must be True or False, got {adaptive!r}")
+    parameters = (
+        Param("vertices", "points", check=as_points),
+        Param("cells", "indices", check=_check_cells, formerly=("hexes",)),
+        Param("levels", "count", LEVELS, check=_check_levels),
+        Param("adaptive", "flag", False, check=_check_flag),
+    )
+
+    def __init__(self, vertices, cells, levels: int = LEVELS, adaptive: bool = False):
+        mesh = HexMesh(vertices, cells)
         self.mesh = mesh
-        self.levels = levels
-        self.adaptive = bool(adaptive)
+        self.levels = check_levels(mesh, levels)
+        self.adaptive = adaptive
         # Rest vertices and cells of every level; the adjacency (a HexMesh) only
         # where another step needs it.
         current, matrices, levels_vh = mesh, [], [(mesh.vertices, mesh.hexes)]
@@ -411,15 +462,13 @@ class CatmullClark(LinearDeformer):
         self._blocks = np.ascontiguousarray(blocks.reshape(-1, 64), dtype=np.int32)
         self._fine_hexes = np.ascontiguousarray(levels_vh[-1][1], dtype=np.int32)
         self._centres = cKDTree(mesh.vertices[mesh.hexes].mean(axis=1))
-        self._neighbours = {}
         for array in (self._regular_cells, self._limit, self._blocks, self._fine_hexes):
             array.flags.writeable = False
-        self._seal()
 
     # -- construction helpers ---------------------------------------------------
     @classmethod
-    def grid(cls, shape, origin=(0.0, 0.0, 0.0), size=1.0, **options) -> "CatmullClark":
-        """A box lattice of ``shape`` control points per axis (C order over ``(i, j, k)``).
+    def box(cls, shape, origin=(0.0, 0.0, 0.0), size=1.0, **constructor_options) -> "CatmullClark":
+        """A box lattice of ``shape`` control points per axis (C order over ``(i, j, k)``); it has a grid.
 
         Parameters
         ----------
@@ -429,15 +478,15 @@ class CatmullClark(LinearDeformer):
             Lowest corner of the control net.
         size : float or (3,) float
             Edge lengths of the control net.
-        **options
-            ``levels``, ``adaptive``.
+        **constructor_options
+            ``levels``, ``adaptive`` (as in `CatmullClark`).
         """
         mesh = HexMesh.grid(shape, origin, size)
-        return cls(mesh.vertices, mesh.hexes, **options)
+        return cls(mesh.vertices, mesh.hexes, **constructor_options)
 
     @classmethod
     def around(cls, points, controls: int | None = None, padding: float = 0.05, shape=None,
-               **options) -> "CatmullClark":
+               **constructor_options) -> "CatmullClark":
         """A box lattice enclosing ``points`` with about ``controls`` control points.
 
         The subdivided lattice shrinks inside its control net near the
@@ -446,28 +495,28 @@ class CatmullClark(LinearDeformer):
 
         Parameters
         ----------
-        points : (n, 3) float
+        points : (n, 3) float, Mesh, pyvista dataset or trimesh
+            The points to enclose (a mesh's vertices).
         controls : int, optional
             About how many control points in all, shared among the axes in
-            proportion to the box (default 5 per axis), at least 3 per axis.
+            proportion to the box, at least 3 per axis (default
+            `lattices.glossary.DEFAULT_CONTROLS`, 64: 4 per axis for a cube).
         padding : float
             Margin on each side, as a fraction of the box's largest extent.
         shape : (3,) int, optional
             Exact control points per axis (overrides ``controls``).
-        **options
-            ``levels``, ``adaptive``.
+        **constructor_options
+            ``levels``, ``adaptive`` (as in `CatmullClark`).
         """
         points, low, extent = padded_box(points, padding, dim=3)
         if shape is None:
-            if controls is None:
-                shape = np.full(3, 5)
-            else:
-                controls = as_positive(controls, "controls")
-                shape = np.round((controls / np.prod(extent)) ** (1.0 / 3.0) * extent).astype(int)
+            controls = DEFAULT_CONTROLS if controls is None else as_positive(controls, "controls")
+            shape = np.round((controls / np.prod(extent)) ** (1.0 / 3.0) * extent).astype(int)
             shape = np.maximum(shape, 3)
         shape = np.asarray(as_shape(shape, "shape", 3, minimum=3))
         spacing = extent / (shape - 2.0)
-        return cls.grid(tuple(int(s) for s in shape), low - 0.5 * spacing, spacing * (shape - 1), **options)
+        return cls.box(tuple(int(s) for s in shape), low - 0.5 * spacing, spacing * (shape - 1),
+                       **constructor_options)
 
     # -- the contract -----------------------------------------------------------
     @property
@@ -476,9 +525,19 @@ class CatmullClark(LinearDeformer):
         return self.mesh.vertices
 
     @property
-    def hexes(self) -> np.ndarray:
+    def cells(self) -> np.ndarray:
         """``(m, 8)`` the control cells (VTK order)."""
         return self.mesh.hexes
+
+    def _grid_index(self) -> np.ndarray | None:
+        """The rows of ``rest`` on the box grid, for cells laid out as a box (`box_grid_shape`); else None."""
+        if "grid_index" not in self._cache:
+            shape = box_grid_shape(self.mesh.hexes, self.mesh.n_vertices)
+            index = None if shape is None else np.arange(self.mesh.n_vertices).reshape(shape)
+            if index is not None:
+                index.flags.writeable = False
+            self._cache["grid_index"] = index
+        return self._cache["grid_index"]
 
     @property
     def control_edges(self) -> np.ndarray:
@@ -505,23 +564,11 @@ class CatmullClark(LinearDeformer):
             return HexMesh(vertices, self._level_cells[self.levels][1], check=False).subdivide(levels - self.levels)
         return HexMesh(vertices, self._level_cells[levels][1], check=False)
 
-    def _identity(self):
-        digest = hashlib.sha1(np.ascontiguousarray(self.mesh.hexes).tobytes()).hexdigest()[:16]
-        identity = {"hexes": digest, "levels": self.levels, "adaptive": self.adaptive}
-        if self.adaptive:
-            # Bindings of the earlier adaptive evaluation (limit cells next to
-            # subdivided ones, with cracks between) mean something else.
-            identity["transition"] = "blend"
-        return identity
-
-    def __repr__(self) -> str:
-        return (f"CatmullClark(n_controls={self.n_controls}, n_cells={self.mesh.n_cells}, levels={self.levels}, "
-                f"adaptive={self.adaptive})")
-
     # -- binding ------------------------------------------------------------------
     def _cells_at_vertices(self, level):
         """``(n_v, k)`` the cells around each vertex of ``level``, padded with -1 (cached)."""
-        if level not in self._neighbours:
+        key = ("cells_at_vertices", level)
+        if key not in self._cache:
             vertices, hexes = self._level_cells[level]
             flat = np.ascontiguousarray(hexes, dtype=np.int64).ravel()
             order, offsets = counting_order(flat, len(vertices))
@@ -529,8 +576,9 @@ class CatmullClark(LinearDeformer):
             rank = np.arange(flat.size) - np.repeat(offsets[:-1], counts)
             table = np.full((len(vertices), max(int(counts.max()), 1)), -1, dtype=np.int64)
             table[flat[order], rank] = order // 8
-            self._neighbours[level] = table
-        return self._neighbours[level]
+            table.flags.writeable = False
+            self._cache[key] = table
+        return self._cache[key]
 
     def _try(self, level, points, candidates, valid, start=None):
         """Best candidate cell per point: (cell, params, out-of-box distance).

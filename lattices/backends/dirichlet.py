@@ -72,15 +72,30 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..core import LinearDeformer
-from ..errors import InputError, as_positive, check_choice
+from ..declared import Param
+from ..errors import InputError, as_positive
 from ..geometry.points import padded_box
 from ..geometry.sibson import KINDS, NaturalNeighbours, check_sites
+from ..glossary import DEFAULT_CONTROLS
 from . import register
 
 __all__ = ["Dirichlet"]
 
 HULLS = ("box", "none")
 DEGREES = (1, 2, 3)
+#: The natural-neighbour coordinates a lattice can use (`lattices.sibson_coordinates`).
+COORDINATES = KINDS
+
+
+def _check_degree(value, name):
+    """A degree of `DEGREES` as an int (a bool is refused, not read as 0 or 1)."""
+    if isinstance(value, (bool, np.bool_)) or value not in DEGREES:
+        raise InputError(f"`{name}` must be one of {DEGREES}, got {value!r}")
+    return int(value)
+
+
+def _check_margin(value, name):
+    return as_positive(value, name)
 
 
 @nb.njit(parallel=True, cache=True, boundscheck=False)
@@ -244,9 +259,11 @@ class Dirichlet(LinearDeformer):
         ``"none"``: only the control points' own convex hull is deformed.
     margin : float
         Gap between the control points' bounding box and the hidden box, as a
-        fraction of the control points' largest extent (default 0.5).
-    kind : {"sibson", "laplace"}
-        The coordinates (`lattices.sibson_coordinates`).
+        fraction of the control points' largest extent (default 0.5; used
+        with ``hull="box"``).
+    coordinates : {"sibson", "laplace"}
+        The natural-neighbour coordinates ``λ`` (`lattices.sibson_coordinates`):
+        Sibson's or the Laplace (non-Sibsonian) coordinates.
 
     Examples
     --------
@@ -263,15 +280,21 @@ class Dirichlet(LinearDeformer):
     True
     """
 
+    parameters = (
+        Param("control_points", "points", check=check_sites),
+        Param("degree", "count", 1, check=_check_degree),
+        Param("hull", "choice", "box", choices=HULLS),
+        Param("margin", "fraction", 0.5, check=_check_margin),
+        Param("coordinates", "choice", "sibson", choices=COORDINATES, formerly=("kind",)),
+    )
+
     def __init__(self, control_points, degree: int = 1, hull: str = "box", margin: float = 0.5,
-                 kind: str = "sibson"):
-        controls = check_sites(control_points, "control_points")
-        if degree not in DEGREES or isinstance(degree, bool):
-            raise InputError(f"`degree` must be one of {DEGREES}, got {degree!r}")
-        self.degree = int(degree)
-        self.hull = check_choice(hull, "hull", HULLS)
-        self.kind = check_choice(kind, "kind", KINDS)
-        self.margin = as_positive(margin, "margin")
+                 coordinates: str = "sibson"):
+        controls = control_points              # a new float64 array from `check_sites`
+        self.degree = degree
+        self.hull = hull
+        self.margin = margin
+        self.coordinates = coordinates
         self.dim = controls.shape[1]
         self._rest = controls
         self._rest.flags.writeable = False
@@ -284,10 +307,10 @@ class Dirichlet(LinearDeformer):
         self.sites.flags.writeable = False
         self._neighbours = NaturalNeighbours(sites)
         self._frames = self._frame_operator() if self.degree > 1 else None
-        self._seal()
 
     @classmethod
-    def around(cls, points, controls: int | None = None, padding: float = 0.05, **options) -> "Dirichlet":
+    def around(cls, points, controls: int | None = None, padding: float = 0.05,
+               **constructor_options) -> "Dirichlet":
         """Control points in and around ``points``.
 
         The corners of the box padded by ``padding`` (so that every point is
@@ -297,20 +320,23 @@ class Dirichlet(LinearDeformer):
 
         Parameters
         ----------
-        points : (n, d) float
+        points : (n, d) float, Mesh, pyvista dataset or trimesh
+            The points to enclose (a mesh's vertices).
         controls : int, optional
-            About how many control points (default 64).
+            About how many control points (default
+            `lattices.glossary.DEFAULT_CONTROLS`, 64): the ``2^d`` corners
+            and at least ``d + 1`` samples.
         padding : float
             Margin of the corner box, as a fraction of the largest extent.
-        **options
-            ``degree``, ``hull``, ``margin``, ``kind``.
+        **constructor_options
+            ``degree``, ``hull``, ``margin``, ``coordinates`` (as in `Dirichlet`).
         """
         points, low, extent = padded_box(points, padding, dim=None)
         dim = points.shape[1]
-        count = 64 if controls is None else int(round(as_positive(controls, "controls")))
+        count = DEFAULT_CONTROLS if controls is None else int(round(as_positive(controls, "controls")))
         corners = np.array(list(itertools.product(*zip(low, low + extent))), dtype=np.float64)
         samples = points[farthest_point_samples(points, max(count - len(corners), dim + 1))]
-        return cls(np.vstack([corners, samples]), **options)
+        return cls(np.vstack([corners, samples]), **constructor_options)
 
     # -- the contract -----------------------------------------------------------
     @property
@@ -335,23 +361,16 @@ class Dirichlet(LinearDeformer):
         """What pictures draw (`lattices.viz.net_of`): the control points, without the Delaunay net."""
         return {"points": self.rest if pose is None else self.check_pose(pose)}
 
-    def _identity(self):
-        return {"degree": self.degree, "hull": self.hull, "margin": self.margin, "kind": self.kind}
-
-    def __repr__(self) -> str:
-        return (f"Dirichlet({self.n_controls} control points in {self.dim}-D, degree={self.degree}, "
-                f"hull={self.hull!r}, kind={self.kind!r})")
-
-    def coordinates(self, points, return_outside: bool = False):
-        """Natural-neighbour coordinates of ``points`` over the control points and box sites.
+    def natural_coordinates(self, points, return_outside: bool = False):
+        """The natural-neighbour coordinates ``λ`` of ``points`` over the control points and box sites.
 
         Returns the CSR matrix ``(n, K + B)`` (box columns last) and, with
         ``return_outside``, the mask of points beyond the hull.
         """
-        return self._neighbours.coordinates(points, kind=self.kind, return_outside=return_outside)
+        return self._neighbours.coordinates(points, kind=self.coordinates, return_outside=return_outside)
 
     def _bind(self, points):
-        coords = self.coordinates(points)
+        coords = self.natural_coordinates(points)
         if self.degree == 1:
             weights = coords[:, :self.n_controls]
         else:
@@ -359,7 +378,7 @@ class Dirichlet(LinearDeformer):
         weights.eliminate_zeros()
         inside = weights.getnnz(axis=1) > 0
         return self._linear_binding(points, inside, weights=weights,
-                                    meta={"degree": self.degree, "kind": self.kind})
+                                    meta={"degree": self.degree, "coordinates": self.coordinates})
 
     # -- smoothing ----------------------------------------------------------------
     def _frame_operator(self):

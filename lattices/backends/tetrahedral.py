@@ -36,14 +36,12 @@ of `lattices.inversion` for Bezier volumes on the tet written as a collapsed
 tensor Bezier volume (`lattices.geometry.tetmesh.simplex_to_tensor`).
 
 Binding locates points with a spatial index (`lattices.geometry.tetmesh.
-locate_points`).  Measured on the 1,234-tet cage around the bunny, binding
-10^6 points drawn inside it (``experiments/bench_tetrahedral.py``, 2 cores
-shared with other jobs at a load of about 9, so absolute times are inflated
-several-fold): a k-d tree over the tet centroids plus barycentric tests
-50.5 s, libigl's AABB tree over the tets 7.2 s, and a uniform grid of per-cell
-tet lists with compiled barycentric tests 2.5 s.  The grid is the default
-(``locate="grid"``); the other two stay selectable.  A binding holds 61 bytes
-per point (the point, ``inside``, the tet index and four coordinates).
+locate_points`): a uniform grid of per-cell tet lists with compiled
+barycentric tests (the default, ``locate="grid"``, the fastest of the three in
+``experiments/bench_tetrahedral.py``, figures in ``research/performance.md``),
+libigl's AABB tree over the tets, or a k-d tree over the tet centroids plus
+barycentric tests.  A binding holds, per point, the point, ``inside``, the tet
+index and four coordinates.
 
 References
 ----------
@@ -60,10 +58,10 @@ References
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import os
 import tempfile
 import threading
+from collections.abc import Mapping
 
 import numba as nb
 import numpy as np
@@ -73,11 +71,13 @@ from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
 
 from .._kernels import SERIAL_BLOCKS, serial_below
 from ..core import LinearBinding, LinearDeformer
-from ..errors import DegenerateError, InputError, as_array, as_count, as_points, as_positive, check_choice
+from ..declared import Param
+from ..errors import DegenerateError, InputError, as_array, as_count, as_points, as_positive
 from ..geometry.mesh import Mesh
 from ..geometry.tetmesh import (LOCATE_METHODS, check_tets, dihedral_angles, locate_points, radius_ratios,
                                 signed_volumes, simplex_bernstein, simplex_indices, simplex_to_tensor, tet_edges)
-from ..geometry.points import padded_box
+from ..geometry.points import as_point_source, padded_box
+from ..glossary import DEFAULT_CONTROLS
 from ..inversion import FOLD_TOLERANCE, certify_jacobian_sign, jacobian_determinant_bernstein
 from . import register
 
@@ -85,17 +85,18 @@ __all__ = ["Tetrahedral", "TetBinding", "DEGREES"]
 
 #: Polynomial degrees over each tet.
 DEGREES = (1, 2, 3)
-#: pytetwild settings used unless given: a coarse envelope (``epsilon`` relative
-#: to the bounding-box diagonal) and a short optimisation, which keep a cage of a
-#: few hundred vertices to seconds; pytetwild's own defaults (``epsilon=1e-3``,
-#: 80 iterations) take ten times longer for no gain on a cage.
+#: Mesher settings (the ``mesher=`` of `Tetrahedral.around` and
+#: `Tetrahedral.from_surface`) used unless given: a coarse envelope (``epsilon``
+#: relative to the bounding-box diagonal) and a short optimisation, which keep a
+#: cage of a few hundred vertices to seconds; pytetwild's own defaults
+#: (``epsilon=1e-3``, 80 iterations) take ten times longer for no gain on a cage.
+#: ``edge_length`` (the target tet edge length, a fraction of the diagonal) is
+#: set by each builder.
 TETWILD = {"epsilon": 1e-2, "optimize": True, "coarsen": False, "iterations": 20, "stop_energy": 20.0}
 #: Smallest dihedral angle (degrees) below which `Tetrahedral.quality` advises
 #: rebuilding the cage: a sliver this thin makes barycentric coordinates, and so
 #: the deformation inside it, change fast across a short distance.
 SLIVER_DEGREES = 10.0
-#: Default about-how-many control points of `around`.
-CONTROLS = 200
 #: Retries of `around` with a doubled clearance when a point ended up outside.
 RETRIES = 2
 #: Tets certified per call of the batched ``det J`` coefficients (bounds memory).
@@ -298,20 +299,58 @@ def check_cage(vertices, faces, *, vertices_name: str = "vertices", faces_name: 
     return vertices, faces
 
 
-def _tetwild_options(options):
-    """pytetwild keyword arguments from ours (`TETWILD` defaults), checked."""
-    unknown = set(options) - set(TETWILD) - {"edge_length"}
+def _check_degree(value, name):
+    """A degree of `DEGREES` as an int (a bool is refused, not read as 0 or 1)."""
+    if isinstance(value, (bool, np.bool_)) or value not in DEGREES:
+        raise InputError(f"`{name}` must be one of {DEGREES}, got {value!r}")
+    return int(value)
+
+
+def _check_cells(value, name):
+    """Cells as an ``(m, 4)`` int64 array (`check_tets` then checks them against the vertices)."""
+    return as_array(value, name, shape=(None, 4), dtype=np.int64)
+
+
+def _mesher_settings(mesher, defaults=None):
+    """The ``mesher=`` settings (over `TETWILD` and the builder's ``defaults``) as pytetwild keyword arguments."""
+    if mesher is None:
+        mesher = {}
+    if not isinstance(mesher, Mapping):
+        raise InputError(f"`mesher` must be a dict of mesher settings, got {type(mesher).__name__}")
+    unknown = set(mesher) - set(TETWILD) - {"edge_length"}
     if unknown:
-        raise InputError(f"unknown tetrahedralisation option(s) {sorted(unknown)}; valid: "
+        raise InputError(f"unknown `mesher` setting(s) {sorted(unknown)}; valid: "
                          f"{sorted(set(TETWILD) | {'edge_length'})}")
-    merged = {**TETWILD, **options}
-    result = {"epsilon": as_positive(merged["epsilon"], "epsilon"),
+    merged = {**TETWILD, **(defaults or {}), **mesher}
+    result = {"epsilon": as_positive(merged["epsilon"], "mesher['epsilon']"),
               "optimize": bool(merged["optimize"]), "coarsen": bool(merged["coarsen"]),
-              "stop_energy": as_positive(merged["stop_energy"], "stop_energy")}
-    result["num_opt_iter"] = as_count(merged["iterations"], "iterations", 0)     # a C int in pytetwild
+              "stop_energy": as_positive(merged["stop_energy"], "mesher['stop_energy']")}
+    result["num_opt_iter"] = as_count(merged["iterations"], "mesher['iterations']", 0)   # a C int in pytetwild
     if merged.get("edge_length") is not None:
-        result["edge_length_fac"] = as_positive(merged["edge_length"], "edge_length")
+        result["edge_length_fac"] = as_positive(merged["edge_length"], "mesher['edge_length']")
     return result
+
+
+def _points_and_surface(points, faces):
+    """The points ``around`` encloses and the surface it offsets (None: the points' hull).
+
+    A `Mesh`, a pyvista surface or volume, and a trimesh give their surface;
+    arrays, point clouds and ``faces=None`` give none.
+    """
+    source = as_point_source(points, "points", dim=3).points
+    if faces is not None:
+        return source, Mesh(source, faces)
+    if isinstance(points, (np.ndarray, list, tuple)):
+        return source, None
+    if isinstance(points, Mesh):
+        surface = points
+    elif hasattr(points, "n_cells") and hasattr(points, "points"):        # a pyvista dataset
+        surface = Mesh.from_pyvista(points) if points.n_cells else None
+    elif hasattr(points, "vertices") and hasattr(points, "faces"):        # a trimesh, or alike
+        surface = Mesh(points.vertices, points.faces)
+    else:
+        surface = None
+    return source, None if surface is None or surface.n_faces == 0 else surface
 
 
 #: One pytetwild run at a time: each changes the process's working folder.
@@ -460,8 +499,8 @@ class Tetrahedral(LinearDeformer):
     ----------
     vertices : (n, 3) float
         Vertices of the tet mesh (the corner control points).
-    tets : (m, 4) int
-        Vertex indices of each tet, positively oriented
+    cells : (m, 4) int
+        The tets: vertex indices of each, positively oriented
         (``det[v1 - v0, v2 - v0, v3 - v0] > 0``).  An inverted or flat tet, an
         index out of range or a face shared by three tets is an error that
         names the row.
@@ -472,8 +511,8 @@ class Tetrahedral(LinearDeformer):
         first, then these.
     locate : {"grid", "aabb", "kdtree"}
         Spatial index of `bind` (`lattices.geometry.tetmesh.locate_points`):
-        a uniform grid of per-cell tet lists (the fastest measured, the
-        default), libigl's AABB tree over the tets, or a k-d tree over the
+        a uniform grid of per-cell tet lists (the default, the fastest in
+        ``research/performance.md``), libigl's AABB tree over the tets, or a k-d tree over the
         centroids with barycentric tests.  They differ only in which of two
         tets gets a point on their shared face, where the deformation agrees.
 
@@ -493,31 +532,35 @@ class Tetrahedral(LinearDeformer):
     10
     """
 
-    def __init__(self, vertices, tets, degree: int = 1, locate: str = "grid"):
-        vertices, tets = check_tets(vertices, tets)
-        if isinstance(degree, bool) or degree not in DEGREES:
-            raise InputError(f"`degree` must be one of {DEGREES}, got {degree!r}")
-        self.locate = check_choice(locate, "locate", LOCATE_METHODS)
-        self.degree = int(degree)
-        rest, cell_controls = _bezier_controls(vertices, tets, self.degree)
-        for array in (vertices, tets, rest, cell_controls):
+    parameters = (
+        Param("vertices", "points", check=as_points),
+        Param("cells", "indices", check=_check_cells, formerly=("tets",)),
+        Param("degree", "count", 1, check=_check_degree),
+        Param("locate", "choice", "grid", choices=LOCATE_METHODS),
+    )
+
+    def __init__(self, vertices, cells, degree: int = 1, locate: str = "grid"):
+        vertices, cells = check_tets(vertices, cells, tets_name="cells")
+        self.locate = locate
+        self.degree = degree
+        rest, cell_controls = _bezier_controls(vertices, cells, self.degree)
+        for array in (vertices, cells, rest, cell_controls):
             array.flags.writeable = False
         self.vertices = vertices
-        self.tets = tets
+        self.cells = cells
         self._rest = rest
         self._cell_controls = cell_controls
         self._alpha = simplex_indices(self.degree)
-        self._seal()
 
     # -- builders ---------------------------------------------------------------
     @classmethod
-    def around(cls, points, controls: int | None = None, padding: float = 0.05, *, faces=None, degree: int = 1,
-               locate: str = "grid", **options):
+    def around(cls, points, controls: int | None = None, padding: float = 0.05, *, faces=None, mesher=None,
+               **constructor_options):
         """A tet cage around ``points`` with about ``controls`` vertices; every point is inside.
 
         The cage surface is an offset of the points' convex hull (no mesh
-        given) or of the model's surface (``points`` a `Mesh`, or ``faces``
-        given), coarsened with pymeshlab's quadric edge collapse, at a
+        given) or of the model's surface (``points`` a `Mesh`, a pyvista
+        dataset or a trimesh, or ``faces`` given), coarsened with pymeshlab's quadric edge collapse, at a
         distance ``padding`` times the largest extent of the points (plus the
         tetrahedraliser's envelope ``epsilon`` times the diagonal, so its
         surface approximation cannot cut into the points); pytetwild then
@@ -528,52 +571,53 @@ class Tetrahedral(LinearDeformer):
         factor of about 2: pytetwild coarsens the cage as it sees fit), and
         pytetwild is not bit-reproducible between runs (its mesh optimisation
         differs from run to run even on one thread): the lattice built is
-        deterministic, the cage is not, so keep ``(vertices, tets)`` (for
+        deterministic, the cage is not, so keep ``(vertices, cells)`` (for
         example ``to_pyvista().save("cage.vtu")``) to rebuild a rig exactly.
+        For the same reason ``around(mesh)`` and ``around(mesh.vertices)``
+        differ: the first offsets the surface, the second the hull.
 
         Parameters
         ----------
-        points : (n, 3) float or Mesh
-            Points to enclose; a `Mesh` also gives the surface to offset.
+        points : (n, 3) float, Mesh, pyvista dataset or trimesh
+            Points to enclose; a mesh also gives the surface to offset (a
+            pyvista volume its boundary surface).
         controls : int, optional
-            About how many tet vertices (default `CONTROLS`); it sets the
-            number of cage faces and, unless ``edge_length`` is given, the tet
-            edge length.
+            About how many tet vertices (default
+            `lattices.glossary.DEFAULT_CONTROLS`, 64; at least 8); it sets
+            the number of cage faces and, unless ``mesher["edge_length"]`` is
+            given, the tet edge length.
         padding : float
             Distance of the cage from the points, as a fraction of their
             largest extent.
         faces : (f, 3) int, optional
             Triangles over ``points``: offset this surface instead of the hull.
-        degree, locate
-            As in `Tetrahedral`.
-        **options
-            pytetwild settings: ``edge_length`` (target tet edge length as a
+        mesher : dict, optional
+            Mesher settings: ``edge_length`` (target tet edge length as a
             fraction of the bounding-box diagonal, pytetwild's
-            ``edge_length_fac``), ``epsilon`` (envelope, fraction of the
-            diagonal), ``optimize``, ``coarsen``, ``iterations``
-            (``num_opt_iter``), ``stop_energy``; defaults in `TETWILD`.
+            ``edge_length_fac``; default from ``controls``), ``epsilon``
+            (envelope, fraction of the diagonal), ``optimize``, ``coarsen``
+            (default True here), ``iterations`` (``num_opt_iter``),
+            ``stop_energy``; other defaults in `TETWILD`.
+        **constructor_options
+            ``degree``, ``locate`` (as in `Tetrahedral`), checked before the
+            mesher runs.
 
         Returns
         -------
         Tetrahedral
         """
-        surface = None
-        if isinstance(points, Mesh):
-            surface, points = points, points.vertices
+        cls._check_options(constructor_options)
+        points, surface = _points_and_surface(points, faces)
         points, low, extent = padded_box(points, padding)
-        if faces is not None:
-            surface = Mesh(points, faces)
-        controls = CONTROLS if controls is None else int(round(as_positive(controls, "controls")))
+        controls = DEFAULT_CONTROLS if controls is None else int(round(as_positive(controls, "controls")))
         if controls < 8:
             raise InputError(f"`controls` must be at least 8 (a cage needs some vertices), got {controls}")
-        options = dict(options)
         # A cage of F faces has about F / 2 vertices.  Coarsened, pytetwild keeps
         # about those and few inside; refined, it adds some 150 or more whatever
         # the edge length, to reach its quality target.
         n_faces = max(8, 2 * controls)
-        options.setdefault("coarsen", True)
-        options.setdefault("edge_length", float(np.clip(0.2 * (100.0 / controls) ** 0.5, 0.02, 0.6)))
-        tetwild = _tetwild_options(options)
+        tetwild = _mesher_settings(mesher, {"coarsen": True, "edge_length": float(np.clip(
+            0.2 * (100.0 / controls) ** 0.5, 0.02, 0.6))})
         biggest = float(padded_box(points, 0.0)[2].max())
         diagonal = float(np.linalg.norm(points.max(axis=0) - points.min(axis=0))) or biggest
         offset = as_positive(padding, "padding", allow_zero=True) * biggest
@@ -584,16 +628,27 @@ class Tetrahedral(LinearDeformer):
                 cage = check_cage(*cage, vertices_name="hull cage", faces_name="hull cage faces")
             else:
                 cage = _offset_cage(points, surface, n_faces, offset, clearance, diagonal)
-            nodes, tets = _tetrahedralise(*cage, tetwild)
-            index, _ = locate_points(nodes, tets, points, method=locate)
-            if (index >= 0).all():
-                return cls(nodes, tets, degree=degree, locate=locate)
+            lattice = cls(*_tetrahedralise(*cage, tetwild), **constructor_options)
+            inside = lattice.bind(points).inside
+            if inside.all():
+                return lattice
             clearance *= 2.0
-        raise DegenerateError(f"the cage around `points` leaves {int((index < 0).sum())} point(s) outside after "
-                              f"{RETRIES + 1} attempts; raise `padding` or lower `epsilon`")
+        raise DegenerateError(f"the cage around `points` leaves {int((~inside).sum())} point(s) outside after "
+                              f"{RETRIES + 1} attempts; raise `padding` or lower mesher['epsilon']")
 
     @classmethod
-    def from_surface(cls, vertices, faces, *, degree: int = 1, locate: str = "grid", **options):
+    def _check_options(cls, options):
+        """Check constructor options a builder passes on, before anything slow runs."""
+        declared = {p.name: p for p in cls.parameters if p.name not in ("vertices", "cells")}
+        unknown = sorted(set(options) - set(declared))
+        if unknown:
+            raise TypeError(f"{cls.__name__} builders take the constructor options {sorted(declared)}, not "
+                            f"{unknown}; mesher settings go in `mesher=`")
+        for name, value in options.items():
+            declared[name].validate(value)
+
+    @classmethod
+    def from_surface(cls, vertices, faces, *, mesher=None, **constructor_options):
         """Tetrahedralise a user's own closed cage with pytetwild.
 
         Parameters
@@ -602,22 +657,21 @@ class Tetrahedral(LinearDeformer):
         faces : (f, 3) int
             A closed, manifold, consistently oriented triangle surface that
             encloses a volume; anything else is refused before meshing.
-        degree, locate
-            As in `Tetrahedral`.
-        **options
-            pytetwild settings as in `around` (``edge_length`` default 0.1).
+        mesher : dict, optional
+            Mesher settings as in `around` (``edge_length`` default 0.1).
+        **constructor_options
+            ``degree``, ``locate`` (as in `Tetrahedral`).
 
         Returns
         -------
         Tetrahedral
         """
+        cls._check_options(constructor_options)
         cage = check_cage(vertices, faces)
-        options = dict(options)
-        options.setdefault("edge_length", 0.1)
-        return cls(*_tetrahedralise(*cage, _tetwild_options(options)), degree=degree, locate=locate)
+        return cls(*_tetrahedralise(*cage, _mesher_settings(mesher, {"edge_length": 0.1})), **constructor_options)
 
     @classmethod
-    def from_pyvista(cls, grid, *, degree: int = 1, locate: str = "grid"):
+    def from_pyvista(cls, grid, **constructor_options):
         """The tets of a pyvista mesh or of a mesh file (``.vtu``, ``.msh``, ... read by pyvista).
 
         Cells of lower dimension (boundary triangles, lines, points of a gmsh
@@ -628,8 +682,8 @@ class Tetrahedral(LinearDeformer):
         Parameters
         ----------
         grid : pyvista.DataSet or path
-        degree, locate
-            As in `Tetrahedral`.
+        **constructor_options
+            ``degree``, ``locate`` (as in `Tetrahedral`).
 
         Returns
         -------
@@ -657,15 +711,15 @@ class Tetrahedral(LinearDeformer):
         points = points[used]
         flip = signed_volumes(points, tets) < 0
         tets[flip] = tets[flip][:, [0, 2, 1, 3]]
-        return cls(points, tets, degree=degree, locate=locate)
+        return cls(points, tets, **constructor_options)
 
     def to_pyvista(self, pose=None):
         """The tet mesh as a ``pyvista.UnstructuredGrid`` (vertices moved by ``pose`` if given)."""
         import pyvista as pv
 
         vertices = self.vertices if pose is None else self.check_pose(pose)[:len(self.vertices)]
-        cells = np.hstack([np.full((len(self.tets), 1), 4), self.tets]).ravel()
-        return pv.UnstructuredGrid(cells, np.full(len(self.tets), pv.CellType.TETRA, dtype=np.uint8), vertices)
+        connectivity = np.hstack([np.full((self.n_tets, 1), 4), self.cells]).ravel()
+        return pv.UnstructuredGrid(connectivity, np.full(self.n_tets, pv.CellType.TETRA, dtype=np.uint8), vertices)
 
     # -- the contract -----------------------------------------------------------
     @property
@@ -675,8 +729,8 @@ class Tetrahedral(LinearDeformer):
 
     @property
     def n_tets(self) -> int:
-        """Number of tets."""
-        return len(self.tets)
+        """Number of tets (rows of ``cells``)."""
+        return len(self.cells)
 
     @property
     def cell_controls(self) -> np.ndarray:
@@ -687,20 +741,13 @@ class Tetrahedral(LinearDeformer):
     def control_edges(self) -> np.ndarray:
         """``(E, 2)`` neighbouring control points: the tet edges at degree 1, the Bezier net above."""
         if self.degree == 1:
-            return tet_edges(self.tets)
+            return tet_edges(self.cells)
         pairs = _net_pairs(self.degree)
         edges = self._cell_controls[:, pairs].reshape(-1, 2).astype(np.int64)
         return np.unique(np.sort(edges, axis=1), axis=0)
 
-    def _identity(self):
-        return {"degree": self.degree, "tets": hashlib.sha1(self.tets.tobytes()).hexdigest()}
-
-    def __repr__(self) -> str:
-        return (f"Tetrahedral(n_vertices={len(self.vertices)}, n_tets={self.n_tets}, degree={self.degree}, "
-                f"n_controls={self.n_controls})")
-
     def _bind(self, points):
-        index, bary = locate_points(self.vertices, self.tets, points, method=self.locate)
+        index, bary = locate_points(self.vertices, self.cells, points, method=self.locate)
         inside = index >= 0
         arrays = {"cell": index.astype(np.int32), "bary": bary, "cell_controls": self._cell_controls}
         meta = {"degree": self.degree, "outside": int((~inside).sum()), "locate": self.locate}
@@ -734,28 +781,25 @@ class Tetrahedral(LinearDeformer):
 
         Notes
         -----
-        The advice names the pytetwild settings of `around` and
+        The advice names the ``mesher=`` settings of `around` and
         `from_surface` that act on slivers: a lower ``stop_energy`` (the
         AMIPS energy fTetWild optimises down to; `TETWILD` has 20,
         pytetwild's own default is 10), more optimisation ``iterations``
         (20 in `TETWILD`, pytetwild's default 80) and ``coarsen=False``
-        with them (coarsening trades shape for fewer vertices).  On the
-        coarse bunny the default cage's smallest angle is about 5-6 degrees;
-        ``stop_energy=10, iterations=80`` gives about 11, and
-        ``stop_energy=5, iterations=100`` about 15 for a much longer run.
-        pytetwild is not reproducible run to run, so these are typical
-        figures, not guarantees.
+        with them (coarsening trades shape for fewer vertices).  fTetWild
+        optimises towards its energy target and guarantees no angle, so the
+        advice names directions, not results.
         """
-        angles = np.degrees(dihedral_angles(self.vertices, self.tets))
-        ratios = radius_ratios(self.vertices, self.tets)
+        angles = np.degrees(dihedral_angles(self.vertices, self.cells))
+        ratios = radius_ratios(self.vertices, self.cells)
         slivers = int(np.count_nonzero(angles.reshape(self.n_tets, -1).min(axis=1) < SLIVER_DEGREES))
         advice = ""
         if slivers:
             advice = (f"{slivers} of {self.n_tets} tets are slivers (smallest dihedral {angles.min():.1f} deg, "
                       f"below {SLIVER_DEGREES:g}); rebuild the cage with Tetrahedral.around(...) or "
-                      "from_surface(...) passing a lower `stop_energy` (default "
-                      f"{TETWILD['stop_energy']:g}; e.g. 10) and more `iterations` (default "
-                      f"{TETWILD['iterations']}; e.g. 80), with `coarsen=False`, or a smaller `edge_length`")
+                      "from_surface(...) passing mesher={...} with a lower 'stop_energy' (default "
+                      f"{TETWILD['stop_energy']:g}; e.g. 10) and more 'iterations' (default "
+                      f"{TETWILD['iterations']}; e.g. 80), with 'coarsen': False, or a smaller 'edge_length'")
         return {"min_dihedral": float(angles.min()), "max_dihedral": float(angles.max()),
                 "min_radius_ratio": float(ratios.min()), "mean_radius_ratio": float(ratios.mean()),
                 "worst_tet": int(np.argmin(ratios)), "n_tets": self.n_tets, "slivers": slivers, "advice": advice}
@@ -789,7 +833,7 @@ class Tetrahedral(LinearDeformer):
         """
         pose = self.check_pose(pose)
         if self.degree == 1:
-            return np.flatnonzero(signed_volumes(pose, self.tets) <= 0)
+            return np.flatnonzero(signed_volumes(pose, self.cells) <= 0)
         d = self.degree
         nets = pose[self._cell_controls]
         undecided = np.flatnonzero(~_jacobians_stay_positive(nets, d, self._alpha))

@@ -53,7 +53,7 @@ def test_regular_lattice_converges_to_the_uniform_cubic_bspline_lattice():
     want = reference.deform(reference.bind(points), reference.rest + displacement)
     errors = []
     for levels in range(1, 4):
-        lattice = CatmullClark.grid(shape, size=size, levels=levels)
+        lattice = CatmullClark.box(shape, size=size, levels=levels)
         np.testing.assert_array_equal(lattice.rest, reference.rest)
         binding = lattice.bind(points)
         assert binding.inside.all()
@@ -67,7 +67,7 @@ def test_regular_lattice_converges_to_the_uniform_cubic_bspline_lattice():
 def test_adaptive_is_the_bspline_limit_to_round_off_away_from_subdivided_cells():
     shape, size = (7, 7, 7), 6.0
     reference = uniform_bspline(shape, size)
-    lattice = CatmullClark.grid(shape, size=size, levels=2, adaptive=True)
+    lattice = CatmullClark.box(shape, size=size, levels=2, adaptive=True)
     assert len(lattice.regular_cells) == 4 ** 3     # they span [1, 5]^3
     assert len(lattice.limit_cells) == 2 ** 3       # and those all of whose corners are regular: [2, 4]^3
     rng = np.random.default_rng(1)
@@ -143,8 +143,8 @@ def test_adaptive_is_continuous_across_every_seam_under_random_poses(shape, leve
 
 
 def test_the_adaptive_seam_of_the_issue_does_not_tear():
-    lattice = CatmullClark.grid((5, 5, 5), size=4.0, levels=2, adaptive=True)
-    uniform = CatmullClark.grid((5, 5, 5), size=4.0, levels=2)
+    lattice = CatmullClark.box((5, 5, 5), size=4.0, levels=2, adaptive=True)
+    uniform = CatmullClark.box((5, 5, 5), size=4.0, levels=2)
     pose = lattice.rest + 0.2 * np.random.default_rng(0).normal(size=lattice.rest.shape)
     a, b = [[1 - 1e-9, 1.7, 2.3]], [[1 + 1e-9, 1.7, 2.3]]
     assert lattice.bind(a).mode[0] != lattice.bind(b).mode[0]   # one subdivided, one regular cell
@@ -270,11 +270,11 @@ def test_around_binds_every_point():
 
 
 def test_the_subdivided_lattice_follows_the_pose():
-    lattice = CatmullClark.grid((3, 3, 3), levels=2)
+    lattice = CatmullClark.box((3, 3, 3), levels=2)
     pose = random_pose(lattice)
     mesh = lattice.subdivided(pose)
     assert mesh.n_cells == 8 * 64
-    np.testing.assert_allclose(mesh.vertices, lt.catmull_clark_subdivide(pose, lattice.hexes, 2)[0])
+    np.testing.assert_allclose(mesh.vertices, lt.catmull_clark_subdivide(pose, lattice.cells, 2)[0])
 
 
 def test_bad_lattices_and_options_are_refused():
@@ -283,8 +283,10 @@ def test_bad_lattices_and_options_are_refused():
     hexes[1] = hexes[1][[4, 5, 6, 7, 0, 1, 2, 3]]
     with pytest.raises(DegenerateError, match="cell 1"):
         CatmullClark(mesh.vertices, hexes)
-    with pytest.raises(InputError, match="hexes"):
+    with pytest.raises(InputError, match="cells"):
         CatmullClark(mesh.vertices, mesh.hexes[:, :6])
+    with pytest.raises(TypeError, match="cells|hexes"):               # renamed `cells`, no alias
+        CatmullClark(mesh.vertices, hexes=mesh.hexes)
     with pytest.raises(InputError, match="levels"):
         CatmullClark(mesh.vertices, mesh.hexes, levels=-1)
     with pytest.raises(InputError, match="adaptive"):
@@ -321,7 +323,7 @@ def test_levels_are_checked_before_anything_is_subdivided(monkeypatch):
 
 def test_registered_and_default_levels():
     assert lt.available_backends()["catmull_clark"] is CatmullClark
-    lattice = lt.create("catmull_clark", vertices=HexMesh.grid(3).vertices, hexes=HexMesh.grid(3).hexes)
+    lattice = lt.create("catmull_clark", vertices=HexMesh.grid(3).vertices, cells=HexMesh.grid(3).hexes)
     from lattices.backends.catmull_clark import LEVELS
 
     assert lattice.levels == LEVELS
@@ -335,3 +337,73 @@ def test_subdivided_past_the_lattice_levels_continues_its_subdivision():
     got = lattice.subdivided(levels=2)
     np.testing.assert_array_equal(got.hexes, want.hexes)
     np.testing.assert_allclose(got.vertices, want.vertices, rtol=0, atol=1e-12)
+
+
+def test_parameters_are_declared_once_and_the_lattice_is_immutable():
+    mesh = lattices_of_any_topology()["branch"]
+    lattice = CatmullClark(mesh.vertices, mesh.hexes.astype(np.int32), levels=1, adaptive=True)
+    assert repr(lattice).startswith("CatmullClark(vertices=<(") and repr(lattice).endswith("levels=1, adaptive=True)")
+    assert lattice == CatmullClark(mesh.vertices.tolist(), mesh.hexes, levels=1, adaptive=True)
+    fingerprint = lattice.fingerprint
+    for name in ("levels", "mesh", "adaptive", "_matrices"):
+        with pytest.raises(AttributeError, match="immutable"):
+            setattr(lattice, name, None)
+    assert lattice.fingerprint == fingerprint
+    again = CatmullClark.from_params(lattice.to_params())
+    assert again == lattice and again.fingerprint == fingerprint
+    points = np.random.default_rng(8).uniform(mesh.vertices.min(axis=0), mesh.vertices.max(axis=0), (300, 3))
+    pose = lattice.rest + np.random.default_rng(9).normal(0.0, 0.05, lattice.rest.shape)
+    np.testing.assert_array_equal(again.deform(lattice.bind(points), pose), lattice(points, pose))
+    assert CatmullClark(mesh.vertices, mesh.hexes, levels=1).fingerprint != fingerprint
+
+
+def test_a_box_lattice_has_a_grid_and_other_topologies_refuse_grid_poses():
+    lattice = CatmullClark.box((3, 4, 5), origin=(1.0, 2.0, 3.0), size=(2.0, 3.0, 4.0), levels=1)
+    assert lattice.grid_shape == (3, 4, 5)
+    pose = lattice.rest + np.random.default_rng(10).normal(0.0, 0.05, lattice.rest.shape)
+    view = lattice.grid(pose)
+    assert view.shape == (3, 4, 5, 3) and np.shares_memory(view, pose)
+    np.testing.assert_array_equal(lattice.grid()[2, 3, 4], [3.0, 5.0, 7.0])
+    assert lattice.index(2, 3, 4) == 59 and lattice.index(1, 0, 2) == 22
+    before = pose[lattice.index(1, 2, 3)].copy()
+    view[1, 2, 3] += [0.0, 0.1, 0.0]                         # edits the pose: row index(1, 2, 3)
+    np.testing.assert_array_equal(pose[lattice.index(1, 2, 3)], before + [0.0, 0.1, 0.0])
+    points = np.random.default_rng(11).uniform([1.5, 2.5, 3.5], [2.5, 4.5, 6.5], (50, 3))
+    np.testing.assert_array_equal(lattice(points, view), lattice(points, pose))   # a grid-shaped pose
+    assert CatmullClark.around(points, controls=64).grid_shape is not None
+    assert CatmullClark(*(lambda m: (m.vertices, m.hexes))(HexMesh.grid((3, 4, 5))), levels=0).grid_shape == (3, 4, 5)
+    for mesh in lattices_of_any_topology().values():
+        other = CatmullClark(mesh.vertices, mesh.hexes, levels=1)
+        assert other.grid_shape is None
+        with pytest.raises(InputError, match="not on a grid"):
+            other.grid(other.rest)
+    reordered = HexMesh.grid((3, 3, 3))                      # a box whose vertices are not in C order
+    order = np.random.default_rng(12).permutation(reordered.n_vertices)
+    inverse = np.argsort(order)
+    shuffled = CatmullClark(reordered.vertices[order], inverse[reordered.hexes], levels=0)
+    assert shuffled.grid_shape is None
+
+
+@pytest.mark.parametrize("name", ["CatmullClark-1", "catmull-clark"])
+def test_a_version_1_rig_with_hexes_loads_as_cells(name):
+    from pathlib import Path
+
+    from lattices import rig
+
+    folder = Path(__file__).parents[1] / "data" / "rigs_v1"
+    deformers, poses = rig.load(folder / f"{name}.json")
+    assert deformers[0].cells.shape[1] == 8
+    np.testing.assert_array_equal(rig.apply(deformers, poses, np.load(folder / "points.npy")),
+                                  np.load(folder / f"{name}.npy"))
+
+
+def test_around_takes_a_mesh_a_pyvista_surface_and_a_trimesh_like_their_vertices():
+    mesh = lt.data.load("bunny_coarse")
+    expected = CatmullClark.around(mesh.vertices, controls=48, levels=1)
+    assert CatmullClark.around(mesh, controls=48, levels=1) == expected
+    assert CatmullClark.around(mesh.to_pyvista(), controls=48, levels=1) == expected
+    trimesh = pytest.importorskip("trimesh")
+    assert CatmullClark.around(trimesh.Trimesh(mesh.vertices, mesh.faces, process=False), controls=48,
+                               levels=1) == expected
+    cube = CatmullClark.around(np.random.default_rng(13).uniform(size=(100, 3)), padding=0.0)
+    assert cube.grid_shape == (4, 4, 4) and cube.n_controls == lt.glossary.DEFAULT_CONTROLS

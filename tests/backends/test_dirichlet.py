@@ -50,7 +50,7 @@ def test_with_the_fixed_box_an_affine_pose_holds_where_no_box_site_reaches(degre
     matrix, shift = _affine(3)
     dffd = lt.Dirichlet(controls, degree=degree)
     binding = dffd.bind(points)
-    coords = dffd.coordinates(points)
+    coords = dffd.natural_coordinates(points)
     touches_box = np.asarray(coords[:, dffd.n_controls:].sum(axis=1)).ravel() > 0
     if degree > 1:   # the frames of the natural neighbours look one Delaunay ring further
         edges = Delaunay(dffd.sites).vertex_neighbor_vertices
@@ -155,8 +155,8 @@ def test_a_repose_adds_each_points_weights_in_order_whatever_the_threads(dim, de
 def test_laplace_coordinates_and_2d():
     controls, points = _controls(2)
     matrix, shift = _affine(2)
-    for kind in ("sibson", "laplace"):
-        dffd = lt.Dirichlet(controls, kind=kind, hull="none")
+    for coordinates in ("sibson", "laplace"):
+        dffd = lt.Dirichlet(controls, coordinates=coordinates, hull="none")
         np.testing.assert_allclose(dffd(points, dffd.rest @ matrix.T + shift), points @ matrix.T + shift,
                                    atol=PRECISION)
     assert lt.create("dirichlet", control_points=controls).dim == 2
@@ -199,5 +199,47 @@ def test_bad_options_are_refused():
         lt.Dirichlet(controls, hull="sphere")
     with pytest.raises(ValueError, match="margin"):
         lt.Dirichlet(controls, margin=0.0)
-    with pytest.raises(ValueError, match="kind"):
-        lt.Dirichlet(controls, kind="nearest")
+    with pytest.raises(ValueError, match="coordinates"):
+        lt.Dirichlet(controls, coordinates="nearest")
+    with pytest.raises(TypeError, match="kind"):           # renamed `coordinates`, no alias
+        lt.Dirichlet(controls, kind="laplace")
+
+
+def test_parameters_are_declared_once_and_the_lattice_is_immutable():
+    controls, points = _controls()
+    dffd = lt.Dirichlet(controls, degree=2, coordinates="laplace", margin=0.25)
+    assert repr(dffd) == "Dirichlet(control_points=<(120, 3) float64 array>, degree=2, margin=0.25, coordinates='laplace')"
+    fingerprint = dffd.fingerprint
+    for name, value in (("coordinates", "sibson"), ("degree", 1), ("sites", None)):
+        with pytest.raises(AttributeError, match="immutable"):
+            setattr(dffd, name, value)
+    assert dffd.fingerprint == fingerprint
+    again = lt.Dirichlet.from_params(dffd.to_params())
+    assert again == dffd and again.fingerprint == fingerprint
+    pose = dffd.rest + np.random.default_rng(3).normal(0.0, 0.05, dffd.rest.shape)
+    np.testing.assert_array_equal(again.deform(dffd.bind(points), pose), dffd.deform(dffd.bind(points), pose))
+    assert lt.Dirichlet(controls).fingerprint != lt.Dirichlet(controls, coordinates="laplace").fingerprint
+
+
+def test_around_takes_a_mesh_a_pyvista_surface_and_a_trimesh_like_their_vertices():
+    mesh = lt.data.load("bunny_coarse")
+    expected = lt.Dirichlet.around(mesh.vertices, controls=40, degree=3)
+    assert lt.Dirichlet.around(mesh, controls=40, degree=3) == expected
+    assert lt.Dirichlet.around(mesh.to_pyvista(), controls=40, degree=3) == expected
+    trimesh = pytest.importorskip("trimesh")
+    assert lt.Dirichlet.around(trimesh.Trimesh(mesh.vertices, mesh.faces, process=False), controls=40,
+                               degree=3) == expected
+    assert len(lt.Dirichlet.around(mesh.vertices).rest) == lt.glossary.DEFAULT_CONTROLS
+
+
+@pytest.mark.parametrize("name", ["Dirichlet-laplace", "dirichlet"])
+def test_a_version_1_rig_with_kind_loads_as_coordinates(name):
+    from pathlib import Path
+
+    from lattices import rig
+
+    folder = Path(__file__).parents[1] / "data" / "rigs_v1"
+    deformers, poses = rig.load(folder / f"{name}.json")
+    assert deformers[0].coordinates == ("laplace" if name == "Dirichlet-laplace" else "sibson")
+    np.testing.assert_array_equal(rig.apply(deformers, poses, np.load(folder / "points.npy")),
+                                  np.load(folder / f"{name}.npy"))

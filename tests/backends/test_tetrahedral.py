@@ -172,7 +172,7 @@ def test_folds_at_degree_one_are_the_inverted_tets(mesh, lattices_by_degree):
 
 def _sampled_det_j(lattice, tet, pose, steps=14):
     """det J of one Bezier tet on a dense barycentric grid, by central differences of the deformation."""
-    corners = lattice.vertices[lattice.tets[tet]]
+    corners = lattice.vertices[lattice.cells[tet]]
     grid = [(i, j, k) for i in range(steps + 1) for j in range(steps + 1 - i) for k in range(steps + 1 - i - j)]
     lam = np.array([[1 - (i + j + k) / steps, i / steps, j / steps, k / steps] for i, j, k in grid])
     lam = 0.98 * lam + 0.005                                # stay strictly inside the tet
@@ -240,7 +240,7 @@ def test_quality_points_to_the_options_that_remove_slivers():
     assert poor["min_dihedral"] < 10.0
     assert poor["slivers"] == 1
     assert "1 of 2 tets" in poor["advice"]
-    for option in ("stop_energy", "iterations", "coarsen", "edge_length"):
+    for option in ("mesher", "stop_energy", "iterations", "coarsen", "edge_length"):
         assert option in poor["advice"]
 
 
@@ -326,10 +326,14 @@ def test_bad_cages_are_refused_before_meshing(no_tetwild):
     flipped[0] = flipped[0][::-1]
     with pytest.raises(InputError, match="consistently oriented"):
         lt.Tetrahedral.from_surface(corners, flipped)
-    with pytest.raises(InputError, match="unknown"):
-        lt.Tetrahedral.from_surface(corners, faces, edge_len=0.1)
-    with pytest.raises(InputError, match="epsilon"):
-        lt.Tetrahedral.from_surface(corners, faces, epsilon=-1.0)
+    with pytest.raises(InputError, match="unknown `mesher`"):
+        lt.Tetrahedral.from_surface(corners, faces, mesher={"edge_len": 0.1})
+    with pytest.raises(InputError, match=r"mesher\['epsilon'\]"):
+        lt.Tetrahedral.from_surface(corners, faces, mesher={"epsilon": -1.0})
+    with pytest.raises(TypeError, match="mesher="):                   # mesher settings are not constructor options
+        lt.Tetrahedral.from_surface(corners, faces, epsilon=0.1)
+    with pytest.raises(InputError, match="degree"):                   # refused before meshing
+        lt.Tetrahedral.from_surface(corners, faces, degree=4)
 
 
 def test_pyvista_round_trip_and_files(mesh, tmp_path):
@@ -338,10 +342,10 @@ def test_pyvista_round_trip_and_files(mesh, tmp_path):
     lattice = lt.Tetrahedral(*mesh)
     again = lt.Tetrahedral.from_pyvista(lattice.to_pyvista())
     np.testing.assert_array_equal(again.vertices, lattice.vertices)
-    np.testing.assert_array_equal(again.tets, lattice.tets)
+    np.testing.assert_array_equal(again.cells, lattice.cells)
     lattice.to_pyvista().save(tmp_path / "cage.vtu")
     from_vtu = lt.Tetrahedral.from_pyvista(tmp_path / "cage.vtu")
-    np.testing.assert_array_equal(from_vtu.tets, lattice.tets)
+    np.testing.assert_array_equal(from_vtu.cells, lattice.cells)
     # A gmsh file with inverted tets, boundary triangles and an unused vertex.
     vertices, tets = mesh
     points = np.vstack([vertices, [[9.0, 9.0, 9.0]]])
@@ -371,8 +375,8 @@ def test_from_pyvista_refuses_other_cells():
 @pytest.mark.slow
 def test_from_surface_fills_the_cube():
     corners, faces = _cube_surface()
-    lattice = lt.Tetrahedral.from_surface(corners, faces, edge_length=0.3)
-    volume = signed_volumes(lattice.vertices, lattice.tets).sum()
+    lattice = lt.Tetrahedral.from_surface(corners, faces, mesher={"edge_length": 0.3})
+    volume = signed_volumes(lattice.vertices, lattice.cells).sum()
     assert volume == pytest.approx(1.0, rel=0.02)
     inside = lattice.bind(np.random.default_rng(10).uniform(0.05, 0.95, (200, 3))).inside
     assert inside.all()
@@ -382,7 +386,7 @@ def test_the_mesher_leaves_the_working_folder_as_it_found_it(tmp_path, monkeypat
     # fTetWild writes __tracked_surface.stl into the working folder; it must not reach the caller's.
     monkeypatch.chdir(tmp_path)
     corners, faces = _cube_surface()
-    lattice = lt.Tetrahedral.from_surface(corners, faces, edge_length=0.5)
+    lattice = lt.Tetrahedral.from_surface(corners, faces, mesher={"edge_length": 0.5})
     assert lattice.n_tets > 0
     assert sorted(p.name for p in tmp_path.iterdir()) == []
     assert os.path.samefile(os.getcwd(), tmp_path)
@@ -418,3 +422,94 @@ def test_around_the_hull_of_a_model_holds_every_vertex():
     model = lt.data.load("bunny_coarse")
     lattice = lt.Tetrahedral.around(model.vertices, controls=100, padding=0.0)
     assert lattice.bind(model.vertices).inside.all()
+
+
+def test_parameters_are_declared_once_and_the_lattice_is_immutable(mesh):
+    vertices, cells = mesh
+    lattice = lt.Tetrahedral(vertices, cells.astype(np.int32), degree=2, locate="aabb")
+    assert repr(lattice) == ("Tetrahedral(vertices=<(64, 3) float64 array>, cells=<(162, 4) int64 array>, degree=2, "
+                             "locate='aabb')")
+    assert lattice == lt.Tetrahedral(vertices.tolist(), cells, degree=2, locate="aabb")   # as checked
+    fingerprint = lattice.fingerprint
+    for name in ("cells", "degree", "vertices", "_rest"):
+        with pytest.raises(AttributeError, match="immutable"):
+            setattr(lattice, name, None)
+    assert lattice.fingerprint == fingerprint
+    again = lt.Tetrahedral.from_params(lattice.to_params())
+    assert again == lattice and again.fingerprint == fingerprint
+    points = _inner_points(100)
+    pose = lattice.rest + np.random.default_rng(4).normal(0.0, 0.02, lattice.rest.shape)
+    np.testing.assert_array_equal(again.deform(lattice.bind(points), pose), lattice(points, pose))
+    with pytest.raises(TypeError, match="cells|tets"):                # renamed `cells`, no alias
+        lt.Tetrahedral(vertices, tets=cells)
+    with pytest.raises(InputError, match="cells"):
+        lt.Tetrahedral(vertices, cells[:, :3])
+
+
+@pytest.mark.parametrize("name", ["Tetrahedral-2", "tetrahedral"])
+def test_a_version_1_rig_with_tets_loads_as_cells(name):
+    from pathlib import Path
+
+    from lattices import rig
+
+    folder = Path(__file__).parents[1] / "data" / "rigs_v1"
+    deformers, poses = rig.load(folder / f"{name}.json")
+    assert deformers[0].cells.shape[1] == 4
+    np.testing.assert_array_equal(rig.apply(deformers, poses, np.load(folder / "points.npy")),
+                                  np.load(folder / f"{name}.npy"))
+
+
+class _Meshed(Exception):
+    """Raised in place of meshing: what `around` would have offset."""
+
+
+@pytest.fixture
+def captured_cage(monkeypatch):
+    """Record the cage `around` builds (offset surface or hull) and stop before pytetwild."""
+    from lattices.backends import tetrahedral
+
+    seen = {}
+
+    def offset(points, surface, *args):
+        seen.update(kind="surface", points=points, surface=surface)
+        raise _Meshed
+
+    def hull(points, *args):
+        seen.update(kind="hull", points=points)
+        raise _Meshed
+
+    monkeypatch.setattr(tetrahedral, "_offset_cage", offset)
+    monkeypatch.setattr(tetrahedral, "_hull_cage", hull)
+    return seen
+
+
+def test_around_offsets_the_surface_of_a_mesh_a_pyvista_surface_or_a_trimesh(captured_cage):
+    model = lt.data.load("bunny_coarse")
+    trimesh = pytest.importorskip("trimesh")
+    for given in (model, model.to_pyvista(), trimesh.Trimesh(model.vertices, model.faces, process=False)):
+        with pytest.raises(_Meshed):
+            lt.Tetrahedral.around(given, controls=64)
+        assert captured_cage["kind"] == "surface"
+        np.testing.assert_array_equal(captured_cage["points"], model.vertices)
+        np.testing.assert_array_equal(captured_cage["surface"].vertices, model.vertices)
+        np.testing.assert_array_equal(np.asarray(captured_cage["surface"].faces), model.faces)
+    for given in (model.vertices, model.vertices.tolist()):
+        with pytest.raises(_Meshed):
+            lt.Tetrahedral.around(given)
+        assert captured_cage["kind"] == "hull"
+        np.testing.assert_array_equal(captured_cage["points"], model.vertices)
+
+
+def test_around_takes_mesher_settings_in_mesher_and_checks_options_before_meshing(captured_cage):
+    points = np.random.default_rng(5).uniform(size=(50, 3))
+    with pytest.raises(TypeError, match="mesher="):
+        lt.Tetrahedral.around(points, epsilon=0.01)
+    with pytest.raises(InputError, match="unknown `mesher`"):
+        lt.Tetrahedral.around(points, mesher={"edge_len": 0.1})
+    with pytest.raises(InputError, match="mesher"):
+        lt.Tetrahedral.around(points, mesher=0.1)
+    with pytest.raises(lt.UnknownNameError, match="locate"):
+        lt.Tetrahedral.around(points, locate="walk")
+    assert captured_cage == {}                                          # nothing reached the mesher
+    with pytest.raises(_Meshed):
+        lt.Tetrahedral.around(points, mesher={"epsilon": 0.02, "iterations": 5}, degree=2)
