@@ -40,7 +40,7 @@ HULLS, QUICK_HULLS = (8, 12, 16), (8,)
 STUDIED = 12
 #: Default wrap radius, in mean control-edge lengths (the default of `Wrap.from_mesh`).
 EDGES_PER_RADIUS = 2.0
-#: Wrap variations on the studied hull: (radius in mean edges, or an absolute radius as a string; frame; locality).
+#: Wrap variations on the studied hull: (radius in mean edges, or an absolute radius as a string; frame; exponent).
 VARIATIONS = [(k, frame, local) for k in (1.0, 2.0) for frame in ("affine", "rigid") for local in (1.0, 4.0)] \
     + [(f"{2 * RADIUS:g}", frame, 1.0) for frame in ("affine", "rigid")]
 #: Inverse-distance exponents of the skinning weights compared (the first is the default of the report).
@@ -93,10 +93,10 @@ def mean_edge(vertices, faces) -> float:
     return lt.Wrap(vertices, faces, radius=1.0).mean_edge_length
 
 
-def wrap_of(vertices, faces, radius=None, frame: str = "affine", locality: float = 1.0) -> lt.Wrap:
+def wrap_of(vertices, faces, radius=None, frame: str = "affine", exponent: float = 1.0) -> lt.Wrap:
     """The wrap of a control mesh; ``radius`` default: `EDGES_PER_RADIUS` mean edge lengths."""
     radius = EDGES_PER_RADIUS * mean_edge(vertices, faces) if radius is None else radius
-    return lt.Wrap(vertices, faces, radius=radius, frame=frame, locality=locality, no_influence="nearest")
+    return lt.Wrap(vertices, faces, radius=radius, frame=frame, exponent=exponent, outside="nearest")
 
 
 # -- measurements -----------------------------------------------------------------------------------------------------
@@ -203,14 +203,14 @@ def main(argv=None) -> int:
             f"{EXPONENTS[0]:g}, two bones per point) for both the control mesh and the dense skin unless a table "
             f"says otherwise. The parts are cut at x = {CUTS}. Unless varied, the wrap's radius is "
             f"{EDGES_PER_RADIUS:g} mean edge lengths of its control mesh (the default of `Wrap.from_mesh`), "
-            "with affine face frames, locality 1 and unreached points bound to their nearest face.", ""]
+            "with affine face frames, exponent 1 and unreached points bound to their nearest face.", ""]
     body += findings(results, direct_change, variation_rows, weight_results, studied)
     body += ["## Control meshes (volume change at a 90-degree elbow, relative to rest)", ""]
     body += table(["made by", "size", "control vertices", "control faces", "longest face along the arm",
                    "wrap radius", "control mesh itself", "direct skinning", "skin through the wrap",
                    "rest round trip"], rows)
     body += [f"## Wrap parameters on the {studied}-sided hull (mean edge {edge:.3f})", ""]
-    body += table(["radius", "in mean edges", "in tube diameters", "frame", "locality", "faces per point",
+    body += table(["radius", "in mean edges", "in tube diameters", "frame", "exponent", "faces per point",
                    "skin through the wrap"], variation_rows)
     body += [f"## Skinning weights (the {studied}-sided hull, default wrap)", "",
              "The same inverse-distance exponent for the dense skin and for the control mesh; self-intersecting "
@@ -224,7 +224,7 @@ def main(argv=None) -> int:
                  {"arm": f"tube, {rings} rings x {sides} sides ({arm.n_vertices} vertices)",
                   "skinning": f"LinearBlendSkinning(exponent={EXPONENTS[0]:g}, bones_per_point=2); exponents {EXPONENTS}",
                   "cuts": CUTS, "decimated": QUICK_DECIMATED if args.quick else DECIMATED, "hulls (sides)": hulls,
-                  "wrap": f"radius {EDGES_PER_RADIUS:g} mean edges, frame affine, locality 1, no_influence nearest",
+                  "wrap": f"radius {EDGES_PER_RADIUS:g} mean edges, frame affine, exponent 1, outside nearest",
                   "variations": VARIATIONS})
     return 0
 
@@ -301,9 +301,9 @@ def findings(results, direct_change, variation_rows, weight_results, sides: int)
               if default and max(abs(d) for d in diameter) <= abs(default[0]) else
               "worse than the default radius. ")
            if diameter else "")
-        + "A larger locality exponent favours the nearest faces"
+        + "A larger exponent favours the nearest faces"
         + (" and brings the skin back toward its control mesh's loss (" if np.mean(by_local[max(by_local, key=float)])
-           < np.mean(by_local[min(by_local, key=float)]) else " (") + ", ".join(f"locality {k}: {np.mean(v):+.2f} %" for k, v in by_local.items())
+           < np.mean(by_local[min(by_local, key=float)]) else " (") + ", ".join(f"exponent {k}: {np.mean(v):+.2f} %" for k, v in by_local.items())
         + f" on average). Rigid and affine frames differ by at most {frame_gap:.2f} points: both keep the "
         "length of a point's offset along the face normal and differ only in the face plane (the affine frame "
         "carries the faces' stretch and shear, the rigid one only their rotation), and the skin lies close to "

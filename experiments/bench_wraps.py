@@ -54,7 +54,7 @@ def run(quick: bool = False) -> list[dict]:
     rng = np.random.default_rng(1)
     rows = []
     for factor, largest in RADII:
-        wrap = lattices.Wrap(control.rest, control.faces, radius=factor * edge, locality=2.0)
+        wrap = lattices.Wrap(control.rest, control.faces, radius=factor * edge, exponent=2.0)
         pose = wrap.rest + rng.normal(0, 0.2 * edge, wrap.rest.shape)
         wrap.deform(wrap.bind(wrap.rest[:50]), pose)                  # compile the kernels once
         for n in (size for size in sizes if size <= largest):

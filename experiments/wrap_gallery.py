@@ -55,7 +55,7 @@ def head_turn(vertices):
 def posed_bunny(model: str, control_faces: int):
     """The model, its wrap, the posed control mesh and the deformed model."""
     mesh = lt.data.load(model)
-    wrap = lt.Wrap.from_mesh(mesh, control_faces, locality=2.0)
+    wrap = lt.Wrap.from_mesh(mesh, control_faces, exponent=2.0)
     pose = head_turn(wrap.rest)
     binding = wrap.bind(mesh.vertices)
     return mesh, wrap, pose, wrap.deform(binding, pose)

@@ -126,7 +126,7 @@ def _box_wrap(points):
                         corner[normal], corner[u], corner[v] = (low, high)[side][normal], axes[u][a], axes[v][b]
                         ring.append(vertex(corner))
                     faces.append(ring if side else ring[::-1])
-    return lt.Wrap(np.array(vertices), np.array(faces), radius=0.75, locality=2.0)
+    return lt.Wrap(np.array(vertices), np.array(faces), radius=0.75, exponent=2.0)
 def _wire_curve(points, y, z, kind=lt.CatmullRom):
     low, high = points.min(axis=0), points.max(axis=0)
     x = np.linspace(low[0], high[0], 6)

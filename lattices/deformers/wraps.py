@@ -2,7 +2,8 @@
 
 A wrap is ``<D, R, r, local, f>``: a control mesh ``D`` whose manipulation
 deforms whatever is bound to it, its reference copy ``R`` (the rest vertices),
-a radius of influence ``r``, a locality exponent ``local`` and a falloff ``f``.
+a radius of influence ``r``, a locality exponent ``local`` (``exponent``) and
+a falloff ``f``.
 Every face ``k`` of ``R`` is a control element with a frame ``(o_k, M_k)``::
 
     bind:    L_k(P) = M_k^-1 (P - o_k)
@@ -21,7 +22,6 @@ References
 
 from __future__ import annotations
 
-import hashlib
 import warnings
 from collections.abc import Sequence
 
@@ -34,14 +34,18 @@ from scipy.spatial import cKDTree
 
 from .._kernels import BLOCK, SERIAL_BLOCKS, serial_below
 from ..core import Deformer, chunks
-from ..errors import DegenerateError, InputError, NonManifoldWarning, as_array, as_positive, check_choice
+from ..declared import Param
+from ..errors import DegenerateError, InputError, NonManifoldWarning, as_array, as_positive
+from ..geometry.falloff import check_falloff, falloff_weights
 from ..geometry.mesh import Mesh
-from ..geometry.falloff import FALLOFFS, falloff_weights as _falloff
+from ..geometry.points import as_point_source, padded_box
+from ..glossary import DEFAULT_CONTROLS
 
 __all__ = ["Wrap", "stitch", "NonManifoldWarning"]
 
 FRAMES = ("affine", "rigid")
-NO_INFLUENCE = ("identity", "nearest")
+#: The policies of `lattices.glossary.OUTSIDE` a wrap offers for points no face reaches.
+OUTSIDE = ("identity", "nearest")
 #: Points per bind chunk: bounds the candidate (point, face) pairs held at once.
 BIND_CHUNK = 1 << 15
 #: ``radius="auto"`` is this much (relative) above the largest nearest-face distance.
@@ -59,43 +63,95 @@ DEGENERATE_AREA = 1e-12
 DEGENERATE_FRAME = 1e-9
 
 
+# -- arguments --------------------------------------------------------------
+def _as_vertices(value, name):
+    return as_array(value, name, shape=(None, 3))
+
+
+def _as_radius(value, name):
+    """``"auto"``, or a distance in (0, `MAX_RADIUS`]."""
+    if isinstance(value, str) and value == "auto":
+        return value
+    radius = as_positive(value, name)
+    if radius > MAX_RADIUS:
+        raise InputError(f"`{name}` must be at most {MAX_RADIUS:.4g} (its square must be finite), got {value!r}")
+    return radius
+
+
+def _as_exponent(value, name):
+    return as_positive(value, name, allow_zero=True)
+
+
+def _as_flag(value, name):
+    if not isinstance(value, (bool, np.bool_)):
+        raise InputError(f"`{name}` must be True or False, got {value!r}")
+    return bool(value)
+
+
 # -- polygons ---------------------------------------------------------------
-def _polygons(faces, n_vertices: int):
-    """``faces`` as flat ``(offsets (m+1,), corners (c,))``; the faces as given (array or tuple)."""
+def _as_faces(faces, name: str = "faces"):
+    """Checked polygons: an ``(m, k)`` int64 array, or a tuple of int64 index arrays (mixed sizes).
+
+    Checks what a face list is on its own (integers, at least three per
+    face, none repeated in a face); `_polygons` checks them against the
+    vertices.  Checked faces pass again unchanged.
+    """
     try:
         array = np.asarray(faces)
     except ValueError:  # ragged: polygons of mixed sizes
         array = None
     if array is not None and array.ndim == 2 and np.issubdtype(array.dtype, np.number):
         if array.size and not np.all(array == np.round(array)):
-            raise InputError(f"`faces` must hold integer vertex indices, got {array.dtype} values")
+            raise InputError(f"`{name}` must hold integer vertex indices, got {array.dtype} values")
         if array.shape[0] == 0:
-            raise InputError(f"`faces` must hold at least one face, got shape {array.shape}")
+            raise InputError(f"`{name}` must hold at least one face, got shape {array.shape}")
         if array.shape[1] < 3:
-            raise InputError(f"`faces` must have at least 3 vertices per face, got shape {array.shape}")
+            raise InputError(f"`{name}` must have at least 3 vertices per face, got shape {array.shape}")
         array = array.astype(np.int64)
+        array.flags.writeable = False
         offsets = np.arange(array.shape[0] + 1, dtype=np.int64) * array.shape[1]
         corners, given = array.ravel(), array
     else:
         if isinstance(faces, (np.ndarray, str)) or not isinstance(faces, Sequence) or len(faces) == 0:
-            raise InputError("`faces` must be an (m, k) integer array or a non-empty sequence of index "
+            raise InputError(f"`{name}` must be an (m, k) integer array or a non-empty sequence of index "
                              f"sequences, got {type(faces).__name__}")
         polygons = []
         for index, face in enumerate(faces):
             face = np.asarray(face)
             if face.ndim != 1 or face.size < 3 or not np.issubdtype(face.dtype, np.number) \
                     or not np.all(face == np.round(face)):
-                raise InputError(f"`faces[{index}]` must be 3 or more integer vertex indices, got {face.tolist()}")
-            polygons.append(face.astype(np.int64))
+                raise InputError(f"`{name}[{index}]` must be 3 or more integer vertex indices, got {face.tolist()}")
+            face = face.astype(np.int64)
+            face.flags.writeable = False
+            polygons.append(face)
         offsets = np.concatenate([[0], np.cumsum([p.size for p in polygons])]).astype(np.int64)
         corners, given = np.concatenate(polygons), tuple(polygons)
-    if corners.min() < 0 or corners.max() >= n_vertices:
-        raise InputError(f"`faces` must index the {n_vertices} vertices, found indices "
-                         f"{int(corners.min())}..{int(corners.max())}")
     for face in range(offsets.size - 1):
         ring = corners[offsets[face]:offsets[face + 1]]
         if np.unique(ring).size != ring.size:
-            raise DegenerateError(f"`faces[{face}]` repeats a vertex: {ring.tolist()}")
+            raise DegenerateError(f"`{name}[{face}]` repeats a vertex: {ring.tolist()}")
+    return given
+
+
+def _flat(given):
+    """Checked faces as flat ``(offsets (m+1,), corners (c,))``."""
+    if isinstance(given, np.ndarray):
+        return np.arange(given.shape[0] + 1, dtype=np.int64) * given.shape[1], given.ravel()
+    offsets = np.concatenate([[0], np.cumsum([p.size for p in given])]).astype(np.int64)
+    return offsets, np.concatenate(given)
+
+
+def _check_range(corners, n_vertices: int, name: str = "faces") -> None:
+    if corners.min() < 0 or corners.max() >= n_vertices:
+        raise InputError(f"`{name}` must index the {n_vertices} vertices, found indices "
+                         f"{int(corners.min())}..{int(corners.max())}")
+
+
+def _polygons(faces, n_vertices: int, name: str = "faces"):
+    """``faces`` as flat ``(offsets (m+1,), corners (c,))``; the checked faces (array or tuple, `_as_faces`)."""
+    given = _as_faces(faces, name)
+    offsets, corners = _flat(given)
+    _check_range(corners, n_vertices, name)
     return offsets, corners, given
 
 
@@ -352,7 +408,7 @@ def _coefficients(points, point, face, weight, origins, inverses, out):  # pragm
             out[j, a + 1] = w * (inverses[f, a, 0] * dx + inverses[f, a, 1] * dy + inverses[f, a, 2] * dz)
 
 
-# No fastmath here: with it LLVM vectorises the gathers and the loop runs several times slower.
+# No fastmath here: with it LLVM vectorises the gathers, which this access pattern runs slower.
 @nb.njit(parallel=True, cache=True, boundscheck=False)
 def _wrap_deform(points, offsets, face, coefficients, transforms, out):  # pragma: no cover - compiled
     """``out[i] = sum_j transforms[face[j]] @ coefficients[j]`` over point ``i``'s pairs; unbound rows copied."""
@@ -379,7 +435,8 @@ class Wrap(Deformer):
     a frame: origin ``o_k`` and axes ``M_k = [a_k | b_k | n_k]`` (columns).
     Binding stores each point ``P`` in the frame of every face within
     ``radius`` (``L_k = M_k^-1 (P - o_k)``) with the normalised influence
-    ``W_k = w_k / sum_j w_j``, ``w_k = f(dist(P, k) / r)^local``; deforming
+    ``W_k = w_k / sum_j w_j``, ``w_k = f(dist(P, k) / r)^local`` (``local``
+    is ``exponent``); deforming
     rebuilds ``P' = sum_k W_k (o'_k + M'_k L_k)`` from the same frames of the
     moved mesh ``D`` (the pose).
 
@@ -400,8 +457,12 @@ class Wrap(Deformer):
       normalised, ``b = n x a``: an orthonormal frame carrying only rotation
       and translation per face (stretch only through the moving origins).
 
-    Which frame the paper uses is not verified; both are offered and both
-    reproduce a rigid motion of the whole control mesh exactly.
+    Both frames reproduce a rigid motion of the whole control mesh exactly.
+    The default is ``"affine"``: Singh and Kokkevis let each element carry
+    the local deformation of the surface, and the affine frame is the one
+    that carries a triangle's in-plane stretch and shear exactly;
+    ``"rigid"`` is offered for skins that should not stretch with their
+    wrap.
 
     ``dist`` is the exact Euclidean distance to the face (for a polygon, the
     minimum over its fan triangulation from ``v_0``).  The candidate faces
@@ -426,22 +487,26 @@ class Wrap(Deformer):
         radius that reaches every bound point (the largest nearest-face
         distance, plus a relative margin of 1e-6), as animation packages
         offer; the radius used is ``binding.meta["radius"]``.
-    locality : float
-        The exponent ``local >= 0``: larger values favour the nearest faces.
-    falloff : {"smooth", "linear", "none"}
-        ``f(x)`` for ``x = dist / r``: ``(1 - x^2)^2``, ``1 - x``, or 1 (every
-        face within ``r`` equally); 0 at and beyond ``r``.
+    exponent : float
+        The locality exponent ``local >= 0`` of the weights: larger values
+        favour the nearest faces, 0 weighs every face within ``r`` equally.
+    falloff : str or callable
+        ``f(x)`` for ``x = dist / r``: a profile of
+        `lattices.geometry.falloff` (``"smooth"``, ``(1 - x^2)^2``;
+        ``"cubic"``; ``"linear"``, ``1 - x``; ``"none"``, 1: every face
+        within ``r`` equally) or a callable on [0, 1]; 0 at and beyond ``r``.
     frame : {"affine", "rigid"}
         The face frame (above).
-    no_influence : {"identity", "nearest"}
-        Points that no face reaches: left unchanged (``binding.inside`` False,
-        ``binding.meta["unreached"]`` counts them), or bound to their nearest
-        face alone (the radius grown for that point).  ``binding.reached``
-        says per point whether a face within ``radius`` reached it.
+    outside : {"identity", "nearest"}
+        Points that no face reaches (of `lattices.glossary.OUTSIDE`): left
+        unchanged (``binding.inside`` False, ``binding.meta["unreached"]``
+        counts them), or bound to their nearest face alone (the radius grown
+        for that point).  ``binding.reached`` says per point whether a face
+        within ``radius`` reached it.
     exclusive : bool
         Bind every point within ``radius`` to its single nearest face (weight
         1), like a rigid bind skin: faceted, but cheap.  Points beyond
-        ``radius`` follow ``no_influence``.
+        ``radius`` follow ``outside``.
 
     Notes
     -----
@@ -473,24 +538,29 @@ class Wrap(Deformer):
     [[0.5, 0.5, 2.25], [3.0, 0.0, 0.0]]
     """
 
-    def __init__(self, vertices, faces, radius, locality: float = 1.0, falloff: str = "smooth",
-                 frame: str = "affine", no_influence: str = "identity", exclusive: bool = False):
-        vertices = as_array(vertices, "vertices", shape=(None, 3))
-        offsets, corners, given = _polygons(faces, vertices.shape[0])
+    parameters = (
+        Param("vertices", "points", check=_as_vertices, doc="the rest control mesh R"),
+        Param("faces", "indices", check=_as_faces, doc="the control faces: triangles, quads or polygons"),
+        Param("radius", "distance", check=_as_radius, doc='the radius of influence r, or "auto"'),
+        Param("exponent", "scalar", 1.0, check=_as_exponent, formerly=("locality",),
+              doc="the locality exponent of the weights"),
+        Param("falloff", "profile", "smooth", check=check_falloff, doc="the falloff profile f"),
+        Param("frame", "choice", "affine", choices=FRAMES, doc="the face frame"),
+        Param("outside", "choice", "identity", choices=OUTSIDE, formerly=("no_influence",),
+              doc="what points no face reaches do"),
+        Param("exclusive", "flag", False, check=_as_flag, doc="bind each point to its nearest face only"),
+    )
+
+    def __init__(self, vertices, faces, radius, exponent: float = 1.0, falloff="smooth",
+                 frame: str = "affine", outside: str = "identity", exclusive: bool = False):
+        offsets, corners = _flat(faces)
+        _check_range(corners, vertices.shape[0])
         _check_topology(offsets, corners)
-        self.radius = "auto" if isinstance(radius, str) and radius == "auto" else as_positive(radius, "radius")
-        if self.radius != "auto" and self.radius > MAX_RADIUS:
-            raise InputError(f"`radius` must be at most {MAX_RADIUS:.4g} (its square must be finite), got {radius!r}")
-        self.locality = as_positive(locality, "locality", allow_zero=True)
-        self.falloff = check_choice(falloff, "falloff", FALLOFFS)
-        self.frame = check_choice(frame, "frame", FRAMES)
-        self.no_influence = check_choice(no_influence, "no_influence", NO_INFLUENCE)
-        if not isinstance(exclusive, (bool, np.bool_)):
-            raise InputError(f"`exclusive` must be True or False, got {exclusive!r}")
-        self.exclusive = bool(exclusive)
-        vertices.flags.writeable = False
+        self.radius, self.exponent, self.falloff = radius, exponent, falloff
+        self.frame, self.outside, self.exclusive = frame, outside, exclusive
+        vertices.flags.writeable = False              # a fresh array from the check: frozen in place
         self._rest = vertices
-        self._faces = given
+        self._faces = faces
         self._offsets, self._corners = offsets, corners
         self._rings = _Rings(offsets, corners)
         self._scale = float(np.linalg.norm(np.ptp(vertices[corners], axis=0)))
@@ -500,7 +570,6 @@ class Wrap(Deformer):
         self._origins = np.ascontiguousarray(transforms[:, :, 0])
         self._inverses = np.ascontiguousarray(np.linalg.inv(transforms[:, :, 1:]))
         self._triangles, self._triangle_face = _fan(offsets, corners)
-        self._seal()
 
     @staticmethod
     def _check_faces(flags, name):
@@ -537,17 +606,54 @@ class Wrap(Deformer):
         edges = self.control_edges
         return float(np.linalg.norm(self._rest[edges[:, 0]] - self._rest[edges[:, 1]], axis=1).mean())
 
-    def _identity(self):
-        topology = hashlib.sha1(self._offsets.tobytes() + self._corners.tobytes()).hexdigest()[:16]
-        return {"faces": topology, "radius": self.radius, "locality": self.locality, "falloff": self.falloff,
-                "frame": self.frame, "no_influence": self.no_influence, "exclusive": self.exclusive}
+    # -- builders -----------------------------------------------------------
+    @classmethod
+    def around(cls, points, controls: int | None = None, padding: float = 0.05, **options) -> "Wrap":
+        """A wrap whose control mesh is the surface of the padded box of ``points``, in quads.
 
-    def _repr_fields(self):
-        return {"n_vertices": self._rest.shape[0], "n_faces": self.n_faces, "radius": self.radius,
-                "locality": self.locality, "falloff": self.falloff, "frame": self.frame,
-                "no_influence": self.no_influence, "exclusive": self.exclusive}
+        A box needs nothing but the points, so the same wrap comes from a
+        point cloud, a mesh or its vertices; a control mesh that follows a
+        skin is `from_mesh`'s (a decimated copy of the surface), which a
+        bare point set cannot give.  Each axis of the box is split into
+        cells in proportion to its length (at least one), as many as make
+        the number of control vertices nearest ``controls``.
 
-    # -- construction from a skin ------------------------------------------
+        Parameters
+        ----------
+        points : (n, 3) float, Mesh, pyvista dataset or trimesh
+            The points to enclose (a mesh's vertices).
+        controls : int, optional
+            About how many control vertices; default
+            `lattices.glossary.DEFAULT_CONTROLS` (64: 56 on a cube, 3 x 3
+            quads a side); at least the box's 8 corners.
+        padding : float
+            The margin on each side, a fraction of the largest extent.
+        **options
+            The other `Wrap` parameters.  ``radius`` defaults to half the
+            box's diagonal: every point of the box is then reached, by its
+            nearest faces most.
+
+        Examples
+        --------
+        >>> import numpy as np, lattices
+        >>> points = np.random.default_rng(0).uniform(-1, 1, (100, 3))
+        >>> wrap = lattices.Wrap.around(points)
+        >>> len(wrap.rest), wrap.n_faces, bool(wrap.bind(points).inside.all())
+        (56, 54, True)
+        """
+        points = as_point_source(points, "points", dim=3).points
+        _, low, extent = padded_box(points, padding)
+        target = DEFAULT_CONTROLS if controls is None else controls
+        try:
+            target = as_positive(target, "controls")
+        except InputError:
+            raise InputError(f"`controls` must be a number of control vertices >= 8, got {controls!r}") from None
+        if target < 8:
+            raise InputError(f"`controls` must be at least 8 (the corners of the box), got {controls!r}")
+        vertices, faces = _box_surface(low, low + extent, _box_cells(extent, target))
+        options.setdefault("radius", 0.5 * float(np.linalg.norm(extent)))
+        return cls(vertices, faces, **options)
+
     @classmethod
     def from_mesh(cls, mesh, target_faces: int, radius=None, **options) -> "Wrap":
         """A wrap whose control mesh is ``mesh`` decimated to about ``target_faces`` triangles.
@@ -665,7 +771,7 @@ class Wrap(Deformer):
 
     def _weights(self, point, distance, radius):
         """Normalised weights of pairs sorted by point; pairs of zero influence dropped (and the kept mask)."""
-        influence = _falloff(self.falloff, distance, radius, None)
+        influence = falloff_weights(self.falloff, distance, radius)
         keep = influence > 0
         point, influence = point[keep], influence[keep]
         if point.size == 0:
@@ -673,7 +779,7 @@ class Wrap(Deformer):
         starts = np.flatnonzero(np.r_[True, point[1:] != point[:-1]])
         row = np.repeat(np.arange(starts.size), np.diff(np.r_[starts, point.size]))
         # Dividing by the row's largest influence first keeps large exponents from underflowing.
-        weight = (influence / np.maximum.reduceat(influence, starts)[row]) ** self.locality
+        weight = (influence / np.maximum.reduceat(influence, starts)[row]) ** self.exponent
         return keep, weight / np.add.reduceat(weight, starts)[row]
 
     def _within(self, chunk, radius, grid):
@@ -711,7 +817,7 @@ class Wrap(Deformer):
             hit = np.zeros(chunk.shape[0], dtype=bool)
             hit[point] = True
             reached[part] = hit
-            if self.no_influence == "nearest" and not hit.all():
+            if self.outside == "nearest" and not hit.all():
                 missing = np.flatnonzero(~hit)
                 closest = (nearest_face[part][missing] if nearest_face is not None
                            else self._nearest(chunk[missing])[1])
@@ -741,6 +847,51 @@ class Wrap(Deformer):
         with serial_below(-(-binding.n_points // BLOCK), SERIAL_BLOCKS):
             _wrap_deform(binding.points, binding.offsets, binding.face, binding.coefficients, transforms, out)
         return out
+
+
+# -- box control meshes -------------------------------------------------------
+def _box_vertex_count(cells) -> int:
+    """Vertices on the surface of a box of ``cells`` (each >= 1) cells per axis."""
+    a, b, c = (int(n) for n in cells)
+    return (a + 1) * (b + 1) * (c + 1) - (a - 1) * (b - 1) * (c - 1)
+
+
+def _box_cells(extent, target: float) -> tuple[int, int, int]:
+    """Cells per axis in proportion to ``extent`` whose surface vertices are nearest ``target``."""
+    ratio = extent / extent.max()
+    best, best_gap = (1, 1, 1), abs(8 - target)
+    for scale in range(2, int(np.ceil(np.sqrt(target))) + 2):
+        cells = tuple(max(1, int(round(scale * r))) for r in ratio)
+        gap = abs(_box_vertex_count(cells) - target)
+        if gap < best_gap:
+            best, best_gap = cells, gap
+    return best
+
+
+def _box_surface(low, high, cells):
+    """The surface of the box ``[low, high]`` with ``cells[k]`` cells along axis ``k``: vertices and outward quads."""
+    axes = [np.linspace(low[k], high[k], cells[k] + 1) for k in range(3)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)
+    on_surface = np.zeros(grid.shape[:3], dtype=bool)
+    for k in range(3):
+        side = [slice(None)] * 3
+        for end in (0, -1):
+            side[k] = end
+            on_surface[tuple(side)] = True
+    number = np.full(grid.shape[:3], -1, dtype=np.int64)
+    number[on_surface] = np.arange(int(on_surface.sum()))
+    faces = []
+    for k in range(3):
+        u, v = (k + 1) % 3, (k + 2) % 3                  # e_u x e_v = e_k: counter-clockwise seen from +e_k
+        for end, outward in ((0, False), (-1, True)):
+            index = [slice(None)] * 3
+            index[k] = end
+            plane = number[tuple(index)]                 # axes (u, v) in increasing axis order
+            if u > v:
+                plane = plane.T
+            quads = np.stack([plane[:-1, :-1], plane[1:, :-1], plane[1:, 1:], plane[:-1, 1:]], axis=-1).reshape(-1, 4)
+            faces.append(quads if outward else quads[:, ::-1])
+    return grid[on_surface], np.concatenate(faces)
 
 
 # -- stitching --------------------------------------------------------------

@@ -88,7 +88,7 @@ def oracle_frame(vertices, face, frame):
     return origin, np.column_stack([a, b, normal])
 
 
-def oracle_wrap(points, rest, pose, faces, radius, locality, falloff, frame):
+def oracle_wrap(points, rest, pose, faces, radius, exponent, falloff, frame):
     """Slow textbook wrap: every point against every face, no acceleration."""
     distance = face_distances(points, rest, faces)
     out = points.copy()
@@ -99,7 +99,7 @@ def oracle_wrap(points, rest, pose, faces, radius, locality, falloff, frame):
             if x >= 1:
                 continue
             f = {"smooth": (1 - x * x) ** 2, "linear": 1 - x, "none": 1.0}[falloff]
-            weights.append((k, f ** locality))
+            weights.append((k, f ** exponent))
         if not weights:
             continue
         norm = sum(w for _, w in weights)
@@ -137,7 +137,7 @@ def test_identity_at_rest(kind, frame):
 def test_a_rigid_motion_of_the_control_mesh_moves_bound_points_rigidly(kind, frame):
     vertices, faces = MESHES[kind]()
     points = around_patch(vertices, seed=4)
-    wrap = lattices.Wrap(vertices, faces, radius=0.5, frame=frame, locality=2.0)
+    wrap = lattices.Wrap(vertices, faces, radius=0.5, frame=frame, exponent=2.0)
     binding = wrap.bind(points)
     turn, shift = rotation([0.3, -1.0, 0.6], 2.1), np.array([0.4, -1.2, 3.0])
     moved = wrap.deform(binding, vertices @ turn.T + shift)
@@ -151,7 +151,7 @@ def test_weights_are_a_partition_of_unity_of_the_faces_within_radius(falloff):
     vertices, faces = grid(quads=False)
     points = around_patch(vertices, seed=5)
     radius = 0.45
-    wrap = lattices.Wrap(vertices, faces, radius=radius, falloff=falloff, locality=1.5)
+    wrap = lattices.Wrap(vertices, faces, radius=radius, falloff=falloff, exponent=1.5)
     binding = wrap.bind(points)
     sums, counts = row_sums(binding)
     np.testing.assert_allclose(sums[binding.inside], 1.0, atol=1e-14)
@@ -172,7 +172,7 @@ def test_deformation_matches_a_slow_textbook_wrap(kind, frame):
     faces = [list(f) for f in faces]
     points = around_patch(vertices, n=150, seed=6)
     pose = vertices + rng(7).normal(0, 0.08, vertices.shape)
-    wrap = lattices.Wrap(vertices, faces, radius=0.5, locality=2.5, frame=frame)
+    wrap = lattices.Wrap(vertices, faces, radius=0.5, exponent=2.5, frame=frame)
     expected = oracle_wrap(points, vertices, pose, faces, 0.5, 2.5, "smooth", frame)
     np.testing.assert_allclose(wrap(points, pose), expected, atol=ORACLE_TOL, rtol=0)
 
@@ -207,14 +207,14 @@ def test_in_plane_stretch_and_shear_are_carried_by_affine_frames_only():
         assert (error < 1e-12) == exact, (frame, error)
 
 
-def test_locality_zero_weighs_every_face_within_radius_equally_and_large_locality_the_nearest():
+def test_exponent_zero_weighs_every_face_within_radius_equally_and_a_large_exponent_the_nearest():
     vertices, faces = grid(quads=False)
     points = around_patch(vertices, n=200, seed=11)
-    flat = lattices.Wrap(vertices, faces, radius=0.4, locality=0.0).bind(points)
+    flat = lattices.Wrap(vertices, faces, radius=0.4, exponent=0.0).bind(points)
     counts = np.diff(flat.offsets)
     used = counts[counts > 0]
     np.testing.assert_allclose(flat.coefficients[:, 0], np.repeat(1.0 / used, used))
-    sharp = lattices.Wrap(vertices, faces, radius=0.4, locality=400.0).bind(points)
+    sharp = lattices.Wrap(vertices, faces, radius=0.4, exponent=400.0).bind(points)
     distance = face_distances(points, vertices, faces)
     rows = np.repeat(np.arange(len(points)), np.diff(sharp.offsets))
     heaviest = np.zeros(len(points), dtype=np.int64)
@@ -229,7 +229,7 @@ def test_locality_zero_weighs_every_face_within_radius_equally_and_large_localit
 def test_binding_in_chunks_equals_binding_at_once(monkeypatch):
     vertices, faces = mixed()
     points = around_patch(vertices, n=500, seed=12)
-    wrap = lattices.Wrap(vertices, faces, radius=0.4, no_influence="nearest")
+    wrap = lattices.Wrap(vertices, faces, radius=0.4, outside="nearest")
     whole = wrap.bind(points)
     monkeypatch.setattr(wraps, "BIND_CHUNK", 64)
     parts = wrap.bind(points)
@@ -238,7 +238,7 @@ def test_binding_in_chunks_equals_binding_at_once(monkeypatch):
 
 
 # -- points no face reaches, exclusive bind, automatic radius -----------------
-def test_no_influence_identity_leaves_unreached_points_unchanged_and_reports_them():
+def test_outside_identity_leaves_unreached_points_unchanged_and_reports_them():
     vertices, faces = grid()
     points = around_patch(vertices, seed=13, spread=0.6)
     wrap = lattices.Wrap(vertices, faces, radius=0.2)
@@ -252,10 +252,10 @@ def test_no_influence_identity_leaves_unreached_points_unchanged_and_reports_the
 
 
 @pytest.mark.parametrize("frame", FRAMES)
-def test_no_influence_nearest_binds_unreached_points_to_their_nearest_face_alone(frame):
+def test_outside_nearest_binds_unreached_points_to_their_nearest_face_alone(frame):
     vertices, faces = grid()
     points = around_patch(vertices, seed=14, spread=0.6)
-    wrap = lattices.Wrap(vertices, faces, radius=0.2, no_influence="nearest", frame=frame)
+    wrap = lattices.Wrap(vertices, faces, radius=0.2, outside="nearest", frame=frame)
     binding = wrap.bind(points)
     distance = face_distances(points, vertices, faces)
     far = distance.min(axis=1) >= 0.2
@@ -458,9 +458,9 @@ def test_bad_parameters_are_refused():
     for radius in (0.0, -1.0, np.inf, "big"):
         with pytest.raises(ValueError, match="radius"):
             lattices.Wrap(vertices, faces, radius=radius)
-    with pytest.raises(ValueError, match="locality"):
-        lattices.Wrap(vertices, faces, radius=0.3, locality=-1.0)
-    for name in ("falloff", "frame", "no_influence"):
+    with pytest.raises(ValueError, match="exponent"):
+        lattices.Wrap(vertices, faces, radius=0.3, exponent=-1.0)
+    for name in ("falloff", "frame", "outside"):
         with pytest.raises(lattices.UnknownNameError, match=name):
             lattices.Wrap(vertices, faces, radius=0.3, **{name: "sideways"})
     with pytest.raises(ValueError, match="exclusive"):
@@ -497,3 +497,102 @@ def test_inputs_are_copied_not_frozen_and_the_control_net_is_drawable():
     assert edges.shape[1] == 2 and len(np.unique(edges, axis=0)) == len(edges)
     n_edges = len({tuple(sorted((f[i], f[(i + 1) % len(f)]))) for f in faces for i in range(len(f))})
     assert len(edges) == n_edges
+
+
+# -- the declared model: builders, immutability, the rig round trip -----------
+def _box_volume(vertices, faces):
+    """Signed volume enclosed by polygons (fans from their first vertex): positive when they face outward."""
+    triangles = np.vstack([fan(face) for face in faces])
+    corners = vertices[triangles]
+    return np.einsum("ij,ij->i", corners[:, 0], np.cross(corners[:, 1], corners[:, 2])).sum() / 6.0
+
+
+def test_around_encloses_the_points_in_a_box_of_outward_quads():
+    points = rng(20).uniform(-1, 1, (300, 3)) * [2.0, 1.0, 0.5]
+    wrap = lattices.Wrap.around(points, padding=0.1)
+    margin = 0.1 * np.ptp(points, axis=0).max()                             # padding: of the largest extent
+    low, high = points.min(axis=0) - margin, points.max(axis=0) + margin
+    np.testing.assert_allclose(wrap.rest.min(axis=0), low, atol=1e-12)
+    np.testing.assert_allclose(wrap.rest.max(axis=0), high, atol=1e-12)
+    assert wrap.faces.shape[1] == 4
+    np.testing.assert_allclose(_box_volume(wrap.rest, wrap.faces), np.prod(high - low), rtol=1e-12)
+    assert abs(len(wrap.rest) - lattices.glossary.DEFAULT_CONTROLS) <= 16
+    binding = wrap.bind(points)
+    assert binding.inside.all()
+    np.testing.assert_allclose(wrap.deform(binding, wrap.rest), points, atol=1e-12)
+    turn, shift = rotation([1.0, -0.5, 0.2], 0.8), np.array([0.3, 0.1, -2.0])
+    np.testing.assert_allclose(wrap.deform(binding, wrap.rest @ turn.T + shift), points @ turn.T + shift,
+                               atol=RIGID_TOL)
+
+
+@pytest.mark.parametrize("controls, expected", [(8, 8), (26, 26), (64, 56), (100, 98)])
+def test_around_builds_the_box_with_the_vertex_count_nearest_controls(controls, expected):
+    cube = rng(21).uniform(-1, 1, (200, 3))
+    cube[:8] = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T       # its extent: a cube
+    assert len(lattices.Wrap.around(cube, controls=controls).rest) == expected
+
+
+@pytest.mark.parametrize("controls", [0, 7, -3, np.nan, "many"])
+def test_around_refuses_fewer_controls_than_the_box_corners(controls):
+    with pytest.raises(lattices.InputError, match="controls"):
+        lattices.Wrap.around(rng(22).uniform(-1, 1, (20, 3)), controls=controls)
+
+
+def test_around_takes_a_mesh_and_gives_the_wrap_of_its_vertices():
+    import pyvista as pv
+
+    bunny = lattices.data.load("bunny_coarse")
+    expected = lattices.Wrap.around(bunny.vertices, controls=40, exponent=2.0)
+    given = [bunny, pv.PolyData(np.array(bunny.vertices), np.hstack([np.full((bunny.n_faces, 1), 3),
+                                                                     bunny.faces]).ravel())]
+    try:
+        import trimesh
+        given.append(trimesh.Trimesh(np.array(bunny.vertices), np.array(bunny.faces), process=False))
+    except ImportError:
+        pass
+    for mesh in given:
+        wrap = lattices.Wrap.around(mesh, controls=40, exponent=2.0)
+        assert wrap == expected and wrap.fingerprint == expected.fingerprint, type(mesh).__name__
+
+
+def test_a_wrap_is_immutable_and_rebuilds_from_its_params_bit_for_bit():
+    vertices, faces = mixed()
+    wrap = lattices.Wrap(vertices, faces, radius=0.4, exponent=1.5, frame="rigid", outside="nearest")
+    for name in ("radius", "exponent", "outside", "faces", "_rest"):
+        with pytest.raises(AttributeError, match="immutable"):
+            setattr(wrap, name, None)
+    assert isinstance(wrap.faces, tuple) and not wrap.faces[0].flags.writeable
+    again = lattices.Wrap.from_params(wrap.to_params())
+    assert again == wrap and again.fingerprint == wrap.fingerprint
+    points = around_patch(vertices, n=200, seed=23)
+    pose = vertices + rng(24).normal(0, 0.05, vertices.shape)
+    assert np.array_equal(again(points, pose), wrap(points, pose))
+    loaded, poses = lattices.rig.from_json(lattices.rig.to_json(wrap, pose))
+    assert loaded[0].fingerprint == wrap.fingerprint and np.array_equal(loaded[0](points, poses[0]), wrap(points, pose))
+    assert repr(wrap).startswith("Wrap(vertices=<(") and "outside='nearest'" in repr(wrap)
+
+
+def test_faces_given_as_lists_or_arrays_make_the_same_wrap():
+    vertices, faces = grid()
+    assert lattices.Wrap(vertices, faces.tolist(), radius=0.3) == lattices.Wrap(vertices, faces, radius=0.3)
+
+
+def test_the_former_names_are_refused():
+    vertices, faces = grid()
+    with pytest.raises(TypeError, match="locality"):
+        lattices.Wrap(vertices, faces, radius=0.3, locality=2.0)
+    with pytest.raises(TypeError, match="no_influence"):
+        lattices.Wrap(vertices, faces, radius=0.3, no_influence="nearest")
+    with pytest.raises(lattices.UnknownNameError, match="outside"):
+        lattices.Wrap(vertices, faces, radius=0.3, outside="clamp")      # in the glossary's set, not a wrap's
+
+
+def test_a_callable_falloff_is_the_named_profile_it_computes():
+    vertices, faces = grid(quads=False)
+    points = around_patch(vertices, seed=25)
+    pose = vertices + rng(26).normal(0, 0.05, vertices.shape)
+    named = lattices.Wrap(vertices, faces, radius=0.45, falloff="linear", exponent=2.0)
+    custom = lattices.Wrap(vertices, faces, radius=0.45, falloff=lambda x: 1.0 - x, exponent=2.0)
+    np.testing.assert_allclose(custom(points, pose), named(points, pose), atol=1e-14)
+    with pytest.raises(lattices.InputError, match="rig"):
+        lattices.rig.to_json(custom)
