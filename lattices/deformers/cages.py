@@ -79,21 +79,22 @@ References
 
 from __future__ import annotations
 
-import hashlib
+from types import MappingProxyType
 
 import numba as nb
 import numpy as np
 from numba import prange
 
-from ..arrays import read_only
 from ..core import CHUNK, DenseLinearBinding, LinearDeformer, chunks
-from ..errors import MAX_ELEMENTS, DegenerateError, InputError, as_array, as_points, as_positive, check_choice
+from ..declared import Declared, Param
+from ..errors import MAX_ELEMENTS, DegenerateError, InputError, as_array, as_points, as_positive
 from ..geometry.mesh import Mesh
-from ..geometry.points import padded_box
+from ..geometry.points import as_point_source, padded_box
+from ..glossary import DEFAULT_CONTROLS
 
 __all__ = ["Cage", "mean_value_coordinates", "check_cage", "COORDINATES"]
 
-COORDINATES = ("mean-value", "harmonic")
+COORDINATES = ("mean_value", "harmonic")
 #: A point this close to a cage triangle (times the cage's extent) takes its barycentric coordinates on it.
 ON_CAGE = 1e-14
 #: A triangle whose plane passes within this (times the extent) of a point whose foot is outside the
@@ -349,6 +350,35 @@ def _mvc(points: np.ndarray, cage: Mesh, first_row: int = 0) -> np.ndarray:
     return out
 
 
+def _as_vertices(value, name):
+    return as_array(value, name, shape=(None, 3))
+
+
+def _as_triangles(value, name):
+    return as_array(value, name, shape=(None, 3), dtype=np.int64)
+
+
+def _as_resolution(value, name):
+    """A fraction in (0, 1)."""
+    resolution = as_positive(value, name)
+    if not resolution < 1:
+        raise InputError(f"`{name}` must be in (0, 1), got {value!r}")
+    return resolution
+
+
+def _as_tet_mesh(value, name):
+    """An earlier solution (`HarmonicCoordinates`, kept as it is) or a ``(vertices (N, 3), cells (T, 4))`` pair."""
+    from ..geometry.harmonic import HarmonicCoordinates
+
+    if isinstance(value, HarmonicCoordinates):
+        return value
+    if not isinstance(value, (tuple, list)) or len(value) != 2:
+        raise InputError(f"`{name}` must be a HarmonicCoordinates or a (vertices, cells) pair, "
+                         f"got {type(value).__name__}")
+    return (as_array(value[0], f"{name} vertices", shape=(None, 3)),
+            as_array(value[1], f"{name} cells", shape=(None, 4), dtype=np.int64))
+
+
 class Cage(LinearDeformer):
     """A closed triangle cage that deforms space by mean value or harmonic coordinates.
 
@@ -362,22 +392,23 @@ class Cage(LinearDeformer):
         Cage vertices at rest.
     faces : (m, 3) int
         Cage triangles: closed, consistently oriented, non-degenerate.
-    coordinates : {"mean-value", "harmonic"}
-        ``"mean-value"``: closed form, defined everywhere, smooth, can be
+    coordinates : {"mean_value", "harmonic"}
+        ``"mean_value"``: closed form, defined everywhere, smooth, can be
         negative (concave cages, outside).  ``"harmonic"``: numerical,
         non-negative and local, defined inside the cage only; points outside
         are left unchanged.
     resolution : float
         Harmonic only: tet edge length as a fraction of the cage's bounding-box
         diagonal (pytetwild's ``edge_length_fac``), at least `MIN_RESOLUTION`.
-    tet_mesh : ((N, 3) float, (T, 4) int), optional
+    tet_mesh : ((N, 3) float, (T, 4) int) or HarmonicCoordinates, optional
         Harmonic only: the interior's tet mesh to use (for example
-        ``cage.tet_mesh.nodes, cage.tet_mesh.tets`` of an earlier cage).
+        ``cage.tet_mesh.vertices, cage.tet_mesh.cells`` of an earlier cage).
         pytetwild is not deterministic, so two harmonic cages built from the
         same cage differ slightly unless they share a tet mesh.  A
         `HarmonicCoordinates` (``cage.tet_mesh`` of an earlier cage with the
         same vertices and faces) is used as it is, without a solve: the cage
-        is then bit-identical to that one (how rig files rebuild it).
+        is then bit-identical to that one (how `to_params` and rig files
+        rebuild it).
 
     Notes
     -----
@@ -401,12 +432,21 @@ class Cage(LinearDeformer):
     [[0.2, 0.4, 0.6]]
     """
 
-    def __init__(self, vertices, faces, coordinates: str = "mean-value", resolution: float = 0.05, tet_mesh=None):
-        self.coordinates = check_choice(coordinates, "coordinates", COORDINATES)
+    parameters = (
+        Param("vertices", "points", check=_as_vertices, doc="the cage vertices at rest"),
+        Param("faces", "indices", check=_as_triangles, doc="the cage triangles"),
+        Param("coordinates", "choice", "mean_value", choices=COORDINATES,
+              formerly_choices={"mean-value": "mean_value"}, doc="mean value or harmonic coordinates"),
+        Param("resolution", "fraction", 0.05, check=_as_resolution,
+              doc="harmonic: the tet edge length, a fraction of the bounding-box diagonal"),
+        Param("tet_mesh", "object", None, check=_as_tet_mesh,
+              doc="harmonic: a tet mesh of the interior or an earlier solution"),
+    )
+
+    def __init__(self, vertices, faces, coordinates: str = "mean_value", resolution: float = 0.05, tet_mesh=None):
+        self.coordinates = coordinates
         self._cage = check_cage(vertices, faces)
-        self.resolution = as_positive(resolution, "resolution")
-        if not self.resolution < 1:
-            raise InputError(f"`resolution` must be in (0, 1), got {resolution!r}")
+        self.resolution = resolution
         if self.coordinates == "harmonic" and tet_mesh is None and self.resolution < MIN_RESOLUTION:
             # The mesher's tets number about resolution^-3 (edge length over the box's diagonal):
             # checked from the parameter, before a mesh of that size is started.
@@ -416,7 +456,6 @@ class Cage(LinearDeformer):
         if tet_mesh is not None and self.coordinates != "harmonic":
             raise InputError("`tet_mesh` is for coordinates='harmonic' only")
         self._harmonic = self._solve_harmonic(tet_mesh) if self.coordinates == "harmonic" else None
-        self._seal()
 
     @property
     def rest(self) -> np.ndarray:
@@ -439,15 +478,36 @@ class Cage(LinearDeformer):
         edges = np.sort(np.concatenate([self.faces[:, [0, 1]], self.faces[:, [1, 2]], self.faces[:, [2, 0]]]), axis=1)
         return np.unique(edges, axis=0)
 
-    def _identity(self) -> dict:
-        identity = {"coordinates": self.coordinates, "faces": self.faces.tolist(), "resolution": self.resolution}
-        if self._harmonic is not None:
-            # The tet mesh is part of what a binding means (fTetWild differs between runs).
-            identity["tet_mesh"] = hashlib.sha1(self._harmonic.values.tobytes()).hexdigest()
-        return identity
+    # -- the declared model, with the harmonic solution as an argument ----------
+    def to_params(self) -> dict:
+        """The arguments that rebuild this cage; a harmonic cage's ``tet_mesh`` is its solution.
 
-    def __repr__(self) -> str:
-        return f"Cage(nv={self.n_controls}, faces={len(self.faces)}, coordinates={self.coordinates!r})"
+        fTetWild's meshes differ between runs, so a harmonic cage built
+        without a `HarmonicCoordinates` is rebuilt from the one it solved
+        (``cage.tet_mesh``): ``Cage.from_params(cage.to_params())`` binds
+        and deforms bit for bit as ``cage`` does, without meshing again.
+        """
+        params = super().to_params()
+        if self._harmonic is not None:
+            params["tet_mesh"] = self._harmonic
+        return params
+
+    def identity_digest(self, pose: bool = False) -> str:
+        """The digest of `to_params`: a harmonic cage's fingerprint and equality cover its solution.
+
+        The tet mesh solved is part of what a binding means, and fTetWild's
+        meshes differ between runs: two cages built from the same arguments
+        are equal only when they solved the same coordinates, and a cage
+        rebuilt from `to_params` is equal to the one it came from.
+        """
+        if self._harmonic is None or self.__dict__["_arguments"]["tet_mesh"] is self._harmonic:
+            return super().identity_digest(pose)
+        key = ("solution_digest", pose)
+        if key not in self._cache:
+            rebuilt = object.__new__(type(self))         # the arguments `to_params` gives, digested as declared
+            rebuilt.__dict__["_arguments"] = MappingProxyType(self.to_params())
+            self._cache[key] = Declared.identity_digest(rebuilt, pose)
+        return self._cache[key]
 
     def _bind(self, points):
         n = points.shape[0]
@@ -467,19 +527,18 @@ class Cage(LinearDeformer):
         from ..geometry.harmonic import HarmonicCoordinates, harmonic_coordinates
         from ..geometry.tetmesh import check_tets
 
-        if isinstance(tet_mesh, HarmonicCoordinates):       # an earlier solution, used as it is
-            values = np.asarray(tet_mesh.values)
-            if values.shape != (len(tet_mesh.nodes), self.n_controls) or not np.isfinite(values).all():
-                raise InputError(f"`tet_mesh.values` must be finite of shape ({len(tet_mesh.nodes)}, "
-                                 f"{self.n_controls}), got shape {values.shape}")
-            nodes, tets = check_tets(tet_mesh.nodes, tet_mesh.tets, vertices_name="tet_mesh nodes",
-                                     tets_name="tet_mesh tets")
-            return HarmonicCoordinates(nodes, tets, values)
+        if isinstance(tet_mesh, HarmonicCoordinates):       # an earlier solution, checked and used as it is
+            if tet_mesh.values.shape[1] != self.n_controls:
+                raise InputError(f"`tet_mesh.values` must have one column per cage vertex ({self.n_controls}), "
+                                 f"got shape {tet_mesh.values.shape}")
+            check_tets(tet_mesh.vertices, tet_mesh.cells, vertices_name="tet_mesh vertices",
+                       tets_name="tet_mesh cells")
+            return tet_mesh
         return harmonic_coordinates(self._cage.vertices, self._cage.faces, self.resolution, tet_mesh)
 
     @property
     def tet_mesh(self):
-        """Harmonic only: the interior's tet mesh ``(nodes (N, 3), tets (T, 4))`` and coordinates ``(N, nv)``."""
+        """Harmonic only: the solution, `HarmonicCoordinates` (tet mesh ``vertices``, ``cells`` and ``values``)."""
         if self._harmonic is None:
             raise InputError("`tet_mesh` exists for coordinates='harmonic' only")
         return self._harmonic
@@ -491,11 +550,26 @@ class Cage(LinearDeformer):
 
     @classmethod
     def around(cls, points, controls: int | None = None, padding: float = 0.05, **options) -> "Cage":
-        """A box cage around the padded box of ``points``, with about ``controls`` vertices (default 26)."""
+        """A box cage around the padded box of ``points``.
+
+        Parameters
+        ----------
+        points : (n, 3) float, Mesh, pyvista dataset or trimesh
+            The points to enclose (a mesh's vertices).
+        controls : int, optional
+            About how many cage vertices: a box split ``l`` times a side has
+            ``6 l^2 + 2``, and the nearest is built; default
+            `lattices.glossary.DEFAULT_CONTROLS` (64: 56 vertices), at least 8.
+        padding : float
+            The margin on each side, a fraction of the largest extent.
+        **options
+            The other `Cage` parameters (``coordinates``, ``resolution``).
+        """
         import pyvista as pv
 
+        points = as_point_source(points, "points", dim=3).points
         points, low, extent = padded_box(points, padding)
-        count = 26 if controls is None else int(round(as_positive(controls, "controls")))
+        count = DEFAULT_CONTROLS if controls is None else int(round(as_positive(controls, "controls")))
         if count < 8:
             raise InputError(f"`controls` must be at least 8 (the corners of the box), got {controls!r}")
         # A box split ``level`` times per side has 6 level^2 + 2 vertices.

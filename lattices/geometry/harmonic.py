@@ -28,14 +28,14 @@ References
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from ..errors import DegenerateError
+from ..declared import Declared, Param
+from ..errors import DegenerateError, InputError, as_array
 from .tetmesh import boundary_faces, check_tets, locate_points, signed_volumes
 
 __all__ = ["HarmonicCoordinates", "harmonic_coordinates", "stiffness_matrix", "interpolate"]
@@ -44,23 +44,49 @@ __all__ = ["HarmonicCoordinates", "harmonic_coordinates", "stiffness_matrix", "i
 FTETWILD_DEBRIS = "__tracked_surface.stl"
 
 
-@dataclass(frozen=True)
-class HarmonicCoordinates:
-    """Harmonic coordinates on a tet mesh of a cage's interior.
+def _as_vertices(value, name):
+    return as_array(value, name, shape=(None, 3))
 
-    Attributes
+
+def _as_cells(value, name):
+    return as_array(value, name, shape=(None, 4), dtype=np.int64)
+
+
+def _as_values(value, name):
+    return as_array(value, name, shape=(None, None))
+
+
+class HarmonicCoordinates(Declared):
+    """Harmonic coordinates on a tet mesh of a cage's interior: a solution `harmonic_coordinates` returns.
+
+    Parameters
     ----------
-    nodes : (N, 3) float
-        Tet mesh nodes (boundary nodes on the cage).
-    tets : (T, 4) int
+    vertices : (N, 3) float
+        Tet mesh vertices (boundary vertices on the cage).
+    cells : (T, 4) int
         Positively oriented tets.
     values : (N, nv) float
-        ``h_i`` at every node, one column per cage vertex.
+        ``h_i`` at every vertex, one column per cage vertex.
+
+    Like every declared object it is immutable and compares by its
+    arguments; a rig stores it with a harmonic `lattices.Cage`, which then
+    rebuilds bit for bit without meshing again.
     """
 
-    nodes: np.ndarray
-    tets: np.ndarray
-    values: np.ndarray
+    parameters = (
+        Param("vertices", "points", check=_as_vertices, formerly=("nodes",),
+              doc="the tet mesh's vertices (boundary vertices on the cage)"),
+        Param("cells", "indices", check=_as_cells, formerly=("tets",), doc="the positively oriented tets"),
+        Param("values", "matrix", check=_as_values, doc="h_i at every vertex, one column per cage vertex"),
+    )
+
+    def __init__(self, vertices, cells, values):
+        if values.shape[0] != vertices.shape[0]:
+            raise InputError(f"`values` must have one row per vertex ({vertices.shape[0]}), got shape "
+                             f"{values.shape}")
+        for array in (vertices, cells, values):        # fresh arrays from the checks: frozen in place
+            array.flags.writeable = False
+        self.vertices, self.cells, self.values = vertices, cells, values
 
 
 def stiffness_matrix(nodes: np.ndarray, tets: np.ndarray) -> sp.csr_matrix:
@@ -103,7 +129,7 @@ def harmonic_coordinates(vertices: np.ndarray, faces: np.ndarray, resolution: fl
     tet_mesh : ((N, 3) float, (T, 4) int), optional
         A tet mesh of the interior to use instead of pytetwild's; fTetWild
         is not deterministic (two runs give different meshes), so pass the
-        ``nodes, tets`` of an earlier result to reproduce it exactly.
+        ``vertices, cells`` of an earlier result to reproduce it exactly.
 
     Returns
     -------
@@ -176,10 +202,10 @@ def interpolate(coordinates: HarmonicCoordinates, points: np.ndarray) -> tuple[n
     inside : (n,) bool
         Which points lie in the tet mesh.
     """
-    index, lam = locate_points(coordinates.nodes, coordinates.tets, points)
+    index, lam = locate_points(coordinates.vertices, coordinates.cells, points)
     inside = index >= 0
     weights = np.zeros((coordinates.values.shape[1], len(points)))
     if inside.any():
-        nodes = coordinates.tets[index[inside]]                             # (k, 4)
+        nodes = coordinates.cells[index[inside]]                            # (k, 4)
         weights[:, inside] = np.einsum("kj,kjv->vk", lam[inside], coordinates.values[nodes])
     return weights, inside

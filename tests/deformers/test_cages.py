@@ -176,17 +176,17 @@ def test_mean_value_coordinates_match_a_numerical_integration_of_the_formula():
                                    _numerical_mean_value(x, vertices, faces), atol=2e-4)
 
 
-@pytest.mark.parametrize("coordinates", ["mean-value", "harmonic"])
+@pytest.mark.parametrize("coordinates", ["mean_value", "harmonic"])
 def test_cage_identity_and_affine_poses(coordinates, harmonic_cage):
     cage = harmonic_cage if coordinates == "harmonic" else lt.Cage(*_dented_box())
     points = _inside(400, scale=0.8)
     points = points[~((np.abs(points[:, 0]) < 0.5) & (np.abs(points[:, 1]) < 0.5) & (points[:, 2] > 0.2))]
     binding = cage.bind(points)
     inside = binding.inside
-    assert inside.all() if coordinates == "mean-value" else inside.mean() > 0.98   # harmonic: tet-mesh gaps
+    assert inside.all() if coordinates == "mean_value" else inside.mean() > 0.98   # harmonic: tet-mesh gaps
     np.testing.assert_allclose(cage.deform(binding, cage.rest), points, atol=1e-12)
     matrix, shift = AFFINE
-    tolerance = 1e-10 if coordinates == "mean-value" else 1e-3
+    tolerance = 1e-10 if coordinates == "mean_value" else 1e-3
     np.testing.assert_allclose(cage.deform(binding, cage.rest @ matrix.T + shift)[inside],
                                (points @ matrix.T + shift)[inside], atol=tolerance)
 
@@ -201,7 +201,7 @@ def test_harmonic_coordinates_are_non_negative_partition_of_unity_with_linear_pr
     assert tet.values.min() >= -UNDERSHOOT
     np.testing.assert_allclose(tet.values.sum(axis=1), 1.0, atol=1e-12)
     extent = np.ptp(harmonic_cage.rest, axis=0).max()
-    assert np.abs(tet.values @ harmonic_cage.rest - tet.nodes).max() < 1e-3 * extent
+    assert np.abs(tet.values @ harmonic_cage.rest - tet.vertices).max() < 1e-3 * extent
     points = _inside(500, seed=3, scale=0.95)
     binding = harmonic_cage.bind(points)
     weights = binding.weights.toarray()[binding.inside]
@@ -227,7 +227,7 @@ def test_harmonic_leaves_points_outside_the_cage_unchanged_and_reuses_a_tet_mesh
     assert not binding.inside.any()
     np.testing.assert_array_equal(harmonic_cage.deform(binding, harmonic_cage.rest * 2), outside)
     tet = harmonic_cage.tet_mesh
-    again = lt.Cage(*_dented_box(), coordinates="harmonic", tet_mesh=(tet.nodes, tet.tets))
+    again = lt.Cage(*_dented_box(), coordinates="harmonic", tet_mesh=(tet.vertices, tet.cells))
     np.testing.assert_allclose(again.tet_mesh.values, tet.values, atol=1e-12)
 
 
@@ -241,8 +241,10 @@ def test_bad_cages_are_refused():
         check_cage(vertices, flipped)
     with pytest.raises(lt.DegenerateError, match="not used"):
         check_cage(np.vstack([vertices, [5, 5, 5]]), faces)
-    with pytest.raises(lt.UnknownNameError, match="mean-value"):
+    with pytest.raises(lt.UnknownNameError, match="mean_value"):
         lt.Cage(vertices, faces, coordinates="green")
+    with pytest.raises(lt.UnknownNameError, match="coordinates"):         # the spelling before the glossary
+        lt.Cage(vertices, faces, coordinates="mean-value")
     with pytest.raises(ValueError, match="tet_mesh"):
         lt.Cage(vertices, faces, tet_mesh=(vertices, [[0, 1, 2, 3]]))
 
@@ -273,3 +275,69 @@ def test_a_harmonic_resolution_too_fine_to_mesh_is_refused_before_meshing(monkey
         lt.Cage(vertices, faces, coordinates="harmonic", resolution=cages.MIN_RESOLUTION / 2)
     # Mean-value cages never mesh, so the bound does not apply to them.
     assert lt.Cage(vertices, faces, resolution=cages.MIN_RESOLUTION / 2).resolution == cages.MIN_RESOLUTION / 2
+
+
+# -- the declared model -----------------------------------------------------------
+def test_a_harmonic_cage_rebuilds_from_its_params_with_its_solution_bit_for_bit(harmonic_cage):
+    params = harmonic_cage.to_params()
+    assert params["tet_mesh"] is harmonic_cage.tet_mesh                  # the solution, not the None it was given
+    again = lt.Cage.from_params(params)
+    assert again.tet_mesh is harmonic_cage.tet_mesh
+    assert again == harmonic_cage and again.fingerprint == harmonic_cage.fingerprint
+    assert hash(again) == hash(harmonic_cage)
+    points = _inside(300, seed=8)
+    pose = harmonic_cage.rest + np.random.default_rng(9).normal(0, 0.05, harmonic_cage.rest.shape)
+    assert np.array_equal(again(points, pose), harmonic_cage(points, pose))
+    loaded, _ = lt.rig.from_json(lt.rig.to_json(harmonic_cage))
+    assert loaded[0].fingerprint == harmonic_cage.fingerprint
+    assert np.array_equal(loaded[0](points, pose), harmonic_cage(points, pose))
+
+
+def test_a_cage_on_another_solution_of_the_same_cage_differs(harmonic_cage):
+    tet = harmonic_cage.tet_mesh
+    moved = lt.geometry.harmonic.HarmonicCoordinates(tet.vertices, tet.cells, tet.values * (1 + 1e-12))
+    other = lt.Cage(*_dented_box(), coordinates="harmonic", resolution=0.08, tet_mesh=moved)
+    assert other != harmonic_cage and other.fingerprint != harmonic_cage.fingerprint
+
+
+def test_harmonic_coordinates_are_immutable_and_checked():
+    from lattices.geometry.harmonic import HarmonicCoordinates
+
+    vertices = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]])
+    solution = HarmonicCoordinates(vertices, [[0, 1, 2, 3]], np.eye(4))
+    with pytest.raises(AttributeError, match="immutable"):
+        solution.values = np.zeros((4, 4))
+    with pytest.raises(ValueError, match="read-only"):
+        solution.values[0, 0] = 2.0
+    assert HarmonicCoordinates.from_params(solution.to_params()) == solution
+    with pytest.raises(lt.InputError, match="values"):
+        HarmonicCoordinates(vertices, [[0, 1, 2, 3]], np.eye(3))
+    with pytest.raises(lt.InputError, match="cells"):
+        HarmonicCoordinates(vertices, [[0, 1, 2]], np.eye(4))
+    with pytest.raises(lt.InputError, match="tet_mesh.values"):     # one column per cage vertex
+        lt.Cage(vertices, [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]], coordinates="harmonic",
+                tet_mesh=HarmonicCoordinates(vertices, [[0, 1, 2, 3]], np.eye(4)[:, :3]))
+
+
+def test_a_mean_value_cage_is_immutable_and_rebuilds_bit_for_bit():
+    cage = lt.Cage(*_dented_box())
+    with pytest.raises(AttributeError, match="immutable"):
+        cage.coordinates = "harmonic"
+    again = lt.Cage.from_params(cage.to_params())
+    points = _inside(200, seed=10)
+    pose = cage.rest * 1.1
+    assert again == cage and np.array_equal(again(points, pose), cage(points, pose))
+    assert repr(cage) == "Cage(vertices=<(26, 3) float64 array>, faces=<(48, 3) int64 array>)"
+
+
+def test_around_takes_a_mesh_and_gives_the_cage_of_its_vertices():
+    import pyvista as pv
+
+    bunny = lt.data.load("bunny_coarse")
+    expected = lt.Cage.around(bunny.vertices)
+    assert len(expected.rest) == 56                                  # the box nearest DEFAULT_CONTROLS = 64
+    polydata = pv.PolyData(np.array(bunny.vertices), np.hstack([np.full((bunny.n_faces, 1), 3),
+                                                                bunny.faces]).ravel())
+    for mesh in (bunny, polydata):
+        cage = lt.Cage.around(mesh)
+        assert cage == expected and cage.fingerprint == expected.fingerprint
