@@ -78,19 +78,19 @@ def run(quick: bool = False) -> list[dict]:
     million = rng.uniform(-1, 1, (10 ** 6 // scale, 3))
     controls = rng.uniform(-1, 1, (100, 3))
     pose = controls + rng.normal(0, 0.05, controls.shape)
-    rbf = lt.RBF(controls, kernel="gaussian", radius=0.5)
+    rbf = lt.RBF(controls, kernel="gaussian", length_scale=0.5)
     rows.append(_row("RBF gaussian, 100 controls", rbf, million, pose, runs, targets(1000), targets(60)))
-    rbf = lt.RBF(controls, kernel="wendland_c2", radius=0.5, degree=-1)
+    rbf = lt.RBF(controls, kernel="wendland_c2", length_scale=0.5, degree=-1)
     rows.append(_row("RBF wendland_c2 r=0.5 (sparse kernel), 100 controls", rbf, million, pose, runs))
     idw = lt.IDW(controls)
     rows.append(_row("IDW power 2, 100 controls", idw, million, pose, runs))
 
     many = rng.uniform(-1, 1, (2000, 3))
     pose = many + rng.normal(0, 0.02, many.shape)
-    local = lt.RBF(many, kernel="thin_plate_spline", radius=1.0, neighbors=32, stencil="control")
+    local = lt.RBF(many, kernel="thin_plate_spline", length_scale=1.0, neighbors=32, stencil="control")
     rows.append(_row("local RBF tps, 2,000 controls, 32 neighbours, control stencils", local, million, pose, runs,
                      targets(5000), targets(80)))
-    local = lt.RBF(many, kernel="thin_plate_spline", radius=1.0, neighbors=32, stencil="point")
+    local = lt.RBF(many, kernel="thin_plate_spline", length_scale=1.0, neighbors=32, stencil="point")
     rows.append(_row("local RBF tps, 2,000 controls, 32 neighbours, point stencils", local,
                      million[:10 ** 5 // scale], pose, max(1, runs // 2)))
 

@@ -59,7 +59,7 @@ def rbf_pose(mesh: lt.Mesh, count: int = 36):
     corners = np.array(np.meshgrid(*[[lo - 0.1 * s, lo + 1.1 * s] for lo, s in zip(low, size)],
                                    indexing="ij")).reshape(3, -1).T
     controls = np.vstack([surface, corners])
-    rbf = lt.RBF(controls, kernel="gaussian", radius=0.3 * size.max())
+    rbf = lt.RBF(controls, kernel="gaussian", length_scale=0.3 * size.max())
     pose = controls.copy()
     moving = head(controls, low, size)
     pivot = controls[moving].mean(axis=0)

@@ -839,9 +839,10 @@ def read_pygem_prm(path):
       in the lattice's C order over ``(i, j, k)``.
 
     ``[Radial Basis Functions]`` is an `lattices.RBF` (PyGeM's kernel names,
-    ``radius``, an extra ``k`` as ``order``) and ``[Inverse Distance
-    Weighting]`` an `lattices.IDW` with ``power=1, norm=p`` (PyGeM's power is
-    the order of the norm); their pose is the ``deformed control points``.
+    its ``radius`` as ``length_scale``, an extra ``k`` as ``order``) and
+    ``[Inverse Distance Weighting]`` an `lattices.IDW` with ``exponent=1,
+    norm=p`` (PyGeM's power is the order of the norm); their pose is the
+    ``deformed control points``.
 
     Parameters
     ----------
@@ -908,12 +909,14 @@ def _read_scattered(path, config):
             if extra:
                 raise InputError(f"`{name}`: [{_RBF}] has unknown keys {extra}")
             order = None if "k" not in options else int(options["k"])
-            deformer = RBF(rest, kernel=options["basis function"].strip(), radius=float(options["radius"]),
+            # PyGeM's RBF radius is the kernel's length scale.
+            deformer = RBF(rest, kernel=options["basis function"].strip(), length_scale=float(options["radius"]),
                            order=order)
         else:
             if not config.has_option(_IDW, "power"):
                 raise InputError(f"`{name}`: the [{_IDW}] section is missing 'power'")
-            deformer = IDW(rest, power=1.0, norm=float(config.get(_IDW, "power")))
+            # PyGeM's IDW power is the order of the distance's norm; its weights' exponent is 1.
+            deformer = IDW(rest, exponent=1.0, norm=float(config.get(_IDW, "power")))
     except ValueError as exc:
         if isinstance(exc, LatticesError):
             raise InputError(f"`{name}`: {exc}") from None
@@ -928,7 +931,7 @@ def write_pygem_prm(path, deformer, pose=None) -> Path:
     and orthogonal, right-handed edge vectors (PyGeM's boxes are rotated,
     never sheared or mirrored), an `RBF` with a named kernel and no
     polynomial or neighbourhood options PyGeM lacks, or an `IDW` with
-    ``power=1`` and no radius.  Numbers are written by ``repr`` and the file
+    ``exponent=1`` and no radius.  Numbers are written by ``repr`` and the file
     atomically; reading it back gives the same deformer (FFD boxes to the
     rounding of the rotation angles).
     """
@@ -947,14 +950,14 @@ def write_pygem_prm(path, deformer, pose=None) -> Path:
         if params["neighbors"] is not None or params["smoothing"] != 0 or params["stencil"] != "point":
             raise InputError("`deformer`: PyGeM's RBF has no neighbors, smoothing or stencil options")
         lines = ["[Radial Basis Functions]", f"basis function: {names[params['kernel']]}",
-                 f"radius: {float(params['radius'])!r}"] + ([] if params["order"] is None else
-                                                          [f"k: {params['order']}"])
-        if RBF(np.asarray(deformer.rest), kernel=params["kernel"], radius=params["radius"],
+                 f"radius: {float(params['length_scale'])!r}"] + ([] if params["order"] is None else
+                                                                [f"k: {params['order']}"])
+        if RBF(np.asarray(deformer.rest), kernel=params["kernel"], length_scale=params["length_scale"],
                order=params["order"]).fingerprint != deformer.fingerprint:
             raise InputError("`deformer`: its polynomial degree differs from PyGeM's (affine) default")
     else:
-        if deformer.power != 1.0 or deformer.radius is not None:
-            raise InputError("`deformer`: PyGeM's IDW weights by 1 / |x - x_k|_p: use power=1 and no radius")
+        if deformer.exponent != 1.0 or deformer.radius is not None:
+            raise InputError("`deformer`: PyGeM's IDW weights by 1 / |x - x_k|_p: use exponent=1 and no radius")
         lines = ["[Inverse Distance Weighting]", f"power: {deformer.norm!r}"]
     lines += ["", "[Control points]"]
     for key, points in (("original control points", np.asarray(deformer.rest)), ("deformed control points", pose)):
@@ -985,10 +988,11 @@ def _lattice_within_limits(values):
 
 
 def _rbf_params(d) -> dict:
-    if d._phi is not None:
-        raise InputError(f"`RBF.kernel` is a function ({d.kernel_name}), which a rig cannot store: use a named kernel")
-    return {"control_points": np.asarray(d.rest), "kernel": d.kernel_name, "radius": d.radius, "degree": d.degree,
-            "smoothing": d.smoothing, "neighbors": d.neighbors, "order": d.order, "stencil": d.stencil}
+    """An RBF's declared parameters, refused when its kernel is a function (files hold data only)."""
+    params = d.to_params()
+    if callable(params["kernel"]):
+        raise InputError(f"`RBF.kernel` is a function ({d.kernel_name}), which a file cannot store: use a named kernel")
+    return params
 
 
 def _register_base() -> None:

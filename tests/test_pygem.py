@@ -215,9 +215,22 @@ def test_rbf_and_idw_files_match_pygems_formula_and_round_trip(tmp_path, text, c
 
 def test_idw_pygem_cannot_express_is_refused(tmp_path):
     original = _prm_points(IDW_PRM, "original control points")
-    with pytest.raises(InputError, match="power=1"):
+    with pytest.raises(InputError, match="exponent=1"):
         lt.rig.write_pygem_prm(tmp_path / "x.prm", lt.IDW(original), original)
     assert not (tmp_path / "x.prm").exists()
+
+
+def test_pygem_names_map_to_the_length_scale_and_the_norm(tmp_path):
+    """PyGeM's RBF radius is our kernel length scale; its IDW power is our norm's order (exponent 1)."""
+    (tmp_path / "rbf.prm").write_text(RBF_PRM)
+    rbf, _ = lt.rig.read_pygem_prm(tmp_path / "rbf.prm")
+    assert rbf.length_scale == 0.6 and rbf.kernel_name == "gaussian"
+    (tmp_path / "idw.prm").write_text(IDW_PRM)
+    idw, _ = lt.rig.read_pygem_prm(tmp_path / "idw.prm")
+    assert idw.exponent == 1.0 and idw.norm == 3.0
+    custom = lt.RBF(rbf.rest, kernel=lambda d, r: np.exp(-(d / r) ** 2), length_scale=0.6)
+    with pytest.raises(InputError, match="kernel.*function"):
+        lt.rig.write_pygem_prm(tmp_path / "custom.prm", custom)
 
 
 def test_scattered_files_with_unequal_point_counts_are_refused(tmp_path):

@@ -17,8 +17,9 @@ so a pose costs one small product and no solve.  The affine term makes affine
 poses exact and the rest pose the identity.
 
 **IDW** (Shepard 1968): ``u(x) = sum_k w_k(x) delta_k / sum_k w_k(x)`` with
-``w_k = |x - x_k|^-power``; ``radius=R`` gives the modified (local) Shepard
-weights ``w_k = ((R - d_k)_+ / (R d_k))^power`` of Franke & Nielson (1980).
+``w_k = |x - x_k|^-p`` (``p`` is ``exponent``); ``radius=R`` gives the
+modified (local) Shepard weights ``w_k = ((R - d_k)_+ / (R d_k))^p`` of
+Franke & Nielson (1980).
 
 PyGeM's parameter files map one to one onto these constructors (the pose
 is the file's deformed control points):
@@ -27,15 +28,16 @@ is the file's deformed control points):
 ``parameters_rbf.prm``                         ``RBF``
 =============================================  ==========================================
 ``[Radial Basis Functions] basis function``    ``kernel`` (PyGeM's names, `PYGEM_KERNELS`)
-``[Radial Basis Functions] radius``            ``radius``
+``[Radial Basis Functions] radius``            ``length_scale``
 other keys of that section (``k``)             ``order``
 ``[Control points] original control points``   ``control_points``
 ``[Control points] deformed control points``   the pose
 =============================================  ==========================================
 
 and for an IDW file, ``[Inverse Distance Weighting] power = p`` is
-``IDW(control_points, power=1, norm=p)`` (PyGeM's power is the order of the
-distance's norm, see `IDW`).
+``IDW(control_points, exponent=1, norm=p)`` (PyGeM's power is the order of
+the distance's norm, see `IDW`).  PyGeM's names stay in its files and in
+`lattices.rig`, which reads and writes them.
 
 References
 ----------
@@ -65,12 +67,14 @@ from scipy.spatial.distance import cdist
 
 from ..arrays import read_only
 from ..core import DenseLinearBinding, LinearBinding, LinearDeformer, chunks
+from ..declared import Param
 from ..errors import ConditioningWarning, DegenerateError, InputError, as_positive, as_points, check_choice
-from ..geometry.points import padded_box
+from ..geometry.points import as_point_source, padded_box
+from ..glossary import DEFAULT_CONTROLS
 
 __all__ = ["RBF", "IDW", "RBFBinding", "KERNELS", "PYGEM_KERNELS", "kernel"]
 
-#: The built-in radial kernels, in terms of ``d = |x - x_k|`` and the radius ``r``.
+#: The built-in radial kernels, in terms of ``d = |x - x_k|`` and the length scale ``r``.
 KERNELS = ("gaussian", "multiquadric", "inverse_multiquadric", "thin_plate_spline", "wendland_c2", "polyharmonic")
 #: PyGeM's kernel names (``RBFFactory``) and ours: the same functions of ``d`` and ``r``.
 PYGEM_KERNELS = {"gaussian_spline": "gaussian", "multi_quadratic_biharmonic_spline": "multiquadric",
@@ -83,11 +87,13 @@ WARN_CONDITION = 1e10
 MAX_CONDITION = 1e14
 #: Controls closer than this times the controls' extent count as coincident.
 COINCIDENT = 1e-12
+#: What a local RBF system is centred on (`RBF`'s ``stencil``).
+STENCILS = ("point", "control")
 #: Points per chunk of the local RBF weight evaluation (bounds the ``(chunk, k, d)`` temporaries).
 LOCAL_CHUNK = 1 << 14
 
 
-def kernel(name: str, distance, radius: float = 0.5, order: int | None = None) -> np.ndarray:
+def kernel(name: str, distance, length_scale: float = 0.5, order: int | None = None) -> np.ndarray:
     """Values of a built-in radial kernel, with PyGeM's definitions.
 
     With ``s = d / r``:
@@ -107,8 +113,8 @@ def kernel(name: str, distance, radius: float = 0.5, order: int | None = None) -
         One of `KERNELS` or a PyGeM name (`PYGEM_KERNELS`).
     distance : (...) float
         Distances ``d >= 0``.
-    radius : float
-        ``r > 0``.
+    length_scale : float
+        ``r > 0`` (PyGeM's ``radius``); the support radius of ``wendland_c2``.
     order : int, optional
         ``k`` of ``thin_plate_spline`` and ``polyharmonic`` (PyGeM's extra parameter ``k``).
 
@@ -118,12 +124,12 @@ def kernel(name: str, distance, radius: float = 0.5, order: int | None = None) -
 
     Examples
     --------
-    >>> kernel("wendland_c2", [0.0, 0.5, 1.0, 2.0], radius=1.0).tolist()
+    >>> kernel("wendland_c2", [0.0, 0.5, 1.0, 2.0], length_scale=1.0).tolist()
     [1.0, 0.1875, 0.0, 0.0]
     """
     name = _kernel_name(name)
     d = np.asarray(distance, dtype=np.float64)
-    r = float(radius)
+    r = float(length_scale)
     s = d / r
     if name == "gaussian":
         return np.exp(-s * s)
@@ -183,7 +189,8 @@ def _check_controls(controls: np.ndarray) -> float:
 def _condition_check(condition: float, what: str) -> None:
     if not np.isfinite(condition) or condition > MAX_CONDITION:
         raise DegenerateError(f"{what} is singular or too ill-conditioned to solve (1-norm condition number "
-                              f"{condition:.3g} > {MAX_CONDITION:.0e}); change `radius`, the kernel, or add `smoothing`")
+                              f"{condition:.3g} > {MAX_CONDITION:.0e}); change `length_scale`, the kernel, or add "
+                              "`smoothing`")
     if condition > WARN_CONDITION:
         warnings.warn(f"{what} is ill-conditioned (1-norm condition number {condition:.3g}); "
                       f"results may carry errors around {condition * np.finfo(float).eps:.1g} relative",
@@ -226,8 +233,7 @@ def _dense_rows(matrix, coefficients, out):  # pragma: no cover - compiled
     Each output is summed over ``j`` in order from 0 (the same bits
     whatever the threads or chunks).  With three columns, four rows are
     summed together: twelve independent sums instead of three, each of
-    which waited for its previous addition (the gaussian RBF re-pose of
-    10^6 points over 100 controls: 183 -> 155 ms measured).
+    which would wait for its previous addition.
     """
     n, m = matrix.shape
     dim = coefficients.shape[1]
@@ -319,15 +325,55 @@ class RBFBinding(LinearBinding):
         return out + self._polynomial() @ coefficients[m:]
 
 
+def _positive_integer(value, name):
+    """``value`` as an int >= 1 (integral floats too); anything else, NaN and inf included, is an `InputError`."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        number = float("nan")
+    if isinstance(value, bool) or not np.isfinite(number) or number != round(number) or number < 1:
+        raise InputError(f"`{name}` must be a positive integer, got {value!r}")
+    return int(number)
+
+
+def _as_controls(value, name):
+    return as_points(value, name, dim=(2, 3))
+
+
+def _as_kernel(value, name):
+    """A built-in kernel's name (PyGeM's names read as ours), or a callable ``phi(distance, length_scale)``."""
+    return value if callable(value) else _kernel_name(value)
+
+
+def _as_degree(value, name):
+    if value not in (-1, 0, 1) or isinstance(value, (bool, np.bool_)):
+        raise InputError(f"`{name}` must be -1, 0 or 1, got {value!r}")
+    return int(value)
+
+
+def _as_smoothing(value, name):
+    return as_positive(value, name, allow_zero=True)
+
+
+def _as_norm(value, name):
+    """The order ``p >= 1`` of a Minkowski norm (``inf`` allowed), as a float."""
+    try:
+        norm = float(value)
+    except (TypeError, ValueError):
+        norm = float("nan")
+    if np.isnan(norm) or norm < 1:
+        raise InputError(f"`{name}` must be a number >= 1 (or inf), got {value!r}")
+    return norm
+
+
 class _ScatteredControls(LinearDeformer):
     """Shared by `RBF` and `IDW`: distinct control points (2-D or 3-D) as the rest pose."""
 
-    def _set_controls(self, control_points) -> tuple[np.ndarray, float]:
-        """Validate and keep the controls; returns them and their extent."""
-        controls = as_points(control_points, "control_points", dim=(2, 3))
+    def _set_controls(self, controls) -> float:
+        """Keep the checked controls (a fresh array, frozen in place); returns their extent."""
         self.dim = controls.shape[1]
-        self._controls = read_only(controls)
-        return controls, _check_controls(controls)
+        self._controls = read_only(controls, copy=False)
+        return _check_controls(controls)
 
     @property
     def rest(self) -> np.ndarray:
@@ -364,10 +410,13 @@ class RBF(_ScatteredControls):
     control_points : (m, d) float
         The controls at rest (``d`` = 2 or 3); PyGeM's ``original_control_points``.
     kernel : str or callable
-        One of `KERNELS` (or PyGeM's names, `PYGEM_KERNELS`), or a callable
-        ``phi(distance, radius) -> array`` (PyGeM's ``func``).
-    radius : float
-        The kernel's ``r`` (PyGeM's ``radius``, default 0.5 as there).
+        One of `KERNELS` (or PyGeM's names, `PYGEM_KERNELS`, read as ours),
+        or a callable ``phi(distance, length_scale) -> array`` (PyGeM's
+        ``func``; a rig cannot store it).
+    length_scale : float
+        The kernel's length scale ``r``: it sees distances as ``d / r``
+        (PyGeM's ``radius``, default 0.5 as there).  For the compactly
+        supported ``wendland_c2`` it is also the support radius.
     degree : {1, 0, -1}
         Polynomial term: affine (1, PyGeM's ``c + Q x``), constant (0) or none
         (-1).  Affine poses are exact only with ``degree=1``.  The basis is
@@ -393,7 +442,7 @@ class RBF(_ScatteredControls):
     -----
     PyGeM's ``RBF(original_control_points, deformed_control_points, func,
     radius, extra_parameter)`` maps to ``RBF(original_control_points, kernel=
-    PYGEM_KERNELS.get(func, func), radius=radius, order=extra_parameter.get("k"))``
+    PYGEM_KERNELS.get(func, func), length_scale=radius, order=extra_parameter.get("k"))``
     and its deformed control points are the pose.  PyGeM solves for
     positions, this for displacements; with the affine term the two
     interpolants are the same.  A local stencil whose controls lie in a
@@ -401,7 +450,7 @@ class RBF(_ScatteredControls):
     solved with the polynomials it does determine: the polynomial part is
     constant across the plane (the kernel part still varies there).  The Wendland kernel is compactly supported:
     the binding's kernel matrix is sparse, and with ``degree=-1`` a point
-    farther than ``radius`` from every control has a zero weight row and
+    farther than ``length_scale`` from every control has a zero weight row and
     ``inside`` False (with a polynomial term it still follows the affine part
     of the fit).
 
@@ -420,31 +469,39 @@ class RBF(_ScatteredControls):
     --------
     >>> import numpy as np
     >>> controls = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]], float)
-    >>> rbf = RBF(controls, kernel="thin_plate_spline", radius=1.0)
+    >>> rbf = RBF(controls, kernel="thin_plate_spline", length_scale=1.0)
     >>> pose = controls @ np.diag([2.0, 1.0, 1.0])          # an affine pose
     >>> rbf([[0.5, 0.5, 0.5]], pose).round(12).tolist()
     [[1.0, 0.5, 0.5]]
     """
 
-    def __init__(self, control_points, kernel="gaussian", radius: float = 0.5, degree: int = 1,
+    parameters = (
+        Param("control_points", "points", check=_as_controls, doc="the controls at rest"),
+        Param("kernel", "function", "gaussian", check=_as_kernel, doc="the radial kernel phi: a name or a callable"),
+        Param("length_scale", "distance", 0.5, check=as_positive, formerly=("radius",),
+              doc="the kernel's length scale r"),
+        Param("degree", "count", 1, check=_as_degree, doc="the polynomial term: 1 affine, 0 constant, -1 none"),
+        Param("smoothing", "scalar", 0.0, check=_as_smoothing, doc="added to the kernel matrix's diagonal"),
+        Param("neighbors", "count", None, check=_positive_integer, doc="local RBF: controls per local system"),
+        Param("order", "count", None, check=_positive_integer, doc="the order of the polyharmonic kernels"),
+        Param("stencil", "choice", "point", choices=STENCILS, doc="what a local system is centred on"),
+    )
+
+    def __init__(self, control_points, kernel="gaussian", length_scale: float = 0.5, degree: int = 1,
                  smoothing: float = 0.0, neighbors: int | None = None, order: int | None = None,
                  stencil: str = "point"):
-        controls, extent = self._set_controls(control_points)
-        self.radius = as_positive(radius, "radius")
-        self.smoothing = as_positive(smoothing, "smoothing", allow_zero=True)
-        if degree not in (-1, 0, 1) or isinstance(degree, bool):
-            raise InputError(f"`degree` must be -1, 0 or 1, got {degree!r}")
-        self.degree = int(degree)
+        extent = self._set_controls(control_points)
+        controls = self._controls
+        self.length_scale, self.smoothing, self.degree = length_scale, smoothing, degree
         if callable(kernel):
             self.kernel_name, self._phi = getattr(kernel, "__name__", "callable"), kernel
         else:
-            self.kernel_name, self._phi = _kernel_name(kernel), None
-        self.order = None if order is None else _positive_integer(order, "order")
-        self.stencil = check_choice(stencil, "stencil", ("point", "control"))
+            self.kernel_name, self._phi = kernel, None
+        self.order, self.stencil = order, stencil
         m = controls.shape[0]
         q = 0 if self.degree < 0 else (1 if self.degree == 0 else self.dim + 1)
         if neighbors is not None:
-            neighbors = min(_positive_integer(neighbors, "neighbors"), m)
+            neighbors = min(neighbors, m)
             if neighbors < max(q, 1):
                 raise InputError(f"`neighbors` must be at least {max(q, 1)} for degree={self.degree}, got {neighbors}")
         self.neighbors = neighbors
@@ -472,30 +529,20 @@ class RBF(_ScatteredControls):
                 operators, centroids = self._local_operators(self._control_stencils)
                 self._control_operators = read_only(operators, copy=False)
                 self._control_centroids = read_only(centroids, copy=False)
-        self._seal()
-
-    def _identity(self) -> dict:
-        return {"kernel": self.kernel_name, "callable": self._phi is not None, "radius": self.radius,
-                "degree": self.degree, "smoothing": self.smoothing, "neighbors": self.neighbors,
-                "order": self.order, "stencil": self.stencil, "dim": self.dim}
-
-    def __repr__(self) -> str:
-        return (f"RBF(m={self.n_controls}, kernel={self.kernel_name!r}, radius={self.radius}, degree={self.degree}"
-                + (f", neighbors={self.neighbors}, stencil={self.stencil!r}" if self.neighbors else "") + ")")
 
     # -- kernels and systems ----------------------------------------------
     def kernel(self, distance) -> np.ndarray:
         """The radial kernel ``phi(d)`` of this deformer at the given distances."""
         distance = np.asarray(distance, dtype=np.float64)
         if self._phi is not None:
-            values = np.asarray(self._phi(distance, self.radius), dtype=np.float64)
+            values = np.asarray(self._phi(distance, self.length_scale), dtype=np.float64)
             if values.shape != distance.shape:
                 raise InputError(f"`kernel` callable must return an array shaped like its distances "
                                  f"{distance.shape}, got {values.shape}")
             if not np.isfinite(values).all():
                 raise InputError("`kernel` callable returned NaN or inf")
             return values
-        return kernel(self.kernel_name, distance, self.radius, self.order)
+        return kernel(self.kernel_name, distance, self.length_scale, self.order)
 
     def _saddle(self, controls, polynomial) -> np.ndarray:
         m, q = polynomial.shape
@@ -637,7 +684,7 @@ class RBF(_ScatteredControls):
         tree = cKDTree(self._controls)
         parts = []
         for rows in chunks(points.shape[0], label="RBF bind"):
-            near = cKDTree(points[rows]).sparse_distance_matrix(tree, self.radius, output_type="coo_matrix")
+            near = cKDTree(points[rows]).sparse_distance_matrix(tree, self.length_scale, output_type="coo_matrix")
             near.data = self.kernel(near.data)
             parts.append(near.tocsr())
         matrix = sp.vstack(parts, format="csr")
@@ -677,38 +724,38 @@ class RBF(_ScatteredControls):
 
     @classmethod
     def around(cls, points, controls: int | None = None, padding: float = 0.05, **options) -> "RBF":
-        """An RBF with about ``controls`` (default 27) controls on a grid over the padded box of ``points``.
+        """An RBF whose controls lie on a regular grid over the padded box of ``points``.
 
-        The radius defaults to the grid spacing ``h`` for the Gaussian and
-        (inverse) multiquadric kernels (condition number about 1e3-1e4 on a
-        4^3 grid; it grows fast with ``r / h``), ``3 h`` for the Wendland
-        kernel (so that supports overlap) and ``2 h`` otherwise
-        (``radius=`` overrides); other ``options`` go to the constructor.
+        Parameters
+        ----------
+        points : (n, d) float, Mesh, pyvista dataset or trimesh
+            The points to cover (``d`` = 2 or 3; a mesh's vertices).
+        controls : int, optional
+            About how many controls: ``k`` per axis, ``k^d`` nearest;
+            default `lattices.glossary.DEFAULT_CONTROLS` (64: 4^3, or 8^2 in
+            2-D), at least ``2^d``.
+        padding : float
+            The margin on each side, a fraction of the largest extent.
+        **options
+            The other `RBF` parameters.  ``length_scale`` defaults to the grid
+            spacing ``h`` for the Gaussian and (inverse) multiquadric kernels
+            (whose conditioning worsens fast as ``r / h`` grows), ``3 h`` for
+            the Wendland kernel (so that supports overlap) and ``2 h``
+            otherwise.
         """
         grid, spacing = _grid_controls(points, controls, padding)
         name = options.get("kernel", "gaussian")
         name = PYGEM_KERNELS.get(name, name) if isinstance(name, str) else None
         factor = {"gaussian": 1.0, "multiquadric": 1.0, "inverse_multiquadric": 1.0, "wendland_c2": 3.0}.get(name, 2.0)
-        options.setdefault("radius", factor * spacing)
+        options.setdefault("length_scale", factor * spacing)
         return cls(grid, **options)
-
-
-def _positive_integer(value, name):
-    """``value`` as an int >= 1 (integral floats too); anything else, NaN and inf included, is an `InputError`."""
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        number = float("nan")
-    if isinstance(value, bool) or not np.isfinite(number) or number != round(number) or number < 1:
-        raise InputError(f"`{name}` must be a positive integer, got {value!r}")
-    return int(number)
 
 
 def _grid_controls(points, controls, padding):
     """About ``controls`` points on a regular grid filling the padded box; and the largest spacing."""
-    points = as_points(points, "points", dim=(2, 3))
+    points = as_point_source(points, "points", dim=(2, 3)).points
     _, low, extent = padded_box(points, padding, dim=points.shape[1])
-    count = 27 if controls is None else int(round(as_positive(controls, "controls")))
+    count = DEFAULT_CONTROLS if controls is None else int(round(as_positive(controls, "controls")))
     if count < 2 ** points.shape[1]:
         raise InputError(f"`controls` must be at least {2 ** points.shape[1]}, got {controls!r}")
     per_axis = max(2, int(round(count ** (1.0 / points.shape[1]))))
@@ -722,26 +769,27 @@ class IDW(_ScatteredControls):
 
     ``F(x) = x + sum_k w_k(x) delta_k / sum_k w_k(x)`` with
 
-    * ``radius=None``: ``w_k = d_k^-power`` (Shepard 1968), every control moves
-      every point;
-    * ``radius=R``: ``w_k = ((R - d_k)_+ / (R d_k))^power`` (Franke & Nielson
+    * ``radius=None``: ``w_k = d_k^-p`` (Shepard 1968; ``p`` is ``exponent``),
+      every control moves every point;
+    * ``radius=R``: ``w_k = ((R - d_k)_+ / (R d_k))^p`` (Franke & Nielson
       1980), so only controls closer than ``R`` count, the weights are sparse,
       and a point with no control within ``R`` stays put (``inside`` False).
 
     ``d_k = |x - x_k|_norm``; a point on a control takes that control's
     displacement exactly.  IDW interpolates the controls and reproduces
     translations but not other affine maps.  The weights are evaluated
-    divided by the nearest control's, ``(d_min / d_k)^power`` (modified:
-    ``((R - d_k)_+ d_min / ((R - d_min) d_k))^power``), which lie in ``[0,
-    1]``: the same normalised weights, but no ``d^-power`` to overflow near a
-    control or underflow far from all of them (``power=200`` at distance 100).
+    divided by the nearest control's, ``(d_min / d_k)^p`` (modified:
+    ``((R - d_k)_+ d_min / ((R - d_min) d_k))^p``), which lie in ``[0,
+    1]``: the same normalised weights, but no ``d^-p`` to overflow near a
+    control or underflow far from all of them (``exponent=200`` at distance
+    100).
 
     Parameters
     ----------
     control_points : (m, d) float
         The controls at rest (``d`` = 2 or 3).
-    power : float
-        Exponent of the weights (> 0; 2 is Shepard's choice).
+    exponent : float
+        The exponent ``p`` of the weights (> 0; 2 is Shepard's choice).
     radius : float, optional
         Support radius of the modified Shepard weights.
     norm : float
@@ -752,7 +800,7 @@ class IDW(_ScatteredControls):
     PyGeM's ``IDW(original_control_points, deformed_control_points, power=p)``
     weights by ``1 / |x - x_k|_p``: its ``power`` is the order of the norm and
     the exponent is 1.  Reproduce it with ``IDW(original_control_points,
-    power=1, norm=p)`` and the deformed control points as the pose.
+    exponent=1, norm=p)`` and the deformed control points as the pose.
 
     References
     ----------
@@ -767,25 +815,17 @@ class IDW(_ScatteredControls):
     [[0.5, 0.0, 0.5], [1.0, 0.0, 1.0]]
     """
 
-    def __init__(self, control_points, power: float = 2.0, radius: float | None = None, norm: float = 2.0):
-        controls, _ = self._set_controls(control_points)
-        self.power = as_positive(power, "power")
-        self.radius = None if radius is None else as_positive(radius, "radius")
-        try:
-            norm = float(norm)
-        except (TypeError, ValueError):
-            pass
-        if not isinstance(norm, float) or np.isnan(norm) or norm < 1:
-            raise InputError(f"`norm` must be a number >= 1 (or inf), got {norm!r}")
-        self.norm = norm
-        self._tree = cKDTree(controls)
-        self._seal()
+    parameters = (
+        Param("control_points", "points", check=_as_controls, doc="the controls at rest"),
+        Param("exponent", "scalar", 2.0, check=as_positive, formerly=("power",), doc="the exponent p of the weights"),
+        Param("radius", "distance", None, check=as_positive, doc="the support radius of modified Shepard weights"),
+        Param("norm", "scalar", 2.0, check=_as_norm, doc="the order of the distance's Minkowski norm"),
+    )
 
-    def _identity(self) -> dict:
-        return {"power": self.power, "radius": self.radius, "norm": self.norm, "dim": self.dim}
-
-    def __repr__(self) -> str:
-        return f"IDW(m={self.n_controls}, power={self.power}, radius={self.radius}, norm={self.norm})"
+    def __init__(self, control_points, exponent: float = 2.0, radius: float | None = None, norm: float = 2.0):
+        self._set_controls(control_points)
+        self.exponent, self.radius, self.norm = exponent, radius, norm
+        self._tree = cKDTree(self._controls)
 
     def _distances(self, points) -> np.ndarray:
         if self.norm == 2.0:
@@ -812,11 +852,11 @@ class IDW(_ScatteredControls):
             nearest = self._nearest(distance.min(axis=1), rows)
             on = distance == 0
             hit = nearest == 0
-            # (d_min / d_k)^power: in [0, 1], 1 for the nearest control, so neither d^-power's overflow
+            # (d_min / d_k)^p: in [0, 1], 1 for the nearest control, so neither d^-p's overflow
             # near a control nor its underflow far from all of them (both gave 0/0) can occur.
             with np.errstate(divide="ignore", invalid="ignore"):
                 ratio = nearest[:, None] / distance
-            weights = ratio * ratio if self.power == 2 else ratio ** self.power
+            weights = ratio * ratio if self.exponent == 2 else ratio ** self.exponent
             weights[hit] = on[hit]
             dense[:, rows] = (weights / weights.sum(axis=1, keepdims=True)).T
         return self._linear_binding(points, np.ones(n, dtype=bool), arrays={"dense_weights": dense},
@@ -831,7 +871,7 @@ class IDW(_ScatteredControls):
             near.sort_indices()
             distance = near.data
             gap, index = self._tree.query(points[rows], 1, p=self.norm)
-            # Normalised by the nearest control's weight, ((R - d_k) d_min / ((R - d_min) d_k))^power is in
+            # Normalised by the nearest control's weight, ((R - d_k) d_min / ((R - d_min) d_k))^p is in
             # [0, 1] (both factors are), where the raw weight overflows near a control.
             # sparse_distance_matrix drops exact zeros: points on a control are found separately.
             nearest = np.repeat(self._nearest(gap, rows), np.diff(near.indptr))
@@ -839,7 +879,7 @@ class IDW(_ScatteredControls):
             with np.errstate(divide="ignore", invalid="ignore"):
                 ratio = np.where(support > 0, support / (radius - nearest) * (nearest / distance), 0.0)
             # The tree's nearest distance and the matrix's may differ in the last bit: the nearest stays 1.
-            near.data = np.minimum(ratio, 1.0) ** self.power
+            near.data = np.minimum(ratio, 1.0) ** self.exponent
             near.data[distance == 0] = 0.0
             on = np.flatnonzero(gap == 0)
             if on.size:
@@ -857,6 +897,12 @@ class IDW(_ScatteredControls):
 
     @classmethod
     def around(cls, points, controls: int | None = None, padding: float = 0.05, **options) -> "IDW":
-        """An IDW with about ``controls`` (default 27) controls on a grid over the padded box of ``points``."""
+        """An IDW whose controls lie on a regular grid over the padded box of ``points``.
+
+        ``points`` may be an array, a `lattices.Mesh`, a pyvista dataset or
+        a trimesh; ``controls`` (default
+        `lattices.glossary.DEFAULT_CONTROLS`, 64) and ``padding`` are as in
+        `RBF.around`, ``options`` the other `IDW` parameters.
+        """
         grid, _ = _grid_controls(points, controls, padding)
         return cls(grid, **options)

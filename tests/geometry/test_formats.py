@@ -69,7 +69,7 @@ def test_a_solver_mesh_is_morphed_and_written_back_with_its_cells(tmp_path):
     mesh = _tet_mesh()
     lt.save_mesh(mesh, tmp_path / "case.msh")
     loaded = lt.load_mesh(tmp_path / "case.msh")
-    rbf = lt.RBF(CUBE, kernel="thin_plate_spline", radius=1.0)
+    rbf = lt.RBF(CUBE, kernel="thin_plate_spline", length_scale=1.0)
     pose = CUBE.copy()
     pose[6] += [0.2, 0.1, 0.0]
     moved = loaded.with_vertices(rbf(loaded.vertices, pose))
