@@ -10,7 +10,7 @@ import lattices as lt
 from contract_cases import cases
 
 ROUND_OFF = 1e-9
-NAMES = list(lt.backends())
+NAMES = list(lt.available_backends())
 CASES = cases()
 
 
@@ -45,7 +45,7 @@ def _assert_same(a, b):
 
 def test_registry_is_ordered_and_starts_with_the_foundation():
     assert NAMES[0] == "parallelepiped"
-    assert all(lt.backends()[name].name == name for name in NAMES)
+    assert all(lt.available_backends()[name].name == name for name in NAMES)
 
 
 def test_identity_at_rest_inside_and_outside(case):
