@@ -81,9 +81,9 @@ def run(quick: bool = False) -> list[dict]:
                       silence_logs=40) as cluster, Client(cluster) as client:
         chunk = 10**5 if quick else 10**6
         array = da.from_array(points[:m], chunks=(chunk, 3))
-        client.compute(ldask.deform(lattice, pose, array[:chunk])).result()    # warm the workers
+        client.compute(ldask.deform(lattice, array[:chunk], pose)).result()    # warm the workers
         start = time.perf_counter()
-        moved = client.compute(ldask.deform(lattice, pose, array)).result()
+        moved = client.compute(ldask.deform(lattice, array, pose)).result()
         seconds = time.perf_counter() - start
         rows.append(_row("dask, LocalCluster 2 workers", m, seconds, None,
                          bool(np.array_equal(moved, expected[:m]))))

@@ -201,7 +201,7 @@ def _command_apply(args) -> int:
         points = deform_chunked(deformer, points, pose, label=None if args.quiet else
                                 f"{type(deformer).__name__} ({i + 1}/{len(deformers)})")
     try:
-        save_mesh(mesh.with_vertices(points), out)
+        save_mesh(out, mesh.with_vertices(points))
     except InputError as exc:
         raise InputError(f"the deformed mesh was not written to {str(out)!r}: {exc}") from None
     if not args.quiet:

@@ -1,12 +1,14 @@
 """Deformations of `dask.array` point sets: the same deformation, on a Dask cluster.
 
-``lattices.dask.deform(deformer, pose, points)`` takes an ``(n, dim)`` dask
+``lattices.dask.deform(deformer, points, pose)`` takes an ``(n, dim)`` dask
 array of points and returns the dask array of deformed points: each block of
 rows is bound and deformed where it lives (`lattices.core.deform_chunked`),
 and the deformer and pose enter the task graph once, as one shared
 dependency, rather than once per block.  Every block's result is the
 in-memory result bit for bit, so a deformation outgrows one machine without
-changing.
+changing.  The arguments come in the library's one order for deformation
+functions: the deformer, then the points, then the pose (as
+`lattices.core.deform_chunked` and ``deformer(points, pose)``).
 
 Dask is an optional dependency (``pip install lattices-deform[dask]``);
 importing this module without it raises an `ImportError` that says so.
@@ -17,7 +19,7 @@ Examples
 >>> import lattices.dask as ldask
 >>> twist = lattices.Twist(axis="z", rate=0.5)
 >>> points = np.random.default_rng(0).normal(size=(1000, 3))
->>> moved = ldask.deform(twist, None, da.from_array(points, chunks=(250, 3)))
+>>> moved = ldask.deform(twist, da.from_array(points, chunks=(250, 3)))
 >>> bool(np.array_equal(moved.compute(scheduler="sync"), twist(points)))
 True
 """
@@ -43,16 +45,16 @@ def _block(points, shipped, size):
     return deform_chunked(deformer, np.asarray(points, dtype=np.float64), pose, size=size)
 
 
-def deform(deformer, pose, points, size: int = CHUNK):
+def deform(deformer, points, pose=None, size: int = CHUNK):
     """Deformed points of a dask array, block by block; lazy (call ``compute`` or ``persist``).
 
     Parameters
     ----------
     deformer : Deformer
-    pose : optional
-        Any pose the deformer accepts (``None``: its ``pose``); validated now.
     points : (n, dim) dask.array or array_like
         Chunked along rows; blocks that split the columns are merged first.
+    pose : optional
+        Any pose the deformer accepts (``None``: its ``pose``); validated now.
     size : int
         Points bound at a time inside a block (bounds each worker's memory).
 
@@ -63,6 +65,8 @@ def deform(deformer, pose, points, size: int = CHUNK):
     """
     if not isinstance(deformer, Deformer):
         raise InputError(f"`deformer` must be a Deformer, got {type(deformer).__name__}")
+    if isinstance(pose, da.Array):
+        raise InputError("`pose` is a dask array: the order is deform(deformer, points, pose), the points second")
     if not isinstance(points, da.Array):
         points = da.from_array(np.asarray(points), chunks=(CHUNK * 4, -1))
     if points.ndim != 2 or points.shape[1] != deformer.dim:

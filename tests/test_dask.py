@@ -30,14 +30,14 @@ def test_dask_on_a_local_cluster_equals_in_memory_bit_for_bit(client, name):
     deformer = spec.build(points)
     pose = spec.random_pose(deformer, np.random.default_rng(1))
     expected = deformer.deform(deformer.bind(points), pose)
-    moved = ldask.deform(deformer, pose, da.from_array(points, chunks=(700, 3)), size=256)
+    moved = ldask.deform(deformer, da.from_array(points, chunks=(700, 3)), pose, size=256)
     result = client.compute(moved).result()
     assert result.tobytes() == expected.tobytes()
 
 
 def test_the_deformer_enters_the_graph_once():
     lattice = lt.Parallelepiped.around(_points(), shape=5)
-    moved = ldask.deform(lattice, lattice.rest + 0.1, da.from_array(_points(), chunks=(300, 3)))
+    moved = ldask.deform(lattice, da.from_array(_points(), chunks=(300, 3)), lattice.rest + 0.1)
     graph = dict(moved.__dask_graph__())
     blocks = [key for key in graph if isinstance(key, tuple) and str(key[0]).startswith("_block")]
     assert len(blocks) == 10 and len(graph) == 10 + 10 + 1       # input blocks, deformed blocks, one deformer
@@ -46,11 +46,13 @@ def test_the_deformer_enters_the_graph_once():
 def test_split_columns_are_merged_and_bad_input_refused():
     lattice = lt.Parallelepiped.around(_points(), shape=3)
     points = da.from_array(_points(), chunks=(1000, 2))
-    assert np.array_equal(ldask.deform(lattice, None, points).compute(scheduler="sync"), lattice(_points()))
+    assert np.array_equal(ldask.deform(lattice, points).compute(scheduler="sync"), lattice(_points()))
     with pytest.raises(lt.InputError, match="shape"):
-        ldask.deform(lattice, None, da.zeros((10, 2), chunks=5))
+        ldask.deform(lattice, da.zeros((10, 2), chunks=5))
     with pytest.raises(lt.InputError, match="pose"):
-        ldask.deform(lattice, lattice.rest[:-1], points)
+        ldask.deform(lattice, points, lattice.rest[:-1])
+    with pytest.raises(lt.InputError, match=r"the order is deform\(deformer, points, pose\)"):
+        ldask.deform(lattice, lattice.rest, points)                  # the order before: pose, then points
 
 
 def test_deform_chunked_equals_the_whole_call_and_writes_into_out():

@@ -30,7 +30,7 @@ def test_missing_files_and_folders_are_input_errors_naming_path(tmp_path):
     mesh = lt.Mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
     for suffix in (".ply", ".off"):
         with pytest.raises(lt.InputError, match="`path` is in a folder that does not exist") as error:
-            lt.save_mesh(mesh, tmp_path / "absent" / f"tri{suffix}")
+            lt.save_mesh(tmp_path / "absent" / f"tri{suffix}", mesh)
         assert "\n" not in str(error.value)
 
 

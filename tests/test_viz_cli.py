@@ -148,7 +148,7 @@ def test_unknown_model_is_one_line_on_stderr(capsys, tmp_path):
 
 
 def test_demo_writes_to_its_own_folder_takes_a_mesh_path_and_counts_moved_vertices(tmp_path, monkeypatch, capsys):
-    lt.save_mesh(data.load("cow"), tmp_path / "model.ply")
+    lt.save_mesh(tmp_path / "model.ply", data.load("cow"))
     monkeypatch.chdir(tmp_path)
     assert cli.main(["demo", "--model", "model.ply", "--runs", "1"]) == 0
     assert sorted(p.name for p in (tmp_path / cli.DEMO_OUT).glob("*.png")) == ["model_bernstein_bend.png",

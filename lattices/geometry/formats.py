@@ -9,6 +9,7 @@ file (volume cells included) and whose ``faces`` are its surface triangles;
 ASCII ``constant/polyMesh/points`` file (a ``FoamFile`` header, a count and
 one ``(x y z)`` per line); `read_openfoam_points` and `write_openfoam_points`
 handle it directly, and faces and cells stay in the case's other files.
+The writers take the path first, as every writer of the library does.
 
 Exodus needs the ``netCDF4`` package and the HDF5-based formats (MED, XDMF
 binary, CGNS, H5M) need ``h5py``: install the ``formats`` extra.
@@ -151,7 +152,7 @@ def read_meshio(path: str | os.PathLike):
     return Mesh(points, surface_triangles(cells), cells, point_data, cell_data)
 
 
-def write_meshio(mesh, path: str | os.PathLike) -> None:
+def write_meshio(path: str | os.PathLike, mesh) -> None:
     """Write a `Mesh` (its ``cells``, or its triangles when it has none) and its data in any meshio format.
 
     ``.msh`` is written as Gmsh 4.1 (`WRITE_FORMATS`).
@@ -294,7 +295,7 @@ def read_openfoam_points(path: str | os.PathLike) -> np.ndarray:
     return points
 
 
-def write_openfoam_points(points, path: str | os.PathLike) -> None:
+def write_openfoam_points(path: str | os.PathLike, points) -> None:
     """Write ``(n, 3)`` points as an OpenFOAM ASCII ``polyMesh/points`` file (``.gz`` compresses).
 
     Values are written with 17 significant digits, so a round trip is exact.

@@ -431,10 +431,12 @@ def load_mesh(path: str | os.PathLike) -> Mesh:
         raise InputError(f"`path` {str(path)!r} holds no valid mesh: {exc}") from None
 
 
-def save_mesh(mesh, path: str | os.PathLike) -> None:
+def save_mesh(path: str | os.PathLike, mesh) -> None:
     """Write a mesh (`Mesh`, ``(vertices, faces)`` or pyvista) in any format `load_mesh` reads.
 
-    The mesh comes first: ``save_mesh(mesh, path)``.  A `Mesh` with
+    The path comes first, ``save_mesh(path, mesh)``, as in every function of
+    the library that writes a file (`numpy.save`, ``meshio.write``,
+    `lattices.rig.save`, `lattices.viz.render`).  A `Mesh` with
     ``cells`` keeps them, and its point and cell data, in meshio formats (and
     in VTK); a surface format gets the point data where it stores them (VTK,
     VTP; PLY, STL, OBJ and OFF keep the geometry alone); an OpenFOAM
@@ -445,8 +447,8 @@ def save_mesh(mesh, path: str | os.PathLike) -> None:
     than written as ``inf``; VTK, VTP and the meshio formats keep float64.
     Nothing is written when the mesh or path is refused.
     """
-    if isinstance(mesh, (str, os.PathLike)):
-        raise InputError(f"`mesh` must be the mesh and `path` the file: the order is save_mesh(mesh, path); "
+    if isinstance(mesh, (str, os.PathLike)) and not isinstance(path, (str, os.PathLike)):
+        raise InputError(f"`path` must be the file and `mesh` the mesh: the order is save_mesh(path, mesh); "
                          f"got the path {os.fspath(mesh)!r} as `mesh`")
     mesh = Mesh.coerce(mesh)
     kind = check_mesh_path(path, "path", write=True)
@@ -461,9 +463,9 @@ def save_mesh(mesh, path: str | os.PathLike) -> None:
     from . import formats
 
     if kind == "openfoam":
-        formats.write_openfoam_points(mesh.vertices, path)
+        formats.write_openfoam_points(path, mesh.vertices)
     elif kind == "meshio" or (suffix == ".vtk" and mesh.cells):
-        formats.write_meshio(mesh, path)
+        formats.write_meshio(path, mesh)
     elif suffix in _PYVISTA:
         mesh.to_pyvista().save(str(path))
     else:

@@ -32,7 +32,7 @@ def test_volume_meshes_round_trip_with_their_cells(suffix, tmp_path):
         pytest.skip(f"{suffix} needs {OPTIONAL[suffix]} (the formats extra)")
     mesh = _tet_mesh()
     path = tmp_path / f"volume{suffix}"
-    lt.save_mesh(mesh, path)
+    lt.save_mesh(path, mesh)
     loaded = lt.load_mesh(path)
     np.testing.assert_allclose(loaded.vertices, mesh.vertices, rtol=FORMATS.get(suffix, 0), atol=0)
     assert [kind for kind, _ in loaded.cells] == ["tetra"]
@@ -45,11 +45,11 @@ def test_volume_meshes_round_trip_with_their_cells(suffix, tmp_path):
 def test_hexahedral_and_surface_meshes_round_trip(suffix, tmp_path):
     hexes = lt.Mesh(CUBE, surface_triangles((("hexahedron", HEXES),)), (("hexahedron", HEXES),))
     assert hexes.n_faces == 12
-    lt.save_mesh(hexes, tmp_path / f"hex{suffix}")
+    lt.save_mesh(tmp_path / f"hex{suffix}", hexes)
     loaded = lt.load_mesh(tmp_path / f"hex{suffix}")
     np.testing.assert_array_equal(loaded.cells[0][1], HEXES)
     surface = lt.data.load("bunny_coarse")
-    lt.save_mesh(surface, tmp_path / f"surface{suffix}")
+    lt.save_mesh(tmp_path / f"surface{suffix}", surface)
     loaded = lt.load_mesh(tmp_path / f"surface{suffix}")
     np.testing.assert_array_equal(loaded.faces, surface.faces)
     np.testing.assert_allclose(loaded.vertices, surface.vertices, rtol=1e-15)
@@ -67,14 +67,14 @@ def test_volume_boundary_is_a_closed_outward_surface():
 
 def test_a_solver_mesh_is_morphed_and_written_back_with_its_cells(tmp_path):
     mesh = _tet_mesh()
-    lt.save_mesh(mesh, tmp_path / "case.msh")
+    lt.save_mesh(tmp_path / "case.msh", mesh)
     loaded = lt.load_mesh(tmp_path / "case.msh")
     rbf = lt.RBF(CUBE, kernel="thin_plate_spline", length_scale=1.0)
     pose = CUBE.copy()
     pose[6] += [0.2, 0.1, 0.0]
     moved = loaded.with_vertices(rbf(loaded.vertices, pose))
     assert all(a[0] == b[0] and np.array_equal(a[1], b[1]) for a, b in zip(moved.cells, loaded.cells))
-    lt.save_mesh(moved, tmp_path / "morphed.su2")
+    lt.save_mesh(tmp_path / "morphed.su2", moved)
     again = lt.load_mesh(tmp_path / "morphed.su2")
     np.testing.assert_allclose(again.vertices, moved.vertices, rtol=1e-15)
     np.testing.assert_array_equal(again.cells[0][1], TETS)
@@ -84,7 +84,7 @@ def test_a_solver_mesh_is_morphed_and_written_back_with_its_cells(tmp_path):
 def test_openfoam_points_round_trip_exactly(name, tmp_path):
     points = np.random.default_rng(1).normal(size=(50, 3)) * [1e-3, 1.0, 1e4]
     path = tmp_path / "constant" / "polyMesh" / name
-    lt.save_mesh(lt.Mesh(points, np.zeros((0, 3), int)), path)
+    lt.save_mesh(path, lt.Mesh(points, np.zeros((0, 3), int)))
     np.testing.assert_array_equal(lt.load_mesh(path).vertices, points)
     np.testing.assert_array_equal(read_openfoam_points(path), points)
     if name.endswith(".gz"):
@@ -149,7 +149,7 @@ def test_binary_openfoam_and_unknown_or_broken_files_are_refused(tmp_path):
     with pytest.raises(lt.InputError, match="broken.msh"):
         lt.load_mesh(broken)
     with pytest.raises(ValueError, match="points"):
-        write_openfoam_points(np.full((2, 3), np.nan), tmp_path / "nan" / "points")
+        write_openfoam_points(tmp_path / "nan" / "points", np.full((2, 3), np.nan))
 
 
 def test_cells_are_validated_and_kept_read_only():

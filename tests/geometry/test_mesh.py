@@ -16,7 +16,7 @@ def bunny():
 @pytest.mark.parametrize("suffix", MESH_FORMATS)
 def test_every_format_round_trips_the_triangles(bunny, tmp_path, suffix):
     path = tmp_path / f"model{suffix}"
-    save_mesh(bunny, path)
+    save_mesh(path, bunny)
     loaded = load_mesh(path)
     assert loaded.n_faces == bunny.n_faces
     # STL keeps no shared vertices and stores float32: compare the triangles themselves.

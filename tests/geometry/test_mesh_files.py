@@ -38,7 +38,7 @@ def test_point_and_cell_data_survive_load_and_save(tmp_path, suffix, file_format
     mesh = load_mesh(tmp_path / f"in{suffix}")
     np.testing.assert_array_equal(mesh.point_data["T"], source.point_data["T"])
     np.testing.assert_array_equal(mesh.point_data["U"], source.point_data["U"])
-    save_mesh(mesh, tmp_path / f"out{suffix}")
+    save_mesh(tmp_path / f"out{suffix}", mesh)
     again = meshio.read(tmp_path / f"out{suffix}")                    # read back by meshio, not by lattices
     assert [block.type for block in again.cells] == ["tetra", "triangle"]
     np.testing.assert_array_equal(again.points, source.points)
@@ -51,7 +51,7 @@ def test_point_and_cell_data_survive_load_and_save(tmp_path, suffix, file_format
 
 def test_a_gmsh_file_is_written_as_gmsh(tmp_path):
     bunny = data.load("bunny_coarse")
-    save_mesh(bunny, tmp_path / "out.msh")
+    save_mesh(tmp_path / "out.msh", bunny)
     assert (tmp_path / "out.msh").read_bytes().startswith(b"$MeshFormat")   # not meshio's first guess, ANSYS
     np.testing.assert_array_equal(meshio.read(tmp_path / "out.msh", file_format="gmsh").points, bunny.vertices)
 
@@ -79,7 +79,7 @@ def test_surface_data_go_through_pyvista_and_vtp(tmp_path):
     heat = np.arange(bunny.n_vertices, dtype=np.float64)
     label = np.arange(bunny.n_faces, dtype=np.int64) % 7
     mesh = Mesh(bunny.vertices, bunny.faces, point_data={"heat": heat}, cell_data={"label": label})
-    save_mesh(mesh, tmp_path / "s.vtp")
+    save_mesh(tmp_path / "s.vtp", mesh)
     again = load_mesh(tmp_path / "s.vtp")
     np.testing.assert_array_equal(again.point_data["heat"], heat)
     np.testing.assert_array_equal(again.cell_data["label"][0], label)
@@ -111,8 +111,8 @@ def test_repr_summarises_instead_of_printing_the_arrays(tmp_path):
 
 
 def test_swapped_save_arguments_say_the_order(tmp_path):
-    with pytest.raises(lt.InputError, match=r"save_mesh\(mesh, path\)"):
-        save_mesh(str(tmp_path / "x.ply"), data.load("bunny_coarse"))
+    with pytest.raises(lt.InputError, match=r"save_mesh\(path, mesh\)"):
+        save_mesh(data.load("bunny_coarse"), str(tmp_path / "x.ply"))
     assert not (tmp_path / "x.ply").exists()
 
 
@@ -137,13 +137,13 @@ def test_unreadable_files_are_one_input_error_naming_the_path_and_print_nothing(
 def test_float32_formats_refuse_coordinates_they_cannot_hold(tmp_path, suffix):
     limit = float(np.finfo(np.float32).max)
     fits = Mesh([[0, 0, 0], [0.99 * limit, 0, 0], [0, 1, 0]], [[0, 1, 2]])
-    save_mesh(fits, tmp_path / f"fits{suffix}")
+    save_mesh(tmp_path / f"fits{suffix}", fits)
     assert np.isfinite(load_mesh(tmp_path / f"fits{suffix}").vertices).all()
     huge = Mesh([[0, 0, 0], [0, 1, 0], [1e39, 0, 0]], [[0, 1, 2]])
     with pytest.raises(lt.InputError, match=r"row 2 .*float32"):
-        save_mesh(huge, tmp_path / f"huge{suffix}")
+        save_mesh(tmp_path / f"huge{suffix}", huge)
     assert not (tmp_path / f"huge{suffix}").exists()
-    save_mesh(huge, tmp_path / "huge.vtp")                        # float64 formats keep it
+    save_mesh(tmp_path / "huge.vtp", huge)                        # float64 formats keep it
     assert load_mesh(tmp_path / "huge.vtp").vertices[2, 0] == 1e39
 
 
@@ -151,11 +151,11 @@ def test_paths_are_checked_before_anything_is_read_or_written(tmp_path):
     (tmp_path / "folder.ply").mkdir()
     bunny = data.load("bunny_coarse")
     with pytest.raises(lt.InputError, match="folder"):
-        save_mesh(bunny, tmp_path / "folder.ply")
+        save_mesh(tmp_path / "folder.ply", bunny)
     with pytest.raises(lt.InputError, match="folder"):
         load_mesh(tmp_path / "folder.ply")
     with pytest.raises(lt.InputError, match="does not exist"):
-        save_mesh(bunny, tmp_path / "none" / "x.vtu")
+        save_mesh(tmp_path / "none" / "x.vtu", bunny)
     assert check_mesh_path(tmp_path / "x.vtu", write=True) == "meshio"
     assert check_mesh_path(tmp_path / "x.ply", write=True) == "surface"
     assert check_mesh_path(tmp_path / "points", write=True) == "openfoam"
