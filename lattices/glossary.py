@@ -99,7 +99,8 @@ TERMS: dict[str, Term] = {
     # -- the deformation --------------------------------------------------------------
     "scale": _term("scalar", "a scale factor (a wire's s; 1 keeps sizes)"),
     "rotation": _term("scalar", "the fraction of a wire's rotation applied (Singh and Fiume's rotation factor)"),
-    "twist": _term("scalar", "an angle of twist in radians"),
+    "twist": _term(("scalar", "function"), "an angle of twist in radians (or, along a frame field, a function "
+                                           "of the curve parameter)"),
     "rate": _term("scalar", "an analytic map's rate: radians per unit length (twist, bend)"),
     "profile": _term("function", "a taper's scale along its axis: polynomial coefficients or a callable"),
     "derivative": _term("function", "the derivative of a callable `profile` (for exact Jacobians)"),

@@ -59,7 +59,7 @@ import scipy.sparse as sp
 
 from .core import Deformer
 from .declared import declared_classes
-from .errors import MAX_ELEMENTS, InputError, LatticesError, UnknownNameError, as_array, as_shape
+from .errors import MAX_ELEMENTS, InputError, LatticesError, UnknownNameError, as_shape
 
 __all__ = ["FORMAT", "VERSION", "MAX_ELEMENTS", "REST_TOLERANCE", "KINDS", "RigKind", "kinds", "register_kind",
            "save", "load", "apply", "to_json", "from_json", "read_pygem_prm", "write_pygem_prm"]
@@ -924,6 +924,14 @@ def _read_scattered(path, config):
     return deformer, pose
 
 
+def _rbf_params(d) -> dict:
+    """An RBF's declared parameters, refused when its kernel is a function (files hold data only)."""
+    params = d.to_params()
+    if callable(params["kernel"]):
+        raise InputError(f"`RBF.kernel` is a function ({d.kernel_name}), which a file cannot store: use a named kernel")
+    return params
+
+
 def write_pygem_prm(path, deformer, pose=None) -> Path:
     """Write a deformer and pose as a PyGeM parameter file (see `read_pygem_prm` for the conventions).
 
@@ -965,100 +973,3 @@ def write_pygem_prm(path, deformer, pose=None) -> Path:
         lines.append(f"{key}: " + "\n    ".join(rows))
     _atomic_write(path, "\n".join(lines) + "\n")
     return Path(path)
-
-
-# -- the registered kinds ----------------------------------------------------------
-def _lattice_within_limits(values):
-    """Build a `Parallelepiped` from rig parameters, its size checked from them first.
-
-    ``shape`` is read for the lattice's dimension (the rows of ``axes``), so
-    a single count ``n`` means ``n ** dim`` controls: a rig cannot make the
-    constructor allocate more than `MAX_ELEMENTS` values before it is refused.
-    """
-    from .backends.parallelepiped import Parallelepiped
-
-    axes = values.get("axes")
-    dim = len(axes) if isinstance(axes, (list, tuple, np.ndarray)) and len(axes) in (2, 3) else 3
-    # (a malformed `axes` is the constructor's to name, after the size check)
-    counts = as_shape(values.get("shape"), "shape", dim, minimum=1)       # the constructor checks the rest
-    if math.prod(counts) * dim > MAX_ELEMENTS:
-        raise InputError(f"`shape` {values.get('shape')!r} declares {math.prod(counts)} controls of {dim} "
-                         f"coordinates, more than the {MAX_ELEMENTS} values a rig may hold")
-    return Parallelepiped(**values)
-
-
-def _rbf_params(d) -> dict:
-    """An RBF's declared parameters, refused when its kernel is a function (files hold data only)."""
-    params = d.to_params()
-    if callable(params["kernel"]):
-        raise InputError(f"`RBF.kernel` is a function ({d.kernel_name}), which a file cannot store: use a named kernel")
-    return params
-
-
-def _register_base() -> None:
-    from .backends.extended import Extended
-    from .backends.parallelepiped import Parallelepiped
-    from .analysis.blend import Blend
-    from .backends.catmull_clark import CatmullClark
-    from .backends.dirichlet import Dirichlet
-    from .backends.tetrahedral import Tetrahedral
-    from .deformers.cages import Cage
-    from .geometry.harmonic import HarmonicCoordinates
-    from .deformers.scattered import IDW, RBF
-    from .deformers.axial import AxialDeformer, DeCasteljauFFD
-    from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
-    from .deformers.skinning import LinearBlendSkinning
-    from .deformers.wires import Locator, Wire, WireDeformer
-    from .deformers.wraps import Wrap
-    from .geometry.curves import BSplineCurve, CatmullRom, Polyline
-
-    register_kind(Polyline, lambda c: {"points": np.asarray(c.control_points), "closed": c.closed})
-    register_kind(CatmullRom, lambda c: {"points": np.asarray(c.control_points), "closed": c.closed})
-    register_kind(BSplineCurve, lambda c: {"control_points": np.asarray(c.control_points),
-                                           "degree": c._spline_degree, "closed": c.closed})
-    register_kind(Locator)
-    register_kind(Parallelepiped, lambda d: {"origin": np.asarray(d.origin), "axes": np.asarray(d.axes),
-                                             "shape": d.shape, "basis": d.basis,
-                                             "degree": None if d.basis == "bernstein" else d.degree,
-                                             "knots": d.knots, "outside": d.outside, "falloff": d.falloff},
-                  _lattice_within_limits)
-    register_kind(Extended, lambda d: {"control_points": np.asarray(d._rest), "cells": np.asarray(d._cells),
-                                       "continuity": d.continuity, "tol": d.tol, "max_iter": d.max_iter,
-                                       "extraction": d._extraction, "control_edges": d._edges,
-                                       "grid_index": d._grid})
-    register_kind(Tetrahedral)
-    register_kind(CatmullClark, lambda d: {"vertices": np.asarray(d.mesh.vertices), "hexes": np.asarray(d.mesh.hexes),
-                                           "levels": d.levels, "adaptive": d.adaptive})
-    register_kind(Blend, lambda d: {"deformers": list(d.deformers), "mode": d.mode, "width": d.width,
-                                    "influence": None if all(f is None for f in d.influence_functions)
-                                    else list(d.influence_functions)})
-    register_kind(Dirichlet, lambda d: {"control_points": np.asarray(d.rest), "degree": d.degree, "hull": d.hull,
-                                        "margin": d.margin, "kind": d.kind})
-    register_kind(RBF, _rbf_params)
-    register_kind(IDW, lambda d: {"control_points": np.asarray(d.rest), "power": d.power, "radius": d.radius,
-                                  "norm": d.norm})
-    register_kind(Cage, lambda d: {"vertices": np.asarray(d.rest), "faces": np.asarray(d.faces),
-                                   "coordinates": d.coordinates, "resolution": d.resolution,
-                                   "tet_mesh": None if d.coordinates != "harmonic" else d.tet_mesh})
-    register_kind(HarmonicCoordinates)
-    register_kind(AxialDeformer)
-    register_kind(DeCasteljauFFD)
-    register_kind(Affine, lambda d: {"matrix": d._pose["matrix"], "offset": d._pose["offset"]})
-    register_kind(Taper, lambda d: {"axis": d.axis, "profile": d._pose["profile"],
-                                    "derivative": d._pose.get("derivative"), "bounds": d.bounds,
-                                    "origin": np.asarray(d.origin)})
-    register_kind(Twist, lambda d: {"axis": d.axis, "rate": d._pose["rate"], "center": d.center,
-                                    "bounds": d.bounds, "origin": np.asarray(d.origin)})
-    register_kind(Bend, lambda d: {"axis": d.axis, "toward": d.toward, "rate": d._pose["rate"],
-                                   "center": d.center, "bounds": d.bounds, "origin": np.asarray(d.origin)})
-    register_kind(Compose, lambda d: {"deformers": list(d.deformers)})
-    register_kind(LinearBlendSkinning)
-    register_kind(Wire)
-    register_kind(WireDeformer)
-    register_kind(Wrap, lambda d: {"vertices": np.asarray(d._rest),
-                                   "faces": d._faces if isinstance(d._faces, np.ndarray) else list(d._faces),
-                                   "radius": d.radius, "locality": d.locality, "falloff": d.falloff,
-                                   "frame": d.frame, "no_influence": d.no_influence, "exclusive": d.exclusive})
-
-
-_register_base()

@@ -48,7 +48,7 @@ def _others(points):
     rest = lt.Parallelepiped.around(points, shape=(3, 3, 2))
     return {
         "bspline uniform falloff": (lt.Parallelepiped.around(points, shape=(6, 5, 5), basis="bspline", degree=(3, 2, 3),
-                                                             knots="uniform", outside="falloff"), None),
+                                                             knots="uniform", outside="fade"), None),
         "2-D lattice": (lt.Parallelepiped([0.1, -0.2], [[1.0, 0.1], [0.0, 0.7]], shape=(3, 4)), None),
         "extended C1": (lt.Extended.around(points, cells=(2, 1, 1), continuity="C1"), None),
         "edited": (lt.Extended.from_edited(rest, rest.rest + 0.01 * np.arange(rest.rest.size).reshape(-1, 3)), None),
@@ -191,15 +191,19 @@ def _lattice_document(shape, axes=None):
 
 @pytest.mark.parametrize("shape,axes", [(420, None), ([420], None), ({"$tuple": [420, 420, 420]}, None),
                                         (10 ** 30, None), (6000, [[1.0, 0.0], [0.0, 1.0]])])
-def test_a_lattice_too_big_for_a_rig_is_refused_before_it_is_built(tmp_path, monkeypatch, shape, axes):
-    # An int shape counts along every axis: 420 is 420^3 controls (7.4e7), not 420.
-    @functools.wraps(lt.Parallelepiped.__init__)             # the same signature for the rig reader
-    def never(*args, **kwargs):
-        raise AssertionError("the lattice was built before its size was checked")
+def test_a_lattice_too_big_for_a_rig_is_refused_before_it_is_built(shape, axes):
+    # An int shape counts along every axis: 420 is 420^3 controls (7.4e7, 1.8 GB of rest points), not 420.
+    # The size is checked from the parameters, so refusing it allocates next to nothing.
+    import tracemalloc
 
-    monkeypatch.setattr(lt.Parallelepiped, "__init__", never)
-    with pytest.raises(InputError, match=r"deformers\[0\]\.params.*`shape`"):
-        lt.rig.from_json(_lattice_document(shape, axes))
+    tracemalloc.start()
+    try:
+        with pytest.raises(InputError, match=r"deformers\[0\]\.params.*`shape`"):
+            lt.rig.from_json(_lattice_document(shape, axes))
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 50 << 20
 
 
 def test_a_lattice_within_the_rig_limit_is_built_from_an_int_shape():
