@@ -3,7 +3,7 @@
 Writes ``research/gallery/barr_deformations.png``: a finely triangulated bar
 (and the bundled bunny, with ``--model``) under a taper, a twist, a bend with
 a bounded region (rigid continuation beyond it) and the compound of all three
-(the lecture's "Compound" figure), each panel under the same camera.
+(Barr's compound deformations, 1984), each panel under the same camera.
 
 Usage::
 

@@ -1,7 +1,8 @@
 """Facial animation with wires: lips, brows and eyelids, with domain curves so the lips do not pull each other.
 
-The lecture's facial-animation application of wires.  The face is modelled:
-a height field over an ellipse (a half-ellipsoid with a nose and eye
+The facial-animation application of Singh and Fiume's *Wires* (SIGGRAPH
+1998).  The face is modelled: a height field over an ellipse (a
+half-ellipsoid with a nose and eye
 sockets) with a mouth slit, so the two lips are separate rows of vertices a
 grid step apart.  One wire runs along each lip, each brow and each upper
 eyelid.  A lip wire close enough to reach the other lip pulls it along: when

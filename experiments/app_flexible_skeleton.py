@@ -1,8 +1,9 @@
 """Kinematics for flexible skeletons: a tentacle carried by a wire that a joint chain drives.
 
-The lecture's application of wires to skeletons: instead of skinning the
-skin to the bones directly (linear blend skinning, which collapses at a
-bent joint), a smooth wire along the limb is driven by the joint chain (its
+The application of wires to skeletons in Singh and Fiume's *Wires*
+(SIGGRAPH 1998): instead of skinning the skin to the bones directly
+(linear blend skinning, which collapses at a bent joint), a smooth wire
+along the limb is driven by the joint chain (its
 control points skinned to the bones) and the wire carries the skin, each
 cross-section turned with the wire's tangent.  A closed tube (the limb) is
 bent at one joint and, as a tentacle, over all its joints; the report gives

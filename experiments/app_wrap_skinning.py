@@ -317,7 +317,7 @@ def findings(results, direct_change, variation_rows, weight_results, sides: int)
         f"and {percent(first[2])}"
         + (f", but fold the inner side of the elbow into itself ({last[3]} and {last[4]} self-intersecting "
            f"faces, against {first[3]} and {first[4]})" if folded else "")
-        + ". The lecture's advantage of the workflow -- weights authored on a few "
+        + ". The advantage Singh and Kokkevis claim for the workflow -- weights authored on a few "
         "hundred control vertices instead of thousands, and fixes sculpted on the control mesh -- is one of "
         "effort, which these numbers do not measure.")
     return lines + [""]

@@ -1,7 +1,8 @@
 """Wrinkles: short wires of small radius whose displacement grows with the surface's compression.
 
-The lecture's wrinkle application of wires: a patch of skin (a grid) is
-compressed along x, most in the middle, as over a bending joint.  Short
+The wrinkle application of Singh and Fiume's *Wires* (SIGGRAPH 1998): a
+patch of skin (a grid) is compressed along x, most in the middle, as over
+a bending joint.  Short
 wires lie across the compression direction with a small radius of
 influence; each wire is raised out of the surface by ``h = gain *
 compression``, where the compression ``1 - |dx'/dx|`` is measured on the

@@ -165,7 +165,7 @@ def main(argv=None) -> int:
     lines = header("Continuity at the lattice boundary", "continuity", args.quick,
                    "A deformer that leaves space unchanged outside its region joins the identity continuously "
                    "only where its displacement vanishes on the boundary, and C^k only where its first k "
-                   "derivatives do (lattices-math §8). Each lattice encloses the unit box (about 512 controls); "
+                   "derivatives do (Sederberg and Parry 1986). Each lattice encloses the unit box (about 512 controls); "
                    f"every control point moves by Gaussian noise of {NOISE} (seed 0), then the frozen layers "
                    "(`freeze_boundary(lattice, k)`) go back to rest. e0 = position jump over the lattice size, "
                    "e1 = jump of the normal derivative, measured by one-sided quadratic extrapolation at "

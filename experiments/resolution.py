@@ -127,7 +127,7 @@ def main(argv=None) -> int:
                    "and its control points are rotated about the bar's axis by an angle growing linearly with "
                    "their height: half a turn over the whole bar, or a quarter turn over its top quarter (a "
                    "local deformation). Adaptive refinement stops at 3 (quick) or 5 levels, uniform "
-                   "subdivision one level earlier (its next level would hold 4 times the vertices). Criteria (lattices-math §9): `chordal` = "
+                   "subdivision one level earlier (its next level would hold 4 times the vertices). Criteria (after Gain and Dodgson 1999): `chordal` = "
                    "|F(m) - (F(a) + F(b))/2| at edge midpoints (length), `normal` = angle between the face "
                    "normal carried by cof(J) at the two ends of an edge (radians), `stretch` = rest edge length "
                    "times the largest singular value of J at its ends (length). `refine` splits failing edges "

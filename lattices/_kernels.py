@@ -64,12 +64,13 @@ def widest_vectors(typingctx):
     """Let the compiler vectorise the calling function with the machine's widest registers (512-bit on AVX-512).
 
     LLVM prefers 256-bit vectors on AVX-512 processors (wider ones can lower
-    the clock); the FMA-bound contraction loops of the tensor re-pose are
-    faster with 512-bit ones on the machines measured (see
-    ``research/performance.md``).  Called in a kernel's body, this sets the
-    LLVM function attributes ``prefer-vector-width`` and
-    ``min-legal-vector-width`` to 512 on the function that holds it (a
-    ``prange`` body is its own function, so call it there).  On processors
+    the clock); the contraction loops of the tensor re-pose are bound by
+    fused multiply-adds, and 512-bit vectors do twice as many per
+    instruction (timings in ``research/performance.md``).  Called in a
+    kernel's body, this sets the LLVM function attributes
+    ``prefer-vector-width`` and ``min-legal-vector-width`` to 512 on the
+    function that holds it (a ``prange`` body is its own function, so call
+    it there).  On processors
     without 512-bit vectors LLVM uses the widest they have; results do not
     change (explicit `fma` fixes the rounding).
     """

@@ -72,7 +72,7 @@ def test_wrap_skinning_report_and_stitched_control_meshes(quick_research, experi
     rows = {line.split("|")[1].strip(): line.split("|") for line in report.splitlines()
             if line.startswith(("| quadric decimation", "| coarse hull"))}
     direct, hull = (float(rows["coarse hull"][k].strip(" %")) for k in (8, 9))
-    assert direct < 0 and abs(hull) < abs(direct)          # the lecture's claim, with a control mesh like the skin
+    assert direct < 0 and abs(hull) < abs(direct)          # Singh and Kokkevis's claim, with a control mesh like the skin
     app = experiment("app_wrap_skinning")
     arm = experiment("application_report").tube(app.LENGTH, app.RADIUS, 21, 8)
     parts = app.arm_parts(arm)

@@ -2,7 +2,7 @@
 
 A deformer maps a mesh's vertices exactly but its flat triangles only
 approximately: the deformed surface ``F(triangle)`` is curved, and a coarse
-mesh loses the deformation (lattices-math §9).  `refine` splits, in rest
+mesh loses the deformation (Gain and Dodgson [1]_).  `refine` splits, in rest
 space, the edges where the deformation bends the mesh, by one of three
 criteria for an edge ``(a, b)`` with midpoint ``m``:
 

@@ -3,8 +3,9 @@
 A binding stores, per influenced point, its row and its clamped local
 parameters, grouped by cell; the basis values are recomputed from the
 parameters on every re-pose, block by block in cache (a few dozen flops per
-point against hundreds for the contraction), so a binding is 4-5x smaller and
-a bind writes that much less memory.
+point against hundreds for the contraction), so a binding holds a point's
+row and parameters instead of its basis values, several times less memory,
+and a bind writes that much less.
 
 Bind is one pass over the points, window by window of rows (`fill_windows`),
 with no full-size temporary: each point's local coordinates (cross-product
@@ -30,8 +31,9 @@ point by nested Horner's rule: no basis values and no weight products, and
 per row of the last axis only the point's coordinate and row sums are
 loaded (cubic last two axes, the common B-spline, take both in one pass
 with the accumulators: `_horner_square3`; quartic ones, the 5^3 Bernstein
-lattice, one coordinate at a time: `_horner_square4`).  Its loops use 512-bit vectors on AVX-512 (`widest_vectors`),
-10-30% faster on the machine measured.  For lattices of several cells a parallel task keeps one
+lattice, one coordinate at a time: `_horner_square4`).  Its loops use 512-bit vectors on AVX-512 (`widest_vectors`):
+they are bound by fused multiply-adds, and a wider vector does more of them per
+instruction.  For lattices of several cells a parallel task keeps one
 window's results in binding order and writes the output rows in increasing
 order, because scattered writes wait for their cache lines; each row's place
 in the binding (its ``slot``) is computed once per binding.  A re-pose
@@ -42,7 +44,7 @@ does not read the points, a quarter of its memory traffic.
 Loops over a block index views that start at the block (``x = params[a,
 lo:lo + m]`` and then ``x[p]``), never ``params[a, lo + p]``: numba wraps a
 negative index around, and since ``lo`` could be negative for all LLVM
-knows, that select makes each vector load a gather (3.5x slower in cache).
+knows, that select makes each vector load a gather, one element at a time.
 
 Sparse edits (and 2-D lattices, wider axes and Jacobians) contract the per-axis
 basis values with each segment's displacement block, ``sum_abc v0[a] v1[b]
@@ -76,8 +78,8 @@ REPOSE_BLOCK = 256
 GROUP_BLOCKS = 4
 #: The polynomial re-pose pads a block to a multiple of this many bytes of one coordinate (8 float64
 #: rows, 16 float32 ones), so that its loops run whole (unrolled) vector iterations and no scalar
-#: remainder (which cost as much as the block's vector part).  Measured against 16 rows for both: float64
-#: about 4% faster (less padding), float32 8% slower with 8.
+#: remainder (which cost as much as the block's vector part).  One 512-bit vector of either precision:
+#: whole vector iterations with the least padding.
 LANE_BYTES = 64
 #: Rows per parallel task of `on_edge`.
 BIND_CHUNK_ROWS = 1 << 16
@@ -334,8 +336,8 @@ def _block_values(params, lo, m, a, start, n_knots, degree, binomial, coefficien
     polynomials (`lattices.geometry.bases.span_polynomials`) in the local
     coordinate ``t = x lead - shift[span]``, by Horner's rule with the
     degree written out, so that a point's values stay in registers.  (Not
-    inlined into its callers: five written-out degrees per axis made their
-    first compilation twice as long.)  The loops over points
+    inlined into its callers, which would then each compile five
+    written-out degrees per axis.)  The loops over points
     are innermost, so they vectorise; ``u`` and ``saved`` are ``(m,)``
     buffers of the values' dtype, and the constants have that dtype too, so
     that float32 values are computed in float32 without conversions.
@@ -493,9 +495,9 @@ def _contract_block(v0, v1, v2, m, i0, j0, k0, grid, wab, acc0, acc1, acc2):  # 
     Bernstein axes) go through `_row`: the row's displacements are scalars
     and a point's whole row sum stays in registers, so each point costs one
     load and one store of its sums per row.  Other rows run four taps at a
-    time (then one at a time for the rest): longer written-out rows measured
-    no faster (they spill registers) and each one written out adds seconds
-    to the kernel's first compilation.  The loops over points are innermost,
+    time (then one at a time for the rest): longer written-out rows spill
+    registers, and each one written out lengthens the kernel's first
+    compilation.  The loops over points are innermost,
     so they vectorise.  Rows (and taps) of zero displacement are skipped.
     Explicit fused multiply-adds (no compiler reassociation) make a point's
     result independent of its place in the block.
@@ -881,8 +883,8 @@ def _horner_square4(g, e, m, t0, t1, t2, acc):  # pragma: no cover - compiled
     `_horner_rows` and the update of ``acc`` at once for the 5^3 Bernstein
     lattice, with the coordinate's 25 coefficients in registers (one
     coordinate per pass: the three would not fit): the same operations in
-    the same order (so the same bits).  Measured 11-12% faster than the row
-    by row passes in float64, about 5% in float32.
+    the same order (so the same bits), in one pass instead of one per row,
+    so that ``acc`` is loaded and stored once.
     """
     x00, x01, x02, x03, x04 = g[0, 0, e], g[0, 1, e], g[0, 2, e], g[0, 3, e], g[0, 4, e]
     x10, x11, x12, x13, x14 = g[1, 0, e], g[1, 1, e], g[1, 2, e], g[1, 3, e], g[1, 4, e]
@@ -961,7 +963,7 @@ def add_polynomial_3d(params, first, last, groups, cell, poly, lead, center, row
     Loops over a block read and write through views that start at the
     block (``params[a, lo:lo + m]``, not ``params[a, lo + p]``): an index
     that might be negative is wrapped around, which turns the vector loads
-    into gathers (measured 3.5x slower in cache).
+    into gathers, one element at a time.
     """
     dtype = poly.dtype
     w0, w1, w2 = poly.shape[1], poly.shape[2], poly.shape[3]

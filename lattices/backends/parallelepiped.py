@@ -98,7 +98,8 @@ class TensorBinding(LinearBinding):
     The basis values are not stored: a re-pose evaluates each cell's
     displacement polynomial at the parameters (or recomputes the basis
     values from them block by block, for sparse edits), which saves the
-    memory traffic of storing them (a bind writes 4-5x less).
+    memory traffic of storing them (a bind writes a point's row and
+    parameters, not its basis values).
 
     Arrays
     ------

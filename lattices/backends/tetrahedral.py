@@ -87,9 +87,10 @@ __all__ = ["Tetrahedral", "TetBinding", "DEGREES"]
 DEGREES = (1, 2, 3)
 #: Mesher settings (the ``mesher=`` of `Tetrahedral.around` and
 #: `Tetrahedral.from_surface`) used unless given: a coarse envelope (``epsilon``
-#: relative to the bounding-box diagonal) and a short optimisation, which keep a
-#: cage of a few hundred vertices to seconds; pytetwild's own defaults
-#: (``epsilon=1e-3``, 80 iterations) take ten times longer for no gain on a cage.
+#: relative to the bounding-box diagonal) and a short optimisation, enough for a
+#: cage of a few hundred vertices; pytetwild's own defaults (``epsilon=1e-3``, 80
+#: iterations) fit the surface far more closely than a cage needs, at a much
+#: higher cost.
 #: ``edge_length`` (the target tet edge length, a fraction of the diagonal) is
 #: set by each builder.
 TETWILD = {"epsilon": 1e-2, "optimize": True, "coarsen": False, "iterations": 20, "stop_energy": 20.0}

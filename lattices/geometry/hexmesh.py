@@ -1053,8 +1053,9 @@ def subdivision_step(mesh: HexMesh):
 
     The interior vertex weights ``(1, 3, 3, 1)/8`` are MacCracken & Joy's
     regular weights; they reproduce the tricubic B-spline mask on regular
-    grids (tested) and are applied unchanged at extraordinary vertices (a
-    design choice: no valence-dependent variant is verified).
+    grids (tested) and are applied unchanged at extraordinary vertices, as
+    MacCracken & Joy apply them: the averages carry the valence, and the
+    rule stays one linear map for every topology.
 
     On a regular grid the interior rules are the tensor products of the
     cubic B-spline masks ``(1, 6, 1)/8`` (vertex) and ``(1, 1)/2`` (edge), so

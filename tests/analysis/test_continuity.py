@@ -38,7 +38,7 @@ def test_moved_boundary_layer_jumps_by_the_analytic_amount():
     pose = _posed(lat)
     points, normals = _face_samples()
     measured = jumps(lat, pose, points, normals)
-    # lattices-math §8: jump_0(t, u) = sum_jk (P_0jk - P°_0jk) B_j(t) B_k(u)
+    # on the face s = 0 of a Bernstein lattice: jump_0(t, u) = sum_jk (P_0jk - P°_0jk) B_j(t) B_k(u)
     layer = (pose - lat.rest).reshape(*SHAPE, 3)[0]
     expected = np.einsum("pj,pk,jkd->pd", _bernstein(5, points[:, 1]), _bernstein(5, points[:, 2]), layer)
     np.testing.assert_allclose(measured.e0 * np.sqrt(3), np.linalg.norm(expected, axis=1), rtol=1e-6, atol=1e-10)
