@@ -15,6 +15,10 @@ state of its controls).  Every deformer keeps the same contract::
 * ``binding.inside`` says, per point, whether the deformer influences it;
 * ``bind`` and calls accept meshes (`as_point_source`): ``d(mesh, pose)``
   returns a mesh of the same type with the same faces.
+
+Functions that deform take the deformer, then the points, then the pose
+(``deform_chunked(deformer, points, pose)``, ``lattices.dask.deform``), the
+order of ``d(points, pose)``.
 """
 
 from __future__ import annotations

@@ -9,7 +9,9 @@ polygon faces are triangulated on load.  Every other format meshio knows
 through meshio and keeps its cells, volume cells included, in
 ``Mesh.cells``, with their data; an OpenFOAM ``polyMesh/points`` file is
 read and written directly (`lattices.geometry.formats`).  `check_mesh_path`
-says whether a path names one of these formats.
+says whether a path names one of these formats.  Writers take the path
+first, ``save_mesh(path, mesh)``, as every function of the library that
+writes a file does (`lattices.rig.save`, `lattices.viz.render`).
 
 A file that cannot be read is an `InputError` naming the path, never VTK's
 console output: readers run with VTK's messages silenced and an empty result
