@@ -37,7 +37,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .arrays import read_only
-from .declared import Declared, Param
+from .declared import Declared, _short
 from .errors import InputError, as_array, as_count, as_points
 from .geometry.points import PointSource, as_point_source
 
@@ -178,23 +178,6 @@ def _normal_map(deformer, binding, pose):
             raise InputError(f"`normals` must have shape {binding.points.shape}, got shape {normals.shape}")
         return cofactor_normals(jacobian(binding, pose), normals)
     return transform
-
-
-def _short(value) -> str:
-    """A compact repr of a parameter value (long arrays as their shape)."""
-    if isinstance(value, np.ndarray):
-        value = value.tolist() if value.size <= 9 else f"<{value.shape} array>"
-    if isinstance(value, (list, tuple)) and len(value) > 9:
-        return f"<{len(value)} values>"
-    if isinstance(value, float):
-        return f"{value:.6g}"
-    if isinstance(value, (list, tuple)):
-        text = ", ".join(_short(v) for v in value)
-        return f"({text}{',' if len(value) == 1 else ''})" if isinstance(value, tuple) else f"[{text}]"
-    if isinstance(value, Mapping):
-        return "{" + ", ".join(f"{k!r}: {_short(v)}" for k, v in value.items()) + "}"
-    text = repr(value)
-    return text if len(text) <= 60 or isinstance(value, Deformer) else text[:57] + "..."
 
 
 def _check_npz(path: str) -> None:
@@ -581,16 +564,6 @@ class Deformer(Declared, abc.ABC):
         if not source.has_normals:
             return source.with_points(moved)
         return source.with_points(moved, _normal_map(self, binding, self.pose if pose is None else pose))
-
-    def __repr__(self) -> str:
-        if "_arguments" in self.__dict__:
-            return Declared.__repr__(self)
-        fields = ", ".join(f"{k}={_short(v)}" for k, v in self._repr_fields().items())
-        return f"{type(self).__name__}({fields})"
-
-    def _repr_fields(self) -> dict:
-        """What `repr` shows: the parameters of `_identity` (override to show others)."""
-        return dict(self._identity())
 
     def check_pose(self, pose):
         """Validate a pose; the default expects an array shaped like ``rest``."""
