@@ -89,7 +89,9 @@ def test_ragged_points_and_poses_are_refused_with_the_argument_named(built):
 def test_repr_shows_the_class_and_its_parameters(built):
     deformer, _ = built
     text = repr(deformer)
-    assert text.startswith(f"{type(deformer).__name__}(") and " at 0x" not in text and len(text) > len(type(deformer).__name__) + 2
+    assert text.startswith(f"{type(deformer).__name__}(") and text.endswith(")") and " at 0x" not in text
+    required = [p.name for p in type(deformer).parameters if p.required]
+    assert all(f"{name}=" in text for name in required)
     binding = deformer.bind(np.zeros((2, 3)))
     assert f"kind={type(deformer).__name__!r}" in repr(binding) and "n_points=2" in repr(binding)
 

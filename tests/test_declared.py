@@ -195,7 +195,7 @@ def test_arguments_are_copied_checked_and_frozen():
     points[0, 0] = 5.0                          # the caller's array, edited after construction
     assert probe.to_params()["control_points"][0, 0] == 0.0
     assert probe.to_params()["radius"] == 2.0 and isinstance(probe.to_params()["radius"], float)
-    with pytest.raises(ValueError, match="control_points"):
+    with pytest.raises(ValueError, match="read-only"):
         probe.to_params()["control_points"][0, 0] = 1.0
     with pytest.raises(lt.InputError, match="`mode` must be one of"):
         _Probe(points, mode="local")
