@@ -33,7 +33,7 @@ from reports import arguments, header, sheet, skipped, table, write  # noqa: E40
 
 #: Construction options tried on every back-end (those it refuses are listed as skipped).
 VARIANTS = ({}, {"basis": "bspline"}, {"basis": "bspline", "knots": "uniform"})
-POLICIES = ("identity", "clamp", "falloff")
+POLICIES = ("identity", "clamp", "fade")
 BOX = np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]])
 NOISE = 0.03
 #: About how many control points each lattice has (8 per axis for the tensor lattices).
@@ -147,7 +147,7 @@ def picture(path: Path, quick: bool) -> Path:
     cases = [("identity outside: moved boundary layer jumps", {}, None, 1.0),
              ("outer layer frozen: C0 (kink)", {}, 0, 1.0),
              ("two layers frozen: C1 (lift x4)", {}, 1, 4.0),
-             ("outside='falloff': C0, fades out", {"outside": "falloff", "falloff": 0.3}, None, 1.0)]
+             ("outside='fade': C0, fades out", {"outside": "fade", "fade_distance": 0.3}, None, 1.0)]
     for title, options, k, factor in cases:
         lattice = lt.Parallelepiped([0, 0, 0], np.eye(3), shape=6, **options)
         pose = _frozen(lattice, lattice.rest + [0.0, 0.0, factor * LIFT], k)
@@ -176,8 +176,8 @@ def main(argv=None) -> int:
                     "e1 max", "e1 RMS", "samples"], rows)
     lines += ["Reading: with `identity` outside, e0 is O(noise) until the outer layer is frozen, and e1 until two "
               "layers are; `clamp` is C0 by construction (the boundary value continues outward) but its "
-              "normal derivative jumps; `falloff` is C0 at the faces and fades the boundary displacement to "
-              "zero over the falloff distance with a C1 smoothstep. A uniform B-spline overlaps each face with "
+              "normal derivative jumps; `fade` is C0 at the faces and fades the boundary displacement to "
+              "zero over `fade_distance` with a C1 smoothstep. A uniform B-spline overlaps each face with "
               "`degree` layers, so freezing for C0 already freezes those and gives C^(degree-1). Back-ends other "
               "than the tensor lattice freeze, for C0, the controls with weight on the boundary samples; a "
               "tetrahedral lattice is piecewise linear, so where the 3h-deep one-sided stencil crosses an inner "
@@ -193,7 +193,7 @@ def main(argv=None) -> int:
               f"A flat sheet at z = 0.5 crosses the faces x = 0 and x = 1 of a 6x6x6 Bernstein lattice whose "
               f"control points are all lifted by {LIFT} (left to right: nothing frozen, one layer frozen, two "
               "layers frozen -- lifted four times as much, as only its two middle layers move -- and the "
-              "falloff policy).", "", f"![sheet]({png.name})", ""]
+              "fade policy).", "", f"![sheet]({png.name})", ""]
     return write(args.out / "continuity.md", lines)
 
 

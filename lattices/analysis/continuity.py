@@ -4,17 +4,19 @@ A deformer that leaves space unchanged outside its region (lattice faces, the
 radius of an axial, wire or wrap deformer, the hull of a tetrahedral lattice)
 is continuous there only if its displacement ``D = F - id`` vanishes on the
 boundary, and ``C^k`` only if its first ``k`` derivatives do too.  For a
-Bernstein lattice with identity outside, across the face ``s = 0``
-(lattices-math §8)::
+Bernstein lattice with identity outside, across the face ``s = 0`` (the
+derivatives of the Bernstein basis at the ends of its interval, Sederberg &
+Parry 1986)::
 
     jump_0(t, u) = sum_jk (P_0jk - P°_0jk) B_j(t) B_k(u)
     jump_1(t, u) = l sum_jk [(P_1jk - P_0jk) - (P°_1jk - P°_0jk)] B_j(t) B_k(u)
 
 so ``C^k`` holds iff layers ``0..k`` are unmoved (`freeze_boundary`).
 
-`boundary_samples` samples the boundary with outward unit normals (exactly
-on the faces of a `Parallelepiped`; by bisection on ``binding.inside`` along
-rays for every other deformer).  `jumps` measures, at such samples, from
+`boundary_samples` samples the boundary with outward unit normals (from the
+deformer's own ``boundary_samples(count, seed)`` where it has one: exactly on
+the faces of a `Parallelepiped`, the seams of a blend; by bisection on
+``binding.inside`` along rays for every other deformer).  `jumps` measures, at such samples, from
 one-sided quadratic extrapolation of ``D`` at ``y +- j h nu`` (``j = 1, 2, 3``)::
 
     e0 = |D(y+) - D(y-)| / L          (position jump)
@@ -40,7 +42,6 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from ..backends.parallelepiped import Parallelepiped
 from ..core import LinearDeformer
 from ..errors import InputError, as_array, as_count, as_positive
 from ._common import check_deformer, size
@@ -97,11 +98,12 @@ def boundary_samples(deformer, count: int = 256, seed: int = 0, extent=None) -> 
     Parameters
     ----------
     deformer : Deformer
-        A `Parallelepiped` is sampled on the faces of its region; a deformer
-        with a ``boundary_samples(count, seed)`` method (a blend) supplies its
-        own; any other is probed along random rays from inside points to far
-        points, bisecting on ``binding.inside``, with the normal from two
-        neighbouring parallel rays.
+        A deformer with a ``boundary_samples(count, seed)`` method supplies
+        its own (`Parallelepiped.boundary_samples`: the faces of its region;
+        a blend: the seams of its parts); any other is probed along random
+        rays from inside points to far points, bisecting on
+        ``binding.inside``, with the normal from two neighbouring parallel
+        rays.
     count : int
         About how many samples.
     seed : int
@@ -126,8 +128,6 @@ def boundary_samples(deformer, count: int = 256, seed: int = 0, extent=None) -> 
     own = getattr(deformer, "boundary_samples", None)
     if callable(own):
         return own(count, seed)
-    if isinstance(deformer, Parallelepiped):
-        return _faces(deformer, count, rng)
     key = (deformer.fingerprint, count, seed, None if extent is None else np.asarray(extent, float).tobytes())
     if key not in _CACHE:
         if len(_CACHE) >= CACHE_SIZE:
@@ -135,21 +135,6 @@ def boundary_samples(deformer, count: int = 256, seed: int = 0, extent=None) -> 
         _CACHE[key] = _rays(deformer, count, rng, extent)
     points, normals = _CACHE[key]
     return points.copy(), normals.copy()
-
-
-def _faces(lattice, count, rng):
-    dim = lattice.dim
-    region = lattice.region
-    per_face = max(1, -(-count // (2 * dim)))
-    points, normals = [], []
-    for axis in range(dim):
-        gradient = lattice._inverse[axis] / np.linalg.norm(lattice._inverse[axis])
-        for side, sign in ((0, -1.0), (1, 1.0)):
-            params = region[:, 0] + rng.random((per_face, dim)) * (region[:, 1] - region[:, 0])
-            params[:, axis] = region[axis, side]
-            points.append(lattice.origin + params @ lattice.axes)
-            normals.append(np.broadcast_to(sign * gradient, (per_face, dim)))
-    return np.concatenate(points), np.concatenate(normals)
 
 
 def _inside(deformer, points):
@@ -304,20 +289,22 @@ def boundary_continuity(deformer, pose=None, count: int = 256, step: float | Non
 def freeze_boundary(lattice, k: int = 0) -> np.ndarray:
     """Which control points must stay at rest for a ``C^k`` join at the region boundary.
 
-    For a tensor `Parallelepiped` with identity outside: the control layers
-    whose basis function (or one of its first ``k`` derivatives) is non-zero
-    on a face of the region, on every axis -- layers ``0..k`` and ``l-k..l``
-    for Bernstein and clamped B-splines (lattices-math §8), and the ``p``
-    layers overlapping each face for uniform B-splines of degree ``p`` (which
-    then join ``C^{p-1}``; ``k >= p`` freezes one more).  Derived from the
-    basis values on the faces, so it holds for any basis and degree.
+    For a tensor lattice with identity outside (one with an
+    ``axis_basis(axis, x, derivative)`` method, a `region` and a control
+    grid, as `Parallelepiped`): the control layers whose basis function (or
+    one of its first ``k`` derivatives) is non-zero on a face of the region,
+    on every axis -- layers ``0..k`` and ``l-k..l`` for Bernstein and
+    clamped B-splines (Sederberg & Parry 1986), and the ``p`` layers overlapping
+    each face for uniform B-splines of degree ``p`` (which then join
+    ``C^{p-1}``; ``k >= p`` freezes one more).  Derived from the basis
+    values on the faces, so it holds for any basis and degree.
 
     For any other linear deformer only ``k = 0`` is available: the controls
     with non-zero weight at boundary samples (`boundary_samples`).
 
     Parameters
     ----------
-    lattice : Parallelepiped or LinearDeformer
+    lattice : LinearDeformer
     k : int
         Continuity order wanted, ``>= 0``.
 
@@ -334,34 +321,36 @@ def freeze_boundary(lattice, k: int = 0) -> np.ndarray:
     (98, 1)
     """
     k = as_count(k, "k")
-    if isinstance(lattice, Parallelepiped):
-        mask = np.zeros(lattice.shape, dtype=bool)
-        for axis in range(lattice.dim):
+    if not isinstance(lattice, LinearDeformer):
+        raise InputError(f"`lattice` must be a linear deformer, got {type(lattice).__name__}")
+    axis_basis = getattr(lattice, "axis_basis", None)
+    if callable(axis_basis) and lattice.grid_shape is not None:
+        shape = lattice.grid_shape
+        mask = np.zeros(shape, dtype=bool)
+        for axis in range(len(shape)):
             low, high = lattice.region[axis]
             delta = 1e-9 * (high - low)
-            layers = np.zeros(lattice.shape[axis], dtype=bool)
+            layers = np.zeros(shape[axis], dtype=bool)
             for x in (low + delta, high - delta):
                 for r in range(k + 1):
-                    start, values = lattice._axis_basis(axis, np.array([x]), r)
+                    start, values = axis_basis(axis, np.array([x]), r)
                     values = np.abs(values[0])
                     big = values > ZERO_BASIS * max(values.max(), 1e-300)
                     layers[int(start[0]) + np.flatnonzero(big)] = True
-            index = [slice(None)] * lattice.dim
+            index = [slice(None)] * len(shape)
             index[axis] = layers
             mask[tuple(index)] = True
         return mask.ravel()
-    if isinstance(lattice, LinearDeformer):
-        if k != 0:
-            raise InputError(f"`k` > 0 needs a tensor lattice (Parallelepiped); {type(lattice).__name__} "
-                             "supports k = 0 only")
-        points, normals = boundary_samples(lattice)
-        inner = points - 1e-9 * size(lattice) * normals
-        weights = abs(sp.csr_matrix(lattice.bind(inner).weights, copy=True))    # a copy scipy may tidy in place
-        weights.sum_duplicates()
-        largest = np.asarray(weights.max(axis=1).todense()).ravel()
-        rows = np.repeat(np.arange(weights.shape[0]), np.diff(weights.indptr))
-        keep = weights.data > ZERO_BASIS * largest[rows]
-        mask = np.zeros(weights.shape[1], dtype=bool)
-        mask[weights.indices[keep]] = True
-        return mask
-    raise InputError(f"`lattice` must be a linear deformer, got {type(lattice).__name__}")
+    if k != 0:
+        raise InputError(f"`k` > 0 needs a tensor lattice (one with `axis_basis`, as Parallelepiped); "
+                         f"{type(lattice).__name__} supports k = 0 only")
+    points, normals = boundary_samples(lattice)
+    inner = points - 1e-9 * size(lattice) * normals
+    weights = abs(sp.csr_matrix(lattice.bind(inner).weights, copy=True))    # a copy scipy may tidy in place
+    weights.sum_duplicates()
+    largest = np.asarray(weights.max(axis=1).todense()).ravel()
+    rows = np.repeat(np.arange(weights.shape[0]), np.diff(weights.indptr))
+    keep = weights.data > ZERO_BASIS * largest[rows]
+    mask = np.zeros(weights.shape[1], dtype=bool)
+    mask[weights.indices[keep]] = True
+    return mask

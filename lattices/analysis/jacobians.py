@@ -4,15 +4,17 @@ For a deformation ``F`` the Jacobian ``J = dF/dx`` says how it acts on small
 neighbourhoods: ``det J`` is the local volume ratio (``det J <= 0`` is a fold,
 the map turns space inside out there), and the singular values of ``J`` are
 the principal stretches (their ratio is the anisotropy).  `jacobian` uses the
-deformer's analytic Jacobian where it has one (`Parallelepiped.jacobian` from
-the basis derivatives; the Barr deformers' closed forms) and central
-differences of ``deform`` otherwise, so it works for every deformer.
+deformer's own ``jacobian(binding, pose)`` where it offers one (the subclass
+protocol of `lattices.core.Deformer`: `Parallelepiped.jacobian` from the basis
+derivatives, the Barr deformers' closed forms, ...) and central differences of
+``deform`` otherwise, so it works for every deformer.
 
-`folds` evaluates ``det J`` at the bound points and, where the deformer's
-cells are Bezier volumes (Bernstein and B-spline parallelepipeds after Bezier
-extraction, extended lattices), also certifies its sign over every cell with
-the Bernstein coefficients of ``det J`` (`lattices.inversion.certify_jacobian_sign`),
-which finds folds between the sample points.
+`folds` evaluates ``det J`` at the bound points and, where the deformer offers
+its cells as Bezier volumes (a ``bezier_cells(pose)`` method: Bernstein and
+B-spline parallelepipeds after Bezier extraction, extended lattices), also
+certifies its sign over every cell with the Bernstein coefficients of ``det J``
+(`lattices.inversion.certify_jacobian_sign`), which finds folds between the
+sample points.  Both hooks are found by name; no back-end is special-cased.
 
 References
 ----------
@@ -29,11 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import inversion
-from ..backends.extended import Extended
-from ..backends.parallelepiped import Parallelepiped
-from ..deformers.nonlinear import AnalyticDeformer
 from ..errors import InputError, as_array, as_positive
-from ..geometry.bases import bezier_extraction
 from ._common import check_binding, check_deformer, size
 
 __all__ = ["jacobian", "determinant", "singular_values", "Folds", "folds", "bezier_cells", "signed_volume",
@@ -58,9 +56,10 @@ def jacobian(deformer, binding, pose=None, step: float | None = None, method: st
     step : float, optional
         Central-difference step (default ``1e-6`` times the deformer's size).
     method : {"auto", "analytic", "differences"}
-        ``"auto"`` uses the analytic Jacobian where the deformer has one
-        (`Parallelepiped.jacobian`; the Barr deformers' ``jacobian``), central
-        differences otherwise.
+        ``"auto"`` uses the deformer's ``jacobian(binding, pose)`` where it has
+        one (`Parallelepiped.jacobian`; the Barr deformers' closed forms),
+        central differences otherwise; ``"analytic"`` insists on the
+        deformer's own.
 
     Returns
     -------
@@ -97,11 +96,9 @@ def jacobian(deformer, binding, pose=None, step: float | None = None, method: st
 
 
 def _analytic(deformer):
-    if isinstance(deformer, AnalyticDeformer):
-        return lambda binding, pose: deformer.jacobian(binding.points, pose)
-    if isinstance(deformer, Parallelepiped):
-        return deformer.jacobian
-    return None
+    """The deformer's ``jacobian(binding, pose)`` hook, or None."""
+    hook = getattr(deformer, "jacobian", None)
+    return hook if callable(hook) else None
 
 
 def differences(deformer, points, pose, step: float | None = None) -> np.ndarray:
@@ -245,9 +242,11 @@ def folds(deformer, binding, pose=None, certify: bool = True) -> Folds:
 def bezier_cells(deformer, pose=None) -> np.ndarray | None:
     """The Bezier nets of a 3-D lattice's cells at ``pose``, or None for other deformers.
 
-    A Bernstein `Parallelepiped` is one Bezier volume; a B-spline one splits
-    into one per knot cell by Bezier extraction along each axis; an
-    `Extended` lattice's cells index its Bezier points.
+    What the deformer's ``bezier_cells(pose)`` method returns, where it has
+    one and its cells are volumes: a Bernstein `Parallelepiped` is one Bezier
+    volume, a B-spline one splits into one per knot cell by Bezier extraction
+    along each axis (`Parallelepiped.bezier_cells`), and an `Extended`
+    lattice's cells index its Bezier points (`Extended.bezier_cells`).
 
     Returns
     -------
@@ -255,22 +254,13 @@ def bezier_cells(deformer, pose=None) -> np.ndarray | None:
         Nets in lattice parameters (``det J`` of the map from the parameter
         cube; its sign is that of ``det dF/dx`` times the rest orientation).
     """
-    pose = np.asarray(deformer.rest if pose is None else pose, dtype=np.float64)
-    if isinstance(deformer, Parallelepiped) and deformer.dim == 3:
-        grid = pose.reshape(*deformer.shape, 3)
-        if deformer.basis == "bernstein":
-            return grid[None]
-        for axis in range(3):
-            matrix, _ = bezier_extraction(deformer._knots[axis], deformer.degree[axis])
-            grid = np.moveaxis(np.tensordot(matrix, grid, axes=([1], [axis])), 0, axis)
-        p = deformer.degree
-        spans = [(grid.shape[a] - 1) // p[a] for a in range(3)]
-        nets = [grid[i * p[0]:i * p[0] + p[0] + 1, j * p[1]:j * p[1] + p[1] + 1, k * p[2]:k * p[2] + p[2] + 1]
-                for i in range(spans[0]) for j in range(spans[1]) for k in range(spans[2])]
-        return np.stack(nets)
-    if isinstance(deformer, Extended):
-        return deformer.bezier_points(pose)[deformer.cells]
-    return None
+    hook = getattr(deformer, "bezier_cells", None)
+    if not callable(hook):
+        return None
+    nets = hook(deformer.rest if pose is None else pose)
+    if nets is None or nets.ndim != 5 or nets.shape[-1] != 3:       # 2-D patches have no volume to certify
+        return None
+    return nets
 
 
 def closed_edges(faces) -> np.ndarray:

@@ -71,7 +71,7 @@ __all__ = ["HORNER_WIDTH", "MODES", "REPOSE_BLOCK", "add_contraction_2d", "add_c
            "fill_windows", "on_edge", "tensor_values"]
 
 #: Outside policies, as the kernels number them.
-MODES = {"identity": 0, "clamp": 1, "falloff": 2}
+MODES = {"identity": 0, "clamp": 1, "fade": 2}
 #: Rows per re-pose block: the block's basis values and accumulators stay in L1 cache.
 REPOSE_BLOCK = 256
 #: Re-pose blocks per parallel task: a task allocates its buffers once.
@@ -112,7 +112,7 @@ def _locate(points, p, origin, inverse, axes, low, high, tol, mode, falloff, x):
     ``x = inverse @ (point - origin)``; inside the region (with ``tol``
     slack) the fade is 1; outside it is 0 (``mode`` 0, identity), 1 (clamp)
     or ``smoothstep(1 - |point - (origin + clamped @ axes)| / falloff)``
-    (falloff).
+    (fade; ``falloff`` is the lattice's ``fade_distance``).
     """
     dim = origin.size
     within = True

@@ -66,8 +66,9 @@ from scipy.sparse.linalg import lsqr
 from scipy.spatial import cKDTree
 
 from ..core import LinearBinding, LinearDeformer
+from ..declared import Param
 from ..errors import DegenerateError, InputError, as_array, as_count, as_points, as_positive, as_shape, check_choice
-from ..geometry.bases import bezier_extraction
+from ..glossary import DEFAULT_CONTROLS
 from .._kernels import BLOCK, SERIAL_BLOCKS
 from ..geometry.points import padded_box
 from ..inversion import BOUNDARY, HALVINGS, MAX_STEP, METHODS, SINGULAR, BezierVolume, invert
@@ -89,6 +90,9 @@ EXTRACTION_TOLERANCE = 1e-9
 #: A cell's extraction block is taken as a product of per-axis maps when it is one to this
 #: (relative to its largest entry): the products of a Kronecker extraction are exact to round-off.
 FACTOR_TOLERANCE = 1e-13
+#: Control points per axis that `Extended.around` aims at without ``controls``: the cube root of
+#: ``DEFAULT_CONTROLS`` (4: one tricubic cell).
+DEFAULT_PER_AXIS = int(round(DEFAULT_CONTROLS ** (1.0 / 3.0)))
 
 
 def _c1_constraints(cells: np.ndarray):
@@ -163,28 +167,80 @@ def _grid_cells(sizes, degrees):
                      for a in range(counts[0]) for b in range(counts[1]) for c in range(counts[2])])
 
 
-def _as_extraction(extraction, n_bezier: int, n_controls: int):
-    """Check an extraction matrix: ``(n_bezier, n_controls)``, finite, rows summing to 1; CSR copy."""
+class ExtractionMatrix(sp.csr_matrix):
+    """A checked extraction matrix: read-only CSR whose `identity_digest` is a digest of its entries.
+
+    The fingerprint of a lattice covers its declared arguments by value; this
+    gives the extraction (a sparse matrix, which has no array digest of its
+    own) one, so that lattices built from equal extractions, in any process,
+    have one fingerprint and accept each other's bindings.
+    """
+
+    def identity_digest(self, pose: bool = False) -> str:
+        """A digest of the shape and the entries (``pose`` is accepted for the declared protocol)."""
+        digest = hashlib.sha1(np.array(self.shape, dtype=np.int64).tobytes())
+        for part in (self.data.astype(np.float64), self.indices.astype(np.int64), self.indptr.astype(np.int64)):
+            digest.update(np.ascontiguousarray(part).tobytes())
+        return digest.hexdigest()[:16]
+
+    def __repr__(self) -> str:
+        return f"<{self.shape} extraction, {self.nnz} entries>"
+
+
+def _as_extraction_matrix(value, name):
+    """An extraction matrix argument: finite, as a read-only `ExtractionMatrix` copy (sorted, no stored zeros)."""
     try:
-        matrix = sp.csr_matrix(extraction, dtype=np.float64, copy=True)
+        matrix = ExtractionMatrix(sp.csr_matrix(value, dtype=np.float64, copy=True))
     except (TypeError, ValueError) as exc:
-        raise InputError(f"`extraction` must be a matrix (dense or scipy sparse), got "
-                         f"{type(extraction).__name__}: {exc}") from None
+        raise InputError(f"`{name}` must be a matrix (dense or scipy sparse), got "
+                         f"{type(value).__name__}: {exc}") from None
+    if not np.isfinite(matrix.data).all():
+        raise InputError(f"`{name}` must be finite")
+    matrix.eliminate_zeros()
+    matrix.sort_indices()
+    for part in (matrix.data, matrix.indices, matrix.indptr):
+        part.flags.writeable = False
+    return matrix
+
+
+def _check_extraction(matrix, n_bezier: int, n_controls: int):
+    """An extraction matrix fits the lattice: ``(n_bezier, n_controls)``, rows summing to 1."""
     if matrix.shape[1] != n_controls or matrix.shape[0] < n_bezier:
         raise InputError(f"`extraction` must have shape (n_bezier, {n_controls}) with n_bezier >= {n_bezier} "
                          f"(the largest index in `cells` plus 1), got shape {matrix.shape}")
-    if not np.isfinite(matrix.data).all():
-        raise InputError("`extraction` must be finite")
-    matrix.eliminate_zeros()
-    matrix.sort_indices()
     sums = np.asarray(matrix.sum(axis=1)).ravel()
     worst = int(np.argmax(np.abs(sums - 1.0)))
     if abs(sums[worst] - 1.0) > EXTRACTION_TOLERANCE:
         raise InputError(f"`extraction` rows must sum to 1 (each Bezier point an affine combination of the "
                          f"controls); row {worst} sums to {sums[worst]:.6g}")
-    for part in (matrix.data, matrix.indices, matrix.indptr):
-        part.flags.writeable = False
     return matrix
+
+
+def _as_control_points(value, name):
+    return as_array(value, name, shape=(None, 3))
+
+
+def _as_cells(value, name):
+    """Cell index arrays ``(c, l+1, m+1, n+1)`` of integers, degree at least 1 per axis: int64."""
+    try:
+        index = np.array(value, copy=True)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"`{name}` must be an integer array, got {type(value).__name__}: {exc}") from None
+    if index.ndim != 4 or index.shape[0] == 0 or min(index.shape[1:]) < 2:
+        raise InputError(f"`{name}` must have shape (c, l+1, m+1, n+1) with c >= 1 and l, m, n >= 1, "
+                         f"got shape {index.shape}")
+    if not np.issubdtype(index.dtype, np.integer):
+        if not np.issubdtype(index.dtype, np.number) or not np.all(index == np.round(index)):
+            raise InputError(f"`{name}` must hold integer indices, got dtype {index.dtype}")
+    return index.astype(np.int64)
+
+
+def _as_index_array(value, name):
+    return as_array(value, name, dtype=np.int64, allow_empty=True)
+
+
+def _as_iterations(value, name):
+    return as_count(value, name, 1)
 
 
 def _padded(rows):
@@ -250,6 +306,9 @@ class Extended(LinearDeformer):
 
     Notes
     -----
+    The analysis tools (`lattices.analysis`) read `bezier_cells` for the fold
+    certificate; the Jacobian is taken by central differences.
+
     Constructors: `Extended.from_edited` (a Bernstein or B-spline
     `Parallelepiped` whose control points were moved before binding),
     `Extended.cylinder`,
@@ -279,20 +338,21 @@ class Extended(LinearDeformer):
     [[0.5, 0.5, 0.7], [0.5, 0.5, 2.0]]
     """
 
+    parameters = (
+        Param("control_points", "points", check=_as_control_points),
+        Param("cells", "indices", check=_as_cells),
+        Param("continuity", "choice", "C0", choices=CONTINUITY),
+        Param("tol", "scalar", 1e-10, check=as_positive),
+        Param("max_iter", "count", 50, check=_as_iterations),
+        Param("extraction", "object", None, check=_as_extraction_matrix),
+        Param("control_edges", "indices", None, check=_as_index_array),
+        Param("grid_index", "indices", None, check=_as_index_array),
+    )
+
     def __init__(self, control_points, cells, continuity: str = "C0", tol: float = 1e-10, max_iter: int = 50,
                  extraction=None, control_edges=None, grid_index=None):
-        rest = as_array(control_points, "control_points", shape=(None, 3))
-        try:
-            index = np.array(cells, copy=True)
-        except (TypeError, ValueError) as exc:
-            raise InputError(f"`cells` must be an integer array, got {type(cells).__name__}: {exc}") from None
-        if index.ndim != 4 or index.shape[0] == 0 or min(index.shape[1:]) < 2:
-            raise InputError(f"`cells` must have shape (c, l+1, m+1, n+1) with c >= 1 and l, m, n >= 1, "
-                             f"got shape {index.shape}")
-        if not np.issubdtype(index.dtype, np.integer):
-            if not np.issubdtype(index.dtype, np.number) or not np.all(index == np.round(index)):
-                raise InputError(f"`cells` must hold integer indices, got dtype {index.dtype}")
-        index = index.astype(np.int64)
+        rest = control_points
+        index = cells
         if extraction is None:
             if index.min() < 0 or index.max() >= rest.shape[0]:
                 raise InputError(f"`cells` indices must lie in [0, {rest.shape[0]}), got range "
@@ -302,22 +362,22 @@ class Extended(LinearDeformer):
         else:
             if index.min() < 0:
                 raise InputError(f"`cells` indices must be >= 0, got {int(index.min())}")
-            self._extraction = _as_extraction(extraction, int(index.max()) + 1, rest.shape[0])
+            self._extraction = _check_extraction(extraction, int(index.max()) + 1, rest.shape[0])
             bezier = self._extraction @ rest
             bezier.flags.writeable = False
         self._edges = None if control_edges is None else _as_edges(control_edges, rest.shape[0])
         self._grid = None
         if grid_index is not None:
-            grid = np.array(grid_index, dtype=np.int64)
+            grid = grid_index
             if grid.ndim < 2 or grid.min() < 0 or grid.max() >= rest.shape[0] or \
                     np.unique(grid).size != rest.shape[0]:
                 raise InputError(f"`grid_index` must be an integer grid covering every row of the "
                                  f"{rest.shape[0]} control points, got shape {grid.shape}")
             grid.flags.writeable = False
             self._grid = grid
-        self.continuity = check_choice(continuity, "continuity", CONTINUITY)
-        self.tol = as_positive(tol, "tol")
-        self.max_iter = as_count(max_iter, "max_iter", 1)
+        self.continuity = continuity
+        self.tol = tol
+        self.max_iter = max_iter
         rest.flags.writeable = False
         index.flags.writeable = False
         self._rest = rest
@@ -404,7 +464,7 @@ class Extended(LinearDeformer):
         if lattice.basis == "bernstein":
             cells = np.arange(moved.shape[0]).reshape(1, *lattice.shape)
             return cls(moved, cells, grid_index=cells[0], **options)
-        matrices = [bezier_extraction(knots, degree)[0] for knots, degree in zip(lattice._knots, lattice.degree)]
+        matrices = lattice.extraction_matrices()
         extraction = sp.kron(matrices[0], sp.kron(matrices[1], matrices[2]), format="csr")
         cells = _grid_cells(tuple(m.shape[0] for m in matrices), lattice.degree)
         return cls(moved, cells, extraction=extraction, control_edges=lattice.control_edges,
@@ -438,27 +498,44 @@ class Extended(LinearDeformer):
                    **options)
 
     @classmethod
-    def around(cls, points, controls: int | None = None, padding: float = 0.05, cells=None, **options):
-        """An unedited block of tricubic cells enclosing ``points``.
+    def around(cls, points, controls: int | None = None, padding: float = 0.05, cells=None, degree: int = 3,
+               **options):
+        """An unedited block of Bezier cells (tricubic by default) enclosing ``points``.
 
         Parameters
         ----------
-        points : (n, 3) float
+        points : (n, 3) float, Mesh, pyvista dataset or trimesh mesh
+            Points to enclose (a mesh's vertices).
         controls : int, optional
             About how many control points; cells per axis follow the box's
-            extents (``3 c + 1`` control points per axis).  Default: one cell.
+            extents (``degree c + 1`` control points per axis).  Default:
+            `DEFAULT_CONTROLS` (`lattices.glossary`) spread evenly,
+            `DEFAULT_PER_AXIS` (4) control points per axis rounded to whole
+            cells: one tricubic cell.
         padding : float
             Margin on each side, as a fraction of the largest extent.
         cells : (3,) int, optional
             Exact cells per axis (overrides ``controls``).
+        degree : int
+            Bezier degree of every cell along every axis, as in `box` (the
+            block's construction; the lattice itself takes its cells).
         **options
-            ``degree``, ``continuity``, ``tol``, ``max_iter``.
+            The other constructor arguments: ``continuity``, ``tol``, ``max_iter``.
+
+        Examples
+        --------
+        >>> import lattices
+        >>> tetrahedron = lattices.Mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]],
+        ...                             [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+        >>> lat = lattices.Extended.around(tetrahedron)               # a mesh: its vertices
+        >>> lat.n_controls, lat.degree
+        (64, (3, 3, 3))
         """
         points, low, extent = padded_box(points, padding)
-        degree = as_count(options.pop("degree", 3), "degree", 1)
+        degree = as_count(degree, "degree", 1)
         if cells is None:
             if controls is None:
-                cells = (1, 1, 1)
+                cells = (max(1, round((DEFAULT_PER_AXIS - 1) / degree)),) * 3
             else:
                 controls = as_positive(controls, "controls")
                 per_axis = (controls / np.prod(extent)) ** (1.0 / 3.0) * extent
@@ -650,6 +727,8 @@ class Extended(LinearDeformer):
         """
         if self._edges is not None:
             return self._edges
+        if "control_edges" in self._cache:
+            return self._cache["control_edges"]
         if self._extraction is not None:
             return np.zeros((0, 2), dtype=np.int64)
         pairs = []
@@ -661,7 +740,7 @@ class Extended(LinearDeformer):
         pairs = np.sort(np.concatenate(pairs), axis=1)
         pairs = np.unique(pairs[pairs[:, 0] != pairs[:, 1]], axis=0)
         pairs.flags.writeable = False
-        self._edges = pairs
+        self._cache["control_edges"] = pairs
         return pairs
 
     @property
@@ -679,22 +758,23 @@ class Extended(LinearDeformer):
     def _grid_index(self):
         return self._grid
 
-    def _repr_fields(self):
-        return {"n_controls": self.n_controls, "cells": len(self._volumes), "degree": self.degree,
-                "grid_shape": self.grid_shape, "continuity": self.continuity, "tol": self.tol,
-                "max_iter": self.max_iter}
+    def bezier_cells(self, pose=None) -> np.ndarray:
+        """The Bezier nets of the cells at ``pose`` (default: rest): ``bezier_points(pose)[cells]``.
 
-    def _identity(self):
-        digest = hashlib.sha1(np.ascontiguousarray(self._cells).tobytes()).hexdigest()
-        identity = {"cells": digest, "cells_shape": list(self._cells.shape), "continuity": self.continuity,
-                    "tol": self.tol, "max_iter": self.max_iter}
-        if self._extraction is not None:
-            extraction = hashlib.sha1()
-            for part in (self._extraction.data, self._extraction.indices, self._extraction.indptr):
-                extraction.update(np.ascontiguousarray(part).tobytes())
-            identity["extraction"] = extraction.hexdigest()
-            identity["extraction_shape"] = list(self._extraction.shape)
-        return identity
+        Over their parameter cubes they are the lattice's map, so the sign of
+        ``det J`` on each (`lattices.inversion.certify_jacobian_sign`)
+        certifies folds (`lattices.analysis.folds`).
+
+        Parameters
+        ----------
+        pose : (K, 3) float, optional
+            Never modified.
+
+        Returns
+        -------
+        (c, l+1, m+1, n+1, 3) float
+        """
+        return self.bezier_points(pose)[self._cells]
 
     def continuity_defect(self, pose) -> float:
         """Largest C1 mismatch ``|l_A (P_g - P_A) - l_B (P_B - P_g)|`` over the shared faces.
@@ -844,7 +924,7 @@ class Extended(LinearDeformer):
 
     def _newton_pass(self, points, margin, *outputs):
         """Newton in every candidate cell (from a voxel index of the cells' boxes), compiled; fills ``outputs``."""
-        data = self.__dict__.get("_newton_data")
+        data = self._cache.get("newton_data")
         if data is None:
             bezier = self.bezier_points()
             nets = np.ascontiguousarray(bezier[self._cells])
@@ -859,7 +939,7 @@ class Extended(LinearDeformer):
                         samples=samples, sample_params=sample_params,
                         tol=np.array([self.tol * v.size for v in self._volumes]),
                         index=voxel_index(self._boxes, margin, voxels), voxels=voxels)
-            self.__dict__["_newton_data"] = data
+            self._cache["newton_data"] = data
         low, size, first, cells = data["index"]
         with dynamic_blocks(-(-points.shape[0] // BLOCK), SERIAL_BLOCKS):
             newton_bind(points, data["nets"], data["boxes"], margin, data["origins"], data["inverses"], data["samples"],
@@ -895,7 +975,7 @@ class Extended(LinearDeformer):
         lattices: ``E_s (x) E_t (x) E_u``); ``"dense"`` otherwise (a dense
         ``(taps, k)`` map per cell).
         """
-        cached = self.__dict__.get("_maps")
+        cached = self._cache.get("cell_maps")
         if cached is not None:
             return cached
         width = int(np.prod(self._cells.shape[1:]))
@@ -922,7 +1002,7 @@ class Extended(LinearDeformer):
                      axes=(np.zeros((0, 0, 0)),) * 3, sizes=np.zeros((0, 3), dtype=np.int64),
                      position=np.zeros((0, 0), dtype=np.int64))
         cached = {**empty, **cached}
-        self.__dict__["_maps"] = cached
+        self._cache["cell_maps"] = cached
         return cached
 
     def _tensor_maps(self, blocks):

@@ -39,9 +39,11 @@ from scipy.special import comb
 
 from ..arrays import read_only
 from ..core import LinearBinding, LinearDeformer
-from ..errors import MAX_ELEMENTS, DegenerateError, InputError, as_array, as_points, as_positive, as_shape, check_choice
-from ..geometry.bases import (bernstein, bernstein_polynomials, bspline_basis, cardinal_knots, clamped_knots, greville,
-                              shifted_polynomials, span_polynomials)
+from ..declared import Param
+from ..errors import MAX_ELEMENTS, DegenerateError, InputError, as_array, as_count, as_points, as_positive, as_shape
+from ..geometry.bases import (bernstein, bernstein_polynomials, bezier_extraction, bspline_basis, cardinal_knots,
+                              clamped_knots, greville, shifted_polynomials, span_polynomials)
+from ..glossary import DEFAULT_CONTROLS
 from ..geometry.points import padded_box
 from ..threads import dynamic_blocks
 from . import register
@@ -53,7 +55,11 @@ __all__ = ["Parallelepiped", "TensorBinding"]
 
 BASES = ("bernstein", "bspline")
 KNOTS = ("clamped", "uniform")
-OUTSIDE = ("identity", "clamp", "falloff")
+#: The outside policies a parallelepiped supports (of `lattices.glossary.OUTSIDE`).
+OUTSIDE = ("identity", "clamp", "fade")
+#: Control points per axis of `Parallelepiped.around` without ``controls``: ``DEFAULT_CONTROLS``
+#: spread evenly over the axes (4 per axis in 3-D, 8 in 2-D).
+DEFAULT_PER_AXIS = {dim: int(round(DEFAULT_CONTROLS ** (1.0 / dim))) for dim in (2, 3)}
 
 #: Points per chunk of the bind passes (at least; more when the lattice has many cells).
 BIND_CHUNK = 1 << 12
@@ -113,7 +119,7 @@ class TensorBinding(LinearBinding):
     cell_offset : (c + 1,) int64
         Points ``cell_offset[c]:cell_offset[c+1]`` (of ``index``) form segment ``c``.
     fade : (m,) float, optional
-        Falloff weight of each point (``outside="falloff"`` only).
+        Fade weight of each point (``outside="fade"`` only).
     n_knots, degree, binomial, coefficients, lead, shift : small arrays
         The basis per axis, as the kernels take it: knot counts (zero on
         Bernstein axes), degrees, binomial coefficients, and each knot
@@ -164,6 +170,27 @@ def _basis_constants(constants, dtype):
     return tuple(constants[key].astype(dtype) if key in FLOAT_KEYS else constants[key] for key in BASIS_KEYS)
 
 
+def _as_vector(value, name):
+    """A float vector argument (its length is checked against the axes by the constructor)."""
+    vector = as_array(value, name)
+    if vector.ndim != 1:
+        raise InputError(f"`{name}` must be a vector (shape (2,) or (3,)), got shape {vector.shape}")
+    return vector
+
+
+def _as_axes(value, name):
+    """The edge vectors of a non-degenerate parallelepiped, one per row: ``(2, 2)`` or ``(3, 3)`` float."""
+    axes = as_array(value, name)
+    if axes.ndim != 2 or axes.shape[0] != axes.shape[1] or axes.shape[0] not in (2, 3):
+        raise InputError(f"`{name}` must have shape (2, 2) or (3, 3) (rows are the edge vectors), got shape {axes.shape}")
+    lengths = np.linalg.norm(axes, axis=1)
+    volume = float(np.linalg.det(axes))
+    if np.any(lengths == 0) or abs(volume) <= DEGENERACY * lengths.max() ** axes.shape[0]:
+        raise DegenerateError(f"`{name}` span a degenerate parallelepiped (det {volume:.3g}, edge lengths "
+                              f"{np.round(lengths, 6).tolist()}); the edge vectors must be linearly independent")
+    return axes
+
+
 def _smoothstep(t):
     """``3t^2 - 2t^3`` on [0, 1] (C1 with zero end slopes) and its derivative."""
     t = np.clip(t, 0.0, 1.0)
@@ -197,17 +224,27 @@ class Parallelepiped(LinearDeformer):
         B-splines, each centred on its own evenly spaced grid node; the region
         deformed is the inner part where every needed control point exists
         (for cubic, one node in from each face).
-    outside : {"identity", "clamp", "falloff"}
-        Points beyond the region: unchanged (``inside`` False; the classic
-        method), moved by the displacement of the nearest boundary point
-        (constant extrapolation, as DCC tools do), or moved by that
-        displacement faded to zero over the distance ``falloff`` with a C1
-        smoothstep.  The falloff distance is measured from the point to its
-        parameter-space clamp mapped back to space (the true distance for
-        rectangular boxes).
-    falloff : float, optional
-        Fade distance for ``outside="falloff"`` (default: 10 % of the longest
-        edge).
+    outside : {"identity", "clamp", "fade"}
+        Points beyond the region (policies of `lattices.glossary.OUTSIDE`):
+        unchanged (``inside`` False; the classic method), moved by the
+        displacement of the nearest boundary point (constant extrapolation,
+        as DCC tools do), or moved by that displacement faded to zero over
+        ``fade_distance`` with a C1 smoothstep.  The distance is measured
+        from the point to its parameter-space clamp mapped back to space
+        (the true distance for rectangular boxes).
+    fade_distance : float, optional
+        The distance of the fade for ``outside="fade"`` (default: 10 % of
+        the longest edge).
+
+    Notes
+    -----
+    What the analysis tools (`lattices.analysis`) read, all public:
+    `local_coordinates` and `region` (the parameter box, for the smooth
+    influence of a blend), `axis_basis` (the basis of each axis, for the
+    control layers a ``C^k`` join must freeze), `extraction_matrices` and
+    `bezier_cells` (the Bezier volumes, for the fold certificate),
+    `boundary_samples` (points on the region's faces with their normals) and
+    `jacobian` (analytic, from the basis derivatives).
 
     Examples
     --------
@@ -224,23 +261,27 @@ class Parallelepiped(LinearDeformer):
     dtype('float32')
     """
 
+    parameters = (
+        Param("origin", "vector", check=_as_vector, doc="the corner X0"),
+        Param("axes", "matrix", check=_as_axes, doc="the edge vectors S, T[, U], one per row"),
+        Param("shape", "shape", doc="control points per axis (at least 2; degree + 1 for B-splines)"),
+        Param("basis", "choice", "bernstein", choices=BASES),
+        Param("degree", "shape", None, doc="B-spline degree per axis, 1 to 5 (Bernstein: shape - 1)"),
+        Param("knots", "choice", "clamped", choices=KNOTS),
+        Param("outside", "choice", "identity", choices=OUTSIDE, formerly_choices={"falloff": "fade"}),
+        Param("fade_distance", "distance", None, check=as_positive, formerly=("falloff",)),
+    )
+
     float32 = True
 
     def __init__(self, origin, axes, shape, basis: str = "bernstein", degree=None, knots: str = "clamped",
-                 outside: str = "identity", falloff: float | None = None):
-        axes = as_array(axes, "axes")
-        if axes.ndim != 2 or axes.shape[0] != axes.shape[1] or axes.shape[0] not in (2, 3):
-            raise InputError(f"`axes` must have shape (2, 2) or (3, 3) (rows are the edge vectors), got shape {axes.shape}")
+                 outside: str = "identity", fade_distance: float | None = None):
         dim = axes.shape[0]
         origin = as_array(origin, "origin", shape=(dim,))
         lengths = np.linalg.norm(axes, axis=1)
-        volume = float(np.linalg.det(axes))
-        if np.any(lengths == 0) or abs(volume) <= DEGENERACY * lengths.max() ** dim:
-            raise DegenerateError(f"`axes` span a degenerate parallelepiped (det {volume:.3g}, edge lengths "
-                                  f"{np.round(lengths, 6).tolist()}); the edge vectors must be linearly independent")
-        self.basis = check_choice(basis, "basis", BASES)
-        self.knots = check_choice(knots, "knots", KNOTS)
-        self.outside = check_choice(outside, "outside", OUTSIDE)
+        self.basis = basis
+        self.knots = knots
+        self.outside = outside
         # Checked from the parameters: at most MAX_ELEMENTS control coordinates are ever built.
         shape = as_shape(shape, "shape", dim, minimum=2, max_elements=MAX_ELEMENTS // dim)
         if self.basis == "bernstein":
@@ -255,16 +296,14 @@ class Parallelepiped(LinearDeformer):
                 raise InputError(f"`degree` must be 1 to 5 per axis, got {degrees}")
             if any(s < p + 1 for s, p in zip(shape, degrees)):
                 raise InputError(f"`shape` must be at least degree + 1 = {tuple(p + 1 for p in degrees)} per axis, got {shape}")
-        if falloff is not None:
-            falloff = as_positive(falloff, "falloff")
-        elif self.outside == "falloff":
-            falloff = 0.1 * float(lengths.max())
+        if fade_distance is None and outside == "fade":
+            fade_distance = 0.1 * float(lengths.max())
         self.dim = dim
         self.origin = origin
         self.axes = axes
         self.shape = shape
         self.degree = degrees
-        self.falloff = falloff
+        self.fade_distance = fade_distance
         for array in (self.origin, self.axes):
             array.flags.writeable = False
         # Per axis: knot vector, parameter scale (lattice parameter -> knot units),
@@ -306,7 +345,6 @@ class Parallelepiped(LinearDeformer):
             self._inverse = np.stack([perp_T / np.dot(perp_T, S), perp_S / np.dot(perp_S, T)])
         self._widths = tuple(p + 1 for p in degrees)
         self._spans = tuple(1 if self.basis == "bernstein" else n - p for n, p in zip(shape, degrees))
-        self._seal()
 
     # -- construction helpers ---------------------------------------------------
     @classmethod
@@ -315,18 +353,29 @@ class Parallelepiped(LinearDeformer):
 
         Parameters
         ----------
-        points : (n, d) float
-            Points to enclose (d = 2 or 3).
+        points : (n, d) float, Mesh, pyvista dataset or trimesh mesh
+            Points to enclose (d = 2 or 3; a mesh's vertices).
         controls : int, optional
             About how many control points in all; they are shared among the axes
-            in proportion to the box's extents.  Default: 4 per axis for
-            Bernstein, 6 per axis for B-splines.
+            in proportion to the box's extents.  Default: `DEFAULT_CONTROLS`
+            (`lattices.glossary`) spread evenly over the axes, `DEFAULT_PER_AXIS`
+            (4 per axis in 3-D, 8 in 2-D), for every basis; B-splines get at
+            least ``degree + 1`` per axis.
         padding : float
             Margin on each side, as a fraction of the box's largest extent.
         shape : (d,) int, optional
             Exact control points per axis (overrides ``controls``).
         **options
-            ``basis``, ``degree``, ``knots``, ``outside``, ``falloff``.
+            The other constructor arguments: ``basis``, ``degree``, ``knots``,
+            ``outside``, ``fade_distance``.
+
+        Examples
+        --------
+        >>> import lattices
+        >>> tetrahedron = lattices.Mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]],
+        ...                             [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+        >>> lattices.Parallelepiped.around(tetrahedron).shape        # a mesh: its vertices
+        (4, 4, 4)
         """
         points, low, extent = padded_box(points, padding, dim=None)
         dim = points.shape[1]
@@ -336,7 +385,7 @@ class Parallelepiped(LinearDeformer):
         minimum = 2 if degrees is None else degrees + 1
         if shape is None:
             if controls is None:
-                shape = np.full(dim, 4 if basis != "bspline" else 6)
+                shape = np.full(dim, DEFAULT_PER_AXIS[dim])
             else:
                 controls = as_positive(controls, "controls")
                 scale = (controls / np.prod(extent)) ** (1.0 / dim)
@@ -376,15 +425,6 @@ class Parallelepiped(LinearDeformer):
     def _grid_index(self):
         return np.arange(int(np.prod(self.shape))).reshape(self.shape)
 
-    def _repr_fields(self):
-        identity = self._identity()
-        return {k: identity[k] for k in ("shape", "basis", "degree", "knots", "outside", "falloff", "origin", "axes")}
-
-    def _identity(self):
-        return {"origin": self.origin.tolist(), "axes": self.axes.tolist(), "shape": self.shape,
-                "basis": self.basis, "degree": self.degree, "knots": self.knots,
-                "outside": self.outside, "falloff": self.falloff}
-
     def local_coordinates(self, points) -> np.ndarray:
         """Lattice coordinates ``(s, t[, u])`` by the cross-product formula.
 
@@ -400,13 +440,121 @@ class Parallelepiped(LinearDeformer):
         points = as_points(points, "points", dim=self.dim)
         return (points - self.origin) @ self._inverse.T
 
-    def _axis_basis(self, axis, x, derivative=0, span=None):
-        """Start index and non-zero basis values along ``axis`` at parameters ``x``."""
+    def boundary_samples(self, count: int = 256, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """Random points on the faces of the deformed region, with outward unit normals.
+
+        An equal share of about ``count`` points on each of the ``2 d``
+        faces of `region`, uniform in the face's lattice parameters; the
+        normal of a face ``s_a = constant`` is the gradient of ``s_a`` (row
+        ``a`` of the inverse of ``axes`` transposed, by the cross-product
+        formula), normalised and pointing out.  This is what
+        `lattices.analysis.boundary_samples` measures continuity at.
+
+        Parameters
+        ----------
+        count : int
+            About how many samples (rounded up to a multiple of ``2 d``).
+        seed : int
+            Seed of the random positions on the faces.
+
+        Returns
+        -------
+        points : (m, d) float
+        normals : (m, d) float
+        """
+        count = as_count(count, "count", 1)
+        rng = np.random.default_rng(seed)
+        dim = self.dim
+        region = self._region
+        per_face = max(1, -(-count // (2 * dim)))
+        points, normals = [], []
+        for axis in range(dim):
+            gradient = self._inverse[axis] / np.linalg.norm(self._inverse[axis])
+            for side, sign in ((0, -1.0), (1, 1.0)):
+                params = region[:, 0] + rng.random((per_face, dim)) * (region[:, 1] - region[:, 0])
+                params[:, axis] = region[axis, side]
+                points.append(self.origin + params @ self.axes)
+                normals.append(np.broadcast_to(sign * gradient, (per_face, dim)))
+        return np.concatenate(points), np.concatenate(normals)
+
+    def axis_basis(self, axis: int, x, derivative: int = 0, span=None) -> tuple[np.ndarray, np.ndarray]:
+        """The basis functions of one axis that are non-zero at lattice parameters ``x``, or their derivatives.
+
+        Parameters
+        ----------
+        axis : int
+            ``0 .. dim - 1``.
+        x : (n,) float
+            Lattice parameters along ``axis`` (within `region`).
+        derivative : int
+            The order of the derivative with respect to the lattice parameter (0: the values).
+        span : (n,) int, optional
+            The knot span of each parameter (B-spline axes; default: located from ``x``).
+
+        Returns
+        -------
+        start : (n,) int
+            The first control layer along ``axis`` whose function is non-zero at each parameter.
+        values : (n, degree[axis] + 1) float
+            The functions of layers ``start .. start + degree[axis]`` (Bernstein of degree
+            ``shape - 1``, or the B-spline basis on the lattice's knots).
+        """
+        axis = as_count(axis, "axis", 0, self.dim - 1)
+        derivative = as_count(derivative, "derivative")
+        x = np.asarray(x, dtype=np.float64)
         if self.basis == "bernstein":
             return np.zeros(x.size, dtype=np.int64), bernstein(self.degree[axis], x, derivative)
         scale = self._scale[axis]
         start, values = bspline_basis(self._knots[axis], self.degree[axis], x * scale, derivative, span)
         return start, values * scale ** derivative
+
+    def extraction_matrices(self) -> tuple[np.ndarray, ...]:
+        """Per axis, the matrix taking the controls along it to the Bezier points of its cells.
+
+        Returns
+        -------
+        tuple of (b_a, shape[a]) float
+            For Bernstein, identities (the lattice is one Bezier volume of degree
+            ``shape - 1``); for B-splines, the Bezier extraction of each axis's
+            knot vector (Boehm's knot insertion, Borden et al. 2011;
+            `lattices.geometry.bases.bezier_extraction`), ``b_a = spans_a degree_a + 1``
+            rows, the spans of the region in order.  The Bezier points of the
+            whole lattice are their tensor (Kronecker) product applied to the controls.
+        """
+        if self.basis == "bernstein":
+            return tuple(np.eye(n) for n in self.shape)
+        return tuple(bezier_extraction(knots, degree)[0] for knots, degree in zip(self._knots, self.degree))
+
+    def bezier_cells(self, pose=None) -> np.ndarray:
+        """The Bezier nets of the lattice's cells at ``pose`` (default: rest).
+
+        A Bernstein lattice is one Bezier volume (in 2-D a patch); a B-spline
+        lattice is one per knot cell of its region, by the extraction along
+        each axis (`extraction_matrices`), cell ``c`` being knot cell
+        ``numpy.unravel_index(c, spans)`` in C order.  Over lattice parameters
+        they are the deformation's map, so the sign of ``det J`` on each
+        (`lattices.inversion.certify_jacobian_sign`) certifies folds.
+
+        Parameters
+        ----------
+        pose : (K, d) float or grid-shaped, optional
+            Never modified.
+
+        Returns
+        -------
+        (c, l+1, m+1[, n+1], d) float
+        """
+        pose = self.check_pose(self._rest if pose is None else pose)
+        grid = pose.reshape(*self.shape, self.dim)
+        if self.basis == "bernstein":
+            return grid[None]
+        for axis, matrix in enumerate(self.extraction_matrices()):
+            grid = np.moveaxis(np.tensordot(matrix, grid, axes=([1], [axis])), 0, axis)
+        p = self.degree
+        spans = [(grid.shape[a] - 1) // p[a] for a in range(self.dim)]
+        nets = [grid[tuple(slice(i * p[a], i * p[a] + p[a] + 1) for a, i in enumerate(cell))]
+                for cell in np.ndindex(*spans)]
+        return np.stack(nets)
 
     def _bind(self, points):
         # One fused pass (`fill_windows`): per window of rows, locate each point once and write
@@ -419,7 +567,7 @@ class Parallelepiped(LinearDeformer):
         n_chunks = -(-n // chunk)
         inside = np.empty(n, dtype=bool)
         common = (points, self.origin, self._inverse, self.axes, self._region[:, 0], self._region[:, 1],
-                  BOUNDARY_TOLERANCE, MODES[self.outside], self.falloff or 1.0, kernel["knots"], kernel["n_knots"],
+                  BOUNDARY_TOLERANCE, MODES[self.outside], self.fade_distance or 1.0, kernel["knots"], kernel["n_knots"],
                   kernel["degree"], kernel["scale"], kernel["reciprocal"], kernel["spans"])
         if not ONE_PASS:
             return self._bind_two_pass(points, common, chunk, window_rows, inside)
@@ -428,15 +576,15 @@ class Parallelepiped(LinearDeformer):
         counts = np.zeros((-(-n // window_rows), cells), dtype=np.int64)
         index = np.empty(n, dtype=np.int64)
         params = np.empty((dim, n), dtype=dtype)
-        falloff = self.outside == "falloff"
-        fade = np.empty(n if falloff else 0, dtype=dtype)
+        fading = self.outside == "fade"
+        fade = np.empty(n if fading else 0, dtype=dtype)
         with dynamic_blocks(n_chunks, SERIAL_CHUNKS, chunk=1):
             fill_windows(*common, window_rows, inside, index, params, fade, counts)
         per_window = counts.sum(axis=1)
         m = int(per_window.sum())
         if m < n:
             close_gaps(window_rows, per_window, index, params, fade)
-            index, params, fade = index[:m].copy(), params[:, :m].copy(), fade[:m].copy() if falloff else fade
+            index, params, fade = index[:m].copy(), params[:, :m].copy(), fade[:m].copy() if fading else fade
         return self._tensor_binding(points, inside, index, params, fade, counts, window_rows)
 
     def _bind_two_pass(self, points, common, chunk, window_rows, inside):
@@ -460,7 +608,7 @@ class Parallelepiped(LinearDeformer):
         position += offsets[:-1].reshape(per_segment.shape)[window]
         index = np.empty(m, dtype=np.int64)
         params = np.empty((dim, m), dtype=points.dtype)
-        fade = np.empty(m if self.outside == "falloff" else 0, dtype=points.dtype)
+        fade = np.empty(m if self.outside == "fade" else 0, dtype=points.dtype)
         with dynamic_blocks(n_chunks, SERIAL_CHUNKS):
             fill_binding(*common, chunk, position, index, params, fade)
         return self._tensor_binding(points, inside, index, params, fade, per_segment, window_rows)
@@ -473,7 +621,7 @@ class Parallelepiped(LinearDeformer):
         cell_start = np.stack(np.unravel_index(present % per_segment.shape[1], self._spans), axis=1)
         arrays = {"index": index, "params": params, "cell_start": cell_start.astype(np.int64).reshape(-1, self.dim),
                   "cell_offset": cell_offset}
-        if self.outside == "falloff":
+        if self.outside == "fade":
             arrays["fade"] = fade
         kernel = self._kernel_constants()
         arrays.update({key: kernel[key] for key in BASIS_KEYS})
@@ -487,7 +635,7 @@ class Parallelepiped(LinearDeformer):
 
     def _kernel_constants(self):
         """Per-axis knots (padded), degrees, scales, spans and binomials, as the bind kernels take them."""
-        cached = self.__dict__.get("_constants")
+        cached = self._cache.get("kernel_constants")
         if cached is None:
             dim = self.dim
             lengths = [0 if k is None else k.size for k in self._knots]
@@ -524,7 +672,7 @@ class Parallelepiped(LinearDeformer):
                       "spans": np.array(self._spans, dtype=np.int64), "binomial": binomial,
                       "coefficients": coefficients, "lead": lead, "shift": shift, "monomials": monomials,
                       "poly_lead": poly_lead, "center": center}
-            self.__dict__["_constants"] = cached
+            self._cache["kernel_constants"] = cached
         return cached
 
     def _add_displacement(self, binding, displacement, out, values=None, rows=None, fade=True, base=None):
@@ -652,20 +800,20 @@ class Parallelepiped(LinearDeformer):
     def _clamped_places(self, binding):
         """Places in ``binding`` of the points with a parameter on the region's edge (clamped there, or on it).
 
-        Computed once per binding.
+        Computed once per binding (kept in ``binding.cache``).
         """
-        cached = binding.__dict__.get("_clamped_places")
+        cached = binding.cache.get("clamped_places")
         if cached is None:
             params = binding.params
             low, high = self._region.T.astype(params.dtype)
             flags = np.empty(params.shape[1], dtype=bool)
             on_edge(params, low, high, flags)
             cached = read_only(np.flatnonzero(flags), copy=False)
-            object.__setattr__(binding, "_clamped_places", cached)
+            binding.cache["clamped_places"] = cached
         return cached
 
     def _polynomial_plan(self, binding, segments):
-        """The blocks of `_add_polynomials` over ``segments``; cached on the binding when they are all of them.
+        """The blocks of `_add_polynomials` over ``segments``; in ``binding.cache`` when they are all of them.
 
         Returns ``(first, last, groups, cell, starts, center, window, slot)``:
         block ``b`` covers rows ``first[b]:last[b]`` of cell ``cell[b]``, whose
@@ -681,7 +829,7 @@ class Parallelepiped(LinearDeformer):
         reuses one plan (it depends on the binding only).
         """
         every = segments.size == len(binding.cell_start)
-        cached = binding.__dict__.get("_polynomial_plan") if every else None
+        cached = binding.cache.get("polynomial_plan") if every else None
         if cached is not None:
             return cached
         first, last, start = blocks_of_cells(binding.cell_offset, binding.cell_start, segments)
@@ -703,7 +851,7 @@ class Parallelepiped(LinearDeformer):
         arrays = (first, last, groups, cell.astype(np.int64).ravel(), starts, center)
         plan = (*(read_only(a, copy=False) for a in arrays), window_rows if in_order else 0, read_only(slot, copy=False))
         if every:
-            object.__setattr__(binding, "_polynomial_plan", plan)
+            binding.cache["polynomial_plan"] = plan
         return plan
 
     def _deform(self, binding, pose):
@@ -724,7 +872,7 @@ class Parallelepiped(LinearDeformer):
         -------
         (n, d, d) float
             ``J[p, i, j] = dF_i / dx_j``; the identity for points not influenced.
-            Along an axis where ``outside="clamp"`` or ``"falloff"`` clamped a
+            Along an axis where ``outside="clamp"`` or ``"fade"`` clamped a
             point's parameter, the displacement does not vary.
         """
         if not isinstance(binding, TensorBinding) or binding.fingerprint != self.fingerprint:
@@ -743,7 +891,7 @@ class Parallelepiped(LinearDeformer):
         stored = binding.basis_values(np.float64)        # float64 inside
         for axis in range(dim):
             spans = None if self.basis == "bernstein" else starts[:, axis] + self.degree[axis]
-            _, deriv = self._axis_basis(axis, clamped[:, axis], 1, spans)
+            _, deriv = self.axis_basis(axis, clamped[:, axis], 1, spans)
             values = [np.ascontiguousarray(deriv.T) if a == axis else stored[a] for a in range(dim)]
             column = np.zeros((index.size, dim))
             self._add_displacement(binding, displacement, column, values, local_rows, fade=False)
@@ -755,13 +903,13 @@ class Parallelepiped(LinearDeformer):
             corner = self.origin + clamped @ self.axes
             offset = points - corner
             distance = np.linalg.norm(offset, axis=1)
-            _, slope = _smoothstep(1.0 - distance / self.falloff)
+            _, slope = _smoothstep(1.0 - distance / self.fade_distance)
             # d corner / d x = axes^T diag(free) inverse; d distance / d x = (I - that)^T offset / distance
             dcorner = np.einsum("ai,pa,aj->pij", self.axes, free.astype(float), self._inverse)
             with np.errstate(invalid="ignore", divide="ignore"):
                 unit = np.where(distance[:, None] > 0, offset / distance[:, None], 0.0)
             grad_distance = np.einsum("pi,pij->pj", unit, np.eye(dim) - dcorner)
-            grad_fade = -slope[:, None] / self.falloff * grad_distance
+            grad_fade = -slope[:, None] / self.fade_distance * grad_distance
             moved = np.zeros((index.size, dim))
             self._add_displacement(binding, displacement, moved, stored, local_rows, fade=False)
             jac += moved[:, :, None] * grad_fade[:, None, :]

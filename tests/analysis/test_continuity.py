@@ -98,8 +98,8 @@ def test_uniform_cubic_bspline_is_c2_across_interior_knots_and_quadratic_is_not(
     assert results[2]["e1_max"] < 1e-5 and results[2]["e2_max"] > 0.1
 
 
-def test_falloff_policy_is_continuous_at_the_faces():
-    lat = lt.Parallelepiped([0, 0, 0], np.eye(3), shape=4, outside="falloff", falloff=0.3)
+def test_fade_policy_is_continuous_at_the_faces():
+    lat = lt.Parallelepiped([0, 0, 0], np.eye(3), shape=4, outside="fade", fade_distance=0.3)
     summary = boundary_continuity(lat, _posed(lat), count=60).summary()
     assert summary["e0_max"] < 1e-8
 

@@ -160,3 +160,56 @@ def test_folds_repr_summarises_instead_of_printing_arrays():
     assert report.folded_cells is not None
     assert f"folded_cells={int(report.folded_cells.sum())}" in text and "n_cells=" in text
     assert 0 < report.at_points.sum() < 5000
+
+
+# -- the analysis works through the protocol's hooks, found by name ---------------------------------
+
+class _Translation(lt.Deformer):
+    """Space translated by its one control's displacement, offering ``jacobian`` and ``bezier_cells``."""
+
+    parameters = ()
+    calls: list = []
+
+    @property
+    def rest(self):
+        return np.zeros((1, 3))
+
+    def _bind(self, points):
+        return self._binding(points, np.ones(len(points), dtype=bool))
+
+    def _deform(self, binding, pose):
+        return binding.points + pose[0]
+
+    def jacobian(self, binding, pose=None):
+        _Translation.calls.append("jacobian")
+        return np.broadcast_to(np.eye(3), (binding.n_points, 3, 3)).copy()
+
+    def bezier_cells(self, pose=None):
+        _Translation.calls.append("bezier_cells")
+        pose = self.rest if pose is None else np.asarray(pose)
+        unit = np.stack(np.meshgrid(*[np.linspace(0.0, 1.0, 3)] * 3, indexing="ij"), axis=-1)
+        return (unit + pose[0])[None]
+
+
+def test_a_deformer_offering_the_hooks_is_analysed_through_them():
+    deformer = _Translation()
+    binding = deformer.bind(_points(10))
+    pose = np.array([[0.2, -0.1, 0.3]])
+    _Translation.calls.clear()
+    assert np.array_equal(jacobian(deformer, binding, pose, method="analytic"), np.broadcast_to(np.eye(3), (10, 3, 3)))
+    assert _Translation.calls == ["jacobian"]
+    report = folds(deformer, binding, pose)
+    assert not report.folded and report.folded_cells.tolist() == [False]
+    assert np.array_equal(bezier_cells(deformer, pose)[0, 2, 2, 2], [1.2, 0.9, 1.3])
+    assert "bezier_cells" in _Translation.calls
+
+
+def test_the_analysis_imports_no_back_end_or_deformer():
+    """`lattices.analysis` reads deformers through the contract only: no type switch on a concrete class."""
+    import ast
+    from pathlib import Path
+
+    for path in Path(lt.analysis.__file__).parent.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level and node.module:
+                assert node.module.split(".")[0] not in ("backends", "deformers"), (path.name, node.module)

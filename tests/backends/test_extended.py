@@ -197,7 +197,7 @@ def test_from_edited_refuses_what_it_cannot_represent():
     with pytest.raises(ValueError, match="`moved_control_points`"):
         Extended.from_edited(Parallelepiped([0, 0, 0], np.eye(3), shape=6, basis="bspline"), np.zeros((215, 3)))
     with pytest.raises(ValueError, match="`lattice`.*identity"):
-        Extended.from_edited(Parallelepiped([0, 0, 0], np.eye(3), shape=6, basis="bspline", outside="falloff"),
+        Extended.from_edited(Parallelepiped([0, 0, 0], np.eye(3), shape=6, basis="bspline", outside="fade"),
                              np.zeros((216, 3)))
     with pytest.raises(ValueError, match="`lattice`.*identity"):
         Extended.from_edited(Parallelepiped([0, 0, 0], np.eye(3), shape=4, outside="clamp"), box.rest)
@@ -214,11 +214,23 @@ def test_from_edited_refuses_what_it_cannot_represent():
 SHEARED = np.array([[2.0, 0.3, 0.0], [0.4, 1.0, 0.2], [0.0, -0.5, 1.5]])
 
 
+def knot_vector(box, axis):
+    """The knot vector of ``box`` along ``axis`` in lattice parameters, written out from its definition.
+
+    Clamped: open uniform on [0, 1]; uniform: cardinal, basis ``i`` centred on
+    the grid node ``i / (n - 1)``.
+    """
+    n, degree = box.shape[axis], box.degree[axis]
+    if box.knots == "clamped":
+        return np.r_[np.zeros(degree), np.linspace(0.0, 1.0, n - degree + 1), np.ones(degree)]
+    return (np.arange(n + degree + 1) - (degree + 1) / 2.0) / (n - 1.0)
+
+
 def scipy_basis(box, axis, params):
     """``(n, n_a)`` B-spline basis of ``box`` along ``axis`` at lattice parameters, by scipy."""
-    knots, degree = box._knots[axis], box.degree[axis]
+    knots, degree = knot_vector(box, axis), box.degree[axis]
     n = knots.size - degree - 1
-    return BSpline(knots, np.eye(n), degree, extrapolate=False)(params * box._scale[axis])
+    return BSpline(knots, np.eye(n), degree, extrapolate=False)(params)
 
 
 def scipy_map(box, net, params):
@@ -229,10 +241,9 @@ def scipy_map(box, net, params):
 
 def breaks(box, axis):
     """Distinct knots of the region along ``axis``, in lattice parameters."""
-    knots, degree = box._knots[axis], box.degree[axis]
+    knots, degree = knot_vector(box, axis), box.degree[axis]
     n = knots.size - degree - 1
-    inner = knots[(knots >= knots[degree]) & (knots <= knots[n])]
-    return np.unique(inner) / box._scale[axis]
+    return np.unique(knots[(knots >= knots[degree]) & (knots <= knots[n])])
 
 
 def cell_and_local(box, params):
@@ -616,3 +627,69 @@ def test_cylinder_bind_twenty_thousand(cylinder, method):
 @pytest.mark.parametrize("method", ["newton", "subdivision"])
 def test_cylinder_bind_a_hundred_thousand(cylinder, method):
     _large_cylinder_bind(cylinder, 100_000, method)
+
+
+# -- the declared model: immutability, the rig round trip, builders ------------------------------
+
+def test_a_lattice_is_immutable_and_its_lazy_net_lives_in_the_cache():
+    lat = Extended.box([0, 0, 0], np.eye(3), cells=2)
+    edges = lat.control_edges
+    assert lat.control_edges is edges
+    with pytest.raises(AttributeError, match="immutable"):
+        lat.tol = 1e-3
+    with pytest.raises(AttributeError, match="immutable"):
+        lat._extraction = None
+
+
+@pytest.mark.parametrize("build", [
+    lambda: Extended.around(np.random.default_rng(3).uniform(-1, 1, (200, 3)), controls=200),
+    lambda: bent_bspline(2, "uniform", shape=(5, 4, 6))[2],
+    lambda: Extended.cylinder([0, 0, 0], [0, 0, 1], radius=1.0, height=2.0, continuity="C1"),
+], ids=["box", "bspline-extraction", "cylinder"])
+def test_from_params_rebuilds_the_lattice_bit_for_bit(build):
+    lat = build()
+    again = type(lat).from_params(lat.to_params())
+    assert again == lat and again.fingerprint == lat.fingerprint and repr(again) == repr(lat)
+    document = lattices.rig.to_json([lat])
+    loaded = lattices.rig.from_json(document)[0][0]
+    assert loaded.fingerprint == lat.fingerprint                 # the extraction enters by its entries
+    rng = np.random.default_rng(4)
+    low, high = lat.rest.min(axis=0), lat.rest.max(axis=0)
+    points = low + rng.uniform(0, 1, (300, 3)) * (high - low)
+    pose = lat.constrain(lat.rest + rng.normal(0, 0.02, lat.rest.shape))
+    binding = lat.bind(points)
+    assert np.array_equal(loaded.deform(binding, pose), lat.deform(binding, pose))
+    assert np.array_equal(again.bind(points).weights.toarray(), binding.weights.toarray())
+
+
+def test_equal_extractions_built_apart_give_one_fingerprint():
+    box = Parallelepiped([0, 0, 0], np.eye(3), shape=(5, 4, 4), basis="bspline", degree=2)
+    first, second = Extended.from_edited(box, box.rest), Extended.from_edited(box, box.rest)
+    assert first.extraction is not second.extraction
+    assert first.fingerprint == second.fingerprint and first == second
+    assert not first.extraction.data.flags.writeable
+
+
+def test_around_takes_a_mesh_and_its_degree_explicitly():
+    points = np.random.default_rng(5).uniform(-1, 1, (300, 3)) * [1.0, 0.7, 0.4]
+    faces = np.arange(300).reshape(-1, 3)
+    expected = Extended.around(points)
+    assert expected.n_controls == lattices.glossary.DEFAULT_CONTROLS            # one tricubic cell
+    assert Extended.around(lattices.Mesh(points, faces)) == expected
+    pyvista = pytest.importorskip("pyvista")
+    dataset = pyvista.PolyData(points, np.hstack([np.full((100, 1), 3), faces]).ravel())
+    assert Extended.around(dataset) == expected
+    quadratic = Extended.around(points, degree=2, controls=100)
+    assert quadratic.degree == (2, 2, 2) and quadratic.bind(points).inside.all()
+    assert Extended.around(points, degree=1).grid_shape == (4, 4, 4)           # three linear cells per axis
+    with pytest.raises(TypeError, match="degree"):
+        Extended(expected.rest, expected.cells, degree=3)
+
+
+def test_bezier_cells_are_the_cells_nets():
+    lat = Extended.cylinder([0, 0, 0], [0, 0, 1], radius=1.0, height=1.0)
+    pose = lat.rest + np.random.default_rng(6).normal(0, 0.02, lat.rest.shape)
+    nets = lat.bezier_cells(pose)
+    assert nets.shape == (len(lat.volumes), 4, 4, 4, 3)
+    assert np.array_equal(nets, lat.bezier_points(pose)[lat.cells])
+    assert np.array_equal(lat.bezier_cells()[0], lat.volumes[0].control_points)

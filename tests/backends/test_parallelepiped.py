@@ -44,7 +44,7 @@ def _random_pose(lattice, scale=0.05, seed=1):
 
 @pytest.mark.parametrize("dim", [2, 3])
 @pytest.mark.parametrize("options", BASES, ids=lambda o: "-".join(str(v) for v in o.values()))
-@pytest.mark.parametrize("outside", ["identity", "clamp", "falloff"])
+@pytest.mark.parametrize("outside", ["identity", "clamp", "fade"])
 def test_identity_at_rest(dim, options, outside):
     lattice = _lattice(dim, outside=outside, **options)
     points = _points(lattice)
@@ -199,9 +199,9 @@ def test_moving_a_few_control_points_matches_the_full_contraction():
 @pytest.mark.parametrize("dim", [2, 3])
 @pytest.mark.parametrize("options", [dict(basis="bernstein"), dict(basis="bspline", degree=3),
                                      dict(basis="bspline", degree=2, knots="uniform")])
-@pytest.mark.parametrize("outside", ["identity", "clamp", "falloff"])
+@pytest.mark.parametrize("outside", ["identity", "clamp", "fade"])
 def test_jacobian_matches_central_differences(dim, options, outside):
-    lattice = _lattice(dim, outside=outside, falloff=0.4, **options)
+    lattice = _lattice(dim, outside=outside, fade_distance=0.4, **options)
     points = _points(lattice, n=120, margin=0.25, seed=7)
     pose = _random_pose(lattice, 0.08)
     jacobian = lattice.jacobian(lattice.bind(points), pose)
@@ -234,8 +234,8 @@ def test_outside_policies():
     pose = None
     far = np.array([[1.5, 0.5, 0.5], [0.5, -0.25, 0.5], [3.0, 0.5, 0.5]])
     boundary = np.array([[1.0, 0.5, 0.5], [0.5, 0.0, 0.5], [1.0, 0.5, 0.5]])
-    for outside in ("identity", "clamp", "falloff"):
-        lattice = lt.Parallelepiped([0, 0, 0], np.eye(3), (4, 4, 4), outside=outside, falloff=1.0)
+    for outside in ("identity", "clamp", "fade"):
+        lattice = lt.Parallelepiped([0, 0, 0], np.eye(3), (4, 4, 4), outside=outside, fade_distance=1.0)
         pose = lattice.rest + rng.normal(0, 0.05, lattice.rest.shape) if pose is None else pose
         binding = lattice.bind(far)
         moved = lattice.deform(binding, pose) - far
@@ -247,14 +247,14 @@ def test_outside_policies():
             assert binding.inside.all()
             np.testing.assert_allclose(moved, at_face, atol=ROUND_OFF)
         else:
-            # Fade 3t^2 - 2t^3 with t = 1 - distance / falloff; distances 0.5, 0.25, 2.0.
+            # Fade 3t^2 - 2t^3 with t = 1 - distance / fade_distance; distances 0.5, 0.25, 2.0.
             fade = np.array([0.5, 1 - (3 * 0.25**2 - 2 * 0.25**3), 0.0])
             np.testing.assert_allclose(moved, fade[:, None] * at_face, atol=ROUND_OFF)
             np.testing.assert_array_equal(binding.inside, [True, True, False])
 
 
-def test_falloff_is_continuous_across_the_face_and_at_the_falloff_distance():
-    lattice = lt.Parallelepiped([0, 0, 0], np.eye(3), (4, 4, 4), outside="falloff", falloff=0.5)
+def test_fade_is_continuous_across_the_face_and_at_the_fade_distance():
+    lattice = lt.Parallelepiped([0, 0, 0], np.eye(3), (4, 4, 4), outside="fade", fade_distance=0.5)
     pose = lattice.rest + np.random.default_rng(10).normal(0, 0.05, lattice.rest.shape)
     for x in (1.0, 1.5):
         h = 1e-7
@@ -264,7 +264,7 @@ def test_falloff_is_continuous_across_the_face_and_at_the_falloff_distance():
 
 
 def test_binding_is_frozen_and_round_trips_through_a_file(tmp_path):
-    lattice = lt.Parallelepiped([0, 0, 0], np.eye(3), (5, 4, 6), basis="bspline", degree=2, outside="falloff")
+    lattice = lt.Parallelepiped([0, 0, 0], np.eye(3), (5, 4, 6), basis="bspline", degree=2, outside="fade")
     points = _points(lattice, n=500)
     binding = lattice.bind(points)
     with pytest.raises(AttributeError):
@@ -300,7 +300,7 @@ def test_no_input_is_modified_and_results_are_deterministic():
 
 @pytest.mark.parametrize("options,shape", [(dict(basis="bernstein"), 8), (dict(basis="bspline", degree=3), 8)])
 def test_binding_memory_stays_under_256_bytes_per_point(options, shape):
-    lattice = lt.Parallelepiped([0, 0, 0], np.eye(3), (shape,) * 3, outside="falloff", **options)
+    lattice = lt.Parallelepiped([0, 0, 0], np.eye(3), (shape,) * 3, outside="fade", **options)
     points = _points(lattice, n=20_000, margin=0.0)
     assert lattice.bind(points).nbytes / len(points) <= 256
 
@@ -361,7 +361,7 @@ def test_bad_arguments_name_themselves(call, name):
     (dict(basis="bspline", degree=3, shape=(3, 4, 4)), "shape"),
     (dict(basis="bernstein", degree=2, shape=(4, 4, 4)), "degree"),
     (dict(outside="wrap"), "outside"),
-    (dict(outside="falloff", falloff=-1.0), "falloff"),
+    (dict(outside="fade", fade_distance=-1.0), "fade_distance"),
 ])
 def test_bad_construction_names_the_argument(kwargs, name):
     arguments = dict(origin=[0, 0, 0], axes=np.eye(3), shape=(4, 4, 4))
@@ -390,7 +390,7 @@ def test_mixed_degrees_per_axis_keep_identity_and_affine_precision(knots):
     assert rows.max() == 2 * 4 * 3
 
 
-@pytest.mark.parametrize("options", [dict(), dict(basis="bspline", degree=3, outside="falloff")])
+@pytest.mark.parametrize("options", [dict(), dict(basis="bspline", degree=3, outside="fade")])
 def test_binding_in_chunks_matches_binding_in_pieces(options):
     """Bind classifies in chunks: a large set deforms exactly as its parts bound one by one."""
     lattice = lt.Parallelepiped([0.2, -0.4, 0.1], ROTATED_SHEARED, (6, 5, 7), **options)
@@ -407,3 +407,135 @@ def test_a_shape_too_large_to_build_is_refused_from_the_parameters():
     side = int(round((MAX_ELEMENTS // 3) ** (1 / 3))) + 2
     with pytest.raises(lt.InputError, match="`shape`"):
         lt.Parallelepiped([0, 0, 0], np.eye(3), shape=side)
+
+
+# -- the declared model: names, immutability, the rig round trip --------------------------------
+
+def test_renamed_fade_is_refused_under_its_old_names():
+    with pytest.raises(lt.UnknownNameError, match="'fade'"):
+        lt.Parallelepiped([0, 0, 0], np.eye(3), 3, outside="falloff")
+    with pytest.raises(TypeError, match="falloff"):
+        lt.Parallelepiped([0, 0, 0], np.eye(3), 3, outside="fade", falloff=0.3)
+    declared = {p.name: p for p in lt.Parallelepiped.parameters}
+    assert declared["fade_distance"].formerly == ("falloff",)
+    assert declared["outside"].formerly_choices == {"falloff": "fade"}
+
+
+def test_a_lattice_is_immutable_and_rebuilds_from_its_parameters_bit_for_bit():
+    for options in (dict(), dict(basis="bspline", degree=(3, 2, 3), knots="uniform", outside="fade",
+                                 fade_distance=0.4), dict(basis="bspline", outside="clamp")):
+        lattice = _lattice(3, shape=(7, 6, 6), **options)
+        with pytest.raises(AttributeError, match="immutable"):
+            lattice.fade_distance = 1.0
+        with pytest.raises(AttributeError, match="immutable"):
+            lattice.shape = (2, 2, 2)
+        again = type(lattice).from_params(lattice.to_params())
+        assert again == lattice and again.fingerprint == lattice.fingerprint and repr(again) == repr(lattice)
+        points, pose = _points(lattice, n=3000), _random_pose(lattice)
+        binding = lattice.bind(points)
+        assert np.array_equal(again.deform(binding, pose), lattice.deform(binding, pose))
+        assert np.array_equal(again.jacobian(binding, pose), lattice.jacobian(binding, pose))
+
+
+def test_a_binding_keeps_its_evaluation_plan_in_its_cache_and_stays_frozen():
+    lattice = _lattice(3, shape=(6, 6, 6), basis="bspline", degree=3, outside="clamp")
+    points = _points(lattice, n=2000)
+    binding = lattice.bind(points)
+    first = lattice.deform(binding, _random_pose(lattice))
+    assert {"polynomial_plan", "clamped_places"} <= set(binding.cache)
+    with pytest.raises(AttributeError, match="frozen"):
+        binding.params = None
+    assert np.array_equal(lattice.deform(binding, _random_pose(lattice)), first)
+    assert np.array_equal(lattice.deform(lattice.bind(points), _random_pose(lattice)), first)
+
+
+def _meshes(points):
+    """The same point set as a `lattices.Mesh`, a pyvista dataset and a trimesh (where installed)."""
+    faces = np.arange(3 * (len(points) // 3)).reshape(-1, 3)
+    meshes = [lt.Mesh(points, faces)]
+    pyvista = pytest.importorskip("pyvista")
+    meshes.append(pyvista.PolyData(points, np.hstack([np.full((len(faces), 1), 3), faces]).ravel()))
+    try:
+        import trimesh
+    except ImportError:
+        return meshes
+    meshes.append(trimesh.Trimesh(points, faces, process=False))
+    return meshes
+
+
+@pytest.mark.parametrize("options", [dict(), dict(controls=100, basis="bspline", degree=2),
+                                     dict(shape=(3, 4, 5), knots="uniform", basis="bspline", degree=2)])
+def test_around_a_mesh_is_around_its_vertices(options):
+    points = np.random.default_rng(21).uniform(-1, 1, (300, 3)) * [1.0, 0.6, 0.3]
+    expected = lt.Parallelepiped.around(points, **options)
+    for mesh in _meshes(points):
+        assert lt.Parallelepiped.around(mesh, **options) == expected, type(mesh).__name__
+
+
+def test_around_defaults_to_the_glossary_count_for_every_basis():
+    from lattices.glossary import DEFAULT_CONTROLS
+
+    points = np.random.default_rng(22).uniform(-1, 1, (300, 3)) * [1.0, 0.5, 0.25]
+    for options in (dict(), dict(basis="bspline"), dict(basis="bspline", knots="uniform")):
+        assert lt.Parallelepiped.around(points, **options).n_controls == DEFAULT_CONTROLS
+    assert lt.Parallelepiped.around(points, basis="bspline", degree=4).shape == (5, 5, 5)   # degree + 1 at least
+    assert lt.Parallelepiped.around(points[:, :2]).n_controls == DEFAULT_CONTROLS           # 8 x 8 in 2-D
+
+
+# -- the public hooks the analysis reads -------------------------------------------------------
+
+@pytest.mark.parametrize("options", BASES[:1] + BASES[5:9], ids=lambda o: "-".join(str(v) for v in o.values()))
+def test_bezier_cells_are_the_deformation_on_each_knot_cell(options):
+    """Each net, evaluated by de Casteljau's Bernstein sums, is the deformed lattice on its knot cell."""
+    lattice = _lattice(3, shape=(6, 5, 7), **options)
+    pose = _random_pose(lattice, scale=0.1)
+    nets = lattice.bezier_cells(pose)
+    spans = [1 if lattice.basis == "bernstein" else n - p for n, p in zip(lattice.shape, lattice.degree)]
+    assert nets.shape == (int(np.prod(spans)), *(p + 1 for p in lattice.degree), 3)
+    rng = np.random.default_rng(23)
+    low, high = lattice.region[:, 0], lattice.region[:, 1]
+    for c in rng.choice(len(nets), min(4, len(nets)), replace=False):
+        cell = np.unravel_index(c, spans)
+        local = rng.uniform(0, 1, (50, 3))
+        params = low + (np.array(cell) + local) / spans * (high - low)
+        values = [np.stack([comb(p, i) * x ** i * (1 - x) ** (p - i) for i in range(p + 1)], axis=1)
+                  for p, x in zip(lattice.degree, local.T)]
+        mapped = np.einsum("pi,pj,pk,ijkd->pd", *values, nets[c])
+        points = lattice.origin + params @ lattice.axes
+        np.testing.assert_allclose(mapped, lattice(points, pose), atol=1e-11)
+    rows = [m.sum(axis=1) for m in lattice.extraction_matrices()]
+    assert all(np.allclose(r, 1.0, atol=ROUND_OFF) for r in rows)
+    assert np.array_equal(lattice.bezier_cells(), lattice.bezier_cells(lattice.rest))
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_boundary_samples_lie_on_the_region_faces_with_outward_normals(dim):
+    lattice = _lattice(dim, basis="bspline", degree=3, knots="uniform")
+    points, normals = lattice.boundary_samples(50, seed=4)
+    assert points.shape == normals.shape and len(points) >= 50
+    params = lattice.local_coordinates(points)
+    low, high = lattice.region[:, 0], lattice.region[:, 1]
+    on_low, on_high = np.isclose(params, low, atol=1e-12), np.isclose(params, high, atol=1e-12)
+    assert np.all(on_low.any(axis=1) | on_high.any(axis=1))
+    np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0, atol=ROUND_OFF)
+    outward = lattice.local_coordinates(points + 1e-6 * normals)
+    assert np.all(np.any((outward < low) | (outward > high), axis=1))
+    again, _ = lattice.boundary_samples(50, seed=4)
+    assert np.array_equal(points, again)
+
+
+@pytest.mark.parametrize("options", BASES[:1] + BASES[3:7], ids=lambda o: "-".join(str(v) for v in o.values()))
+def test_axis_basis_is_a_partition_of_unity_and_its_derivative_the_slope(options):
+    lattice = _lattice(3, shape=(6, 5, 7), **options)
+    low, high = lattice.region[1]
+    x = np.linspace(low, high, 41)[1:-1]
+    start, values = lattice.axis_basis(1, x)
+    np.testing.assert_allclose(values.sum(axis=1), 1.0, atol=ROUND_OFF)
+    assert values.shape == (x.size, lattice.degree[1] + 1) and start.min() >= 0
+    h = 1e-6
+    _, slope = lattice.axis_basis(1, x, 1, start + lattice.degree[1] if lattice.basis == "bspline" else None)
+    (_, up), (_, down) = (lattice.axis_basis(1, x + s, 0, start + lattice.degree[1] if lattice.basis == "bspline"
+                                             else None) for s in (h, -h))
+    np.testing.assert_allclose(slope, (up - down) / (2 * h), atol=1e-6 * max(1.0, np.abs(slope).max()))
+    with pytest.raises(lt.InputError, match="`axis`"):
+        lattice.axis_basis(3, x)

@@ -2,7 +2,7 @@
 
 The fused bind is checked against weights assembled here independently
 (parameters by a linear solve, Bernstein terms from binomials, B-splines from
-scipy's design matrix, the falloff from its definition); float32 against
+scipy's design matrix, the fade from its definition); float32 against
 float64; the parallel kernels against the serial ones, bit for bit.
 """
 
@@ -29,7 +29,7 @@ CASES = [
     dict(shape=(5, 6), basis="bspline", degree=(2, 3), dim=2),
     dict(shape=(6, 6), basis="bspline", degree=(1, 3), knots="uniform", dim=2),
 ]
-OUTSIDE = ("identity", "clamp", "falloff")
+OUTSIDE = ("identity", "clamp", "fade")
 
 
 def lattice(case, outside, rotated=True):
@@ -39,7 +39,7 @@ def lattice(case, outside, rotated=True):
     if rotated:
         axes = axes + 0.15 * np.tri(dim, dim, -1)      # a sheared parallelepiped
     origin = np.array([-0.1, 0.2, 0.05][:dim])
-    return lt.Parallelepiped(origin, axes, outside=outside, falloff=0.3, **case)
+    return lt.Parallelepiped(origin, axes, outside=outside, fade_distance=0.3, **case)
 
 
 def points_for(lat, n, seed=0):
@@ -62,9 +62,9 @@ def reference_weights(lat, points):
         if lat.outside == "identity" and not within:
             continue
         fade = 1.0
-        if lat.outside == "falloff" and not within:
+        if lat.outside == "fade" and not within:
             distance = np.linalg.norm(points[p] - (lat.origin + clamped @ lat.axes))
-            t = np.clip(1.0 - distance / lat.falloff, 0.0, 1.0)
+            t = np.clip(1.0 - distance / lat.fade_distance, 0.0, 1.0)
             fade = t * t * (3 - 2 * t)
         per_axis = []
         for a in range(dim):
@@ -142,7 +142,7 @@ def test_float32_binding_round_trips_and_other_backends_compute_in_float64(tmp_p
 @pytest.mark.parametrize("case", [CASES[0], CASES[3], CASES[4], CASES[7]], ids=["bernstein", "bspline", "uniform", "2d"])
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 def test_serial_and_parallel_kernels_are_bit_identical(case, dtype):
-    lat = lattice(case, "falloff")
+    lat = lattice(case, "fade")
     # Large enough for the parallel paths of bind and deform.
     n = max(SERIAL_CHUNKS * BIND_CHUNK, SERIAL_BLOCKS * REPOSE_BLOCK) * 2
     points = points_for(lat, n, seed=4).astype(dtype)
@@ -191,7 +191,7 @@ WIDTHS = [dict(shape=(3, 2, w)) for w in range(2, 10)] + [
 
 @pytest.mark.parametrize("case", WIDTHS, ids=lambda c: "-".join(f"{v}" for v in c.values()))
 def test_repose_of_every_row_length_equals_independent_weights(case):
-    lat = lattice(case, "falloff")
+    lat = lattice(case, "fade")
     points = points_for(lat, 200, seed=5)
     pose = lat.rest + np.random.default_rng(6).normal(0, 0.05, lat.rest.shape)
     expected = points + reference_weights(lat, points) @ (pose - lat.rest)
@@ -257,7 +257,7 @@ def repose_by(monkeypatch, path, lat, binding, pose):
 
 @pytest.mark.parametrize("case", POLYNOMIAL, ids=lambda c: "-".join(f"{v}" for v in c.values()))
 def test_polynomial_repose_equals_the_basis_contraction_and_independent_weights(case, monkeypatch):
-    lat = lattice(case, "falloff")
+    lat = lattice(case, "fade")
     points = points_for(lat, 300, seed=10)
     weights = reference_weights(lat, points)
     binding = lat.bind(points)
@@ -301,7 +301,7 @@ def test_a_partial_edit_takes_both_paths_and_each_cell_gets_its_own(monkeypatch)
 
 def test_the_plan_of_a_whole_lattice_repose_is_made_once_and_gives_the_bits_of_a_fresh_one(monkeypatch):
     from lattices.backends import parallelepiped
-    lat = lattice(dict(shape=(7, 6, 6), basis="bspline", degree=3), "falloff")
+    lat = lattice(dict(shape=(7, 6, 6), basis="bspline", degree=3), "fade")
     points = points_for(lat, 3000, seed=19)
     rng = np.random.default_rng(20)
     first_pose, pose = (lat.rest + rng.normal(0, 0.05, lat.rest.shape) for _ in range(2))
@@ -312,7 +312,7 @@ def test_the_plan_of_a_whole_lattice_repose_is_made_once_and_gives_the_bits_of_a
     monkeypatch.setattr(parallelepiped, "blocks_of_cells", lambda *a, **k: (plans.append(1), planner(*a, **k))[1])
     again = lat.deform(binding, pose)
     assert plans == []                                                       # the cached plan
-    assert all(not a.flags.writeable for a in binding._polynomial_plan if isinstance(a, np.ndarray))
+    assert all(not a.flags.writeable for a in binding.cache["polynomial_plan"] if isinstance(a, np.ndarray))
     assert np.array_equal(again, lat.deform(lat.bind(points), pose))         # a fresh binding plans anew
     assert plans
     partial = lat.rest.copy()
@@ -321,7 +321,7 @@ def test_the_plan_of_a_whole_lattice_repose_is_made_once_and_gives_the_bits_of_a
     assert np.abs(lat.deform(binding, partial) - reference).max() <= 1e-12    # not the whole lattice's plan
 
 
-@pytest.mark.parametrize("outside", ["falloff", "identity"])      # displacements added, positions written
+@pytest.mark.parametrize("outside", ["fade", "identity"])      # displacements added, positions written
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 def test_rows_written_in_order_are_the_bits_of_the_scattered_writes(dtype, outside, monkeypatch):
     from lattices.backends import parallelepiped
@@ -344,7 +344,7 @@ def test_rows_written_in_order_are_the_bits_of_the_scattered_writes(dtype, outsi
     in_order = lat.deform(binding, pose)
     assert windows == [BIND_CHUNK]                                          # no fall-back: rows in order
     assert positions == [outside == "identity"]
-    slot = binding._polynomial_plan[-1]
+    slot = binding.cache["polynomial_plan"][-1]
     assert np.array_equal(slot[binding.index], np.arange(binding.index.size))
     assert np.all(np.delete(slot, binding.index) == -1)                    # the rows not bound
 
@@ -504,7 +504,7 @@ def test_positions_written_without_reading_the_points_agree_with_displacements_a
 
 def test_positions_are_not_written_for_fades_or_many_clamped_points(monkeypatch):
     seen = _spy_positions(monkeypatch)
-    for outside in ("falloff", "clamp"):
+    for outside in ("fade", "clamp"):
         lat = lattice(CASES[3], outside)
         points = points_for(lat, 3000, seed=23)                          # most points outside
         pose = lat.rest + np.random.default_rng(24).normal(0, 0.05, lat.rest.shape)
