@@ -1,7 +1,6 @@
 """Several deformers over one space: composition, added or normalised displacements.
 
-Three ways to combine deformers ``F_k = id + D_k`` whose regions overlap
-(lattices-math §8):
+Three ways to combine deformers ``F_k = id + D_k`` whose regions overlap:
 
 * ``"compose"`` -- ``F = F_K o ... o F_1``, each deformer acting on the
   previous one's output (bound to it; bindings are redone when an earlier
@@ -10,12 +9,13 @@ Three ways to combine deformers ``F_k = id + D_k`` whose regions overlap
 * ``"normalized"`` -- ``F(x) = x + sum_k w_k(x) D_k(x) / max(1, sum_k w_k(x))``
   with a smooth influence ``w_k`` per deformer: a partition of unity where
   the influences overlap (where ``sum w >= 1``) and the plain weighted sum
-  elsewhere.  The influence of a `Parallelepiped` is a C2 bump in its
-  lattice parameters, ``w = prod_a S(min(s_a - lo_a, hi_a - s_a) / (width
-  (hi_a - lo_a)))`` with ``S(t) = 6t^5 - 15t^4 + 10t^3`` clamped to [0, 1];
-  other deformers use ``binding.inside`` (a hard switch) unless an
-  ``influence`` function is given (`box_influence` is a C2 bump over the
-  box of a deformer's rest controls).
+  elsewhere.  The influence of a lattice with a parameter box (the
+  ``local_coordinates(points)`` and ``region`` a `Parallelepiped` offers) is
+  a C2 bump in its lattice parameters, ``w = prod_a S(min(s_a - lo_a, hi_a -
+  s_a) / (width (hi_a - lo_a)))`` with ``S(t) = 6t^5 - 15t^4 + 10t^3``
+  clamped to [0, 1]; other deformers use ``binding.inside`` (a hard switch)
+  unless an ``influence`` function is given (`box_influence` is a C2 bump
+  over the box of a deformer's rest controls).
 
 A blend of linear deformers in the additive or normalised mode is itself
 linear: its pose is the stacked control points of all deformers and
@@ -38,11 +38,11 @@ from collections.abc import Sequence
 import numpy as np
 import scipy.sparse as sp
 
-from ..backends.parallelepiped import Parallelepiped
 from ..core import Binding, Deformer, LinearBinding, LinearDeformer
-from ..errors import InputError, as_array, as_positive, check_choice
+from ..declared import Param
+from ..errors import InputError, as_array, as_positive
 
-__all__ = ["Blend", "BlendBinding", "blend", "box_influence", "lattice_influence", "MODES"]
+__all__ = ["Blend", "BlendBinding", "blend", "box_influence", "has_parameter_box", "lattice_influence", "MODES"]
 
 MODES = ("compose", "additive", "normalized")
 
@@ -52,8 +52,19 @@ def _quintic(t):
     return t * t * t * (t * (6.0 * t - 15.0) + 10.0)
 
 
-def lattice_influence(lattice: Parallelepiped, points, width: float = 0.25) -> np.ndarray:
-    """The C2 bump of a `Parallelepiped` region: 1 inside, fading to 0 over ``width`` of each axis at its faces."""
+def has_parameter_box(deformer) -> bool:
+    """Whether ``deformer`` offers a parameter box: ``local_coordinates(points)`` and a ``(dim, 2)`` ``region``."""
+    region = getattr(deformer, "region", None)
+    return (callable(getattr(deformer, "local_coordinates", None)) and isinstance(region, np.ndarray)
+            and region.shape == (deformer.dim, 2))
+
+
+def lattice_influence(lattice, points, width: float = 0.25) -> np.ndarray:
+    """The C2 bump of a lattice's parameter box: 1 inside, fading to 0 over ``width`` of each axis at its faces.
+
+    ``lattice`` offers ``local_coordinates(points)`` and the parameter box
+    ``region`` it deforms (`has_parameter_box`), as a `Parallelepiped` does.
+    """
     params = lattice.local_coordinates(points)
     low, high = lattice.region[:, 0], lattice.region[:, 1]
     margin = np.minimum(params - low, high - params) / (width * (high - low))
@@ -109,6 +120,32 @@ class BlendBinding(Binding):
         return out
 
 
+def _as_deformers(value, name):
+    """A non-empty sequence of deformers, as a tuple."""
+    if isinstance(value, Deformer) or not isinstance(value, Sequence) or not value:
+        raise InputError(f"`{name}` must be a non-empty sequence of deformers, got {type(value).__name__}")
+    deformers = tuple(value)
+    for i, d in enumerate(deformers):
+        if not isinstance(d, Deformer):
+            raise InputError(f"`{name}[{i}]` must be a Deformer, got {type(d).__name__}")
+    return deformers
+
+
+def _as_width(value, name):
+    width = as_positive(value, name)
+    if width > 0.5:
+        raise InputError(f"`{name}` must be at most 0.5, got {value!r}")
+    return width
+
+
+def _as_influence(value, name):
+    """Per-deformer influence callables (or None entries), as a tuple; the count is checked by `Blend`."""
+    if isinstance(value, str) or not isinstance(value, Sequence) or \
+            any(f is not None and not callable(f) for f in value):
+        raise InputError(f"`{name}` must be a sequence of callables or None, got {value!r}")
+    return tuple(value)
+
+
 class Blend(Deformer):
     """Deformers combined over one space (see the module notes for the modes).
 
@@ -125,7 +162,9 @@ class Blend(Deformer):
         (``"normalized"`` only); in (0, 0.5].
     influence : sequence of callables, optional
         Per deformer, ``points (n, d) -> (n,)`` weights in [0, 1] replacing
-        the default influence (``None`` entries keep the default).
+        the default influence (``None`` entries keep the default).  A rig
+        file holds data only, so a blend with influence functions cannot be
+        saved in one (`lattices.rig` refuses it, naming the function).
 
     Notes
     -----
@@ -145,24 +184,23 @@ class Blend(Deformer):
     [[0.75, 0.5, 0.6], [0.4, 0.5, 0.6]]
     """
 
+    parameters = (
+        Param("deformers", "deformers", check=_as_deformers),
+        Param("mode", "choice", "normalized", choices=MODES),
+        Param("width", "fraction", 0.25, check=_as_width),
+        Param("influence", "sequence", None, check=_as_influence),
+    )
+
     def __init__(self, deformers, mode: str = "normalized", width: float = 0.25, influence=None):
-        if isinstance(deformers, Deformer) or not isinstance(deformers, Sequence) or not deformers:
-            raise InputError(f"`deformers` must be a non-empty sequence of deformers, got {type(deformers).__name__}")
-        deformers = tuple(deformers)
-        for i, d in enumerate(deformers):
-            if not isinstance(d, Deformer):
-                raise InputError(f"`deformers[{i}]` must be a Deformer, got {type(d).__name__}")
         dims = {d.dim for d in deformers}
         if len(dims) != 1:
             raise InputError(f"`deformers` must share one dimension, got {sorted(dims)}")
         self.dim = dims.pop()
-        self.mode = check_choice(mode, "mode", MODES)
-        self.width = as_positive(width, "width")
-        if self.width > 0.5:
-            raise InputError(f"`width` must be at most 0.5, got {width!r}")
-        influence = [None] * len(deformers) if influence is None else list(influence)
-        if len(influence) != len(deformers) or any(f is not None and not callable(f) for f in influence):
-            raise InputError(f"`influence` must hold {len(deformers)} callables or None")
+        self.mode = mode
+        self.width = width
+        influence = (None,) * len(deformers) if influence is None else influence
+        if len(influence) != len(deformers):
+            raise InputError(f"`influence` must hold {len(deformers)} callables or None, got {len(influence)}")
         self.deformers = deformers
         self.influence_functions = tuple(influence)
         rests = [d.rest for d in deformers]
@@ -175,7 +213,6 @@ class Blend(Deformer):
         else:
             self._rest = tuple(rests)
         self.linear = self.mode != "compose" and all(isinstance(d, LinearDeformer) for d in deformers)
-        self._seal()
 
     @property
     def rest(self):
@@ -199,9 +236,9 @@ class Blend(Deformer):
         return np.concatenate(edges) if edges else None
 
     def _identity(self):
-        return {"mode": self.mode, "width": self.width, "deformers": [d.fingerprint for d in self.deformers],
-                "influence": [getattr(f, "__qualname__", repr(f)) if f is not None else None
-                              for f in self.influence_functions]}
+        # A linear blend's binding merges its parts' weights, made under their fingerprints, which
+        # can cover more than their arguments (a cage's tetrahedral solution): they enter the blend's.
+        return {**super()._identity(), "parts": [d.fingerprint for d in self.deformers]}
 
     def split(self, pose) -> tuple:
         """One pose per deformer from a blend pose."""
@@ -227,7 +264,7 @@ class Blend(Deformer):
             own = self.influence_functions[k]
             if own is not None:
                 w = as_array(own(points), f"influence[{k}](points)", shape=(points.shape[0],))
-            elif isinstance(d, Parallelepiped):
+            elif has_parameter_box(d):
                 w = lattice_influence(d, points, self.width)
             else:
                 inside = (bindings[k] if bindings is not None else d.bind(points)).inside

@@ -118,3 +118,46 @@ def test_bad_blends():
         lt.blend([left, lt.Parallelepiped([0, 0], np.eye(2), shape=2)])
     with pytest.raises(InputError, match="pose"):
         lt.blend([left, right]).deform(lt.blend([left, right]).bind(_points(3)), left.rest)
+    with pytest.raises(InputError, match="influence"):
+        lt.blend([left, right], influence=[None])
+    with pytest.raises(InputError, match="influence"):
+        lt.blend([left, right], influence=[None, "box"])
+    with pytest.raises(InputError, match="width"):
+        lt.blend([left, right], width=0.75)
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_a_blend_is_immutable_and_rebuilds_from_its_parameters_bit_for_bit(mode):
+    left, right = _pair()
+    both = lt.blend([left, lt.Extended.box([0.6, 0.1, 0.0], np.eye(3)), right], mode=mode, width=0.2)
+    with pytest.raises(AttributeError, match="immutable"):
+        both.width = 0.1
+    again = type(both).from_params(both.to_params())
+    loaded = lt.rig.from_json(lt.rig.to_json([both]))[0][0]
+    points, pose = _points(), _pose(both)
+    binding = both.bind(points)
+    for rebuilt in (again, loaded):
+        assert rebuilt == both and rebuilt.fingerprint == both.fingerprint
+        assert np.array_equal(rebuilt.deform(binding, pose), both.deform(binding, pose))
+
+
+def test_a_rig_refuses_influence_functions_by_name():
+    left, right = _pair()
+    both = lt.blend([left, right], influence=[lt.analysis.box_influence(left), None])
+    assert type(both).from_params(both.to_params()).fingerprint == both.fingerprint
+    with pytest.raises(InputError, match="influence.*function.*data only"):
+        lt.rig.to_json([both])
+
+
+def test_the_smooth_influence_comes_from_the_parameter_box_a_lattice_offers():
+    """Any deformer with `local_coordinates` and a (dim, 2) `region` gets the C2 bump; others `inside`."""
+    from lattices.analysis.blend import has_parameter_box, lattice_influence
+
+    left, right = _pair()
+    cage = lt.Extended.box([0.6, 0.1, 0.0], np.eye(3))
+    assert has_parameter_box(left) and not has_parameter_box(cage)
+    both = lt.blend([left, cage], width=0.3)
+    points = _points()
+    weights = both.influence(points)
+    np.testing.assert_array_equal(weights[:, 0], lattice_influence(left, points, 0.3))
+    np.testing.assert_array_equal(weights[:, 1], cage.bind(points).inside.astype(float))
