@@ -353,7 +353,7 @@ def test_info_shows_each_pose_whatever_form_it_was_written_in(tmp_path, capsys):
     assert cli.main(["info", str(tmp_path / "rig.json")]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines[1].startswith("  [0] Parallelepiped(") and lines[1].endswith("1 of 27 controls moved")
-    assert lines[2].startswith("  [1] Twist(rate=0") and lines[2].endswith("pose rate=2.5")
+    assert lines[2].startswith("  [1] Twist(axis='y')") and lines[2].endswith("pose rate=2.5")
 
 
 def test_pose_summary_of_wires_counts_curve_points_and_shows_strength():

@@ -251,9 +251,9 @@ def test_integer_options_of_inversion_and_chunking_have_ranges():
         invert(volume, points[:5], candidates=10 ** 30)
     with pytest.raises(InputError, match="`size`"):
         lt.core.deform_chunked(lt.Twist(), points, size=10 ** 30)
-    from lattices.backends.tetrahedral import _tetwild_options
-    with pytest.raises(InputError, match="`iterations`"):
-        _tetwild_options({"iterations": 10 ** 30})
+    from lattices.backends.tetrahedral import _mesher_settings
+    with pytest.raises(InputError, match="iterations"):
+        _mesher_settings({"iterations": 10 ** 30})
 
 
 def test_far_queries_and_sites_of_the_free_functions_and_kdtree_location_are_named(deformers):

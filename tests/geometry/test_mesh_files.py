@@ -172,12 +172,9 @@ def test_around_a_mesh_is_around_its_vertices(name):
     assert cls.around(bunny) == expected and cls.around(bunny.to_pyvista()) == expected
 
 
-@pytest.mark.parametrize("name", ["RBF", "IDW"])
-def test_around_a_mesh_says_which_array_to_pass(name):
+@pytest.mark.parametrize("name", ["RBF", "IDW", "Cage", "Wrap"])
+def test_around_a_mesh_is_around_its_vertices_for_the_other_deformers(name):
     bunny = data.load("bunny_coarse")
     cls = getattr(lt, name)
-    with pytest.raises(lt.InputError, match=r"got a Mesh: pass mesh\.vertices"):
-        cls.around(bunny)
-    with pytest.raises(lt.InputError, match=r"got a PolyData: pass mesh\.points"):
-        cls.around(bunny.to_pyvista())
-    assert cls.around(bunny.vertices).n_controls > 0
+    expected = cls.around(bunny.vertices)
+    assert cls.around(bunny) == expected and cls.around(bunny.to_pyvista()) == expected
