@@ -26,7 +26,7 @@ A class lists its constructor parameters once, as ``parameters = (Param(...),
   them.
 
 Arguments are recorded as checked, after a defensive copy: arrays become
-read-only copies and lists, tuples and dicts are copied, so that editing an
+read-only copies, sparse matrices, lists, tuples and dicts are copied, so that editing an
 array after construction changes neither the object nor its fingerprint.
 """
 
@@ -41,6 +41,7 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 
 import numpy as np
+import scipy.sparse as sp
 
 from .errors import check_choice
 
@@ -148,6 +149,8 @@ def declared_classes() -> Mapping[str, type]:
 
 def _frozen(value):
     """A defensive copy of an argument: arrays read-only, containers copied."""
+    if sp.issparse(value):
+        return value.copy()            # (writable: scipy canonicalises some formats in place)
     if isinstance(value, np.ndarray):
         copy = np.array(value, copy=True)
         copy.flags.writeable = False
@@ -169,6 +172,10 @@ def _token(value):
         array = np.ascontiguousarray(value)
         return {"$array": array.dtype.str, "shape": list(array.shape),
                 "sha1": hashlib.sha1(array.tobytes()).hexdigest()}
+    if sp.issparse(value):
+        csr = sp.csr_matrix(value)
+        return {"$sparse": list(csr.shape), "parts": [_token(np.asarray(part)) for part in
+                                                     (csr.data, csr.indices, csr.indptr)]}
     if isinstance(value, (bool, np.bool_)):
         return bool(value)
     if isinstance(value, (int, np.integer)):
