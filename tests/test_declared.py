@@ -297,3 +297,15 @@ def test_float32_deformers_keep_float32_and_agree_with_float64(case):
     single = deformer.deform(deformer.bind(points.astype(np.float32)), pose)
     assert single.dtype == np.float32
     np.testing.assert_allclose(single, deformer.deform(deformer.bind(points), pose), atol=1e-5)
+
+
+def test_fingerprints_do_not_depend_on_the_process(case):
+    """Every recorded argument digests by value (no object identities), so a binding saved in one
+    process is accepted by the same deformer rebuilt in another."""
+    import json
+
+    from lattices.declared import _token
+
+    deformer, _, _ = case
+    text = json.dumps(_token(deformer.to_params()))
+    assert '"$object"' not in text, text[:300]
