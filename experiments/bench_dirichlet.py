@@ -61,11 +61,11 @@ def run(quick: bool = False) -> list[dict]:
         build_ms, neighbours = median_time(lambda s=sites: NaturalNeighbours(s), runs)
         neighbours.coordinates(queries[:100])                       # compile outside the timing
         for kind in ("sibson", "laplace"):
-            median, weights = median_time(lambda k=kind: neighbours.coordinates(queries, kind=k), runs)
+            median, weights = median_time(lambda k=kind: neighbours.coordinates(queries, coordinates=k), runs)
             rows.append({"section": "Natural-neighbour coordinates", "case": f"{kind}, {dim}-D, {label} queries, "
                          f"{SITES} sites", "median_ms": round(median, 1), "runs": runs,
                          "target_ms": TARGETS[("coordinates", dim)] * n / 100_000,
-                         "cpu_ms": round(cpu_ms(lambda k=kind: neighbours.coordinates(queries, kind=k)), 1),
+                         "cpu_ms": round(cpu_ms(lambda k=kind: neighbours.coordinates(queries, coordinates=k)), 1),
                          "triangulate_ms": round(build_ms, 1),
                          "mean_neighbours": float(weights.getnnz(axis=1).mean())})
     controls = rng.uniform(0.0, 1.0, (SITES, 3))

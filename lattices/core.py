@@ -367,12 +367,15 @@ class LinearBinding(Binding):
     @property
     def weights(self) -> sp.csr_matrix:
         """Sparse weight matrix ``W``, ``(n_points, n_controls)``, built on request."""
-        if self._weights is None:
+        if self._weights is not None:
+            return self._weights
+        weights = self.cache.get("weights")
+        if weights is None:               # assembled once, on first request, into the binding's cache slot
             weights = sp.csr_matrix(self._assemble_weights(), dtype=np.float64)
             for part in (weights.data, weights.indices, weights.indptr):
                 part.flags.writeable = False
-            object.__setattr__(self, "_weights", weights)
-        return self._weights
+            self.cache["weights"] = weights
+        return weights
 
     def _assemble_weights(self) -> sp.csr_matrix:
         raise NotImplementedError(f"{type(self).__name__} has no weight matrix")

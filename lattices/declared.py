@@ -36,6 +36,7 @@ import functools
 import hashlib
 import inspect
 import json
+import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -131,7 +132,7 @@ class Param:
         """The checked value of an argument (its choice, then its validator)."""
         if value is None and self.default is None:
             return None
-        if self.choices and not callable(value):
+        if self.choices and not (callable(value) and self.role in ("profile", "function")):
             value = check_choice(value, self.name, self.choices)
         if self.check is not None:
             value = self.check(value, self.name)
@@ -162,6 +163,37 @@ def _frozen(value):
     if isinstance(value, dict):
         return {k: _frozen(v) for k, v in value.items()}
     return value
+
+
+def _copied(value):
+    """A copy of a recorded argument's containers (its read-only arrays are shared)."""
+    if sp.issparse(value):
+        return value.copy()
+    if isinstance(value, list):
+        return [_copied(v) for v in value]
+    if isinstance(value, tuple) and type(value) is tuple:
+        return tuple(_copied(v) for v in value)
+    if isinstance(value, dict):
+        return {k: _copied(v) for k, v in value.items()}
+    return value
+
+
+def _rebuild(cls, params):
+    return cls.from_params(params)
+
+
+def _register(cls) -> None:
+    """Add a declared public class to `declared_classes`; a library class is never replaced by another."""
+    if cls.__name__.startswith("_"):
+        return
+    known = _DECLARED.get(cls.__name__)
+    if known is not None and known is not cls and known.__module__.split(".")[0] == "lattices" \
+            and cls.__module__.split(".")[0] != "lattices":
+        warnings.warn(f"{cls.__module__}.{cls.__qualname__} has the name of lattices' {cls.__name__}: rig files "
+                      f"keep reading {cls.__name__} as lattices' class (register yours with "
+                      "lattices.rig.register_kind under its own name)", stacklevel=3)
+        return
+    _DECLARED[cls.__name__] = cls
 
 
 def _token(value):
@@ -237,10 +269,12 @@ class Declared:
             names = [p.name for p in cls.parameters]
             if len(set(names)) != len(names):
                 raise TypeError(f"{cls.__name__}.parameters names a parameter twice: {names}")
-            if not cls.__name__.startswith("_"):
-                _DECLARED[cls.__name__] = cls
+            _register(cls)
         if own_init is None or getattr(own_init, "_declared", False):
             return
+        if not declares and any(base.__dict__.get("parameters") for base in cls.__mro__[1:]):
+            raise TypeError(f"{cls.__name__} has its own __init__ but no `parameters`: declare them (lattices.declared), "
+                            "or its arguments would not reach its fingerprint, repr or rig")
         signature = inspect.signature(own_init)
         if declares:
             given = [n for n, p in signature.parameters.items() if n != "self"]
@@ -267,6 +301,7 @@ class Declared:
                     values = {p.name: p.validate(bound.arguments[p.name]) for p in params}
                     own_init(self, **values)
                     if depth == 0:
+                        values = self._canonical_arguments(values)
                         state["_arguments"] = MappingProxyType({k: _frozen(v) for k, v in values.items()})
                 else:
                     own_init(self, *args, **kwargs)
@@ -300,12 +335,31 @@ class Declared:
         return self.__dict__.setdefault("_cached_values", {})
 
     # -- the declaration's products ----------------------------------------------------
+    def _canonical_arguments(self, values: dict) -> dict:
+        """The arguments to record, once ``__init__`` has run (default: as checked).
+
+        A class whose arguments have several spellings of one value (a count
+        for a shape, ``None`` for a default it computes) returns the one it
+        built, so that equal objects have equal arguments and fingerprints.
+        """
+        return values
+
     def to_params(self) -> dict:
-        """The checked constructor arguments: ``type(self).from_params(self.to_params())`` rebuilds ``self``."""
+        """The checked constructor arguments: ``type(self).from_params(self.to_params())`` rebuilds ``self``.
+
+        Lists, tuples, dicts and sparse matrices are fresh copies and arrays
+        read-only, so editing the result never reaches the object.
+        """
         arguments = self.__dict__.get("_arguments")
         if arguments is None:
             raise TypeError(f"{type(self).__name__} does not declare its parameters")
-        return dict(arguments)
+        return {key: _copied(value) for key, value in arguments.items()}
+
+    def __reduce_ex__(self, protocol):
+        # Pickle and deepcopy rebuild from the declaration (and so seal again).
+        if "_arguments" in self.__dict__:
+            return _rebuild, (type(self), self.to_params())
+        return super().__reduce_ex__(protocol)
 
     @classmethod
     def from_params(cls, params: Mapping):

@@ -160,13 +160,14 @@ def _kind_named(name: str) -> RigKind | None:
 
 
 def kind_of(obj) -> RigKind:
-    """The kind of ``obj``; `UnknownNameError` listing the kinds if it has none."""
-    kind = _kind_named(type(obj).__name__)
-    if kind is None or kind.cls is not type(obj):
-        raise UnknownNameError(f"{type(obj).__name__} has no rig kind: declare its parameters "
-                               f"(lattices.declared) or register one with lattices.rig.register_kind "
-                               f"(known: {', '.join(sorted(kinds()))})")
-    return kind
+    """The kind of ``obj`` (its own class, declared or registered); `UnknownNameError` listing the kinds if none."""
+    name = type(obj).__name__
+    declared = declared_classes().get(name)
+    for kind in (None if declared is None else _declared_kind(declared), KINDS.get(name)):
+        if kind is not None and kind.cls is type(obj):
+            return kind
+    raise UnknownNameError(f"{name} has no rig kind: declare its parameters (lattices.declared) or register "
+                           f"one with lattices.rig.register_kind (known: {', '.join(sorted(kinds()))})")
 
 
 # -- values <-> JSON -----------------------------------------------------------

@@ -52,3 +52,16 @@ def test_an_old_name_is_refused_in_a_current_rig(tmp_path):
     document["version"] = rig.VERSION
     with pytest.raises(lt.InputError, match="power"):
         rig.from_json(document)
+
+
+def test_every_kind_loads_in_a_fresh_process():
+    """A rig names its kinds; `import lattices` alone must make every one of them known (no kind waits
+    for its module to be imported by some other use first)."""
+    import subprocess
+    import sys
+
+    script = ("import sys, lattices\n"
+              "for path in sys.argv[1:]:\n"
+              "    lattices.rig.load(path)\n")
+    result = subprocess.run([sys.executable, "-c", script, *map(str, FILES)], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr[-2000:]

@@ -75,7 +75,7 @@ from ..core import LinearDeformer
 from ..declared import Param
 from ..errors import InputError, as_positive
 from ..geometry.points import padded_box
-from ..geometry.sibson import KINDS, NaturalNeighbours, check_sites
+from ..geometry.sibson import COORDINATES, NaturalNeighbours, check_sites
 from ..glossary import DEFAULT_CONTROLS
 from . import register
 
@@ -83,8 +83,6 @@ __all__ = ["Dirichlet"]
 
 HULLS = ("box", "none")
 DEGREES = (1, 2, 3)
-#: The natural-neighbour coordinates a lattice can use (`lattices.sibson_coordinates`).
-COORDINATES = KINDS
 
 
 def _check_degree(value, name):
@@ -367,7 +365,7 @@ class Dirichlet(LinearDeformer):
         Returns the CSR matrix ``(n, K + B)`` (box columns last) and, with
         ``return_outside``, the mask of points beyond the hull.
         """
-        return self._neighbours.coordinates(points, kind=self.coordinates, return_outside=return_outside)
+        return self._neighbours.coordinates(points, coordinates=self.coordinates, return_outside=return_outside)
 
     def _bind(self, points):
         coords = self.natural_coordinates(points)

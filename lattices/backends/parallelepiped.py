@@ -346,6 +346,12 @@ class Parallelepiped(LinearDeformer):
         self._widths = tuple(p + 1 for p in degrees)
         self._spans = tuple(1 if self.basis == "bernstein" else n - p for n, p in zip(shape, degrees))
 
+    def _canonical_arguments(self, values):
+        # One spelling per lattice: a count is its shape per axis, a Bernstein degree is implied by the shape,
+        # and the default fade distance is the one computed, so equal lattices have equal fingerprints.
+        return {**values, "shape": self.shape, "degree": None if self.basis == "bernstein" else self.degree,
+                "fade_distance": self.fade_distance}
+
     # -- construction helpers ---------------------------------------------------
     @classmethod
     def around(cls, points, controls: int | None = None, padding: float = 0.05, shape=None, **options):

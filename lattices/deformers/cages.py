@@ -89,6 +89,7 @@ from ..core import CHUNK, DenseLinearBinding, LinearDeformer, chunks
 from ..declared import Declared, Param
 from ..errors import MAX_ELEMENTS, DegenerateError, InputError, as_array, as_points, as_positive
 from ..geometry.mesh import Mesh
+from ..geometry.harmonic import HarmonicCoordinates  # (imported here so rig files can name it)
 from ..geometry.points import as_point_source, padded_box
 from ..glossary import DEFAULT_CONTROLS
 
@@ -368,8 +369,6 @@ def _as_resolution(value, name):
 
 def _as_tet_mesh(value, name):
     """An earlier solution (`HarmonicCoordinates`, kept as it is) or a ``(vertices (N, 3), cells (T, 4))`` pair."""
-    from ..geometry.harmonic import HarmonicCoordinates
-
     if isinstance(value, HarmonicCoordinates):
         return value
     if not isinstance(value, (tuple, list)) or len(value) != 2:
@@ -524,7 +523,7 @@ class Cage(LinearDeformer):
 
     # -- harmonic coordinates ------------------------------------------------
     def _solve_harmonic(self, tet_mesh):
-        from ..geometry.harmonic import HarmonicCoordinates, harmonic_coordinates
+        from ..geometry.harmonic import harmonic_coordinates
         from ..geometry.tetmesh import check_tets
 
         if isinstance(tet_mesh, HarmonicCoordinates):       # an earlier solution, checked and used as it is

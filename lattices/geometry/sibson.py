@@ -150,7 +150,7 @@ from . import _sibson_kernels as kernels
 
 __all__ = ["NaturalNeighbours", "sibson_coordinates", "check_sites"]
 
-KINDS = ("sibson", "laplace")
+COORDINATES = ("sibson", "laplace")
 #: Queries this close to a site (times the sites' extent) get its Lagrange row.
 SNAP = 1e-10
 #: Simplices whose lifted hyperplane passes below the lifted query by less than
@@ -298,9 +298,9 @@ class NaturalNeighbours:
             located[rest] = self.triangulation.find_simplex(queries[rest] - self._centroid)
         return located
 
-    def coordinates(self, queries, kind: str = "sibson", return_outside: bool = False):
+    def coordinates(self, queries, coordinates: str = "sibson", return_outside: bool = False):
         """Natural-neighbour coordinates of ``queries``: see `sibson_coordinates`."""
-        kind = check_choice(kind, "kind", KINDS)
+        coordinates = check_choice(coordinates, "coordinates", COORDINATES)
         queries = as_points(queries, "queries", dim=self.dim)
         located = self.locate(queries)
         scaled = queries / self._unit
@@ -311,7 +311,7 @@ class NaturalNeighbours:
             return kernels.natural_neighbour_rows(
                 scaled[piece], located[piece], self._scaled, self.simplices, self.neighbors, self.orientation, anchor,
                 alpha, beta, centres, kinds, (SNAP * relative) ** 2, POWER_TOL, HULL_TOL * relative,
-                kind == "laplace", DROP)
+                coordinates == "laplace", DROP)
 
         # The kernel releases the GIL: blocks of queries run on threads, joined in order.
         threads = get_threads()
@@ -331,7 +331,7 @@ class NaturalNeighbours:
         return indptr.astype(np.int64), indices.astype(np.int64)
 
 
-def sibson_coordinates(sites, queries, kind: str = "sibson", return_outside: bool = False):
+def sibson_coordinates(sites, queries, coordinates: str = "sibson", return_outside: bool = False):
     r"""Natural-neighbour coordinates of ``queries`` with respect to ``sites``.
 
     Computed exactly from the Delaunay triangulation of the sites (stolen
@@ -352,7 +352,7 @@ def sibson_coordinates(sites, queries, kind: str = "sibson", return_outside: boo
         ``sites``).
     queries : (q, d) float
         The points to express.
-    kind : {"sibson", "laplace"}
+    coordinates : {"sibson", "laplace"}
         Sibson's stolen-volume coordinates ``λ_i = vol(V(x) ∩ V(p_i)) / vol(V(x))``,
         or the Laplace (non-Sibsonian) coordinates ``λ_i ∝ area(A_i)/|x - p_i|``
         (only C0 across circumspheres).  Both come from the same face areas
@@ -380,4 +380,4 @@ def sibson_coordinates(sites, queries, kind: str = "sibson", return_outside: boo
     >>> bool(np.allclose(w[0] @ sites, [0.5, 0.5])), round(float(w[0].sum()), 12)
     (True, 1.0)
     """
-    return NaturalNeighbours(sites).coordinates(queries, kind=kind, return_outside=return_outside)
+    return NaturalNeighbours(sites).coordinates(queries, coordinates=coordinates, return_outside=return_outside)

@@ -43,7 +43,7 @@ def _natural_neighbours(sites, x):
 @pytest.mark.parametrize("kind", ["sibson", "laplace"])
 def test_coordinates_are_a_local_linear_partition_of_unity(dim, kind):
     sites, queries = _cloud(dim)
-    weights, outside = lt.sibson_coordinates(sites, queries, kind=kind, return_outside=True)
+    weights, outside = lt.sibson_coordinates(sites, queries, coordinates=kind, return_outside=True)
     assert sp.isspmatrix_csr(weights) and weights.shape == (len(queries), len(sites))
     assert not outside.any()
     dense = weights.toarray()
@@ -60,7 +60,7 @@ def test_coordinates_are_a_local_linear_partition_of_unity(dim, kind):
 def test_lagrange_at_the_sites(dim):
     sites, _ = _cloud(dim)
     for kind in ("sibson", "laplace"):
-        weights = lt.sibson_coordinates(sites, sites, kind=kind)
+        weights = lt.sibson_coordinates(sites, sites, coordinates=kind)
         np.testing.assert_array_equal(weights.toarray(), np.eye(len(sites)))
 
 
@@ -74,7 +74,7 @@ def test_continuous_across_voronoi_faces_and_circumspheres(dim, kind):
 
     def largest_step(samples):
         path = start + np.linspace(0.0, 1.0, samples)[:, None] * (end - start)
-        weights, outside = nn.coordinates(path, kind=kind, return_outside=True)
+        weights, outside = nn.coordinates(path, coordinates=kind, return_outside=True)
         assert not outside.any()
         dense = weights.toarray()
         supports = {tuple(np.flatnonzero(row > 0)) for row in dense}
@@ -158,7 +158,7 @@ def test_stolen_areas_match_explicit_clipping_in_2d():
         stolen, facets = _stolen_2d(sites, x)
         np.testing.assert_allclose(nn.coordinates([x]).toarray()[0], stolen / stolen.sum(), atol=ORACLE)
         laplace = facets / np.linalg.norm(sites - x, axis=1)
-        np.testing.assert_allclose(nn.coordinates([x], kind="laplace").toarray()[0], laplace / laplace.sum(),
+        np.testing.assert_allclose(nn.coordinates([x], coordinates="laplace").toarray()[0], laplace / laplace.sum(),
                                    atol=ORACLE)
 
 
@@ -177,7 +177,7 @@ def test_cospherical_grid_sites_and_queries_on_faces_stay_finite(dim):
     queries = np.vstack([rng.uniform(0.1, 2.9, (300, dim)),
                          np.round(rng.uniform(0.5, 2.5, (100, dim)) * 2) / 2])   # on Voronoi faces and sites
     for kind in ("sibson", "laplace"):
-        weights, outside = lt.sibson_coordinates(grid, queries, kind=kind, return_outside=True)
+        weights, outside = lt.sibson_coordinates(grid, queries, coordinates=kind, return_outside=True)
         assert not outside.any()
         dense = weights.toarray()
         assert np.isfinite(dense).all() and dense.min() >= 0
@@ -220,14 +220,14 @@ def test_bad_sites_are_refused_by_name(bad, error, words):
     assert "`sites`" in str(caught.value)
 
 
-def test_bad_queries_and_kind_are_refused():
+def test_bad_queries_and_coordinates_are_refused():
     sites, queries = _cloud(3)
     with pytest.raises(InputError, match="queries"):
         lt.sibson_coordinates(sites, queries[:, :2])
     with pytest.raises(InputError, match="queries"):
         lt.sibson_coordinates(sites, np.full((2, 3), np.nan))
-    with pytest.raises(ValueError, match="kind"):
-        lt.sibson_coordinates(sites, queries, kind="voronoi")
+    with pytest.raises(ValueError, match="coordinates"):
+        lt.sibson_coordinates(sites, queries, coordinates="voronoi")
 
 
 def test_many_cospherical_sites_grow_the_work_arrays():
@@ -278,13 +278,13 @@ def test_near_grids_give_the_coordinates_of_a_consistent_triangulation(dim, coun
             sites = grid + noise * rng.normal(size=grid.shape)
             queries = rng.uniform(0.02, 0.98, (150, dim))
             for kind in ("sibson", "laplace"):
-                weights, outside = lt.sibson_coordinates(sites, queries, kind=kind, return_outside=True)
+                weights, outside = lt.sibson_coordinates(sites, queries, coordinates=kind, return_outside=True)
                 assert not outside.any()
                 dense = weights.toarray()
                 assert np.isfinite(dense).all() and dense.min() >= 0.0
                 np.testing.assert_allclose(dense.sum(axis=1), 1.0, atol=1e-14, rtol=0)
                 worst_linear = max(worst_linear, np.abs(dense @ sites - queries).max())
-                exact = lt.sibson_coordinates(grid, queries, kind=kind).toarray()
+                exact = lt.sibson_coordinates(grid, queries, coordinates=kind).toarray()
                 worst_change = max(worst_change, np.abs(dense - exact).max())
     assert worst_linear <= NEAR_DEGENERATE
     assert worst_change <= LIPSCHITZ * noise
