@@ -309,3 +309,43 @@ def test_fingerprints_do_not_depend_on_the_process(case):
     deformer, _, _ = case
     text = json.dumps(_token(deformer.to_params()))
     assert '"$object"' not in text, text[:300]
+
+
+def test_pickle_and_deepcopy_rebuild_the_same_sealed_deformer(case):
+    import copy
+    import pickle
+
+    deformer, points, random_pose = case
+    for again in (pickle.loads(pickle.dumps(deformer)), copy.deepcopy(deformer)):
+        assert type(again) is type(deformer) and again.fingerprint == deformer.fingerprint
+        with pytest.raises(AttributeError, match="immutable"):
+            again.brand_new_attribute = 1.0
+    pose = random_pose(9)
+    assert np.array_equal(again.deform(again.bind(points[:50]), pose), deformer.deform(deformer.bind(points[:50]), pose))
+
+
+def test_to_params_hands_out_copies():
+    frames = lt.RotationMinimisingFrames(lt.CatmullRom(np.linspace([0, 0, 0], [1, 0.2, 0], 5)), twist=[0.0, 0.5, 1.0])
+    fingerprint = frames.identity_digest(pose=True)
+    params = frames.to_params()
+    params["twist"][1] = 3.0
+    assert frames.to_params()["twist"][1] == 0.5 and frames.identity_digest(pose=True) == fingerprint
+
+
+def test_a_subclass_with_its_own_init_must_declare():
+    with pytest.raises(TypeError, match="declare"):
+        class Box(lt.Parallelepiped):
+            def __init__(self, size, outside="identity"):
+                super().__init__([0, 0, 0], np.eye(3) * size, 3, outside=outside)
+
+
+def test_a_function_is_no_choice():
+    with pytest.raises(lt.InputError, match="`outside`"):
+        lt.Parallelepiped([0, 0, 0], np.eye(3), 3, outside=len)
+
+
+def test_one_lattice_has_one_fingerprint_whatever_the_spelling():
+    a = lt.Parallelepiped([0, 0, 0], np.eye(3), 3)
+    b = lt.Parallelepiped([0, 0, 0], np.eye(3), (3, 3, 3), degree=2)
+    assert a == b and a.fingerprint == b.fingerprint
+    assert np.array_equal(b.deform(a.bind(_points()), a.rest + 0.1), a.deform(a.bind(_points()), a.rest + 0.1))
