@@ -148,33 +148,24 @@ def declared_classes() -> Mapping[str, type]:
     return MappingProxyType(_DECLARED)
 
 
-def _frozen(value):
-    """A defensive copy of an argument: arrays read-only, containers copied."""
+def _copied(value, arrays: bool = False):
+    """A copy of an argument's containers (lists, tuples, dicts, sparse matrices).
+
+    With ``arrays`` (recording an argument) arrays become read-only copies too;
+    without (handing recorded arguments out) the read-only arrays are shared.
+    """
     if sp.issparse(value):
         return value.copy()            # (writable: scipy canonicalises some formats in place)
-    if isinstance(value, np.ndarray):
+    if isinstance(value, np.ndarray) and arrays:
         copy = np.array(value, copy=True)
         copy.flags.writeable = False
         return copy
     if isinstance(value, list):
-        return [_frozen(v) for v in value]
+        return [_copied(v, arrays) for v in value]
     if isinstance(value, tuple) and type(value) is tuple:
-        return tuple(_frozen(v) for v in value)
+        return tuple(_copied(v, arrays) for v in value)
     if isinstance(value, dict):
-        return {k: _frozen(v) for k, v in value.items()}
-    return value
-
-
-def _copied(value):
-    """A copy of a recorded argument's containers (its read-only arrays are shared)."""
-    if sp.issparse(value):
-        return value.copy()
-    if isinstance(value, list):
-        return [_copied(v) for v in value]
-    if isinstance(value, tuple) and type(value) is tuple:
-        return tuple(_copied(v) for v in value)
-    if isinstance(value, dict):
-        return {k: _copied(v) for k, v in value.items()}
+        return {k: _copied(v, arrays) for k, v in value.items()}
     return value
 
 
@@ -302,7 +293,7 @@ class Declared:
                     own_init(self, **values)
                     if depth == 0:
                         values = self._canonical_arguments(values)
-                        state["_arguments"] = MappingProxyType({k: _frozen(v) for k, v in values.items()})
+                        state["_arguments"] = MappingProxyType({k: _copied(v, arrays=True) for k, v in values.items()})
                 else:
                     own_init(self, *args, **kwargs)
             finally:
