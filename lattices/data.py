@@ -1,7 +1,9 @@
 """Bundled sample models.
 
-``lattices.data.load("bunny")`` returns a `Mesh`.  The files live in the
-project's top-level ``data/`` folder:
+``lattices.data.load("bunny")`` returns a `Mesh`.  The files live inside the
+package, in ``lattices/models/``, so that an installed wheel carries them as
+package data (``pyproject.toml`` lists them) and an editable install reads the
+same files:
 
 * ``bunny`` -- the Stanford bunny (28k vertices), from pymeshlab's sample meshes;
 * ``bunny_coarse`` -- the same decimated to 4000 faces by quadric edge collapse;
@@ -17,8 +19,8 @@ from .geometry.mesh import Mesh, load_mesh
 
 __all__ = ["load", "names", "DATA_DIR"]
 
-#: Where the bundled models are.
-DATA_DIR = Path(__file__).resolve().parent.parent / "data"
+#: Where the bundled models are: package data, in a source checkout and in an installed wheel alike.
+DATA_DIR = Path(__file__).resolve().parent / "models"
 _FILES = {"bunny": "bunny.ply", "bunny_coarse": "bunny_coarse.ply", "cow": "cow.ply"}
 
 
@@ -40,5 +42,5 @@ def load(name: str) -> Mesh:
         raise UnknownNameError(f"`name` must be one of {', '.join(repr(n) for n in _FILES)}; got {name!r}")
     path = DATA_DIR / _FILES[name]
     if not path.is_file():
-        raise FileNotFoundError(f"bundled model {name!r} is missing: expected {path} (install from a source checkout)")
+        raise FileNotFoundError(f"bundled model {name!r} is missing: expected {path} (reinstall lattices-deform)")
     return load_mesh(path)
