@@ -7,7 +7,8 @@
                         ``./lattices-demo/`` (or ``--out DIR``) and print
                         bind/deform times.
 ``lattices research``   regenerate every report and picture in ``research/``
-                        (runs ``experiments/run_all.py`` of the source checkout);
+                        (runs ``experiments/run_all.py`` of the source checkout;
+                        an installed copy says in one line that it needs one);
                         ``--quick`` writes to ``./lattices-research-quick/``
                         instead, never over the checked-in reports.
 ``lattices backends``   list the registered lattice back-ends.
@@ -46,8 +47,11 @@ import argparse
 import os
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
+# numpy and the library are imported inside the commands: `lattices --help` and `--version` load neither.
+if TYPE_CHECKING:
+    import numpy as np
 
 __all__ = ["main", "demo", "bend_controls", "load_model", "research_path", "display_problem", "pose_summary",
            "DEMO_OUT", "QUICK_RESEARCH_OUT"]
@@ -72,6 +76,8 @@ def bend_controls(points: np.ndarray, along: int, toward: int, angle: float) -> 
     ``toward`` about the remaining axis, each layer keeping its distance from the
     centre line (a circular bend of the whole net).
     """
+    import numpy as np
+
     low, high = points[:, along].min(), points[:, along].max()
     length = high - low
     radius = length / angle
@@ -104,6 +110,8 @@ def load_model(model: str, name: str = "--model"):
 
 def demo(out: Path, model: str = "bunny", runs: int = 5) -> list[Path]:
     """Run the demo on ``model`` (a bundled name or a mesh file), writing PNGs into ``out``; returns them."""
+    import numpy as np
+
     import lattices as lt
     from lattices import viz
     from lattices.timing import median_time
@@ -153,9 +161,14 @@ def _command_demo(args) -> int:
 def _command_research(args) -> int:
     import importlib.util
 
-    script = Path(__file__).resolve().parent.parent / "experiments" / "run_all.py"
-    if not script.is_file():
-        raise SystemExit(f"lattices research needs the source checkout: {script} is missing")
+    from lattices.errors import LatticesError
+
+    root = Path(__file__).resolve().parent.parent
+    script = root / "experiments" / "run_all.py"
+    # An installed wheel carries the library and its models, not the experiment scripts.
+    if not (script.is_file() and (root / "pyproject.toml").is_file()):
+        raise LatticesError(f"needs a source checkout (experiments/run_all.py beside the package); this copy is "
+                            f"installed in {root}: clone the repository and `pip install -e .` there")
     spec = importlib.util.spec_from_file_location("run_all", script)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -229,6 +242,8 @@ def _command_render(args) -> int:
 
 def _format_value(value) -> str:
     """A pose value in one short line: numbers to 6 digits, big arrays by their shape."""
+    import numpy as np
+
     if isinstance(value, dict):
         return ", ".join(f"{key}={_format_value(item)}" for key, item in value.items())
     if isinstance(value, (list, tuple)):
@@ -254,6 +269,8 @@ def pose_summary(deformer, pose) -> str:
     the other parameters of a pose with points (a wire's ``strength``) after
     the count.
     """
+    import numpy as np
+
     from lattices import viz
     from lattices.errors import InputError
 
@@ -273,6 +290,8 @@ def pose_summary(deformer, pose) -> str:
 
 
 def _command_info(args) -> int:
+    import numpy as np
+
     import lattices as lt
     from lattices.errors import InputError
     from lattices.geometry.mesh import mesh_format
@@ -437,9 +456,9 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    args = parser().parse_args(argv)         # --help and --version exit here, having imported nothing of the library
     from lattices.errors import LatticesError
 
-    args = parser().parse_args(argv)
     try:
         return COMMANDS[args.command][2](args)
     except LatticesError as exc:
