@@ -9,39 +9,53 @@ analysis tooling to compare them.  Every deformer keeps one contract::
     q = d(points, pose)     # both
 
 Public names are flat: ``lattices.Parallelepiped``, ``lattices.create``.
-The submodules are attributes too: ``lattices.viz``, ``lattices.rig``,
-``lattices.dask``, ``lattices.cli`` and ``lattices.glossary`` are imported on
-first access, so that ``import lattices`` loads neither pyvista nor dask.
+
+``import lattices`` itself loads nothing but this file, so that the command
+line answers ``--help`` at once and a program pays for the numerics (numpy,
+scipy, numba and the compiled kernels) only when it uses them.  The first
+access to a public name (``lattices.Parallelepiped``, ``from lattices import
+Wire``) loads the whole library in one step, every deformer class included, so
+that the registries (`available_backends`, the rig kinds of
+`lattices.declared`) are complete from then on.  ``lattices.viz`` (pyvista),
+``lattices.dask``, ``lattices.rig`` and ``lattices.cli`` are imported on first
+access too; ``import lattices.rig`` and the like work as usual.
 """
 
-from . import analysis, data, errors, inversion
-from .analysis import Blend, blend
-from .backends import available_backends, create
-from .backends.catmull_clark import CatmullClark
-from .backends.dirichlet import Dirichlet
-from .backends.extended import Extended
-from .backends.parallelepiped import Parallelepiped
-from .backends.tetrahedral import Tetrahedral
-from .core import Binding, Deformer, LinearBinding, LinearDeformer, as_point_source
-from .deformers.axial import AxialDeformer, DeCasteljauFFD
-from .deformers.cages import Cage
-from .deformers.nonlinear import Affine, Bend, Compose, Taper, Twist
-from .deformers.scattered import IDW, RBF
-from .deformers.skinning import LinearBlendSkinning, chain_transforms
-from .deformers.wires import Locator, Wire, WireDeformer
-from .deformers.wraps import Wrap, stitch
-from .errors import (ConditioningWarning, DegenerateError, InputError, LatticesError, NonManifoldWarning,
-                     UnknownNameError)
-from .geometry.hexmesh import HexMesh, catmull_clark_subdivide
-from .geometry.mesh import Mesh, load_mesh, save_mesh
-from .geometry.curves import BSplineCurve, CatmullRom, Curve, Polyline, RotationMinimisingFrames
-from .geometry.sibson import sibson_coordinates
-from .inversion import BezierVolume, Inversion, invert
-from .threads import get_threads, set_threads
+#: Public name -> the module that defines it (relative to the package).  The first access to any of them
+#: (or to a module of `_LIBRARY_MODULES`) imports every module listed here, in this order.
+_PUBLIC = {
+    **dict.fromkeys(["Blend", "blend"], ".analysis"),
+    **dict.fromkeys(["available_backends", "create"], ".backends"),
+    "CatmullClark": ".backends.catmull_clark",
+    "Dirichlet": ".backends.dirichlet",
+    "Extended": ".backends.extended",
+    "Parallelepiped": ".backends.parallelepiped",
+    "Tetrahedral": ".backends.tetrahedral",
+    **dict.fromkeys(["Binding", "Deformer", "LinearBinding", "LinearDeformer", "as_point_source"], ".core"),
+    **dict.fromkeys(["AxialDeformer", "DeCasteljauFFD"], ".deformers.axial"),
+    "Cage": ".deformers.cages",
+    **dict.fromkeys(["Affine", "Bend", "Compose", "Taper", "Twist"], ".deformers.nonlinear"),
+    **dict.fromkeys(["IDW", "RBF"], ".deformers.scattered"),
+    **dict.fromkeys(["LinearBlendSkinning", "chain_transforms"], ".deformers.skinning"),
+    **dict.fromkeys(["Locator", "Wire", "WireDeformer"], ".deformers.wires"),
+    **dict.fromkeys(["Wrap", "stitch"], ".deformers.wraps"),
+    **dict.fromkeys(["ConditioningWarning", "DegenerateError", "InputError", "LatticesError", "NonManifoldWarning",
+                     "UnknownNameError"], ".errors"),
+    **dict.fromkeys(["HexMesh", "catmull_clark_subdivide"], ".geometry.hexmesh"),
+    **dict.fromkeys(["Mesh", "load_mesh", "save_mesh"], ".geometry.mesh"),
+    **dict.fromkeys(["BSplineCurve", "CatmullRom", "Curve", "Polyline", "RotationMinimisingFrames"],
+                    ".geometry.curves"),
+    "sibson_coordinates": ".geometry.sibson",
+    **dict.fromkeys(["BezierVolume", "Inversion", "invert"], ".inversion"),
+    **dict.fromkeys(["get_threads", "set_threads"], ".threads"),
+}
 
-#: Submodules imported on first access (`__getattr__`): ``viz`` loads pyvista, ``dask`` needs the
-#: ``dask`` extra, and ``rig``, ``cli``, ``glossary`` and ``timing`` are needed by few programs.
-_LAZY_MODULES = ("cli", "dask", "glossary", "rig", "timing", "viz")
+#: Submodules that are attributes of the package: these load the library first (``viz`` loads pyvista,
+#: ``dask`` needs the ``dask`` extra, ``rig`` reads the rig kinds of every class) ...
+_LIBRARY_MODULES = ("analysis", "backends", "data", "dask", "inversion", "rig", "viz")
+#: ... and these are imported on their own: none of them needs the numerics' compiled kernels.
+_OWN_MODULES = ("cli", "errors", "glossary", "timing")
+_LAZY_MODULES = _LIBRARY_MODULES + _OWN_MODULES
 
 __version__ = "0.1.0"
 
@@ -111,12 +125,45 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str):
-    """Import the submodules of `_LAZY_MODULES` on first access (``lattices.viz.render(...)`` works after
-    ``import lattices``); importing sets the attribute, so this runs once per module."""
-    if name in _LAZY_MODULES:
-        import importlib
+_loaded = False
+_loading = False
 
+
+def _load_library() -> None:
+    """Import every module of `_PUBLIC` and bind its public names here: once, on first use.
+
+    Loading is one step so that every class is defined (and so declared and
+    registered) whichever name is reached first.  A module that reads a name of
+    the package while the library loads gets it from its own module (`__getattr__`).
+    """
+    global _loaded, _loading
+    if _loaded or _loading:
+        return
+    import importlib
+
+    _loading = True
+    try:
+        for name, module in _PUBLIC.items():
+            globals()[name] = getattr(importlib.import_module(module, __name__), name)
+        importlib.import_module(".data", __name__)
+        _loaded = True
+    finally:
+        _loading = False
+
+
+def __getattr__(name: str):
+    """The public names and submodules, imported on first access (see the module docstring); importing
+    binds the attribute, so this runs once per name."""
+    import importlib
+
+    if name in _OWN_MODULES:
+        return importlib.import_module(f".{name}", __name__)
+    if name in _PUBLIC or name in _LIBRARY_MODULES:
+        _load_library()
+        if name in globals():
+            return globals()[name]
+        if name in _PUBLIC:                          # reached while the library loads
+            return getattr(importlib.import_module(_PUBLIC[name], __name__), name)
         return importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
@@ -124,4 +171,4 @@ def __getattr__(name: str):
 def __dir__() -> list[str]:
     # ``dask`` is listed here but not in ``__all__``: it is an optional extra, and
     # ``from lattices import *`` must work without it.
-    return sorted(set(globals()) | set(_LAZY_MODULES))
+    return sorted(set(globals()) | set(_PUBLIC) | set(_LAZY_MODULES))
