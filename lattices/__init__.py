@@ -21,6 +21,8 @@ that the registries (`available_backends`, the rig kinds of
 access too; ``import lattices.rig`` and the like work as usual.
 """
 
+import threading
+
 #: Public name -> the module that defines it (relative to the package).  The first access to any of them
 #: (or to a module of `_LIBRARY_MODULES`) imports every module listed here, in this order.
 _PUBLIC = {
@@ -56,6 +58,7 @@ _LIBRARY_MODULES = ("analysis", "backends", "data", "dask", "inversion", "rig", 
 #: ... and these are imported on their own: none of them needs the numerics' compiled kernels.
 _OWN_MODULES = ("cli", "errors", "glossary", "timing")
 _LAZY_MODULES = _LIBRARY_MODULES + _OWN_MODULES
+_LOCK = threading.RLock()
 
 __version__ = "0.1.0"
 
@@ -126,7 +129,7 @@ __all__ = [
 
 
 _loaded = False
-_loading = False
+_loading = False                    # True while the thread holding `_LOCK` loads the library
 
 
 def _load_library() -> None:
@@ -134,21 +137,25 @@ def _load_library() -> None:
 
     Loading is one step so that every class is defined (and so declared and
     registered) whichever name is reached first.  A module that reads a name of
-    the package while the library loads gets it from its own module (`__getattr__`).
+    the package while the library loads gets it from its own module (`__getattr__`);
+    another thread waits until the library is loaded.
     """
     global _loaded, _loading
-    if _loaded or _loading:
+    if _loaded:
         return
     import importlib
 
-    _loading = True
-    try:
-        for name, module in _PUBLIC.items():
-            globals()[name] = getattr(importlib.import_module(module, __name__), name)
-        importlib.import_module(".data", __name__)
-        _loaded = True
-    finally:
-        _loading = False
+    with _LOCK:
+        if _loaded or _loading:                      # _loading: re-entered by this thread, from a module it imports
+            return
+        _loading = True
+        try:
+            for name, module in _PUBLIC.items():
+                globals()[name] = getattr(importlib.import_module(module, __name__), name)
+            importlib.import_module(".data", __name__)
+            _loaded = True
+        finally:
+            _loading = False
 
 
 def __getattr__(name: str):
