@@ -91,7 +91,7 @@ def test_the_floors_are_read_from_every_module():
     assert floor("lattices.inversion") == 2 and floor("lattices.deformers.wires") == 3
     assert floor("lattices.analysis.jacobians") == 4 and floor("lattices.rig") == floor("lattices") == 5
     # The reader sees lazy imports inside functions and resolves `from . import x` to the module x.
-    assert ("lattices.geometry.points", "lattices._kernels") in {(m, t) for m, t, _ in EDGES}
+    assert ("lattices.geometry.points", "lattices._kernels.arrays") in {(m, t) for m, t, _ in EDGES}
     assert ("lattices.backends", "lattices.backends.parallelepiped") in {(m, t) for m, t, _ in EDGES}
 
 

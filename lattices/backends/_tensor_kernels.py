@@ -64,7 +64,7 @@ import numba as nb
 import numpy as np
 from numba import prange
 
-from .._kernels import fma, widest_vectors
+from .._kernels.intrinsics import fma, widest_vectors
 
 __all__ = ["HORNER_WIDTH", "MODES", "REPOSE_BLOCK", "add_contraction_2d", "add_contraction_3d", "add_polynomial_3d",
            "add_values_3d", "blocks_of_cells", "cell_polynomials", "close_gaps", "count_cells", "fill_binding",

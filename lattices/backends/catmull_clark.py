@@ -74,7 +74,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
-from .._kernels import counting_order
+from .._kernels.arrays import counting_order
 from ..core import LinearBinding, LinearDeformer, chunks
 from ..declared import Param
 from ..errors import InputError, as_array, as_count, as_points, as_positive, as_shape

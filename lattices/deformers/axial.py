@@ -36,7 +36,8 @@ from ..errors import DegenerateError, InputError, as_array, as_count, as_points,
 from ..geometry.bases import bernstein
 from ..geometry.falloff import FALLOFFS, check_falloff, falloff_weights
 from ..glossary import DEFAULT_CURVE_CONTROLS
-from .._kernels import BLOCK, SERIAL_BLOCKS, axial_pose, frame_coordinates, serial_below
+from .._kernels import BLOCK, SERIAL_BLOCKS, serial_below
+from .._kernels.curves import axial_pose, frame_coordinates
 from ..geometry.curves import Curve, RotationMinimisingFrames, _twist_function, principal_axis_curve
 
 __all__ = ["AxialDeformer", "DeCasteljauFFD"]

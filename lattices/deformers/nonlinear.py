@@ -34,7 +34,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from .._kernels import affine_rows
+from .._kernels.affine import affine_rows
 from ..core import CHUNK, Binding, Deformer, chunks
 from ..declared import Param
 from ..errors import DegenerateError, InputError, as_array, as_points, check_choice

@@ -41,7 +41,8 @@ import numba as nb
 import numpy as np
 from numba import prange
 
-from .._kernels import BLOCK, SERIAL_BLOCKS, _point_and_unit_tangent, serial_below
+from .._kernels import BLOCK, SERIAL_BLOCKS, serial_below
+from .._kernels.curves import _point_and_unit_tangent
 from ..core import Binding, Deformer, as_point_source
 from ..declared import Declared, Param
 from ..errors import DegenerateError, InputError, as_array, as_count, as_positive, check_choice

@@ -501,7 +501,8 @@ class Curve(Declared, abc.ABC):
         """Squared distances, curve parameters, feet and chord indices on the search polyline (libigl)."""
         import igl
 
-        from .._kernels import BLOCK, SERIAL_BLOCKS, edge_parameters, serial_below
+        from .._kernels import BLOCK, SERIAL_BLOCKS, serial_below
+        from .._kernels.curves import edge_parameters
 
         vertices = self._search
         squared, edge, foot = igl.point_mesh_squared_distance(points, vertices, self._edges)
@@ -517,7 +518,8 @@ class Curve(Declared, abc.ABC):
         ``edge`` (optional) is the search chord ``start`` lies on; the search
         does not start Newton from it again.
         """
-        from .._kernels import BLOCK, SERIAL_BLOCKS, closest_candidates, refine_closest, serial_below
+        from .._kernels import BLOCK, SERIAL_BLOCKS, serial_below
+        from .._kernels.curves import closest_candidates, refine_closest
 
         n = points.shape[0]
         step = 1.0 / (self.n_pieces * self.search_per_piece)

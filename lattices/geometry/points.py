@@ -10,7 +10,7 @@ through it, so ``d(mesh, pose)`` returns a mesh with the same faces.
 cages and scattered-data deformers enclose a point set in.
 
 Large point arrays are copied and checked in one compiled pass
-(`lattices._kernels.finite_copy`), the same answers as
+(`lattices._kernels.arrays.finite_copy`), the same answers as
 `lattices.errors.as_points` (which stays pure NumPy, so that validating an
 argument never starts a compiled kernel) with one trip through memory.
 """
@@ -45,7 +45,7 @@ def checked_points(points, name: str = "points", dim=3, float32: bool = False,
     if not (isinstance(points, np.ndarray) and points.dtype == dtype and points.ndim == 2
             and points.shape[0] >= FAST_COPY and points.shape[1] in allowed):
         return as_points(points, name, dim=dim, float32=float32, limit=limit)
-    from .._kernels import finite_copy
+    from .._kernels.arrays import finite_copy
 
     array = np.empty(points.shape, dtype=dtype)
     row = int(finite_copy(points, array, float(limit)))

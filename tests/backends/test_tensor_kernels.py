@@ -369,7 +369,7 @@ def test_rows_written_in_order_are_the_bits_of_the_scattered_writes(dtype, outsi
 
 def test_widest_vectors_marks_the_function_that_calls_it_and_changes_no_result():
     import numba as nb
-    from lattices._kernels import fma, widest_vectors
+    from lattices._kernels.intrinsics import fma, widest_vectors
 
     @nb.njit
     def wide(a, b, out):

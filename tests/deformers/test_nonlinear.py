@@ -76,7 +76,7 @@ def test_affine_matches_formula():
 @pytest.mark.parametrize("dim", [2, 3])
 def test_affine_kernel_matches_a_loop(dim):
     """The compiled affine rows against the sum written out per point."""
-    from lattices._kernels import affine_rows
+    from lattices._kernels.affine import affine_rows
 
     points = rng(26).normal(size=(257, dim))
     matrix, offset = rng(27).normal(size=(dim, dim)), rng(28).normal(size=dim)

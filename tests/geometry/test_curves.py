@@ -294,7 +294,7 @@ def slow_closest(curve, points, start, step):
 @pytest.mark.parametrize("curve", SMOOTH, ids=SMOOTH_IDS)
 def test_compiled_closest_matches_a_slow_newton(curve):
     """The compiled edge parameters and Newton refinement against a loop written here."""
-    from lattices._kernels import edge_parameters, refine_closest
+    from lattices._kernels.curves import edge_parameters, refine_closest
 
     points = np.vstack([near(curve, 150, 0.4, 8), rng(9).uniform(-2, 2, (50, 3))])
     vertices, grid = curve._search, curve._search_t

@@ -1,146 +1,18 @@
-"""Compiled kernels (numba) for the hot loops of curves and deformers, and the shared block size.
-
-Kernels run over blocks of `BLOCK` points in parallel; each block writes only
-its own rows, so results do not depend on thread scheduling.  The tensor
-lattices' kernels live beside them in `lattices.backends._tensor_kernels`,
-the extended lattices' in `lattices.backends._extended_kernels`.
-
-No kernel here uses fast-math flags.  Numba caches a kernel together with
-private copies of the compiled functions it calls (`_newton_closest` in
-`refine_closest`, say), while a process that compiles the kernel itself, or
-has already loaded a callee, runs the callee's own machine code instead.  The
-two copies are optimised in different modules, and flags that let LLVM change
-values (reassociation, contraction into fused multiply-adds, reciprocals,
-approximate functions, ignoring the sign of zero) let them round differently:
-a wire's closest-point distances, and with them its weights, differed in the
-last bits between a process with a cold cache and one with a warm cache.
-Under strict IEEE semantics every compiled variant gives the same bits;
-where a fused multiply-add pays, `fma` asks for one explicitly.
-"""
+"""Curves and the deformers they drive: closest points on piecewise polynomials, frames along them, axial deformations."""
 
 from __future__ import annotations
 
-from contextlib import contextmanager
-
 import numba as nb
 import numpy as np
-from llvmlite import ir
-from numba import prange, types
-from numba.extending import intrinsic
+from numba import prange
 
-__all__ = ["BLOCK", "SERIAL_BLOCKS", "counting_order", "finite_copy", "fma", "widest_vectors", "serial_below",
-           "edge_parameters", "refine_closest", "closest_candidates", "frame_coordinates", "axial_pose", "affine_rows"]
+from . import BLOCK, kernel
 
-#: Rows per block: small enough that a block's accumulators stay in L1 cache.
-BLOCK = 256
-#: Below this many blocks a kernel runs on one thread: waking the pool costs
-#: more than it saves, and much more when the other cores are busy.
-SERIAL_BLOCKS = 64
 #: Closest-point candidates whose squared distances differ by at most this fraction
 #: are equally close; the one of least parameter wins (`closest_candidates`).
 TIE = 1e-12
 
-
-@intrinsic
-def fma(typingctx, a, b, c):
-    """``a * b + c`` rounded once (LLVM's ``fma``), for float32 or float64 of one type.
-
-    Explicit fused multiply-adds give the same bits in a loop's vector body
-    and in its scalar remainder, which compiler-chosen contraction does not.
-    """
-    if not (a == b == c and isinstance(a, types.Float)):
-        return None
-
-    def codegen(context, builder, signature, args):  # pragma: no cover - compiled
-        kind = context.get_value_type(signature.return_type)
-        function = builder.module.declare_intrinsic("llvm.fma", [kind], ir.FunctionType(kind, [kind] * 3))
-        return builder.call(function, args)
-
-    return a(a, b, c), codegen
-
-
-@intrinsic
-def widest_vectors(typingctx):
-    """Let the compiler vectorise the calling function with the machine's widest registers (512-bit on AVX-512).
-
-    LLVM prefers 256-bit vectors on AVX-512 processors (wider ones can lower
-    the clock); the contraction loops of the tensor re-pose are bound by
-    fused multiply-adds, and 512-bit vectors do twice as many per
-    instruction (timings in ``research/performance.md``).  Called in a
-    kernel's body, this sets the LLVM function attributes
-    ``prefer-vector-width`` and ``min-legal-vector-width`` to 512 on the
-    function that holds it (a ``prange`` body is its own function, so call
-    it there).  On processors
-    without 512-bit vectors LLVM uses the widest they have; results do not
-    change (explicit `fma` fixes the rounding).
-    """
-
-    def codegen(context, builder, signature, args):  # pragma: no cover - compiled
-        attributes = builder.function.attributes
-        # String attributes: llvmlite's attribute set knows only the keyword ones.
-        set.add(attributes, '"prefer-vector-width"="512"')
-        set.add(attributes, '"min-legal-vector-width"="512"')
-        return context.get_dummy_value()
-
-    return types.none(), codegen
-
-
-@contextmanager
-def serial_below(blocks: int, threshold: int):
-    """Run the enclosed kernel call on one thread when ``blocks < threshold``."""
-    if blocks >= threshold or nb.get_num_threads() == 1:
-        yield
-        return
-    previous = nb.get_num_threads()
-    nb.set_num_threads(1)
-    try:
-        yield
-    finally:
-        nb.set_num_threads(previous)
-
-
-@nb.njit(cache=True)
-def counting_order(keys, n_keys):  # pragma: no cover - compiled
-    """Stable order of small non-negative integer ``keys`` and the offsets of each key."""
-    counts = np.zeros(n_keys + 1, dtype=np.int64)
-    for key in keys:
-        counts[key + 1] += 1
-    for k in range(n_keys):
-        counts[k + 1] += counts[k]
-    offsets = counts.copy()
-    order = np.empty(keys.size, dtype=np.int64)
-    for i in range(keys.size):
-        order[counts[keys[i]]] = i
-        counts[keys[i]] += 1
-    return order, offsets
-
-
-@nb.njit(parallel=True, cache=True, boundscheck=False)
-def finite_copy(source, out, limit):  # pragma: no cover - compiled
-    """Copy ``source`` into ``out`` (both ``(n, d)``); the first row holding NaN, inf or a value above ``limit``, or -1.
-
-    One pass over the points, in blocks of `BLOCK` rows in parallel: the copy
-    and the check of point validation share their memory traffic.  One
-    comparison per value, ``abs(value) <= limit``, is false for NaN, inf and
-    far values alike (no ``fastmath`` here: it would assume NaN away).
-    """
-    n, d = source.shape
-    blocks = -(-n // BLOCK)
-    first_bad = np.full(blocks, -1, dtype=np.int64)
-    for b in prange(blocks):
-        for p in range(b * BLOCK, min(n, (b + 1) * BLOCK)):
-            finite = True
-            for j in range(d):
-                value = source[p, j]
-                out[p, j] = value
-                finite = finite and abs(value) <= limit
-            if not finite and first_bad[b] < 0:
-                first_bad[b] = p
-    for b in range(blocks):
-        if first_bad[b] >= 0:
-            return first_bad[b]
-    return -1
-
+__all__ = ["TIE", "axial_pose", "closest_candidates", "edge_parameters", "frame_coordinates", "refine_closest"]
 
 # -- curves ------------------------------------------------------------------------------
 #
@@ -187,7 +59,7 @@ def _piece_derivatives(coef, piece, u, out):  # pragma: no cover - compiled
         out[2, e] = v2
 
 
-@nb.njit(parallel=True, cache=True, boundscheck=False)
+@kernel(outputs=("out",), parallel=True, boundscheck=False)
 def edge_parameters(vertices, dense_t, edge, foot, closed, out):  # pragma: no cover - compiled
     """Curve parameters of feet on the edges of a dense polyline sampling.
 
@@ -263,7 +135,7 @@ def _newton_closest(px, py, pz, t0, coef, closed, window, steps, tolerance, der)
     return best, best_d, bx, by, bz
 
 
-@nb.njit(parallel=True, cache=True, boundscheck=False)
+@kernel(outputs=("out_t", "out_c", "out_d"), parallel=True, boundscheck=False)
 def refine_closest(points, start, coef, closed, window, steps, tolerance,
                    out_t, out_c, out_d):  # pragma: no cover - compiled
     """Safeguarded Newton on ``f(t) = |C(t) - p|^2 / 2`` from ``start``, per point.
@@ -287,7 +159,7 @@ def refine_closest(points, start, coef, closed, window, steps, tolerance,
             out_d[p] = np.sqrt(d2)
 
 
-@nb.njit(parallel=True, cache=True, boundscheck=False)
+@kernel(outputs=("out_t", "out_c", "out_d"), parallel=True, boundscheck=False)
 def closest_candidates(points, skip, chords, chord_t, chord_deviation, node_center, node_reach, node_first,
                        node_last, node_child, coef, closed, step, window, steps, tolerance,
                        out_t, out_c, out_d):  # pragma: no cover - compiled
@@ -428,7 +300,7 @@ def _frame_normal(t, tx, ty, tz, normals, tangents, residual, closed):  # pragma
     return nx, ny, nz, ty * nz - tz * ny, tz * nx - tx * nz, tx * ny - ty * nx
 
 
-@nb.njit(parallel=True, cache=True, boundscheck=False)
+@kernel(outputs=("out",), parallel=True, boundscheck=False)
 def frame_coordinates(coef, t, vectors, normals, tangents, residual, closed, out):  # pragma: no cover - compiled
     """``out[p] = (T.v, N.v, B.v)``: ``vectors[p]`` in the rotation-minimising frame at ``t[p]``.
 
@@ -446,7 +318,7 @@ def frame_coordinates(coef, t, vectors, normals, tangents, residual, closed, out
             out[p, 2] = bx * vx + by * vy + bz * vz
 
 
-@nb.njit(parallel=True, cache=True, boundscheck=False)
+@kernel(outputs=("out",), parallel=True, boundscheck=False)
 def axial_pose(coef, t, coords, weight, index, points, normals, tangents, residual, closed,
                twist, scale, out):  # pragma: no cover - compiled
     """Axial re-pose: ``out[index[p]] = P + w (A(t) + sc ((x, y) in the twisted N, B) + z T - P)``.
@@ -477,22 +349,3 @@ def axial_pose(coef, t, coords, weight, index, points, normals, tangents, residu
             out[r, 1] = points[r, 1] + w * (cy + oy + z * ty - points[r, 1])
             out[r, 2] = points[r, 2] + w * (cz + oz + z * tz - points[r, 2])
 
-
-# -- analytic deformers ------------------------------------------------------------------
-
-
-@nb.njit(cache=True, nogil=True, boundscheck=False)
-def affine_rows(points, matrix, offset, out):  # pragma: no cover - compiled
-    """``out[p] = matrix @ points[p] + offset`` for ``(n, d)`` rows, one thread (callers chunk it).
-
-    Each row is ``offset[i]`` plus the products in column order, each added by
-    one `fma`: as fast as compiler-chosen contraction, and the same bits in
-    every compiled variant.
-    """
-    d = points.shape[1]
-    for p in range(points.shape[0]):
-        for i in range(d):
-            acc = offset[i]
-            for j in range(d):
-                acc = fma(matrix[i, j], points[p, j], acc)
-            out[p, i] = acc

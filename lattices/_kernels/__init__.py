@@ -1,0 +1,225 @@
+"""The compiled kernels: numba inner loops, one module per algorithm family, each behind typed entry points.
+
+The scheme
+----------
+Every compiled loop of the library lives in this package, one module per
+algorithm family (``arrays``, ``curves``, ``axial``, ``affine``, the tensor
+lattices' ``tensor_bind``, ``tensor_basis`` and ``tensor_repose``, ``newton``,
+``extended``, ``hexmesh``, ``tetmesh``, ``sibson``, ``wires``, ``wraps``,
+``cages``, ``scattered``).  A family module holds
+
+- its **entry points**, declared with `kernel`: the functions the rest of the
+  library calls.  The declaration names the float dtypes the kernel serves,
+  the arguments it writes and the arguments of a fixed dtype; the call
+  normalises everything else (see `Kernel`), so one process compiles exactly
+  one specialisation per declared dtype, and a call with an undeclared dtype
+  raises `KernelTypeError` instead of compiling another variant;
+- its private compiled helpers (plain ``numba.njit`` functions), which only
+  compiled code of the same module calls.
+
+The package is on the ground floor: it imports numpy, numba and llvmlite and
+nothing else of the library, and every floor above may use it.
+
+Numba keys its on-disk cache on the source file of a kernel: editing a family
+module recompiles that family only.  A kernel that calls a compiled function
+of another module carries a private copy of it, which numba does not
+invalidate when that other module changes; the only shared callees are the
+intrinsics of `lattices._kernels.intrinsics`, whose code is generated in
+Python and does not change with the kernels.  Delete the cache (the
+``__pycache__`` folders, or ``NUMBA_CACHE_DIR``) after editing them.
+
+No kernel uses fast-math flags.  Numba caches a kernel together with private
+copies of the compiled functions it calls, while a process that compiles the
+kernel itself, or has already loaded a callee, runs the callee's own machine
+code instead.  The two copies are optimised in different modules, and flags
+that let LLVM change values (reassociation, contraction into fused
+multiply-adds, reciprocals, approximate functions, ignoring the sign of zero)
+let them round differently: a wire's closest-point distances, and with them
+its weights, differed in the last bits between a process with a cold cache
+and one with a warm cache.  Under strict IEEE semantics every compiled variant
+gives the same bits; where a fused multiply-add pays, `intrinsics.fma` asks
+for one explicitly.
+
+Kernels that run in parallel split their rows into blocks of `BLOCK` points
+that do not depend on the thread count, and each block writes only its own
+rows, so results never depend on thread scheduling.
+"""
+
+from __future__ import annotations
+
+import inspect
+import sys
+import threading
+from collections.abc import Callable, Iterable, Mapping
+from contextlib import contextmanager
+
+import numba as nb
+import numpy as np
+
+__all__ = ["BLOCK", "SERIAL_BLOCKS", "FLOAT64", "FLOATS", "Kernel", "KernelTypeError", "entry_points", "kernel",
+           "serial_below"]
+
+#: Rows per block: small enough that a block's accumulators stay in L1 cache.
+BLOCK = 256
+#: Below this many blocks a kernel runs on one thread: waking the pool costs
+#: more than it saves, and much more when the other cores are busy.
+SERIAL_BLOCKS = 64
+
+#: The float dtypes of a kernel that serves double precision only, and of one with a single-precision path too.
+FLOAT64 = ("float64",)
+FLOATS = ("float32", "float64")
+
+#: A first call that takes longer than this many seconds is compiling: the user is told once (`_notice`).
+NOTICE_AFTER = 1.0
+NOTICE = ("lattices: compiling kernels for first use, cached afterwards "
+          "(a first run takes up to a minute; later runs load them in milliseconds)")
+
+_ENTRY_POINTS: list[Kernel] = []
+_noticed = threading.Event()
+
+
+class KernelTypeError(TypeError):
+    """A kernel was called with an argument outside its declaration (a dtype it does not serve, an output it cannot write)."""
+
+
+def _notice():
+    if not _noticed.is_set():
+        _noticed.set()
+        print(NOTICE, file=sys.stderr, flush=True)
+
+
+class Kernel:
+    """A numba dispatcher behind one typed Python entry point.
+
+    A call normalises its arguments before numba sees them, so that the
+    dispatcher compiles one specialisation per float dtype in `floats`:
+
+    - an input array (any array argument not in ``outputs``) becomes a
+      C-contiguous, read-only view (copied only if it was not C-contiguous);
+    - an output array must already be C-contiguous and writeable (the
+      library allocates them; anything else is a bug, and raises);
+    - floating arrays not in ``fixed`` share one dtype, the call's, which
+      must be one of `floats`; integer arrays not in ``fixed`` must be int64;
+      an argument in ``fixed`` must have its declared dtype;
+    - Python and numpy scalars become ``bool``, ``int`` (int64) or ``float``
+      (float64), never numpy scalars or literals.
+
+    A call with another dtype raises `KernelTypeError` naming the argument.
+    `compiled` is the dispatcher itself, for compiled callers and for tests
+    that read its `signatures`.
+    """
+
+    def __init__(self, function: Callable, floats: Iterable[str] = FLOAT64, outputs: Iterable[str] = (),
+                 fixed: Mapping[str, str] | None = None, **options):
+        self.__name__ = function.__name__
+        self.__qualname__ = function.__qualname__
+        self.__module__ = function.__module__
+        self.__doc__ = function.__doc__
+        self.__wrapped__ = function
+        self.names = tuple(inspect.signature(function).parameters)
+        self.floats = tuple(np.dtype(f) for f in floats)
+        self.outputs = frozenset(outputs)
+        self.fixed = {name: np.dtype(dtype) for name, dtype in (fixed or {}).items()}
+        unknown = (self.outputs | set(self.fixed)) - set(self.names)
+        if unknown:
+            raise TypeError(f"kernel {function.__name__}: no arguments named {sorted(unknown)}")
+        options.setdefault("cache", True)
+        self.compiled = nb.njit(**options)(function)
+        _ENTRY_POINTS.append(self)
+
+    @property
+    def signatures(self) -> list:
+        """The specialisations compiled (or loaded from the cache) in this process."""
+        return self.compiled.signatures
+
+    def __repr__(self) -> str:
+        return f"<kernel {self.__module__}.{self.__qualname__} floats={[f.name for f in self.floats]}>"
+
+    def _argument(self, name, value, call_float):
+        if isinstance(value, np.ndarray):
+            dtype = value.dtype
+            wanted = self.fixed.get(name)
+            if wanted is not None:
+                if dtype != wanted:
+                    raise KernelTypeError(f"{self.__name__}: {name} has dtype {dtype}, declared {wanted}")
+            elif dtype.kind == "f":
+                if call_float is None:
+                    if dtype not in self.floats:
+                        raise KernelTypeError(f"{self.__name__}: {name} has dtype {dtype}; the kernel serves "
+                                              f"{', '.join(f.name for f in self.floats)}")
+                    call_float = dtype
+                elif dtype != call_float:
+                    raise KernelTypeError(f"{self.__name__}: {name} has dtype {dtype}, the call's floats are "
+                                          f"{call_float}")
+            elif dtype.kind in "iu" and dtype != np.int64:
+                raise KernelTypeError(f"{self.__name__}: {name} has dtype {dtype}, declared int64")
+            if name in self.outputs:
+                if not (value.flags.c_contiguous and value.flags.writeable):
+                    raise KernelTypeError(f"{self.__name__}: output {name} must be a C-contiguous writeable array")
+                return value, call_float
+            if not value.flags.c_contiguous:
+                value = np.ascontiguousarray(value)
+            if value.flags.writeable:
+                value = value.view()
+                value.flags.writeable = False
+            return value, call_float
+        if isinstance(value, (bool, np.bool_)):
+            return bool(value), call_float
+        if isinstance(value, (int, np.integer)):
+            return int(value), call_float
+        if isinstance(value, (float, np.floating)):
+            return float(value), call_float
+        return value, call_float
+
+    def __call__(self, *args):
+        if len(args) != len(self.names):
+            raise TypeError(f"{self.__name__} takes {len(self.names)} arguments ({', '.join(self.names)}), "
+                            f"got {len(args)}")
+        call_float = None
+        normal = []
+        for name, value in zip(self.names, args):
+            value, call_float = self._argument(name, value, call_float)
+            normal.append(value)
+        if self.compiled.overloads or _noticed.is_set():
+            return self.compiled(*normal)
+        timer = threading.Timer(NOTICE_AFTER, _notice)
+        timer.daemon = True
+        timer.start()
+        try:
+            return self.compiled(*normal)
+        finally:
+            timer.cancel()
+
+
+def kernel(function: Callable | None = None, *, floats: Iterable[str] = FLOAT64, outputs: Iterable[str] = (),
+           fixed: Mapping[str, str] | None = None, **options):
+    """Declare ``function`` an entry point of its family (see `Kernel`); ``options`` go to ``numba.njit``.
+
+    ``floats`` are the float dtypes it serves (`FLOAT64` or `FLOATS`),
+    ``outputs`` the names of the arrays it writes, ``fixed`` a dtype per
+    argument that has one whatever the call's floats (``{"order": "int32"}``).
+    ``cache=True`` unless told otherwise.
+    """
+    def declare(f):
+        return Kernel(f, floats=floats, outputs=outputs, fixed=fixed, **options)
+
+    return declare if function is None else declare(function)
+
+
+def entry_points() -> list[Kernel]:
+    """Every entry point declared so far (the family modules imported in this process)."""
+    return list(_ENTRY_POINTS)
+
+
+@contextmanager
+def serial_below(blocks: int, threshold: int):
+    """Run the enclosed kernel call on one thread when ``blocks < threshold``."""
+    if blocks >= threshold or nb.get_num_threads() == 1:
+        yield
+        return
+    previous = nb.get_num_threads()
+    nb.set_num_threads(1)
+    try:
+        yield
+    finally:
+        nb.set_num_threads(previous)
