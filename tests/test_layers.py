@@ -120,7 +120,7 @@ def test_the_ground_floor_imports_no_compiled_kernel_but_its_own():
     # errors, arrays, declared and glossary validate and describe: checking an argument compiles nothing.
     found = [f"{module} imports {target}, line {line}" for module, target, line in EDGES
              if module in {"lattices.errors", "lattices.arrays", "lattices.declared", "lattices.glossary"}
-             and target == "lattices._kernels"]
+             and target.split(".")[:2] == ["lattices", "_kernels"]]
     assert not found, "\n".join(found)
 
 
