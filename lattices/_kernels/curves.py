@@ -1,4 +1,12 @@
-"""Curves and the deformers they drive: closest points on piecewise polynomials, frames along them, axial deformations."""
+"""Curves and the deformers they drive: closest points on piecewise polynomials, frames along them, axial
+deformations and wires.
+
+The wire kernels live here rather than in a module of their own because they
+evaluate the curves with `_point_and_unit_tangent`: numba caches a kernel with
+private copies of the compiled functions it calls and does not invalidate that
+copy when another module changes, so a kernel and its compiled callees share a
+file (see `lattices._kernels`).
+"""
 
 from __future__ import annotations
 
@@ -12,7 +20,11 @@ from . import BLOCK, kernel
 #: are equally close; the one of least parameter wins (`closest_candidates`).
 TIE = 1e-12
 
-__all__ = ["TIE", "axial_pose", "closest_candidates", "edge_parameters", "frame_coordinates", "refine_closest"]
+__all__ = ["PARALLEL", "TIE", "add_blend", "axial_pose", "closest_candidates", "edge_parameters", "frame_coordinates",
+           "lookup_cells", "refine_closest", "wire_blend"]
+
+#: Unit tangents whose cross product is shorter than this are parallel or antiparallel (`wire_blend`).
+PARALLEL = 1e-12
 
 # -- curves ------------------------------------------------------------------------------
 #
@@ -87,6 +99,25 @@ def edge_parameters(vertices, dense_t, edge, foot, closed, out):  # pragma: no c
             else:
                 t = min(max(t, 0.0), 1.0)
             out[p] = t
+
+
+@kernel(outputs=("out",), boundscheck=False)
+def lookup_cells(points, low, inverse_cell, shape, occupied, out):  # pragma: no cover - compiled
+    """``out[p]``: whether the grid cell of ``points[p]`` is marked in ``occupied`` (False off the grid).
+
+    The grid starts at ``low``, has cells of ``1 / inverse_cell`` and
+    ``shape`` (int64, ``(3,)``) cells per axis; ``occupied`` is flat in C
+    order.  One thread: a cell lookup per point is bound by memory traffic.
+    """
+    n = points.shape[0]
+    for p in range(n):
+        i = np.floor((points[p, 0] - low[0]) * inverse_cell)
+        j = np.floor((points[p, 1] - low[1]) * inverse_cell)
+        k = np.floor((points[p, 2] - low[2]) * inverse_cell)
+        if i < 0 or j < 0 or k < 0 or i >= shape[0] or j >= shape[1] or k >= shape[2]:
+            out[p] = False
+        else:
+            out[p] = occupied[(int(i) * shape[1] + int(j)) * shape[2] + int(k)]
 
 
 @nb.njit(cache=True, boundscheck=False)
@@ -349,3 +380,132 @@ def axial_pose(coef, t, coords, weight, index, points, normals, tangents, residu
             out[r, 1] = points[r, 1] + w * (cy + oy + z * ty - points[r, 1])
             out[r, 2] = points[r, 2] + w * (cz + oz + z * tz - points[r, 2])
 
+
+
+# -- wires -------------------------------------------------------------------------------
+#
+# A wire (`lattices.deformers.wires`) displaces each bound point by its reference and
+# deformed curves at the point's parameter; several wires accumulate into running sums
+# per point (`wire_blend`), added to the points at the end (`add_blend`).
+
+
+@nb.njit(cache=True, boundscheck=False)
+def _rotate(ax, ay, az, angle, vx, vy, vz):  # pragma: no cover - compiled
+    """``v`` rotated by ``angle`` about unit ``a`` (Rodrigues)."""
+    c, s = np.cos(angle), np.sin(angle)
+    d = (ax * vx + ay * vy + az * vz) * (1.0 - c)
+    return (vx * c + (ay * vz - az * vy) * s + ax * d,
+            vy * c + (az * vx - ax * vz) * s + ay * d,
+            vz * c + (ax * vy - ay * vx) * s + az * d)
+
+
+@kernel(outputs=("num", "den", "top"), parallel=True, boundscheck=False)
+def wire_blend(slot, t, offset, tangent, weight, scale, twist, strength, rotation,
+               coef, reference, mode, exponent, num, den, top):  # pragma: no cover - compiled
+    """One wire's displacements ``dP``, accumulated into a running weighted sum.
+
+    Row ``p`` is a bound point (offset ``offset[p] = P - R(p_R)``,
+    unit reference tangent ``tangent[p]``, influence ``weight[p] = F``); its
+    sums live at ``slot[p]``.  ``scale`` and ``twist`` hold one value per row
+    or one for all; ``strength`` multiplies ``s - 1`` and the twist.
+    ``coef`` and ``reference`` are the piece coefficients of ``W`` and
+    ``R``: the translation is ``F (W(p_R) - R(p_R))`` with both evaluated
+    the same way, so it is exactly zero where ``W = R``.  ``mode`` 0 adds
+    ``dP`` to ``num``; 1 weights it by ``|dP|^exponent`` and 2 by
+    ``|F|^exponent``, kept as ``num = sum w dP / e^top``, ``den = sum w /
+    e^top`` with ``top`` the largest log-weight so far, so that large
+    exponents neither overflow nor underflow (a zero weight adds nothing).
+    Where ``W' = 0`` (a cusp of the deformed wire) the rotation is skipped.
+    Rows run in blocks of `BLOCK` in parallel: slots are distinct within one
+    call, so no two rows write the same sums.
+    """
+    n = t.size
+    varying_scale = scale.size > 1
+    varying_twist = twist.size > 1
+    for blk in prange((n + BLOCK - 1) // BLOCK):
+        for p in range(blk * BLOCK, min(n, (blk + 1) * BLOCK)):
+            ox, oy, oz = offset[p, 0], offset[p, 1], offset[p, 2]
+            f = weight[p]
+            s = scale[p] if varying_scale else scale[0]
+            k = 1.0 + strength * (s - 1.0) * f
+            qx, qy, qz = ox * k, oy * k, oz * k
+            ax, ay, az = tangent[p, 0], tangent[p, 1], tangent[p, 2]
+            tau = (twist[p] if varying_twist else twist[0]) * strength * f
+            if tau != 0.0:
+                qx, qy, qz = _rotate(ax, ay, az, tau, qx, qy, qz)
+            wx, wy, wz, bx, by, bz = _point_and_unit_tangent(coef, t[p])
+            hx, hy, hz, _, _, _ = _point_and_unit_tangent(reference, t[p])
+            if rotation > 0.0 and bx * bx + by * by + bz * bz > 0.5:      # else W' = 0 here: no rotation
+                cx, cy, cz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+                sine = np.sqrt(cx * cx + cy * cy + cz * cz)
+                cosine = ax * bx + ay * by + az * bz
+                angle = 0.0
+                if sine > PARALLEL:
+                    cx, cy, cz = cx / sine, cy / sine, cz / sine
+                    angle = np.arctan2(sine, cosine)
+                elif cosine < 0.0:
+                    # Antiparallel: a half turn about the axis perpendicular to t_R and to
+                    # the coordinate axis least aligned with it.
+                    ux, uy, uz = 0.0, 0.0, 0.0
+                    if abs(ax) <= abs(ay) and abs(ax) <= abs(az):
+                        ux = 1.0
+                    elif abs(ay) <= abs(az):
+                        uy = 1.0
+                    else:
+                        uz = 1.0
+                    cx, cy, cz = ay * uz - az * uy, az * ux - ax * uz, ax * uy - ay * ux
+                    length = np.sqrt(cx * cx + cy * cy + cz * cz)
+                    cx, cy, cz = cx / length, cy / length, cz / length
+                    angle = np.pi
+                angle *= rotation * f
+                if angle != 0.0:
+                    qx, qy, qz = _rotate(cx, cy, cz, angle, qx, qy, qz)
+            dx = qx - ox + f * (wx - hx)
+            dy = qy - oy + f * (wy - hy)
+            dz = qz - oz + f * (wz - hz)
+            q = slot[p]
+            if mode == 0:
+                num[q, 0] += dx
+                num[q, 1] += dy
+                num[q, 2] += dz
+                continue
+            if mode == 1:
+                size = np.sqrt(dx * dx + dy * dy + dz * dz)
+            else:
+                size = abs(f)
+            if exponent == 0.0:
+                log_weight = 0.0
+            elif size > 0.0:
+                log_weight = exponent * np.log(size)
+            else:
+                continue
+            if log_weight > top[q]:
+                shrink = np.exp(top[q] - log_weight)
+                num[q, 0] *= shrink
+                num[q, 1] *= shrink
+                num[q, 2] *= shrink
+                den[q] *= shrink
+                top[q] = log_weight
+            w = np.exp(log_weight - top[q])
+            num[q, 0] += w * dx
+            num[q, 1] += w * dy
+            num[q, 2] += w * dz
+            den[q] += w
+
+
+@kernel(outputs=("out",), boundscheck=False)
+def add_blend(rows, num, den, normalise, out):  # pragma: no cover - compiled
+    """``out[rows[q]] += num[q] / den[q]`` (``num[q]`` alone unless ``normalise``; nothing where ``den[q] = 0``).
+
+    One thread: a pass this light is bound by memory traffic.
+    """
+    for q in range(rows.size):
+        scale = 1.0
+        if normalise:
+            if not den[q] > 0.0:
+                continue
+            scale = 1.0 / den[q]
+        r = rows[q]
+        out[r, 0] += num[q, 0] * scale
+        out[r, 1] += num[q, 1] * scale
+        out[r, 2] += num[q, 2] * scale

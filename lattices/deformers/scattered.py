@@ -57,14 +57,13 @@ from __future__ import annotations
 
 import warnings
 
-import numba as nb
 import numpy as np
 import scipy.linalg as la
 import scipy.sparse as sp
-from numba import prange
 from scipy.spatial import cKDTree
 from scipy.spatial.distance import cdist
 
+from .._kernels.scattered import contract_rows, dense_rows, gather_sum
 from ..arrays import read_only
 from ..core import DenseLinearBinding, LinearBinding, LinearDeformer, chunks
 from ..declared import Param
@@ -197,81 +196,6 @@ def _condition_check(condition: float, what: str) -> None:
                       ConditioningWarning, stacklevel=4)
 
 
-@nb.njit(parallel=True, cache=True, boundscheck=False)
-def _gather_sum(group, stencils, weights, delta, out):  # pragma: no cover - compiled
-    """``out[i] = sum_j weights[i, j] delta[stencils[group[i], j]]``."""
-    n, k = weights.shape
-    dim = delta.shape[1]
-    for i in prange(n):
-        g = group[i]
-        for c in range(dim):
-            total = 0.0
-            for j in range(k):
-                total += weights[i, j] * delta[stencils[g, j], c]
-            out[i, c] = total
-
-
-@nb.njit(parallel=True, cache=True, boundscheck=False)
-def _contract_rows(basis, group, operators, out):  # pragma: no cover - compiled
-    """``out[i, j] = sum_a basis[i, a] operators[group[i], a, j]`` (no gathered copy of the operators)."""
-    n, width = basis.shape
-    k = out.shape[1]
-    for i in prange(n):
-        g = group[i]
-        for j in range(k):
-            out[i, j] = 0.0
-        for a in range(width):
-            value = basis[i, a]
-            for j in range(k):
-                out[i, j] += value * operators[g, a, j]
-
-
-@nb.njit(parallel=True, cache=True, boundscheck=False)
-def _dense_rows(matrix, coefficients, out):  # pragma: no cover - compiled
-    """``out = matrix @ coefficients`` for a tall ``matrix`` and a thin ``coefficients``, row-parallel.
-
-    Each output is summed over ``j`` in order from 0 (the same bits
-    whatever the threads or chunks).  With three columns, four rows are
-    summed together: twelve independent sums instead of three, each of
-    which would wait for its previous addition.
-    """
-    n, m = matrix.shape
-    dim = coefficients.shape[1]
-    quads = n // 4 if dim == 3 else 0
-    for q in prange(quads):
-        rows = matrix[4 * q:4 * q + 4]             # a view: its indices are not wrapped around
-        a0 = a1 = a2 = b0 = b1 = b2 = c0 = c1 = c2 = d0 = d1 = d2 = 0.0
-        for j in range(m):
-            k0, k1, k2 = coefficients[j, 0], coefficients[j, 1], coefficients[j, 2]
-            v = rows[0, j]
-            a0 += v * k0
-            a1 += v * k1
-            a2 += v * k2
-            v = rows[1, j]
-            b0 += v * k0
-            b1 += v * k1
-            b2 += v * k2
-            v = rows[2, j]
-            c0 += v * k0
-            c1 += v * k1
-            c2 += v * k2
-            v = rows[3, j]
-            d0 += v * k0
-            d1 += v * k1
-            d2 += v * k2
-        block = out[4 * q:4 * q + 4]
-        block[0, 0], block[0, 1], block[0, 2] = a0, a1, a2
-        block[1, 0], block[1, 1], block[1, 2] = b0, b1, b2
-        block[2, 0], block[2, 1], block[2, 2] = c0, c1, c2
-        block[3, 0], block[3, 1], block[3, 2] = d0, d1, d2
-    for i in prange(4 * quads, n):
-        for c in range(dim):
-            total = 0.0
-            for j in range(m):
-                total += matrix[i, j] * coefficients[j, c]
-            out[i, c] = total
-
-
 class RBFBinding(LinearBinding):
     """Binding of an `RBF`: kernel values at the points and the solved coefficient operator.
 
@@ -312,14 +236,13 @@ class RBFBinding(LinearBinding):
         """``W @ delta`` without forming ``W``: ``Phi @ (A_phi delta) + Q(P) @ (A_q delta)``."""
         if self.meta["layout"] == "local":
             out = np.empty_like(self.points)
-            _gather_sum(self.arrays["group"], self.arrays["stencils"], self.arrays["local_weights"],
-                        np.ascontiguousarray(delta), out)
+            gather_sum(self.arrays["group"], self.arrays["stencils"], self.arrays["local_weights"], delta, out)
             return out
         m = self.n_controls
         coefficients = self.arrays["coefficients"] @ delta
         if self.meta["layout"] == "dense":
             out = np.empty_like(self.points)
-            _dense_rows(self.arrays["kernel"], np.ascontiguousarray(coefficients[:m]), out)
+            dense_rows(self.arrays["kernel"], coefficients[:m], out)
         else:
             out = self._kernel_matrix() @ coefficients[:m]
         return out + self._polynomial() @ coefficients[m:]
@@ -719,7 +642,7 @@ class RBF(_ScatteredControls):
             values = self.kernel(np.linalg.norm(points[rows, None, :] - local, axis=2))
             basis = np.hstack([values, _polynomial(points[rows] - centroids[chunk_group], 0.0, self._scale,
                                                    self.degree)])
-            _contract_rows(np.ascontiguousarray(basis), np.ascontiguousarray(chunk_group), operators, weights[rows])
+            contract_rows(basis, chunk_group, operators, weights[rows])
         return weights
 
     @classmethod

@@ -37,12 +37,10 @@ from __future__ import annotations
 import warnings
 from collections.abc import Mapping, Sequence
 
-import numba as nb
 import numpy as np
-from numba import prange
 
 from .._kernels import BLOCK, SERIAL_BLOCKS, serial_below
-from .._kernels.curves import _point_and_unit_tangent
+from .._kernels.curves import add_blend, wire_blend
 from ..core import Binding, Deformer, as_point_source
 from ..declared import Declared, Param
 from ..errors import DegenerateError, InputError, as_array, as_count, as_positive, check_choice
@@ -63,8 +61,6 @@ _NO_WEIGHT = -1e300
 OTHER_SIDES = ("radius", "none")
 #: How the reach changes between the two sides of a wire with a domain curve.
 DOMAIN_EDGES = ("sharp", "smooth")
-#: Tangents whose cross product is shorter than this are parallel or antiparallel.
-PARALLEL = 1e-12
 #: Central-difference step of `jacobian`, relative to the references' extent.
 JACOBIAN_STEP = 1e-6
 #: Radius-of-curvature samples per curve piece for the curvature warning.
@@ -170,134 +166,6 @@ def _interpolate(profile, t):
     return values[j] + (values[j + 1] - values[j]) * (a * a * (3.0 - 2.0 * a))
 
 
-# -- compiled kernels ----------------------------------------------------------------------
-#
-# No fast-math flags: a cached kernel runs its own copies of the functions it calls, a
-# freshly compiled one may run theirs, and value-changing flags let the two round
-# differently (see `lattices._kernels`).  Strict IEEE arithmetic gives every compiled
-# variant, process and thread count the same bits.
-
-
-@nb.njit(cache=True, boundscheck=False)
-def _rotate(ax, ay, az, angle, vx, vy, vz):  # pragma: no cover - compiled
-    """``v`` rotated by ``angle`` about unit ``a`` (Rodrigues)."""
-    c, s = np.cos(angle), np.sin(angle)
-    d = (ax * vx + ay * vy + az * vz) * (1.0 - c)
-    return (vx * c + (ay * vz - az * vy) * s + ax * d,
-            vy * c + (az * vx - ax * vz) * s + ay * d,
-            vz * c + (ax * vy - ay * vx) * s + az * d)
-
-
-@nb.njit(parallel=True, cache=True, boundscheck=False)
-def wire_blend(slot, t, offset, tangent, weight, scale, twist, strength, rotation,
-               coef, reference, mode, exponent, num, den, top):  # pragma: no cover - compiled
-    """One wire's displacements ``dP``, accumulated into a running weighted sum.
-
-    Row ``p`` is a bound point (offset ``offset[p] = P - R(p_R)``,
-    unit reference tangent ``tangent[p]``, influence ``weight[p] = F``); its
-    sums live at ``slot[p]``.  ``scale`` and ``twist`` hold one value per row
-    or one for all; ``strength`` multiplies ``s - 1`` and the twist.
-    ``coef`` and ``reference`` are the piece coefficients of ``W`` and
-    ``R``: the translation is ``F (W(p_R) - R(p_R))`` with both evaluated
-    the same way, so it is exactly zero where ``W = R``.  ``mode`` 0 adds
-    ``dP`` to ``num``; 1 weights it by ``|dP|^exponent`` and 2 by
-    ``|F|^exponent``, kept as ``num = sum w dP / e^top``, ``den = sum w /
-    e^top`` with ``top`` the largest log-weight so far, so that large
-    exponents neither overflow nor underflow (a zero weight adds nothing).
-    Where ``W' = 0`` (a cusp of the deformed wire) the rotation is skipped.
-    Slots are distinct within one call, so rows run in parallel without races.
-    """
-    n = t.size
-    varying_scale = scale.size > 1
-    varying_twist = twist.size > 1
-    for blk in prange((n + BLOCK - 1) // BLOCK):
-        for p in range(blk * BLOCK, min(n, (blk + 1) * BLOCK)):
-            ox, oy, oz = offset[p, 0], offset[p, 1], offset[p, 2]
-            f = weight[p]
-            s = scale[p] if varying_scale else scale[0]
-            k = 1.0 + strength * (s - 1.0) * f
-            qx, qy, qz = ox * k, oy * k, oz * k
-            ax, ay, az = tangent[p, 0], tangent[p, 1], tangent[p, 2]
-            tau = (twist[p] if varying_twist else twist[0]) * strength * f
-            if tau != 0.0:
-                qx, qy, qz = _rotate(ax, ay, az, tau, qx, qy, qz)
-            wx, wy, wz, bx, by, bz = _point_and_unit_tangent(coef, t[p])
-            hx, hy, hz, _, _, _ = _point_and_unit_tangent(reference, t[p])
-            if rotation > 0.0 and bx * bx + by * by + bz * bz > 0.5:      # else W' = 0 here: no rotation
-                cx, cy, cz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
-                sine = np.sqrt(cx * cx + cy * cy + cz * cz)
-                cosine = ax * bx + ay * by + az * bz
-                angle = 0.0
-                if sine > PARALLEL:
-                    cx, cy, cz = cx / sine, cy / sine, cz / sine
-                    angle = np.arctan2(sine, cosine)
-                elif cosine < 0.0:
-                    # Antiparallel: a half turn about the axis perpendicular to t_R and to
-                    # the coordinate axis least aligned with it.
-                    ux, uy, uz = 0.0, 0.0, 0.0
-                    if abs(ax) <= abs(ay) and abs(ax) <= abs(az):
-                        ux = 1.0
-                    elif abs(ay) <= abs(az):
-                        uy = 1.0
-                    else:
-                        uz = 1.0
-                    cx, cy, cz = ay * uz - az * uy, az * ux - ax * uz, ax * uy - ay * ux
-                    length = np.sqrt(cx * cx + cy * cy + cz * cz)
-                    cx, cy, cz = cx / length, cy / length, cz / length
-                    angle = np.pi
-                angle *= rotation * f
-                if angle != 0.0:
-                    qx, qy, qz = _rotate(cx, cy, cz, angle, qx, qy, qz)
-            dx = qx - ox + f * (wx - hx)
-            dy = qy - oy + f * (wy - hy)
-            dz = qz - oz + f * (wz - hz)
-            q = slot[p]
-            if mode == 0:
-                num[q, 0] += dx
-                num[q, 1] += dy
-                num[q, 2] += dz
-                continue
-            if mode == 1:
-                size = np.sqrt(dx * dx + dy * dy + dz * dz)
-            else:
-                size = abs(f)
-            if exponent == 0.0:
-                log_weight = 0.0
-            elif size > 0.0:
-                log_weight = exponent * np.log(size)
-            else:
-                continue
-            if log_weight > top[q]:
-                shrink = np.exp(top[q] - log_weight)
-                num[q, 0] *= shrink
-                num[q, 1] *= shrink
-                num[q, 2] *= shrink
-                den[q] *= shrink
-                top[q] = log_weight
-            w = np.exp(log_weight - top[q])
-            num[q, 0] += w * dx
-            num[q, 1] += w * dy
-            num[q, 2] += w * dz
-            den[q] += w
-
-
-@nb.njit(parallel=True, cache=True, boundscheck=False)
-def add_blend(rows, num, den, normalise, out):  # pragma: no cover - compiled
-    """``out[rows[q]] += num[q] / den[q]`` (``num[q]`` alone unless ``normalise``; nothing where ``den[q] = 0``)."""
-    n = rows.size
-    for blk in prange((n + BLOCK - 1) // BLOCK):
-        for q in range(blk * BLOCK, min(n, (blk + 1) * BLOCK)):
-            scale = 1.0
-            if normalise:
-                if not den[q] > 0.0:
-                    continue
-                scale = 1.0 / den[q]
-            r = rows[q]
-            out[r, 0] += num[q, 0] * scale
-            out[r, 1] += num[q, 1] * scale
-            out[r, 2] += num[q, 2] * scale
-
-
 # -- curve helpers -------------------------------------------------------------------------
 
 
@@ -360,13 +228,6 @@ def _mesh_edges(mesh):
 
 
 # -- the deformers ---------------------------------------------------------------------------
-
-
-def _frozen(array):
-    """A read-only view of ``array`` (the array itself is left as it is)."""
-    view = array.view()
-    view.flags.writeable = False
-    return view
 
 
 def _add_rows(points, rows, num, den, normalise):
@@ -777,18 +638,12 @@ class Wire(_DifferencedJacobian, Deformer):
 
     # -- deformation --------------------------------------------------------------------
     def _accumulate(self, arrays, slot, pose, mode, exponent, num, den, top):
-        """Add this wire's displacements of the bound rows into the blend sums (see `wire_blend`).
-
-        The inputs go in as read-only views, so that `Wire` and `WireDeformer`
-        (whose slots and posed coefficients may be writable or not) share one
-        compiled specialisation of `wire_blend` instead of compiling four.
-        """
-        inputs = [_frozen(arrays[key]) for key in ("t", "offset", "tangent", "weight", "scale", "twist")]
-        t = inputs[0]
+        """Add this wire's displacements of the bound rows into the blend sums (see `wire_blend`)."""
+        t = arrays["t"]
         with serial_below(-(-t.size // BLOCK), SERIAL_BLOCKS):
-            wire_blend(_frozen(slot), *inputs, float(pose["strength"]), self.rotation,
-                       _frozen(self._pose_coefficients(pose["curve"])), _frozen(self.curve._coef), mode,
-                       float(exponent),
+            wire_blend(slot, t, arrays["offset"], arrays["tangent"], arrays["weight"], arrays["scale"],
+                       arrays["twist"], float(pose["strength"]), self.rotation,
+                       self._pose_coefficients(pose["curve"]), self.curve._coef, mode, float(exponent),
                        num, den, top)
 
     def _deform(self, binding, pose):

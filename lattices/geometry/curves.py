@@ -31,9 +31,7 @@ from __future__ import annotations
 
 import abc
 
-import numba as nb
 import numpy as np
-from numba import prange
 
 from ..arrays import read_only
 from ..declared import Declared, Param
@@ -70,20 +68,6 @@ GRID_CELLS_PER_BAND = 6
 GRID_MAX_CELLS = 1 << 22
 #: Gauss-Legendre nodes per sample interval for arc length.
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(5)
-
-
-@nb.njit(parallel=True, cache=True, boundscheck=False)
-def _lookup_cells(points, low, inverse_cell, shape, occupied, out):  # pragma: no cover - compiled
-    """``out[p]``: the grid cell of ``points[p]`` is marked in ``occupied`` (False off the grid)."""
-    n = points.shape[0]
-    for p in prange(n):
-        i = np.floor((points[p, 0] - low[0]) * inverse_cell)
-        j = np.floor((points[p, 1] - low[1]) * inverse_cell)
-        k = np.floor((points[p, 2] - low[2]) * inverse_cell)
-        if i < 0 or j < 0 or k < 0 or i >= shape[0] or j >= shape[1] or k >= shape[2]:
-            out[p] = False
-        else:
-            out[p] = occupied[(int(i) * shape[1] + int(j)) * shape[2] + int(k)]
 
 
 def _horner(coef, u, order=0):
@@ -396,9 +380,11 @@ class Curve(Declared, abc.ABC):
         grid = grids.get(band)
         if grid is None:
             grid = grids[band] = self._cell_grid(band)
+        from .._kernels.curves import lookup_cells
+
         low, cell, shape, occupied = grid
         out = np.empty(points.shape[0], dtype=bool)
-        _lookup_cells(np.ascontiguousarray(points), low, 1.0 / cell, shape, occupied, out)
+        lookup_cells(points, low, 1.0 / cell, shape, occupied, out)
         return out
 
     def _cell_grid(self, band):

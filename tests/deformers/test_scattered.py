@@ -341,7 +341,7 @@ def test_around_refuses_bad_control_counts_by_name(cls, controls):
 @pytest.mark.parametrize("rows, columns", [(4 * 9 + 3, 3), (2, 3), (13, 2)])
 def test_dense_rows_sums_each_output_in_order_from_the_first_column(rows, columns):
     # Oracle: every output summed over the matrix's columns one at a time, from zero.
-    from lattices.deformers.scattered import _dense_rows
+    from lattices._kernels.scattered import dense_rows
 
     rng = np.random.default_rng(9)
     matrix, coefficients = rng.normal(size=(rows, 57)), rng.normal(size=(57, columns))
@@ -349,7 +349,7 @@ def test_dense_rows_sums_each_output_in_order_from_the_first_column(rows, column
     for j in range(57):
         expected += matrix[:, j:j + 1] * coefficients[j]
     out = np.empty((rows, columns))
-    _dense_rows(matrix, coefficients, out)
+    dense_rows(matrix, coefficients, out)
     assert np.array_equal(out, expected)
 
 
