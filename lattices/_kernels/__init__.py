@@ -55,6 +55,7 @@ from contextlib import contextmanager
 
 import numba as nb
 import numpy as np
+from numba.core import event
 
 __all__ = ["BLOCK", "SERIAL_BLOCKS", "FLOAT64", "FLOATS", "Kernel", "KernelTypeError", "entry_points", "kernel",
            "serial_below"]
@@ -69,23 +70,40 @@ SERIAL_BLOCKS = 64
 FLOAT64 = ("float64",)
 FLOATS = ("float32", "float64")
 
-#: A first call that takes longer than this many seconds is compiling: the user is told once (`_notice`).
-NOTICE_AFTER = 1.0
+#: Said once per process on stderr when a kernel of the library starts compiling (`_Notice`).
 NOTICE = ("lattices: compiling kernels for first use, cached afterwards "
           "(a first run takes up to a minute; later runs load them in milliseconds)")
 
 _ENTRY_POINTS: list[Kernel] = []
-_noticed = threading.Event()
 
 
 class KernelTypeError(TypeError):
     """A kernel was called with an argument outside its declaration (a dtype it does not serve, an output it cannot write)."""
 
 
-def _notice():
-    if not _noticed.is_set():
-        _noticed.set()
-        print(NOTICE, file=sys.stderr, flush=True)
+class _Notice(event.Listener):
+    """Tells the user once, as a kernel of the library starts compiling, that first use compiles and later runs load.
+
+    Numba announces every compilation (not a load from its cache) with a
+    ``numba:compile`` event, before it starts; kernels of other packages are
+    not ours to announce.
+    """
+
+    def __init__(self):
+        self.said = threading.Event()
+
+    def on_start(self, ev):
+        dispatcher = (ev.data or {}).get("dispatcher")
+        module = getattr(getattr(dispatcher, "py_func", None), "__module__", "") or ""
+        if not self.said.is_set() and module.startswith("lattices."):
+            self.said.set()
+            print(NOTICE, file=sys.stderr, flush=True)
+
+    def on_end(self, ev):
+        pass
+
+
+event.register("numba:compile", _Notice())
 
 
 class Kernel:
@@ -180,15 +198,7 @@ class Kernel:
         for name, value in zip(self.names, args):
             value, call_float = self._argument(name, value, call_float)
             normal.append(value)
-        if self.compiled.overloads or _noticed.is_set():
-            return self.compiled(*normal)
-        timer = threading.Timer(NOTICE_AFTER, _notice)
-        timer.daemon = True
-        timer.start()
-        try:
-            return self.compiled(*normal)
-        finally:
-            timer.cancel()
+        return self.compiled(*normal)
 
 
 def kernel(function: Callable | None = None, *, floats: Iterable[str] = FLOAT64, outputs: Iterable[str] = (),
