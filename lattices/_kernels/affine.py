@@ -2,20 +2,20 @@
 
 from __future__ import annotations
 
-from . import FLOATS, kernel
+from . import kernel
 from .intrinsics import fma
 
 __all__ = ["affine_rows"]
 
 
-
-@kernel(floats=FLOATS, outputs=("out",), nogil=True, boundscheck=False)
+@kernel(outputs=("out",), nogil=True, boundscheck=False)
 def affine_rows(points, matrix, offset, out):  # pragma: no cover - compiled
     """``out[p] = matrix @ points[p] + offset`` for ``(n, d)`` rows, one thread (callers chunk it).
 
     Each row is ``offset[i]`` plus the products in column order, each added by
     one `fma`: as fast as compiler-chosen contraction, and the same bits in
-    every compiled variant.
+    every compiled variant.  Double precision only: the analytic deformers
+    compute in float64 whatever their input.
     """
     d = points.shape[1]
     for p in range(points.shape[0]):

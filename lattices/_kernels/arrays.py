@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-from numba import prange
 
-from . import BLOCK, FLOATS, kernel
+from . import FLOATS, kernel
 
 __all__ = ["counting_order", "finite_copy"]
 
@@ -26,29 +25,24 @@ def counting_order(keys, n_keys):  # pragma: no cover - compiled
     return order, offsets
 
 
-@kernel(floats=FLOATS, outputs=("out",), parallel=True, boundscheck=False)
+@kernel(floats=FLOATS, outputs=("out",), boundscheck=False)
 def finite_copy(source, out, limit):  # pragma: no cover - compiled
     """Copy ``source`` into ``out`` (both ``(n, d)``); the first row holding NaN, inf or a value above ``limit``, or -1.
 
-    One pass over the points, in blocks of `BLOCK` rows in parallel: the copy
-    and the check of point validation share their memory traffic.  One
-    comparison per value, ``abs(value) <= limit``, is false for NaN, inf and
-    far values alike (no ``fastmath`` here: it would assume NaN away).
+    One pass over the points on one thread, so that the copy and the check of
+    point validation share their memory traffic (a pass this light is bound
+    by memory: threads did not pay); it stops after the first bad row, which
+    the caller reports.  One comparison per value, ``abs(value) <= limit``, is
+    false for NaN, inf and far values alike (no ``fastmath`` here: it would
+    assume NaN away).
     """
     n, d = source.shape
-    blocks = -(-n // BLOCK)
-    first_bad = np.full(blocks, -1, dtype=np.int64)
-    for b in prange(blocks):
-        for p in range(b * BLOCK, min(n, (b + 1) * BLOCK)):
-            finite = True
-            for j in range(d):
-                value = source[p, j]
-                out[p, j] = value
-                finite = finite and abs(value) <= limit
-            if not finite and first_bad[b] < 0:
-                first_bad[b] = p
-    for b in range(blocks):
-        if first_bad[b] >= 0:
-            return first_bad[b]
+    for p in range(n):
+        finite = True
+        for j in range(d):
+            value = source[p, j]
+            out[p, j] = value
+            finite = finite and abs(value) <= limit
+        if not finite:
+            return p
     return -1
-

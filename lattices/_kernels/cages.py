@@ -8,19 +8,16 @@ from __future__ import annotations
 
 import numba as nb
 import numpy as np
-from numba import prange
 
 from . import kernel
 
-__all__ = ["MVC_BLOCK", "ON_CAGE", "UNDERFLOW", "mean_value_rows"]
+__all__ = ["ON_CAGE", "UNDERFLOW", "mean_value_rows"]
 
 #: A point this close to a cage triangle (times the cage's extent) takes its barycentric coordinates on it.
 ON_CAGE = 1e-14
 #: A triangle whose plane passes within this (times the extent) of a point whose foot is outside the
 #: triangle contributes nothing to it: the weight is of order ``t`` there, and ``t^2`` would underflow.
 UNDERFLOW = 1e-150
-#: Points per block of `mean_value_rows`.
-MVC_BLOCK = 64
 
 
 @nb.njit(cache=True, boundscheck=False)
@@ -55,80 +52,82 @@ def _rho_e(rho, t, c, s0, s1, length, ac):  # pragma: no cover - compiled
     return (sign * np.arctan2(r * length, r * r + s0 * s1) - rho * ac) / (t * t)
 
 
-@kernel(outputs=("out",), parallel=True, boundscheck=False)
+@kernel(outputs=("out",), boundscheck=False)
 def mean_value_rows(points, frames, geometry, faces, inverse_scale, out):  # pragma: no cover - compiled
     """Mean value coordinates of each point (rows of ``out``, ``(n, nv)``), triangle by triangle in its plane.
 
-    ``frames (F, 12)`` and ``geometry (F, 3, 6)`` are the triangles' data (`lattices.deformers.cages._triangle_frames`), lengths in
-    units of ``1 / inverse_scale``.  The notes of `lattices.deformers.cages` give the formulas.
+    ``frames (F, 12)`` and ``geometry (F, 3, 6)`` are the triangles' data
+    (`lattices.deformers.cages._triangle_frames`), lengths in units of ``1 /
+    inverse_scale``.  The notes of `lattices.deformers.cages` give the
+    formulas.  One thread: measured on two busy cores, threads did not pay,
+    and a parallel build of this loop takes more than twice as long to
+    compile.
     """
     n = points.shape[0]
     nf = faces.shape[0]
-    blocks = (n + MVC_BLOCK - 1) // MVC_BLOCK
-    for block in prange(blocks):
-        rho = np.empty(3)
-        s0 = np.empty(3)
-        cs = np.empty(3)
-        ac = np.empty(3)
-        for p in range(block * MVC_BLOCK, min(n, (block + 1) * MVC_BLOCK)):
-            row = out[p]
-            row[:] = 0.0
-            on_cage = False
-            for f in range(nf):
-                frame = frames[f]
-                d0 = (points[p, 0] - frame[0]) * inverse_scale
-                d1 = (points[p, 1] - frame[1]) * inverse_scale
-                d2 = (points[p, 2] - frame[2]) * inverse_scale
-                x = d0 * frame[3] + d1 * frame[4] + d2 * frame[5]
-                y = d0 * frame[6] + d1 * frame[7] + d2 * frame[8]
-                t = -(d0 * frame[9] + d1 * frame[10] + d2 * frame[11])      # height of x below the plane
-                outside = 0.0                                              # max over the edges of -rho
-                for k in range(3):
-                    g = geometry[f, k]
-                    dx, dy = g[0] - x, g[1] - y
-                    rho[k] = dx * g[3] - dy * g[2]                         # inward distance of the foot to edge k
-                    s0[k] = dx * g[2] + dy * g[3]
-                    outside = max(outside, -rho[k])
-                if abs(t) <= ON_CAGE and outside <= ON_CAGE:               # on the triangle: barycentric
-                    # Round-off-sized coordinates are zeroed, so that a point on an edge or a vertex gets
-                    # the same row from every triangle it lies on (a vertex exactly that vertex).
-                    row[:] = 0.0
-                    total = 0.0
-                    for k in range(3):
-                        b = rho[k] * geometry[f, k, 5]
-                        if abs(b) > ON_CAGE:
-                            row[faces[f, k]] = b
-                            total += b
-                    for k in range(3):
-                        row[faces[f, k]] /= total
-                    on_cage = True
-                    break
-                if abs(t) < UNDERFLOW:
-                    continue
-                jx, jy = 0.0, 0.0                                          # J1 = -1/2 sum_e nu_e A_e(c_e)
-                inner = 0.0                                                # sum_e rho_e A_e(c_e)
-                for k in range(3):
-                    g = geometry[f, k]
-                    c = np.sqrt(rho[k] * rho[k] + t * t)
-                    cs[k] = c
-                    ac[k] = np.arctan2(c * g[4], c * c + s0[k] * (s0[k] + g[4])) / c
-                    jx -= 0.5 * g[3] * ac[k]
-                    jy += 0.5 * g[2] * ac[k]
-                    inner += rho[k] * ac[k]
-                if outside <= abs(t):
-                    t_j0 = inner / (2.0 * t)                               # t J0, regular kernel
-                else:
-                    total = 0.0
-                    for k in range(3):
-                        length = geometry[f, k, 4]
-                        total += _rho_e(rho[k], t, cs[k], s0[k], s0[k] + length, length, ac[k])
-                    t_j0 = -0.5 * t * total                                # t J0, kernel singular at the foot
-                for k in range(3):
-                    g = geometry[f, k]
-                    row[faces[f, k]] += g[5] * (rho[k] * t_j0 - t * (g[3] * jx - g[2] * jy))
-            if not on_cage:
+    rho = np.empty(3)
+    s0 = np.empty(3)
+    cs = np.empty(3)
+    ac = np.empty(3)
+    for p in range(n):
+        row = out[p]
+        row[:] = 0.0
+        on_cage = False
+        for f in range(nf):
+            frame = frames[f]
+            d0 = (points[p, 0] - frame[0]) * inverse_scale
+            d1 = (points[p, 1] - frame[1]) * inverse_scale
+            d2 = (points[p, 2] - frame[2]) * inverse_scale
+            x = d0 * frame[3] + d1 * frame[4] + d2 * frame[5]
+            y = d0 * frame[6] + d1 * frame[7] + d2 * frame[8]
+            t = -(d0 * frame[9] + d1 * frame[10] + d2 * frame[11])      # height of x below the plane
+            outside = 0.0                                              # max over the edges of -rho
+            for k in range(3):
+                g = geometry[f, k]
+                dx, dy = g[0] - x, g[1] - y
+                rho[k] = dx * g[3] - dy * g[2]                         # inward distance of the foot to edge k
+                s0[k] = dx * g[2] + dy * g[3]
+                outside = max(outside, -rho[k])
+            if abs(t) <= ON_CAGE and outside <= ON_CAGE:               # on the triangle: barycentric
+                # Round-off-sized coordinates are zeroed, so that a point on an edge or a vertex gets
+                # the same row from every triangle it lies on (a vertex exactly that vertex).
+                row[:] = 0.0
                 total = 0.0
-                for j in range(row.shape[0]):
-                    total += row[j]
-                for j in range(row.shape[0]):
-                    row[j] /= total
+                for k in range(3):
+                    b = rho[k] * geometry[f, k, 5]
+                    if abs(b) > ON_CAGE:
+                        row[faces[f, k]] = b
+                        total += b
+                for k in range(3):
+                    row[faces[f, k]] /= total
+                on_cage = True
+                break
+            if abs(t) < UNDERFLOW:
+                continue
+            jx, jy = 0.0, 0.0                                          # J1 = -1/2 sum_e nu_e A_e(c_e)
+            inner = 0.0                                                # sum_e rho_e A_e(c_e)
+            for k in range(3):
+                g = geometry[f, k]
+                c = np.sqrt(rho[k] * rho[k] + t * t)
+                cs[k] = c
+                ac[k] = np.arctan2(c * g[4], c * c + s0[k] * (s0[k] + g[4])) / c
+                jx -= 0.5 * g[3] * ac[k]
+                jy += 0.5 * g[2] * ac[k]
+                inner += rho[k] * ac[k]
+            if outside <= abs(t):
+                t_j0 = inner / (2.0 * t)                               # t J0, regular kernel
+            else:
+                total = 0.0
+                for k in range(3):
+                    length = geometry[f, k, 4]
+                    total += _rho_e(rho[k], t, cs[k], s0[k], s0[k] + length, length, ac[k])
+                t_j0 = -0.5 * t * total                                # t J0, kernel singular at the foot
+            for k in range(3):
+                g = geometry[f, k]
+                row[faces[f, k]] += g[5] * (rho[k] * t_j0 - t * (g[3] * jx - g[2] * jy))
+        if not on_cage:
+            total = 0.0
+            for j in range(row.shape[0]):
+                total += row[j]
+            for j in range(row.shape[0]):
+                row[j] /= total

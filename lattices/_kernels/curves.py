@@ -12,9 +12,8 @@ from __future__ import annotations
 
 import numba as nb
 import numpy as np
-from numba import prange
 
-from . import BLOCK, kernel
+from . import kernel
 
 #: Closest-point candidates whose squared distances differ by at most this fraction
 #: are equally close; the one of least parameter wins (`closest_candidates`).
@@ -31,7 +30,8 @@ PARALLEL = 1e-12
 # Curves are ``m`` polynomial pieces in power form, ``coef`` ``(m, p + 1, 3)``; piece
 # ``i`` covers ``t`` in ``[i/m, (i+1)/m]`` with local parameter ``u = m t - i``.  The
 # kernels below run per point (the Newton iteration stops at a different step for each
-# point), in blocks of `BLOCK` rows in parallel; each point writes only its own rows.
+# point), on one thread: measured on two busy cores, threads cost more than they saved,
+# and a parallel kernel takes two to three times as long to compile.
 
 
 @nb.njit(cache=True, boundscheck=False)
@@ -71,7 +71,7 @@ def _piece_derivatives(coef, piece, u, out):  # pragma: no cover - compiled
         out[2, e] = v2
 
 
-@kernel(outputs=("out",), parallel=True, boundscheck=False)
+@kernel(outputs=("out",), boundscheck=False)
 def edge_parameters(vertices, dense_t, edge, foot, closed, out):  # pragma: no cover - compiled
     """Curve parameters of feet on the edges of a dense polyline sampling.
 
@@ -84,21 +84,20 @@ def edge_parameters(vertices, dense_t, edge, foot, closed, out):  # pragma: no c
     count = vertices.shape[0]
     step = 1.0 / (count if closed else count - 1)
     n = edge.size
-    for blk in prange((n + BLOCK - 1) // BLOCK):
-        for p in range(blk * BLOCK, min(n, (blk + 1) * BLOCK)):
-            e = edge[p]
-            f = (e + 1) % count
-            ax, ay, az = vertices[e, 0], vertices[e, 1], vertices[e, 2]
-            bx, by, bz = vertices[f, 0] - ax, vertices[f, 1] - ay, vertices[f, 2] - az
-            lam = ((foot[p, 0] - ax) * bx + (foot[p, 1] - ay) * by + (foot[p, 2] - az) * bz) / (
-                bx * bx + by * by + bz * bz)
-            lam = min(max(lam, 0.0), 1.0)
-            t = dense_t[e] + lam * step
-            if closed:
-                t -= np.floor(t)
-            else:
-                t = min(max(t, 0.0), 1.0)
-            out[p] = t
+    for p in range(n):
+        e = edge[p]
+        f = (e + 1) % count
+        ax, ay, az = vertices[e, 0], vertices[e, 1], vertices[e, 2]
+        bx, by, bz = vertices[f, 0] - ax, vertices[f, 1] - ay, vertices[f, 2] - az
+        lam = ((foot[p, 0] - ax) * bx + (foot[p, 1] - ay) * by + (foot[p, 2] - az) * bz) / (
+            bx * bx + by * by + bz * bz)
+        lam = min(max(lam, 0.0), 1.0)
+        t = dense_t[e] + lam * step
+        if closed:
+            t -= np.floor(t)
+        else:
+            t = min(max(t, 0.0), 1.0)
+        out[p] = t
 
 
 @kernel(outputs=("out",), boundscheck=False)
@@ -166,7 +165,7 @@ def _newton_closest(px, py, pz, t0, coef, closed, window, steps, tolerance, der)
     return best, best_d, bx, by, bz
 
 
-@kernel(outputs=("out_t", "out_c", "out_d"), parallel=True, boundscheck=False)
+@kernel(outputs=("out_t", "out_c", "out_d"), boundscheck=False)
 def refine_closest(points, start, coef, closed, window, steps, tolerance,
                    out_t, out_c, out_d):  # pragma: no cover - compiled
     """Safeguarded Newton on ``f(t) = |C(t) - p|^2 / 2`` from ``start``, per point.
@@ -180,17 +179,16 @@ def refine_closest(points, start, coef, closed, window, steps, tolerance,
     ``out_c = C(out_t)`` and ``out_d = |p - out_c|``.
     """
     n = points.shape[0]
-    for blk in prange((n + BLOCK - 1) // BLOCK):
-        der = np.empty((3, 3))
-        for p in range(blk * BLOCK, min(n, (blk + 1) * BLOCK)):
-            t, d2, bx, by, bz = _newton_closest(points[p, 0], points[p, 1], points[p, 2], start[p], coef, closed,
-                                                window, steps, tolerance, der)
-            out_t[p] = t
-            out_c[p, 0], out_c[p, 1], out_c[p, 2] = bx, by, bz
-            out_d[p] = np.sqrt(d2)
+    der = np.empty((3, 3))
+    for p in range(n):
+        t, d2, bx, by, bz = _newton_closest(points[p, 0], points[p, 1], points[p, 2], start[p], coef, closed,
+                                            window, steps, tolerance, der)
+        out_t[p] = t
+        out_c[p, 0], out_c[p, 1], out_c[p, 2] = bx, by, bz
+        out_d[p] = np.sqrt(d2)
 
 
-@kernel(outputs=("out_t", "out_c", "out_d"), parallel=True, boundscheck=False)
+@kernel(outputs=("out_t", "out_c", "out_d"), boundscheck=False)
 def closest_candidates(points, skip, chords, chord_t, chord_deviation, node_center, node_reach, node_first,
                        node_last, node_child, coef, closed, step, window, steps, tolerance,
                        out_t, out_c, out_d):  # pragma: no cover - compiled
@@ -213,72 +211,69 @@ def closest_candidates(points, skip, chords, chord_t, chord_deviation, node_cent
     ``node_center[k] +- node_reach[k]`` (grown by their largest deviation),
     its children are ``node_child[k]`` (``(2,)``, ``-1`` where absent; a
     leaf has none), node 0 is the root.  A node whose ball is
-    farther than the current distance is skipped whole.  Each point is
-    searched sequentially, so the result does not depend on thread
-    scheduling.
+    farther than the current distance is skipped whole.
     """
     n = points.shape[0]
-    for blk in prange((n + BLOCK - 1) // BLOCK):
-        der = np.empty((3, 3))
-        stack = np.empty(256, dtype=np.int64)
-        for p in range(blk * BLOCK, min(n, (blk + 1) * BLOCK)):
-            px, py, pz = points[p, 0], points[p, 1], points[p, 2]
-            best_t = out_t[p]
-            best_d = out_d[p]
-            best2 = best_d * best_d
-            bx, by, bz = out_c[p, 0], out_c[p, 1], out_c[p, 2]
-            top = 1
-            stack[0] = 0
-            while top > 0:
-                top -= 1
-                k = stack[top]
-                cx, cy, cz = px - node_center[k, 0], py - node_center[k, 1], pz - node_center[k, 2]
-                reach = best_d + node_reach[k]
-                if cx * cx + cy * cy + cz * cz > reach * reach:
+    der = np.empty((3, 3))
+    stack = np.empty(256, dtype=np.int64)
+    for p in range(n):
+        px, py, pz = points[p, 0], points[p, 1], points[p, 2]
+        best_t = out_t[p]
+        best_d = out_d[p]
+        best2 = best_d * best_d
+        bx, by, bz = out_c[p, 0], out_c[p, 1], out_c[p, 2]
+        top = 1
+        stack[0] = 0
+        while top > 0:
+            top -= 1
+            k = stack[top]
+            cx, cy, cz = px - node_center[k, 0], py - node_center[k, 1], pz - node_center[k, 2]
+            reach = best_d + node_reach[k]
+            if cx * cx + cy * cy + cz * cz > reach * reach:
+                continue
+            if node_child[k, 0] >= 0:
+                for c in range(2):
+                    if node_child[k, c] >= 0:
+                        stack[top] = node_child[k, c]
+                        top += 1
+                continue
+            for j in range(node_first[k], node_last[k]):
+                if j == skip[p]:
                     continue
-                if node_child[k, 0] >= 0:
-                    for c in range(2):
-                        if node_child[k, c] >= 0:
-                            stack[top] = node_child[k, c]
-                            top += 1
+                ax, ay, az = chords[j, 0, 0], chords[j, 0, 1], chords[j, 0, 2]
+                ex, ey, ez = chords[j, 1, 0] - ax, chords[j, 1, 1] - ay, chords[j, 1, 2] - az
+                wx, wy, wz = px - ax, py - ay, pz - az
+                lam = (wx * ex + wy * ey + wz * ez) / (ex * ex + ey * ey + ez * ez)
+                lam = min(max(lam, 0.0), 1.0)
+                dx, dy, dz = wx - lam * ex, wy - lam * ey, wz - lam * ez
+                bound = best_d + chord_deviation[j]
+                if dx * dx + dy * dy + dz * dz > bound * bound:
                     continue
-                for j in range(node_first[k], node_last[k]):
-                    if j == skip[p]:
-                        continue
-                    ax, ay, az = chords[j, 0, 0], chords[j, 0, 1], chords[j, 0, 2]
-                    ex, ey, ez = chords[j, 1, 0] - ax, chords[j, 1, 1] - ay, chords[j, 1, 2] - az
-                    wx, wy, wz = px - ax, py - ay, pz - az
-                    lam = (wx * ex + wy * ey + wz * ez) / (ex * ex + ey * ey + ez * ez)
-                    lam = min(max(lam, 0.0), 1.0)
-                    dx, dy, dz = wx - lam * ex, wy - lam * ey, wz - lam * ez
-                    bound = best_d + chord_deviation[j]
-                    if dx * dx + dy * dy + dz * dz > bound * bound:
-                        continue
-                    t0 = chord_t[j] + lam * step
-                    if closed:
-                        t0 -= np.floor(t0)
-                    else:
-                        t0 = min(max(t0, 0.0), 1.0)
-                    t, d2, x, y, z = _newton_closest(px, py, pz, t0, coef, closed, window, steps, tolerance, der)
-                    # The chord's ends are curve points: a closer end (an end minimum of an
-                    # open curve, or another local minimum) restarts Newton there.
-                    for end in range(2):
-                        ex, ey, ez = px - chords[j, end, 0], py - chords[j, end, 1], pz - chords[j, end, 2]
-                        if ex * ex + ey * ey + ez * ez < d2:
-                            t1 = chord_t[j] + end * step
-                            if closed:
-                                t1 -= np.floor(t1)
-                            else:
-                                t1 = min(max(t1, 0.0), 1.0)
-                            t, d2, x, y, z = _newton_closest(px, py, pz, t1, coef, closed, window, steps,
-                                                             tolerance, der)
-                    tie = TIE * best2
-                    if d2 < best2 - tie or (d2 <= best2 + tie and t < best_t):
-                        best_t, best2, bx, by, bz = t, d2, x, y, z
-                        best_d = np.sqrt(d2)
-            out_t[p] = best_t
-            out_c[p, 0], out_c[p, 1], out_c[p, 2] = bx, by, bz
-            out_d[p] = best_d
+                t0 = chord_t[j] + lam * step
+                if closed:
+                    t0 -= np.floor(t0)
+                else:
+                    t0 = min(max(t0, 0.0), 1.0)
+                t, d2, x, y, z = _newton_closest(px, py, pz, t0, coef, closed, window, steps, tolerance, der)
+                # The chord's ends are curve points: a closer end (an end minimum of an
+                # open curve, or another local minimum) restarts Newton there.
+                for end in range(2):
+                    ex, ey, ez = px - chords[j, end, 0], py - chords[j, end, 1], pz - chords[j, end, 2]
+                    if ex * ex + ey * ey + ez * ez < d2:
+                        t1 = chord_t[j] + end * step
+                        if closed:
+                            t1 -= np.floor(t1)
+                        else:
+                            t1 = min(max(t1, 0.0), 1.0)
+                        t, d2, x, y, z = _newton_closest(px, py, pz, t1, coef, closed, window, steps,
+                                                         tolerance, der)
+                tie = TIE * best2
+                if d2 < best2 - tie or (d2 <= best2 + tie and t < best_t):
+                    best_t, best2, bx, by, bz = t, d2, x, y, z
+                    best_d = np.sqrt(d2)
+        out_t[p] = best_t
+        out_c[p, 0], out_c[p, 1], out_c[p, 2] = bx, by, bz
+        out_d[p] = best_d
 
 
 @nb.njit(cache=True, boundscheck=False)
@@ -331,7 +326,7 @@ def _frame_normal(t, tx, ty, tz, normals, tangents, residual, closed):  # pragma
     return nx, ny, nz, ty * nz - tz * ny, tz * nx - tx * nz, tx * ny - ty * nx
 
 
-@kernel(outputs=("out",), parallel=True, boundscheck=False)
+@kernel(outputs=("out",), boundscheck=False)
 def frame_coordinates(coef, t, vectors, normals, tangents, residual, closed, out):  # pragma: no cover - compiled
     """``out[p] = (T.v, N.v, B.v)``: ``vectors[p]`` in the rotation-minimising frame at ``t[p]``.
 
@@ -339,17 +334,16 @@ def frame_coordinates(coef, t, vectors, normals, tangents, residual, closed, out
     (see `RotationMinimisingFrames`); the tangent is the curve's own.
     """
     n = t.size
-    for blk in prange((n + BLOCK - 1) // BLOCK):
-        for p in range(blk * BLOCK, min(n, (blk + 1) * BLOCK)):
-            _, _, _, tx, ty, tz = _point_and_unit_tangent(coef, t[p])
-            nx, ny, nz, bx, by, bz = _frame_normal(t[p], tx, ty, tz, normals, tangents, residual, closed)
-            vx, vy, vz = vectors[p, 0], vectors[p, 1], vectors[p, 2]
-            out[p, 0] = tx * vx + ty * vy + tz * vz
-            out[p, 1] = nx * vx + ny * vy + nz * vz
-            out[p, 2] = bx * vx + by * vy + bz * vz
+    for p in range(n):
+        _, _, _, tx, ty, tz = _point_and_unit_tangent(coef, t[p])
+        nx, ny, nz, bx, by, bz = _frame_normal(t[p], tx, ty, tz, normals, tangents, residual, closed)
+        vx, vy, vz = vectors[p, 0], vectors[p, 1], vectors[p, 2]
+        out[p, 0] = tx * vx + ty * vy + tz * vz
+        out[p, 1] = nx * vx + ny * vy + nz * vz
+        out[p, 2] = bx * vx + by * vy + bz * vz
 
 
-@kernel(outputs=("out",), parallel=True, boundscheck=False)
+@kernel(outputs=("out",), boundscheck=False)
 def axial_pose(coef, t, coords, weight, index, points, normals, tangents, residual, closed,
                twist, scale, out):  # pragma: no cover - compiled
     """Axial re-pose: ``out[index[p]] = P + w (A(t) + sc ((x, y) in the twisted N, B) + z T - P)``.
@@ -361,24 +355,23 @@ def axial_pose(coef, t, coords, weight, index, points, normals, tangents, residu
     n = t.size
     has_twist = twist.size > 0
     has_scale = scale.size > 0
-    for blk in prange((n + BLOCK - 1) // BLOCK):
-        for p in range(blk * BLOCK, min(n, (blk + 1) * BLOCK)):
-            tt = t[p]
-            cx, cy, cz, tx, ty, tz = _point_and_unit_tangent(coef, tt)
-            nx, ny, nz, bx, by, bz = _frame_normal(tt, tx, ty, tz, normals, tangents, residual, closed)
-            if has_twist:
-                c, s = np.cos(twist[p]), np.sin(twist[p])
-                nx, ny, nz, bx, by, bz = (c * nx + s * bx, c * ny + s * by, c * nz + s * bz,
-                                          c * bx - s * nx, c * by - s * ny, c * bz - s * nz)
-            z, x, y = coords[p, 0], coords[p, 1], coords[p, 2]
-            ox, oy, oz = x * nx + y * bx, x * ny + y * by, x * nz + y * bz
-            if has_scale:
-                ox, oy, oz = ox * scale[p], oy * scale[p], oz * scale[p]
-            r = index[p]
-            w = weight[p]
-            out[r, 0] = points[r, 0] + w * (cx + ox + z * tx - points[r, 0])
-            out[r, 1] = points[r, 1] + w * (cy + oy + z * ty - points[r, 1])
-            out[r, 2] = points[r, 2] + w * (cz + oz + z * tz - points[r, 2])
+    for p in range(n):
+        tt = t[p]
+        cx, cy, cz, tx, ty, tz = _point_and_unit_tangent(coef, tt)
+        nx, ny, nz, bx, by, bz = _frame_normal(tt, tx, ty, tz, normals, tangents, residual, closed)
+        if has_twist:
+            c, s = np.cos(twist[p]), np.sin(twist[p])
+            nx, ny, nz, bx, by, bz = (c * nx + s * bx, c * ny + s * by, c * nz + s * bz,
+                                      c * bx - s * nx, c * by - s * ny, c * bz - s * nz)
+        z, x, y = coords[p, 0], coords[p, 1], coords[p, 2]
+        ox, oy, oz = x * nx + y * bx, x * ny + y * by, x * nz + y * bz
+        if has_scale:
+            ox, oy, oz = ox * scale[p], oy * scale[p], oz * scale[p]
+        r = index[p]
+        w = weight[p]
+        out[r, 0] = points[r, 0] + w * (cx + ox + z * tx - points[r, 0])
+        out[r, 1] = points[r, 1] + w * (cy + oy + z * ty - points[r, 1])
+        out[r, 2] = points[r, 2] + w * (cz + oz + z * tz - points[r, 2])
 
 
 
@@ -399,7 +392,7 @@ def _rotate(ax, ay, az, angle, vx, vy, vz):  # pragma: no cover - compiled
             vz * c + (ax * vy - ay * vx) * s + az * d)
 
 
-@kernel(outputs=("num", "den", "top"), parallel=True, boundscheck=False)
+@kernel(outputs=("num", "den", "top"), boundscheck=False)
 def wire_blend(slot, t, offset, tangent, weight, scale, twist, strength, rotation,
                coef, reference, mode, exponent, num, den, top):  # pragma: no cover - compiled
     """One wire's displacements ``dP``, accumulated into a running weighted sum.
@@ -416,81 +409,78 @@ def wire_blend(slot, t, offset, tangent, weight, scale, twist, strength, rotatio
     e^top`` with ``top`` the largest log-weight so far, so that large
     exponents neither overflow nor underflow (a zero weight adds nothing).
     Where ``W' = 0`` (a cusp of the deformed wire) the rotation is skipped.
-    Rows run in blocks of `BLOCK` in parallel: slots are distinct within one
-    call, so no two rows write the same sums.
     """
     n = t.size
     varying_scale = scale.size > 1
     varying_twist = twist.size > 1
-    for blk in prange((n + BLOCK - 1) // BLOCK):
-        for p in range(blk * BLOCK, min(n, (blk + 1) * BLOCK)):
-            ox, oy, oz = offset[p, 0], offset[p, 1], offset[p, 2]
-            f = weight[p]
-            s = scale[p] if varying_scale else scale[0]
-            k = 1.0 + strength * (s - 1.0) * f
-            qx, qy, qz = ox * k, oy * k, oz * k
-            ax, ay, az = tangent[p, 0], tangent[p, 1], tangent[p, 2]
-            tau = (twist[p] if varying_twist else twist[0]) * strength * f
-            if tau != 0.0:
-                qx, qy, qz = _rotate(ax, ay, az, tau, qx, qy, qz)
-            wx, wy, wz, bx, by, bz = _point_and_unit_tangent(coef, t[p])
-            hx, hy, hz, _, _, _ = _point_and_unit_tangent(reference, t[p])
-            if rotation > 0.0 and bx * bx + by * by + bz * bz > 0.5:      # else W' = 0 here: no rotation
-                cx, cy, cz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
-                sine = np.sqrt(cx * cx + cy * cy + cz * cz)
-                cosine = ax * bx + ay * by + az * bz
-                angle = 0.0
-                if sine > PARALLEL:
-                    cx, cy, cz = cx / sine, cy / sine, cz / sine
-                    angle = np.arctan2(sine, cosine)
-                elif cosine < 0.0:
-                    # Antiparallel: a half turn about the axis perpendicular to t_R and to
-                    # the coordinate axis least aligned with it.
-                    ux, uy, uz = 0.0, 0.0, 0.0
-                    if abs(ax) <= abs(ay) and abs(ax) <= abs(az):
-                        ux = 1.0
-                    elif abs(ay) <= abs(az):
-                        uy = 1.0
-                    else:
-                        uz = 1.0
-                    cx, cy, cz = ay * uz - az * uy, az * ux - ax * uz, ax * uy - ay * ux
-                    length = np.sqrt(cx * cx + cy * cy + cz * cz)
-                    cx, cy, cz = cx / length, cy / length, cz / length
-                    angle = np.pi
-                angle *= rotation * f
-                if angle != 0.0:
-                    qx, qy, qz = _rotate(cx, cy, cz, angle, qx, qy, qz)
-            dx = qx - ox + f * (wx - hx)
-            dy = qy - oy + f * (wy - hy)
-            dz = qz - oz + f * (wz - hz)
-            q = slot[p]
-            if mode == 0:
-                num[q, 0] += dx
-                num[q, 1] += dy
-                num[q, 2] += dz
-                continue
-            if mode == 1:
-                size = np.sqrt(dx * dx + dy * dy + dz * dz)
-            else:
-                size = abs(f)
-            if exponent == 0.0:
-                log_weight = 0.0
-            elif size > 0.0:
-                log_weight = exponent * np.log(size)
-            else:
-                continue
-            if log_weight > top[q]:
-                shrink = np.exp(top[q] - log_weight)
-                num[q, 0] *= shrink
-                num[q, 1] *= shrink
-                num[q, 2] *= shrink
-                den[q] *= shrink
-                top[q] = log_weight
-            w = np.exp(log_weight - top[q])
-            num[q, 0] += w * dx
-            num[q, 1] += w * dy
-            num[q, 2] += w * dz
-            den[q] += w
+    for p in range(n):
+        ox, oy, oz = offset[p, 0], offset[p, 1], offset[p, 2]
+        f = weight[p]
+        s = scale[p] if varying_scale else scale[0]
+        k = 1.0 + strength * (s - 1.0) * f
+        qx, qy, qz = ox * k, oy * k, oz * k
+        ax, ay, az = tangent[p, 0], tangent[p, 1], tangent[p, 2]
+        tau = (twist[p] if varying_twist else twist[0]) * strength * f
+        if tau != 0.0:
+            qx, qy, qz = _rotate(ax, ay, az, tau, qx, qy, qz)
+        wx, wy, wz, bx, by, bz = _point_and_unit_tangent(coef, t[p])
+        hx, hy, hz, _, _, _ = _point_and_unit_tangent(reference, t[p])
+        if rotation > 0.0 and bx * bx + by * by + bz * bz > 0.5:      # else W' = 0 here: no rotation
+            cx, cy, cz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+            sine = np.sqrt(cx * cx + cy * cy + cz * cz)
+            cosine = ax * bx + ay * by + az * bz
+            angle = 0.0
+            if sine > PARALLEL:
+                cx, cy, cz = cx / sine, cy / sine, cz / sine
+                angle = np.arctan2(sine, cosine)
+            elif cosine < 0.0:
+                # Antiparallel: a half turn about the axis perpendicular to t_R and to
+                # the coordinate axis least aligned with it.
+                ux, uy, uz = 0.0, 0.0, 0.0
+                if abs(ax) <= abs(ay) and abs(ax) <= abs(az):
+                    ux = 1.0
+                elif abs(ay) <= abs(az):
+                    uy = 1.0
+                else:
+                    uz = 1.0
+                cx, cy, cz = ay * uz - az * uy, az * ux - ax * uz, ax * uy - ay * ux
+                length = np.sqrt(cx * cx + cy * cy + cz * cz)
+                cx, cy, cz = cx / length, cy / length, cz / length
+                angle = np.pi
+            angle *= rotation * f
+            if angle != 0.0:
+                qx, qy, qz = _rotate(cx, cy, cz, angle, qx, qy, qz)
+        dx = qx - ox + f * (wx - hx)
+        dy = qy - oy + f * (wy - hy)
+        dz = qz - oz + f * (wz - hz)
+        q = slot[p]
+        if mode == 0:
+            num[q, 0] += dx
+            num[q, 1] += dy
+            num[q, 2] += dz
+            continue
+        if mode == 1:
+            size = np.sqrt(dx * dx + dy * dy + dz * dz)
+        else:
+            size = abs(f)
+        if exponent == 0.0:
+            log_weight = 0.0
+        elif size > 0.0:
+            log_weight = exponent * np.log(size)
+        else:
+            continue
+        if log_weight > top[q]:
+            shrink = np.exp(top[q] - log_weight)
+            num[q, 0] *= shrink
+            num[q, 1] *= shrink
+            num[q, 2] *= shrink
+            den[q] *= shrink
+            top[q] = log_weight
+        w = np.exp(log_weight - top[q])
+        num[q, 0] += w * dx
+        num[q, 1] += w * dy
+        num[q, 2] += w * dz
+        den[q] += w
 
 
 @kernel(outputs=("out",), boundscheck=False)

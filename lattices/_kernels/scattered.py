@@ -1,25 +1,24 @@
 """Scattered-data interpolation: the row passes of the RBF weights and displacements.
 
 `lattices.deformers.scattered` builds the systems; these kernels apply them
-row by row, each output row written by one thread and summed in a fixed
-order, so the bits do not depend on the threads.
+row by row, each output summed in a fixed order.  They run on one thread:
+measured on two busy cores, threads did not pay, and a parallel kernel takes
+two to three times as long to compile.
 """
 
 from __future__ import annotations
-
-from numba import prange
 
 from . import kernel
 
 __all__ = ["contract_rows", "dense_rows", "gather_sum"]
 
 
-@kernel(outputs=("out",), fixed={"group": "int32", "stencils": "int32"}, parallel=True, boundscheck=False)
+@kernel(outputs=("out",), fixed={"group": "int32", "stencils": "int32"}, boundscheck=False)
 def gather_sum(group, stencils, weights, delta, out):  # pragma: no cover - compiled
     """``out[i] = sum_j weights[i, j] delta[stencils[group[i], j]]``."""
     n, k = weights.shape
     dim = delta.shape[1]
-    for i in prange(n):
+    for i in range(n):
         g = group[i]
         for c in range(dim):
             total = 0.0
@@ -28,12 +27,12 @@ def gather_sum(group, stencils, weights, delta, out):  # pragma: no cover - comp
             out[i, c] = total
 
 
-@kernel(outputs=("out",), fixed={"group": "int32"}, parallel=True, boundscheck=False)
+@kernel(outputs=("out",), fixed={"group": "int32"}, boundscheck=False)
 def contract_rows(basis, group, operators, out):  # pragma: no cover - compiled
     """``out[i, j] = sum_a basis[i, a] operators[group[i], a, j]`` (no gathered copy of the operators)."""
     n, width = basis.shape
     k = out.shape[1]
-    for i in prange(n):
+    for i in range(n):
         g = group[i]
         for j in range(k):
             out[i, j] = 0.0
@@ -43,19 +42,19 @@ def contract_rows(basis, group, operators, out):  # pragma: no cover - compiled
                 out[i, j] += value * operators[g, a, j]
 
 
-@kernel(outputs=("out",), parallel=True, boundscheck=False)
+@kernel(outputs=("out",), boundscheck=False)
 def dense_rows(matrix, coefficients, out):  # pragma: no cover - compiled
-    """``out = matrix @ coefficients`` for a tall ``matrix`` and a thin ``coefficients``, row-parallel.
+    """``out = matrix @ coefficients`` for a tall ``matrix`` and a thin ``coefficients``, row by row.
 
     Each output is summed over ``j`` in order from 0 (the same bits
-    whatever the threads or chunks).  With three columns, four rows are
+    whatever the chunks).  With three columns, four rows are
     summed together: twelve independent sums instead of three, each of
     which would wait for its previous addition.
     """
     n, m = matrix.shape
     dim = coefficients.shape[1]
     quads = n // 4 if dim == 3 else 0
-    for q in prange(quads):
+    for q in range(quads):
         rows = matrix[4 * q:4 * q + 4]             # a view: its indices are not wrapped around
         a0 = a1 = a2 = b0 = b1 = b2 = c0 = c1 = c2 = d0 = d1 = d2 = 0.0
         for j in range(m):
@@ -81,7 +80,7 @@ def dense_rows(matrix, coefficients, out):  # pragma: no cover - compiled
         block[1, 0], block[1, 1], block[1, 2] = b0, b1, b2
         block[2, 0], block[2, 1], block[2, 2] = c0, c1, c2
         block[3, 0], block[3, 1], block[3, 2] = d0, d1, d2
-    for i in prange(4 * quads, n):
+    for i in range(4 * quads, n):
         for c in range(dim):
             total = 0.0
             for j in range(m):

@@ -5,13 +5,16 @@ face ``f`` has the corners ``corners[offsets[f]:offsets[f + 1]]``.  A binding
 holds, per (point, face) pair, the face and the pair's weighted frame
 coordinates; pairs are sorted by point, and point ``i``'s pairs are
 ``offsets[i]:offsets[i + 1]``.
+
+The kernels run on one thread: measured on two busy cores, threads cost more
+than they saved on every pass of a bind and a re-pose, and a parallel kernel
+takes two to three times as long to compile.
 """
 
 from __future__ import annotations
 
 import numba as nb
 import numpy as np
-from numba import prange
 
 from . import kernel
 
@@ -68,10 +71,10 @@ def _triangle_sq(px, py, pz, a, b, c):  # pragma: no cover - compiled
     return dx * dx + dy * dy + dz * dz
 
 
-@kernel(outputs=("out",), parallel=True, boundscheck=False)
+@kernel(outputs=("out",), boundscheck=False)
 def pair_distances(points, point, face, vertices, offsets, corners, out):  # pragma: no cover - compiled
     """``out[j]`` = distance from ``points[point[j]]`` to polygon ``face[j]`` (minimum over its fan from its first corner)."""
-    for j in prange(point.size):
+    for j in range(point.size):
         px, py, pz = points[point[j], 0], points[point[j], 1], points[point[j], 2]
         start, stop = offsets[face[j]], offsets[face[j] + 1]
         apex = vertices[corners[start]]
@@ -81,7 +84,7 @@ def pair_distances(points, point, face, vertices, offsets, corners, out):  # pra
         out[j] = np.sqrt(best)
 
 
-@kernel(outputs=("out", "flags"), fixed={"flags": "int8"}, parallel=True, boundscheck=False)
+@kernel(outputs=("out", "flags"), fixed={"flags": "int8"}, boundscheck=False)
 def face_frames(vertices, offsets, corners, cos, sin, rigid, min_area, min_det, out, flags):  # pragma: no cover - compiled
     """``out[f] = [o | a | b | n]`` for every face (see `lattices.deformers.wraps.Wrap`).
 
@@ -90,7 +93,7 @@ def face_frames(vertices, offsets, corners, cos, sin, rigid, min_area, min_det, 
     the area is at most ``min_area``, 2 where ``|det [a | b | n]|`` is at
     most ``min_det |a| |b|``, 0 otherwise.
     """
-    for f in prange(offsets.size - 1):
+    for f in range(offsets.size - 1):
         start, stop = offsets[f], offsets[f + 1]
         size = stop - start
         ox = oy = oz = 0.0
@@ -166,7 +169,7 @@ def grid_fill(low, high, origin, cell, dims, cell_start, entries):  # pragma: no
                         cursor[c] += 1
 
 
-@kernel(outputs=("offsets", "faces"), parallel=True, boundscheck=False)
+@kernel(outputs=("offsets", "faces"), boundscheck=False)
 def grid_candidates(points, origin, cell, dims, cell_start, entries, low, high, offsets, faces):  # pragma: no cover - compiled
     """The faces whose box ``[low, high]`` holds each point, in face order, from the grid of `grid_fill`.
 
@@ -175,7 +178,7 @@ def grid_candidates(points, origin, cell, dims, cell_start, entries, low, high, 
     ``faces[offsets[p]:offsets[p + 1]]``.
     """
     count = faces.size == 0
-    for p in prange(points.shape[0]):
+    for p in range(points.shape[0]):
         x, y, z = points[p, 0], points[p, 1], points[p, 2]
         fi, fj, fk = (x - origin[0]) / cell, (y - origin[1]) / cell, (z - origin[2]) / cell
         if not (0.0 <= fi < dims[0] and 0.0 <= fj < dims[1] and 0.0 <= fk < dims[2]):
@@ -193,10 +196,10 @@ def grid_candidates(points, origin, cell, dims, cell_start, entries, low, high, 
             offsets[p + 1] = slot
 
 
-@kernel(outputs=("out",), parallel=True, boundscheck=False)
+@kernel(outputs=("out",), boundscheck=False)
 def pair_coefficients(points, point, face, weight, origins, inverses, out):  # pragma: no cover - compiled
     """``out[j] = weight[j] * (1, L)`` with ``L = M^-1 (P - o)`` in the frame of ``face[j]``."""
-    for j in prange(point.size):
+    for j in range(point.size):
         f = face[j]
         dx = points[point[j], 0] - origins[f, 0]
         dy = points[point[j], 1] - origins[f, 1]
@@ -208,10 +211,10 @@ def pair_coefficients(points, point, face, weight, origins, inverses, out):  # p
 
 
 # No fastmath here: with it LLVM vectorises the gathers, which this access pattern runs slower.
-@kernel(outputs=("out",), fixed={"face": "int32"}, parallel=True, boundscheck=False)
+@kernel(outputs=("out",), fixed={"face": "int32"}, boundscheck=False)
 def wrap_deform(points, offsets, face, coefficients, transforms, out):  # pragma: no cover - compiled
     """``out[i] = sum_j transforms[face[j]] @ coefficients[j]`` over point ``i``'s pairs; unbound rows copied."""
-    for i in prange(points.shape[0]):
+    for i in range(points.shape[0]):
         start, stop = offsets[i], offsets[i + 1]
         if start == stop:
             out[i, 0], out[i, 1], out[i, 2] = points[i, 0], points[i, 1], points[i, 2]

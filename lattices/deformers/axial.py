@@ -36,7 +36,6 @@ from ..errors import DegenerateError, InputError, as_array, as_count, as_points,
 from ..geometry.bases import bernstein
 from ..geometry.falloff import FALLOFFS, check_falloff, falloff_weights
 from ..glossary import DEFAULT_CURVE_CONTROLS
-from .._kernels import BLOCK, SERIAL_BLOCKS, serial_below
 from .._kernels.curves import axial_pose, frame_coordinates
 from ..geometry.curves import Curve, RotationMinimisingFrames, _twist_function, principal_axis_curve
 
@@ -301,9 +300,8 @@ class AxialDeformer(Deformer):
         index, t, foot, weight = candidates[keep], t[keep], foot[keep], weight[keep]
         coords = np.empty((index.size, 3))        # (z, x, y) in the frame (T, N, B)
         field = self._frames
-        with serial_below(-(-index.size // BLOCK), SERIAL_BLOCKS):
-            frame_coordinates(curve._coef, t, points[index] - foot, field._normals, field._tangents,
-                              field._residual, curve.closed, coords)
+        frame_coordinates(curve._coef, t, points[index] - foot, field._normals, field._tangents,
+                          field._residual, curve.closed, coords)
         inside = np.zeros(points.shape[0], dtype=bool)
         inside[index] = True
         return self._binding(points, inside, arrays={"index": index, "t": t, "coords": coords, "weight": weight})
@@ -333,9 +331,8 @@ class AxialDeformer(Deformer):
         for func in (pose["twist"], pose["scale"]):
             profiles.append(np.empty(0) if func is None else
                             np.ascontiguousarray(np.broadcast_to(np.asarray(func(t), dtype=np.float64), t.shape)))
-        with serial_below(-(-t.size // BLOCK), SERIAL_BLOCKS):
-            axial_pose(curve._coef, t, binding.coords, binding.weight, binding.index, binding.points,
-                       frames._normals, frames._tangents, frames._residual, curve.closed, *profiles, out)
+        axial_pose(curve._coef, t, binding.coords, binding.weight, binding.index, binding.points,
+                   frames._normals, frames._tangents, frames._residual, curve.closed, *profiles, out)
         return out
 
 

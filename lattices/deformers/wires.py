@@ -39,7 +39,6 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from .._kernels import BLOCK, SERIAL_BLOCKS, serial_below
 from .._kernels.curves import add_blend, wire_blend
 from ..core import Binding, Deformer, as_point_source
 from ..declared import Declared, Param
@@ -233,8 +232,7 @@ def _mesh_edges(mesh):
 def _add_rows(points, rows, num, den, normalise):
     """A copy of ``points`` with the blended displacements added to ``rows`` (see `add_blend`)."""
     out = points.copy()
-    with serial_below(-(-rows.size // BLOCK), SERIAL_BLOCKS):
-        add_blend(rows, num, den, normalise, out)
+    add_blend(rows, num, den, normalise, out)
     return out
 
 
@@ -640,11 +638,10 @@ class Wire(_DifferencedJacobian, Deformer):
     def _accumulate(self, arrays, slot, pose, mode, exponent, num, den, top):
         """Add this wire's displacements of the bound rows into the blend sums (see `wire_blend`)."""
         t = arrays["t"]
-        with serial_below(-(-t.size // BLOCK), SERIAL_BLOCKS):
-            wire_blend(slot, t, arrays["offset"], arrays["tangent"], arrays["weight"], arrays["scale"],
-                       arrays["twist"], float(pose["strength"]), self.rotation,
-                       self._pose_coefficients(pose["curve"]), self.curve._coef, mode, float(exponent),
-                       num, den, top)
+        wire_blend(slot, t, arrays["offset"], arrays["tangent"], arrays["weight"], arrays["scale"],
+                   arrays["twist"], float(pose["strength"]), self.rotation,
+                   self._pose_coefficients(pose["curve"]), self.curve._coef, mode, float(exponent),
+                   num, den, top)
 
     def _deform(self, binding, pose):
         arrays = dict(binding.arrays)

@@ -30,7 +30,6 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from .._kernels import BLOCK, SERIAL_BLOCKS, serial_below
 from .._kernels.wraps import face_frames, grid_candidates, grid_fill, pair_coefficients, pair_distances, wrap_deform
 from ..core import Deformer, chunks
 from ..declared import Param
@@ -178,9 +177,8 @@ def _frames(vertices, rings: _Rings, frame: str, min_area: float):
     """
     transforms = np.empty((rings.sizes.size, 3, 4))
     flags = np.empty(rings.sizes.size, dtype=np.int8)
-    with serial_below(-(-rings.sizes.size // BLOCK), SERIAL_BLOCKS):
-        face_frames(vertices, rings.offsets, rings.corners, rings.cos, rings.sin, frame == "rigid", min_area,
-                     DEGENERATE_FRAME, transforms, flags)
+    face_frames(vertices, rings.offsets, rings.corners, rings.cos, rings.sin, frame == "rigid", min_area,
+                 DEGENERATE_FRAME, transforms, flags)
     return transforms, flags
 
 
@@ -570,11 +568,10 @@ class Wrap(Deformer):
         """Every (point, face) pair whose grown face box holds the point: sorted by point, then face."""
         offsets = np.zeros(points.shape[0] + 1, dtype=np.int64)
         empty = np.zeros(0, dtype=np.int64)
-        with serial_below(-(-points.shape[0] // BLOCK), SERIAL_BLOCKS):
-            grid_candidates(points, *grid, offsets, empty)
-            np.cumsum(offsets, out=offsets)
-            face = np.empty(int(offsets[-1]), dtype=np.int64)
-            grid_candidates(points, *grid, offsets, face)
+        grid_candidates(points, *grid, offsets, empty)
+        np.cumsum(offsets, out=offsets)
+        face = np.empty(int(offsets[-1]), dtype=np.int64)
+        grid_candidates(points, *grid, offsets, face)
         point = np.repeat(np.arange(points.shape[0]), np.diff(offsets))
         return point, face
 
@@ -595,8 +592,7 @@ class Wrap(Deformer):
         """Pairs (point, face, weight) of the faces within ``radius`` of the points of ``chunk``."""
         point, face = self._candidates(chunk, grid)
         distance = np.empty(point.size)
-        with serial_below(-(-point.size // BLOCK), SERIAL_BLOCKS):
-            pair_distances(chunk, point, face, self._rest, self._offsets, self._corners, distance)
+        pair_distances(chunk, point, face, self._rest, self._offsets, self._corners, distance)
         keep, weight = self._weights(point, distance, radius)
         return point[keep], face[keep], weight
 
@@ -636,8 +632,7 @@ class Wrap(Deformer):
                 order = np.argsort(point, kind="stable")
                 point, face, weight = point[order], face[order], weight[order]
             block = np.empty((point.size, 4))
-            with serial_below(-(-point.size // BLOCK), SERIAL_BLOCKS):
-                pair_coefficients(chunk, point, face, weight, self._origins, self._inverses, block)
+            pair_coefficients(chunk, point, face, weight, self._origins, self._inverses, block)
             counts[part] = np.bincount(point, minlength=chunk.shape[0])
             faces.append(face.astype(np.int32))
             coefficients.append(block)
@@ -653,8 +648,7 @@ class Wrap(Deformer):
         transforms, flags = _frames(pose, self._rings, self.frame, self._min_area)
         self._check_faces(flags, "pose")
         out = np.empty_like(binding.points)
-        with serial_below(-(-binding.n_points // BLOCK), SERIAL_BLOCKS):
-            wrap_deform(binding.points, binding.offsets, binding.face, binding.coefficients, transforms, out)
+        wrap_deform(binding.points, binding.offsets, binding.face, binding.coefficients, transforms, out)
         return out
 
 

@@ -487,15 +487,13 @@ class Curve(Declared, abc.ABC):
         """Squared distances, curve parameters, feet and chord indices on the search polyline (libigl)."""
         import igl
 
-        from .._kernels import BLOCK, SERIAL_BLOCKS, serial_below
         from .._kernels.curves import edge_parameters
 
         vertices = self._search
         squared, edge, foot = igl.point_mesh_squared_distance(points, vertices, self._edges)
         t = np.empty(points.shape[0])
-        with serial_below(-(-t.size // BLOCK), SERIAL_BLOCKS):
-            edge_parameters(vertices, self._search_t, np.ascontiguousarray(edge, dtype=np.int64),
-                            np.ascontiguousarray(foot, dtype=np.float64), self.closed, t)
+        edge_parameters(vertices, self._search_t, np.ascontiguousarray(edge, dtype=np.int64),
+                        np.ascontiguousarray(foot, dtype=np.float64), self.closed, t)
         return squared, t, foot, edge
 
     def _refine_closest(self, points, start, edge=None):
@@ -504,7 +502,6 @@ class Curve(Declared, abc.ABC):
         ``edge`` (optional) is the search chord ``start`` lies on; the search
         does not start Newton from it again.
         """
-        from .._kernels import BLOCK, SERIAL_BLOCKS, serial_below
         from .._kernels.curves import closest_candidates, refine_closest
 
         n = points.shape[0]
@@ -514,11 +511,10 @@ class Curve(Declared, abc.ABC):
         points = np.ascontiguousarray(points)
         skip = np.full(n, -1, dtype=np.int64) if edge is None else np.ascontiguousarray(edge, dtype=np.int64)
         t, closest, distance = np.empty(n), np.empty((n, 3)), np.empty(n)
-        with serial_below(-(-n // BLOCK), SERIAL_BLOCKS):
-            refine_closest(points, np.ascontiguousarray(start), self._coef, self.closed,
-                           window, steps, CONVERGED * step, t, closest, distance)
-            closest_candidates(points, skip, *self._candidate_search(), self._coef, self.closed,
-                               step, window, steps, CONVERGED * step, t, closest, distance)
+        refine_closest(points, np.ascontiguousarray(start), self._coef, self.closed,
+                       window, steps, CONVERGED * step, t, closest, distance)
+        closest_candidates(points, skip, *self._candidate_search(), self._coef, self.closed,
+                           step, window, steps, CONVERGED * step, t, closest, distance)
         return t, closest, distance
 
     # -- frames --------------------------------------------------------------------------

@@ -36,8 +36,8 @@ def checked_points(points, name: str = "points", dim=3, float32: bool = False,
     Same arguments, result and errors as `lattices.errors.as_points`; a
     C- or otherwise-ordered ``(n, dim)`` array of at least `FAST_COPY` rows
     in the target precision is copied and checked for finiteness and
-    ``limit`` in blocks of rows in parallel, so that the copy and the check
-    share their memory traffic.
+    ``limit`` in one pass, so that the copy and the check share their memory
+    traffic.
     """
     keep = float32 and getattr(points, "dtype", None) == np.float32
     dtype = np.float32 if keep else np.float64
