@@ -81,6 +81,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 from scipy.special import comb
 
+from ._kernels import newton as _kernel
 from .arrays import read_only
 from .errors import DegenerateError, InputError, as_array, as_count, as_points, as_positive, check_choice
 from .geometry.bases import bernstein
@@ -526,6 +527,13 @@ class BezierVolume:
         if self.size == 0:
             raise DegenerateError("`control_points` are all equal; the volume is degenerate")
         self._frame = _affine_frame(self)
+        # The net as one cell of the compiled Newton: taps in C order, Bernstein bases per axis.
+        taps = int(np.prod(net.shape[:3]))
+        self._kernel_cell = tuple(read_only(a) for a in (
+            np.ascontiguousarray(net.reshape(taps, 3)), np.arange(taps, dtype=np.int64)[None, :],
+            np.arange(taps, dtype=np.int64), np.array(net.shape[:3], dtype=np.int64),
+            np.full(3, _kernel.FORMS.index("bernstein"), dtype=np.int64), np.zeros((3, 1, 1)),
+            np.zeros((0, 2), dtype=np.int64)))
 
     @property
     def control_points(self) -> np.ndarray:
@@ -799,8 +807,36 @@ def _step(jac, residual, damping):
     return step
 
 
+def _newton_for(volume):
+    """The Newton iteration for ``volume``: compiled for a `BezierVolume`, the vectorised reference otherwise."""
+    return _compiled_newton if type(volume) is BezierVolume else _newton
+
+
+def _compiled_newton(volume, points, params, tol_abs, max_iter):
+    """`_newton` on a `BezierVolume` by the compiled iteration (`lattices._kernels.newton.invert_cells`).
+
+    The same steps, safeguards and counts, one point at a time; the cell is
+    evaluated by sum factorisation, so values agree with `_newton`'s to
+    round-off.  Returns (params, converged, iterations).
+    """
+    n = points.shape[0]
+    params = np.array(params, dtype=np.float64, order="C", copy=True)
+    converged = np.zeros(n, dtype=bool)
+    iterations = np.zeros(n, dtype=np.int64)
+    if n:
+        _kernel.invert_cells(*volume._kernel_cell, np.zeros(n, dtype=np.int64), points, float(tol_abs),
+                             int(max_iter), True, False, -4.0, 5.0, SINGULAR, MAX_STEP, HALVINGS, params, np.empty(n),
+                             converged, iterations)
+    return params, converged, iterations
+
+
 def _newton(volume, points, params, tol_abs, max_iter):
-    """Damped Newton / Levenberg-Marquardt from ``params``; returns (params, converged, iterations)."""
+    """Damped Newton / Levenberg-Marquardt from ``params``; returns (params, converged, iterations).
+
+    Vectorised over points, for any `ParametricVolume`; the reference the
+    compiled iteration (`_compiled_newton`, used for Bezier volumes on the
+    unit cube, where iterates stay in [-4, 5]) is tested against.
+    """
     n = points.shape[0]
     bounds = np.asarray(volume.bounds, dtype=np.float64)
     width = bounds[:, 1] - bounds[:, 0]
@@ -974,7 +1010,7 @@ def _subdivision(volume, frame, points, tol_abs, max_iter, boundary, depth, cand
         rows, begin = rows[fresh], starts[pick][fresh]
         if rows.size == 0:
             break
-        p, conv, its = _newton(volume, points[rows], begin, tol_abs, max_iter)
+        p, conv, its = _newton_for(volume)(volume, points[rows], begin, tol_abs, max_iter)
         p, res, ins = _classify(volume, points[rows], p, conv, tol_abs, boundary)
         iterations[rows] += its
         take = _better(inside[rows], residual[rows], ins, res) | ~tried[rows]
@@ -997,7 +1033,7 @@ def _subdivision(volume, frame, points, tol_abs, max_iter, boundary, depth, cand
     if rejected.size:
         # Outside every control-net box: certainly outside; still report where Newton lands.
         guess = params[rejected]
-        p, conv, its = _newton(volume, points[rejected], guess, tol_abs, max_iter)
+        p, conv, its = _newton_for(volume)(volume, points[rejected], guess, tol_abs, max_iter)
         res = np.linalg.norm(volume.evaluate(p) - points[rejected], axis=1)
         params[rejected], residual[rejected], converged[rejected] = p, res, conv
         iterations[rejected] = its
@@ -1123,7 +1159,8 @@ def invert(volume, points, method: str = "newton", tol: float = 1e-10, max_iter:
             p, res, ins = _classify(volume, chunk, p, conv, tol_abs, boundary, res)
             params[sl], converged[sl], residual[sl], inside[sl] = p, conv, res, ins
         elif method == "newton":
-            p, conv, its = _newton(volume, chunk, _starts(volume, frame, chunk, start, grid), tol_abs, max_iter)
+            begin_params = _starts(volume, frame, chunk, start, grid)
+            p, conv, its = _newton_for(volume)(volume, chunk, begin_params, tol_abs, max_iter)
             p, res, ins = _classify(volume, chunk, p, conv, tol_abs, boundary)
             if fallback and np.ndim(getattr(volume, "control_points", None)) == 4:
                 box = np.asarray(volume.bounding_box if hasattr(volume, "bounding_box") else

@@ -69,12 +69,12 @@ References
 
 from __future__ import annotations
 
-import numba as nb
 import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
 from .._kernels.arrays import counting_order
+from .._kernels.hexmesh import add_displacements
 from ..core import LinearBinding, LinearDeformer, chunks
 from ..declared import Param
 from ..errors import InputError, as_array, as_count, as_points, as_positive, as_shape
@@ -151,98 +151,6 @@ def box_grid_shape(cells, n_vertices: int) -> tuple[int, int, int] | None:
     if min(shape) < 2 or (shape[0] - 1) * (shape[1] - 1) * (shape[2] - 1) != len(cells):
         return None
     return shape if np.array_equal(cells, HexMesh.grid(shape).hexes) else None
-
-
-@nb.njit(parallel=True, cache=True, boundscheck=False)
-def _add_displacements(kind, cell, params, fine_hexes, fine, blocks, coarse, regular, limit, levels,
-                       out):  # pragma: no cover - compiled
-    """``out[p] += sum_j w_j D[v_j]``: trilinear over the finest cell, or over a regular cell the blend
-    ``phi`` tricubic B-spline over its block + ``(1 - phi)`` trilinear over its finest cell.
-
-    Strict IEEE arithmetic (no ``fastmath``): a reassociated sum may round differently in a freshly
-    compiled and a cache-loaded copy of the kernel, and results must not depend on which one runs.
-    """
-    side = 1 << levels
-    for p in nb.prange(kind.shape[0]):
-        k = kind[p]
-        if k == 0:
-            continue
-        s, t, u = params[p, 0], params[p, 1], params[p, 2]
-        c = cell[p]
-        a0 = 0.0
-        a1 = 0.0
-        a2 = 0.0
-        phi = 0.0
-        if k == 2:
-            low = 1.0
-            high = 0.0
-            for j in range(8):
-                ws = s if (j == 1 or j == 2 or j == 5 or j == 6) else 1.0 - s
-                wt = t if (j == 2 or j == 3 or j == 6 or j == 7) else 1.0 - t
-                wu = u if j >= 4 else 1.0 - u
-                phi += limit[c, j] * ws * wt * wu
-                low = min(low, limit[c, j])
-                high = max(high, limit[c, j])
-            if low == 1.0:
-                phi = 1.0
-            elif high == 0.0:
-                phi = 0.0
-        if phi < 1.0:
-            f = c
-            fs, ft, fu = s, t, u
-            if k == 2:
-                # The regular cell's finest descendant holding (s, t, u), and the parameters there.
-                ks = min(max(int(np.floor(s * side)), 0), side - 1)
-                kt = min(max(int(np.floor(t * side)), 0), side - 1)
-                ku = min(max(int(np.floor(u * side)), 0), side - 1)
-                f = regular[c]
-                for level in range(levels):
-                    shift = levels - 1 - level
-                    f = 8 * f + _CHILD_OF_BITS[((ks >> shift) & 1) + 2 * ((kt >> shift) & 1) + 4 * ((ku >> shift) & 1)]
-                fs, ft, fu = s * side - ks, t * side - kt, u * side - ku
-            for j in range(8):
-                ws = fs if (j == 1 or j == 2 or j == 5 or j == 6) else 1.0 - fs
-                wt = ft if (j == 2 or j == 3 or j == 6 or j == 7) else 1.0 - ft
-                wu = fu if j >= 4 else 1.0 - fu
-                w = ws * wt * wu
-                v = fine_hexes[f, j]
-                a0 += w * fine[v, 0]
-                a1 += w * fine[v, 1]
-                a2 += w * fine[v, 2]
-            if k == 2:
-                a0 *= 1.0 - phi
-                a1 *= 1.0 - phi
-                a2 *= 1.0 - phi
-        if phi > 0.0:
-            b0 = 0.0
-            b1 = 0.0
-            b2 = 0.0
-            bs = np.empty(4)
-            bt = np.empty(4)
-            bu = np.empty(4)
-            for axis in range(3):
-                x = params[p, axis]
-                y = 1.0 - x
-                b = bs if axis == 0 else (bt if axis == 1 else bu)
-                b[0] = y * y * y / 6.0
-                b[1] = (3.0 * x * x * x - 6.0 * x * x + 4.0) / 6.0
-                b[2] = (-3.0 * x * x * x + 3.0 * x * x + 3.0 * x + 1.0) / 6.0
-                b[3] = x * x * x / 6.0
-            for i in range(4):
-                for j in range(4):
-                    wij = bs[i] * bt[j]
-                    for l in range(4):
-                        w = wij * bu[l]
-                        v = blocks[c, 16 * i + 4 * j + l]
-                        b0 += w * coarse[v, 0]
-                        b1 += w * coarse[v, 1]
-                        b2 += w * coarse[v, 2]
-            a0 += phi * b0
-            a1 += phi * b1
-            a2 += phi * b2
-        out[p, 0] += a0
-        out[p, 1] += a1
-        out[p, 2] += a2
 
 
 def blend_weights(limit, params) -> np.ndarray:
@@ -825,8 +733,8 @@ class CatmullClark(LinearDeformer):
         for matrix in self._matrices:
             fine = matrix @ fine
         out = binding.points.copy()
-        _add_displacements(binding.mode, binding.cell, binding.params, self._fine_hexes, np.ascontiguousarray(fine),
-                           self._blocks, displacement, self._regular_cells, self._limit, self.levels, out)
+        add_displacements(binding.mode, binding.cell, binding.params, self._fine_hexes, fine, self._blocks, displacement,
+                          self._regular_cells, self._limit, self.levels, out)
         return out
 
 

@@ -73,7 +73,8 @@ from .._kernels import BLOCK, SERIAL_BLOCKS
 from ..geometry.points import padded_box
 from ..inversion import BOUNDARY, HALVINGS, MAX_STEP, METHODS, SINGULAR, BezierVolume, invert
 from ..threads import dynamic_blocks
-from ._extended_kernels import WEIGHT_KINDS, newton_bind, voxel_index, weight_rows
+from .._kernels.extended import WEIGHT_KINDS, candidate_cells, weight_rows
+from .._kernels.newton import FORMS, invert_candidates
 from . import register
 from .parallelepiped import Parallelepiped
 
@@ -81,6 +82,8 @@ __all__ = ["Extended", "CONTINUITY"]
 
 #: Continuity levels a lattice can promise across shared faces.
 CONTINUITY = ("C0", "C1")
+#: Points per compiled Newton pass (bounds the table of candidate cells).
+BIND_CHUNK = 1 << 16
 #: Relative tolerance (of the lattice size) for merging coincident control
 #: points, for the bounding-box margin and for the C1 check.
 MERGE = 1e-9
@@ -93,6 +96,29 @@ FACTOR_TOLERANCE = 1e-13
 #: Control points per axis that `Extended.around` aims at without ``controls``: the cube root of
 #: ``DEFAULT_CONTROLS`` (4: one tricubic cell).
 DEFAULT_PER_AXIS = int(round(DEFAULT_CONTROLS ** (1.0 / 3.0)))
+
+
+def _voxel_index(boxes: np.ndarray, margin: float, per_axis: int):
+    """Uniform voxel grid over ``boxes`` ``(c, 2, 3)`` (grown by ``margin``): ``(low, size, first, cells)``.
+
+    Voxel ``v`` (C order over ``per_axis^3``) lists the cells
+    ``cells[first[v]:first[v + 1]]`` whose grown box meets it, in increasing order.
+    """
+    low = boxes[:, 0].min(axis=0) - margin
+    high = boxes[:, 1].max(axis=0) + margin
+    size = np.maximum(high - low, 1e-300) / per_axis
+    lists = [[] for _ in range(per_axis ** 3)]
+    for c, (lo, hi) in enumerate(boxes):
+        a = np.clip(np.floor((lo - margin - low) / size).astype(int), 0, per_axis - 1)
+        b = np.clip(np.floor((hi + margin - low) / size).astype(int), 0, per_axis - 1)
+        for i in range(a[0], b[0] + 1):
+            for j in range(a[1], b[1] + 1):
+                for k in range(a[2], b[2] + 1):
+                    lists[(i * per_axis + j) * per_axis + k].append(c)
+    first = np.zeros(per_axis ** 3 + 1, dtype=np.int64)
+    first[1:] = np.cumsum([len(v) for v in lists])
+    cells = np.array([c for v in lists for c in v], dtype=np.int64)
+    return low, size, first, cells
 
 
 def _c1_constraints(cells: np.ndarray):
@@ -922,29 +948,57 @@ class Extended(LinearDeformer):
         return self._linear_binding(points, inside, weights=weights, arrays=arrays,
                                     meta={"method": method, "continuity": self.continuity})
 
-    def _newton_pass(self, points, margin, *outputs):
-        """Newton in every candidate cell (from a voxel index of the cells' boxes), compiled; fills ``outputs``."""
+    def _newton_pass(self, points, margin, cell, params, converged, residual, iterations, inside, attempted):
+        """Newton in every candidate cell (from a voxel index of the cells' boxes), compiled; fills the outputs.
+
+        `lattices._kernels.extended.candidate_cells` lists each point's cells,
+        the likeliest first, and `lattices._kernels.newton.invert_candidates`
+        inverts the point in them until one takes it (the damped rules of
+        `lattices.invert`), in chunks of `BIND_CHUNK` points that bound the
+        candidate table.
+        """
         data = self._cache.get("newton_data")
         if data is None:
-            bezier = self.bezier_points()
-            nets = np.ascontiguousarray(bezier[self._cells])
             frames = [v._frame for v in self._volumes]
             per_axis = max(5, 2 * max(self.degree) + 1)
             unit = np.linspace(0.0, 1.0, per_axis)
             sample_params = np.stack(np.meshgrid(unit, unit, unit, indexing="ij"), axis=-1).reshape(-1, 3)
             samples = np.stack([v.evaluate(sample_params) for v in self._volumes])
             voxels = max(1, min(64, int(round(2 * len(self._volumes) ** (1 / 3)))))
-            data = dict(nets=nets, boxes=np.ascontiguousarray(self._boxes, dtype=np.float64),
+            index = _voxel_index(self._boxes, margin, voxels)
+            table = self._cells.reshape(self._cells.shape[0], -1)
+            data = dict(bezier=np.ascontiguousarray(self.bezier_points()), table=np.ascontiguousarray(table),
+                        taps=np.arange(table.shape[1], dtype=np.int64),
+                        shape=np.array(self._cells.shape[1:], dtype=np.int64),
+                        forms=np.full(3, FORMS.index("bernstein"), dtype=np.int64), basis=np.zeros((3, 1, 1)),
+                        boxes=np.ascontiguousarray(self._boxes, dtype=np.float64),
                         origins=np.stack([f[0] for f in frames]), inverses=np.stack([f[1] for f in frames]),
                         samples=samples, sample_params=sample_params,
                         tol=np.array([self.tol * v.size for v in self._volumes]),
-                        index=voxel_index(self._boxes, margin, voxels), voxels=voxels)
+                        index=index, voxels=voxels, longest=max(1, int(np.diff(index[2]).max(initial=0))))
+            for value in data.values():
+                if isinstance(value, np.ndarray):
+                    value.flags.writeable = False
             self._cache["newton_data"] = data
         low, size, first, cells = data["index"]
-        with dynamic_blocks(-(-points.shape[0] // BLOCK), SERIAL_BLOCKS):
-            newton_bind(points, data["nets"], data["boxes"], margin, data["origins"], data["inverses"], data["samples"],
-                        data["sample_params"], data["tol"], BOUNDARY, self.max_iter, SINGULAR, MAX_STEP, HALVINGS,
-                        low, size, data["voxels"], first, cells, *outputs)
+        for begin in range(0, points.shape[0], BIND_CHUNK):
+            sl = slice(begin, min(points.shape[0], begin + BIND_CHUNK))
+            chunk = points[sl]
+            count = np.empty(chunk.shape[0], dtype=np.int64)
+            order = np.empty((chunk.shape[0], data["longest"]), dtype=np.int64)
+            with dynamic_blocks(-(-chunk.shape[0] // BLOCK), SERIAL_BLOCKS):
+                candidate_cells(chunk, data["boxes"], margin, data["origins"], data["inverses"], low, size,
+                                data["voxels"], first, cells, count, order)
+            offsets = np.zeros(chunk.shape[0] + 1, dtype=np.int64)
+            np.cumsum(count, out=offsets[1:])
+            listed = order[np.arange(data["longest"])[None, :] < count[:, None]]
+            attempted[sl] = count > 0
+            with dynamic_blocks(-(-chunk.shape[0] // BLOCK), SERIAL_BLOCKS):
+                invert_candidates(data["bezier"], data["table"], data["taps"], data["shape"], data["forms"],
+                                  data["basis"], chunk, offsets, listed, data["origins"], data["inverses"],
+                                  data["samples"], data["sample_params"], data["tol"], BOUNDARY, self.max_iter,
+                                  -4.0, 5.0, SINGULAR, MAX_STEP, HALVINGS, cell[sl], params[sl], converged[sl],
+                                  residual[sl], iterations[sl], inside[sl])
 
     def _weights(self, cell, params, inside):
         """Sparse ``(n, K)`` Bernstein products at the bound coordinates (mapped through the extraction), compiled."""
@@ -955,9 +1009,11 @@ class Extended(LinearDeformer):
         indptr = np.zeros(cell.size + 1, dtype=np.int64)
         np.cumsum(counts, out=indptr[1:])
         # scipy keeps int32 indices while they fit (and would otherwise copy ours down to them).
-        index_dtype = np.int32 if max(indptr[-1], self.n_controls) < 2**31 else np.int64
-        indptr = indptr.astype(index_dtype, copy=False)
-        indices = np.empty(indptr[-1], dtype=index_dtype)
+        if max(indptr[-1], self.n_controls) >= 2**31:
+            raise InputError(f"binding {cell.size:,} points gives {int(indptr[-1]):,} weights, more than a sparse "
+                             "matrix with 32-bit indices holds; bind fewer points at a time")
+        indptr = indptr.astype(np.int32)
+        indices = np.empty(indptr[-1], dtype=np.int32)
         data = np.empty(indptr[-1])
         with dynamic_blocks(-(-cell.size // BLOCK), SERIAL_BLOCKS):
             weight_rows(cell, params, np.array(self.degree, dtype=np.int64), WEIGHT_KINDS.index(maps["kind"]),

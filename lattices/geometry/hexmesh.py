@@ -37,10 +37,11 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import numba as nb
 import numpy as np
 import scipy.sparse as sp
 
+from .._kernels import hexmesh as _hex_kernels
+from .._kernels import newton as _newton
 from ..errors import MAX_ELEMENTS, DegenerateError, InputError, as_array, as_count, as_positive, as_shape
 
 __all__ = ["HexMesh", "subdivision_step", "catmull_clark_subdivide", "subdivision_counts", "trilinear_weights",
@@ -126,107 +127,17 @@ def _trilinear_jacobian(corners, params):
     return np.einsum("nj,njk->nk", weights, corners), np.einsum("nja,njk->nka", derivative, corners)
 
 
-@nb.njit(cache=True, fastmath=False, boundscheck=False)
-def _newton_step(jac, x, step):  # pragma: no cover - compiled
-    """``step = -J^-1 x`` by the adjugate, scaled to a longest entry of at most 1; False if ``J`` is singular."""
-    a00, a01, a02 = jac[0, 0], jac[0, 1], jac[0, 2]
-    a10, a11, a12 = jac[1, 0], jac[1, 1], jac[1, 2]
-    a20, a21, a22 = jac[2, 0], jac[2, 1], jac[2, 2]
-    c00 = a11 * a22 - a12 * a21
-    c01 = a12 * a20 - a10 * a22
-    c02 = a10 * a21 - a11 * a20
-    det = a00 * c00 + a01 * c01 + a02 * c02
-    if det == 0.0 or not np.isfinite(det):
-        return False
-    c10 = a02 * a21 - a01 * a22
-    c11 = a00 * a22 - a02 * a20
-    c12 = a01 * a20 - a00 * a21
-    c20 = a01 * a12 - a02 * a11
-    c21 = a02 * a10 - a00 * a12
-    c22 = a00 * a11 - a01 * a10
-    step[0] = -(c00 * x[0] + c10 * x[1] + c20 * x[2]) / det
-    step[1] = -(c01 * x[0] + c11 * x[1] + c21 * x[2]) / det
-    step[2] = -(c02 * x[0] + c12 * x[1] + c22 * x[2]) / det
-    longest = max(abs(step[0]), abs(step[1]), abs(step[2]))
-    if longest > 1.0:
-        step[0] /= longest
-        step[1] /= longest
-        step[2] /= longest
-    return True
-
-
-@nb.njit(parallel=True, cache=True, fastmath=False, boundscheck=False)
-def _invert_cells(vertices, hexes, cells, points, params, iterations, tol, residual):  # pragma: no cover - compiled
-    """Newton on each point's trilinear cell, in place on ``params``; relative residual out."""
-    for p in nb.prange(points.shape[0]):
-        c = cells[p]
-        corners = np.empty((8, 3))
-        for j in range(8):
-            for k in range(3):
-                corners[j, k] = vertices[hexes[c, j], k]
-        d0 = 0.0
-        d1 = 0.0
-        for k in range(3):
-            d0 += (corners[6, k] - corners[0, k]) ** 2
-            d1 += (corners[7, k] - corners[1, k]) ** 2
-        size = np.sqrt(max(d0, d1))
-        if size == 0.0:
-            size = 1.0
-        s = params[p, 0]
-        t = params[p, 1]
-        u = params[p, 2]
-        res = np.inf
-        x = np.empty(3)
-        jac = np.empty((3, 3))
-        step = np.empty(3)
-        for it in range(iterations + 1):
-            for k in range(3):
-                x[k] = -points[p, k]
-                jac[k, 0] = 0.0
-                jac[k, 1] = 0.0
-                jac[k, 2] = 0.0
-            for j in range(8):
-                qs = _QS[j]
-                qt = _QT[j]
-                qu = _QU[j]
-                fs = s if qs == 1 else 1.0 - s
-                ft = t if qt == 1 else 1.0 - t
-                fu = u if qu == 1 else 1.0 - u
-                gs = 1.0 if qs == 1 else -1.0
-                gt = 1.0 if qt == 1 else -1.0
-                gu = 1.0 if qu == 1 else -1.0
-                w = fs * ft * fu
-                for k in range(3):
-                    v = corners[j, k]
-                    x[k] += w * v
-                    jac[k, 0] += gs * ft * fu * v
-                    jac[k, 1] += fs * gt * fu * v
-                    jac[k, 2] += fs * ft * gu * v
-            res = np.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]) / size
-            if res <= tol or it == iterations:
-                break
-            if not _newton_step(jac, x, step):
-                break
-            s = min(max(s + step[0], -2.0), 3.0)
-            t = min(max(t + step[1], -2.0), 3.0)
-            u = min(max(u + step[2], -2.0), 3.0)
-        params[p, 0] = s
-        params[p, 1] = t
-        params[p, 2] = u
-        residual[p] = res
-
-
-_QS = np.ascontiguousarray(CORNER_PARAMS[:, 0])
-_QT = np.ascontiguousarray(CORNER_PARAMS[:, 1])
-_QU = np.ascontiguousarray(CORNER_PARAMS[:, 2])
-
-
 def invert_trilinear(vertices, hexes, cells, points, start=None, iterations: int = 12, tol: float = 1e-12):
     """Local parameters of ``points`` in trilinear cells, one cell per point (Newton, compiled).
 
     Newton on ``X(s) - x = 0`` from ``start`` (default the cell centre) with
-    the step length limited to one cell; the parameters may leave the unit
-    box (the map extrapolates), so the caller decides inside or outside.
+    the step length limited to one cell and the parameters clamped to
+    [-2, 3], stopping at the tolerance, after ``iterations`` steps or at a
+    singular Jacobian; the parameters may leave the unit box (the map
+    extrapolates), so the caller decides inside or outside.  The cell is a
+    degree-1 Bernstein net of the shared Newton iteration
+    (`lattices._kernels.newton.invert_cells`, its plain rules), evaluated
+    corner by corner in VTK order.
 
     Parameters
     ----------
@@ -257,97 +168,48 @@ def invert_trilinear(vertices, hexes, cells, points, start=None, iterations: int
     >>> params.round(12).tolist(), bool(residual[0] < 1e-12)
     ([[0.25, 0.5, 0.75]], True)
     """
-    return _per_point_newton(_invert_cells, vertices, hexes, cells, points, start, iterations, tol)
+    return _plain_newton(vertices, hexes, _TRILINEAR, cells, points, start, iterations, tol)
 
 
-def _per_point_newton(kernel, vertices, table, rows, points, start, iterations, tol):
-    """Run a compiled per-point Newton ``kernel`` over cells or blocks ``table[rows]``."""
+class _Cells:
+    """How `lattices._kernels.newton.invert_cells` reads one kind of cell: taps, shape, bases, length."""
+
+    def __init__(self, taps, shape, forms, basis, diagonals, direct):
+        self.direct = direct
+        self.taps = np.asarray(taps, dtype=np.int64)
+        self.shape = np.asarray(shape, dtype=np.int64)
+        self.forms = np.array([_newton.FORMS.index(f) for f in forms], dtype=np.int64)
+        self.basis = np.asarray(basis, dtype=np.float64)
+        self.diagonals = np.asarray(diagonals, dtype=np.int64).reshape(-1, 2)
+        for array in (self.taps, self.shape, self.forms, self.basis, self.diagonals):
+            array.flags.writeable = False
+
+
+#: Trilinear cells: degree-1 Bernstein nets whose tap (s, t, u) (C order) is the VTK corner there;
+#: the length is the longer of the main diagonals 0-6 and 1-7 (taps 0-7 and 4-3).
+_TRILINEAR = _Cells([int(np.flatnonzero(np.all(CORNER_PARAMS == ((t >> 2) & 1, (t >> 1) & 1, t & 1), axis=1))[0])
+                     for t in range(8)], (2, 2, 2), ("bernstein",) * 3, np.zeros((3, 2, 2)), [[0, 7], [4, 3]],
+                    direct=True)
+#: The uniform cubic B-spline on its middle span in power form: ``b_i(x) = sum_k M[i, k] x^k``.
+CUBIC_BSPLINE_POWER = np.array([[1, -3, 3, -1], [4, 0, -6, 3], [1, 3, 3, -3], [0, 0, 0, 1]], dtype=np.float64) / 6.0
+#: Tricubic B-spline blocks: 64 taps in C order, the length that of the middle cell (taps 21 and 42).
+_TRICUBIC = _Cells(np.arange(64), (4, 4, 4), ("power",) * 3, np.stack([CUBIC_BSPLINE_POWER] * 3), [[21, 42]],
+                   direct=False)
+
+
+def _plain_newton(vertices, table, cells, rows, points, start, iterations, tol):
+    """`lattices._kernels.newton.invert_cells` with the plain rules on cells ``table[rows]`` of kind ``cells``."""
     points = np.ascontiguousarray(points, dtype=np.float64)
     n = points.shape[0]
     params = np.full((n, 3), 0.5) if start is None else np.array(start, dtype=np.float64, order="C", copy=True)
     residual = np.empty(n)
     if n:
-        kernel(np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(table, dtype=np.int64),
-               np.ascontiguousarray(rows, dtype=np.int64), points, params, int(iterations), float(tol), residual)
+        _newton.invert_cells(np.asarray(vertices, dtype=np.float64), np.asarray(table, dtype=np.int64), cells.taps,
+                             cells.shape, cells.forms, cells.basis, cells.diagonals,
+                             np.asarray(rows, dtype=np.int64).reshape(-1), points, float(tol), int(iterations), False,
+                             cells.direct, -2.0, 3.0, 0.0, 1.0, 0, params, residual, np.empty(n, dtype=bool),
+                             np.empty(n, dtype=np.int64))
     return params, residual
-
-
-@nb.njit(cache=True, fastmath=False, boundscheck=False)
-def _cubic_values(x, values, slopes):  # pragma: no cover - compiled
-    y = 1.0 - x
-    values[0] = y * y * y / 6.0
-    values[1] = (3.0 * x * x * x - 6.0 * x * x + 4.0) / 6.0
-    values[2] = (-3.0 * x * x * x + 3.0 * x * x + 3.0 * x + 1.0) / 6.0
-    values[3] = x * x * x / 6.0
-    slopes[0] = -y * y / 2.0
-    slopes[1] = (9.0 * x * x - 12.0 * x) / 6.0
-    slopes[2] = (-9.0 * x * x + 6.0 * x + 3.0) / 6.0
-    slopes[3] = x * x / 2.0
-
-
-@nb.njit(cache=True, fastmath=False, boundscheck=False)
-def _add_tricubic(vertices, block, vs, ds, x, jac):  # pragma: no cover - compiled
-    """Add a block's tricubic B-spline point to ``x`` and its parameter derivatives to ``jac``.
-
-    ``vs``/``ds`` are the per-axis basis values and slopes (`_cubic_values`),
-    ``block`` the 64 control indices in (i, j, l) C order.
-    """
-    for i in range(4):
-        for j in range(4):
-            for l in range(4):
-                v = block[16 * i + 4 * j + l]
-                w = vs[0, i] * vs[1, j] * vs[2, l]
-                w0 = ds[0, i] * vs[1, j] * vs[2, l]
-                w1 = vs[0, i] * ds[1, j] * vs[2, l]
-                w2 = vs[0, i] * vs[1, j] * ds[2, l]
-                for k in range(3):
-                    c = vertices[v, k]
-                    x[k] += w * c
-                    jac[k, 0] += w0 * c
-                    jac[k, 1] += w1 * c
-                    jac[k, 2] += w2 * c
-
-
-@nb.njit(parallel=True, cache=True, fastmath=False, boundscheck=False)
-def _invert_blocks(vertices, blocks, rows, points, params, iterations, tol, residual):  # pragma: no cover - compiled
-    """Newton on each point's uniform tricubic B-spline block, in place on ``params``."""
-    for p in nb.prange(points.shape[0]):
-        block = blocks[rows[p]]
-        size = 0.0
-        for k in range(3):
-            size += (vertices[block[42], k] - vertices[block[21], k]) ** 2  # corners (1,1,1) and (2,2,2)
-        size = np.sqrt(size)
-        if size == 0.0:
-            size = 1.0
-        prm = np.empty(3)
-        for a in range(3):
-            prm[a] = params[p, a]
-        vs = np.empty((3, 4))
-        ds = np.empty((3, 4))
-        x = np.empty(3)
-        jac = np.empty((3, 3))
-        res = np.inf
-        for it in range(iterations + 1):
-            for a in range(3):
-                _cubic_values(prm[a], vs[a], ds[a])
-            for k in range(3):
-                x[k] = -points[p, k]
-                jac[k, 0] = 0.0
-                jac[k, 1] = 0.0
-                jac[k, 2] = 0.0
-            _add_tricubic(vertices, block, vs, ds, x, jac)
-            res = np.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]) / size
-            if res <= tol or it == iterations:
-                break
-            step = np.linalg.solve(jac, -x) if abs(np.linalg.det(jac)) > 0.0 else np.zeros(3)
-            longest = max(abs(step[0]), abs(step[1]), abs(step[2]))
-            for a in range(3):
-                if longest > 1.0:
-                    step[a] /= longest
-                prm[a] = min(max(prm[a] + step[a], -2.0), 3.0)
-        for a in range(3):
-            params[p, a] = prm[a]
-        residual[p] = res
 
 
 def invert_blocks(vertices, blocks, rows, points, start=None, iterations: int = 20, tol: float = 1e-12):
@@ -356,7 +218,9 @@ def invert_blocks(vertices, blocks, rows, points, start=None, iterations: int = 
     The block's map is ``X(s) = sum_ijk b_i(s) b_j(t) b_k(u) P_ijk`` over its
     4 x 4 x 4 control points (the limit of Catmull-Clark subdivision on a
     regular cell, `regular_blocks`), with the uniform cubic B-spline weights
-    ``b`` on the middle span.
+    ``b`` on the middle span, a cubic polynomial per axis: the block is
+    inverted by the shared Newton iteration (`lattices._kernels.newton`)
+    with the basis in power form, under the rules of `invert_trilinear`.
 
     Parameters
     ----------
@@ -375,7 +239,7 @@ def invert_blocks(vertices, blocks, rows, points, start=None, iterations: int = 
     residual : (n,) float
         ``|X(params) - x|`` relative to the size of the block's middle cell.
     """
-    return _per_point_newton(_invert_blocks, vertices, blocks, rows, points, start, iterations, tol)
+    return _plain_newton(vertices, blocks, _TRICUBIC, rows, points, start, iterations, tol)
 
 
 #: Child (VTK corner) of a cell that holds parameters whose halves are the bits
@@ -426,120 +290,6 @@ def finest_cells(cells, params, levels: int):
     return fine, params * side - box
 
 
-@nb.njit(parallel=True, cache=True, fastmath=False, boundscheck=False)
-def _invert_blended(vertices, blocks, rows, cells, weights, fine_vertices, fine_hexes, levels, points, params,
-                    iterations, tol, residual):  # pragma: no cover - compiled
-    """Newton on each point's blended regular cell (see `invert_blended`), in place on ``params``."""
-    side = 1 << levels
-    for p in nb.prange(points.shape[0]):
-        r = rows[p]
-        block = blocks[r]
-        size = 0.0
-        for k in range(3):
-            size += (vertices[block[42], k] - vertices[block[21], k]) ** 2  # corners (1,1,1) and (2,2,2)
-        size = np.sqrt(size)
-        if size == 0.0:
-            size = 1.0
-        low = 1.0
-        high = 0.0
-        for j in range(8):
-            low = min(low, weights[r, j])
-            high = max(high, weights[r, j])
-        limit = high > 0.0      # some of the limit B-spline
-        subdivided = low < 1.0  # some of the finest trilinear cells
-        prm = np.empty(3)
-        for a in range(3):
-            prm[a] = params[p, a]
-        vs = np.empty((3, 4))
-        ds = np.empty((3, 4))
-        xl = np.empty(3)
-        xt = np.empty(3)
-        jl = np.empty((3, 3))
-        jt = np.empty((3, 3))
-        grad = np.empty(3)
-        x = np.empty(3)
-        jac = np.empty((3, 3))
-        step = np.empty(3)
-        box = np.empty(3, dtype=np.int64)
-        q = np.empty(3)
-        res = np.inf
-        for it in range(iterations + 1):
-            s, t, u = prm[0], prm[1], prm[2]
-            # The blend weight: trilinear over the corner weights.
-            phi = 0.0
-            grad[0] = 0.0
-            grad[1] = 0.0
-            grad[2] = 0.0
-            for j in range(8):
-                fs = s if _QS[j] == 1 else 1.0 - s
-                ft = t if _QT[j] == 1 else 1.0 - t
-                fu = u if _QU[j] == 1 else 1.0 - u
-                gs = 1.0 if _QS[j] == 1 else -1.0
-                gt = 1.0 if _QT[j] == 1 else -1.0
-                gu = 1.0 if _QU[j] == 1 else -1.0
-                w = weights[r, j]
-                phi += w * fs * ft * fu
-                grad[0] += w * gs * ft * fu
-                grad[1] += w * fs * gt * fu
-                grad[2] += w * fs * ft * gu
-            if not subdivided:
-                phi = 1.0
-            elif not limit:
-                phi = 0.0
-            for k in range(3):
-                xl[k] = 0.0
-                xt[k] = 0.0
-                for a in range(3):
-                    jl[k, a] = 0.0
-                    jt[k, a] = 0.0
-            if limit:
-                for a in range(3):
-                    _cubic_values(prm[a], vs[a], ds[a])
-                _add_tricubic(vertices, block, vs, ds, xl, jl)
-            if subdivided:
-                for a in range(3):
-                    b = int(np.floor(prm[a] * side))
-                    box[a] = min(max(b, 0), side - 1)
-                    q[a] = prm[a] * side - box[a]
-                fine = cells[r]
-                for level in range(levels):
-                    shift = levels - 1 - level
-                    code = ((box[0] >> shift) & 1) + 2 * ((box[1] >> shift) & 1) + 4 * ((box[2] >> shift) & 1)
-                    fine = 8 * fine + CHILD_OF_BITS[code]
-                for j in range(8):
-                    fs = q[0] if _QS[j] == 1 else 1.0 - q[0]
-                    ft = q[1] if _QT[j] == 1 else 1.0 - q[1]
-                    fu = q[2] if _QU[j] == 1 else 1.0 - q[2]
-                    gs = side if _QS[j] == 1 else -side   # d/d(level-0 parameter)
-                    gt = side if _QT[j] == 1 else -side
-                    gu = side if _QU[j] == 1 else -side
-                    w = fs * ft * fu
-                    v = fine_hexes[fine, j]
-                    for k in range(3):
-                        c = fine_vertices[v, k]
-                        xt[k] += w * c
-                        jt[k, 0] += gs * ft * fu * c
-                        jt[k, 1] += fs * gt * fu * c
-                        jt[k, 2] += fs * ft * gu * c
-            for k in range(3):
-                x[k] = phi * xl[k] + (1.0 - phi) * xt[k] - points[p, k]
-                for a in range(3):
-                    jac[k, a] = phi * jl[k, a] + (1.0 - phi) * jt[k, a]
-                    if limit and subdivided:
-                        jac[k, a] += (xl[k] - xt[k]) * grad[a]
-            res = np.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]) / size
-            if res <= tol or it == iterations:
-                break
-            if not _newton_step(jac, x, step):
-                break
-            prm[0] = min(max(prm[0] + step[0], -2.0), 3.0)
-            prm[1] = min(max(prm[1] + step[1], -2.0), 3.0)
-            prm[2] = min(max(prm[2] + step[2], -2.0), 3.0)
-        for a in range(3):
-            params[p, a] = prm[a]
-        residual[p] = res
-
-
 def invert_blended(vertices, blocks, rows, cells, weights, fine_vertices, fine_hexes, levels: int, points,
                    start=None, iterations: int = 30, tol: float = 1e-12):
     """Parameters of ``points`` in regular cells evaluated as a blend of their limit and their finest cells.
@@ -587,12 +337,11 @@ def invert_blended(vertices, blocks, rows, cells, weights, fine_vertices, fine_h
     params = np.full((n, 3), 0.5) if start is None else np.array(start, dtype=np.float64, order="C", copy=True)
     residual = np.empty(n)
     if n:
-        _invert_blended(np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(blocks, dtype=np.int64),
-                        np.ascontiguousarray(rows, dtype=np.int64), np.ascontiguousarray(cells, dtype=np.int64),
-                        np.ascontiguousarray(weights, dtype=np.float64),
-                        np.ascontiguousarray(fine_vertices, dtype=np.float64),
-                        np.ascontiguousarray(fine_hexes, dtype=np.int64), int(levels), points, params,
-                        int(iterations), float(tol), residual)
+        _hex_kernels.invert_blended(np.asarray(vertices, dtype=np.float64), np.asarray(blocks, dtype=np.int64),
+                                    np.asarray(rows, dtype=np.int64), np.asarray(cells, dtype=np.int64),
+                                    np.asarray(weights, dtype=np.float64), np.asarray(fine_vertices, dtype=np.float64),
+                                    np.asarray(fine_hexes, dtype=np.int64), int(levels), points, params,
+                                    int(iterations), float(tol), residual)
     return params, residual
 
 

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import lattices as lt
+import lattices.threads  # noqa: F401  (lt.threads below)
 
 #: Parameters and weights of the compiled pass and of the per-cell loop agree to this.
 ROUND_OFF = 1e-12
@@ -111,9 +112,11 @@ def bernstein_and_derivative(degree, x):
 
 @pytest.mark.parametrize("degree", [(3, 3, 3), (2, 3, 1), (4, 2, 3)])
 def test_cell_evaluation_against_the_bernstein_sum(degree):
-    from lattices.backends._extended_kernels import _value, _value_jacobian
+    from lattices._kernels.newton import value, value_jacobian
     rng = np.random.default_rng(sum(degree))
     net = rng.normal(size=tuple(d + 1 for d in degree) + (3,))
+    taps = np.arange(net.size // 3)
+    cell = (net.reshape(-1, 3), taps, taps, np.array(net.shape[:3]), np.zeros(3, dtype=np.int64), np.zeros((3, 1, 1)))
     target = rng.normal(size=3)
     work = np.empty((8, max(degree) + 2))
     for x in np.vstack([rng.uniform(-0.2, 1.2, (20, 3)), [[0, 0, 0], [1, 1, 1], [0, 1, 0.5]]]):
@@ -123,13 +126,13 @@ def test_cell_evaluation_against_the_bernstein_sum(degree):
         jacobian = np.stack([np.einsum("i,j,k,ijkd->d", d0, b1, b2, net), np.einsum("i,j,k,ijkd->d", b0, d1, b2, net),
                              np.einsum("i,j,k,ijkd->d", b0, b1, d2, net)], axis=1)
         jac = np.empty((3, 3))
-        norm = _value_jacobian(net, x, target, work, jac)
+        norm = value_jacobian(*cell, x, target, work, jac)
         residual = work[6, :3].copy()
         np.testing.assert_allclose(residual, point - target, atol=1e-12)
         np.testing.assert_allclose(jac, jacobian, atol=1e-12)
         assert norm == np.sqrt(np.sum(residual ** 2))
         # The value alone is the same arithmetic, bit for bit.
-        assert _value(net, x, target, work) == norm
+        assert value(*cell, x, target, work) == norm
         assert np.array_equal(work[6, :3], residual)
 
 
