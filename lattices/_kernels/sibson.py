@@ -1,17 +1,35 @@
-"""Compiled (numba) inner loops of `lattices.geometry.sibson`.
+"""Natural neighbours: Sibson and Laplace coordinates over a Delaunay triangulation, and the Dirichlet deformer.
 
 Once per triangulation, `orientations` orients the simplices consistently and
 `hyperplanes` computes their lifted hyperplanes and merges the slivers of
 nearly cospherical sites; per query, `locate` walks to the simplex holding it
 and `natural_neighbour_rows` builds the Bowyer-Watson cavity and the exact
 stolen volumes (or the Laplace facet areas).  The derivation is in the
-docstring of `lattices.geometry.sibson`.
+docstring of `lattices.geometry.sibson`.  `smoothed_rows` and `add_weighted`
+are the Dirichlet deformer's (`lattices.backends.dirichlet`): its degree 2 / 3
+weights, and ``points + W @ displacement`` for its sparse weights.
+
+Every simplex's lifted hyperplane and circumcentre are one row of ``planes``,
+``(m, 3 d + 1)``: the anchor vertex ``o_t`` (columns ``0 .. d-1``), ``α_t``
+(``d .. 2d-1``), ``β_t`` (``2d``) and the centre ``c_t`` (``2d+1 .. 3d``).
+The queries visit simplices in no order, and one row serves each visit from
+one cache line or two.
+
+Every kernel serves both dimensions (``d = 2, 3``) in one specialisation, the
+dimension being read from the arrays' shapes.  Compiled helpers receive their
+sizes as variables (``np.int64`` values or array shapes), never as constants,
+so that numba compiles no ``Literal[int]`` variant of them.
 """
 
 from __future__ import annotations
 
 import numba as nb
 import numpy as np
+
+from . import kernel
+
+__all__ = ["DEGENERATE_FACET", "MAX_WALK", "add_weighted", "hyperplanes", "locate", "natural_neighbour_rows",
+           "orientations", "smoothed_rows"]
 
 #: A facet whose area is below this times its longest edge^2 has no normal.
 DEGENERATE_FACET = 1e-12
@@ -29,7 +47,7 @@ EDGE_PARITY3 = np.array([1.0, -1.0, 1.0, 1.0, -1.0, 1.0])
 EDGES2, OTHERS2 = EDGES[1], OTHERS[1]
 
 
-@nb.njit(cache=True, boundscheck=False, nogil=True)
+@kernel(fixed={"solid": "bool"}, boundscheck=False, nogil=True)
 def locate(queries, start, sites, simplices, neighbors, orientation, solid, eps, flat_eps, reach):
     """Simplex holding each query by a visibility walk (-1 outside, -2 unresolved).
 
@@ -59,7 +77,9 @@ def locate(queries, start, sites, simplices, neighbors, orientation, solid, eps,
             # the query is inside when every side is within eps times the volume.
             # Flat ones are crossed by distances, along unit normals.
             solid_t = solid[t]
-            beyond, k_out, farthest, k, back, k_back, volume = -np.inf, -1, -np.inf, -1, -np.inf, -1, 0.0
+            # np.int64, not the constant -1: a literal would compile a variant of `_outward`
+            beyond, k_out, farthest, k, back, k_back, volume = (-np.inf, np.int64(-1), -np.inf, np.int64(-1),
+                                                                -np.inf, np.int64(-1), 0.0)
             for j in range(nv):
                 if solid_t:
                     _outward_raw(sites, simplices, orientation, t, j, normal)
@@ -105,19 +125,24 @@ def locate(queries, start, sites, simplices, neighbors, orientation, solid, eps,
     return out
 
 
-@nb.njit(cache=True, boundscheck=False, inline="always")
-def _lifted(anchor, alpha, beta, t, x):
-    """``ĥ_t(x) = α_t · (x - o_t) + β_t |x - o_t|^2``: positive when ``x`` is inside the circumsphere of ``t``."""
+@nb.njit(cache=True, boundscheck=False)
+def _lifted(planes, t, x):
+    """``ĥ_t(x) = α_t · (x - o_t) + β_t |x - o_t|^2``: positive when ``x`` is inside the circumsphere of ``t``.
+
+    Compiled twice, by design: for the writable ``planes`` that `hyperplanes`
+    fills and for the read-only ones that the queries receive.
+    """
+    dim = x.shape[0]
     value = 0.0
     square = 0.0
-    for a in range(x.shape[0]):
-        diff = x[a] - anchor[t, a]
-        value += alpha[t, a] * diff
+    for a in range(dim):
+        diff = x[a] - planes[t, a]
+        value += planes[t, dim + a] * diff
         square += diff * diff
-    return value + beta[t] * square
+    return value + planes[t, 2 * dim] * square
 
 
-@nb.njit(cache=True, boundscheck=False, inline="always")
+@nb.njit(cache=True, boundscheck=False)
 def _outward_raw(sites, simplices, orientation, t, k, normal):
     """Outward normal of the facet of ``t`` opposite its vertex ``k``, of length
     twice the facet's area (3-D) or its length (2-D), into ``normal``.
@@ -148,7 +173,7 @@ def _outward_raw(sites, simplices, orientation, t, k, normal):
     return max(np.sqrt(u0 * u0 + u1 * u1 + u2 * u2), np.sqrt(w0 * w0 + w1 * w1 + w2 * w2))
 
 
-@nb.njit(cache=True, boundscheck=False, inline="always")
+@nb.njit(cache=True, boundscheck=False)
 def _outward(sites, simplices, orientation, t, k, normal):
     """Unit outward normal of the facet of ``t`` opposite its vertex ``k`` into
     ``normal`` (see `_outward_raw`; zero for a facet of collinear sites, which
@@ -165,7 +190,7 @@ def _outward(sites, simplices, orientation, t, k, normal):
     return size
 
 
-@nb.njit(cache=True, boundscheck=False)
+@kernel(boundscheck=False)
 def orientations(sites, simplices, neighbors, reliable):
     """Orientation (+1 / -1) of every simplex, consistent over the triangulation.
 
@@ -190,7 +215,7 @@ def orientations(sites, simplices, neighbors, reliable):
             tail += 1
     if tail == 0:
         # no simplex can be trusted: start from the one of largest relative volume
-        best, t_best = -1.0, 0
+        best, t_best = -1.0, np.int64(0)      # not the constant 0, which would compile a variant of `_determinant`
         for t in range(m):
             det, longest = _determinant(sites, simplices, t)
             if longest > 0.0 and abs(det) / longest ** dim > best:
@@ -241,7 +266,7 @@ def orientations(sites, simplices, neighbors, reliable):
     return sign
 
 
-@nb.njit(cache=True, boundscheck=False, inline="always")
+@nb.njit(cache=True, boundscheck=False)
 def _determinant(sites, simplices, t):
     """``det[v_1 - v_0, ..., v_d - v_0]`` of simplex ``t`` and its longest edge from ``v_0``."""
     dim = sites.shape[1]
@@ -260,24 +285,23 @@ def _determinant(sites, simplices, t):
     return det, np.sqrt(longest)
 
 
-@nb.njit(cache=True, boundscheck=False)
+@kernel(boundscheck=False)
 def hyperplanes(sites, simplices, neighbors, orientation, cospherical, sliver, flat, fit):
     """Lifted hyperplane, circumcentre and kind of every simplex (see `lattices.geometry.sibson`).
 
-    Returns ``anchor (m, d)`` (the vertex ``o_t``), ``alpha (m, d)``, ``beta (m,)``,
-    ``centres (m, d)``, ``kinds (m,)`` (0: a sphere; 1: flat, its sphere too large to hold a
-    query; 2: merged into the outside), ``quality (m,)``, the normalised
-    volume of the lifted simplex (zero for cospherical sites), ``own (m,)``
-    (the simplex keeps a sphere of its own) and whether every simplex was
-    settled.
+    Returns ``planes (m, 3 d + 1)`` (the vertex ``o_t``, ``α_t``, ``β_t`` and
+    the centre of each simplex, see the module docstring), ``kinds (m,)`` (0: a
+    sphere; 1: flat, its sphere too large to hold a query; 2: merged into the
+    outside), ``quality (m,)``, the normalised volume of the lifted simplex
+    (zero for cospherical sites), ``own (m,)`` (the simplex keeps a sphere of
+    its own) and whether every simplex was settled.
     """
     m = simplices.shape[0]
     dim = sites.shape[1]
     nv = dim + 1
-    anchor = np.empty((m, dim))
-    alpha = np.zeros((m, dim))
-    beta = np.zeros(m)
-    centres = np.zeros((m, dim))
+    beta_column = 2 * dim
+    centre = 2 * dim + 1
+    planes = np.zeros((m, 3 * dim + 1))
     kinds = np.zeros(m, dtype=np.int8)
     quality = np.zeros(m)
     done = np.zeros(m, dtype=np.bool_)
@@ -287,7 +311,7 @@ def hyperplanes(sites, simplices, neighbors, orientation, cospherical, sliver, f
     for t in range(m):
         o = simplices[t, 0]
         for a in range(dim):
-            anchor[t, a] = sites[o, a]
+            planes[t, a] = sites[o, a]
         size = 0.0
         for r in range(dim):
             length = 0.0
@@ -332,20 +356,20 @@ def hyperplanes(sites, simplices, neighbors, orientation, cospherical, sliver, f
         # inside the sphere <=> ĥ > 0 <=> beta < 0 in a positively oriented simplex
         scale = -orientation[t] / length
         for a in range(dim):
-            alpha[t, a] = scale * normal[a] / size
+            planes[t, dim + a] = scale * normal[a] / size
         unit_beta = scale * normal[dim]
         if unit_beta > flat:
             continue              # inverted against its neighbours: merged below
         done[t] = True
         if unit_beta > -flat:
             kinds[t] = 1
-            beta[t] = unit_beta / (size * size)
+            planes[t, beta_column] = unit_beta / (size * size)
             for a in range(dim):
-                centres[t, a] = sites[o, a]
+                planes[t, centre + a] = sites[o, a]
             continue
-        beta[t] = unit_beta / (size * size)
+        planes[t, beta_column] = unit_beta / (size * size)
         for a in range(dim):
-            centres[t, a] = sites[o, a] - alpha[t, a] / (2.0 * beta[t])
+            planes[t, centre + a] = sites[o, a] - planes[t, dim + a] / (2.0 * planes[t, beta_column])
     # A sliver that Qhull kept although it is not locally Delaunay with a
     # neighbour (a far vertex inside the other's sphere, tested both ways:
     # Qhull decides within its round-off, and the sphere of a sliver of nearly
@@ -362,19 +386,21 @@ def hyperplanes(sites, simplices, neighbors, orientation, cospherical, sliver, f
                 continue
             # the same test from the neighbour's side, where its sphere is well
             # determined: the sliver's own vertex across the facet inside it
-            if done[n] and _lifted(anchor, alpha, beta, n, sites[simplices[t, k]]) > 0.0:
+            if done[n] and _lifted(planes, n, sites[simplices[t, k]]) > 0.0:
                 suspect[t] = True
             for j in range(nv):
                 v = simplices[n, j]
                 if v == simplices[t, 0] or v == simplices[t, 1] or v == simplices[t, 2] or v == simplices[t, nv - 1]:
                     continue
-                if _lifted(anchor, alpha, beta, t, sites[v]) > 0.0:
+                if _lifted(planes, t, sites[v]) > 0.0:
                     suspect[t] = True
     for t in range(m):
         if suspect[t]:
             done[t] = False
             kinds[t] = 0
-    own = done & (kinds == 0)
+    own = np.empty(m, dtype=np.bool_)
+    for t in range(m):
+        own[t] = done[t] and kinds[t] == 0
     # Cospherical simplices (flat, their sites on one circle) have no sphere of
     # their own: each takes the hyperplane of the neighbour through whose
     # sphere its last vertex passes most closely, or, on the hull, the facet's
@@ -386,20 +412,27 @@ def hyperplanes(sites, simplices, neighbors, orientation, cospherical, sliver, f
     # neighbour within `fit`, in index order; when none does, the closest fit
     # of all, so that a sliver never takes a poorly fitting sphere while a
     # better one is still to be settled.
-    pending = np.flatnonzero(~done | (kinds == 1))
-    for outside in (True, False):
-        if not outside:
-            pending = np.flatnonzero(~done)
-        while len(pending):
+    # The pending simplices of a phase, in index order: those not settled and,
+    # in the outside phase, the flat ones too.
+    pending = np.empty(m, dtype=np.int64)
+    for phase in range(2):
+        outside = phase == 0
+        n_pending = 0
+        for t in range(m):
+            if not done[t] or (outside and kinds[t] == 1):
+                pending[n_pending] = t
+                n_pending += 1
+        while n_pending:
             progressed = False
-            best, best_t, best_k = np.inf, -1, -1
-            for t in pending:
-                miss, k = _best_fit(sites, simplices, neighbors, orientation, anchor, alpha, beta, kinds, done, t,
-                                    normal, outside)
+            # np.int64, not the constant: a literal would compile a variant of `_adopt`
+            best, best_t, best_k = np.inf, np.int64(-1), np.int64(-1)
+            for i in range(n_pending):
+                t = pending[i]
+                miss, k = _best_fit(sites, simplices, neighbors, orientation, planes, kinds, done, t, normal, outside)
                 if k < 0:
                     continue
                 if miss <= fit:
-                    _adopt(sites, simplices, neighbors, orientation, anchor, alpha, beta, centres, kinds, t, k, normal)
+                    _adopt(sites, simplices, neighbors, orientation, planes, kinds, t, k, normal)
                     done[t] = True
                     own[t] = False
                     progressed = True
@@ -409,12 +442,17 @@ def hyperplanes(sites, simplices, neighbors, orientation, cospherical, sliver, f
                 if outside:
                     break
                 if best_t < 0:
-                    return anchor, alpha, beta, centres, kinds, quality, own, False
-                _adopt(sites, simplices, neighbors, orientation, anchor, alpha, beta, centres, kinds, best_t, best_k,
-                       normal)
+                    return planes, kinds, quality, own, False
+                _adopt(sites, simplices, neighbors, orientation, planes, kinds, best_t, best_k, normal)
                 done[best_t] = True
-            pending = pending[~done[pending] | (outside & (kinds[pending] == 1))]
-    return anchor, alpha, beta, centres, kinds, quality, own, True
+            kept = 0
+            for i in range(n_pending):
+                t = pending[i]
+                if not done[t] or (outside and kinds[t] == 1):
+                    pending[kept] = t
+                    kept += 1
+            n_pending = kept
+    return planes, kinds, quality, own, True
 
 
 @nb.njit(cache=True, boundscheck=False)
@@ -461,7 +499,7 @@ def _orthogonalise(lifted, normal, basis):
 
 
 @nb.njit(cache=True, boundscheck=False)
-def _best_fit(sites, simplices, neighbors, orientation, anchor, alpha, beta, kinds, done, t, normal, outside):
+def _best_fit(sites, simplices, neighbors, orientation, planes, kinds, done, t, normal, outside):
     """``(miss, k)``: the settled neighbour across facet ``k`` (or the hull) whose
     hyperplane passes closest to the lifted vertex ``k`` of ``t``; ``k = -1`` if none is settled.
 
@@ -476,7 +514,7 @@ def _best_fit(sites, simplices, neighbors, orientation, anchor, alpha, beta, kin
         if n >= 0:
             if not done[n] or (outside and kinds[n] != 2):
                 continue
-            miss = abs(_lifted(anchor, alpha, beta, n, sites[v]))
+            miss = abs(_lifted(planes, n, sites[v]))
         else:
             size = _outward(sites, simplices, orientation, t, k, normal)
             if normal[0] == 0.0 and normal[1] == 0.0 and normal[dim - 1] == 0.0:
@@ -492,45 +530,43 @@ def _best_fit(sites, simplices, neighbors, orientation, anchor, alpha, beta, kin
 
 
 @nb.njit(cache=True, boundscheck=False)
-def _adopt(sites, simplices, neighbors, orientation, anchor, alpha, beta, centres, kinds, t, k, normal):
+def _adopt(sites, simplices, neighbors, orientation, planes, kinds, t, k, normal):
     """Give ``t`` the hyperplane of its neighbour across facet ``k`` (the facet's plane on the hull)."""
     dim = sites.shape[1]
     nv = dim + 1
     n = neighbors[t, k]
     if n >= 0:
-        beta[t] = beta[n]
         kinds[t] = kinds[n]
-        for a in range(dim):
-            anchor[t, a] = anchor[n, a]
-            alpha[t, a] = alpha[n, a]
-            centres[t, a] = centres[n, a]
+        for a in range(planes.shape[1]):
+            planes[t, a] = planes[n, a]
     else:
         size = _outward(sites, simplices, orientation, t, k, normal)
-        beta[t] = 0.0
+        planes[t, 2 * dim] = 0.0
         kinds[t] = 2
         for a in range(dim):
-            anchor[t, a] = sites[simplices[t, (k + 1) % nv], a]
-            alpha[t, a] = normal[a] / size
-            centres[t, a] = anchor[t, a]
+            planes[t, a] = sites[simplices[t, (k + 1) % nv], a]
+            planes[t, dim + a] = normal[a] / size
+            planes[t, 2 * dim + 1 + a] = planes[t, a]
 
 
-@nb.njit(cache=True, boundscheck=False, inline="always")
-def _triangle_area(face_q, f, centres, t, ends, c, k, n0, n1, n2):
-    """Signed area of the triangle (face_q[f], centres[t], ends[c, k]) about the unit normal ``n`` (3-D).
+@nb.njit(cache=True, boundscheck=False)
+def _triangle_area(face_q, f, planes, t, ends, c, k, n0, n1, n2):
+    """Signed area of the triangle (face_q[f], c_t, ends[c, k]) about the unit normal ``n`` (3-D).
 
     ``(c - q) × (e - c)`` rather than ``(c - q) × (e - q)``: the apex ``q`` may
     be a far vertex of the new cell (a query near a hull facet), and two long,
     nearly parallel sides would cancel in the product.
     """
+    w = planes.shape[1] - 3           # the centre c_t: the last three columns
+    c0, c1, c2 = planes[t, w], planes[t, w + 1], planes[t, w + 2]
     q0, q1, q2 = face_q[f, 0], face_q[f, 1], face_q[f, 2]
-    u0, u1, u2 = centres[t, 0] - q0, centres[t, 1] - q1, centres[t, 2] - q2
-    v0, v1, v2 = ends[c, k, 0] - centres[t, 0], ends[c, k, 1] - centres[t, 1], ends[c, k, 2] - centres[t, 2]
+    u0, u1, u2 = c0 - q0, c1 - q1, c2 - q2
+    v0, v1, v2 = ends[c, k, 0] - c0, ends[c, k, 1] - c1, ends[c, k, 2] - c2
     return 0.5 * (n0 * (u1 * v2 - u2 * v1) + n1 * (u2 * v0 - u0 * v2) + n2 * (u0 * v1 - u1 * v0))
 
 
 @nb.njit(cache=True, boundscheck=False)
-def _query_row(x, t0, sites, simplices, neighbors, orientation, anchor, alpha, beta, centres, kinds, power_tol,
-               hull_tol, laplace, mark, cavity, powers, ends, local, faces, face_q, face_has, face_area, face_ends,
+def _query_row(x, t0, sites, simplices, neighbors, orientation, planes, kinds, power_tol, hull_tol, laplace, mark, cavity, powers, ends, local, faces, face_q, face_has, face_area, face_ends,
                face_n, verts, vol, lv, cav_face, bnd, stamp, normal, point):
     """Natural-neighbour weights of one query into ``verts[:K]``, ``vol[:K]``.
 
@@ -540,13 +576,15 @@ def _query_row(x, t0, sites, simplices, neighbors, orientation, anchor, alpha, b
     """
     dim = sites.shape[1]
     nv = dim + 1
+    beta_column = 2 * dim
+    centre = 2 * dim + 1
     cap = cavity.shape[0]
     if kinds[t0] != 0:
         return -1                 # in a sliver of the hull
     # -- the Bowyer-Watson cavity: simplices whose circumsphere holds x ------
     n_cav = 1
     cavity[0] = t0
-    powers[0] = max(_lifted(anchor, alpha, beta, t0, x), 0.0)
+    powers[0] = max(_lifted(planes, t0, x), 0.0)
     mark[t0] = stamp
     head = 0
     while head < n_cav:
@@ -556,7 +594,7 @@ def _query_row(x, t0, sites, simplices, neighbors, orientation, anchor, alpha, b
             nb_ = neighbors[t, k]
             if nb_ < 0 or mark[nb_] == stamp or mark[nb_] == -stamp:
                 continue
-            p = _lifted(anchor, alpha, beta, nb_, x)     # 0 on the outside (kind 2)
+            p = _lifted(planes, nb_, x)     # 0 on the outside (kind 2)
             if p > power_tol:
                 if kinds[nb_] == 1:
                     return -1     # inside a sphere of a flat simplex: x is on the hull
@@ -591,7 +629,7 @@ def _query_row(x, t0, sites, simplices, neighbors, orientation, anchor, alpha, b
             bnd[c, k] = not (nb_ >= 0 and mark[nb_] == stamp)
             if not bnd[c, k]:
                 for a in range(dim):
-                    ends[c, k, a] = 0.5 * (centres[t, a] + centres[nb_, a])
+                    ends[c, k, a] = 0.5 * (planes[t, centre + a] + planes[nb_, centre + a])
                 continue
             # The new vertex u is the centre of the sphere through the facet's sites
             # and x: its lifted hyperplane is the member of the pencil of those of t
@@ -601,11 +639,11 @@ def _query_row(x, t0, sites, simplices, neighbors, orientation, anchor, alpha, b
             # needs no centre of n: a flat neighbour, or the hull (n's hyperplane is
             # the vertical one through the facet, b_n = 0), is no special case.
             if nb_ >= 0 and kinds[nb_] != 2:
-                mu = min(_lifted(anchor, alpha, beta, nb_, x), 0.0)
-                b_n = beta[nb_]
+                mu = min(_lifted(planes, nb_, x), 0.0)
+                b_n = planes[nb_, beta_column]
                 for a in range(dim):
-                    normal[a] = alpha[nb_, a]
-                    point[a] = anchor[nb_, a]
+                    normal[a] = planes[nb_, dim + a]
+                    point[a] = planes[nb_, a]
             else:
                 # the hull, or a flat simplex merged into the outside: the facet's
                 # own plane (a flat outside simplex may face either way)
@@ -622,14 +660,15 @@ def _query_row(x, t0, sites, simplices, neighbors, orientation, anchor, alpha, b
             nu = -powers[c]
             if nu == 0.0:
                 for a in range(dim):
-                    ends[c, k, a] = centres[t, a]
+                    ends[c, k, a] = planes[t, centre + a]
                 continue
-            denominator = mu * beta[t] + nu * b_n
+            denominator = mu * planes[t, beta_column] + nu * b_n
             if not denominator > 0.0:
                 return -1
             ratio = nu / denominator
             for a in range(dim):
-                ends[c, k, a] = centres[t, a] + ratio * (b_n * (point[a] - centres[t, a]) - 0.5 * normal[a])
+                c_a = planes[t, centre + a]
+                ends[c, k, a] = c_a + ratio * (b_n * (point[a] - c_a) - 0.5 * normal[a])
     # -- faces B_ij of the stolen regions: one per Delaunay edge of the cavity --
     if dim == 3:
         edges, others = EDGES3, OTHERS3
@@ -682,9 +721,9 @@ def _query_row(x, t0, sites, simplices, neighbors, orientation, anchor, alpha, b
                 f = cav_face[c, e]
                 if not face_has[f]:
                     face_has[f] = True
-                    face_q[f, 0] = centres[t, 0]
-                    face_q[f, 1] = centres[t, 1]
-                    face_q[f, 2] = centres[t, 2]
+                    face_q[f, 0] = planes[t, centre]
+                    face_q[f, 1] = planes[t, centre + 1]
+                    face_q[f, 2] = planes[t, centre + 2]
         # Area of B_ij times |p_j - p_i|: fan of signed triangles over the (half)
         # Voronoi edges around edge ij, about p_j - p_i, each signed by the
         # orientation the triangulation gives it (for a positively oriented
@@ -701,8 +740,8 @@ def _query_row(x, t0, sites, simplices, neighbors, orientation, anchor, alpha, b
                 sign = orientation[t] * EDGE_PARITY3[e]
                 if lv[c, edges[e, 0]] > lv[c, edges[e, 1]]:
                     sign = -sign
-                face_area[f] += sign * (_triangle_area(face_q, f, centres, t, ends, c, others[e, 0], n0, n1, n2)
-                                        - _triangle_area(face_q, f, centres, t, ends, c, others[e, 1], n0, n1, n2))
+                face_area[f] += sign * (_triangle_area(face_q, f, planes, t, ends, c, others[e, 0], n0, n1, n2)
+                                        - _triangle_area(face_q, f, planes, t, ends, c, others[e, 1], n0, n1, n2))
     else:
         # length of B_ij times |p_j - p_i|, signed the same way: along the
         # outward normal of edge ij, perp(p_j - p_i) up to its orientation
@@ -714,8 +753,8 @@ def _query_row(x, t0, sites, simplices, neighbors, orientation, anchor, alpha, b
                 sign = orientation[t] * (1.0 if k % 2 == 0 else -1.0)
                 if lv[c, edges[e, 0]] > lv[c, edges[e, 1]]:
                     sign = -sign
-                face_area[f] += sign * ((ends[c, k, 0] - centres[t, 0]) * face_n[f, 1]
-                                        - (ends[c, k, 1] - centres[t, 1]) * face_n[f, 0])
+                face_area[f] += sign * ((ends[c, k, 0] - planes[t, centre]) * face_n[f, 1]
+                                        - (ends[c, k, 1] - planes[t, centre + 1]) * face_n[f, 0])
     # -- stolen volumes (cones from the midpoint of x and p_i) or Laplace areas --
     for i in range(n_loc):
         vol[i] = 0.0
@@ -762,20 +801,22 @@ def _scratch(cap, kcap, fcap, dim):
             np.empty((cap, 6), dtype=np.int64), np.empty((cap, nv), dtype=np.bool_))
 
 
-@nb.njit(cache=True, boundscheck=False, nogil=True)
-def natural_neighbour_rows(queries, located, sites, simplices, neighbors, orientation, anchor, alpha, beta, centres,
-                           kinds, snap2, power_tol, hull_tol, laplace, drop):
+@kernel(fixed={"kinds": "int8"}, boundscheck=False, nogil=True)
+def natural_neighbour_rows(queries, located, sites, simplices, neighbors, orientation, planes, kinds, snap2, power_tol,
+                           hull_tol, laplace, drop):
     """CSR pieces ``(indptr, indices, data)`` and the outside mask of every query.
 
-    The geometry (``sites``, ``queries``, the hyperplanes of `hyperplanes`) is
+    The geometry (``sites``, ``queries``, the ``planes`` of `hyperplanes`) is
     in the same units; ``snap2`` and ``hull_tol`` are in those units too.
+    Releases the GIL: blocks of queries may run on threads.
     """
     n, dim = queries.shape
     nv = dim + 1
     m = simplices.shape[0]
     mark = np.zeros(m, dtype=np.int64)
     local = np.zeros((sites.shape[0], 2), dtype=np.int64)
-    cap, kcap, fcap = 64, 64, 256
+    # np.int64, not constants: a literal would compile a variant of `_scratch`
+    cap, kcap, fcap = np.int64(64), np.int64(64), np.int64(256)
     (cavity, powers, ends, faces, face_q, face_has, face_area, face_ends, face_n, verts, vol, lv, cav_face,
      bnd) = _scratch(cap, kcap, fcap, dim)
     normal = np.empty(dim)
@@ -804,17 +845,19 @@ def natural_neighbour_rows(queries, located, sites, simplices, neighbors, orient
                 count = -3
             else:
                 while True:
-                    count = _query_row(x, t0, sites, simplices, neighbors, orientation, anchor, alpha, beta, centres,
-                                       kinds, power_tol, hull_tol, laplace, mark, cavity, powers, ends, local, faces,
-                                       face_q, face_has, face_area, face_ends, face_n, verts, vol, lv, cav_face, bnd,
-                                       q + 1, normal, point)
+                    count = _query_row(x, t0, sites, simplices, neighbors, orientation, planes, kinds, power_tol,
+                                       hull_tol, laplace, mark, cavity, powers, ends, local, faces, face_q, face_has,
+                                       face_area, face_ends, face_n, verts, vol, lv, cav_face, bnd, q + 1, normal,
+                                       point)
                     if count != -2:
                         break
                     cap, kcap, fcap = 2 * cap, 2 * kcap, 2 * fcap
                     (cavity, powers, ends, faces, face_q, face_has, face_area, face_ends, face_n, verts, vol, lv,
                      cav_face, bnd) = _scratch(cap, kcap, fcap, dim)
-                    mark[:] = 0
-                    local[:, 0] = 0
+                    for t in range(m):
+                        mark[t] = 0
+                    for v in range(local.shape[0]):
+                        local[v, 0] = 0
             if count == -1:
                 outside[q] = True
                 count = 0
@@ -823,8 +866,9 @@ def natural_neighbour_rows(queries, located, sites, simplices, neighbors, orient
             grown = max(need, 2 * indices.shape[0])
             indices2 = np.empty(grown, dtype=np.int64)
             data2 = np.empty(grown)
-            indices2[:used] = indices[:used]
-            data2[:used] = data[:used]
+            for i in range(used):
+                indices2[i] = indices[i]
+                data2[i] = data[i]
             indices, data = indices2, data2
         if count == -3:
             indices[used] = nearest
@@ -846,3 +890,120 @@ def natural_neighbour_rows(queries, located, sites, simplices, neighbors, orient
                     used += 1
         indptr[q + 1] = used
     return indptr, indices[:used], data[:used], outside
+
+
+# -- the Dirichlet deformer ---------------------------------------------------------------
+
+
+@kernel(boundscheck=False)
+def smoothed_rows(points, indptr, indices, data, sites, count, degree, frame_ptr, frame_idx, frame_g):
+    """CSR pieces of the degree 2 / 3 displacement weights (see `lattices.backends.dirichlet.Dirichlet._smoothed`).
+
+    ``(indptr, indices, data)`` are the natural-neighbour coordinates of the
+    ``points`` over the ``sites``, of which the first ``count`` are control
+    points (the others are the fixed box sites); ``frame_*`` is the frame fit
+    of the control points as data.
+    """
+    n, dim = points.shape
+    acc = np.zeros(sites.shape[0])
+    touched = np.zeros(sites.shape[0], dtype=np.bool_)
+    cols = np.empty(sites.shape[0], dtype=np.int64)
+    v = np.empty(dim)
+    q = np.empty(dim)
+    out_ptr = np.zeros(n + 1, dtype=np.int64)
+    out_idx = np.empty(max(16, 64 * n), dtype=np.int64)
+    out_val = np.empty(out_idx.shape[0])
+    used = 0
+    for i in range(n):
+        x = points[i]
+        start, stop = indptr[i], indptr[i + 1]
+        sum2 = 0.0
+        for a in range(dim):
+            q[a] = 0.0
+        for k in range(start, stop):
+            lam = data[k]
+            sum2 += lam * lam
+            for a in range(dim):
+                q[a] += lam * lam * sites[indices[k], a]
+        n_cols = 0
+        for k in range(start, stop):
+            m, lam = indices[k], data[k]
+            if degree == 2:
+                c = lam
+                for a in range(dim):
+                    v[a] = 0.5 * lam * (x[a] - sites[m, a])
+            else:
+                rest = 1.0 - lam
+                e2 = 0.5 * (rest * rest - (sum2 - lam * lam))
+                c = lam ** 3 + 3.0 * lam * lam * rest + 2.0 * lam * e2
+                for a in range(dim):
+                    p = sites[m, a]
+                    v[a] = lam * lam * (x[a] - p) + 0.5 * lam * (
+                        rest * (x[a] - lam * p) - (q[a] - lam * lam * p) - 2.0 * e2 * p)
+            if m >= count:
+                continue          # a box site: fixed, and its frame stays the identity
+            if not touched[m]:
+                touched[m] = True
+                cols[n_cols] = m
+                n_cols += 1
+            acc[m] += c
+            for r in range(frame_ptr[m], frame_ptr[m + 1]):
+                j = frame_idx[r]
+                dot = 0.0
+                for a in range(dim):
+                    dot += frame_g[r, a] * v[a]
+                acc[m] -= dot
+                if j < count:
+                    if not touched[j]:
+                        touched[j] = True
+                        cols[n_cols] = j
+                        n_cols += 1
+                    acc[j] += dot
+        if used + n_cols > out_idx.shape[0]:
+            grown = max(used + n_cols, 2 * out_idx.shape[0])
+            idx2 = np.empty(grown, dtype=np.int64)
+            val2 = np.empty(grown)
+            for r in range(used):
+                idx2[r] = out_idx[r]
+                val2[r] = out_val[r]
+            out_idx, out_val = idx2, val2
+        for r in range(n_cols):
+            j = cols[r]
+            if acc[j] != 0.0:
+                out_idx[used] = j
+                out_val[used] = acc[j]
+                used += 1
+            acc[j] = 0.0
+            touched[j] = False
+        out_ptr[i + 1] = used
+    return out_ptr, out_idx[:used], out_val[:used]
+
+
+@kernel(outputs=("out",), fixed={"indptr": "int32", "indices": "int32"}, boundscheck=False)
+def add_weighted(points, indptr, indices, data, displacement, out):
+    """``out = points + W @ displacement`` for the CSR ``W`` of scipy (int32 ``indptr``, ``indices``).
+
+    A row's sums stay in registers (3-D) while its weights are added in
+    order: the bits of adding them into ``out`` in place, without a store
+    and reload per weight.  The control index is read as unsigned, so that
+    no index is wrapped around.  One thread: the pass is bound by memory,
+    and a thread pool does not pay for it.
+    """
+    dim = points.shape[1]
+    for i in range(points.shape[0]):
+        lo, hi = indptr[i], indptr[i + 1]
+        if dim == 3:
+            s0, s1, s2 = points[i, 0], points[i, 1], points[i, 2]
+            for k in range(lo, hi):
+                j, w = np.uint64(indices[k]), data[k]
+                s0 += w * displacement[j, 0]
+                s1 += w * displacement[j, 1]
+                s2 += w * displacement[j, 2]
+            out[i, 0], out[i, 1], out[i, 2] = s0, s1, s2
+            continue
+        for a in range(dim):
+            out[i, a] = points[i, a]
+        for k in range(lo, hi):
+            j, w = indices[k], data[k]
+            for a in range(dim):
+                out[i, a] += w * displacement[j, a]

@@ -67,10 +67,10 @@ from __future__ import annotations
 
 import itertools
 
-import numba as nb
 import numpy as np
 import scipy.sparse as sp
 
+from .._kernels import sibson as kernels
 from ..core import LinearDeformer
 from ..declared import Param
 from ..errors import InputError, as_positive
@@ -94,115 +94,6 @@ def _check_degree(value, name):
 
 def _check_margin(value, name):
     return as_positive(value, name)
-
-
-@nb.njit(parallel=True, cache=True, boundscheck=False)
-def _add_weighted(points, indptr, indices, data, displacement):
-    """``points + W @ displacement`` for CSR ``W``, one thread per block of rows.
-
-    A row's sums stay in registers (3-D) while its weights are added in
-    order: the bits of adding them into ``out`` in place, without a store
-    and reload per weight.  The row's weights are read through views and
-    the control index as unsigned, so that no index is wrapped around.
-    """
-    out = np.empty_like(points)
-    dim = points.shape[1]
-    for i in nb.prange(points.shape[0]):
-        lo, hi = indptr[i], indptr[i + 1]
-        columns, weights = indices[lo:hi], data[lo:hi]
-        if dim == 3:
-            s0, s1, s2 = points[i, 0], points[i, 1], points[i, 2]
-            for k in range(hi - lo):
-                j, w = np.uint64(columns[k]), weights[k]
-                s0 += w * displacement[j, 0]
-                s1 += w * displacement[j, 1]
-                s2 += w * displacement[j, 2]
-            out[i, 0], out[i, 1], out[i, 2] = s0, s1, s2
-            continue
-        for a in range(dim):
-            out[i, a] = points[i, a]
-        for k in range(hi - lo):
-            j, w = columns[k], weights[k]
-            for a in range(dim):
-                out[i, a] += w * displacement[j, a]
-    return out
-
-
-@nb.njit(cache=True, boundscheck=False)
-def _smoothed_rows(points, indptr, indices, data, sites, count, degree, frame_ptr, frame_idx, frame_g):
-    """CSR pieces of the degree 2 / 3 displacement weights (see `Dirichlet._smoothed`)."""
-    n, dim = points.shape
-    acc = np.zeros(sites.shape[0])
-    touched = np.zeros(sites.shape[0], dtype=np.bool_)
-    cols = np.empty(sites.shape[0], dtype=np.int64)
-    v = np.empty(dim)
-    q = np.empty(dim)
-    out_ptr = np.zeros(n + 1, dtype=np.int64)
-    out_idx = np.empty(max(16, 64 * n), dtype=np.int64)
-    out_val = np.empty(out_idx.shape[0])
-    used = 0
-    for i in range(n):
-        x = points[i]
-        start, stop = indptr[i], indptr[i + 1]
-        sum2 = 0.0
-        for a in range(dim):
-            q[a] = 0.0
-        for k in range(start, stop):
-            lam = data[k]
-            sum2 += lam * lam
-            for a in range(dim):
-                q[a] += lam * lam * sites[indices[k], a]
-        n_cols = 0
-        for k in range(start, stop):
-            m, lam = indices[k], data[k]
-            if degree == 2:
-                c = lam
-                for a in range(dim):
-                    v[a] = 0.5 * lam * (x[a] - sites[m, a])
-            else:
-                rest = 1.0 - lam
-                e2 = 0.5 * (rest * rest - (sum2 - lam * lam))
-                c = lam ** 3 + 3.0 * lam * lam * rest + 2.0 * lam * e2
-                for a in range(dim):
-                    p = sites[m, a]
-                    v[a] = lam * lam * (x[a] - p) + 0.5 * lam * (
-                        rest * (x[a] - lam * p) - (q[a] - lam * lam * p) - 2.0 * e2 * p)
-            if m >= count:
-                continue          # a box site: fixed, and its frame stays the identity
-            if not touched[m]:
-                touched[m] = True
-                cols[n_cols] = m
-                n_cols += 1
-            acc[m] += c
-            for r in range(frame_ptr[m], frame_ptr[m + 1]):
-                j = frame_idx[r]
-                dot = 0.0
-                for a in range(dim):
-                    dot += frame_g[r, a] * v[a]
-                acc[m] -= dot
-                if j < count:
-                    if not touched[j]:
-                        touched[j] = True
-                        cols[n_cols] = j
-                        n_cols += 1
-                    acc[j] += dot
-        if used + n_cols > out_idx.shape[0]:
-            grown = max(used + n_cols, 2 * out_idx.shape[0])
-            idx2 = np.empty(grown, dtype=np.int64)
-            val2 = np.empty(grown)
-            idx2[:used] = out_idx[:used]
-            val2[:used] = out_val[:used]
-            out_idx, out_val = idx2, val2
-        for r in range(n_cols):
-            j = cols[r]
-            if acc[j] != 0.0:
-                out_idx[used] = j
-                out_val[used] = acc[j]
-                used += 1
-            acc[j] = 0.0
-            touched[j] = False
-        out_ptr[i + 1] = used
-    return out_ptr, out_idx[:used], out_val[:used]
 
 
 def farthest_point_samples(points: np.ndarray, count: int) -> np.ndarray:
@@ -413,13 +304,19 @@ class Dirichlet(LinearDeformer):
         """
         coords = sp.csr_matrix(coords)
         indptr, neighbours, g = self._frames
-        row_ptr, cols, values = _smoothed_rows(points, coords.indptr.astype(np.int64), coords.indices.astype(np.int64),
-                                               coords.data, self.sites, self.n_controls, self.degree, indptr,
-                                               neighbours, g)
+        row_ptr, cols, values = kernels.smoothed_rows(points, coords.indptr.astype(np.int64),
+                                                      coords.indices.astype(np.int64), coords.data, self.sites,
+                                                      self.n_controls, self.degree, indptr, neighbours, g)
         weights = sp.csr_matrix((values, cols, row_ptr), shape=(len(points), self.n_controls))
         weights.sort_indices()
         return weights
 
     def _deform(self, binding, pose):
         weights = binding.weights
-        return _add_weighted(binding.points, weights.indptr, weights.indices, weights.data, pose - self.rest)
+        displacement = pose - self.rest
+        if weights.indices.dtype != np.int32 or weights.indptr.dtype != np.int32:
+            # scipy keeps int32 indices up to 2^31 entries: only a larger matrix comes here
+            return binding.points + weights @ displacement
+        out = np.empty(binding.points.shape)
+        kernels.add_weighted(binding.points, weights.indptr, weights.indices, weights.data, displacement, out)
+        return out

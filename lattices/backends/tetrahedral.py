@@ -63,13 +63,12 @@ import tempfile
 import threading
 from collections.abc import Mapping
 
-import numba as nb
 import numpy as np
 import scipy.sparse as sp
-from numba import prange
 from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
 
-from .._kernels import SERIAL_BLOCKS, serial_below
+from .._kernels import BLOCK, SERIAL_BLOCKS, serial_below
+from .._kernels import tetmesh as kernels
 from ..core import LinearBinding, LinearDeformer
 from ..declared import Param
 from ..errors import DegenerateError, InputError, as_array, as_count, as_points, as_positive
@@ -128,57 +127,6 @@ class TetBinding(LinearBinding):
         columns = self.cell_controls[self.cell[rows]]
         return sp.csr_matrix((values.ravel(), (np.repeat(rows, values.shape[1]), columns.ravel())),
                              shape=(self.n_points, self.n_controls))
-
-
-@nb.njit(parallel=True, cache=True, boundscheck=False)
-def _add_bezier(points, cell, bary, nets, alpha, coefficient, out):  # pragma: no cover - compiled
-    """``out[p] = points[p] + sum_j coefficient[j] prod_a bary[p,a]^alpha[j,a] nets[cell[p], j]``.
-
-    ``nets`` holds the displacement of each tet's ``k`` control points,
-    ``(m, k, 3)``; rows with ``cell = -1`` are copied.  Blocks of 256 rows run
-    in parallel and write only their own rows.
-    """
-    n = points.shape[0]
-    k = alpha.shape[0]
-    degree = alpha[0].sum()
-    blocks = (n + 255) // 256
-    for blk in prange(blocks):
-        powers = np.empty((4, degree + 1))
-        for p in range(blk * 256, min(n, blk * 256 + 256)):
-            x0 = points[p, 0]
-            x1 = points[p, 1]
-            x2 = points[p, 2]
-            t = cell[p]
-            if t >= 0:
-                for a in range(4):
-                    powers[a, 0] = 1.0
-                    for e in range(1, degree + 1):
-                        powers[a, e] = powers[a, e - 1] * bary[p, a]
-                for j in range(k):
-                    w = coefficient[j] * powers[0, alpha[j, 0]] * powers[1, alpha[j, 1]] \
-                        * powers[2, alpha[j, 2]] * powers[3, alpha[j, 3]]
-                    x0 += w * nets[t, j, 0]
-                    x1 += w * nets[t, j, 1]
-                    x2 += w * nets[t, j, 2]
-            out[p, 0] = x0
-            out[p, 1] = x1
-            out[p, 2] = x2
-
-
-@nb.njit(parallel=True, cache=True, boundscheck=False)
-def _add_linear(points, cell, bary, nets, out):  # pragma: no cover - compiled
-    """Degree 1 of `_add_bezier`: ``out[p] = points[p] + sum_a bary[p,a] nets[cell[p], a]``."""
-    n = points.shape[0]
-    blocks = (n + 255) // 256
-    for blk in prange(blocks):
-        for p in range(blk * 256, min(n, blk * 256 + 256)):
-            t = cell[p]
-            for c in range(3):
-                x = points[p, c]
-                if t >= 0:
-                    x += bary[p, 0] * nets[t, 0, c] + bary[p, 1] * nets[t, 1, c] \
-                        + bary[p, 2] * nets[t, 2, c] + bary[p, 3] * nets[t, 3, c]
-                out[p, c] = x
 
 
 def _bezier_controls(vertices, tets, degree):
@@ -757,12 +705,12 @@ class Tetrahedral(LinearDeformer):
     def _deform(self, binding, pose):
         nets = np.ascontiguousarray((pose - self._rest)[self._cell_controls])
         out = np.empty_like(binding.points)
-        with serial_below(-(-binding.n_points // 256), SERIAL_BLOCKS):
+        with serial_below(-(-binding.n_points // BLOCK), SERIAL_BLOCKS):
             if self.degree == 1:
-                _add_linear(binding.points, binding.cell, binding.bary, nets, out)
+                kernels.add_linear(binding.points, binding.cell, binding.bary, nets, out)
             else:
                 coefficient = simplex_bernstein(self.degree, np.full((1, 4), 1.0))[0]
-                _add_bezier(binding.points, binding.cell, binding.bary, nets, self._alpha, coefficient, out)
+                kernels.add_bezier(binding.points, binding.cell, binding.bary, nets, self._alpha, coefficient, out)
         return out
 
     # -- analysis ---------------------------------------------------------------

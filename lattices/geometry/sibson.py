@@ -146,7 +146,7 @@ from scipy.spatial import Delaunay, cKDTree
 
 from ..errors import DegenerateError, InputError, as_points, check_choice
 from ..threads import get_threads, thread_map
-from . import _sibson_kernels as kernels
+from .._kernels import sibson as kernels
 
 __all__ = ["NaturalNeighbours", "sibson_coordinates", "check_sites"]
 
@@ -259,18 +259,16 @@ class NaturalNeighbours:
         self.simplices = np.ascontiguousarray(self.triangulation.simplices, dtype=np.int64)
         self.neighbors = np.ascontiguousarray(self.triangulation.neighbors, dtype=np.int64)
         self.orientation = kernels.orientations(self._scaled, self.simplices, self.neighbors, RELIABLE)
-        anchor, alpha, beta, centres, kinds, _, own, complete = kernels.hyperplanes(
+        # one row per simplex (anchor, alpha, beta, centre): see `lattices._kernels.sibson`
+        planes, kinds, _, own, complete = kernels.hyperplanes(
             self._scaled, self.simplices, self.neighbors, self.orientation, COSPHERICAL, SLIVER, FLAT, FIT)
         if not complete:
             raise DegenerateError("`sites` triangulate into cospherical simplices only")
-        # the outside holds no query: a zero hyperplane keeps it out of every cavity
-        alpha[kinds == 2] = 0.0
-        beta[kinds == 2] = 0.0
-        # one row per simplex (anchor, alpha, beta, centre): the queries visit
-        # simplices in no order, and one cache line or two serves each visit
         d = self.dim
-        packed = np.ascontiguousarray(np.hstack([anchor, alpha, beta[:, None], centres]))
-        self._planes = packed[:, :d], packed[:, d:2 * d], packed[:, 2 * d], packed[:, 2 * d + 1:], kinds
+        anchor, centres = planes[:, :d], planes[:, 2 * d + 1:]
+        # the outside holds no query: a zero hyperplane keeps it out of every cavity
+        planes[kinds == 2, d:2 * d + 1] = 0.0
+        self._planes = planes
         self.kinds = kinds
         self.centres = centres * self._unit
         radii2 = np.sum((centres - anchor) ** 2, axis=1) * self._unit ** 2
@@ -304,13 +302,12 @@ class NaturalNeighbours:
         queries = as_points(queries, "queries", dim=self.dim)
         located = self.locate(queries)
         scaled = queries / self._unit
-        anchor, alpha, beta, centres, kinds = self._planes
         relative = self.extent / self._unit
 
         def rows(piece):
             return kernels.natural_neighbour_rows(
-                scaled[piece], located[piece], self._scaled, self.simplices, self.neighbors, self.orientation, anchor,
-                alpha, beta, centres, kinds, (SNAP * relative) ** 2, POWER_TOL, HULL_TOL * relative,
+                scaled[piece], located[piece], self._scaled, self.simplices, self.neighbors, self.orientation,
+                self._planes, self.kinds, (SNAP * relative) ** 2, POWER_TOL, HULL_TOL * relative,
                 coordinates == "laplace", DROP)
 
         # The kernel releases the GIL: blocks of queries run on threads, joined in order.

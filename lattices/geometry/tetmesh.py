@@ -45,11 +45,10 @@ from __future__ import annotations
 from itertools import product
 from math import factorial
 
-import numba as nb
 import numpy as np
-from numba import prange
 from scipy.spatial import cKDTree
 
+from .._kernels import tetmesh as kernels
 from ..errors import DegenerateError, InputError, as_array, as_points, check_choice
 
 __all__ = [
@@ -186,7 +185,7 @@ def signed_volumes(vertices, tets) -> np.ndarray:
 def _inverse_frames(vertices, tets):
     """``(origin, inverse)``: ``l123 = inverse[t] @ (x - origin[t])``; zero rows for flat tets."""
     corners = vertices[tets]
-    origin = corners[:, 0]
+    origin = np.ascontiguousarray(corners[:, 0])
     frames = np.transpose(corners[:, 1:] - origin[:, None], (0, 2, 1))
     det = np.linalg.det(frames)
     scale = np.abs(frames).max(axis=(1, 2)) ** 3
@@ -253,77 +252,6 @@ def _first_inside(origin, inverse, points, candidates, tolerance):
     return np.where(found, candidates[rows, best], -1), lam[rows, best]
 
 
-@nb.njit(cache=True)
-def _bucket_tets(low_cell, high_cell, shape):  # pragma: no cover - compiled
-    """CSR lists of the tets whose bounding box overlaps each grid cell, tets in ascending order."""
-    m = low_cell.shape[0]
-    counts = np.zeros(shape[0] * shape[1] * shape[2] + 1, dtype=np.int64)
-    for t in range(m):
-        for i in range(low_cell[t, 0], high_cell[t, 0] + 1):
-            for j in range(low_cell[t, 1], high_cell[t, 1] + 1):
-                for k in range(low_cell[t, 2], high_cell[t, 2] + 1):
-                    counts[(i * shape[1] + j) * shape[2] + k + 1] += 1
-    start = np.cumsum(counts)
-    fill = start[:-1].copy()
-    members = np.empty(start[-1], dtype=np.int64)
-    for t in range(m):
-        for i in range(low_cell[t, 0], high_cell[t, 0] + 1):
-            for j in range(low_cell[t, 1], high_cell[t, 1] + 1):
-                for k in range(low_cell[t, 2], high_cell[t, 2] + 1):
-                    c = (i * shape[1] + j) * shape[2] + k
-                    members[fill[c]] = t
-                    fill[c] += 1
-    return start, members
-
-
-@nb.njit(parallel=True, cache=True, boundscheck=False)
-def _locate_in_grid(points, low, size, shape, start, members, origin, inverse, usable, tolerance,
-                    index, lam):  # pragma: no cover - compiled
-    """For each point, the tet of its grid cell it is most inside of (ties: lowest index).
-
-    The first tet that holds the point by more than ``tolerance`` ends the search.
-    """
-    n = points.shape[0]
-    for p in prange(n):
-        index[p] = -1
-        x0 = (points[p, 0] - low[0]) / size[0]
-        x1 = (points[p, 1] - low[1]) / size[1]
-        x2 = (points[p, 2] - low[2]) / size[2]
-        # Points on the bounding box (mesh vertices, boundary faces) belong to its edge cells.
-        if (x0 < -1e-9 or x0 > shape[0] + 1e-9 or x1 < -1e-9 or x1 > shape[1] + 1e-9
-                or x2 < -1e-9 or x2 > shape[2] + 1e-9):
-            continue
-        c0 = min(max(int(np.floor(x0)), 0), shape[0] - 1)
-        c1 = min(max(int(np.floor(x1)), 0), shape[1] - 1)
-        c2 = min(max(int(np.floor(x2)), 0), shape[2] - 1)
-        flat = (c0 * shape[1] + c1) * shape[2] + c2
-        best = -np.inf
-        b0 = b1 = b2 = b3 = 0.0
-        for q in range(start[flat], start[flat + 1]):
-            t = members[q]
-            d0 = points[p, 0] - origin[t, 0]
-            d1 = points[p, 1] - origin[t, 1]
-            d2 = points[p, 2] - origin[t, 2]
-            l1 = inverse[t, 0, 0] * d0 + inverse[t, 0, 1] * d1 + inverse[t, 0, 2] * d2
-            l2 = inverse[t, 1, 0] * d0 + inverse[t, 1, 1] * d1 + inverse[t, 1, 2] * d2
-            l3 = inverse[t, 2, 0] * d0 + inverse[t, 2, 1] * d1 + inverse[t, 2, 2] * d2
-            l0 = 1.0 - l1 - l2 - l3
-            score = min(min(l0, l1), min(l2, l3))
-            if score > best and usable[t]:
-                best = score
-                index[p] = t
-                b0, b1, b2, b3 = l0, l1, l2, l3
-                if score > tolerance:
-                    break  # strictly inside: no other tet of a conforming mesh holds the point
-        if best >= -tolerance:
-            lam[p, 0] = b0
-            lam[p, 1] = b1
-            lam[p, 2] = b2
-            lam[p, 3] = b3
-        else:
-            index[p] = -1
-
-
 def _grid(vertices, tets, cells_per_tet=GRID_CELLS_PER_TET):
     """A uniform grid over the mesh's bounding box with the tets listed per cell."""
     corners = vertices[tets]
@@ -334,7 +262,7 @@ def _grid(vertices, tets, cells_per_tet=GRID_CELLS_PER_TET):
     size = extent / shape
     low_cell = np.clip(np.floor((corners.min(axis=1) - low) / size), 0, shape - 1).astype(np.int64)
     high_cell = np.clip(np.floor((corners.max(axis=1) - low) / size), 0, shape - 1).astype(np.int64)
-    start, members = _bucket_tets(low_cell, high_cell, shape)
+    start, members = kernels.bucket_tets(low_cell, high_cell, shape)
     return low, size, shape, start, members
 
 
@@ -392,8 +320,8 @@ def locate_points(vertices, tets, points, method: str = "grid", tolerance: float
         low, size, shape, start, members = _grid(vertices, tets)
         usable = inverse.any(axis=(1, 2))                  # flat tets have a zero inverse
         for sl in _slices(len(points), chunk):
-            _locate_in_grid(points[sl], low, size, shape, start, members, origin, inverse, usable,
-                            float(tolerance), index[sl], lam[sl])
+            kernels.locate_in_grid(points[sl], low, size, shape, start, members, origin, inverse, usable,
+                                   float(tolerance), index[sl], lam[sl])
     elif method == "aabb":
         import igl
 
