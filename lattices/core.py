@@ -14,7 +14,11 @@ state of its controls).  Every deformer keeps the same contract::
   loaded, and binding never modifies its inputs;
 * ``binding.inside`` says, per point, whether the deformer influences it;
 * ``bind`` and calls accept meshes (`as_point_source`): ``d(mesh, pose)``
-  returns a mesh of the same type with the same faces.
+  returns a mesh of the same type with the same faces;
+* sensitivities: ``d.vjp(b, pose, c)`` and ``d.jvp(b, pose, t)`` are the
+  products with ``dq/dpose`` (exact ``W^T c`` and ``W t`` for linear
+  deformers), ``d.point_vjp`` and ``d.point_jvp`` those with ``dq/dp``
+  (`lattices.sensitivities`).
 
 Functions that deform take the deformer, then the points, then the pose
 (``deform_chunked(deformer, points, pose)``, ``lattices.dask.deform``), the
@@ -36,6 +40,7 @@ from types import MappingProxyType
 import numpy as np
 import scipy.sparse as sp
 
+from . import sensitivities
 from .arrays import read_only
 from .declared import Declared, _short
 from .errors import InputError, as_array, as_count, as_points
@@ -443,6 +448,19 @@ class Deformer(Declared, abc.ABC):
     * ``jacobian(binding, pose=None)``: the ``(n, dim, dim)`` spatial
       Jacobian ``dF/dx`` at the bound points (one signature everywhere;
       `lattices.analysis.jacobian` falls back to central differences);
+    * ``_vjp(binding, pose, cotangent)`` and ``_jvp(binding, pose,
+      tangent)``: the exact products with the pose Jacobian on validated
+      arguments (see `vjp`, `jvp`).  The defaults here are central
+      differences of ``_deform`` (`lattices.sensitivities`, which states the
+      step); `LinearDeformer` replaces them by ``W^T c`` and ``W t`` and
+      `lattices.Blend` chains its members'.  Every other deformer of the
+      library uses the differences today: `Affine`, `Twist`, `Bend`, `Taper`,
+      `Compose`, `AxialDeformer`, `Wire`, `WireDeformer`, `Wrap` and
+      `LinearBlendSkinning`;
+    * ``_point_vjp`` and ``_point_jvp`` (same arguments): the products with
+      the spatial Jacobian; the defaults contract `lattices.analysis.jacobian`
+      (the deformer's ``jacobian`` where it has one, central differences
+      otherwise);
     * for linear deformers (`LinearDeformer`): ``binding.weights``, and a
       control grid through ``_grid_index`` (then ``grid(pose)``,
       ``index(*position)`` and grid-shaped poses follow);
@@ -531,6 +549,11 @@ class Deformer(Declared, abc.ABC):
         (n, dim) float
             A new array.
         """
+        self._check_binding(binding)
+        return self._deform(binding, self.check_pose(self.pose if pose is None else pose))
+
+    def _check_binding(self, binding) -> None:
+        """Refuse anything but a binding made by this deformer (the checks of `deform`)."""
         if not isinstance(binding, Binding):
             raise InputError(f"`binding` must be a Binding from {type(self).__name__}.bind, got {type(binding).__name__}")
         if binding.kind != type(self).__name__:
@@ -540,7 +563,112 @@ class Deformer(Declared, abc.ABC):
             raise InputError(f"`binding` was made by another {binding.kind} whose rest state or parameters differ "
                              f"(fingerprint {binding.fingerprint}, this one {self.fingerprint}); bind the points "
                              "with this one")
-        return self._deform(binding, self.check_pose(self.pose if pose is None else pose))
+
+    # -- sensitivities -------------------------------------------------------
+    def _checked(self, binding, pose, field, name):
+        """The validated ``(pose, field)`` of a product: ``field`` is an ``(n, dim)`` finite float array."""
+        self._check_binding(binding)
+        pose = self.check_pose(self.pose if pose is None else pose)
+        if field is None:
+            return pose, None
+        return pose, as_array(field, name, shape=(binding.n_points, self.dim))
+
+    def vjp(self, binding: Binding, pose, cotangent):
+        """The pose gradient ``(dq/dpose)^T c`` of ``<c, deform(binding, pose)>``.
+
+        Parameters
+        ----------
+        binding : Binding
+            From ``self.bind``.
+        pose
+            As in ``deform`` (``None``: ``self.pose``).
+        cotangent : (n, dim) float
+            ``c``, one row per bound point (a loss gradient with respect to
+            the deformed points).
+
+        Returns
+        -------
+        pose-shaped
+            In the structure of ``check_pose(pose)``: an array for array
+            poses, a dict of arrays and floats for dict poses, a tuple for
+            tuple poses; ``None`` where the pose holds something that is
+            not a float (a callable profile); see `lattices.sensitivities`.
+            Exact for linear deformers (``W^T c``); central differences for
+            the deformers listed in the class notes.
+
+        Examples
+        --------
+        >>> import numpy as np, lattices
+        >>> lat = lattices.Parallelepiped([0, 0, 0], np.eye(3), shape=2)
+        >>> b = lat.bind([[0.5, 0.5, 0.5]])
+        >>> lat.vjp(b, lat.rest, [[1.0, 0.0, 0.0]])[:, 0].tolist()      # each corner's weight
+        [0.125, 0.125, 0.125, 0.125, 0.125, 0.125, 0.125, 0.125]
+        """
+        pose, cotangent = self._checked(binding, pose, cotangent, "cotangent")
+        return self._vjp(binding, pose, cotangent)
+
+    def jvp(self, binding: Binding, pose, tangent) -> np.ndarray:
+        """The change ``(dq/dpose) t`` of the deformed points for a pose tangent ``t``.
+
+        Parameters
+        ----------
+        binding : Binding
+            From ``self.bind``.
+        pose
+            As in ``deform`` (``None``: ``self.pose``).
+        tangent : pose-shaped
+            In the structure of ``check_pose(pose)`` (see `vjp`); ``None``
+            at places that are not differentiable, and dict keys may be
+            left out (zero).
+
+        Returns
+        -------
+        (n, dim) float
+            Exact for linear deformers (``W t``); central differences for
+            the deformers listed in the class notes.
+        """
+        pose, _ = self._checked(binding, pose, None, "tangent")
+        layout = sensitivities.PoseLayout(pose)
+        tangent = layout.unflatten(layout.check_tangent(tangent), keep=False)
+        return self._jvp(binding, pose, tangent)
+
+    def point_vjp(self, binding: Binding, pose, cotangent) -> np.ndarray:
+        """``(dq/dp)^T c`` per point: the gradient of ``<c, deform(binding, pose)>`` with respect to the bound points.
+
+        Uses the spatial Jacobian ``J = dq/dp`` of `lattices.analysis.jacobian`
+        (the deformer's ``jacobian`` where it has one, central differences of
+        bind-and-deform otherwise); row ``p`` of the result is ``J_p^T c_p``.
+        The rest of the chain through the points (a mesh's vertices, a
+        sampler) is the caller's.
+
+        Returns
+        -------
+        (n, dim) float
+        """
+        pose, cotangent = self._checked(binding, pose, cotangent, "cotangent")
+        return self._point_vjp(binding, pose, cotangent)
+
+    def point_jvp(self, binding: Binding, pose, tangent) -> np.ndarray:
+        """``(dq/dp) t`` per point: the change of the deformed points when the bound points move by ``t`` (n, dim)."""
+        pose, tangent = self._checked(binding, pose, tangent, "tangent")
+        return self._point_jvp(binding, pose, tangent)
+
+    def _vjp(self, binding, pose, cotangent):
+        return sensitivities.difference_vjp(self, binding, pose, cotangent)
+
+    def _jvp(self, binding, pose, tangent):
+        return sensitivities.difference_jvp(self, binding, pose, tangent)
+
+    def _point_jacobian(self, binding, pose) -> np.ndarray:
+        from .analysis.jacobians import jacobian
+
+        return np.asarray(jacobian(self, binding, pose), dtype=np.float64)
+
+    def _point_vjp(self, binding, pose, cotangent):
+        return np.einsum("pij,pi->pj", self._point_jacobian(binding, pose), cotangent)
+
+    def _point_jvp(self, binding, pose, tangent):
+        return np.einsum("pij,pj->pi", self._point_jacobian(binding, pose), tangent)
 
     def __call__(self, points, pose=None, **options):
         """``deform(bind(points), pose)``, returning what was given.
@@ -607,7 +735,11 @@ class LinearDeformer(Deformer):
     """A deformer in displacement form, ``F(P) = P + W(P) @ (pose - rest)``.
 
     ``rest`` is a ``(n_controls, dim)`` array.  The default ``_deform`` uses
-    ``binding.weights``; back-ends may keep faster paths behind it.
+    ``binding.weights``; back-ends may keep faster paths behind it.  The
+    pose products are exact and never form a dense Jacobian: ``vjp`` is
+    ``W^T c`` and ``jvp`` is ``W t`` (`lattices.sensitivities.weights_transpose`
+    and `weights_product`, which use a binding's dense rows, a tensor
+    lattice's basis values and fused re-pose where they exist).
     """
 
     @property
@@ -702,3 +834,10 @@ class LinearDeformer(Deformer):
 
     def _deform(self, binding, pose):
         return binding.points + binding.weights @ (pose - self.rest)
+
+    def _vjp(self, binding, pose, cotangent):
+        # dq/dpose = W whatever the pose: W^T c, from the binding's own arrays (never a dense Jacobian).
+        return sensitivities.weights_transpose(self, binding, cotangent)
+
+    def _jvp(self, binding, pose, tangent):
+        return sensitivities.weights_product(self, binding, tangent)

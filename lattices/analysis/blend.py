@@ -23,6 +23,15 @@ linear: its pose is the stacked control points of all deformers and
 coefficients ``c_k`` (1, or the normalised influences), so direct
 manipulation and the other sparse tools apply to it unchanged.
 
+Sensitivities chain the members' products: a linear blend's ``vjp`` and
+``jvp`` are ``W^T c`` and ``W t``; otherwise the added modes weight each
+member's product by its coefficients (which do not depend on the pose), and
+``"compose"`` runs the chain rule through the members (each later member's
+``point_vjp`` carries the cotangent back to the previous one,
+`lattices.sensitivities.chain_vjp`), its point products too.  The point
+products of the added modes, where the coefficients vary in space, are
+central differences (`lattices.analysis.jacobian`).
+
 References
 ----------
 .. [1] T. W. Sederberg, S. R. Parry, "Free-form deformation of solid geometric
@@ -38,6 +47,7 @@ from collections.abc import Sequence
 import numpy as np
 import scipy.sparse as sp
 
+from .. import sensitivities
 from ..core import Binding, Deformer, LinearBinding, LinearDeformer
 from ..declared import Param
 from ..errors import InputError, as_array, as_positive
@@ -332,6 +342,46 @@ class Blend(Deformer):
         for k, (d, b, p) in enumerate(zip(self.deformers, parts, poses)):
             out += binding.coefficient[:, k:k + 1] * (d.deform(b, p) - points)
         return out
+
+
+    # -- sensitivities (see the module notes) ----------------------------------------------
+    def _part_poses(self, pose) -> list:
+        return [d.check_pose(p) for d, p in zip(self.deformers, self.split(pose))]
+
+    def _join(self, parts):
+        """One blend-shaped value from one per deformer (stacked arrays, or a tuple)."""
+        return np.concatenate(parts) if self.stacked else tuple(parts)
+
+    def _vjp(self, binding, pose, cotangent):
+        if self.linear:
+            return sensitivities.weights_transpose(self, binding, cotangent)
+        poses, parts = self._part_poses(pose), binding.parts()
+        if self.mode == "compose":
+            return self._join(sensitivities.chain_vjp(self.deformers, parts[0], poses, cotangent))
+        coefficient = binding.coefficient
+        return self._join([d._vjp(b, p, coefficient[:, k:k + 1] * cotangent)
+                           for k, (d, b, p) in enumerate(zip(self.deformers, parts, poses))])
+
+    def _jvp(self, binding, pose, tangent):
+        if self.linear:
+            return sensitivities.weights_product(self, binding, tangent)
+        poses, parts, tangents = self._part_poses(pose), binding.parts(), self.split(tangent)
+        if self.mode == "compose":
+            return sensitivities.chain_jvp(self.deformers, parts[0], poses, tangents)
+        out = np.zeros((binding.n_points, self.dim))
+        for k, (d, b, p, t) in enumerate(zip(self.deformers, parts, poses, tangents)):
+            out += binding.coefficient[:, k:k + 1] * d._jvp(b, p, t)
+        return out
+
+    def _point_vjp(self, binding, pose, cotangent):
+        if self.mode != "compose":
+            return super()._point_vjp(binding, pose, cotangent)
+        return sensitivities.chain_point_vjp(self.deformers, binding.parts()[0], self._part_poses(pose), cotangent)
+
+    def _point_jvp(self, binding, pose, tangent):
+        if self.mode != "compose":
+            return super()._point_jvp(binding, pose, tangent)
+        return sensitivities.chain_point_jvp(self.deformers, binding.parts()[0], self._part_poses(pose), tangent)
 
 
 def blend(deformers, mode: str = "normalized", width: float = 0.25, influence=None) -> Blend:
