@@ -35,16 +35,12 @@ PARALLEL = 1e-12
 
 
 @nb.njit(cache=True, boundscheck=False)
-def _locate(t, n_pieces):  # pragma: no cover - compiled
-    """Piece and local parameter of ``t`` in [0, 1] (the last piece keeps ``t = 1``)."""
+def _piece_point(coef, t):  # pragma: no cover - compiled
+    """``C(t)`` for ``t`` in [0, 1] by Horner's rule on its piece (the last piece keeps ``t = 1``)."""
+    n_pieces = coef.shape[0]
     scaled = t * n_pieces
     piece = min(int(scaled), n_pieces - 1)
-    return piece, scaled - piece
-
-
-@nb.njit(cache=True, boundscheck=False)
-def _piece_point(coef, piece, u):  # pragma: no cover - compiled
-    """``C`` on one piece by Horner's rule."""
+    u = scaled - piece
     degree = coef.shape[1] - 1
     x, y, z = coef[piece, degree, 0], coef[piece, degree, 1], coef[piece, degree, 2]
     for k in range(degree - 1, -1, -1):
@@ -55,8 +51,12 @@ def _piece_point(coef, piece, u):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, boundscheck=False)
-def _piece_derivatives(coef, piece, u, out):  # pragma: no cover - compiled
-    """``out[j] = d^j C / du^j`` for ``j = 0, 1, 2`` on one piece (Horner's rule, one pass)."""
+def _piece_derivatives(coef, t, out):  # pragma: no cover - compiled
+    """``out[j] = d^j C / du^j`` for ``j = 0, 1, 2`` at ``t`` in [0, 1] (``u`` local to its piece; Horner, one pass)."""
+    n_pieces = coef.shape[0]
+    scaled = t * n_pieces
+    piece = min(int(scaled), n_pieces - 1)
+    u = scaled - piece
     degree = coef.shape[1] - 1
     for e in range(3):
         v0 = coef[piece, degree, e]
@@ -129,16 +129,14 @@ def _newton_closest(px, py, pz, t0, coef, closed, window, steps, tolerance, der)
     n_pieces = coef.shape[0]
     scale = float(n_pieces)
     s2 = scale * scale
-    piece, u = _locate(t0, n_pieces)
-    cx, cy, cz = _piece_point(coef, piece, u)
+    cx, cy, cz = _piece_point(coef, t0)
     best = t0
     best_d = (cx - px) ** 2 + (cy - py) ** 2 + (cz - pz) ** 2
     bx, by, bz = cx, cy, cz
     now = t0
     for _ in range(steps):
         wrapped = now - np.floor(now) if closed else now
-        piece, u = _locate(wrapped, n_pieces)
-        _piece_derivatives(coef, piece, u, der)
+        _piece_derivatives(coef, wrapped, der)
         dx, dy, dz = der[0, 0] - px, der[0, 1] - py, der[0, 2] - pz
         gx, gy, gz = der[1, 0] * scale, der[1, 1] * scale, der[1, 2] * scale
         hx, hy, hz = der[2, 0] * s2, der[2, 1] * s2, der[2, 2] * s2
@@ -151,8 +149,7 @@ def _newton_closest(px, py, pz, t0, coef, closed, window, steps, tolerance, der)
         if not closed:
             new = min(max(new, 0.0), 1.0)
         wrapped = new - np.floor(new) if closed else new
-        piece, u = _locate(wrapped, n_pieces)
-        cx, cy, cz = _piece_point(coef, piece, u)
+        cx, cy, cz = _piece_point(coef, wrapped)
         dist = (cx - px) ** 2 + (cy - py) ** 2 + (cz - pz) ** 2
         if dist < best_d:
             best, best_d, bx, by, bz = new, dist, cx, cy, cz
@@ -279,7 +276,10 @@ def closest_candidates(points, skip, chords, chord_t, chord_deviation, node_cent
 @nb.njit(cache=True, boundscheck=False)
 def _point_and_unit_tangent(coef, t):  # pragma: no cover - compiled
     """``C(t)`` and ``C'(t) / |C'(t)|`` for ``t`` in [0, 1]."""
-    piece, u = _locate(t, coef.shape[0])
+    n_pieces = coef.shape[0]
+    scaled = t * n_pieces
+    piece = min(int(scaled), n_pieces - 1)
+    u = scaled - piece
     degree = coef.shape[1] - 1
     x, y, z = coef[piece, degree, 0], coef[piece, degree, 1], coef[piece, degree, 2]
     dx, dy, dz = 0.0, 0.0, 0.0

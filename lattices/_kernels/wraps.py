@@ -73,7 +73,7 @@ def _triangle_sq(px, py, pz, a, b, c):  # pragma: no cover - compiled
 
 @kernel(outputs=("out",), boundscheck=False)
 def pair_distances(points, point, face, vertices, offsets, corners, out):  # pragma: no cover - compiled
-    """``out[j]`` = distance from ``points[point[j]]`` to polygon ``face[j]`` (minimum over its fan from its first corner)."""
+    """``out[j]`` = distance from ``points[point[j]]`` to polygon ``face[j]`` (the least over its fan of triangles)."""
     for j in range(point.size):
         px, py, pz = points[point[j], 0], points[point[j], 1], points[point[j], 2]
         start, stop = offsets[face[j]], offsets[face[j] + 1]

@@ -257,7 +257,7 @@ class Curve(Declared, abc.ABC):
     def closest(self, points):
         """Closest points on the curve to many points at once.
 
-        Three passes, each compiled and run in parallel over the points:
+        Three passes, each compiled, over the points:
 
         1. A polyline sampling of the curve (``search_per_piece`` vertices
            per piece, at least ``search_samples_per_piece``, more where the

@@ -56,7 +56,8 @@ def test_the_wire_blend_of_a_wire_and_of_a_blend_share_one_specialisation():
     points = np.random.default_rng(4).uniform(-1.0, 1.0, (50, 3))
     binding = wire.bind(points)
     reference = wire.curve
-    for pose in (reference.control_points + 0.1, reference.control_points, lt.CatmullRom(reference.control_points + 0.2)):
+    poses = (reference.control_points + 0.1, reference.control_points, lt.CatmullRom(reference.control_points + 0.2))
+    for pose in poses:
         wire.deform(binding, pose)
     lt.WireDeformer([wire, wire], mode="local")(points, [reference.control_points + 0.1, reference.control_points])
     assert len(family.wire_blend.signatures) == 1, family.wire_blend.signatures
