@@ -53,8 +53,8 @@ _PUBLIC = {
 }
 
 #: Submodules that are attributes of the package: these load the library first (``viz`` loads pyvista,
-#: ``dask`` needs the ``dask`` extra, ``rig`` reads the rig kinds of every class) ...
-_LIBRARY_MODULES = ("analysis", "backends", "data", "dask", "inversion", "rig", "viz")
+#: ``dask``, ``torch`` and ``jax`` need their extras, ``rig`` reads the rig kinds of every class) ...
+_LIBRARY_MODULES = ("analysis", "backends", "data", "dask", "inversion", "jax", "rig", "sensitivities", "torch", "viz")
 #: ... and these are imported on their own: none of them needs the numerics' compiled kernels.
 _OWN_MODULES = ("cli", "errors", "glossary", "timing")
 _LAZY_MODULES = _LIBRARY_MODULES + _OWN_MODULES

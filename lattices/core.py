@@ -40,11 +40,11 @@ from types import MappingProxyType
 import numpy as np
 import scipy.sparse as sp
 
-from . import sensitivities
 from .arrays import read_only
 from .declared import Declared, _short
 from .errors import InputError, as_array, as_count, as_points
 from .geometry.points import PointSource, as_point_source
+from .sensitivities import PoseLayout, difference_jvp, difference_vjp, weights_product, weights_transpose
 
 __all__ = ["Deformer", "LinearDeformer", "Binding", "LinearBinding", "DenseLinearBinding", "PointSource", "RestArray",
            "as_point_source", "chunks", "deform_chunked", "read_only"]
@@ -628,7 +628,7 @@ class Deformer(Declared, abc.ABC):
             the deformers listed in the class notes.
         """
         pose, _ = self._checked(binding, pose, None, "tangent")
-        layout = sensitivities.PoseLayout(pose)
+        layout = PoseLayout(pose)
         tangent = layout.unflatten(layout.check_tangent(tangent), keep=False)
         return self._jvp(binding, pose, tangent)
 
@@ -654,10 +654,10 @@ class Deformer(Declared, abc.ABC):
         return self._point_jvp(binding, pose, tangent)
 
     def _vjp(self, binding, pose, cotangent):
-        return sensitivities.difference_vjp(self, binding, pose, cotangent)
+        return difference_vjp(self, binding, pose, cotangent)
 
     def _jvp(self, binding, pose, tangent):
-        return sensitivities.difference_jvp(self, binding, pose, tangent)
+        return difference_jvp(self, binding, pose, tangent)
 
     def _point_jacobian(self, binding, pose) -> np.ndarray:
         from .analysis.jacobians import jacobian
@@ -837,7 +837,7 @@ class LinearDeformer(Deformer):
 
     def _vjp(self, binding, pose, cotangent):
         # dq/dpose = W whatever the pose: W^T c, from the binding's own arrays (never a dense Jacobian).
-        return sensitivities.weights_transpose(self, binding, cotangent)
+        return weights_transpose(self, binding, cotangent)
 
     def _jvp(self, binding, pose, tangent):
-        return sensitivities.weights_product(self, binding, tangent)
+        return weights_product(self, binding, tangent)

@@ -282,7 +282,10 @@ def _columns(deformer, binding, layout, entries):
 
 
 def difference_vjp(deformer, binding, pose, cotangent):
-    """``(dq/dx)^T c`` by central differences (the module notes give the step); pose-shaped, None where not differentiable."""
+    """``(dq/dx)^T c`` by central differences (the module notes give the step).
+
+    Pose-shaped, ``None`` where the pose is not differentiable.
+    """
     layout = PoseLayout(pose)
     gradient = np.zeros(layout.size)
     for k, column in _columns(deformer, binding, layout, range(layout.size)):

@@ -47,10 +47,11 @@ from collections.abc import Sequence
 import numpy as np
 import scipy.sparse as sp
 
-from .. import sensitivities
 from ..core import Binding, Deformer, LinearBinding, LinearDeformer
 from ..declared import Param
 from ..errors import InputError, as_array, as_positive
+from ..sensitivities import (chain_jvp, chain_point_jvp, chain_point_vjp, chain_vjp, weights_product,
+                             weights_transpose)
 
 __all__ = ["Blend", "BlendBinding", "blend", "box_influence", "has_parameter_box", "lattice_influence", "MODES"]
 
@@ -354,20 +355,20 @@ class Blend(Deformer):
 
     def _vjp(self, binding, pose, cotangent):
         if self.linear:
-            return sensitivities.weights_transpose(self, binding, cotangent)
+            return weights_transpose(self, binding, cotangent)
         poses, parts = self._part_poses(pose), binding.parts()
         if self.mode == "compose":
-            return self._join(sensitivities.chain_vjp(self.deformers, parts[0], poses, cotangent))
+            return self._join(chain_vjp(self.deformers, parts[0], poses, cotangent))
         coefficient = binding.coefficient
         return self._join([d._vjp(b, p, coefficient[:, k:k + 1] * cotangent)
                            for k, (d, b, p) in enumerate(zip(self.deformers, parts, poses))])
 
     def _jvp(self, binding, pose, tangent):
         if self.linear:
-            return sensitivities.weights_product(self, binding, tangent)
+            return weights_product(self, binding, tangent)
         poses, parts, tangents = self._part_poses(pose), binding.parts(), self.split(tangent)
         if self.mode == "compose":
-            return sensitivities.chain_jvp(self.deformers, parts[0], poses, tangents)
+            return chain_jvp(self.deformers, parts[0], poses, tangents)
         out = np.zeros((binding.n_points, self.dim))
         for k, (d, b, p, t) in enumerate(zip(self.deformers, parts, poses, tangents)):
             out += binding.coefficient[:, k:k + 1] * d._jvp(b, p, t)
@@ -376,12 +377,12 @@ class Blend(Deformer):
     def _point_vjp(self, binding, pose, cotangent):
         if self.mode != "compose":
             return super()._point_vjp(binding, pose, cotangent)
-        return sensitivities.chain_point_vjp(self.deformers, binding.parts()[0], self._part_poses(pose), cotangent)
+        return chain_point_vjp(self.deformers, binding.parts()[0], self._part_poses(pose), cotangent)
 
     def _point_jvp(self, binding, pose, tangent):
         if self.mode != "compose":
             return super()._point_jvp(binding, pose, tangent)
-        return sensitivities.chain_point_jvp(self.deformers, binding.parts()[0], self._part_poses(pose), tangent)
+        return chain_point_jvp(self.deformers, binding.parts()[0], self._part_poses(pose), tangent)
 
 
 def blend(deformers, mode: str = "normalized", width: float = 0.25, influence=None) -> Blend:
