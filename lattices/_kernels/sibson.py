@@ -795,7 +795,7 @@ def _scratch(cap, kcap, fcap, dim):
     """Work arrays of `_query_row` for ``cap`` cavity simplices, ``kcap`` neighbours, ``fcap`` faces."""
     nv = dim + 1
     return (np.empty(cap, dtype=np.int64), np.empty(cap), np.empty((cap, nv, dim)),
-            -np.ones((kcap, kcap), dtype=np.int64), np.empty((fcap, dim)), np.zeros(fcap, dtype=np.bool_),
+            np.full((kcap, kcap), -1, dtype=np.int64), np.empty((fcap, dim)), np.zeros(fcap, dtype=np.bool_),
             np.empty(fcap), np.empty((fcap, 2), dtype=np.int64), np.empty((fcap, dim)),
             np.empty(kcap, dtype=np.int64), np.empty(kcap), np.empty((cap, nv), dtype=np.int64),
             np.empty((cap, 6), dtype=np.int64), np.empty((cap, nv), dtype=np.bool_))

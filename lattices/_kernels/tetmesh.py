@@ -11,9 +11,8 @@ arrays, never constants, so that no ``Literal[int]`` variant compiles.
 from __future__ import annotations
 
 import numpy as np
-from numba import prange
 
-from . import BLOCK, kernel
+from . import kernel
 
 __all__ = ["add_bezier", "add_linear", "bucket_tets", "locate_in_grid"]
 
@@ -49,7 +48,7 @@ def bucket_tets(low_cell, high_cell, shape):  # pragma: no cover - compiled
     return start, members
 
 
-@kernel(outputs=("index", "lam"), fixed={"usable": "bool"}, parallel=True, boundscheck=False)
+@kernel(outputs=("index", "lam"), fixed={"usable": "bool"}, boundscheck=False)
 def locate_in_grid(points, low, size, shape, start, members, origin, inverse, usable, tolerance,
                    index, lam):  # pragma: no cover - compiled
     """For each point, the tet of its grid cell it is most inside of (ties: lowest index), into ``index``, ``lam``.
@@ -59,10 +58,10 @@ def locate_in_grid(points, low, size, shape, start, members, origin, inverse, us
     (flat) are skipped.  The first tet that holds the point by more than
     ``tolerance`` ends the search; a point held by none (all coordinates
     above ``-tolerance``) gets ``index = -1`` and its ``lam`` row is left
-    as it was.  Points run in parallel, each writing its own rows.
+    as it was.  One thread: a thread pool does not pay for it on two busy cores.
     """
     n = points.shape[0]
-    for p in prange(n):
+    for p in range(n):
         index[p] = -1
         x0 = (points[p, 0] - low[0]) / size[0]
         x1 = (points[p, 1] - low[1]) / size[1]
@@ -118,36 +117,35 @@ def add_linear(points, cell, bary, nets, out):  # pragma: no cover - compiled
             out[p, c] = x
 
 
-@kernel(outputs=("out",), fixed={"cell": "int32"}, parallel=True, boundscheck=False)
+@kernel(outputs=("out",), fixed={"cell": "int32"}, boundscheck=False)
 def add_bezier(points, cell, bary, nets, alpha, coefficient, out):  # pragma: no cover - compiled
     """``out[p] = points[p] + sum_j coefficient[j] prod_a bary[p,a]^alpha[j,a] nets[cell[p], j]``.
 
     ``nets`` holds the displacement of each tet's ``k`` control points,
     ``(m, k, 3)``, ``alpha`` their multi-indices ``(k, 4)``; rows with
-    ``cell = -1`` are copied.  Blocks of `BLOCK` rows run in parallel and
-    write only their own rows.
+    ``cell = -1`` are copied.  One thread: a thread pool does not pay for it
+    on two busy cores.
     """
     n = points.shape[0]
     k = alpha.shape[0]
     degree = alpha[0, 0] + alpha[0, 1] + alpha[0, 2] + alpha[0, 3]
-    for blk in prange((n + BLOCK - 1) // BLOCK):
-        powers = np.empty((4, degree + 1))
-        for p in range(blk * BLOCK, min(n, (blk + 1) * BLOCK)):
-            x0 = points[p, 0]
-            x1 = points[p, 1]
-            x2 = points[p, 2]
-            t = cell[p]
-            if t >= 0:
-                for a in range(4):
-                    powers[a, 0] = 1.0
-                    for e in range(1, degree + 1):
-                        powers[a, e] = powers[a, e - 1] * bary[p, a]
-                for j in range(k):
-                    w = coefficient[j] * powers[0, alpha[j, 0]] * powers[1, alpha[j, 1]] \
-                        * powers[2, alpha[j, 2]] * powers[3, alpha[j, 3]]
-                    x0 += w * nets[t, j, 0]
-                    x1 += w * nets[t, j, 1]
-                    x2 += w * nets[t, j, 2]
-            out[p, 0] = x0
-            out[p, 1] = x1
-            out[p, 2] = x2
+    powers = np.empty((4, degree + 1))
+    for p in range(n):
+        x0 = points[p, 0]
+        x1 = points[p, 1]
+        x2 = points[p, 2]
+        t = cell[p]
+        if t >= 0:
+            for a in range(4):
+                powers[a, 0] = 1.0
+                for e in range(1, degree + 1):
+                    powers[a, e] = powers[a, e - 1] * bary[p, a]
+            for j in range(k):
+                w = coefficient[j] * powers[0, alpha[j, 0]] * powers[1, alpha[j, 1]] \
+                    * powers[2, alpha[j, 2]] * powers[3, alpha[j, 3]]
+                x0 += w * nets[t, j, 0]
+                x1 += w * nets[t, j, 1]
+                x2 += w * nets[t, j, 2]
+        out[p, 0] = x0
+        out[p, 1] = x1
+        out[p, 2] = x2

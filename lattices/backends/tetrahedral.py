@@ -67,7 +67,6 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
 
-from .._kernels import BLOCK, SERIAL_BLOCKS, serial_below
 from .._kernels import tetmesh as kernels
 from ..core import LinearBinding, LinearDeformer
 from ..declared import Param
@@ -705,12 +704,11 @@ class Tetrahedral(LinearDeformer):
     def _deform(self, binding, pose):
         nets = np.ascontiguousarray((pose - self._rest)[self._cell_controls])
         out = np.empty_like(binding.points)
-        with serial_below(-(-binding.n_points // BLOCK), SERIAL_BLOCKS):
-            if self.degree == 1:
-                kernels.add_linear(binding.points, binding.cell, binding.bary, nets, out)
-            else:
-                coefficient = simplex_bernstein(self.degree, np.full((1, 4), 1.0))[0]
-                kernels.add_bezier(binding.points, binding.cell, binding.bary, nets, self._alpha, coefficient, out)
+        if self.degree == 1:
+            kernels.add_linear(binding.points, binding.cell, binding.bary, nets, out)
+        else:
+            coefficient = simplex_bernstein(self.degree, np.full((1, 4), 1.0))[0]
+            kernels.add_bezier(binding.points, binding.cell, binding.bary, nets, self._alpha, coefficient, out)
         return out
 
     # -- analysis ---------------------------------------------------------------
