@@ -59,9 +59,9 @@ def mean_value_rows(points, frames, geometry, faces, inverse_scale, out):  # pra
     ``frames (F, 12)`` and ``geometry (F, 3, 6)`` are the triangles' data
     (`lattices.deformers.cages._triangle_frames`), lengths in units of ``1 /
     inverse_scale``.  The notes of `lattices.deformers.cages` give the
-    formulas.  One thread: measured on two busy cores, threads did not pay,
-    and a parallel build of this loop takes more than twice as long to
-    compile.
+    formulas.  One thread: threads did not pay for themselves where
+    measured (see the commit history), and a parallel build of this loop
+    compiles much slower.
     """
     n = points.shape[0]
     nf = faces.shape[0]

@@ -30,8 +30,8 @@ PARALLEL = 1e-12
 # Curves are ``m`` polynomial pieces in power form, ``coef`` ``(m, p + 1, 3)``; piece
 # ``i`` covers ``t`` in ``[i/m, (i+1)/m]`` with local parameter ``u = m t - i``.  The
 # kernels below run per point (the Newton iteration stops at a different step for each
-# point), on one thread: measured on two busy cores, threads cost more than they saved,
-# and a parallel kernel takes two to three times as long to compile.
+# point), on one thread: threads did not pay for themselves where measured (see the
+# commit history), and a parallel kernel compiles much slower.
 
 
 @nb.njit(cache=True, boundscheck=False)

@@ -2,8 +2,8 @@
 
 `lattices.deformers.scattered` builds the systems; these kernels apply them
 row by row, each output summed in a fixed order.  They run on one thread:
-measured on two busy cores, threads did not pay, and a parallel kernel takes
-two to three times as long to compile.
+threads did not pay for themselves where measured (see the commit history),
+and a parallel kernel compiles much slower.
 """
 
 from __future__ import annotations

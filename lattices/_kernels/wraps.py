@@ -6,9 +6,9 @@ holds, per (point, face) pair, the face and the pair's weighted frame
 coordinates; pairs are sorted by point, and point ``i``'s pairs are
 ``offsets[i]:offsets[i + 1]``.
 
-The kernels run on one thread: measured on two busy cores, threads cost more
-than they saved on every pass of a bind and a re-pose, and a parallel kernel
-takes two to three times as long to compile.
+The kernels run on one thread: threads did not pay for themselves on any pass
+of a bind or a re-pose where measured (see the commit history), and a
+parallel kernel compiles much slower.
 """
 
 from __future__ import annotations
