@@ -67,7 +67,7 @@ __all__ = ["FD_STEP", "PoseLayout", "weights_product", "weights_transpose", "dif
 #: Relative step of the central differences: ``eps^(1/3)``.
 FD_STEP = float(np.finfo(np.float64).eps ** (1.0 / 3.0))
 #: Columns (points) per block of the tensor-lattice transpose product: bounds its temporaries.
-_BLOCK = 1 << 15
+_BLOCK = 1 << 17
 
 
 def _differentiable(node) -> bool:
@@ -236,12 +236,14 @@ def weights_transpose(deformer, binding, cotangent: np.ndarray) -> np.ndarray:
 
 
 def _tensor_transpose(binding, cotangent):
-    """``W^T c`` of a tensor binding: per cell segment, the basis values' outer products times ``c`` (one GEMM).
+    """``W^T c`` of a tensor binding: per cell, the basis values' outer products times ``c`` (one GEMM).
 
     Segment ``s`` holds points of one cell whose control block starts at
-    ``cell_start[s]``; its contribution to the block is
+    ``cell_start[s]``; the cell's contribution to its block is
     ``sum_p B_i(s_p) B_j(t_p) B_k(u_p) c_p`` (times the point's fade), computed
-    as ``(B_0 (x) B_1) @ (B_2 (x) c)^T`` in blocks of `_BLOCK` points.
+    as ``(B_0 (x) B_1) @ (B_2 (x) c)^T``.  The segments of one cell (one per
+    window of the binding) are gathered into blocks of up to `_BLOCK` points,
+    so that each product is one large GEMM.
     """
     shape = tuple(int(n) for n in binding.meta["shape"])
     dim, width = len(shape), cotangent.shape[1]
@@ -251,20 +253,39 @@ def _tensor_transpose(binding, cotangent):
         return grid.reshape(-1, width)
     values = binding.basis_values(np.float64)
     widths = [v.shape[0] for v in values]
-    rows = cotangent[index]
+    rows = np.ascontiguousarray(cotangent.T[:, index])           # (d, m): the products read it row by row
     if "fade" in binding.arrays:
-        rows = rows * binding.fade[:, None]
-    offsets, starts = binding.cell_offset, binding.cell_start
-    for segment in range(len(starts)):
-        for begin in range(int(offsets[segment]), int(offsets[segment + 1]), _BLOCK):
-            part = slice(begin, min(begin + _BLOCK, int(offsets[segment + 1])))
-            outer = values[0][:, part]
-            for axis in range(1, dim - 1):
-                outer = (outer[:, None, :] * values[axis][None, :, part]).reshape(-1, outer.shape[1])
-            last = (values[-1][:, None, part] * rows[part].T[None, :, :]).reshape(widths[-1] * width, -1)
-            block = (outer @ last.T).reshape(*widths, width)
-            start = starts[segment]
-            grid[tuple(slice(int(start[a]), int(start[a]) + widths[a]) for a in range(dim))] += block
+        rows *= binding.fade[None, :]
+    offsets, starts = np.asarray(binding.cell_offset), np.asarray(binding.cell_start)
+    keys = np.ravel_multi_index(tuple(starts.T), shape)
+    order = np.argsort(keys, kind="stable")
+
+    def flush(key, slices):
+        if not slices:
+            return
+        take = np.r_[tuple(slices)] if len(slices) > 1 else slices[0]
+        basis = [v[:, take] for v in values]
+        outer = basis[0]
+        for axis in range(1, dim - 1):
+            outer = (outer[:, None, :] * basis[axis][None, :, :]).reshape(-1, outer.shape[1])
+        last = (basis[-1][:, None, :] * rows[:, take][None, :, :]).reshape(widths[-1] * width, -1)
+        block = (outer @ last.T).reshape(*widths, width)
+        start = np.unravel_index(key, shape)
+        grid[tuple(slice(int(start[a]), int(start[a]) + widths[a]) for a in range(dim))] += block
+
+    current, slices, count = None, [], 0
+    for segment in order:
+        key, low, high = int(keys[segment]), int(offsets[segment]), int(offsets[segment + 1])
+        if key != current or count >= _BLOCK:
+            flush(current, slices)
+            current, slices, count = key, [], 0
+        if high > low:
+            if slices and slices[-1].stop == low:             # contiguous with the last one: one view, no copy
+                slices[-1] = slice(slices[-1].start, high)
+            else:
+                slices.append(slice(low, high))
+            count += high - low
+    flush(current, slices)
     return grid.reshape(-1, width)
 
 

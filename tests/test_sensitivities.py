@@ -211,3 +211,26 @@ def test_same_inputs_same_bits(built):
     cotangent = np.random.default_rng(9).normal(size=binding.points.shape)
     first, second = deformer.vjp(binding, pose, cotangent), deformer.vjp(binding, pose, cotangent)
     assert np.array_equal(first, second)
+
+
+@pytest.mark.parametrize("options", [dict(basis="bspline", shape=(6, 5, 4), degree=2, outside="fade"),
+                                     dict(basis="bernstein", shape=(3, 4, 2), outside="clamp")])
+def test_tensor_lattice_products_are_the_weights(options):
+    """The basis-value transpose and the fused re-pose of a tensor lattice: many cells, faded and clamped points."""
+    points = np.random.default_rng(10).uniform(-0.7, 0.7, (3000, 3))
+    lattice = lt.Parallelepiped([-0.5, -0.5, -0.5], np.eye(3), **options)
+    binding = lattice.bind(points)
+    rng = np.random.default_rng(11)
+    cotangent, tangent = rng.normal(size=points.shape), rng.normal(size=lattice.rest.shape)
+    weights = binding.weights
+    exact_c, exact_t = weights.T @ cotangent, weights @ tangent
+    assert np.abs(lattice.vjp(binding, None, cotangent) - exact_c).max() <= 1e-13 * np.abs(exact_c).max()
+    assert np.abs(lattice.jvp(binding, None, tangent) - exact_t).max() <= 1e-14 * max(1.0, np.abs(exact_t).max())
+
+
+def test_two_dimensional_lattice():
+    points = np.random.default_rng(12).uniform(0.0, 1.0, (200, 2))
+    lattice = lt.Parallelepiped([0, 0], np.eye(2), shape=(4, 3))
+    binding = lattice.bind(points)
+    cotangent = np.random.default_rng(13).normal(size=points.shape)
+    assert np.allclose(lattice.vjp(binding, None, cotangent), binding.weights.T @ cotangent, rtol=0, atol=1e-13)
