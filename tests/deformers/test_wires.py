@@ -348,7 +348,7 @@ def test_large_local_exponent_makes_each_point_follow_its_nearest_wire():
 
 
 def test_wires_and_blends_share_one_compiled_blend_kernel():
-    from lattices.deformers.wires import wire_blend
+    from lattices._kernels.curves import wire_blend
 
     wire = lt.Wire(bent(), radius=0.6)
     points = cloud(3)
