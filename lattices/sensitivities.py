@@ -67,7 +67,7 @@ __all__ = ["FD_STEP", "PoseLayout", "weights_product", "weights_transpose", "dif
 #: Relative step of the central differences: ``eps^(1/3)``.
 FD_STEP = float(np.finfo(np.float64).eps ** (1.0 / 3.0))
 #: Columns (points) per block of the tensor-lattice transpose product: bounds its temporaries.
-_BLOCK = 1 << 17
+_BLOCK = 1 << 19
 
 
 def _differentiable(node) -> bool:
