@@ -3,10 +3,14 @@
 The scheme
 ----------
 Every compiled loop of the library lives in this package, one module per
-algorithm family (``arrays``, ``curves``, ``axial``, ``affine``, the tensor
-lattices' ``tensor_bind``, ``tensor_basis`` and ``tensor_repose``, ``newton``,
-``extended``, ``hexmesh``, ``tetmesh``, ``sibson``, ``wires``, ``wraps``,
-``cages``, ``scattered``).  A family module holds
+algorithm family: ``arrays`` (the validated copy of points, a counting
+sort), ``affine`` (the analytic deformers' rows), ``curves`` (closest points,
+frames, and the deformers curves drive: axial deformations and wires),
+``wraps``, ``cages``, ``scattered`` (RBF and IDW), the tensor lattices'
+``tensor_bind``, ``tensor_basis`` and ``tensor_repose``, ``newton`` (the one
+point inversion of polynomial cells), ``extended``, ``hexmesh``
+(Catmull-Clark volumes), ``tetmesh`` and ``sibson`` (natural neighbours);
+``intrinsics`` holds the LLVM intrinsics they share.  A family module holds
 
 - its **entry points**, declared with `kernel`: the functions the rest of the
   library calls.  The declaration names the float dtypes the kernel serves,
