@@ -48,7 +48,10 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=None,
                         help="folder for the PNG (default research/gallery; --quick: ./lattices-research-quick/gallery)")
     parser.add_argument("--quick", action="store_true", help="a coarse bar and small pictures")
+    parser.add_argument("--smoke", action="store_true", help="the least that draws every picture (the test "
+                        "suite's size; implies --quick)")
     args = parser.parse_args(argv)
+    args.quick = args.quick or args.smoke
     args.out = args.out or research_path("gallery", args.quick)
     mesh = bar(1 if args.quick else 4)
     height = float(np.ptp(mesh.vertices[:, 2]))

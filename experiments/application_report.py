@@ -25,12 +25,24 @@ APPLICATIONS = ROOT / "research" / "applications"
 
 
 def arguments(doc: str, argv=None) -> argparse.Namespace:
-    """``--quick``, ``--out`` (default ``research/applications``) and ``--seed``."""
+    """``--quick``, ``--smoke`` (implies ``--quick``), ``--out`` (default ``research/applications``) and
+    ``--seed``."""
     parser = argparse.ArgumentParser(description=doc.splitlines()[0])
     parser.add_argument("--out", type=Path, default=APPLICATIONS, help="folder of the report and its pictures")
     parser.add_argument("--quick", action="store_true", help="small models and pictures (well under two minutes)")
+    parser.add_argument("--smoke", action="store_true",
+                        help="the test suite's size: the quick models (already small), recorded as a smoke run")
     parser.add_argument("--seed", type=int, default=0, help="seed of anything random")
-    return parser.parse_args(argv)
+    args = parser.parse_args(argv)
+    args.quick = args.quick or args.smoke
+    return args
+
+
+def _mode(args) -> str:
+    """How the report names the run's size."""
+    if getattr(args, "smoke", False):
+        return "smoke (the test suite's size: the quick models)"
+    return "quick (small sizes)" if args.quick else "full"
 
 
 def provenance(args, parameters: dict) -> list[str]:
@@ -40,7 +52,7 @@ def provenance(args, parameters: dict) -> list[str]:
     lines = ["## What this run ran on", "",
              f"* lattices {lt.__version__}, numpy {np.__version__}, scipy {scipy.__version__}, "
              f"Python {platform.python_version()} on {platform.system()} {platform.machine()}",
-             f"* mode: {'quick (small sizes)' if args.quick else 'full'}; seed {args.seed}; "
+             f"* mode: {_mode(args)}; seed {args.seed}; "
              f"written {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}"]
     lines += [f"* `{key}` = {value}" for key, value in parameters.items()]
     return lines + [""]

@@ -20,12 +20,17 @@ the targets of the speed work stand in one table beside the figures, and a
 log-log plot of bind and re-pose time against points goes next to the report
 (``performance_timing.png``).  Other sections (analytic and curve deformers,
 inversion) come from ``experiments/bench_*.py`` modules with a ``run(quick)``
-function.
+function.  The full run ends with what a first run costs
+(``experiments/bench_cold_start.py``): each deformer family's first bind and
+deform of the bunny in a fresh process with an empty numba cache, and warm;
+``--cold-start`` runs only that section and replaces it in the report.
 
 Usage::
 
-    python experiments/benchmark.py            # full run
-    python experiments/benchmark.py --quick    # small sizes, few runs
+    python experiments/benchmark.py                # full run
+    python experiments/benchmark.py --quick        # small sizes, few runs (no cold-start section)
+    python experiments/benchmark.py --smoke        # the least that fills every table (the test suite's size)
+    python experiments/benchmark.py --cold-start   # only the cold-start section, updated in place
 """
 
 from __future__ import annotations
@@ -120,14 +125,14 @@ def steal_between(start, end) -> float | None:
     return (end[0] - start[0]) / (end[1] - start[1])
 
 
-def roofline(quick: bool) -> dict:
+def roofline(quick: bool, smoke: bool = False) -> dict:
     """This machine's dense-matmul throughput (flop/s, float64 and float32) and memory bandwidth (B/s).
 
     Throughput: the best of several square matrix products (``2 n^3`` flops).
     Bandwidth: the best of several ``c = a + b`` over arrays far larger than
     the caches (three arrays' bytes per pass: two read, one written).
     """
-    size = 600 if quick else 1500
+    size = 200 if smoke else 600 if quick else 1500
     rng = np.random.default_rng(0)
     out = {}
     for dtype in (np.float64, np.float32):
@@ -136,7 +141,7 @@ def roofline(quick: bool) -> dict:
         a @ b
         best = best_and_median(lambda: a @ b, 3 if quick else 5)[0] / 1e3
         out[f"flops_{np.dtype(dtype).name}"] = 2.0 * size**3 / best
-    n = (4 if quick else 16) * 2**20
+    n = (1 if smoke else 4 if quick else 16) * 2**20
     a, b, c = rng.random(n), rng.random(n), np.empty(n)
     np.add(a, b, out=c)
     best = best_and_median(lambda: np.add(a, b, out=c), 5 if quick else 9)[0] / 1e3
@@ -220,9 +225,10 @@ def _lattice(basis: str, controls: int) -> lt.Parallelepiped:
     return lt.Parallelepiped(np.zeros(3), np.eye(3), (max(controls, 4),) * 3, basis="bspline", degree=3)
 
 
-def lattice_rows(quick: bool, sizes=None, runs=None, machine_figures=None) -> list[dict]:
+def lattice_rows(quick: bool, sizes=None, runs=None, machine_figures=None, smoke: bool = False) -> list[dict]:
     rng = np.random.default_rng(0)
-    sizes = sizes or ((10**4, 10**5) if quick else (10**4, 10**5, 10**6))
+    sizes = sizes or ((10**3,) if smoke else (10**4, 10**5) if quick else (10**4, 10**5, 10**6))
+    runs = runs or (1 if smoke else None)
     fixed_runs = runs
     rows = []
     for basis in ("bernstein", "bspline"):
@@ -275,12 +281,12 @@ def lattice_rows(quick: bool, sizes=None, runs=None, machine_figures=None) -> li
     return rows
 
 
-def thread_rows(quick: bool) -> list[dict]:
+def thread_rows(quick: bool, smoke: bool = False) -> list[dict]:
     """Serial against parallel bind and re-pose over a range of sizes (5^3 Bernstein): where threads start to pay."""
     rng = np.random.default_rng(2)
     lattice = _lattice("bernstein", 5)
     pose = lattice.rest + rng.normal(0, 0.03, lattice.rest.shape)
-    sizes = (2**10, 2**14) if quick else (2**10, 2**12, 2**13, 2**14, 2**15, 2**16, 2**18)
+    sizes = (2**10,) if smoke else (2**10, 2**14) if quick else (2**10, 2**12, 2**13, 2**14, 2**15, 2**16, 2**18)
     most = lt.threads.max_threads()
     rows = []
     previous = lt.get_threads()
@@ -293,7 +299,7 @@ def thread_rows(quick: bool) -> list[dict]:
                 # Force the threaded kernels: every block runs on the pool.
                 with _forced_parallel():
                     binding = lattice.bind(points)
-                    runs = 5 if quick else 15
+                    runs = 1 if smoke else 5 if quick else 15
                     row[f"bind_{threads}t_ms"] = best_and_median(lambda: lattice.bind(points), runs)[1]
                     row[f"deform_{threads}t_ms"] = best_and_median(lambda: lattice.deform(binding, pose), runs)[1]
             rows.append(row)
@@ -314,12 +320,12 @@ class _forced_parallel:
         self.module.SERIAL_CHUNKS, self.module.SERIAL_BLOCKS = self.saved
 
 
-def busy_rows(quick: bool) -> list[dict]:
+def busy_rows(quick: bool, smoke: bool = False) -> list[dict]:
     """Bind and re-pose (5^3 Bernstein) with a competing busy process on one core, at each thread count."""
     rng = np.random.default_rng(3)
     lattice = _lattice("bernstein", 5)
     pose = lattice.rest + rng.normal(0, 0.03, lattice.rest.shape)
-    sizes = (3 * 10**4,) if quick else (3 * 10**4, 10**6)
+    sizes = (10**4,) if smoke else (3 * 10**4,) if quick else (3 * 10**4, 10**6)
     most = lt.threads.max_threads()
     rows = []
     busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
@@ -331,7 +337,7 @@ def busy_rows(quick: bool) -> list[dict]:
             for threads in sorted({1, most}):
                 lt.set_threads(threads)
                 binding = lattice.bind(points)
-                runs = 3 if quick else 7
+                runs = 1 if smoke else 3 if quick else 7
                 bind_best, bind_ms = best_and_median(lambda: lattice.bind(points), runs)
                 deform_best, deform_ms = best_and_median(lambda: lattice.deform(binding, pose), runs)
                 rows.append(dict(points=n, threads=threads, bind_best_ms=bind_best, bind_ms=bind_ms,
@@ -356,18 +362,19 @@ def edited_lattice(cells_per_axis: int = 4) -> lt.Extended:
     return lt.Extended.from_edited(box, edited)
 
 
-def extended_row(quick: bool) -> dict:
-    """Bind of 10^5 points (10^4 quick) inside the 64-cell edited lattice (random parameters of random cells)."""
+def extended_row(quick: bool, smoke: bool = False) -> dict:
+    """Bind of 10^5 points (10^4 quick, 10^3 smoke) inside the 64-cell edited lattice (random parameters of random
+    cells)."""
     lattice = edited_lattice()
     rng = np.random.default_rng(4)
-    n = 10**4 if quick else 10**5
+    n = 10**3 if smoke else 10**4 if quick else 10**5
     which = rng.integers(0, len(lattice.cells), n)
     params = rng.random((n, 3))
     points = np.empty((n, 3))
     for c, volume in enumerate(lattice.volumes):
         points[which == c] = volume.evaluate(params[which == c])
     lattice.bind(points[:100])
-    best, median = best_and_median(lambda: lattice.bind(points), 2 if quick else 5)
+    best, median = best_and_median(lambda: lattice.bind(points), 1 if smoke else 2 if quick else 5)
     inside = float(lattice.bind(points[:2000]).inside.mean())
     print(f"extended: {len(lattice.cells)} cells, n={n}: bind {best:.0f}/{median:.0f} ms", flush=True)
     return dict(cells=len(lattice.cells), points=n, bind_best_ms=best, bind_ms=median, inside_share=inside)
@@ -518,9 +525,10 @@ def plot(path: Path, rows) -> None:
 
 
 def write_report(path: Path, rows, huge, sections, quick: bool, machine_figures=None, threads=None, busy=None,
-                 extended=None) -> None:
+                 extended=None, cold=None, smoke: bool = False) -> None:
+    option = " --smoke" if smoke else " --quick" if quick else ""
     lines = ["# Performance", "",
-             f"Generated by `python experiments/benchmark.py{' --quick' if quick else ''}`. Machine: {machine()}.",
+             f"Generated by `python experiments/benchmark.py{option}`. Machine: {machine()}.",
              "Times are wall clock, best / median of several runs (other tables: medians); a machine shared with "
              "other work inflates them. The run starts by allocating and freeing 31 MiB, so that the allocator "
              "serves every case's arrays from its heap, as in a long-running process (see `settle_allocator`).", ""]
@@ -603,6 +611,8 @@ def write_report(path: Path, rows, huge, sections, quick: bool, machine_figures=
                   f"deform {huge['deform_s']:.2f} s, binding {huge['binding_bytes_per_point']:.0f} B/point, "
                   f"peak resident memory of the whole run {huge['peak_rss'] / 2**30:.2f} GiB.", ""]
     lines += section_lines(sections)
+    if cold is not None:
+        lines += cold
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines) + "\n")
     plot(path.with_name(f"{path.stem}_timing.png"), rows)
@@ -612,29 +622,40 @@ def write_report(path: Path, rows, huge, sections, quick: bool, machine_figures=
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="small sizes and few runs")
+    parser.add_argument("--smoke", action="store_true",
+                        help="the least that runs every table once (the test suite's size; implies --quick)")
     parser.add_argument("--out", type=Path, default=None,
                         help="report (default research/performance.md; --quick: ./lattices-research-quick/performance.md)")
     parser.add_argument("--skip-sections", action="store_true",
                         help="only the lattice tables (no thread, busy-core, extended or other sections)")
     parser.add_argument("--sizes", type=int, nargs="+", help="point counts (default 10^4..10^6; --quick: 10^4, 10^5)")
     parser.add_argument("--runs", type=int, help="timing runs per case (default: 9, 5 at 10^6; --quick: 3)")
+    parser.add_argument("--cold-start", action="store_true",
+                        help="only the cold-start section (first runs in fresh processes, empty numba caches), "
+                             "replaced in place in the report")
+    parser.add_argument("--cold-runs", type=int, default=1,
+                        help="cold processes per cold-start case (each compiles everything; default 1)")
+    parser.add_argument("--warm-runs", type=int, default=3, help="warm processes per cold-start case (default 3)")
     args = parser.parse_args(argv)
+    args.quick = args.quick or args.smoke
     args.out = args.out or research_path("performance.md", args.quick)
+    if args.cold_start:
+        return update_cold_start(args.out, args.cold_runs, args.warm_runs)
     settle_allocator()
-    before = roofline(args.quick)
+    before = roofline(args.quick, args.smoke)
     ticks = cpu_ticks()
-    rows = lattice_rows(args.quick, args.sizes, args.runs, before)
+    rows = lattice_rows(args.quick, args.sizes, args.runs, before, args.smoke)
     steal = steal_between(ticks, cpu_ticks())
-    machine_figures = best_figures([before, roofline(args.quick)])
+    machine_figures = best_figures([before, roofline(args.quick, args.smoke)])
     machine_figures["steal"] = steal
     rebound(rows, machine_figures)
     huge = None if args.quick or args.sizes else huge_row()
     threads = busy = extended = None
     sections = {}
     if not args.skip_sections:
-        threads = thread_rows(args.quick)
-        busy = busy_rows(args.quick)
-        extended = extended_row(args.quick)
+        threads = thread_rows(args.quick, args.smoke)
+        busy = busy_rows(args.quick, args.smoke)
+        extended = extended_row(args.quick, args.smoke)
         sys.path.insert(0, str(Path(__file__).resolve().parent))
         for name in SECTIONS:
             try:
@@ -642,7 +663,29 @@ def main(argv=None) -> int:
             except ImportError:
                 continue
             sections[name] = module.run(args.quick)
-    write_report(args.out, rows, huge, sections, args.quick, machine_figures, threads, busy, extended)
+    cold = None if args.quick or args.skip_sections else cold_start_lines(args.cold_runs, args.warm_runs)
+    write_report(args.out, rows, huge, sections, args.quick, machine_figures, threads, busy, extended, cold,
+                 args.smoke)
+    return 0
+
+
+def cold_start_lines(cold_runs: int = 1, warm_runs: int = 3) -> list[str]:
+    """The report's cold-start section, measured now (`bench_cold_start`)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    cold_start = importlib.import_module("bench_cold_start")
+    rows = cold_start.run(cold_runs, warm_runs)
+    return cold_start.section_lines(rows, cold_runs, warm_runs, machine())
+
+
+def update_cold_start(path: Path, cold_runs: int = 1, warm_runs: int = 3) -> int:
+    """Measure the cold-start section and replace it in the report at ``path`` (appended when it has none;
+    the report is created holding only this section when it does not exist)."""
+    lines = cold_start_lines(cold_runs, warm_runs)
+    cold_start = sys.modules["bench_cold_start"]
+    text = path.read_text() if path.is_file() else "# Performance\n"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(cold_start.replace_section(text, lines))
+    print(f"wrote {path} (section {cold_start.SECTION!r})")
     return 0
 
 

@@ -114,7 +114,10 @@ def main(argv=None) -> list[Path]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "research" / "gallery")
     parser.add_argument("--quick", action="store_true", help="one subdivision level and a small picture")
+    parser.add_argument("--smoke", action="store_true", help="the least that draws every picture (the test "
+                        "suite's size; implies --quick)")
     args = parser.parse_args(argv)
+    args.quick = args.quick or args.smoke
     cow = lt.data.load("cow")
     lattice, pose, deformed = posed_cow(cow, levels=1 if args.quick else 2)
     size = (1000, 450) if args.quick else (2000, 900)

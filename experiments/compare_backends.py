@@ -56,7 +56,9 @@ from lattices.timing import median_time  # noqa: E402
 CONTROLS, QUICK_CONTROLS = (27, 64, 125, 216), (64,)
 MODELS, QUICK_MODELS = ("bunny_coarse", "cow"), ("bunny_coarse",)
 #: Grid points per axis of the locality and continuity probes.
-GRID, QUICK_GRID = 16, 9
+GRID, QUICK_GRID, SMOKE_GRID = 16, 9, 5
+#: --smoke: the fewest controls (and the coarsest probe grid) that still measure every back-end.
+SMOKE_CONTROLS = (27,)
 #: Central-difference step of the Jacobian (back-ends without an analytic one), relative to the model's diagonal.
 STEP = 1e-4
 #: Tikhonov damping of the least-squares fit (keeps controls that few samples constrain near rest).
@@ -193,10 +195,14 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "research" / "comparison.md")
     parser.add_argument("--quick", action="store_true", help="one model, one control count, a coarse probe grid")
+    parser.add_argument("--smoke", action="store_true", help="the least that draws every picture (the test "
+                        "suite's size; implies --quick)")
     parser.add_argument("--seed", type=int, default=0, help="seed (the comparison itself draws nothing random)")
     args = parser.parse_args(argv)
+    args.quick = args.quick or args.smoke
     counts, models = (QUICK_CONTROLS, QUICK_MODELS) if args.quick else (CONTROLS, MODELS)
-    grid_count = QUICK_GRID if args.quick else GRID
+    grid_count = SMOKE_GRID if args.smoke else QUICK_GRID if args.quick else GRID
+    counts = SMOKE_CONTROLS if args.smoke else counts
     backends = lt.available_backends()
     print(f"back-ends: {', '.join(backends)}; models {models}; controls {counts}", flush=True)
     rows, pictures = [], {}
@@ -213,7 +219,7 @@ def main(argv=None) -> int:
         mesh = lt.data.load(shown[0])
         truth = targets(np.asarray(mesh.vertices))[target](np.asarray(mesh.vertices))
         items = [(mesh.with_vertices(truth), None, None, f"target: {target}")] + pictures[(*shown, target)]
-        size = (260 * len(items), 280) if args.quick else (420 * len(items), 440)
+        size = (160 * len(items), 180) if args.smoke else (260 * len(items), 280) if args.quick else (420 * len(items), 440)
         low, high = truth.min(axis=0), truth.max(axis=0)
         frame = np.stack([low - 0.25 * (high - low), high + 0.25 * (high - low)])
         written.append(viz.panels(folder / f"{target}.png", items, window_size=size, direction=(0.0, 0.3, 1.0),
@@ -238,7 +244,7 @@ def main(argv=None) -> int:
     lines += ["## What this run ran on", "",
               f"* lattices {lt.__version__}, numpy {np.__version__}, scipy {scipy.__version__}, Python "
               f"{platform.python_version()} on {platform.system()} {platform.machine()}",
-              f"* mode: {'quick' if args.quick else 'full'}; seed {args.seed}; "
+              f"* mode: {'smoke' if args.smoke else 'quick' if args.quick else 'full'}; seed {args.seed}; "
               f"written {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}",
               f"* back-ends: {', '.join(backends)}; models: {', '.join(models)}; controls asked: {counts}; "
               f"probe grid {grid_count}^3; Jacobian: `lattices.analysis.jacobian` (analytic where the "

@@ -12,7 +12,7 @@ the faces of a Bernstein lattice whose control points are all lifted.
 
 Usage::
 
-    python experiments/continuity.py [--quick] [--out research]
+    python experiments/continuity.py [--quick | --smoke] [--out research]
 """
 
 from __future__ import annotations
@@ -36,8 +36,8 @@ VARIANTS = ({}, {"basis": "bspline"}, {"basis": "bspline", "knots": "uniform"})
 POLICIES = ("identity", "clamp", "fade")
 BOX = np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]])
 NOISE = 0.03
-#: About how many control points each lattice has (8 per axis for the tensor lattices).
-CONTROLS = 512
+#: About how many control points each lattice has (8 per axis for the tensor lattices; --smoke: 4 per axis).
+CONTROLS, SMOKE_CONTROLS = 512, 64
 #: Lift of the control points in the picture.
 LIFT = 0.4
 
@@ -46,30 +46,30 @@ def _describe(options):
     return ", ".join(f"{k}={v}" for k, v in options.items()) or "default"
 
 
-def _around(cls, **options):
+def _around(cls, controls, **options):
     """``around`` the unit box without padding, or with the default padding where a back-end needs a margin."""
     try:
-        return cls.around(BOX, controls=CONTROLS, padding=0.0, **options)
+        return cls.around(BOX, controls=controls, padding=0.0, **options)
     except ValueError as exc:
         if "duplicate" not in str(exc):
             raise
-        return cls.around(BOX, controls=CONTROLS, **options)
+        return cls.around(BOX, controls=controls, **options)
 
 
-def _build(cls, options, policy):
+def _build(cls, options, policy, controls=CONTROLS):
     """The back-end around the unit box, or the reason it refuses the options.
 
     Returns ``(lattice, policy used, reason)``: a back-end without an
     ``outside`` option is built once with its own policy.
     """
     try:
-        return _around(cls, **options, outside=policy), policy, None
+        return _around(cls, controls, **options, outside=policy), policy, None
     except (TypeError, ValueError) as exc:
         if "outside" not in str(exc):       # refused something else: say what
             return None, policy, (f"does not take {_describe(options)}" if isinstance(exc, TypeError)
                                   else str(exc).split(";")[0])
     try:
-        return _around(cls, **options), "its own", None
+        return _around(cls, controls, **options), "its own", None
     except TypeError:
         return None, policy, f"does not take {_describe(options)}"
     except ValueError as exc:
@@ -85,15 +85,16 @@ def _frozen(lattice, pose, k):
     return pose
 
 
-def measure(count: int):
-    """Rows of the table and the notes on what was skipped."""
+def measure(count: int, controls: int = CONTROLS, variants=VARIANTS):
+    """Rows of the table and the notes on what was skipped (``count`` boundary samples, about ``controls``
+    control points per lattice, the construction options ``variants``)."""
     rows, notes = [], []
     rng = np.random.default_rng(0)
     for name, cls in lt.available_backends().items():
-        for options in VARIANTS:
+        for options in variants:
             done = set()
             for policy in POLICIES:
-                lattice, used, why = _build(cls, options, policy)
+                lattice, used, why = _build(cls, options, policy, controls)
                 if lattice is None:
                     if why not in done:
                         notes.append(f"`{name}` ({_describe(options)}): skipped, {why}.")
@@ -140,9 +141,9 @@ def measure_others(count: int):
     return rows
 
 
-def picture(path: Path, quick: bool) -> Path:
+def picture(path: Path, quick: bool, smoke: bool = False) -> Path:
     """A sheet crossing the faces x = 0 and x = 1 of a 6x6x6 Bernstein lattice, all controls lifted."""
-    mesh = sheet(resolution=(40, 12) if quick else (120, 36))
+    mesh = sheet(resolution=(20, 6) if smoke else (40, 12) if quick else (120, 36))
     items = []
     cases = [("identity outside: moved boundary layer jumps", {}, None, 1.0),
              ("outer layer frozen: C0 (kink)", {}, 0, 1.0),
@@ -152,20 +153,23 @@ def picture(path: Path, quick: bool) -> Path:
         lattice = lt.Parallelepiped([0, 0, 0], np.eye(3), shape=6, **options)
         pose = _frozen(lattice, lattice.rest + [0.0, 0.0, factor * LIFT], k)
         items.append((mesh.with_vertices(lattice(mesh.vertices, pose)), None, None, title))
-    size = (400 * len(items), 360) if quick else (700 * len(items), 600)
+    size = (240 * len(items), 220) if smoke else (400 * len(items), 360) if quick else (700 * len(items), 600)
     return viz.panels(path, items, window_size=size, direction=(0.12, -1.0, 0.25), view_up=(0.0, 0.0, 1.0))
 
 
 def main(argv=None) -> int:
     args = arguments(__doc__.splitlines()[0], "fewer boundary samples, small pictures", argv)
-    count = 48 if args.quick else 256
-    rows, notes = measure(count)
-    others = measure_others(24 if args.quick else 128)
-    png = picture(args.out / "continuity_sheet.png", args.quick)
-    lines = header("Continuity at the lattice boundary", "continuity", args.quick,
+    count = 12 if args.smoke else 48 if args.quick else 256
+    controls = SMOKE_CONTROLS if args.smoke else CONTROLS
+    # --smoke: the default construction of every back-end only (every policy, every frozen depth).
+    rows, notes = measure(count, controls, VARIANTS[:1] if args.smoke else VARIANTS)
+    others = measure_others(8 if args.smoke else 24 if args.quick else 128)
+    png = picture(args.out / "continuity_sheet.png", args.quick, args.smoke)
+    lines = header("Continuity at the lattice boundary", "continuity", args.mode,
                    "A deformer that leaves space unchanged outside its region joins the identity continuously "
                    "only where its displacement vanishes on the boundary, and C^k only where its first k "
-                   "derivatives do (Sederberg and Parry 1986). Each lattice encloses the unit box (about 512 controls); "
+                   "derivatives do (Sederberg and Parry 1986). Each lattice encloses the unit box (about "
+                   f"{controls} controls); "
                    f"every control point moves by Gaussian noise of {NOISE} (seed 0), then the frozen layers "
                    "(`freeze_boundary(lattice, k)`) go back to rest. e0 = position jump over the lattice size, "
                    "e1 = jump of the normal derivative, measured by one-sided quadratic extrapolation at "

@@ -72,7 +72,10 @@ def main(argv=None) -> list[Path]:
     parser.add_argument("--out", default=str(ROOT / "research" / "gallery"), help="folder for the PNG")
     parser.add_argument("--model", default="bunny", choices=lt.data.names(), help="model to deform")
     parser.add_argument("--quick", action="store_true", help="the coarse bunny")
+    parser.add_argument("--smoke", action="store_true", help="the least that draws every picture (the test "
+                        "suite's size; implies --quick)")
     args = parser.parse_args(argv)
+    args.quick = args.quick or args.smoke
     mesh = lt.data.load("bunny_coarse" if args.quick else args.model)
     lattice, pose, moved, influence, deformed = posed_bunny(mesh)
     region = (influence > 0).astype(np.float64)

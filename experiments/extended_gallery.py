@@ -125,7 +125,10 @@ def main(argv=None) -> list[Path]:
                         help="folder for the PNGs (default research/gallery; --quick: ./lattices-research-quick/gallery)")
     parser.add_argument("--model", default="bunny", choices=lt.data.names(), help="model for the edited lattice")
     parser.add_argument("--quick", action="store_true", help="coarse models (bunny_coarse, a coarser cylinder)")
+    parser.add_argument("--smoke", action="store_true", help="the least that draws every picture (the test "
+                        "suite's size; implies --quick)")
     args = parser.parse_args(argv)
+    args.quick = args.quick or args.smoke
     out = Path(args.out) if args.out else research_path("gallery", args.quick)
     model = "bunny_coarse" if args.quick else args.model
     mesh = lt.data.load(model)

@@ -10,7 +10,7 @@ reproduces exactly in the overlap).
 
 Usage::
 
-    python experiments/overlap.py [--quick] [--out research]
+    python experiments/overlap.py [--quick | --smoke] [--out research]
 """
 
 from __future__ import annotations
@@ -61,7 +61,7 @@ def seams(deformers, count):
     return np.concatenate(points), np.concatenate(normals)
 
 
-def measure(count, quick):
+def measure(count, quick, smoke=False):
     rows, notes = [], []
     rng = np.random.default_rng(0)
     for name, cls in lt.available_backends().items():
@@ -71,7 +71,7 @@ def measure(count, quick):
             notes.append(f"`{name}`: skipped, `around` refused the boxes ({exc}).")
             continue
         points, normals = seams([left, right], count)
-        probe = rng.uniform(0.0, 1.0, (400 if quick else 4000, 3)) * [1.6, 1.1, 1.1]
+        probe = rng.uniform(0.0, 1.0, (100 if smoke else 400 if quick else 4000, 3)) * [1.6, 1.1, 1.1]
         blends = [(mode, lt.blend([left, right], mode=mode)) for mode in MODES]
         if not all(isinstance(d, lt.Parallelepiped) for d in (left, right)):
             boxes = [box_influence(left), box_influence(right)]
@@ -93,9 +93,9 @@ def measure(count, quick):
     return rows, notes
 
 
-def picture(path: Path, quick: bool) -> Path:
+def picture(path: Path, quick: bool, smoke: bool = False) -> Path:
     """A sheet through two overlapping Bernstein lattices, each lifting all its controls."""
-    mesh = sheet(x=(-0.5, 2.1), resolution=(60, 12) if quick else (200, 40))
+    mesh = sheet(x=(-0.5, 2.1), resolution=(30, 6) if smoke else (60, 12) if quick else (200, 40))
     left = lt.Parallelepiped(LEFT[0], np.eye(3), shape=4)
     right = lt.Parallelepiped(RIGHT[0], np.eye(3), shape=4)
     items = [(mesh, lt.blend([left, right]), None, "rest: two overlapping lattices")]
@@ -103,15 +103,15 @@ def picture(path: Path, quick: bool) -> Path:
         both = lt.blend([left, right], mode=mode)
         pose = np.asarray(both.rest) + [0.0, 0.0, 0.3]
         items.append((mesh.with_vertices(both(mesh.vertices, pose)), None, None, f"mode={mode!r}"))
-    size = (360 * len(items), 360) if quick else (640 * len(items), 600)
+    size = (200 * len(items), 200) if smoke else (360 * len(items), 360) if quick else (640 * len(items), 600)
     return viz.panels(path, items, window_size=size, direction=(0.1, -1.0, 0.3), view_up=(0.0, 0.0, 1.0))
 
 
 def main(argv=None) -> int:
     args = arguments(__doc__.splitlines()[0], "fewer samples, small pictures", argv)
-    rows, notes = measure(48 if args.quick else 256, args.quick)
-    png = picture(args.out / "overlap_sheet.png", args.quick)
-    lines = header("Overlapping lattices", "overlap", args.quick,
+    rows, notes = measure(12 if args.smoke else 48 if args.quick else 256, args.quick, args.smoke)
+    png = picture(args.out / "overlap_sheet.png", args.quick, args.smoke)
+    lines = header("Overlapping lattices", "overlap", args.mode,
                    "Two lattices of each back-end enclose the boxes [0, 1]^3 and [0.6, 1.6] x [0.1, 1.1]^2 (about 64 "
                    f"controls each); every control point moves by Gaussian noise of {NOISE} (seed 0). "
                    "`lattices.blend` combines them: `compose` applies the right lattice to the output of the "

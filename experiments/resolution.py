@@ -12,7 +12,7 @@ bound afresh).
 
 Usage::
 
-    python experiments/resolution.py [--quick] [--out research]
+    python experiments/resolution.py [--quick | --smoke] [--out research]
 """
 
 from __future__ import annotations
@@ -63,9 +63,9 @@ def _closed(mesh) -> str:
         return "no"
 
 
-def measure(mesh, quick):
+def measure(mesh, quick, smoke=False):
     rows, histories, notes = [], [], []
-    depth = 3 if quick else 5
+    depth = 2 if smoke else 3 if quick else 5
     for name, cls in lt.available_backends().items():
         try:
             lattice = cls.around(mesh.vertices, controls=64)
@@ -99,7 +99,7 @@ def _criteria(mesh, name, lattice, pose, deformation, quick, depth, rows, histor
                 histories.append((f"{name}, {deformation}", adaptive.history, even.history))
 
 
-def picture(path: Path, mesh, quick: bool) -> Path:
+def picture(path: Path, mesh, quick: bool, smoke: bool = False) -> Path:
     lattice = lt.Parallelepiped.around(mesh.vertices, controls=64)
     pose = twisted(lattice.rest)
     tolerance = 3e-3 * HEIGHT
@@ -110,7 +110,7 @@ def picture(path: Path, mesh, quick: bool) -> Path:
              (coarse, None, None, f"twisted, unrefined: {mesh.n_vertices} vertices"),
              (adaptive.deformed_mesh, None, None, f"adaptive (chordal {tolerance:.3g}): {adaptive.mesh.n_vertices}"),
              (even.deformed_mesh, None, None, f"uniform (same tolerance): {even.mesh.n_vertices}")]
-    size = (330 * len(items), 420) if quick else (560 * len(items), 720)
+    size = (200 * len(items), 260) if smoke else (330 * len(items), 420) if quick else (560 * len(items), 720)
     return viz.panels(path, items, window_size=size, direction=(1.0, -0.8, 0.35), view_up=(0.0, 0.0, 1.0),
                       show_edges=True)
 
@@ -118,15 +118,15 @@ def picture(path: Path, mesh, quick: bool) -> Path:
 def main(argv=None) -> int:
     args = arguments(__doc__.splitlines()[0], "fewer tolerances, shallower refinement, small pictures", argv)
     mesh = bar(1)
-    rows, histories, notes = measure(mesh, args.quick)
-    png = picture(args.out / "resolution_bar.png", mesh, args.quick)
+    rows, histories, notes = measure(mesh, args.quick, args.smoke)
+    png = picture(args.out / "resolution_bar.png", mesh, args.quick, args.smoke)
     volume = signed_volume(mesh.vertices, mesh.faces)
-    lines = header("Surface resolution", "resolution", args.quick,
+    lines = header("Surface resolution", "resolution", args.mode,
                    f"Model: a closed 1 x 1 x {HEIGHT:g} bar of {mesh.n_vertices} vertices and {mesh.n_faces} "
                    f"triangles (volume {volume:g}). Each back-end is built by `around(vertices, controls=64)` "
                    "and its control points are rotated about the bar's axis by an angle growing linearly with "
                    "their height: half a turn over the whole bar, or a quarter turn over its top quarter (a "
-                   "local deformation). Adaptive refinement stops at 3 (quick) or 5 levels, uniform "
+                   "local deformation). Adaptive refinement stops at 2 (smoke), 3 (quick) or 5 levels, uniform "
                    "subdivision one level earlier (its next level would hold 4 times the vertices). Criteria (after Gain and Dodgson 1999): `chordal` = "
                    "|F(m) - (F(a) + F(b))/2| at edge midpoints (length), `normal` = angle between the face "
                    "normal carried by cof(J) at the two ends of an edge (radians), `stretch` = rest edge length "

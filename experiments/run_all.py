@@ -8,6 +8,7 @@ Usage::
 
     python experiments/run_all.py            # everything (the full benchmark takes several minutes)
     python experiments/run_all.py --quick    # small sizes, quick pictures, into ./lattices-research-quick/
+    python experiments/run_all.py --smoke    # the smallest sizes that still run every step (the test suite's)
     python experiments/run_all.py gallery applications   # named groups (see GROUPS) or scripts only
 
 The index is rewritten after every run and lists every report found in the
@@ -91,6 +92,10 @@ CAPTIONS = {
 }
 
 
+#: How the index names each run's mode.
+MODES = {"full": "full", "quick": "quick (small sizes)", "smoke": "smoke (the smallest sizes, the test suite's)"}
+
+
 def output_of(name: str, research: Path) -> Path:
     """Where script ``name`` writes (`OUTPUTS`, ``applications/`` or ``gallery/``)."""
     if name in OUTPUTS:
@@ -152,10 +157,14 @@ def main(argv=None) -> int:
                         help=f"run only these: groups ({', '.join(GROUPS)}), 'demo' or scripts "
                              f"({', '.join(SCRIPTS)}); default all")
     parser.add_argument("--quick", action="store_true", help="small sizes and quick pictures")
+    parser.add_argument("--smoke", action="store_true",
+                        help="smaller than --quick: the least that runs every step of every script (what the "
+                             "test suite runs); written where --quick writes")
     parser.add_argument("--research", type=Path, default=None,
                         help="the reports folder (default: research/; with --quick ./lattices-research-quick/, "
                              "so that quick runs never overwrite the checked-in reports)")
     args = parser.parse_args(argv)
+    args.quick = args.quick or args.smoke
     from lattices.cli import research_path
 
     from lattices.errors import UnknownNameError
@@ -176,17 +185,19 @@ def main(argv=None) -> int:
         cli.demo(args.research / "gallery", "bunny", runs=1 if args.quick else 5)
         seconds["demo"] = time.perf_counter() - started
     for name in scripts:
-        options = (["--quick"] if args.quick else []) + ["--out", str(output_of(name, args.research))]
+        options = (["--smoke"] if args.smoke else ["--quick"] if args.quick else []) + [
+            "--out", str(output_of(name, args.research))]
         print(f"-- {name} {' '.join(options)}", flush=True)
         started = time.perf_counter()
         importlib.import_module(name).main(options)
         seconds[name] = time.perf_counter() - started
         print(f"-- {name} done in {seconds[name]:.1f} s", flush=True)
-    print(f"wrote {write_index(args.research, run_record(args.quick, seconds))}")
+    mode = "smoke" if args.smoke else "quick" if args.quick else "full"
+    print(f"wrote {write_index(args.research, run_record(mode, seconds))}")
     return 0
 
 
-def run_record(quick: bool, seconds: dict) -> list[str]:
+def run_record(mode: str, seconds: dict) -> list[str]:
     """Markdown lines on the run that wrote the index: mode, versions, when, and each script's wall time."""
     import platform
 
@@ -198,7 +209,7 @@ def run_record(quick: bool, seconds: dict) -> list[str]:
     return ["## What the last run ran on", "",
             f"* lattices {lt.__version__}, numpy {np.__version__}, Python {platform.python_version()} on "
             f"{platform.system()} {platform.machine()}",
-            f"* mode: {'quick (small sizes)' if quick else 'full'}; written "
+            f"* mode: {MODES[mode]}; written "
             f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}",
             f"* scripts and wall times: {timings}", ""]
 

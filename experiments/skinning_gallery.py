@@ -70,7 +70,10 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "research" / "gallery")
     parser.add_argument("--quick", action="store_true", help="the coarse bunny and small pictures")
+    parser.add_argument("--smoke", action="store_true", help="the least that draws every picture (the test "
+                        "suite's size; implies --quick)")
     args = parser.parse_args(argv)
+    args.quick = args.quick or args.smoke
     mesh, skin, pose, deformed = posed_bunny("bunny_coarse" if args.quick else "bunny")
     depth = float(skeleton(mesh)[0, 2])
     items = [(cut_open(mesh, mesh.vertices, depth), skeleton_net(skin), None, "rest, cut open at the bones"),

@@ -72,7 +72,10 @@ def main(argv=None) -> list[Path]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=str(ROOT / "research" / "gallery"), help="folder for the PNGs")
     parser.add_argument("--quick", action="store_true", help="the coarse bunny and a coarser cage")
+    parser.add_argument("--smoke", action="store_true", help="the least that draws every picture (the test "
+                        "suite's size; implies --quick)")
     args = parser.parse_args(argv)
+    args.quick = args.quick or args.smoke
     out = Path(args.out)
     mesh = lt.data.load("bunny_coarse" if args.quick else "bunny")
     controls = 60 if args.quick else CONTROLS

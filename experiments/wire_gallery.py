@@ -80,7 +80,10 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "research" / "gallery")
     parser.add_argument("--quick", action="store_true", help="the coarse bunny and small pictures")
+    parser.add_argument("--smoke", action="store_true", help="the least that draws every picture (the test "
+                        "suite's size; implies --quick)")
     args = parser.parse_args(argv)
+    args.quick = args.quick or args.smoke
     mesh = lt.data.load("bunny_coarse" if args.quick else "bunny")
     items = panels(mesh)
     size = (220 * len(items), 240) if args.quick else (480 * len(items), 520)

@@ -65,7 +65,10 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "research" / "gallery")
     parser.add_argument("--quick", action="store_true", help="the coarse bunny and small pictures")
+    parser.add_argument("--smoke", action="store_true", help="the least that draws every picture (the test "
+                        "suite's size; implies --quick)")
     args = parser.parse_args(argv)
+    args.quick = args.quick or args.smoke
     mesh, wrap, pose, deformed = posed_bunny("bunny_coarse" if args.quick else "bunny",
                                              CONTROL_FACES[1] if args.quick else CONTROL_FACES[0])
     size = (900, 450) if args.quick else (1800, 900)

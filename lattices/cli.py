@@ -10,7 +10,8 @@
                         (runs ``experiments/run_all.py`` of the source checkout;
                         an installed copy says in one line that it needs one);
                         ``--quick`` writes to ``./lattices-research-quick/``
-                        instead, never over the checked-in reports.
+                        instead, never over the checked-in reports;
+                        ``--smoke`` is smaller still (the test suite's size).
 ``lattices backends``   list the registered lattice back-ends.
 ``lattices apply RIG MESH -o OUT``
                         deform a mesh file (or bundled model) by a rig file
@@ -172,8 +173,8 @@ def _command_research(args) -> int:
     spec = importlib.util.spec_from_file_location("run_all", script)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    options = (["--quick"] if args.quick else []) + list(args.names)
-    out = args.out if args.out is not None else (QUICK_RESEARCH_OUT if args.quick else None)
+    options = (["--smoke"] if args.smoke else ["--quick"] if args.quick else []) + list(args.names)
+    out = args.out if args.out is not None else (QUICK_RESEARCH_OUT if args.quick or args.smoke else None)
     if out is not None:
         options += ["--research", str(out)]
     return module.main(options)
@@ -396,6 +397,9 @@ def _research_arguments(parser):
                         help="experiment scripts to run (default: all of experiments/run_all.py SCRIPTS)")
     parser.add_argument("--quick", action="store_true",
                         help=f"small sizes and quick pictures, written to ./{QUICK_RESEARCH_OUT}/ unless --out")
+    parser.add_argument("--smoke", action="store_true",
+                        help="smaller than --quick: the least that runs every step (the test suite's size); "
+                             "written where --quick writes")
     parser.add_argument("--out", type=Path, default=None, help="the reports folder (default: research/)")
 
 

@@ -1,14 +1,18 @@
-"""The analytic-deformer gallery script runs with tiny arguments and draws its panels."""
+"""The analytic-deformer gallery script draws its panels (in the shared research run, `research_run`)."""
 
 import numpy as np
+import pytest
+
+#: The experiment scripts whose output (in the shared `research_run`) these tests read.
+pytestmark = pytest.mark.research("analytic_gallery")
 
 
 
-def test_gallery_writes_five_non_blank_panels(tmp_path, experiment):
+def test_gallery_writes_five_non_blank_panels(research_run):
     import pyvista as pv
 
-    assert experiment("analytic_gallery").main(["--quick", "--out", str(tmp_path)]) == 0
-    image = pv.read(str(tmp_path / "barr_deformations.png"))
+    assert research_run.returned["analytic_gallery"] == 0
+    image = pv.read(str(research_run.out / "gallery" / "barr_deformations.png"))
     width = image.dimensions[0]
     pixels = np.asarray(image.point_data.active_scalars)[:, :3].reshape(-1, width, 3).astype(int)
     model = np.abs(pixels - [0xD9, 0xC7, 0xA3]).sum(axis=2) < 200

@@ -1,20 +1,25 @@
-"""Smoke tests of the application scripts (their quick-mode output from the shared quick run) and checks of
-what they measure."""
+"""Smoke tests of the application scripts (their output from the shared research run, `research_run`: smoke
+size, and quick size under ``-m slow``) and checks of what they measure."""
 
 import re
 
 import numpy as np
+import pytest
 import pyvista as pv
 
 import lattices as lt
+
+#: The experiment scripts whose output (in the shared `research_run`) these tests read.
+pytestmark = pytest.mark.research(
+    "app_face", "app_wrinkles", "app_flexible_skeleton", "app_wrap_skinning", "app_stitching", "compare_backends", "skinning_gallery")
 
 #: Least pixel variance of a picture that shows something (a blank one has 0).
 MIN_VARIANCE = 10.0
 
 
-def run(quick_research, name):
-    """The report of application ``name`` from the shared quick run (`quick_research`), its pictures checked."""
-    folder = quick_research[0] / "applications"
+def run(research_run, name):
+    """The report of application ``name`` from the shared research run (`research_run`), its pictures checked."""
+    folder = research_run.out / "applications"
     report = (folder / f"{name}.md").read_text()
     assert "## What this run ran on" in report and "seed 0" in report and "numpy" in report
     for picture in re.findall(r"\]\(([\w.]+\.png)\)", report):
@@ -33,9 +38,9 @@ def test_signed_volume_and_tube_match_the_polygonal_prism(experiment):
     assert abs(kit.signed_volume(shifted, mesh.faces) - prism) < 1e-12
 
 
-def test_face_domain_curves_keep_the_lips_apart(quick_research, experiment):
+def test_face_domain_curves_keep_the_lips_apart(research_run, experiment):
     face = experiment("app_face")
-    report = run(quick_research, "app_face")
+    report = run(research_run, "app_face")
     mesh, lips, rows = face.face(25, 31)
     rest = np.asarray(mesh.vertices)
     gaps = {}
@@ -48,8 +53,8 @@ def test_face_domain_curves_keep_the_lips_apart(quick_research, experiment):
     assert "Lip separation" in report
 
 
-def test_wrinkles_grow_with_compression(quick_research, experiment):
-    report = run(quick_research, "app_wrinkles")
+def test_wrinkles_grow_with_compression(research_run, experiment):
+    report = run(research_run, "app_wrinkles")
     wrinkles = experiment("app_wrinkles")
     mesh = wrinkles.skin(51, 11)
     rest = np.asarray(mesh.vertices)
@@ -59,15 +64,15 @@ def test_wrinkles_grow_with_compression(quick_research, experiment):
     assert len(heights) == len(wrinkles.COMPRESSIONS) and abs(heights[0]) < 1e-12 and np.all(np.diff(heights) > 0)
 
 
-def test_flexible_skeleton_wire_keeps_more_volume(quick_research, experiment):
-    report = run(quick_research, "app_flexible_skeleton")
+def test_flexible_skeleton_wire_keeps_more_volume(research_run, experiment):
+    report = run(research_run, "app_flexible_skeleton")
     line = next(line for line in report.splitlines() if line.startswith("| elbow (one joint) | 90 |"))
     lbs, wire = (float(cell.strip(" %")) for cell in line.split("|")[3:5])
     assert lbs < 0 and abs(wire) < abs(lbs)
 
 
-def test_wrap_skinning_report_and_stitched_control_meshes(quick_research, experiment):
-    report = run(quick_research, "app_wrap_skinning")
+def test_wrap_skinning_report_and_stitched_control_meshes(research_run, experiment):
+    report = run(research_run, "app_wrap_skinning")
     assert "## Findings" in report and "| made by |" in report and "| weight exponent |" in report
     rows = {line.split("|")[1].strip(): line.split("|") for line in report.splitlines()
             if line.startswith(("| quadric decimation", "| coarse hull"))}
@@ -108,16 +113,16 @@ def test_self_intersecting_faces_counts_a_crossing(experiment):
         assert app.self_intersecting_faces(np.vstack([square, other]), [[0, 1, 2], [3, 4, 5]]) == expected
 
 
-def test_stitching_gap_stays_zero(quick_research, experiment):
-    report = run(quick_research, "app_stitching")
+def test_stitching_gap_stays_zero(research_run, experiment):
+    report = run(research_run, "app_stitching")
     rows = [line.split("|") for line in report.splitlines() if line.startswith(("| lift", "| sideways", "| S-curve"))]
     assert len(rows) == 3
     for row in rows:
         assert float(row[2]) < 1e-12 and float(row[3]) > 1e-3
 
 
-def test_compare_backends_quick_covers_every_backend(quick_research):
-    out = quick_research[0] / "comparison.md"
+def test_compare_backends_covers_every_backend(research_run):
+    out = research_run.out / "comparison.md"
     report = out.read_text()
     for name in lt.available_backends():
         assert f"| bunny_coarse | {name} |" in report
@@ -149,9 +154,9 @@ def test_compare_backends_fit_beats_controls_on_the_target(experiment):
             np.testing.assert_allclose(fit, T(points), atol=2e-3, err_msg=name)
 
 
-def test_skinning_gallery_turns_the_head_only(quick_research, experiment):
+def test_skinning_gallery_turns_the_head_only(research_run, experiment):
     gallery = experiment("skinning_gallery")
-    path = quick_research[0] / "gallery" / "bunny_skinning.png"
+    path = research_run.out / "gallery" / "bunny_skinning.png"
     assert np.asarray(pv.read(str(path)).point_data.active_scalars, dtype=np.float64).var() > MIN_VARIANCE
     mesh, skin, pose, deformed = gallery.posed_bunny("bunny_coarse")
     moved = np.linalg.norm(deformed - mesh.vertices, axis=1)

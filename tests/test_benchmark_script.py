@@ -1,5 +1,7 @@
 """The benchmark script runs end to end with tiny arguments and writes its report."""
 
+import json
+
 import pytest
 
 
@@ -71,3 +73,58 @@ def test_every_section_runs_from_its_command_line_through_the_shared_table(exper
     for name in benchmark.SECTIONS:                   # every section's command line is the shared one
         source = (benchmark.Path(benchmark.__file__).parent / f"{name}.py").read_text()
         assert "section_main(run, __doc__" in source, name
+
+
+def _cold_start_rows(cold_start, monkeypatch):
+    """`bench_cold_start.run` on two cases with the fresh processes faked: (rows, the caches each case saw)."""
+    caches = []
+
+    def process(command, cache, cwd=None, timeout=1800):
+        caches.append(cache)
+        fresh = caches.count(cache) == 1
+        steps = dict(import_s=0.5, load_s=0.25, build_s=0.5, bind_s=4.0 if fresh else 0.25, deform_s=0.5, points=9)
+        return (9.0 if fresh else 2.0), "compiling...\n" + json.dumps(steps) + "\n"
+
+    monkeypatch.setattr(cold_start, "_process", process)
+    rows = cold_start.run(1, 2, cases={"a": "lt.Twist('z')", "b": "lt.Twist('x')"}, commands=False)
+    return rows, caches
+
+
+def test_cold_start_runs_each_case_on_a_cache_of_its_own_then_warm(experiment, monkeypatch):
+    cold_start = experiment("bench_cold_start")
+    rows, caches = _cold_start_rows(cold_start, monkeypatch)
+    assert len(caches) == 6 and len(set(caches)) == 2                  # one empty cache per case, reused warm
+    assert caches[:3] == [caches[0]] * 3 and caches[3:] == [caches[3]] * 3
+    a = rows[0]
+    assert a["case"] == "a" and a["cold_first_s"] == 5.0 and a["warm_first_s"] == 1.25 and a["met"]
+    assert a["cold_process_s"] == 9.0 and a["warm_process_s"] == 2.0
+    lines = cold_start.section_lines(rows, 1, 2, "a machine")
+    assert lines[0] == "## Cold start" and "one run per case" in lines[2] and "the median of 2" in lines[2]
+    assert "| a | 5.0 | 1.25 | 0.5 / 4.0 / 0.5 | 0.8 | 9.0 | 2.0 | 10 | yes |" in lines
+    for name in ("parallelepiped, Bernstein 5^3", "parallelepiped, cubic B-spline 8^3", "extended", "tetrahedral",
+                 "catmull_clark", "dirichlet", "wire", "wrap", "rbf", "cage", "Barr twist", "axial"):
+        assert name in cold_start.CASES                                 # every family of the issue
+
+
+def test_cold_start_section_is_replaced_in_place(experiment, monkeypatch, tmp_path):
+    benchmark, cold_start = experiment("benchmark"), experiment("bench_cold_start")
+    rows, _ = _cold_start_rows(cold_start, monkeypatch)
+    report = tmp_path / "performance.md"
+    report.write_text("# Performance\n\n## Targets\n\nt\n\n## Cold start\n\nold figures\n\n## Wires\n\nw\n")
+    monkeypatch.setattr(cold_start, "run", lambda cold_runs, warm_runs: rows)
+    assert benchmark.main(["--cold-start", "--out", str(report)]) == 0
+    text = report.read_text()
+    assert "old figures" not in text and text.count("## Cold start") == 1
+    assert text.index("## Targets") < text.index("## Cold start") < text.index("## Wires") and "\nw\n" in text
+    assert "| a | 5.0 |" in text
+    assert cold_start.replace_section("# P\n", ["## Cold start", "", "x", ""]) == "# P\n\n## Cold start\n\nx\n"
+
+
+@pytest.mark.slow
+def test_cold_start_measures_a_real_fresh_process(experiment):
+    """One case for real: a fresh process with an empty numba cache, then a warm one."""
+    cold_start = experiment("bench_cold_start")
+    rows = cold_start.run(1, 1, cases={"Barr twist": cold_start.CASES["Barr twist"]}, commands=False)
+    row = rows[0]
+    assert row["case"] == "Barr twist" and row["cold_process_s"] > row["cold_first_s"] > 0
+    assert row["warm_process_s"] > row["warm_first_s"] > 0

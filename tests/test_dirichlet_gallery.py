@@ -1,16 +1,21 @@
-"""Smoke test of the Dirichlet gallery script, and what its pose does."""
+"""Smoke test of the Dirichlet gallery script (its picture in the shared research run, `research_run`), and what
+its pose does."""
 
 from pathlib import Path
 
 import numpy as np
+import pytest
 import pyvista as pv
 
 import lattices
 
+#: The experiment scripts whose output (in the shared `research_run`) these tests read.
+pytestmark = pytest.mark.research("dirichlet_gallery")
 
-def test_dirichlet_gallery_writes_its_picture(tmp_path, experiment):
-    written = experiment("dirichlet_gallery").main(["--quick", "--out", str(tmp_path)])
-    assert [Path(p) for p in written] == [tmp_path / "dirichlet_bunny.png"]
+
+def test_dirichlet_gallery_writes_its_picture(research_run):
+    written = research_run.returned["dirichlet_gallery"]
+    assert [Path(p) for p in written] == [research_run.out / "gallery" / "dirichlet_bunny.png"]
     image = pv.read(str(written[0]))
     pixels = np.asarray(image.point_data.active_scalars, dtype=np.float64)[:, :3]
     rgb = pixels.reshape(-1, image.dimensions[0], 3)

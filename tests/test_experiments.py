@@ -1,11 +1,17 @@
-"""Smoke tests of the experiment scripts: each runs with tiny arguments."""
+"""Smoke tests of the gallery scripts (their pictures and return values from the shared research run,
+`research_run`: smoke size, quick under ``-m slow``) and checks of the poses they draw."""
 
 from pathlib import Path
 
 import numpy as np
+import pytest
 import pyvista as pv
 
 import lattices
+
+#: The experiment scripts whose output (in the shared `research_run`) these tests read.
+pytestmark = pytest.mark.research(
+    "extended_gallery", "tetrahedral_gallery", "scattered_gallery", "catmull_clark_gallery")
 
 
 #: Least pixel variance of a picture that shows something (a blank one has 0).
@@ -29,11 +35,17 @@ def _assert_before_after(pngs):
         assert np.abs(left - right).mean() > 1.0, png.name       # the posed panel differs from the rest one
 
 
-def test_extended_gallery_writes_two_pictures(tmp_path, experiment):
-    written = experiment("extended_gallery").main(["--quick", "--out", str(tmp_path)])
-    pngs = sorted(tmp_path.glob("*.png"))
-    assert len(pngs) == 2 and sorted(Path(p) for p in written) == pngs
-    _assert_before_after(pngs)
+def _written(research_run, script, names):
+    """The pictures ``script`` wrote into the run's gallery: its return value, checked against ``names``."""
+    gallery = research_run.out / "gallery"
+    written = [Path(p) for p in research_run.returned[script]]
+    assert sorted(written) == sorted(gallery / name for name in names) and all(p.is_file() for p in written)
+    return written
+
+
+def test_extended_gallery_writes_two_pictures(research_run):
+    _assert_before_after(_written(research_run, "extended_gallery",
+                                  ["extended_edited_bunny.png", "extended_cylinder_twist.png"]))
 
 
 def test_extended_gallery_poses(experiment):
@@ -52,11 +64,9 @@ def test_extended_gallery_poses(experiment):
     assert radius[middle & (np.linalg.norm(tube.vertices[:, :2], axis=1) > 0.5)].min() > 1.2  # the bulge
 
 
-def test_tetrahedral_gallery_writes_two_pictures(tmp_path, experiment):
-    written = experiment("tetrahedral_gallery").main(["--quick", "--out", str(tmp_path)])
-    pngs = sorted(tmp_path.glob("tetrahedral_*.png"))
-    assert len(pngs) == 2 and sorted(Path(p) for p in written) == pngs
-    _assert_before_after(pngs)
+def test_tetrahedral_gallery_writes_two_pictures(research_run):
+    _assert_before_after(_written(research_run, "tetrahedral_gallery",
+                                  ["tetrahedral_bunny.png", "tetrahedral_bunny_quadratic.png"]))
 
 
 def test_tetrahedral_gallery_pose_twists_about_the_vertical(experiment):
@@ -68,9 +78,8 @@ def test_tetrahedral_gallery_pose_twists_about_the_vertical(experiment):
     np.testing.assert_allclose(pose[[0, 1, 2]], lattice.rest[[0, 1, 2]])       # the bottom stays
 
 
-def test_scattered_gallery_writes_the_rbf_and_cage_pictures(tmp_path, experiment):
-    written = experiment("scattered_gallery").main(["--quick", "--out", str(tmp_path)])
-    assert sorted(p.name for p in written) == ["bunny_cage_coordinates.png", "bunny_rbf_pose.png"]
+def test_scattered_gallery_writes_the_rbf_and_cage_pictures(research_run):
+    written = _written(research_run, "scattered_gallery", ["bunny_cage_coordinates.png", "bunny_rbf_pose.png"])
     for png in written:
         image = pv.read(str(png))
         pixels = np.asarray(image.point_data.active_scalars, dtype=np.float64)
@@ -90,10 +99,8 @@ def test_scattered_gallery_poses_interpolate_and_agree_at_rest(experiment):
     assert np.abs(moved - bunny.vertices).max() > 0.02
 
 
-def test_catmull_clark_gallery_writes_its_picture(tmp_path, experiment):
-    written = experiment("catmull_clark_gallery").main(["--quick", "--out", str(tmp_path)])
-    assert [p.name for p in written] == ["catmull_clark_cow.png"]
-    _assert_before_after(written)
+def test_catmull_clark_gallery_writes_its_picture(research_run):
+    _assert_before_after(_written(research_run, "catmull_clark_gallery", ["catmull_clark_cow.png"]))
 
 
 def test_catmull_clark_gallery_lattice_branches_and_holds_the_cow(experiment):

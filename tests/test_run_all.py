@@ -8,10 +8,11 @@ import pytest
 from lattices.errors import UnknownNameError
 
 
-def test_quick_research_into_a_folder_writes_every_index_entry_and_leaves_research_untouched(
-        quick_research, experiment, tmp_path):
-    """``lattices research --quick --out DIR`` (every script): all reports and pictures land in DIR."""
-    out, before, after = quick_research
+def test_research_into_a_folder_writes_every_index_entry_and_leaves_research_untouched(
+        research_run, experiment, tmp_path):
+    """``lattices research --smoke --out DIR`` (every script; ``--quick`` under ``-m slow``): all reports and
+    pictures land in DIR."""
+    out, before, after, mode = research_run
     run_all = experiment("run_all")
     assert after == before                                 # the tracked research/ is untouched
     index = (out / "README.md").read_text()
@@ -28,7 +29,7 @@ def test_quick_research_into_a_folder_writes_every_index_entry_and_leaves_resear
         assert f"]({picture})" in index
     for report in [out / name for name, _, _ in run_all.REPORTS] + sorted((out / "applications").glob("*.md")):
         text = report.read_text()
-        assert "quick" in text and "numpy" in text, report.name        # each records what it ran on
+        assert mode in text and "numpy" in text, report.name           # each records what it ran on
     report = (out / "performance.md").read_text()
     assert "## Tensor lattices" in report and "| bernstein | 5x5x5 |" in report
     assert "## Wires" in report
@@ -36,7 +37,7 @@ def test_quick_research_into_a_folder_writes_every_index_entry_and_leaves_resear
     partial = tmp_path / "research"
     shutil.copytree(out, partial)
     (partial / "applications" / "app_stitching.md").unlink()
-    assert run_all.main(["--quick", "--research", str(partial), "app_stitching"]) == 0
+    assert run_all.main([f"--{mode}", "--research", str(partial), "app_stitching"]) == 0
     index = (partial / "README.md").read_text()
     assert "(applications/app_stitching.md)" in index and "(performance.md)" in index
     assert all(f"](gallery/{name})" in index for name in run_all.CAPTIONS)

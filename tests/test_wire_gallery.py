@@ -1,18 +1,22 @@
-"""Smoke tests of the wire picture and the wire benchmark section."""
+"""Smoke tests of the wire picture (in the shared research run, `research_run`) and the wire benchmark section."""
 
 import numpy as np
+import pytest
 import pyvista as pv
 
 import lattices
+
+#: The experiment scripts whose output (in the shared `research_run`) these tests read.
+pytestmark = pytest.mark.research("wire_gallery")
 
 #: Least pixel variance of a picture that shows something (a blank one has 0).
 MIN_VARIANCE = 10.0
 MODEL_RGB = (0xD9, 0xC7, 0xA3)
 
 
-def test_wire_gallery_writes_seven_panels_that_differ(tmp_path, experiment):
-    assert experiment("wire_gallery").main(["--quick", "--out", str(tmp_path)]) == 0
-    image = pv.read(str(tmp_path / "wires_bunny.png"))
+def test_wire_gallery_writes_seven_panels_that_differ(research_run):
+    assert research_run.returned["wire_gallery"] == 0
+    image = pv.read(str(research_run.out / "gallery" / "wires_bunny.png"))
     pixels = np.asarray(image.point_data.active_scalars, dtype=np.float64)
     assert pixels.var() > MIN_VARIANCE
     rgb = pixels[:, :3].reshape(-1, image.dimensions[0], 3)

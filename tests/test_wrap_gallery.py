@@ -1,18 +1,22 @@
-"""Smoke test of the wrap gallery: it runs in quick mode and its picture shows a posed bunny."""
+"""Smoke test of the wrap gallery: its picture (in the shared research run, `research_run`) shows a posed bunny."""
 
 import numpy as np
+import pytest
 import pyvista as pv
 
 import lattices
+
+#: The experiment scripts whose output (in the shared `research_run`) these tests read.
+pytestmark = pytest.mark.research("wrap_gallery")
 
 MIN_VARIANCE = 10.0
 MIN_MODEL_SHARE = 0.01
 MODEL_RGB = (0xD9, 0xC7, 0xA3)
 
 
-def test_wrap_gallery_writes_a_rest_and_a_posed_panel(tmp_path, experiment):
-    written = experiment("wrap_gallery").main(["--quick", "--out", str(tmp_path)])
-    assert [p.name for p in written] == ["bunny_wrap.png"] and written[0].is_file()
+def test_wrap_gallery_writes_a_rest_and_a_posed_panel(research_run):
+    written = research_run.returned["wrap_gallery"]
+    assert written == [research_run.out / "gallery" / "bunny_wrap.png"] and written[0].is_file()
     image = pv.read(str(written[0]))
     pixels = np.asarray(image.point_data.active_scalars, dtype=np.float64)
     assert pixels.var() > MIN_VARIANCE
