@@ -55,131 +55,133 @@ __all__ = ["FORMS", "invert_cells", "invert_candidates", "value", "value_jacobia
 
 #: Basis forms per axis, by index.
 FORMS = ("bernstein", "power")
+#: ``where`` of a cell not evaluated corner by corner.
+_NO_CORNERS = np.zeros((0, 3), dtype=np.int64)
 
 
 # -- bases ---------------------------------------------------------------------------------
 
-@nb.njit(cache=True, boundscheck=False)
-def _bernstein(n, x, out):  # pragma: no cover - compiled
-    """``out[i] = C(n, i) x^i (1 - x)^(n - i)`` by the de Casteljau triangle."""
-    out[0] = 1.0
+@nb.njit(cache=True, boundscheck=False, inline="always")
+def _bernstein(n, x, work, r):  # pragma: no cover - compiled
+    """``work[r, i] = C(n, i) x^i (1 - x)^(n - i)`` by the de Casteljau triangle.
+
+    The basis helpers write rows of one scratch array rather than views of
+    it, and are inlined into `_factorised` (see there).
+    """
+    work[r, 0] = 1.0
     for j in range(1, n + 1):
         saved = 0.0
         for i in range(j):
-            temp = out[i]
-            out[i] = saved + (1.0 - x) * temp
+            temp = work[r, i]
+            work[r, i] = saved + (1.0 - x) * temp
             saved = x * temp
-        out[j] = saved
+        work[r, j] = saved
 
 
-@nb.njit(cache=True, boundscheck=False)
-def _bernstein_slopes(n, x, b, db, low):  # pragma: no cover - compiled
-    """Bernstein values ``b`` and derivatives ``db = n (B^{n-1}_{i-1} - B^{n-1}_i)`` of degree ``n`` at ``x``.
+@nb.njit(cache=True, boundscheck=False, inline="always")
+def _bernstein_slopes(n, x, work, r):  # pragma: no cover - compiled
+    """Bernstein values ``work[r]`` and derivatives ``work[r + 1] = n (B^{n-1}_{i-1} - B^{n-1}_i)`` of degree ``n``.
 
-    ``b`` is the last row of the triangle whose row ``n - 1`` is ``low``: the
-    same arithmetic as `_bernstein` of degree ``n``.
+    The values are the last row of the triangle whose row ``n - 1`` is kept
+    in ``work[7]``: the same arithmetic as `_bernstein` of degree ``n``.
     """
-    _bernstein(n - 1, x, low)
+    _bernstein(n - 1, x, work, 7)
     saved = 0.0
     for i in range(n):
-        temp = low[i]
-        b[i] = saved + (1.0 - x) * temp
+        temp = work[7, i]
+        work[r, i] = saved + (1.0 - x) * temp
         saved = x * temp
-    b[n] = saved
+    work[r, n] = saved
     for i in range(n + 1):
         d = 0.0
         if i >= 1:
-            d += low[i - 1]
+            d += work[7, i - 1]
         if i <= n - 1:
-            d -= low[i]
-        db[i] = n * d
+            d -= work[7, i]
+        work[r + 1, i] = n * d
 
 
-@nb.njit(cache=True, boundscheck=False)
-def _power(matrix, n, x, b):  # pragma: no cover - compiled
-    """``b[i] = sum_k matrix[i, k] x^k`` for ``i, k <= n`` by Horner's rule."""
+@nb.njit(cache=True, boundscheck=False, inline="always")
+def _power(basis, a, n, x, work, r):  # pragma: no cover - compiled
+    """``work[r, i] = sum_k basis[a, i, k] x^k`` for ``i, k <= n`` by Horner's rule."""
     for i in range(n + 1):
-        v = matrix[i, n]
+        v = basis[a, i, n]
         for k in range(n - 1, -1, -1):
-            v = v * x + matrix[i, k]
-        b[i] = v
+            v = v * x + basis[a, i, k]
+        work[r, i] = v
 
 
-@nb.njit(cache=True, boundscheck=False)
-def _power_slopes(matrix, n, x, b, db):  # pragma: no cover - compiled
-    """`_power` and the derivatives ``db[i] = sum_k k matrix[i, k] x^(k-1)`` (one Horner pass)."""
+@nb.njit(cache=True, boundscheck=False, inline="always")
+def _power_slopes(basis, a, n, x, work, r):  # pragma: no cover - compiled
+    """`_power` and the derivatives ``work[r + 1, i] = sum_k k basis[a, i, k] x^(k-1)`` (one Horner pass)."""
     for i in range(n + 1):
-        v = matrix[i, n]
+        v = basis[a, i, n]
         d = 0.0
         for k in range(n - 1, -1, -1):
             d = d * x + v
-            v = v * x + matrix[i, k]
-        b[i] = v
-        db[i] = d
+            v = v * x + basis[a, i, k]
+        work[r, i] = v
+        work[r + 1, i] = d
 
 
 @nb.njit(cache=True, boundscheck=False)
-def _values(shape, forms, basis, x, work):  # pragma: no cover - compiled
-    """Basis values of the three axes at ``x`` into ``work[0]``, ``work[2]``, ``work[4]``."""
-    for a in range(3):
-        if forms[a] == 0:
-            _bernstein(shape[a] - 1, x[a], work[2 * a])
-        else:
-            _power(basis[a], shape[a] - 1, x[a], work[2 * a])
-
-
-@nb.njit(cache=True, boundscheck=False)
-def _values_slopes(shape, forms, basis, x, work):  # pragma: no cover - compiled
-    """`_values` and the derivatives into ``work[1]``, ``work[3]``, ``work[5]`` (``work[7]`` scratch)."""
-    for a in range(3):
-        if forms[a] == 0:
-            _bernstein_slopes(shape[a] - 1, x[a], work[2 * a], work[2 * a + 1], work[7])
-        else:
-            _power_slopes(basis[a], shape[a] - 1, x[a], work[2 * a], work[2 * a + 1])
-
-
-# -- one cell ------------------------------------------------------------------------------
-
-@nb.njit(cache=True, boundscheck=False)
-def _value(vertices, row, taps, shape, forms, basis, x, target, work):  # pragma: no cover - compiled
+def _value(net, shape, forms, basis, x, target, work):  # pragma: no cover - compiled
     """``X(x) - target`` into ``work[6, :3]``, returned as its norm.
 
-    The cell's tap ``t`` is ``vertices[row[taps[t]]]``.  By sum factorisation,
-    in the same order as `_value_jacobian` (the two agree bit for bit).
+    ``net`` ``(T, 3)`` holds the cell's taps in C order over ``shape``
+    (`_gather`).  By sum factorisation (`_factorised`), in the same order as
+    `_value_jacobian` (the two agree bit for bit).
     """
-    _values(shape, forms, basis, x, work)
-    l, m, n = shape[0], shape[1], shape[2]
-    x0 = x1 = x2 = 0.0
-    t = 0
-    for i in range(l):
-        b0 = b1 = b2 = 0.0
-        for j in range(m):
-            a0 = a1 = a2 = 0.0
-            for k in range(n):
-                bk = work[4, k]
-                v = row[taps[t]]
-                t += 1
-                a0 += bk * vertices[v, 0]
-                a1 += bk * vertices[v, 1]
-                a2 += bk * vertices[v, 2]
-            bj = work[2, j]
-            b0 += bj * a0
-            b1 += bj * a1
-            b2 += bj * a2
-        bi = work[0, i]
-        x0 += bi * b0
-        x1 += bi * b1
-        x2 += bi * b2
-    r0, r1, r2 = x0 - target[0], x1 - target[1], x2 - target[2]
-    work[6, 0], work[6, 1], work[6, 2] = r0, r1, r2
-    return np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+    return _factorised(net, shape, forms, basis, x, target, work, work, False, shape[0], shape[1], shape[2])
 
 
 @nb.njit(cache=True, boundscheck=False)
-def _value_jacobian(vertices, row, taps, shape, forms, basis, x, target, work, jac):  # pragma: no cover - compiled
+def _value_jacobian(net, shape, forms, basis, x, target, work, jac):  # pragma: no cover - compiled
     """As `_value`, and ``dX/dx`` into ``jac`` (columns: ``d/ds``, ``d/dt``, ``d/du``)."""
-    _values_slopes(shape, forms, basis, x, work)
-    l, m, n = shape[0], shape[1], shape[2]
+    return _factorised(net, shape, forms, basis, x, target, work, jac, True, shape[0], shape[1], shape[2])
+
+
+@nb.njit(cache=True, boundscheck=False)
+def _value_cubic(net, shape, forms, basis, x, target, work):  # pragma: no cover - compiled
+    """`_value` of a tricubic cell (``shape`` (4, 4, 4)): the loops have constant bounds, which the
+    compiler unrolls; the same arithmetic."""
+    return _factorised(net, shape, forms, basis, x, target, work, work, False, 4, 4, 4)
+
+
+@nb.njit(cache=True, boundscheck=False)
+def _value_jacobian_cubic(net, shape, forms, basis, x, target, work, jac):  # pragma: no cover - compiled
+    """`_value_jacobian` of a tricubic cell: constant bounds, the same arithmetic."""
+    return _factorised(net, shape, forms, basis, x, target, work, jac, True, 4, 4, 4)
+
+
+@nb.njit(cache=True, boundscheck=False, inline="always")
+def _axis(forms, basis, a, degree, x, work, want):  # pragma: no cover - compiled
+    """Basis values of axis ``a`` into ``work[2 a]`` (and, with ``want``, slopes into ``work[2 a + 1]``)."""
+    if forms[a] == 0:
+        if want:
+            _bernstein_slopes(degree, x, work, 2 * a)
+        else:
+            _bernstein(degree, x, work, 2 * a)
+    elif want:
+        _power_slopes(basis, a, degree, x, work, 2 * a)
+    else:
+        _power(basis, a, degree, x, work, 2 * a)
+
+
+@nb.njit(cache=True, boundscheck=False, inline="always")
+def _factorised(net, shape, forms, basis, x, target, work, jac, want, l, m, n):  # pragma: no cover - compiled
+    """`_value` (``want`` False) or `_value_jacobian` (True) of a cell of ``(l, m, n)`` taps per axis.
+
+    ``X = sum_i b_i (sum_j b_j (sum_k b_k P_ijk))``, the Jacobian alongside.
+    Inlined with a constant ``want`` (and, in the tricubic copies, constant
+    sizes and degrees), together with the basis helpers, so the compiler
+    drops the unused parts, unrolls the tricubic loops and keeps the basis
+    values in registers; a called, non-inlined evaluation is markedly slower
+    (the commit that introduced this has the figures).
+    """
+    _axis(forms, basis, 0, l - 1, x[0], work, want)
+    _axis(forms, basis, 1, m - 1, x[1], work, want)
+    _axis(forms, basis, 2, n - 1, x[2], work, want)
     x0 = x1 = x2 = 0.0
     s0 = s1 = s2 = t0 = t1 = t2 = u0 = u1 = u2 = 0.0
     t = 0
@@ -191,97 +193,91 @@ def _value_jacobian(vertices, row, taps, shape, forms, basis, x, target, work, j
             au0 = au1 = au2 = 0.0
             for k in range(n):
                 bk = work[4, k]
-                dbk = work[5, k]
-                v = row[taps[t]]
+                p0, p1, p2 = net[t, 0], net[t, 1], net[t, 2]
                 t += 1
-                p0, p1, p2 = vertices[v, 0], vertices[v, 1], vertices[v, 2]
-                a0 += bk * p0
-                a1 += bk * p1
-                a2 += bk * p2
-                au0 += dbk * p0
-                au1 += dbk * p1
-                au2 += dbk * p2
+                a0, a1, a2 = a0 + bk * p0, a1 + bk * p1, a2 + bk * p2
+                if want:
+                    dbk = work[5, k]
+                    au0, au1, au2 = au0 + dbk * p0, au1 + dbk * p1, au2 + dbk * p2
             bj = work[2, j]
-            dbj = work[3, j]
-            b0 += bj * a0
-            b1 += bj * a1
-            b2 += bj * a2
-            bt0 += dbj * a0
-            bt1 += dbj * a1
-            bt2 += dbj * a2
-            bu0 += bj * au0
-            bu1 += bj * au1
-            bu2 += bj * au2
+            b0, b1, b2 = b0 + bj * a0, b1 + bj * a1, b2 + bj * a2
+            if want:
+                dbj = work[3, j]
+                bt0, bt1, bt2 = bt0 + dbj * a0, bt1 + dbj * a1, bt2 + dbj * a2
+                bu0, bu1, bu2 = bu0 + bj * au0, bu1 + bj * au1, bu2 + bj * au2
         bi = work[0, i]
-        dbi = work[1, i]
-        x0 += bi * b0
-        x1 += bi * b1
-        x2 += bi * b2
-        s0 += dbi * b0
-        s1 += dbi * b1
-        s2 += dbi * b2
-        t0 += bi * bt0
-        t1 += bi * bt1
-        t2 += bi * bt2
-        u0 += bi * bu0
-        u1 += bi * bu1
-        u2 += bi * bu2
-    jac[0, 0], jac[1, 0], jac[2, 0] = s0, s1, s2
-    jac[0, 1], jac[1, 1], jac[2, 1] = t0, t1, t2
-    jac[0, 2], jac[1, 2], jac[2, 2] = u0, u1, u2
+        x0, x1, x2 = x0 + bi * b0, x1 + bi * b1, x2 + bi * b2
+        if want:
+            dbi = work[1, i]
+            s0, s1, s2 = s0 + dbi * b0, s1 + dbi * b1, s2 + dbi * b2
+            t0, t1, t2 = t0 + bi * bt0, t1 + bi * bt1, t2 + bi * bt2
+            u0, u1, u2 = u0 + bi * bu0, u1 + bi * bu1, u2 + bi * bu2
+    if want:
+        jac[0, 0], jac[1, 0], jac[2, 0] = s0, s1, s2
+        jac[0, 1], jac[1, 1], jac[2, 1] = t0, t1, t2
+        jac[0, 2], jac[1, 2], jac[2, 2] = u0, u1, u2
     r0, r1, r2 = x0 - target[0], x1 - target[1], x2 - target[2]
     work[6, 0], work[6, 1], work[6, 2] = r0, r1, r2
     return np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
 
 
 @nb.njit(cache=True, boundscheck=False)
-def _value_direct(vertices, row, where, shape, forms, basis, x, target, work):  # pragma: no cover - compiled
-    """`_value` as one sum over the taps in the order of the table row: ``-target + sum_c b_i b_j b_k P_c``.
+def _value_jacobian_corners(net, where, x, target, work, jac):  # pragma: no cover - compiled
+    """``X(x) - target`` of a degree-1 cell into ``work[6, :3]`` (its norm returned), ``dX/dx`` into ``jac``.
 
-    Column ``c`` of ``row`` is the tap of tensor index ``where[c]``.  The
-    arithmetic of a corner-by-corner trilinear evaluation.
+    Corner by corner in the order of the table row: ``net[c]`` is the corner
+    of parameters ``where[c]`` (0 or 1 per axis), of weight ``f_s f_t f_u``
+    with ``f = x`` or ``1 - x``; the sums start from ``-target``.  The
+    arithmetic of a trilinear evaluation over the corners in VTK order.
     """
-    _values(shape, forms, basis, x, work)
-    r0, r1, r2 = -target[0], -target[1], -target[2]
-    for c in range(where.shape[0]):
-        w = work[0, where[c, 0]] * work[2, where[c, 1]] * work[4, where[c, 2]]
-        v = row[c]
-        r0 += w * vertices[v, 0]
-        r1 += w * vertices[v, 1]
-        r2 += w * vertices[v, 2]
-    work[6, 0], work[6, 1], work[6, 2] = r0, r1, r2
-    return np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
-
-
-@nb.njit(cache=True, boundscheck=False)
-def _value_jacobian_direct(vertices, row, where, shape, forms, basis, x, target, work,
-                           jac):  # pragma: no cover - compiled
-    """As `_value_direct`, and ``dX/dx`` into ``jac`` summed in the same order."""
-    _values_slopes(shape, forms, basis, x, work)
+    s, t, u = x[0], x[1], x[2]
     r0, r1, r2 = -target[0], -target[1], -target[2]
     for e in range(3):
         jac[e, 0] = 0.0
         jac[e, 1] = 0.0
         jac[e, 2] = 0.0
-    for c in range(where.shape[0]):
-        i, j, k = where[c, 0], where[c, 1], where[c, 2]
-        bs, bt, bu = work[0, i], work[2, j], work[4, k]
-        ds, dt, du = work[1, i], work[3, j], work[5, k]
-        w = bs * bt * bu
-        w0 = ds * bt * bu
-        w1 = bs * dt * bu
-        w2 = bs * bt * du
-        v = row[c]
-        for e in range(3):
-            p = vertices[v, e]
-            jac[e, 0] += w0 * p
-            jac[e, 1] += w1 * p
-            jac[e, 2] += w2 * p
-        r0 += w * vertices[v, 0]
-        r1 += w * vertices[v, 1]
-        r2 += w * vertices[v, 2]
+    for c in range(8):
+        fs = s if where[c, 0] == 1 else 1.0 - s
+        ft = t if where[c, 1] == 1 else 1.0 - t
+        fu = u if where[c, 2] == 1 else 1.0 - u
+        gs = 1.0 if where[c, 0] == 1 else -1.0
+        gt = 1.0 if where[c, 1] == 1 else -1.0
+        gu = 1.0 if where[c, 2] == 1 else -1.0
+        w = fs * ft * fu
+        w0 = gs * ft * fu
+        w1 = fs * gt * fu
+        w2 = fs * ft * gu
+        p0, p1, p2 = net[c, 0], net[c, 1], net[c, 2]
+        r0 += w * p0
+        r1 += w * p1
+        r2 += w * p2
+        jac[0, 0] += w0 * p0
+        jac[1, 0] += w0 * p1
+        jac[2, 0] += w0 * p2
+        jac[0, 1] += w1 * p0
+        jac[1, 1] += w1 * p1
+        jac[2, 1] += w1 * p2
+        jac[0, 2] += w2 * p0
+        jac[1, 2] += w2 * p1
+        jac[2, 2] += w2 * p2
     work[6, 0], work[6, 1], work[6, 2] = r0, r1, r2
     return np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+
+
+@nb.njit(cache=True, boundscheck=False)
+def _gather(vertices, row, taps, net):  # pragma: no cover - compiled
+    """``net[t] = vertices[row[taps[t]]]``: a cell's taps in C order, contiguous for the evaluations."""
+    for t in range(taps.shape[0]):
+        v = row[taps[t]]
+        net[t, 0], net[t, 1], net[t, 2] = vertices[v, 0], vertices[v, 1], vertices[v, 2]
+
+
+@nb.njit(cache=True, boundscheck=False)
+def _gather_corners(vertices, row, net):  # pragma: no cover - compiled
+    """``net[c] = vertices[row[c]]``: a degree-1 cell's corners in the order of its table row."""
+    for c in range(8):
+        v = row[c]
+        net[c, 0], net[c, 1], net[c, 2] = vertices[v, 0], vertices[v, 1], vertices[v, 2]
 
 
 @nb.njit(cache=True, boundscheck=False)
@@ -296,7 +292,25 @@ def _where(taps, shape):  # pragma: no cover - compiled
     return where
 
 
-@nb.njit(cache=True, boundscheck=False)
+@nb.njit(cache=True, boundscheck=False, inline="always")
+def _evaluate(net, cubic, shape, forms, basis, x, target, work):  # pragma: no cover - compiled
+    """`_value`, or `_value_cubic` for a tricubic cell."""
+    if cubic:
+        return _value_cubic(net, shape, forms, basis, x, target, work)
+    return _value(net, shape, forms, basis, x, target, work)
+
+
+@nb.njit(cache=True, boundscheck=False, inline="always")
+def _evaluate_jacobian(net, where, cubic, shape, forms, basis, x, target, work, jac):  # pragma: no cover - compiled
+    """`_value_jacobian_corners` when ``where`` has rows, else `_value_jacobian` or its tricubic copy."""
+    if where.shape[0] > 0:
+        return _value_jacobian_corners(net, where, x, target, work, jac)
+    if cubic:
+        return _value_jacobian_cubic(net, shape, forms, basis, x, target, work, jac)
+    return _value_jacobian(net, shape, forms, basis, x, target, work, jac)
+
+
+@nb.njit(cache=True, boundscheck=False, inline="always")
 def _solve3(m, rhs, out):  # pragma: no cover - compiled
     """``m @ out = rhs`` by the adjugate (rows of ``m``); ``out = 0`` and False when singular."""
     c00 = m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1]
@@ -332,46 +346,61 @@ def _scale(vertices, row, taps, diagonals):  # pragma: no cover - compiled
     return np.sqrt(longest) if longest > 0.0 else 1.0
 
 
-@nb.njit(cache=True, boundscheck=False)
-def _newton(vertices, row, taps, where, shape, forms, basis, target, x, tol, size, max_iter, damped, lo, hi,
-            singular, max_step, halvings, work, jac, spare, normal, rhs, step, trial):  # pragma: no cover - compiled
+@nb.njit(cache=True, boundscheck=False, inline="always")
+def _newton(net, where, shape, forms, basis, target, x, tol, size, max_iter, damped, lo, hi, singular, max_step,
+            halvings, work, jac, spare, normal, rhs, step, trial):  # pragma: no cover - compiled
     """Newton from ``x`` (updated) by the ``damped`` or plain rules (module notes).
 
     Returns ``(converged, iterations, residual)``, ``residual`` being
     ``|X(x) - target|`` at the returned ``x`` and ``converged`` whether
-    ``residual / size`` is within ``tol``.  The plain rules evaluate the
-    cell tap by tap (`_value_jacobian_direct`, in the table's order) when
+    ``residual / size`` is within ``tol``.  ``net`` is the cell's gathered
+    net; the plain rules evaluate a degree-1 cell corner by corner
+    (`_value_jacobian_corners`, ``net`` in the table's order) when
     ``where`` has rows, by sum factorisation otherwise.
     """
-    if not damped:
-        direct = where.shape[0] > 0
-        res = np.inf
-        it = 0
-        while True:
-            if direct:
-                res = _value_jacobian_direct(vertices, row, where, shape, forms, basis, x, target, work, jac)
-            else:
-                res = _value_jacobian(vertices, row, taps, shape, forms, basis, x, target, work, jac)
-            if res / size <= tol or it == max_iter:
-                break
-            rhs[0], rhs[1], rhs[2] = -work[6, 0], -work[6, 1], -work[6, 2]
-            if not _solve3(jac, rhs, step):
-                break
-            longest = max(abs(step[0]), abs(step[1]), abs(step[2]))
-            if longest > max_step:
-                for a in range(3):
-                    step[a] /= longest / max_step
+    if damped:
+        return _newton_damped(net, shape, forms, basis, target, x, tol, size, max_iter, lo, hi, singular, max_step,
+                              halvings, work, jac, spare, normal, rhs, step, trial)
+    return _newton_plain(net, where, shape, forms, basis, target, x, tol, size, max_iter, lo, hi, max_step, work, jac,
+                         rhs, step)
+
+
+@nb.njit(cache=True, boundscheck=False)
+def _newton_plain(net, where, shape, forms, basis, target, x, tol, size, max_iter, lo, hi, max_step, work, jac, rhs,
+                  step):  # pragma: no cover - compiled
+    """The plain rules of `_newton`."""
+    cubic = shape[0] == 4 and shape[1] == 4 and shape[2] == 4
+    res = np.inf
+    it = 0
+    while True:
+        res = _evaluate_jacobian(net, where, cubic, shape, forms, basis, x, target, work, jac)
+        if res / size <= tol or it == max_iter:
+            break
+        rhs[0], rhs[1], rhs[2] = -work[6, 0], -work[6, 1], -work[6, 2]
+        if not _solve3(jac, rhs, step):
+            break
+        longest = max(abs(step[0]), abs(step[1]), abs(step[2]))
+        if longest > max_step:
             for a in range(3):
-                x[a] = min(max(x[a] + step[a], lo), hi)
-            it += 1
-        return res / size <= tol, it, res
+                step[a] /= longest / max_step
+        for a in range(3):
+            x[a] = min(max(x[a] + step[a], lo), hi)
+        it += 1
+    return res / size <= tol, it, res
+
+
+@nb.njit(cache=True, boundscheck=False)
+def _newton_damped(net, shape, forms, basis, target, x, tol, size, max_iter, lo, hi, singular, max_step, halvings, work,
+                   jac, spare, normal, rhs, step, trial):  # pragma: no cover - compiled
+    """The damped rules of `_newton`."""
+    cubic = shape[0] == 4 and shape[1] == 4 and shape[2] == 4
     damping = 0.0
-    res = _value_jacobian(vertices, row, taps, shape, forms, basis, x, target, work, jac)
+    res = _evaluate_jacobian(net, _NO_CORNERS, cubic, shape, forms, basis, x, target, work, jac)
     r0, r1, r2 = work[6, 0], work[6, 1], work[6, 2]
     fresh = True                                   # jac holds J(x)
     for it in range(max_iter):
         if not fresh:
-            res = _value_jacobian(vertices, row, taps, shape, forms, basis, x, target, work, jac)
+            res = _evaluate_jacobian(net, _NO_CORNERS, cubic, shape, forms, basis, x, target, work, jac)
             r0, r1, r2 = work[6, 0], work[6, 1], work[6, 2]
             fresh = True
         det = (jac[0, 0] * (jac[1, 1] * jac[2, 2] - jac[1, 2] * jac[2, 1])
@@ -411,9 +440,9 @@ def _newton(vertices, row, taps, where, shape, forms, basis, target, x, tol, siz
             for a in range(3):
                 trial[a] = min(max(x[a] + alpha * step[a], lo), hi)
             if h == 0 and not small:               # the likely next iterate: its Jacobian too
-                trial_res = _value_jacobian(vertices, row, taps, shape, forms, basis, trial, target, work, spare)
+                trial_res = _evaluate_jacobian(net, _NO_CORNERS, cubic, shape, forms, basis, trial, target, work, spare)
             else:
-                trial_res = _value(vertices, row, taps, shape, forms, basis, trial, target, work)
+                trial_res = _evaluate(net, cubic, shape, forms, basis, trial, target, work)
             if trial_res < res:
                 accepted = True
                 carried = h == 0 and not small
@@ -450,13 +479,17 @@ def value(vertices, row, taps, shape, forms, basis, x, target, work):  # pragma:
     The arithmetic of the Newton iteration, for tests: ``row`` is the cell's
     table row, ``work`` ``(8, max(shape) + 1)`` scratch.
     """
-    return _value(vertices, row, taps, shape, forms, basis, x, target, work)
+    net = np.empty((taps.shape[0], 3))
+    _gather(vertices, row, taps, net)
+    return _value(net, shape, forms, basis, x, target, work)
 
 
 @kernel(outputs=("work", "jac"), boundscheck=False)
 def value_jacobian(vertices, row, taps, shape, forms, basis, x, target, work, jac):  # pragma: no cover - compiled
     """`value` and the Jacobian ``dX/dx`` into ``jac`` ``(3, 3)``; for tests."""
-    return _value_jacobian(vertices, row, taps, shape, forms, basis, x, target, work, jac)
+    net = np.empty((taps.shape[0], 3))
+    _gather(vertices, row, taps, net)
+    return _value_jacobian(net, shape, forms, basis, x, target, work, jac)
 
 
 @kernel(outputs=("params", "residual", "converged", "iterations"), parallel=True, boundscheck=False)
@@ -474,8 +507,8 @@ def invert_cells(vertices, table, taps, shape, forms, basis, diagonals, rows, po
     the rules (module notes); ``iterations`` counts Jacobian evaluations
     (damped) or steps (plain).  ``direct`` (plain rules only) evaluates the
     cell tap by tap in the order of its table row instead of by sum
-    factorisation: for small nets (a trilinear cell's 8 corners) the
-    arithmetic of a corner-by-corner evaluation.
+    factorisation, for degree-1 cells (a trilinear cell's 8 corners): the
+    arithmetic of a corner-by-corner evaluation over the table's columns.
     """
     n = points.shape[0]
     for blk in prange((n + BLOCK - 1) // BLOCK):
@@ -489,7 +522,9 @@ def _invert_cells(first, last, vertices, table, taps, shape, forms, basis, diago
                   damped, direct, lo, hi, singular, max_step, halvings, params, residual, converged,
                   iterations):  # pragma: no cover - compiled
     """Points ``first:last`` of `invert_cells` (a plain loop: compiled apart from the parallel one)."""
-    where = _where(taps, shape) if direct and not damped else np.zeros((0, 3), dtype=np.int64)
+    corners = direct and not damped and shape[0] == 2 and shape[1] == 2 and shape[2] == 2
+    where = _where(taps, shape) if corners else np.zeros((0, 3), dtype=np.int64)
+    net = np.empty((taps.shape[0], 3))
     width = max(shape[0], shape[1], shape[2]) + 1
     work = np.empty((8, width))
     jac = np.empty((3, 3))
@@ -503,11 +538,15 @@ def _invert_cells(first, last, vertices, table, taps, shape, forms, basis, diago
     for p in range(first, last):
         row = table[rows[p]]
         size = _scale(vertices, row, taps, diagonals)
+        if corners:
+            _gather_corners(vertices, row, net)
+        else:
+            _gather(vertices, row, taps, net)
         for a in range(3):
             target[a] = points[p, a]
             x[a] = params[p, a]
-        ok, its, res = _newton(vertices, row, taps, where, shape, forms, basis, target, x, tol, size, max_iter, damped,
-                               lo, hi, singular, max_step, halvings, work, jac, spare, normal, rhs, step, trial)
+        ok, its, res = _newton(net, where, shape, forms, basis, target, x, tol, size, max_iter, damped, lo, hi,
+                               singular, max_step, halvings, work, jac, spare, normal, rhs, step, trial)
         for a in range(3):
             params[p, a] = x[a]
         residual[p] = res / size
@@ -549,6 +588,7 @@ def _invert_candidates(begin, end, vertices, table, taps, shape, forms, basis, p
                        inside):  # pragma: no cover - compiled
     """Points ``begin:end`` of `invert_candidates`."""
     where = np.zeros((0, 3), dtype=np.int64)
+    net = np.empty((taps.shape[0], 3))
     width = max(shape[0], shape[1], shape[2]) + 1
     work = np.empty((8, width))
     jac = np.empty((3, 3))
@@ -569,7 +609,7 @@ def _invert_candidates(begin, end, vertices, table, taps, shape, forms, basis, p
                 break
             for q in range(first[p], first[p + 1]):
                 c = candidates[q]
-                row = table[c]
+                _gather(vertices, table[c], taps, net)
                 if start == 0:
                     for a in range(3):
                         s = 0.0
@@ -585,7 +625,7 @@ def _invert_candidates(begin, end, vertices, table, taps, shape, forms, basis, p
                             nearest, near_d = k, d
                     for a in range(3):
                         x[a] = sample_params[nearest, a]
-                ok, its, res = _newton(vertices, row, taps, where, shape, forms, basis, target, x, tol[c], 1.0,
+                ok, its, res = _newton(net, where, shape, forms, basis, target, x, tol[c], 1.0,
                                        max_iter, True, lo, hi, singular, max_step, halvings, work, jac, spare, normal,
                                        rhs, step, trial)
                 total += its
@@ -600,7 +640,8 @@ def _invert_candidates(begin, end, vertices, table, taps, shape, forms, basis, p
                         moved = True
                 clamped_res = res
                 if ok and moved:
-                    clamped_res = _value(vertices, row, taps, shape, forms, basis, clamped, target, work)
+                    clamped_res = _evaluate(net, shape[0] == 4 and shape[1] == 4 and shape[2] == 4, shape, forms,
+                                            basis, clamped, target, work)
                 took = ok and (within or clamped_res <= tol[c])
                 if took and clamped_res <= tol[c]:
                     for a in range(3):
