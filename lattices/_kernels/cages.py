@@ -11,13 +11,18 @@ import numpy as np
 
 from . import kernel
 
-__all__ = ["ON_CAGE", "UNDERFLOW", "mean_value_rows"]
+__all__ = ["ON_CAGE", "ROWS", "UNDERFLOW", "mean_value_rows"]
 
 #: A point this close to a cage triangle (times the cage's extent) takes its barycentric coordinates on it.
 ON_CAGE = 1e-14
 #: A triangle whose plane passes within this (times the extent) of a point whose foot is outside the
 #: triangle contributes nothing to it: the weight is of order ``t`` there, and ``t^2`` would underflow.
 UNDERFLOW = 1e-150
+#: Points per call when a caller splits `mean_value_rows` over Python threads
+#: (`lattices.threads.thread_map`): every row visits every triangle, so a few hundred
+#: rows are milliseconds of work; a constant, so that the results do not depend on the
+#: thread count.
+ROWS = 1 << 8
 
 
 @nb.njit(cache=True, boundscheck=False)
@@ -52,16 +57,16 @@ def _rho_e(rho, t, c, s0, s1, length, ac):  # pragma: no cover - compiled
     return (sign * np.arctan2(r * length, r * r + s0 * s1) - rho * ac) / (t * t)
 
 
-@kernel(outputs=("out",), boundscheck=False)
+@kernel(outputs=("out",), nogil=True, boundscheck=False)
 def mean_value_rows(points, frames, geometry, faces, inverse_scale, out):  # pragma: no cover - compiled
     """Mean value coordinates of each point (rows of ``out``, ``(n, nv)``), triangle by triangle in its plane.
 
     ``frames (F, 12)`` and ``geometry (F, 3, 6)`` are the triangles' data
     (`lattices.deformers.cages._triangle_frames`), lengths in units of ``1 /
     inverse_scale``.  The notes of `lattices.deformers.cages` give the
-    formulas.  One thread: threads did not pay for themselves where
-    measured (see the commit history), and a parallel build of this loop
-    compiles much slower.
+    formulas.  One thread per call, without the GIL: callers run chunks
+    of `ROWS` rows on Python threads, each writing its own rows (a
+    ``parallel=True`` build of this loop compiles much slower).
     """
     n = points.shape[0]
     nf = faces.shape[0]

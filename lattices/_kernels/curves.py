@@ -19,19 +19,28 @@ from . import kernel
 #: are equally close; the one of least parameter wins (`closest_candidates`).
 TIE = 1e-12
 
-__all__ = ["PARALLEL", "TIE", "add_blend", "axial_pose", "closest_candidates", "edge_parameters", "frame_coordinates",
-           "lookup_cells", "refine_closest", "wire_blend"]
+__all__ = ["PARALLEL", "ROWS", "TIE", "add_blend", "axial_pose", "closest_candidates", "edge_parameters",
+           "frame_coordinates", "lookup_cells", "refine_closest", "wire_blend"]
 
 #: Unit tangents whose cross product is shorter than this are parallel or antiparallel (`wire_blend`).
 PARALLEL = 1e-12
+
+#: Rows per call when a caller splits a pass of `refine_closest`, `closest_candidates`,
+#: `frame_coordinates`, `axial_pose` or `wire_blend` over Python threads
+#: (`lattices.threads.thread_map`): enough work per call to dwarf the Python overhead
+#: of a call, and a constant, so that the chunks, hence the results, do not depend on
+#: the thread count.
+ROWS = 1 << 13
 
 # -- curves ------------------------------------------------------------------------------
 #
 # Curves are ``m`` polynomial pieces in power form, ``coef`` ``(m, p + 1, 3)``; piece
 # ``i`` covers ``t`` in ``[i/m, (i+1)/m]`` with local parameter ``u = m t - i``.  The
 # kernels below run per point (the Newton iteration stops at a different step for each
-# point), on one thread: threads did not pay for themselves where measured (see the
-# commit history), and a parallel kernel compiles much slower.
+# point), on one thread each: the heavy ones release the GIL (``nogil``), and their
+# callers run chunks of `ROWS` rows on Python threads (`lattices.threads.thread_map`),
+# each chunk writing its own rows.  That costs nothing at compile time, where a
+# ``parallel=True`` build compiles several times slower.
 
 
 @nb.njit(cache=True, boundscheck=False)
@@ -162,7 +171,7 @@ def _newton_closest(px, py, pz, t0, coef, closed, window, steps, tolerance, der)
     return best, best_d, bx, by, bz
 
 
-@kernel(outputs=("out_t", "out_c", "out_d"), boundscheck=False)
+@kernel(outputs=("out_t", "out_c", "out_d"), nogil=True, boundscheck=False)
 def refine_closest(points, start, coef, closed, window, steps, tolerance,
                    out_t, out_c, out_d):  # pragma: no cover - compiled
     """Safeguarded Newton on ``f(t) = |C(t) - p|^2 / 2`` from ``start``, per point.
@@ -185,7 +194,7 @@ def refine_closest(points, start, coef, closed, window, steps, tolerance,
         out_d[p] = np.sqrt(d2)
 
 
-@kernel(outputs=("out_t", "out_c", "out_d"), boundscheck=False)
+@kernel(outputs=("out_t", "out_c", "out_d"), nogil=True, boundscheck=False)
 def closest_candidates(points, skip, chords, chord_t, chord_deviation, node_center, node_reach, node_first,
                        node_last, node_child, coef, closed, step, window, steps, tolerance,
                        out_t, out_c, out_d):  # pragma: no cover - compiled
@@ -326,7 +335,7 @@ def _frame_normal(t, tx, ty, tz, normals, tangents, residual, closed):  # pragma
     return nx, ny, nz, ty * nz - tz * ny, tz * nx - tx * nz, tx * ny - ty * nx
 
 
-@kernel(outputs=("out",), boundscheck=False)
+@kernel(outputs=("out",), nogil=True, boundscheck=False)
 def frame_coordinates(coef, t, vectors, normals, tangents, residual, closed, out):  # pragma: no cover - compiled
     """``out[p] = (T.v, N.v, B.v)``: ``vectors[p]`` in the rotation-minimising frame at ``t[p]``.
 
@@ -343,7 +352,7 @@ def frame_coordinates(coef, t, vectors, normals, tangents, residual, closed, out
         out[p, 2] = bx * vx + by * vy + bz * vz
 
 
-@kernel(outputs=("out",), boundscheck=False)
+@kernel(outputs=("out",), nogil=True, boundscheck=False)
 def axial_pose(coef, t, coords, weight, index, points, normals, tangents, residual, closed,
                twist, scale, out):  # pragma: no cover - compiled
     """Axial re-pose: ``out[index[p]] = P + w (A(t) + sc ((x, y) in the twisted N, B) + z T - P)``.
@@ -351,6 +360,9 @@ def axial_pose(coef, t, coords, weight, index, points, normals, tangents, residu
     ``coords[p] = (z, x, y)`` are the frame coordinates from binding, ``P =
     points[index[p]]``; ``twist`` (angles) and ``scale`` hold one value per
     row, or are empty for none.  Rows not in ``index`` are left as they are.
+    A binding's ``index`` is increasing, so calls on disjoint runs of the
+    rows write disjoint rows of ``out`` (the caller runs such runs on
+    threads).
     """
     n = t.size
     has_twist = twist.size > 0
@@ -392,7 +404,7 @@ def _rotate(ax, ay, az, angle, vx, vy, vz):  # pragma: no cover - compiled
             vz * c + (ax * vy - ay * vx) * s + az * d)
 
 
-@kernel(outputs=("num", "den", "top"), boundscheck=False)
+@kernel(outputs=("num", "den", "top"), nogil=True, boundscheck=False)
 def wire_blend(slot, t, offset, tangent, weight, scale, twist, strength, rotation,
                coef, reference, mode, exponent, num, den, top):  # pragma: no cover - compiled
     """One wire's displacements ``dP``, accumulated into a running weighted sum.
@@ -409,6 +421,9 @@ def wire_blend(slot, t, offset, tangent, weight, scale, twist, strength, rotatio
     e^top`` with ``top`` the largest log-weight so far, so that large
     exponents neither overflow nor underflow (a zero weight adds nothing).
     Where ``W' = 0`` (a cusp of the deformed wire) the rotation is skipped.
+    A wire's slots are increasing, so calls on disjoint runs of its rows
+    update disjoint slots (the caller runs such runs on threads; the wires
+    of a blend follow one another).
     """
     n = t.size
     varying_scale = scale.size > 1

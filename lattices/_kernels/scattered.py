@@ -1,19 +1,27 @@
 """Scattered-data interpolation: the row passes of the RBF weights and displacements.
 
 `lattices.deformers.scattered` builds the systems; these kernels apply them
-row by row, each output summed in a fixed order.  They run on one thread:
-threads did not pay for themselves where measured (see the commit history),
-and a parallel kernel compiles much slower.
+row by row, each output summed in a fixed order.  Each call runs on one
+thread without the GIL (``nogil``): callers run chunks of `ROWS` rows on
+Python threads (`lattices.threads.thread_map`), each writing its own rows.
+That costs nothing at compile time, where a ``parallel=True`` build compiles
+several times slower.
 """
 
 from __future__ import annotations
 
 from . import kernel
 
-__all__ = ["contract_rows", "dense_rows", "gather_sum"]
+__all__ = ["ROWS", "contract_rows", "dense_rows", "gather_sum"]
+
+#: Rows per call when a caller splits `dense_rows` or `gather_sum` over Python
+#: threads (`lattices.threads.thread_map`): enough work per call to dwarf the
+#: Python overhead of a call, a multiple of four (`dense_rows` sums rows four at a
+#: time), and a constant, so that the results do not depend on the thread count.
+ROWS = 1 << 13
 
 
-@kernel(outputs=("out",), fixed={"group": "int32", "stencils": "int32"}, boundscheck=False)
+@kernel(outputs=("out",), fixed={"group": "int32", "stencils": "int32"}, nogil=True, boundscheck=False)
 def gather_sum(group, stencils, weights, delta, out):  # pragma: no cover - compiled
     """``out[i] = sum_j weights[i, j] delta[stencils[group[i], j]]``."""
     n, k = weights.shape
@@ -27,7 +35,7 @@ def gather_sum(group, stencils, weights, delta, out):  # pragma: no cover - comp
             out[i, c] = total
 
 
-@kernel(outputs=("out",), fixed={"group": "int32"}, boundscheck=False)
+@kernel(outputs=("out",), fixed={"group": "int32"}, nogil=True, boundscheck=False)
 def contract_rows(basis, group, operators, out):  # pragma: no cover - compiled
     """``out[i, j] = sum_a basis[i, a] operators[group[i], a, j]`` (no gathered copy of the operators)."""
     n, width = basis.shape
@@ -42,7 +50,7 @@ def contract_rows(basis, group, operators, out):  # pragma: no cover - compiled
                 out[i, j] += value * operators[g, a, j]
 
 
-@kernel(outputs=("out",), boundscheck=False)
+@kernel(outputs=("out",), nogil=True, boundscheck=False)
 def dense_rows(matrix, coefficients, out):  # pragma: no cover - compiled
     """``out = matrix @ coefficients`` for a tall ``matrix`` and a thin ``coefficients``, row by row.
 

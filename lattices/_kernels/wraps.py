@@ -6,9 +6,11 @@ holds, per (point, face) pair, the face and the pair's weighted frame
 coordinates; pairs are sorted by point, and point ``i``'s pairs are
 ``offsets[i]:offsets[i + 1]``.
 
-The kernels run on one thread: threads did not pay for themselves on any pass
-of a bind or a re-pose where measured (see the commit history), and a
-parallel kernel compiles much slower.
+Each kernel call runs on one thread.  The heavy passes release the GIL
+(``nogil``): a bind runs its chunks of points on Python threads
+(`lattices.threads.thread_map`), and a re-pose splits `wrap_deform` into
+chunks of `ROWS` points, each writing its own rows.  That costs nothing at
+compile time, where a ``parallel=True`` build compiles several times slower.
 """
 
 from __future__ import annotations
@@ -18,7 +20,13 @@ import numpy as np
 
 from . import kernel
 
-__all__ = ["face_frames", "grid_candidates", "grid_fill", "pair_coefficients", "pair_distances", "wrap_deform"]
+__all__ = ["ROWS", "face_frames", "grid_candidates", "grid_fill", "pair_coefficients", "pair_distances", "wrap_deform"]
+
+#: Points per call when a caller splits `wrap_deform` over Python threads
+#: (`lattices.threads.thread_map`): enough work per call to dwarf the Python
+#: overhead of a call, and a constant, so that the results do not depend on the
+#: thread count.
+ROWS = 1 << 13
 
 
 @nb.njit(cache=True, boundscheck=False)
@@ -71,7 +79,7 @@ def _triangle_sq(px, py, pz, a, b, c):  # pragma: no cover - compiled
     return dx * dx + dy * dy + dz * dz
 
 
-@kernel(outputs=("out",), boundscheck=False)
+@kernel(outputs=("out",), nogil=True, boundscheck=False)
 def pair_distances(points, point, face, vertices, offsets, corners, out):  # pragma: no cover - compiled
     """``out[j]`` = distance from ``points[point[j]]`` to polygon ``face[j]`` (the least over its fan of triangles)."""
     for j in range(point.size):
@@ -169,7 +177,7 @@ def grid_fill(low, high, origin, cell, dims, cell_start, entries):  # pragma: no
                         cursor[c] += 1
 
 
-@kernel(outputs=("offsets", "faces"), boundscheck=False)
+@kernel(outputs=("offsets", "faces"), nogil=True, boundscheck=False)
 def grid_candidates(points, origin, cell, dims, cell_start, entries, low, high, offsets, faces):  # pragma: no cover - compiled
     """The faces whose box ``[low, high]`` holds each point, in face order, from the grid of `grid_fill`.
 
@@ -196,7 +204,7 @@ def grid_candidates(points, origin, cell, dims, cell_start, entries, low, high, 
             offsets[p + 1] = slot
 
 
-@kernel(outputs=("out",), boundscheck=False)
+@kernel(outputs=("out",), nogil=True, boundscheck=False)
 def pair_coefficients(points, point, face, weight, origins, inverses, out):  # pragma: no cover - compiled
     """``out[j] = weight[j] * (1, L)`` with ``L = M^-1 (P - o)`` in the frame of ``face[j]``."""
     for j in range(point.size):
@@ -211,7 +219,7 @@ def pair_coefficients(points, point, face, weight, origins, inverses, out):  # p
 
 
 # No fastmath here: with it LLVM vectorises the gathers, which this access pattern runs slower.
-@kernel(outputs=("out",), fixed={"face": "int32"}, boundscheck=False)
+@kernel(outputs=("out",), fixed={"face": "int32"}, nogil=True, boundscheck=False)
 def wrap_deform(points, offsets, face, coefficients, transforms, out):  # pragma: no cover - compiled
     """``out[i] = sum_j transforms[face[j]] @ coefficients[j]`` over point ``i``'s pairs; unbound rows copied."""
     for i in range(points.shape[0]):

@@ -30,14 +30,16 @@ from collections.abc import Mapping
 import numpy as np
 import scipy.sparse as sp
 
-from ..core import Deformer, LinearDeformer, as_point_source
+from ..core import Deformer, LinearDeformer, as_point_source, chunks
 from ..declared import Param
 from ..errors import DegenerateError, InputError, as_array, as_count, as_points, as_positive
 from ..geometry.bases import bernstein
 from ..geometry.falloff import FALLOFFS, check_falloff, falloff_weights
 from ..glossary import DEFAULT_CURVE_CONTROLS
+from .._kernels import curves as kernels
 from .._kernels.curves import axial_pose, frame_coordinates
 from ..geometry.curves import Curve, RotationMinimisingFrames, _twist_function, principal_axis_curve
+from ..threads import thread_map
 
 __all__ = ["AxialDeformer", "DeCasteljauFFD"]
 
@@ -300,8 +302,13 @@ class AxialDeformer(Deformer):
         index, t, foot, weight = candidates[keep], t[keep], foot[keep], weight[keep]
         coords = np.empty((index.size, 3))        # (z, x, y) in the frame (T, N, B)
         field = self._frames
-        frame_coordinates(curve._coef, t, points[index] - foot, field._normals, field._tangents,
-                          field._residual, curve.closed, coords)
+        vectors = points[index] - foot
+
+        def run(rows):
+            frame_coordinates(curve._coef, t[rows], vectors[rows], field._normals, field._tangents,
+                              field._residual, curve.closed, coords[rows])
+
+        thread_map(run, chunks(index.size, kernels.ROWS))
         inside = np.zeros(points.shape[0], dtype=bool)
         inside[index] = True
         return self._binding(points, inside, arrays={"index": index, "t": t, "coords": coords, "weight": weight})
@@ -331,8 +338,19 @@ class AxialDeformer(Deformer):
         for func in (pose["twist"], pose["scale"]):
             profiles.append(np.empty(0) if func is None else
                             np.ascontiguousarray(np.broadcast_to(np.asarray(func(t), dtype=np.float64), t.shape)))
-        axial_pose(curve._coef, t, binding.coords, binding.weight, binding.index, binding.points,
-                   frames._normals, frames._tangents, frames._residual, curve.closed, *profiles, out)
+        coords, weight, index = binding.coords, binding.weight, binding.index
+        points = np.ascontiguousarray(binding.points)
+        twist, scale = profiles
+
+        def run(rows):
+            axial_pose(curve._coef, t[rows], coords[rows], weight[rows], index[rows], points, frames._normals,
+                       frames._tangents, frames._residual, curve.closed, twist[rows] if twist.size else twist,
+                       scale[rows] if scale.size else scale, out)
+
+        # A chunk writes the rows its indices name: a binding's are increasing, so the chunks' rows are
+        # disjoint and the bits do not depend on the thread count (other indices run in one call).
+        increasing = index.size < 2 or bool(np.all(index[1:] > index[:-1]))
+        thread_map(run, chunks(t.size, kernels.ROWS) if increasing else [slice(0, t.size)])
         return out
 
 

@@ -83,6 +83,7 @@ from types import MappingProxyType
 
 import numpy as np
 
+from .._kernels import cages as kernels
 from .._kernels.cages import ON_CAGE, UNDERFLOW, mean_value_rows
 from ..core import CHUNK, DenseLinearBinding, LinearDeformer, chunks
 from ..declared import Declared, Param
@@ -91,6 +92,7 @@ from ..geometry.mesh import Mesh
 from ..geometry.harmonic import HarmonicCoordinates  # (imported here so rig files can name it)
 from ..geometry.points import as_point_source, padded_box
 from ..glossary import DEFAULT_CONTROLS
+from ..threads import thread_map
 
 __all__ = ["Cage", "mean_value_coordinates", "check_cage", "COORDINATES"]
 
@@ -216,8 +218,15 @@ def _triangle_frames(cage: Mesh) -> tuple[np.ndarray, np.ndarray, float]:
 def _mvc(points: np.ndarray, cage: Mesh, first_row: int = 0) -> np.ndarray:
     """`mean_value_coordinates` of checked points (``first_row``: the index of ``points[0]``, for messages)."""
     frames, geometry, scale = _triangle_frames(cage)
+    faces = np.ascontiguousarray(cage.faces, dtype=np.int64)
+    points = np.ascontiguousarray(points)
     out = np.empty((points.shape[0], cage.n_vertices))
-    mean_value_rows(points, frames, geometry, np.asarray(cage.faces, dtype=np.int64), 1.0 / scale, out)
+
+    def run(rows):
+        mean_value_rows(points[rows], frames, geometry, faces, 1.0 / scale, out[rows])
+
+    # Rows in chunks of a fixed size on threads (the kernel releases the GIL), each writing its own rows.
+    thread_map(run, chunks(points.shape[0], kernels.ROWS))
     # Far outside, the weights cancel (module notes): past about 1e3 extents the coordinates would miss
     # linear precision by more than FAR_RESIDUAL, and past that they are noise (or overflow); refuse them.
     with np.errstate(invalid="ignore", over="ignore"):

@@ -63,6 +63,7 @@ import scipy.sparse as sp
 from scipy.spatial import cKDTree
 from scipy.spatial.distance import cdist
 
+from .._kernels import scattered as kernels
 from .._kernels.scattered import contract_rows, dense_rows, gather_sum
 from ..arrays import read_only
 from ..core import DenseLinearBinding, LinearBinding, LinearDeformer, chunks
@@ -70,6 +71,7 @@ from ..declared import Param
 from ..errors import ConditioningWarning, DegenerateError, InputError, as_positive, as_points, check_choice
 from ..geometry.points import as_point_source, padded_box
 from ..glossary import DEFAULT_CONTROLS
+from ..threads import thread_map
 
 __all__ = ["RBF", "IDW", "RBFBinding", "KERNELS", "PYGEM_KERNELS", "kernel"]
 
@@ -88,8 +90,9 @@ MAX_CONDITION = 1e14
 COINCIDENT = 1e-12
 #: What a local RBF system is centred on (`RBF`'s ``stencil``).
 STENCILS = ("point", "control")
-#: Points per chunk of the local RBF weight evaluation (bounds the ``(chunk, k, d)`` temporaries).
-LOCAL_CHUNK = 1 << 14
+#: Points per chunk of the local RBF weight evaluation: bounds the ``(chunk, k, d)`` temporaries a
+#: thread holds, and gives the threads of a bind (`lattices.threads.thread_map`) chunks to share evenly.
+LOCAL_CHUNK = 1 << 13
 
 
 def kernel(name: str, distance, length_scale: float = 0.5, order: int | None = None) -> np.ndarray:
@@ -235,17 +238,29 @@ class RBFBinding(LinearBinding):
     def displacement(self, delta: np.ndarray) -> np.ndarray:
         """``W @ delta`` without forming ``W``: ``Phi @ (A_phi delta) + Q(P) @ (A_q delta)``."""
         if self.meta["layout"] == "local":
+            group, stencils, weights = self.arrays["group"], self.arrays["stencils"], self.arrays["local_weights"]
+            delta = np.ascontiguousarray(delta)
             out = np.empty_like(self.points)
-            gather_sum(self.arrays["group"], self.arrays["stencils"], self.arrays["local_weights"], delta, out)
+            _rows(lambda rows: gather_sum(group[rows], stencils, weights[rows], delta, out[rows]), out.shape[0])
             return out
         m = self.n_controls
         coefficients = self.arrays["coefficients"] @ delta
         if self.meta["layout"] == "dense":
+            matrix, head = self.arrays["kernel"], np.ascontiguousarray(coefficients[:m])
             out = np.empty_like(self.points)
-            dense_rows(self.arrays["kernel"], coefficients[:m], out)
+            _rows(lambda rows: dense_rows(matrix[rows], head, out[rows]), out.shape[0])
         else:
             out = self._kernel_matrix() @ coefficients[:m]
         return out + self._polynomial() @ coefficients[m:]
+
+
+def _rows(function, n):
+    """``function(rows)`` over chunks of `lattices._kernels.scattered.ROWS` rows, on threads (`thread_map`).
+
+    The chunks do not depend on the thread count and each writes only its
+    own rows, so neither do the bits.
+    """
+    thread_map(function, chunks(n, kernels.ROWS))
 
 
 def _positive_integer(value, name):
@@ -636,13 +651,17 @@ class RBF(_ScatteredControls):
         n, k = points.shape[0], stencils.shape[1]
         weights = np.empty((n, k))
         operators = np.ascontiguousarray(operators)
-        for rows in chunks(n, LOCAL_CHUNK, label="RBF bind"):
+
+        def run(rows):
             chunk_group = group[rows]
             local = self._controls[stencils[chunk_group]]              # (c, k, d)
             values = self.kernel(np.linalg.norm(points[rows, None, :] - local, axis=2))
             basis = np.hstack([values, _polynomial(points[rows] - centroids[chunk_group], 0.0, self._scale,
                                                    self.degree)])
             contract_rows(basis, chunk_group, operators, weights[rows])
+
+        # Chunks of a fixed size on threads (numpy and the kernel release the GIL), each writing its own rows.
+        thread_map(run, chunks(n, LOCAL_CHUNK))
         return weights
 
     @classmethod

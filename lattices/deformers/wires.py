@@ -39,14 +39,16 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from .._kernels import curves as kernels
 from .._kernels.curves import add_blend, wire_blend
-from ..core import Binding, Deformer, as_point_source
+from ..core import Binding, Deformer, as_point_source, chunks
 from ..declared import Declared, Param
 from ..errors import DegenerateError, InputError, as_array, as_count, as_positive, check_choice
 from ..geometry.curves import CURVE_KINDS, Curve, curve_of_kind, principal_axis_curve
 from ..geometry.falloff import FALLOFFS, check_falloff, falloff_values
 from ..glossary import DEFAULT_CURVE_CONTROLS
 from ..geometry.normals import cofactor_normals
+from ..threads import thread_map
 
 __all__ = ["Wire", "WireDeformer", "Locator", "CurvatureWarning", "FALLOFFS", "MODES"]
 
@@ -636,12 +638,30 @@ class Wire(_DifferencedJacobian, Deformer):
 
     # -- deformation --------------------------------------------------------------------
     def _accumulate(self, arrays, slot, pose, mode, exponent, num, den, top):
-        """Add this wire's displacements of the bound rows into the blend sums (see `wire_blend`)."""
+        """Add this wire's displacements of the bound rows into the blend sums (see `wire_blend`).
+
+        The rows run in chunks of `lattices._kernels.curves.ROWS` through
+        `thread_map`.  A wire's slots are increasing (its bound rows are), so
+        each chunk updates its own slots, and each slot gets one update from
+        this wire whatever the thread count: the bits do not depend on it.
+        Slots that are not increasing (not a binding of this library) run in
+        one call.
+        """
         t = arrays["t"]
-        wire_blend(slot, t, arrays["offset"], arrays["tangent"], arrays["weight"], arrays["scale"],
-                   arrays["twist"], float(pose["strength"]), self.rotation,
-                   self._pose_coefficients(pose["curve"]), self.curve._coef, mode, float(exponent),
-                   num, den, top)
+        n = t.size
+        strength, exponent = float(pose["strength"]), float(exponent)
+        coef, reference = self._pose_coefficients(pose["curve"]), self.curve._coef
+        offset, tangent, weight, scale, twist = (np.ascontiguousarray(arrays[name]) for name in
+                                                 ("offset", "tangent", "weight", "scale", "twist"))
+        slot = np.ascontiguousarray(slot)
+
+        def run(rows):
+            wire_blend(slot[rows], t[rows], offset[rows], tangent[rows], weight[rows],
+                       scale[rows] if scale.size > 1 else scale, twist[rows] if twist.size > 1 else twist,
+                       strength, self.rotation, coef, reference, mode, exponent, num, den, top)
+
+        increasing = n < 2 or bool(np.all(slot[1:] > slot[:-1]))
+        thread_map(run, chunks(n, kernels.ROWS) if increasing else [slice(0, n)])
 
     def _deform(self, binding, pose):
         arrays = dict(binding.arrays)

@@ -30,6 +30,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from .._kernels import wraps as kernels
 from .._kernels.wraps import face_frames, grid_candidates, grid_fill, pair_coefficients, pair_distances, wrap_deform
 from ..core import Deformer, chunks
 from ..declared import Param
@@ -38,14 +39,16 @@ from ..geometry.falloff import check_falloff, falloff_weights
 from ..geometry.mesh import Mesh
 from ..geometry.points import as_point_source, padded_box
 from ..glossary import DEFAULT_CONTROLS
+from ..threads import thread_map
 
 __all__ = ["Wrap", "stitch", "NonManifoldWarning"]
 
 FRAMES = ("affine", "rigid")
 #: The policies of `lattices.glossary.OUTSIDE` a wrap offers for points no face reaches.
 OUTSIDE = ("identity", "nearest")
-#: Points per bind chunk: bounds the candidate (point, face) pairs held at once.
-BIND_CHUNK = 1 << 15
+#: Points per bind chunk: bounds the candidate (point, face) pairs a thread holds at once, and
+#: gives the threads of a bind (`lattices.threads.thread_map`) enough chunks to share evenly.
+BIND_CHUNK = 1 << 13
 #: ``radius="auto"`` is this much (relative) above the largest nearest-face distance.
 AUTO_MARGIN = 1e-6
 #: Largest number of cells of the bind grid, and of face entries per face.
@@ -610,9 +613,8 @@ class Wrap(Deformer):
         else:
             radius = self.radius
         grid = None if self.exclusive else self._grid(radius)
-        counts = np.zeros(n, dtype=np.int64)
-        faces, coefficients, reached = [], [], np.zeros(n, dtype=bool)
-        for part in chunks(n, BIND_CHUNK, label="Wrap bind"):
+
+        def bind_chunk(part):
             chunk = points[part]
             if self.exclusive:
                 point = np.flatnonzero(nearest[part] < radius)
@@ -621,7 +623,6 @@ class Wrap(Deformer):
                 point, face, weight = self._within(chunk, radius, grid)
             hit = np.zeros(chunk.shape[0], dtype=bool)
             hit[point] = True
-            reached[part] = hit
             if self.outside == "nearest" and not hit.all():
                 missing = np.flatnonzero(~hit)
                 closest = (nearest_face[part][missing] if nearest_face is not None
@@ -633,9 +634,14 @@ class Wrap(Deformer):
                 point, face, weight = point[order], face[order], weight[order]
             block = np.empty((point.size, 4))
             pair_coefficients(chunk, point, face, weight, self._origins, self._inverses, block)
-            counts[part] = np.bincount(point, minlength=chunk.shape[0])
-            faces.append(face.astype(np.int32))
-            coefficients.append(block)
+            return np.bincount(point, minlength=chunk.shape[0]), face.astype(np.int32), block, hit
+
+        # Chunks of a fixed size on threads (the kernels release the GIL), joined in order: a
+        # point's pairs depend on that point alone, so the bits depend on neither.
+        parts = thread_map(bind_chunk, chunks(n, BIND_CHUNK))
+        counts = np.concatenate([part[0] for part in parts])
+        reached = np.concatenate([part[3] for part in parts])
+        faces, coefficients = [part[1] for part in parts], [part[2] for part in parts]
         offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
         meta = {"radius": radius, "unreached": int(n - reached.sum()), "faces_per_point": float(offsets[-1] / n),
                 "frame": self.frame}
@@ -647,8 +653,15 @@ class Wrap(Deformer):
     def _deform(self, binding, pose):
         transforms, flags = _frames(pose, self._rings, self.frame, self._min_area)
         self._check_faces(flags, "pose")
-        out = np.empty_like(binding.points)
-        wrap_deform(binding.points, binding.offsets, binding.face, binding.coefficients, transforms, out)
+        points, offsets = binding.points, binding.offsets
+        face, coefficients = np.ascontiguousarray(binding.face), np.ascontiguousarray(binding.coefficients)
+        out = np.empty_like(points)
+
+        def run(rows):
+            wrap_deform(points[rows], offsets[rows.start:rows.stop + 1], face, coefficients, transforms, out[rows])
+
+        # Chunks of a fixed number of points on threads, each writing its own rows.
+        thread_map(run, chunks(points.shape[0], kernels.ROWS))
         return out
 
 

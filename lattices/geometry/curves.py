@@ -500,21 +500,32 @@ class Curve(Declared, abc.ABC):
         """``(t, C(t), |points - C(t)|)``: Newton from ``start``, then the candidate search of `closest`.
 
         ``edge`` (optional) is the search chord ``start`` lies on; the search
-        does not start Newton from it again.
+        does not start Newton from it again.  Both passes are per point: runs
+        of ``ROWS`` points (`lattices._kernels.curves.ROWS`, a constant) go
+        through `thread_map`, each writing its own rows, so the bits do not
+        depend on the thread count.
         """
-        from .._kernels.curves import closest_candidates, refine_closest
+        from .._kernels import curves as kernels
+        from ..threads import thread_map
 
         n = points.shape[0]
         step = 1.0 / (self.n_pieces * self.search_per_piece)
         window = max(2 * step, 1.0 / self.n_pieces)
         steps = NEWTON_STEPS if self.degree > 1 else 0
         points = np.ascontiguousarray(points)
+        start = np.ascontiguousarray(start)
         skip = np.full(n, -1, dtype=np.int64) if edge is None else np.ascontiguousarray(edge, dtype=np.int64)
+        search = self._candidate_search()
         t, closest, distance = np.empty(n), np.empty((n, 3)), np.empty(n)
-        refine_closest(points, np.ascontiguousarray(start), self._coef, self.closed,
-                       window, steps, CONVERGED * step, t, closest, distance)
-        closest_candidates(points, skip, *self._candidate_search(), self._coef, self.closed,
-                           step, window, steps, CONVERGED * step, t, closest, distance)
+
+        def run(rows):
+            kernels.refine_closest(points[rows], start[rows], self._coef, self.closed, window, steps,
+                                   CONVERGED * step, t[rows], closest[rows], distance[rows])
+            kernels.closest_candidates(points[rows], skip[rows], *search, self._coef, self.closed, step, window,
+                                       steps, CONVERGED * step, t[rows], closest[rows], distance[rows])
+
+        size = kernels.ROWS
+        thread_map(run, [slice(begin, min(n, begin + size)) for begin in range(0, max(n, 1), size)])
         return t, closest, distance
 
     # -- frames --------------------------------------------------------------------------

@@ -369,3 +369,53 @@ def test_a_callable_falloff_is_the_same_profile_as_its_name():
     np.testing.assert_array_equal(given(points, pose), named(points, pose))
     with pytest.raises(lattices.InputError, match="1 at 0"):
         lattices.AxialDeformer(curve, 0.45, falloff=lambda x: 0.5 - x / 2)
+
+
+# -- threads -----------------------------------------------------------------------------------
+
+
+def _on_threads(run, threads):
+    previous = lattices.set_threads(threads)
+    try:
+        return run()
+    finally:
+        lattices.set_threads(previous)
+
+
+def _same_bits(a, b):
+    if isinstance(a, lattices.Binding):
+        return _same_bits(a.points, b.points) and sorted(a.arrays) == sorted(b.arrays) and all(
+            _same_bits(a.arrays[k], b.arrays[k]) for k in a.arrays)
+    if isinstance(a, tuple):
+        return all(_same_bits(x, y) for x, y in zip(a, b))
+    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+def _assert_thread_independent(run, monkeypatch, chunks):
+    """``run()`` gives the same bits in one call per pass and in the small ``chunks`` on one and two threads.
+
+    ``chunks`` maps (module, name) to a chunk size small enough to make many
+    chunks of the test's points; the defaults make one, run in the caller.
+    """
+    whole = _on_threads(run, 1)
+    for (module, name), size in chunks.items():
+        monkeypatch.setattr(module, name, size)
+    for threads in (1, 2):
+        chunked = _on_threads(run, threads)
+        assert len(chunked) == len(whole)
+        assert all(_same_bits(a, b) for a, b in zip(whole, chunked)), threads
+
+
+@pytest.mark.skipif(lattices.threads.max_threads() < 2, reason="a pool of one thread")
+def test_axial_bind_and_deform_give_the_same_bits_on_one_and_two_threads_in_any_chunks(monkeypatch):
+    import lattices._kernels.curves as family
+
+    points = around(lattices.CatmullRom(arc()), n=4000)
+    deformer = lattices.AxialDeformer(lattices.CatmullRom(arc()), radius=0.4)
+    pose = {"controls": deformer.rest + 0.05, "twist": lambda t: 2.0 * t, "scale": lambda t: 1.0 + t}
+
+    def run():
+        binding = deformer.bind(points)
+        return [binding, deformer.deform(binding, deformer.rest * 1.1), deformer.deform(binding, pose)]
+
+    _assert_thread_independent(run, monkeypatch, {(family, "ROWS"): 64})

@@ -341,3 +341,52 @@ def test_around_takes_a_mesh_and_gives_the_cage_of_its_vertices():
     for mesh in (bunny, polydata):
         cage = lt.Cage.around(mesh)
         assert cage == expected and cage.fingerprint == expected.fingerprint
+
+
+# -- threads -----------------------------------------------------------------------------------
+
+
+def _on_threads(run, threads):
+    previous = lt.set_threads(threads)
+    try:
+        return run()
+    finally:
+        lt.set_threads(previous)
+
+
+def _same_bits(a, b):
+    if isinstance(a, lt.Binding):
+        return _same_bits(a.points, b.points) and sorted(a.arrays) == sorted(b.arrays) and all(
+            _same_bits(a.arrays[k], b.arrays[k]) for k in a.arrays)
+    if isinstance(a, tuple):
+        return all(_same_bits(x, y) for x, y in zip(a, b))
+    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+def _assert_thread_independent(run, monkeypatch, chunks):
+    """``run()`` gives the same bits in one call per pass and in the small ``chunks`` on one and two threads.
+
+    ``chunks`` maps (module, name) to a chunk size small enough to make many
+    chunks of the test's points; the defaults make one, run in the caller.
+    """
+    whole = _on_threads(run, 1)
+    for (module, name), size in chunks.items():
+        monkeypatch.setattr(module, name, size)
+    for threads in (1, 2):
+        chunked = _on_threads(run, threads)
+        assert len(chunked) == len(whole)
+        assert all(_same_bits(a, b) for a, b in zip(whole, chunked)), threads
+
+
+@pytest.mark.skipif(lt.threads.max_threads() < 2, reason="a pool of one thread")
+def test_mean_value_bind_and_deform_give_the_same_bits_on_one_and_two_threads_in_any_chunks(monkeypatch):
+    import lattices._kernels.cages as family
+
+    points = np.random.default_rng(8).uniform(-0.45, 0.45, (1500, 3))
+    cage = lt.Cage.around(points)
+
+    def run():
+        binding = cage.bind(points)
+        return [binding, cage.deform(binding, cage.rest * 1.1), mean_value_coordinates(points, cage.rest, cage.faces)]
+
+    _assert_thread_independent(run, monkeypatch, {(family, "ROWS"): 16})

@@ -411,3 +411,56 @@ def test_the_former_names_are_refused_and_a_callable_kernel_stays_out_of_rigs():
     with pytest.raises(lt.InputError, match=r"kernel.*function.*rig"):
         lt.rig.to_json(custom)
     assert repr(custom).startswith("RBF(control_points=<(20, 3) float64 array>, kernel=")
+
+
+# -- threads -----------------------------------------------------------------------------------
+
+
+def _on_threads(run, threads):
+    previous = lt.set_threads(threads)
+    try:
+        return run()
+    finally:
+        lt.set_threads(previous)
+
+
+def _same_bits(a, b):
+    if isinstance(a, lt.Binding):
+        return _same_bits(a.points, b.points) and sorted(a.arrays) == sorted(b.arrays) and all(
+            _same_bits(a.arrays[k], b.arrays[k]) for k in a.arrays)
+    if isinstance(a, tuple):
+        return all(_same_bits(x, y) for x, y in zip(a, b))
+    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+def _assert_thread_independent(run, monkeypatch, chunks):
+    """``run()`` gives the same bits in one call per pass and in the small ``chunks`` on one and two threads.
+
+    ``chunks`` maps (module, name) to a chunk size small enough to make many
+    chunks of the test's points; the defaults make one, run in the caller.
+    """
+    whole = _on_threads(run, 1)
+    for (module, name), size in chunks.items():
+        monkeypatch.setattr(module, name, size)
+    for threads in (1, 2):
+        chunked = _on_threads(run, threads)
+        assert len(chunked) == len(whole)
+        assert all(_same_bits(a, b) for a, b in zip(whole, chunked)), threads
+
+
+@pytest.mark.skipif(lt.threads.max_threads() < 2, reason="a pool of one thread")
+@pytest.mark.parametrize("deformer", [lambda p: lt.RBF.around(p), lambda p: lt.RBF.around(p, neighbors=12),
+                                      lambda p: lt.IDW.around(p), lambda p: lt.IDW.around(p, radius=0.8)],
+                         ids=["rbf-dense", "rbf-local", "idw", "idw-local"])
+def test_scattered_bind_and_deform_give_the_same_bits_on_one_and_two_threads_in_any_chunks(monkeypatch, deformer):
+    import lattices._kernels.scattered as family
+    import lattices.deformers.scattered as module
+
+    points = _points(3000, seed=9)
+    d = deformer(points)
+
+    def run():
+        binding = d.bind(points)
+        return [binding, d.deform(binding, d.rest + 0.05 * np.sin(np.arange(d.rest.size)).reshape(d.rest.shape))]
+
+    _assert_thread_independent(run, monkeypatch, {(family, "ROWS"): 64, (module, "LOCAL_CHUNK"): 200})

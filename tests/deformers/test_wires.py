@@ -588,3 +588,51 @@ def test_around_fits_a_straight_wire_along_the_principal_axis_that_reaches_every
     assert isinstance(lifted.curve, lt.Polyline) and lifted.radius == 10.0
     np.testing.assert_allclose(lifted(mesh.vertices, lifted.curve.control_points + [0, 0, 1]),
                                mesh.vertices + [0, 0, 1], atol=EXACT)
+
+
+# -- threads -----------------------------------------------------------------------------------
+
+
+def _on_threads(run, threads):
+    previous = lt.set_threads(threads)
+    try:
+        return run()
+    finally:
+        lt.set_threads(previous)
+
+
+def _same_bits(a, b):
+    if isinstance(a, lt.Binding):
+        return _same_bits(a.points, b.points) and sorted(a.arrays) == sorted(b.arrays) and all(
+            _same_bits(a.arrays[k], b.arrays[k]) for k in a.arrays)
+    if isinstance(a, tuple):
+        return all(_same_bits(x, y) for x, y in zip(a, b))
+    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+@pytest.mark.skipif(lt.threads.max_threads() < 2, reason="a pool of one thread")
+def test_wires_and_blends_give_the_same_bits_on_one_and_two_threads_in_any_chunks(monkeypatch):
+    # Chunks of 64 rows make many chunks of these few points; the default makes one, run in the caller.
+    import lattices._kernels.curves as family
+
+    points = cloud(seed=7, n=3000)
+    wire = lt.Wire(bent(), radius=1.2, scale=1.3, locators=(lt.Locator(0.4, twist=0.5),))
+    other = lt.Wire(straight(kind=lt.CatmullRom), radius=0.9)
+    poses = (wire.curve.control_points + 0.1, other.curve.control_points - 0.05)
+
+    def run():
+        results = []
+        binding = wire.bind(points)
+        results += [binding, wire.deform(binding, poses[0])]
+        for mode in ("magnitude", "local", "additive"):
+            blend = lt.WireDeformer([wire, other], mode=mode, exponent=2.0)
+            binding = blend.bind(points)
+            results += [binding, blend.deform(binding, list(poses))]
+        results.append(wire.curve.closest(points))
+        return results
+
+    whole = _on_threads(run, 1)
+    monkeypatch.setattr(family, "ROWS", 64)
+    for threads in (1, 2):
+        chunked = _on_threads(run, threads)
+        assert all(_same_bits(a, b) for a, b in zip(whole, chunked)), threads

@@ -596,3 +596,54 @@ def test_a_callable_falloff_is_the_named_profile_it_computes():
     np.testing.assert_allclose(custom(points, pose), named(points, pose), atol=1e-14)
     with pytest.raises(lattices.InputError, match="rig"):
         lattices.rig.to_json(custom)
+
+
+# -- threads -----------------------------------------------------------------------------------
+
+
+def _on_threads(run, threads):
+    previous = lattices.set_threads(threads)
+    try:
+        return run()
+    finally:
+        lattices.set_threads(previous)
+
+
+def _same_bits(a, b):
+    if isinstance(a, lattices.Binding):
+        return _same_bits(a.points, b.points) and sorted(a.arrays) == sorted(b.arrays) and all(
+            _same_bits(a.arrays[k], b.arrays[k]) for k in a.arrays)
+    if isinstance(a, tuple):
+        return all(_same_bits(x, y) for x, y in zip(a, b))
+    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+def _assert_thread_independent(run, monkeypatch, chunks):
+    """``run()`` gives the same bits in one call per pass and in the small ``chunks`` on one and two threads.
+
+    ``chunks`` maps (module, name) to a chunk size small enough to make many
+    chunks of the test's points; the defaults make one, run in the caller.
+    """
+    whole = _on_threads(run, 1)
+    for (module, name), size in chunks.items():
+        monkeypatch.setattr(module, name, size)
+    for threads in (1, 2):
+        chunked = _on_threads(run, threads)
+        assert len(chunked) == len(whole)
+        assert all(_same_bits(a, b) for a, b in zip(whole, chunked)), threads
+
+
+@pytest.mark.skipif(lattices.threads.max_threads() < 2, reason="a pool of one thread")
+@pytest.mark.parametrize("options", [{}, {"frame": "rigid", "outside": "nearest", "radius": 0.02},
+                                     {"exclusive": True, "radius": 0.05}], ids=["auto", "nearest", "exclusive"])
+def test_wrap_bind_and_deform_give_the_same_bits_on_one_and_two_threads_in_any_chunks(monkeypatch, options):
+    import lattices._kernels.wraps as family
+
+    points = np.asarray(lattices.data.load("bunny_coarse").vertices)
+    wrap = lattices.Wrap.around(points, controls=40, **options)
+
+    def run():
+        binding = wrap.bind(points)
+        return [binding, wrap.deform(binding, wrap.rest * 1.05 + 0.01)]
+
+    _assert_thread_independent(run, monkeypatch, {(family, "ROWS"): 100, (wraps, "BIND_CHUNK"): 150})
