@@ -12,7 +12,7 @@ def test_research_into_a_folder_writes_every_index_entry_and_leaves_research_unt
         research_run, experiment, tmp_path):
     """``lattices research --smoke --out DIR`` (every script; ``--quick`` under ``-m slow``): all reports and
     pictures land in DIR."""
-    out, before, after, mode = research_run
+    out, before, after, mode = research_run.out, research_run.before, research_run.after, research_run.mode
     run_all = experiment("run_all")
     assert after == before                                 # the tracked research/ is untouched
     index = (out / "README.md").read_text()
