@@ -453,9 +453,10 @@ class Deformer(Declared, abc.ABC):
       arguments (see `vjp`, `jvp`).  The defaults here are central
       differences of ``_deform`` (`lattices.sensitivities`, which states the
       step); `LinearDeformer` replaces them by ``W^T c`` and ``W t`` and
-      `lattices.Blend` chains its members'.  Every other deformer of the
-      library uses the differences today: `Affine`, `Twist`, `Bend`, `Taper`,
-      `Compose`, `AxialDeformer`, `Wire`, `WireDeformer`, `Wrap` and
+      `lattices.Blend` and `lattices.Compose` chain their members', and
+      `lattices.Affine` (linear in its pose) has its exact products.  Every
+      other deformer of the library uses the differences today: `Twist`,
+      `Bend`, `Taper`, `AxialDeformer`, `Wire`, `WireDeformer`, `Wrap` and
       `LinearBlendSkinning`;
     * ``_point_vjp`` and ``_point_jvp`` (same arguments): the products with
       the spatial Jacobian; the defaults contract `lattices.analysis.jacobian`

@@ -20,8 +20,8 @@ from lattices.sensitivities import FD_STEP, PoseLayout
 from contract_cases import cases
 
 CASES = cases()
-#: Cases whose pose products are the central-difference fallback of `lattices.Deformer`.
-FALLBACK = {"Twist", "Affine", "Taper", "Bend", "Compose", "AxialDeformer", "AxialDeformer-around", "Wrap", "Wire",
+#: Cases whose pose products are (or chain) the central-difference fallback of `lattices.Deformer`.
+FALLBACK = {"Twist", "Taper", "Bend", "Compose", "AxialDeformer", "AxialDeformer-around", "Wrap", "Wire",
             "Wire-around", "WireDeformer", "LinearBlendSkinning", "LinearBlendSkinning-one-bone"}
 
 
@@ -92,7 +92,26 @@ def test_gradient_structure_is_the_pose(name, built):
     assert layout.check_tangent(gradient).shape == (layout.size,)
 
 
-@pytest.mark.parametrize("name", [n for n in CASES if n not in FALLBACK and not n.startswith("Blend")])
+#: Non-linear deformers with exact products of their own.
+EXACT = {"Affine"}
+
+
+def test_affine_products_are_its_closed_form():
+    rng = np.random.default_rng(4)
+    points = _points()
+    affine = lt.Affine()
+    binding = affine.bind(points)
+    pose = {"matrix": np.eye(3) + rng.normal(0.0, 0.1, (3, 3)), "offset": rng.normal(size=3)}
+    cotangent = rng.normal(size=points.shape)
+    gradient = affine.vjp(binding, pose, cotangent)
+    np.testing.assert_allclose(gradient["matrix"], cotangent.T @ points, rtol=1e-14, atol=1e-14)
+    np.testing.assert_allclose(gradient["offset"], cotangent.sum(axis=0), rtol=1e-14, atol=1e-14)
+    tangent = {"matrix": rng.normal(size=(3, 3)), "offset": rng.normal(size=3)}
+    np.testing.assert_allclose(affine.jvp(binding, pose, tangent), points @ tangent["matrix"].T + tangent["offset"],
+                               rtol=1e-14, atol=1e-14)
+
+
+@pytest.mark.parametrize("name", [n for n in CASES if n not in FALLBACK | EXACT and not n.startswith("Blend")])
 def test_linear_products_are_the_weights(name, built):
     deformer, binding, pose = built[name]
     assert isinstance(deformer, lt.LinearDeformer)

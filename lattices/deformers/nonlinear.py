@@ -39,6 +39,7 @@ from ..core import CHUNK, Binding, Deformer, chunks
 from ..declared import Param
 from ..errors import DegenerateError, InputError, as_array, as_points, check_choice
 from ..geometry.normals import cofactor_normals
+from ..sensitivities import chain_jvp, chain_vjp
 from ..threads import thread_map
 
 __all__ = ["AnalyticDeformer", "Affine", "Taper", "Twist", "Bend", "Compose"]
@@ -322,6 +323,15 @@ class Affine(AnalyticDeformer):
 
     def _jacobian(self, points, pose):
         return np.broadcast_to(pose["matrix"], (points.shape[0], self.dim, self.dim)).copy()
+
+    # The map is linear in its pose: q = A p + c, so the products are exact.
+    def _vjp(self, binding, pose, cotangent):
+        points = np.asarray(binding.points, dtype=np.float64)
+        return {"matrix": cotangent.T @ points, "offset": cotangent.sum(axis=0)}
+
+    def _jvp(self, binding, pose, tangent):
+        points = np.asarray(binding.points, dtype=np.float64)
+        return points @ tangent["matrix"].T + tangent["offset"]
 
 
 class _AxisDeformer(AnalyticDeformer):
@@ -891,3 +901,11 @@ class Compose(AnalyticDeformer):
             jac = step if jac is None else step @ jac
             points = d._map(points, p)
         return jac
+
+    # The products follow the chain rule through the parts (lattices.sensitivities), so each part
+    # brings its own derivative (exact for Affine, differences for the Barr maps).
+    def _vjp(self, binding, pose, cotangent):
+        return tuple(chain_vjp(self.deformers, binding, pose, cotangent))
+
+    def _jvp(self, binding, pose, tangent):
+        return chain_jvp(self.deformers, binding, pose, tangent)
