@@ -1,8 +1,11 @@
 """Natural neighbours: Sibson and Laplace coordinates over a Delaunay triangulation, and the Dirichlet deformer.
 
-Once per triangulation, `orientations` orients the simplices consistently and
-`hyperplanes` computes their lifted hyperplanes and merges the slivers of
-nearly cospherical sites; per query, `locate` walks to the simplex holding it
+Once per triangulation, `orientations` orients the simplices consistently
+from their determinants and `merge_slivers` merges the slivers of nearly
+cospherical sites with their neighbours (the determinants and the lifted
+hyperplanes of the simplices are computed in numpy beforehand, by
+`lattices.geometry.sibson`: a pass per simplex compiles into no less code
+than it runs, and numpy needs no compile); per query, `locate` walks to the simplex holding it
 and `natural_neighbour_rows` builds the Bowyer-Watson cavity and the exact
 stolen volumes (or the Laplace facet areas).  The derivation is in the
 docstring of `lattices.geometry.sibson`.  `smoothed_rows` and `add_weighted`
@@ -28,7 +31,7 @@ import numpy as np
 
 from . import kernel
 
-__all__ = ["DEGENERATE_FACET", "MAX_WALK", "add_weighted", "hyperplanes", "locate", "natural_neighbour_rows",
+__all__ = ["DEGENERATE_FACET", "MAX_WALK", "add_weighted", "locate", "merge_slivers", "natural_neighbour_rows",
            "orientations", "smoothed_rows"]
 
 #: A facet whose area is below this times its longest edge^2 has no normal.
@@ -129,8 +132,8 @@ def locate(queries, start, sites, simplices, neighbors, orientation, solid, eps,
 def _lifted(planes, t, x):
     """``ĥ_t(x) = α_t · (x - o_t) + β_t |x - o_t|^2``: positive when ``x`` is inside the circumsphere of ``t``.
 
-    Compiled twice, by design: for the writable ``planes`` that `hyperplanes`
-    fills and for the read-only ones that the queries receive.
+    Compiled twice, by design: for the writable ``planes`` that `merge_slivers`
+    completes and for the read-only ones that the queries receive.
     """
     dim = x.shape[0]
     value = 0.0
@@ -191,37 +194,35 @@ def _outward(sites, simplices, orientation, t, k, normal):
 
 
 @kernel(boundscheck=False)
-def orientations(sites, simplices, neighbors, reliable):
+def orientations(det, longest, simplices, neighbors, reliable):
     """Orientation (+1 / -1) of every simplex, consistent over the triangulation.
 
-    Simplices whose volume is at least ``reliable`` times their longest edge^d
-    take the sign of their determinant; the others (flat or nearly so, where
+    ``det`` is ``det[v_1 - v_0, ..., v_d - v_0]`` of every simplex and
+    ``longest`` its longest edge from ``v_0`` (computed in numpy by
+    `lattices.geometry.sibson`).  Simplices whose volume is at least
+    ``reliable`` times their longest edge^d take the sign of their determinant; the others (flat or nearly so, where
     the sign of a rounded determinant means nothing) take the sign their
     neighbours imply: across a shared facet two consistently oriented
     simplices list their vertices as an odd permutation of each other after
     the two opposite vertices are exchanged.
     """
-    m = simplices.shape[0]
-    dim = sites.shape[1]
-    nv = dim + 1
+    m, nv = simplices.shape
+    dim = nv - 1
     sign = np.zeros(m)
     queue = np.empty(m, dtype=np.int64)
     tail = 0
     for t in range(m):
-        det, longest = _determinant(sites, simplices, t)
-        if abs(det) >= reliable * longest ** dim:
-            sign[t] = 1.0 if det > 0.0 else -1.0
+        if abs(det[t]) >= reliable * longest[t] ** dim:
+            sign[t] = 1.0 if det[t] > 0.0 else -1.0
             queue[tail] = t
             tail += 1
     if tail == 0:
         # no simplex can be trusted: start from the one of largest relative volume
-        best, t_best = -1.0, np.int64(0)      # not the constant 0, which would compile a variant of `_determinant`
+        best, t_best = -1.0, 0
         for t in range(m):
-            det, longest = _determinant(sites, simplices, t)
-            if longest > 0.0 and abs(det) / longest ** dim > best:
-                best, t_best = abs(det) / longest ** dim, t
-        det, _ = _determinant(sites, simplices, t_best)
-        sign[t_best] = 1.0 if det >= 0.0 else -1.0
+            if longest[t] > 0.0 and abs(det[t]) / longest[t] ** dim > best:
+                best, t_best = abs(det[t]) / longest[t] ** dim, t
+        sign[t_best] = 1.0 if det[t_best] >= 0.0 else -1.0
         queue[0] = t_best
         tail = 1
     listed = np.empty(nv, dtype=np.int64)
@@ -266,110 +267,21 @@ def orientations(sites, simplices, neighbors, reliable):
     return sign
 
 
-@nb.njit(cache=True, boundscheck=False)
-def _determinant(sites, simplices, t):
-    """``det[v_1 - v_0, ..., v_d - v_0]`` of simplex ``t`` and its longest edge from ``v_0``."""
-    dim = sites.shape[1]
-    o = simplices[t, 0]
-    if dim == 2:
-        a0, a1 = sites[simplices[t, 1], 0] - sites[o, 0], sites[simplices[t, 1], 1] - sites[o, 1]
-        b0, b1 = sites[simplices[t, 2], 0] - sites[o, 0], sites[simplices[t, 2], 1] - sites[o, 1]
-        longest = np.sqrt(max(a0 * a0 + a1 * a1, b0 * b0 + b1 * b1))
-        return a0 * b1 - a1 * b0, longest
-    a, b, c = simplices[t, 1], simplices[t, 2], simplices[t, 3]
-    a0, a1, a2 = sites[a, 0] - sites[o, 0], sites[a, 1] - sites[o, 1], sites[a, 2] - sites[o, 2]
-    b0, b1, b2 = sites[b, 0] - sites[o, 0], sites[b, 1] - sites[o, 1], sites[b, 2] - sites[o, 2]
-    c0, c1, c2 = sites[c, 0] - sites[o, 0], sites[c, 1] - sites[o, 1], sites[c, 2] - sites[o, 2]
-    longest = max(a0 * a0 + a1 * a1 + a2 * a2, b0 * b0 + b1 * b1 + b2 * b2, c0 * c0 + c1 * c1 + c2 * c2)
-    det = a0 * (b1 * c2 - b2 * c1) - a1 * (b0 * c2 - b2 * c0) + a2 * (b0 * c1 - b1 * c0)
-    return det, np.sqrt(longest)
+@kernel(outputs=("planes", "kinds", "done"), fixed={"kinds": "int8", "done": "bool"}, boundscheck=False)
+def merge_slivers(sites, simplices, neighbors, orientation, planes, kinds, quality, done, sliver, fit):
+    """Merge the simplices without a sphere of their own with a neighbour; returns ``(own, complete)``.
 
-
-@kernel(boundscheck=False)
-def hyperplanes(sites, simplices, neighbors, orientation, cospherical, sliver, flat, fit):
-    """Lifted hyperplane, circumcentre and kind of every simplex (see `lattices.geometry.sibson`).
-
-    Returns ``planes (m, 3 d + 1)`` (the vertex ``o_t``, ``α_t``, ``β_t`` and
-    the centre of each simplex, see the module docstring), ``kinds (m,)`` (0: a
-    sphere; 1: flat, its sphere too large to hold a query; 2: merged into the
-    outside), ``quality (m,)``, the normalised volume of the lifted simplex
-    (zero for cospherical sites), ``own (m,)`` (the simplex keeps a sphere of
-    its own) and whether every simplex was settled.
+    ``planes``, ``kinds``, ``quality`` and ``done`` (the simplex has a sphere
+    or is flat) are the per-simplex hyperplanes of
+    `lattices.geometry.sibson.lifted_hyperplanes` (see the module docstring
+    for the row layout); ``planes``, ``kinds`` and ``done`` are updated in
+    place.  Returns ``own (m,)`` (the simplex keeps a sphere of its own) and
+    whether every simplex was settled.
     """
     m = simplices.shape[0]
     dim = sites.shape[1]
     nv = dim + 1
-    beta_column = 2 * dim
-    centre = 2 * dim + 1
-    planes = np.zeros((m, 3 * dim + 1))
-    kinds = np.zeros(m, dtype=np.int8)
-    quality = np.zeros(m)
-    done = np.zeros(m, dtype=np.bool_)
-    lifted = np.empty((dim, dim + 1))
     normal = np.empty(dim + 1)
-    basis = np.empty((dim, dim + 1))
-    for t in range(m):
-        o = simplices[t, 0]
-        for a in range(dim):
-            planes[t, a] = sites[o, a]
-        size = 0.0
-        for r in range(dim):
-            length = 0.0
-            for a in range(dim):
-                diff = sites[simplices[t, r + 1], a] - sites[o, a]
-                length += diff * diff
-            size = max(size, length)
-        size = np.sqrt(size)
-        # lifted edges of the simplex scaled by its size: (e/h, |e/h|^2)
-        product = 1.0
-        for r in range(dim):
-            square = 0.0
-            for a in range(dim):
-                value = (sites[simplices[t, r + 1], a] - sites[o, a]) / size
-                lifted[r, a] = value
-                square += value * value
-            lifted[r, dim] = square
-            product *= np.sqrt(square + square * square)
-        # normal . u = det[lifted rows; u]; its last entry is det(e/h)
-        if dim == 2:
-            normal[0] = lifted[0, 1] * lifted[1, 2] - lifted[0, 2] * lifted[1, 1]
-            normal[1] = lifted[0, 2] * lifted[1, 0] - lifted[0, 0] * lifted[1, 2]
-            normal[2] = lifted[0, 0] * lifted[1, 1] - lifted[0, 1] * lifted[1, 0]
-        else:
-            for j in range(4):
-                c0 = 0 if j > 0 else 1
-                c1 = 1 if j > 1 else 2
-                c2 = 2 if j > 2 else 3
-                minor = (lifted[0, c0] * (lifted[1, c1] * lifted[2, c2] - lifted[1, c2] * lifted[2, c1])
-                         - lifted[0, c1] * (lifted[1, c0] * lifted[2, c2] - lifted[1, c2] * lifted[2, c0])
-                         + lifted[0, c2] * (lifted[1, c0] * lifted[2, c1] - lifted[1, c1] * lifted[2, c0]))
-                normal[j] = minor if j % 2 == 1 else -minor
-        length = 0.0
-        for a in range(dim + 1):
-            length += normal[a] * normal[a]
-        length = np.sqrt(length)
-        quality[t] = length / product
-        if quality[t] < cospherical:
-            continue
-        if quality[t] < sliver:
-            length = _orthogonalise(lifted, normal, basis)
-        # inside the sphere <=> ĥ > 0 <=> beta < 0 in a positively oriented simplex
-        scale = -orientation[t] / length
-        for a in range(dim):
-            planes[t, dim + a] = scale * normal[a] / size
-        unit_beta = scale * normal[dim]
-        if unit_beta > flat:
-            continue              # inverted against its neighbours: merged below
-        done[t] = True
-        if unit_beta > -flat:
-            kinds[t] = 1
-            planes[t, beta_column] = unit_beta / (size * size)
-            for a in range(dim):
-                planes[t, centre + a] = sites[o, a]
-            continue
-        planes[t, beta_column] = unit_beta / (size * size)
-        for a in range(dim):
-            planes[t, centre + a] = sites[o, a] - planes[t, dim + a] / (2.0 * planes[t, beta_column])
     # A sliver that Qhull kept although it is not locally Delaunay with a
     # neighbour (a far vertex inside the other's sphere, tested both ways:
     # Qhull decides within its round-off, and the sphere of a sliver of nearly
@@ -442,7 +354,7 @@ def hyperplanes(sites, simplices, neighbors, orientation, cospherical, sliver, f
                 if outside:
                     break
                 if best_t < 0:
-                    return planes, kinds, quality, own, False
+                    return own, False
                 _adopt(sites, simplices, neighbors, orientation, planes, kinds, best_t, best_k, normal)
                 done[best_t] = True
             kept = 0
@@ -452,50 +364,7 @@ def hyperplanes(sites, simplices, neighbors, orientation, cospherical, sliver, f
                     pending[kept] = t
                     kept += 1
             n_pending = kept
-    return planes, kinds, quality, own, True
-
-
-@nb.njit(cache=True, boundscheck=False)
-def _orthogonalise(lifted, normal, basis):
-    """Make ``normal`` orthogonal to the rows of ``lifted`` to round-off; returns its length.
-
-    The cross product of a sliver's lifted edges is small (they nearly span a
-    plane only), and its rounding errors, of the order of the edges, then
-    tilt it off the edges: the hyperplane would miss the sliver's own lifted
-    vertices by round-off over its quality.  Gram-Schmidt twice over the rows
-    (an orthonormal basis of a space that holds each row to round-off,
-    whatever its conditioning) and over the normal removes the tilt; which
-    hyperplane of the nearly cospherical sites' pencil it picks is decided by
-    round-off, and any one passes through them.
-    """
-    rows, width = lifted.shape
-    for r in range(rows):
-        for a in range(width):
-            basis[r, a] = lifted[r, a]
-        for _ in range(2):
-            for p in range(r):
-                dot = 0.0
-                for a in range(width):
-                    dot += basis[p, a] * basis[r, a]
-                for a in range(width):
-                    basis[r, a] -= dot * basis[p, a]
-        length = 0.0
-        for a in range(width):
-            length += basis[r, a] * basis[r, a]
-        length = np.sqrt(length)
-        for a in range(width):
-            basis[r, a] /= length
-    for _ in range(2):
-        for p in range(rows):
-            dot = 0.0
-            for a in range(width):
-                dot += basis[p, a] * normal[a]
-            for a in range(width):
-                normal[a] -= dot * basis[p, a]
-    length = 0.0
-    for a in range(width):
-        length += normal[a] * normal[a]
-    return np.sqrt(length)
+    return own, True
 
 
 @nb.njit(cache=True, boundscheck=False)
@@ -565,260 +434,38 @@ def _triangle_area(face_q, f, planes, t, ends, c, k, n0, n1, n2):
     return 0.5 * (n0 * (u1 * v2 - u2 * v1) + n1 * (u2 * v0 - u0 * v2) + n2 * (u0 * v1 - u1 * v0))
 
 
-@nb.njit(cache=True, boundscheck=False)
-def _query_row(x, t0, sites, simplices, neighbors, orientation, planes, kinds, power_tol, hull_tol, laplace, mark, cavity, powers, ends, local, faces, face_q, face_has, face_area, face_ends,
-               face_n, verts, vol, lv, cav_face, bnd, stamp, normal, point):
-    """Natural-neighbour weights of one query into ``verts[:K]``, ``vol[:K]``.
-
-    Returns ``K`` (number of neighbours), ``-1`` if the hull is touched
-    (``x`` on the convex hull: reported outside) or ``-2`` if a scratch
-    array is too small (the caller grows them and retries).
-    """
-    dim = sites.shape[1]
-    nv = dim + 1
-    beta_column = 2 * dim
-    centre = 2 * dim + 1
-    cap = cavity.shape[0]
-    if kinds[t0] != 0:
-        return -1                 # in a sliver of the hull
-    # -- the Bowyer-Watson cavity: simplices whose circumsphere holds x ------
-    n_cav = 1
-    cavity[0] = t0
-    powers[0] = max(_lifted(planes, t0, x), 0.0)
-    mark[t0] = stamp
-    head = 0
-    while head < n_cav:
-        t = cavity[head]
-        head += 1
-        for k in range(nv):
-            nb_ = neighbors[t, k]
-            if nb_ < 0 or mark[nb_] == stamp or mark[nb_] == -stamp:
-                continue
-            p = _lifted(planes, nb_, x)     # 0 on the outside (kind 2)
-            if p > power_tol:
-                if kinds[nb_] == 1:
-                    return -1     # inside a sphere of a flat simplex: x is on the hull
-                if n_cav >= cap:
-                    return -2
-                mark[nb_] = stamp
-                cavity[n_cav] = nb_
-                powers[n_cav] = p
-                n_cav += 1
-            else:
-                mark[nb_] = -stamp
-    # -- local vertex numbering -------------------------------------------
-    n_loc = 0
-    kcap = verts.shape[0]
-    for c in range(n_cav):
-        t = cavity[c]
-        for k in range(nv):
-            v = simplices[t, k]
-            if local[v, 0] != stamp:
-                if n_loc >= kcap:
-                    return -2
-                local[v, 0] = stamp
-                local[v, 1] = n_loc
-                verts[n_loc] = v
-                n_loc += 1
-            lv[c, k] = local[v, 1]
-    # -- vertices of the new cell on the old Voronoi edges leaving the cavity --
-    for c in range(n_cav):
-        t = cavity[c]
-        for k in range(nv):
-            nb_ = neighbors[t, k]
-            bnd[c, k] = not (nb_ >= 0 and mark[nb_] == stamp)
-            if not bnd[c, k]:
-                for a in range(dim):
-                    ends[c, k, a] = 0.5 * (planes[t, centre + a] + planes[nb_, centre + a])
-                continue
-            # The new vertex u is the centre of the sphere through the facet's sites
-            # and x: its lifted hyperplane is the member of the pencil of those of t
-            # and of the outside neighbour n that holds x, h_n(x) H_t - h_t(x) H_n,
-            # so u = c_t + nu g / (mu b_t + nu b_n) with mu = h_n(x), nu = -h_t(x)
-            # and g = b_n (o_n - c_t) - a_n / 2 (= b_n (c_n - c_t) for a sphere).  It
-            # needs no centre of n: a flat neighbour, or the hull (n's hyperplane is
-            # the vertical one through the facet, b_n = 0), is no special case.
-            if nb_ >= 0 and kinds[nb_] != 2:
-                mu = min(_lifted(planes, nb_, x), 0.0)
-                b_n = planes[nb_, beta_column]
-                for a in range(dim):
-                    normal[a] = planes[nb_, dim + a]
-                    point[a] = planes[nb_, a]
-            else:
-                # the hull, or a flat simplex merged into the outside: the facet's
-                # own plane (a flat outside simplex may face either way)
-                _outward(sites, simplices, orientation, t, k, normal)
-                o = simplices[t, (k + 1) % nv]
-                for a in range(dim):
-                    point[a] = sites[o, a]
-                mu = 0.0
-                for a in range(dim):
-                    mu += normal[a] * (x[a] - point[a])
-                if mu >= -hull_tol:
-                    return -1
-                b_n = 0.0
-            nu = -powers[c]
-            if nu == 0.0:
-                for a in range(dim):
-                    ends[c, k, a] = planes[t, centre + a]
-                continue
-            denominator = mu * planes[t, beta_column] + nu * b_n
-            if not denominator > 0.0:
-                return -1
-            ratio = nu / denominator
-            for a in range(dim):
-                c_a = planes[t, centre + a]
-                ends[c, k, a] = c_a + ratio * (b_n * (point[a] - c_a) - 0.5 * normal[a])
-    # -- faces B_ij of the stolen regions: one per Delaunay edge of the cavity --
-    if dim == 3:
-        edges, others = EDGES3, OTHERS3
-    else:
-        edges, others = EDGES2, OTHERS2
-    n_edges = edges.shape[0]
-    n_face = 0
-    fcap = face_area.shape[0]
-    for c in range(n_cav):
-        for e in range(n_edges):
-            a = lv[c, edges[e, 0]]
-            b = lv[c, edges[e, 1]]
-            if a > b:
-                a, b = b, a
-            f = faces[a, b]
-            if f < 0:
-                if n_face >= fcap:
-                    for g in range(n_face):
-                        faces[face_ends[g, 0], face_ends[g, 1]] = -1
-                    return -2
-                f = n_face
-                faces[a, b] = f
-                face_ends[f, 0] = a
-                face_ends[f, 1] = b
-                face_has[f] = False
-                face_area[f] = 0.0
-                for g in range(dim):
-                    face_n[f, g] = sites[verts[b], g] - sites[verts[a], g]
-                n_face += 1
-            cav_face[c, e] = f
-    if dim == 3:
-        # fan centre of each face: a vertex of it on the new cell if there is one,
-        # so that the closing edge on the bisector of x adds nothing
-        for c in range(n_cav):
-            for e in range(n_edges):
-                f = cav_face[c, e]
-                if face_has[f]:
-                    continue
-                for side in range(2):
-                    k = others[e, side]
-                    if bnd[c, k]:
-                        face_has[f] = True
-                        face_q[f, 0] = ends[c, k, 0]
-                        face_q[f, 1] = ends[c, k, 1]
-                        face_q[f, 2] = ends[c, k, 2]
-                        break
-        for c in range(n_cav):
-            t = cavity[c]
-            for e in range(n_edges):
-                f = cav_face[c, e]
-                if not face_has[f]:
-                    face_has[f] = True
-                    face_q[f, 0] = planes[t, centre]
-                    face_q[f, 1] = planes[t, centre + 1]
-                    face_q[f, 2] = planes[t, centre + 2]
-        # Area of B_ij times |p_j - p_i|: fan of signed triangles over the (half)
-        # Voronoi edges around edge ij, about p_j - p_i, each signed by the
-        # orientation the triangulation gives it (for a positively oriented
-        # (i, j, k, l) the half edge from c_T to the facet opposite k turns
-        # positively about p_j - p_i, the one to the facet opposite l
-        # negatively).  Where Qhull's triangulation of nearly cospherical sites
-        # is not quite Delaunay the dual polygon folds back on itself, and the
-        # folds cancel instead of adding.
-        for c in range(n_cav):
-            t = cavity[c]
-            for e in range(n_edges):
-                f = cav_face[c, e]
-                n0, n1, n2 = face_n[f, 0], face_n[f, 1], face_n[f, 2]
-                sign = orientation[t] * EDGE_PARITY3[e]
-                if lv[c, edges[e, 0]] > lv[c, edges[e, 1]]:
-                    sign = -sign
-                face_area[f] += sign * (_triangle_area(face_q, f, planes, t, ends, c, others[e, 0], n0, n1, n2)
-                                        - _triangle_area(face_q, f, planes, t, ends, c, others[e, 1], n0, n1, n2))
-    else:
-        # length of B_ij times |p_j - p_i|, signed the same way: along the
-        # outward normal of edge ij, perp(p_j - p_i) up to its orientation
-        for c in range(n_cav):
-            t = cavity[c]
-            for e in range(n_edges):
-                k = others[e, 0]
-                f = cav_face[c, e]
-                sign = orientation[t] * (1.0 if k % 2 == 0 else -1.0)
-                if lv[c, edges[e, 0]] > lv[c, edges[e, 1]]:
-                    sign = -sign
-                face_area[f] += sign * ((ends[c, k, 0] - planes[t, centre]) * face_n[f, 1]
-                                        - (ends[c, k, 1] - planes[t, centre + 1]) * face_n[f, 0])
-    # -- stolen volumes (cones from the midpoint of x and p_i) or Laplace areas --
-    for i in range(n_loc):
-        vol[i] = 0.0
-    for f in range(n_face):
-        a, b = face_ends[f, 0], face_ends[f, 1]
-        faces[a, b] = -1
-        area = face_area[f]         # times |p_b - p_a|
-        if area == 0.0:
-            continue
-        ia, ib = verts[a], verts[b]
-        gap2 = 0.0
-        along_a = 0.0   # (p_b - p_a).(p_b - x)
-        along_b = 0.0   # (p_a - p_b).(p_a - x)
-        for e in range(dim):
-            g = sites[ib, e] - sites[ia, e]
-            gap2 += g * g
-            along_a += g * (sites[ib, e] - x[e])
-            along_b -= g * (sites[ia, e] - x[e])
-        if laplace:
-            # -(n_ab . n_a) with n_a from x to p_a: (p_b - p_a).(p_a - x) = gap2 - along_a
-            vol[a] += area * (gap2 - along_a) / gap2
-            vol[b] += area * (gap2 - along_b) / gap2
-        else:
-            vol[a] += area * along_a / (2.0 * gap2 * dim)
-            vol[b] += area * along_b / (2.0 * gap2 * dim)
-    if laplace:
-        for i in range(n_loc):
-            d2 = 0.0
-            for e in range(dim):
-                d2 += (sites[verts[i], e] - x[e]) ** 2
-            # area(A_i) / |x - p_i|, with the 1/|x - p_i| of n_i folded in
-            vol[i] = max(vol[i], 0.0) / d2
-    return n_loc
-
-
-@nb.njit(cache=True)
-def _scratch(cap, kcap, fcap, dim):
-    """Work arrays of `_query_row` for ``cap`` cavity simplices, ``kcap`` neighbours, ``fcap`` faces."""
-    nv = dim + 1
-    return (np.empty(cap, dtype=np.int64), np.empty(cap), np.empty((cap, nv, dim)),
-            np.full((kcap, kcap), -1, dtype=np.int64), np.empty((fcap, dim)), np.zeros(fcap, dtype=np.bool_),
-            np.empty(fcap), np.empty((fcap, 2), dtype=np.int64), np.empty((fcap, dim)),
-            np.empty(kcap, dtype=np.int64), np.empty(kcap), np.empty((cap, nv), dtype=np.int64),
-            np.empty((cap, 6), dtype=np.int64), np.empty((cap, nv), dtype=np.bool_))
-
-
 @kernel(fixed={"kinds": "int8"}, boundscheck=False, nogil=True)
 def natural_neighbour_rows(queries, located, sites, simplices, neighbors, orientation, planes, kinds, snap2, power_tol,
                            hull_tol, laplace, drop):
     """CSR pieces ``(indptr, indices, data)`` and the outside mask of every query.
 
-    The geometry (``sites``, ``queries``, the ``planes`` of `hyperplanes`) is
+    The geometry (``sites``, ``queries``, the ``planes`` of `merge_slivers`) is
     in the same units; ``snap2`` and ``hull_tol`` are in those units too.
     Releases the GIL: blocks of queries may run on threads.
+
+    Per query: the Bowyer-Watson cavity (the simplices whose circumsphere
+    holds it), a local numbering of its vertices, the vertices of the new
+    cell on the old Voronoi edges leaving the cavity, the faces ``B_ij`` of
+    the stolen regions and from them the stolen volumes (or the Laplace
+    areas).  A query on the convex hull stops with ``status = -1`` (reported
+    outside); one that needs more room than the work arrays have (``cap``
+    cavity simplices, ``kcap`` neighbours, ``fcap`` faces) stops with
+    ``status = -2``, and is computed again with arrays twice as large.  The
+    query loop is one function, not a loop calling a per-query function: a
+    compiled callee is compiled on its own and again into every caller.
     """
     n, dim = queries.shape
     nv = dim + 1
     m = simplices.shape[0]
+    beta_column = 2 * dim
+    centre = 2 * dim + 1
+    if dim == 3:
+        edges, others = EDGES3, OTHERS3
+    else:
+        edges, others = EDGES2, OTHERS2
+    n_edges = edges.shape[0]
     mark = np.zeros(m, dtype=np.int64)
     local = np.zeros((sites.shape[0], 2), dtype=np.int64)
-    # np.int64, not constants: a literal would compile a variant of `_scratch`
-    cap, kcap, fcap = np.int64(64), np.int64(64), np.int64(256)
-    (cavity, powers, ends, faces, face_q, face_has, face_area, face_ends, face_n, verts, vol, lv, cav_face,
-     bnd) = _scratch(cap, kcap, fcap, dim)
     normal = np.empty(dim)
     point = np.empty(dim)
     indptr = np.zeros(n + 1, dtype=np.int64)
@@ -826,69 +473,296 @@ def natural_neighbour_rows(queries, located, sites, simplices, neighbors, orient
     data = np.empty(indices.shape[0])
     outside = np.zeros(n, dtype=np.bool_)
     used = 0
-    for q in range(n):
-        x = queries[q]
-        t0 = located[q]
-        count = 0
-        if t0 < 0:
-            outside[q] = True
-        else:
-            nearest, best = -1, np.inf
-            for k in range(nv):
-                v = simplices[t0, k]
-                d2 = 0.0
-                for e in range(dim):
-                    d2 += (sites[v, e] - x[e]) ** 2
-                if d2 < best:
-                    nearest, best = v, d2
-            if best <= snap2:
-                count = -3
+    cap, kcap, fcap = 64, 64, 256
+    q = 0
+    while q < n:
+        # work arrays for cap cavity simplices, kcap neighbours, fcap faces
+        cavity, powers, ends = np.empty(cap, dtype=np.int64), np.empty(cap), np.empty((cap, nv, dim))
+        faces = np.empty((kcap, kcap), dtype=np.int64)
+        for i in range(kcap):
+            for j in range(kcap):
+                faces[i, j] = -1
+        face_q, face_has, face_area = np.empty((fcap, dim)), np.zeros(fcap, dtype=np.bool_), np.empty(fcap)
+        face_ends, face_n = np.empty((fcap, 2), dtype=np.int64), np.empty((fcap, dim))
+        verts, vol = np.empty(kcap, dtype=np.int64), np.empty(kcap)
+        lv, cav_face = np.empty((cap, nv), dtype=np.int64), np.empty((cap, 6), dtype=np.int64)
+        bnd = np.empty((cap, nv), dtype=np.bool_)
+        while q < n:
+            x = queries[q]
+            t0 = located[q]
+            stamp = q + 1
+            status = 0
+            if t0 < 0:
+                status = -1
             else:
-                while True:
-                    count = _query_row(x, t0, sites, simplices, neighbors, orientation, planes, kinds, power_tol,
-                                       hull_tol, laplace, mark, cavity, powers, ends, local, faces, face_q, face_has,
-                                       face_area, face_ends, face_n, verts, vol, lv, cav_face, bnd, q + 1, normal,
-                                       point)
-                    if count != -2:
+                nearest, best = -1, np.inf
+                for k in range(nv):
+                    v = simplices[t0, k]
+                    d2 = 0.0
+                    for e in range(dim):
+                        d2 += (sites[v, e] - x[e]) ** 2
+                    if d2 < best:
+                        nearest, best = v, d2
+                if best <= snap2:
+                    status = -3
+                elif kinds[t0] != 0:
+                    status = -1         # in a sliver of the hull
+            if status == 0:
+                # -- the Bowyer-Watson cavity: simplices whose circumsphere holds x ------
+                n_cav = 1
+                cavity[0] = t0
+                powers[0] = max(_lifted(planes, t0, x), 0.0)
+                mark[t0] = stamp
+                head = 0
+                while head < n_cav and status == 0:
+                    t = cavity[head]
+                    head += 1
+                    for k in range(nv):
+                        nb_ = neighbors[t, k]
+                        if nb_ < 0 or mark[nb_] == stamp or mark[nb_] == -stamp:
+                            continue
+                        p = _lifted(planes, nb_, x)     # 0 on the outside (kind 2)
+                        if p > power_tol:
+                            if kinds[nb_] == 1:
+                                status = -1   # inside a sphere of a flat simplex: x is on the hull
+                                break
+                            if n_cav >= cap:
+                                status = -2
+                                break
+                            mark[nb_] = stamp
+                            cavity[n_cav] = nb_
+                            powers[n_cav] = p
+                            n_cav += 1
+                        else:
+                            mark[nb_] = -stamp
+                # -- local vertex numbering -------------------------------------------
+                n_loc = 0
+                for c in range(n_cav if status == 0 else 0):
+                    t = cavity[c]
+                    for k in range(nv):
+                        v = simplices[t, k]
+                        if local[v, 0] != stamp:
+                            if n_loc >= kcap:
+                                status = -2
+                                break
+                            local[v, 0] = stamp
+                            local[v, 1] = n_loc
+                            verts[n_loc] = v
+                            n_loc += 1
+                        lv[c, k] = local[v, 1]
+                    if status != 0:
                         break
-                    cap, kcap, fcap = 2 * cap, 2 * kcap, 2 * fcap
-                    (cavity, powers, ends, faces, face_q, face_has, face_area, face_ends, face_n, verts, vol, lv,
-                     cav_face, bnd) = _scratch(cap, kcap, fcap, dim)
-                    for t in range(m):
-                        mark[t] = 0
-                    for v in range(local.shape[0]):
-                        local[v, 0] = 0
+                # -- vertices of the new cell on the old Voronoi edges leaving the cavity --
+                for c in range(n_cav if status == 0 else 0):
+                    t = cavity[c]
+                    for k in range(nv):
+                        nb_ = neighbors[t, k]
+                        bnd[c, k] = not (nb_ >= 0 and mark[nb_] == stamp)
+                        if not bnd[c, k]:
+                            for a in range(dim):
+                                ends[c, k, a] = 0.5 * (planes[t, centre + a] + planes[nb_, centre + a])
+                            continue
+                        # The new vertex u is the centre of the sphere through the facet's sites
+                        # and x: its lifted hyperplane is the member of the pencil of those of t
+                        # and of the outside neighbour n that holds x, h_n(x) H_t - h_t(x) H_n,
+                        # so u = c_t + nu g / (mu b_t + nu b_n) with mu = h_n(x), nu = -h_t(x)
+                        # and g = b_n (o_n - c_t) - a_n / 2 (= b_n (c_n - c_t) for a sphere).  It
+                        # needs no centre of n: a flat neighbour, or the hull (n's hyperplane is
+                        # the vertical one through the facet, b_n = 0), is no special case.
+                        if nb_ >= 0 and kinds[nb_] != 2:
+                            mu = min(_lifted(planes, nb_, x), 0.0)
+                            b_n = planes[nb_, beta_column]
+                            for a in range(dim):
+                                normal[a] = planes[nb_, dim + a]
+                                point[a] = planes[nb_, a]
+                        else:
+                            # the hull, or a flat simplex merged into the outside: the facet's
+                            # own plane (a flat outside simplex may face either way)
+                            _outward(sites, simplices, orientation, t, k, normal)
+                            o = simplices[t, (k + 1) % nv]
+                            for a in range(dim):
+                                point[a] = sites[o, a]
+                            mu = 0.0
+                            for a in range(dim):
+                                mu += normal[a] * (x[a] - point[a])
+                            if mu >= -hull_tol:
+                                status = -1
+                                break
+                            b_n = 0.0
+                        nu = -powers[c]
+                        if nu == 0.0:
+                            for a in range(dim):
+                                ends[c, k, a] = planes[t, centre + a]
+                            continue
+                        denominator = mu * planes[t, beta_column] + nu * b_n
+                        if not denominator > 0.0:
+                            status = -1
+                            break
+                        ratio = nu / denominator
+                        for a in range(dim):
+                            c_a = planes[t, centre + a]
+                            ends[c, k, a] = c_a + ratio * (b_n * (point[a] - c_a) - 0.5 * normal[a])
+                    if status != 0:
+                        break
+                # -- faces B_ij of the stolen regions: one per Delaunay edge of the cavity --
+                n_face = 0
+                for c in range(n_cav if status == 0 else 0):
+                    for e in range(n_edges):
+                        a = lv[c, edges[e, 0]]
+                        b = lv[c, edges[e, 1]]
+                        if a > b:
+                            a, b = b, a
+                        f = faces[a, b]
+                        if f < 0:
+                            if n_face >= fcap:
+                                for g in range(n_face):
+                                    faces[face_ends[g, 0], face_ends[g, 1]] = -1
+                                status = -2
+                                break
+                            f = n_face
+                            faces[a, b] = f
+                            face_ends[f, 0] = a
+                            face_ends[f, 1] = b
+                            face_has[f] = False
+                            face_area[f] = 0.0
+                            for g in range(dim):
+                                face_n[f, g] = sites[verts[b], g] - sites[verts[a], g]
+                            n_face += 1
+                        cav_face[c, e] = f
+                    if status != 0:
+                        break
+                if status == 0:
+                    if dim == 3:
+                        # fan centre of each face: a vertex of it on the new cell if there is one,
+                        # so that the closing edge on the bisector of x adds nothing
+                        for c in range(n_cav):
+                            for e in range(n_edges):
+                                f = cav_face[c, e]
+                                if face_has[f]:
+                                    continue
+                                for side in range(2):
+                                    k = others[e, side]
+                                    if bnd[c, k]:
+                                        face_has[f] = True
+                                        face_q[f, 0] = ends[c, k, 0]
+                                        face_q[f, 1] = ends[c, k, 1]
+                                        face_q[f, 2] = ends[c, k, 2]
+                                        break
+                        for c in range(n_cav):
+                            t = cavity[c]
+                            for e in range(n_edges):
+                                f = cav_face[c, e]
+                                if not face_has[f]:
+                                    face_has[f] = True
+                                    face_q[f, 0] = planes[t, centre]
+                                    face_q[f, 1] = planes[t, centre + 1]
+                                    face_q[f, 2] = planes[t, centre + 2]
+                        # Area of B_ij times |p_j - p_i|: fan of signed triangles over the (half)
+                        # Voronoi edges around edge ij, about p_j - p_i, each signed by the
+                        # orientation the triangulation gives it (for a positively oriented
+                        # (i, j, k, l) the half edge from c_T to the facet opposite k turns
+                        # positively about p_j - p_i, the one to the facet opposite l
+                        # negatively).  Where Qhull's triangulation of nearly cospherical sites
+                        # is not quite Delaunay the dual polygon folds back on itself, and the
+                        # folds cancel instead of adding.
+                        for c in range(n_cav):
+                            t = cavity[c]
+                            for e in range(n_edges):
+                                f = cav_face[c, e]
+                                n0, n1, n2 = face_n[f, 0], face_n[f, 1], face_n[f, 2]
+                                sign = orientation[t] * EDGE_PARITY3[e]
+                                if lv[c, edges[e, 0]] > lv[c, edges[e, 1]]:
+                                    sign = -sign
+                                k0, k1 = others[e, 0], others[e, 1]
+                                face_area[f] += sign * (_triangle_area(face_q, f, planes, t, ends, c, k0, n0, n1, n2)
+                                                        - _triangle_area(face_q, f, planes, t, ends, c, k1, n0, n1, n2))
+                    else:
+                        # length of B_ij times |p_j - p_i|, signed the same way: along the
+                        # outward normal of edge ij, perp(p_j - p_i) up to its orientation
+                        for c in range(n_cav):
+                            t = cavity[c]
+                            for e in range(n_edges):
+                                k = others[e, 0]
+                                f = cav_face[c, e]
+                                sign = orientation[t] * (1.0 if k % 2 == 0 else -1.0)
+                                if lv[c, edges[e, 0]] > lv[c, edges[e, 1]]:
+                                    sign = -sign
+                                face_area[f] += sign * ((ends[c, k, 0] - planes[t, centre]) * face_n[f, 1]
+                                                        - (ends[c, k, 1] - planes[t, centre + 1]) * face_n[f, 0])
+                    # -- stolen volumes (cones from the midpoint of x and p_i) or Laplace areas --
+                    for i in range(n_loc):
+                        vol[i] = 0.0
+                    for f in range(n_face):
+                        a, b = face_ends[f, 0], face_ends[f, 1]
+                        faces[a, b] = -1
+                        area = face_area[f]         # times |p_b - p_a|
+                        if area == 0.0:
+                            continue
+                        ia, ib = verts[a], verts[b]
+                        gap2 = 0.0
+                        along_a = 0.0   # (p_b - p_a).(p_b - x)
+                        along_b = 0.0   # (p_a - p_b).(p_a - x)
+                        for e in range(dim):
+                            g = sites[ib, e] - sites[ia, e]
+                            gap2 += g * g
+                            along_a += g * (sites[ib, e] - x[e])
+                            along_b -= g * (sites[ia, e] - x[e])
+                        if laplace:
+                            # -(n_ab . n_a) with n_a from x to p_a: (p_b - p_a).(p_a - x) = gap2 - along_a
+                            vol[a] += area * (gap2 - along_a) / gap2
+                            vol[b] += area * (gap2 - along_b) / gap2
+                        else:
+                            vol[a] += area * along_a / (2.0 * gap2 * dim)
+                            vol[b] += area * along_b / (2.0 * gap2 * dim)
+                    if laplace:
+                        for i in range(n_loc):
+                            d2 = 0.0
+                            for e in range(dim):
+                                d2 += (sites[verts[i], e] - x[e]) ** 2
+                            # area(A_i) / |x - p_i|, with the 1/|x - p_i| of n_i folded in
+                            vol[i] = max(vol[i], 0.0) / d2
+                    status = n_loc
+            if status == -2:
+                break               # grow the work arrays and compute this query again
+            count = status
             if count == -1:
                 outside[q] = True
                 count = 0
-        need = used + max(count, 1)
-        if need > indices.shape[0]:
-            grown = max(need, 2 * indices.shape[0])
-            indices2 = np.empty(grown, dtype=np.int64)
-            data2 = np.empty(grown)
-            for i in range(used):
-                indices2[i] = indices[i]
-                data2[i] = data[i]
-            indices, data = indices2, data2
-        if count == -3:
-            indices[used] = nearest
-            data[used] = 1.0
-            used += 1
-        elif count > 0:
-            total = 0.0
-            for i in range(count):
-                if vol[i] > 0.0:
-                    total += vol[i]
-            kept_total = 0.0
-            for i in range(count):
-                if vol[i] > drop * total:
-                    kept_total += vol[i]
-            for i in range(count):
-                if vol[i] > drop * total:
-                    indices[used] = verts[i]
-                    data[used] = vol[i] / kept_total
-                    used += 1
-        indptr[q + 1] = used
+            need = used + max(count, 1)
+            if need > indices.shape[0]:
+                grown = max(need, 2 * indices.shape[0])
+                indices2 = np.empty(grown, dtype=np.int64)
+                data2 = np.empty(grown)
+                for i in range(used):
+                    indices2[i] = indices[i]
+                    data2[i] = data[i]
+                indices, data = indices2, data2
+            if count == -3:
+                indices[used] = nearest
+                data[used] = 1.0
+                used += 1
+            elif count > 0:
+                total = 0.0
+                for i in range(count):
+                    if vol[i] > 0.0:
+                        total += vol[i]
+                kept_total = 0.0
+                for i in range(count):
+                    if vol[i] > drop * total:
+                        kept_total += vol[i]
+                for i in range(count):
+                    if vol[i] > drop * total:
+                        indices[used] = verts[i]
+                        data[used] = vol[i] / kept_total
+                        used += 1
+            indptr[q + 1] = used
+            q += 1
+        if q < n:
+            cap, kcap, fcap = 2 * cap, 2 * kcap, 2 * fcap
+            for t in range(m):
+                mark[t] = 0
+            for v in range(local.shape[0]):
+                local[v, 0] = 0
     return indptr, indices[:used], data[:used], outside
 
 

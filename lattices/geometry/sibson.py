@@ -148,7 +148,7 @@ from ..errors import DegenerateError, InputError, as_points, check_choice
 from ..threads import get_threads, thread_map
 from .._kernels import sibson as kernels
 
-__all__ = ["NaturalNeighbours", "sibson_coordinates", "check_sites"]
+__all__ = ["NaturalNeighbours", "sibson_coordinates", "check_sites", "determinants", "lifted_hyperplanes"]
 
 COORDINATES = ("sibson", "laplace")
 #: Queries this close to a site (times the sites' extent) get its Lagrange row.
@@ -212,6 +212,144 @@ def check_sites(sites, name: str = "sites") -> np.ndarray:
     return sites
 
 
+def determinants(sites, simplices) -> tuple[np.ndarray, np.ndarray]:
+    """``det[v_1 - v_0, ..., v_d - v_0]`` of every simplex and its longest edge from ``v_0``.
+
+    Elementwise over the simplices, each product and sum in the order of the
+    scalar formula (cofactors along the first edge in 3-D), so that the
+    values do not depend on how many simplices there are.
+    """
+    corners = sites[simplices]
+    edges = corners[:, 1:] - corners[:, :1]
+    if sites.shape[1] == 2:
+        a0, a1, b0, b1 = edges[:, 0, 0], edges[:, 0, 1], edges[:, 1, 0], edges[:, 1, 1]
+        longest = np.sqrt(np.maximum(a0 * a0 + a1 * a1, b0 * b0 + b1 * b1))
+        return a0 * b1 - a1 * b0, longest
+    (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = (edges[:, r].T for r in range(3))
+    longest = np.sqrt(np.maximum(np.maximum(a0 * a0 + a1 * a1 + a2 * a2, b0 * b0 + b1 * b1 + b2 * b2),
+                                 c0 * c0 + c1 * c1 + c2 * c2))
+    det = a0 * (b1 * c2 - b2 * c1) - a1 * (b0 * c2 - b2 * c0) + a2 * (b0 * c1 - b1 * c0)
+    return det, longest
+
+
+def _sum_of_products(u, v):
+    """``Σ_a u[..., a] v[..., a]`` added from zero in the order of the last axis."""
+    total = np.zeros(u.shape[:-1])
+    for a in range(u.shape[-1]):
+        total += u[..., a] * v[..., a]
+    return total
+
+
+def _orthogonalise(lifted, normal):
+    """Make each ``normal`` orthogonal to the rows of its ``lifted`` to round-off (in place); returns its length.
+
+    The cross product of a sliver's lifted edges is small (they nearly span a
+    plane only), and its rounding errors, of the order of the edges, then
+    tilt it off the edges: the hyperplane would miss the sliver's own lifted
+    vertices by round-off over its quality.  Gram-Schmidt twice over the rows
+    (an orthonormal basis of a space that holds each row to round-off,
+    whatever its conditioning) and over the normal removes the tilt; which
+    hyperplane of the nearly cospherical sites' pencil it picks is decided by
+    round-off, and any one passes through them.  ``lifted`` is ``(k, d, d+1)``,
+    ``normal`` ``(k, d+1)``.
+    """
+    rows = lifted.shape[1]
+    basis = lifted.copy()
+    for r in range(rows):
+        for _ in range(2):
+            for p in range(r):
+                dot = _sum_of_products(basis[:, p], basis[:, r])
+                basis[:, r] -= dot[:, None] * basis[:, p]
+        basis[:, r] /= np.sqrt(_sum_of_products(basis[:, r], basis[:, r]))[:, None]
+    for _ in range(2):
+        for p in range(rows):
+            dot = _sum_of_products(basis[:, p], normal)
+            normal -= dot[:, None] * basis[:, p]
+    return np.sqrt(_sum_of_products(normal, normal))
+
+
+def lifted_hyperplanes(sites, simplices, orientation, cospherical, sliver, flat):
+    """Lifted hyperplane and circumcentre of every simplex, before the merges (see `NaturalNeighbours`).
+
+    Returns ``planes (m, 3 d + 1)`` (the vertex ``o_t``, ``α_t``, ``β_t`` and
+    the centre of each simplex, see `lattices._kernels.sibson`), ``kinds
+    (m,)`` int8 (0: a sphere; 1: flat, its sphere too large to hold a query),
+    ``quality (m,)``, the normalised volume of the lifted simplex (zero for
+    cospherical sites), and ``done (m,)``: the simplex has a sphere or is
+    flat.  The others, cospherical (``quality < cospherical``) or inverted
+    against their neighbours, have no hyperplane yet: `kernels.merge_slivers`
+    gives them a neighbour's.  Slivers (``quality < sliver``) have their
+    normal orthogonalised to their lifted edges (`_orthogonalise`).
+
+    Elementwise over the simplices, every value computed in the order of the
+    scalar formula, so that the values do not depend on how many simplices
+    there are.  The normal of the lifted simplex is the vector of signed
+    minors of its lifted edges, scaled by its size: ``normal . u =
+    det[lifted rows; u]``, its last entry ``det(e/h)``.
+    """
+    m, nv = simplices.shape
+    dim = nv - 1
+    beta_column, centre = 2 * dim, 2 * dim + 1
+    planes = np.zeros((m, 3 * dim + 1))
+    kinds = np.zeros(m, dtype=np.int8)
+    corners = sites[simplices]
+    anchor = corners[:, 0]
+    planes[:, :dim] = anchor
+    edges = corners[:, 1:] - corners[:, :1]
+    size = np.zeros(m)
+    for r in range(dim):
+        size = np.maximum(size, _sum_of_products(edges[:, r], edges[:, r]))
+    size = np.sqrt(size)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # lifted edges of the simplex scaled by its size: (e/h, |e/h|^2)
+        lifted = np.empty((m, dim, dim + 1))
+        lifted[:, :, :dim] = edges / size[:, None, None]
+        square = _sum_of_products(lifted[:, :, :dim], lifted[:, :, :dim])
+        lifted[:, :, dim] = square
+        product = np.ones(m)
+        for r in range(dim):
+            product *= np.sqrt(square[:, r] + square[:, r] * square[:, r])
+        normal = np.empty((m, dim + 1))
+        L = [[lifted[:, r, a] for a in range(dim + 1)] for r in range(dim)]
+        if dim == 2:
+            normal[:, 0] = L[0][1] * L[1][2] - L[0][2] * L[1][1]
+            normal[:, 1] = L[0][2] * L[1][0] - L[0][0] * L[1][2]
+            normal[:, 2] = L[0][0] * L[1][1] - L[0][1] * L[1][0]
+        else:
+            for j in range(4):
+                c0, c1, c2 = (0 if j > 0 else 1), (1 if j > 1 else 2), (2 if j > 2 else 3)
+                minor = (L[0][c0] * (L[1][c1] * L[2][c2] - L[1][c2] * L[2][c1])
+                         - L[0][c1] * (L[1][c0] * L[2][c2] - L[1][c2] * L[2][c0])
+                         + L[0][c2] * (L[1][c0] * L[2][c1] - L[1][c1] * L[2][c0]))
+                normal[:, j] = minor if j % 2 == 1 else -minor
+        length = np.sqrt(_sum_of_products(normal, normal))
+        quality = length / product
+    keep = ~(quality < cospherical)
+    slivers = np.flatnonzero(keep & (quality < sliver))
+    if len(slivers):
+        bent = normal[slivers]
+        length[slivers] = _orthogonalise(lifted[slivers], bent)
+        normal[slivers] = bent
+    rows = np.flatnonzero(keep)
+    size, normal, anchor = size[rows], normal[rows], anchor[rows]
+    # inside the sphere <=> ĥ > 0 <=> beta < 0 in a positively oriented simplex
+    scale = -orientation[rows] / length[rows]
+    alpha = scale[:, None] * normal[:, :dim] / size[:, None]
+    planes[rows, dim:2 * dim] = alpha
+    unit_beta = scale * normal[:, dim]
+    settled = ~(unit_beta > flat)           # the others are inverted against their neighbours: merged later
+    flat_rows = settled & (unit_beta > -flat)
+    sphere = settled & ~flat_rows
+    done = np.zeros(m, dtype=np.bool_)
+    done[rows[settled]] = True
+    kinds[rows[flat_rows]] = 1
+    beta = unit_beta / (size * size)
+    planes[rows[settled], beta_column] = beta[settled]
+    planes[rows[flat_rows], centre:] = anchor[flat_rows]
+    planes[rows[sphere], centre:] = anchor[sphere] - alpha[sphere] / (2.0 * beta[sphere, None])
+    return planes, kinds, quality, done
+
+
 class NaturalNeighbours:
     """The Delaunay triangulation of scattered sites, ready for natural-neighbour queries.
 
@@ -258,10 +396,13 @@ class NaturalNeighbours:
         self.triangulation = Delaunay(sites - self._centroid)
         self.simplices = np.ascontiguousarray(self.triangulation.simplices, dtype=np.int64)
         self.neighbors = np.ascontiguousarray(self.triangulation.neighbors, dtype=np.int64)
-        self.orientation = kernels.orientations(self._scaled, self.simplices, self.neighbors, RELIABLE)
+        det, longest = determinants(self._scaled, self.simplices)
+        self.orientation = kernels.orientations(det, longest, self.simplices, self.neighbors, RELIABLE)
         # one row per simplex (anchor, alpha, beta, centre): see `lattices._kernels.sibson`
-        planes, kinds, _, own, complete = kernels.hyperplanes(
-            self._scaled, self.simplices, self.neighbors, self.orientation, COSPHERICAL, SLIVER, FLAT, FIT)
+        planes, kinds, quality, done = lifted_hyperplanes(self._scaled, self.simplices, self.orientation,
+                                                          COSPHERICAL, SLIVER, FLAT)
+        own, complete = kernels.merge_slivers(self._scaled, self.simplices, self.neighbors, self.orientation,
+                                              planes, kinds, quality, done, SLIVER, FIT)
         if not complete:
             raise DegenerateError("`sites` triangulate into cospherical simplices only")
         d = self.dim

@@ -14,7 +14,7 @@ import lattices as lt
 from kernel_forms import assert_one_specialisation_per_dtype, record, replay_all
 from lattices._kernels import sibson as family
 
-ENTRY_POINTS = {"orientations", "hyperplanes", "locate", "natural_neighbour_rows", "smoothed_rows", "add_weighted"}
+ENTRY_POINTS = {"orientations", "merge_slivers", "locate", "natural_neighbour_rows", "smoothed_rows", "add_weighted"}
 
 
 def _run_everything():
@@ -60,15 +60,15 @@ print(json.dumps({name: [str(s) for s in f.signatures] for name, f in vars(famil
 def test_the_compiled_helpers_compile_once(tmp_path):
     # A constant passed from compiled code would compile a Literal[int] variant of a helper.  Helpers
     # compile only along with an entry point (a cached entry point carries them), hence the fresh process
-    # and empty cache.  Each compiles once, but _lifted, which reads the writable planes hyperplanes fills
+    # and empty cache.  Each compiles once, but _lifted, which reads the writable planes merge_slivers fills
     # and the read-only planes of the queries.
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path), "PYTHONWARNINGS": "ignore"}
     result = subprocess.run([sys.executable, "-c", COLD, str(Path(__file__).resolve().parent)], env=env,
                             capture_output=True, text=True, timeout=1800)
     assert result.returncode == 0, result.stderr[-3000:]
     helpers = json.loads(result.stdout.strip().splitlines()[-1])
-    assert {"_lifted", "_outward", "_outward_raw", "_determinant", "_adopt", "_best_fit", "_scratch",
-            "_query_row", "_orthogonalise", "_triangle_area"} <= {name for name, s in helpers.items() if s}
+    assert {"_lifted", "_outward", "_outward_raw", "_adopt", "_best_fit", "_triangle_area"} <= {
+        name for name, s in helpers.items() if s}
     for name, signatures in helpers.items():
         assert len(signatures) <= (2 if name == "_lifted" else 1), (name, signatures)
         assert not any("Literal" in signature for signature in signatures), (name, signatures)
@@ -86,3 +86,45 @@ def test_huge_weight_matrices_fall_back_to_scipy_with_the_same_values():
     weights.indices = weights.indices.astype(np.int64)
     weights.indptr = weights.indptr.astype(np.int64)
     np.testing.assert_allclose(dffd.deform(binding, pose), expected, rtol=0, atol=1e-14)
+
+
+def test_a_query_that_outgrows_the_work_arrays_is_computed_again_with_larger_ones():
+    # Sites on a sphere: a query at the centre is in every circumsphere, its cavity is the whole
+    # triangulation and its 300 natural neighbours overflow the first work arrays (64 neighbours).
+    rng = np.random.default_rng(8)
+    sites = rng.standard_normal((300, 3))
+    sites /= np.linalg.norm(sites, axis=1)[:, None]
+    queries = np.vstack([0.2 * rng.standard_normal((20, 3)), [[0.0, 0.0, 0.0]], 0.2 * rng.standard_normal((20, 3))])
+    for coordinates in ("sibson", "laplace"):
+        weights = lt.sibson_coordinates(sites, queries, coordinates=coordinates)
+        assert weights.getnnz(axis=1)[20] == 300
+        np.testing.assert_allclose(weights @ sites, queries, atol=1e-13, rtol=0)
+        np.testing.assert_allclose(np.asarray(weights.sum(axis=1)).ravel(), 1.0, atol=1e-14, rtol=0)
+        # the queries before and after the large one: the same bits as computed alone
+        for rows in (slice(0, 20), slice(21, 41)):
+            alone = lt.sibson_coordinates(sites, queries[rows], coordinates=coordinates)
+            part = weights[rows]
+            assert np.array_equal(part.indptr, alone.indptr) and np.array_equal(part.indices, alone.indices)
+            assert part.data.tobytes() == alone.data.tobytes()
+
+
+def test_the_per_simplex_passes_do_not_depend_on_how_many_simplices_they_see():
+    # determinants and lifted_hyperplanes run elementwise in numpy: a simplex's values are the same
+    # whether it is computed with all the others or alone.
+    from lattices.geometry.sibson import (COSPHERICAL, FLAT, SLIVER, NaturalNeighbours, determinants,
+                                          lifted_hyperplanes)
+
+    rng = np.random.default_rng(9)
+    grid = np.stack(np.meshgrid(*[np.linspace(0.0, 1.0, 4)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+    for sites in (grid + 1e-12 * rng.standard_normal(grid.shape), rng.uniform(0.0, 1.0, (60, 2))):
+        nn = NaturalNeighbours(sites)
+        scaled, simplices, orientation = nn._scaled, nn.simplices, nn.orientation
+        everything = determinants(scaled, simplices) + lifted_hyperplanes(scaled, simplices, orientation,
+                                                                          COSPHERICAL, SLIVER, FLAT)
+        quality = everything[4]
+        assert (quality < SLIVER).any() or sites.shape[1] == 2          # the grid has slivers to orthogonalise
+        for t in rng.choice(len(simplices), 25, replace=False):
+            alone = determinants(scaled, simplices[t:t + 1]) + lifted_hyperplanes(
+                scaled, simplices[t:t + 1], orientation[t:t + 1], COSPHERICAL, SLIVER, FLAT)
+            for whole, single in zip(everything, alone):
+                assert whole[t:t + 1].tobytes() == single.tobytes()
