@@ -254,13 +254,20 @@ class RBFBinding(LinearBinding):
         return out + self._polynomial() @ coefficients[m:]
 
 
-def _rows(function, n):
-    """``function(rows)`` over chunks of `lattices._kernels.scattered.ROWS` rows, on threads (`thread_map`).
+def _rows(function, n, size=None, threads=True):
+    """``function(rows)`` over chunks of ``size`` rows (`lattices._kernels.scattered.ROWS`), on threads.
 
     The chunks do not depend on the thread count and each writes only its
-    own rows, so neither do the bits.
+    own rows, so neither do the bits.  ``threads=False`` runs them in the
+    calling thread, in order (for work that calls a user's callable, which
+    need not be thread-safe).
     """
-    thread_map(function, chunks(n, kernels.ROWS))
+    parts = chunks(n, kernels.ROWS if size is None else size)
+    if threads:
+        thread_map(function, parts)
+    else:
+        for rows in parts:
+            function(rows)
 
 
 def _positive_integer(value, name):
@@ -612,8 +619,11 @@ class RBF(_ScatteredControls):
             return self._linear_binding(points, inside, arrays=arrays, meta={**meta, "layout": "sparse"},
                                         cls=RBFBinding)
         kernel_matrix = np.empty((n, self.n_controls))
-        for rows in chunks(n, label="RBF bind"):
+
+        def run(rows):
             kernel_matrix[rows] = self.kernel(cdist(points[rows], self._controls))
+
+        _rows(run, n, threads=self._phi is None)          # cdist and numpy release the GIL
         arrays["kernel"] = kernel_matrix
         return self._linear_binding(points, np.ones(n, dtype=bool), arrays=arrays, meta={**meta, "layout": "dense"},
                                     cls=RBFBinding)
@@ -660,8 +670,9 @@ class RBF(_ScatteredControls):
                                                    self.degree)])
             contract_rows(basis, chunk_group, operators, weights[rows])
 
-        # Chunks of a fixed size on threads (numpy and the kernel release the GIL), each writing its own rows.
-        thread_map(run, chunks(n, LOCAL_CHUNK))
+        # Chunks of a fixed size on threads (numpy and the kernel release the GIL), each writing its own rows;
+        # a kernel given as a callable runs in this thread.
+        _rows(run, n, LOCAL_CHUNK, threads=self._phi is None)
         return weights
 
     @classmethod
@@ -789,7 +800,8 @@ class IDW(_ScatteredControls):
         if self.radius is not None:
             return self._bind_local(points)
         dense = np.empty((m, n))
-        for rows in chunks(n, label="IDW bind"):
+
+        def run(rows):                   # cdist and numpy release the GIL: chunks on threads (`_rows`)
             distance = self._distances(points[rows])
             nearest = self._nearest(distance.min(axis=1), rows)
             on = distance == 0
@@ -801,6 +813,8 @@ class IDW(_ScatteredControls):
             weights = ratio * ratio if self.exponent == 2 else ratio ** self.exponent
             weights[hit] = on[hit]
             dense[:, rows] = (weights / weights.sum(axis=1, keepdims=True)).T
+
+        _rows(run, n)
         return self._linear_binding(points, np.ones(n, dtype=bool), arrays={"dense_weights": dense},
                                     cls=DenseLinearBinding)
 

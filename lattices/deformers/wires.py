@@ -623,8 +623,13 @@ class Wire(_DifferencedJacobian, Deformer):
             weight = weight * self._values("envelope", t)
         keep = weight != 0
         index, t, foot, weight = index[keep], t[keep], foot[keep], weight[keep]
-        arrays = {"index": index, "t": t, "offset": points[index] - foot,
-                  "tangent": reference.unit_tangent(t), "weight": weight}
+        tangent = np.empty((t.size, 3))
+
+        def tangents(rows):              # numpy releases the GIL: chunks on threads, row by row the same bits
+            tangent[rows] = reference.unit_tangent(t[rows])
+
+        thread_map(tangents, chunks(t.size, kernels.ROWS))
+        arrays = {"index": index, "t": t, "offset": points[index] - foot, "tangent": tangent, "weight": weight}
         for name in ("scale", "twist"):
             arrays[name] = self._values(name, t) if self._profiles[name] is not None else \
                 np.array([self.scale if name == "scale" else 0.0])
