@@ -53,8 +53,10 @@ def _reference_error(levels, points, displacement, adaptive=False, runs=1):
     return error, ms, deform_ms
 
 
-def run(quick: bool = False) -> list[dict]:
+def run(quick: bool = False, smoke: bool = False) -> list[dict]:
     """Benchmark rows (``section``, ``case``, ``median_ms``, ``runs``, ``target_ms`` and measures).
+
+    ``smoke`` (the test suite's size): fewer points than ``quick`` and one run.
 
     Parameters
     ----------
@@ -63,8 +65,8 @@ def run(quick: bool = False) -> list[dict]:
         10^5 points (10^6 for re-pose) and levels up to 4.
     """
     rng = np.random.default_rng(0)
-    runs = 2 if quick else 5
-    n = 10_000 if quick else 100_000
+    runs = 1 if smoke else 2 if quick else 5
+    n = 1_000 if smoke else 10_000 if quick else 100_000
     rows = []
     points = rng.uniform(-1, 1, (n, 3)) * [1.0, 0.8, 0.6]
     lattice = lt.CatmullClark.around(points)

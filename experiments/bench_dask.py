@@ -53,9 +53,10 @@ def _row(case, n, seconds, peak=None, same=None):
             "peak_bytes_per_point": None if peak is None else peak / n, "bit_identical": same}
 
 
-def run(quick: bool = False) -> list[dict]:
-    """Benchmark rows (see the module docstring)."""
-    n = 10**5 if quick else 10**7
+def run(quick: bool = False, smoke: bool = False) -> list[dict]:
+    """Benchmark rows (see the module docstring); ``smoke``: the test suite's size, 10^4 points and the threaded
+    scheduler instead of a local cluster."""
+    n = 10**4 if smoke else 10**5 if quick else 10**7
     rng = np.random.default_rng(0)
     lattice = lattices.Parallelepiped([0, 0, 0], np.eye(3), shape=5)
     pose = lattice.rest + rng.normal(0, 0.02, lattice.rest.shape)
@@ -76,10 +77,18 @@ def run(quick: bool = False) -> list[dict]:
         import lattices.dask as ldask
     except ImportError:                                        # the dask extra is missing
         return rows
-    m = 2 * 10**5 if quick else n
+    m = 2 * n if quick else n
+    if smoke:
+        # The test suite's size: dask's threaded scheduler in this process (no worker processes to start; the
+        # cluster is the quick and full runs' measurement).
+        start = time.perf_counter()
+        moved = ldask.deform(lattice, da.from_array(points, chunks=(n // 4, 3)), pose).compute(scheduler="threads")
+        rows.append(_row("dask, threaded scheduler", n, time.perf_counter() - start, None,
+                         bool(np.array_equal(moved, expected))))
+        return rows
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
                       silence_logs=40) as cluster, Client(cluster) as client:
-        chunk = 10**5 if quick else 10**6
+        chunk = 10**4 if smoke else 10**5 if quick else 10**6
         array = da.from_array(points[:m], chunks=(chunk, 3))
         client.compute(ldask.deform(lattice, array[:chunk], pose)).result()    # warm the workers
         start = time.perf_counter()

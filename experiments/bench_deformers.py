@@ -24,12 +24,15 @@ def _helix(n):
     return np.c_[np.cos(6 * s), np.sin(6 * s), 2 * s]
 
 
-def run(quick: bool = False) -> list[dict]:
-    """Benchmark rows (see the module docstring)."""
-    n = 10 ** 5 if quick else 10 ** 6
-    label = "1e5" if quick else "1e6"
+def run(quick: bool = False, smoke: bool = False) -> list[dict]:
+    """Benchmark rows (see the module docstring).
+
+    ``smoke`` (the test suite's size): fewer points than ``quick`` and one run.
+    """
+    n = 10 ** 4 if smoke else 10 ** 5 if quick else 10 ** 6
+    label = f"1e{int(round(np.log10(n)))}"
     factor = n / 10 ** 6
-    runs = 3 if quick else 5
+    runs = 1 if smoke else 3 if quick else 5
     rng = np.random.default_rng(0)
     points = rng.uniform([-1.5, -1.5, -0.5], [1.5, 1.5, 2.5], (n, 3))
     rows = []

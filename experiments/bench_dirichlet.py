@@ -36,8 +36,10 @@ TARGETS = {("coordinates", 3): 2000.0, ("coordinates", 2): 1000.0, "repose": 5.0
 SITES = 1000
 
 
-def run(quick: bool = False) -> list[dict]:
+def run(quick: bool = False, smoke: bool = False) -> list[dict]:
     """Benchmark rows: ``section``, ``case``, ``median_ms``, ``runs``, ``target_ms``, ...
+
+    ``smoke`` (the test suite's size): fewer points than ``quick`` and one run.
 
     Parameters
     ----------
@@ -50,8 +52,8 @@ def run(quick: bool = False) -> list[dict]:
         Coordinates rows carry ``mean_neighbours``; lattice rows carry
         ``binding_bytes_per_point``.
     """
-    n = 10_000 if quick else 100_000
-    runs = 2 if quick else 5
+    n = 1_000 if smoke else 10_000 if quick else 100_000
+    runs = 1 if smoke else 2 if quick else 5
     label = f"1e{int(round(np.log10(n)))}"
     rng = np.random.default_rng(0)
     rows = []

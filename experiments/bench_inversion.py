@@ -30,8 +30,10 @@ def curved_volume(seed: int = 0) -> BezierVolume:
     return BezierVolume(net + 0.03 * np.random.default_rng(seed).normal(size=net.shape))
 
 
-def run(quick: bool = False) -> list[dict]:
+def run(quick: bool = False, smoke: bool = False) -> list[dict]:
     """Benchmark rows: ``section``, ``case``, ``median_ms``, ``runs``, ``target_ms``, ...
+
+    ``smoke`` (the test suite's size): fewer points than ``quick`` and one run.
 
     Parameters
     ----------
@@ -44,8 +46,8 @@ def run(quick: bool = False) -> list[dict]:
         One row per case, with ``median_iterations``, ``converged_share`` and
         ``max_param_error`` (against the known parameters).
     """
-    n = 10_000 if quick else 100_000
-    runs = 2 if quick else 5
+    n = 1_000 if smoke else 10_000 if quick else 100_000
+    runs = 1 if smoke else 2 if quick else 5
     label = f"1e{int(round(np.log10(n)))} points"
     rng = np.random.default_rng(1)
     volume = curved_volume()

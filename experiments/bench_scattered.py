@@ -67,11 +67,14 @@ def _row(name, deformer, points, pose, runs, target_bind=None, target_pose=None)
     return row
 
 
-def run(quick: bool = False) -> list[dict]:
-    """Benchmark rows (see the module docstring)."""
+def run(quick: bool = False, smoke: bool = False) -> list[dict]:
+    """Benchmark rows (see the module docstring).
+
+    ``smoke`` (the test suite's size): fewer points than ``quick`` and one run.
+    """
     rng = np.random.default_rng(0)
-    scale = 100 if quick else 1
-    runs = 3 if quick else 5
+    scale = 1000 if smoke else 100 if quick else 1
+    runs = 1 if smoke else 3 if quick else 5
     targets = (lambda value: None) if quick else (lambda value: value)
     rows = []
 

@@ -38,16 +38,18 @@ def points_in_tets(lattice, n, seed=0):
     return np.einsum("ni,nij->nj", lam, lattice.vertices[lattice.cells[tets]])
 
 
-def run(quick: bool = False) -> list[dict]:
+def run(quick: bool = False, smoke: bool = False) -> list[dict]:
     """Benchmark rows: ``section``, ``case``, ``median_ms``, ``runs``, ``target_ms`` and extras.
+
+    ``smoke`` (the test suite's size): fewer points than ``quick`` and one run.
 
     Parameters
     ----------
     quick : bool
         The coarse bunny, 10^5 points and fewer runs (a smoke test).
     """
-    n = 100_000 if quick else 1_000_000
-    runs = 2 if quick else 5
+    n = 10_000 if smoke else 100_000 if quick else 1_000_000
+    runs = 1 if smoke else 2 if quick else 5
     label = f"1e{int(round(np.log10(n)))} points"
     model = lt.data.load("bunny_coarse" if quick else "bunny")
     start = time.perf_counter()

@@ -38,10 +38,13 @@ def wires(count: int = 5, segments: int = 200, radius: float = 0.3) -> list:
     return out
 
 
-def run(quick: bool = False) -> list[dict]:
-    """Benchmark rows (see the module docstring)."""
-    n = 10 ** 5 if quick else 10 ** 6
-    label = "1e5" if quick else "1e6"
+def run(quick: bool = False, smoke: bool = False) -> list[dict]:
+    """Benchmark rows (see the module docstring).
+
+    ``smoke`` (the test suite's size): fewer points than ``quick`` and one run.
+    """
+    n = 10 ** 4 if smoke else 10 ** 5 if quick else 10 ** 6
+    label = f"1e{int(round(np.log10(n)))}"
     factor = n / 10 ** 6
     rng = np.random.default_rng(0)
     points = rng.uniform([-1.5, -1.5, -0.5], [1.5, 1.5, 2.5], (n, 3))
@@ -49,7 +52,7 @@ def run(quick: bool = False) -> list[dict]:
     pose = [wire.curve.control_points + rng.normal(0.0, 0.05, wire.curve.control_points.shape)
             for wire in deformer.wires]
     deformer.deform(deformer.bind(points[:1000]), pose)            # compile the kernels first
-    bind_runs, runs = (2, 5) if quick else (3, 7)
+    bind_runs, runs = (1, 1) if smoke else (2, 5) if quick else (3, 7)
     bind_ms, binding = median_time(lambda: deformer.bind(points), bind_runs)
     share = f"{100 * binding.inside.mean():.0f}% influenced"
     rows = [{"section": "Wires", "case": f"bind {label} points to 5 wires of 200 segments ({share})",

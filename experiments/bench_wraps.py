@@ -44,13 +44,16 @@ def skin_points(mesh, n, offset, seed=0):
     return a[face] + u[:, None] * (b - a)[face] + v[:, None] * (c - a)[face] + lift * normal
 
 
-def run(quick: bool = False) -> list[dict]:
-    """Benchmark rows (see the module docstring)."""
+def run(quick: bool = False, smoke: bool = False) -> list[dict]:
+    """Benchmark rows (see the module docstring).
+
+    ``smoke`` (the test suite's size): fewer points than ``quick`` and one run.
+    """
     bunny = lattices.data.load("bunny")
     control = lattices.Wrap.from_mesh(bunny, CONTROL_FACES)
     edge = control.mean_edge_length
-    sizes = (10**4,) if quick else (10**5, 10**6)
-    runs = 3 if quick else 5
+    sizes = (10**3,) if smoke else (10**4,) if quick else (10**5, 10**6)
+    runs = 1 if smoke else 3 if quick else 5
     rng = np.random.default_rng(1)
     rows = []
     for factor, largest in RADII:

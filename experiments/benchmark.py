@@ -19,8 +19,8 @@ process on one core, and the bind of an edited 64-cell extended lattice;
 the targets of the speed work stand in one table beside the figures, and a
 log-log plot of bind and re-pose time against points goes next to the report
 (``performance_timing.png``).  Other sections (analytic and curve deformers,
-inversion) come from ``experiments/bench_*.py`` modules with a ``run(quick)``
-function.  The full run ends with what a first run costs
+inversion) come from ``experiments/bench_*.py`` modules with a ``run(quick,
+smoke)`` function.  The full run ends with what a first run costs
 (``experiments/bench_cold_start.py``): each deformer family's first bind and
 deform of the bunny in a fresh process with an empty numba cache, and warm;
 ``--cold-start`` runs only that section and replaces it in the report.
@@ -662,7 +662,7 @@ def main(argv=None) -> int:
                 module = importlib.import_module(name)
             except ImportError:
                 continue
-            sections[name] = module.run(args.quick)
+            sections[name] = module.run(args.quick, smoke=args.smoke)
     cold = None if args.quick or args.skip_sections else cold_start_lines(args.cold_runs, args.warm_runs)
     write_report(args.out, rows, huge, sections, args.quick, machine_figures, threads, busy, extended, cold,
                  args.smoke)

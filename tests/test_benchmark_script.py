@@ -7,7 +7,8 @@ import pytest
 
 def test_benchmark_writes_a_report(tmp_path, experiment):
     out = tmp_path / "performance.md"
-    assert experiment("benchmark").main(["--sizes", "500", "--runs", "1", "--skip-sections", "--out", str(out)]) == 0
+    assert experiment("benchmark").main(["--smoke", "--sizes", "500", "--runs", "1", "--skip-sections", "--out",
+                                         str(out)]) == 0
     text = out.read_text()
     assert "| bernstein | 5x5x5 | 500 |" in text and "| bspline | 8x8x8 | 500 |" in text
     assert "agree to 1e-10 on every case checked: True" in text

@@ -40,7 +40,7 @@ def test_gallery_wires_hold_their_ends_and_pull_the_middle(experiment):
 
 def test_wire_benchmark_rows(experiment, monkeypatch):
     bench = experiment("bench_wires")
-    rows = bench.run(quick=True)
+    rows = bench.run(quick=True, smoke=True)
     assert [row["section"] for row in rows] == ["Wires"] * 3
     assert all(row["median_ms"] > 0 and row["target_ms"] > 0 for row in rows)
     assert all(wire.curve.n_pieces == 200 for wire in bench.wires())
