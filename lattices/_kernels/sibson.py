@@ -84,10 +84,7 @@ def locate(queries, start, sites, simplices, neighbors, orientation, solid, eps,
             beyond, k_out, farthest, k, back, k_back, volume = (-np.inf, np.int64(-1), -np.inf, np.int64(-1),
                                                                 -np.inf, np.int64(-1), 0.0)
             for j in range(nv):
-                if solid_t:
-                    _outward_raw(sites, simplices, orientation, t, j, normal)
-                else:
-                    _outward(sites, simplices, orientation, t, j, normal)
+                _outward(sites, simplices, orientation, t, j, normal, not solid_t)
                 f = simplices[t, (j + 1) % nv]
                 distance = 0.0
                 for a in range(dim):
@@ -104,7 +101,7 @@ def locate(queries, start, sites, simplices, neighbors, orientation, solid, eps,
                     farthest, k = distance, j
             tolerance = eps * volume if solid_t else flat_eps
             if beyond > tolerance:
-                _outward(sites, simplices, orientation, t, k_out, normal)
+                _outward(sites, simplices, orientation, t, k_out, normal, np.bool_(True))
                 f = simplices[t, (k_out + 1) % nv]
                 distance = 0.0
                 for a in range(dim):
@@ -146,9 +143,10 @@ def _lifted(planes, t, x):
 
 
 @nb.njit(cache=True, boundscheck=False)
-def _outward_raw(sites, simplices, orientation, t, k, normal):
-    """Outward normal of the facet of ``t`` opposite its vertex ``k``, of length
-    twice the facet's area (3-D) or its length (2-D), into ``normal``.
+def _outward(sites, simplices, orientation, t, k, normal, unit):
+    """Outward normal of the facet of ``t`` opposite its vertex ``k`` into ``normal``: of unit length if
+    ``unit`` (zero for a facet of collinear sites, which has no plane, so that no side of it is beyond),
+    else of length twice the facet's area (3-D) or its length (2-D).
 
     ``∇_{v_k} det[v_1 - v_0, ..., v_d - v_0]`` points from the facet towards
     ``v_k`` in a positively oriented simplex; it is ``(-1)^k perp(a_1 - a_0)``
@@ -156,6 +154,9 @@ def _outward_raw(sites, simplices, orientation, t, k, normal):
     the facet's vertices in their order in the simplex.  Built from the
     facet alone and the simplex's orientation, so it is right for flat
     simplices too.  Returns the facet's size (its longest edge from ``a_0``).
+
+    Callers pass ``unit`` as a variable (``np.bool_(True)``), never the
+    constant ``True``, which would compile a ``Literal[bool]`` variant.
     """
     dim = sites.shape[1]
     # the facet's positions in increasing order
@@ -167,29 +168,22 @@ def _outward_raw(sites, simplices, orientation, t, k, normal):
         u0 = sites[a1, 0] - sites[a0, 0]
         u1 = sites[a1, 1] - sites[a0, 1]
         normal[0], normal[1] = sign * u1, -sign * u0          # -(-1)^k perp(u), perp(u) = (-u1, u0)
-        return np.sqrt(u0 * u0 + u1 * u1)
-    u0, u1, u2 = sites[a1, 0] - sites[a0, 0], sites[a1, 1] - sites[a0, 1], sites[a1, 2] - sites[a0, 2]
-    w0, w1, w2 = sites[a2, 0] - sites[a0, 0], sites[a2, 1] - sites[a0, 1], sites[a2, 2] - sites[a0, 2]
-    normal[0] = sign * (u1 * w2 - u2 * w1)
-    normal[1] = sign * (u2 * w0 - u0 * w2)
-    normal[2] = sign * (u0 * w1 - u1 * w0)
-    return max(np.sqrt(u0 * u0 + u1 * u1 + u2 * u2), np.sqrt(w0 * w0 + w1 * w1 + w2 * w2))
-
-
-@nb.njit(cache=True, boundscheck=False)
-def _outward(sites, simplices, orientation, t, k, normal):
-    """Unit outward normal of the facet of ``t`` opposite its vertex ``k`` into
-    ``normal`` (see `_outward_raw`; zero for a facet of collinear sites, which
-    has no plane, so that no side of it is beyond).  Returns the facet's size."""
-    dim = sites.shape[1]
-    size = _outward_raw(sites, simplices, orientation, t, k, normal)
-    length = 0.0
-    for a in range(dim):
-        length += normal[a] * normal[a]
-    length = np.sqrt(length)
-    scale = length if length > DEGENERATE_FACET * size ** (dim - 1) else np.inf
-    for a in range(dim):
-        normal[a] /= scale
+        size = np.sqrt(u0 * u0 + u1 * u1)
+    else:
+        u0, u1, u2 = sites[a1, 0] - sites[a0, 0], sites[a1, 1] - sites[a0, 1], sites[a1, 2] - sites[a0, 2]
+        w0, w1, w2 = sites[a2, 0] - sites[a0, 0], sites[a2, 1] - sites[a0, 1], sites[a2, 2] - sites[a0, 2]
+        normal[0] = sign * (u1 * w2 - u2 * w1)
+        normal[1] = sign * (u2 * w0 - u0 * w2)
+        normal[2] = sign * (u0 * w1 - u1 * w0)
+        size = max(np.sqrt(u0 * u0 + u1 * u1 + u2 * u2), np.sqrt(w0 * w0 + w1 * w1 + w2 * w2))
+    if unit:
+        length = 0.0
+        for a in range(dim):
+            length += normal[a] * normal[a]
+        length = np.sqrt(length)
+        scale = length if length > DEGENERATE_FACET * size ** (dim - 1) else np.inf
+        for a in range(dim):
+            normal[a] /= scale
     return size
 
 
@@ -340,7 +334,29 @@ def merge_slivers(sites, simplices, neighbors, orientation, planes, kinds, quali
             best, best_t, best_k = np.inf, np.int64(-1), np.int64(-1)
             for i in range(n_pending):
                 t = pending[i]
-                miss, k = _best_fit(sites, simplices, neighbors, orientation, planes, kinds, done, t, normal, outside)
+                # the settled neighbour across facet k (or the hull) whose hyperplane passes
+                # closest to the lifted vertex k of t (with `outside` only the hull and the
+                # neighbours merged into the outside count); k = -1 if none is settled (np.int64:
+                # the constant would compile a Literal[int] variant of `_adopt` and `_outward`)
+                miss, k = np.inf, np.int64(-1)
+                for j in range(nv):
+                    n = neighbors[t, j]
+                    v = simplices[t, j]
+                    if n >= 0:
+                        if not done[n] or (outside and kinds[n] != 2):
+                            continue
+                        fit_j = abs(_lifted(planes, n, sites[v]))
+                    else:
+                        size = _outward(sites, simplices, orientation, t, j, normal, np.bool_(True))
+                        if normal[0] == 0.0 and normal[1] == 0.0 and normal[dim - 1] == 0.0:
+                            continue          # a facet of collinear sites: no plane to merge into
+                        f = simplices[t, (j + 1) % nv]
+                        fit_j = 0.0
+                        for a in range(dim):
+                            fit_j += normal[a] * (sites[v, a] - sites[f, a])
+                        fit_j = abs(fit_j) / size
+                    if fit_j < miss:
+                        miss, k = fit_j, j
                 if k < 0:
                     continue
                 if miss <= fit:
@@ -368,37 +384,6 @@ def merge_slivers(sites, simplices, neighbors, orientation, planes, kinds, quali
 
 
 @nb.njit(cache=True, boundscheck=False)
-def _best_fit(sites, simplices, neighbors, orientation, planes, kinds, done, t, normal, outside):
-    """``(miss, k)``: the settled neighbour across facet ``k`` (or the hull) whose
-    hyperplane passes closest to the lifted vertex ``k`` of ``t``; ``k = -1`` if none is settled.
-
-    With ``outside`` only the hull and neighbours merged into the outside count.
-    """
-    dim = sites.shape[1]
-    nv = dim + 1
-    best, choice = np.inf, -1
-    for k in range(nv):
-        n = neighbors[t, k]
-        v = simplices[t, k]
-        if n >= 0:
-            if not done[n] or (outside and kinds[n] != 2):
-                continue
-            miss = abs(_lifted(planes, n, sites[v]))
-        else:
-            size = _outward(sites, simplices, orientation, t, k, normal)
-            if normal[0] == 0.0 and normal[1] == 0.0 and normal[dim - 1] == 0.0:
-                continue          # a facet of collinear sites: no plane to merge into
-            f = simplices[t, (k + 1) % nv]
-            miss = 0.0
-            for a in range(dim):
-                miss += normal[a] * (sites[v, a] - sites[f, a])
-            miss = abs(miss) / size
-        if miss < best:
-            best, choice = miss, k
-    return best, choice
-
-
-@nb.njit(cache=True, boundscheck=False)
 def _adopt(sites, simplices, neighbors, orientation, planes, kinds, t, k, normal):
     """Give ``t`` the hyperplane of its neighbour across facet ``k`` (the facet's plane on the hull)."""
     dim = sites.shape[1]
@@ -409,29 +394,13 @@ def _adopt(sites, simplices, neighbors, orientation, planes, kinds, t, k, normal
         for a in range(planes.shape[1]):
             planes[t, a] = planes[n, a]
     else:
-        size = _outward(sites, simplices, orientation, t, k, normal)
+        size = _outward(sites, simplices, orientation, t, k, normal, np.bool_(True))
         planes[t, 2 * dim] = 0.0
         kinds[t] = 2
         for a in range(dim):
             planes[t, a] = sites[simplices[t, (k + 1) % nv], a]
             planes[t, dim + a] = normal[a] / size
             planes[t, 2 * dim + 1 + a] = planes[t, a]
-
-
-@nb.njit(cache=True, boundscheck=False)
-def _triangle_area(face_q, f, planes, t, ends, c, k, n0, n1, n2):
-    """Signed area of the triangle (face_q[f], c_t, ends[c, k]) about the unit normal ``n`` (3-D).
-
-    ``(c - q) × (e - c)`` rather than ``(c - q) × (e - q)``: the apex ``q`` may
-    be a far vertex of the new cell (a query near a hull facet), and two long,
-    nearly parallel sides would cancel in the product.
-    """
-    w = planes.shape[1] - 3           # the centre c_t: the last three columns
-    c0, c1, c2 = planes[t, w], planes[t, w + 1], planes[t, w + 2]
-    q0, q1, q2 = face_q[f, 0], face_q[f, 1], face_q[f, 2]
-    u0, u1, u2 = c0 - q0, c1 - q1, c2 - q2
-    v0, v1, v2 = ends[c, k, 0] - c0, ends[c, k, 1] - c1, ends[c, k, 2] - c2
-    return 0.5 * (n0 * (u1 * v2 - u2 * v1) + n1 * (u2 * v0 - u0 * v2) + n2 * (u0 * v1 - u1 * v0))
 
 
 @kernel(fixed={"kinds": "int8"}, boundscheck=False, nogil=True)
@@ -578,7 +547,7 @@ def natural_neighbour_rows(queries, located, sites, simplices, neighbors, orient
                         else:
                             # the hull, or a flat simplex merged into the outside: the facet's
                             # own plane (a flat outside simplex may face either way)
-                            _outward(sites, simplices, orientation, t, k, normal)
+                            _outward(sites, simplices, orientation, t, k, normal, np.bool_(True))
                             o = simplices[t, (k + 1) % nv]
                             for a in range(dim):
                                 point[a] = sites[o, a]
@@ -673,9 +642,24 @@ def natural_neighbour_rows(queries, located, sites, simplices, neighbors, orient
                                 sign = orientation[t] * EDGE_PARITY3[e]
                                 if lv[c, edges[e, 0]] > lv[c, edges[e, 1]]:
                                     sign = -sign
-                                k0, k1 = others[e, 0], others[e, 1]
-                                face_area[f] += sign * (_triangle_area(face_q, f, planes, t, ends, c, k0, n0, n1, n2)
-                                                        - _triangle_area(face_q, f, planes, t, ends, c, k1, n0, n1, n2))
+                                # signed areas about n of the triangles (q_f, c_t, u) to the ends u
+                                # of the two half edges, as (c - q) × (u - c) rather than
+                                # (c - q) × (u - q): the apex q may be a far vertex of the new cell
+                                # (a query near a hull facet), and two long, nearly parallel sides
+                                # would cancel in the product
+                                c0, c1, c2 = planes[t, centre], planes[t, centre + 1], planes[t, centre + 2]
+                                u0, u1, u2 = c0 - face_q[f, 0], c1 - face_q[f, 1], c2 - face_q[f, 2]
+                                first, second = 0.0, 0.0
+                                for side in range(2):
+                                    k = others[e, side]
+                                    v0, v1, v2 = ends[c, k, 0] - c0, ends[c, k, 1] - c1, ends[c, k, 2] - c2
+                                    triangle = 0.5 * (n0 * (u1 * v2 - u2 * v1) + n1 * (u2 * v0 - u0 * v2)
+                                                      + n2 * (u0 * v1 - u1 * v0))
+                                    if side == 0:
+                                        first = triangle
+                                    else:
+                                        second = triangle
+                                face_area[f] += sign * (first - second)
                     else:
                         # length of B_ij times |p_j - p_i|, signed the same way: along the
                         # outward normal of edge ij, perp(p_j - p_i) up to its orientation

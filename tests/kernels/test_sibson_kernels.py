@@ -67,8 +67,7 @@ def test_the_compiled_helpers_compile_once(tmp_path):
                             capture_output=True, text=True, timeout=1800)
     assert result.returncode == 0, result.stderr[-3000:]
     helpers = json.loads(result.stdout.strip().splitlines()[-1])
-    assert {"_lifted", "_outward", "_outward_raw", "_adopt", "_best_fit", "_triangle_area"} <= {
-        name for name, s in helpers.items() if s}
+    assert {"_lifted", "_outward", "_adopt"} <= {name for name, s in helpers.items() if s}
     for name, signatures in helpers.items():
         assert len(signatures) <= (2 if name == "_lifted" else 1), (name, signatures)
         assert not any("Literal" in signature for signature in signatures), (name, signatures)
