@@ -152,11 +152,16 @@ def command_wall(command, cache: str, runs: int = 5) -> float:
     return statistics.median(_process(command, cache)[0] for _ in range(max(1, runs)))
 
 
-def run(cold_runs: int = 1, warm_runs: int = 3, cases=None, commands: bool = True) -> list[dict]:
-    """The section's rows: every case of ``cases`` (default `CASES`) cold and warm, then (``commands``) the
-    command-line rows.  A row: ``case``, ``cold_first_s``, ``warm_first_s``, ``cold_process_s``,
-    ``warm_process_s``, ``target_s``, ``met`` and the cold steps."""
+def run(cold_runs: int = 1, warm_runs: int = 3, cases=None, commands: bool = True, on_row=None) -> list[dict]:
+    """The section's rows: (``commands``) the command-line rows, then every case of ``cases`` (default `CASES`)
+    cold and warm.  A row: ``case``, ``cold_first_s``, ``warm_first_s``, ``cold_process_s``,
+    ``warm_process_s``, ``target_s``, ``met`` and the cold steps.  ``on_row(rows so far)`` is called after each
+    case (the report is written as the run goes, so that a run cut short keeps what it measured)."""
     rows = []
+    if commands:                                  # first: the cheap rows and the demo, then the families
+        rows += command_rows(cold_runs, warm_runs)
+        if on_row is not None:
+            on_row(rows)
     for name, build in (CASES if cases is None else cases).items():
         cold, warm = cold_and_warm(lambda cache: case_run(build, cache), cold_runs, warm_runs)
         rows.append(dict(case=name, cold_first_s=cold["first_s"], warm_first_s=warm["first_s"],
@@ -166,8 +171,8 @@ def run(cold_runs: int = 1, warm_runs: int = 3, cases=None, commands: bool = Tru
                          target_s=FAMILY_TARGET_S, met=cold["first_s"] <= FAMILY_TARGET_S))
         print(f"cold start: {name}: first build + bind + deform {cold['first_s']:.1f} s cold, "
               f"{warm['first_s']:.2f} s warm; process {cold['process_s']:.1f} / {warm['process_s']:.1f} s", flush=True)
-    if commands:
-        rows += command_rows(cold_runs, warm_runs)
+        if on_row is not None:
+            on_row(rows)
     return rows
 
 
@@ -199,8 +204,10 @@ def _seconds(value, digits: int = 1) -> str:
     return "" if value is None else f"{value:.{digits}f}"
 
 
-def section_lines(rows: list[dict], cold_runs: int = 1, warm_runs: int = 3, machine: str = "") -> list[str]:
-    """The report's section: how it was measured, then one table of the cases and one of the commands."""
+def section_lines(rows: list[dict], cold_runs: int = 1, warm_runs: int = 3, machine: str = "",
+                  missing=()) -> list[str]:
+    """The report's section: how it was measured, then one table of the cases and one of the commands;
+    ``missing`` names the cases not measured (yet)."""
     lines = [f"## {SECTION}", "",
              "What a first run costs. Each case runs in a fresh Python process with an empty `NUMBA_CACHE_DIR` of "
              "its own (cold: every kernel it calls compiles, as after an install), then in further fresh processes "
@@ -213,7 +220,8 @@ def section_lines(rows: list[dict], cold_runs: int = 1, warm_runs: int = 3, mach
              "`python experiments/benchmark.py --cold-start` (it replaces this section of the report in place); "
              f"measured {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}"
              + (f" on {machine}" if machine else f" with Python {platform.python_version()}") + ". Other work on "
-             "the machine while it ran makes these figures pessimistic.", "",
+             "the machine while it ran makes these figures pessimistic."
+             + (f" Not measured in this run: {', '.join(missing)}." if missing else ""), "",
              "| case | cold first s | warm first s | cold build / bind / deform s | cold import + load s | "
              "cold process s | warm process s | target (cold first) s | met |",
              "|---|---:|---:|---:|---:|---:|---:|---:|---|"]

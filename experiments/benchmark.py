@@ -636,11 +636,13 @@ def main(argv=None) -> int:
     parser.add_argument("--cold-runs", type=int, default=1,
                         help="cold processes per cold-start case (each compiles everything; default 1)")
     parser.add_argument("--warm-runs", type=int, default=3, help="warm processes per cold-start case (default 3)")
+    parser.add_argument("--cold-cases", nargs="+", default=None, metavar="CASE",
+                        help="only these cold-start cases (names of bench_cold_start.CASES; default all)")
     args = parser.parse_args(argv)
     args.quick = args.quick or args.smoke
     args.out = args.out or research_path("performance.md", args.quick)
     if args.cold_start:
-        return update_cold_start(args.out, args.cold_runs, args.warm_runs)
+        return update_cold_start(args.out, args.cold_runs, args.warm_runs, args.cold_cases)
     settle_allocator()
     before = roofline(args.quick, args.smoke)
     ticks = cpu_ticks()
@@ -669,23 +671,37 @@ def main(argv=None) -> int:
     return 0
 
 
+def _cold_start():
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    return importlib.import_module("bench_cold_start")
+
+
 def cold_start_lines(cold_runs: int = 1, warm_runs: int = 3) -> list[str]:
     """The report's cold-start section, measured now (`bench_cold_start`)."""
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    cold_start = importlib.import_module("bench_cold_start")
+    cold_start = _cold_start()
     rows = cold_start.run(cold_runs, warm_runs)
     return cold_start.section_lines(rows, cold_runs, warm_runs, machine())
 
 
-def update_cold_start(path: Path, cold_runs: int = 1, warm_runs: int = 3) -> int:
-    """Measure the cold-start section and replace it in the report at ``path`` (appended when it has none;
-    the report is created holding only this section when it does not exist)."""
-    lines = cold_start_lines(cold_runs, warm_runs)
-    cold_start = sys.modules["bench_cold_start"]
-    text = path.read_text() if path.is_file() else "# Performance\n"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(cold_start.replace_section(text, lines))
-    print(f"wrote {path} (section {cold_start.SECTION!r})")
+def update_cold_start(path: Path, cold_runs: int = 1, warm_runs: int = 3, cases=None) -> int:
+    """Measure the cold-start section (``cases``: names of `bench_cold_start.CASES`, default all) and replace it
+    in the report at ``path`` (appended when it has none; the report is created holding only this section when
+    it does not exist).  The section is rewritten after every case, so a run cut short keeps what it measured
+    and names the cases still missing."""
+    cold_start = _cold_start()
+    chosen = {name: cold_start.CASES[name] for name in (cases or cold_start.CASES)}
+    described = machine()
+
+    def write(rows):
+        done = {row["case"] for row in rows}
+        missing = [name for name in cold_start.CASES if name not in done]
+        lines = cold_start.section_lines(rows, cold_runs, warm_runs, described, missing)
+        text = path.read_text() if path.is_file() else "# Performance\n"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(cold_start.replace_section(text, lines))
+        print(f"wrote {path} (section {cold_start.SECTION!r}, {len(rows)} rows)", flush=True)
+
+    write(cold_start.run(cold_runs, warm_runs, cases=chosen, on_row=write))
     return 0
 
 

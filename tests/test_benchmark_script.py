@@ -112,7 +112,12 @@ def test_cold_start_section_is_replaced_in_place(experiment, monkeypatch, tmp_pa
     rows, _ = _cold_start_rows(cold_start, monkeypatch)
     report = tmp_path / "performance.md"
     report.write_text("# Performance\n\n## Targets\n\nt\n\n## Cold start\n\nold figures\n\n## Wires\n\nw\n")
-    monkeypatch.setattr(cold_start, "run", lambda cold_runs, warm_runs: rows)
+    def run(cold_runs, warm_runs, cases=None, on_row=None):
+        on_row(rows[:1])                                    # the section is written as the run goes
+        assert "Not measured in this run: parallelepiped, Bernstein 5^3" in report.read_text()
+        return rows
+
+    monkeypatch.setattr(cold_start, "run", run)
     assert benchmark.main(["--cold-start", "--out", str(report)]) == 0
     text = report.read_text()
     assert "old figures" not in text and text.count("## Cold start") == 1
