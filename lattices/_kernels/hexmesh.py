@@ -34,8 +34,8 @@ CORNERS = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
                     [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], dtype=np.int64)
 #: Child (VTK corner) of a cell that holds parameters whose halves are the bits
 #: ``(s, t, u)`` (index ``s + 2 t + 4 u``): child ``8 c + j`` holds corner ``j``.
-CHILD_OF_BITS = np.array([int(np.flatnonzero(np.all(CORNERS == (code & 1, (code >> 1) & 1, (code >> 2) & 1), axis=1))[0])
-                          for code in range(8)], dtype=np.int64)
+CHILD_OF_BITS = np.array([int(np.flatnonzero(np.all(CORNERS == (c & 1, (c >> 1) & 1, (c >> 2) & 1), axis=1))[0])
+                          for c in range(8)], dtype=np.int64)
 
 _QS = np.ascontiguousarray(CORNERS[:, 0])
 _QT = np.ascontiguousarray(CORNERS[:, 1])
@@ -109,8 +109,8 @@ def _add_tricubic(vertices, block, vs, ds, x, jac):  # pragma: no cover - compil
 
 
 @kernel(outputs=("params", "residual"), parallel=True, boundscheck=False)
-def invert_blended(vertices, blocks, rows, cells, weights, fine_vertices, fine_hexes, levels, points, params, iterations,
-                   tol, residual):  # pragma: no cover - compiled
+def invert_blended(vertices, blocks, rows, cells, weights, fine_vertices, fine_hexes, levels, points, params,
+                   iterations, tol, residual):  # pragma: no cover - compiled
     """Newton on each point's blended regular cell, from ``params`` (updated in place); relative residual out.
 
     The cell of row ``r`` maps by ``X = phi L + (1 - phi) T``: ``L`` the

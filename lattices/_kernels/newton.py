@@ -141,19 +141,6 @@ def _value_jacobian(net, shape, forms, basis, x, target, work, jac):  # pragma: 
     return _factorised(net, shape, forms, basis, x, target, work, jac, True, shape[0], shape[1], shape[2])
 
 
-@nb.njit(cache=True, boundscheck=False)
-def _value_cubic(net, shape, forms, basis, x, target, work):  # pragma: no cover - compiled
-    """`_value` of a tricubic cell (``shape`` (4, 4, 4)): the loops have constant bounds, which the
-    compiler unrolls; the same arithmetic."""
-    return _factorised(net, shape, forms, basis, x, target, work, work, False, 4, 4, 4)
-
-
-@nb.njit(cache=True, boundscheck=False)
-def _value_jacobian_cubic(net, shape, forms, basis, x, target, work, jac):  # pragma: no cover - compiled
-    """`_value_jacobian` of a tricubic cell: constant bounds, the same arithmetic."""
-    return _factorised(net, shape, forms, basis, x, target, work, jac, True, 4, 4, 4)
-
-
 @nb.njit(cache=True, boundscheck=False, inline="always")
 def _axis(forms, basis, a, degree, x, work, want):  # pragma: no cover - compiled
     """Basis values of axis ``a`` into ``work[2 a]`` (and, with ``want``, slopes into ``work[2 a + 1]``)."""
@@ -173,11 +160,12 @@ def _factorised(net, shape, forms, basis, x, target, work, jac, want, l, m, n): 
     """`_value` (``want`` False) or `_value_jacobian` (True) of a cell of ``(l, m, n)`` taps per axis.
 
     ``X = sum_i b_i (sum_j b_j (sum_k b_k P_ijk))``, the Jacobian alongside.
-    Inlined with a constant ``want`` (and, in the tricubic copies, constant
-    sizes and degrees), together with the basis helpers, so the compiler
-    drops the unused parts, unrolls the tricubic loops and keeps the basis
-    values in registers; a called, non-inlined evaluation is markedly slower
-    (the commit that introduced this has the figures).
+    Inlined with a constant ``want``, together with the basis helpers, so
+    the compiler drops the unused parts and keeps the basis values in
+    registers; a called, non-inlined evaluation is markedly slower (the
+    commit that introduced this has the figures).  Copies with the constant
+    sizes of a tricubic cell ran faster still but compiled for several
+    seconds more each, so there are none.
     """
     _axis(forms, basis, 0, l - 1, x[0], work, want)
     _axis(forms, basis, 1, m - 1, x[1], work, want)
@@ -293,20 +281,16 @@ def _where(taps, shape):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, boundscheck=False, inline="always")
-def _evaluate(net, cubic, shape, forms, basis, x, target, work):  # pragma: no cover - compiled
-    """`_value`, or `_value_cubic` for a tricubic cell."""
-    if cubic:
-        return _value_cubic(net, shape, forms, basis, x, target, work)
+def _evaluate(net, shape, forms, basis, x, target, work):  # pragma: no cover - compiled
+    """`_value`."""
     return _value(net, shape, forms, basis, x, target, work)
 
 
 @nb.njit(cache=True, boundscheck=False, inline="always")
-def _evaluate_jacobian(net, where, cubic, shape, forms, basis, x, target, work, jac):  # pragma: no cover - compiled
-    """`_value_jacobian_corners` when ``where`` has rows, else `_value_jacobian` or its tricubic copy."""
+def _evaluate_jacobian(net, where, shape, forms, basis, x, target, work, jac):  # pragma: no cover - compiled
+    """`_value_jacobian_corners` when ``where`` has rows, else `_value_jacobian`."""
     if where.shape[0] > 0:
         return _value_jacobian_corners(net, where, x, target, work, jac)
-    if cubic:
-        return _value_jacobian_cubic(net, shape, forms, basis, x, target, work, jac)
     return _value_jacobian(net, shape, forms, basis, x, target, work, jac)
 
 
@@ -369,11 +353,10 @@ def _newton(net, where, shape, forms, basis, target, x, tol, size, max_iter, dam
 def _newton_plain(net, where, shape, forms, basis, target, x, tol, size, max_iter, lo, hi, max_step, work, jac, rhs,
                   step):  # pragma: no cover - compiled
     """The plain rules of `_newton`."""
-    cubic = shape[0] == 4 and shape[1] == 4 and shape[2] == 4
     res = np.inf
     it = 0
     while True:
-        res = _evaluate_jacobian(net, where, cubic, shape, forms, basis, x, target, work, jac)
+        res = _evaluate_jacobian(net, where, shape, forms, basis, x, target, work, jac)
         if res / size <= tol or it == max_iter:
             break
         rhs[0], rhs[1], rhs[2] = -work[6, 0], -work[6, 1], -work[6, 2]
@@ -393,14 +376,13 @@ def _newton_plain(net, where, shape, forms, basis, target, x, tol, size, max_ite
 def _newton_damped(net, shape, forms, basis, target, x, tol, size, max_iter, lo, hi, singular, max_step, halvings, work,
                    jac, spare, normal, rhs, step, trial):  # pragma: no cover - compiled
     """The damped rules of `_newton`."""
-    cubic = shape[0] == 4 and shape[1] == 4 and shape[2] == 4
     damping = 0.0
-    res = _evaluate_jacobian(net, _NO_CORNERS, cubic, shape, forms, basis, x, target, work, jac)
+    res = _evaluate_jacobian(net, _NO_CORNERS, shape, forms, basis, x, target, work, jac)
     r0, r1, r2 = work[6, 0], work[6, 1], work[6, 2]
     fresh = True                                   # jac holds J(x)
     for it in range(max_iter):
         if not fresh:
-            res = _evaluate_jacobian(net, _NO_CORNERS, cubic, shape, forms, basis, x, target, work, jac)
+            res = _evaluate_jacobian(net, _NO_CORNERS, shape, forms, basis, x, target, work, jac)
             r0, r1, r2 = work[6, 0], work[6, 1], work[6, 2]
             fresh = True
         det = (jac[0, 0] * (jac[1, 1] * jac[2, 2] - jac[1, 2] * jac[2, 1])
@@ -440,9 +422,9 @@ def _newton_damped(net, shape, forms, basis, target, x, tol, size, max_iter, lo,
             for a in range(3):
                 trial[a] = min(max(x[a] + alpha * step[a], lo), hi)
             if h == 0 and not small:               # the likely next iterate: its Jacobian too
-                trial_res = _evaluate_jacobian(net, _NO_CORNERS, cubic, shape, forms, basis, trial, target, work, spare)
+                trial_res = _evaluate_jacobian(net, _NO_CORNERS, shape, forms, basis, trial, target, work, spare)
             else:
-                trial_res = _evaluate(net, cubic, shape, forms, basis, trial, target, work)
+                trial_res = _evaluate(net, shape, forms, basis, trial, target, work)
             if trial_res < res:
                 accepted = True
                 carried = h == 0 and not small
@@ -640,8 +622,7 @@ def _invert_candidates(begin, end, vertices, table, taps, shape, forms, basis, p
                         moved = True
                 clamped_res = res
                 if ok and moved:
-                    clamped_res = _evaluate(net, shape[0] == 4 and shape[1] == 4 and shape[2] == 4, shape, forms,
-                                            basis, clamped, target, work)
+                    clamped_res = _evaluate(net, shape, forms, basis, clamped, target, work)
                 took = ok and (within or clamped_res <= tol[c])
                 if took and clamped_res <= tol[c]:
                     for a in range(3):
