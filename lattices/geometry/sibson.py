@@ -212,20 +212,46 @@ def check_sites(sites, name: str = "sites") -> np.ndarray:
     return sites
 
 
+#: Simplices per block of the numpy passes over the simplices: a block's arrays stay in cache.
+CHUNK = 1 << 14
+
+
+def _components(sites, simplices):
+    """The simplices' vertex coordinates as ``(d + 1, d, m)``: each coordinate of each vertex contiguous over the simplices."""
+    m, nv = simplices.shape
+    dim = sites.shape[1]
+    columns = np.ascontiguousarray(sites.T)
+    vertices = np.ascontiguousarray(simplices.T)
+    corner = np.empty((nv, dim, m))
+    for a in range(dim):
+        corner[:, a] = columns[a][vertices]
+    return corner
+
+
+def _blocks(function, simplices, *per_simplex):
+    """``function`` over blocks of `CHUNK` simplices (and their rows of ``per_simplex``), results joined."""
+    parts = [function(simplices[i:i + CHUNK], *(a[i:i + CHUNK] for a in per_simplex))
+             for i in range(0, len(simplices), CHUNK)]
+    return tuple(np.concatenate([part[j] for part in parts]) for j in range(len(parts[0])))
+
+
 def determinants(sites, simplices) -> tuple[np.ndarray, np.ndarray]:
     """``det[v_1 - v_0, ..., v_d - v_0]`` of every simplex and its longest edge from ``v_0``.
 
     Elementwise over the simplices, each product and sum in the order of the
     scalar formula (cofactors along the first edge in 3-D), so that the
-    values do not depend on how many simplices there are.
+    values do not depend on how many simplices there are (they run in blocks
+    of `CHUNK`).
     """
-    corners = sites[simplices]
-    edges = corners[:, 1:] - corners[:, :1]
+    if len(simplices) > CHUNK:
+        return _blocks(lambda block: determinants(sites, block), simplices)
+    corner = _components(sites, simplices)
+    edge = corner[1:] - corner[:1]
     if sites.shape[1] == 2:
-        a0, a1, b0, b1 = edges[:, 0, 0], edges[:, 0, 1], edges[:, 1, 0], edges[:, 1, 1]
+        (a0, a1), (b0, b1) = edge
         longest = np.sqrt(np.maximum(a0 * a0 + a1 * a1, b0 * b0 + b1 * b1))
         return a0 * b1 - a1 * b0, longest
-    (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = (edges[:, r].T for r in range(3))
+    (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = edge
     longest = np.sqrt(np.maximum(np.maximum(a0 * a0 + a1 * a1 + a2 * a2, b0 * b0 + b1 * b1 + b2 * b2),
                                  c0 * c0 + c1 * c1 + c2 * c2))
     det = a0 * (b1 * c2 - b2 * c1) - a1 * (b0 * c2 - b2 * c0) + a2 * (b0 * c1 - b1 * c0)
@@ -233,10 +259,10 @@ def determinants(sites, simplices) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _sum_of_products(u, v):
-    """``Σ_a u[..., a] v[..., a]`` added from zero in the order of the last axis."""
-    total = np.zeros(u.shape[:-1])
-    for a in range(u.shape[-1]):
-        total += u[..., a] * v[..., a]
+    """``Σ_a u[a] v[a]`` added from zero in the order of the first axis."""
+    total = np.zeros(u.shape[1:])
+    for a in range(u.shape[0]):
+        total += u[a] * v[a]
     return total
 
 
@@ -250,21 +276,19 @@ def _orthogonalise(lifted, normal):
     (an orthonormal basis of a space that holds each row to round-off,
     whatever its conditioning) and over the normal removes the tilt; which
     hyperplane of the nearly cospherical sites' pencil it picks is decided by
-    round-off, and any one passes through them.  ``lifted`` is ``(k, d, d+1)``,
-    ``normal`` ``(k, d+1)``.
+    round-off, and any one passes through them.  ``lifted`` is ``(d, d+1, k)``,
+    ``normal`` ``(d+1, k)``, the simplices last.
     """
-    rows = lifted.shape[1]
+    rows = lifted.shape[0]
     basis = lifted.copy()
     for r in range(rows):
         for _ in range(2):
             for p in range(r):
-                dot = _sum_of_products(basis[:, p], basis[:, r])
-                basis[:, r] -= dot[:, None] * basis[:, p]
-        basis[:, r] /= np.sqrt(_sum_of_products(basis[:, r], basis[:, r]))[:, None]
+                basis[r] -= _sum_of_products(basis[p], basis[r]) * basis[p]
+        basis[r] /= np.sqrt(_sum_of_products(basis[r], basis[r]))
     for _ in range(2):
         for p in range(rows):
-            dot = _sum_of_products(basis[:, p], normal)
-            normal -= dot[:, None] * basis[:, p]
+            normal -= _sum_of_products(basis[p], normal) * basis[p]
     return np.sqrt(_sum_of_products(normal, normal))
 
 
@@ -281,62 +305,66 @@ def lifted_hyperplanes(sites, simplices, orientation, cospherical, sliver, flat)
     gives them a neighbour's.  Slivers (``quality < sliver``) have their
     normal orthogonalised to their lifted edges (`_orthogonalise`).
 
-    Elementwise over the simplices, every value computed in the order of the
-    scalar formula, so that the values do not depend on how many simplices
-    there are.  The normal of the lifted simplex is the vector of signed
-    minors of its lifted edges, scaled by its size: ``normal . u =
-    det[lifted rows; u]``, its last entry ``det(e/h)``.
+    Elementwise over the simplices (each coordinate contiguous over them),
+    every value computed in the order of the scalar formula, so that the
+    values do not depend on how many simplices there are.  The normal of the
+    lifted simplex is the vector of signed minors of its lifted edges, scaled
+    by its size: ``normal . u = det[lifted rows; u]``, its last entry
+    ``det(e/h)``.  Runs in blocks of `CHUNK` simplices.
     """
+    if len(simplices) > CHUNK:
+        return _blocks(lambda block, signs: lifted_hyperplanes(sites, block, signs, cospherical, sliver, flat),
+                       simplices, orientation)
     m, nv = simplices.shape
     dim = nv - 1
     beta_column, centre = 2 * dim, 2 * dim + 1
     planes = np.zeros((m, 3 * dim + 1))
     kinds = np.zeros(m, dtype=np.int8)
-    corners = sites[simplices]
-    anchor = corners[:, 0]
-    planes[:, :dim] = anchor
-    edges = corners[:, 1:] - corners[:, :1]
+    corner = _components(sites, simplices)
+    anchor = corner[0]
+    planes[:, :dim] = anchor.T
+    edge = corner[1:] - corner[:1]
     size = np.zeros(m)
     for r in range(dim):
-        size = np.maximum(size, _sum_of_products(edges[:, r], edges[:, r]))
+        size = np.maximum(size, _sum_of_products(edge[r], edge[r]))
     size = np.sqrt(size)
     with np.errstate(divide="ignore", invalid="ignore"):
         # lifted edges of the simplex scaled by its size: (e/h, |e/h|^2)
-        lifted = np.empty((m, dim, dim + 1))
-        lifted[:, :, :dim] = edges / size[:, None, None]
-        square = _sum_of_products(lifted[:, :, :dim], lifted[:, :, :dim])
-        lifted[:, :, dim] = square
+        lifted = np.empty((dim, dim + 1, m))
+        lifted[:, :dim] = edge / size
         product = np.ones(m)
         for r in range(dim):
-            product *= np.sqrt(square[:, r] + square[:, r] * square[:, r])
-        normal = np.empty((m, dim + 1))
-        L = [[lifted[:, r, a] for a in range(dim + 1)] for r in range(dim)]
+            square = _sum_of_products(lifted[r, :dim], lifted[r, :dim])
+            lifted[r, dim] = square
+            product *= np.sqrt(square + square * square)
+        normal = np.empty((dim + 1, m))
+        L = lifted
         if dim == 2:
-            normal[:, 0] = L[0][1] * L[1][2] - L[0][2] * L[1][1]
-            normal[:, 1] = L[0][2] * L[1][0] - L[0][0] * L[1][2]
-            normal[:, 2] = L[0][0] * L[1][1] - L[0][1] * L[1][0]
+            normal[0] = L[0, 1] * L[1, 2] - L[0, 2] * L[1, 1]
+            normal[1] = L[0, 2] * L[1, 0] - L[0, 0] * L[1, 2]
+            normal[2] = L[0, 0] * L[1, 1] - L[0, 1] * L[1, 0]
         else:
             for j in range(4):
                 c0, c1, c2 = (0 if j > 0 else 1), (1 if j > 1 else 2), (2 if j > 2 else 3)
-                minor = (L[0][c0] * (L[1][c1] * L[2][c2] - L[1][c2] * L[2][c1])
-                         - L[0][c1] * (L[1][c0] * L[2][c2] - L[1][c2] * L[2][c0])
-                         + L[0][c2] * (L[1][c0] * L[2][c1] - L[1][c1] * L[2][c0]))
-                normal[:, j] = minor if j % 2 == 1 else -minor
+                minor = (L[0, c0] * (L[1, c1] * L[2, c2] - L[1, c2] * L[2, c1])
+                         - L[0, c1] * (L[1, c0] * L[2, c2] - L[1, c2] * L[2, c0])
+                         + L[0, c2] * (L[1, c0] * L[2, c1] - L[1, c1] * L[2, c0]))
+                normal[j] = minor if j % 2 == 1 else -minor
         length = np.sqrt(_sum_of_products(normal, normal))
         quality = length / product
     keep = ~(quality < cospherical)
     slivers = np.flatnonzero(keep & (quality < sliver))
     if len(slivers):
-        bent = normal[slivers]
-        length[slivers] = _orthogonalise(lifted[slivers], bent)
-        normal[slivers] = bent
+        bent = normal[:, slivers]
+        length[slivers] = _orthogonalise(lifted[:, :, slivers], bent)
+        normal[:, slivers] = bent
     rows = np.flatnonzero(keep)
-    size, normal, anchor = size[rows], normal[rows], anchor[rows]
+    size, normal, anchor = size[rows], normal[:, rows], anchor[:, rows]
     # inside the sphere <=> ĥ > 0 <=> beta < 0 in a positively oriented simplex
     scale = -orientation[rows] / length[rows]
-    alpha = scale[:, None] * normal[:, :dim] / size[:, None]
-    planes[rows, dim:2 * dim] = alpha
-    unit_beta = scale * normal[:, dim]
+    alpha = scale * normal[:dim] / size
+    planes[rows, dim:2 * dim] = alpha.T
+    unit_beta = scale * normal[dim]
     settled = ~(unit_beta > flat)           # the others are inverted against their neighbours: merged later
     flat_rows = settled & (unit_beta > -flat)
     sphere = settled & ~flat_rows
@@ -345,8 +373,8 @@ def lifted_hyperplanes(sites, simplices, orientation, cospherical, sliver, flat)
     kinds[rows[flat_rows]] = 1
     beta = unit_beta / (size * size)
     planes[rows[settled], beta_column] = beta[settled]
-    planes[rows[flat_rows], centre:] = anchor[flat_rows]
-    planes[rows[sphere], centre:] = anchor[sphere] - alpha[sphere] / (2.0 * beta[sphere, None])
+    planes[rows[flat_rows], centre:] = anchor[:, flat_rows].T
+    planes[rows[sphere], centre:] = (anchor[:, sphere] - alpha[:, sphere] / (2.0 * beta[sphere])).T
     return planes, kinds, quality, done
 
 
