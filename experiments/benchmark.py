@@ -53,7 +53,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 import lattices as lt  # noqa: E402
-from lattices.backends._tensor_kernels import REPOSE_BLOCK as BLOCK  # noqa: E402
+from lattices._kernels.tensor_repose import REPOSE_BLOCK as BLOCK  # noqa: E402
 from lattices.backends.parallelepiped import BIND_CHUNK, BIND_WINDOW, SERIAL_BLOCKS, SERIAL_CHUNKS  # noqa: E402
 from lattices.cli import research_path  # noqa: E402
 from lattices.timing import median_time as _median  # noqa: E402

@@ -59,12 +59,11 @@ def test_a_binding_from_another_deformer_is_refused():
 
 
 def test_the_backends_subpackage_is_not_shadowed_by_the_registry():
-    import lattices.backends._tensor_kernels as kernels
     import lattices.backends.parallelepiped
 
     assert isinstance(lt.backends, types.ModuleType) and lt.backends.__name__ == "lattices.backends"
     assert lattices.backends.parallelepiped.Parallelepiped is lt.Parallelepiped
-    assert kernels.__name__ == "lattices.backends._tensor_kernels"
+    assert lattices.backends.parallelepiped.__name__ == "lattices.backends.parallelepiped"
     assert "backends" in dir(lt) and callable(lt.available_backends)
 
 

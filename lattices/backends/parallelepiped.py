@@ -47,9 +47,10 @@ from ..glossary import DEFAULT_CONTROLS
 from ..geometry.points import padded_box
 from ..threads import dynamic_blocks
 from . import register
-from ._tensor_kernels import (HORNER_WIDTH, MODES, add_contraction_2d, add_contraction_3d, add_polynomial_3d,
-                              add_values_3d, blocks_of_cells, cell_polynomials, close_gaps, count_cells, fill_binding,
-                              fill_windows, on_edge, tensor_values)
+from .._kernels.tensor_basis import tensor_values
+from .._kernels.tensor_bind import MODES, close_gaps, fill_windows
+from .._kernels.tensor_repose import (HORNER_WIDTH, add_contraction_2d, blocks_of_cells, cell_polynomials,
+                                      contraction_kernel, on_edge, polynomial_kernel)
 
 __all__ = ["Parallelepiped", "TensorBinding"]
 
@@ -66,8 +67,6 @@ BIND_CHUNK = 1 << 12
 #: Rows per window of a binding: its points are grouped by cell window by window, so
 #: that a re-pose writes (and reads) one window's rows, in cache, at a time.
 BIND_WINDOW = 1 << 14
-#: Bind in one pass (`fill_windows`), not two (`count_cells`, `fill_binding`: the same binding).
-ONE_PASS = True
 #: Chunks times cells at most: bounds the per-chunk cell counts of bind.
 BIND_COUNTS = 1 << 21
 #: Below this many bind chunks (or re-pose blocks of `REPOSE_BLOCK` points) the
@@ -127,18 +126,22 @@ class TensorBinding(LinearBinding):
         coordinate (`lattices.geometry.bases.span_polynomials`).
     """
 
-    def basis_values(self, dtype=None) -> list[np.ndarray]:
-        """Per-axis non-zero basis values of the bound rows, ``(w_a, m)`` each, computed from ``params``."""
+    def basis_values(self, dtype=np.float64) -> list[np.ndarray]:
+        """Per-axis non-zero basis values of the bound rows, ``(w_a, m)`` each, computed from ``params`` in float64.
+
+        ``dtype`` is float64 (the only one the kernel serves: its callers work in
+        double precision); float32 parameters convert exactly.
+        """
         missing = [key for key in BASIS_KEYS if key not in self.arrays]
         if missing:
             raise InputError(f"this binding lacks the basis constants {missing} (saved by an earlier version of "
                              "lattices, which kept knots instead of span polynomials); bind the points again")
         params = self.params
-        dtype = params.dtype if dtype is None else dtype
+        dtype = np.dtype(dtype)
         widths = self.degree + 1
         values = [np.empty((w, params.shape[1]), dtype=dtype) for w in widths]
-        tensor_values(params, self.cell_start, self.cell_offset, *_basis_constants(self.arrays, dtype), *values,
-                      *(() if len(values) == 3 else (values[0],)))
+        tensor_values(params.astype(dtype, copy=False), self.cell_start, self.cell_offset,
+                      *_basis_constants(self.arrays, dtype), *values, *(() if len(values) == 3 else (values[0],)))
         return values
 
     def _assemble_weights(self):
@@ -572,11 +575,9 @@ class Parallelepiped(LinearDeformer):
         chunk, window_rows = self._chunk_and_window(n)
         n_chunks = -(-n // chunk)
         inside = np.empty(n, dtype=bool)
-        common = (points, self.origin, self._inverse, self.axes, self._region[:, 0], self._region[:, 1],
+        common = (points, self.origin, self._inverse, self.axes, kernel["low"], kernel["high"],
                   BOUNDARY_TOLERANCE, MODES[self.outside], self.fade_distance or 1.0, kernel["knots"], kernel["n_knots"],
                   kernel["degree"], kernel["scale"], kernel["reciprocal"], kernel["spans"])
-        if not ONE_PASS:
-            return self._bind_two_pass(points, common, chunk, window_rows, inside)
         # Segments: the points of one window of rows and one cell, window by window.  A
         # re-pose then writes one window's rows at a time.
         counts = np.zeros((-(-n // window_rows), cells), dtype=np.int64)
@@ -592,32 +593,6 @@ class Parallelepiped(LinearDeformer):
             close_gaps(window_rows, per_window, index, params, fade)
             index, params, fade = index[:m].copy(), params[:, :m].copy(), fade[:m].copy() if fading else fade
         return self._tensor_binding(points, inside, index, params, fade, counts, window_rows)
-
-    def _bind_two_pass(self, points, common, chunk, window_rows, inside):
-        """`_bind` in two passes (`count_cells`, then `fill_binding`): the same binding, kept as its reference."""
-        n, dim = points.shape
-        n_chunks = -(-n // chunk)
-        counts = np.zeros((n_chunks, int(np.prod(self._spans))), dtype=np.int64)
-        with dynamic_blocks(n_chunks, SERIAL_CHUNKS):
-            count_cells(*common, chunk, inside, counts)
-        # Chunk c's first point of a segment goes after the segment's points of the window's
-        # earlier chunks.
-        window = np.arange(n_chunks) // (window_rows // chunk)
-        first_chunk = np.flatnonzero(np.r_[True, window[1:] != window[:-1]])
-        per_segment = np.add.reduceat(counts, first_chunk, axis=0)          # (windows, cells)
-        offsets = np.zeros(per_segment.size + 1, dtype=np.int64)
-        np.cumsum(per_segment.ravel(), out=offsets[1:])
-        m = int(offsets[-1])
-        position = np.cumsum(counts, axis=0)
-        position -= counts
-        position -= np.repeat(position[first_chunk], np.diff(np.r_[first_chunk, n_chunks]), axis=0)
-        position += offsets[:-1].reshape(per_segment.shape)[window]
-        index = np.empty(m, dtype=np.int64)
-        params = np.empty((dim, m), dtype=points.dtype)
-        fade = np.empty(m if self.outside == "fade" else 0, dtype=points.dtype)
-        with dynamic_blocks(n_chunks, SERIAL_CHUNKS):
-            fill_binding(*common, chunk, position, index, params, fade)
-        return self._tensor_binding(points, inside, index, params, fade, per_segment, window_rows)
 
     def _tensor_binding(self, points, inside, index, params, fade, per_segment, window_rows):
         """The `TensorBinding` of bind's arrays; ``per_segment[w, cell]`` counts window ``w``'s points of ``cell``."""
@@ -673,7 +648,8 @@ class Parallelepiped(LinearDeformer):
                 else:
                     monomials[a] = shifted_polynomials(coefficients[a], 0.5)
                     poly_lead[a], center[a] = lead[a], shift[a] + 0.5
-            cached = {"knots": knots, "n_knots": np.array(lengths, dtype=np.int64), "reciprocal": reciprocal,
+            cached = {"low": np.ascontiguousarray(self._region[:, 0]), "high": np.ascontiguousarray(self._region[:, 1]),
+                      "knots": knots, "n_knots": np.array(lengths, dtype=np.int64), "reciprocal": reciprocal,
                       "degree": np.array(self.degree, dtype=np.int64), "scale": np.array(self._scale, dtype=np.float64),
                       "spans": np.array(self._spans, dtype=np.int64), "binomial": binomial,
                       "coefficients": coefficients, "lead": lead, "shift": shift, "monomials": monomials,
@@ -730,16 +706,14 @@ class Parallelepiped(LinearDeformer):
         first, last, start = blocks_of_cells(binding.cell_offset, lo, active)
         constants = _basis_constants(self._kernel_constants(), dtype)
         grid = np.ascontiguousarray(displacement.reshape(*self.shape, displacement.shape[-1]), dtype=dtype)
-        if self.dim == 3:
-            with dynamic_blocks(first.size, SERIAL_BLOCKS):
-                if values is None:
-                    add_contraction_3d(binding.params, first, last, start, grid, rows, weight, base, out, *constants)
-                else:
-                    add_values_3d(*values, first, last, start, grid, rows, weight, base, out)
-            return out
         given = values or [np.zeros((w, 0), dtype=dtype) for w in self._widths]
+        params = binding.params if values is None else np.zeros((self.dim, 0), dtype=dtype)    # not read
         with dynamic_blocks(first.size, SERIAL_BLOCKS):
-            add_contraction_2d(binding.params, first, last, start, grid, rows, weight, base, out, *constants, *given)
+            if self.dim == 3:
+                contraction_kernel(self._widths[2])(params, first, last, start, grid, rows, weight, base, out,
+                                                    *constants, *given)
+            else:
+                add_contraction_2d(params, first, last, start, grid, rows, weight, base, out, *constants, *given)
         return out
 
     def _dense_cells(self, moved, starts):
@@ -791,8 +765,9 @@ class Parallelepiped(LinearDeformer):
             poly[:, 0, 0, 1] += scaled[2]
         misplaced = np.zeros(groups.size - 1, dtype=bool)
         with dynamic_blocks(first.size, SERIAL_BLOCKS, chunk=1):
-            add_polynomial_3d(binding.params, first, last, groups, cell, poly.astype(dtype, copy=False), lead, center,
-                              binding.index, weight, base, out, positions, window, slot, misplaced)
+            polynomial_kernel(*self._widths[1:])(binding.params, first, last, groups, cell, poly.astype(dtype, copy=False),
+                                                 lead, center, binding.index, weight, base, out, positions, window, slot,
+                                                 misplaced)
         if misplaced.any():
             raise InputError("`binding`: its rows do not increase within its segments; bind the points again")
         if positions and clamped.size:
@@ -811,7 +786,7 @@ class Parallelepiped(LinearDeformer):
         cached = binding.cache.get("clamped_places")
         if cached is None:
             params = binding.params
-            low, high = self._region.T.astype(params.dtype)
+            low, high = np.ascontiguousarray(self._region.T, dtype=params.dtype)
             flags = np.empty(params.shape[1], dtype=bool)
             on_edge(params, low, high, flags)
             cached = read_only(np.flatnonzero(flags), copy=False)
@@ -851,8 +826,8 @@ class Parallelepiped(LinearDeformer):
         in_order = keys.size > 1 and np.array_equal(window, binding.index[last - 1] // window_rows)
         groups = np.r_[np.flatnonzero(np.r_[True, window[1:] != window[:-1]]), first.size].astype(np.int64)
         slot = np.zeros(0, dtype=np.int32)
-        if every and in_order:
-            slot = np.full(binding.n_points, -1, dtype=np.int32 if binding.index.size < 2**31 else np.int64)
+        if every and in_order and binding.index.size < 2**31:       # else each task inverts its rows
+            slot = np.full(binding.n_points, -1, dtype=np.int32)
             slot[binding.index] = np.arange(binding.index.size)
         arrays = (first, last, groups, cell.astype(np.int64).ravel(), starts, center)
         plan = (*(read_only(a, copy=False) for a in arrays), window_rows if in_order else 0, read_only(slot, copy=False))

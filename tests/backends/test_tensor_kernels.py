@@ -2,8 +2,9 @@
 
 The fused bind is checked against weights assembled here independently
 (parameters by a linear solve, Bernstein terms from binomials, B-splines from
-scipy's design matrix, the fade from its definition); float32 against
-float64; the parallel kernels against the serial ones, bit for bit.
+scipy's design matrix, the fade from its definition) and against a binding
+built here in numpy (`two_pass_binding`); float32 against float64; the
+parallel kernels against the serial ones, bit for bit.
 """
 
 from math import comb
@@ -14,7 +15,7 @@ from scipy.interpolate import BSpline
 
 import lattices as lt
 from lattices.backends.parallelepiped import BIND_CHUNK, SERIAL_BLOCKS, SERIAL_CHUNKS
-from lattices.backends._tensor_kernels import REPOSE_BLOCK
+from lattices._kernels.tensor_repose import REPOSE_BLOCK
 from lattices.errors import InputError
 
 # Every basis, degree, knots and outside policy, in 3-D and 2-D.
@@ -277,6 +278,13 @@ def test_polynomial_repose_equals_the_basis_contraction_and_independent_weights(
     assert np.abs(q32 - q64).max() <= 1e-6 * np.abs(q64).max()
 
 
+def spy_on(monkeypatch, factory, call):
+    """Make ``parallelepiped.<factory>`` hand out kernels that run ``call(kernel, args)`` instead of ``kernel(*args)``."""
+    from lattices.backends import parallelepiped
+    make = getattr(parallelepiped, factory)
+    monkeypatch.setattr(parallelepiped, factory, lambda *widths: lambda *args: call(make(*widths), args))
+
+
 def test_a_partial_edit_takes_both_paths_and_each_cell_gets_its_own(monkeypatch):
     from lattices.backends import parallelepiped
     lat = lattice(dict(shape=(8, 7, 6), basis="bspline", degree=3), "clamp")
@@ -290,9 +298,8 @@ def test_a_partial_edit_takes_both_paths_and_each_cell_gets_its_own(monkeypatch)
     dense = lat._dense_cells(moved, binding.cell_start)
     assert dense.any() and not dense.all()
     calls = []
-    for name in ("add_polynomial_3d", "add_contraction_3d"):
-        kernel = getattr(parallelepiped, name)
-        monkeypatch.setattr(parallelepiped, name, lambda *a, kernel=kernel, name=name: (calls.append(name), kernel(*a)))
+    for name in ("polynomial_kernel", "contraction_kernel"):
+        spy_on(monkeypatch, name, lambda kernel, args: (calls.append(kernel.__name__), kernel(*args))[1])
     result = lat.deform(binding, pose)
     assert set(calls) == {"add_polynomial_3d", "add_contraction_3d"}
     expected = points + reference_weights(lat, points) @ (pose - lat.rest)
@@ -331,16 +338,14 @@ def test_rows_written_in_order_are_the_bits_of_the_scattered_writes(dtype, outsi
     pose = lat.rest + np.random.default_rng(15).normal(0, 0.05, lat.rest.shape)
     binding = lat.bind(points)
     assert binding.meta["window"] == BIND_CHUNK
-    windows = []
-    kernel = parallelepiped.add_polynomial_3d
+    windows, positions = [], []
 
-    def spy(*args):
+    def spy(kernel, args):
         windows.append(args[-3])
         positions.append(args[-4])
         return kernel(*args)
 
-    positions = []
-    monkeypatch.setattr(parallelepiped, "add_polynomial_3d", spy)
+    spy_on(monkeypatch, "polynomial_kernel", spy)
     in_order = lat.deform(binding, pose)
     assert windows == [BIND_CHUNK]                                          # no fall-back: rows in order
     assert positions == [outside == "identity"]
@@ -348,17 +353,20 @@ def test_rows_written_in_order_are_the_bits_of_the_scattered_writes(dtype, outsi
     assert np.array_equal(slot[binding.index], np.arange(binding.index.size))
     assert np.all(np.delete(slot, binding.index) == -1)                    # the rows not bound
 
-    def scattered(*args):
+    def scattered(kernel, args):
         return kernel(*args[:-3], 0, args[-2], args[-1])
 
-    def inverted(*args):                                                   # each task inverts its rows
+    def inverted(kernel, args):                                            # each task inverts its rows
         return kernel(*args[:-2], np.zeros(0, np.int32), args[-1])
 
     for variant in (scattered, inverted):
-        monkeypatch.setattr(parallelepiped, "add_polynomial_3d", variant)
+        monkeypatch.undo()
+        monkeypatch.setattr(parallelepiped, "BIND_WINDOW", BIND_CHUNK)
+        spy_on(monkeypatch, "polynomial_kernel", variant)
         assert np.array_equal(lat.deform(binding, pose), in_order)
     # A binding grouped by other windows than it says (as an older one may be) gets scattered writes.
-    monkeypatch.setattr(parallelepiped, "add_polynomial_3d", spy)
+    monkeypatch.undo()
+    spy_on(monkeypatch, "polynomial_kernel", spy)
     windows.clear()
     other = parallelepiped.TensorBinding(binding.kind, binding.fingerprint, binding.points, binding.inside,
                                          binding.n_controls, None, dict(binding.arrays),
@@ -392,23 +400,82 @@ def test_widest_vectors_marks_the_function_that_calls_it_and_changes_no_result()
     assert "prefer-vector-width" not in ir_plain
 
 
+def two_pass_binding(lat, points):
+    """The binding's arrays, inside flags and window built in numpy: locate every point, then sort by window and cell.
+
+    The same arithmetic as the bind kernel, in the same order (float64
+    parameters, sums left to right, no fused multiply-adds), so the same
+    bits; then a stable sort of the influenced points by (window, cell),
+    empty segments dropped.
+    """
+    from lattices.backends import parallelepiped
+    constants = lat._kernel_constants()
+    n, dim = points.shape
+    x = points.astype(np.float64)
+    low, high = constants["low"], constants["high"]
+    params = np.empty((dim, n))
+    within = np.ones(n, dtype=bool)
+    for a in range(dim):
+        if dim == 3:
+            d = x - lat.origin
+            s = lat._inverse[a, 0] * d[:, 0] + lat._inverse[a, 1] * d[:, 1] + lat._inverse[a, 2] * d[:, 2]
+        else:
+            s = 0.0
+            for j in range(dim):
+                s = s + lat._inverse[a, j] * (x[:, j] - lat.origin[j])
+        within &= (s >= low[a] - parallelepiped.BOUNDARY_TOLERANCE) & (s <= high[a] + parallelepiped.BOUNDARY_TOLERANCE)
+        params[a] = np.minimum(np.maximum(s, low[a]), high[a])
+    fade = np.where(within, 1.0, 1.0 if lat.outside == "clamp" else 0.0)
+    if lat.outside == "fade":
+        squared = 0.0
+        for j in range(dim):
+            corner = lat.origin[j]
+            for a in range(dim):
+                corner = corner + params[a] * lat.axes[a, j]
+            squared = squared + (x[:, j] - corner) ** 2
+        t = np.minimum(np.maximum(1.0 - np.sqrt(squared) / lat.fade_distance, 0.0), 1.0)
+        fade = np.where(within, 1.0, t * t * (3.0 - 2.0 * t))
+    inside = fade > 0.0
+    cell = np.zeros(n, dtype=np.int64)
+    starts = np.zeros((dim, n), dtype=np.int64)
+    for a in range(dim):
+        knots_n, degree = constants["n_knots"][a], constants["degree"][a]
+        if knots_n > 0:
+            guess = (constants["scale"][a] * params[a] - constants["knots"][a, degree]) * constants["reciprocal"][a]
+            last = knots_n - degree - 2
+            span = np.where(guess > 0.0, degree + np.minimum(guess, last - degree).astype(np.int64), degree)
+            starts[a] = span - degree
+        cell = cell * constants["spans"][a] + starts[a]
+    _, window = lat._chunk_and_window(n)
+    rows = np.flatnonzero(inside)
+    segment = (rows // window) * int(np.prod(lat._spans)) + cell[rows]
+    order = np.argsort(segment, kind="stable")
+    rows, segment = rows[order], segment[order]
+    keys, counts = np.unique(segment, return_counts=True)
+    arrays = {"index": rows, "params": params[:, rows].astype(points.dtype),
+              "cell_start": np.stack(np.unravel_index(keys % int(np.prod(lat._spans)), lat._spans), axis=1),
+              "cell_offset": np.r_[0, np.cumsum(counts)]}
+    if lat.outside == "fade":
+        arrays["fade"] = fade[rows].astype(points.dtype)
+    return arrays, inside, window
+
+
 @pytest.mark.parametrize("outside", OUTSIDE)
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 @pytest.mark.parametrize("case", [0, 3, 8])
-def test_the_one_pass_bind_equals_the_two_pass_bind(case, outside, dtype, monkeypatch):
+def test_the_one_pass_bind_equals_a_binding_built_in_numpy(case, outside, dtype):
     # Case 0 has one cell (rows written straight away), 3 and 8 many (sorted by cell per window).
     from lattices.backends import parallelepiped
     lat = lattice(CASES[case], outside)
     points = points_for(lat, 3 * parallelepiped.BIND_WINDOW + 555, seed=17).astype(dtype)
     one = lat.bind(points)
-    monkeypatch.setattr(parallelepiped, "ONE_PASS", False)
-    two = lat.bind(points)
-    assert sorted(one.arrays) == sorted(two.arrays)
-    for key in one.arrays:
-        assert one.arrays[key].dtype == two.arrays[key].dtype, key
-        assert np.array_equal(one.arrays[key], two.arrays[key]), key
+    expected, inside, window = two_pass_binding(lat, points)
+    for key, value in expected.items():
+        assert one.arrays[key].dtype == value.dtype or key in ("cell_start", "cell_offset"), key
+        assert np.array_equal(one.arrays[key], value), key
         assert one.arrays[key].flags.c_contiguous, key
-    assert np.array_equal(one.inside, two.inside) and dict(one.meta) == dict(two.meta)
+    assert sorted(one.arrays) == sorted(set(expected) | set(parallelepiped.BASIS_KEYS))
+    assert np.array_equal(one.inside, inside) and one.meta["window"] == window
     if outside != "clamp":
         assert one.index.size < len(points)              # some points out: the windows were moved together
     cells = int(np.prod(lat._spans))
@@ -421,7 +488,7 @@ def test_the_one_pass_bind_equals_the_two_pass_bind(case, outside, dtype, monkey
 def test_the_fused_cubic_and_quartic_passes_give_the_bits_of_the_row_by_row_horner(width, dtype):
     # A zero leading coefficient on the last axis adds only exact operations (0 t + c = c), so the
     # (w, w, w + 1) polynomial, which takes the row-by-row path, must give the bits of the fused (w, w, w) pass.
-    from lattices.backends._tensor_kernels import add_polynomial_3d
+    from lattices._kernels.tensor_repose import polynomial_kernel
     rng = np.random.default_rng(18)
     n, cells = 3000, 3
     params = rng.random((3, n)).astype(dtype)
@@ -438,8 +505,9 @@ def test_the_fused_cubic_and_quartic_passes_give_the_bits_of_the_row_by_row_horn
     results = []
     for q in (poly, padded):
         out = np.zeros((n, 3), dtype=dtype)
-        add_polynomial_3d(params, first, last, groups, cell, q.astype(dtype), lead, center, rows, np.zeros(0, dtype),
-                          base, out, False, 0, np.zeros(0, np.int32), np.zeros(2, dtype=bool))
+        polynomial_kernel(*q.shape[2:4])(params, first, last, groups, cell, q.astype(dtype), lead, center, rows,
+                                         np.zeros(0, dtype), base, out, False, 0, np.zeros(0, np.int32),
+                                         np.zeros(2, dtype=bool))
         results.append(out)
     assert np.array_equal(results[0], results[1])
     owner = np.repeat(cell, last - first)                                   # each bound row's cell
@@ -452,9 +520,8 @@ def test_the_fused_cubic_and_quartic_passes_give_the_bits_of_the_row_by_row_horn
 def _spy_positions(monkeypatch):
     """Record, per polynomial re-pose, whether the kernel was asked to write positions."""
     from lattices.backends import parallelepiped
-    kernel = parallelepiped.add_polynomial_3d
     seen = []
-    monkeypatch.setattr(parallelepiped, "add_polynomial_3d", lambda *a: (seen.append(a[-4]), kernel(*a))[1])
+    spy_on(monkeypatch, "polynomial_kernel", lambda kernel, args: (seen.append(args[-4]), kernel(*args))[1])
     return seen
 
 
@@ -532,7 +599,7 @@ def test_a_partial_edit_writes_positions_and_fixes_only_its_own_clamped_points(m
 @pytest.mark.parametrize("widths", [(4, 4, 4), (2, 3, 4), (5, 3, 2)])
 def test_cell_polynomials_shared_stages_give_the_bits_of_each_cell_on_its_own(widths):
     # The oracle: each cell sum-factorised on its own block, one axis at a time, each sum in increasing r.
-    from lattices.backends._tensor_kernels import cell_polynomials
+    from lattices._kernels.tensor_repose import cell_polynomials
     rng = np.random.default_rng(27)
     shape = (7, 6, 8)
     grid = rng.normal(0, 0.1, (*shape, 3))
@@ -563,9 +630,9 @@ def test_cell_polynomials_shared_stages_give_the_bits_of_each_cell_on_its_own(wi
 
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 def test_on_edge_flags_exactly_the_rows_with_a_parameter_on_a_bound(dtype):
-    from lattices.backends._tensor_kernels import BIND_CHUNK_ROWS, on_edge
+    from lattices._kernels.tensor_repose import EDGE_ROWS, on_edge
     rng = np.random.default_rng(28)
-    n = 2 * BIND_CHUNK_ROWS + 123                                          # several tasks and a short one
+    n = 2 * EDGE_ROWS + 123                                          # several tasks and a short one
     low, high = np.array([0.0, 0.25, -1.0], dtype=dtype), np.array([1.0, 0.75, 2.0], dtype=dtype)
     params = (low[:, None] + rng.random((3, n)) * (high - low)[:, None]).astype(dtype)
     hit = rng.choice(n, 300, replace=False)
