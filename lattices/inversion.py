@@ -813,7 +813,7 @@ def _newton_for(volume):
 
 
 def _compiled_newton(volume, points, params, tol_abs, max_iter):
-    """`_newton` on a `BezierVolume` by the compiled iteration (`lattices._kernels.newton.invert_cells`).
+    """`_newton` on a `BezierVolume` by the compiled iteration (`lattices._kernels.newton.invert_damped`).
 
     The same steps, safeguards and counts, one point at a time; the cell is
     evaluated by sum factorisation, so values agree with `_newton`'s to
@@ -824,9 +824,9 @@ def _compiled_newton(volume, points, params, tol_abs, max_iter):
     converged = np.zeros(n, dtype=bool)
     iterations = np.zeros(n, dtype=np.int64)
     if n:
-        _kernel.invert_cells(*volume._kernel_cell, np.zeros(n, dtype=np.int64), points, float(tol_abs),
-                             int(max_iter), True, False, -4.0, 5.0, SINGULAR, MAX_STEP, HALVINGS, params, np.empty(n),
-                             converged, iterations)
+        _kernel.run_chunks(_kernel.invert_damped, n, *volume._kernel_cell, np.zeros(n, dtype=np.int64),
+                           np.ascontiguousarray(points, dtype=np.float64), float(tol_abs), int(max_iter), -4.0, 5.0,
+                           SINGULAR, MAX_STEP, HALVINGS, params, np.empty(n), converged, iterations)
     return params, converged, iterations
 
 

@@ -11,18 +11,18 @@ structure of the cell's map to the controls: one addition per tap without
 an extraction, per-axis factors for B-spline extraction (``(b_s M_s) (x)
 (b_t M_t) (x) (b_u M_u)``), a dense map otherwise.
 
-The parallel loops call plain compiled functions per block of `BLOCK` points
-(numba optimises those better than the body of a parallel loop); each point
-writes only its own outputs, so results do not depend on the thread count.
+The entry points are serial loops over a range of points that release the
+GIL: callers run chunks of a constant size on Python threads
+(`lattices._kernels.newton.run_chunks`); each point writes only its own
+outputs, so results do not depend on the thread count.
 """
 
 from __future__ import annotations
 
 import numba as nb
 import numpy as np
-from numba import prange
 
-from . import BLOCK, kernel
+from . import kernel
 
 __all__ = ["WEIGHT_KINDS", "candidate_cells", "weight_rows"]
 
@@ -40,9 +40,9 @@ def _bernstein(n, x, out):  # pragma: no cover - compiled
         out[j] = saved
 
 
-@kernel(outputs=("count", "order"), parallel=True, boundscheck=False)
-def candidate_cells(points, boxes, margin, origins, inverses, voxel_low, voxel_size, per_axis, voxel_first,
-                    voxel_cells, count, order):  # pragma: no cover - compiled
+@kernel(outputs=("count", "order"), nogil=True, boundscheck=False)
+def candidate_cells(first, last, points, boxes, margin, origins, inverses, voxel_low, voxel_size, per_axis,
+                    voxel_first, voxel_cells, count, order):  # pragma: no cover - compiled
     """The cells whose box (grown by ``margin``) holds each point, the likeliest first.
 
     Voxel ``v`` of the grid (``per_axis^3`` voxels of ``voxel_size`` from
@@ -52,17 +52,9 @@ def candidate_cells(points, boxes, margin, origins, inverses, voxel_low, voxel_s
     k)`` with ``k`` the longest voxel list), sorted by the distance of the
     cell's affine projection ``(x - origins[c]) @ inverses[c].T`` outside the
     unit box, then by cell (a stable insertion sort).
+
+    Points ``first:last``; callers run chunks of points through `lattices._kernels.newton.run_chunks`.
     """
-    n = points.shape[0]
-    for blk in prange((n + BLOCK - 1) // BLOCK):
-        _candidate_cells(blk * BLOCK, min(n, (blk + 1) * BLOCK), points, boxes, margin, origins, inverses, voxel_low,
-                         voxel_size, per_axis, voxel_first, voxel_cells, count, order)
-
-
-@nb.njit(cache=True, boundscheck=False)
-def _candidate_cells(first, last, points, boxes, margin, origins, inverses, voxel_low, voxel_size, per_axis,
-                     voxel_first, voxel_cells, count, order):  # pragma: no cover - compiled
-    """Points ``first:last`` of `candidate_cells`."""
     key = np.empty(max(order.shape[1], 1))
     target = np.empty(3)
     for p in range(first, last):
@@ -108,10 +100,10 @@ def _candidate_cells(first, last, points, boxes, margin, origins, inverses, voxe
 WEIGHT_KINDS = ("dense", "slots", "tensor")
 
 
-@kernel(outputs=("indices", "data"), fixed={"indptr": "int32", "indices": "int32"}, parallel=True,
+@kernel(outputs=("indices", "data"), fixed={"indptr": "int32", "indices": "int32"}, nogil=True,
         boundscheck=False)
-def weight_rows(cell, params, degree, kind, maps, slots, axis0, axis1, axis2, sizes, position, columns, widths,
-                indptr, indices, data):  # pragma: no cover - compiled
+def weight_rows(first, last, cell, params, degree, kind, maps, slots, axis0, axis1, axis2, sizes, position, columns,
+                widths, indptr, indices, data):  # pragma: no cover - compiled
     """CSR rows of ``W``: row ``p`` holds the Bernstein products at ``params[p]`` mapped to cell ``cell[p]``'s columns.
 
     Cell ``c``'s columns are ``columns[c, :widths[c]]`` (``indptr`` is
@@ -127,17 +119,9 @@ def weight_rows(cell, params, degree, kind, maps, slots, axis0, axis1, axis2, si
       Bernstein values ``b`` and ``M0 = axis0[c, :, :sizes[c, 0]]`` (and so
       on); entry ``q`` of the Kronecker product (C order) goes to position
       ``position[c, q]`` of the row.
+
+    Points ``first:last``; callers run chunks of points through `lattices._kernels.newton.run_chunks`.
     """
-    n = cell.size
-    for blk in prange((n + BLOCK - 1) // BLOCK):
-        _weight_rows(blk * BLOCK, min(n, (blk + 1) * BLOCK), cell, params, degree, kind, maps, slots, axis0, axis1,
-                     axis2, sizes, position, columns, widths, indptr, indices, data)
-
-
-@nb.njit(cache=True, boundscheck=False)
-def _weight_rows(first, last, cell, params, degree, kind, maps, slots, axis0, axis1, axis2, sizes, position, columns,
-                 widths, indptr, indices, data):  # pragma: no cover - compiled
-    """Rows ``first:last`` of `weight_rows`."""
     l, m, o = degree[0], degree[1], degree[2]
     b0 = np.empty(l + 1)
     b1 = np.empty(m + 1)

@@ -6,7 +6,7 @@ which is not one polynomial, so it has its own Newton iteration here
 (`invert_blended`), with the plain rules of `lattices._kernels.newton`:
 full steps shortened to a longest entry of 1, parameters clamped to
 [-2, 3].  Trilinear cells and tricubic blocks, which are polynomials, are
-inverted by `lattices._kernels.newton.invert_cells`.
+inverted by `lattices._kernels.newton.invert_plain`.
 
 `add_displacements` deforms: per point, the trilinear weights of its finest
 cell, or the blend of B-spline and trilinear weights of its regular cell,
@@ -15,17 +15,18 @@ times the displacements of their vertices.
 Corners are numbered in VTK's hexahedron order (`CORNERS`).  Strict IEEE
 arithmetic, as everywhere in the package: a reassociated sum may round
 differently in a freshly compiled and a cache-loaded copy of a kernel.  The
-parallel loops call plain compiled functions per block of `BLOCK` points;
-each point writes only its own outputs.
+entry points are serial loops over a range of points that release the GIL:
+callers run chunks of a constant size on Python threads
+(`lattices._kernels.newton.run_chunks`); each point writes only its own
+outputs, so results do not depend on the thread count.
 """
 
 from __future__ import annotations
 
 import numba as nb
 import numpy as np
-from numba import prange
 
-from . import BLOCK, kernel
+from . import kernel
 
 __all__ = ["CORNERS", "CHILD_OF_BITS", "add_displacements", "invert_blended"]
 
@@ -108,10 +109,10 @@ def _add_tricubic(vertices, block, vs, ds, x, jac):  # pragma: no cover - compil
                     jac[k, 2] += w2 * c
 
 
-@kernel(outputs=("params", "residual"), parallel=True, boundscheck=False)
-def invert_blended(vertices, blocks, rows, cells, weights, fine_vertices, fine_hexes, levels, points, params,
-                   iterations, tol, residual):  # pragma: no cover - compiled
-    """Newton on each point's blended regular cell, from ``params`` (updated in place); relative residual out.
+@kernel(outputs=("params", "residual"), nogil=True, boundscheck=False)
+def invert_blended(first, last, vertices, blocks, rows, cells, weights, fine_vertices, fine_hexes, levels, points,
+                   params, iterations, tol, residual):  # pragma: no cover - compiled
+    """Newton on the blended regular cell of points ``first:last``, from ``params`` (updated); relative residual out.
 
     The cell of row ``r`` maps by ``X = phi L + (1 - phi) T``: ``L`` the
     uniform tricubic B-spline of its block ``blocks[r]`` (64 vertices, C
@@ -123,17 +124,9 @@ def invert_blended(vertices, blocks, rows, cells, weights, fine_vertices, fine_h
     clamped to [-2, 3], at most ``iterations`` steps, stopping at ``tol``
     relative to the block's middle cell (its corners (1,1,1) and (2,2,2))
     or at a singular Jacobian.
+
+    Callers run chunks of points through `lattices._kernels.newton.run_chunks`.
     """
-    n = points.shape[0]
-    for blk in prange((n + BLOCK - 1) // BLOCK):
-        _invert_blended(blk * BLOCK, min(n, (blk + 1) * BLOCK), vertices, blocks, rows, cells, weights, fine_vertices,
-                        fine_hexes, levels, points, params, iterations, tol, residual)
-
-
-@nb.njit(cache=True, boundscheck=False)
-def _invert_blended(first, last, vertices, blocks, rows, cells, weights, fine_vertices, fine_hexes, levels, points,
-                    params, iterations, tol, residual):  # pragma: no cover - compiled
-    """Points ``first:last`` of `invert_blended`."""
     side = 1 << levels
     prm = np.empty(3)
     vs = np.empty((3, 4))
@@ -247,10 +240,10 @@ def _invert_blended(first, last, vertices, blocks, rows, cells, weights, fine_ve
 
 
 @kernel(outputs=("out",), fixed={"kind": "int8", "cell": "int32", "fine_hexes": "int32", "blocks": "int32"},
-        parallel=True, boundscheck=False)
-def add_displacements(kind, cell, params, fine_hexes, fine, blocks, coarse, regular, limit, levels,
+        nogil=True, boundscheck=False)
+def add_displacements(first, last, kind, cell, params, fine_hexes, fine, blocks, coarse, regular, limit, levels,
                       out):  # pragma: no cover - compiled
-    """``out[p] += sum_j w_j D[v_j]``: the displacement of each bound point of a Catmull-Clark lattice.
+    """``out[p] += sum_j w_j D[v_j]``: the displacement of bound points ``first:last`` of a Catmull-Clark lattice.
 
     ``kind[p]`` 0 (outside: nothing), 1 (trilinear over the finest cell
     ``cell[p]`` of ``fine_hexes``, displacements ``fine``) or 2 (regular cell
@@ -259,17 +252,9 @@ def add_displacements(kind, cell, params, fine_hexes, fine, blocks, coarse, regu
     the finest descendant of level-0 cell ``regular[cell[p]]`` holding the
     parameters; ``phi`` from the corner weights ``limit[cell[p]]``, exactly 1
     or 0 when they all are).
+
+    Callers run chunks of points through `lattices._kernels.newton.run_chunks`.
     """
-    n = kind.shape[0]
-    for blk in prange((n + BLOCK - 1) // BLOCK):
-        _add_displacements(blk * BLOCK, min(n, (blk + 1) * BLOCK), kind, cell, params, fine_hexes, fine, blocks, coarse,
-                           regular, limit, levels, out)
-
-
-@nb.njit(cache=True, boundscheck=False)
-def _add_displacements(first, last, kind, cell, params, fine_hexes, fine, blocks, coarse, regular, limit, levels,
-                       out):  # pragma: no cover - compiled
-    """Points ``first:last`` of `add_displacements`."""
     side = 1 << levels
     bs = np.empty(4)
     bt = np.empty(4)

@@ -21,7 +21,10 @@ given per cell
 A cell is evaluated by sum factorisation (``sum_i b_i sum_j b_j sum_k b_k
 P_ijk``: ``O(l m n)`` per component, the Jacobian alongside).
 
-Two sets of rules, the ``damped`` argument, keep the behaviour of each caller:
+Two sets of rules keep the behaviour of each caller, each behind entry points
+of its own (`invert_damped` and `invert_candidates`, `invert_plain`), so that a
+family compiles only the rules it uses; they share the evaluations, the
+gather and the 3 x 3 solve:
 
 - *damped* (`lattices.inversion`, the extended lattice): Newton where ``J``
   is well conditioned (Hadamard ratio above ``singular``) and undamped,
@@ -39,24 +42,31 @@ Two sets of rules, the ``damped`` argument, keep the behaviour of each caller:
   stopping at the tolerance, after ``max_iter`` steps or at a singular
   Jacobian.
 
-Each point writes only its own outputs, in blocks of `BLOCK` points, so
-results do not depend on the thread count.
+The entry points are serial loops that release the GIL (``nogil``): callers
+split the points into chunks of `ROWS` (`run_chunks`) and run them on Python
+threads (`lattices.threads.thread_map`).  Each point writes only its own
+outputs and the chunk size is a constant, so results do not depend on the
+thread count.  A ``parallel=True`` loop compiled several times slower, and
+inlining at numba's IR level is kept only for the sum-factorised evaluation
+with its basis helpers, where it pays at run time.
 """
 
 from __future__ import annotations
 
 import numba as nb
 import numpy as np
-from numba import prange
 
-from . import BLOCK, kernel
+from ..threads import thread_map
+from . import kernel
 
-__all__ = ["FORMS", "invert_cells", "invert_candidates", "value", "value_jacobian"]
+__all__ = ["FORMS", "ROWS", "invert_candidates", "invert_damped", "invert_plain", "run_chunks", "value",
+           "value_jacobian"]
 
 #: Basis forms per axis, by index.
 FORMS = ("bernstein", "power")
-#: ``where`` of a cell not evaluated corner by corner.
-_NO_CORNERS = np.zeros((0, 3), dtype=np.int64)
+#: Points per call when a caller splits an inversion over Python threads (`run_chunks`): enough work per call to
+#: dwarf the Python overhead of a call, and a constant, so that the results do not depend on the thread count.
+ROWS = 1 << 12
 
 
 # -- bases ---------------------------------------------------------------------------------
@@ -280,21 +290,7 @@ def _where(taps, shape):  # pragma: no cover - compiled
     return where
 
 
-@nb.njit(cache=True, boundscheck=False, inline="always")
-def _evaluate(net, shape, forms, basis, x, target, work):  # pragma: no cover - compiled
-    """`_value`."""
-    return _value(net, shape, forms, basis, x, target, work)
-
-
-@nb.njit(cache=True, boundscheck=False, inline="always")
-def _evaluate_jacobian(net, where, shape, forms, basis, x, target, work, jac):  # pragma: no cover - compiled
-    """`_value_jacobian_corners` when ``where`` has rows, else `_value_jacobian`."""
-    if where.shape[0] > 0:
-        return _value_jacobian_corners(net, where, x, target, work, jac)
-    return _value_jacobian(net, shape, forms, basis, x, target, work, jac)
-
-
-@nb.njit(cache=True, boundscheck=False, inline="always")
+@nb.njit(cache=True, boundscheck=False)
 def _solve3(m, rhs, out):  # pragma: no cover - compiled
     """``m @ out = rhs`` by the adjugate (rows of ``m``); ``out = 0`` and False when singular."""
     c00 = m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1]
@@ -330,33 +326,24 @@ def _scale(vertices, row, taps, diagonals):  # pragma: no cover - compiled
     return np.sqrt(longest) if longest > 0.0 else 1.0
 
 
-@nb.njit(cache=True, boundscheck=False, inline="always")
-def _newton(net, where, shape, forms, basis, target, x, tol, size, max_iter, damped, lo, hi, singular, max_step,
-            halvings, work, jac, spare, normal, rhs, step, trial):  # pragma: no cover - compiled
-    """Newton from ``x`` (updated) by the ``damped`` or plain rules (module notes).
-
-    Returns ``(converged, iterations, residual)``, ``residual`` being
-    ``|X(x) - target|`` at the returned ``x`` and ``converged`` whether
-    ``residual / size`` is within ``tol``.  ``net`` is the cell's gathered
-    net; the plain rules evaluate a degree-1 cell corner by corner
-    (`_value_jacobian_corners`, ``net`` in the table's order) when
-    ``where`` has rows, by sum factorisation otherwise.
-    """
-    if damped:
-        return _newton_damped(net, shape, forms, basis, target, x, tol, size, max_iter, lo, hi, singular, max_step,
-                              halvings, work, jac, spare, normal, rhs, step, trial)
-    return _newton_plain(net, where, shape, forms, basis, target, x, tol, size, max_iter, lo, hi, max_step, work, jac,
-                         rhs, step)
-
-
 @nb.njit(cache=True, boundscheck=False)
-def _newton_plain(net, where, shape, forms, basis, target, x, tol, size, max_iter, lo, hi, max_step, work, jac, rhs,
-                  step):  # pragma: no cover - compiled
-    """The plain rules of `_newton`."""
+def _newton_plain(net, corners, where, shape, forms, basis, target, x, tol, size, max_iter, lo, hi, max_step, work,
+                  jac, rhs, step):  # pragma: no cover - compiled
+    """Plain Newton from ``x`` (updated; module notes): ``(converged, steps, residual)``.
+
+    ``residual`` is ``|X(x) - target|`` at the returned ``x``, ``converged``
+    whether ``residual / size`` is within ``tol``.  With ``corners`` the
+    degree-1 cell is evaluated corner by corner (`_value_jacobian_corners`,
+    ``net`` in the table's order, ``where`` the corners' parameters), by sum
+    factorisation otherwise.
+    """
     res = np.inf
     it = 0
     while True:
-        res = _evaluate_jacobian(net, where, shape, forms, basis, x, target, work, jac)
+        if corners:
+            res = _value_jacobian_corners(net, where, x, target, work, jac)
+        else:
+            res = _value_jacobian(net, shape, forms, basis, x, target, work, jac)
         if res / size <= tol or it == max_iter:
             break
         rhs[0], rhs[1], rhs[2] = -work[6, 0], -work[6, 1], -work[6, 2]
@@ -375,14 +362,19 @@ def _newton_plain(net, where, shape, forms, basis, target, x, tol, size, max_ite
 @nb.njit(cache=True, boundscheck=False)
 def _newton_damped(net, shape, forms, basis, target, x, tol, size, max_iter, lo, hi, singular, max_step, halvings, work,
                    jac, spare, normal, rhs, step, trial):  # pragma: no cover - compiled
-    """The damped rules of `_newton`."""
+    """Damped Newton / Levenberg-Marquardt from ``x`` (updated; module notes): ``(converged, iterations, residual)``.
+
+    ``residual`` is ``|X(x) - target|`` at the returned ``x``, ``converged``
+    whether ``residual / size`` is within ``tol``; ``net`` is the cell's
+    gathered net (`_gather`).
+    """
     damping = 0.0
-    res = _evaluate_jacobian(net, _NO_CORNERS, shape, forms, basis, x, target, work, jac)
+    res = _value_jacobian(net, shape, forms, basis, x, target, work, jac)
     r0, r1, r2 = work[6, 0], work[6, 1], work[6, 2]
     fresh = True                                   # jac holds J(x)
     for it in range(max_iter):
         if not fresh:
-            res = _evaluate_jacobian(net, _NO_CORNERS, shape, forms, basis, x, target, work, jac)
+            res = _value_jacobian(net, shape, forms, basis, x, target, work, jac)
             r0, r1, r2 = work[6, 0], work[6, 1], work[6, 2]
             fresh = True
         det = (jac[0, 0] * (jac[1, 1] * jac[2, 2] - jac[1, 2] * jac[2, 1])
@@ -422,9 +414,9 @@ def _newton_damped(net, shape, forms, basis, target, x, tol, size, max_iter, lo,
             for a in range(3):
                 trial[a] = min(max(x[a] + alpha * step[a], lo), hi)
             if h == 0 and not small:               # the likely next iterate: its Jacobian too
-                trial_res = _evaluate_jacobian(net, _NO_CORNERS, shape, forms, basis, trial, target, work, spare)
+                trial_res = _value_jacobian(net, shape, forms, basis, trial, target, work, spare)
             else:
-                trial_res = _evaluate(net, shape, forms, basis, trial, target, work)
+                trial_res = _value(net, shape, forms, basis, trial, target, work)
             if trial_res < res:
                 accepted = True
                 carried = h == 0 and not small
@@ -474,47 +466,80 @@ def value_jacobian(vertices, row, taps, shape, forms, basis, x, target, work, ja
     return _value_jacobian(net, shape, forms, basis, x, target, work, jac)
 
 
-@kernel(outputs=("params", "residual", "converged", "iterations"), parallel=True, boundscheck=False)
-def invert_cells(vertices, table, taps, shape, forms, basis, diagonals, rows, points, tol, max_iter, damped, direct,
-                 lo, hi, singular, max_step, halvings, params, residual, converged,
-                 iterations):  # pragma: no cover - compiled
-    """Newton for each point in its own cell, from ``params`` (updated in place).
+def run_chunks(function, n: int, *args) -> None:
+    """``function(first, last, *args)`` over the chunks ``[first, last)`` of `ROWS` points out of ``n``.
+
+    On Python threads (`lattices.threads.thread_map`); one chunk runs in the
+    calling thread.  The entry points take the whole arrays with the chunk's
+    bounds, so no slice of an output is made and every chunk writes its own
+    rows.
+    """
+    chunks = [(first, min(n, first + ROWS)) for first in range(0, n, ROWS)]
+    thread_map(lambda chunk: function(chunk[0], chunk[1], *args), chunks)
+
+
+@nb.njit(cache=True, boundscheck=False)
+def _begin(taps, shape):  # pragma: no cover - compiled
+    """The scratch of a loop over points: the net ``(T, 3)`` and ``work`` ``(8, max(shape) + 1)``."""
+    return np.empty((taps.shape[0], 3)), np.empty((8, max(shape[0], shape[1], shape[2]) + 1))
+
+
+@kernel(outputs=("params", "residual", "converged", "iterations"), nogil=True, boundscheck=False)
+def invert_damped(first, last, vertices, table, taps, shape, forms, basis, diagonals, rows, points, tol, max_iter, lo,
+                  hi, singular, max_step, halvings, params, residual, converged,
+                  iterations):  # pragma: no cover - compiled
+    """Damped Newton for points ``first:last``, each in its own cell, from ``params`` (updated in place).
 
     Point ``p`` lies in cell ``rows[p]``, whose net is ``vertices[table[rows[p],
     taps]]`` in C order over ``shape`` ``(3,)``; ``forms`` ``(3,)`` indexes
     `FORMS` per axis, ``basis`` ``(3, w, w)`` the power-form matrices (read
     for ``"power"`` axes only).  ``tol`` is relative to the cell's length
     (`_scale` of the tap pairs ``diagonals`` ``(d, 2)``; absolute without
-    pairs) and ``residual`` is reported in the same unit.  ``damped`` picks
-    the rules (module notes); ``iterations`` counts Jacobian evaluations
-    (damped) or steps (plain).  ``direct`` (plain rules only) evaluates the
-    cell tap by tap in the order of its table row instead of by sum
-    factorisation, for degree-1 cells (a trilinear cell's 8 corners): the
-    arithmetic of a corner-by-corner evaluation over the table's columns.
+    pairs) and ``residual`` is reported in the same unit.  The damped rules
+    (module notes); ``iterations`` counts Jacobian evaluations.  Callers run
+    chunks of points through `run_chunks`.
     """
-    n = points.shape[0]
-    for blk in prange((n + BLOCK - 1) // BLOCK):
-        _invert_cells(blk * BLOCK, min(n, (blk + 1) * BLOCK), vertices, table, taps, shape, forms, basis, diagonals,
-                      rows, points, tol, max_iter, damped, direct, lo, hi, singular, max_step, halvings, params,
-                      residual, converged, iterations)
-
-
-@nb.njit(cache=True, boundscheck=False)
-def _invert_cells(first, last, vertices, table, taps, shape, forms, basis, diagonals, rows, points, tol, max_iter,
-                  damped, direct, lo, hi, singular, max_step, halvings, params, residual, converged,
-                  iterations):  # pragma: no cover - compiled
-    """Points ``first:last`` of `invert_cells` (a plain loop: compiled apart from the parallel one)."""
-    corners = direct and not damped and shape[0] == 2 and shape[1] == 2 and shape[2] == 2
-    where = _where(taps, shape) if corners else np.zeros((0, 3), dtype=np.int64)
-    net = np.empty((taps.shape[0], 3))
-    width = max(shape[0], shape[1], shape[2]) + 1
-    work = np.empty((8, width))
+    net, work = _begin(taps, shape)
     jac = np.empty((3, 3))
     spare = np.empty((3, 3))
     normal = np.empty((3, 3))
     rhs = np.empty(3)
     step = np.empty(3)
     trial = np.empty(3)
+    x = np.empty(3)
+    target = np.empty(3)
+    for p in range(first, last):
+        row = table[rows[p]]
+        size = _scale(vertices, row, taps, diagonals)
+        _gather(vertices, row, taps, net)
+        for a in range(3):
+            target[a] = points[p, a]
+            x[a] = params[p, a]
+        ok, its, res = _newton_damped(net, shape, forms, basis, target, x, tol, size, max_iter, lo, hi, singular,
+                                      max_step, halvings, work, jac, spare, normal, rhs, step, trial)
+        for a in range(3):
+            params[p, a] = x[a]
+        residual[p] = res / size
+        converged[p] = ok
+        iterations[p] = its
+
+
+@kernel(outputs=("params", "residual", "converged", "iterations"), nogil=True, boundscheck=False)
+def invert_plain(first, last, vertices, table, taps, shape, forms, basis, diagonals, rows, points, tol, max_iter,
+                 direct, lo, hi, max_step, params, residual, converged, iterations):  # pragma: no cover - compiled
+    """Plain Newton for points ``first:last``, as `invert_damped` with the plain rules (module notes).
+
+    ``iterations`` counts steps.  ``direct`` evaluates a degree-1 cell (a
+    trilinear cell's 8 corners) tap by tap in the order of its table row
+    instead of by sum factorisation: the arithmetic of a corner-by-corner
+    evaluation over the table's columns.
+    """
+    corners = direct and shape[0] == 2 and shape[1] == 2 and shape[2] == 2
+    where = _where(taps, shape) if corners else np.zeros((0, 3), dtype=np.int64)
+    net, work = _begin(taps, shape)
+    jac = np.empty((3, 3))
+    rhs = np.empty(3)
+    step = np.empty(3)
     x = np.empty(3)
     target = np.empty(3)
     for p in range(first, last):
@@ -527,8 +552,8 @@ def _invert_cells(first, last, vertices, table, taps, shape, forms, basis, diago
         for a in range(3):
             target[a] = points[p, a]
             x[a] = params[p, a]
-        ok, its, res = _newton(net, where, shape, forms, basis, target, x, tol, size, max_iter, damped, lo, hi,
-                               singular, max_step, halvings, work, jac, spare, normal, rhs, step, trial)
+        ok, its, res = _newton_plain(net, corners, where, shape, forms, basis, target, x, tol, size, max_iter, lo, hi,
+                                     max_step, work, jac, rhs, step)
         for a in range(3):
             params[p, a] = x[a]
         residual[p] = res / size
@@ -536,15 +561,14 @@ def _invert_cells(first, last, vertices, table, taps, shape, forms, basis, diago
         iterations[p] = its
 
 
-@kernel(outputs=("cell", "params", "converged", "residual", "iterations", "inside"), parallel=True,
-        boundscheck=False)
-def invert_candidates(vertices, table, taps, shape, forms, basis, points, first, candidates, origins, inverses,
-                      samples, sample_params, tol, boundary, max_iter, lo, hi, singular, max_step, halvings, cell,
-                      params, converged, residual, iterations, inside):  # pragma: no cover - compiled
-    """Invert every point through its candidate cells in order, until one takes it (damped rules).
+@kernel(outputs=("cell", "params", "converged", "residual", "iterations", "inside"), nogil=True, boundscheck=False)
+def invert_candidates(begin, end, vertices, table, taps, shape, forms, basis, points, first, candidates, origins,
+                      inverses, samples, sample_params, tol, boundary, max_iter, lo, hi, singular, max_step, halvings,
+                      cell, params, converged, residual, iterations, inside):  # pragma: no cover - compiled
+    """Invert points ``begin:end`` through their candidate cells in order, until one takes it (damped rules).
 
     Point ``p``'s candidates are ``candidates[first[p]:first[p + 1]]``, cells
-    as in `invert_cells` on the unit parameter box.  Each is tried from its
+    as in `invert_damped` on the unit parameter box.  Each is tried from its
     affine projection ``(x - origins[c]) @ inverses[c].T``; if none takes the
     point, each again from the nearest of its ``samples[c]`` (the cell's
     points at ``sample_params``).  ``tol`` ``(c,)`` are absolute tolerances.
@@ -554,25 +578,9 @@ def invert_candidates(vertices, table, taps, shape, forms, basis, points, first,
     tolerance.  An attempt replaces the current one when it is inside or has
     a smaller residual.  Outputs per point: the cell that took it (-1: none),
     its parameters, converged, the residual, the iterations over all
-    attempts and inside.
+    attempts and inside.  Callers run chunks of points through `run_chunks`.
     """
-    n = points.shape[0]
-    for blk in prange((n + BLOCK - 1) // BLOCK):
-        _invert_candidates(blk * BLOCK, min(n, (blk + 1) * BLOCK), vertices, table, taps, shape, forms, basis, points,
-                           first, candidates, origins, inverses, samples, sample_params, tol, boundary, max_iter, lo,
-                           hi, singular, max_step, halvings, cell, params, converged, residual, iterations, inside)
-
-
-@nb.njit(cache=True, boundscheck=False)
-def _invert_candidates(begin, end, vertices, table, taps, shape, forms, basis, points, first, candidates, origins,
-                       inverses, samples, sample_params, tol, boundary, max_iter, lo, hi, singular, max_step,
-                       halvings, cell, params, converged, residual, iterations,
-                       inside):  # pragma: no cover - compiled
-    """Points ``begin:end`` of `invert_candidates`."""
-    where = np.zeros((0, 3), dtype=np.int64)
-    net = np.empty((taps.shape[0], 3))
-    width = max(shape[0], shape[1], shape[2]) + 1
-    work = np.empty((8, width))
+    net, work = _begin(taps, shape)
     jac = np.empty((3, 3))
     spare = np.empty((3, 3))
     normal = np.empty((3, 3))
@@ -607,9 +615,9 @@ def _invert_candidates(begin, end, vertices, table, taps, shape, forms, basis, p
                             nearest, near_d = k, d
                     for a in range(3):
                         x[a] = sample_params[nearest, a]
-                ok, its, res = _newton(net, where, shape, forms, basis, target, x, tol[c], 1.0,
-                                       max_iter, True, lo, hi, singular, max_step, halvings, work, jac, spare, normal,
-                                       rhs, step, trial)
+                ok, its, res = _newton_damped(net, shape, forms, basis, target, x, tol[c], 1.0, max_iter, lo, hi,
+                                              singular, max_step, halvings, work, jac, spare, normal, rhs, step,
+                                              trial)
                 total += its
                 # Inside/outside: clamp onto the box where that keeps the tolerance.
                 within = True
@@ -622,7 +630,7 @@ def _invert_candidates(begin, end, vertices, table, taps, shape, forms, basis, p
                         moved = True
                 clamped_res = res
                 if ok and moved:
-                    clamped_res = _evaluate(net, shape, forms, basis, clamped, target, work)
+                    clamped_res = _value(net, shape, forms, basis, clamped, target, work)
                 took = ok and (within or clamped_res <= tol[c])
                 if took and clamped_res <= tol[c]:
                     for a in range(3):

@@ -75,6 +75,7 @@ from scipy.spatial import cKDTree
 
 from .._kernels.arrays import counting_order
 from .._kernels.hexmesh import add_displacements
+from .._kernels.newton import run_chunks
 from ..core import LinearBinding, LinearDeformer, chunks
 from ..declared import Param
 from ..errors import InputError, as_array, as_count, as_points, as_positive, as_shape
@@ -733,8 +734,9 @@ class CatmullClark(LinearDeformer):
         for matrix in self._matrices:
             fine = matrix @ fine
         out = binding.points.copy()
-        add_displacements(binding.mode, binding.cell, binding.params, self._fine_hexes, fine, self._blocks, displacement,
-                          self._regular_cells, self._limit, self.levels, out)
+        run_chunks(add_displacements, out.shape[0], binding.mode, binding.cell, binding.params, self._fine_hexes,
+                   np.ascontiguousarray(fine), self._blocks, displacement, self._regular_cells, self._limit, self.levels,
+                   out)
         return out
 
 

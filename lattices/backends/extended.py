@@ -69,12 +69,10 @@ from ..core import LinearBinding, LinearDeformer
 from ..declared import Param
 from ..errors import DegenerateError, InputError, as_array, as_count, as_points, as_positive, as_shape, check_choice
 from ..glossary import DEFAULT_CONTROLS
-from .._kernels import BLOCK, SERIAL_BLOCKS
 from ..geometry.points import padded_box
 from ..inversion import BOUNDARY, HALVINGS, MAX_STEP, METHODS, SINGULAR, BezierVolume, invert
-from ..threads import dynamic_blocks
 from .._kernels.extended import WEIGHT_KINDS, candidate_cells, weight_rows
-from .._kernels.newton import FORMS, invert_candidates
+from .._kernels.newton import FORMS, invert_candidates, run_chunks
 from . import register
 from .parallelepiped import Parallelepiped
 
@@ -986,19 +984,17 @@ class Extended(LinearDeformer):
             chunk = points[sl]
             count = np.empty(chunk.shape[0], dtype=np.int64)
             order = np.empty((chunk.shape[0], data["longest"]), dtype=np.int64)
-            with dynamic_blocks(-(-chunk.shape[0] // BLOCK), SERIAL_BLOCKS):
-                candidate_cells(chunk, data["boxes"], margin, data["origins"], data["inverses"], low, size,
-                                data["voxels"], first, cells, count, order)
+            run_chunks(candidate_cells, chunk.shape[0], chunk, data["boxes"], margin, data["origins"],
+                       data["inverses"], low, size, data["voxels"], first, cells, count, order)
             offsets = np.zeros(chunk.shape[0] + 1, dtype=np.int64)
             np.cumsum(count, out=offsets[1:])
             listed = order[np.arange(data["longest"])[None, :] < count[:, None]]
             attempted[sl] = count > 0
-            with dynamic_blocks(-(-chunk.shape[0] // BLOCK), SERIAL_BLOCKS):
-                invert_candidates(data["bezier"], data["table"], data["taps"], data["shape"], data["forms"],
-                                  data["basis"], chunk, offsets, listed, data["origins"], data["inverses"],
-                                  data["samples"], data["sample_params"], data["tol"], BOUNDARY, self.max_iter,
-                                  -4.0, 5.0, SINGULAR, MAX_STEP, HALVINGS, cell[sl], params[sl], converged[sl],
-                                  residual[sl], iterations[sl], inside[sl])
+            run_chunks(invert_candidates, chunk.shape[0], data["bezier"], data["table"], data["taps"], data["shape"],
+                       data["forms"], data["basis"], chunk, offsets, listed, data["origins"], data["inverses"],
+                       data["samples"], data["sample_params"], data["tol"], BOUNDARY, self.max_iter, -4.0, 5.0,
+                       SINGULAR, MAX_STEP, HALVINGS, cell[sl], params[sl], converged[sl], residual[sl],
+                       iterations[sl], inside[sl])
 
     def _weights(self, cell, params, inside):
         """Sparse ``(n, K)`` Bernstein products at the bound coordinates (mapped through the extraction), compiled."""
@@ -1015,10 +1011,10 @@ class Extended(LinearDeformer):
         indptr = indptr.astype(np.int32)
         indices = np.empty(indptr[-1], dtype=np.int32)
         data = np.empty(indptr[-1])
-        with dynamic_blocks(-(-cell.size // BLOCK), SERIAL_BLOCKS):
-            weight_rows(cell, params, np.array(self.degree, dtype=np.int64), WEIGHT_KINDS.index(maps["kind"]),
-                        maps["maps"], maps["slots"], *maps["axes"], maps["sizes"], maps["position"], columns, widths,
-                        indptr, indices, data)
+        run_chunks(weight_rows, cell.size, np.ascontiguousarray(cell), np.ascontiguousarray(params),
+                   np.array(self.degree, dtype=np.int64), WEIGHT_KINDS.index(maps["kind"]), maps["maps"],
+                   maps["slots"], *maps["axes"], maps["sizes"], maps["position"], columns, widths, indptr, indices,
+                   data)
         return sp.csr_matrix((data, indices, indptr), shape=(cell.size, self.n_controls))
 
     def _cell_maps(self):

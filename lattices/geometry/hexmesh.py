@@ -136,7 +136,7 @@ def invert_trilinear(vertices, hexes, cells, points, start=None, iterations: int
     singular Jacobian; the parameters may leave the unit box (the map
     extrapolates), so the caller decides inside or outside.  The cell is a
     degree-1 Bernstein net of the shared Newton iteration
-    (`lattices._kernels.newton.invert_cells`, its plain rules), evaluated
+    (`lattices._kernels.newton.invert_plain`, its plain rules), evaluated
     corner by corner in VTK order.
 
     Parameters
@@ -172,7 +172,7 @@ def invert_trilinear(vertices, hexes, cells, points, start=None, iterations: int
 
 
 class _Cells:
-    """How `lattices._kernels.newton.invert_cells` reads one kind of cell: taps, shape, bases, length."""
+    """How `lattices._kernels.newton.invert_plain` reads one kind of cell: taps, shape, bases, length."""
 
     def __init__(self, taps, shape, forms, basis, diagonals, direct):
         self.direct = direct
@@ -198,17 +198,17 @@ _TRICUBIC = _Cells(np.arange(64), (4, 4, 4), ("power",) * 3, np.stack([CUBIC_BSP
 
 
 def _plain_newton(vertices, table, cells, rows, points, start, iterations, tol):
-    """`lattices._kernels.newton.invert_cells` with the plain rules on cells ``table[rows]`` of kind ``cells``."""
+    """`lattices._kernels.newton.invert_plain` with the plain rules on cells ``table[rows]`` of kind ``cells``."""
     points = np.ascontiguousarray(points, dtype=np.float64)
     n = points.shape[0]
     params = np.full((n, 3), 0.5) if start is None else np.array(start, dtype=np.float64, order="C", copy=True)
     residual = np.empty(n)
     if n:
-        _newton.invert_cells(np.asarray(vertices, dtype=np.float64), np.asarray(table, dtype=np.int64), cells.taps,
-                             cells.shape, cells.forms, cells.basis, cells.diagonals,
-                             np.asarray(rows, dtype=np.int64).reshape(-1), points, float(tol), int(iterations), False,
-                             cells.direct, -2.0, 3.0, 0.0, 1.0, 0, params, residual, np.empty(n, dtype=bool),
-                             np.empty(n, dtype=np.int64))
+        _newton.run_chunks(_newton.invert_plain, n, np.ascontiguousarray(vertices, dtype=np.float64),
+                           np.ascontiguousarray(table, dtype=np.int64), cells.taps, cells.shape, cells.forms,
+                           cells.basis, cells.diagonals, np.ascontiguousarray(rows, dtype=np.int64).reshape(-1),
+                           points, float(tol), int(iterations), cells.direct, -2.0, 3.0, 1.0, params, residual,
+                           np.empty(n, dtype=bool), np.empty(n, dtype=np.int64))
     return params, residual
 
 
@@ -337,11 +337,12 @@ def invert_blended(vertices, blocks, rows, cells, weights, fine_vertices, fine_h
     params = np.full((n, 3), 0.5) if start is None else np.array(start, dtype=np.float64, order="C", copy=True)
     residual = np.empty(n)
     if n:
-        _hex_kernels.invert_blended(np.asarray(vertices, dtype=np.float64), np.asarray(blocks, dtype=np.int64),
-                                    np.asarray(rows, dtype=np.int64), np.asarray(cells, dtype=np.int64),
-                                    np.asarray(weights, dtype=np.float64), np.asarray(fine_vertices, dtype=np.float64),
-                                    np.asarray(fine_hexes, dtype=np.int64), int(levels), points, params,
-                                    int(iterations), float(tol), residual)
+        _newton.run_chunks(_hex_kernels.invert_blended, n, np.ascontiguousarray(vertices, dtype=np.float64),
+                           np.ascontiguousarray(blocks, dtype=np.int64), np.ascontiguousarray(rows, dtype=np.int64),
+                           np.ascontiguousarray(cells, dtype=np.int64), np.ascontiguousarray(weights, dtype=np.float64),
+                           np.ascontiguousarray(fine_vertices, dtype=np.float64),
+                           np.ascontiguousarray(fine_hexes, dtype=np.int64), int(levels), points, params,
+                           int(iterations), float(tol), residual)
     return params, residual
 
 

@@ -201,7 +201,7 @@ def test_each_entry_point_compiles_one_specialisation_whatever_the_layout():
                               work, jac)
     declared = [k for k in entry_points() if any(k.__module__ == f.__name__ for f in FAMILIES)]
     names = {k.__name__ for k in declared}
-    assert {"invert_cells", "invert_candidates", "value", "value_jacobian", "candidate_cells", "weight_rows",
+    assert {"invert_damped", "invert_plain", "invert_candidates", "value", "value_jacobian", "candidate_cells", "weight_rows",
             "invert_blended", "add_displacements"} <= names
     for k in declared:
         assert k.floats == (np.dtype(np.float64),), k
