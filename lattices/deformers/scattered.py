@@ -92,7 +92,7 @@ COINCIDENT = 1e-12
 STENCILS = ("point", "control")
 #: Points per chunk of the local RBF weight evaluation: bounds the ``(chunk, k, d)`` temporaries a
 #: thread holds, and gives the threads of a bind (`lattices.threads.thread_map`) chunks to share evenly.
-LOCAL_CHUNK = 1 << 13
+LOCAL_CHUNK = 1 << 14
 
 
 def kernel(name: str, distance, length_scale: float = 0.5, order: int | None = None) -> np.ndarray:
@@ -619,11 +619,8 @@ class RBF(_ScatteredControls):
             return self._linear_binding(points, inside, arrays=arrays, meta={**meta, "layout": "sparse"},
                                         cls=RBFBinding)
         kernel_matrix = np.empty((n, self.n_controls))
-
-        def run(rows):
+        for rows in chunks(n, label="RBF bind"):
             kernel_matrix[rows] = self.kernel(cdist(points[rows], self._controls))
-
-        _rows(run, n, threads=self._phi is None)          # cdist and numpy release the GIL
         arrays["kernel"] = kernel_matrix
         return self._linear_binding(points, np.ones(n, dtype=bool), arrays=arrays, meta={**meta, "layout": "dense"},
                                     cls=RBFBinding)
@@ -800,8 +797,7 @@ class IDW(_ScatteredControls):
         if self.radius is not None:
             return self._bind_local(points)
         dense = np.empty((m, n))
-
-        def run(rows):                   # cdist and numpy release the GIL: chunks on threads (`_rows`)
+        for rows in chunks(n, label="IDW bind"):
             distance = self._distances(points[rows])
             nearest = self._nearest(distance.min(axis=1), rows)
             on = distance == 0
@@ -813,8 +809,6 @@ class IDW(_ScatteredControls):
             weights = ratio * ratio if self.exponent == 2 else ratio ** self.exponent
             weights[hit] = on[hit]
             dense[:, rows] = (weights / weights.sum(axis=1, keepdims=True)).T
-
-        _rows(run, n)
         return self._linear_binding(points, np.ones(n, dtype=bool), arrays={"dense_weights": dense},
                                     cls=DenseLinearBinding)
 
