@@ -135,14 +135,17 @@ def _power_slopes(basis, a, n, x, work, r):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, boundscheck=False)
-def _value(net, shape, forms, basis, x, target, work):  # pragma: no cover - compiled
-    """``X(x) - target`` into ``work[6, :3]``, returned as its norm.
+def _value(net, shape, forms, basis, x, target, work, scratch):  # pragma: no cover - compiled
+    """``X(x) - target`` into ``work[6, :3]``, returned as its norm; ``scratch`` ``(3, 3)`` is overwritten.
 
     ``net`` ``(T, 3)`` holds the cell's taps in C order over ``shape``
-    (`_gather`).  By sum factorisation (`_factorised`), in the same order as
-    `_value_jacobian` (the two agree bit for bit).
+    (`_gather`).  It is `_value_jacobian` with its Jacobian written to
+    ``scratch``: the value sums of the sum factorisation are the same with
+    and without the Jacobian (the same bits), and the inlined evaluation
+    then compiles once rather than once per variant, for the few
+    evaluations (halvings, polishing, clamping) that need no Jacobian.
     """
-    return _factorised(net, shape, forms, basis, x, target, work, work, False, shape[0], shape[1], shape[2])
+    return _value_jacobian(net, shape, forms, basis, x, target, work, scratch)
 
 
 @nb.njit(cache=True, boundscheck=False)
@@ -170,7 +173,8 @@ def _factorised(net, shape, forms, basis, x, target, work, jac, want, l, m, n): 
     """`_value` (``want`` False) or `_value_jacobian` (True) of a cell of ``(l, m, n)`` taps per axis.
 
     ``X = sum_i b_i (sum_j b_j (sum_k b_k P_ijk))``, the Jacobian alongside.
-    Inlined with a constant ``want``, together with the basis helpers, so
+    Inlined into `_value_jacobian` (its one caller, with ``want`` True)
+    together with the basis helpers, so
     the compiler drops the unused parts and keeps the basis values in
     registers; a called, non-inlined evaluation is markedly slower (the
     commit that introduced this has the figures).  Copies with the constant
@@ -416,7 +420,7 @@ def _newton_damped(net, shape, forms, basis, target, x, tol, size, max_iter, lo,
             if h == 0 and not small:               # the likely next iterate: its Jacobian too
                 trial_res = _value_jacobian(net, shape, forms, basis, trial, target, work, spare)
             else:
-                trial_res = _value(net, shape, forms, basis, trial, target, work)
+                trial_res = _value(net, shape, forms, basis, trial, target, work, spare)  # spare: not carried
             if trial_res < res:
                 accepted = True
                 carried = h == 0 and not small
@@ -455,7 +459,7 @@ def value(vertices, row, taps, shape, forms, basis, x, target, work):  # pragma:
     """
     net = np.empty((taps.shape[0], 3))
     _gather(vertices, row, taps, net)
-    return _value(net, shape, forms, basis, x, target, work)
+    return _value(net, shape, forms, basis, x, target, work, np.empty((3, 3)))
 
 
 @kernel(outputs=("work", "jac"), boundscheck=False)
@@ -630,7 +634,7 @@ def invert_candidates(begin, end, vertices, table, taps, shape, forms, basis, po
                         moved = True
                 clamped_res = res
                 if ok and moved:
-                    clamped_res = _value(net, shape, forms, basis, clamped, target, work)
+                    clamped_res = _value(net, shape, forms, basis, clamped, target, work, spare)
                 took = ok and (within or clamped_res <= tol[c])
                 if took and clamped_res <= tol[c]:
                     for a in range(3):
