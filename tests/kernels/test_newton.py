@@ -219,3 +219,35 @@ def test_undeclared_dtypes_are_refused():
         newton.value(np.zeros((64, 3), dtype=np.float32), np.arange(64), cell.taps, cell.shape, cell.forms,
                      cell.basis.astype(np.float32), np.full(3, 0.5, dtype=np.float32), np.zeros(3, dtype=np.float32),
                      np.empty((8, 5), dtype=np.float32))
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_chunks_give_the_same_bits_whatever_their_size_and_the_thread_count(monkeypatch, threads):
+    # Binds and deforms run their kernels over chunks of newton.ROWS points on Python threads; each point
+    # writes only its own rows, so neither the chunk size nor the thread count changes a bit.
+    rng = np.random.default_rng(7)
+    points = rng.uniform(0.05, 0.95, (3000, 3))
+    volume = curved_volume()
+    targets = volume.evaluate(rng.uniform(0.0, 1.0, (3000, 3)))
+    box = lt.Parallelepiped(np.zeros(3), np.eye(3), shape=(5, 5, 5), basis="bspline", degree=3)
+    moved = box.rest.copy()
+    moved[:, 2] += 0.1 * np.sin(np.pi * moved[:, 0])
+    edited = lt.Extended.from_edited(box, moved)
+    lattice = lt.CatmullClark.box((4, 4, 4), levels=1, adaptive=True)
+
+    def run():
+        cc = lattice.bind(points)
+        ext = edited.bind(points)
+        return (cc.params, cc.weights.toarray(), lattice.deform(cc, lattice.rest * 1.01), ext.params,
+                ext.weights.toarray(), lt.invert(volume, targets).params)
+
+    previous = lt.set_threads(1)
+    try:
+        whole = run()
+        lt.set_threads(min(threads, lt.threads.max_threads()))
+        monkeypatch.setattr(newton, "ROWS", 97)
+        chunked = run()
+    finally:
+        lt.set_threads(previous)
+    for a, b in zip(whole, chunked):
+        assert np.array_equal(a, b)
