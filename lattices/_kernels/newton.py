@@ -76,7 +76,7 @@ def _bernstein(n, x, work, r):  # pragma: no cover - compiled
     """``work[r, i] = C(n, i) x^i (1 - x)^(n - i)`` by the de Casteljau triangle.
 
     The basis helpers write rows of one scratch array rather than views of
-    it, and are inlined into `_factorised` (see there).
+    it, and are inlined into `_value_jacobian` (see there).
     """
     work[r, 0] = 1.0
     for j in range(1, n + 1):
@@ -112,18 +112,9 @@ def _bernstein_slopes(n, x, work, r):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, boundscheck=False, inline="always")
-def _power(basis, a, n, x, work, r):  # pragma: no cover - compiled
-    """``work[r, i] = sum_k basis[a, i, k] x^k`` for ``i, k <= n`` by Horner's rule."""
-    for i in range(n + 1):
-        v = basis[a, i, n]
-        for k in range(n - 1, -1, -1):
-            v = v * x + basis[a, i, k]
-        work[r, i] = v
-
-
-@nb.njit(cache=True, boundscheck=False, inline="always")
 def _power_slopes(basis, a, n, x, work, r):  # pragma: no cover - compiled
-    """`_power` and the derivatives ``work[r + 1, i] = sum_k k basis[a, i, k] x^(k-1)`` (one Horner pass)."""
+    """``work[r, i] = sum_k basis[a, i, k] x^k`` (``i, k <= n``) and the derivatives ``work[r + 1, i]``, by Horner's
+    rule (one pass)."""
     for i in range(n + 1):
         v = basis[a, i, n]
         d = 0.0
@@ -148,42 +139,30 @@ def _value(net, shape, forms, basis, x, target, work, scratch):  # pragma: no co
     return _value_jacobian(net, shape, forms, basis, x, target, work, scratch)
 
 
+@nb.njit(cache=True, boundscheck=False, inline="always")
+def _axis(forms, basis, a, degree, x, work):  # pragma: no cover - compiled
+    """Basis values of axis ``a`` into ``work[2 a]`` and their slopes into ``work[2 a + 1]``."""
+    if forms[a] == 0:
+        _bernstein_slopes(degree, x, work, 2 * a)
+    else:
+        _power_slopes(basis, a, degree, x, work, 2 * a)
+
+
 @nb.njit(cache=True, boundscheck=False)
 def _value_jacobian(net, shape, forms, basis, x, target, work, jac):  # pragma: no cover - compiled
-    """As `_value`, and ``dX/dx`` into ``jac`` (columns: ``d/ds``, ``d/dt``, ``d/du``)."""
-    return _factorised(net, shape, forms, basis, x, target, work, jac, True, shape[0], shape[1], shape[2])
+    """``X(x) - target`` into ``work[6, :3]`` (its norm returned) and ``dX/dx`` into ``jac`` (columns ``d/ds``,
+    ``d/dt``, ``d/du``).
 
-
-@nb.njit(cache=True, boundscheck=False, inline="always")
-def _axis(forms, basis, a, degree, x, work, want):  # pragma: no cover - compiled
-    """Basis values of axis ``a`` into ``work[2 a]`` (and, with ``want``, slopes into ``work[2 a + 1]``)."""
-    if forms[a] == 0:
-        if want:
-            _bernstein_slopes(degree, x, work, 2 * a)
-        else:
-            _bernstein(degree, x, work, 2 * a)
-    elif want:
-        _power_slopes(basis, a, degree, x, work, 2 * a)
-    else:
-        _power(basis, a, degree, x, work, 2 * a)
-
-
-@nb.njit(cache=True, boundscheck=False, inline="always")
-def _factorised(net, shape, forms, basis, x, target, work, jac, want, l, m, n):  # pragma: no cover - compiled
-    """`_value` (``want`` False) or `_value_jacobian` (True) of a cell of ``(l, m, n)`` taps per axis.
-
-    ``X = sum_i b_i (sum_j b_j (sum_k b_k P_ijk))``, the Jacobian alongside.
-    Inlined into `_value_jacobian` (its one caller, with ``want`` True)
-    together with the basis helpers, so
-    the compiler drops the unused parts and keeps the basis values in
-    registers; a called, non-inlined evaluation is markedly slower (the
-    commit that introduced this has the figures).  Copies with the constant
-    sizes of a tricubic cell ran faster still but compiled for several
-    seconds more each, so there are none.
+    By sum factorisation, ``X = sum_i b_i (sum_j b_j (sum_k b_k P_ijk))``
+    over ``shape`` taps per axis, the Jacobian alongside.  The basis helpers
+    are inlined (`_axis`) so that the basis values stay in registers; a
+    called evaluation ran markedly slower (see the commit history).  It is
+    the one inlined evaluation: `_value` calls it.
     """
-    _axis(forms, basis, 0, l - 1, x[0], work, want)
-    _axis(forms, basis, 1, m - 1, x[1], work, want)
-    _axis(forms, basis, 2, n - 1, x[2], work, want)
+    l, m, n = shape[0], shape[1], shape[2]
+    _axis(forms, basis, 0, l - 1, x[0], work)
+    _axis(forms, basis, 1, m - 1, x[1], work)
+    _axis(forms, basis, 2, n - 1, x[2], work)
     x0 = x1 = x2 = 0.0
     s0 = s1 = s2 = t0 = t1 = t2 = u0 = u1 = u2 = 0.0
     t = 0
@@ -198,26 +177,22 @@ def _factorised(net, shape, forms, basis, x, target, work, jac, want, l, m, n): 
                 p0, p1, p2 = net[t, 0], net[t, 1], net[t, 2]
                 t += 1
                 a0, a1, a2 = a0 + bk * p0, a1 + bk * p1, a2 + bk * p2
-                if want:
-                    dbk = work[5, k]
-                    au0, au1, au2 = au0 + dbk * p0, au1 + dbk * p1, au2 + dbk * p2
+                dbk = work[5, k]
+                au0, au1, au2 = au0 + dbk * p0, au1 + dbk * p1, au2 + dbk * p2
             bj = work[2, j]
             b0, b1, b2 = b0 + bj * a0, b1 + bj * a1, b2 + bj * a2
-            if want:
-                dbj = work[3, j]
-                bt0, bt1, bt2 = bt0 + dbj * a0, bt1 + dbj * a1, bt2 + dbj * a2
-                bu0, bu1, bu2 = bu0 + bj * au0, bu1 + bj * au1, bu2 + bj * au2
+            dbj = work[3, j]
+            bt0, bt1, bt2 = bt0 + dbj * a0, bt1 + dbj * a1, bt2 + dbj * a2
+            bu0, bu1, bu2 = bu0 + bj * au0, bu1 + bj * au1, bu2 + bj * au2
         bi = work[0, i]
         x0, x1, x2 = x0 + bi * b0, x1 + bi * b1, x2 + bi * b2
-        if want:
-            dbi = work[1, i]
-            s0, s1, s2 = s0 + dbi * b0, s1 + dbi * b1, s2 + dbi * b2
-            t0, t1, t2 = t0 + bi * bt0, t1 + bi * bt1, t2 + bi * bt2
-            u0, u1, u2 = u0 + bi * bu0, u1 + bi * bu1, u2 + bi * bu2
-    if want:
-        jac[0, 0], jac[1, 0], jac[2, 0] = s0, s1, s2
-        jac[0, 1], jac[1, 1], jac[2, 1] = t0, t1, t2
-        jac[0, 2], jac[1, 2], jac[2, 2] = u0, u1, u2
+        dbi = work[1, i]
+        s0, s1, s2 = s0 + dbi * b0, s1 + dbi * b1, s2 + dbi * b2
+        t0, t1, t2 = t0 + bi * bt0, t1 + bi * bt1, t2 + bi * bt2
+        u0, u1, u2 = u0 + bi * bu0, u1 + bi * bu1, u2 + bi * bu2
+    jac[0, 0], jac[1, 0], jac[2, 0] = s0, s1, s2
+    jac[0, 1], jac[1, 1], jac[2, 1] = t0, t1, t2
+    jac[0, 2], jac[1, 2], jac[2, 2] = u0, u1, u2
     r0, r1, r2 = x0 - target[0], x1 - target[1], x2 - target[2]
     work[6, 0], work[6, 1], work[6, 2] = r0, r1, r2
     return np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
