@@ -44,7 +44,8 @@ from .arrays import read_only
 from .declared import Declared, _short
 from .errors import InputError, as_array, as_count, as_points
 from .geometry.points import PointSource, as_point_source
-from .sensitivities import PoseLayout, difference_jvp, difference_vjp, weights_product, weights_transpose
+from .sensitivities import (PoseLayout, difference_jvp, difference_vjp, point_differences, weights_product,
+                            weights_transpose)
 
 __all__ = ["Deformer", "LinearDeformer", "Binding", "LinearBinding", "DenseLinearBinding", "PointSource", "RestArray",
            "as_point_source", "chunks", "deform_chunked", "read_only"]
@@ -661,9 +662,11 @@ class Deformer(Declared, abc.ABC):
         return difference_jvp(self, binding, pose, tangent)
 
     def _point_jacobian(self, binding, pose) -> np.ndarray:
-        from .analysis.jacobians import jacobian
-
-        return np.asarray(jacobian(self, binding, pose), dtype=np.float64)
+        """``dq/dp`` at the bound points: the class's ``jacobian`` where it has one, central differences otherwise."""
+        hook = getattr(self, "jacobian", None)
+        if callable(hook):
+            return np.asarray(hook(binding, pose), dtype=np.float64)
+        return point_differences(self, binding.points, pose)
 
     def _point_vjp(self, binding, pose, cotangent):
         return np.einsum("pij,pi->pj", self._point_jacobian(binding, pose), cotangent)

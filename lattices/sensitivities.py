@@ -379,3 +379,39 @@ def chain_point_jvp(deformers, first, poses, tangent):
     for d, b, pose in zip(deformers, bindings, poses):
         tangent = d._point_jvp(b, pose, tangent)
     return tangent
+
+
+# -- the spatial Jacobian ----------------------------------------------------------------------------
+#: Central-difference step of `point_differences`, relative to the deformer's size.
+POINT_STEP = 1e-6
+
+
+def deformer_size(deformer, points=None) -> float:
+    """Diameter of the deformer's rest controls (or of ``points`` when the rest is not an array)."""
+    rest = deformer.rest
+    candidates = []
+    if isinstance(rest, np.ndarray) and rest.ndim == 2 and rest.shape[0] > 1:
+        candidates.append(rest)
+    elif points is not None:
+        candidates.append(np.asarray(points, dtype=np.float64))
+    for array in candidates:
+        diameter = float(np.linalg.norm(np.ptp(array, axis=0)))
+        if diameter > 0:
+            return diameter
+    return 1.0
+
+
+def point_differences(deformer, points, pose, step: float | None = None) -> np.ndarray:
+    """Central-difference Jacobian ``dq/dp`` of ``deformer`` at ``points`` (bound afresh), ``(n, d, d)``.
+
+    The probes ``x +- h e_j`` are bound and deformed in one call, with ``h``
+    `POINT_STEP` times the deformer's size (`deformer_size`) unless given:
+    accurate to ``O(h^2)`` where the map is smooth.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    n, dim = points.shape
+    h = POINT_STEP * deformer_size(deformer, points) if step is None else float(step)
+    offsets = np.concatenate([np.eye(dim), -np.eye(dim)]) * h
+    probes = (points[None, :, :] + offsets[:, None, :]).reshape(-1, dim)
+    values = deformer.deform(deformer.bind(probes), pose).reshape(2 * dim, n, dim)
+    return np.moveaxis((values[:dim] - values[dim:]) / (2.0 * h), 0, 2)

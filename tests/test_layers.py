@@ -2,8 +2,9 @@
 
 Floors, lowest first (DESIGN.md, "Dependencies run one way, downward"):
 
-0. the ground: ``errors``, ``arrays``, ``declared``, ``glossary``, ``threads``,
-   ``timing``, ``_kernels``;
+0. the ground: ``errors``, ``arrays``, ``declared``, ``glossary``,
+   ``sensitivities`` (the products' arithmetic over any deformer it is
+   given), ``threads``, ``timing``, ``_kernels``;
 1. ``geometry`` (pure kernels over arrays);
 2. ``core`` (the contract) and ``inversion``;
 3. ``backends`` and ``deformers``;
@@ -26,7 +27,7 @@ import pytest
 import lattices
 
 PACKAGE = Path(lattices.__file__).parent
-GROUND = {"errors", "arrays", "declared", "glossary", "threads", "timing", "_kernels"}
+GROUND = {"errors", "arrays", "declared", "glossary", "sensitivities", "threads", "timing", "_kernels"}
 FLOORS = {"geometry": 1, "core": 2, "inversion": 2, "backends": 3, "deformers": 3, "analysis": 4}
 #: (importer, imported) pairs of back-ends allowed to meet: conversion between them.
 BACKEND_CONVERSIONS = {("extended", "parallelepiped")}

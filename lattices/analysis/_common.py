@@ -8,6 +8,7 @@ import numpy as np
 
 from ..core import Binding, Deformer
 from ..errors import InputError
+from ..sensitivities import deformer_size as size  # noqa: F401  (the analysis modules' size)
 
 
 def check_deformer(deformer, name: str = "deformer") -> Deformer:
@@ -21,21 +22,6 @@ def check_binding(deformer, binding, name: str = "binding") -> Binding:
         raise InputError(f"`{name}` must be a Binding from {type(deformer).__name__}.bind, "
                          f"got {type(binding).__name__}")
     return binding
-
-
-def size(deformer, points=None) -> float:
-    """Diameter of the deformer's rest controls (or of ``points`` when the rest is not an array)."""
-    rest = deformer.rest
-    candidates = []
-    if isinstance(rest, np.ndarray) and rest.ndim == 2 and rest.shape[0] > 1:
-        candidates.append(rest)
-    elif points is not None:
-        candidates.append(np.asarray(points, dtype=np.float64))
-    for array in candidates:
-        diameter = float(np.linalg.norm(np.ptp(array, axis=0)))
-        if diameter > 0:
-            return diameter
-    return 1.0
 
 
 def moved(deformer, points, pose) -> np.ndarray:

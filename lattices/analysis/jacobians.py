@@ -32,13 +32,13 @@ import numpy as np
 
 from .. import inversion
 from ..errors import InputError, as_array, as_positive
-from ._common import check_binding, check_deformer, size
+from ..sensitivities import deformer_size as size
+from ..sensitivities import point_differences
+from ._common import check_binding, check_deformer
 
 __all__ = ["jacobian", "determinant", "singular_values", "Folds", "folds", "bezier_cells", "signed_volume",
            "closed_edges"]
 
-#: Central-difference step of `jacobian`, relative to the deformer's size.
-STEP = 1e-6
 #: ``det J`` at or below this counts as a fold at a point.
 FOLD_DETERMINANT = 1e-12
 
@@ -103,13 +103,7 @@ def _analytic(deformer):
 
 def differences(deformer, points, pose, step: float | None = None) -> np.ndarray:
     """Central-difference Jacobian of ``deformer`` at ``points`` (bound afresh); see `jacobian`."""
-    points = np.asarray(points, dtype=np.float64)
-    n, dim = points.shape
-    h = STEP * size(deformer, points) if step is None else as_positive(step, "step")
-    offsets = np.concatenate([np.eye(dim), -np.eye(dim)]) * h
-    probes = (points[None, :, :] + offsets[:, None, :]).reshape(-1, dim)
-    values = deformer.deform(deformer.bind(probes), pose).reshape(2 * dim, n, dim)
-    return np.moveaxis((values[:dim] - values[dim:]) / (2.0 * h), 0, 2)
+    return point_differences(deformer, points, pose, None if step is None else as_positive(step, "step"))
 
 
 def determinant(jac) -> np.ndarray:

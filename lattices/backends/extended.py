@@ -67,7 +67,7 @@ from scipy.spatial import cKDTree
 
 from ..core import LinearBinding, LinearDeformer
 from ..declared import Param
-from ..errors import DegenerateError, InputError, as_array, as_count, as_points, as_positive, as_shape, check_choice
+from ..errors import DegenerateError, InputError, as_array, as_count, as_positive, as_shape, check_choice
 from ..glossary import DEFAULT_CONTROLS
 from ..geometry.points import padded_box
 from ..inversion import BOUNDARY, HALVINGS, MAX_STEP, METHODS, SINGULAR, BezierVolume, invert

@@ -65,7 +65,7 @@ from collections.abc import Mapping
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
+from scipy.spatial import ConvexHull, QhullError
 
 from .._kernels import tetmesh as kernels
 from ..core import LinearBinding, LinearDeformer
