@@ -6,6 +6,7 @@ import pyvista as pv
 
 import lattices as lt
 from lattices.deformers.cages import check_cage, mean_value_coordinates
+from thread_checks import assert_thread_independent as _assert_thread_independent
 
 #: How far below zero discrete harmonic coordinates may dip: the cotangent finite elements keep the
 #: maximum principle only on tets without obtuse dihedral angles, and fTetWild's meshes have a few
@@ -344,38 +345,6 @@ def test_around_takes_a_mesh_and_gives_the_cage_of_its_vertices():
 
 
 # -- threads -----------------------------------------------------------------------------------
-
-
-def _on_threads(run, threads):
-    previous = lt.set_threads(threads)
-    try:
-        return run()
-    finally:
-        lt.set_threads(previous)
-
-
-def _same_bits(a, b):
-    if isinstance(a, lt.Binding):
-        return _same_bits(a.points, b.points) and sorted(a.arrays) == sorted(b.arrays) and all(
-            _same_bits(a.arrays[k], b.arrays[k]) for k in a.arrays)
-    if isinstance(a, tuple):
-        return all(_same_bits(x, y) for x, y in zip(a, b))
-    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
-
-
-def _assert_thread_independent(run, monkeypatch, chunks):
-    """``run()`` gives the same bits in one call per pass and in the small ``chunks`` on one and two threads.
-
-    ``chunks`` maps (module, name) to a chunk size small enough to make many
-    chunks of the test's points; the defaults make one, run in the caller.
-    """
-    whole = _on_threads(run, 1)
-    for (module, name), size in chunks.items():
-        monkeypatch.setattr(module, name, size)
-    for threads in (1, 2):
-        chunked = _on_threads(run, threads)
-        assert len(chunked) == len(whole)
-        assert all(_same_bits(a, b) for a, b in zip(whole, chunked)), threads
 
 
 @pytest.mark.skipif(lt.threads.max_threads() < 2, reason="a pool of one thread")

@@ -8,6 +8,7 @@ from scipy.interpolate import RBFInterpolator
 
 import lattices as lt
 from lattices.deformers.scattered import KERNELS, PYGEM_KERNELS, kernel
+from thread_checks import assert_thread_independent as _assert_thread_independent
 
 TOL = 1e-9
 
@@ -414,38 +415,6 @@ def test_the_former_names_are_refused_and_a_callable_kernel_stays_out_of_rigs():
 
 
 # -- threads -----------------------------------------------------------------------------------
-
-
-def _on_threads(run, threads):
-    previous = lt.set_threads(threads)
-    try:
-        return run()
-    finally:
-        lt.set_threads(previous)
-
-
-def _same_bits(a, b):
-    if isinstance(a, lt.Binding):
-        return _same_bits(a.points, b.points) and sorted(a.arrays) == sorted(b.arrays) and all(
-            _same_bits(a.arrays[k], b.arrays[k]) for k in a.arrays)
-    if isinstance(a, tuple):
-        return all(_same_bits(x, y) for x, y in zip(a, b))
-    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
-
-
-def _assert_thread_independent(run, monkeypatch, chunks):
-    """``run()`` gives the same bits in one call per pass and in the small ``chunks`` on one and two threads.
-
-    ``chunks`` maps (module, name) to a chunk size small enough to make many
-    chunks of the test's points; the defaults make one, run in the caller.
-    """
-    whole = _on_threads(run, 1)
-    for (module, name), size in chunks.items():
-        monkeypatch.setattr(module, name, size)
-    for threads in (1, 2):
-        chunked = _on_threads(run, threads)
-        assert len(chunked) == len(whole)
-        assert all(_same_bits(a, b) for a, b in zip(whole, chunked)), threads
 
 
 @pytest.mark.skipif(lt.threads.max_threads() < 2, reason="a pool of one thread")

@@ -7,6 +7,7 @@ import pytest
 
 import lattices as lt
 from lattices.deformers.wires import CurvatureWarning
+from thread_checks import on_threads as _on_threads, same_bits as _same_bits
 
 #: Several tests bind with radii above the curvature radius on purpose (the warning has its own test).
 pytestmark = pytest.mark.filterwarnings("ignore::lattices.deformers.wires.CurvatureWarning")
@@ -591,23 +592,6 @@ def test_around_fits_a_straight_wire_along_the_principal_axis_that_reaches_every
 
 
 # -- threads -----------------------------------------------------------------------------------
-
-
-def _on_threads(run, threads):
-    previous = lt.set_threads(threads)
-    try:
-        return run()
-    finally:
-        lt.set_threads(previous)
-
-
-def _same_bits(a, b):
-    if isinstance(a, lt.Binding):
-        return _same_bits(a.points, b.points) and sorted(a.arrays) == sorted(b.arrays) and all(
-            _same_bits(a.arrays[k], b.arrays[k]) for k in a.arrays)
-    if isinstance(a, tuple):
-        return all(_same_bits(x, y) for x, y in zip(a, b))
-    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
 
 
 @pytest.mark.skipif(lt.threads.max_threads() < 2, reason="a pool of one thread")
