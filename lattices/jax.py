@@ -30,7 +30,7 @@ import numpy as np
 
 from .core import Binding, Deformer, LinearBinding
 from .errors import InputError
-from .sensitivities import _differentiable, _label
+from .sensitivities import _differentiable, _label, tree_at, tree_leaves, tree_replace
 
 try:
     import jax
@@ -52,40 +52,12 @@ def _array_like(node) -> bool:
         (hasattr(node, "shape") and hasattr(node, "dtype") and not isinstance(node, np.ndarray))
 
 
-def _split(node, path=()):
-    """``(path, leaf)`` of the traced entries of a pose tree (arrays and floats)."""
-    if _array_like(node):
-        yield path, node
-    elif isinstance(node, dict):
-        for key, value in node.items():
-            yield from _split(value, path + (key,))
-    elif isinstance(node, (tuple, list)):
-        for i, value in enumerate(node):
-            yield from _split(value, path + (i,))
-
-
-def _replace(node, values, path=()):
-    if path in values:
-        return values[path]
-    if isinstance(node, dict):
-        return {key: _replace(value, values, path + (key,)) for key, value in node.items()}
-    if isinstance(node, (tuple, list)):
-        return type(node)(_replace(value, values, path + (i,)) for i, value in enumerate(node))
-    return node
-
-
-def _at(node, path):
-    for key in path:
-        node = node[key]
-    return node
-
-
 def _host_pose(pose, paths, leaves):
     values = {}
     for path, leaf in zip(paths, leaves):
         array = np.array(leaf, dtype=np.float64)
         values[path] = float(array) if array.ndim == 0 else array
-    return _replace(pose, values)
+    return tree_replace(pose, values)
 
 
 def _bcoo(binding, dtype):
@@ -113,7 +85,7 @@ def _check(deformer, binding, pose, paths, leaves):
         canonical = rest
     for path, shape in zip(paths, shapes):
         try:
-            node = _at(canonical, path)
+            node = tree_at(canonical, path)
         except (KeyError, IndexError, TypeError):
             node = None
         if node is None or not _differentiable(node) or np.shape(node) != shape:
@@ -141,7 +113,7 @@ def deform(deformer, binding: Binding, pose):
     if not isinstance(deformer, Deformer):
         raise InputError(f"`deformer` must be a lattices Deformer, got {type(deformer).__name__}")
     deformer._check_binding(binding)
-    found = list(_split(pose))
+    found = list(tree_leaves(pose, _array_like))
     if not found:
         raise InputError("`pose` holds no array: pass the pose (or its float entries) as arrays")
     paths = [path for path, _ in found]
@@ -174,7 +146,7 @@ def _host_function(deformer, binding, pose, paths, dtype):
         *leaves, cotangent = arguments
         checked = deformer.check_pose(_host_pose(pose, paths, leaves))
         gradient = deformer._vjp(binding, checked, np.ascontiguousarray(cotangent, dtype=np.float64))
-        return tuple(np.asarray(_at(gradient, path), dtype=dtype).reshape(np.shape(leaf))
+        return tuple(np.asarray(tree_at(gradient, path), dtype=dtype).reshape(np.shape(leaf))
                      for path, leaf in zip(paths, leaves))
 
     @jax.custom_vjp

@@ -415,3 +415,36 @@ def point_differences(deformer, points, pose, step: float | None = None) -> np.n
     probes = (points[None, :, :] + offsets[:, None, :]).reshape(-1, dim)
     values = deformer.deform(deformer.bind(probes), pose).reshape(2 * dim, n, dim)
     return np.moveaxis((values[:dim] - values[dim:]) / (2.0 * h), 0, 2)
+
+
+# -- pose trees ---------------------------------------------------------------------------------------
+# A pose is an array, or dicts, tuples and lists of arrays and floats; the autodiff layers
+# (lattices.torch, lattices.jax) walk them by path, a tuple of keys and indices.
+def tree_leaves(node, is_leaf, path=()):
+    """``(path, leaf)`` of every leaf of a pose tree, in order (``is_leaf(node)`` says what a leaf is)."""
+    if is_leaf(node):
+        yield path, node
+    elif isinstance(node, dict):
+        for key, value in node.items():
+            yield from tree_leaves(value, is_leaf, path + (key,))
+    elif isinstance(node, (tuple, list)):
+        for i, value in enumerate(node):
+            yield from tree_leaves(value, is_leaf, path + (i,))
+
+
+def tree_replace(node, values, path=()):
+    """``node`` with the entries at the paths of ``values`` replaced by ``values[path]``."""
+    if path in values:
+        return values[path]
+    if isinstance(node, dict):
+        return {key: tree_replace(value, values, path + (key,)) for key, value in node.items()}
+    if isinstance(node, (tuple, list)):
+        return type(node)(tree_replace(value, values, path + (i,)) for i, value in enumerate(node))
+    return node
+
+
+def tree_at(node, path):
+    """The entry of a pose tree at ``path``."""
+    for key in path:
+        node = node[key]
+    return node

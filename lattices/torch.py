@@ -37,7 +37,7 @@ import numpy as np
 
 from .core import Binding, Deformer, LinearBinding
 from .errors import InputError
-from .sensitivities import _label, _rebuild
+from .sensitivities import _label, _rebuild, tree_at, tree_leaves, tree_replace
 
 try:
     import torch
@@ -52,33 +52,8 @@ def _need_torch():
         raise ImportError("lattices.torch needs PyTorch: pip install 'lattices-deform[torch]'")
 
 
-def _paths(node, path=()):
-    """``(path, tensor)`` of every tensor in a pose tree."""
-    if isinstance(node, torch.Tensor):
-        yield path, node
-    elif isinstance(node, dict):
-        for key, value in node.items():
-            yield from _paths(value, path + (key,))
-    elif isinstance(node, (tuple, list)):
-        for i, value in enumerate(node):
-            yield from _paths(value, path + (i,))
-
-
-def _replace(node, values, path=()):
-    """``node`` with the tensors at the paths of ``values`` replaced by ``values[path]``."""
-    if path in values:
-        return values[path]
-    if isinstance(node, dict):
-        return {key: _replace(value, values, path + (key,)) for key, value in node.items()}
-    if isinstance(node, (tuple, list)):
-        return type(node)(_replace(value, values, path + (i,)) for i, value in enumerate(node))
-    return node
-
-
-def _at(node, path):
-    for key in path:
-        node = node[key]
-    return node
+def _is_tensor(node) -> bool:
+    return isinstance(node, torch.Tensor)
 
 
 def _host(tensor):
@@ -94,7 +69,7 @@ class _Spec:
             raise InputError(f"`deformer` must be a lattices Deformer, got {type(deformer).__name__}")
         deformer._check_binding(binding)
         self.deformer, self.binding, self.pose = deformer, binding, pose
-        found = list(_paths(pose))
+        found = list(tree_leaves(pose, _is_tensor))
         if not found:
             raise InputError("`pose` holds no tensor: pass the pose (or its float entries) as torch tensors")
         self.paths = [path for path, _ in found]
@@ -108,7 +83,7 @@ class _Spec:
         canonical = deformer.check_pose(first)
         for path, t in found:
             try:
-                node = _at(canonical, path)
+                node = tree_at(canonical, path)
             except (KeyError, IndexError, TypeError):
                 node = None
             shape = tuple(t.shape[1:] if self.batch else t.shape)
@@ -132,7 +107,7 @@ class _Spec:
     def host(self, tensors, item):
         """The numpy pose of batch ``item`` (None: unbatched) from the tensors."""
         values = {path: _host(t if item is None else t[item]) for path, t in zip(self.paths, tensors)}
-        return _replace(self.pose, values)
+        return tree_replace(self.pose, values)
 
     @property
     def linear(self) -> bool:
@@ -207,7 +182,7 @@ if torch is not None:
                 g = grad[item] if spec.batch else grad
                 gradient = spec.deformer._vjp(spec.binding, pose, np.ascontiguousarray(g))
                 for k, path in enumerate(spec.paths):
-                    grads[k].append(np.asarray(_at(gradient, path), dtype=np.float64))
+                    grads[k].append(np.asarray(tree_at(gradient, path), dtype=np.float64))
             out = [torch.from_numpy(np.stack(g) if spec.batch else g[0]).to(device=spec.device, dtype=spec.dtype)
                    for g in grads]
             return (None, *out)
@@ -232,7 +207,7 @@ def deform(deformer, binding: Binding, pose):
     """
     _need_torch()
     spec = _Spec(deformer, binding, pose)
-    tensors = [_at(pose, path) for path in spec.paths]
+    tensors = [tree_at(pose, path) for path in spec.paths]
     if spec.linear:
         return _Linear.apply(spec, tensors[0])
     return _Host.apply(spec, *tensors)
