@@ -240,16 +240,19 @@ def _plain_json(value):
     return value
 
 
-def _all_deformers(points):
+@pytest.fixture(scope="module")
+def all_deformers():
+    """Every contract case and every other rig kind of this file, built once around `_points` (immutable)."""
+    points = _points()
     built = {name: (spec.build(points), spec.random_pose) for name, spec in CASES.items()}
     built.update({label: (deformer, None) for label, (deformer, _) in _others(points).items()})
     return built
 
 
 @pytest.mark.parametrize("name", list(CASES) + list(_others(_points())))
-def test_a_hand_written_rig_of_plain_lists_without_rest_loads_the_same_deformer(name):
+def test_a_hand_written_rig_of_plain_lists_without_rest_loads_the_same_deformer(name, all_deformers):
     points = _points()
-    deformer, random_pose = _all_deformers(points)[name]
+    deformer, random_pose = all_deformers[name]
     pose = deformer.pose if random_pose is None else random_pose(deformer, np.random.default_rng(3))
     document = lt.rig.to_json(deformer, pose)
     plain = _plain_json(document)

@@ -128,6 +128,7 @@ print(json.dumps(stats))
 """
 
 
+@pytest.mark.slow
 def test_a_second_process_loads_every_variant_from_the_cache(tmp_path):
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path), "PYTHONWARNINGS": "ignore"}
     runs = [subprocess.run([sys.executable, "-c", CACHED], capture_output=True, text=True, env=env, timeout=1200)
