@@ -9,9 +9,12 @@ thread.  Small inputs run on one thread whatever the setting (below a size
 measured by ``experiments/benchmark.py``), and large ones hand out their
 blocks dynamically, so that a thread on a busy core takes fewer of them.
 
-Work that runs in Python threads instead (numpy releases the GIL; the
-analytic deformers map chunks of points this way) goes through `thread_map`,
-which the same setting bounds: one thread policy for the whole library.
+Work that runs in Python threads instead goes through `thread_map`, which
+the same setting bounds: one thread policy for the whole library.  The
+analytic deformers map chunks of points this way (numpy releases the GIL),
+and so do the compiled kernels declared ``nogil`` (curves, wires, axial
+deformations, wraps, cages, scattered data, the Newton inversion and the
+Catmull-Clark volumes), in chunks of a fixed number of rows.
 
 Results never depend on the thread count: every kernel splits its work into
 blocks that do not depend on it and each block writes only its own rows.
