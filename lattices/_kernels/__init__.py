@@ -44,9 +44,11 @@ and one with a warm cache.  Under strict IEEE semantics every compiled variant
 gives the same bits; where a fused multiply-add pays, `intrinsics.fma` asks
 for one explicitly.
 
-Kernels that run in parallel split their rows into blocks of `BLOCK` points
-that do not depend on the thread count, and each block writes only its own
-rows, so results never depend on thread scheduling.
+Kernels that run in parallel (numba's threads for the tensor lattices, fixed
+chunks of rows on `lattices.threads.thread_map` for the ``nogil`` families)
+split their rows into pieces that do not depend on the thread count, and
+each piece writes only its own rows, so results never depend on thread
+scheduling.
 """
 
 from __future__ import annotations
@@ -55,20 +57,13 @@ import inspect
 import sys
 import threading
 from collections.abc import Callable, Iterable, Mapping
-from contextlib import contextmanager
 
 import numba as nb
 import numpy as np
 from numba.core import event
 
-__all__ = ["BLOCK", "SERIAL_BLOCKS", "FLOAT64", "FLOATS", "Kernel", "KernelTypeError", "entry_points", "kernel",
-           "serial_below"]
+__all__ = ["FLOAT64", "FLOATS", "Kernel", "KernelTypeError", "entry_points", "kernel"]
 
-#: Rows per block: small enough that a block's accumulators stay in L1 cache.
-BLOCK = 256
-#: Below this many blocks a kernel runs on one thread: waking the pool costs
-#: more than it saves, and much more when the other cores are busy.
-SERIAL_BLOCKS = 64
 
 #: The float dtypes of a kernel that serves double precision only, and of one with a single-precision path too.
 FLOAT64 = ("float64",)
@@ -223,17 +218,3 @@ def kernel(function: Callable | None = None, *, floats: Iterable[str] = FLOAT64,
 def entry_points() -> list[Kernel]:
     """Every entry point declared so far (the family modules imported in this process)."""
     return list(_ENTRY_POINTS)
-
-
-@contextmanager
-def serial_below(blocks: int, threshold: int):
-    """Run the enclosed kernel call on one thread when ``blocks < threshold``."""
-    if blocks >= threshold or nb.get_num_threads() == 1:
-        yield
-        return
-    previous = nb.get_num_threads()
-    nb.set_num_threads(1)
-    try:
-        yield
-    finally:
-        nb.set_num_threads(previous)
